@@ -1,0 +1,16 @@
+"""dlcc: dynamic load-carrying capacity of wheeled mobile manipulators along a given trajectory."""
+
+from .capacity import Capacity, Limiting
+from .constraints import (BasePosition, Constraint, Custom, ElbowAndToolAngle, JointAngles, Redundancy,
+                          ToolAngle)
+from .errors import ConfigError, DlccError, ParameterError, TaskError
+from .evaluate import Motion, Options, Result, Torques, evaluate, get_model
+from .model import Model, Structure
+from .robot import Base, Link, Motor, Robot
+from .trajectory import Task
+
+__all__ = [
+    "Base", "BasePosition", "Capacity", "ConfigError", "Constraint", "Custom", "DlccError", "ElbowAndToolAngle",
+    "JointAngles", "Limiting", "Link", "Model", "Motion", "Motor", "Options", "ParameterError", "Redundancy",
+    "Result", "Robot", "Structure", "Task", "TaskError", "ToolAngle", "Torques", "evaluate", "get_model",
+]

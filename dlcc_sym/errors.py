@@ -1,0 +1,17 @@
+"""Exception types of dlcc. Every message names the parameter or key at fault and, where it can, the fix."""
+
+
+class DlccError(Exception):
+    """Base class of every error dlcc raises on purpose."""
+
+
+class ParameterError(DlccError, ValueError):
+    """A robot, motor, task or option parameter is non-physical or malformed."""
+
+
+class TaskError(DlccError, ValueError):
+    """The task cannot be followed at all: unreachable start, inconsistent start configuration, singular start."""
+
+
+class ConfigError(DlccError, ValueError):
+    """A configuration file is malformed."""

@@ -1,0 +1,240 @@
+"""The symbolic model: one object per model structure, holding the CasADi Functions of every stage.
+
+Structure (built once): number of links n, the redundancy constraints, the number of path segments, the time law.
+Numbers (Function inputs): robot parameters p, motor constants, waypoints, durations, the time grid, the trial load.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+
+from .constraints import Redundancy
+from .dynamics import arm_newton_euler, base_newton_euler
+from .errors import ParameterError
+from .kinematics import Geometry, ParamSymbols
+from .timelaw import check_time_law, profile
+
+MIN_TOTAL_STEPS = 4000
+"""The trajectory ODE is integrated with at least this many RK4 steps in all (see `Model.substeps`)."""
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What fixes the symbolic model; two equal structures give identical Functions."""
+
+    n: int
+    redundancy: Redundancy
+    segments: int = 1
+    time_law: str = "cubic"
+
+    def __post_init__(self) -> None:
+        if self.n < 1:
+            raise ParameterError("n: the arm needs at least one link")
+        if self.segments < 1:
+            raise ParameterError("segments: a path needs at least one segment")
+        check_time_law(self.time_law)
+        self.redundancy.check_size(self.n)
+
+
+@dataclass
+class Model:
+    """CasADi Functions of the mobile manipulator for one `Structure`.
+
+    Joint vector q = (x_f, y_f, theta0, theta1..theta_n); task vector X = (x_e, y_e, X_z) with X_z the redundancy
+    variables; torque/joint vector order: arm joints 1..n, wheel_right, wheel_left.
+    """
+
+    structure: Structure
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        s = self.structure
+        n = s.n
+        self.n = n
+        self.nq = n + 3
+        self.nx = n + 2
+        self.q = ca.SX.sym("q", self.nq)
+        self.qd = ca.SX.sym("qd", self.nq)
+        self.qdd = ca.SX.sym("qdd", self.nq)
+        self.params = ParamSymbols.create(n)
+        self.geo = Geometry.create(self.q, self.params)
+        self.task_labels = ("x_e", "y_e") + s.redundancy.labels(n)
+        self.task_angular = (False, False) + s.redundancy.angular(n)
+        p = self.params.p
+        self.h = ca.vertcat(self.geo.tip, s.redundancy.expression(self.geo))
+        if ca.depends_on(self.h, self.qd):
+            raise ParameterError("a redundancy constraint may depend on q only")
+        self.jc = self.geo.no_slip_row()
+        self.ja = ca.vertcat(ca.jacobian(self.h, self.q), self.jc)
+        self.det = ca.det(self.ja)
+        rows = [ca.norm_2(self.ja[i, :]) for i in range(self.nq)]
+        # |det| / product of row norms (Hadamard ratio) is scale-free in [0, 1]: 0 singular, 1 orthogonal rows
+        self.det_ratio = ca.fabs(self.det) / math.prod(rows)
+
+    # ---------------------------------------------------------------- kinematics
+    @cached_property
+    def kinematics(self) -> ca.Function:
+        """(q, p) -> task vector h(q), tip, mount F, centre G, joint positions (2 x (n+1)), J_a, det J_a."""
+        g = self.geo
+        return ca.Function(
+            "kinematics",
+            [self.q, self.params.p],
+            [self.h, g.tip, g.mount, g.centre, ca.horzcat(*g.joints), self.ja, self.det, self.det_ratio],
+            ["q", "p"],
+            ["task", "tip", "mount", "centre", "joints", "ja", "det", "det_ratio"],
+        )
+
+    def _rates_expr(self, xd: ca.SX, xdd: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """qdot and qddot from eqs 8 and 9; Jdot_a·qdot by jtimes on J_a·v with v held fixed."""
+        qdot = ca.solve(self.ja, ca.vertcat(xd, 0))
+        jdot_v = ca.jtimes(ca.mtimes(self.ja, self.qd), self.q, self.qd)
+        jdot_qdot = ca.substitute(jdot_v, self.qd, qdot)
+        qddot = ca.solve(self.ja, ca.vertcat(xdd, 0) - jdot_qdot)
+        return qdot, qddot
+
+    @cached_property
+    def rates(self) -> ca.Function:
+        """(q, xd, xdd, p) -> qdot, qddot (eqs 8–9)."""
+        xd = ca.SX.sym("xd", self.nx)
+        xdd = ca.SX.sym("xdd", self.nx)
+        qdot, qddot = self._rates_expr(xd, xdd)
+        return ca.Function("rates", [self.q, xd, xdd, self.params.p], [qdot, qddot],
+                           ["q", "xd", "xdd", "p"], ["qdot", "qddot"])
+
+    # ---------------------------------------------------------------- dynamics
+    def _torques_expr(self, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        arm = arm_newton_euler(self.geo, qd, qdd, tip_mass)
+        base = base_newton_euler(self.geo, qd, qdd, arm)
+        return ca.vertcat(arm.tau, base.wheel_torques), base.lateral, base.wheel_speeds
+
+    @cached_property
+    def dynamics(self) -> ca.Function:
+        """(q, qd, qdd, p, tip_mass) -> tau (arm joints, wheel_right, wheel_left), lateral force, wheel speeds."""
+        m = ca.SX.sym("tip_mass")
+        tau, lateral, speeds = self._torques_expr(self.qd, self.qdd, m)
+        return ca.Function("dynamics", [self.q, self.qd, self.qdd, self.params.p, m], [tau, lateral, speeds],
+                           ["q", "qd", "qdd", "p", "tip_mass"], ["tau", "lateral", "wheel_speeds"])
+
+    # ---------------------------------------------------------------- task reference
+    def _reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """X, Xdot, Xddot at time t on straight segments between the waypoints (columns of w), durations d."""
+        x = w[:, 0]
+        xd = ca.SX.zeros(self.nx)
+        xdd = ca.SX.zeros(self.nx)
+        start = 0
+        for i in range(self.structure.segments):
+            s, ds, dds = profile(self.structure.time_law, (t - start) / d[i])
+            delta = w[:, i + 1] - w[:, i]
+            x = x + s * delta
+            xd = xd + ds / d[i] * delta
+            xdd = xdd + dds / d[i] ** 2 * delta
+            start = start + d[i]
+        return x, xd, xdd
+
+    @cached_property
+    def reference(self) -> ca.Function:
+        """(t, waypoints (nx x segments+1), durations) -> X, Xdot, Xddot."""
+        t = ca.SX.sym("t")
+        w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
+        d = ca.SX.sym("durations", self.structure.segments)
+        x, xd, xdd = self._reference_expr(t, w, d)
+        return ca.Function("reference", [t, w, d], [x, xd, xdd], ["t", "waypoints", "durations"],
+                           ["x", "xd", "xdd"])
+
+    # ---------------------------------------------------------------- trajectory resolution
+    def substeps(self, m: int) -> int:
+        """RK4 steps per grid interval: at least MIN_TOTAL_STEPS in all, at least one per interval."""
+        return max(1, math.ceil(MIN_TOTAL_STEPS / max(m - 1, 1)))
+
+    def step(self, substeps: int) -> ca.Function:
+        """(q, t0, t1, p, waypoints, durations) -> q at t1, by `substeps` RK4 steps of qdot = J_a⁻¹ [Xdot; 0]."""
+        key = ("step", substeps)
+        if key not in self._cache:
+            t = ca.SX.sym("t")
+            w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
+            d = ca.SX.sym("durations", self.structure.segments)
+            _, xd, _ = self._reference_expr(t, w, d)
+            qdot = ca.solve(self.ja, ca.vertcat(xd, 0))
+            f = ca.Function("qdot", [self.q, t, self.params.p, w, d], [qdot])
+            t0, t1 = ca.SX.sym("t0"), ca.SX.sym("t1")
+            dt = (t1 - t0) / substeps
+            q = self.q
+            for i in range(substeps):
+                ti = t0 + i * dt
+                k1 = f(q, ti, self.params.p, w, d)
+                k2 = f(q + dt / 2 * k1, ti + dt / 2, self.params.p, w, d)
+                k3 = f(q + dt / 2 * k2, ti + dt / 2, self.params.p, w, d)
+                k4 = f(q + dt * k3, ti + dt, self.params.p, w, d)
+                q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, w, d], [q],
+                                           ["q", "t0", "t1", "p", "waypoints", "durations"], ["q_next"])
+        return self._cache[key]
+
+    # ---------------------------------------------------------------- per grid point
+    @cached_property
+    def point(self) -> ca.Function:
+        """Everything at one grid point from q and t: rates, det J_a, residual, both Newton–Euler passes, speeds."""
+        t = ca.SX.sym("t")
+        w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
+        d = ca.SX.sym("durations", self.structure.segments)
+        trial = ca.SX.sym("trial_load")
+        x, xd, xdd = self._reference_expr(t, w, d)
+        qdot, qddot = self._rates_expr(xd, xdd)
+        residual = ca.norm_inf(self.h - x)
+        m_ee = self.params.m_ee
+        tau_nl, lat_nl, wheel_speeds = self._torques_expr(qdot, qddot, m_ee)
+        tau_all, lat_all, _ = self._torques_expr(qdot, qddot, m_ee + trial)
+        speeds = ca.vertcat(qdot[3:], wheel_speeds)
+        return ca.Function(
+            "point",
+            [self.q, t, self.params.p, w, d, trial],
+            [qdot, qddot, self.det, self.det_ratio, residual, tau_nl, tau_all - tau_nl, lat_nl, lat_all - lat_nl,
+             speeds, self.geo.tip],
+            ["q", "t", "p", "waypoints", "durations", "trial_load"],
+            ["qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
+             "speeds", "tip"],
+        )
+
+    def trajectory(self, m: int) -> ca.Function:
+        """The whole per-trajectory evaluation on an m-point grid, one call.
+
+        Inputs: q0 (start configuration at t[0]), t (1 x m grid), p, waypoints, durations, trial_load,
+        stall (J), no_load (J). Outputs are stacked with one column per grid point.
+        """
+        key = ("trajectory", m)
+        if key in self._cache:
+            return self._cache[key]
+        from .capacity import interval_function  # capacity is the next stage; imported late to keep one-way flow
+
+        if m < 1:
+            raise ParameterError("grid: the trajectory needs at least one grid point")
+        q0 = ca.MX.sym("q0", self.nq)
+        tg = ca.MX.sym("t", 1, m)
+        p = ca.MX.sym("p", self.params.p.numel())
+        w = ca.MX.sym("waypoints", self.nx, self.structure.segments + 1)
+        d = ca.MX.sym("durations", self.structure.segments)
+        trial = ca.MX.sym("trial_load")
+        nj = self.n + 2
+        stall = ca.MX.sym("stall", nj)
+        no_load = ca.MX.sym("no_load", nj)
+        if m > 1:
+            step = self.step(self.substeps(m)).mapaccum("integrate", m - 1)
+            qs = step(q0, tg[:, :-1], tg[:, 1:], p, w, d)
+            qgrid = ca.horzcat(q0, qs)
+        else:
+            qgrid = q0
+        pt = self.point.map(m)(qgrid, tg, p, w, d, trial)
+        qdot, qddot, det, ratio, resid, tau_nl, tau_l, lat_nl, lat_l, speeds, tip = pt
+        c_lo, c_hi, code = interval_function(nj).map(m)(tau_nl, tau_l, speeds, stall, no_load)
+        outs = dict(q=qgrid, qdot=qdot, qddot=qddot, det=det, det_ratio=ratio, residual=resid, tau_nl=tau_nl,
+                    tau_l=tau_l, lateral_nl=lat_nl, lateral_l=lat_l, speeds=speeds, tip=tip, c_lo=c_lo, c_hi=c_hi,
+                    code=code)
+        fn = ca.Function(f"trajectory_{m}", [q0, tg, p, w, d, trial, stall, no_load], list(outs.values()),
+                         ["q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load"],
+                         list(outs.keys()))
+        self._cache[key] = fn
+        return fn

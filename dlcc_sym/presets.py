@@ -1,0 +1,69 @@
+"""The paper's worked example (Section 5, Appendix A) with every value it does not print stated as an assumption.
+
+Given by the paper (NOTES.md): l0 = 0.40 m, l1 = l2 = 0.50 m, motors alike with w_nl = 3.5 rad/s and
+k1 = 63.22 N·m (our reading of the garbled "22.631"), T = 2 s, m = 40 grid points, the task vectors below.
+Assumed (not printed): uniform links of 5 kg (lc = l/2, I = m l²/12), end-effector mass 0, the cubic time law,
+the A-7 grid t_k = (k−1)·T/m, base 50 kg and 2.0 kg·m² about G, wheel radius 0.10 m, half track 0.25 m, wheel motors
+30 N·m stall / 25 rad/s no-load, base heading 0 at the start of both cases, the elbow branch theta2 > 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .constraints import BasePosition, ElbowAndToolAngle, Redundancy
+from .evaluate import Options
+from .robot import Base, Link, Motor, Robot
+from .trajectory import Task
+
+PAPER_VALUES = {"case1": 37.147, "case2": 20.188}
+"""kg, m_load as printed in the paper."""
+PAPER_LIMITING_POINT = {"case1": (1.276, 0.612), "case2": (0.5, 0.0)}
+"""m, the end-effector point where the paper reports the limit."""
+
+
+def paper_robot() -> Robot:
+    arm_motor = Motor(stall_torque=63.22, no_load_speed=3.5)
+    wheel_motor = Motor(stall_torque=30.0, no_load_speed=25.0)
+    return Robot(
+        links=(Link.uniform(0.5, 5.0), Link.uniform(0.5, 5.0)),
+        base=Base(l0=0.40, mass=50.0, inertia=2.0, wheel_radius=0.10, half_track=0.25),
+        arm_motors=(arm_motor, arm_motor),
+        wheel_motors=(wheel_motor, wheel_motor),
+        ee_mass=0.0,
+        name="paper",
+    )
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    title: str
+    robot: Robot
+    task: Task
+    redundancy: Redundancy
+    options: Options
+
+
+def paper_cases() -> list[Case]:
+    robot = paper_robot()
+    case1 = Case(
+        "case1",
+        "Case 1: base point F prescribed",
+        robot,
+        Task(waypoints=((0.5, 0.0, 0.0, 0.0), (1.5, 0.75, 0.5, 0.75)), durations=(2.0,), time_law="cubic",
+             grid=40, heading0=0.0, elbow=1),
+        Redundancy(BasePosition()),
+        Options(counted="arm"),
+    )
+    case2 = Case(
+        "case2",
+        "Case 2: elbow angle and end-effector angle prescribed",
+        robot,
+        Task(waypoints=((0.5, 0.0, 0.0, math.radians(120)), (1.5, 0.75, math.radians(60), math.radians(180))),
+             durations=(2.0,), time_law="cubic", grid=40, heading0=0.0, elbow=1),
+        Redundancy(ElbowAndToolAngle()),
+        Options(counted="arm"),
+    )
+    return [case1, case2]

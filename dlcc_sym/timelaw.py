@@ -1,0 +1,49 @@
+"""Time laws s(tau) along a straight segment, tau = t/T in [0, 1], s(0) = 0, s(1) = 1.
+
+Derivatives are taken by CasADi, not typed in. With `linear` the end effector does not accelerate on a straight line,
+so the load torque is zero and the capacity is unbounded (NOTES.md): the time law matters.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .errors import ParameterError
+
+TRAPEZOID_ACCEL_FRACTION = 1.0 / 3.0
+"""Share of the segment spent accelerating (and, again, decelerating) under the `trapezoid` law."""
+
+
+def _trapezoid(tau: ca.SX) -> ca.SX:
+    a = TRAPEZOID_ACCEL_FRACTION
+    v = 1.0 / (1.0 - a)
+    rise = v * tau**2 / (2 * a)
+    cruise = v * (tau - a / 2)
+    fall = 1 - v * (1 - tau) ** 2 / (2 * a)
+    return ca.if_else(tau < a, rise, ca.if_else(tau <= 1 - a, cruise, fall))
+
+
+TIME_LAWS = {
+    "linear": lambda tau: tau,
+    "cubic": lambda tau: 3 * tau**2 - 2 * tau**3,
+    "quintic": lambda tau: 10 * tau**3 - 15 * tau**4 + 6 * tau**5,
+    "trapezoid": _trapezoid,
+}
+
+
+def check_time_law(name: str) -> None:
+    if name not in TIME_LAWS:
+        raise ParameterError(f"time_law '{name}' is unknown; choose one of {', '.join(TIME_LAWS)}")
+
+
+def profile(name: str, tau: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(s, ds/dtau, d²s/dtau²) at tau (clipped to [0, 1]: before and after the segment the path rests)."""
+    check_time_law(name)
+    t = ca.SX.sym("tau")
+    s = TIME_LAWS[name](t)
+    ds = ca.jacobian(s, t)
+    dds = ca.jacobian(ds, t)
+    inside = ca.logic_and(tau >= 0, tau <= 1)
+    f = ca.Function("s", [t], [s, ds, dds])
+    s_v, ds_v, dds_v = f(ca.fmin(ca.fmax(tau, 0), 1))
+    return s_v, ca.if_else(inside, ds_v, 0), ca.if_else(inside, dds_v, 0)

@@ -1,0 +1,151 @@
+"""The task: straight segments between task vectors X = (x_e, y_e, X_z), a time law, a grid; and the start
+configuration that puts the robot on the task.
+
+Joint positions along the path are found by integrating qdot = J_a⁻¹ [Xdot; 0] (eq 8) from the start configuration
+with fixed-step RK4 (`Model.step`), which keeps the whole evaluation one code-generatable CasADi Function. The
+integration error is checked in the tests against Case 1's closed form and a CVODES reference (< 1e-9 rad).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError, TaskError
+from .model import Model
+from .timelaw import check_time_law
+
+
+@dataclass(frozen=True)
+class Task:
+    """An end-effector path with its redundancy variables.
+
+    Attributes
+    ----------
+    waypoints : task vectors (x_e [m], y_e [m], X_z... [m or rad]) at the segment ends; at least two.
+    durations : s, one per segment.
+    time_law : "linear", "cubic", "quintic" or "trapezoid", applied on every segment.
+    grid : number of grid points m; t_k = (k−1)·T/m, k = 1..m (the paper's A-7 grid, excluding t = T), or
+        k·T/(m−1) with include_end.
+    heading0 : rad, base heading theta0 at the start (the start configuration is otherwise solved for).
+    elbow : +1 or −1, the sign of the distal joint angles in the start configuration (the elbow branch).
+    q0 : the start configuration, if given instead of solved for; it must satisfy the task at t = 0.
+    include_end : put the last grid point at t = T.
+    """
+
+    waypoints: tuple[tuple[float, ...], ...]
+    durations: tuple[float, ...]
+    time_law: str = "cubic"
+    grid: int = 40
+    heading0: float = 0.0
+    elbow: int = 1
+    q0: tuple[float, ...] | None = None
+    include_end: bool = False
+
+    def __post_init__(self) -> None:
+        wp = tuple(tuple(float(v) for v in row) for row in self.waypoints)
+        object.__setattr__(self, "waypoints", wp)
+        object.__setattr__(self, "durations", tuple(float(d) for d in self.durations))
+        if len(wp) < 2:
+            raise ParameterError("waypoints: give at least two task vectors (start and end)")
+        if len({len(r) for r in wp}) != 1:
+            raise ParameterError("waypoints: every task vector must have the same length")
+        if not all(math.isfinite(v) for r in wp for v in r):
+            raise ParameterError("waypoints: values must be finite")
+        if len(self.durations) != len(wp) - 1:
+            raise ParameterError(f"durations: give one per segment ({len(wp) - 1}), got {len(self.durations)}")
+        for i, d in enumerate(self.durations):
+            if not (math.isfinite(d) and d > 0):
+                raise ParameterError(f"durations[{i}] must be a positive finite time in s, got {d}")
+        check_time_law(self.time_law)
+        if isinstance(self.grid, bool) or not isinstance(self.grid, int) or self.grid < 1:
+            raise ParameterError(f"grid must be a whole number of points >= 1, got {self.grid!r}")
+        if self.include_end and self.grid < 2:
+            raise ParameterError("grid must have at least 2 points with include_end")
+        if self.elbow not in (1, -1):
+            raise ParameterError(f"elbow must be +1 or -1, got {self.elbow!r}")
+        if not math.isfinite(self.heading0):
+            raise ParameterError("heading0 must be finite")
+
+    @property
+    def duration(self) -> float:
+        return float(sum(self.durations))
+
+    @property
+    def segments(self) -> int:
+        return len(self.durations)
+
+    def times(self) -> np.ndarray:
+        m, total = self.grid, self.duration
+        if self.include_end:
+            return np.linspace(0.0, total, m)
+        return np.arange(m) * (total / m)
+
+    def waypoint_matrix(self) -> np.ndarray:
+        """(nx, segments+1), one column per waypoint: the model's `waypoints` input."""
+        return np.asarray(self.waypoints, dtype=float).T
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> np.ndarray:
+    """The configuration q0 that meets the task vector at t = 0 with the given heading (or checks task.q0).
+
+    Solved by damped Gauss–Newton on h(q) = X(0) over all joints but theta0, from several starting guesses on the
+    requested elbow branch. Raises TaskError naming how far the closest configuration misses.
+    """
+    x0 = np.asarray(task.waypoints[0], dtype=float)
+    kin = model.kinematics
+    if task.q0 is not None:
+        q0 = np.asarray(task.q0, dtype=float)
+        if q0.shape != (model.nq,):
+            raise ParameterError(f"q0 must have {model.nq} entries (x_f, y_f, theta0, theta1..theta{model.n})")
+        miss = np.asarray(kin(q0, p)[0]).ravel() - x0
+        if np.max(np.abs(miss)) > 1e-9:
+            i = int(np.argmax(np.abs(miss)))
+            raise TaskError(f"q0 is inconsistent with the start task vector: {model.task_labels[i]} is off by "
+                            f"{miss[i]:.3g}")
+        return q0
+    free = [i for i in range(model.nq) if i != 2]
+    best: tuple[float, np.ndarray] | None = None
+    found = []
+    n = model.n
+    for spread in (1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9):
+        q = np.zeros(model.nq)
+        q[2] = task.heading0
+        q[4:] = task.elbow * spread
+        q[3] = -task.elbow * spread / 2
+        q[0:2] = x0[0:2] - np.asarray(kin(q, p)[1]).ravel()  # with F at the origin, put the tip on target
+        for _ in range(100):
+            res = np.asarray(kin(q, p)[0]).ravel() - x0
+            jac = np.asarray(kin(q, p)[5])[: model.nx][:, free]
+            step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+            scale = min(1.0, 0.5 / max(np.max(np.abs(step)), 1e-300))
+            q[free] += scale * step
+            if np.max(np.abs(res)) < tol:
+                break
+        q[3:] = _wrap(q[3:])
+        miss = float(np.max(np.abs(np.asarray(kin(q, p)[0]).ravel() - x0)))
+        if best is None or miss < best[0]:
+            best = (miss, q.copy())
+        if miss < 1e-10:
+            found.append(q.copy())
+            if n < 2 or np.all(np.sign(q[4:]) * task.elbow >= 0):
+                break
+    if not found:
+        assert best is not None
+        miss, q = best
+        res = np.asarray(kin(q, p)[0]).ravel() - x0
+        i = int(np.argmax(np.abs(res)))
+        raise TaskError(f"the start task vector is unreachable: the closest configuration misses "
+                        f"{model.task_labels[i]} by {abs(res[i]):.4g} (arm reach {_reach(p, n):.4g} m)")
+    preferred = [q for q in found if n < 2 or np.all(np.sign(q[4:]) * task.elbow >= 0)]
+    return (preferred or found)[0]
+
+
+def _reach(p: np.ndarray, n: int) -> float:
+    return float(sum(p[6 + 4 * i] for i in range(n)))
