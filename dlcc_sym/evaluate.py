@@ -11,9 +11,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .capacity import OK, Capacity, capacity, point_flags
+from .backend import trajectory_function
+from .capacity import Capacity, capacity, point_flags
 from .constraints import Redundancy
-from .errors import ParameterError
+from .errors import ParameterError, TaskError
 from .model import Model, Structure
 from .robot import Robot
 from .trajectory import Task, start_configuration
@@ -126,12 +127,10 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     p = robot.parameter_vector()
     q0 = start_configuration(model, p, task)
     if model.kinematics(q0, p)[7] < options.singular_tol:
-        from .errors import TaskError
-
         raise TaskError("the start configuration is singular: J_a has (near) zero determinant at t = 0")
     ts, wnl = robot.motor_vectors()
     t = task.times()
-    fn = model.trajectory(task.grid)
+    fn = trajectory_function(model, task.grid)
     out = fn(q0=q0, t=t[None, :], p=p, waypoints=task.waypoint_matrix(), durations=np.array(task.durations),
              trial_load=options.trial_load, stall=ts, no_load=wnl)
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
@@ -154,5 +153,4 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
                       speeds, -ts - ts / wnl * speeds, ts - ts / wnl * speeds)
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code, options.counted_mask(robot.n), m_l,
                    t, a["tip"], robot.joint_names())
-    assert OK == 0
     return Result(name, robot, task, redundancy, options, motion, torques, cap)

@@ -88,9 +88,9 @@ class Model:
             ["task", "tip", "mount", "centre", "joints", "ja", "det", "det_ratio"],
         )
 
-    def _rates_expr(self, xd: ca.SX, xdd: ca.SX) -> tuple[ca.SX, ca.SX]:
+    def rates_expr(self, xd: ca.SX, xdd: ca.SX) -> tuple[ca.SX, ca.SX]:
         """qdot and qddot from eqs 8 and 9; Jdot_a·qdot by jtimes on J_a·v with v held fixed."""
-        qdot = ca.solve(self.ja, ca.vertcat(xd, 0))
+        qdot = self.qdot_expr(xd)
         jdot_v = ca.jtimes(ca.mtimes(self.ja, self.qd), self.q, self.qd)
         jdot_qdot = ca.substitute(jdot_v, self.qd, qdot)
         qddot = ca.solve(self.ja, ca.vertcat(xdd, 0) - jdot_qdot)
@@ -101,12 +101,12 @@ class Model:
         """(q, xd, xdd, p) -> qdot, qddot (eqs 8–9)."""
         xd = ca.SX.sym("xd", self.nx)
         xdd = ca.SX.sym("xdd", self.nx)
-        qdot, qddot = self._rates_expr(xd, xdd)
+        qdot, qddot = self.rates_expr(xd, xdd)
         return ca.Function("rates", [self.q, xd, xdd, self.params.p], [qdot, qddot],
                            ["q", "xd", "xdd", "p"], ["qdot", "qddot"])
 
     # ---------------------------------------------------------------- dynamics
-    def _torques_expr(self, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def torques_expr(self, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         arm = arm_newton_euler(self.geo, qd, qdd, tip_mass)
         base = base_newton_euler(self.geo, qd, qdd, arm)
         return ca.vertcat(arm.tau, base.wheel_torques), base.lateral, base.wheel_speeds
@@ -115,12 +115,12 @@ class Model:
     def dynamics(self) -> ca.Function:
         """(q, qd, qdd, p, tip_mass) -> tau (arm joints, wheel_right, wheel_left), lateral force, wheel speeds."""
         m = ca.SX.sym("tip_mass")
-        tau, lateral, speeds = self._torques_expr(self.qd, self.qdd, m)
+        tau, lateral, speeds = self.torques_expr(self.qd, self.qdd, m)
         return ca.Function("dynamics", [self.q, self.qd, self.qdd, self.params.p, m], [tau, lateral, speeds],
                            ["q", "qd", "qdd", "p", "tip_mass"], ["tau", "lateral", "wheel_speeds"])
 
     # ---------------------------------------------------------------- task reference
-    def _reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """X, Xdot, Xddot at time t on straight segments between the waypoints (columns of w), durations d."""
         x = w[:, 0]
         xd = ca.SX.zeros(self.nx)
@@ -141,7 +141,7 @@ class Model:
         t = ca.SX.sym("t")
         w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
         d = ca.SX.sym("durations", self.structure.segments)
-        x, xd, xdd = self._reference_expr(t, w, d)
+        x, xd, xdd = self.reference_expr(t, w, d)
         return ca.Function("reference", [t, w, d], [x, xd, xdd], ["t", "waypoints", "durations"],
                            ["x", "xd", "xdd"])
 
@@ -150,27 +150,39 @@ class Model:
         """RK4 steps per grid interval: at least MIN_TOTAL_STEPS in all, at least one per interval."""
         return max(1, math.ceil(MIN_TOTAL_STEPS / max(m - 1, 1)))
 
+    def qdot_expr(self, xd: ca.SX) -> ca.SX:
+        """qdot = J_a⁻¹ [Xdot; 0] (eq 8) as an expression of self.q and the task rate xd."""
+        return ca.solve(self.ja, ca.vertcat(xd, 0))
+
+    def rk4(self, q: ca.SX, t0: ca.SX, t1: ca.SX, substeps: int, task_rate: ca.Function, *args: ca.SX) -> ca.SX:
+        """q at t1 from q at t0 by `substeps` RK4 steps of qdot = J_a⁻¹ [Xdot(t); 0].
+
+        task_rate(t, *args) gives Xdot at time t, so any reference (straight segments, an optimiser's
+        parameterised path) reuses the same integrator.
+        """
+        xd = ca.SX.sym("xd", self.nx)
+        f = ca.Function("qdot", [self.q, xd, self.params.p], [self.qdot_expr(xd)])
+        p = self.params.p
+        dt = (t1 - t0) / substeps
+        for i in range(substeps):
+            ti = t0 + i * dt
+            k1 = f(q, task_rate(ti, *args), p)
+            k2 = f(q + dt / 2 * k1, task_rate(ti + dt / 2, *args), p)
+            k3 = f(q + dt / 2 * k2, task_rate(ti + dt / 2, *args), p)
+            k4 = f(q + dt * k3, task_rate(ti + dt, *args), p)
+            q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return q
+
     def step(self, substeps: int) -> ca.Function:
-        """(q, t0, t1, p, waypoints, durations) -> q at t1, by `substeps` RK4 steps of qdot = J_a⁻¹ [Xdot; 0]."""
+        """(q, t0, t1, p, waypoints, durations) -> q at t1 along the straight-segment reference."""
         key = ("step", substeps)
         if key not in self._cache:
-            t = ca.SX.sym("t")
             w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
             d = ca.SX.sym("durations", self.structure.segments)
-            _, xd, _ = self._reference_expr(t, w, d)
-            qdot = ca.solve(self.ja, ca.vertcat(xd, 0))
-            f = ca.Function("qdot", [self.q, t, self.params.p, w, d], [qdot])
             t0, t1 = ca.SX.sym("t0"), ca.SX.sym("t1")
-            dt = (t1 - t0) / substeps
-            q = self.q
-            for i in range(substeps):
-                ti = t0 + i * dt
-                k1 = f(q, ti, self.params.p, w, d)
-                k2 = f(q + dt / 2 * k1, ti + dt / 2, self.params.p, w, d)
-                k3 = f(q + dt / 2 * k2, ti + dt / 2, self.params.p, w, d)
-                k4 = f(q + dt * k3, ti + dt, self.params.p, w, d)
-                q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, w, d], [q],
+            rate = self.reference.slice("rate", [0, 1, 2], [1], {})  # (t, waypoints, durations) -> xd
+            q1 = self.rk4(self.q, t0, t1, substeps, rate, w, d)
+            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, w, d], [q1],
                                            ["q", "t0", "t1", "p", "waypoints", "durations"], ["q_next"])
         return self._cache[key]
 
@@ -182,12 +194,12 @@ class Model:
         w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
         d = ca.SX.sym("durations", self.structure.segments)
         trial = ca.SX.sym("trial_load")
-        x, xd, xdd = self._reference_expr(t, w, d)
-        qdot, qddot = self._rates_expr(xd, xdd)
+        x, xd, xdd = self.reference_expr(t, w, d)
+        qdot, qddot = self.rates_expr(xd, xdd)
         residual = ca.norm_inf(self.h - x)
         m_ee = self.params.m_ee
-        tau_nl, lat_nl, wheel_speeds = self._torques_expr(qdot, qddot, m_ee)
-        tau_all, lat_all, _ = self._torques_expr(qdot, qddot, m_ee + trial)
+        tau_nl, lat_nl, wheel_speeds = self.torques_expr(qdot, qddot, m_ee)
+        tau_all, lat_all, _ = self.torques_expr(qdot, qddot, m_ee + trial)
         speeds = ca.vertcat(qdot[3:], wheel_speeds)
         return ca.Function(
             "point",

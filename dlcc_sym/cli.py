@@ -1,0 +1,66 @@
+"""Command-line interface: a thin layer over the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __doc__ as package_doc
+from .errors import DlccError
+from .evaluate import Result, evaluate
+from .presets import PAPER_VALUES, paper_cases
+from .report import result_dict, table, write_json
+
+
+def _paper(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    start = time.perf_counter()
+    results: list[Result] = [evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name) for c in paper_cases()]
+    elapsed = time.perf_counter() - start
+    if args.json == "-":
+        print(json.dumps({"cases": [result_dict(r) for r in results]}))
+        return 0
+    print(table(results, PAPER_VALUES))
+    write_json(out / "paper" / "results.json", results, {"paper_values_kg": PAPER_VALUES})
+    written = [out / "paper" / "results.json"]
+    if not args.no_plots:
+        from .paper_report import write_paper_report
+        from .plots import case_figures
+
+        for r in results:
+            written += case_figures(r, out / "paper")
+        written.append(write_paper_report(out / "paper.md", results))
+    print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dlcc", description=package_doc)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("paper", help="reproduce the paper's two case studies (tables, JSON, figures)")
+    p.add_argument("--out", default="reports", help="report directory (default: reports)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures and paper.md")
+    p.add_argument("--json", metavar="-", help="'-': print the JSON results on stdout instead of writing files")
+    p.set_defaults(func=_paper)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DlccError as exc:
+        if args.debug:
+            raise
+        print(f"dlcc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""Reports: the results table, results.json, and the paper comparison."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .evaluate import Result
+
+
+def _num(x: float) -> float | str:
+    """JSON has no inf/NaN: write them as strings."""
+    if math.isfinite(x):
+        return float(x)
+    return "inf" if x > 0 else ("-inf" if x < 0 else "nan")
+
+
+def _arr(a: np.ndarray) -> Any:
+    a = np.asarray(a, dtype=float)
+    if np.all(np.isfinite(a)):
+        return a.tolist()
+    return [_arr(r) for r in a] if a.ndim > 1 else [_num(v) for v in a]
+
+
+def result_dict(result: Result) -> dict[str, Any]:
+    """The machine-readable result of one case (schema in README.md)."""
+    cap, mot, tor = result.capacity, result.motion, result.torques
+    lim = cap.limiting
+    robot = result.robot
+    return {
+        "name": result.name,
+        "m_load_kg": _num(cap.m_load),
+        "status": cap.status,
+        "limiting": None if lim is None else {
+            "joint": lim.joint + 1 if lim.joint < robot.n else lim.joint_name,
+            "joint_name": lim.joint_name,
+            "k": lim.k + 1,
+            "t": lim.t,
+            "ee_xy": list(lim.ee_xy),
+        },
+        "min_load_kg": _num(cap.c_min * cap.trial_load),
+        "joints": robot.joint_names(),
+        "counted": [n for n, c in zip(robot.joint_names(), cap.counted, strict=True) if c],
+        "task_labels": list(result.task.waypoints and _labels(result)),
+        "unrealizable": [{"k": k + 1, "joint": j, "reason": r} for k, j, r in cap.unrealizable],
+        "t": _arr(mot.t),
+        "q": _arr(mot.q),
+        "qdot": _arr(mot.qdot),
+        "qddot": _arr(mot.qddot),
+        "det_ja": _arr(mot.det),
+        "tau_nl": _arr(tor.tau_nl),
+        "tau_l": _arr(tor.tau_l),
+        "speeds": _arr(tor.speeds),
+        "lateral_force_nl": _arr(tor.lateral_nl),
+        "lateral_force_l": _arr(tor.lateral_l),
+        "ee_xy": _arr(mot.tip),
+        "allowable_load_kg": _arr(cap.allowable_min),
+        "allowable_load_per_joint_kg": _arr(cap.allowable),
+        "assumptions": assumptions(result),
+    }
+
+
+def _labels(result: Result) -> list[str]:
+    return ["x_e", "y_e", *result.redundancy.labels(result.robot.n)]
+
+
+def assumptions(result: Result) -> dict[str, Any]:
+    """The full parameter set the result was computed with."""
+    robot = result.robot
+    task = result.task
+    return {
+        "robot": {
+            "links": [asdict(link) for link in robot.links],
+            "base": asdict(robot.base),
+            "arm_motors": [asdict(m) for m in robot.arm_motors],
+            "wheel_motors": {"right": asdict(robot.wheel_motors[0]), "left": asdict(robot.wheel_motors[1])},
+            "ee_mass": robot.ee_mass,
+        },
+        "task": {
+            "waypoints": [list(w) for w in task.waypoints],
+            "task_labels": _labels(result),
+            "durations": list(task.durations),
+            "time_law": task.time_law,
+            "grid": task.grid,
+            "include_end": task.include_end,
+            "heading0": task.heading0,
+            "elbow": task.elbow,
+        },
+        "redundancy": result.redundancy.name,
+        "options": asdict(result.options),
+        "units": "SI: m, kg, s, rad, N, N·m; tau_l and lateral_force_l per kg of load",
+    }
+
+
+def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = None) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {"cases": [result_dict(r) for r in cases]}
+    doc.update(extra or {})
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
+    """A plain-text table, one line per case."""
+    head = f"{'case':<8} {'m_load [kg]':>12} {'limiting':>12} {'k':>4} {'t [s]':>7} {'end effector [m]':>18}"
+    if paper:
+        head += f" {'paper [kg]':>11}"
+    lines = [head, "-" * len(head)]
+    for r in cases:
+        cap = r.capacity
+        lim = cap.limiting
+        where = "-" if lim is None else f"({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f})"
+        row = (f"{r.name:<8} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>12} "
+               f"{lim.k + 1 if lim else '-':>4} {lim.t if lim else math.nan:>7.3f} {where:>18}")
+        if paper:
+            row += f" {paper.get(r.name, math.nan):>11.3f}"
+        lines.append(row)
+        if cap.status != "ok":
+            lines.append(f"         {cap.status}")
+    return "\n".join(lines)
