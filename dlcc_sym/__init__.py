@@ -1,8 +1,7 @@
 """dlcc: dynamic load-carrying capacity of wheeled mobile manipulators along a given trajectory."""
 
 from .capacity import Capacity, Limiting
-from .constraints import (BasePosition, Constraint, Custom, ElbowAndToolAngle, JointAngles, Redundancy,
-                          ToolAngle)
+from .constraints import BasePosition, Constraint, Custom, ElbowAndToolAngle, JointAngles, Redundancy, ToolAngle
 from .errors import ConfigError, DlccError, ParameterError, TaskError
 from .evaluate import Motion, Options, Result, Torques, evaluate, get_model
 from .model import Model, Structure

@@ -99,8 +99,12 @@ class Capacity:
     @property
     def status(self) -> str:
         if self.unrealizable:
-            k, joint, reason = self.unrealizable[0]
-            return f"unrealizable: {reason} (first at point k={k + 1}, {joint})"
+            first: dict[str, tuple[int, str]] = {}
+            for k, joint, reason in self.unrealizable:
+                first.setdefault(reason, (k, joint))
+            points = len({k for k, _, _ in self.unrealizable})
+            what = "; ".join(f"{reason} (first at k={k + 1}, {joint})" for reason, (k, joint) in first.items())
+            return f"unrealizable at {points} of {self.code.shape[0]} points: {what}"
         if self.c_min > self.c_max:
             return "unrealizable: no single load keeps every joint within its motor band"
         if self.c_min > 0:
@@ -135,14 +139,15 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     lo = np.where(bad, np.inf, c_lo)
     allowable = hi * trial_load
     cols = np.flatnonzero(counted)
-    unrealizable = [(int(k), joint_names[j], REASONS[int(code[k, j])]) for k, j in zip(*np.nonzero(bad[:, cols]))
-                    for j in [cols[j]]]
+    ks, js = np.nonzero(bad[:, cols])
+    unrealizable = [(int(k), joint_names[cols[j]], REASONS[int(code[k, cols[j]])]) for k, j in zip(ks, js, strict=True)]
     if cols.size == 0:
         return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable)
     sub = hi[:, cols]
     k, jj = np.unravel_index(np.argmin(sub), sub.shape)
     c_max = float(sub[k, jj])
-    c_min = float(lo[:, cols].min(initial=np.inf)) if bad[:, cols].all() else float(lo[:, cols][~bad[:, cols]].max())
+    good = ~bad[:, cols]
+    c_min = float(lo[:, cols][good].max()) if good.any() else 0.0
     m_load = c_max * trial_load if c_min <= c_max else 0.0
     j = int(cols[jj])
     lim = Limiting(j, joint_names[j], int(k), float(t[k]), (float(tip[k, 0]), float(tip[k, 1])))

@@ -38,6 +38,11 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
+# Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
+# `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
+_COMMANDS: list = []
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dlcc", description=package_doc)
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
@@ -47,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the figures and paper.md")
     p.add_argument("--json", metavar="-", help="'-': print the JSON results on stdout instead of writing files")
     p.set_defaults(func=_paper)
+    for register in _COMMANDS:
+        register(sub)
     return parser
 
 

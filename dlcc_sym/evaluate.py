@@ -34,7 +34,7 @@ class Options:
 
     counted: str = "arm"
     trial_load: float = 1.0
-    singular_tol: float = 1e-6
+    singular_tol: float = 1e-4
     residual_tol: float = 1e-6
 
     def __post_init__(self) -> None:

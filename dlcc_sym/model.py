@@ -64,10 +64,7 @@ class Model:
         self.geo = Geometry.create(self.q, self.params)
         self.task_labels = ("x_e", "y_e") + s.redundancy.labels(n)
         self.task_angular = (False, False) + s.redundancy.angular(n)
-        p = self.params.p
         self.h = ca.vertcat(self.geo.tip, s.redundancy.expression(self.geo))
-        if ca.depends_on(self.h, self.qd):
-            raise ParameterError("a redundancy constraint may depend on q only")
         self.jc = self.geo.no_slip_row()
         self.ja = ca.vertcat(ca.jacobian(self.h, self.q), self.jc)
         self.det = ca.det(self.ja)

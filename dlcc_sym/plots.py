@@ -1,0 +1,537 @@
+"""Figures of one evaluated case: the paper's Figs 3–8 and the joint torques at capacity.
+
+`case_figures(result, outdir)` writes four PNGs:
+
+- ``{name}_motion.png``: the end-effector path, the path of F (and G) and snapshots of the robot (Figs 3/6);
+- ``{name}_allowable_load.png``: the allowable load per joint along the trajectory, its minimum, m_load (Figs 4/7);
+- ``{name}_joints.png``: base heading and arm joint angles and rates, and the mount point F (Figs 5/8);
+- ``{name}_torques.png``: each joint's torque at capacity, tau_nl + m_load·tau_l, inside its motor band.
+
+matplotlib is imported inside the functions (importing dlcc_sym stays fast) and used through its object-oriented
+API with the Agg canvas, so no global backend is switched and no pyplot state is touched.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .capacity import NOT_FOLLOWED, NONFINITE, OK, OVERSPEED, REASONS
+from .evaluate import Result, get_model, structure_of
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+DPI = 120
+ALLOWABLE_CLIP = 5.0
+"""The allowable-load plot's y-axis ends at this multiple of m_load (the load is unbounded where tau_l ≈ 0)."""
+SNAPSHOTS = 7
+"""Robot snapshots drawn in the motion figure (plus the limiting configuration)."""
+
+STYLE = {
+    "font.size": 10,
+    "axes.titlesize": 10.5,
+    "axes.labelsize": 10,
+    "legend.fontsize": 8.5,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "figure.titlesize": 12,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.6,
+    "lines.linewidth": 1.6,
+    "savefig.facecolor": "white",
+}
+UNREALIZABLE_COLOR = "#d62728"
+LIMIT_COLOR = "#d62728"
+
+
+# ---------------------------------------------------------------------------------------------------- public API
+def case_figures(result: Result, outdir: Path) -> list[Path]:
+    """Write the four figures of `result` into `outdir` (created if missing) and return their paths."""
+    import matplotlib
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    makers = (("motion", motion_figure), ("allowable_load", allowable_load_figure), ("joints", joints_figure),
+              ("torques", torques_figure))
+    paths = []
+    with matplotlib.rc_context(STYLE):
+        for suffix, make in makers:
+            path = outdir / f"{result.name}_{suffix}.png"
+            _save(make(result), path)
+            paths.append(path)
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------------- helpers
+def _figure(width: float, height: float) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.savefig(path, dpi=DPI)
+
+
+def _fmt_kg(x: float) -> str:
+    if math.isinf(x):
+        return "unbounded"
+    return f"{x:.3f} kg"
+
+
+def _title(result: Result, what: str) -> str:
+    cap = result.capacity
+    head = f"{result.name}: {what}  —  m_load = {_fmt_kg(cap.m_load)}"
+    if cap.status != "ok":
+        head += f"  ({cap.status})"
+    return head
+
+
+def _assumptions(result: Result) -> str:
+    """One or two short lines of the key assumptions behind the numbers."""
+    robot, task, opts = result.robot, result.task, result.options
+    links = ", ".join(f"{link.mass:g}" for link in robot.links)
+    lengths = ", ".join(f"{link.length:g}" for link in robot.links)
+    end = "incl. t = T" if task.include_end else "t_k = (k−1)T/m"
+    motors = ", ".join(sorted({f"{m.stall_torque:g} N·m / {m.no_load_speed:g} rad/s" for m in robot.arm_motors}))
+    return (f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
+            f"m = {task.grid} points ({end}); limiting motors: {opts.counted}\n"
+            f"links {lengths} m, {links} kg; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
+            f"arm motors {motors}")
+
+
+def _suptitle(fig: Figure, result: Result, what: str) -> None:
+    fig.suptitle(_title(result, what) + "\n" + _assumptions(result), fontsize=10, linespacing=1.35)
+
+
+def _bad_points(result: Result) -> np.ndarray:
+    """(m,) bool: grid points where some counted joint (or the motion itself) is unrealizable."""
+    cap = result.capacity
+    code = cap.code[:, cap.counted] if cap.counted.any() else cap.code
+    return np.any(code != OK, axis=1) | (result.motion.code != OK)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Contiguous runs [i, j] (inclusive) where mask is True."""
+    runs = []
+    k = 0
+    while k < mask.size:
+        if mask[k]:
+            j = k
+            while j + 1 < mask.size and mask[j + 1]:
+                j += 1
+            runs.append((k, j))
+            k = j + 1
+        else:
+            k += 1
+    return runs
+
+
+def _shade_bad(ax: Axes, t: np.ndarray, bad: np.ndarray, *, label: bool = False) -> None:
+    """Shade the time spans of unrealizable points (half a grid step either side)."""
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    for i, (a, b) in enumerate(_runs(bad)):
+        ax.axvspan(t[a] - dt / 2, t[b] + dt / 2, color=UNREALIZABLE_COLOR, alpha=0.10, lw=0,
+                   label="unrealizable points" if label and i == 0 else None)
+
+
+def _mark_limit_time(ax: Axes, result: Result) -> None:
+    lim = result.capacity.limiting
+    if lim is not None and math.isfinite(result.capacity.m_load):
+        ax.axvline(lim.t, color=LIMIT_COLOR, ls=":", lw=1.0, alpha=0.8)
+
+
+def _k_axis(ax: Axes, t: np.ndarray) -> None:
+    """A secondary x-axis on top with the 1-based grid index k (the grid is uniform)."""
+    if t.size < 2:
+        return
+    dt = float(t[1] - t[0])
+    t0 = float(t[0])
+    sec = ax.secondary_xaxis("top", functions=(lambda x: (x - t0) / dt + 1, lambda k: (k - 1) * dt + t0))
+    sec.set_xlabel("grid point k", fontsize=9)
+    sec.tick_params(labelsize=8)
+
+
+def _time_limits(ax: Axes, t: np.ndarray) -> None:
+    if t.size > 1:
+        dt = float(t[1] - t[0])
+        ax.set_xlim(t[0] - dt / 2, t[-1] + dt / 2)
+
+
+def _joint_label(name: str) -> str:
+    return name.replace("joint", "joint ").replace("wheel_", "wheel ")
+
+
+def positions(result: Result) -> dict[str, np.ndarray]:
+    """Mechanism positions on the grid from the model's kinematics, mapped over the grid in one call.
+
+    Returns joints (m, n+1, 2) = F, P_2..P_n, tip; mount (m, 2) = F; centre (m, 2) = G; theta0 (m,).
+    """
+    model = get_model(structure_of(result.robot, result.task, result.redundancy))
+    q = result.motion.q
+    m = q.shape[0]
+    out = model.kinematics.map(m)(q.T, result.robot.parameter_vector())
+    n = result.robot.n
+    joints = np.asarray(out[4], dtype=float).reshape(2, m, n + 1).transpose(1, 2, 0)
+    return {
+        "joints": joints,
+        "mount": np.asarray(out[2], dtype=float).T,
+        "centre": np.asarray(out[3], dtype=float).T,
+        "theta0": q[:, 2].copy(),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------- 1. motion
+def _base_outline(result: Result) -> dict[str, np.ndarray]:
+    """The base drawn in its own frame (x forward from G along the heading, y to the left), metres."""
+    b = result.robot.base
+    r, w = b.wheel_radius, b.half_track
+    tw = max(0.25 * r, 0.03 * w)  # wheel tyre width as drawn
+    half = max(w - tw, 0.5 * w)  # body half-width, inside the wheels
+    rear = max(1.4 * r, 0.3 * b.l0)
+    front = b.l0 + max(0.25 * b.l0, 0.5 * r)
+    body = np.array([[-rear, -half], [front, -half], [front, half], [-rear, half], [-rear, -half]])
+    wheel = np.array([[-r, -tw / 2], [r, -tw / 2], [r, tw / 2], [-r, tw / 2], [-r, -tw / 2]])
+    return {
+        "body": body,
+        "wheel_right": wheel + [0.0, -w],
+        "wheel_left": wheel + [0.0, w],
+        "axle": np.array([[0.0, -w], [0.0, w]]),
+    }
+
+
+def _place(points: np.ndarray, centre: np.ndarray, heading: float) -> np.ndarray:
+    c, s = math.cos(heading), math.sin(heading)
+    rot = np.array([[c, -s], [s, c]])
+    return points @ rot.T + centre
+
+
+def _draw_robot(ax: Axes, outline: dict[str, np.ndarray], joints: np.ndarray, centre: np.ndarray, heading: float,
+                color: Any, *, lw: float = 1.4, alpha: float = 1.0, zorder: float = 2.0, fill: float = 0.06) -> None:
+    body = _place(outline["body"], centre, heading)
+    ax.fill(body[:, 0], body[:, 1], color=color, alpha=fill * alpha, lw=0, zorder=zorder)
+    ax.plot(body[:, 0], body[:, 1], color=color, lw=0.9 * lw, alpha=0.8 * alpha, zorder=zorder)
+    for side in ("wheel_right", "wheel_left"):
+        wheel = _place(outline[side], centre, heading)
+        ax.fill(wheel[:, 0], wheel[:, 1], color=color, alpha=0.85 * alpha, lw=0, zorder=zorder + 0.1)
+    axle = _place(outline["axle"], centre, heading)
+    ax.plot(axle[:, 0], axle[:, 1], color=color, lw=0.7 * lw, ls="--", alpha=0.7 * alpha, zorder=zorder)
+    ax.plot(*centre, marker="+", ms=6, color=color, alpha=alpha, zorder=zorder + 0.2)
+    ax.plot(joints[:, 0], joints[:, 1], color=color, lw=2.0 * lw, alpha=alpha, solid_capstyle="round",
+            zorder=zorder + 0.3)
+    ax.plot(joints[:-1, 0], joints[:-1, 1], "o", ms=4.5, mfc="white", mec=color, mew=1.2, alpha=alpha,
+            zorder=zorder + 0.4)
+    ax.plot(joints[-1, 0], joints[-1, 1], "s", ms=3.5, color=color, alpha=alpha, zorder=zorder + 0.4)
+
+
+def motion_figure(result: Result) -> Figure:
+    """Snapshots of the robot with the end-effector path and the path of F (paper Figs 3/6)."""
+    import matplotlib as mpl
+
+    pos = positions(result)
+    mot = result.motion
+    t = mot.t
+    m = t.size
+    tip = pos["joints"][:, -1, :]
+    finite = np.all(np.isfinite(pos["joints"].reshape(m, -1)), axis=1) & np.isfinite(pos["theta0"])
+    drawable = finite & ~np.isin(mot.code, (NOT_FOLLOWED, NONFINITE))
+    bad = _bad_points(result)
+    outline = _base_outline(result)
+
+    fig = _figure(9.0, 7.2)
+    ax = fig.add_subplot()
+    cmap = mpl.colormaps["viridis"]
+    norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + 1.0)
+
+    good = np.flatnonzero(drawable)
+    if good.size:
+        idx = np.unique(np.round(np.linspace(good[0], good[-1], min(SNAPSHOTS, good.size))).astype(int))
+        idx = [int(k) for k in idx if drawable[k]]
+        for k in idx:
+            _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], cmap(norm(t[k]) * 0.9),
+                        alpha=0.85, zorder=2)
+            ax.annotate(f"t={t[k]:.2g}s", pos["joints"][k, -1], xytext=(4, -11), textcoords="offset points",
+                        fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
+
+    # the desired straight task path through the waypoints, then the realised paths
+    wp = np.asarray(result.task.waypoints, dtype=float)
+    ax.plot(wp[:, 0], wp[:, 1], color="0.55", lw=1.0, ls=(0, (4, 3)), zorder=3, label="commanded end-effector path")
+    f = np.where(drawable[:, None], pos["mount"], np.nan)
+    g = np.where(drawable[:, None], pos["centre"], np.nan)
+    e = np.where(drawable[:, None], tip, np.nan)
+    ax.plot(g[:, 0], g[:, 1], color="#8c564b", lw=1.0, ls="-.", zorder=4, label="path of G (axle centre)")
+    ax.plot(f[:, 0], f[:, 1], color="#1f77b4", lw=1.6, marker=".", ms=4, zorder=4, label="path of F (arm mount)")
+    ax.plot(e[:, 0], e[:, 1], color="black", lw=1.6, marker=".", ms=4, zorder=4, label="end-effector path")
+    if bad.any():
+        pts = tip[bad & finite]
+        ax.plot(pts[:, 0], pts[:, 1], "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.6, zorder=6,
+                label=f"unrealizable points ({int(bad.sum())} of {m})")
+
+    lim = result.capacity.limiting
+    if lim is not None and math.isfinite(result.capacity.m_load) and drawable[lim.k]:
+        k = lim.k
+        _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], LIMIT_COLOR, lw=1.2,
+                    alpha=0.9, zorder=5, fill=0.03)
+        ax.plot(*lim.ee_xy, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=7,
+                label=f"limiting point ({_joint_label(lim.joint_name)}, k = {k + 1})")
+        ax.annotate(f"limit: ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m\nt = {lim.t:.3g} s, "
+                    f"{_joint_label(lim.joint_name)}", lim.ee_xy, xytext=(14, 14), textcoords="offset points",
+                    fontsize=8.5, color=LIMIT_COLOR,
+                    bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": LIMIT_COLOR, "alpha": 0.85},
+                    arrowprops={"arrowstyle": "-", "color": LIMIT_COLOR, "lw": 0.8}, zorder=8)
+
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", framealpha=0.9)
+    sm = mpl.cm.ScalarMappable(norm=norm, cmap=mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256))))
+    fig.colorbar(sm, ax=ax, label="snapshot time t [s]", shrink=0.7, pad=0.02)
+    _suptitle(fig, result, "motion along the trajectory")
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------------- 2. allowable
+def _allowable_top(result: Result) -> float:
+    """A sensible y-axis top for the allowable load: a few times m_load, or the curve's own range if smaller."""
+    cap = result.capacity
+    cols = cap.counted if cap.counted.any() else np.ones_like(cap.counted)
+    vals = cap.allowable[:, cols]
+    low = vals.min(axis=1)
+    fin = low[np.isfinite(low) & (low > 0)]
+    if math.isfinite(cap.m_load) and cap.m_load > 0:
+        top = ALLOWABLE_CLIP * cap.m_load
+        if fin.size:
+            top = min(top, 1.08 * float(fin.max()))
+        return max(top, 1.25 * cap.m_load)
+    if fin.size:
+        return 1.5 * float(np.percentile(fin, 50))
+    pos = vals[np.isfinite(vals) & (vals > 0)]
+    return 1.5 * float(np.percentile(pos, 50)) if pos.size else 1.0
+
+
+def allowable_load_figure(result: Result) -> Figure:
+    """Allowable load per joint along the trajectory, its per-point minimum and m_load (paper Figs 4/7)."""
+    cap, mot = result.capacity, result.motion
+    t = mot.t
+    names = result.robot.joint_names()
+    bad = _bad_points(result)
+    top = _allowable_top(result)
+    lim = cap.limiting
+
+    fig = _figure(9.0, 7.0)
+    ax, axl = fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1.0])
+    colors = [f"C{i}" for i in range(len(names))]
+    far = 50.0 * top  # stand-in for inf so that the lines leave the plot at the top instead of breaking
+    any_counted = bool(cap.counted.any())
+    for j, name in enumerate(names):
+        y = np.where(np.isfinite(cap.allowable[:, j]), cap.allowable[:, j], far)
+        if cap.counted[j]:
+            ax.plot(t, np.minimum(y, far), color=colors[j], marker="o", ms=2.8, lw=1.3, label=_joint_label(name))
+            axl.plot(t, y, color=colors[j], lw=1.2)
+        else:
+            ax.plot(t, np.minimum(y, far), color=colors[j], lw=1.0, ls="--", alpha=0.55,
+                    label=f"{_joint_label(name)} (not counted)")
+            axl.plot(t, y, color=colors[j], lw=0.9, ls="--", alpha=0.55)
+    if any_counted:
+        low = cap.allowable_min
+        ax.plot(t, np.minimum(np.where(np.isfinite(low), low, far), far), color="black", lw=2.6, alpha=0.75,
+                zorder=4, label="allowable load (min over counted joints)")
+        axl.plot(t, np.where(np.isfinite(low), low, far), color="black", lw=2.2, alpha=0.75, zorder=4)
+
+    if math.isfinite(cap.m_load):
+        ax.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.1, zorder=3)
+        if cap.m_load > 0:
+            axl.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.0)
+    if lim is not None and math.isfinite(cap.m_load):
+        ax.plot(lim.t, cap.m_load, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
+                label=f"m_load = {cap.m_load:.3f} kg")
+        span = float(t[-1] - t[0]) if t.size > 1 else 1.0
+        right = lim.t > t[0] + 0.6 * span
+        x_text = lim.t - 0.06 * span if right else lim.t + 0.06 * span
+        y_text = cap.m_load + 0.35 * top if cap.m_load < 0.55 * top else cap.m_load - 0.3 * top
+        ax.annotate(f"m_load = {cap.m_load:.3f} kg\n{_joint_label(lim.joint_name)}, k = {lim.k + 1}, "
+                    f"t = {lim.t:.3g} s\nend effector ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m",
+                    (lim.t, cap.m_load), xytext=(x_text, y_text), fontsize=9, ha="right" if right else "left",
+                    va="center", color=LIMIT_COLOR,
+                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": LIMIT_COLOR, "alpha": 0.9},
+                    arrowprops={"arrowstyle": "->", "color": LIMIT_COLOR, "lw": 0.9}, zorder=7)
+        if cap.m_load > 0:
+            axl.plot(lim.t, cap.m_load, "*", ms=12, color=LIMIT_COLOR, mec="black", mew=0.5, zorder=6)
+    if cap.c_min > 0 and math.isfinite(cap.c_min):
+        m_min = cap.c_min * cap.trial_load
+        ax.axhline(m_min, color="0.3", ls="-.", lw=1.0, label=f"least load needed = {m_min:.3g} kg")
+
+    if bad.any():
+        _shade_bad(ax, t, bad, label=True)
+        _shade_bad(axl, t, bad)
+        cols = np.flatnonzero(cap.counted) if any_counted else np.arange(len(names))
+        kk, jj = np.nonzero(cap.code[:, cols] != OK)
+        ax.plot(t[kk], np.zeros(kk.size), "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.5, zorder=6, clip_on=False,
+                label="unrealizable (allowable load 0)")
+        reasons = sorted({int(c) for c in cap.code[:, cols][kk, jj]})
+        ax.text(0.01, 0.97, "unrealizable: " + "; ".join(REASONS[c] for c in reasons), transform=ax.transAxes,
+                va="top", fontsize=8, color=UNREALIZABLE_COLOR, wrap=True,
+                bbox={"fc": "white", "ec": "none", "alpha": 0.8})
+
+    ax.set_ylim(0, top)
+    ax.set_ylabel("allowable load [kg]")
+    ax.set_title(f"linear scale, clipped at {top:.4g} kg (the load is unbounded where the load torque is ≈ 0)",
+                 fontsize=9, color="0.3")
+    ax.legend(loc="upper right", framealpha=0.9, ncols=2 if len(names) > 4 else 1)
+    _time_limits(ax, t)
+    _k_axis(ax, t)
+    _mark_limit_time(ax, result)
+
+    pos = np.concatenate([cap.allowable[np.isfinite(cap.allowable) & (cap.allowable > 0)].ravel(), [top]])
+    axl.set_yscale("log")
+    lo = float(pos.min())
+    hi = float(pos.max())
+    if cap.m_load > 0 and math.isfinite(cap.m_load):
+        lo = min(lo, cap.m_load)
+    axl.set_ylim(lo / 2, max(hi * 3, lo * 10))
+    axl.set_ylabel("allowable [kg], log")
+    axl.set_xlabel("time t [s]")
+    axl.set_title("log scale, full range (off the top: unbounded)", fontsize=9, color="0.3")
+    _mark_limit_time(axl, result)
+    _suptitle(fig, result, "allowable load along the trajectory")
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------------- 3. joints
+def joints_figure(result: Result) -> Figure:
+    """Base heading, arm joint angles and their rates; the mount point F (paper Figs 5/8)."""
+    mot = result.motion
+    t = mot.t
+    n = result.robot.n
+    bad = _bad_points(result)
+    ok = ~np.isin(mot.code, (NOT_FOLLOWED, NONFINITE))  # where the motion itself is meaningful
+    q = np.where(ok[:, None], mot.q, np.nan)
+    qd = np.where(ok[:, None], mot.qdot, np.nan)
+
+    fig = _figure(11.0, 7.6)
+    gs = fig.add_gridspec(2, 2, height_ratios=[2.0, 1.0])
+    a_ang = fig.add_subplot(gs[0, 0])
+    a_rate = fig.add_subplot(gs[0, 1], sharex=a_ang)
+    a_pos = fig.add_subplot(gs[1, 0], sharex=a_ang)
+    a_vel = fig.add_subplot(gs[1, 1], sharex=a_ang)
+    labels = [r"$\theta_0$ (base heading)"] + [rf"$\theta_{i}$" for i in range(1, n + 1)]
+    for i, label in enumerate(labels):
+        style = {"color": "0.2", "ls": "-", "lw": 2.0} if i == 0 else {"color": f"C{i - 1}"}
+        a_ang.plot(t, np.degrees(q[:, 2 + i]), marker=".", ms=3.5, label=label, **style)
+        rate_label = r"$\dot\theta_0$" if i == 0 else rf"$\dot\theta_{i}$"
+        a_rate.plot(t, np.degrees(qd[:, 2 + i]), marker=".", ms=3.5, label=rate_label, **style)
+    a_ang.set_ylabel("angle [deg]")
+    a_ang.set_title("base heading and relative arm joint angles")
+    a_rate.set_ylabel("rate [deg/s]")
+    a_rate.set_title("angular rates")
+
+    # the arm motors' no-load speeds, when the rates come near them
+    wnl = np.array([mtr.no_load_speed for mtr in result.robot.arm_motors])
+    peak = np.nanmax(np.abs(mot.qdot[ok][:, 3:])) if ok.any() else 0.0
+    if peak > 0.5 * wnl.min():
+        for w in sorted(set(wnl.tolist())):
+            for sgn in (1, -1):
+                a_rate.axhline(sgn * math.degrees(w), color="0.4", ls=":", lw=1.0)
+        a_rate.text(0.99, 0.98, f"dotted: arm motor no-load speed ±{math.degrees(wnl.min()):.0f} deg/s",
+                    transform=a_rate.transAxes, ha="right", va="top", fontsize=8, color="0.35")
+        over = np.any(result.capacity.code == OVERSPEED, axis=1)
+        if over.any():
+            a_rate.plot(t[over], np.zeros(over.sum()), "x", color=UNREALIZABLE_COLOR, ms=6, label="overspeed")
+
+    for i, (label, rate) in enumerate(((r"$x_f$", r"$\dot x_f$"), (r"$y_f$", r"$\dot y_f$"))):
+        a_pos.plot(t, q[:, i], color=f"C{n + i}", marker=".", ms=3, label=label)
+        a_vel.plot(t, qd[:, i], color=f"C{n + i}", marker=".", ms=3, label=rate)
+    a_pos.set_ylabel("F position [m]")
+    a_pos.set_title("arm mount F", fontsize=9.5)
+    a_vel.set_ylabel("F velocity [m/s]")
+    a_vel.set_title("velocity of F", fontsize=9.5)
+
+    for ax in (a_ang, a_rate, a_pos, a_vel):
+        if bad.any():
+            _shade_bad(ax, t, bad, label=ax is a_ang)
+        _mark_limit_time(ax, result)
+        _time_limits(ax, t)
+        ax.legend(loc="best", framealpha=0.9, ncols=2 if ax in (a_ang, a_rate) and n > 2 else 1)
+    for ax in (a_pos, a_vel):
+        ax.set_xlabel("time t [s]")
+    lim = result.capacity.limiting
+    extra = f" (dotted red line: limiting point t = {lim.t:.3g} s)" if lim is not None else ""
+    _suptitle(fig, result, "joint angles and rates" + extra)
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------------- 4. torques
+def torques_figure(result: Result) -> Figure:
+    """Each joint's torque at capacity, tau_nl + m_load·tau_l, inside its motor band [T−, T+] at that speed."""
+    cap, tor, mot = result.capacity, result.torques, result.motion
+    t = mot.t
+    names = result.robot.joint_names()
+    nj = len(names)
+    bad = _bad_points(result)
+    lim = cap.limiting
+    load = cap.m_load if math.isfinite(cap.m_load) else 0.0
+    tau = tor.tau_nl + load * tor.tau_l
+
+    ncols = 2 if nj <= 4 else 3
+    nrows = math.ceil(nj / ncols)
+    fig = _figure(5.0 * ncols, 3.1 * nrows + 1.0)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, sharex=True, squeeze=False)).ravel()
+    for j, name in enumerate(names):
+        ax = axes[j]
+        counted = bool(cap.counted[j])
+        color = f"C{j}"
+        ax.fill_between(t, tor.lower[:, j], tor.upper[:, j], color="0.5", alpha=0.12, lw=0,
+                        label="motor band T−…T+ at the joint speed")
+        ax.plot(t, tor.upper[:, j], color="0.35", lw=1.0, label="T+ / T−")
+        ax.plot(t, tor.lower[:, j], color="0.35", lw=1.0)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.plot(t, tor.tau_nl[:, j], color=color, lw=1.0, ls="--", alpha=0.8, label="without load, tau_nl")
+        ax.plot(t, tau[:, j], color=color, lw=2.0, marker=".", ms=3.5,
+                label=f"at capacity, tau_nl + {load:.4g} kg·tau_l")
+        with np.errstate(invalid="ignore"):
+            margin = np.minimum(tor.upper[:, j] - tau[:, j], tau[:, j] - tor.lower[:, j])
+        if np.isfinite(margin).any():
+            k = int(np.nanargmin(margin))
+            ax.text(0.02, 0.04, f"least margin {margin[k]:.3g} N·m at k = {k + 1}", transform=ax.transAxes,
+                    fontsize=8, color="0.25", bbox={"fc": "white", "ec": "none", "alpha": 0.75})
+        if lim is not None and lim.joint == j and math.isfinite(cap.m_load):
+            ax.plot(lim.t, tau[lim.k, j], "*", ms=15, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
+                    label=f"limiting point (k = {lim.k + 1})")
+        if bad.any():
+            _shade_bad(ax, t, bad, label=True)
+            badj = cap.code[:, j] != OK
+            ax.plot(t[badj], tau[badj, j], "x", color=UNREALIZABLE_COLOR, ms=6, mew=1.4, zorder=5,
+                    label="unrealizable here")
+        _mark_limit_time(ax, result)
+        kind = "" if counted else "  (not counted)"
+        ax.set_title(_joint_label(name) + kind, color="black" if counted else "0.4")
+        ax.set_ylabel("torque [N·m]")
+        _time_limits(ax, t)
+        if j >= nj - ncols:
+            ax.set_xlabel("time t [s]")
+    # one legend for all panels, in a spare panel if there is one
+    handles, labels = {}, {}
+    for ax in axes[:nj]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            key = lab.split(" (k =")[0]
+            if key not in handles:
+                handles[key], labels[key] = h, lab
+    if nj < axes.size:
+        for ax in axes[nj:]:
+            ax.set_axis_off()
+        axes[nj].legend(list(handles.values()), list(labels.values()), loc="center", framealpha=0.9)
+    else:
+        fig.legend(list(handles.values()), list(labels.values()), loc="outside lower center",
+                   ncols=min(4, len(handles)), framealpha=0.9)
+    note = "" if math.isfinite(cap.m_load) else " (no counted joints: torques without load)"
+    _suptitle(fig, result, "joint torques at capacity" + note)
+    return fig

@@ -1,0 +1,55 @@
+"""Shared test problems: the paper robot and cases, random robots of n links."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dlcc_sym import Base, BasePosition, ElbowAndToolAngle, JointAngles, Link, Motor, Redundancy, Robot, Task
+from dlcc_sym.presets import paper_cases, paper_robot
+
+
+@pytest.fixture(scope="session")
+def cases():
+    return {c.name: c for c in paper_cases()}
+
+
+@pytest.fixture(scope="session")
+def robot():
+    return paper_robot()
+
+
+def random_robot(n: int, rng: np.random.Generator) -> Robot:
+    links = []
+    for _ in range(n):
+        length = rng.uniform(0.3, 0.7)
+        links.append(Link(length, rng.uniform(1, 8), rng.uniform(0.2, 0.8) * length, rng.uniform(0.01, 0.3)))
+    motor = Motor(rng.uniform(40, 120), rng.uniform(2, 6))
+    return Robot(links=tuple(links),
+                 base=Base(rng.uniform(0.2, 0.5), rng.uniform(20, 80), rng.uniform(0.5, 4), rng.uniform(0.05, 0.2),
+                           rng.uniform(0.15, 0.4)),
+                 arm_motors=(motor,) * n, wheel_motors=(Motor(30, 25), Motor(35, 20)), ee_mass=rng.uniform(0, 2))
+
+
+def three_link_case(rng: np.random.Generator | None = None):
+    """A 3-link arm: base point F and the distal joint angle prescribed."""
+    robot = random_robot(3, rng) if rng is not None else Robot(
+        links=(Link.uniform(0.4, 4.0), Link.uniform(0.4, 3.0), Link.uniform(0.3, 2.0)),
+        base=Base(0.4, 50.0, 2.0, 0.1, 0.25), arm_motors=(Motor(63.22, 3.5),) * 3,
+        wheel_motors=(Motor(30, 25),) * 2)
+    red = Redundancy(BasePosition(), JointAngles((3,)))
+    task = Task(waypoints=((0.6, 0.1, 0.0, 0.0, 0.6), (1.4, 0.7, 0.5, 0.6, 0.2)), durations=(2.5,), grid=60)
+    return robot, task, red
+
+
+def elbow_tool_case_n3():
+    robot = Robot(links=(Link.uniform(0.4, 4.0), Link.uniform(0.4, 3.0), Link.uniform(0.3, 2.0)),
+                  base=Base(0.4, 50.0, 2.0, 0.1, 0.25), arm_motors=(Motor(63.22, 3.5),) * 3,
+                  wheel_motors=(Motor(30, 25),) * 2)
+    red = Redundancy(ElbowAndToolAngle())
+    a, b = math.radians(130), math.radians(150)
+    task = Task(waypoints=((0.7, 0.0, 0.0, a, b), (1.3, 0.6, 0.8, math.radians(170), math.radians(160))),
+                durations=(2.0,), grid=50)
+    return robot, task, red

@@ -1,0 +1,228 @@
+"""Capacity stage: the load-coefficient intervals, m_load and its limiting point, unrealizable reasons."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from conftest import elbow_tool_case_n3, three_link_case
+
+from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, TaskError, evaluate
+from dlcc_sym.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, interval_function
+
+
+def _interval(tau_nl, tau_l, speed=0.0, stall=50.0, no_load=5.0):
+    lo, hi, code = interval_function(1)(tau_nl, tau_l, speed, stall, no_load)
+    return float(lo), float(hi), int(code)
+
+
+@pytest.mark.parametrize(
+    ("tau_nl", "tau_l", "speed", "expect"),
+    [
+        (10.0, 2.0, 0.0, (0.0, 20.0, OK)),  # eq 19: upper line binds, (50 − 10)/2
+        (10.0, -4.0, 0.0, (0.0, 15.0, OK)),  # eq 20: lower line binds, (−50 − 10)/−4
+        (60.0, -2.0, 0.0, (5.0, 55.0, OK)),  # eq 21: above the band, the load pulls it back in [5, 55]
+        (60.0, 2.0, 0.0, (math.inf, 0.0, NO_FIT)),  # above the band and the load pushes further out
+        (10.0, 0.0, 0.0, (0.0, math.inf, OK)),  # no load torque: any load
+        (10.0, 2.0, 2.5, (0.0, 7.5, OK)),  # T+ = 50 − 10·2.5 = 25: (25 − 10)/2
+        (10.0, 2.0, -6.0, (math.inf, 0.0, OVERSPEED)),  # faster than the no-load speed
+    ],
+)
+def test_interval_by_hand(tau_nl, tau_l, speed, expect):
+    lo, hi, code = _interval(tau_nl, tau_l, speed)
+    assert code == expect[2]
+    assert lo == pytest.approx(expect[0])
+    assert hi == pytest.approx(expect[1])
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_m_load_independent_of_trial_load(cases, name):
+    c = cases[name]
+    a = evaluate(c.robot, c.task, c.redundancy, Options(trial_load=1.0))
+    b = evaluate(c.robot, c.task, c.redundancy, Options(trial_load=13.7))
+    assert b.m_load == pytest.approx(a.m_load, rel=1e-12)
+    assert np.allclose(a.torques.tau_l, b.torques.tau_l, rtol=1e-12, atol=1e-12)  # per kg: linear in the load
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_limiting_joint_sits_on_its_motor_line(cases, name):
+    """With m_load on board, the limiting joint's torque equals T+ or T− at the limiting point (and no joint
+    leaves its band anywhere)."""
+    c = cases[name]
+    res = evaluate(c.robot, c.task, c.redundancy, c.options)
+    lim = res.capacity.limiting
+    tor = res.torques
+    tau = tor.tau_nl + res.m_load * tor.tau_l
+    k, j = lim.k, lim.joint
+    assert min(abs(tau[k, j] - tor.upper[k, j]), abs(tau[k, j] - tor.lower[k, j])) < 1e-9
+    arm = slice(0, c.robot.n)
+    assert np.all(tau[:, arm] <= tor.upper[:, arm] + 1e-9)
+    assert np.all(tau[:, arm] >= tor.lower[:, arm] - 1e-9)
+    # and a little more load breaks it
+    tau_more = tor.tau_nl + 1.001 * res.m_load * tor.tau_l
+    assert np.any((tau_more[:, arm] > tor.upper[:, arm]) | (tau_more[:, arm] < tor.lower[:, arm]))
+
+
+def test_wheels_counted_never_raise_capacity(cases):
+    c = cases["case2"]
+    arm = evaluate(c.robot, c.task, c.redundancy, Options(counted="arm"))
+    both = evaluate(c.robot, c.task, c.redundancy, Options(counted="arm+wheels"))
+    assert both.m_load <= arm.m_load + 1e-12
+    assert both.capacity.counted.sum() == c.robot.n + 2
+
+
+@pytest.mark.parametrize("make", [three_link_case, elbow_tool_case_n3])
+def test_three_link_arm_runs(make):
+    robot, task, red = make()
+    res = evaluate(robot, task, red, Options())
+    assert res.motion.q.shape == (task.grid, 6)
+    assert np.all(np.isfinite(res.torques.tau_nl))
+    assert 0 < res.m_load < np.inf
+    assert res.capacity.status == "ok"
+
+
+def _case1(cases, **task_changes):
+    c = cases["case1"]
+    return c.robot, dataclasses.replace(c.task, **task_changes), c.redundancy
+
+
+def test_overspeed_is_unrealizable_not_nan(cases):
+    robot, task, red = _case1(cases, durations=(0.4,))
+    res = evaluate(robot, task, red)
+    assert res.m_load == 0.0
+    assert "no-load speed" in res.capacity.status
+    assert np.any(res.capacity.code == OVERSPEED)
+    assert not np.any(np.isnan(res.capacity.allowable))
+
+
+def test_singular_point_is_reported(cases):
+    """Case 1 ends with the arm exactly straight: with the end point on the grid, J_a is singular there."""
+    robot, task, red = _case1(cases, include_end=True)
+    res = evaluate(robot, task, red)
+    assert res.capacity.code[-1, 0] == SINGULAR
+    assert res.m_load == 0.0
+    assert "singular" in res.capacity.status
+    assert res.motion.det_ratio[-1] < res.options.singular_tol
+
+
+def test_unreachable_path_is_reported(cases):
+    """F ends 1.2 m from the tip while the arm reaches 1.0 m: the path leaves the workspace midway."""
+    robot, task, red = _case1(cases, waypoints=((0.5, 0.0, 0.0, 0.0), (1.5, 0.75, 0.3, 0.75)))
+    res = evaluate(robot, task, red)
+    assert res.m_load == 0.0
+    codes = res.capacity.code[:, 0]
+    assert codes[0] == OK and codes[-1] in (SINGULAR, NOT_FOLLOWED)
+    assert not np.isnan(res.m_load)
+
+
+def test_no_fit_is_reported(cases):
+    """Heavy links: the arm cannot even move itself along the path, whatever the load."""
+    from dlcc_sym import Link, Robot
+
+    c = cases["case2"]
+    heavy = Robot(links=(Link.uniform(0.5, 60.0), Link.uniform(0.5, 60.0)), base=c.robot.base,
+                  arm_motors=c.robot.arm_motors, wheel_motors=c.robot.wheel_motors)
+    res = evaluate(heavy, c.task, c.redundancy)
+    assert res.m_load == 0.0
+    assert np.any(res.capacity.code == NO_FIT)
+    assert "cannot follow" in res.capacity.status
+
+
+def test_unreachable_start_is_a_clear_error(cases):
+    robot, task, red = _case1(cases, waypoints=((2.5, 0.0, 0.0, 0.0), (1.5, 0.75, 0.5, 0.75)))
+    with pytest.raises(TaskError, match="unreachable.*misses"):
+        evaluate(robot, task, red)
+
+
+def test_inconsistent_q0_is_a_clear_error(cases):
+    robot, task, red = _case1(cases, q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(TaskError, match="inconsistent"):
+        evaluate(robot, task, red)
+
+
+def test_singular_start_is_a_clear_error(cases):
+    robot, task, red = _case1(cases, waypoints=((1.0, 0.0, 0.0, 0.0), (1.5, 0.75, 0.5, 0.75)))
+    with pytest.raises(TaskError, match="singular"):
+        evaluate(robot, task, red)
+
+
+def test_redundancy_of_wrong_size(cases):
+    robot, task, _ = _case1(cases)
+    from dlcc_sym import JointAngles
+
+    with pytest.raises(ParameterError, match="needs exactly 2"):
+        evaluate(robot, task, Redundancy(BasePosition(), JointAngles((2,))))
+
+
+def test_waypoints_of_wrong_length(cases):
+    robot, task, red = _case1(cases, waypoints=((0.5, 0.0, 0.0), (1.5, 0.75, 0.5)))
+    with pytest.raises(ParameterError, match="needs 4 values"):
+        evaluate(robot, task, red)
+
+
+BAD_PARAMETERS = [
+    (lambda r, L, B, M: L(-0.5, 5, 0.25, 0.1), "links[0].length must be positive"),
+    (lambda r, L, B, M: L(0.5, -5, 0.25, 0.1), "links[0].mass must be non-negative"),
+    (lambda r, L, B, M: L(0.5, 5, 0.7, 0.1), "links[0].com = 0.7 m lies beyond the link"),
+    (lambda r, L, B, M: L(0.5, 5, 0.25, float("nan")), "links[0].inertia must be finite"),
+    (lambda r, L, B, M: B(0.0, 50, 2, 0.1, 0.25), "base.l0 must be positive"),
+    (lambda r, L, B, M: B(0.4, 50, 2, 0.1, -1), "base.half_track must be positive"),
+    (lambda r, L, B, M: M(0.0, 3.5), "stall_torque must be positive"),
+    (lambda r, L, B, M: M(63.22, float("inf")), "no_load_speed must be finite"),
+    (lambda r, L, B, M: M("63", 3.5), "stall_torque must be a number"),
+]
+
+
+@pytest.mark.parametrize(("make", "message"), BAD_PARAMETERS)
+def test_invalid_parameters_name_the_parameter(robot, make, message):
+    from dlcc_sym import Base, Link, Motor, Robot
+
+    def build():
+        part = make(robot, Link, Base, Motor)
+        if isinstance(part, Link):
+            return Robot((part, robot.links[1]), robot.base, robot.arm_motors, robot.wheel_motors)
+        if isinstance(part, Base):
+            return Robot(robot.links, part, robot.arm_motors, robot.wheel_motors)
+        return Robot(robot.links, robot.base, (part, robot.arm_motors[1]), robot.wheel_motors)
+
+    with pytest.raises(ParameterError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        build()
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"durations": (0.0,)}, "durations"),
+        ({"durations": (1.0, 1.0)}, "one per segment"),
+        ({"grid": 0}, "grid"),
+        ({"time_law": "sigmoid"}, "time_law 'sigmoid' is unknown"),
+        ({"waypoints": ((0.5, 0.0, 0.0, 0.0),)}, "at least two"),
+        ({"waypoints": ((0.5, float("nan"), 0.0, 0.0), (1, 1, 1, 1))}, "finite"),
+        ({"elbow": 0}, "elbow"),
+    ],
+)
+def test_invalid_task(cases, changes, message):
+    with pytest.raises(ParameterError, match=message):
+        dataclasses.replace(cases["case1"].task, **changes)
+
+
+def test_invalid_options():
+    with pytest.raises(ParameterError, match="counted"):
+        Options(counted="wheels")
+    with pytest.raises(ParameterError, match="trial_load"):
+        Options(trial_load=0)
+
+
+def test_linear_time_law_gives_no_load_torque(cases):
+    """NOTES.md: at constant speed on a straight line the tip does not accelerate, so tau_l = 0."""
+    c = cases["case1"]
+    res = evaluate(c.robot, dataclasses.replace(c.task, time_law="linear"), c.redundancy)
+    assert np.max(np.abs(res.torques.tau_l[:, : c.robot.n])) < 1e-9 * max(1, np.abs(res.torques.tau_nl).max())
+
+
+def test_task_object_round_trip():
+    t = Task(waypoints=((0, 0, 0, 0), (1, 1, 1, 1)), durations=(2,))
+    assert t.times()[1] == pytest.approx(2 / 40)
+    assert t.times()[-1] == pytest.approx(2 * 39 / 40)

@@ -1,0 +1,147 @@
+"""Kinematics and trajectory resolution: closed forms, finite differences, an independent integrator."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import elbow_tool_case_n3, three_link_case
+
+from dlcc_sym import evaluate, get_model
+from dlcc_sym.evaluate import structure_of
+from dlcc_sym.trajectory import start_configuration
+
+
+def _model(case):
+    return _model_for(case.robot, case.task, case.redundancy)
+
+
+def _model_for(robot, task, red):
+    return get_model(structure_of(robot, task, red))
+
+
+def _problem(cases, which):
+    if which in cases:
+        c = cases[which]
+        return c.robot, c.task, c.redundancy
+    return three_link_case() if which == "n3_base" else elbow_tool_case_n3()
+
+
+def _random_q(rng, nq):
+    q = rng.uniform(-1, 1, nq)
+    q[2:] = rng.uniform(-np.pi, np.pi, nq - 2)
+    return q
+
+
+def test_det_ja_closed_form_case1(cases):
+    case = cases["case1"]
+    model = _model(case)
+    p = case.robot.parameter_vector()
+    l0, l1, l2 = 0.40, 0.50, 0.50
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = _random_q(rng, model.nq)
+        det = float(model.kinematics(q, p)[6])
+        assert abs(abs(det) - l0 * l1 * l2 * abs(np.sin(q[4]))) < 1e-12
+
+
+def test_det_ja_closed_form_case2(cases):
+    case = cases["case2"]
+    model = _model(case)
+    p = case.robot.parameter_vector()
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = _random_q(rng, model.nq)
+        assert abs(abs(float(model.kinematics(q, p)[6])) - 0.40) < 1e-12
+
+
+def test_no_slip_row_is_paper_a4(cases):
+    """J_c derived from 'G has no lateral velocity' equals A-4's row (sin θ0, −cos θ0, l0, 0, 0) up to sign."""
+    model = _model(cases["case1"])
+    p = cases["case1"].robot.parameter_vector()
+    jc = ca.Function("jc", [model.q, model.params.p], [model.jc])
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = _random_q(rng, model.nq)
+        row = np.asarray(jc(q, p)).ravel()
+        a4 = np.array([np.sin(q[2]), -np.cos(q[2]), 0.40, 0, 0])
+        assert np.allclose(row, -a4, atol=1e-14)
+
+
+def test_case1_start_configuration_is_the_papers(cases):
+    case = cases["case1"]
+    model = _model(case)
+    q0 = start_configuration(model, case.robot.parameter_vector(), case.task)
+    assert np.allclose(q0, [0, 0, 0, np.radians(-60), np.radians(120)], atol=1e-12)
+
+
+def test_case2_start_base_point(cases):
+    """NOTES.md: with theta0 = 0 at the start of Case 2, F starts at (−0.25, 0.433) m."""
+    case = cases["case2"]
+    q0 = start_configuration(_model(case), case.robot.parameter_vector(), case.task)
+    assert np.allclose(q0[:2], [-0.25, 0.5 * np.sqrt(3) / 2], atol=1e-12)
+
+
+def test_case1_heading_matches_closed_form(cases):
+    """F moves on a straight line, so A-4 integrates in closed form: with u = θ0 − ψ (ψ the line's direction),
+    du/ds = −|d| sin(u)/l0, hence tan(u/2) = tan(u0/2)·exp(−|d|·s/l0). θ1, θ2 then follow from planar IK."""
+    case = cases["case1"]
+    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    tau = res.motion.t / case.task.duration
+    s = 3 * tau**2 - 2 * tau**3
+    d = np.array([0.5, 0.75])
+    psi = np.arctan2(d[1], d[0])
+    u = 2 * np.arctan(np.tan((0 - psi) / 2) * np.exp(-np.linalg.norm(d) * s / 0.40))
+    theta0 = psi + u
+    assert np.max(np.abs(res.motion.q[:, 2] - theta0)) < 1e-9
+    # elbow and shoulder by planar IK (elbow branch theta2 > 0)
+    e = np.array([0.5, 0.0]) + s[:, None] * np.array([1.0, 0.75])
+    f = s[:, None] * d
+    r = e - f
+    c2 = (np.sum(r**2, axis=1) - 0.5) / 0.5
+    th2 = np.arccos(np.clip(c2, -1, 1))
+    th1 = np.arctan2(r[:, 1], r[:, 0]) - np.arctan2(0.5 * np.sin(th2), 0.5 + 0.5 * np.cos(th2)) - theta0
+    assert np.max(np.abs(res.motion.q[:, 4] - th2)) < 1e-9
+    assert np.max(np.abs(np.angle(np.exp(1j * (res.motion.q[:, 3] - th1))))) < 1e-9
+
+
+def _cvodes_reference(model, robot, task, q0, t):
+    """qdot = J_a⁻¹ [Xdot; 0] integrated by CVODES at tight tolerances: an integrator independent of our RK4."""
+    p = robot.parameter_vector()
+    time = ca.SX.sym("time")
+    w = task.waypoint_matrix()
+    d = np.array(task.durations)
+    _, xd, _ = model.reference_expr(time, ca.DM(w), ca.DM(d))
+    qdot = ca.substitute(model.qdot_expr(xd), model.params.p, ca.DM(p))
+    ode = {"x": model.q, "t": time, "ode": qdot}
+    sim = ca.integrator("ref", "cvodes", ode, 0.0, t[1:], {"abstol": 1e-14, "reltol": 1e-13, "max_num_steps": 100000})
+    return np.hstack([q0[:, None], np.asarray(sim(x0=q0)["xf"])]).T
+
+
+@pytest.mark.parametrize("which", ["case2", "n3_base", "n3_elbow"])
+def test_resolution_matches_cvodes(cases, which):
+    robot, task, red = _problem(cases, which)
+    model = _model_for(robot, task, red)
+    res = evaluate(robot, task, red)
+    ref = _cvodes_reference(model, robot, task, res.motion.q[0], res.motion.t)
+    assert np.max(np.abs(res.motion.q - ref)) < 1e-9
+    assert np.max(res.motion.residual) < 1e-12
+
+
+@pytest.mark.parametrize("which", ["case1", "case2", "n3_base"])
+def test_rates_match_finite_differences(cases, which):
+    """qdot and qddot (eqs 8–9, Jdot by jtimes) against central differences of the resolved positions."""
+    robot, task, red = _problem(cases, which)
+    model = _model_for(robot, task, red)
+    res = evaluate(robot, task, red)
+    p = robot.parameter_vector()
+    w = task.waypoint_matrix()
+    d = np.array(task.durations)
+    step = model.step(20)
+    h = 1e-4
+    for k in range(3, task.grid - 1, 7):
+        t, q = res.motion.t[k], res.motion.q[k]
+        qp = np.asarray(step(q, t, t + h, p, w, d)).ravel()
+        qm = np.asarray(step(q, t, t - h, p, w, d)).ravel()
+        assert np.allclose((qp - qm) / (2 * h), res.motion.qdot[k], atol=1e-7, rtol=1e-7)
+        assert np.allclose((qp - 2 * q + qm) / h**2, res.motion.qddot[k], atol=2e-5, rtol=1e-6)
