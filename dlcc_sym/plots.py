@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .capacity import NOT_FOLLOWED, NONFINITE, OK, OVERSPEED, REASONS
+from .capacity import NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, REASONS
 from .evaluate import Result, get_model, structure_of
 
 if TYPE_CHECKING:
@@ -233,6 +233,33 @@ def _draw_robot(ax: Axes, outline: dict[str, np.ndarray], joints: np.ndarray, ce
     ax.plot(joints[-1, 0], joints[-1, 1], "s", ms=3.5, color=color, alpha=alpha, zorder=zorder + 0.4)
 
 
+def _snapshot_indices(pos: dict[str, np.ndarray], drawable: np.ndarray, limit_k: int | None) -> list[int]:
+    """About SNAPSHOTS grid points spread evenly along the path travelled (tip and F), first and last included.
+
+    Spacing by distance rather than time keeps snapshots apart where a smooth time law starts and ends slowly.
+    An interior snapshot that would sit on the limiting configuration (drawn separately) is dropped.
+    """
+    good = np.flatnonzero(drawable)
+    if good.size == 0:
+        return []
+    tip = pos["joints"][good, -1, :]
+    mount = pos["mount"][good]
+    step = np.linalg.norm(np.diff(tip, axis=0), axis=1) + np.linalg.norm(np.diff(mount, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    if s[-1] <= 0:
+        picks = [0]
+    else:
+        targets = np.linspace(0.0, s[-1], min(SNAPSHOTS, good.size))
+        picks = sorted({int(np.argmin(np.abs(s - x))) for x in targets})
+    ks = [int(good[i]) for i in picks]
+    if limit_k is not None and ks:
+        sl = s[np.searchsorted(good, limit_k)] if limit_k in good else None
+        gap = 0.3 * s[-1] / max(SNAPSHOTS - 1, 1)
+        ks = [k for k, i in zip(ks, picks, strict=True)
+              if sl is None or abs(s[i] - sl) > gap or k in (ks[0], ks[-1])]
+    return ks
+
+
 def motion_figure(result: Result) -> Figure:
     """Snapshots of the robot with the end-effector path and the path of F (paper Figs 3/6)."""
     import matplotlib as mpl
@@ -247,20 +274,18 @@ def motion_figure(result: Result) -> Figure:
     bad = _bad_points(result)
     outline = _base_outline(result)
 
-    fig = _figure(9.0, 7.2)
+    fig = _figure(10.0, 6.8)
     ax = fig.add_subplot()
     cmap = mpl.colormaps["viridis"]
     norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + 1.0)
 
-    good = np.flatnonzero(drawable)
-    if good.size:
-        idx = np.unique(np.round(np.linspace(good[0], good[-1], min(SNAPSHOTS, good.size))).astype(int))
-        idx = [int(k) for k in idx if drawable[k]]
-        for k in idx:
-            _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], cmap(norm(t[k]) * 0.9),
-                        alpha=0.85, zorder=2)
-            ax.annotate(f"t={t[k]:.2g}s", pos["joints"][k, -1], xytext=(4, -11), textcoords="offset points",
-                        fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
+    lim = result.capacity.limiting
+    show_limit = lim is not None and math.isfinite(result.capacity.m_load) and bool(drawable[lim.k])
+    for k in _snapshot_indices(pos, drawable, lim.k if show_limit and lim is not None else None):
+        _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], cmap(norm(t[k]) * 0.9),
+                    alpha=0.85, zorder=2)
+        ax.annotate(f"t = {t[k]:.2g} s", pos["joints"][k, -1], xytext=(5, -12), textcoords="offset points",
+                    fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
 
     # the desired straight task path through the waypoints, then the realised paths
     wp = np.asarray(result.task.waypoints, dtype=float)
@@ -276,23 +301,22 @@ def motion_figure(result: Result) -> Figure:
         ax.plot(pts[:, 0], pts[:, 1], "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.6, zorder=6,
                 label=f"unrealizable points ({int(bad.sum())} of {m})")
 
-    lim = result.capacity.limiting
-    if lim is not None and math.isfinite(result.capacity.m_load) and drawable[lim.k]:
+    if show_limit and lim is not None:
         k = lim.k
         _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], LIMIT_COLOR, lw=1.2,
                     alpha=0.9, zorder=5, fill=0.03)
         ax.plot(*lim.ee_xy, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=7,
                 label=f"limiting point ({_joint_label(lim.joint_name)}, k = {k + 1})")
         ax.annotate(f"limit: ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m\nt = {lim.t:.3g} s, "
-                    f"{_joint_label(lim.joint_name)}", lim.ee_xy, xytext=(14, 14), textcoords="offset points",
-                    fontsize=8.5, color=LIMIT_COLOR,
+                    f"{_joint_label(lim.joint_name)} (red: the robot there)", lim.ee_xy, xytext=(0.985, 0.025),
+                    textcoords="axes fraction", ha="right", va="bottom", fontsize=8.5, color=LIMIT_COLOR,
                     bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": LIMIT_COLOR, "alpha": 0.85},
                     arrowprops={"arrowstyle": "-", "color": LIMIT_COLOR, "lw": 0.8}, zorder=8)
 
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", framealpha=0.9)
+    ax.legend(loc="upper left", framealpha=0.9)
     sm = mpl.cm.ScalarMappable(norm=norm, cmap=mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256))))
     fig.colorbar(sm, ax=ax, label="snapshot time t [s]", shrink=0.7, pad=0.02)
     _suptitle(fig, result, "motion along the trajectory")
@@ -319,45 +343,61 @@ def _allowable_top(result: Result) -> float:
 
 
 def allowable_load_figure(result: Result) -> Figure:
-    """Allowable load per joint along the trajectory, its per-point minimum and m_load (paper Figs 4/7)."""
+    """Allowable load per joint along the trajectory, its per-point minimum and m_load (paper Figs 4/7).
+
+    Top panel: linear, clipped a few times above m_load. Bottom panel: log scale over the whole range; points where
+    a joint's load torque vanishes (allowable load unbounded) are marked by triangles at the top edge.
+    """
     cap, mot = result.capacity, result.motion
     t = mot.t
     names = result.robot.joint_names()
     bad = _bad_points(result)
     top = _allowable_top(result)
     lim = cap.limiting
-
-    fig = _figure(9.0, 7.0)
-    ax, axl = fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1.0])
-    colors = [f"C{i}" for i in range(len(names))]
-    far = 50.0 * top  # stand-in for inf so that the lines leave the plot at the top instead of breaking
     any_counted = bool(cap.counted.any())
-    for j, name in enumerate(names):
-        y = np.where(np.isfinite(cap.allowable[:, j]), cap.allowable[:, j], far)
-        if cap.counted[j]:
-            ax.plot(t, np.minimum(y, far), color=colors[j], marker="o", ms=2.8, lw=1.3, label=_joint_label(name))
-            axl.plot(t, y, color=colors[j], lw=1.2)
-        else:
-            ax.plot(t, np.minimum(y, far), color=colors[j], lw=1.0, ls="--", alpha=0.55,
-                    label=f"{_joint_label(name)} (not counted)")
-            axl.plot(t, y, color=colors[j], lw=0.9, ls="--", alpha=0.55)
-    if any_counted:
-        low = cap.allowable_min
-        ax.plot(t, np.minimum(np.where(np.isfinite(low), low, far), far), color="black", lw=2.6, alpha=0.75,
-                zorder=4, label="allowable load (min over counted joints)")
-        axl.plot(t, np.where(np.isfinite(low), low, far), color="black", lw=2.2, alpha=0.75, zorder=4)
+    finite_load = math.isfinite(cap.m_load)
 
-    if math.isfinite(cap.m_load):
-        ax.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.1, zorder=3)
+    fig = _figure(9.0, 7.2)
+    ax, axl = fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1.0])
+    pos = cap.allowable[np.isfinite(cap.allowable) & (cap.allowable > 0)]
+    log_lo = min(float(pos.min()) if pos.size else top, cap.m_load if finite_load and cap.m_load > 0 else top)
+    log_hi = min(max(float(pos.max()) if pos.size else top, 10 * log_lo) * 3, 1e4 * top)
+    far = 1e3 * max(top, log_hi)  # stand-in for inf/huge values: the lines leave the plot at the top
+
+    def series(y: np.ndarray) -> np.ndarray:
+        return np.minimum(np.where(np.isnan(y), far, y), far)
+
+    if any_counted:  # the envelope first, underneath the joint lines
+        low = series(cap.allowable_min)
+        ax.plot(t, low, color="0.15", lw=6.0, alpha=0.22, solid_capstyle="round", zorder=1,
+                label="allowable load (min over counted joints)")
+        axl.plot(t, low, color="0.15", lw=5.0, alpha=0.22, zorder=1)
+    unbounded_label = True
+    for j, name in enumerate(names):
+        y = series(cap.allowable[:, j])
+        style = ({"marker": "o", "ms": 2.8, "lw": 1.4, "label": _joint_label(name)} if cap.counted[j] else
+                 {"lw": 1.0, "ls": "--", "alpha": 0.6, "label": f"{_joint_label(name)} (not counted)"})
+        ax.plot(t, y, color=f"C{j}", zorder=3, **style)
+        style.pop("label")
+        style.pop("marker", None)
+        axl.plot(t, y, color=f"C{j}", zorder=3, **style)
+        inf = np.isinf(cap.allowable[:, j]) | (cap.allowable[:, j] > log_hi)
+        if inf.any() and cap.counted[j]:
+            axl.plot(t[inf], np.full(inf.sum(), log_hi), "^", color=f"C{j}", ms=6, clip_on=False, zorder=5,
+                     label="unbounded / off scale" if unbounded_label else None)
+            unbounded_label = False
+
+    if finite_load:
+        ax.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.1, zorder=2)
         if cap.m_load > 0:
-            axl.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.0)
-    if lim is not None and math.isfinite(cap.m_load):
+            axl.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.0, zorder=2)
+    if lim is not None and finite_load:
         ax.plot(lim.t, cap.m_load, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
-                label=f"m_load = {cap.m_load:.3f} kg")
+                label=f"m_load = {cap.m_load:.3f} kg", clip_on=False)
         span = float(t[-1] - t[0]) if t.size > 1 else 1.0
         right = lim.t > t[0] + 0.6 * span
         x_text = lim.t - 0.06 * span if right else lim.t + 0.06 * span
-        y_text = cap.m_load + 0.35 * top if cap.m_load < 0.55 * top else cap.m_load - 0.3 * top
+        y_text = cap.m_load + 0.3 * top if cap.m_load < 0.55 * top else cap.m_load - 0.3 * top
         ax.annotate(f"m_load = {cap.m_load:.3f} kg\n{_joint_label(lim.joint_name)}, k = {lim.k + 1}, "
                     f"t = {lim.t:.3g} s\nend effector ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m",
                     (lim.t, cap.m_load), xytext=(x_text, y_text), fontsize=9, ha="right" if right else "left",
@@ -365,7 +405,8 @@ def allowable_load_figure(result: Result) -> Figure:
                     bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": LIMIT_COLOR, "alpha": 0.9},
                     arrowprops={"arrowstyle": "->", "color": LIMIT_COLOR, "lw": 0.9}, zorder=7)
         if cap.m_load > 0:
-            axl.plot(lim.t, cap.m_load, "*", ms=12, color=LIMIT_COLOR, mec="black", mew=0.5, zorder=6)
+            axl.plot(lim.t, cap.m_load, "*", ms=12, color=LIMIT_COLOR, mec="black", mew=0.5, zorder=6,
+                     clip_on=False)
     if cap.c_min > 0 and math.isfinite(cap.c_min):
         m_min = cap.c_min * cap.trial_load
         ax.axhline(m_min, color="0.3", ls="-.", lw=1.0, label=f"least load needed = {m_min:.3g} kg")
@@ -378,29 +419,23 @@ def allowable_load_figure(result: Result) -> Figure:
         ax.plot(t[kk], np.zeros(kk.size), "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.5, zorder=6, clip_on=False,
                 label="unrealizable (allowable load 0)")
         reasons = sorted({int(c) for c in cap.code[:, cols][kk, jj]})
-        ax.text(0.01, 0.97, "unrealizable: " + "; ".join(REASONS[c] for c in reasons), transform=ax.transAxes,
-                va="top", fontsize=8, color=UNREALIZABLE_COLOR, wrap=True,
-                bbox={"fc": "white", "ec": "none", "alpha": 0.8})
+        ax.text(0.01, 0.98, "unrealizable: " + ";\n".join(REASONS[c] for c in reasons), transform=ax.transAxes,
+                va="top", fontsize=8, color=UNREALIZABLE_COLOR, bbox={"fc": "white", "ec": "none", "alpha": 0.85},
+                zorder=8)
 
     ax.set_ylim(0, top)
-    ax.set_ylabel("allowable load [kg]")
-    ax.set_title(f"linear scale, clipped at {top:.4g} kg (the load is unbounded where the load torque is ≈ 0)",
-                 fontsize=9, color="0.3")
-    ax.legend(loc="upper right", framealpha=0.9, ncols=2 if len(names) > 4 else 1)
+    ax.set_ylabel(f"allowable load [kg]\n(axis clipped at {top:.4g} kg)")
+    ax.legend(loc="best", framealpha=0.9, ncols=2 if len(names) > 4 else 1)
     _time_limits(ax, t)
     _k_axis(ax, t)
     _mark_limit_time(ax, result)
 
-    pos = np.concatenate([cap.allowable[np.isfinite(cap.allowable) & (cap.allowable > 0)].ravel(), [top]])
     axl.set_yscale("log")
-    lo = float(pos.min())
-    hi = float(pos.max())
-    if cap.m_load > 0 and math.isfinite(cap.m_load):
-        lo = min(lo, cap.m_load)
-    axl.set_ylim(lo / 2, max(hi * 3, lo * 10))
-    axl.set_ylabel("allowable [kg], log")
+    axl.set_ylim(log_lo / 2, log_hi)
+    axl.set_ylabel("allowable load [kg]\n(log scale)")
     axl.set_xlabel("time t [s]")
-    axl.set_title("log scale, full range (off the top: unbounded)", fontsize=9, color="0.3")
+    if not unbounded_label:
+        axl.legend(loc="lower right", framealpha=0.9, fontsize=8)
     _mark_limit_time(axl, result)
     _suptitle(fig, result, "allowable load along the trajectory")
     return fig
