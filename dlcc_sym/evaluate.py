@@ -114,7 +114,7 @@ def get_model(structure: Structure) -> Model:
 
 
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
-    return Structure(robot.n, redundancy, task.segments, task.time_law)
+    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction)
 
 
 def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options = Options(), *,
@@ -131,8 +131,9 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     ts, wnl = robot.motor_vectors()
     t = task.times()
     fn = trajectory_function(model, task.grid)
+    extra = {} if task.correction is None else {"coefficients": np.array(task.coefficients)}
     out = fn(q0=q0, t=t[None, :], p=p, waypoints=task.waypoint_matrix(), durations=np.array(task.durations),
-             trial_load=options.trial_load, stall=ts, no_load=wnl)
+             trial_load=options.trial_load, stall=ts, no_load=wnl, **extra)
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
     return assemble(name, robot, task, redundancy, options, a)
 

@@ -7,12 +7,14 @@ Numbers (Function inputs): robot parameters p, motor constants, waypoints, durat
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
 
 from .constraints import Redundancy
+from .correction import PathCorrection
 from .dynamics import arm_newton_euler, base_newton_euler
 from .errors import ParameterError
 from .kinematics import Geometry, ParamSymbols
@@ -30,6 +32,7 @@ class Structure:
     redundancy: Redundancy
     segments: int = 1
     time_law: str = "cubic"
+    correction: PathCorrection | None = None
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -50,6 +53,8 @@ class Model:
 
     structure: Structure
     _cache: dict = field(default_factory=dict, repr=False)
+    linear_solve: Callable[[ca.SX, ca.SX], ca.SX] = field(default=ca.solve, repr=False, compare=False)
+    """How J_a x = b is solved symbolically (eqs 8–9); `codegen.block_solve` is a sparsity-exploiting variant."""
 
     def __post_init__(self) -> None:
         s = self.structure
@@ -90,7 +95,7 @@ class Model:
         qdot = self.qdot_expr(xd)
         jdot_v = ca.jtimes(ca.mtimes(self.ja, self.qd), self.q, self.qd)
         jdot_qdot = ca.substitute(jdot_v, self.qd, qdot)
-        qddot = ca.solve(self.ja, ca.vertcat(xdd, 0) - jdot_qdot)
+        qddot = self.linear_solve(self.ja, ca.vertcat(xdd, 0) - jdot_qdot)
         return qdot, qddot
 
     @cached_property
@@ -117,8 +122,20 @@ class Model:
                            ["q", "qd", "qdd", "p", "tip_mass"], ["tau", "lateral", "wheel_speeds"])
 
     # ---------------------------------------------------------------- task reference
-    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """X, Xdot, Xddot at time t on straight segments between the waypoints (columns of w), durations d."""
+    def task_symbols(self) -> tuple[list[ca.SX], list[str]]:
+        """Fresh symbols of the task inputs: waypoints, durations and, with a path correction, its coefficients."""
+        syms = [ca.SX.sym("waypoints", self.nx, self.structure.segments + 1),
+                ca.SX.sym("durations", self.structure.segments)]
+        names = ["waypoints", "durations"]
+        corr = self.structure.correction
+        if corr is not None:
+            syms.append(ca.SX.sym("coefficients", self.nx - 2, corr.coefficients))
+            names.append("coefficients")
+        return syms, names
+
+    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX, c: ca.SX | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """X, Xdot, Xddot at time t on straight segments between the waypoints (columns of w), durations d, plus
+        the path correction of the redundancy variables with coefficients c (if the structure has one)."""
         x = w[:, 0]
         xd = ca.SX.zeros(self.nx)
         xdd = ca.SX.zeros(self.nx)
@@ -130,17 +147,24 @@ class Model:
             xd = xd + ds / d[i] * delta
             xdd = xdd + dds / d[i] ** 2 * delta
             start = start + d[i]
+        corr = self.structure.correction
+        if corr is not None:
+            if c is None:
+                raise ParameterError("this model has a path correction: give its coefficients")
+            dz, dzd, dzdd = corr.offset(t, start, c)
+            zero = ca.SX.zeros(2)
+            x = x + ca.vertcat(zero, dz)
+            xd = xd + ca.vertcat(zero, dzd)
+            xdd = xdd + ca.vertcat(zero, dzdd)
         return x, xd, xdd
 
     @cached_property
     def reference(self) -> ca.Function:
-        """(t, waypoints (nx x segments+1), durations) -> X, Xdot, Xddot."""
+        """(t, waypoints (nx x segments+1), durations[, coefficients]) -> X, Xdot, Xddot."""
         t = ca.SX.sym("t")
-        w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
-        d = ca.SX.sym("durations", self.structure.segments)
-        x, xd, xdd = self.reference_expr(t, w, d)
-        return ca.Function("reference", [t, w, d], [x, xd, xdd], ["t", "waypoints", "durations"],
-                           ["x", "xd", "xdd"])
+        task, names = self.task_symbols()
+        x, xd, xdd = self.reference_expr(t, *task)
+        return ca.Function("reference", [t, *task], [x, xd, xdd], ["t", *names], ["x", "xd", "xdd"])
 
     # ---------------------------------------------------------------- trajectory resolution
     def substeps(self, m: int) -> int:
@@ -149,7 +173,7 @@ class Model:
 
     def qdot_expr(self, xd: ca.SX) -> ca.SX:
         """qdot = J_a⁻¹ [Xdot; 0] (eq 8) as an expression of self.q and the task rate xd."""
-        return ca.solve(self.ja, ca.vertcat(xd, 0))
+        return self.linear_solve(self.ja, ca.vertcat(xd, 0))
 
     def rk4(self, q: ca.SX, t0: ca.SX, t1: ca.SX, substeps: int, task_rate: ca.Function, *args: ca.SX) -> ca.SX:
         """q at t1 from q at t0 by `substeps` RK4 steps of qdot = J_a⁻¹ [Xdot(t); 0].
@@ -157,30 +181,34 @@ class Model:
         task_rate(t, *args) gives Xdot at time t, so any reference (straight segments, an optimiser's
         parameterised path) reuses the same integrator.
         """
-        xd = ca.SX.sym("xd", self.nx)
-        f = ca.Function("qdot", [self.q, xd, self.params.p], [self.qdot_expr(xd)])
-        p = self.params.p
         dt = (t1 - t0) / substeps
         for i in range(substeps):
-            ti = t0 + i * dt
-            k1 = f(q, task_rate(ti, *args), p)
-            k2 = f(q + dt / 2 * k1, task_rate(ti + dt / 2, *args), p)
-            k3 = f(q + dt / 2 * k2, task_rate(ti + dt / 2, *args), p)
-            k4 = f(q + dt * k3, task_rate(ti + dt, *args), p)
-            q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            q = self.rk4_step(q, t0 + i * dt, dt, task_rate, *args)
         return q
 
+    def rk4_step(self, q: ca.SX, ti: ca.SX, dt: ca.SX, task_rate: ca.Function, *args: ca.SX) -> ca.SX:
+        """One classical RK4 step of `rk4` from time ti over dt (a compiled driver loops over it)."""
+        if "qdot" not in self._cache:
+            xd = ca.SX.sym("xd", self.nx)
+            self._cache["qdot"] = ca.Function("qdot", [self.q, xd, self.params.p], [self.qdot_expr(xd)])
+        f = self._cache["qdot"]
+        p = self.params.p
+        k1 = f(q, task_rate(ti, *args), p)
+        k2 = f(q + dt / 2 * k1, task_rate(ti + dt / 2, *args), p)
+        k3 = f(q + dt / 2 * k2, task_rate(ti + dt / 2, *args), p)
+        k4 = f(q + dt * k3, task_rate(ti + dt, *args), p)
+        return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
     def step(self, substeps: int) -> ca.Function:
-        """(q, t0, t1, p, waypoints, durations) -> q at t1 along the straight-segment reference."""
+        """(q, t0, t1, p, waypoints, durations[, coefficients]) -> q at t1 along the reference."""
         key = ("step", substeps)
         if key not in self._cache:
-            w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
-            d = ca.SX.sym("durations", self.structure.segments)
+            task, names = self.task_symbols()
             t0, t1 = ca.SX.sym("t0"), ca.SX.sym("t1")
-            rate = self.reference.slice("rate", [0, 1, 2], [1], {})  # (t, waypoints, durations) -> xd
-            q1 = self.rk4(self.q, t0, t1, substeps, rate, w, d)
-            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, w, d], [q1],
-                                           ["q", "t0", "t1", "p", "waypoints", "durations"], ["q_next"])
+            rate = self.reference.slice("rate", list(range(1 + len(task))), [1], {})  # (t, task...) -> xd
+            q1 = self.rk4(self.q, t0, t1, substeps, rate, *task)
+            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, *task], [q1],
+                                           ["q", "t0", "t1", "p", *names], ["q_next"])
         return self._cache[key]
 
     # ---------------------------------------------------------------- per grid point
@@ -188,10 +216,9 @@ class Model:
     def point(self) -> ca.Function:
         """Everything at one grid point from q and t: rates, det J_a, residual, both Newton–Euler passes, speeds."""
         t = ca.SX.sym("t")
-        w = ca.SX.sym("waypoints", self.nx, self.structure.segments + 1)
-        d = ca.SX.sym("durations", self.structure.segments)
+        task, names = self.task_symbols()
         trial = ca.SX.sym("trial_load")
-        x, xd, xdd = self.reference_expr(t, w, d)
+        x, xd, xdd = self.reference_expr(t, *task)
         qdot, qddot = self.rates_expr(xd, xdd)
         residual = ca.norm_inf(self.h - x)
         m_ee = self.params.m_ee
@@ -200,10 +227,10 @@ class Model:
         speeds = ca.vertcat(qdot[3:], wheel_speeds)
         return ca.Function(
             "point",
-            [self.q, t, self.params.p, w, d, trial],
+            [self.q, t, self.params.p, *task, trial],
             [qdot, qddot, self.det, self.det_ratio, residual, tau_nl, tau_all - tau_nl, lat_nl, lat_all - lat_nl,
              speeds, self.geo.tip],
-            ["q", "t", "p", "waypoints", "durations", "trial_load"],
+            ["q", "t", "p", *names, "trial_load"],
             ["qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
              "speeds", "tip"],
         )
@@ -212,7 +239,8 @@ class Model:
         """The whole per-trajectory evaluation on an m-point grid, one call.
 
         Inputs: q0 (start configuration at t[0]), t (1 x m grid), p, waypoints, durations, trial_load,
-        stall (J), no_load (J). Outputs are stacked with one column per grid point.
+        stall (J), no_load (J), and last, with a path correction, coefficients. Outputs are stacked with one column
+        per grid point.
         """
         key = ("trajectory", m)
         if key in self._cache:
@@ -226,24 +254,26 @@ class Model:
         p = ca.MX.sym("p", self.params.p.numel())
         w = ca.MX.sym("waypoints", self.nx, self.structure.segments + 1)
         d = ca.MX.sym("durations", self.structure.segments)
+        corr = self.structure.correction
+        extra = [] if corr is None else [ca.MX.sym("coefficients", self.nx - 2, corr.coefficients)]
         trial = ca.MX.sym("trial_load")
         nj = self.n + 2
         stall = ca.MX.sym("stall", nj)
         no_load = ca.MX.sym("no_load", nj)
         if m > 1:
             step = self.step(self.substeps(m)).mapaccum("integrate", m - 1)
-            qs = step(q0, tg[:, :-1], tg[:, 1:], p, w, d)
+            qs = step(q0, tg[:, :-1], tg[:, 1:], p, w, d, *extra)
             qgrid = ca.horzcat(q0, qs)
         else:
             qgrid = q0
-        pt = self.point.map(m)(qgrid, tg, p, w, d, trial)
+        pt = self.point.map(m)(qgrid, tg, p, w, d, *extra, trial)
         qdot, qddot, det, ratio, resid, tau_nl, tau_l, lat_nl, lat_l, speeds, tip = pt
         c_lo, c_hi, code = interval_function(nj).map(m)(tau_nl, tau_l, speeds, stall, no_load)
         outs = dict(q=qgrid, qdot=qdot, qddot=qddot, det=det, det_ratio=ratio, residual=resid, tau_nl=tau_nl,
                     tau_l=tau_l, lateral_nl=lat_nl, lateral_l=lat_l, speeds=speeds, tip=tip, c_lo=c_lo, c_hi=c_hi,
                     code=code)
-        fn = ca.Function(f"trajectory_{m}", [q0, tg, p, w, d, trial, stall, no_load], list(outs.values()),
-                         ["q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load"],
-                         list(outs.keys()))
+        fn = ca.Function(f"trajectory_{m}", [q0, tg, p, w, d, trial, stall, no_load, *extra], list(outs.values()),
+                         ["q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load"]
+                         + (["coefficients"] if extra else []), list(outs.keys()))
         self._cache[key] = fn
         return fn

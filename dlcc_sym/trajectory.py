@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, TaskError
+from .correction import PathCorrection
 from .model import Model
 from .timelaw import check_time_law
 
@@ -33,6 +34,8 @@ class Task:
     elbow : +1 or −1, the sign of the distal joint angles in the start configuration (the elbow branch).
     q0 : the start configuration, if given instead of solved for; it must satisfy the task at t = 0.
     include_end : put the last grid point at t = T.
+    correction : an optional smooth offset of the redundancy variables (see `correction.PathCorrection`).
+    coefficients : its (r x K) coefficients, one row per redundancy variable.
     """
 
     waypoints: tuple[tuple[float, ...], ...]
@@ -43,6 +46,8 @@ class Task:
     elbow: int = 1
     q0: tuple[float, ...] | None = None
     include_end: bool = False
+    correction: PathCorrection | None = None
+    coefficients: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         wp = tuple(tuple(float(v) for v in row) for row in self.waypoints)
@@ -68,6 +73,15 @@ class Task:
             raise ParameterError(f"elbow must be +1 or -1, got {self.elbow!r}")
         if not math.isfinite(self.heading0):
             raise ParameterError("heading0 must be finite")
+        if self.correction is not None:
+            r, k = len(wp[0]) - 2, self.correction.coefficients
+            c = np.asarray(self.coefficients if self.coefficients is not None else np.zeros((r, k)), dtype=float)
+            if c.shape != (r, k) or not np.all(np.isfinite(c)):
+                raise ParameterError(f"coefficients: give {r} rows of {k} finite values (one row per redundancy"
+                                     f" variable), got shape {c.shape}")
+            object.__setattr__(self, "coefficients", tuple(tuple(row) for row in c.tolist()))
+        elif self.coefficients is not None:
+            raise ParameterError("coefficients given without a correction")
 
     @property
     def duration(self) -> float:

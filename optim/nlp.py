@@ -1,0 +1,312 @@
+"""The outer NLP: maximise the load over the coefficients of a path correction (epigraph form).
+
+Decision variables: the correction coefficients c (r x K), the load m (kg), and the joint states at the grid points
+(multiple shooting: each grid interval is integrated by RK4 and must meet the next state). Constraints at every grid
+point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg), |speed| <= w_nl,
+the Hadamard ratio of J_a >= a margin. IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the
+straight-line resolution (c = 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from dlcc_sym.constraints import Redundancy
+from dlcc_sym.correction import PathCorrection
+from dlcc_sym.errors import DlccError, ParameterError
+from dlcc_sym.evaluate import Options, Result, evaluate, get_model, structure_of
+from dlcc_sym.robot import Robot
+from dlcc_sym.trajectory import Task, start_configuration
+
+log = logging.getLogger("dlcc")
+
+
+class OptimError(DlccError):
+    """The optimiser found no resolution it can vouch for (infeasible request, solver failure)."""
+
+
+@dataclass(frozen=True)
+class OptimSettings:
+    """Settings of the outer NLP.
+
+    coefficients : K, correction coefficients per redundancy variable.
+    free_end : whether the redundancy variables' end values may move.
+    bound : box on every coefficient, in the variable's unit (m or rad).
+    substeps : RK4 steps per grid interval inside the NLP (the evaluator that checks the result uses its own).
+    between : extra constraint points inside every grid interval (0: constraints at the grid points only).
+    det_margin : lower bound on J_a's Hadamard ratio |det| / product of row norms.
+    starts : number of IPOPT runs: the straight line first, then random starts (seeded).
+    seed : seed of the random starts.
+    max_iter : IPOPT iteration limit.
+    """
+
+    coefficients: int = 4
+    free_end: bool = True
+    bound: float = 1.0
+    substeps: int = 8
+    between: int = 0
+    det_margin: float = 1e-3
+    starts: int = 1
+    seed: int = 0
+    max_iter: int = 500
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        PathCorrection(self.coefficients, self.free_end)
+        for name in ("substeps", "starts"):
+            if getattr(self, name) < 1:
+                raise ParameterError(f"{name} must be >= 1")
+        if self.between < 0:
+            raise ParameterError("between must be >= 0")
+        if not self.bound > 0:
+            raise ParameterError("bound must be positive")
+
+
+@dataclass
+class OptimResult:
+    """The optimum and its checks.
+
+    m_load_nlp : kg, the NLP's optimal load. coefficients : (r, K). fixed : the straight-line evaluation.
+    optimised : the ordinary evaluator on the optimiser's grid; fine : the same on a 10x finer grid.
+    """
+
+    settings: OptimSettings
+    coefficients: np.ndarray
+    m_load_nlp: float
+    fixed: Result
+    optimised: Result
+    fine: Result
+    solve_seconds: list[float]
+    statuses: list[str]
+    iterations: list[int]
+    history: list[tuple[int, float, str]] = field(default_factory=list)
+
+    @property
+    def m_load(self) -> float:
+        return self.optimised.m_load
+
+    @property
+    def agreement(self) -> float:
+        """|NLP optimum − ordinary evaluator on the same grid| in kg."""
+        return abs(self.m_load_nlp - self.optimised.m_load)
+
+    @property
+    def fine_drop(self) -> float:
+        """Relative drop of m_load from the optimiser's grid to the 10x finer grid."""
+        return 1 - self.fine.m_load / self.optimised.m_load if self.optimised.m_load > 0 else 0.0
+
+
+def _constraint_times(t: np.ndarray, total: float, between: int) -> np.ndarray:
+    """The grid times plus `between` equally spaced times inside each grid interval (and after the last point)."""
+    if between == 0:
+        return t
+    ends = np.append(t[1:], t[-1] + (t[-1] - t[-2]) if len(t) > 1 else total)
+    ends = np.minimum(ends, total)
+    frac = np.arange(between + 1) / (between + 1)
+    return (t[:, None] + (ends - t)[:, None] * frac[None, :]).ravel()
+
+
+class LoadNLP:
+    """The NLP for one robot, task, family and settings, in lifted form.
+
+    Solving J_a qdot = rhs symbolically inside the RK4 stages makes second derivatives expensive (a 5x5 symbolic
+    QR differentiated twice). Instead every RK4 stage derivative, and qdot, qddot at every constraint point, is a
+    decision variable tied by the linear-in-the-unknown residuals J_a(q) k − [Xdot; 0] = 0 and
+    J_a qddot + Jdot_a qdot − [Xddot; 0] = 0: the same discretisation as `Model.step`, with cheap Hessians.
+    """
+
+    def __init__(self, robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings):
+        self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
+        corr = PathCorrection(settings.coefficients, settings.free_end)
+        self.task = dataclasses.replace(task, correction=corr, coefficients=None)
+        self.model = model = get_model(structure_of(robot, self.task, redundancy))
+        self.r, self.k = model.nx - 2, settings.coefficients
+        p = ca.DM(robot.parameter_vector())
+        self.q0 = start_configuration(model, robot.parameter_vector(), self.task)
+        self.times = times = _constraint_times(self.task.times(), self.task.duration, settings.between)
+        npts, nq, sub = len(times), model.nq, settings.substeps
+        w = ca.DM(self.task.waypoint_matrix())
+        d = ca.DM(np.array(self.task.durations))
+
+        # small SX building blocks in (q, ...) with the numeric parameters substituted
+        c_sym = ca.SX.sym("c", self.r, self.k)
+        t_sym = ca.SX.sym("t")
+        v = ca.SX.sym("v", nq)
+        a = ca.SX.sym("a", nq)
+        _, xd, xdd = model.reference_expr(t_sym, w, d, c_sym)
+        ja = model.ja
+        jdot_v = ca.jtimes(ca.mtimes(ja, model.qd), model.q, model.qd)
+        jdot_v = ca.substitute(jdot_v, model.qd, v)
+        vel_res = ca.Function("vel_res", [model.q, v, t_sym, c_sym],
+                              [ca.substitute(ca.mtimes(ja, v) - ca.vertcat(xd, 0), model.params.p, p)])
+        acc_res = ca.Function("acc_res", [model.q, v, a, t_sym, c_sym],
+                              [ca.substitute(ca.mtimes(ja, a) + jdot_v - ca.vertcat(xdd, 0), model.params.p, p)])
+        m_ee = float(robot.ee_mass)
+        tau_nl, _, wheel_speeds = model.torques_expr(v, a, m_ee)
+        tau_1, _, _ = model.torques_expr(v, a, m_ee + 1.0)
+        torque_fn = ca.Function("torques", [model.q, v, a], [ca.substitute(ca.vertcat(tau_nl, tau_1 - tau_nl,
+                                ca.vertcat(v[3:], wheel_speeds)), model.params.p, p)])
+        det_fn = ca.Function("det_ratio", [model.q], [ca.substitute(model.det_ratio, model.params.p, p)])
+        nj = robot.n + 2
+
+        c = ca.SX.sym("coef", self.r, self.k)
+        load = ca.SX.sym("m_load")
+        qs = [ca.DM(self.q0)] + [ca.SX.sym(f"q{i}", nq) for i in range(1, npts)]
+        vs = [ca.SX.sym(f"v{i}", nq) for i in range(npts)]
+        accs = [ca.SX.sym(f"a{i}", nq) for i in range(npts)]
+        stages = [ca.SX.sym(f"k{i}", nq, 4 * sub - 1) for i in range(npts - 1)]  # K1 of substep 0 is v_i
+        ts, wnl = robot.motor_vectors()
+        counted = np.flatnonzero(options.counted_mask(robot.n))
+        eq, ineq_tau, speed, dets = [], [], [], []
+        for i in range(npts):
+            eq.append(vel_res(qs[i], vs[i], times[i], c))
+            eq.append(acc_res(qs[i], vs[i], accs[i], times[i], c))
+            out = torque_fn(qs[i], vs[i], accs[i])
+            tnl, tl, spd = out[:nj], out[nj:2 * nj], out[2 * nj:]
+            for j in counted:
+                upper = ts[j] - ts[j] / wnl[j] * spd[j]
+                lower = -ts[j] - ts[j] / wnl[j] * spd[j]
+                tau = tnl[j] + load * tl[j]
+                ineq_tau += [(tau - upper) / ts[j], (lower - tau) / ts[j]]
+                speed.append(spd[j] / wnl[j])
+            dets.append(det_fn(qs[i]))
+            if i == npts - 1:
+                continue
+            h = (times[i + 1] - times[i]) / sub
+            z = qs[i]
+            ks = [vs[i]] + [stages[i][:, j] for j in range(4 * sub - 1)]
+            for j in range(sub):
+                t0 = times[i] + j * h
+                k1, k2, k3, k4 = ks[4 * j: 4 * j + 4]
+                if j > 0:
+                    eq.append(vel_res(z, k1, t0, c))
+                eq.append(vel_res(z + h / 2 * k1, k2, t0 + h / 2, c))
+                eq.append(vel_res(z + h / 2 * k2, k3, t0 + h / 2, c))
+                eq.append(vel_res(z + h * k3, k4, t0 + h, c))
+                z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            eq.append(z - qs[i + 1])
+        g_eq = ca.vertcat(*eq)
+        g_tau = ca.vertcat(*ineq_tau)
+        g_speed = ca.vertcat(*speed)
+        g_det = ca.vertcat(*dets)
+        x = ca.vertcat(ca.vec(c), load, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
+        self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
+                                   -np.ones(g_speed.numel()), settings.det_margin * np.ones(g_det.numel())])
+        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.zeros(g_tau.numel()), np.ones(g_speed.numel()),
+                                   np.inf * np.ones(g_det.numel())])
+        ncoef = self.r * self.k
+        rest = x.numel() - ncoef - 1
+        self.lbx = np.concatenate([-settings.bound * np.ones(ncoef), [0.0], -np.inf * np.ones(rest)])
+        self.ubx = np.concatenate([settings.bound * np.ones(ncoef), [np.inf], np.inf * np.ones(rest)])
+        opts = {"ipopt.print_level": 5 if settings.verbose else 0, "print_time": False,
+                "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
+                "ipopt.sb": "yes"}
+        self.solver = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "f": -load, "g": ca.vertcat(g_eq, g_tau, g_speed,
+                                                                                         g_det)}, opts)
+        self._guess = self._guess_function(model, p, w, d, times, sub)
+
+    def _guess_function(self, model, p, w, d, times, sub) -> ca.Function:
+        """c -> the NLP variables (but c and the load) by explicit integration, for warm starts."""
+        c = ca.MX.sym("c", self.r, self.k)
+        t_sym = ca.SX.sym("t")
+        cs = ca.SX.sym("c", self.r, self.k)
+        _, xd, xdd = model.reference_expr(t_sym, w, d, cs)
+        qdot, qddot = model.rates_expr(xd, xdd)
+        rates = ca.Function("rates", [model.q, t_sym, cs], [ca.substitute(qdot, model.params.p, p),
+                                                              ca.substitute(qddot, model.params.p, p)])
+        step = model.step(sub)
+        q = ca.DM(self.q0)
+        qs, vs, accs, stages = [], [], [], []
+        for i in range(len(times)):
+            if i > 0:
+                q = step(q, times[i - 1], times[i], p, w, d, c)
+                qs.append(q)
+            v, a = rates(q, times[i], c)
+            vs.append(v)
+            accs.append(a)
+            if i == len(times) - 1:
+                continue
+            h = (times[i + 1] - times[i]) / sub
+            z = q
+            ks = []
+            for j in range(sub):
+                t0 = times[i] + j * h
+                k1 = rates(z, t0, c)[0]
+                k2 = rates(z + h / 2 * k1, t0 + h / 2, c)[0]
+                k3 = rates(z + h / 2 * k2, t0 + h / 2, c)[0]
+                k4 = rates(z + h * k3, t0 + h, c)[0]
+                ks += [k1, k2, k3, k4]
+                z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            stages.append(ca.horzcat(*ks[1:]))
+        return ca.Function("guess", [c], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
+
+    def initial_guess(self, c0: np.ndarray, load0: float) -> np.ndarray:
+        rest = np.asarray(self._guess(c0)).ravel()
+        return np.concatenate([c0.ravel(order="F"), [load0], rest])
+
+    def solve(self, c0: np.ndarray, load0: float) -> tuple[np.ndarray, float, str, int, float]:
+        x0 = self.initial_guess(c0, load0)
+        start = time.perf_counter()
+        sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        seconds = time.perf_counter() - start
+        stats = self.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        c = x[: self.r * self.k].reshape((self.r, self.k), order="F")
+        return c, float(x[self.r * self.k]), str(stats["return_status"]), int(stats["iter_count"]), seconds
+
+
+def evaluate_with(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
+                  coefficients: np.ndarray, grid: int | None = None, name: str = "optimised") -> Result:
+    """The ordinary evaluator on the corrected path."""
+    corr = PathCorrection(settings.coefficients, settings.free_end)
+    t = dataclasses.replace(task, correction=corr, coefficients=tuple(map(tuple, np.asarray(coefficients))),
+                            grid=grid or task.grid)
+    return evaluate(robot, t, redundancy, options, name=name)
+
+
+def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options | None = None,
+             settings: OptimSettings | None = None, *, progress=None) -> OptimResult:
+    """Maximise m_load over the correction of `redundancy`'s straight line; check the optimum independently."""
+    options = options or Options(counted="arm+wheels")
+    settings = settings or OptimSettings()
+    fixed = evaluate(robot, task, redundancy, options, name="fixed")
+    nlp = LoadNLP(robot, task, redundancy, options, settings)
+    rng = np.random.default_rng(settings.seed)
+    best: tuple[float, np.ndarray, float] | None = None
+    seconds, statuses, iters, history = [], [], [], []
+    for i in range(settings.starts):
+        c0 = np.zeros((nlp.r, nlp.k)) if i == 0 else rng.uniform(-0.3, 0.3, (nlp.r, nlp.k)) * settings.bound
+        load0 = fixed.m_load if i == 0 and np.isfinite(fixed.m_load) else 0.0
+        c, load, status, it, sec = nlp.solve(c0, load0)
+        seconds.append(sec)
+        statuses.append(status)
+        iters.append(it)
+        ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        checked = evaluate_with(robot, task, redundancy, options, settings, c).m_load if ok else 0.0
+        history.append((i + 1, checked, status))
+        if progress:
+            progress(f"start {i + 1}/{settings.starts}: {status}, {it} iterations, {sec:.2f} s, "
+                     f"m_load {load:.4f} kg (evaluator {checked:.4f} kg)")
+        if ok and (best is None or checked > best[0]):
+            best = (checked, c, load)
+    if best is None:
+        raise OptimError(_infeasible_message(fixed, statuses))
+    checked, c, load = best
+    if checked < fixed.m_load:
+        # never worse than the start: the straight line is itself a member of the family (c = 0)
+        c, load = np.zeros_like(c), fixed.m_load
+    optimised = evaluate_with(robot, task, redundancy, options, settings, c, name="optimised")
+    fine = evaluate_with(robot, task, redundancy, options, settings, c, grid=task.grid * 10, name="optimised_fine")
+    return OptimResult(settings, c, load, fixed, optimised, fine, seconds, statuses, iters, history)
+
+
+def _infeasible_message(fixed: Result, statuses: list[str]) -> str:
+    why = fixed.capacity.status
+    return (f"no resolution in this family keeps every counted motor within its limits (IPOPT: "
+            f"{', '.join(sorted(set(statuses)))}); the straight-line resolution is {why}")
