@@ -10,6 +10,7 @@ empty.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 
@@ -28,6 +29,10 @@ REASONS = {
 }
 
 
+LOAD_TORQUE_EPS = 1e-12
+"""|tau_l| (for the trial load) below this fraction of the stall torque counts as zero."""
+
+
 @cache
 def interval_function(nj: int) -> ca.Function:
     """(tau_nl, tau_l, speed, stall, no_load) -> c_lo, c_hi, code, elementwise over nj joints.
@@ -39,8 +44,11 @@ def interval_function(nj: int) -> ca.Function:
     upper = ts - ts / wnl * w  # T+
     lower = -ts - ts / wnl * w  # T-
     inside = ca.logic_and(tau_nl >= lower, tau_nl <= upper)
-    positive = tau_l > 0
-    negative = tau_l < 0
+    # a load torque below 1e-12 of the stall torque is rounding noise (e.g. where the path's acceleration is
+    # exactly zero): treat it as zero, giving an unbounded C there rather than a meaningless 1e17
+    tiny = LOAD_TORQUE_EPS * ts
+    positive = tau_l > tiny
+    negative = tau_l < -tiny
     a = (upper - tau_nl) / tau_l
     b = (lower - tau_nl) / tau_l
     hi = ca.if_else(positive, a, ca.if_else(negative, b, ca.if_else(inside, ca.inf, -ca.inf)))
@@ -107,6 +115,8 @@ class Capacity:
             return f"unrealizable at {points} of {self.code.shape[0]} points: {what}"
         if self.c_min > self.c_max:
             return "unrealizable: no single load keeps every joint within its motor band"
+        if math.isinf(self.m_load):
+            return "unbounded: no counted joint feels the load (zero load torque, e.g. a constant-speed straight path)"
         if self.c_min > 0:
             return f"realizable only with at least {self.c_min * self.trial_load:.6g} kg on board"
         return "ok"

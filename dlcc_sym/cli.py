@@ -10,29 +10,29 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import __doc__ as package_doc
+from . import codegen_cli, config
 from .errors import DlccError
-from .evaluate import Result, evaluate
+from .evaluate import Result
 from .presets import PAPER_VALUES, paper_cases
-from .report import result_dict, table, write_json
+from .report import result_dict
+from .run_cli import register as register_run
+from .run_cli import write_outputs
 
 
 def _paper(args: argparse.Namespace) -> int:
+    """`dlcc run` on the two shipped config files (presets.paper_cases), with the paper's column and paper.md."""
     out = Path(args.out)
     start = time.perf_counter()
-    results: list[Result] = [evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name) for c in paper_cases()]
+    results: list[Result] = [config.run(c) for c in paper_cases()]
     elapsed = time.perf_counter() - start
     if args.json == "-":
         print(json.dumps({"cases": [result_dict(r) for r in results]}))
         return 0
-    print(table(results, PAPER_VALUES))
-    write_json(out / "paper" / "results.json", results, {"paper_values_kg": PAPER_VALUES})
-    written = [out / "paper" / "results.json"]
+    written = write_outputs(results, out / "paper", plots=not args.no_plots, extra={"paper_values_kg": PAPER_VALUES},
+                            paper=PAPER_VALUES)
     if not args.no_plots:
         from .paper_report import write_paper_report
-        from .plots import case_figures
 
-        for r in results:
-            written += case_figures(r, out / "paper")
         written.append(write_paper_report(out / "paper.md", results))
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
@@ -40,7 +40,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = []
+_COMMANDS: list = [register_run, codegen_cli.register]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,7 +13,7 @@ import ast
 import difflib
 import math
 from collections.abc import Callable, Collection, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 
@@ -57,11 +57,14 @@ _UNARY = {ast.USub: lambda a: -a, ast.UAdd: lambda a: a}
 
 @dataclass(frozen=True)
 class Expression:
-    """A parsed, checked expression. `names` are the variables it uses; `build(env)` gives the CasADi value."""
+    """A parsed, checked expression. `names` are the variables it uses; `build(env)` gives the CasADi value.
+
+    Two expressions of the same text are equal, so equal configs give equal model structures (one model, one
+    compiled library)."""
 
     text: str
-    tree: ast.expr
-    names: frozenset[str]
+    tree: ast.expr = field(compare=False)  # follows from text; ast nodes compare by identity
+    names: frozenset[str] = frozenset()
 
     def build(self, env: Mapping[str, ca.SX]) -> ca.SX:
         return _build(self.tree, env)
@@ -69,7 +72,11 @@ class Expression:
 
 def _describe(node: ast.AST, source: str) -> str:
     segment = ast.get_source_segment(source, node)
-    return f"'{segment}'" if segment else type(node).__name__
+    return f"'{_short(segment)}'" if segment else type(node).__name__
+
+
+def _short(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _suggest(word: str, choices: Collection[str]) -> str:
@@ -93,15 +100,15 @@ def parse(text: str, names: Collection[str]) -> Expression:
         tree = ast.parse(source.strip(), mode="eval").body
     except SyntaxError as exc:
         where = f" at column {exc.offset}" if exc.offset else ""
-        raise ParameterError(f"cannot parse '{text}': {exc.msg}{where}") from None
+        raise ParameterError(f"cannot parse '{_short(text)}': {exc.msg}{where}") from None
     except (ValueError, RecursionError, MemoryError) as exc:
-        raise ParameterError(f"cannot parse '{text}': {type(exc).__name__}") from None
+        raise ParameterError(f"cannot parse '{_short(text)}': {type(exc).__name__}") from None
     used: set[str] = set()
     allowed = set(names) | set(CONSTANTS)
     try:
         _check(tree, source.strip(), allowed, used)
     except RecursionError:
-        raise ParameterError(f"cannot parse '{text}': nested too deeply") from None
+        raise ParameterError(f"cannot parse '{_short(text)}': nested too deeply") from None
     return Expression(text, tree, frozenset(used))
 
 
@@ -134,8 +141,8 @@ def _check(node: ast.AST, source: str, allowed: set[str], used: set[str]) -> Non
         _check(node.operand, source, allowed, used)
     elif isinstance(node, ast.Call):
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-            name = node.func.id if isinstance(node.func, ast.Name) else _describe(node.func, source)
-            raise ParameterError(f"unknown function {name!r}{_suggest(str(name), FUNCTIONS)}; "
+            name = node.func.id if isinstance(node.func, ast.Name) else ast.get_source_segment(source, node.func)
+            raise ParameterError(f"unknown function '{name}'{_suggest(str(name), FUNCTIONS)}; "
                                  f"allowed: {', '.join(FUNCTIONS)}")
         arity = FUNCTIONS[node.func.id][0]
         if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):

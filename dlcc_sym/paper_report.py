@@ -111,8 +111,8 @@ def write_paper_report(path: Path, results: list[Result]) -> Path:
         lines += [
             "3. **Case 1's printed limiting point lies off the commanded line.** The commanded end-effector path runs",
             f"   from (0.5, 0) to (1.5, 0.75) m; the paper's limiting point (1.276, 0.612) m lies {off * 1000:.0f} mm",
-            "   from that line, so the paper's trajectory (or its printout) is not exactly the one it states. Ours lies",
-            f"   on the line ({_line_offset(c1, c1.capacity.limiting.ee_xy):.1e} m off).",
+            "   from that line, so the paper's trajectory (or its printout) is not exactly the one it states. Ours",
+            f"   lies on the line ({_line_offset(c1, c1.capacity.limiting.ee_xy):.1e} m off).",
             "4. **Where the limit falls.** Case 1's limit is at the last grid point, where the arm is nearly",
             "   straight and the elbow must turn fast; Case 2's is early in the motion, where the cubic law's",
             "   acceleration is largest (the paper reports the very first point).",

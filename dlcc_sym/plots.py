@@ -48,6 +48,8 @@ STYLE = {
 }
 UNREALIZABLE_COLOR = "#d62728"
 LIMIT_COLOR = "#d62728"
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#bcbd22", "#e377c2", "#7f7f7f")
+"""Joint colours, without the red kept for the limit and unrealizable points."""
 
 
 # ---------------------------------------------------------------------------------------------------- public API
@@ -85,32 +87,38 @@ def _save(fig: Figure, path: Path) -> None:
 def _fmt_kg(x: float) -> str:
     if math.isinf(x):
         return "unbounded"
-    return f"{x:.3f} kg"
+    return f"{x:.3f} kg" if abs(x) < 1e5 else f"{x:.3g} kg"
 
 
 def _title(result: Result, what: str) -> str:
-    cap = result.capacity
-    head = f"{result.name}: {what}  —  m_load = {_fmt_kg(cap.m_load)}"
-    if cap.status != "ok":
-        head += f"  ({cap.status})"
-    return head
+    return f"{result.name}: {what}  —  m_load = {_fmt_kg(result.capacity.m_load)}"
 
 
-def _assumptions(result: Result) -> str:
-    """One or two short lines of the key assumptions behind the numbers."""
+def _assumptions(result: Result) -> list[str]:
+    """Short lines of the key assumptions behind the numbers."""
     robot, task, opts = result.robot, result.task, result.options
     links = ", ".join(f"{link.mass:g}" for link in robot.links)
     lengths = ", ".join(f"{link.length:g}" for link in robot.links)
     end = "incl. t = T" if task.include_end else "t_k = (k−1)T/m"
     motors = ", ".join(sorted({f"{m.stall_torque:g} N·m / {m.no_load_speed:g} rad/s" for m in robot.arm_motors}))
-    return (f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
-            f"m = {task.grid} points ({end}); limiting motors: {opts.counted}\n"
+    return [f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
+            f"m = {task.grid} points ({end}); limiting motors: {opts.counted}",
             f"links {lengths} m, {links} kg; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
-            f"arm motors {motors}")
+            f"arm motors {motors}"]
 
 
 def _suptitle(fig: Figure, result: Result, what: str) -> None:
-    fig.suptitle(_title(result, what) + "\n" + _assumptions(result), fontsize=10, linespacing=1.35)
+    """Title, status (if not ok) and assumptions, wrapped to the figure's width."""
+    import textwrap
+
+    width = max(60, int(fig.get_figwidth() * 12.5))
+    lines = textwrap.wrap(_title(result, what), width)
+    status = result.capacity.status
+    if status != "ok":
+        lines += textwrap.wrap(status, width, max_lines=2, placeholder=" …")
+    for line in _assumptions(result):
+        lines += textwrap.wrap(line, width)
+    fig.suptitle("\n".join(lines), fontsize=10, linespacing=1.35)
 
 
 def _bad_points(result: Result) -> np.ndarray:
@@ -165,6 +173,10 @@ def _time_limits(ax: Axes, t: np.ndarray) -> None:
     if t.size > 1:
         dt = float(t[1] - t[0])
         ax.set_xlim(t[0] - dt / 2, t[-1] + dt / 2)
+
+
+def _color(j: int) -> str:
+    return PALETTE[j % len(PALETTE)]
 
 
 def _joint_label(name: str) -> str:
@@ -233,6 +245,14 @@ def _draw_robot(ax: Axes, outline: dict[str, np.ndarray], joints: np.ndarray, ce
     ax.plot(joints[-1, 0], joints[-1, 1], "s", ms=3.5, color=color, alpha=alpha, zorder=zorder + 0.4)
 
 
+def _commanded_tip(result: Result) -> np.ndarray:
+    """(m, 2) the commanded end-effector position at each grid time (the model's task reference)."""
+    model = get_model(structure_of(result.robot, result.task, result.redundancy))
+    t = result.motion.t
+    x = model.reference.map(t.size)(t[None, :], result.task.waypoint_matrix(), np.array(result.task.durations))[0]
+    return np.asarray(x, dtype=float)[:2].T
+
+
 def _snapshot_indices(pos: dict[str, np.ndarray], drawable: np.ndarray, limit_k: int | None) -> list[int]:
     """About SNAPSHOTS grid points spread evenly along the path travelled (tip and F), first and last included.
 
@@ -274,7 +294,7 @@ def motion_figure(result: Result) -> Figure:
     bad = _bad_points(result)
     outline = _base_outline(result)
 
-    fig = _figure(10.0, 6.8)
+    fig = _figure(10.0, 7.4)
     ax = fig.add_subplot()
     cmap = mpl.colormaps["viridis"]
     norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + 1.0)
@@ -284,7 +304,7 @@ def motion_figure(result: Result) -> Figure:
     for k in _snapshot_indices(pos, drawable, lim.k if show_limit and lim is not None else None):
         _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], cmap(norm(t[k]) * 0.9),
                     alpha=0.85, zorder=2)
-        ax.annotate(f"t = {t[k]:.2g} s", pos["joints"][k, -1], xytext=(5, -12), textcoords="offset points",
+        ax.annotate(f"t = {t[k]:.3g} s", pos["joints"][k, -1], xytext=(5, -12), textcoords="offset points",
                     fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
 
     # the desired straight task path through the waypoints, then the realised paths
@@ -297,17 +317,24 @@ def motion_figure(result: Result) -> Figure:
     ax.plot(f[:, 0], f[:, 1], color="#1f77b4", lw=1.6, marker=".", ms=4, zorder=4, label="path of F (arm mount)")
     ax.plot(e[:, 0], e[:, 1], color="black", lw=1.6, marker=".", ms=4, zorder=4, label="end-effector path")
     if bad.any():
-        pts = tip[bad & finite]
+        shown = bad & drawable
+        pts = tip[shown]
         ax.plot(pts[:, 0], pts[:, 1], "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.6, zorder=6,
                 label=f"unrealizable points ({int(bad.sum())} of {m})")
+        lost = bad & ~drawable  # the motion left the task there: mark the commanded positions instead
+        if lost.any():
+            ref = _commanded_tip(result)[lost]
+            ax.plot(ref[:, 0], ref[:, 1], "o", mfc="none", mec=UNREALIZABLE_COLOR, ms=6, mew=1.2, zorder=6,
+                    label=f"task not followed ({int(lost.sum())} points, at the commanded position)")
 
     if show_limit and lim is not None:
         k = lim.k
+        what = "limiting point" if result.capacity.realizable else "first unrealizable point"
         _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], LIMIT_COLOR, lw=1.2,
                     alpha=0.9, zorder=5, fill=0.03)
         ax.plot(*lim.ee_xy, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=7,
-                label=f"limiting point ({_joint_label(lim.joint_name)}, k = {k + 1})")
-        ax.annotate(f"limit: ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m\nt = {lim.t:.3g} s, "
+                label=f"{what} ({_joint_label(lim.joint_name)}, k = {k + 1})")
+        ax.annotate(f"{what}: ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m\nt = {lim.t:.3g} s, "
                     f"{_joint_label(lim.joint_name)} (red: the robot there)", lim.ee_xy, xytext=(0.985, 0.025),
                     textcoords="axes fraction", ha="right", va="bottom", fontsize=8.5, color=LIMIT_COLOR,
                     bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": LIMIT_COLOR, "alpha": 0.85},
@@ -316,7 +343,7 @@ def motion_figure(result: Result) -> Figure:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="upper left", framealpha=0.9)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3, framealpha=0.9)
     sm = mpl.cm.ScalarMappable(norm=norm, cmap=mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256))))
     fig.colorbar(sm, ax=ax, label="snapshot time t [s]", shrink=0.7, pad=0.02)
     _suptitle(fig, result, "motion along the trajectory")
@@ -371,21 +398,20 @@ def allowable_load_figure(result: Result) -> Figure:
         low = series(cap.allowable_min)
         ax.plot(t, low, color="0.15", lw=6.0, alpha=0.22, solid_capstyle="round", zorder=1,
                 label="allowable load (min over counted joints)")
-        axl.plot(t, low, color="0.15", lw=5.0, alpha=0.22, zorder=1)
-    unbounded_label = True
+        axl.plot(t, np.where(low > 0, low, np.nan), color="0.15", lw=5.0, alpha=0.22, zorder=1)
     for j, name in enumerate(names):
         y = series(cap.allowable[:, j])
         style = ({"marker": "o", "ms": 2.8, "lw": 1.4, "label": _joint_label(name)} if cap.counted[j] else
                  {"lw": 1.0, "ls": "--", "alpha": 0.6, "label": f"{_joint_label(name)} (not counted)"})
-        ax.plot(t, y, color=f"C{j}", zorder=3, **style)
+        ax.plot(t, y, color=_color(j), zorder=3, **style)
         style.pop("label")
         style.pop("marker", None)
-        axl.plot(t, y, color=f"C{j}", zorder=3, **style)
-        inf = np.isinf(cap.allowable[:, j]) | (cap.allowable[:, j] > log_hi)
-        if inf.any() and cap.counted[j]:
-            axl.plot(t[inf], np.full(inf.sum(), log_hi), "^", color=f"C{j}", ms=6, clip_on=False, zorder=5,
-                     label="unbounded / off scale" if unbounded_label else None)
-            unbounded_label = False
+        axl.plot(t, np.where(y > 0, y, np.nan), color=_color(j), zorder=3, **style)
+    cols = cap.counted if any_counted else np.ones_like(cap.counted)
+    off = np.any(cap.allowable[:, cols] > log_hi, axis=1)
+    if off.any():
+        axl.plot(t[off], np.full(off.sum(), log_hi), "^", color="0.25", ms=6, clip_on=False, zorder=5,
+                 label="a counted joint's load is unbounded (load torque ≈ 0) or off scale")
 
     if finite_load:
         ax.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.1, zorder=2)
@@ -393,12 +419,13 @@ def allowable_load_figure(result: Result) -> Figure:
             axl.axhline(cap.m_load, color=LIMIT_COLOR, ls="--", lw=1.0, zorder=2)
     if lim is not None and finite_load:
         ax.plot(lim.t, cap.m_load, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
-                label=f"m_load = {cap.m_load:.3f} kg", clip_on=False)
+                label=f"m_load = {_fmt_kg(cap.m_load)}", clip_on=False)
         span = float(t[-1] - t[0]) if t.size > 1 else 1.0
         right = lim.t > t[0] + 0.6 * span
         x_text = lim.t - 0.06 * span if right else lim.t + 0.06 * span
         y_text = cap.m_load + 0.3 * top if cap.m_load < 0.55 * top else cap.m_load - 0.3 * top
-        ax.annotate(f"m_load = {cap.m_load:.3f} kg\n{_joint_label(lim.joint_name)}, k = {lim.k + 1}, "
+        head = f"m_load = {_fmt_kg(cap.m_load)}" if cap.realizable else "unrealizable: m_load = 0, first at"
+        ax.annotate(f"{head}\n{_joint_label(lim.joint_name)}, k = {lim.k + 1}, "
                     f"t = {lim.t:.3g} s\nend effector ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m",
                     (lim.t, cap.m_load), xytext=(x_text, y_text), fontsize=9, ha="right" if right else "left",
                     va="center", color=LIMIT_COLOR,
@@ -434,8 +461,8 @@ def allowable_load_figure(result: Result) -> Figure:
     axl.set_ylim(log_lo / 2, log_hi)
     axl.set_ylabel("allowable load [kg]\n(log scale)")
     axl.set_xlabel("time t [s]")
-    if not unbounded_label:
-        axl.legend(loc="lower right", framealpha=0.9, fontsize=8)
+    if off.any():
+        axl.legend(loc="upper left", framealpha=0.9, fontsize=8)
     _mark_limit_time(axl, result)
     _suptitle(fig, result, "allowable load along the trajectory")
     return fig
@@ -460,7 +487,7 @@ def joints_figure(result: Result) -> Figure:
     a_vel = fig.add_subplot(gs[1, 1], sharex=a_ang)
     labels = [r"$\theta_0$ (base heading)"] + [rf"$\theta_{i}$" for i in range(1, n + 1)]
     for i, label in enumerate(labels):
-        style = {"color": "0.2", "ls": "-", "lw": 2.0} if i == 0 else {"color": f"C{i - 1}"}
+        style = {"color": "0.2", "ls": "-", "lw": 2.0} if i == 0 else {"color": _color(i - 1)}
         a_ang.plot(t, np.degrees(q[:, 2 + i]), marker=".", ms=3.5, label=label, **style)
         rate_label = r"$\dot\theta_0$" if i == 0 else rf"$\dot\theta_{i}$"
         a_rate.plot(t, np.degrees(qd[:, 2 + i]), marker=".", ms=3.5, label=rate_label, **style)
@@ -473,18 +500,19 @@ def joints_figure(result: Result) -> Figure:
     wnl = np.array([mtr.no_load_speed for mtr in result.robot.arm_motors])
     peak = np.nanmax(np.abs(mot.qdot[ok][:, 3:])) if ok.any() else 0.0
     if peak > 0.5 * wnl.min():
-        for w in sorted(set(wnl.tolist())):
+        for i, w in enumerate(sorted(set(wnl.tolist()))):
             for sgn in (1, -1):
-                a_rate.axhline(sgn * math.degrees(w), color="0.4", ls=":", lw=1.0)
-        a_rate.text(0.99, 0.98, f"dotted: arm motor no-load speed ±{math.degrees(wnl.min()):.0f} deg/s",
-                    transform=a_rate.transAxes, ha="right", va="top", fontsize=8, color="0.35")
+                a_rate.axhline(sgn * math.degrees(w), color="0.4", ls=":", lw=1.2,
+                               label=f"arm motor no-load speed ±{math.degrees(w):.0f} deg/s"
+                               if sgn > 0 and i == 0 else None)
         over = np.any(result.capacity.code == OVERSPEED, axis=1)
         if over.any():
             a_rate.plot(t[over], np.zeros(over.sum()), "x", color=UNREALIZABLE_COLOR, ms=6, label="overspeed")
 
     for i, (label, rate) in enumerate(((r"$x_f$", r"$\dot x_f$"), (r"$y_f$", r"$\dot y_f$"))):
-        a_pos.plot(t, q[:, i], color=f"C{n + i}", marker=".", ms=3, label=label)
-        a_vel.plot(t, qd[:, i], color=f"C{n + i}", marker=".", ms=3, label=rate)
+        color = ("#8c564b", "#e377c2")[i]
+        a_pos.plot(t, q[:, i], color=color, marker=".", ms=3, label=label)
+        a_vel.plot(t, qd[:, i], color=color, marker=".", ms=3, label=rate)
     a_pos.set_ylabel("F position [m]")
     a_pos.set_title("arm mount F", fontsize=9.5)
     a_vel.set_ylabel("F velocity [m/s]")
@@ -507,6 +535,8 @@ def joints_figure(result: Result) -> Figure:
 # ---------------------------------------------------------------------------------------------------- 4. torques
 def torques_figure(result: Result) -> Figure:
     """Each joint's torque at capacity, tau_nl + m_load·tau_l, inside its motor band [T−, T+] at that speed."""
+    from matplotlib.lines import Line2D
+
     cap, tor, mot = result.capacity, result.torques, result.motion
     t = mot.t
     names = result.robot.joint_names()
@@ -514,7 +544,12 @@ def torques_figure(result: Result) -> Figure:
     bad = _bad_points(result)
     lim = cap.limiting
     load = cap.m_load if math.isfinite(cap.m_load) else 0.0
-    tau = tor.tau_nl + load * tor.tau_l
+    # where the motion has left the task its torques mean nothing: leave them out (the shading shows those points)
+    ok = ~np.isin(mot.code, (NOT_FOLLOWED, NONFINITE))[:, None]
+    tau_nl = np.where(ok, tor.tau_nl, np.nan)
+    tau = np.where(ok, tor.tau_nl + load * tor.tau_l, np.nan)
+    lower = np.where(ok, tor.lower, np.nan)
+    upper = np.where(ok, tor.upper, np.nan)
 
     ncols = 2 if nj <= 4 else 3
     nrows = math.ceil(nj / ncols)
@@ -523,36 +558,38 @@ def torques_figure(result: Result) -> Figure:
     for j, name in enumerate(names):
         ax = axes[j]
         counted = bool(cap.counted[j])
-        color = f"C{j}"
-        ax.fill_between(t, tor.lower[:, j], tor.upper[:, j], color="0.5", alpha=0.12, lw=0,
+        color = _color(j)
+        ax.fill_between(t, lower[:, j], upper[:, j], color="0.5", alpha=0.12, lw=0,
                         label="motor band T−…T+ at the joint speed")
-        ax.plot(t, tor.upper[:, j], color="0.35", lw=1.0, label="T+ / T−")
-        ax.plot(t, tor.lower[:, j], color="0.35", lw=1.0)
+        ax.plot(t, upper[:, j], color="0.35", lw=1.0, label="T+ / T−")
+        ax.plot(t, lower[:, j], color="0.35", lw=1.0)
         ax.axhline(0, color="0.6", lw=0.6)
-        ax.plot(t, tor.tau_nl[:, j], color=color, lw=1.0, ls="--", alpha=0.8, label="without load, tau_nl")
+        ax.plot(t, tau_nl[:, j], color=color, lw=1.0, ls="--", alpha=0.8, label="without load, tau_nl")
         ax.plot(t, tau[:, j], color=color, lw=2.0, marker=".", ms=3.5,
-                label=f"at capacity, tau_nl + {load:.4g} kg·tau_l")
+                label=f"at capacity, tau_nl + {load:.4g} kg·tau_l" if load > 0 else "at capacity (m_load = 0)")
         with np.errstate(invalid="ignore"):
-            margin = np.minimum(tor.upper[:, j] - tau[:, j], tau[:, j] - tor.lower[:, j])
+            margin = np.minimum(upper[:, j] - tau[:, j], tau[:, j] - lower[:, j])
         if np.isfinite(margin).any():
             k = int(np.nanargmin(margin))
             ax.text(0.02, 0.04, f"least margin {margin[k]:.3g} N·m at k = {k + 1}", transform=ax.transAxes,
                     fontsize=8, color="0.25", bbox={"fc": "white", "ec": "none", "alpha": 0.75})
         if lim is not None and lim.joint == j and math.isfinite(cap.m_load):
+            what = "limiting point" if cap.realizable else "first unrealizable point"
             ax.plot(lim.t, tau[lim.k, j], "*", ms=15, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
-                    label=f"limiting point (k = {lim.k + 1})")
+                    label=f"{what} (k = {lim.k + 1})")
         if bad.any():
             _shade_bad(ax, t, bad, label=True)
-            badj = cap.code[:, j] != OK
+            badj = (cap.code[:, j] != OK) & ok[:, 0]
             ax.plot(t[badj], tau[badj, j], "x", color=UNREALIZABLE_COLOR, ms=6, mew=1.4, zorder=5,
                     label="unrealizable here")
         _mark_limit_time(ax, result)
-        kind = "" if counted else "  (not counted)"
+        kind = "" if counted else " (not counted)"
         ax.set_title(_joint_label(name) + kind, color="black" if counted else "0.4")
         ax.set_ylabel("torque [N·m]")
         _time_limits(ax, t)
-        if j >= nj - ncols:
+        if j >= nj - ncols:  # the lowest panel of its column
             ax.set_xlabel("time t [s]")
+            ax.tick_params(labelbottom=True)
     # one legend for all panels, in a spare panel if there is one
     handles, labels = {}, {}
     for ax in axes[:nj]:
@@ -560,6 +597,10 @@ def torques_figure(result: Result) -> Figure:
             key = lab.split(" (k =")[0]
             if key not in handles:
                 handles[key], labels[key] = h, lab
+    for key, h in handles.items():  # the joint lines differ only in colour: show them in neutral grey
+        if key.startswith(("without load", "at capacity")):
+            handles[key] = Line2D([], [], color="0.25", ls=h.get_linestyle(), lw=h.get_linewidth(),
+                                  marker=h.get_marker(), ms=h.get_markersize())
     if nj < axes.size:
         for ax in axes[nj:]:
             ax.set_axis_off()

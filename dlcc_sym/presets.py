@@ -9,10 +9,9 @@ the A-7 grid t_k = (k−1)·T/m, base 50 kg and 2.0 kg·m² about G, wheel radiu
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from .constraints import BasePosition, ElbowAndToolAngle, Redundancy
+from .constraints import Redundancy
 from .evaluate import Options
 from .robot import Base, Link, Motor, Robot
 from .trajectory import Task
@@ -47,23 +46,8 @@ class Case:
 
 
 def paper_cases() -> list[Case]:
-    robot = paper_robot()
-    case1 = Case(
-        "case1",
-        "Case 1: base point F prescribed",
-        robot,
-        Task(waypoints=((0.5, 0.0, 0.0, 0.0), (1.5, 0.75, 0.5, 0.75)), durations=(2.0,), time_law="cubic",
-             grid=40, heading0=0.0, elbow=1),
-        Redundancy(BasePosition()),
-        Options(counted="arm"),
-    )
-    case2 = Case(
-        "case2",
-        "Case 2: elbow angle and end-effector angle prescribed",
-        robot,
-        Task(waypoints=((0.5, 0.0, 0.0, math.radians(120)), (1.5, 0.75, math.radians(60), math.radians(180))),
-             durations=(2.0,), time_law="cubic", grid=40, heading0=0.0, elbow=1),
-        Redundancy(ElbowAndToolAngle()),
-        Options(counted="arm"),
-    )
-    return [case1, case2]
+    """The two cases, read from the shipped config files dlcc_sym/data/paper_case1.toml and paper_case2.toml
+    (the values above, as `dlcc run` reads any config)."""
+    from .config import DATA_DIR, load  # config builds on this module's Case
+
+    return [load(DATA_DIR / f"paper_{name}.toml") for name in PAPER_VALUES]

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError, TaskError
 from .correction import PathCorrection
+from .errors import ParameterError, TaskError
 from .model import Model
 from .timelaw import check_time_law
 

@@ -41,6 +41,8 @@ class OptimSettings:
     substeps : RK4 steps per grid interval inside the NLP (the evaluator that checks the result uses its own).
     between : extra constraint points inside every grid interval (0: constraints at the grid points only).
     det_margin : lower bound on J_a's Hadamard ratio |det| / product of row norms.
+    speed_margin : speeds are kept within (1 − speed_margin)·w_nl at the constraint points, so that the speed
+        between them (checked on the 10x finer grid) does not pass the no-load speed.
     starts : number of IPOPT runs: the straight line first, then random starts (seeded).
     seed : seed of the random starts.
     max_iter : IPOPT iteration limit.
@@ -49,9 +51,10 @@ class OptimSettings:
     coefficients: int = 4
     free_end: bool = True
     bound: float = 1.0
-    substeps: int = 8
-    between: int = 0
-    det_margin: float = 1e-3
+    substeps: int = 2
+    between: int = 1
+    det_margin: float = 2e-2
+    speed_margin: float = 1e-2
     starts: int = 1
     seed: int = 0
     max_iter: int = 500
@@ -102,14 +105,15 @@ class OptimResult:
         return 1 - self.fine.m_load / self.optimised.m_load if self.optimised.m_load > 0 else 0.0
 
 
-def _constraint_times(t: np.ndarray, total: float, between: int) -> np.ndarray:
-    """The grid times plus `between` equally spaced times inside each grid interval (and after the last point)."""
-    if between == 0:
-        return t
-    ends = np.append(t[1:], t[-1] + (t[-1] - t[-2]) if len(t) > 1 else total)
-    ends = np.minimum(ends, total)
-    frac = np.arange(between + 1) / (between + 1)
-    return (t[:, None] + (ends - t)[:, None] * frac[None, :]).ravel()
+def optimiser_task(task: Task, settings: OptimSettings) -> Task:
+    """The task on the optimiser's grid: t = 0 .. T inclusive, (m − 1)·(between + 1) + 1 points.
+
+    The end point is always constrained: with a free end the optimiser could otherwise hide a singular or saturated
+    finish between the last point of the paper's grid (which stops at (m − 1)·T/m) and T.
+    """
+    points = (task.grid - 1) * (settings.between + 1) + 1
+    corr = PathCorrection(settings.coefficients, settings.free_end)
+    return dataclasses.replace(task, grid=max(points, 2), include_end=True, correction=corr, coefficients=None)
 
 
 class LoadNLP:
@@ -123,13 +127,12 @@ class LoadNLP:
 
     def __init__(self, robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings):
         self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
-        corr = PathCorrection(settings.coefficients, settings.free_end)
-        self.task = dataclasses.replace(task, correction=corr, coefficients=None)
+        self.task = optimiser_task(task, settings)
         self.model = model = get_model(structure_of(robot, self.task, redundancy))
         self.r, self.k = model.nx - 2, settings.coefficients
         p = ca.DM(robot.parameter_vector())
         self.q0 = start_configuration(model, robot.parameter_vector(), self.task)
-        self.times = times = _constraint_times(self.task.times(), self.task.duration, settings.between)
+        self.times = times = self.task.times()
         npts, nq, sub = len(times), model.nq, settings.substeps
         w = ca.DM(self.task.waypoint_matrix())
         d = ca.DM(np.array(self.task.durations))
@@ -197,8 +200,10 @@ class LoadNLP:
         g_det = ca.vertcat(*dets)
         x = ca.vertcat(ca.vec(c), load, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
         self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
-                                   -np.ones(g_speed.numel()), settings.det_margin * np.ones(g_det.numel())])
-        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.zeros(g_tau.numel()), np.ones(g_speed.numel()),
+                                   -(1 - settings.speed_margin) * np.ones(g_speed.numel()),
+                                   settings.det_margin * np.ones(g_det.numel())])
+        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.zeros(g_tau.numel()),
+                                   (1 - settings.speed_margin) * np.ones(g_speed.numel()),
                                    np.inf * np.ones(g_det.numel())])
         ncoef = self.r * self.k
         rest = x.numel() - ncoef - 1
@@ -206,7 +211,7 @@ class LoadNLP:
         self.ubx = np.concatenate([settings.bound * np.ones(ncoef), [np.inf], np.inf * np.ones(rest)])
         opts = {"ipopt.print_level": 5 if settings.verbose else 0, "print_time": False,
                 "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
-                "ipopt.sb": "yes"}
+                "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"}
         self.solver = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "f": -load, "g": ca.vertcat(g_eq, g_tau, g_speed,
                                                                                          g_det)}, opts)
         self._guess = self._guess_function(model, p, w, d, times, sub)
@@ -261,12 +266,10 @@ class LoadNLP:
         return c, float(x[self.r * self.k]), str(stats["return_status"]), int(stats["iter_count"]), seconds
 
 
-def evaluate_with(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
-                  coefficients: np.ndarray, grid: int | None = None, name: str = "optimised") -> Result:
-    """The ordinary evaluator on the corrected path."""
-    corr = PathCorrection(settings.coefficients, settings.free_end)
-    t = dataclasses.replace(task, correction=corr, coefficients=tuple(map(tuple, np.asarray(coefficients))),
-                            grid=grid or task.grid)
+def evaluate_with(robot: Robot, task: Task, redundancy: Redundancy, options: Options, coefficients: np.ndarray,
+                  name: str = "optimised") -> Result:
+    """The ordinary evaluator on a corrected path (`task` carries the correction and the grid)."""
+    t = dataclasses.replace(task, coefficients=tuple(map(tuple, np.asarray(coefficients))))
     return evaluate(robot, t, redundancy, options, name=name)
 
 
@@ -275,20 +278,23 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     """Maximise m_load over the correction of `redundancy`'s straight line; check the optimum independently."""
     options = options or Options(counted="arm+wheels")
     settings = settings or OptimSettings()
-    fixed = evaluate(robot, task, redundancy, options, name="fixed")
     nlp = LoadNLP(robot, task, redundancy, options, settings)
+    grid_task = nlp.task
+    fine_task = dataclasses.replace(grid_task, grid=(grid_task.grid - 1) * 10 + 1)
+    zero = np.zeros((nlp.r, nlp.k))
+    fixed = evaluate_with(robot, grid_task, redundancy, options, zero, name="fixed")
     rng = np.random.default_rng(settings.seed)
     best: tuple[float, np.ndarray, float] | None = None
     seconds, statuses, iters, history = [], [], [], []
     for i in range(settings.starts):
-        c0 = np.zeros((nlp.r, nlp.k)) if i == 0 else rng.uniform(-0.3, 0.3, (nlp.r, nlp.k)) * settings.bound
+        c0 = zero if i == 0 else rng.uniform(-0.3, 0.3, zero.shape) * settings.bound
         load0 = fixed.m_load if i == 0 and np.isfinite(fixed.m_load) else 0.0
         c, load, status, it, sec = nlp.solve(c0, load0)
         seconds.append(sec)
         statuses.append(status)
         iters.append(it)
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        checked = evaluate_with(robot, task, redundancy, options, settings, c).m_load if ok else 0.0
+        checked = evaluate_with(robot, grid_task, redundancy, options, c).m_load if ok else 0.0
         history.append((i + 1, checked, status))
         if progress:
             progress(f"start {i + 1}/{settings.starts}: {status}, {it} iterations, {sec:.2f} s, "
@@ -300,9 +306,9 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     checked, c, load = best
     if checked < fixed.m_load:
         # never worse than the start: the straight line is itself a member of the family (c = 0)
-        c, load = np.zeros_like(c), fixed.m_load
-    optimised = evaluate_with(robot, task, redundancy, options, settings, c, name="optimised")
-    fine = evaluate_with(robot, task, redundancy, options, settings, c, grid=task.grid * 10, name="optimised_fine")
+        c, load = zero, fixed.m_load
+    optimised = evaluate_with(robot, grid_task, redundancy, options, c, name="optimised")
+    fine = evaluate_with(robot, fine_task, redundancy, options, c, name="optimised_fine")
     return OptimResult(settings, c, load, fixed, optimised, fine, seconds, statuses, iters, history)
 
 

@@ -220,9 +220,21 @@ def test_linear_time_law_gives_no_load_torque(cases):
     c = cases["case1"]
     res = evaluate(c.robot, dataclasses.replace(c.task, time_law="linear"), c.redundancy)
     assert np.max(np.abs(res.torques.tau_l[:, : c.robot.n])) < 1e-9 * max(1, np.abs(res.torques.tau_nl).max())
+    assert res.m_load == np.inf
+    assert res.capacity.status.startswith("unbounded")
 
 
 def test_task_object_round_trip():
     t = Task(waypoints=((0, 0, 0, 0), (1, 1, 1, 1)), durations=(2,))
     assert t.times()[1] == pytest.approx(2 / 40)
     assert t.times()[-1] == pytest.approx(2 * 39 / 40)
+
+
+def test_zero_acceleration_point_is_unbounded_not_huge(cases):
+    """At mid-path the cubic law's acceleration is exactly zero and the arm joints feel rounding noise only."""
+    c = cases["case2"]
+    res = evaluate(c.robot, c.task, c.redundancy)
+    mid = int(np.argmin(np.abs(res.motion.t - 1.0)))
+    finite = res.capacity.allowable[np.isfinite(res.capacity.allowable)]
+    assert finite.max() < 1e9
+    assert np.isinf(res.capacity.allowable[mid, : c.robot.n]).all()

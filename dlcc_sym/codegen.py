@@ -1,0 +1,738 @@
+"""Generated C for the whole capacity pipeline: kernels, a C driver loop over the grid, the on-disk cache, export.
+
+The pipeline is generated as three CasADi SX kernels and one hand-written C loop, so that one compiled library
+serves every grid size m (map/mapaccum would fix m at generation time):
+
+* ``point``   (q, t, p, waypoints, durations, trial_load, stall, no_load) -> everything at one grid point: rates
+  (eqs 8–9), det J_a, the residual, both Newton–Euler passes (eqs 10–15), wheel torques, speeds, and the load
+  interval [c_lo, c_hi] with its reason code (eqs 16–22);
+* ``fused``   the same plus the first RK4 step from that point (dt as an input), so that the step's first stage
+  and the point share J_a, its factorisation and the reference (common subexpressions, `ca.cse`);
+* ``substep`` (q, ti, dt, p, waypoints, durations) -> q after one more RK4 step, for the remaining substeps.
+
+The driver ``dlcc_trajectory(m, ...)`` walks the grid: at point k it calls ``fused`` with
+dt = (t[k+1] − t[k]) / S, then ``substep`` S − 1 times at ti = t[k] + i·dt, exactly the time arithmetic of
+`Model.rk4`, with S = `Model.substeps(m)`. Numeric parameters (robot, motors, waypoints, durations, grid, trial load)
+are inputs, so the library depends on the model structure only. J_a is solved by `block_solve` (block triangular
+form, then QR inside each irreducible block) instead of one dense QR; see docs/design.md, "Code generation".
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import logging
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .capacity import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, interval_function
+from .errors import DlccError, ParameterError
+from .model import MIN_TOTAL_STEPS, Model, Structure
+
+log = logging.getLogger("dlcc")
+log.addHandler(logging.NullHandler())
+
+CODEGEN_VERSION = "1"
+"""Bump when the generated code changes in a way the source hash would not see (it sees everything today)."""
+
+OUTPUTS = ("q", "qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
+           "speeds", "tip", "c_lo", "c_hi", "code")
+"""The outputs of `Model.trajectory(m)`, in its order; the C driver writes them in the same order."""
+INPUTS = ("q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load")
+
+CACHE_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
+"""Flags of the cached library. -fno-math-errno only lets sqrt compile to one instruction (values unchanged); no
+-march=native and no -ffast-math, so the compiled path gives the same bits as CasADi's virtual machine."""
+EXPORT_CFLAGS = "-O3 -Wall -Wextra"
+SOURCE = "dlcc_model.c"
+HEADER = "dlcc_model.h"
+LIBRARY = "libdlcc_model.so"
+
+
+class CodegenError(DlccError):
+    """Generating, compiling or loading the C library failed."""
+
+
+# ---------------------------------------------------------------------------------------------- symbolic solve
+def block_solve(a: ca.SX, b: ca.SX) -> ca.SX:
+    """x with a·x = b, by forward substitution over the block triangular form of a's sparsity.
+
+    `ca.solve` on SX permutes to block triangular form but then factorises the whole matrix by one dense QR. J_a is
+    mostly known rows (x_f, y_f, angles) and one no-slip row, so its blocks are small: Case 1 splits into
+    1+1+1+2, Case 2 into 1+4. Each irreducible diagonal block is solved by `ca.solve` (QR, no pivoting needed), a
+    1×1 block by one division. The matrix is singular exactly when a diagonal block is, so this is as robust as the
+    dense QR and several times cheaper.
+    """
+    sp = a.sparsity()
+    nb, rowperm, colperm, rowblock, colblock, _, _ = sp.btf()
+    ap = a[rowperm, colperm]
+    bp = b[rowperm, :]
+    parts: list[ca.SX] = []
+    for k in range(nb):
+        r0, r1 = rowblock[k], rowblock[k + 1]
+        c0, c1 = colblock[k], colblock[k + 1]
+        rhs = bp[r0:r1, :]
+        if c0 > 0:  # casadi's BTF is block lower triangular: subtract the known columns
+            rhs = rhs - ca.mtimes(ap[r0:r1, 0:c0], ca.vertcat(*parts))
+        blk = ap[r0:r1, c0:c1]
+        parts.append(rhs / blk if blk.numel() == 1 else ca.solve(blk, rhs))
+    xp = ca.vertcat(*parts)
+    x = ca.SX(xp.shape[0], xp.shape[1])
+    x[colperm, :] = xp
+    return x
+
+
+# ---------------------------------------------------------------------------------------------- kernels
+@dataclass
+class Kernels:
+    """The SX kernels of one model structure and the sizes the C driver needs."""
+
+    structure: Structure
+    solve: str = "block"
+    model: Model = field(init=False, repr=False)
+    _vm: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.solve not in ("block", "qr"):
+            raise ParameterError(f"solve must be 'block' or 'qr', got {self.solve!r}")
+        lin = block_solve if self.solve == "block" else ca.solve
+        self.model = Model(self.structure, linear_solve=lin)
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nj(self) -> int:
+        return self.model.n + 2
+
+    @cached_property
+    def _symbols(self) -> dict[str, ca.SX]:
+        m = self.model
+        task, names = m.task_symbols()
+        return dict(q=m.q, t=ca.SX.sym("t"), dt=ca.SX.sym("dt"), p=m.params.p, **dict(zip(names, task, strict=True)),
+                    trial_load=ca.SX.sym("trial_load"), stall=ca.SX.sym("stall", self.nj),
+                    no_load=ca.SX.sym("no_load", self.nj))
+
+    @cached_property
+    def task_names(self) -> list[str]:
+        """waypoints, durations and, with a path correction, coefficients: the reference's inputs."""
+        return self.model.task_symbols()[1]
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The whole-trajectory inputs, in `Model.trajectory(m)`'s order."""
+        return INPUTS + tuple(self.task_names[2:])
+
+    def _point_outputs(self) -> list[ca.SX]:
+        s = self._symbols
+        task = [s[k] for k in self.task_names]
+        outs = self.model.point(s["q"], s["t"], s["p"], *task, s["trial_load"])
+        o = dict(zip(self.model.point.name_out(), outs, strict=True))
+        c_lo, c_hi, code = interval_function(self.nj)(o["tau_nl"], o["tau_l"], o["speeds"], s["stall"], s["no_load"])
+        o.update(c_lo=c_lo, c_hi=c_hi, code=code)
+        return [o[k] for k in OUTPUTS[1:]]
+
+    def _step(self, q: ca.SX, ti: ca.SX, dt: ca.SX) -> ca.SX:
+        s = self._symbols
+        task = [s[k] for k in self.task_names]
+        rate = self.model.reference.slice("rate", list(range(1 + len(task))), [1], {})
+        return self.model.rk4_step(q, ti, dt, rate, *task)
+
+    def _function(self, name: str, inputs: list[str], outs: list[ca.SX], out_names: list[str]) -> ca.Function:
+        s = self._symbols
+        return ca.Function(name, [s[k] for k in inputs], ca.cse(outs), inputs, out_names)
+
+    @cached_property
+    def point(self) -> ca.Function:
+        names = ["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load"]
+        return self._function("dlcc_point", names, self._point_outputs(), list(OUTPUTS[1:]))
+
+    @cached_property
+    def fused(self) -> ca.Function:
+        s = self._symbols
+        names = ["q", "t", "dt", "p", *self.task_names, "trial_load", "stall", "no_load"]
+        outs = self._point_outputs() + [self._step(s["q"], s["t"], s["dt"])]
+        return self._function("dlcc_fused", names, outs, list(OUTPUTS[1:]) + ["q_next"])
+
+    @cached_property
+    def substep(self) -> ca.Function:
+        s = self._symbols
+        names = ["q", "t", "dt", "p", *self.task_names]
+        return self._function("dlcc_substep", names, [self._step(s["q"], s["t"], s["dt"])], ["q_next"])
+
+    @property
+    def functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
+        return self.point, self.fused, self.substep
+
+    def rows(self) -> list[int]:
+        """Rows of each output in OUTPUTS order (one column per grid point)."""
+        return [self.nq] + [self.point.size1_out(i) for i in range(self.point.n_out())]
+
+    def input_sizes(self) -> dict[str, int]:
+        s = self._symbols
+        sizes = {"q0": self.nq, "p": s["p"].numel(), "stall": self.nj, "no_load": self.nj}
+        sizes.update({k: s[k].numel() for k in self.task_names})
+        return sizes
+
+    def op_counts(self) -> dict[str, int]:
+        """Number of elementary SX instructions of each kernel (a proxy of its cost)."""
+        return {f.name(): f.n_instructions() for f in self.functions}
+
+    # ------------------------------------------------------------------ virtual machine
+    def vm_trajectory(self, m: int) -> ca.Function:
+        """The same kernels and loop as the C driver, as one CasADi MX Function on an m-point grid.
+
+        Inputs and outputs as `Model.trajectory(m)`; evaluated by CasADi's virtual machine, bit-for-bit the compiled
+        library's numbers (the fallback without a C compiler, and the benchmark's VM path).
+        """
+        if m < 1:
+            raise ParameterError("grid: the trajectory needs at least one grid point")
+        if m not in self._vm:
+            self._vm[m] = self._vm_trajectory(m)
+        return self._vm[m]
+
+    def _vm_trajectory(self, m: int) -> ca.Function:
+        S = self.model.substeps(m)
+        sx = self._symbols
+        sym = {k: ca.MX.sym(k, sx[k].sparsity()) for k in ("p", *self.task_names, "trial_load", "stall", "no_load")}
+        q0, tg = ca.MX.sym("q0", self.nq), ca.MX.sym("t", 1, m)
+        p, task = sym["p"], [sym[k] for k in self.task_names]
+        rest = [*task, sym["trial_load"], sym["stall"], sym["no_load"]]
+        if m > 1:
+            q, ta, tb = ca.MX.sym("q", self.nq), ca.MX.sym("ta"), ca.MX.sym("tb")
+            dt = (tb - ta) / S  # the C driver's time arithmetic, op for op
+            res = self.fused(q, ta, dt, p, *rest)
+            qn = res[-1]
+            for i in range(1, S):
+                qn = self.substep(qn, ta + i * dt, dt, p, *task)
+            interval = ca.Function("interval", [q, ta, tb, p, *rest], [qn, *res[:-1]])
+            acc = interval.mapaccum("integrate", m - 1)(q0, tg[:, :-1], tg[:, 1:], p, *rest)
+            last = self.point(acc[0][:, -1], tg[:, -1], p, *rest)
+            outs = [ca.horzcat(q0, acc[0])] + [ca.horzcat(a, b) for a, b in zip(acc[1:], last, strict=True)]
+        else:
+            outs = [q0, *self.point(q0, tg, p, *rest)]
+        ins = {"q0": q0, "t": tg, **sym}
+        return ca.Function(f"dlcc_vm_{m}", [ins[k] for k in self.inputs], outs, list(self.inputs), list(OUTPUTS))
+
+    # ------------------------------------------------------------------ C sources
+    def sources(self) -> dict[str, str]:
+        """The C source (CasADi's kernels + the driver) and the header, by file name."""
+        cg = ca.CodeGenerator("dlcc_model", {"with_header": False, "verbose": False, "casadi_real": "double",
+                                             "casadi_int": "long long int"})
+        for f in self.functions:
+            cg.add(f)
+        kernels = cg.dump()
+        return {SOURCE: _warning_clean(kernels) + _driver(self), HEADER: _header(self)}
+
+    def description(self) -> dict[str, object]:
+        s = self.structure
+        return {"n": s.n, "redundancy": s.redundancy.name, "task_labels": list(self.model.task_labels),
+                "segments": s.segments, "time_law": s.time_law, "solve": self.solve,
+                "correction": None if s.correction is None else repr(s.correction),
+                "min_total_steps": MIN_TOTAL_STEPS}
+
+
+_UNUSED = (
+    (re.compile(r"^(static int casadi_f\d+\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
+                r"casadi_real\* w, int mem\) \{)$", re.M), r"\1\n  (void)iw; (void)w; (void)mem;"),
+    (re.compile(r"^(CASADI_SYMBOL_EXPORT void \w+_release\(int mem\) \{)$", re.M), r"\1\n  (void)mem;"),
+)
+
+
+def _warning_clean(code: str) -> str:
+    """CasADi's generated code with its unused calling-convention arguments marked, so -Wall -Wextra is silent.
+
+    The kernels take (arg, res, iw, w, mem) whether or not they use the work arrays; a `(void)x;` per unused
+    argument is the fix at the source, not a pragma that would also hide warnings in the driver.
+    """
+    for pattern, repl in _UNUSED:
+        code = pattern.sub(repl, code)
+    return f"/* generated by dlcc from CasADi {ca.__version__} kernels */\n" + code
+
+
+def _c_array(values: list[int]) -> str:
+    return "{" + ", ".join(str(v) for v in values) + "}"
+
+
+def _signature(k: Kernels) -> str:
+    coef = ", const double* coefficients" if "coefficients" in k.task_names else ""
+    return ("int dlcc_trajectory(long long m, const double* q0, const double* t, const double* p, "
+            "const double* waypoints,\n                    const double* durations, double trial_load, "
+            f"const double* stall, const double* no_load{coef},\n                    double* const* out)")
+
+
+def _assign(values: list[str]) -> str:
+    return " ".join(f"arg[{i}] = {v};" for i, v in enumerate(values))
+
+
+def _header(k: Kernels) -> str:
+    sizes = k.input_sizes()
+    signature = _signature(k)
+    coef_doc = (", coefficients (path correction, DLCC_NX-2 x K column-major)" if "coefficients" in k.task_names
+                else "")
+    rows = k.rows()
+    enum = ",\n".join(f"  DLCC_OUT_{name.upper()} = {i}" for i, name in enumerate(OUTPUTS))
+    return f"""/* dlcc: whole-trajectory load capacity of a wheeled mobile manipulator (generated; do not edit).
+ * Model structure: {json.dumps(k.description())}
+ * Arrays are column-major with one column per grid point, as the Python API's outputs (transposed).
+ */
+#ifndef DLCC_MODEL_H
+#define DLCC_MODEL_H
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+#define DLCC_N {k.model.n}          /* arm links */
+#define DLCC_NQ {k.nq}         /* joint vector: x_f, y_f, theta0, theta1..theta_n */
+#define DLCC_NJ {k.nj}         /* motors: arm joints 1..n, wheel_right, wheel_left */
+#define DLCC_NX {k.model.nx}         /* task vector (x_e, y_e, X_z) */
+#define DLCC_NP {sizes["p"]}        /* robot parameters, order of Robot.parameter_vector() */
+#define DLCC_SEGMENTS {k.structure.segments}
+#define DLCC_MIN_TOTAL_STEPS {MIN_TOTAL_STEPS}
+#define DLCC_N_OUT {len(OUTPUTS)}
+
+/* Output index: out[DLCC_OUT_X] points to dlcc_out_rows[DLCC_OUT_X] x m doubles. */
+enum dlcc_output {{
+{enum}
+}};
+static const int dlcc_out_rows[DLCC_N_OUT] = {_c_array(rows)};
+
+/* Evaluate the whole trajectory on the grid t[0..m-1] (s) from the start configuration q0 (DLCC_NQ):
+ * p (DLCC_NP), waypoints (DLCC_NX x (DLCC_SEGMENTS+1), column-major), durations (DLCC_SEGMENTS, s),
+ * trial_load (kg), stall torques and no-load speeds (DLCC_NJ each){coef_doc}. Writes out[0..DLCC_N_OUT-1]
+ * (see enum dlcc_output). Returns 0, or 1 if m < 1. */
+{signature};
+
+/* Reason codes (capacity.py) */
+enum dlcc_code {{ DLCC_OK = {OK}, DLCC_OVERSPEED = {OVERSPEED}, DLCC_NO_FIT = {NO_FIT}, DLCC_SINGULAR = {SINGULAR},
+                 DLCC_NOT_FOLLOWED = {NOT_FOLLOWED}, DLCC_NONFINITE = {NONFINITE} }};
+
+typedef struct {{
+  double m_load;   /* kg, the maximum allowable load (0 if unrealizable, HUGE_VAL with no counted joint) */
+  double c_max;    /* m_load / trial_load */
+  double c_min;    /* smallest admissible load coefficient */
+  long long k;     /* 0-based grid index of the limit (-1 with no counted joint) */
+  int joint;       /* 0-based joint index of the limit */
+  long long n_unrealizable;  /* counted (point, joint) pairs that are unrealizable */
+}} dlcc_capacity_t;
+
+/* Reduce dlcc_trajectory's outputs to m_load (eqs 23-25), as capacity.capacity(): counted[j] != 0 for the motors
+ * that limit the load (the paper: the arm joints), the singular and residual tolerances of Options. */
+int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
+                  double trial_load, dlcc_capacity_t* cap);
+
+#ifdef __cplusplus
+}}
+#endif
+#endif
+"""
+
+
+def _driver(k: Kernels) -> str:
+    fns = k.functions
+    sz_arg = max(f.sz_arg() for f in fns)
+    sz_res = max(f.sz_res() for f in fns)
+    sz_iw = max(f.sz_iw() for f in fns) + 1
+    sz_w = max(f.sz_w() for f in fns) + 1
+    nout = len(OUTPUTS)
+    task = list(k.task_names)
+    return f"""
+/* ---------------------------------------------------------------- dlcc driver (generated) */
+#include <math.h>
+#include "{HEADER}"
+
+static long long dlcc_substeps(long long m) {{
+  long long intervals = m - 1 > 1 ? m - 1 : 1;
+  long long s = (DLCC_MIN_TOTAL_STEPS + intervals - 1) / intervals;
+  return s > 1 ? s : 1;
+}}
+
+{_signature(k)} {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  casadi_real w[{sz_w}];
+  casadi_real qa[DLCC_NQ], qb[DLCC_NQ], dt, ti;
+  long long k, i, s;
+  int r;
+  if (m < 1) return 1;
+  s = dlcc_substeps(m);
+  for (r = 0; r < DLCC_NQ; ++r) out[0][r] = q0[r];
+  for (k = 0; k < m; ++k) {{
+    double* qk = out[0] + k * DLCC_NQ;
+    for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
+    if (k + 1 < m) {{
+      dt = (t[k + 1] - t[k]) / (casadi_real)s;
+      {_assign(["qk", "t + k", "&dt", "p", *task, "&trial_load", "stall", "no_load"])}
+      res[{nout - 1}] = qa;
+      dlcc_fused(arg, res, iw, w, 0);
+      for (i = 1; i < s; ++i) {{
+        ti = t[k] + (casadi_real)i * dt;
+        {_assign(["qa", "&ti", "&dt", "p", *task])}
+        res[0] = qb;
+        dlcc_substep(arg, res, iw, w, 0);
+        for (r = 0; r < DLCC_NQ; ++r) qa[r] = qb[r];
+      }}
+      for (r = 0; r < DLCC_NQ; ++r) qk[DLCC_NQ + r] = qa[r];
+    }} else {{
+      {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load"])}
+      dlcc_point(arg, res, iw, w, 0);
+    }}
+  }}
+  return 0;
+}}
+
+static int dlcc_all_finite(double* const* out, long long k) {{
+  static const int checked[] = {{DLCC_OUT_Q, DLCC_OUT_QDOT, DLCC_OUT_QDDOT, DLCC_OUT_TAU_NL, DLCC_OUT_TAU_L}};
+  unsigned c;
+  int r;
+  for (c = 0; c < sizeof checked / sizeof checked[0]; ++c) {{
+    const double* v = out[checked[c]] + k * dlcc_out_rows[checked[c]];
+    for (r = 0; r < dlcc_out_rows[checked[c]]; ++r)
+      if (!isfinite(v[r])) return 0;
+  }}
+  return 1;
+}}
+
+int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
+                  double trial_load, dlcc_capacity_t* cap) {{
+  long long k;
+  int j, any = 0, broken = 0, all_bad = 1;
+  double lo_ok_max = -HUGE_VAL, lo_min = HUGE_VAL;
+  cap->m_load = HUGE_VAL; cap->c_max = HUGE_VAL; cap->c_min = 0.0; cap->k = -1; cap->joint = -1;
+  cap->n_unrealizable = 0;
+  for (j = 0; j < DLCC_NJ; ++j) any |= counted[j] != 0;
+  if (m < 1) return 1;
+  for (k = 0; k < m; ++k) {{
+    int finite = dlcc_all_finite(out, k), motion = DLCC_OK;
+    double resid = out[DLCC_OUT_RESIDUAL][k], ratio = out[DLCC_OUT_DET_RATIO][k];
+    if (!finite || !isfinite(resid) || resid > residual_tol) broken = 1;  /* sticky: never back on the task */
+    if (broken) motion = DLCC_NOT_FOLLOWED;
+    if (!finite) motion = DLCC_NONFINITE;
+    if (motion == DLCC_OK && !(ratio >= singular_tol)) motion = DLCC_SINGULAR;
+    for (j = 0; j < DLCC_NJ; ++j) {{
+      long long at = k * DLCC_NJ + j;
+      int code = motion != DLCC_OK ? motion : (int)out[DLCC_OUT_CODE][at];
+      double hi = code != DLCC_OK ? 0.0 : out[DLCC_OUT_C_HI][at];
+      double lo = code != DLCC_OK ? HUGE_VAL : out[DLCC_OUT_C_LO][at];
+      if (!counted[j]) continue;
+      if (code != DLCC_OK) cap->n_unrealizable++;
+      else {{ all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }}
+      if (lo < lo_min) lo_min = lo;
+      if (cap->k < 0 || hi < cap->c_max) {{ cap->c_max = hi; cap->k = k; cap->joint = j; }}
+    }}
+  }}
+  if (!any) {{ cap->k = -1; cap->joint = -1; cap->c_max = HUGE_VAL; return 0; }}
+  cap->c_min = all_bad ? lo_min : lo_ok_max;
+  cap->m_load = cap->c_min <= cap->c_max ? cap->c_max * trial_load : 0.0;
+  return 0;
+}}
+"""
+
+
+# ---------------------------------------------------------------------------------------------- compiling, caching
+def cache_dir() -> Path:
+    """DLCC_CACHE_DIR, else $XDG_CACHE_HOME/dlcc, else ~/.cache/dlcc."""
+    if os.environ.get("DLCC_CACHE_DIR"):
+        return Path(os.environ["DLCC_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "dlcc"
+
+
+def find_compiler() -> str | None:
+    """The C compiler: $CC if set, else cc, gcc or clang on PATH; None if there is none."""
+    names = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    for name in names:
+        path = shutil.which(name.split()[0])
+        if path:
+            return path
+    return None
+
+
+def _run_compiler(cc: str, args: list[str]) -> None:
+    """One compiler invocation (tests watch this function to check the cache)."""
+    proc = subprocess.run([cc, *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise CodegenError(f"the C compiler failed ({cc} {' '.join(args)}):\n{proc.stderr.strip()[:4000]}")
+
+
+@dataclass
+class BuildInfo:
+    """Where a library came from and what building it cost (s); zeros for the phases that were skipped."""
+
+    key: str
+    path: Path
+    cached: bool
+    kernels_s: float = 0.0
+    generate_s: float = 0.0
+    compile_s: float = 0.0
+    load_s: float = 0.0
+
+
+def cache_key(kernels: Kernels, sources: dict[str, str], cc: str, flags: tuple[str, ...]) -> str:
+    """Hash of the model structure, the generated source (hence the model code), flags, compiler and CasADi."""
+    doc = {"structure": kernels.description(), "casadi": ca.__version__, "codegen": CODEGEN_VERSION,
+           "compiler": cc, "flags": list(flags),
+           "sources": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sorted(sources.items())}}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+_build_lock = threading.Lock()
+
+
+def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, ...] = CACHE_FLAGS,
+                  directory: Path | None = None) -> BuildInfo:
+    """The compiled library of `kernels` in the cache, compiling it only if it is not there yet."""
+    cc = cc or find_compiler()
+    if cc is None:
+        raise CodegenError("no C compiler found (set CC, or install gcc)")
+    t0 = time.perf_counter()
+    kernels.functions  # noqa: B018  (build the SX kernels, timed apart from the code generation)
+    t1 = time.perf_counter()
+    sources = kernels.sources()
+    key = cache_key(kernels, sources, cc, flags)
+    t2 = time.perf_counter()
+    folder = (directory or cache_dir()) / key
+    lib = folder / LIBRARY
+    info = BuildInfo(key, lib, lib.exists(), kernels_s=t1 - t0, generate_s=t2 - t1)
+    if info.cached:
+        return info
+    with _build_lock:
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, text in sources.items():
+            (folder / name).write_text(text)
+        (folder / "meta.json").write_text(json.dumps({"structure": kernels.description(), "casadi": ca.__version__,
+                                                      "compiler": cc, "flags": list(flags)}, indent=1) + "\n")
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+        os.close(fd)
+        try:
+            _run_compiler(cc, [*flags, str(folder / SOURCE), "-o", tmp, "-lm"])
+            os.replace(tmp, lib)  # atomic: a concurrent process sees no library or a whole one
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    info.compile_s = time.perf_counter() - t2
+    return info
+
+
+class CompiledTrajectory:
+    """The compiled whole-trajectory evaluation, called like `Model.trajectory(m)`'s Function.
+
+    ``f(q0=..., t=..., p=..., ...)`` returns a dict of (rows, m) arrays, ``f(q0, t, ...)`` a tuple in OUTPUTS order;
+    one library serves every m (the grid size is read from t).
+    """
+
+    def __init__(self, kernels: Kernels, info: BuildInfo) -> None:
+        self.kernels = kernels
+        self.info = info
+        t0 = time.perf_counter()
+        self._lib = ctypes.CDLL(str(info.path))
+        fn = self._lib.dlcc_trajectory
+        vp = ctypes.c_void_p
+        self._inputs = kernels.inputs
+        extra = [vp] * (len(self._inputs) - len(INPUTS))
+        fn.argtypes = [ctypes.c_longlong, vp, vp, vp, vp, vp, ctypes.c_double, vp, vp, *extra, ctypes.POINTER(vp)]
+        fn.restype = ctypes.c_int
+        self._fn = fn
+        self._rows = kernels.rows()
+        self._sizes = kernels.input_sizes()
+        info.load_s = time.perf_counter() - t0
+
+    def name_in(self) -> list[str]:
+        return list(self._inputs)
+
+    def name_out(self) -> list[str]:
+        return list(OUTPUTS)
+
+    def _vec(self, name: str, value: object) -> np.ndarray:
+        a = np.ascontiguousarray(np.asarray(value, dtype=float).reshape(-1, order="F"))
+        want = self._sizes.get(name)
+        if want is not None and a.size != want:
+            raise ParameterError(f"{name}: expected {want} values, got {a.size}")
+        return a
+
+    def __call__(self, *args: object, **kwargs: object) -> dict[str, np.ndarray] | tuple[np.ndarray, ...]:
+        if args and kwargs:
+            raise TypeError("give the inputs either by position or by name")
+        named = dict(zip(self._inputs, args, strict=False)) if args else kwargs
+        m = np.asarray(named.get("t", ()), dtype=float).size
+        outs = [np.empty((r, m), order="F") for r in self._rows]
+        self.evaluate_into(outs, **named)
+        return dict(zip(OUTPUTS, outs, strict=True)) if kwargs else tuple(outs)
+
+    def evaluate_into(self, outs: list[np.ndarray], **named: object) -> None:
+        """Evaluate into preallocated outputs (OUTPUTS order, each (rows, m) float64 in Fortran order).
+
+        Reusing the buffers avoids the page faults of fresh output memory (~100 ns per grid point at m = 1e5).
+        """
+        missing = [k for k in self._inputs if k not in named]
+        unknown = [k for k in named if k not in self._inputs]
+        if missing or unknown:
+            raise TypeError(f"inputs: missing {missing}, unknown {unknown}; expected {list(self._inputs)}")
+        vec = {k: self._vec(k, named[k]) for k in self._inputs if k != "trial_load"}
+        t = vec["t"]
+        m = t.size
+        if m < 1:
+            raise ParameterError("grid: the trajectory needs at least one grid point")
+        for o, r in zip(outs, self._rows, strict=True):
+            if o.shape != (r, m) or o.dtype != np.float64 or not o.flags.f_contiguous:
+                raise ParameterError(f"outputs: need ({r}, {m}) float64 arrays in Fortran order")
+        ptrs = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        rc = self._fn(m, vec["q0"].ctypes.data, t.ctypes.data, vec["p"].ctypes.data, vec["waypoints"].ctypes.data,
+                      vec["durations"].ctypes.data, float(np.asarray(named["trial_load"], dtype=float)),
+                      vec["stall"].ctypes.data, vec["no_load"].ctypes.data,
+                      *[vec[k].ctypes.data for k in self._inputs[len(INPUTS):]], ptrs)
+        if rc != 0:
+            raise CodegenError(f"dlcc_trajectory returned {rc}")
+
+
+# ---------------------------------------------------------------------------------------------- process-wide state
+_kernels: dict[Structure, Kernels] = {}
+_compiled: dict[Structure, CompiledTrajectory] = {}
+_warned = False
+
+
+def kernels_for(structure: Structure) -> Kernels:
+    if structure not in _kernels:
+        _kernels[structure] = Kernels(structure)
+    return _kernels[structure]
+
+
+def compiled(structure: Structure) -> CompiledTrajectory:
+    """The compiled trajectory of `structure` (built or taken from the disk cache once per process)."""
+    if structure not in _compiled:
+        k = kernels_for(structure)
+        _compiled[structure] = CompiledTrajectory(k, build_library(k))
+    return _compiled[structure]
+
+
+def clear_memo() -> None:
+    """Forget the libraries loaded in this process (the disk cache stays)."""
+    global _warned
+    _kernels.clear()
+    _compiled.clear()
+    _warned = False
+
+
+def warn_once(message: str) -> None:
+    global _warned
+    if not _warned:
+        _warned = True
+        log.warning(message)
+
+
+# ---------------------------------------------------------------------------------------------- export
+def export(out: Path, kernels: Kernels, example: dict[str, object], *, case_name: str = "case1") -> list[Path]:
+    """Write the C sources, header, Makefile, CMakeLists.txt and an example main.c into `out`.
+
+    `example` holds the inputs of one evaluation (INPUTS, plus counted/singular_tol/residual_tol) that main.c
+    bakes in, and prints m_load for.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    files = dict(kernels.sources())
+    files["main.c"] = _example_main(kernels, example, case_name)
+    files["Makefile"] = _MAKEFILE.format(cflags=EXPORT_CFLAGS)
+    files["CMakeLists.txt"] = _CMAKE
+    written = []
+    for name, text in files.items():
+        (out / name).write_text(text)
+        written.append(out / name)
+    return written
+
+
+def _c_doubles(values: object) -> str:
+    flat = np.asarray(values, dtype=float).reshape(-1, order="F")
+    return "{" + ", ".join(repr(float(v)) for v in flat) + "}"
+
+
+def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
+    t = np.asarray(ex["t"], dtype=float).ravel()
+    counted = [int(bool(c)) for c in np.asarray(ex["counted"]).ravel()]
+    total = float(np.sum(np.asarray(ex["durations"], dtype=float)))
+    if "coefficients" in k.task_names:
+        raise CodegenError("the example main.c covers models without a path correction")
+    return f"""/* Example: evaluate {case_name} of the paper with the generated library and print m_load. */
+#include <stdio.h>
+#include <stdlib.h>
+#include "{HEADER}"
+
+#define M {t.size}
+
+int main(void) {{
+  static const double q0[DLCC_NQ] = {_c_doubles(ex["q0"])};
+  static const double p[DLCC_NP] = {_c_doubles(ex["p"])};
+  static const double waypoints[DLCC_NX * (DLCC_SEGMENTS + 1)] = {_c_doubles(ex["waypoints"])};
+  static const double durations[DLCC_SEGMENTS] = {_c_doubles(ex["durations"])};
+  static const double stall[DLCC_NJ] = {_c_doubles(ex["stall"])};
+  static const double no_load[DLCC_NJ] = {_c_doubles(ex["no_load"])};
+  static const int counted[DLCC_NJ] = {_c_array(counted)};
+  const double total = {total!r}, trial_load = {float(ex["trial_load"])!r};
+  double t[M], *out[DLCC_N_OUT];
+  dlcc_capacity_t cap;
+  int i, k;
+  for (k = 0; k < M; ++k) t[k] = k * (total / M);  /* the paper's grid t_k = (k-1) T / m, as Task.times() */
+  for (i = 0; i < DLCC_N_OUT; ++i) {{
+    out[i] = malloc(sizeof(double) * dlcc_out_rows[i] * M);
+    if (!out[i]) return 1;
+  }}
+  if (dlcc_trajectory(M, q0, t, p, waypoints, durations, trial_load, stall, no_load, out)) return 1;
+  if (dlcc_capacity(M, out, counted, {float(ex["singular_tol"])!r}, {float(ex["residual_tol"])!r}, trial_load, &cap))
+    return 1;
+  printf("m_load_kg %.17g\\n", cap.m_load);
+  printf("limiting_joint %d\\nlimiting_k %lld\\n", cap.joint + 1, cap.k + 1);
+  printf("end_effector %.6f %.6f\\n", out[DLCC_OUT_TIP][2 * cap.k], out[DLCC_OUT_TIP][2 * cap.k + 1]);
+  for (i = 0; i < DLCC_N_OUT; ++i) free(out[i]);
+  return 0;
+}}
+"""
+
+
+_MAKEFILE = """# Builds the generated dlcc library and the example (gcc or clang; no other dependency).
+CC ?= cc
+CFLAGS ?= {cflags}
+LDLIBS = -lm
+
+all: example libdlcc_model.so
+
+example: main.c dlcc_model.c dlcc_model.h
+\t$(CC) $(CFLAGS) -o $@ main.c dlcc_model.c $(LDLIBS)
+
+libdlcc_model.so: dlcc_model.c dlcc_model.h
+\t$(CC) $(CFLAGS) -fPIC -shared -o $@ dlcc_model.c $(LDLIBS)
+
+clean:
+\trm -f example libdlcc_model.so
+
+.PHONY: all clean
+"""
+
+_CMAKE = """cmake_minimum_required(VERSION 3.10)
+project(dlcc_model C)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+add_library(dlcc_model dlcc_model.c)
+target_include_directories(dlcc_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+find_library(MATH_LIBRARY m)
+if(MATH_LIBRARY)
+  target_link_libraries(dlcc_model PUBLIC ${MATH_LIBRARY})
+endif()
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(dlcc_model PRIVATE -Wall -Wextra)
+endif()
+add_executable(example main.c)
+target_link_libraries(example dlcc_model)
+"""

@@ -1,0 +1,60 @@
+"""CLI commands of the code generator: `dlcc codegen --out DIR [--case case1|case2]` and `dlcc bench`."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+
+def _show_warnings() -> None:
+    """Print the package logger's warnings (e.g. the VM fallback) on stderr; the library itself stays silent."""
+    log = logging.getLogger("dlcc")
+    if not any(isinstance(h, logging.StreamHandler) and not isinstance(h, logging.NullHandler)
+               for h in log.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setLevel(logging.WARNING)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        log.addHandler(handler)
+
+
+def _codegen(args: argparse.Namespace) -> int:
+    from .codegen import export, kernels_for
+    from .evaluate import get_model, structure_of
+    from .presets import paper_cases
+    from .trajectory import start_configuration
+
+    case = {c.name: c for c in paper_cases()}[args.case]
+    structure = structure_of(case.robot, case.task, case.redundancy)
+    p = case.robot.parameter_vector()
+    stall, no_load = case.robot.motor_vectors()
+    example = dict(q0=start_configuration(get_model(structure), p, case.task), t=case.task.times(), p=p,
+                   waypoints=case.task.waypoint_matrix(), durations=case.task.durations,
+                   trial_load=case.options.trial_load, stall=stall, no_load=no_load,
+                   counted=case.options.counted_mask(case.robot.n), singular_tol=case.options.singular_tol,
+                   residual_tol=case.options.residual_tol)
+    written = export(Path(args.out), kernels_for(structure), example, case_name=f"paper {case.name}")
+    print("wrote " + ", ".join(str(w) for w in written))
+    print(f"build and run: make -C {args.out} && {Path(args.out) / 'example'}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import run_in_child
+
+    return run_in_child(args)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    _show_warnings()
+    p = subparsers.add_parser("codegen", help="export the generated C library, a Makefile and an example main.c")
+    p.add_argument("--out", required=True, help="directory to write the sources into")
+    p.add_argument("--case", choices=("case1", "case2"), default="case1",
+                   help="paper case whose model structure (and inputs, in main.c) to export (default case1)")
+    p.set_defaults(func=_codegen)
+    b = subparsers.add_parser("bench", help="time the compiled path, CasADi's VM and numpy (reports/bench.*)")
+    from .bench import add_arguments
+
+    add_arguments(b)
+    b.set_defaults(func=_bench)

@@ -1,0 +1,322 @@
+"""The capacity pipeline in plain numpy: an independent implementation of the kinematics, rates, Newton–Euler
+passes and capacity intervals, written from the equations and not from the CasADi model.
+
+It is the benchmark's baseline and a cross-check of the symbolic model. Everything per grid point is vectorised
+over the grid (arrays of shape (m, ...)); the trajectory resolution is the same fixed-step RK4 as `Model.rk4`
+(`Model.substeps(m)` steps per interval, the same time arithmetic), which is sequential by nature and runs as a
+Python loop over the steps. J_a's derivative is written out by hand: the task variables of every built-in
+redundancy family are linear in q, so only the tip rows and the no-slip row contribute to Jdot_a·qdot.
+
+`trajectory(structure, q0, t, p, waypoints, durations, trial_load, stall, no_load)` returns the outputs of
+`Model.trajectory(m)` by name, each (rows, m).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .capacity import NO_FIT, OK, OVERSPEED
+from .constraints import BasePosition, ElbowAndToolAngle, JointAngles, ToolAngle
+from .errors import ParameterError
+from .model import MIN_TOTAL_STEPS, Structure
+from .timelaw import TRAPEZOID_ACCEL_FRACTION
+
+
+def substeps(m: int) -> int:
+    """RK4 steps per grid interval, as `Model.substeps`."""
+    return max(1, math.ceil(MIN_TOTAL_STEPS / max(m - 1, 1)))
+
+
+# ------------------------------------------------------------------------------------------ time law, reference
+def profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates zero there."""
+    inside = (tau >= 0) & (tau <= 1)
+    x = np.clip(tau, 0.0, 1.0)
+    if law == "linear":
+        s, ds, dds = x, np.ones_like(x), np.zeros_like(x)
+    elif law == "cubic":
+        s, ds, dds = 3 * x**2 - 2 * x**3, 6 * x - 6 * x**2, 6 - 12 * x
+    elif law == "quintic":
+        s = 10 * x**3 - 15 * x**4 + 6 * x**5
+        ds = 30 * x**2 - 60 * x**3 + 30 * x**4
+        dds = 60 * x - 180 * x**2 + 120 * x**3
+    elif law == "trapezoid":
+        a = TRAPEZOID_ACCEL_FRACTION
+        v = 1.0 / (1.0 - a)
+        rise, cruise = x < a, x <= 1 - a
+        s = np.where(rise, v * x**2 / (2 * a), np.where(cruise, v * (x - a / 2), 1 - v * (1 - x) ** 2 / (2 * a)))
+        ds = np.where(rise, v * x / a, np.where(cruise, v, v * (1 - x) / a))
+        dds = np.where(rise, v / a, np.where(cruise, 0.0, -v / a))
+    else:
+        raise ParameterError(f"time_law '{law}' is unknown")
+    return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
+
+
+def _rate(law: str, tau: float) -> float:
+    """ds/dtau of `profile` at one scalar tau (the integrator's hot path)."""
+    if not 0.0 <= tau <= 1.0:
+        return 0.0
+    if law == "linear":
+        return 1.0
+    if law == "cubic":
+        return 6 * tau - 6 * tau**2
+    if law == "quintic":
+        return 30 * tau**2 - 60 * tau**3 + 30 * tau**4
+    a = TRAPEZOID_ACCEL_FRACTION
+    v = 1.0 / (1.0 - a)
+    return v * tau / a if tau < a else (v if tau <= 1 - a else v * (1 - tau) / a)
+
+
+def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
+    """X, Xdot, Xddot, each (m, nx), on straight segments between the columns of w with durations d."""
+    t = np.asarray(t, dtype=float).ravel()
+    x = np.repeat(w[None, :, 0], t.size, axis=0)
+    xd = np.zeros_like(x)
+    xdd = np.zeros_like(x)
+    start = 0.0
+    for i in range(d.size):
+        s, ds, dds = profile(law, (t - start) / d[i])
+        delta = w[:, i + 1] - w[:, i]
+        x = x + s[:, None] * delta
+        xd = xd + (ds / d[i])[:, None] * delta
+        xdd = xdd + (dds / d[i] ** 2)[:, None] * delta
+        start = start + d[i]
+    return x, xd, xdd
+
+
+# ------------------------------------------------------------------------------------------ kinematics
+class Kinematics:
+    """The mechanism's geometry for a batch of configurations q (m, 3+n) and the parameter vector p."""
+
+    def __init__(self, structure: Structure, p: np.ndarray) -> None:
+        self.n = structure.n
+        self.nq = self.n + 3
+        self.structure = structure
+        p = np.asarray(p, dtype=float).ravel()
+        self.l0, self.m_base, self.i_base, self.radius, self.half_track, self.m_ee = p[:6]
+        link = p[6:].reshape(self.n, 4)
+        self.length, self.mass, self.com, self.inertia = link.T
+        self._task_rows = self._redundancy_rows()
+
+    def _redundancy_rows(self) -> list[tuple[np.ndarray, float]]:
+        """(row, offset) per redundancy variable: X_z = row·q + offset (all built-in families are linear in q)."""
+        n, rows = self.n, []
+        for c in self.structure.redundancy.constraints:
+            if isinstance(c, BasePosition):
+                rows += [(np.eye(self.nq)[0], 0.0), (np.eye(self.nq)[1], 0.0)]
+            elif isinstance(c, ElbowAndToolAngle):
+                rows.append((np.r_[0.0, 0.0, np.ones(n + 1)], 0.0))
+                rows += [(-np.eye(self.nq)[2 + i], math.pi) for i in range(2, n + 1)]
+            elif isinstance(c, ToolAngle):
+                rows.append((np.r_[0.0, 0.0, np.ones(n + 1)], 0.0))
+            elif isinstance(c, JointAngles):
+                rows += [(np.eye(self.nq)[2 + j], 0.0) for j in c.joints]
+            else:
+                raise ParameterError(f"the numpy pipeline supports the built-in redundancy families only, not "
+                                     f"'{c.name}'")
+        return rows
+
+    def angles(self, q: np.ndarray) -> np.ndarray:
+        """(m, n) absolute link angles phi_i = theta0 + ... + theta_i."""
+        return np.cumsum(q[:, 2:], axis=1)[:, 1:]
+
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        phi = self.angles(q)
+        return q[:, 0:2] + np.stack([np.cos(phi) @ self.length, np.sin(phi) @ self.length], axis=1)
+
+    def task(self, q: np.ndarray) -> np.ndarray:
+        """h(q) = (tip, X_z), (m, nx)."""
+        z = [q @ row + off for row, off in self._task_rows]
+        return np.column_stack([self.tip(q), *z])
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J_a (m, nq, nq): tip rows, redundancy rows, the no-slip row (eqs 5, A-4)."""
+        m, n = q.shape[0], self.n
+        phi = self.angles(q)
+        ls, lc = self.length * np.sin(phi), self.length * np.cos(phi)
+        # d tip / d theta_j = sum over links i >= j of l_i (−sin phi_i, cos phi_i); theta0 moves every link
+        tail_s = np.cumsum(ls[:, ::-1], axis=1)[:, ::-1]
+        tail_c = np.cumsum(lc[:, ::-1], axis=1)[:, ::-1]
+        ja = np.zeros((m, self.nq, self.nq))
+        ja[:, 0, 0] = 1.0
+        ja[:, 1, 1] = 1.0
+        ja[:, 0, 2] = -tail_s[:, 0]
+        ja[:, 1, 2] = tail_c[:, 0]
+        ja[:, 0, 3:] = -tail_s
+        ja[:, 1, 3:] = tail_c
+        for r, (row, _) in enumerate(self._task_rows):
+            ja[:, 2 + r, :] = row
+        th0 = q[:, 2]
+        ja[:, -1, 0] = -np.sin(th0)
+        ja[:, -1, 1] = np.cos(th0)
+        ja[:, -1, 2] = -self.l0
+        assert n + 3 == 2 + len(self._task_rows) + 1
+        return ja
+
+    def jdot_qdot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Jdot_a·qdot (m, nq): the tip's centripetal terms and the no-slip row's; the redundancy rows are linear."""
+        phi = self.angles(q)
+        omega = np.cumsum(qd[:, 2:], axis=1)[:, 1:]
+        w2l = omega**2 * self.length
+        out = np.zeros_like(q)
+        out[:, 0] = -np.sum(w2l * np.cos(phi), axis=1)
+        out[:, 1] = -np.sum(w2l * np.sin(phi), axis=1)
+        th0, w0 = q[:, 2], qd[:, 2]
+        out[:, -1] = -w0 * (np.cos(th0) * qd[:, 0] + np.sin(th0) * qd[:, 1])
+        return out
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.solve(a, b[..., None])[..., 0]
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return np.stack([np.cos(a), np.sin(a)], axis=-1)
+
+
+def _normal(a: np.ndarray) -> np.ndarray:
+    return np.stack([-np.sin(a), np.cos(a)], axis=-1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+# ------------------------------------------------------------------------------------------ dynamics
+def newton_euler(kin: Kinematics, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tip_mass: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tau (m, n+2): arm joints then wheels, lateral force (m,), wheel speeds (m, 2)) (eqs 10–14, base NE)."""
+    n = kin.n
+    phi = kin.angles(q)
+    omega, alpha = qd[:, 2].copy(), qdd[:, 2].copy()
+    a_joint = qdd[:, 0:2].copy()
+    a_com, alphas = [], []
+    for i in range(n):
+        omega = omega + qd[:, 3 + i]
+        alpha = alpha + qdd[:, 3 + i]
+        rel = alpha[:, None] * _normal(phi[:, i]) - (omega**2)[:, None] * _unit(phi[:, i])
+        a_com.append(a_joint + kin.com[i] * rel)
+        a_joint = a_joint + kin.length[i] * rel
+        alphas.append(alpha)
+    f = tip_mass * a_joint
+    moment = np.zeros(q.shape[0])
+    tau = np.zeros((q.shape[0], n + 2))
+    for i in reversed(range(n)):
+        e = _unit(phi[:, i])
+        force = kin.mass[i] * a_com[i]
+        moment = moment + kin.inertia[i] * alphas[i] + _cross(kin.com[i] * e, force) + _cross(kin.length[i] * e, f)
+        f = f + force
+        tau[:, i] = moment
+    th0 = q[:, 2]
+    e, nrm = _unit(th0), _normal(th0)
+    w0, a0 = qd[:, 2], qdd[:, 2]
+    a_centre = qdd[:, 0:2] - kin.l0 * (a0[:, None] * nrm - (w0**2)[:, None] * e)
+    push = kin.m_base * a_centre + f
+    total = np.sum(e * push, axis=1)
+    lateral = np.sum(nrm * push, axis=1)
+    turning = (kin.i_base * a0 + moment + _cross(kin.l0 * e, f)) / kin.half_track
+    tau[:, n] = kin.radius * (total + turning) / 2
+    tau[:, n + 1] = kin.radius * (total - turning) / 2
+    v = np.sum(e * qd[:, 0:2], axis=1)
+    speeds = np.stack([v + kin.half_track * w0, v - kin.half_track * w0], axis=1) / kin.radius
+    return tau, lateral, speeds
+
+
+# ------------------------------------------------------------------------------------------ capacity
+def intervals(tau_nl: np.ndarray, tau_l: np.ndarray, speed: np.ndarray, stall: np.ndarray, no_load: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """c_lo, c_hi, code per (point, joint) (eqs 16–22), as `capacity.interval_function`."""
+    upper = stall - stall / no_load * speed
+    lower = -stall - stall / no_load * speed
+    inside = (tau_nl >= lower) & (tau_nl <= upper)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (upper - tau_nl) / tau_l
+        b = (lower - tau_nl) / tau_l
+    pos, neg = tau_l > 0, tau_l < 0
+    hi = np.where(pos, a, np.where(neg, b, np.where(inside, np.inf, -np.inf)))
+    lo = np.fmax(np.where(pos, b, np.where(neg, a, np.where(inside, 0.0, np.inf))), 0.0)
+    code = np.where(np.abs(speed) > no_load, OVERSPEED, np.where(lo > hi, NO_FIT, OK))
+    bad = code > 0
+    return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code.astype(float)
+
+
+# ------------------------------------------------------------------------------------------ the pipeline
+def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray
+              ) -> np.ndarray:
+    """q on the grid (m, nq) by `substeps(m)` classical RK4 steps per interval of qdot = J_a⁻¹ [Xdot; 0] (eq 8)."""
+    m = t.size
+    S = substeps(m)
+    L = kin.length
+    ja = kin.jacobian(np.asarray(q0, dtype=float)[None, :])[0]  # the constant rows stay; the rest is refreshed
+    rhs = np.zeros(kin.nq)
+    deltas = [(w[:, i + 1] - w[:, i]) / d[i] for i in range(d.size)]
+    starts = np.concatenate([[0.0], np.cumsum(d)[:-1]])
+
+    def f(q: np.ndarray, ti: float) -> np.ndarray:
+        # scalar versions of `reference` and `Kinematics.jacobian`: one point per call, so no batching overhead
+        rhs[:-1] = 0.0
+        for i in range(d.size):
+            rhs[:-1] += _rate(law, (ti - starts[i]) / d[i]) * deltas[i]
+        phi = np.cumsum(q[2:])[1:]
+        tail_s = np.cumsum((L * np.sin(phi))[::-1])[::-1]
+        tail_c = np.cumsum((L * np.cos(phi))[::-1])[::-1]
+        ja[0, 2], ja[1, 2] = -tail_s[0], tail_c[0]
+        ja[0, 3:], ja[1, 3:] = -tail_s, tail_c
+        ja[-1, 0], ja[-1, 1] = -math.sin(q[2]), math.cos(q[2])
+        return np.linalg.solve(ja, rhs)
+
+    qs = np.empty((m, kin.nq))
+    q = np.asarray(q0, dtype=float).copy()
+    qs[0] = q
+    for k in range(m - 1):
+        t0, t1 = float(t[k]), float(t[k + 1])
+        dt = (t1 - t0) / S
+        for i in range(S):
+            ti = t0 + i * dt
+            k1 = f(q, ti)
+            k2 = f(q + dt / 2 * k1, ti + dt / 2)
+            k3 = f(q + dt / 2 * k2, ti + dt / 2)
+            k4 = f(q + dt * k3, ti + dt)
+            q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        qs[k + 1] = q
+    return qs
+
+
+def points(kin: Kinematics, law: str, q: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
+           trial_load: float, stall: np.ndarray, no_load: np.ndarray) -> dict[str, np.ndarray]:
+    """Everything per grid point from the configurations q (m, nq), vectorised over the grid; (m, rows) arrays."""
+    m = q.shape[0]
+    x, xd, xdd = reference(law, t, w, d)
+    zero = np.zeros((m, 1))
+    ja = kin.jacobian(q)
+    qdot = _solve(ja, np.hstack([xd, zero]))
+    qddot = _solve(ja, np.hstack([xdd, zero]) - kin.jdot_qdot(q, qdot))
+    det = np.linalg.det(ja)
+    ratio = np.abs(det) / np.prod(np.linalg.norm(ja, axis=2), axis=1)
+    residual = np.max(np.abs(kin.task(q) - x), axis=1)
+    tau_nl, lat_nl, wheel = newton_euler(kin, q, qdot, qddot, kin.m_ee)
+    tau_all, lat_all, _ = newton_euler(kin, q, qdot, qddot, kin.m_ee + trial_load)
+    tau_l = tau_all - tau_nl
+    speeds = np.hstack([qdot[:, 3:], wheel])
+    c_lo, c_hi, code = intervals(tau_nl, tau_l, speeds, stall, no_load)
+    return dict(q=q, qdot=qdot, qddot=qddot, det=det[:, None], det_ratio=ratio[:, None],
+                residual=residual[:, None], tau_nl=tau_nl, tau_l=tau_l, lateral_nl=lat_nl[:, None],
+                lateral_l=(lat_all - lat_nl)[:, None], speeds=speeds, tip=kin.tip(q), c_lo=c_lo, c_hi=c_hi,
+                code=code)
+
+
+def trajectory(structure: Structure, q0: np.ndarray, t: np.ndarray, p: np.ndarray, waypoints: np.ndarray,
+               durations: np.ndarray, trial_load: float, stall: np.ndarray, no_load: np.ndarray
+               ) -> dict[str, np.ndarray]:
+    """The outputs of `Model.trajectory(m)` by name, each (rows, m) like the CasADi Function's."""
+    kin = Kinematics(structure, p)
+    t = np.asarray(t, dtype=float).ravel()
+    w = np.asarray(waypoints, dtype=float).reshape(kin.n + 2, structure.segments + 1, order="F")
+    d = np.asarray(durations, dtype=float).ravel()
+    stall = np.asarray(stall, dtype=float).ravel()
+    no_load = np.asarray(no_load, dtype=float).ravel()
+    q = integrate(kin, structure.time_law, np.asarray(q0, dtype=float).ravel(), t, w, d)
+    out = points(kin, structure.time_law, q, t, w, d, float(trial_load), stall, no_load)
+    return {k: np.ascontiguousarray(v.T) for k, v in out.items()}

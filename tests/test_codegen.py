@@ -1,0 +1,281 @@
+"""The compiled path: agreement with CasADi's VM and the numpy pipeline, the disk cache, the exported C example."""
+
+from __future__ import annotations
+
+import logging
+import math
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import elbow_tool_case_n3, random_robot, three_link_case
+
+from dlcc_sym import BasePosition, Redundancy, Task, codegen, numpy_pipeline
+from dlcc_sym.backend import trajectory_function
+from dlcc_sym.cli import main as cli_main
+from dlcc_sym.evaluate import assemble, evaluate, get_model, structure_of
+from dlcc_sym.model import Structure
+from dlcc_sym.trajectory import start_configuration
+
+HAVE_CC = codegen.find_compiler() is not None
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+MOTION = ("q", "qdot", "qddot", "det", "det_ratio", "tau_nl", "tau_l", "lateral_nl", "lateral_l", "speeds", "tip")
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    """A private disk cache and a clean process memo for every test."""
+    monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("DLCC_BACKEND", raising=False)
+    codegen.clear_memo()
+    yield tmp_path / "cache"
+    codegen.clear_memo()
+
+
+def inputs(robot, task, redundancy, options=None, m=None):
+    structure = structure_of(robot, task, redundancy)
+    p = robot.parameter_vector()
+    stall, no_load = robot.motor_vectors()
+    t = task.times() if m is None else np.arange(m) * (task.duration / m)
+    args = dict(q0=start_configuration(get_model(structure), p, task), t=t[None, :], p=p,
+                waypoints=task.waypoint_matrix(), durations=np.array(task.durations),
+                trial_load=1.0 if options is None else options.trial_load, stall=stall, no_load=no_load)
+    return structure, args
+
+
+def as_arrays(out):
+    return {k: np.asarray(v, dtype=float) for k, v in out.items()}
+
+
+def assert_bitwise(a, b):
+    for k in codegen.OUTPUTS:
+        assert np.array_equal(a[k], b[k], equal_nan=True), k
+
+
+def assert_agree(a, b, rtol=1e-12, well_conditioned=1e-2):
+    """a ≈ b for two independent implementations (b the reference), normwise per output.
+
+    To rtol at the points where J_a is well conditioned (det_ratio ≥ well_conditioned), to rtol / det_ratio at the
+    others (the solve's rounding grows with the condition number); the residual (rounding noise) to rtol absolute;
+    the load intervals where the load torque is not itself rounding noise.
+    """
+    ratio = b["det_ratio"].ravel()
+    good = ratio >= well_conditioned
+    for k in MOTION:
+        x, y = a[k], b[k]
+        scale = np.max(np.abs(y))
+        err = np.max(np.abs(x - y), axis=0)
+        assert np.all(err[good] <= rtol * scale), (k, err[good].max() / scale)
+        assert np.all(err <= rtol * scale / np.minimum(ratio, 1.0)), k
+    assert np.max(np.abs(a["residual"] - b["residual"])) <= rtol
+    tau_l = b["tau_l"]
+    significant = (np.abs(tau_l) >= 1e-3 * np.max(np.abs(tau_l), axis=1, keepdims=True)) & good[None, :]
+    assert np.array_equal(a["code"][significant], b["code"][significant])
+    hi_a, hi_b = a["c_hi"][significant], b["c_hi"][significant]
+    assert np.allclose(hi_a, hi_b, rtol=1e-9, atol=0)
+
+
+def m_load(robot, task, redundancy, options, out):
+    return assemble("x", robot, task, redundancy, options, {k: np.asarray(v, dtype=float).T for k, v in out.items()}
+                    ).m_load
+
+
+def two_link_random(rng):
+    robot = random_robot(2, rng)
+    r = 0.6 * robot.reach
+    task = Task(waypoints=((r, 0.0, 0.0, 0.0), (0.4 + r * math.cos(0.3), 0.3 + r * math.sin(0.3), 0.4, 0.3)),
+                durations=(float(rng.uniform(1.5, 3.0)),), grid=40)
+    return robot, task, Redundancy(BasePosition())
+
+
+# ---------------------------------------------------------------------------------------------- agreement
+@needs_cc
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_paper_cases_agree(cases, name):
+    c = cases[name]
+    structure, args = inputs(c.robot, c.task, c.redundancy, c.options)
+    compiled = codegen.compiled(structure)
+    out_c = compiled(**args)
+    out_v = as_arrays(codegen.kernels_for(structure).vm_trajectory(c.task.grid)(**args))
+    out_n = numpy_pipeline.trajectory(structure, **args)
+    out_ref = as_arrays(get_model(structure).trajectory(c.task.grid)(**args))  # dense-QR reference model
+    assert_bitwise(out_c, out_v)  # the same kernels: compiled and VM give the same bits
+    assert_agree(out_c, out_n)
+    assert_agree(out_c, out_ref)
+    loads = [m_load(c.robot, c.task, c.redundancy, c.options, o) for o in (out_c, out_n, out_ref)]
+    assert loads[0] > 0
+    assert loads[1] == pytest.approx(loads[0], rel=1e-12)
+    assert loads[2] == pytest.approx(loads[0], rel=1e-12)
+    assert evaluate(c.robot, c.task, c.redundancy, c.options).m_load == loads[0]  # evaluate uses the compiled path
+
+
+@needs_cc
+@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("maker", ["two_link", "three_link", "elbow_tool_n3"])
+def test_random_robots_agree(maker, seed):
+    rng = np.random.default_rng(seed)
+    if maker == "two_link":
+        robot, task, red = two_link_random(rng)
+    elif maker == "three_link":
+        robot, task, red = three_link_case(rng)
+    else:
+        if seed == 2:
+            pytest.skip("one fixed elbow/tool case")
+        robot, task, red = elbow_tool_case_n3()
+    structure, args = inputs(robot, task, red)
+    out_c = codegen.compiled(structure)(**args)
+    out_v = as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args))
+    assert_bitwise(out_c, out_v)
+    assert_agree(out_c, numpy_pipeline.trajectory(structure, **args))
+
+
+@needs_cc
+def test_one_library_serves_every_grid(cases, cache, monkeypatch):
+    c = cases["case2"]
+    calls = []
+    real = codegen._run_compiler
+    monkeypatch.setattr(codegen, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
+    structure = structure_of(c.robot, c.task, c.redundancy)
+    for m in (1, 2, 3, 17, 250):
+        _, args = inputs(c.robot, c.task, c.redundancy, m=m)
+        out = trajectory_function(get_model(structure), m)(**args)
+        assert out["q"].shape == (5, m)
+        assert_bitwise(out, as_arrays(codegen.kernels_for(structure).vm_trajectory(m)(**args)))
+    assert len(calls) == 1
+
+
+# ---------------------------------------------------------------------------------------------- cache
+@needs_cc
+def test_cache_reused_and_invalidated(cases, cache, monkeypatch):
+    c = cases["case1"]
+    calls = []
+    real = codegen._run_compiler
+    monkeypatch.setattr(codegen, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
+    structure = structure_of(c.robot, c.task, c.redundancy)
+    first = codegen.compiled(structure)
+    assert len(calls) == 1 and not first.info.cached
+    assert first.info.path.is_relative_to(cache)
+
+    codegen.clear_memo()  # a new process: only the disk cache is left
+    second = codegen.compiled(structure)
+    assert len(calls) == 1 and second.info.cached and second.info.path == first.info.path
+
+    codegen.clear_memo()  # another model structure: its own library
+    other = Structure(structure.n, structure.redundancy, structure.segments, "quintic")
+    assert codegen.compiled(other).info.key != first.info.key
+    assert len(calls) == 2
+
+    codegen.clear_memo()  # the model's code changes (any change of the generated source): rebuilt
+    real_driver = codegen._driver
+    monkeypatch.setattr(codegen, "_driver", lambda k: real_driver(k) + "\n/* changed */\n")
+    changed = codegen.compiled(structure)
+    assert len(calls) == 3 and changed.info.key != first.info.key
+
+
+def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
+    monkeypatch.delenv("DLCC_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert codegen.cache_dir() == tmp_path / "xdg" / "dlcc"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert codegen.cache_dir() == tmp_path / "home" / ".cache" / "dlcc"
+    monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path / "own"))
+    assert codegen.cache_dir() == tmp_path / "own"
+
+
+def test_no_compiler_falls_back_to_vm_once(cases, monkeypatch, caplog):
+    c = cases["case1"]
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    structure, args = inputs(c.robot, c.task, c.redundancy)
+    with caplog.at_level(logging.WARNING, logger="dlcc"):
+        fn = trajectory_function(get_model(structure), c.task.grid)
+        trajectory_function(get_model(structure), c.task.grid)
+    assert [r.name for r in caplog.records] == ["dlcc"]
+    assert "virtual machine" in caplog.records[0].getMessage()
+    out = as_arrays(fn(**args))
+    if HAVE_CC:
+        monkeypatch.delenv("CC")
+        assert_bitwise(codegen.compiled(structure)(**args), out)
+
+
+# ---------------------------------------------------------------------------------------------- export
+@needs_cc
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_exported_example_builds_and_prints_m_load(cases, name, tmp_path):
+    out = tmp_path / "export"
+    assert cli_main(["codegen", "--out", str(out), "--case", name]) == 0
+    for f in ("dlcc_model.c", "dlcc_model.h", "main.c", "Makefile", "CMakeLists.txt"):
+        assert (out / f).exists()
+    cc = codegen.find_compiler()
+    build = subprocess.run([cc, "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(out / "example"), str(out / "main.c"),
+                            str(out / "dlcc_model.c"), "-lm"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run([str(out / "example")], capture_output=True, text=True, check=True)
+    values = dict(line.split(" ", 1) for line in run.stdout.splitlines())
+    c = cases[name]
+    result = evaluate(c.robot, c.task, c.redundancy, c.options)
+    assert float(values["m_load_kg"]) == pytest.approx(result.m_load, rel=1e-12)
+    assert int(values["limiting_k"]) == result.capacity.limiting.k + 1
+    assert int(values["limiting_joint"]) == result.capacity.limiting.joint + 1
+
+
+@needs_cc
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make")
+def test_exported_makefile(cases, tmp_path):
+    out = tmp_path / "export"
+    assert cli_main(["codegen", "--out", str(out)]) == 0
+    make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
+    assert make.returncode == 0, make.stderr
+    assert "warning" not in make.stderr
+    assert (out / "libdlcc_model.so").exists()
+
+
+# ---------------------------------------------------------------------------------------------- pieces
+def test_block_solve_matches_dense_solve(cases):
+    import casadi as ca
+
+    for c in cases.values():
+        model = get_model(structure_of(c.robot, c.task, c.redundancy))
+        b = ca.SX.sym("b", model.nq)
+        f = ca.Function("f", [model.q, model.params.p, b], [codegen.block_solve(model.ja, b), ca.solve(model.ja, b)])
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            x1, x2 = f(rng.normal(size=model.nq), c.robot.parameter_vector(), rng.normal(size=model.nq))
+            assert np.allclose(np.asarray(x1), np.asarray(x2), rtol=1e-12, atol=1e-12)
+
+
+def test_numpy_pipeline_rejects_custom_constraints(cases):
+    from dlcc_sym import Custom
+
+    c = cases["case1"]
+    red = Redundancy(Custom(lambda g: g.centre, ("x_g", "y_g")))
+    structure = Structure(2, red)
+    with pytest.raises(Exception, match="built-in redundancy"):
+        numpy_pipeline.Kinematics(structure, c.robot.parameter_vector())
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_kernel_loop_reproduces_model_trajectory_bit_for_bit(cases, name):
+    """With CasADi's dense solve the fused kernels and driver loop give Model.trajectory's bits: only the block
+    solve changes rounding."""
+    c = cases[name]
+    structure, args = inputs(c.robot, c.task, c.redundancy, m=23)
+    kernels = codegen.Kernels(structure, solve="qr")
+    assert_bitwise(as_arrays(kernels.vm_trajectory(23)(**args)),
+                   as_arrays(get_model(structure).trajectory(23)(**args)))
+
+
+@needs_cc
+def test_path_correction_is_an_input(cases):
+    from dlcc_sym.correction import PathCorrection
+
+    c = cases["case2"]
+    base, args = inputs(c.robot, c.task, c.redundancy)
+    structure = Structure(base.n, base.redundancy, base.segments, base.time_law, PathCorrection(3))
+    args["coefficients"] = np.array([[0.01, 0.02, -0.01], [0.0, 0.01, 0.02]])
+    fn = codegen.compiled(structure)
+    assert fn.name_in()[-1] == "coefficients"
+    out = fn(**args)
+    assert_bitwise(out, as_arrays(codegen.kernels_for(structure).vm_trajectory(c.task.grid)(**args)))
+    assert_agree(out, as_arrays(get_model(structure).trajectory(c.task.grid)(**args)))
