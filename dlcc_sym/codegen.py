@@ -153,7 +153,9 @@ class Kernels:
 
     def _function(self, name: str, inputs: list[str], outs: list[ca.SX], out_names: list[str]) -> ca.Function:
         s = self._symbols
-        return ca.Function(name, [s[k] for k in inputs], ca.cse(outs), inputs, out_names)
+        # dense outputs: the C driver copies whole columns, and a structurally zero entry (e.g. qddot under the
+        # linear time law) would otherwise shift the nonzeros
+        return ca.Function(name, [s[k] for k in inputs], [ca.densify(o) for o in ca.cse(outs)], inputs, out_names)
 
     @cached_property
     def point(self) -> ca.Function:

@@ -142,8 +142,12 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
             q[free] += scale * step
             if np.max(np.abs(res)) < tol:
                 break
-        q[3:] = _wrap(q[3:])
         miss = float(np.max(np.abs(np.asarray(kin(q, p)[0]).ravel() - x0)))
+        wrapped = q.copy()
+        wrapped[3:] = _wrap(q[3:])
+        # wrap the arm angles into (−pi, pi] unless a task variable sums them (a tool angle would move by 2 pi)
+        if float(np.max(np.abs(np.asarray(kin(wrapped, p)[0]).ravel() - x0))) <= max(miss, 1e-12):
+            q = wrapped
         if best is None or miss < best[0]:
             best = (miss, q.copy())
         if miss < 1e-10:

@@ -279,3 +279,19 @@ def test_path_correction_is_an_input(cases):
     out = fn(**args)
     assert_bitwise(out, as_arrays(codegen.kernels_for(structure).vm_trajectory(c.task.grid)(**args)))
     assert_agree(out, as_arrays(get_model(structure).trajectory(c.task.grid)(**args)))
+
+
+@needs_cc
+@pytest.mark.parametrize("law", ["linear", "trapezoid"])
+def test_structurally_zero_outputs_stay_in_place(cases, law):
+    """Under the linear law qddot of the holonomic part is structurally zero: the compiled driver must still put
+    every entry in its row (a sparse output once shifted the nonzeros and left garbage in the last row)."""
+    import dataclasses
+
+    c = cases["case1"]
+    task = dataclasses.replace(c.task, time_law=law)
+    structure, args = inputs(c.robot, task, c.redundancy, c.options)
+    out_c = codegen.compiled(structure)(**args)
+    out_ref = as_arrays(get_model(structure).trajectory(task.grid)(**args))
+    for k in ("qdot", "qddot", "tau_nl", "tau_l"):
+        assert np.allclose(out_c[k], out_ref[k], rtol=1e-10, atol=1e-10), k

@@ -145,3 +145,15 @@ def test_rates_match_finite_differences(cases, which):
         qm = np.asarray(step(q, t, t - h, p, w, d)).ravel()
         assert np.allclose((qp - qm) / (2 * h), res.motion.qdot[k], atol=1e-7, rtol=1e-7)
         assert np.allclose((qp - 2 * q + qm) / h**2, res.motion.qddot[k], atol=2e-5, rtol=1e-6)
+
+
+def test_start_configuration_keeps_summed_angles():
+    """Wrapping the arm angles into (−pi, pi] must not move a task variable that sums them (the tool angle)."""
+    import dataclasses
+
+    robot, task, red = elbow_tool_case_n3()
+    task = dataclasses.replace(task, waypoints=((0.5, 0.0, 0.0, 2.0, 2.0), task.waypoints[1]))
+    model = _model_for(robot, task, red)
+    p = robot.parameter_vector()
+    q0 = start_configuration(model, p, task)
+    assert np.allclose(np.asarray(model.kinematics(q0, p)[0]).ravel(), task.waypoints[0], atol=1e-10)
