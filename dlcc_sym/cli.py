@@ -9,6 +9,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from optim.cli import register as register_optimize  # noqa: E402  (the optimiser is a layer above dlcc_sym)
+
 from . import __doc__ as package_doc
 from . import codegen_cli, config
 from .errors import DlccError
@@ -40,7 +42,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = [register_run, codegen_cli.register]
+_COMMANDS: list = [register_run, codegen_cli.register, register_optimize]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from .errors import ParameterError
 
@@ -83,3 +84,16 @@ class PathCorrection:
         f = ca.Function("shape", [tau], [shape, d1, d2])
         s0, s1, s2 = f(ca.fmin(ca.fmax(t / total, 0), 1))
         return ca.mtimes(c, s0), ca.mtimes(c, s1) / total, ca.mtimes(c, s2) / total**2
+
+
+def refit(source: PathCorrection, coefficients: np.ndarray, target: PathCorrection, samples: int = 400) -> np.ndarray:
+    """Coefficients of `target` whose correction is closest (least squares over `samples` times) to `source`'s."""
+    tau = ca.SX.sym("tau")
+    f_src = ca.Function("src", [tau], [source.functions(tau)])
+    f_tgt = ca.Function("tgt", [tau], [target.functions(tau)])
+    ts = np.linspace(0.0, 1.0, samples)
+    a = np.asarray(f_src.map(samples)(ts[None, :])).T  # (samples, K_src)
+    b = np.asarray(f_tgt.map(samples)(ts[None, :])).T
+    values = a @ np.asarray(coefficients, dtype=float).T  # (samples, r)
+    solution, *_ = np.linalg.lstsq(b, values, rcond=None)
+    return solution.T

@@ -2,9 +2,9 @@
 
 Decision variables: the correction coefficients c (r x K), the load m (kg), and the joint states at the grid points
 (multiple shooting: each grid interval is integrated by RK4 and must meet the next state). Constraints at every grid
-point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg), |speed| <= w_nl,
-the Hadamard ratio of J_a >= a margin. IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the
-straight-line resolution (c = 0).
+point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg) and the same with no load
+(so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin. IPOPT through
+`nlpsol`, exact derivatives by CasADi, warm-started from the straight-line resolution (c = 0).
 """
 
 from __future__ import annotations
@@ -45,6 +45,9 @@ class OptimSettings:
         between them (checked on the 10x finer grid) does not pass the no-load speed.
     starts : number of IPOPT runs: the straight line first, then random starts (seeded).
     seed : seed of the random starts.
+    vary : the redundancy variables that get a correction (by label, e.g. ("beta",)); None: all of them.
+    max_drop : largest accepted relative loss of m_load from the optimiser's grid to the 10x finer grid.
+    max_between : the most constraint points per interval the refinement goes to.
     max_iter : IPOPT iteration limit.
     """
 
@@ -58,6 +61,9 @@ class OptimSettings:
     starts: int = 1
     seed: int = 0
     max_iter: int = 500
+    vary: tuple[str, ...] | None = None
+    max_drop: float = 0.01
+    max_between: int = 7
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -89,6 +95,8 @@ class OptimResult:
     statuses: list[str]
     iterations: list[int]
     history: list[tuple[int, float, str]] = field(default_factory=list)
+    refinements: list[tuple[int, float, float]] = field(default_factory=list)
+    """(between, m_load on the optimiser's grid, m_load on the 10x grid) for every solve of the refinement."""
 
     @property
     def m_load(self) -> float:
@@ -177,6 +185,9 @@ class LoadNLP:
                 lower = -ts[j] - ts[j] / wnl[j] * spd[j]
                 tau = tnl[j] + load * tl[j]
                 ineq_tau += [(tau - upper) / ts[j], (lower - tau) / ts[j]]
+                # and without the load: then every load in [0, m] fits (the band is linear in m), so the
+                # optimiser cannot use the load itself as a counterweight that lighter loads would lack
+                ineq_tau += [(tnl[j] - upper) / ts[j], (lower - tnl[j]) / ts[j]]
                 speed.append(spd[j] / wnl[j])
             dets.append(det_fn(qs[i]))
             if i == npts - 1:
@@ -207,10 +218,17 @@ class LoadNLP:
                                    np.inf * np.ones(g_det.numel())])
         ncoef = self.r * self.k
         rest = x.numel() - ncoef - 1
-        self.lbx = np.concatenate([-settings.bound * np.ones(ncoef), [0.0], -np.inf * np.ones(rest)])
-        self.ubx = np.concatenate([settings.bound * np.ones(ncoef), [np.inf], np.inf * np.ones(rest)])
+        labels = model.task_labels[2:]
+        vary = labels if settings.vary is None else settings.vary
+        unknown = [v for v in vary if v not in labels]
+        if unknown:
+            raise ParameterError(f"vary: {unknown} are not redundancy variables of this family ({labels})")
+        self.varied = np.array([label in vary for label in labels])
+        box = settings.bound * np.repeat(self.varied[:, None], self.k, axis=1).ravel(order="F")  # c is vec'd
+        self.lbx = np.concatenate([-box, [0.0], -np.inf * np.ones(rest)])
+        self.ubx = np.concatenate([box, [np.inf], np.inf * np.ones(rest)])
         opts = {"ipopt.print_level": 5 if settings.verbose else 0, "print_time": False,
-                "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10,
+                "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10,
                 "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"}
         self.solver = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "f": -load, "g": ca.vertcat(g_eq, g_tau, g_speed,
                                                                                          g_det)}, opts)
@@ -274,10 +292,34 @@ def evaluate_with(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
 
 
 def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options | None = None,
-             settings: OptimSettings | None = None, *, progress=None) -> OptimResult:
-    """Maximise m_load over the correction of `redundancy`'s straight line; check the optimum independently."""
+             settings: OptimSettings | None = None, *, warm: np.ndarray | None = None,
+             progress=None) -> OptimResult:
+    """Maximise m_load over the correction of `redundancy`'s straight line; check the optimum independently.
+
+    The first IPOPT run starts from `warm` coefficients if given, else from the straight line (c = 0).
+
+    The optimum is re-evaluated by the ordinary evaluator on the optimiser's grid and on a 10x finer one. If the
+    finer grid loses more than `settings.max_drop`, the NLP exploited the space between its constraint points:
+    it is solved again, warm-started, with twice as many constraint points per interval (up to `max_between`).
+    """
     options = options or Options(counted="arm+wheels")
     settings = settings or OptimSettings()
+    current, refinements = settings, []
+    while True:
+        result = _optimize_once(robot, task, redundancy, options, current, warm, progress)
+        refinements.append((current.between, result.m_load, result.fine.m_load))
+        if result.fine_drop <= settings.max_drop or current.between >= settings.max_between:
+            result.refinements = refinements
+            return result
+        warm = result.coefficients
+        current = dataclasses.replace(current, between=2 * current.between + 1)
+        if progress:
+            progress(f"the 10x grid loses {100 * result.fine_drop:.2f} % (> {100 * settings.max_drop:g} %): solving "
+                     f"again with {current.between} constraint points inside every grid interval")
+
+
+def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
+                   warm: np.ndarray | None, progress) -> OptimResult:
     nlp = LoadNLP(robot, task, redundancy, options, settings)
     grid_task = nlp.task
     fine_task = dataclasses.replace(grid_task, grid=(grid_task.grid - 1) * 10 + 1)
@@ -287,7 +329,10 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     best: tuple[float, np.ndarray, float] | None = None
     seconds, statuses, iters, history = [], [], [], []
     for i in range(settings.starts):
-        c0 = zero if i == 0 else rng.uniform(-0.3, 0.3, zero.shape) * settings.bound
+        if i == 0:
+            c0 = zero if warm is None else warm
+        else:
+            c0 = rng.uniform(-0.3, 0.3, zero.shape) * settings.bound * nlp.varied[:, None]
         load0 = fixed.m_load if i == 0 and np.isfinite(fixed.m_load) else 0.0
         c, load, status, it, sec = nlp.solve(c0, load0)
         seconds.append(sec)
@@ -301,7 +346,7 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
                      f"m_load {load:.4f} kg (evaluator {checked:.4f} kg)")
         if ok and (best is None or checked > best[0]):
             best = (checked, c, load)
-    if best is None:
+    if best is None or max(best[0], fixed.m_load) <= 0:
         raise OptimError(_infeasible_message(fixed, statuses))
     checked, c, load = best
     if checked < fixed.m_load:

@@ -1,0 +1,66 @@
+"""`dlcc optimize`: the optimised redundancy resolution against the fixed one, for the paper preset or a config."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from dlcc_sym.evaluate import Options
+
+
+def _optimize(args: argparse.Namespace) -> int:
+    from dlcc_sym import config
+    from dlcc_sym.presets import paper_cases
+
+    from .nlp import OptimSettings
+    from .report import study, table, write
+
+    if args.config:
+        cases = [config.load(Path(args.config))]
+        out = Path(args.out) if args.out else Path(args.config).parent / f"{Path(args.config).stem}_optim"
+    else:
+        cases = [c for c in paper_cases() if args.case in ("all", c.name)]
+        out = Path(args.out or "reports")
+    base = OptimSettings(free_end=not args.fixed_end, bound=args.bound, between=args.between, starts=args.starts)
+    progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
+    studies = []
+    for case in cases:
+        options = Options(counted=args.counted, trial_load=case.options.trial_load,
+                          singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+        if args.grid:
+            import dataclasses
+
+            case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
+        studies.append(study(case, options, args.coefficients, base, bound=not args.no_bound,
+                             search_evaluations=args.search, progress=progress))
+    print(table(studies))
+    written = write(studies, base, out, plots=not args.no_plots)
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("optimize", help="search the redundancy resolution that carries the most",
+                              description="Maximise m_load over smooth corrections of the redundancy variables' "
+                                          "straight lines (IPOPT), against the fixed resolution and the free-base "
+                                          "bound. Without CONFIG: the paper preset's two cases.")
+    p.add_argument("config", nargs="?", help="a config file (docs/config.md); default: the paper preset")
+    p.add_argument("--case", default="all", choices=("all", "case1", "case2"), help="paper case (default: all)")
+    p.add_argument("--coefficients", "-K", type=int, nargs="+", default=[4, 8, 12],
+                   help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12)")
+    p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
+    p.add_argument("--counted", default="arm+wheels", choices=("arm", "arm+wheels"),
+                   help="motors that limit the load (default: arm+wheels; with 'arm' the base pushes for free)")
+    p.add_argument("--grid", type=int, help="grid points (default: the task's)")
+    p.add_argument("--between", type=int, default=1, help="constraint points inside every interval (default 1)")
+    p.add_argument("--bound", type=float, default=1.0, help="box on the coefficients, m or rad (default 1)")
+    p.add_argument("--starts", type=int, default=1, help="IPOPT runs: the straight line, then random starts")
+    p.add_argument("--no-bound", action="store_true", help="skip the free-base bound")
+    p.add_argument("--search", type=int, default=0, metavar="N",
+                   help="also run a derivative-free search with N evaluations (first K)")
+    p.add_argument("--out", help="report directory (default: reports, or <config>_optim next to a config)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=_optimize)
