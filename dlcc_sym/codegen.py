@@ -357,8 +357,8 @@ def _driver(k: Kernels) -> str:
 #include "{HEADER}"
 
 static long long dlcc_substeps(long long m) {{
-  long long intervals = m - 1 > 1 ? m - 1 : 1;
-  long long s = (DLCC_MIN_TOTAL_STEPS + intervals - 1) / intervals;
+  long long points = m > 1 ? m : 1;
+  long long s = (DLCC_MIN_TOTAL_STEPS + points - 1) / points;
   return s > 1 ? s : 1;
 }}
 

@@ -20,8 +20,9 @@ from .errors import ParameterError
 from .kinematics import Geometry, ParamSymbols
 from .timelaw import check_time_law, profile
 
-MIN_TOTAL_STEPS = 4000
-"""The trajectory ODE is integrated with at least this many RK4 steps in all (see `Model.substeps`)."""
+MIN_TOTAL_STEPS = 1000
+"""RK4 steps per path duration at least: on the paper's grid (spacing T/m) every interval gets ceil(1000/m) steps,
+so the step is at most T/1000 (see `Model.substeps`)."""
 
 
 @dataclass(frozen=True)
@@ -168,8 +169,9 @@ class Model:
 
     # ---------------------------------------------------------------- trajectory resolution
     def substeps(self, m: int) -> int:
-        """RK4 steps per grid interval: at least MIN_TOTAL_STEPS in all, at least one per interval."""
-        return max(1, math.ceil(MIN_TOTAL_STEPS / max(m - 1, 1)))
+        """RK4 steps per grid interval: ceil(MIN_TOTAL_STEPS / m), at least one (a step of at most T/1000 on the
+        paper's grid, whose spacing is T/m)."""
+        return max(1, math.ceil(MIN_TOTAL_STEPS / max(m, 1)))
 
     def qdot_expr(self, xd: ca.SX) -> ca.SX:
         """qdot = J_a⁻¹ [Xdot; 0] (eq 8) as an expression of self.q and the task rate xd."""

@@ -26,7 +26,7 @@ from .timelaw import TRAPEZOID_ACCEL_FRACTION
 
 def substeps(m: int) -> int:
     """RK4 steps per grid interval, as `Model.substeps`."""
-    return max(1, math.ceil(MIN_TOTAL_STEPS / max(m - 1, 1)))
+    return max(1, math.ceil(MIN_TOTAL_STEPS / max(m, 1)))
 
 
 # ------------------------------------------------------------------------------------------ time law, reference

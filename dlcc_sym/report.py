@@ -106,19 +106,20 @@ def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = N
 
 def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
     """A plain-text table, one line per case."""
-    head = f"{'case':<8} {'m_load [kg]':>12} {'limiting':>12} {'k':>4} {'t [s]':>7} {'end effector [m]':>18}"
+    w = max([8] + [len(r.name) for r in cases])
+    head = f"{'case':<{w}} {'m_load [kg]':>12} {'limiting':>12} {'k':>4} {'t [s]':>7} {'end effector [m]':>18}"
     if paper:
         head += f" {'paper [kg]':>11}"
     lines = [head, "-" * len(head)]
     for r in cases:
         cap = r.capacity
         lim = cap.limiting
-        where = "-" if lim is None else f"({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f})"
-        row = (f"{r.name:<8} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>12} "
+        where = "-" if lim is None else "({:.3f}, {:.3f})".format(*(v if abs(v) >= 5e-4 else 0.0 for v in lim.ee_xy))
+        row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>12} "
                f"{lim.k + 1 if lim else '-':>4} {lim.t if lim else math.nan:>7.3f} {where:>18}")
         if paper:
             row += f" {paper.get(r.name, math.nan):>11.3f}"
         lines.append(row)
         if cap.status != "ok":
-            lines.append(f"         {cap.status}")
+            lines.append(f"{'':<{w}} {cap.status}")
     return "\n".join(lines)

@@ -3,12 +3,25 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
 
 from dlcc_sym import Base, BasePosition, ElbowAndToolAngle, JointAngles, Link, Motor, Redundancy, Robot, Task
 from dlcc_sym.presets import paper_cases, paper_robot
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory):
+    """Compiled libraries go to a per-run cache, not the user's ~/.cache/dlcc."""
+    old = os.environ.get("DLCC_CACHE_DIR")
+    os.environ["DLCC_CACHE_DIR"] = str(tmp_path_factory.mktemp("dlcc-cache"))
+    yield
+    if old is None:
+        os.environ.pop("DLCC_CACHE_DIR", None)
+    else:
+        os.environ["DLCC_CACHE_DIR"] = old
 
 
 @pytest.fixture(scope="session")

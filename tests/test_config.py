@@ -20,13 +20,12 @@ EXAMPLES = ROOT / "examples"
 CASE1 = (EXAMPLES / "paper_case1.toml").read_text()
 CASE2 = (EXAMPLES / "paper_case2.toml").read_text()
 
-EXPECTED = {  # kg, measured; examples/README.md states the same numbers
-    "paper_case1": 62.09653800450606,
-    "paper_case2": 36.79237431757,
-    "three_link": 277.626,
-    "multi_waypoint": 36.613,
-    "custom_constraint": 39.192,
-}
+def readme_values() -> dict[str, float]:
+    """m_load per example as examples/README.md states it (the docs must say what the code computes)."""
+    import re
+
+    rows = re.findall(r"^\| `(\w+)\.toml` \|[^|]*\| ([0-9.]+) \|", (EXAMPLES / "README.md").read_text(), re.M)
+    return {stem: float(value) for stem, value in rows}
 
 
 def dlcc(*argv: str, capsys) -> tuple[int, str, str]:
@@ -55,14 +54,12 @@ def test_example_runs(path, tmp_path, capsys):
     assert doc["config"] == str(path)
     (case,) = doc["cases"]
     assert case["status"] == "ok"
-    assert case["m_load_kg"] == pytest.approx(EXPECTED[path.stem], abs=5e-4)
+    assert 0 < case["m_load_kg"] < 1e6
+    assert case["m_load_kg"] == pytest.approx(readme_values()[path.stem], abs=5e-4)  # README states this run
 
 
-def test_examples_listed_in_readme():
-    readme = (EXAMPLES / "README.md").read_text()
-    for stem, value in EXPECTED.items():
-        assert f"{stem}.toml" in readme
-        assert f"{value:.3f}" in readme
+def test_every_example_listed_in_readme():
+    assert set(readme_values()) == {p.stem for p in EXAMPLES.glob("*.toml")}
 
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
