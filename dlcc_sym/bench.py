@@ -207,10 +207,11 @@ def _analysis(rows: list[dict[str, Any]]) -> dict[str, Any]:
         work = np.log10([r["rk4_steps"] + r["m"] for r in sel])
         out["slope_time_vs_steps_plus_points_1e3_1e5"] = float(np.polyfit(work, y, 1)[0])
     by_m = {r["m"]: r for r in rows}
-    if 1_000 in by_m and 100_000 in by_m:
-        # m = 1e5: one fused call (point + its first RK4 step) per point; m = 1e3: plus (S − 1) substeps each
+    coarse = [r for r in rows if r["substeps"] > 1 and r["m"] > 1]
+    if coarse and 100_000 in by_m:
+        # m = 1e5: one fused call (point + its first RK4 step) per point; a coarse grid: plus (S − 1) substeps each
         fused = by_m[100_000]["compiled"]["median_s"] / 100_000
-        r = by_m[1_000]
+        r = max(coarse, key=lambda row: row["substeps"])
         n_sub = (r["substeps"] - 1) * (r["m"] - 1)
         sub = (r["compiled"]["median_s"] - (r["m"] - 1) * fused) / n_sub
         out["ns_fused_point_and_step"] = fused * 1e9
