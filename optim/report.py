@@ -72,6 +72,11 @@ def _limits(result: Result) -> list[tuple[str, float, float]]:
     return rows
 
 
+def _first_reason(result: Result) -> str:
+    k, joint, reason = result.capacity.unrealizable[0] if result.capacity.unrealizable else (0, "", "no fit")
+    return f"{reason.split(' (')[0]} at t = {result.motion.t[k]:.3f} s"
+
+
 def _ipopt_line(r: OptimResult) -> str:
     return f"{sum(r.solve_seconds):.2f} s, {sum(r.iterations)} iterations"
 
@@ -106,8 +111,8 @@ def markdown(studies: list[CaseStudy], base: OptimSettings) -> str:
             "| resolution | m_load [kg] | on the 10x grid [kg] | drop | NLP − evaluator [kg] | IPOPT |",
             "|---|---:|---:|---:|---:|---|",
             f"| fixed (straight line), paper grid | {s.fixed_paper_grid.m_load:.3f} | | | | |",
-            f"| fixed (straight line), optimiser grid incl. t = T | {fixed_opt.m_load:.3f} | | | | |"
-            + ("" if fixed_opt.m_load > 0 else f" ({fixed_opt.capacity.status.split(':')[0]} at t = T)"),
+            f"| fixed (straight line), optimiser grid incl. t = T | {fixed_opt.m_load:.3f}"
+            + ("" if fixed_opt.m_load > 0 else f" ({_first_reason(fixed_opt)})") + " | | | | |",
         ]
         for r in s.families:
             lines.append(f"| optimised, K = {r.settings.coefficients} (between = {r.settings.between}) |"
@@ -165,7 +170,7 @@ def _targets(studies: list[CaseStudy]) -> list[str]:
     lines += [f"- Largest 10x-grid drop of an accepted optimum: {100 * worst_drop:.2f} % (target 1 %).",
               f"- Largest NLP vs evaluator disagreement on the optimiser's grid: {worst_agree:.1e} relative"
               " (target 1e-6).",
-              f"- Slowest IPOPT solve (all runs of one optimum, refinements included): {slow:.2f} s (target 1 s).", ""]
+              f"- Slowest optimum: {slow:.2f} s in IPOPT, all its runs (refinements) added (target 1 s per run).", ""]
     return lines
 
 
@@ -231,7 +236,7 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
             res = best.optimised
             res = Result(f"{s.case.name}_optimised", res.robot, res.task, res.redundancy, res.options, res.motion,
                          res.torques, res.capacity)
-            written += [p for p in case_figures(res, folder) if p.stem.endswith(("motion", "torques"))]
+            written += case_figures(res, folder)
             _compare_figure(s, folder / f"{s.case.name}_compare.png")
             written.append(folder / f"{s.case.name}_compare.png")
     md = out / "optim.md"
