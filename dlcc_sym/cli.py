@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into head & co.
         sys.stderr.close()
         return 0
-    except DlccError as exc:
+    except (DlccError, OSError) as exc:  # our errors, and files that cannot be read or written
         if args.debug:
             raise
         print(f"dlcc: error: {exc}", file=sys.stderr)

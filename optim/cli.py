@@ -29,7 +29,7 @@ def _optimize(args: argparse.Namespace) -> int:
     for case in cases:
         options = Options(counted=args.counted, trial_load=case.options.trial_load,
                           singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-        if args.grid:
+        if args.grid is not None:
             import dataclasses
 
             case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))

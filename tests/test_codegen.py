@@ -111,8 +111,8 @@ def test_paper_cases_agree(cases, name):
 
 
 @needs_cc
-@pytest.mark.parametrize("seed", [1, 2])
-@pytest.mark.parametrize("maker", ["two_link", "three_link", "elbow_tool_n3"])
+@pytest.mark.parametrize(("maker", "seed"), [("two_link", 1), ("two_link", 2), ("three_link", 1), ("three_link", 2),
+                                             ("elbow_tool_n3", None)])
 def test_random_robots_agree(maker, seed):
     rng = np.random.default_rng(seed)
     if maker == "two_link":
@@ -120,9 +120,7 @@ def test_random_robots_agree(maker, seed):
     elif maker == "three_link":
         robot, task, red = three_link_case(rng)
     else:
-        if seed == 2:
-            pytest.skip("one fixed elbow/tool case")
-        robot, task, red = elbow_tool_case_n3()
+        robot, task, red = elbow_tool_case_n3()  # one fixed elbow/tool case
     structure, args = inputs(robot, task, red)
     out_c = codegen.compiled(structure)(**args)
     out_v = as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args))

@@ -119,3 +119,34 @@ def test_task_rejects_bad_coefficients(cases):
     with pytest.raises(ParameterError, match="coefficients"):
         Task(waypoints=cases["case2"].task.waypoints, durations=(2.0,), correction=PathCorrection(2),
              coefficients=((0.0,), (0.0,)))
+
+
+def test_optimize_command_writes_its_report(tmp_path, capsys):
+    import json
+
+    from dlcc_sym.cli import main
+
+    rc = main(["optimize", "--case", "case2", "-K", "2", "--no-bound", "--no-plots", "--quiet", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "case2" in out
+    doc = json.loads((tmp_path / "optim" / "results.json").read_text())
+    (case,) = doc["cases"]
+    best = case["optimised"][0]
+    assert best["m_load_kg"] >= case["fixed_paper_grid"]["m_load_kg"] * 0.999
+    assert len(best["coefficients"]) == 2 and len(best["coefficients"][0]) == 2
+    assert len(best["q"]) == len(best["t"]) and "qddot" in best
+    assert (tmp_path / "optim.md").read_text().startswith("# Optimising")
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["optimize", "--grid", "0"], "grid must be a whole number"),
+    (["optimize", "-K", "0"], "coefficients must be a whole number"),
+    (["codegen", "--out", "/proc/dlcc-cannot-write-here"], "No such file or directory"),
+])
+def test_bad_command_lines_end_with_one_clear_line(argv, message, capsys, tmp_path):
+    from dlcc_sym.cli import main
+
+    rc = main([*argv, "--out", str(tmp_path)] if argv[0] == "optimize" else argv)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("dlcc: error:") and message in err and "Traceback" not in err
