@@ -10,7 +10,6 @@ point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_
 from __future__ import annotations
 
 import dataclasses
-import logging
 import time
 from dataclasses import dataclass, field
 
@@ -23,8 +22,6 @@ from dlcc_sym.errors import DlccError, ParameterError
 from dlcc_sym.evaluate import Options, Result, evaluate, get_model, structure_of
 from dlcc_sym.robot import Robot
 from dlcc_sym.trajectory import Task, start_configuration
-
-log = logging.getLogger("dlcc")
 
 
 class OptimError(DlccError):
