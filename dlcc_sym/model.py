@@ -142,7 +142,8 @@ class Model:
         xdd = ca.SX.zeros(self.nx)
         start = 0
         for i in range(self.structure.segments):
-            s, ds, dds = profile(self.structure.time_law, (t - start) / d[i])
+            s, ds, dds = profile(self.structure.time_law, (t - start) / d[i],
+                                 last=i == self.structure.segments - 1)
             delta = w[:, i + 1] - w[:, i]
             x = x + s * delta
             xd = xd + ds / d[i] * delta

@@ -30,9 +30,10 @@ def substeps(m: int) -> int:
 
 
 # ------------------------------------------------------------------------------------------ time law, reference
-def profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates zero there."""
-    inside = (tau >= 0) & (tau <= 1)
+def profile(law: str, tau: np.ndarray, last: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates zero there
+    (and at tau = 1 unless it is the last segment: a waypoint instant belongs to the next segment)."""
+    inside = (tau >= 0) & ((tau <= 1) if last else (tau < 1))
     x = np.clip(tau, 0.0, 1.0)
     if law == "linear":
         s, ds, dds = x, np.ones_like(x), np.zeros_like(x)
@@ -54,9 +55,9 @@ def profile(law: str, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
 
 
-def _rate(law: str, tau: float) -> float:
+def _rate(law: str, tau: float, last: bool = True) -> float:
     """ds/dtau of `profile` at one scalar tau (the integrator's hot path)."""
-    if not 0.0 <= tau <= 1.0:
+    if not (0.0 <= tau <= 1.0 if last else 0.0 <= tau < 1.0):
         return 0.0
     if law == "linear":
         return 1.0
@@ -77,7 +78,7 @@ def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray) -> tuple[np
     xdd = np.zeros_like(x)
     start = 0.0
     for i in range(d.size):
-        s, ds, dds = profile(law, (t - start) / d[i])
+        s, ds, dds = profile(law, (t - start) / d[i], last=i == d.size - 1)
         delta = w[:, i + 1] - w[:, i]
         x = x + s[:, None] * delta
         xd = xd + (ds / d[i])[:, None] * delta
@@ -258,7 +259,7 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
         # scalar versions of `reference` and `Kinematics.jacobian`: one point per call, so no batching overhead
         rhs[:-1] = 0.0
         for i in range(d.size):
-            rhs[:-1] += _rate(law, (ti - starts[i]) / d[i]) * deltas[i]
+            rhs[:-1] += _rate(law, (ti - starts[i]) / d[i], i == d.size - 1) * deltas[i]
         phi = np.cumsum(q[2:])[1:]
         tail_s = np.cumsum((L * np.sin(phi))[::-1])[::-1]
         tail_c = np.cumsum((L * np.cos(phi))[::-1])[::-1]

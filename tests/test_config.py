@@ -452,6 +452,8 @@ def test_interior_waypoints_rest_except_with_linear():
         for t in (1.0 - 1e-9, 1.0, 1.0 + 1e-9):
             xd = np.asarray(ref(t, w, d)[1]).ravel()
             if law == "linear":
-                assert np.max(np.abs(xd)) > 0.1
+                # the rate of the segment the instant belongs to: the first before t = 1, the second from t = 1 on
+                seg = 0 if t < 1.0 else 1
+                assert np.allclose(xd, (w[:, seg + 1] - w[:, seg]) / d[seg], atol=1e-12)
             else:
                 assert np.max(np.abs(xd)) < 1e-6

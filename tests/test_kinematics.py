@@ -157,3 +157,18 @@ def test_start_configuration_keeps_summed_angles():
     p = robot.parameter_vector()
     q0 = start_configuration(model, p, task)
     assert np.allclose(np.asarray(model.kinematics(q0, p)[0]).ravel(), task.waypoints[0], atol=1e-10)
+
+
+def test_waypoint_instant_counted_once(cases):
+    """A straight line split into two collinear halves under the linear law is the same motion as the unsplit
+    line: at the shared waypoint instant only one segment's velocity may count (it was once counted twice)."""
+    import dataclasses
+
+    c = cases["case2"]
+    w0, w1 = np.array(c.task.waypoints[0]), np.array(c.task.waypoints[1])
+    whole = dataclasses.replace(c.task, time_law="linear")
+    split = dataclasses.replace(whole, waypoints=(tuple(w0), tuple((w0 + w1) / 2), tuple(w1)), durations=(1.0, 1.0))
+    a, b = (evaluate(c.robot, t, c.redundancy) for t in (whole, split))
+    assert np.allclose(a.motion.qdot, b.motion.qdot, atol=1e-9)
+    assert np.allclose(a.motion.q, b.motion.q, atol=1e-9)
+    assert b.motion.residual.max() < 1e-10
