@@ -28,3 +28,44 @@ def free_base_bound(robot: Robot, task: Task, redundancy: Redundancy, options: O
         start = refit(PathCorrection(base.coefficients, base.free_end), warm.coefficients,
                       PathCorrection(k, base.free_end))
     return optimize(robot, task, redundancy, options, settings, warm=start, progress=progress)
+
+
+def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Options) -> tuple[float, list[str]]:
+    """An upper bound on m_load for every resolution that keeps the start configuration, from t = 0 alone.
+
+    At t = 0 the robot is at rest (every correction has zero rate there) in the given start pose, and the end
+    effector's acceleration is the path's. The only freedom left is the redundancy variables' acceleration z, and
+    qddot = J_a⁻¹ [Xddot_e(0); z; 0] is affine in z, so the torques are too: the largest load coefficient C with
+    T− <= tau_nl(z) + C·tau_l <= T+ and T− <= tau_nl(z) <= T+ (zero speed: T± = ±T_s) for every counted motor is a
+    small linear programme in (z, C). Returns (bound in kg, the motors at their limit in the solution).
+    """
+    import casadi as ca
+    import numpy as np
+
+    from dlcc_sym.evaluate import get_model, structure_of
+    from dlcc_sym.trajectory import start_configuration
+
+    model = get_model(structure_of(robot, task, redundancy))
+    p = robot.parameter_vector()
+    q0 = start_configuration(model, p, task)
+    _, _, xdd = (np.asarray(v).ravel() for v in model.reference(0.0, task.waypoint_matrix(),
+                                                                  np.array(task.durations)))
+    z = ca.SX.sym("z", model.nx - 2)
+    c = ca.SX.sym("C")
+    ja = ca.Function("ja", [model.q, model.params.p], [model.ja])(q0, p)
+    qdd = ca.solve(ja, ca.vertcat(ca.DM(xdd[:2]), z, 0))
+    zero = np.zeros(model.nq)
+    tau_nl = model.dynamics(q0, zero, qdd, p, robot.ee_mass)[0]
+    tau_l = model.dynamics(q0, zero, qdd, p, robot.ee_mass + options.trial_load)[0] - tau_nl
+    counted = np.flatnonzero(options.counted_mask(robot.n))
+    ts = robot.motor_vectors()[0][counted]
+    g = ca.vertcat((tau_nl[counted] + c * tau_l[counted]) / ts, tau_nl[counted] / ts)
+    solver = ca.nlpsol("start_bound", "ipopt", {"x": ca.vertcat(z, c), "f": -c, "g": g},
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+    cap = 1e6 / options.trial_load
+    sol = solver(x0=np.zeros(model.nx - 1), lbx=[-np.inf] * (model.nx - 2) + [0.0],
+                 ubx=[np.inf] * (model.nx - 2) + [cap], lbg=-1.0, ubg=1.0)
+    gv = np.asarray(sol["g"]).ravel()[: len(counted)]
+    names = robot.joint_names()
+    active = [names[j] for j, v in zip(counted, gv, strict=True) if abs(abs(v) - 1) < 1e-6]
+    return float(sol["x"][-1]) * options.trial_load, active

@@ -20,14 +20,20 @@ def _optimize(args: argparse.Namespace) -> int:
     if args.config:
         cases = [config.load(Path(args.config))]
         out = Path(args.out) if args.out else Path(args.config).parent / f"{Path(args.config).stem}_optim"
+        source = f"`{args.config}`"
     else:
         cases = [c for c in paper_cases() if args.case in ("all", c.name)]
         out = Path(args.out or "reports")
+        source = "the paper preset"
+    counted = args.counted or "arm+wheels"
     base = OptimSettings(free_end=not args.fixed_end, bound=args.bound, between=args.between, starts=args.starts)
     progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
     studies = []
     for case in cases:
-        options = Options(counted=args.counted, trial_load=case.options.trial_load,
+        if args.config and args.counted is None and case.options.counted != counted:
+            print(f"  note: optimising with {counted} counted (the config counts {case.options.counted});"
+                  " --counted chooses", file=sys.stderr)
+        options = Options(counted=counted, trial_load=case.options.trial_load,
                           singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
         if args.grid is not None:
             import dataclasses
@@ -36,9 +42,16 @@ def _optimize(args: argparse.Namespace) -> int:
         studies.append(study(case, options, args.coefficients, base, bound=not args.no_bound,
                              search_evaluations=args.search, progress=progress))
     print(table(studies))
-    written = write(studies, base, out, plots=not args.no_plots)
+    written = write(studies, base, out, plots=not args.no_plots, source=source)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+def _non_negative(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
 
 
 def register(subparsers: Any) -> None:
@@ -51,14 +64,14 @@ def register(subparsers: Any) -> None:
     p.add_argument("--coefficients", "-K", type=int, nargs="+", default=[4, 8, 12],
                    help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12)")
     p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
-    p.add_argument("--counted", default="arm+wheels", choices=("arm", "arm+wheels"),
+    p.add_argument("--counted", default=None, choices=("arm", "arm+wheels"),
                    help="motors that limit the load (default: arm+wheels; with 'arm' the base pushes for free)")
     p.add_argument("--grid", type=int, help="grid points (default: the task's)")
     p.add_argument("--between", type=int, default=1, help="constraint points inside every interval (default 1)")
     p.add_argument("--bound", type=float, default=1.0, help="box on the coefficients, m or rad (default 1)")
     p.add_argument("--starts", type=int, default=1, help="IPOPT runs: the straight line, then random starts")
     p.add_argument("--no-bound", action="store_true", help="skip the free-base bound")
-    p.add_argument("--search", type=int, default=0, metavar="N",
+    p.add_argument("--search", type=_non_negative, default=0, metavar="N",
                    help="also run a derivative-free search with N evaluations (first K)")
     p.add_argument("--out", help="report directory (default: reports, or <config>_optim next to a config)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")

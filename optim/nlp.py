@@ -46,6 +46,7 @@ class OptimSettings:
     max_drop : largest accepted relative loss of m_load from the optimiser's grid to the 10x finer grid.
     max_between : the most constraint points per interval the refinement goes to.
     max_iter : IPOPT iteration limit.
+    max_seconds : IPOPT wall-time limit per run, s.
     """
 
     coefficients: int = 4
@@ -58,6 +59,7 @@ class OptimSettings:
     starts: int = 1
     seed: int = 0
     max_iter: int = 500
+    max_seconds: float = 120.0
     vary: tuple[str, ...] | None = None
     max_drop: float = 0.01
     max_between: int = 7
@@ -137,6 +139,9 @@ class LoadNLP:
         self.r, self.k = model.nx - 2, settings.coefficients
         p = ca.DM(robot.parameter_vector())
         self.q0 = start_configuration(model, robot.parameter_vector(), self.task)
+        start_ratio = float(model.kinematics(self.q0, robot.parameter_vector())[7])
+        # the start pose is fixed: a margin above its own ratio would make every resolution infeasible
+        self.det_margin = min(settings.det_margin, 0.5 * start_ratio)
         self.times = times = self.task.times()
         npts, nq, sub = len(times), model.nq, settings.substeps
         w = ca.DM(self.task.waypoint_matrix())
@@ -209,7 +214,7 @@ class LoadNLP:
         x = ca.vertcat(ca.vec(c), load, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
         self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
                                    -(1 - settings.speed_margin) * np.ones(g_speed.numel()),
-                                   settings.det_margin * np.ones(g_det.numel())])
+                                   self.det_margin * np.ones(g_det.numel())])
         self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.zeros(g_tau.numel()),
                                    (1 - settings.speed_margin) * np.ones(g_speed.numel()),
                                    np.inf * np.ones(g_det.numel())])
@@ -225,7 +230,8 @@ class LoadNLP:
         self.lbx = np.concatenate([-box, [0.0], -np.inf * np.ones(rest)])
         self.ubx = np.concatenate([box, [np.inf], np.inf * np.ones(rest)])
         opts = {"ipopt.print_level": 5 if settings.verbose else 0, "print_time": False,
-                "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10,
+                "ipopt.max_iter": settings.max_iter, "ipopt.max_wall_time": settings.max_seconds,
+                "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10,
                 "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive",
                 # AMF ordering without MUMPS scaling: ~35 % less time per iteration on these banded KKT systems
                 "ipopt.mumps_pivot_order": 2, "ipopt.mumps_scaling": 0}
@@ -350,6 +356,11 @@ def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Op
                      f"m_load {load:.4f} kg (evaluator {checked:.4f} kg)")
         if ok and (best is None or checked > best[0]):
             best = (checked, c, load)
+    if best is None and fixed.m_load > 0:
+        # no run converged, but the straight line (c = 0) is itself a member of the family: report it
+        best = (fixed.m_load, zero, fixed.m_load)
+        if progress:
+            progress(f"no IPOPT run converged ({', '.join(sorted(set(statuses)))}): keeping the straight line")
     if best is None or max(best[0], fixed.m_load) <= 0:
         raise OptimError(_infeasible_message(fixed, statuses))
     checked, c, load = best

@@ -150,3 +150,23 @@ def test_bad_command_lines_end_with_one_clear_line(argv, message, capsys, tmp_pa
     err = capsys.readouterr().err
     assert rc == 2
     assert err.startswith("dlcc: error:") and message in err and "Traceback" not in err
+
+
+def test_start_bound_caps_every_resolution(cases):
+    """At t = 0 the robot rests in the kept start pose: a linear programme in the redundancy accelerations bounds
+    every resolution's load. Case 1's optimum is limited exactly there (joint 1 and both wheels), Case 2's later."""
+    from optim.bound import start_bound
+
+    c1 = cases["case1"]
+    bound1, active = start_bound(c1.robot, c1.task, c1.redundancy, WHEELS)
+    best1 = optimize(c1.robot, c1.task, c1.redundancy, WHEELS, OptimSettings(coefficients=12))
+    assert best1.m_load == pytest.approx(bound1, rel=1e-6)
+    assert set(active) == {"joint1", "wheel_right", "wheel_left"}
+    c2 = cases["case2"]
+    bound2, _ = start_bound(c2.robot, c2.task, c2.redundancy, WHEELS)
+    best2 = optimize(c2.robot, c2.task, c2.redundancy, WHEELS, OptimSettings(coefficients=4))
+    assert best2.m_load < bound2
+    # and the straight line's own first point never beats the bound
+    for c, b in ((c1, bound1), (c2, bound2)):
+        first = evaluate(c.robot, dataclasses.replace(c.task, grid=1), c.redundancy, WHEELS)
+        assert first.m_load <= b * (1 + 1e-9)
