@@ -160,5 +160,6 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     c_min = float(lo[:, cols][good].max()) if good.any() else 0.0
     m_load = c_max * trial_load if c_min <= c_max else 0.0
     j = int(cols[jj])
-    lim = Limiting(j, joint_names[j], int(k), float(t[k]), (float(tip[k, 0]), float(tip[k, 1])))
+    lim = None if math.isinf(c_max) else Limiting(j, joint_names[j], int(k), float(t[k]),
+                                                  (float(tip[k, 0]), float(tip[k, 1])))
     return Capacity(m_load, c_max, c_min, trial_load, allowable, code, counted, lim, unrealizable)

@@ -52,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("paper", help="reproduce the paper's two case studies (tables, JSON, figures)")
     p.add_argument("--out", default="reports", help="report directory (default: reports)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures and paper.md")
-    p.add_argument("--json", metavar="-", help="'-': print the JSON results on stdout instead of writing files")
+    p.add_argument("--json", metavar="-", choices=["-"],
+                   help="'-': print the JSON results on stdout instead of writing files")
     p.set_defaults(func=_paper)
     for register in _COMMANDS:
         register(sub)

@@ -1,4 +1,4 @@
-"""CLI commands of the code generator: `dlcc codegen --out DIR [--case case1|case2]` and `dlcc bench`."""
+"""CLI commands of the code generator: `dlcc codegen [CONFIG] --out DIR [--case case1|case2]` and `dlcc bench`."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import argparse
 import logging
 import sys
 from pathlib import Path
+
+from .errors import ParameterError
 
 
 def _show_warnings() -> None:
@@ -25,7 +27,14 @@ def _codegen(args: argparse.Namespace) -> int:
     from .presets import paper_cases
     from .trajectory import start_configuration
 
-    case = {c.name: c for c in paper_cases()}[args.case]
+    if not args.out.strip():
+        raise ParameterError("--out: give a directory to write the C sources into")
+    if args.config:
+        from . import config
+
+        case = config.load(Path(args.config))
+    else:
+        case = {c.name: c for c in paper_cases()}[args.case]
     structure = structure_of(case.robot, case.task, case.redundancy)
     p = case.robot.parameter_vector()
     stall, no_load = case.robot.motor_vectors()
@@ -34,7 +43,8 @@ def _codegen(args: argparse.Namespace) -> int:
                    trial_load=case.options.trial_load, stall=stall, no_load=no_load,
                    counted=case.options.counted_mask(case.robot.n), singular_tol=case.options.singular_tol,
                    residual_tol=case.options.residual_tol)
-    written = export(Path(args.out), kernels_for(structure), example, case_name=f"paper {case.name}")
+    label = f"config {args.config}" if args.config else f"paper {case.name}"
+    written = export(Path(args.out), kernels_for(structure), example, case_name=label)
     print("wrote " + ", ".join(str(w) for w in written))
     print(f"build and run: make -C {args.out} && {Path(args.out) / 'example'}")
     return 0
@@ -49,6 +59,8 @@ def _bench(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     _show_warnings()
     p = subparsers.add_parser("codegen", help="export the generated C library, a Makefile and an example main.c")
+    p.add_argument("config", nargs="?", help="a config file (docs/config.md) whose model to export; default: a paper"
+                                             " case")
     p.add_argument("--out", required=True, help="directory to write the sources into")
     p.add_argument("--case", choices=("case1", "case2"), default="case1",
                    help="paper case whose model structure (and inputs, in main.c) to export (default case1)")

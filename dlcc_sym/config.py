@@ -205,8 +205,9 @@ def from_dict(data: dict[str, Any], *, name: str = "case") -> Case:
     """Check a parsed config (the dict `tomllib` gives) and build the Case."""
     root = _Table(data, "", ROOT_KEYS)
     case_name = root.string("name", "the case name", name)
-    if not case_name.strip() or "\n" in case_name:
-        raise ConfigError("name: must be a non-empty single line")
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", case_name):
+        # it names the output files: no path separators, no spaces
+        raise ConfigError(f"name: {case_name!r} must be letters, digits, '_', '-' or '.' (it names the output files)")
     title = root.string("title", "a one-line description", case_name)
     links, ee_mass = _arm(root.raw("arm", "the [arm] table with its links"))
     n = len(links)

@@ -40,8 +40,9 @@ class Options:
     def __post_init__(self) -> None:
         if self.counted not in COUNTED:
             raise ParameterError(f"counted must be one of {COUNTED}, got {self.counted!r}")
-        if not (np.isfinite(self.trial_load) and self.trial_load > 0):
-            raise ParameterError(f"trial_load must be a positive mass in kg, got {self.trial_load!r}")
+        if not (np.isfinite(self.trial_load) and 1e-3 <= self.trial_load <= 1e6):
+            # tau_l = tau(m_ee + m_l) − tau(m_ee) loses its digits for a trial load far below the robot's masses
+            raise ParameterError(f"trial_load must be a mass between 1e-3 and 1e6 kg, got {self.trial_load!r}")
         if not (0 <= self.singular_tol < 1):
             raise ParameterError(f"singular_tol must lie in [0, 1), got {self.singular_tol!r}")
         if not self.residual_tol > 0:

@@ -18,6 +18,9 @@ from .errors import ParameterError, TaskError
 from .model import Model
 from .timelaw import check_time_law
 
+MIN_DURATION, MAX_DURATION = 1e-6, 1e6
+"""s: a segment shorter than a microsecond overflows the accelerations (1/T²) into inf and NaN."""
+
 
 @dataclass(frozen=True)
 class Task:
@@ -31,7 +34,8 @@ class Task:
     grid : number of grid points m; t_k = (k−1)·T/m, k = 1..m (the paper's A-7 grid, excluding t = T), or
         k·T/(m−1) with include_end.
     heading0 : rad, base heading theta0 at the start (the start configuration is otherwise solved for).
-    elbow : +1 or −1, the sign of the distal joint angles in the start configuration (the elbow branch).
+    elbow : +1 or −1, the sign of theta2 in the start configuration (the elbow branch); an error if the start task
+        vector has no configuration on that branch.
     q0 : the start configuration, if given instead of solved for; it must satisfy the task at t = 0.
     include_end : put the last grid point at t = T.
     correction : an optional smooth offset of the redundancy variables (see `correction.PathCorrection`).
@@ -62,8 +66,9 @@ class Task:
         if len(self.durations) != len(wp) - 1:
             raise ParameterError(f"durations: give one per segment ({len(wp) - 1}), got {len(self.durations)}")
         for i, d in enumerate(self.durations):
-            if not (math.isfinite(d) and d > 0):
-                raise ParameterError(f"durations[{i}] must be a positive finite time in s, got {d}")
+            if not (math.isfinite(d) and MIN_DURATION <= d <= MAX_DURATION):
+                raise ParameterError(f"durations[{i}] must be a time between {MIN_DURATION:g} and {MAX_DURATION:g} s,"
+                                     f" got {d}")
         check_time_law(self.time_law)
         if isinstance(self.grid, bool) or not isinstance(self.grid, int) or self.grid < 1:
             raise ParameterError(f"grid must be a whole number of points >= 1, got {self.grid!r}")
@@ -110,7 +115,8 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     """The configuration q0 that meets the task vector at t = 0 with the given heading (or checks task.q0).
 
     Solved by damped Gauss–Newton on h(q) = X(0) over all joints but theta0, from several starting guesses on the
-    requested elbow branch. Raises TaskError naming how far the closest configuration misses.
+    requested elbow branch. Raises TaskError naming how far the closest configuration misses, or that only the
+    other elbow branch meets the task.
     """
     x0 = np.asarray(task.waypoints[0], dtype=float)
     kin = model.kinematics
@@ -128,11 +134,16 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     best: tuple[float, np.ndarray] | None = None
     found = []
     n = model.n
-    for spread in (1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9):
+    def on_branch(q: np.ndarray) -> bool:
+        return n < 2 or q[4] * task.elbow >= 0
+
+    seeds = [(spread, shoulder) for shoulder in (0.0, np.pi / 2, -np.pi / 2, np.pi)
+             for spread in (1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9)]
+    for spread, shoulder in seeds:
         q = np.zeros(model.nq)
         q[2] = task.heading0
         q[4:] = task.elbow * spread
-        q[3] = -task.elbow * spread / 2
+        q[3] = shoulder - task.elbow * spread / 2
         q[0:2] = x0[0:2] - np.asarray(kin(q, p)[1]).ravel()  # with F at the origin, put the tip on target
         for _ in range(100):
             res = np.asarray(kin(q, p)[0]).ravel() - x0
@@ -152,7 +163,7 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
             best = (miss, q.copy())
         if miss < 1e-10:
             found.append(q.copy())
-            if n < 2 or np.all(np.sign(q[4:]) * task.elbow >= 0):
+            if on_branch(q):
                 break
     if not found:
         assert best is not None
@@ -161,8 +172,12 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
         i = int(np.argmax(np.abs(res)))
         raise TaskError(f"the start task vector is unreachable: the closest configuration misses "
                         f"{model.task_labels[i]} by {abs(res[i]):.4g} (arm reach {_reach(p, n):.4g} m)")
-    preferred = [q for q in found if n < 2 or np.all(np.sign(q[4:]) * task.elbow >= 0)]
-    return (preferred or found)[0]
+    preferred = [q for q in found if on_branch(q)]
+    if not preferred:
+        raise TaskError(f"no start configuration on the elbow = {task.elbow:+d} branch (theta2 "
+                        f"{'>=' if task.elbow > 0 else '<='} 0) meets the start task vector; one with theta2 = "
+                        f"{np.degrees(found[0][4]):.1f} deg does: set elbow = {-task.elbow:+d}")
+    return preferred[0]
 
 
 def _reach(p: np.ndarray, n: int) -> float:

@@ -65,12 +65,21 @@ def test_limiting_joint_sits_on_its_motor_line(cases, name):
     assert np.any((tau_more[:, arm] > tor.upper[:, arm]) | (tau_more[:, arm] < tor.lower[:, arm]))
 
 
-def test_wheels_counted_never_raise_capacity(cases):
+def test_weak_wheel_motors_can_decide_the_load(cases):
+    """Counted wheels matter once their motors are weak: a wheel then limits, below the arm-only value, and the
+    limiting wheel's torque sits on its motor line."""
+    from dlcc_sym import Motor
+
     c = cases["case2"]
-    arm = evaluate(c.robot, c.task, c.redundancy, Options(counted="arm"))
-    both = evaluate(c.robot, c.task, c.redundancy, Options(counted="arm+wheels"))
-    assert both.m_load <= arm.m_load + 1e-12
-    assert both.capacity.counted.sum() == c.robot.n + 2
+    weak = dataclasses.replace(c.robot, wheel_motors=(Motor(12.0, 25.0), Motor(12.0, 25.0)))
+    arm = evaluate(weak, c.task, c.redundancy, Options(counted="arm"))
+    both = evaluate(weak, c.task, c.redundancy, Options(counted="arm+wheels"))
+    lim = both.capacity.limiting
+    assert lim.joint_name.startswith("wheel")
+    assert both.m_load < arm.m_load
+    tau = both.torques.tau_nl[lim.k, lim.joint] + both.m_load * both.torques.tau_l[lim.k, lim.joint]
+    edge = min(abs(tau - both.torques.upper[lim.k, lim.joint]), abs(tau - both.torques.lower[lim.k, lim.joint]))
+    assert edge < 1e-9
 
 
 @pytest.mark.parametrize("make", [three_link_case, elbow_tool_case_n3])

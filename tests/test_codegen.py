@@ -293,3 +293,20 @@ def test_structurally_zero_outputs_stay_in_place(cases, law):
     out_ref = as_arrays(get_model(structure).trajectory(task.grid)(**args))
     for k in ("qdot", "qddot", "tau_nl", "tau_l"):
         assert np.allclose(out_c[k], out_ref[k], rtol=1e-10, atol=1e-10), k
+
+
+@needs_cc
+def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
+    """`dlcc codegen CONFIG` exports that config's model; its example prints the m_load that `dlcc run` computes."""
+    from pathlib import Path
+
+    from dlcc_sym import config
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "three_link.toml"
+    assert cli_main(["codegen", str(path), "--out", str(tmp_path / "c")]) == 0
+    subprocess.run(["make", "-s", "-C", str(tmp_path / "c")], check=True, capture_output=True)
+    out = subprocess.run([str(tmp_path / "c" / "example")], check=True, capture_output=True, text=True).stdout
+    printed = float(out.split()[1])
+    capsys.readouterr()
+    expected = config.run(config.load(path)).m_load
+    assert printed == pytest.approx(expected, rel=1e-12)

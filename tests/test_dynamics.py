@@ -324,7 +324,8 @@ def test_wheel_speeds_from_own_kinematics(n: int) -> None:
         th0, w0 = q[2], qd[2]
         e = np.array([np.cos(th0), np.sin(th0)])
         nu = np.array([-np.sin(th0), np.cos(th0)])
-        g_dot = qd[:2] + robot.base.l0 * w0 * nu  # d/dt (F − l0 e)
+        g_dot = qd[:2] - robot.base.l0 * w0 * nu  # d/dt (F − l0 e) = Ḟ − l0 θ̇0 ν
+        assert abs(g_dot @ nu) < 1e-12 * max(1.0, float(np.abs(qd).max()))  # on the manifold: no side slip
         b, r = robot.base.half_track, robot.base.wheel_radius
         right = (g_dot + b * w0 * e) @ e / r  # d/dt (G − b ν) = Ġ + b θ̇0 e
         left = (g_dot - b * w0 * e) @ e / r

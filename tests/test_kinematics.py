@@ -172,3 +172,20 @@ def test_waypoint_instant_counted_once(cases):
     assert np.allclose(a.motion.qdot, b.motion.qdot, atol=1e-9)
     assert np.allclose(a.motion.q, b.motion.q, atol=1e-9)
     assert b.motion.residual.max() < 1e-10
+
+
+def test_elbow_branch_is_kept_or_refused(cases):
+    """Case 1 turned around (heading 180 deg) is the mirror-free same problem: it must find theta2 = +120 deg again
+    and carry the same load; asking Case 2 for the other elbow branch, which its beta rules out, is an error."""
+    import dataclasses
+
+    from dlcc_sym import TaskError
+
+    c = cases["case1"]
+    turned = dataclasses.replace(c.task, heading0=np.pi)
+    res = evaluate(c.robot, turned, c.redundancy)
+    assert res.motion.q[0, 4] == pytest.approx(np.radians(120), abs=1e-12)
+    assert res.m_load == pytest.approx(evaluate(c.robot, c.task, c.redundancy).m_load, rel=1e-9)
+    c2 = cases["case2"]
+    with pytest.raises(TaskError, match="elbow = -1 branch"):
+        evaluate(c2.robot, dataclasses.replace(c2.task, elbow=-1), c2.redundancy)
