@@ -43,6 +43,7 @@ def _sensitivity() -> list[tuple[str, float, float]]:
         run(f"{law} time law", lambda r, t, o, law=law: (r, dataclasses.replace(t, time_law=law), o))
     run("k1 = 136.22 N·m (other reading)", lambda r, t, o: (
         dataclasses.replace(r, arm_motors=(Motor(136.22, 3.5),) * 2), t, o))
+    run("grid of 400 points (10x)", lambda r, t, o: (r, dataclasses.replace(t, grid=400), o))
     run("grid includes t = T (41 points)", lambda r, t, o: (r, dataclasses.replace(t, grid=41, include_end=True), o))
     run("wheel motors counted too", lambda r, t, o: (r, t, dataclasses.replace(o, counted="arm+wheels")))
     return rows
@@ -113,9 +114,12 @@ def write_paper_report(path: Path, results: list[Result]) -> Path:
             f"   from (0.5, 0) to (1.5, 0.75) m; the paper's limiting point (1.276, 0.612) m lies {off * 1000:.0f} mm",
             "   from that line, so the paper's trajectory (or its printout) is not exactly the one it states. Ours",
             f"   lies on the line ({_line_offset(c1, c1.capacity.limiting.ee_xy):.1e} m off).",
-            "4. **Where the limit falls.** Case 1's limit is at the last grid point, where the arm is nearly",
-            "   straight and the elbow must turn fast; Case 2's is early in the motion, where the cubic law's",
-            "   acceleration is largest (the paper reports the very first point).",
+            "4. **Where the limit falls, and the grid.** Case 1's limit is at the last grid point, where the arm is",
+            "   nearly straight and the elbow must turn fast: the path ends in a singular pose (the arm exactly",
+            "   straight at t = T), so Case 1's value depends on how close the grid gets to T (see the 400-point",
+            "   and the t = T rows below: it falls towards 0). The paper's 40-point grid, which stops at 1.95 s, is",
+            "   part of what its number means. Case 2's limit is early in the motion, where the cubic law's",
+            "   acceleration is largest (the paper reports the very first point), and does not move with the grid.",
         ]
     rows = _sensitivity()
     lines += [

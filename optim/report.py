@@ -300,13 +300,16 @@ def _optim_dict(r: OptimResult) -> dict[str, Any]:
 
 
 def table(studies: list[CaseStudy]) -> str:
-    head = f"{'case':<8} {'family':<22} {'fixed [kg]':>11} {'optimised [kg]':>15} {'K':>3} {'bound [kg]':>11}"
+    w = max([8] + [len(s.case.name) for s in studies])
+    f = max([22] + [len(s.case.redundancy.name) for s in studies])
+    head = (f"{'case':<{w}} {'family':<{f}} {'fixed [kg]':>11} {'optimised [kg]':>15} {'K':>3} {'free base':>11}"
+            f" {'start bound':>12}")
     rows = [head, "-" * len(head)]
     for s in studies:
         best = s.best
         bound = f"{s.bound.m_load:>11.3f}" if s.bound is not None else f"{'-':>11}"
-        rows.append(f"{s.case.name:<8} {s.case.redundancy.name:<22} {s.fixed_paper_grid.m_load:>11.3f}"
-                    f" {best.m_load:>15.3f} {best.settings.coefficients:>3} {bound}")
+        rows.append(f"{s.case.name:<{w}} {s.case.redundancy.name:<{f}} {s.fixed_paper_grid.m_load:>11.3f}"
+                    f" {best.m_load:>15.3f} {best.settings.coefficients:>3} {bound} {s.start_bound:>12.3f}")
     return "\n".join(rows)
 
 
