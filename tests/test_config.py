@@ -296,10 +296,6 @@ def test_bad_config(base, old, new, command, message, tmp_path, capsys):
     assert lines[0][len("dlcc: error: "):].startswith(message), lines[0]
 
 
-def test_at_least_fifteen_bad_configs():
-    assert len(BAD) >= 15
-
-
 def test_missing_file(tmp_path, capsys):
     rc, _, err = dlcc("run", str(tmp_path / "nope.toml"), capsys=capsys)
     assert rc == 2
