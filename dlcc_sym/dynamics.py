@@ -40,7 +40,7 @@ def arm_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> A
     par = geo.params
     omega, alpha = qd[2], qdd[2]
     a_joint = qdd[0:2]
-    a_com, a_next, omegas, alphas = [], [], [], []
+    a_com, alphas = [], []
     for i in range(n):
         omega = omega + qd[3 + i]
         alpha = alpha + qdd[3 + i]
@@ -48,10 +48,8 @@ def arm_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> A
         relative = alpha * normal(geo.phi[i]) - omega**2 * unit(geo.phi[i])
         a_com.append(a_joint + par.com[i] * relative)
         a_joint = a_joint + par.length[i] * relative
-        a_next.append(a_joint)
-        omegas.append(omega)
         alphas.append(alpha)
-    f = tip_mass * a_next[-1]
+    f = tip_mass * a_joint  # a_joint is now the tip's acceleration
     moment = ca.SX(0)
     taus = [None] * n
     for i in reversed(range(n)):

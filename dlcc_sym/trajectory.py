@@ -146,8 +146,9 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
         q[3] = shoulder - task.elbow * spread / 2
         q[0:2] = x0[0:2] - np.asarray(kin(q, p)[1]).ravel()  # with F at the origin, put the tip on target
         for _ in range(100):
-            res = np.asarray(kin(q, p)[0]).ravel() - x0
-            jac = np.asarray(kin(q, p)[5])[: model.nx][:, free]
+            out = kin(q, p)
+            res = np.asarray(out[0]).ravel() - x0
+            jac = np.asarray(out[5])[: model.nx][:, free]
             step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
             scale = min(1.0, 0.5 / max(np.max(np.abs(step)), 1e-300))
             q[free] += scale * step

@@ -349,25 +349,26 @@ def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Op
         statuses.append(status)
         iters.append(it)
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        checked = evaluate_with(robot, grid_task, redundancy, options, c).m_load if ok else 0.0
+        evaluated = evaluate_with(robot, grid_task, redundancy, options, c, name="optimised") if ok else None
+        checked = evaluated.m_load if evaluated is not None else 0.0
         history.append((i + 1, checked, status))
         if progress:
             progress(f"start {i + 1}/{settings.starts}: {status}, {it} iterations, {sec:.2f} s, "
                      f"m_load {load:.4f} kg (evaluator {checked:.4f} kg)")
-        if ok and (best is None or checked > best[0]):
-            best = (checked, c, load)
+        if evaluated is not None and (best is None or checked > best[0].m_load):
+            best = (evaluated, c, load)
     if best is None and fixed.m_load > 0:
         # no run converged, but the straight line (c = 0) is itself a member of the family: report it
-        best = (fixed.m_load, zero, fixed.m_load)
+        best = (fixed, zero, fixed.m_load)
         if progress:
             progress(f"no IPOPT run converged ({', '.join(sorted(set(statuses)))}): keeping the straight line")
-    if best is None or max(best[0], fixed.m_load) <= 0:
+    if best is None or max(best[0].m_load, fixed.m_load) <= 0:
         raise OptimError(_infeasible_message(fixed, statuses))
-    checked, c, load = best
-    if checked < fixed.m_load:
+    optimised, c, load = best
+    if optimised.m_load < fixed.m_load:
         # never worse than the start: the straight line is itself a member of the family (c = 0)
-        c, load = zero, fixed.m_load
-    optimised = evaluate_with(robot, grid_task, redundancy, options, c, name="optimised")
+        optimised, c, load = fixed, zero, fixed.m_load
+    optimised = dataclasses.replace(optimised, name="optimised")
     fine = evaluate_with(robot, fine_task, redundancy, options, c, name="optimised_fine")
     return OptimResult(settings, c, load, fixed, optimised, fine, seconds, statuses, iters, history)
 

@@ -3,18 +3,17 @@ ordinary evaluator's m_load, with the step size adapted by the 1/5 success rule.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from dlcc_sym.constraints import Redundancy
-from dlcc_sym.evaluate import Options, evaluate
+from dlcc_sym.evaluate import Options
 from dlcc_sym.robot import Robot
 from dlcc_sym.trajectory import Task
 
-from .nlp import OptimSettings, optimiser_task
+from .nlp import OptimSettings, evaluate_with, optimiser_task
 
 
 @dataclass(frozen=True)
@@ -34,8 +33,7 @@ def random_search(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
     shape = (r, settings.coefficients)
 
     def load(c: np.ndarray) -> float:
-        t = dataclasses.replace(grid_task, coefficients=tuple(map(tuple, c)))
-        return evaluate(robot, t, redundancy, options).m_load
+        return evaluate_with(robot, grid_task, redundancy, options, c).m_load
 
     start = time.perf_counter()
     best_c = np.zeros(shape)
