@@ -41,23 +41,22 @@ def interval_function(nj: int) -> ca.Function:
     a speed beyond no_load gives code OVERSPEED and c_hi = 0.
     """
     tau_nl, tau_l, w, ts, wnl = (ca.SX.sym(s, nj) for s in ("tau_nl", "tau_l", "speed", "stall", "no_load"))
-    upper = ts - ts / wnl * w  # T+
-    lower = -ts - ts / wnl * w  # T-
-    inside = ca.logic_and(tau_nl >= lower, tau_nl <= upper)
+    v = ts / wnl * w
+    to_upper = ts - v - tau_nl  # T+ − tau_nl
+    to_lower = -ts - v - tau_nl  # T− − tau_nl (always below to_upper: the band is 2·T_s wide)
     # a load torque below 1e-12 of the stall torque is rounding noise (e.g. where the path's acceleration is
     # exactly zero): treat it as zero, giving an unbounded C there rather than a meaningless 1e17
-    tiny = LOAD_TORQUE_EPS * ts
-    positive = tau_l > tiny
-    negative = tau_l < -tiny
-    a = (upper - tau_nl) / tau_l
-    b = (lower - tau_nl) / tau_l
-    hi = ca.if_else(positive, a, ca.if_else(negative, b, ca.if_else(inside, ca.inf, -ca.inf)))
-    lo = ca.if_else(positive, b, ca.if_else(negative, a, ca.if_else(inside, 0, ca.inf)))
-    lo = ca.fmax(lo, 0)
+    loaded = ca.fabs(tau_l) > LOAD_TORQUE_EPS * ts
+    inv = 1 / tau_l
+    a, b = to_upper * inv, to_lower * inv  # the band's ends in units of the load torque, in either order
+    inside = ca.logic_and(to_lower <= 0, to_upper >= 0)
+    # without load torque: C is free if the torque is in its band and nothing fits otherwise (lo = 0 > hi = −inf)
+    hi = ca.if_else(loaded, ca.fmax(a, b), ca.if_else(inside, ca.inf, -ca.inf))
+    lo = ca.if_else(loaded, ca.fmax(ca.fmin(a, b), 0), 0)
     overspeed = ca.fabs(w) > wnl
     empty = lo > hi
-    code = ca.if_else(overspeed, OVERSPEED, ca.if_else(empty, NO_FIT, OK))
-    bad = code > 0
+    bad = ca.logic_or(overspeed, empty)
+    code = overspeed * OVERSPEED + ca.logic_and(empty, ca.logic_not(overspeed)) * NO_FIT
     c_hi = ca.if_else(bad, 0, hi)
     c_lo = ca.if_else(bad, ca.inf, lo)
     return ca.Function("interval", [tau_nl, tau_l, w, ts, wnl], [c_lo, c_hi, code],

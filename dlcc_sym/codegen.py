@@ -39,7 +39,7 @@ import numpy as np
 
 from .capacity import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, interval_function
 from .errors import DlccError, ParameterError
-from .model import MIN_TOTAL_STEPS, Model, Structure
+from .model import MIN_TOTAL_STEPS, Model, Structure, hermite_step
 
 log = logging.getLogger("dlcc")
 log.addHandler(logging.NullHandler())
@@ -87,11 +87,24 @@ def block_solve(a: ca.SX, b: ca.SX) -> ca.SX:
         if c0 > 0:  # casadi's BTF is block lower triangular: subtract the known columns
             rhs = rhs - ca.mtimes(ap[r0:r1, 0:c0], ca.vertcat(*parts))
         blk = ap[r0:r1, c0:c1]
-        parts.append(rhs / blk if blk.numel() == 1 else ca.solve(blk, rhs))
+        parts.append(_solve_block(blk, rhs))
     xp = ca.vertcat(*parts)
     x = ca.SX(xp.shape[0], xp.shape[1])
     x[colperm, :] = xp
     return x
+
+
+def _solve_block(blk: ca.SX, rhs: ca.SX) -> ca.SX:
+    """One irreducible diagonal block: 1x1 and 2x2 by the reciprocal of the determinant (one division, shared by
+    every right-hand side with the same matrix, e.g. qdot's and qddot's), larger blocks by `ca.solve` (QR)."""
+    n = blk.shape[0]
+    if n == 1:
+        return rhs * (1 / blk)
+    if n == 2:
+        inv = 1 / (blk[0, 0] * blk[1, 1] - blk[0, 1] * blk[1, 0])
+        return ca.vertcat(inv * (blk[1, 1] * rhs[0, :] - blk[0, 1] * rhs[1, :]),
+                          inv * (blk[0, 0] * rhs[1, :] - blk[1, 0] * rhs[0, :]))
+    return ca.solve(blk, rhs)
 
 
 # ---------------------------------------------------------------------------------------------- kernels
@@ -122,7 +135,10 @@ class Kernels:
     def _symbols(self) -> dict[str, ca.SX]:
         m = self.model
         task, names = m.task_symbols()
-        return dict(q=m.q, t=ca.SX.sym("t"), dt=ca.SX.sym("dt"), p=m.params.p, **dict(zip(names, task, strict=True)),
+        nq = self.nq
+        return dict(q=m.q, t=ca.SX.sym("t"), dt=ca.SX.sym("dt"), dt_prev=ca.SX.sym("dt_prev"),
+                    history=ca.SX.sym("history"), qdot_prev=ca.SX.sym("qdot_prev", nq),
+                    qddot_prev=ca.SX.sym("qddot_prev", nq), p=m.params.p, **dict(zip(names, task, strict=True)),
                     trial_load=ca.SX.sym("trial_load"), stall=ca.SX.sym("stall", self.nj),
                     no_load=ca.SX.sym("no_load", self.nj))
 
@@ -145,39 +161,92 @@ class Kernels:
         o.update(c_lo=c_lo, c_hi=c_hi, code=code)
         return [o[k] for k in OUTPUTS[1:]]
 
-    def _step(self, q: ca.SX, ti: ca.SX, dt: ca.SX) -> ca.SX:
+    def _next(self, qdot: ca.SX, qddot: ca.SX) -> list[ca.SX]:
+        """The two-step Hermite step from (q, t) given the rates there, and whether an RK4 step must replace it."""
         s = self._symbols
-        task = [s[k] for k in self.task_names]
-        rate = self.model.reference.slice("rate", list(range(1 + len(task))), [1], {})
-        return self.model.rk4_step(q, ti, dt, rate, *task)
-
-    def _function(self, name: str, inputs: list[str], outs: list[ca.SX], out_names: list[str]) -> ca.Function:
-        s = self._symbols
-        # dense outputs: the C driver copies whole columns, and a structurally zero entry (e.g. qddot under the
-        # linear time law) would otherwise shift the nonzeros
-        return ca.Function(name, [s[k] for k in inputs], [ca.densify(o) for o in ca.cse(outs)], inputs, out_names)
-
-    @cached_property
-    def point(self) -> ca.Function:
-        names = ["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load"]
-        return self._function("dlcc_point", names, self._point_outputs(), list(OUTPUTS[1:]))
-
-    @cached_property
-    def fused(self) -> ca.Function:
-        s = self._symbols
-        names = ["q", "t", "dt", "p", *self.task_names, "trial_load", "stall", "no_load"]
-        outs = self._point_outputs() + [self._step(s["q"], s["t"], s["dt"])]
-        return self._function("dlcc_fused", names, outs, list(OUTPUTS[1:]) + ["q_next"])
-
-    @cached_property
-    def substep(self) -> ca.Function:
-        s = self._symbols
-        names = ["q", "t", "dt", "p", *self.task_names]
-        return self._function("dlcc_substep", names, [self._step(s["q"], s["t"], s["dt"])], ["q_next"])
+        q_next = hermite_step(s["q"], qdot, qddot, s["qdot_prev"], s["qddot_prev"], s["dt"], s["dt_prev"])
+        restart = self.model.restart_expr(s["t"], s["dt"], s["dt_prev"], s["history"], s["durations"])
+        return [q_next, restart]
 
     @property
-    def functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
-        return self.point, self.fused, self.substep
+    def invariant_inputs(self) -> list[str]:
+        """The inputs that stay fixed along a trajectory: robot, task, trial load and motors."""
+        return ["p", *self.task_names, "trial_load", "stall", "no_load"]
+
+    def _raw(self) -> dict[str, tuple[list[str], list[ca.SX], list[str]]]:
+        """Each kernel's inputs, output expressions and output names, before hoisting."""
+        s = self._symbols
+        task = [s[k] for k in self.task_names]
+        steps = ["q", "t", "dt", "dt_prev", "history", "qdot_prev", "qddot_prev"]
+        point = self._point_outputs()
+        qdot, qddot = self.model.rates_at()(s["q"], s["t"], s["p"], *task)
+        rate = self.model.reference.slice("rate", list(range(1 + len(task))), [1], {})
+        rk4 = self.model.rk4_step(s["q"], s["t"], s["dt"], rate, *task)
+        return {
+            "point": (["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load"], point,
+                      list(OUTPUTS[1:])),
+            "fused": ([*steps, "p", *self.task_names, "trial_load", "stall", "no_load"],
+                      point + self._next(point[0], point[1]), list(OUTPUTS[1:]) + ["q_next", "restart"]),
+            "substep": ([*steps, "p", *self.task_names], [*self._next(qdot, qddot), qdot, qddot],
+                        ["q_next", "restart", "qdot", "qddot"]),
+            "rk4": (["q", "t", "dt", "p", *self.task_names], [rk4], ["q_next"]),
+        }
+
+    @cached_property
+    def _hoisted(self) -> tuple[dict[str, ca.Function], ca.Function]:
+        """The kernels with their trajectory-invariant subexpressions (parameter products, reciprocals, motor
+        slopes, breakpoints...) moved into one `setup` kernel, evaluated once per trajectory: its output c is an
+        extra input of every kernel. `ca.extract_parametric` finds them; values are unchanged (the same operations
+        on the same operands, only evaluated once)."""
+        s = self._symbols
+        raw = self._raw()
+        flat = [e for _, outs, _ in raw.values() for e in outs]
+        invariant = [s[k] for k in self.invariant_inputs]
+        rewritten, symbols, values = ca.extract_parametric(flat, invariant)
+        c = ca.SX.sym("c", len(symbols))
+        if symbols:
+            rewritten = ca.substitute(rewritten, [ca.vertcat(*symbols)], [c])
+        kernels, at = {}, 0
+        for name, (inputs, outs, out_names) in raw.items():
+            part = rewritten[at:at + len(outs)]
+            at += len(outs)
+            syms = [s[k] for k in inputs] + [c]
+            # dense outputs: the C driver copies whole columns, and a structurally zero entry (e.g. qddot under
+            # the linear time law) would otherwise shift the nonzeros
+            kernels[name] = ca.Function(f"dlcc_{name}", syms, [ca.densify(o) for o in ca.cse(part)],
+                                        [*inputs, "c"], out_names)
+        setup = ca.Function("dlcc_setup", invariant, [ca.vertcat(*values) if values else ca.SX(0, 1)],
+                            self.invariant_inputs, ["c"])
+        return kernels, setup
+
+    @property
+    def n_invariant(self) -> int:
+        """Number of hoisted trajectory-invariant values (the size of the kernels' input c)."""
+        return self.setup.size1_out(0)
+
+    @property
+    def setup(self) -> ca.Function:
+        return self._hoisted[1]
+
+    @property
+    def point(self) -> ca.Function:
+        return self._hoisted[0]["point"]
+
+    @property
+    def fused(self) -> ca.Function:
+        return self._hoisted[0]["fused"]
+
+    @property
+    def substep(self) -> ca.Function:
+        return self._hoisted[0]["substep"]
+
+    @property
+    def rk4(self) -> ca.Function:
+        return self._hoisted[0]["rk4"]
+
+    @property
+    def functions(self) -> tuple[ca.Function, ...]:
+        return self.setup, self.point, self.fused, self.substep, self.rk4
 
     def rows(self) -> list[int]:
         """Rows of each output in OUTPUTS order (one column per grid point)."""
@@ -209,25 +278,47 @@ class Kernels:
     def _vm_trajectory(self, m: int) -> ca.Function:
         S = self.model.substeps(m)
         sx = self._symbols
-        sym = {k: ca.MX.sym(k, sx[k].sparsity()) for k in ("p", *self.task_names, "trial_load", "stall", "no_load")}
+        sym = {k: ca.MX.sym(k, sx[k].sparsity()) for k in self.invariant_inputs}
         q0, tg = ca.MX.sym("q0", self.nq), ca.MX.sym("t", 1, m)
         p, task = sym["p"], [sym[k] for k in self.task_names]
         rest = [*task, sym["trial_load"], sym["stall"], sym["no_load"]]
+        c = self.setup(*[sym[k] for k in self.invariant_inputs])
         if m > 1:
-            q, ta, tb = ca.MX.sym("q", self.nq), ca.MX.sym("ta"), ca.MX.sym("tb")
+            q, fp, gp = (ca.MX.sym(k, self.nq) for k in ("q", "qdot_prev", "qddot_prev"))
+            dtp, hist, ta, tb = (ca.MX.sym(k) for k in ("dt_prev", "history", "ta", "tb"))
+            cs = ca.MX.sym("c", c.sparsity())
             dt = (tb - ta) / S  # the C driver's time arithmetic, op for op
-            res = self.fused(q, ta, dt, p, *rest)
-            qn = res[-1]
+            res = self.fused(q, ta, dt, dtp, hist, fp, gp, p, *rest, cs)
+            outs_k, (q_h, restart) = res[:-2], res[-2:]
+            choose = self._restart_switch()
+            qn = choose(restart, q, ta, dt, p, *task, cs, q_h)
+            f, g = outs_k[0], outs_k[1]
             for i in range(1, S):
-                qn = self.substep(qn, ta + i * dt, dt, p, *task)
-            interval = ca.Function("interval", [q, ta, tb, p, *rest], [qn, *res[:-1]])
-            acc = interval.mapaccum("integrate", m - 1)(q0, tg[:, :-1], tg[:, 1:], p, *rest)
-            last = self.point(acc[0][:, -1], tg[:, -1], p, *rest)
-            outs = [ca.horzcat(q0, acc[0])] + [ca.horzcat(a, b) for a, b in zip(acc[1:], last, strict=True)]
+                ti = ta + i * dt
+                q_h, restart, f, g = self.substep(qn, ti, dt, dt, 1, f, g, p, *task, cs)
+                qn = choose(restart, qn, ti, dt, p, *task, cs, q_h)
+            interval = ca.Function("interval", [q, fp, gp, dtp, hist, ta, tb, p, *rest, cs],
+                                   [qn, f, g, dt, ca.MX(1), *outs_k])
+            zero = ca.MX.zeros(self.nq)
+            dt0 = (tg[0, 1] - tg[0, 0]) / S
+            acc = interval.mapaccum("integrate", m - 1, 5)(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, *rest,
+                                                            c)
+            last = self.point(acc[0][:, -1], tg[:, -1], p, *rest, c)
+            outs = [ca.horzcat(q0, acc[0])] + [ca.horzcat(a, b) for a, b in zip(acc[5:], last, strict=True)]
         else:
-            outs = [q0, *self.point(q0, tg, p, *rest)]
+            outs = [q0, *self.point(q0, tg, p, *rest, c)]
         ins = {"q0": q0, "t": tg, **sym}
         return ca.Function(f"dlcc_vm_{m}", [ins[k] for k in self.inputs], outs, list(self.inputs), list(OUTPUTS))
+
+    def _restart_switch(self) -> ca.Function:
+        """(restart, q, t, dt, p, task..., c, q_hermite) -> the RK4 step if restart else q_hermite, evaluating
+        only the chosen branch (a Switch; an inline short-circuit if_else would copy the whole history per
+        branch)."""
+        ins = [ca.SX.sym(k, self.rk4.sparsity_in(i)) for i, k in enumerate(self.rk4.name_in())]
+        q_h = ca.SX.sym("q_hermite", self.nq)
+        rk4 = ca.Function("restart", [*ins, q_h], [self.rk4(*ins)])
+        keep = ca.Function("hermite", [*ins, q_h], [q_h])
+        return ca.Function.if_else("choose", rk4, keep)
 
     # ------------------------------------------------------------------ C sources
     def sources(self) -> dict[str, str]:
@@ -237,7 +328,7 @@ class Kernels:
         for f in self.functions:
             cg.add(f)
         kernels = cg.dump()
-        return {SOURCE: _warning_clean(kernels) + _driver(self), HEADER: _header(self)}
+        return {SOURCE: _postprocess(kernels) + _driver(self), HEADER: _header(self)}
 
     def description(self) -> dict[str, object]:
         s = self.structure
@@ -254,14 +345,26 @@ _UNUSED = (
 )
 
 
-def _warning_clean(code: str) -> str:
-    """CasADi's generated code with its unused calling-convention arguments marked, so -Wall -Wextra is silent.
+_NULL_CHECKS = (
+    (re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0"), r"arg[\1][\2]"),
+    (re.compile(r"if \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)"), r"\2"),
+)
 
-    The kernels take (arg, res, iw, w, mem) whether or not they use the work arrays; a `(void)x;` per unused
-    argument is the fix at the source, not a pragma that would also hide warnings in the driver.
+
+def _postprocess(code: str) -> str:
+    """CasADi's generated kernels, adapted to the driver that calls them.
+
+    * Unused calling-convention arguments are marked, so -Wall -Wextra is silent: the kernels take
+      (arg, res, iw, w, mem) whether or not they use the work arrays; a `(void)x;` per unused argument is the fix
+      at the source, not a pragma that would also hide warnings in the driver.
+    * CasADi's convention lets a caller pass NULL for an input (read as zeros) or an output (skipped), so every
+      read and write is guarded by a test. The driver always passes every pointer, and the ~330 tests per grid
+      point cost about 8 ns of its ~120, so they are removed: the kernels need non-NULL arg[i] and res[i].
     """
-    for pattern, repl in _UNUSED:
+    for pattern, repl in _UNUSED + _NULL_CHECKS:
         code = pattern.sub(repl, code)
+    if re.search(r"arg\[\d+\]\?|res\[\d+\]!=0", code):
+        raise CodegenError("unexpected pointer test left in CasADi's generated code (a changed code generator?)")
     return f"/* generated by dlcc from CasADi {ca.__version__} kernels */\n" + code
 
 
@@ -367,30 +470,53 @@ static long long dlcc_substeps(long long m) {{
   casadi_real* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
-  casadi_real qa[DLCC_NQ], qb[DLCC_NQ], dt, ti;
+  casadi_real qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
+  casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, c[{max(1, k.n_invariant)}];
   long long k, i, s;
   int r;
   if (m < 1) return 1;
   s = dlcc_substeps(m);
-  for (r = 0; r < DLCC_NQ; ++r) out[0][r] = q0[r];
+  {_assign(["p", *task, "&trial_load", "stall", "no_load"])}
+  res[0] = c;
+  dlcc_setup(arg, res, iw, w, 0);  /* the trajectory-invariant values, once */
+  for (r = 0; r < DLCC_NQ; ++r) {{ out[0][r] = q0[r]; fp[r] = 0.0; gp[r] = 0.0; }}
   for (k = 0; k < m; ++k) {{
     double* qk = out[0] + k * DLCC_NQ;
     for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
     if (k + 1 < m) {{
       dt = (t[k + 1] - t[k]) / (casadi_real)s;
-      {_assign(["qk", "t + k", "&dt", "p", *task, "&trial_load", "stall", "no_load"])}
+      if (k == 0) dtp = dt;  /* any finite value: history 0 makes the first step an RK4 step */
+      {_assign(["qk", "t + k", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "&trial_load", "stall",
+                "no_load", "c"])}
       res[{nout - 1}] = qa;
+      res[{nout}] = &restart;
       dlcc_fused(arg, res, iw, w, 0);
+      if (restart != 0.0) {{
+        {_assign(["qk", "t + k", "&dt", "p", *task, "c"])}
+        res[0] = qa;
+        dlcc_rk4(arg, res, iw, w, 0);
+      }}
+      for (r = 0; r < DLCC_NQ; ++r) {{
+        fp[r] = out[DLCC_OUT_QDOT][k * DLCC_NQ + r];
+        gp[r] = out[DLCC_OUT_QDDOT][k * DLCC_NQ + r];
+      }}
+      dtp = dt;
+      history = 1.0;
       for (i = 1; i < s; ++i) {{
         ti = t[k] + (casadi_real)i * dt;
-        {_assign(["qa", "&ti", "&dt", "p", *task])}
-        res[0] = qb;
+        {_assign(["qa", "&ti", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "c"])}
+        res[0] = qb; res[1] = &restart; res[2] = fa; res[3] = ga;
         dlcc_substep(arg, res, iw, w, 0);
-        for (r = 0; r < DLCC_NQ; ++r) qa[r] = qb[r];
+        if (restart != 0.0) {{
+          {_assign(["qa", "&ti", "&dt", "p", *task, "c"])}
+          res[0] = qb;
+          dlcc_rk4(arg, res, iw, w, 0);
+        }}
+        for (r = 0; r < DLCC_NQ; ++r) {{ qa[r] = qb[r]; fp[r] = fa[r]; gp[r] = ga[r]; }}
       }}
       for (r = 0; r < DLCC_NQ; ++r) qk[DLCC_NQ + r] = qa[r];
     }} else {{
-      {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load"])}
+      {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load", "c"])}
       dlcc_point(arg, res, iw, w, 0);
     }}
   }}

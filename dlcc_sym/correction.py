@@ -75,6 +75,12 @@ class PathCorrection:
             shapes = b[2:-2]
         return ca.vertcat(*shapes)
 
+    def knots(self) -> tuple[float, ...]:
+        """Interior knots as fractions of the path duration: the correction's third derivative jumps there."""
+        count = self.coefficients + (3 if self.free_end else 4)
+        inner = count - DEGREE - 1
+        return tuple((j + 1) / (inner + 1) for j in range(inner))
+
     def offset(self, t: ca.SX, total: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Correction of X_z and its first two time derivatives at time t; c is (r, K)."""
         tau = ca.SX.sym("tau")

@@ -18,11 +18,29 @@ from .correction import PathCorrection
 from .dynamics import arm_newton_euler, base_newton_euler
 from .errors import ParameterError
 from .kinematics import Geometry, ParamSymbols
-from .timelaw import check_time_law, profile
+from .timelaw import breakpoint_fractions, check_time_law, profile
 
 MIN_TOTAL_STEPS = 1000
-"""RK4 steps per path duration at least: on the paper's grid (spacing T/m) every interval gets ceil(1000/m) steps,
-so the step is at most T/1000 (see `Model.substeps`)."""
+"""Integrator steps per path duration at least: on the paper's grid (spacing T/m) every interval gets ceil(1000/m)
+steps, so the step is at most T/1000 (see `Model.substeps`)."""
+
+RESTART_RATIO = 2.0
+"""The two-step scheme restarts (one RK4 step) where the step size changes by more than this factor."""
+
+
+def hermite_step(q, f, g, f_prev, g_prev, dt, dt_prev):  # noqa: ANN001, ANN201 (SX, MX or floats alike)
+    """q one step dt ahead by the two-step Hermite scheme (order 4, one evaluation of the rates per step).
+
+    f, g are qdot, qddot at the current point and f_prev, g_prev at the previous one, dt_prev before: their cubic
+    Hermite interpolant, integrated over the next step. With rho = dt/dt_prev (1 on a uniform grid: weights 3/2,
+    -1/2 on f_prev, f and 7/12, 17/12 on dt²·g_prev, dt²·g):
+    q + dt·(f + (rho² + rho³/2)(f_prev − f)) + dt²·((rho/3 + rho²/4) g_prev + (1/2 + 2rho/3 + rho²/4) g).
+    """
+    rho = dt / dt_prev
+    w_f = rho * rho * (1 + 0.5 * rho)
+    w_gp = rho * (1 / 3 + 0.25 * rho)
+    w_g = 0.5 + rho * (2 / 3 + 0.25 * rho)
+    return q + dt * (f + w_f * (f_prev - f)) + dt * dt * (w_gp * g_prev + w_g * g)
 
 
 @dataclass(frozen=True)
@@ -74,9 +92,9 @@ class Model:
         self.jc = self.geo.no_slip_row()
         self.ja = ca.vertcat(ca.jacobian(self.h, self.q), self.jc)
         self.det = ca.det(self.ja)
-        rows = [ca.norm_2(self.ja[i, :]) for i in range(self.nq)]
+        rows = [ca.sumsqr(self.ja[i, :]) for i in range(self.nq)]
         # |det| / product of row norms (Hadamard ratio) is scale-free in [0, 1]: 0 singular, 1 orthogonal rows
-        self.det_ratio = ca.fabs(self.det) / math.prod(rows)
+        self.det_ratio = ca.fabs(self.det) / ca.sqrt(math.prod(rows))
 
     # ---------------------------------------------------------------- kinematics
     @cached_property
@@ -145,9 +163,10 @@ class Model:
             s, ds, dds = profile(self.structure.time_law, (t - start) / d[i],
                                  last=i == self.structure.segments - 1)
             delta = w[:, i + 1] - w[:, i]
+            rate = 1 / d[i]  # a reciprocal of the inputs only: the generated code computes it once per trajectory
             x = x + s * delta
-            xd = xd + ds / d[i] * delta
-            xdd = xdd + dds / d[i] ** 2 * delta
+            xd = xd + ds * rate * delta
+            xdd = xdd + dds * (rate * rate) * delta
             start = start + d[i]
         corr = self.structure.correction
         if corr is not None:
@@ -170,9 +189,73 @@ class Model:
 
     # ---------------------------------------------------------------- trajectory resolution
     def substeps(self, m: int) -> int:
-        """RK4 steps per grid interval: ceil(MIN_TOTAL_STEPS / m), at least one (a step of at most T/1000 on the
+        """Integrator steps per grid interval: ceil(MIN_TOTAL_STEPS / m), at least one (a step of at most T/1000 on the
         paper's grid, whose spacing is T/m)."""
         return max(1, math.ceil(MIN_TOTAL_STEPS / max(m, 1)))
+
+    def breakpoints_expr(self, d: ca.SX) -> list[ca.SX]:
+        """Instants where the reference's acceleration jumps: segment starts, the time law's knees, the path's end
+        and a path correction's knots (the correction's third derivative jumps there)."""
+        fractions = breakpoint_fractions(self.structure.time_law)
+        out: list[ca.SX] = []
+        start = 0
+        for i in range(self.structure.segments):
+            out += [start + fr * d[i] for fr in fractions]
+            start = start + d[i]
+        out.append(start)
+        if self.structure.correction is not None:
+            out += [fr * start for fr in self.structure.correction.knots()]
+        return out
+
+    def restart_expr(self, t: ca.SX, dt: ca.SX, dt_prev: ca.SX, history: ca.SX, d: ca.SX) -> ca.SX:
+        """1 where the step from t must be a one-step RK4 step instead of `hermite_step`: no history, a step size
+        change beyond RESTART_RATIO, or a breakpoint b with t − dt_prev ≤ b < t + dt (the interpolated rates would
+        straddle an acceleration jump)."""
+        ok = ca.logic_and(history > 0, ca.logic_and(dt <= RESTART_RATIO * dt_prev, dt_prev <= RESTART_RATIO * dt))
+        t_prev, t_next = t - dt_prev, t + dt
+        for b in self.breakpoints_expr(d):
+            ok = ca.logic_and(ok, ca.logic_or(b < t_prev, b >= t_next))
+        return ca.logic_not(ok)
+
+    def rates_at(self) -> ca.Function:
+        """(q, t, p, waypoints, durations[, coefficients]) -> qdot, qddot along the reference."""
+        if "rates_at" not in self._cache:
+            t = ca.SX.sym("t")
+            task, names = self.task_symbols()
+            _, xd, xdd = self.reference_expr(t, *task)
+            qdot, qddot = self.rates_expr(xd, xdd)
+            self._cache["rates_at"] = ca.Function("rates_at", [self.q, t, self.params.p, *task], [qdot, qddot],
+                                                  ["q", "t", "p", *names], ["qdot", "qddot"])
+        return self._cache["rates_at"]
+
+    def advance(self, substeps: int) -> ca.Function:
+        """One grid interval of the evaluator's integrator: `substeps` steps of `hermite_step`, each replaced by
+        an RK4 step where `restart_expr` says so.
+
+        (q, qdot_prev, qddot_prev, dt_prev, history, t0, t1, p, task...) -> (q, qdot, qddot, dt, history) at the
+        interval's last step point: the state carried to the next interval (qdot, qddot at that step's start).
+        """
+        key = ("advance", substeps)
+        if key not in self._cache:
+            task, names = self.task_symbols()
+            p = self.params.p
+            fp, gp = ca.SX.sym("qdot_prev", self.nq), ca.SX.sym("qddot_prev", self.nq)
+            dtp, hist, t0, t1 = (ca.SX.sym(k) for k in ("dt_prev", "history", "t0", "t1"))
+            rate = self.reference.slice("rate", list(range(1 + len(task))), [1], {})
+            dt = (t1 - t0) / substeps
+            q, f_prev, g_prev, dt_prev, history = self.q, fp, gp, dtp, hist
+            for i in range(substeps):
+                ti = t0 + i * dt
+                f, g = self.rates_at()(q, ti, p, *task)
+                hermite = hermite_step(q, f, g, f_prev, g_prev, dt, dt_prev)
+                rk4 = self.rk4_step(q, ti, dt, rate, *task)
+                q = ca.if_else(self.restart_expr(ti, dt, dt_prev, history, task[1]), rk4, hermite)
+                f_prev, g_prev, dt_prev, history = f, g, dt, ca.SX(1)
+            self._cache[key] = ca.Function(
+                "advance", [self.q, fp, gp, dtp, hist, t0, t1, p, *task], [q, f_prev, g_prev, dt_prev, history],
+                ["q", "qdot_prev", "qddot_prev", "dt_prev", "history", "t0", "t1", "p", *names],
+                ["q_next", "qdot", "qddot", "dt", "history_next"])
+        return self._cache[key]
 
     def qdot_expr(self, xd: ca.SX) -> ca.SX:
         """qdot = J_a⁻¹ [Xdot; 0] (eq 8) as an expression of self.q and the task rate xd."""
@@ -264,8 +347,10 @@ class Model:
         stall = ca.MX.sym("stall", nj)
         no_load = ca.MX.sym("no_load", nj)
         if m > 1:
-            step = self.step(self.substeps(m)).mapaccum("integrate", m - 1)
-            qs = step(q0, tg[:, :-1], tg[:, 1:], p, w, d, *extra)
+            step = self.advance(self.substeps(m)).mapaccum("integrate", m - 1, 5)
+            zero = ca.MX.zeros(self.nq)
+            dt0 = (tg[0, 1] - tg[0, 0]) / self.substeps(m)  # any finite value: history 0 forces an RK4 start
+            qs = step(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, w, d, *extra)[0]
             qgrid = ca.horzcat(q0, qs)
         else:
             qgrid = q0

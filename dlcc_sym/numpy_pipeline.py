@@ -2,10 +2,11 @@
 passes and capacity intervals, written from the equations and not from the CasADi model.
 
 It is the benchmark's baseline and a cross-check of the symbolic model. Everything per grid point is vectorised
-over the grid (arrays of shape (m, ...)); the trajectory resolution is the same fixed-step RK4 as `Model.rk4`
-(`Model.substeps(m)` steps per interval, the same time arithmetic), which is sequential by nature and runs as a
-Python loop over the steps. J_a's derivative is written out by hand: the task variables of every built-in
-redundancy family are linear in q, so only the tip rows and the no-slip row contribute to Jdot_a·qdot.
+over the grid (arrays of shape (m, ...)); the trajectory resolution is the evaluator's scheme (two-step Hermite steps
+with RK4 restarts, `Model.advance`; `Model.substeps(m)` steps per interval, the same time arithmetic), which is
+sequential by nature and runs as a Python loop over the steps. J_a's derivative is written out by hand: the task
+variables of every built-in redundancy family are linear in q, so only the tip rows and the no-slip row contribute
+to Jdot_a·qdot.
 
 `trajectory(structure, q0, t, p, waypoints, durations, trial_load, stall, no_load)` returns the outputs of
 `Model.trajectory(m)` by name, each (rows, m).
@@ -25,7 +26,7 @@ from .timelaw import TRAPEZOID_ACCEL_FRACTION
 
 
 def substeps(m: int) -> int:
-    """RK4 steps per grid interval, as `Model.substeps`."""
+    """Integrator steps per grid interval, as `Model.substeps`."""
     return max(1, math.ceil(MIN_TOTAL_STEPS / max(m, 1)))
 
 
@@ -55,19 +56,29 @@ def profile(law: str, tau: np.ndarray, last: bool = True) -> tuple[np.ndarray, n
     return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
 
 
-def _rate(law: str, tau: float, last: bool = True) -> float:
-    """ds/dtau of `profile` at one scalar tau (the integrator's hot path)."""
+def _rates(law: str, tau: float, last: bool = True) -> tuple[float, float]:
+    """ds/dtau and d²s/dtau² of `profile` at one scalar tau (the integrator's hot path)."""
     if not (0.0 <= tau <= 1.0 if last else 0.0 <= tau < 1.0):
-        return 0.0
+        return 0.0, 0.0
     if law == "linear":
-        return 1.0
+        return 1.0, 0.0
     if law == "cubic":
-        return 6 * tau - 6 * tau**2
+        return 6 * tau - 6 * tau**2, 6 - 12 * tau
     if law == "quintic":
-        return 30 * tau**2 - 60 * tau**3 + 30 * tau**4
+        return 30 * tau**2 - 60 * tau**3 + 30 * tau**4, 60 * tau - 180 * tau**2 + 120 * tau**3
     a = TRAPEZOID_ACCEL_FRACTION
     v = 1.0 / (1.0 - a)
-    return v * tau / a if tau < a else (v if tau <= 1 - a else v * (1 - tau) / a)
+    if tau < a:
+        return v * tau / a, v / a
+    return (v, 0.0) if tau <= 1 - a else (v * (1 - tau) / a, -v / a)
+
+
+def breakpoints(law: str, d: np.ndarray) -> np.ndarray:
+    """Where the reference's acceleration jumps: every segment start, the trapezoid's knees, the path's end."""
+    a = TRAPEZOID_ACCEL_FRACTION
+    fractions = (0.0, a, 1.0 - a) if law == "trapezoid" else (0.0,)
+    starts = np.concatenate([[0.0], np.cumsum(d)])
+    return np.array([starts[i] + f * d[i] for i in range(d.size) for f in fractions] + [starts[-1]])
 
 
 def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -246,7 +257,13 @@ def intervals(tau_nl: np.ndarray, tau_l: np.ndarray, speed: np.ndarray, stall: n
 # ------------------------------------------------------------------------------------------ the pipeline
 def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray
               ) -> np.ndarray:
-    """q on the grid (m, nq) by `substeps(m)` classical RK4 steps per interval of qdot = J_a⁻¹ [Xdot; 0] (eq 8)."""
+    """q on the grid (m, nq) from qdot = J_a⁻¹ [Xdot; 0] (eq 8), `substeps(m)` steps per interval.
+
+    Each step is the two-step Hermite step: the cubic through (qdot, qddot) at the previous and the current step
+    point, integrated over the next step, with qddot from eq 9. Where there is no previous point, the step size
+    changes by more than 2x, or an acceleration jump of the reference lies in [t − dt_prev, t + dt), it is one
+    classical RK4 step instead.
+    """
     m = t.size
     S = substeps(m)
     L = kin.length
@@ -254,33 +271,61 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     rhs = np.zeros(kin.nq)
     deltas = [(w[:, i + 1] - w[:, i]) / d[i] for i in range(d.size)]
     starts = np.concatenate([[0.0], np.cumsum(d)[:-1]])
+    jumps = breakpoints(law, d)
 
-    def f(q: np.ndarray, ti: float) -> np.ndarray:
-        # scalar versions of `reference` and `Kinematics.jacobian`: one point per call, so no batching overhead
-        rhs[:-1] = 0.0
-        for i in range(d.size):
-            rhs[:-1] += _rate(law, (ti - starts[i]) / d[i], i == d.size - 1) * deltas[i]
+    def refresh(q: np.ndarray) -> None:
+        # scalar version of `Kinematics.jacobian`: one point per call, so no batching overhead
         phi = np.cumsum(q[2:])[1:]
         tail_s = np.cumsum((L * np.sin(phi))[::-1])[::-1]
         tail_c = np.cumsum((L * np.cos(phi))[::-1])[::-1]
         ja[0, 2], ja[1, 2] = -tail_s[0], tail_c[0]
         ja[0, 3:], ja[1, 3:] = -tail_s, tail_c
         ja[-1, 0], ja[-1, 1] = -math.sin(q[2]), math.cos(q[2])
+
+    def task_rates(ti: float) -> tuple[np.ndarray, np.ndarray]:
+        xd, xdd = np.zeros(kin.nq - 1), np.zeros(kin.nq - 1)
+        for i in range(d.size):
+            ds, dds = _rates(law, (ti - starts[i]) / d[i], i == d.size - 1)
+            xd += ds * deltas[i]
+            xdd += dds / d[i] * deltas[i]
+        return xd, xdd
+
+    def f(q: np.ndarray, ti: float) -> np.ndarray:
+        refresh(q)
+        rhs[:-1] = task_rates(ti)[0]
         return np.linalg.solve(ja, rhs)
+
+    def fg(q: np.ndarray, ti: float) -> tuple[np.ndarray, np.ndarray]:
+        refresh(q)
+        xd, xdd = task_rates(ti)
+        qd = np.linalg.solve(ja, np.r_[xd, 0.0])
+        qdd = np.linalg.solve(ja, np.r_[xdd, 0.0] - kin.jdot_qdot(q[None, :], qd[None, :])[0])
+        return qd, qdd
 
     qs = np.empty((m, kin.nq))
     q = np.asarray(q0, dtype=float).copy()
     qs[0] = q
+    fp = gp = np.zeros(kin.nq)
+    dtp, history = 0.0, False
     for k in range(m - 1):
         t0, t1 = float(t[k]), float(t[k + 1])
         dt = (t1 - t0) / S
         for i in range(S):
             ti = t0 + i * dt
-            k1 = f(q, ti)
-            k2 = f(q + dt / 2 * k1, ti + dt / 2)
-            k3 = f(q + dt / 2 * k2, ti + dt / 2)
-            k4 = f(q + dt * k3, ti + dt)
-            q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            qd, qdd = fg(q, ti)
+            smooth = history and dt <= 2 * dtp and dtp <= 2 * dt
+            smooth = smooth and not np.any((jumps >= ti - dtp) & (jumps < ti + dt))
+            if smooth:
+                rho = dt / dtp
+                q = (q + dt * (qd + (rho**2 + rho**3 / 2) * (fp - qd))
+                     + dt**2 * ((rho / 3 + rho**2 / 4) * gp + (0.5 + 2 * rho / 3 + rho**2 / 4) * qdd))
+            else:
+                k1 = qd
+                k2 = f(q + dt / 2 * k1, ti + dt / 2)
+                k3 = f(q + dt / 2 * k2, ti + dt / 2)
+                k4 = f(q + dt * k3, ti + dt)
+                q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            fp, gp, dtp, history = qd, qdd, dt, True
         qs[k + 1] = q
     return qs
 

@@ -31,6 +31,16 @@ TIME_LAWS = {
 }
 
 
+def breakpoint_fractions(name: str) -> tuple[float, ...]:
+    """Fractions tau of a segment where the law's acceleration jumps (its start always; the trapezoid's knees).
+
+    The trajectory integrator restarts its multistep scheme at these instants (`model.restart_expr`)."""
+    check_time_law(name)
+    if name == "trapezoid":
+        return (0.0, TRAPEZOID_ACCEL_FRACTION, 1.0 - TRAPEZOID_ACCEL_FRACTION)
+    return (0.0,)
+
+
 def check_time_law(name: str) -> None:
     if name not in TIME_LAWS:
         raise ParameterError(f"time_law '{name}' is unknown; choose one of {', '.join(TIME_LAWS)}")

@@ -125,7 +125,55 @@ def test_resolution_matches_cvodes(cases, which):
     res = evaluate(robot, task, red)
     ref = _cvodes_reference(model, robot, task, res.motion.q[0], res.motion.t)
     assert np.max(np.abs(res.motion.q - ref)) < 1e-9
-    assert np.max(res.motion.residual) < 1e-12
+    assert np.max(res.motion.residual) < 1e-10
+
+
+def test_resolution_is_fourth_order(cases):
+    """The task residual h(q) − X(t) is the integrator's own drift (no reference solution needed): halving the step
+    must shrink it about 16x for a fourth-order scheme (8x would betray a wrong weight, 4x a lost derivative)."""
+    import dataclasses
+
+    c = cases["case2"]
+    drift = [evaluate(c.robot, dataclasses.replace(c.task, grid=m), c.redundancy).motion.residual.max()
+             for m in (1000, 2000)]
+    assert drift[1] > 1e-15  # still above round-off, so the ratio measures truncation
+    assert 12 < drift[0] / drift[1] < 20
+
+
+@pytest.mark.parametrize("law", ["cubic", "trapezoid"])
+def test_restarts_keep_accuracy_across_acceleration_jumps(cases, law):
+    """Two segments under a law whose acceleration jumps at the waypoint (and, trapezoid, at its knees inside each
+    segment): the two-step scheme must restart there, or its interpolated rates straddle the jump (error ~1e-6)."""
+    import dataclasses
+
+    c = cases["case2"]
+    w0, w1 = np.array(c.task.waypoints[0]), np.array(c.task.waypoints[1])
+    mid = (w0 + w1) / 2 + np.r_[0.1, -0.1, 0.0, 0.0]
+    task = dataclasses.replace(c.task, waypoints=(tuple(w0), tuple(mid), tuple(w1)), durations=(1.2, 0.8),
+                               time_law=law, grid=50)
+    model = _model_for(c.robot, task, c.redundancy)
+    res = evaluate(c.robot, task, c.redundancy)
+    ref = _cvodes_reference(model, c.robot, task, res.motion.q[0], res.motion.t)
+    assert np.max(np.abs(res.motion.q - ref)) < 1e-9
+
+
+def test_restart_rule(cases):
+    """Where the generated step kernel must give up the two-step formula for an RK4 step: no history, a step size
+    change beyond 2x, a breakpoint (here the path's start 0 and end 2 s) in [t − dt_prev, t + dt)."""
+    from dlcc_sym import codegen
+
+    c = cases["case1"]
+    k = codegen.kernels_for(structure_of(c.robot, c.task, c.redundancy))
+    m = k.model
+    t, dt, dtp, hist, d = (ca.SX.sym(n) for n in ("t", "dt", "dtp", "hist", "d"))
+    rule = ca.Function("rule", [t, dt, dtp, hist, d], [m.restart_expr(t, dt, dtp, hist, d)])
+    expect = [((1.0, 0.1, 0.1, 1), 0), ((1.0, 0.1, 0.1, 0), 1),  # smooth / no history
+              ((1.0, 0.1, 0.04, 1), 1), ((1.0, 0.1, 0.05, 1), 0),  # ratio 2.5 / exactly 2
+              ((1.9, 0.1, 0.1, 1), 0),  # the end T = 2 is the step's end: the step itself is smooth
+              ((1.95, 0.1, 0.1, 1), 1), ((2.0, 0.1, 0.1, 1), 1),  # T inside the step / at its start
+              ((0.1, 0.1, 0.1, 1), 1), ((0.2, 0.1, 0.1, 1), 0)]  # start 0 at the history's start / before it
+    for (ti, h, hp, hi), want in expect:
+        assert float(rule(ti, h, hp, hi, 2.0)) == want, (ti, h, hp, hi)
 
 
 @pytest.mark.parametrize("which", ["case1", "case2", "n3_base"])
