@@ -1,20 +1,23 @@
 """Generated C for the whole capacity pipeline: kernels, a C driver loop over the grid, the on-disk cache, export.
 
-The pipeline is generated as three CasADi SX kernels and one hand-written C loop, so that one compiled library
+The pipeline is generated as five CasADi SX kernels and one hand-written C loop, so that one compiled library
 serves every grid size m (map/mapaccum would fix m at generation time):
 
-* ``point``   (q, t, p, waypoints, durations, trial_load, stall, no_load) -> everything at one grid point: rates
-  (eqs 8–9), det J_a, the residual, both Newton–Euler passes (eqs 10–15), wheel torques, speeds, and the load
-  interval [c_lo, c_hi] with its reason code (eqs 16–22);
-* ``fused``   the same plus the first RK4 step from that point (dt as an input), so that the step's first stage
-  and the point share J_a, its factorisation and the reference (common subexpressions, `ca.cse`);
-* ``substep`` (q, ti, dt, p, waypoints, durations) -> q after one more RK4 step, for the remaining substeps.
+* ``setup``   (p, waypoints, durations, trial_load, stall, no_load) -> c, the trajectory-invariant values of the
+  other kernels (parameter products, reciprocals, motor slopes, breakpoints), once per trajectory;
+* ``point``   (q, t, p, ..., c) -> everything at one grid point: rates (eqs 8–9), det J_a, the residual, both
+  Newton–Euler passes (eqs 10–15), wheel torques, speeds, and the load interval [c_lo, c_hi] with its reason code
+  (eqs 16–22);
+* ``fused``   the same plus the integrator step from that point (`model.hermite_step`: dt, the previous step and
+  the previous point's rates as inputs) and whether that step must be an RK4 step instead (`Model.restart_expr`);
+* ``substep`` the step alone, for the remaining substeps of a coarse grid; ``rk4`` one classical RK4 step.
 
 The driver ``dlcc_trajectory(m, ...)`` walks the grid: at point k it calls ``fused`` with
-dt = (t[k+1] − t[k]) / S, then ``substep`` S − 1 times at ti = t[k] + i·dt, exactly the time arithmetic of
-`Model.rk4`, with S = `Model.substeps(m)`. Numeric parameters (robot, motors, waypoints, durations, grid, trial load)
-are inputs, so the library depends on the model structure only. J_a is solved by `block_solve` (block triangular
-form, then QR inside each irreducible block) instead of one dense QR; see docs/design.md, "Code generation".
+dt = (t[k+1] − t[k]) / S (and ``rk4`` where a restart is due), then ``substep`` S − 1 times at ti = t[k] + i·dt,
+exactly the time arithmetic of `Model.advance`, with S = `Model.substeps(m)`. Numeric parameters (robot, motors,
+waypoints, durations, grid, trial load) are inputs, so the library depends on the model structure only. J_a is
+solved by `block_solve` (block triangular form, then small blocks directly, QR inside larger irreducible blocks)
+instead of one dense QR; see docs/design.md, "Code generation".
 """
 
 from __future__ import annotations
