@@ -60,6 +60,8 @@ CACHE_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-inte
 -fno-semantic-interposition lets the compiler inline CasADi's small helpers (casadi_sq, casadi_fmax...) inside the
 shared library, which it must otherwise call through the PLT (about 15 ns per grid point). No -march=native and no
 -ffast-math, so the compiled path gives the same bits as CasADi's virtual machine."""
+OPTIONAL_FLAGS = ("-fno-semantic-interposition",)
+"""Flags that only make the library faster: if the compiler rejects them, it is built without them."""
 EXPORT_CFLAGS = "-O3 -Wall -Wextra"
 SOURCE = "dlcc_model.c"
 HEADER = "dlcc_model.h"
@@ -714,7 +716,16 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
         os.close(fd)
         try:
-            _run_compiler(cc, [*flags, str(folder / SOURCE), "-o", tmp, "-lm"])
+            try:
+                _run_compiler(cc, [*flags, str(folder / SOURCE), "-o", tmp, "-lm"])
+            except CodegenError:
+                optional = [f for f in flags if f in OPTIONAL_FLAGS]
+                if not optional:
+                    raise
+                # an older compiler that lacks a speed-only flag: the same library without it
+                log.info("compiling again without %s", " ".join(optional))
+                _run_compiler(cc, [*[f for f in flags if f not in OPTIONAL_FLAGS], str(folder / SOURCE), "-o", tmp,
+                                   "-lm"])
             os.replace(tmp, lib)  # atomic: a concurrent process sees no library or a whole one
         finally:
             if os.path.exists(tmp):

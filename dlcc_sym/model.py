@@ -261,19 +261,17 @@ class Model:
         """qdot = J_a⁻¹ [Xdot; 0] (eq 8) as an expression of self.q and the task rate xd."""
         return self.linear_solve(self.ja, ca.vertcat(xd, 0))
 
-    def rk4(self, q: ca.SX, t0: ca.SX, t1: ca.SX, substeps: int, task_rate: ca.Function, *args: ca.SX) -> ca.SX:
-        """q at t1 from q at t0 by `substeps` RK4 steps of qdot = J_a⁻¹ [Xdot(t); 0].
-
-        task_rate(t, *args) gives Xdot at time t, so any reference (straight segments, an optimiser's
-        parameterised path) reuses the same integrator.
-        """
-        dt = (t1 - t0) / substeps
-        for i in range(substeps):
-            q = self.rk4_step(q, t0 + i * dt, dt, task_rate, *args)
-        return q
-
     def rk4_step(self, q: ca.SX, ti: ca.SX, dt: ca.SX, task_rate: ca.Function, *args: ca.SX) -> ca.SX:
-        """One classical RK4 step of `rk4` from time ti over dt (a compiled driver loops over it)."""
+        """One classical RK4 step of qdot = J_a⁻¹ [Xdot(t); 0] from time ti over dt.
+
+        task_rate(t, *args) gives Xdot at time t, so any reference (straight segments, an optimiser's parameterised
+        path) reuses the same step: the evaluator's restarts, `step`, the optimiser's NLP.
+        """
+        return self.rk4_stages(q, ti, dt, task_rate, *args)[0]
+
+    def rk4_stages(self, q: ca.SX, ti: ca.SX, dt: ca.SX, task_rate: ca.Function, *args: ca.SX
+                   ) -> tuple[ca.SX, list[ca.SX]]:
+        """`rk4_step`'s result and its four stage derivatives k1..k4 (the optimiser's NLP has them as variables)."""
         if "qdot" not in self._cache:
             xd = ca.SX.sym("xd", self.nx)
             self._cache["qdot"] = ca.Function("qdot", [self.q, xd, self.params.p], [self.qdot_expr(xd)])
@@ -283,18 +281,24 @@ class Model:
         k2 = f(q + dt / 2 * k1, task_rate(ti + dt / 2, *args), p)
         k3 = f(q + dt / 2 * k2, task_rate(ti + dt / 2, *args), p)
         k4 = f(q + dt * k3, task_rate(ti + dt, *args), p)
-        return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), [k1, k2, k3, k4]
 
-    def step(self, substeps: int) -> ca.Function:
-        """(q, t0, t1, p, waypoints, durations[, coefficients]) -> q at t1 along the reference."""
-        key = ("step", substeps)
+    def step(self, substeps: int, *, stages: bool = False) -> ca.Function:
+        """(q, t0, t1, p, waypoints, durations[, coefficients]) -> q at t1 along the reference, by `substeps` RK4
+        steps; with `stages`, also their stage derivatives (nq x 4·substeps: k1..k4 of each step in turn)."""
+        key = ("step", substeps, stages)
         if key not in self._cache:
             task, names = self.task_symbols()
             t0, t1 = ca.SX.sym("t0"), ca.SX.sym("t1")
             rate = self.reference.slice("rate", list(range(1 + len(task))), [1], {})  # (t, task...) -> xd
-            q1 = self.rk4(self.q, t0, t1, substeps, rate, *task)
-            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, *task], [q1],
-                                           ["q", "t0", "t1", "p", *names], ["q_next"])
+            dt = (t1 - t0) / substeps
+            q, ks = self.q, []
+            for i in range(substeps):
+                q, k = self.rk4_stages(q, t0 + i * dt, dt, rate, *task)
+                ks += k
+            outs, out_names = ([q, ca.horzcat(*ks)], ["q_next", "stages"]) if stages else ([q], ["q_next"])
+            self._cache[key] = ca.Function("step", [self.q, t0, t1, self.params.p, *task], outs,
+                                           ["q", "t0", "t1", "p", *names], out_names)
         return self._cache[key]
 
     # ---------------------------------------------------------------- per grid point

@@ -248,30 +248,18 @@ class LoadNLP:
         qdot, qddot = model.rates_expr(xd, xdd)
         rates = ca.Function("rates", [model.q, t_sym, cs], [ca.substitute(qdot, model.params.p, p),
                                                               ca.substitute(qddot, model.params.p, p)])
-        step = model.step(sub)
+        step = model.step(sub, stages=True)
         q = ca.DM(self.q0)
         qs, vs, accs, stages = [], [], [], []
         for i in range(len(times)):
-            if i > 0:
-                q = step(q, times[i - 1], times[i], p, w, d, c)
-                qs.append(q)
             v, a = rates(q, times[i], c)
             vs.append(v)
             accs.append(a)
             if i == len(times) - 1:
-                continue
-            h = (times[i + 1] - times[i]) / sub
-            z = q
-            ks = []
-            for j in range(sub):
-                t0 = times[i] + j * h
-                k1 = rates(z, t0, c)[0]
-                k2 = rates(z + h / 2 * k1, t0 + h / 2, c)[0]
-                k3 = rates(z + h / 2 * k2, t0 + h / 2, c)[0]
-                k4 = rates(z + h * k3, t0 + h, c)[0]
-                ks += [k1, k2, k3, k4]
-                z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            stages.append(ca.horzcat(*ks[1:]))
+                break
+            q, ks = step(q, times[i], times[i + 1], p, w, d, c)
+            qs.append(q)
+            stages.append(ks[:, 1:])  # the first stage is the point's own qdot, a variable already
         return ca.Function("guess", [c], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
 
     def initial_guess(self, c0: np.ndarray, load0: float) -> np.ndarray:

@@ -171,6 +171,28 @@ def test_cache_reused_and_invalidated(cases, cache, monkeypatch):
     assert len(calls) == 3 and changed.info.key != first.info.key
 
 
+@needs_cc
+def test_compiler_without_an_optional_flag(cases, tmp_path, monkeypatch):
+    """A compiler that rejects a speed-only flag still builds the library, without that flag."""
+    c = cases["case2"]
+    calls = []
+    real = codegen._run_compiler
+
+    def old_compiler(cc, a):
+        calls.append(a)
+        if "-fno-semantic-interposition" in a:
+            raise codegen.CodegenError("cc: error: unrecognized command-line option")
+        real(cc, a)
+
+    monkeypatch.setattr(codegen, "_run_compiler", old_compiler)
+    kernels = codegen.kernels_for(structure_of(c.robot, c.task, c.redundancy))
+    info = codegen.build_library(kernels, directory=tmp_path)
+    assert info.path.exists() and len(calls) == 2 and "-fno-semantic-interposition" not in calls[1]
+    _, args = inputs(c.robot, c.task, c.redundancy)
+    assert_bitwise(codegen.CompiledTrajectory(kernels, info)(**args),
+                   as_arrays(kernels.vm_trajectory(c.task.grid)(**args)))
+
+
 def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
     monkeypatch.delenv("DLCC_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))

@@ -170,3 +170,18 @@ def test_start_bound_caps_every_resolution(cases):
     for c, b in ((c1, bound1), (c2, bound2)):
         first = evaluate(c.robot, dataclasses.replace(c.task, grid=1), c.redundancy, WHEELS)
         assert first.m_load <= b * (1 + 1e-9)
+
+
+def test_warm_start_solves_the_nlp_equations(cases):
+    """The warm start (explicit RK4 with its stage derivatives, `Model.step(stages=True)`) must satisfy the lifted
+    NLP's own equations: the state, rate and stage variables are those of one discretisation."""
+    from optim.nlp import LoadNLP
+
+    c = cases["case2"]
+    nlp = LoadNLP(c.robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=3))
+    g = nlp.solver.get_function("nlp_g")
+    c0 = 0.05 * np.random.default_rng(1).standard_normal((nlp.r, nlp.k))
+    values = np.asarray(g(nlp.initial_guess(c0, 1.0), [])).ravel()
+    equal = (nlp.lbg == 0) & (nlp.ubg == 0)
+    assert equal.sum() > 1000
+    assert np.abs(values[equal]).max() < 1e-12
