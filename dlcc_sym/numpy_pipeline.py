@@ -8,8 +8,8 @@ sequential by nature and runs as a Python loop over the steps. J_a's derivative 
 variables of every built-in redundancy family are linear in q, so only the tip rows and the no-slip row contribute
 to Jdot_a·qdot.
 
-`trajectory(structure, q0, t, p, waypoints, durations, trial_load, stall, no_load)` returns the outputs of
-`Model.trajectory(m)` by name, each (rows, m).
+`trajectory(structure, q0, t, p, waypoints, durations, trial_load, stall, no_load[, coefficients])` returns the
+outputs of `Model.trajectory(m)` by name, each (rows, m).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 
 from .capacity import NO_FIT, OK, OVERSPEED
 from .constraints import BasePosition, ElbowAndToolAngle, JointAngles, ToolAngle
+from .correction import PathCorrection
 from .errors import ParameterError
 from .model import MIN_TOTAL_STEPS, Structure
 from .timelaw import TRAPEZOID_ACCEL_FRACTION
@@ -81,8 +82,10 @@ def breakpoints(law: str, d: np.ndarray) -> np.ndarray:
     return np.array([starts[i] + f * d[i] for i in range(d.size) for f in fractions] + [starts[-1]])
 
 
-def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
-    """X, Xdot, Xddot, each (m, nx), on straight segments between the columns of w with durations d."""
+def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray, correction: PathCorrection | None = None,
+              c: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """X, Xdot, Xddot, each (m, nx), on straight segments between the columns of w with durations d, plus the path
+    correction of the redundancy variables (coefficients c, r x K) if there is one."""
     t = np.asarray(t, dtype=float).ravel()
     x = np.repeat(w[None, :, 0], t.size, axis=0)
     xd = np.zeros_like(x)
@@ -95,7 +98,67 @@ def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray) -> tuple[np
         xd = xd + (ds / d[i])[:, None] * delta
         xdd = xdd + (dds / d[i] ** 2)[:, None] * delta
         start = start + d[i]
+    if correction is not None:
+        if c is None:
+            raise ParameterError("this structure has a path correction: give its coefficients")
+        for full, offset in zip((x, xd, xdd), correction_offsets(correction, t, start, c), strict=True):
+            full[:, 2:] += offset
     return x, xd, xdd
+
+
+def bspline(tau: np.ndarray, count: int, degree: int = 3) -> list[np.ndarray]:
+    """Values, first and second derivatives, each (len(tau), count), of the `count` clamped uniform B-splines of
+    `degree` on [0, 1]: Cox–de Boor for the values, the derivative recursion
+    B'_{i,p} = p (B_{i,p−1} / (t_{i+p} − t_i) − B_{i+1,p−1} / (t_{i+p+1} − t_{i+1})) for the rates."""
+    inner = count - degree - 1
+    knots = np.r_[np.zeros(degree + 1), (np.arange(inner) + 1) / (inner + 1), np.ones(degree + 1)]
+    tau = np.asarray(tau, dtype=float).ravel()
+    last = len(knots) - degree - 2  # the interval that also holds tau = 1
+    levels = [np.column_stack([((tau >= lo) & ((tau <= hi) if i == last else (tau < hi))) & (hi > lo)
+                               for i, (lo, hi) in enumerate(zip(knots[:-1], knots[1:], strict=True))]).astype(float)]
+    for p in range(1, degree + 1):
+        prev, cur = levels[-1], np.zeros((tau.size, len(knots) - p - 1))
+        for i in range(cur.shape[1]):
+            if knots[i + p] > knots[i]:
+                cur[:, i] += (tau - knots[i]) / (knots[i + p] - knots[i]) * prev[:, i]
+            if knots[i + p + 1] > knots[i + 1]:
+                cur[:, i] += (knots[i + p + 1] - tau) / (knots[i + p + 1] - knots[i + 1]) * prev[:, i + 1]
+        levels.append(cur)
+
+    def rate(p: int, r: int) -> np.ndarray:  # r-th derivative of the degree-p basis
+        if r == 0:
+            return levels[p]
+        lower, out = rate(p - 1, r - 1), np.zeros((tau.size, len(knots) - p - 1))
+        for i in range(out.shape[1]):
+            if knots[i + p] > knots[i]:
+                out[:, i] += p * lower[:, i] / (knots[i + p] - knots[i])
+            if knots[i + p + 1] > knots[i + 1]:
+                out[:, i] -= p * lower[:, i + 1] / (knots[i + p + 1] - knots[i + 1])
+        return out
+
+    return [rate(degree, r) for r in range(3)]
+
+
+def correction_offsets(correction: PathCorrection, t: np.ndarray, total: float, c: np.ndarray
+                       ) -> tuple[np.ndarray, ...]:
+    """The path correction of the redundancy variables and its two rates, each (m, r), for coefficients c (r, K).
+
+    Shapes as documented in `correction.py`: with a free end the clamped cubic basis of K + 3 functions without
+    its first two and with its last two summed; with a fixed end that of K + 4 without the first and last two.
+    Before t = 0 and after T the shapes are those at the path's ends."""
+    k = correction.coefficients
+    tau = np.clip(np.asarray(t, dtype=float).ravel() / total, 0.0, 1.0)
+    if correction.free_end:
+        shapes = [np.column_stack([b[:, 2:-2], b[:, -2] + b[:, -1]]) for b in bspline(tau, k + 3)]
+    else:
+        shapes = [b[:, 2:-2] for b in bspline(tau, k + 4)]
+    return shapes[0] @ c.T, shapes[1] @ c.T / total, shapes[2] @ c.T / total**2
+
+
+def correction_knots(correction: PathCorrection, total: float) -> np.ndarray:
+    """Interior knot instants of the correction's basis (its third derivative jumps there)."""
+    inner = correction.coefficients + (3 if correction.free_end else 4) - 4
+    return (np.arange(inner) + 1) / (inner + 1) * total
 
 
 # ------------------------------------------------------------------------------------------ kinematics
@@ -255,14 +318,14 @@ def intervals(tau_nl: np.ndarray, tau_l: np.ndarray, speed: np.ndarray, stall: n
 
 
 # ------------------------------------------------------------------------------------------ the pipeline
-def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray
-              ) -> np.ndarray:
+def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
+              correction: PathCorrection | None = None, c: np.ndarray | None = None) -> np.ndarray:
     """q on the grid (m, nq) from qdot = J_a⁻¹ [Xdot; 0] (eq 8), `substeps(m)` steps per interval.
 
     Each step is the two-step Hermite step: the cubic through (qdot, qddot) at the previous and the current step
     point, integrated over the next step, with qddot from eq 9. Where there is no previous point, the step size
-    changes by more than 2x, or an acceleration jump of the reference lies in [t − dt_prev, t + dt), it is one
-    classical RK4 step instead.
+    changes by more than 2x, or an acceleration jump of the reference (or a path correction's knot) lies in
+    [t − dt_prev, t + dt), it is one classical RK4 step instead.
     """
     m = t.size
     S = substeps(m)
@@ -272,6 +335,9 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     deltas = [(w[:, i + 1] - w[:, i]) / d[i] for i in range(d.size)]
     starts = np.concatenate([[0.0], np.cumsum(d)[:-1]])
     jumps = breakpoints(law, d)
+    total = float(np.sum(d))
+    if correction is not None:
+        jumps = np.concatenate([jumps, correction_knots(correction, total)])
 
     def refresh(q: np.ndarray) -> None:
         # scalar version of `Kinematics.jacobian`: one point per call, so no batching overhead
@@ -288,6 +354,10 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
             ds, dds = _rates(law, (ti - starts[i]) / d[i], i == d.size - 1)
             xd += ds * deltas[i]
             xdd += dds / d[i] * deltas[i]
+        if correction is not None:
+            _, zd, zdd = correction_offsets(correction, np.array([ti]), total, c)
+            xd[2:] += zd[0]
+            xdd[2:] += zdd[0]
         return xd, xdd
 
     def f(q: np.ndarray, ti: float) -> np.ndarray:
@@ -331,10 +401,11 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
 
 
 def points(kin: Kinematics, law: str, q: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
-           trial_load: float, stall: np.ndarray, no_load: np.ndarray) -> dict[str, np.ndarray]:
+           trial_load: float, stall: np.ndarray, no_load: np.ndarray, correction: PathCorrection | None = None,
+           c: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Everything per grid point from the configurations q (m, nq), vectorised over the grid; (m, rows) arrays."""
     m = q.shape[0]
-    x, xd, xdd = reference(law, t, w, d)
+    x, xd, xdd = reference(law, t, w, d, correction, c)
     zero = np.zeros((m, 1))
     ja = kin.jacobian(q)
     qdot = _solve(ja, np.hstack([xd, zero]))
@@ -354,15 +425,22 @@ def points(kin: Kinematics, law: str, q: np.ndarray, t: np.ndarray, w: np.ndarra
 
 
 def trajectory(structure: Structure, q0: np.ndarray, t: np.ndarray, p: np.ndarray, waypoints: np.ndarray,
-               durations: np.ndarray, trial_load: float, stall: np.ndarray, no_load: np.ndarray
-               ) -> dict[str, np.ndarray]:
-    """The outputs of `Model.trajectory(m)` by name, each (rows, m) like the CasADi Function's."""
+               durations: np.ndarray, trial_load: float, stall: np.ndarray, no_load: np.ndarray,
+               coefficients: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The outputs of `Model.trajectory(m)` by name, each (rows, m) like the CasADi Function's; `coefficients`
+    (r x K) are those of the structure's path correction, if it has one."""
     kin = Kinematics(structure, p)
     t = np.asarray(t, dtype=float).ravel()
     w = np.asarray(waypoints, dtype=float).reshape(kin.n + 2, structure.segments + 1, order="F")
     d = np.asarray(durations, dtype=float).ravel()
     stall = np.asarray(stall, dtype=float).ravel()
     no_load = np.asarray(no_load, dtype=float).ravel()
-    q = integrate(kin, structure.time_law, np.asarray(q0, dtype=float).ravel(), t, w, d)
-    out = points(kin, structure.time_law, q, t, w, d, float(trial_load), stall, no_load)
+    corr = structure.correction
+    c = None
+    if corr is not None:
+        if coefficients is None:
+            raise ParameterError("this structure has a path correction: give its coefficients")
+        c = np.asarray(coefficients, dtype=float).reshape(kin.n, corr.coefficients, order="F")
+    q = integrate(kin, structure.time_law, np.asarray(q0, dtype=float).ravel(), t, w, d, corr, c)
+    out = points(kin, structure.time_law, q, t, w, d, float(trial_load), stall, no_load, corr, c)
     return {k: np.ascontiguousarray(v.T) for k, v in out.items()}

@@ -129,6 +129,32 @@ def test_random_robots_agree(maker, seed):
 
 
 @needs_cc
+@pytest.mark.parametrize("free_end", [True, False])
+def test_path_corrections_agree(cases, free_end):
+    """An optimiser-style corrected path (cubic B-spline offsets of the redundancy variables): compiled = VM to the
+    bit, and the independent numpy B-splines agree."""
+    import dataclasses
+
+    from dlcc_sym.correction import PathCorrection
+
+    c = cases["case2"]
+    corr = PathCorrection(5, free_end)
+    coef = 0.05 * np.random.default_rng(7).standard_normal((2, 5))
+    task = dataclasses.replace(c.task, correction=corr, coefficients=tuple(map(tuple, coef)), grid=60)
+    structure, args = inputs(c.robot, task, c.redundancy)
+    args["coefficients"] = coef
+    out_c = codegen.compiled(structure)(**args)
+    assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args)))
+    out_n = numpy_pipeline.trajectory(structure, **args)
+    assert_agree(out_c, out_n)
+    straight = numpy_pipeline.trajectory(structure_of(c.robot, c.task, c.redundancy),
+                                         **{k: v for k, v in inputs(c.robot, dataclasses.replace(task, correction=None,
+                                                                                                  coefficients=None),
+                                                                    c.redundancy)[1].items()})
+    assert np.max(np.abs(out_n["q"] - straight["q"])) > 1e-3  # the correction does move the joints
+
+
+@needs_cc
 def test_one_library_serves_every_grid(cases, cache, monkeypatch):
     c = cases["case2"]
     calls = []
