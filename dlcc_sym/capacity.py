@@ -47,8 +47,7 @@ def interval_function(nj: int) -> ca.Function:
     # a load torque below 1e-12 of the stall torque is rounding noise (e.g. where the path's acceleration is
     # exactly zero): treat it as zero, giving an unbounded C there rather than a meaningless 1e17
     loaded = ca.fabs(tau_l) > LOAD_TORQUE_EPS * ts
-    inv = 1 / tau_l
-    a, b = to_upper * inv, to_lower * inv  # the band's ends in units of the load torque, in either order
+    a, b = to_upper / tau_l, to_lower / tau_l  # the band's ends in units of the load torque, in either order
     inside = ca.logic_and(to_lower <= 0, to_upper >= 0)
     # without load torque: C is free if the torque is in its band and nothing fits otherwise (lo = 0 > hi = −inf)
     hi = ca.if_else(loaded, ca.fmax(a, b), ca.if_else(inside, ca.inf, -ca.inf))

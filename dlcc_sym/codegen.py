@@ -102,15 +102,15 @@ def block_solve(a: ca.SX, b: ca.SX) -> ca.SX:
 
 
 def _solve_block(blk: ca.SX, rhs: ca.SX) -> ca.SX:
-    """One irreducible diagonal block: 1x1 and 2x2 by the reciprocal of the determinant (one division, shared by
-    every right-hand side with the same matrix, e.g. qdot's and qddot's), larger blocks by `ca.solve` (QR)."""
+    """One irreducible diagonal block: 1x1 by a division, 2x2 by Cramer's rule (the same determinant for every
+    right-hand side, e.g. qdot's and qddot's, shared by `ca.cse`), larger blocks by `ca.solve` (QR)."""
     n = blk.shape[0]
     if n == 1:
-        return rhs * (1 / blk)
+        return rhs / blk
     if n == 2:
-        inv = 1 / (blk[0, 0] * blk[1, 1] - blk[0, 1] * blk[1, 0])
-        return ca.vertcat(inv * (blk[1, 1] * rhs[0, :] - blk[0, 1] * rhs[1, :]),
-                          inv * (blk[0, 0] * rhs[1, :] - blk[1, 0] * rhs[0, :]))
+        det = blk[0, 0] * blk[1, 1] - blk[0, 1] * blk[1, 0]
+        return ca.vertcat((blk[1, 1] * rhs[0, :] - blk[0, 1] * rhs[1, :]) / det,
+                          (blk[0, 0] * rhs[1, :] - blk[1, 0] * rhs[0, :]) / det)
     return ca.solve(blk, rhs)
 
 
@@ -394,7 +394,7 @@ def _pair_trig(code: str) -> str:
         if i in moved:
             out.append(moved.pop(i))
             continue
-        if m:
+        if m and m.group(1) != m.group(3):  # a line that overwrites its own argument is left alone
             res, fn, arg = m.groups()
             other = "cos" if fn == "sin" else "sin"
             for j in range(i + 1, len(lines)):

@@ -91,9 +91,9 @@ def base_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, arm: ArmWrench) -> B
     push = par.m_base * a_centre + arm.f1
     total = ca.dot(e, push)
     lateral = ca.dot(nrm, push)
-    turning = (par.i_base * a0 + arm.n1 + cross2(geo.mount - geo.centre, arm.f1)) * (1 / par.half_track)
+    turning = (par.i_base * a0 + arm.n1 + cross2(geo.mount - geo.centre, arm.f1)) / par.half_track
     right = (total + turning) / 2
     left = (total - turning) / 2
     v = ca.dot(e, qd[0:2])  # G's forward speed equals F's: F − G lies along e
-    speeds = ca.vertcat(v + par.half_track * w0, v - par.half_track * w0) * (1 / par.wheel_radius)
+    speeds = ca.vertcat(v + par.half_track * w0, v - par.half_track * w0) / par.wheel_radius
     return BaseForces(right, left, lateral, par.wheel_radius * ca.vertcat(right, left), speeds)

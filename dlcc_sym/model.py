@@ -26,6 +26,8 @@ steps, so the step is at most T/1000 (see `Model.substeps`)."""
 
 RESTART_RATIO = 2.0
 """The two-step scheme restarts (one RK4 step) where the step size changes by more than this factor."""
+WINDOW_MARGIN = 1e-6
+"""Relative widening of the restart window [t − dt_prev, t + dt) against the rounding of the step times."""
 
 
 def hermite_step(q, f, g, f_prev, g_prev, dt, dt_prev):  # noqa: ANN001, ANN201 (SX, MX or floats alike)
@@ -160,14 +162,17 @@ class Model:
         xdd = ca.SX.zeros(self.nx)
         start = 0
         for i in range(self.structure.segments):
-            s, ds, dds = profile(self.structure.time_law, (t - start) / d[i],
-                                 last=i == self.structure.segments - 1)
+            # the segment owns [start, end) (the last one [start, end]), decided on the instants themselves: each
+            # end is the next start, the same expression, so an instant belongs to exactly one segment
+            end = start + d[i]
+            last = i == self.structure.segments - 1
+            owns = ca.logic_and(t >= start, t <= end if last else t < end)
+            s, ds, dds = profile(self.structure.time_law, (t - start) / d[i], owns=owns)
             delta = w[:, i + 1] - w[:, i]
-            rate = 1 / d[i]  # a reciprocal of the inputs only: the generated code computes it once per trajectory
             x = x + s * delta
-            xd = xd + ds * rate * delta
-            xdd = xdd + dds * (rate * rate) * delta
-            start = start + d[i]
+            xd = xd + ds / d[i] * delta
+            xdd = xdd + dds / d[i] ** 2 * delta
+            start = end
         corr = self.structure.correction
         if corr is not None:
             if c is None:
@@ -209,10 +214,13 @@ class Model:
 
     def restart_expr(self, t: ca.SX, dt: ca.SX, dt_prev: ca.SX, history: ca.SX, d: ca.SX) -> ca.SX:
         """1 where the step from t must be a one-step RK4 step instead of `hermite_step`: no history, a step size
-        change beyond RESTART_RATIO, or a breakpoint b with t − dt_prev ≤ b < t + dt (the interpolated rates would
-        straddle an acceleration jump)."""
+        change beyond RESTART_RATIO or a zero step, or a breakpoint b with t − dt_prev ≤ b < t + dt, widened by
+        WINDOW_MARGIN (the interpolated rates would straddle an acceleration jump)."""
         ok = ca.logic_and(history > 0, ca.logic_and(dt <= RESTART_RATIO * dt_prev, dt_prev <= RESTART_RATIO * dt))
-        t_prev, t_next = t - dt_prev, t + dt
+        ok = ca.logic_and(ok, ca.logic_and(dt > 0, dt_prev > 0))  # a repeated grid time: no step to interpolate
+        # t − dt_prev can round to just above the previous step point's own time: widen the window by a margin
+        # far above rounding (1e-6 of a step) so that a breakpoint on that point always counts
+        t_prev, t_next = t - dt_prev * (1 + WINDOW_MARGIN), t + dt * (1 + WINDOW_MARGIN)
         for b in self.breakpoints_expr(d):
             ok = ca.logic_and(ok, ca.logic_or(b < t_prev, b >= t_next))
         return ca.logic_not(ok)

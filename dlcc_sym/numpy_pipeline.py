@@ -32,10 +32,11 @@ def substeps(m: int) -> int:
 
 
 # ------------------------------------------------------------------------------------------ time law, reference
-def profile(law: str, tau: np.ndarray, last: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates zero there
-    (and at tau = 1 unless it is the last segment: a waypoint instant belongs to the next segment)."""
-    inside = (tau >= 0) & ((tau <= 1) if last else (tau < 1))
+def profile(law: str, tau: np.ndarray, owns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates zero where the
+    segment does not own the instant (`owns`: decided on the instants, a waypoint instant belongs to the next
+    segment)."""
+    inside = owns
     x = np.clip(tau, 0.0, 1.0)
     if law == "linear":
         s, ds, dds = x, np.ones_like(x), np.zeros_like(x)
@@ -57,9 +58,9 @@ def profile(law: str, tau: np.ndarray, last: bool = True) -> tuple[np.ndarray, n
     return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
 
 
-def _rates(law: str, tau: float, last: bool = True) -> tuple[float, float]:
+def _rates(law: str, tau: float, owns: bool) -> tuple[float, float]:
     """ds/dtau and d²s/dtau² of `profile` at one scalar tau (the integrator's hot path)."""
-    if not (0.0 <= tau <= 1.0 if last else 0.0 <= tau < 1.0):
+    if not owns:
         return 0.0, 0.0
     if law == "linear":
         return 1.0, 0.0
@@ -92,12 +93,14 @@ def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray, correction:
     xdd = np.zeros_like(x)
     start = 0.0
     for i in range(d.size):
-        s, ds, dds = profile(law, (t - start) / d[i], last=i == d.size - 1)
+        end = start + d[i]
+        owns = (t >= start) & ((t <= end) if i == d.size - 1 else (t < end))
+        s, ds, dds = profile(law, (t - start) / d[i], owns)
         delta = w[:, i + 1] - w[:, i]
         x = x + s[:, None] * delta
         xd = xd + (ds / d[i])[:, None] * delta
         xdd = xdd + (dds / d[i] ** 2)[:, None] * delta
-        start = start + d[i]
+        start = end
     if correction is not None:
         if c is None:
             raise ParameterError("this structure has a path correction: give its coefficients")
@@ -333,7 +336,8 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     ja = kin.jacobian(np.asarray(q0, dtype=float)[None, :])[0]  # the constant rows stay; the rest is refreshed
     rhs = np.zeros(kin.nq)
     deltas = [(w[:, i + 1] - w[:, i]) / d[i] for i in range(d.size)]
-    starts = np.concatenate([[0.0], np.cumsum(d)[:-1]])
+    ends = [float(v) for v in np.cumsum(d)]  # np.cumsum adds left to right: the same instants as `reference`
+    starts = [0.0, *ends[:-1]]
     jumps = breakpoints(law, d)
     total = float(np.sum(d))
     if correction is not None:
@@ -351,7 +355,8 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     def task_rates(ti: float) -> tuple[np.ndarray, np.ndarray]:
         xd, xdd = np.zeros(kin.nq - 1), np.zeros(kin.nq - 1)
         for i in range(d.size):
-            ds, dds = _rates(law, (ti - starts[i]) / d[i], i == d.size - 1)
+            owns = starts[i] <= ti <= ends[i] if i == d.size - 1 else starts[i] <= ti < ends[i]
+            ds, dds = _rates(law, (ti - starts[i]) / d[i], owns)
             xd += ds * deltas[i]
             xdd += dds / d[i] * deltas[i]
         if correction is not None:
@@ -383,8 +388,9 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
         for i in range(S):
             ti = t0 + i * dt
             qd, qdd = fg(q, ti)
-            smooth = history and dt <= 2 * dtp and dtp <= 2 * dt
-            smooth = smooth and not np.any((jumps >= ti - dtp) & (jumps < ti + dt))
+            smooth = history and 0 < dt <= 2 * dtp and 0 < dtp <= 2 * dt
+            # the window [t − dt_prev, t + dt), widened by 1e-6 of a step against the rounding of the step times
+            smooth = smooth and not np.any((jumps >= ti - dtp * (1 + 1e-6)) & (jumps < ti + dt * (1 + 1e-6)))
             if smooth:
                 rho = dt / dtp
                 q = (q + dt * (qd + (rho**2 + rho**3 / 2) * (fp - qd))

@@ -219,6 +219,22 @@ def test_compiler_without_an_optional_flag(cases, tmp_path, monkeypatch):
                    as_arrays(kernels.vm_trajectory(c.task.grid)(**args)))
 
 
+def test_sincos_pairing_keeps_the_values():
+    """The post-processing merges sin(x), cos(x) of one x into one call, and only those: not across a change of
+    x, not where the first line overwrites x (CasADi reuses work variables)."""
+    code = "\n".join([
+        "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {",
+        "  a0=arg[0][0];", "  a1=sin(a0);", "  a2=(a1*a1);", "  a3=cos(a0);",  # a pair
+        "  a0=(a0+a2);", "  a4=sin(a0);", "  a0=arg[0][1];", "  a5=cos(a0);",  # x changes between: no pair
+        "  a6=sin(a6);", "  a7=cos(a6);",  # the first overwrites its argument: no pair
+        "  return 0;", "}"])
+    out = codegen._pair_trig(code)
+    assert out.count("dlcc_sincos(") - out.count("dlcc_sincos(double") == 1
+    assert "dlcc_sincos(a0, &dlcc_s0, &dlcc_c0);\n  a1=dlcc_s0;" in out and "  a3=dlcc_c0;" in out
+    for kept in ("  a4=sin(a0);", "  a5=cos(a0);", "  a6=sin(a6);", "  a7=cos(a6);"):
+        assert kept in out
+
+
 def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
     monkeypatch.delenv("DLCC_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))

@@ -157,9 +157,52 @@ def test_restarts_keep_accuracy_across_acceleration_jumps(cases, law):
     assert np.max(np.abs(res.motion.q - ref)) < 1e-9
 
 
+@pytest.mark.parametrize("durations, law, grid, include_end", [
+    ((3.0,), "trapezoid", 121, False),  # a substep lands on the knee 2.0 exactly; t − dt_prev rounds above it
+    ((1.26, 0.66, 0.84), "cubic", 45, True),  # (t − start)/d rounds below 1 at a waypoint instant
+])
+def test_breakpoints_on_step_points_despite_rounding(cases, durations, law, grid, include_end):
+    """Grids whose step points fall on a breakpoint only up to rounding (found by a review: the path then left
+    the task and the load was 0): the restart must still happen, and the waypoint instant belongs to one segment."""
+    import dataclasses
+
+    c = cases["case2"]
+    w0, w1 = np.array(c.task.waypoints[0]), np.array(c.task.waypoints[1])
+    inner = [w0 + (w1 - w0) * f + off for f, off in ((0.3, np.r_[0.1, -0.1, 0, 0]), (0.7, np.r_[-0.05, 0.1, 0, 0]))]
+    waypoints = (tuple(w0), *map(tuple, inner[:len(durations) - 1]), tuple(w1))
+    task = dataclasses.replace(c.task, waypoints=waypoints, durations=durations, time_law=law, grid=grid,
+                               include_end=include_end)
+    model = _model_for(c.robot, task, c.redundancy)
+    res = evaluate(c.robot, task, c.redundancy)
+    ref = _cvodes_reference(model, c.robot, task, res.motion.q[0], res.motion.t)
+    assert np.max(np.abs(res.motion.q - ref)) < 1e-9
+    assert res.capacity.realizable and res.m_load > 0
+
+
+def test_repeated_grid_time(cases):
+    """A repeated instant in the grid (a zero-length interval) is a zero step, not a 0/0 in the step weights."""
+    from dlcc_sym import numpy_pipeline
+    from dlcc_sym.backend import trajectory_function
+
+    c = cases["case2"]
+    structure = structure_of(c.robot, c.task, c.redundancy)
+    model = get_model(structure)
+    p = c.robot.parameter_vector()
+    stall, no_load = c.robot.motor_vectors()
+    t = np.r_[np.linspace(0, 1, 20), np.linspace(1, 2, 20)]
+    args = dict(q0=start_configuration(model, p, c.task), t=t[None, :], p=p, waypoints=c.task.waypoint_matrix(),
+                durations=np.array(c.task.durations), trial_load=1.0, stall=stall, no_load=no_load)
+    for backend in ("compiled", "vm", "model"):
+        q = np.asarray(trajectory_function(model, t.size, backend)(**args)["q"])
+        assert np.all(np.isfinite(q)), backend
+        assert np.array_equal(q[:, 19], q[:, 20]), backend  # no time passes between the two equal instants
+    assert np.all(np.isfinite(numpy_pipeline.trajectory(structure, **args)["q"]))
+
+
 def test_restart_rule(cases):
     """Where the generated step kernel must give up the two-step formula for an RK4 step: no history, a step size
-    change beyond 2x, a breakpoint (here the path's start 0 and end 2 s) in [t − dt_prev, t + dt)."""
+    change beyond 2x or a zero step, a breakpoint (here the path's start 0 and end 2 s) in [t − dt_prev, t + dt),
+    widened by 1e-6 of a step against rounding."""
     from dlcc_sym import codegen
 
     c = cases["case1"]
@@ -169,9 +212,10 @@ def test_restart_rule(cases):
     rule = ca.Function("rule", [t, dt, dtp, hist, d], [m.restart_expr(t, dt, dtp, hist, d)])
     expect = [((1.0, 0.1, 0.1, 1), 0), ((1.0, 0.1, 0.1, 0), 1),  # smooth / no history
               ((1.0, 0.1, 0.04, 1), 1), ((1.0, 0.1, 0.05, 1), 0),  # ratio 2.5 / exactly 2
-              ((1.9, 0.1, 0.1, 1), 0),  # the end T = 2 is the step's end: the step itself is smooth
-              ((1.95, 0.1, 0.1, 1), 1), ((2.0, 0.1, 0.1, 1), 1),  # T inside the step / at its start
-              ((0.1, 0.1, 0.1, 1), 1), ((0.2, 0.1, 0.1, 1), 0)]  # start 0 at the history's start / before it
+              ((1.89, 0.1, 0.1, 1), 0), ((1.95, 0.1, 0.1, 1), 1), ((2.0, 0.1, 0.1, 1), 1),  # T after/in/at the step
+              ((0.1, 0.1, 0.1, 1), 1), ((0.2, 0.1, 0.1, 1), 0),  # start 0 at the history's start / before it
+              ((0.1 + 1e-12, 0.1, 0.1, 1), 1),  # ... and where t − dt_prev rounds just above it
+              ((1.0, 0.0, 0.0, 1), 1)]  # a zero step (a repeated grid time)
     for (ti, h, hp, hi), want in expect:
         assert float(rule(ti, h, hp, hi, 2.0)) == want, (ti, h, hp, hi)
 
