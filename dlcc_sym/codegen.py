@@ -43,6 +43,7 @@ import numpy as np
 from .capacity import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, interval_function
 from .errors import DlccError, ParameterError
 from .model import MIN_TOTAL_STEPS, Model, Structure, hermite_step
+from .trajectory import path_duration
 
 log = logging.getLogger("dlcc")
 log.addHandler(logging.NullHandler())
@@ -777,7 +778,8 @@ class CompiledTrajectory:
         m = np.asarray(named.get("t", ()), dtype=float).size
         # one block for all outputs, each a Fortran-ordered view of its own slice: large enough for the kernel's
         # transparent huge pages (numpy advises them from 4 MiB), so fresh outputs cost ~512x fewer page faults
-        # (at m = 1e5, ~230 -> ~170 ns per point) than one array per output
+        # (at m = 1e5, ~230 -> ~170 ns per point) than one array per output. Any output kept alive keeps the
+        # whole block (46 doubles per grid point for Case 1); copy one out if only it is kept at a very large m.
         block = np.empty(sum(self._rows) * m)
         outs, at = [], 0
         for r in self._rows:
@@ -874,7 +876,7 @@ def _c_doubles(values: object) -> str:
 def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
     t = np.asarray(ex["t"], dtype=float).ravel()
     counted = [int(bool(c)) for c in np.asarray(ex["counted"]).ravel()]
-    total = float(np.sum(np.asarray(ex["durations"], dtype=float)))
+    total = path_duration(np.asarray(ex["durations"], dtype=float).ravel())
     if "coefficients" in k.task_names:
         raise CodegenError("the example main.c covers models without a path correction")
     return f"""/* Example: evaluate {case_name} of the paper with the generated library and print m_load. */

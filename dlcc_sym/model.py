@@ -27,7 +27,8 @@ steps, so the step is at most T/1000 (see `Model.substeps`)."""
 RESTART_RATIO = 2.0
 """The two-step scheme restarts (one RK4 step) where the step size changes by more than this factor."""
 WINDOW_MARGIN = 1e-6
-"""Relative widening of the restart window [t − dt_prev, t + dt) against the rounding of the step times."""
+"""The restart window [t − dt_prev, t + dt) reaches this fraction of a step further back and stops this fraction
+short of t + dt, against the rounding of the step times."""
 
 
 def hermite_step(q, f, g, f_prev, g_prev, dt, dt_prev):  # noqa: ANN001, ANN201 (SX, MX or floats alike)
@@ -214,13 +215,15 @@ class Model:
 
     def restart_expr(self, t: ca.SX, dt: ca.SX, dt_prev: ca.SX, history: ca.SX, d: ca.SX) -> ca.SX:
         """1 where the step from t must be a one-step RK4 step instead of `hermite_step`: no history, a step size
-        change beyond RESTART_RATIO or a zero step, or a breakpoint b with t − dt_prev ≤ b < t + dt, widened by
-        WINDOW_MARGIN (the interpolated rates would straddle an acceleration jump)."""
+        change beyond RESTART_RATIO or a zero step, or a breakpoint b with t − dt_prev ≤ b < t + dt, up to
+        WINDOW_MARGIN against rounding (the interpolated rates would straddle an acceleration jump)."""
         ok = ca.logic_and(history > 0, ca.logic_and(dt <= RESTART_RATIO * dt_prev, dt_prev <= RESTART_RATIO * dt))
         ok = ca.logic_and(ok, ca.logic_and(dt > 0, dt_prev > 0))  # a repeated grid time: no step to interpolate
-        # t − dt_prev can round to just above the previous step point's own time: widen the window by a margin
-        # far above rounding (1e-6 of a step) so that a breakpoint on that point always counts
-        t_prev, t_next = t - dt_prev * (1 + WINDOW_MARGIN), t + dt * (1 + WINDOW_MARGIN)
+        # t − dt_prev can round to just above the previous step point's own time: widen the window on that side by
+        # a margin far above rounding (1e-6 of a step), so that a breakpoint on that point always counts; narrow it
+        # on the other, so that a step that ends on a breakpoint stays a two-step step (its data lie on one piece;
+        # an RK4 step's last stage would take the next piece's rates there)
+        t_prev, t_next = t - dt_prev * (1 + WINDOW_MARGIN), t + dt * (1 - WINDOW_MARGIN)
         for b in self.breakpoints_expr(d):
             ok = ca.logic_and(ok, ca.logic_or(b < t_prev, b >= t_next))
         return ca.logic_not(ok)

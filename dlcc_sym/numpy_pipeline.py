@@ -339,7 +339,7 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     ends = [float(v) for v in np.cumsum(d)]  # np.cumsum adds left to right: the same instants as `reference`
     starts = [0.0, *ends[:-1]]
     jumps = breakpoints(law, d)
-    total = float(np.sum(d))
+    total = float(np.cumsum(d)[-1])  # left to right, as `reference` (np.sum may add pairwise)
     if correction is not None:
         jumps = np.concatenate([jumps, correction_knots(correction, total)])
 
@@ -389,8 +389,9 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
             ti = t0 + i * dt
             qd, qdd = fg(q, ti)
             smooth = history and 0 < dt <= 2 * dtp and 0 < dtp <= 2 * dt
-            # the window [t − dt_prev, t + dt), widened by 1e-6 of a step against the rounding of the step times
-            smooth = smooth and not np.any((jumps >= ti - dtp * (1 + 1e-6)) & (jumps < ti + dt * (1 + 1e-6)))
+            # the window [t − dt_prev, t + dt), 1e-6 of a step further back and 1e-6 short of its end: against
+            # the rounding of the step times, a breakpoint on the previous step point counts, one on the next not
+            smooth = smooth and not np.any((jumps >= ti - dtp * (1 + 1e-6)) & (jumps < ti + dt * (1 - 1e-6)))
             if smooth:
                 rho = dt / dtp
                 q = (q + dt * (qd + (rho**2 + rho**3 / 2) * (fp - qd))

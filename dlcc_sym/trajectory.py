@@ -9,6 +9,7 @@ integration error is checked in the tests against Case 1's closed form and a CVO
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,7 +91,9 @@ class Task:
 
     @property
     def duration(self) -> float:
-        return float(sum(self.durations))
+        """T, the durations added left to right as the model adds them (`Model.reference_expr`): the grid's last
+        instant must be the last segment's end to the bit (Python 3.12's `sum` rounds differently)."""
+        return path_duration(self.durations)
 
     @property
     def segments(self) -> int:
@@ -109,6 +112,14 @@ class Task:
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def path_duration(durations: Sequence[float]) -> float:
+    """The sum of the segment durations, added left to right from the first (the model's arithmetic)."""
+    total = 0.0
+    for d in durations:
+        total = total + float(d)
+    return total
 
 
 def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> np.ndarray:

@@ -179,6 +179,49 @@ def test_breakpoints_on_step_points_despite_rounding(cases, durations, law, grid
     assert res.capacity.realizable and res.m_load > 0
 
 
+def test_linear_law_corner_on_a_step_point(cases):
+    """Under the linear law the velocity jumps at an interior waypoint; a step that ends there must stay on the
+    piece it integrates (a restart there took the next segment's velocity in RK4's last stage, and the path left
+    the task). With no acceleration anywhere the load is unbounded."""
+    import dataclasses
+
+    c = cases["case1"]
+    w0, w1 = np.array(c.task.waypoints[0]), np.array(c.task.waypoints[1])
+    mid = (w0 + w1) / 2 + np.r_[0.1, -0.1, 0.05, -0.05]
+    task = dataclasses.replace(c.task, waypoints=(tuple(w0), tuple(mid), tuple(w1)), durations=(1.0, 1.0),
+                               time_law="linear")
+    res = evaluate(c.robot, task, c.redundancy)
+    assert res.motion.residual.max() < 1e-8
+    assert res.capacity.realizable and res.m_load == np.inf
+
+
+def test_singular_end_is_reached_accurately(cases):
+    """Case 1 ends with the arm exactly straight: on a grid that includes t = T the integration must get there
+    (det ratio ~1e-10, far below the 1e-4 singular tolerance), not stop short of the singularity."""
+    import dataclasses
+
+    c = cases["case1"]
+    res = evaluate(c.robot, dataclasses.replace(c.task, grid=41, include_end=True), c.redundancy)
+    assert res.motion.det_ratio[-1] < 1e-8
+    assert res.motion.residual.max() < 1e-10
+
+
+@pytest.mark.parametrize("durations", [(1.1, 1.2, 1.1), (0.3, 0.7, 0.1, 0.9), (2.0,)])
+def test_the_grid_end_belongs_to_the_last_segment(cases, durations):
+    """With include_end the last grid instant is T; the last segment must own it (cubic law: a nonzero end
+    acceleration). T is the durations added as the model adds them (Python 3.12's sum rounds differently)."""
+    import dataclasses
+
+    c = cases["case2"]
+    w0, w1 = np.array(c.task.waypoints[0]), np.array(c.task.waypoints[1])
+    inner = [tuple(w0 + (w1 - w0) * (i + 1) / len(durations)) for i in range(len(durations) - 1)]
+    task = dataclasses.replace(c.task, waypoints=(tuple(w0), *inner, tuple(w1)), durations=durations,
+                               include_end=True)
+    model = _model_for(c.robot, task, c.redundancy)
+    xdd = np.asarray(model.reference(task.times()[-1], task.waypoint_matrix(), np.array(durations))[2]).ravel()
+    assert np.abs(xdd[:2]).max() > 1e-3
+
+
 def test_repeated_grid_time(cases):
     """A repeated instant in the grid (a zero-length interval) is a zero step, not a 0/0 in the step weights."""
     from dlcc_sym import numpy_pipeline
@@ -202,7 +245,7 @@ def test_repeated_grid_time(cases):
 def test_restart_rule(cases):
     """Where the generated step kernel must give up the two-step formula for an RK4 step: no history, a step size
     change beyond 2x or a zero step, a breakpoint (here the path's start 0 and end 2 s) in [t − dt_prev, t + dt),
-    widened by 1e-6 of a step against rounding."""
+    up to 1e-6 of a step against rounding."""
     from dlcc_sym import codegen
 
     c = cases["case1"]
@@ -212,7 +255,9 @@ def test_restart_rule(cases):
     rule = ca.Function("rule", [t, dt, dtp, hist, d], [m.restart_expr(t, dt, dtp, hist, d)])
     expect = [((1.0, 0.1, 0.1, 1), 0), ((1.0, 0.1, 0.1, 0), 1),  # smooth / no history
               ((1.0, 0.1, 0.04, 1), 1), ((1.0, 0.1, 0.05, 1), 0),  # ratio 2.5 / exactly 2
-              ((1.89, 0.1, 0.1, 1), 0), ((1.95, 0.1, 0.1, 1), 1), ((2.0, 0.1, 0.1, 1), 1),  # T after/in/at the step
+              ((1.9, 0.1, 0.1, 1), 0),  # the end T = 2 is the step's end: the step itself is smooth
+              ((1.9 + 1e-12, 0.1, 0.1, 1), 0),  # ... also where t + dt rounds just above it
+              ((1.95, 0.1, 0.1, 1), 1), ((2.0, 0.1, 0.1, 1), 1),  # T inside the step / at its start
               ((0.1, 0.1, 0.1, 1), 1), ((0.2, 0.1, 0.1, 1), 0),  # start 0 at the history's start / before it
               ((0.1 + 1e-12, 0.1, 0.1, 1), 1),  # ... and where t − dt_prev rounds just above it
               ((1.0, 0.0, 0.0, 1), 1)]  # a zero step (a repeated grid time)
