@@ -186,6 +186,12 @@ class Model:
         return x, xd, xdd
 
     @cached_property
+    def task_rate(self) -> ca.Function:
+        """(t, waypoints, durations[, coefficients]) -> Xdot: the reference's rate alone, for the integrators."""
+        n_in = 1 + len(self.task_symbols()[1])
+        return self.reference.slice("rate", list(range(n_in)), [1], {})
+
+    @cached_property
     def reference(self) -> ca.Function:
         """(t, waypoints (nx x segments+1), durations[, coefficients]) -> X, Xdot, Xddot."""
         t = ca.SX.sym("t")
@@ -252,7 +258,7 @@ class Model:
             p = self.params.p
             fp, gp = ca.SX.sym("qdot_prev", self.nq), ca.SX.sym("qddot_prev", self.nq)
             dtp, hist, t0, t1 = (ca.SX.sym(k) for k in ("dt_prev", "history", "t0", "t1"))
-            rate = self.reference.slice("rate", list(range(1 + len(task))), [1], {})
+            rate = self.task_rate
             dt = (t1 - t0) / substeps
             q, f_prev, g_prev, dt_prev, history = self.q, fp, gp, dtp, hist
             for i in range(substeps):
@@ -301,7 +307,7 @@ class Model:
         if key not in self._cache:
             task, names = self.task_symbols()
             t0, t1 = ca.SX.sym("t0"), ca.SX.sym("t1")
-            rate = self.reference.slice("rate", list(range(1 + len(task))), [1], {})  # (t, task...) -> xd
+            rate = self.task_rate
             dt = (t1 - t0) / substeps
             q, ks = self.q, []
             for i in range(substeps):

@@ -22,7 +22,7 @@ from .capacity import NO_FIT, OK, OVERSPEED
 from .constraints import BasePosition, ElbowAndToolAngle, JointAngles, ToolAngle
 from .correction import PathCorrection
 from .errors import ParameterError
-from .model import MIN_TOTAL_STEPS, Structure
+from .model import MIN_TOTAL_STEPS, RESTART_RATIO, WINDOW_MARGIN, Structure
 from .timelaw import TRAPEZOID_ACCEL_FRACTION
 
 
@@ -338,8 +338,8 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     deltas = [(w[:, i + 1] - w[:, i]) / d[i] for i in range(d.size)]
     ends = [float(v) for v in np.cumsum(d)]  # np.cumsum adds left to right: the same instants as `reference`
     starts = [0.0, *ends[:-1]]
+    total = ends[-1]
     jumps = breakpoints(law, d)
-    total = float(np.cumsum(d)[-1])  # left to right, as `reference` (np.sum may add pairwise)
     if correction is not None:
         jumps = np.concatenate([jumps, correction_knots(correction, total)])
 
@@ -388,10 +388,11 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
         for i in range(S):
             ti = t0 + i * dt
             qd, qdd = fg(q, ti)
-            smooth = history and 0 < dt <= 2 * dtp and 0 < dtp <= 2 * dt
-            # the window [t − dt_prev, t + dt), 1e-6 of a step further back and 1e-6 short of its end: against
-            # the rounding of the step times, a breakpoint on the previous step point counts, one on the next not
-            smooth = smooth and not np.any((jumps >= ti - dtp * (1 + 1e-6)) & (jumps < ti + dt * (1 - 1e-6)))
+            smooth = history and 0 < dt <= RESTART_RATIO * dtp and 0 < dtp <= RESTART_RATIO * dt
+            # the window [t − dt_prev, t + dt), a margin of a step further back and short of its end: against the
+            # rounding of the step times, a breakpoint on the previous step point counts, one on the next not
+            window = (jumps >= ti - dtp * (1 + WINDOW_MARGIN)) & (jumps < ti + dt * (1 - WINDOW_MARGIN))
+            smooth = smooth and not np.any(window)
             if smooth:
                 rho = dt / dtp
                 q = (q + dt * (qd + (rho**2 + rho**3 / 2) * (fp - qd))

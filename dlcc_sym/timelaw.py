@@ -46,21 +46,19 @@ def check_time_law(name: str) -> None:
         raise ParameterError(f"time_law '{name}' is unknown; choose one of {', '.join(TIME_LAWS)}")
 
 
-def profile(name: str, tau: ca.SX, *, owns: ca.SX | None = None, last: bool = True
-            ) -> tuple[ca.SX, ca.SX, ca.SX]:
+def profile(name: str, tau: ca.SX, *, owns: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     """(s, ds/dtau, d²s/dtau²) at tau (clipped to [0, 1]: before and after the segment the path rests).
 
-    The rates count only where the segment `owns` the instant; by default on [0, 1) of tau and, if it is the
-    `last`, on [0, 1]: at a shared waypoint instant only the next segment's rates count (adding both would double
-    the velocity there). A caller with several segments should pass `owns` decided on the instants themselves
-    (`Model.reference_expr`): (t − start)/d can round below 1 at the end instant.
+    The rates count only where the segment `owns` the instant, decided by the caller on the instants themselves
+    (`Model.reference_expr`: [start, end), the last segment [start, end]): at a shared waypoint instant only the
+    next segment's rates count (adding both would double the velocity there), and (t − start)/d can round below 1
+    at the end instant, so tau cannot decide it.
     """
     check_time_law(name)
     t = ca.SX.sym("tau")
     s = TIME_LAWS[name](t)
     ds = ca.jacobian(s, t)
     dds = ca.jacobian(ds, t)
-    inside = owns if owns is not None else ca.logic_and(tau >= 0, tau <= 1 if last else tau < 1)
     f = ca.Function("s", [t], [s, ds, dds])
     s_v, ds_v, dds_v = f(ca.fmin(ca.fmax(tau, 0), 1))
-    return s_v, ca.if_else(inside, ds_v, 0), ca.if_else(inside, dds_v, 0)
+    return s_v, ca.if_else(owns, ds_v, 0), ca.if_else(owns, dds_v, 0)

@@ -33,6 +33,15 @@ def cache(tmp_path, monkeypatch):
     codegen.clear_memo()
 
 
+@pytest.fixture
+def compiler_calls(monkeypatch):
+    """The argument lists of every compiler invocation during the test (the compiler still runs)."""
+    calls = []
+    real = codegen._run_compiler
+    monkeypatch.setattr(codegen, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
+    return calls
+
+
 def inputs(robot, task, redundancy, options=None, m=None):
     structure = structure_of(robot, task, redundancy)
     p = robot.parameter_vector()
@@ -155,11 +164,9 @@ def test_path_corrections_agree(cases, free_end):
 
 
 @needs_cc
-def test_one_library_serves_every_grid(cases, cache, monkeypatch):
+def test_one_library_serves_every_grid(cases, cache, compiler_calls):
     c = cases["case2"]
-    calls = []
-    real = codegen._run_compiler
-    monkeypatch.setattr(codegen, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
+    calls = compiler_calls
     structure = structure_of(c.robot, c.task, c.redundancy)
     for m in (1, 2, 3, 17, 250):
         _, args = inputs(c.robot, c.task, c.redundancy, m=m)
@@ -171,11 +178,9 @@ def test_one_library_serves_every_grid(cases, cache, monkeypatch):
 
 # ---------------------------------------------------------------------------------------------- cache
 @needs_cc
-def test_cache_reused_and_invalidated(cases, cache, monkeypatch):
+def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch):
     c = cases["case1"]
-    calls = []
-    real = codegen._run_compiler
-    monkeypatch.setattr(codegen, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
+    calls = compiler_calls
     structure = structure_of(c.robot, c.task, c.redundancy)
     first = codegen.compiled(structure)
     assert len(calls) == 1 and not first.info.cached
