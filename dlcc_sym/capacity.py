@@ -64,13 +64,29 @@ def interval_function(nj: int) -> ca.Function:
 
 @dataclass(frozen=True)
 class Limiting:
-    """Where the capacity is decided. joint: 0-based index into the joint order; k: 0-based grid index."""
+    """Where the capacity is decided. Numbers count from 1, as everywhere a user reads them (CLI, results.json).
+
+    joint : 1-based position in the joint order (arm joints 1..n, then wheel_right, wheel_left).
+    joint_name : e.g. "joint2", "wheel_left".
+    k : 1-based grid point (t = t_k).
+    t : s. ee_xy : m, the end effector there.
+    """
 
     joint: int
     joint_name: str
     k: int
     t: float
     ee_xy: tuple[float, float]
+
+    @property
+    def row(self) -> int:
+        """0-based grid index, for indexing the per-point arrays (row k − 1)."""
+        return self.k - 1
+
+    @property
+    def column(self) -> int:
+        """0-based column of the per-joint arrays (joint − 1)."""
+        return self.joint - 1
 
 
 @dataclass(frozen=True)
@@ -85,7 +101,7 @@ class Capacity:
     allowable : (m, J) kg, the largest load each joint admits at each point (paper's Figs 4/7); 0 where unrealizable.
     code : (m, J) reason codes (see REASONS); counted : (J,) bool, which joints count.
     limiting : the joint and point that decide m_load; None if there are no counted joints.
-    unrealizable : list of (k, joint_name, reason) for every unrealizable counted (joint, point).
+    unrealizable : list of (k, joint_name, reason) for every unrealizable counted (joint, point); k counts from 1.
     """
 
     m_load: float
@@ -109,7 +125,7 @@ class Capacity:
             for k, joint, reason in self.unrealizable:
                 first.setdefault(reason, (k, joint))
             points = len({k for k, _, _ in self.unrealizable})
-            what = "; ".join(f"{reason} (first at k={k + 1}, {joint})" for reason, (k, joint) in first.items())
+            what = "; ".join(f"{reason} (first at k={k}, {joint})" for reason, (k, joint) in first.items())
             return f"unrealizable at {points} of {self.code.shape[0]} points: {what}"
         if self.c_min > self.c_max:
             return "unrealizable: no single load keeps every joint within its motor band"
@@ -148,7 +164,8 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     allowable = hi * trial_load
     cols = np.flatnonzero(counted)
     ks, js = np.nonzero(bad[:, cols])
-    unrealizable = [(int(k), joint_names[cols[j]], REASONS[int(code[k, cols[j]])]) for k, j in zip(ks, js, strict=True)]
+    unrealizable = [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])])
+                    for k, j in zip(ks, js, strict=True)]
     if cols.size == 0:
         return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable)
     sub = hi[:, cols]
@@ -158,6 +175,6 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     c_min = float(lo[:, cols][good].max()) if good.any() else 0.0
     m_load = c_max * trial_load if c_min <= c_max else 0.0
     j = int(cols[jj])
-    lim = None if math.isinf(c_max) else Limiting(j, joint_names[j], int(k), float(t[k]),
+    lim = None if math.isinf(c_max) else Limiting(j + 1, joint_names[j], int(k) + 1, float(t[k]),
                                                   (float(tip[k, 0]), float(tip[k, 1])))
     return Capacity(m_load, c_max, c_min, trial_load, allowable, code, counted, lim, unrealizable)

@@ -67,7 +67,7 @@ def write_paper_report(path: Path, results: list[Result]) -> Path:
         pp = PAPER_LIMITING_POINT.get(r.name)
         lines.append(
             f"| {r.name} | {r.redundancy.name} | {r.m_load:.3f} kg | {PAPER_VALUES.get(r.name, math.nan):.3f} kg |"
-            f" {lim.joint_name} | {lim.k + 1} | {lim.t:.3f} | ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) |"
+            f" {lim.joint_name} | {lim.k} | {lim.t:.3f} | ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) |"
             f" {pp if pp else '-'} |")
     c1, c2 = by_name.get("case1"), by_name.get("case2")
     ratio = c1.m_load / c2.m_load if c1 and c2 and c2.m_load > 0 else math.nan

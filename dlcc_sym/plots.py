@@ -300,8 +300,8 @@ def motion_figure(result: Result) -> Figure:
     norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + 1.0)
 
     lim = result.capacity.limiting
-    show_limit = lim is not None and math.isfinite(result.capacity.m_load) and bool(drawable[lim.k])
-    for k in _snapshot_indices(pos, drawable, lim.k if show_limit and lim is not None else None):
+    show_limit = lim is not None and math.isfinite(result.capacity.m_load) and bool(drawable[lim.row])
+    for k in _snapshot_indices(pos, drawable, lim.row if show_limit and lim is not None else None):
         _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], cmap(norm(t[k]) * 0.9),
                     alpha=0.85, zorder=2)
         ax.annotate(f"t = {t[k]:.3g} s", pos["joints"][k, -1], xytext=(5, -12), textcoords="offset points",
@@ -328,7 +328,7 @@ def motion_figure(result: Result) -> Figure:
                     label=f"task not followed ({int(lost.sum())} points, at the commanded position)")
 
     if show_limit and lim is not None:
-        k = lim.k
+        k = lim.row
         what = "limiting point" if result.capacity.realizable else "first unrealizable point"
         _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], LIMIT_COLOR, lw=1.2,
                     alpha=0.9, zorder=5, fill=0.03)
@@ -425,7 +425,7 @@ def allowable_load_figure(result: Result) -> Figure:
         x_text = lim.t - 0.06 * span if right else lim.t + 0.06 * span
         y_text = cap.m_load + 0.3 * top if cap.m_load < 0.55 * top else cap.m_load - 0.3 * top
         head = f"m_load = {_fmt_kg(cap.m_load)}" if cap.realizable else "unrealizable: m_load = 0, first at"
-        ax.annotate(f"{head}\n{_joint_label(lim.joint_name)}, k = {lim.k + 1}, "
+        ax.annotate(f"{head}\n{_joint_label(lim.joint_name)}, k = {lim.k}, "
                     f"t = {lim.t:.3g} s\nend effector ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) m",
                     (lim.t, cap.m_load), xytext=(x_text, y_text), fontsize=9, ha="right" if right else "left",
                     va="center", color=LIMIT_COLOR,
@@ -573,10 +573,10 @@ def torques_figure(result: Result) -> Figure:
             k = int(np.nanargmin(margin))
             ax.text(0.02, 0.04, f"least margin {margin[k]:.3g} N·m at k = {k + 1}", transform=ax.transAxes,
                     fontsize=8, color="0.25", bbox={"fc": "white", "ec": "none", "alpha": 0.75})
-        if lim is not None and lim.joint == j and math.isfinite(cap.m_load):
+        if lim is not None and lim.column == j and math.isfinite(cap.m_load):
             what = "limiting point" if cap.realizable else "first unrealizable point"
-            ax.plot(lim.t, tau[lim.k, j], "*", ms=15, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
-                    label=f"{what} (k = {lim.k + 1})")
+            ax.plot(lim.t, tau[lim.row, j], "*", ms=15, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
+                    label=f"{what} (k = {lim.k})")
         if bad.any():
             _shade_bad(ax, t, bad, label=True)
             badj = (cap.code[:, j] != OK) & ok[:, 0]

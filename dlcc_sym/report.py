@@ -37,9 +37,9 @@ def result_dict(result: Result) -> dict[str, Any]:
         "m_load_kg": _num(cap.m_load),
         "status": cap.status,
         "limiting": None if lim is None else {
-            "joint": lim.joint + 1 if lim.joint < robot.n else lim.joint_name,
+            "joint": lim.joint if lim.joint <= robot.n else lim.joint_name,
             "joint_name": lim.joint_name,
-            "k": lim.k + 1,
+            "k": lim.k,
             "t": lim.t,
             "ee_xy": list(lim.ee_xy),
         },
@@ -47,7 +47,7 @@ def result_dict(result: Result) -> dict[str, Any]:
         "joints": robot.joint_names(),
         "counted": [n for n, c in zip(robot.joint_names(), cap.counted, strict=True) if c],
         "task_labels": list(result.task.waypoints and _labels(result)),
-        "unrealizable": [{"k": k + 1, "joint": j, "reason": r} for k, j, r in cap.unrealizable],
+        "unrealizable": [{"k": k, "joint": j, "reason": r} for k, j, r in cap.unrealizable],
         "t": _arr(mot.t),
         "q": _arr(mot.q),
         "qdot": _arr(mot.qdot),
@@ -116,7 +116,7 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
         lim = cap.limiting
         where = "-" if lim is None else "({:.3f}, {:.3f})".format(*(v if abs(v) >= 5e-4 else 0.0 for v in lim.ee_xy))
         row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>12} "
-               f"{lim.k + 1 if lim else '-':>4} {lim.t if lim else math.nan:>7.3f} {where:>18}")
+               f"{lim.k if lim else '-':>4} {lim.t if lim else math.nan:>7.3f} {where:>18}")
         if paper:
             row += f" {paper.get(r.name, math.nan):>11.3f}"
         lines.append(row)

@@ -85,8 +85,8 @@ def _drop(coarse: Result, fine: Result) -> float:
 
 
 def _first_reason(result: Result) -> str:
-    k, joint, reason = result.capacity.unrealizable[0] if result.capacity.unrealizable else (0, "", "no fit")
-    return f"{reason.split(' (')[0]} at t = {result.motion.t[k]:.3f} s"
+    k, joint, reason = result.capacity.unrealizable[0] if result.capacity.unrealizable else (1, "", "no fit")
+    return f"{reason.split(' (')[0]} at t = {result.motion.t[k - 1]:.3f} s"
 
 
 def _ipopt_line(r: OptimResult) -> str:

@@ -55,7 +55,7 @@ def test_limiting_joint_sits_on_its_motor_line(cases, name):
     lim = res.capacity.limiting
     tor = res.torques
     tau = tor.tau_nl + res.m_load * tor.tau_l
-    k, j = lim.k, lim.joint
+    k, j = lim.row, lim.column
     assert min(abs(tau[k, j] - tor.upper[k, j]), abs(tau[k, j] - tor.lower[k, j])) < 1e-9
     arm = slice(0, c.robot.n)
     assert np.all(tau[:, arm] <= tor.upper[:, arm] + 1e-9)
@@ -77,8 +77,8 @@ def test_weak_wheel_motors_can_decide_the_load(cases):
     lim = both.capacity.limiting
     assert lim.joint_name.startswith("wheel")
     assert both.m_load < arm.m_load
-    tau = both.torques.tau_nl[lim.k, lim.joint] + both.m_load * both.torques.tau_l[lim.k, lim.joint]
-    edge = min(abs(tau - both.torques.upper[lim.k, lim.joint]), abs(tau - both.torques.lower[lim.k, lim.joint]))
+    tau = both.torques.tau_nl[lim.row, lim.column] + both.m_load * both.torques.tau_l[lim.row, lim.column]
+    edge = min(abs(tau - both.torques.upper[lim.row, lim.column]), abs(tau - both.torques.lower[lim.row, lim.column]))
     assert edge < 1e-9
 
 
@@ -247,3 +247,23 @@ def test_zero_acceleration_point_is_unbounded_not_huge(cases):
     finite = res.capacity.allowable[np.isfinite(res.capacity.allowable)]
     assert finite.max() < 1e9
     assert np.isinf(res.capacity.allowable[mid, : c.robot.n]).all()
+
+
+def test_points_and_joints_count_from_one_everywhere(cases):
+    """Limiting, unrealizable, the status text and results.json all count joints and grid points from 1 (issue:
+    the API gave joint=1, k=39 for joint 2 at k = 40 while the CLI and JSON counted from 1)."""
+    from dlcc_sym.report import result_dict
+
+    c = cases["case1"]
+    res = evaluate(c.robot, c.task, c.redundancy, c.options)
+    lim = res.capacity.limiting
+    assert lim.joint_name == c.robot.joint_names()[lim.joint - 1]
+    assert lim.t == res.motion.t[lim.k - 1]
+    assert res.capacity.allowable[lim.row, lim.column] == res.capacity.allowable[:, res.capacity.counted].min()
+    assert result_dict(res)["limiting"]["k"] == lim.k
+    # an unrealizable path: the first unrealizable point in the list, the status text and the JSON agree
+    fast = evaluate(c.robot, dataclasses.replace(c.task, durations=(0.3,)), c.redundancy, c.options)
+    k, joint, reason = fast.capacity.unrealizable[0]
+    assert f"first at k={k}, {joint})" in fast.capacity.status
+    assert fast.capacity.code[k - 1, c.robot.joint_names().index(joint)] != 0
+    assert result_dict(fast)["unrealizable"][0]["k"] == k

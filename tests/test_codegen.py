@@ -283,8 +283,8 @@ def test_exported_example_builds_and_prints_m_load(cases, name, tmp_path):
     c = cases[name]
     result = evaluate(c.robot, c.task, c.redundancy, c.options)
     assert float(values["m_load_kg"]) == pytest.approx(result.m_load, rel=1e-12)
-    assert int(values["limiting_k"]) == result.capacity.limiting.k + 1
-    assert int(values["limiting_joint"]) == result.capacity.limiting.joint + 1
+    assert int(values["limiting_k"]) == result.capacity.limiting.k
+    assert int(values["limiting_joint"]) == result.capacity.limiting.joint
 
 
 @needs_cc
