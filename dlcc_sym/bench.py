@@ -23,6 +23,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from .cli_options import add_out
+
 GRIDS = (40, 1_000, 10_000, 100_000)
 LARGE = 1_000_000
 TARGET_NS = 100.0
@@ -327,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="reports", help="report directory (default: reports)")
+    add_out(parser, "report directory (default: reports)", default="reports")
     parser.add_argument("--large", action="store_true", help="also m = 1e6")
     parser.add_argument("--case", choices=("case1", "case2"), default="case1", help="paper case (default case1)")
     parser.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from optim.cli import register as register_optimize  # noqa: E402  (the optimise
 
 from . import __doc__ as package_doc
 from . import codegen_cli, config
+from .cli_options import add_debug, add_json, add_no_plots, add_out, check_out_dir
 from .errors import DlccError
 from .evaluate import Result
 from .presets import PAPER_VALUES, paper_cases
@@ -24,6 +26,8 @@ from .run_cli import write_outputs
 def _paper(args: argparse.Namespace) -> int:
     """`dlcc run` on the two shipped config files (presets.paper_cases), with the paper's column and paper.md."""
     out = Path(args.out)
+    if args.json != "-":
+        check_out_dir(out)
     start = time.perf_counter()
     results: list[Result] = [config.run(c) for c in paper_cases()]
     elapsed = time.perf_counter() - start
@@ -47,16 +51,20 @@ _COMMANDS: list = [register_run, codegen_cli.register, register_optimize]
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dlcc", description=package_doc)
-    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    add_debug(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("paper", help="reproduce the paper's two case studies (tables, JSON, figures)")
-    p.add_argument("--out", default="reports", help="report directory (default: reports)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures and paper.md")
-    p.add_argument("--json", metavar="-", choices=["-"],
-                   help="'-': print the JSON results on stdout instead of writing files")
+    p = sub.add_parser("paper", help="reproduce the paper's two case studies (tables, JSON, figures)",
+                       description="Evaluate the paper's two case studies (the shipped configs "
+                       "dlcc_sym/data/paper_case1.toml and paper_case2.toml): the table with the paper's column, "
+                       "<out>/paper/results.json, the figures and <out>/paper.md.")
+    add_out(p, "report directory (default: reports)", default="reports")
+    add_no_plots(p, "skip the figures and paper.md")
+    add_json(p)
     p.set_defaults(func=_paper)
     for register in _COMMANDS:
         register(sub)
+    for choice in sub.choices.values():  # --debug after the subcommand too
+        add_debug(choice)
     return parser
 
 
@@ -70,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     except (DlccError, OSError) as exc:  # our errors, and files that cannot be read or written
         if args.debug:
-            raise
+            traceback.print_exc()
         print(f"dlcc: error: {exc}", file=sys.stderr)
         return 2
 

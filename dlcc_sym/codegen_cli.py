@@ -7,6 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
+from .cli_options import add_out, check_out_dir
 from .errors import ParameterError
 
 
@@ -27,14 +28,16 @@ def _codegen(args: argparse.Namespace) -> int:
     from .presets import paper_cases
     from .trajectory import start_configuration
 
-    if not args.out.strip():
-        raise ParameterError("--out: give a directory to write the C sources into")
+    if args.config and args.case is not None:
+        raise ParameterError(f"--case: chooses a paper case, but the config {args.config} gives the case; drop "
+                             "--case or the config")
+    check_out_dir(args.out)
     if args.config:
         from . import config
 
         case = config.load(Path(args.config))
     else:
-        case = {c.name: c for c in paper_cases()}[args.case]
+        case = {c.name: c for c in paper_cases()}[args.case or "case1"]
     structure = structure_of(case.robot, case.task, case.redundancy)
     p = case.robot.parameter_vector()
     stall, no_load = case.robot.motor_vectors()
@@ -53,19 +56,27 @@ def _codegen(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from .bench import run_in_child
 
+    check_out_dir(args.out)
     return run_in_child(args)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     _show_warnings()
-    p = subparsers.add_parser("codegen", help="export the generated C library, a Makefile and an example main.c")
+    p = subparsers.add_parser("codegen", help="export the generated C library, a Makefile and an example main.c",
+                              description="Write the generated C sources of a model, its header, a Makefile, a "
+                              "CMakeLists.txt and an example main.c that evaluates the case and prints m_load "
+                              "(docs/codegen.md).")
     p.add_argument("config", nargs="?", help="a config file (docs/config.md) whose model to export; default: a paper"
                                              " case")
-    p.add_argument("--out", required=True, help="directory to write the sources into")
-    p.add_argument("--case", choices=("case1", "case2"), default="case1",
-                   help="paper case whose model structure (and inputs, in main.c) to export (default case1)")
+    add_out(p, "directory to write the sources into", required=True)
+    p.add_argument("--case", choices=("case1", "case2"), default=None,
+                   help="without CONFIG: the paper case whose model structure (and inputs, in main.c) to export "
+                        "(default case1)")
     p.set_defaults(func=_codegen)
-    b = subparsers.add_parser("bench", help="time the compiled path, CasADi's VM and numpy (reports/bench.*)")
+    b = subparsers.add_parser("bench", help="time the compiled path, CasADi's VM and numpy (reports/bench.*)",
+                              description="Time one trajectory evaluation of a paper case on the compiled path, "
+                              "CasADi's virtual machine and the plain-numpy implementation, for growing grids, in "
+                              "a fresh interpreter with one BLAS thread; writes <out>/bench.json and bench.png.")
     from .bench import add_arguments
 
     add_arguments(b)

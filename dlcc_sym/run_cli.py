@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from . import config
+from .cli_options import add_json, add_no_plots, add_out, check_out_dir
 from .evaluate import Result
 from .report import result_dict, table, write_json
 
@@ -41,15 +42,18 @@ def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[
 
 def _run(args: argparse.Namespace) -> int:
     path = Path(args.config)
+    out = Path(args.out) if args.out else default_out(path)
     start = time.perf_counter()
-    case = config.load(path)
+    case = config.load(path)  # a bad file is reported before the output directory
+    if args.json != "-":
+        check_out_dir(out)
     result = config.run(case)
     elapsed = time.perf_counter() - start
+    extra = {"config": str(path.resolve())}
     if args.json == "-":
-        print(json.dumps({"cases": [result_dict(result)]}))
+        print(json.dumps({"cases": [result_dict(result)], **extra}))
         return 0
-    out = Path(args.out) if args.out else default_out(path)
-    written = write_outputs([result], out, plots=not args.no_plots, extra={"config": str(path)})
+    written = write_outputs([result], out, plots=not args.no_plots, extra=extra)
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 
@@ -68,10 +72,9 @@ def register(subparsers: Any) -> None:
                               description="Evaluate the maximum allowable load of the robot and trajectory in a "
                               "TOML config file (schema: docs/config.md).")
     p.add_argument("config", help="the TOML config file")
-    p.add_argument("--out", help="output directory (default: <config dir>/<config stem>_out)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--json", metavar="-", choices=["-"],
-                   help="'-': print the JSON results on stdout instead of writing files")
+    add_out(p, "output directory (default: <config dir>/<config stem>_out)")
+    add_no_plots(p)
+    add_json(p)
     p.set_defaults(func=_run)
     c = subparsers.add_parser("check", help="validate a config file without evaluating the trajectory",
                               description="Check a config file: schema, units and ranges, every waypoint "

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from dlcc_sym.cli_options import add_no_plots, add_out, add_quiet, check_out_dir
+from dlcc_sym.errors import ParameterError
 from dlcc_sym.evaluate import Options
 
 
@@ -17,20 +19,24 @@ def _optimize(args: argparse.Namespace) -> int:
     from .nlp import OptimSettings
     from .report import study, table, write
 
+    if args.config and args.case is not None:
+        raise ParameterError(f"--case: chooses a paper case, but the config {args.config} gives the case; drop "
+                             "--case or the config")
     if args.config:
         cases = [config.load(Path(args.config))]
         out = Path(args.out) if args.out else Path(args.config).parent / f"{Path(args.config).stem}_optim"
         source = f"`{args.config}`"
     else:
-        cases = [c for c in paper_cases() if args.case in ("all", c.name)]
+        cases = [c for c in paper_cases() if (args.case or "all") in ("all", c.name)]
         out = Path(args.out or "reports")
         source = "the paper preset"
+    check_out_dir(out)
     counted = args.counted or "arm+wheels"
     base = OptimSettings(free_end=not args.fixed_end, bound=args.bound, between=args.between, starts=args.starts)
     progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
     studies = []
     for case in cases:
-        if args.config and args.counted is None and case.options.counted != counted:
+        if args.config and args.counted is None and case.options.counted != counted and not args.quiet:
             print(f"  note: optimising with {counted} counted (the config counts {case.options.counted});"
                   " --counted chooses", file=sys.stderr)
         options = Options(counted=counted, trial_load=case.options.trial_load,
@@ -60,7 +66,8 @@ def register(subparsers: Any) -> None:
                                           "straight lines (IPOPT), against the fixed resolution and the free-base "
                                           "bound. Without CONFIG: the paper preset's two cases.")
     p.add_argument("config", nargs="?", help="a config file (docs/config.md); default: the paper preset")
-    p.add_argument("--case", default="all", choices=("all", "case1", "case2"), help="paper case (default: all)")
+    p.add_argument("--case", default=None, choices=("all", "case1", "case2"),
+                   help="without CONFIG: the paper case (default: all)")
     p.add_argument("--coefficients", "-K", type=int, nargs="+", default=[4, 8, 12],
                    help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12)")
     p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
@@ -73,7 +80,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-bound", action="store_true", help="skip the free-base bound")
     p.add_argument("--search", type=_non_negative, default=0, metavar="N",
                    help="also run a derivative-free search with N evaluations (first K)")
-    p.add_argument("--out", help="report directory (default: reports, or <config>_optim next to a config)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_out(p, "report directory (default: reports, or <config>_optim next to a config)")
+    add_no_plots(p)
+    add_quiet(p, "no progress lines and no notes")
     p.set_defaults(func=_optimize)
