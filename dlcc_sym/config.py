@@ -26,11 +26,11 @@ import numpy as np
 from . import expression
 from .constraints import FAMILIES, BasePosition, Constraint, Custom, JointAngles, Redundancy
 from .errors import ConfigError, DlccError
-from .evaluate import COUNTED, Options, Result, evaluate, get_model, structure_of
+from .evaluate import COUNTED, Options, Result, evaluate, get_model, singular_start, structure_of
 from .kinematics import Geometry
 from .model import Model
 from .presets import Case
-from .robot import Base, Link, Motor, Robot
+from .robot import L0_ZERO, Base, Link, Motor, Robot
 from .timelaw import TIME_LAWS
 from .trajectory import Task, start_configuration
 
@@ -254,6 +254,8 @@ def _arm(value: Any) -> tuple[list[Link], float]:
 
 def _base(value: Any) -> Base:
     t = _Table(value, "base", BASE_KEYS)
+    if t.data.get("l0") == 0 and not isinstance(t.data.get("l0"), bool):
+        raise ConfigError(f"base.l0: must be positive, got 0: {L0_ZERO}")
     return Base(
         l0=t.number("l0", "m, from the axle centre G forward to the arm mount F", sign="positive"),
         mass=t.number("mass", "kg", sign="nonnegative"),
@@ -326,6 +328,11 @@ class ParsedExpression:
 
     def __call__(self, geo: Geometry) -> ca.SX:
         return self.parsed.build(_environment(geo))
+
+    @property
+    def source(self) -> str:
+        """The expression's text as given in the config."""
+        return self.parsed.text
 
 
 _LABEL = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
@@ -526,6 +533,16 @@ def _base_position_reach(case: Case, i: int, x: np.ndarray) -> None:
         raise ConfigError(f"{where} but the arm cannot fold closer than {inner:.4g} m ({inner - d:.4g} m too close)")
 
 
+def _seed(model: Model, p: np.ndarray, x: np.ndarray, heading: float, spread: float) -> np.ndarray:
+    """A trial configuration with the tip on x: the given heading, the distal joints bent by `spread`."""
+    q = np.zeros(model.nq)
+    q[2] = heading
+    q[4:] = spread
+    q[3] = -spread / 2
+    q[0:2] = x[0:2] - np.asarray(model.kinematics(q, p)[1]).ravel()
+    return q
+
+
 def closest_miss(model: Model, p: np.ndarray, x: np.ndarray, *, tol: float = 1e-10) -> np.ndarray | None:
     """h(q) − x for the closest configuration found to task vector x over all joints (theta0 free), or None if x
     is reached (within tol).
@@ -537,11 +554,7 @@ def closest_miss(model: Model, p: np.ndarray, x: np.ndarray, *, tol: float = 1e-
     best: np.ndarray | None = None
     for heading in np.arange(8) * (math.pi / 4):
         for spread in (1.0, -1.0, 2.0, -2.0):
-            q = np.zeros(model.nq)
-            q[2] = heading
-            q[4:] = spread
-            q[3] = -spread / 2
-            q[0:2] = x[0:2] - np.asarray(kin(q, p)[1]).ravel()
+            q = _seed(model, p, x, heading, spread)
             for _ in range(60):
                 out = kin(q, p)
                 res = np.asarray(out[0]).ravel() - x
@@ -557,6 +570,35 @@ def closest_miss(model: Model, p: np.ndarray, x: np.ndarray, *, tol: float = 1e-
     return best if best is not None else np.full(model.nx, np.inf)
 
 
+def _constraint_key(case: Case, row: int) -> str:
+    """The config key of the constraint that gives task row `row` (rows 0, 1 are x_e, y_e)."""
+    n = case.robot.n
+    constraints = case.redundancy.constraints
+    first = 2
+    for i, c in enumerate(constraints):
+        if row < first + c.size(n):
+            key = f"redundancy[{i}]" if len(constraints) > 1 else "redundancy"
+            return f"{key}.expression" if isinstance(c, Custom) else key
+        first += c.size(n)
+    return "redundancy"
+
+
+def _not_finite(case: Case, model: Model, p: np.ndarray, x: np.ndarray, i: int) -> None:
+    """Raise the ConfigError for a task function that is not finite (it overflows, or is undefined) at waypoint
+    i's first trial configuration, naming the constraint's key: an overflow is not a distance."""
+    out = model.kinematics(_seed(model, p, x, 0.0, 1.0), p)
+    values, jac = np.asarray(out[0]).ravel(), np.asarray(out[5])[: model.nx]
+    bad = [j for j in range(model.nx) if not (np.isfinite(values[j]) and np.all(np.isfinite(jac[j])))] or [2]
+    j = bad[0]
+    label = model.task_labels[j]
+    parsed = next((c.function.parsed for c in case.redundancy.constraints if isinstance(c, Custom)
+                   and isinstance(c.function, ParsedExpression) and label in c.names), None)
+    shown = f" '{parsed.text}'" if parsed is not None else ""
+    raise ConfigError(f"{_constraint_key(case, j)}:{shown} is not finite near trajectory.waypoints[{i}] ({label} = "
+                      f"{values[j]:.4g}, its derivative {', '.join(f'{d:.4g}' for d in jac[j] if not np.isfinite(d))}"
+                      "): it overflows or is undefined there; rewrite it")
+
+
 def validate(case: Case) -> Checked:
     """Check what needs the model: every waypoint is reachable, the start configuration exists (or the given q0
     meets the task) and J_a is not singular there. Raises ConfigError at the waypoint or key at fault."""
@@ -565,18 +607,21 @@ def validate(case: Case) -> Checked:
     p = case.robot.parameter_vector()
     prescribed_f = any(isinstance(c, BasePosition) for c in case.redundancy.constraints)
     only_f = all(isinstance(c, BasePosition) for c in case.redundancy.constraints)
-    for i, w in enumerate(case.task.waypoints):
+    for i, w in enumerate(case.task.waypoints):  # the start too: the first unreachable waypoint is named
         x = np.asarray(w, dtype=float)
         if prescribed_f:
             _base_position_reach(case, i, x)
-        if i == 0 or only_f:
+        if only_f:
             continue
         miss = closest_miss(model, p, x)
+        if miss is not None and not np.all(np.isfinite(miss)):
+            _not_finite(case, model, p, x, i)
         if miss is not None:
-            order = np.argsort(-np.abs(miss))
-            # the main misses only: least squares spreads a small share of the error onto the other variables
-            parts = [f"{model.task_labels[j]} by {_unit(model.task_angular[j], abs(miss[j]))}" for j in order
-                     if not abs(miss[j]) < 0.01 * abs(miss[order[0]])]
+            largest = np.max(np.abs(miss))
+            # the main misses only (least squares spreads a small share of the error onto the other variables),
+            # in the order of the task vector
+            parts = [f"{model.task_labels[j]} by {_unit(model.task_angular[j], abs(miss[j]))}"
+                     for j in range(model.nx) if not abs(miss[j]) < 0.01 * largest]
             raise ConfigError(f"trajectory.waypoints[{i}]: unreachable: the closest configuration found misses "
                               + ", ".join(parts))
     where = "trajectory.q0" if case.task.q0 is not None else "trajectory.waypoints[0]"
@@ -589,9 +634,7 @@ def validate(case: Case) -> Checked:
                           "there") from None
     ratio = float(model.kinematics(q0, p)[7])
     if not ratio >= case.options.singular_tol:
-        raise ConfigError(f"{where}: the start configuration is singular: |det J_a| / (product of its row norms) = "
-                          f"{ratio:.3g}, below options.singular_tol = {case.options.singular_tol:g}; the constraints "
-                          "do not fix the motion there (e.g. a stretched or folded arm with F prescribed)")
+        raise ConfigError(f"{where}: {singular_start(ratio, case.options.singular_tol, 'options.singular_tol')}")
     return Checked(model, q0, ratio)
 
 
@@ -599,6 +642,16 @@ def run(case: Case) -> Result:
     """`validate`, then `evaluate`: the case's Result."""
     checked = validate(case)
     return evaluate(case.robot, case.task, case.redundancy, case.options, name=case.name, model=checked.model)
+
+
+NOISE = 1e-12
+"""Relative size below which a solved start coordinate is rounding noise and shown as 0 (the Gauss–Newton solve
+stops at ~1e-16 of the arm's reach)."""
+
+
+def _denoise(value: float, scale: float) -> float:
+    """0.0 for a value that is rounding noise at `scale` (m or rad), else the value."""
+    return 0.0 if abs(value) < NOISE * scale else float(value)
 
 
 def describe(case: Case, checked: Checked) -> str:
@@ -611,7 +664,48 @@ def describe(case: Case, checked: Checked) -> str:
             f"  {len(task.waypoints)} waypoints, {segs} segment{'s' if segs > 1 else ''}, {task.duration:g} s, "
             f"time law {task.time_law}, {task.grid} grid points")
     names = ["x_f", "y_f", *(f"theta{i}" for i in range(robot.n + 1))]
+    q0 = [_denoise(v, robot.reach if i < 2 else 1.0) for i, v in enumerate(checked.q0)]
     start = ", ".join(f"{k} = {v:.4g} m" if i < 2 else f"{k} = {math.degrees(v):.4g} deg"
-                      for i, (k, v) in enumerate(zip(names, checked.q0, strict=True)))
+                      for i, (k, v) in enumerate(zip(names, q0, strict=True)))
     return f"{head}\n  start configuration: {start}\n  |det J_a| / row norms at the start: {checked.det_ratio:.3g}"
 
+
+
+# ---------------------------------------------------------------- back from results.json
+def from_result(entry: dict[str, Any]) -> Case:
+    """The Case one entry of a results.json's "cases" was computed from, rebuilt from its `assumptions` alone
+    (README.md, "results.json"): `run(from_result(entry))` recomputes it. A constraint given as a Python function
+    (not as a config expression) has no recorded source and raises ConfigError."""
+    a = entry["assumptions"]
+    robot, task = a["robot"], a["task"]
+    for i, c in enumerate(a["redundancy"]):
+        if c.get("family") == CUSTOM and c.get("expression") is None:
+            raise ConfigError(f"assumptions.redundancy[{i}]: a constraint given as a Python function cannot be "
+                              "rebuilt from results.json; give it as a config expression")
+    motors = {"arm": robot["arm_motors"], "wheel_right": robot["wheel_motors"]["right"],
+              "wheel_left": robot["wheel_motors"]["left"]}
+    labels = task["task_labels"]
+    trajectory: dict[str, Any] = {
+        "waypoints": [dict(zip(labels, w, strict=True)) for w in task["waypoints"]],
+        "durations": task["durations"], "time_law": task["time_law"], "grid": task["grid"],
+        "include_end": task["include_end"], "elbow": task["elbow"]}
+    if task.get("q0") is None:
+        trajectory["heading0"] = task["heading0"]
+    else:
+        names = ["x_f", "y_f", *(f"theta{i}" for i in range(len(robot["links"]) + 1))]
+        trajectory["q0"] = dict(zip(names, task["q0"], strict=True))
+    data = {"name": entry["name"], "arm": {"links": robot["links"], "ee_mass": robot["ee_mass"]},
+            "base": robot["base"], "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
+            "options": a["options"]}
+    case = from_dict(data, name=entry["name"])
+    correction = task.get("correction")
+    if correction is not None:
+        import dataclasses
+
+        from .correction import PathCorrection
+
+        shape = PathCorrection(correction["coefficients"], correction["free_end"])
+        values = tuple(tuple(row) for row in correction["values"])
+        case = dataclasses.replace(case, task=dataclasses.replace(case.task, correction=shape,
+                                                                  coefficients=values))
+    return case

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -36,6 +37,10 @@ class Constraint:
 
     def size(self, n: int) -> int:
         return len(self.labels(n))
+
+    def settings(self, n: int) -> dict[str, Any]:
+        """The constraint as a config table (docs/config.md, `redundancy`): enough to rebuild it."""
+        return {"family": self.name}
 
 
 @dataclass(frozen=True)
@@ -107,12 +112,20 @@ class JointAngles(Constraint):
     def expression(self, geo: Geometry) -> ca.SX:
         return ca.vertcat(*[geo.theta[j] for j in self.joints])
 
+    def settings(self, n: int) -> dict[str, Any]:
+        return {"family": self.name, "joints": list(self.joints)}
+
 
 @dataclass(frozen=True)
 class Custom(Constraint):
     """A user constraint: `function(geo)` returns a CasADi expression of geo.q (and geo.params).
 
-    Example: ``Custom(lambda g: g.centre, ("x_g", "y_g"))`` prescribes the base centre G instead of F.
+    Example: ``Custom(lambda g: ca.hypot(*(g.tip - g.mount)), ("reach",))`` keeps the distance from the mount F to
+    the end effector prescribed (with `ToolAngle` it resolves a 2-link arm). Prescribing the axle centre G cannot
+    work: its rows and the no-slip row are dependent everywhere (docs/design.md, "Prescribing G").
+
+    A config file's expression (`config.ParsedExpression`) carries its text as `function.source`; `settings`
+    records it. A Python function has no such text and is recorded by its labels only.
     """
 
     function: Callable[[Geometry], ca.SX] = lambda g: g.mount
@@ -133,6 +146,14 @@ class Custom(Constraint):
                 f"custom constraint returns {expr.numel()} values but names {len(self.names)}: {self.names}"
             )
         return ca.vec(expr)
+
+    def settings(self, n: int) -> dict[str, Any]:
+        source = getattr(self.function, "source", None)
+        angles = list(self.angular(n))
+        if source is not None and len(self.names) == 1:
+            return {"family": self.name, "label": self.names[0], "expression": source, "angle": angles[0]}
+        return {"family": self.name, "labels": list(self.names), "angles": angles, "expression": None,
+                "note": "a Python function: its source is not recorded"}
 
 
 FAMILIES: dict[str, type[Constraint]] = {

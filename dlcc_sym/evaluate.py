@@ -108,6 +108,20 @@ class Result:
         return self.capacity.m_load
 
 
+DEPENDENT_RATIO = 1e-12
+"""A start det ratio below this is zero to rounding: the constraints are dependent rows, not a nearby singularity."""
+
+
+def singular_start(ratio: float, tol: float, tol_name: str = "Options.singular_tol") -> str:
+    """The message for a singular start configuration (det ratio `ratio` below `tol`)."""
+    why = ("J_a is singular to rounding: the constraints and the no-slip row are dependent, at every configuration "
+           "if a constraint prescribes the axle centre G (or F with l0 = 0; docs/design.md, \"Prescribing G\"), or "
+           "the start pose is exactly singular (a stretched or folded arm)" if ratio < DEPENDENT_RATIO else
+           "the constraints do not fix the motion there (e.g. a stretched or folded arm with F prescribed)")
+    return (f"the start configuration is singular: |det J_a| / (product of its row norms) = {ratio:.3g}, below "
+            f"{tol_name} = {tol:g}; {why}")
+
+
 @lru_cache(maxsize=32)
 def get_model(structure: Structure) -> Model:
     """The symbolic model for a structure, built once per process."""
@@ -127,8 +141,9 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
                              f"got {len(task.waypoints[0])}")
     p = robot.parameter_vector()
     q0 = start_configuration(model, p, task)
-    if model.kinematics(q0, p)[7] < options.singular_tol:
-        raise TaskError("the start configuration is singular: J_a has (near) zero determinant at t = 0")
+    ratio = float(model.kinematics(q0, p)[7])
+    if not ratio >= options.singular_tol:
+        raise TaskError(singular_start(ratio, options.singular_tol))
     ts, wnl = robot.motor_vectors()
     t = task.times()
     fn = trajectory_function(model, task.grid)

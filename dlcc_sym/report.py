@@ -90,8 +90,12 @@ def assumptions(result: Result) -> dict[str, Any]:
             "include_end": task.include_end,
             "heading0": task.heading0,
             "elbow": task.elbow,
+            "q0": None if task.q0 is None else list(task.q0),
+            "correction": None if task.correction is None else {
+                **asdict(task.correction), "values": [list(row) for row in task.coefficients or ()]},
         },
-        "redundancy": result.redundancy.name,
+        # the constraints as config tables (docs/config.md), expressions as given: config.from_result
+        "redundancy": [c.settings(robot.n) for c in result.redundancy.constraints],
         "options": asdict(result.options),
         "units": "SI: m, kg, s, rad, N, N·m; tau_l and lateral_force_l per kg of load",
     }
@@ -115,10 +119,11 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
         cap = r.capacity
         lim = cap.limiting
         where = "-" if lim is None else "({:.3f}, {:.3f})".format(*(v if abs(v) >= 5e-4 else 0.0 for v in lim.ee_xy))
+        t = "-" if lim is None else f"{lim.t:.3f}"
         row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>12} "
-               f"{lim.k if lim else '-':>4} {lim.t if lim else math.nan:>7.3f} {where:>18}")
+               f"{lim.k if lim else '-':>4} {t:>7} {where:>18}")
         if paper:
-            row += f" {paper.get(r.name, math.nan):>11.3f}"
+            row += f" {paper[r.name]:>11.3f}" if r.name in paper else f" {'-':>11}"
         lines.append(row)
         if cap.status != "ok":
             lines.append(f"{'':<{w}} {cap.status}")

@@ -55,6 +55,13 @@ class Link:
             raise ParameterError(f"{where}.com = {self.com} m lies beyond the link (length {self.length} m)")
 
 
+L0_ZERO = ("l0 = 0 puts the axle centre G on the arm mount F, so the no-slip row (G cannot move sideways) "
+           "constrains F's velocity alone: with base_position it repeats F's own rows and J_a is singular everywhere, "
+           "and the base heading then enters the tip only through theta0 + theta1; give the distance from G forward "
+           "to F (docs/design.md, \"Prescribing G\")")
+"""Why l0 = 0 is refused (the reason the config and the Python API give)."""
+
+
 @dataclass(frozen=True)
 class Base:
     """The differentially driven base.
@@ -75,6 +82,8 @@ class Base:
     half_track: float
 
     def validate(self) -> None:
+        if self.l0 == 0:
+            raise ParameterError(f"base.l0 must be positive, got 0: {L0_ZERO}")
         _check("base.l0", self.l0)
         _check("base.mass", self.mass, allow_zero=True)
         _check("base.inertia", self.inertia, allow_zero=True)
