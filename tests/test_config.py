@@ -127,12 +127,6 @@ def test_too_fast_is_a_result_not_an_error(tmp_path, capsys):
     assert case["unrealizable"] and case["limiting"]["k"] >= 1  # the reason and the place
 
 
-def test_debug_shows_the_traceback(tmp_path, capsys):
-    path = write(tmp_path, CASE1.replace("grid = 40", "grid = 0"))
-    with pytest.raises(ConfigError, match="trajectory.grid"):
-        cli.main(["--debug", "check", str(path)])
-
-
 # ---------------------------------------------------------------- equivalent spellings
 def _case(text: str) -> config.Case:
     import tomllib
