@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dlcc_sym import BasePosition, ConfigError, ElbowAndToolAngle, ParameterError, Redundancy, Task, cli, config
+from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task, cli, config
 from dlcc_sym.evaluate import evaluate, get_model, structure_of
 from dlcc_sym.expression import parse
 from dlcc_sym.presets import paper_cases, paper_robot
