@@ -10,6 +10,7 @@ empty.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cache
@@ -62,6 +63,40 @@ def interval_function(nj: int) -> ca.Function:
                        ["tau_nl", "tau_l", "speed", "stall", "no_load"], ["c_lo", "c_hi", "code"])
 
 
+@cache
+def intersect_function(rows: int) -> ca.Function:
+    """(c_lo, c_hi, code) of the two sides of an acceleration jump -> their intersection c_lo, c_hi, code and
+    `before`, elementwise over `rows` limits.
+
+    A limit is bad (code != OK) if it is bad on either side (the code of the side "after" first), and NO_FIT if
+    both sides are fine but their intervals do not overlap. `before` is 1 where the side before the jump decided
+    the allowable load: its code is bad and the other's is not, or its c_hi is strictly smaller.
+    """
+    lo_a, hi_a, code_a, lo_b, hi_b, code_b = (ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "lo_b", "hi_b",
+                                                                           "code_b"))
+    bad_a, bad_b = code_a != OK, code_b != OK
+    lo, hi = ca.fmax(lo_a, lo_b), ca.fmin(hi_a, hi_b)
+    code = ca.if_else(bad_a, code_a, ca.if_else(bad_b, code_b, ca.if_else(lo > hi, NO_FIT, OK)))
+    bad = code != OK
+    before = ca.if_else(bad_a, 0, ca.if_else(bad_b, 1, hi_b < hi_a))
+    return ca.Function("intersect", [lo_a, hi_a, code_a, lo_b, hi_b, code_b],
+                       [ca.if_else(bad, ca.inf, lo), ca.if_else(bad, 0, hi), code, before],
+                       ["c_lo_after", "c_hi_after", "code_after", "c_lo_before", "c_hi_before", "code_before"],
+                       ["c_lo", "c_hi", "code", "before"])
+
+
+@cache
+def jump_select_function(rows: int) -> ca.Function:
+    """(jump, the side after's c_lo, c_hi, code, the side before's) -> c_lo, c_hi, code, before: the intersection
+    (`intersect_function`) where jump is 1, the side after's limits (and before = 0) elsewhere."""
+    jump = ca.SX.sym("jump")
+    sides = [ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "lo_b", "hi_b", "code_b")]
+    both = intersect_function(rows)(*sides)
+    keep = [*sides[:3], ca.SX.zeros(rows)]
+    return ca.Function("jump_select", [jump, *sides], [ca.if_else(jump, x, y) for x, y in zip(both, keep, strict=True)],
+                       ["jump", *intersect_function(rows).name_in()], list(intersect_function(rows).name_out()))
+
+
 @dataclass(frozen=True)
 class Limiting:
     """Where the capacity is decided. Numbers count from 1, as everywhere a user reads them (CLI, results.json).
@@ -70,6 +105,7 @@ class Limiting:
     joint_name : e.g. "joint2", "wheel_left".
     k : 1-based grid point (t = t_k).
     t : s. ee_xy : m, the end effector there.
+    side : at a point on an acceleration jump, which side of it decided ("before" or "after"); None elsewhere.
     """
 
     joint: int
@@ -77,6 +113,7 @@ class Limiting:
     k: int
     t: float
     ee_xy: tuple[float, float]
+    side: str | None = None
 
     @property
     def row(self) -> int:
@@ -102,6 +139,8 @@ class Capacity:
     code : (m, J) reason codes (see REASONS); counted : (J,) bool, which joints count.
     limiting : the joint and point that decide m_load; None if there are no counted joints.
     unrealizable : list of (k, joint_name, reason) for every unrealizable counted (joint, point); k counts from 1.
+    jump : (m,) bool, the points on an interior acceleration jump, where both one-sided limits were checked.
+    before : (m, J) bool, where the side before the jump decided the allowable load (and code).
     """
 
     m_load: float
@@ -113,6 +152,16 @@ class Capacity:
     counted: np.ndarray
     limiting: Limiting | None
     unrealizable: list[tuple[int, str, str]]
+    jump: np.ndarray | None = None
+    before: np.ndarray | None = None
+    joint_names: tuple[str, ...] | None = None
+
+    def side_at(self, row: int, column: int) -> str | None:
+        """"before" or "after" where grid row `row` (0-based, k − 1) lies on an acceleration jump: which side decided
+        the joint in column `column` (0-based, joint − 1); None where the point is on no jump."""
+        if self.jump is None or self.before is None or not self.jump[row]:
+            return None
+        return "before" if self.before[row, column] else "after"
 
     @property
     def realizable(self) -> bool:
@@ -125,7 +174,8 @@ class Capacity:
             for k, joint, reason in self.unrealizable:
                 first.setdefault(reason, (k, joint))
             points = len({k for k, _, _ in self.unrealizable})
-            what = "; ".join(f"{reason} (first at k={k}, {joint})" for reason, (k, joint) in first.items())
+            what = "; ".join(f"{reason} (first at k={k}, {joint}{self._jump_note(k - 1, joint)})"
+                             for reason, (k, joint) in first.items())
             return f"unrealizable at {points} of {self.code.shape[0]} points: {what}"
         if self.c_min > self.c_max:
             return "unrealizable: no single load keeps every joint within its motor band"
@@ -134,6 +184,11 @@ class Capacity:
         if self.c_min > 0:
             return f"realizable only with at least {self.c_min * self.trial_load:.6g} kg on board"
         return "ok"
+
+    def _jump_note(self, row: int, joint: str) -> str:
+        if self.jump is None or not self.jump[row] or self.joint_names is None:
+            return ""
+        return f", on the side {self.side_at(row, self.joint_names.index(joint))} an acceleration jump"
 
     @property
     def allowable_min(self) -> np.ndarray:
@@ -155,8 +210,16 @@ def point_flags(det_ratio: np.ndarray, residual: np.ndarray, finite: np.ndarray,
 
 
 def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray, counted: np.ndarray,
-             trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str]) -> Capacity:
-    """Reduce the per-(point, joint) intervals to m_load (eqs 23–25). Arrays are (m, J); tip is (m, 2)."""
+             trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str], *,
+             jump: np.ndarray | None = None, before: np.ndarray | None = None) -> Capacity:
+    """Reduce the per-(point, joint) intervals to m_load (eqs 23–25). Arrays are (m, J); tip is (m, 2).
+
+    At the points flagged by `jump` (m,) the intervals are already both sides' intersection; `before` (m, J)
+    says where the side before the jump decided."""
+    m = code.shape[0]
+    jump = np.zeros(m, bool) if jump is None else np.asarray(jump, dtype=float).ravel() != 0
+    before = np.zeros(code.shape, bool) if before is None else (np.asarray(before, dtype=float) != 0) & jump[:, None]
+    sides = dict(jump=jump, before=before, joint_names=tuple(joint_names))
     code = np.where(motion_code[:, None] != OK, motion_code[:, None], code)
     bad = code != OK
     hi = np.where(bad, 0.0, c_hi)
@@ -167,7 +230,7 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     unrealizable = [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])])
                     for k, j in zip(ks, js, strict=True)]
     if cols.size == 0:
-        return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable)
+        return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable, **sides)
     sub = hi[:, cols]
     k, jj = np.unravel_index(np.argmin(sub), sub.shape)
     c_max = float(sub[k, jj])
@@ -175,6 +238,9 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     c_min = float(lo[:, cols][good].max()) if good.any() else 0.0
     m_load = c_max * trial_load if c_min <= c_max else 0.0
     j = int(cols[jj])
-    lim = None if math.isinf(c_max) else Limiting(j + 1, joint_names[j], int(k) + 1, float(t[k]),
-                                                  (float(tip[k, 0]), float(tip[k, 1])))
-    return Capacity(m_load, c_max, c_min, trial_load, allowable, code, counted, lim, unrealizable)
+    cap = Capacity(m_load, c_max, c_min, trial_load, allowable, code, counted, None, unrealizable, **sides)
+    if math.isinf(c_max):
+        return cap
+    lim = Limiting(j + 1, joint_names[j], int(k) + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])),
+                   cap.side_at(int(k), j))
+    return dataclasses.replace(cap, limiting=lim)

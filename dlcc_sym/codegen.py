@@ -11,6 +11,9 @@ serves every grid size m (map/mapaccum would fix m at generation time):
 * ``fused``   the same plus the integrator step from that point (`model.hermite_step`: dt, the previous step and
   the previous point's rates as inputs) and whether that step must be an RK4 step instead (`Model.restart_expr`);
 * ``substep`` the step alone, for the remaining substeps of a coarse grid; ``rk4`` one classical RK4 step.
+* ``before``  (q, t, ..., the point's c_lo, c_hi, code, c) -> the load intervals from the reference's side before
+  an acceleration jump, intersected with the point's (`capacity.intersect_function`), and which side decided: called
+  only at the points that ``point``/``fused`` flag as lying on a jump (output ``jump``).
 
 The driver ``dlcc_trajectory(m, ...)`` walks the grid: at point k it calls ``fused`` with
 dt = (t[k+1] − t[k]) / S (and ``rk4`` where a restart is due), then ``substep`` S − 1 times at ti = t[k] + i·dt,
@@ -40,7 +43,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .capacity import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, interval_function
+from .capacity import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, intersect_function, interval_function
 from .errors import DlccError, ParameterError
 from .model import MIN_TOTAL_STEPS, Model, Structure, hermite_step
 from .trajectory import path_duration
@@ -52,7 +55,7 @@ CODEGEN_VERSION = "1"
 """Bump when the generated code changes in a way the source hash would not see (it sees everything today)."""
 
 OUTPUTS = ("q", "qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
-           "speeds", "tip", "c_lo", "c_hi", "code")
+           "speeds", "tip", "c_lo", "c_hi", "code", "jump", "before")
 """The outputs of `Model.trajectory(m)`, in its order; the C driver writes them in the same order."""
 INPUTS = ("q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load")
 
@@ -148,7 +151,8 @@ class Kernels:
                     history=ca.SX.sym("history"), qdot_prev=ca.SX.sym("qdot_prev", nq),
                     qddot_prev=ca.SX.sym("qddot_prev", nq), p=m.params.p, **dict(zip(names, task, strict=True)),
                     trial_load=ca.SX.sym("trial_load"), stall=ca.SX.sym("stall", self.nj),
-                    no_load=ca.SX.sym("no_load", self.nj))
+                    no_load=ca.SX.sym("no_load", self.nj), c_lo_after=ca.SX.sym("c_lo_after", self.nj),
+                    c_hi_after=ca.SX.sym("c_hi_after", self.nj), code_after=ca.SX.sym("code_after", self.nj))
 
     @cached_property
     def task_names(self) -> list[str]:
@@ -166,8 +170,18 @@ class Kernels:
         outs = self.model.point(s["q"], s["t"], s["p"], *task, s["trial_load"])
         o = dict(zip(self.model.point.name_out(), outs, strict=True))
         c_lo, c_hi, code = interval_function(self.nj)(o["tau_nl"], o["tau_l"], o["speeds"], s["stall"], s["no_load"])
-        o.update(c_lo=c_lo, c_hi=c_hi, code=code)
+        o.update(c_lo=c_lo, c_hi=c_hi, code=code, before=ca.SX.zeros(self.nj))
         return [o[k] for k in OUTPUTS[1:]]
+
+    def _before_outputs(self) -> list[ca.SX]:
+        """The load intervals from the side before a jump, intersected with the side after's (inputs c_lo_after,
+        c_hi_after, code_after): c_lo, c_hi, code, before."""
+        s = self._symbols
+        task = [s[k] for k in self.task_names]
+        fb = self.model.point_before
+        o = dict(zip(fb.name_out(), fb(s["q"], s["t"], s["p"], *task, s["trial_load"]), strict=True))
+        other = interval_function(self.nj)(o["tau_nl"], o["tau_l"], o["speeds"], s["stall"], s["no_load"])
+        return intersect_function(self.nj)(s["c_lo_after"], s["c_hi_after"], s["code_after"], *other)
 
     def _next(self, qdot: ca.SX, qddot: ca.SX) -> list[ca.SX]:
         """The two-step Hermite step from (q, t) given the rates there, and whether an RK4 step must replace it."""
@@ -197,6 +211,8 @@ class Kernels:
             "substep": ([*steps, "p", *self.task_names], [*self._next(qdot, qddot), qdot, qddot],
                         ["q_next", "restart", "qdot", "qddot"]),
             "rk4": (["q", "t", "dt", "p", *self.task_names], [rk4], ["q_next"]),
+            "before": (["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load", "c_lo_after", "c_hi_after",
+                        "code_after"], self._before_outputs(), ["c_lo", "c_hi", "code", "before"]),
         }
 
     @cached_property
@@ -252,8 +268,12 @@ class Kernels:
         return self._hoisted[0]["rk4"]
 
     @property
+    def before(self) -> ca.Function:
+        return self._hoisted[0]["before"]
+
+    @property
     def functions(self) -> tuple[ca.Function, ...]:
-        return self.setup, self.point, self.fused, self.substep, self.rk4
+        return self.setup, self.point, self.fused, self.substep, self.rk4, self.before
 
     def rows(self) -> list[int]:
         """Rows of each output in OUTPUTS order (one column per grid point)."""
@@ -296,7 +316,7 @@ class Kernels:
             cs = ca.MX.sym("c", c.sparsity())
             dt = (tb - ta) / S  # the C driver's time arithmetic, op for op
             res = self.fused(q, ta, dt, dtp, hist, fp, gp, p, *rest, cs)
-            outs_k, (q_h, restart) = res[:-2], res[-2:]
+            outs_k, (q_h, restart) = self._both_sides(list(res[:-2]), q, ta, p, rest, cs), res[-2:]
             choose = self._restart_switch()
             qn = choose(restart, q, ta, dt, p, *task, cs, q_h)
             f, g = outs_k[0], outs_k[1]
@@ -310,12 +330,36 @@ class Kernels:
             dt0 = (tg[0, 1] - tg[0, 0]) / S
             acc = interval.mapaccum("integrate", m - 1, 5)(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, *rest,
                                                             c)
-            last = self.point(acc[0][:, -1], tg[:, -1], p, *rest, c)
+            qm, tm = acc[0][:, -1], tg[:, -1]
+            last = self._both_sides(list(self.point(qm, tm, p, *rest, c)), qm, tm, p, rest, c)
             outs = [ca.horzcat(q0, acc[0])] + [ca.horzcat(a, b) for a, b in zip(acc[5:], last, strict=True)]
         else:
-            outs = [q0, *self.point(q0, tg, p, *rest, c)]
+            outs = [q0, *self._both_sides(list(self.point(q0, tg, p, *rest, c)), q0, tg, p, rest, c)]
         ins = {"q0": q0, "t": tg, **sym}
         return ca.Function(f"dlcc_vm_{m}", [ins[k] for k in self.inputs], outs, list(self.inputs), list(OUTPUTS))
+
+    def _both_sides(self, outs: list[ca.MX], q: ca.MX, t: ca.MX, p: ca.MX, rest: list[ca.MX], c: ca.MX
+                    ) -> list[ca.MX]:
+        """A point's outputs (OUTPUTS[1:]) with c_lo, c_hi, code, before replaced by the `before` kernel's where
+        the point flags a jump: a switch that evaluates that kernel only there, as the C driver does."""
+        at = {k: i for i, k in enumerate(OUTPUTS[1:])}
+        limits = [outs[at[k]] for k in ("c_lo", "c_hi", "code", "before")]
+        new = self._jump_switch()(outs[at["jump"]], q, t, p, *rest, *limits[:3], c, limits[3])
+        for k, v in zip(("c_lo", "c_hi", "code", "before"), new, strict=True):
+            outs[at[k]] = v
+        return outs
+
+    def _jump_switch(self) -> ca.Function:
+        """(jump, the before kernel's inputs..., before) -> the before kernel's outputs if jump, else its c_lo,
+        c_hi, code inputs and before unchanged."""
+        f = self.before
+        ins = [ca.SX.sym(k, f.sparsity_in(i)) for i, k in enumerate(f.name_in())]
+        before = ca.SX.sym("before", self.nj)
+        other = ca.Function("other_side", [*ins, before], f(*ins))
+        named = dict(zip(f.name_in(), ins, strict=True))
+        keep = ca.Function("keep", [*ins, before], [named["c_lo_after"], named["c_hi_after"], named["code_after"],
+                                                    before])
+        return ca.Function.if_else("jump", other, keep)
 
     def _restart_switch(self) -> ca.Function:
         """(restart, q, t, dt, p, task..., c, q_hermite) -> the RK4 step if restart else q_hermite, evaluating
@@ -541,6 +585,7 @@ static long long dlcc_substeps(long long m) {{
   casadi_real w[{sz_w}];
   casadi_real qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
   casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, c[{max(1, k.n_invariant)}];
+  casadi_real side[4][DLCC_NJ];  /* the before kernel's outputs, copied into out afterwards */
   long long k, i, s;
   int r;
   if (m < 1) return 1;
@@ -587,6 +632,15 @@ static long long dlcc_substeps(long long m) {{
     }} else {{
       {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load", "c"])}
       dlcc_point(arg, res, iw, w, 0);
+    }}
+    if (out[DLCC_OUT_JUMP][k] != 0.0) {{  /* on an acceleration jump: intersect with the side before it */
+      casadi_real* lim[4];
+      lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NJ; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NJ;
+      lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NJ; lim[3] = out[DLCC_OUT_BEFORE] + k * DLCC_NJ;
+      {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load", "lim[0]", "lim[1]", "lim[2]", "c"])}
+      for (r = 0; r < 4; ++r) res[r] = side[r];
+      dlcc_before(arg, res, iw, w, 0);
+      for (r = 0; r < 4 * DLCC_NJ; ++r) lim[r / DLCC_NJ][r % DLCC_NJ] = side[r / DLCC_NJ][r % DLCC_NJ];
     }}
   }}
   return 0;

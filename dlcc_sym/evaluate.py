@@ -169,5 +169,5 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     torques = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l,
                       speeds, -ts - ts / wnl * speeds, ts - ts / wnl * speeds)
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code, options.counted_mask(robot.n), m_l,
-                   t, a["tip"], robot.joint_names())
+                   t, a["tip"], robot.joint_names(), jump=a["jump"].ravel(), before=a["before"])
     return Result(name, robot, task, redundancy, options, motion, torques, cap)

@@ -26,6 +26,10 @@ steps, so the step is at most T/1000 (see `Model.substeps`)."""
 
 RESTART_RATIO = 2.0
 """The two-step scheme restarts (one RK4 step) where the step size changes by more than this factor."""
+JUMP_TOL = 1e-12
+"""A time within this fraction of the path duration T of a breakpoint lies on it: grid times and breakpoints are
+sums and products of the inputs, equal only up to rounding (a few 1e-16·T). Far below any meaningful distance, so
+a point 1e-9·T from a knee is on one side of it, not on it."""
 WINDOW_MARGIN = 1e-6
 """The restart window [t − dt_prev, t + dt) reaches this fraction of a step further back and stops this fraction
 short of t + dt, against the rounding of the step times."""
@@ -155,25 +159,51 @@ class Model:
             names.append("coefficients")
         return syms, names
 
-    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX, c: ca.SX | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def segment_edges(self, d: ca.SX) -> list[list[ca.SX]]:
+        """Per segment, the instants that bound its time law's pieces: its start, the law's knees, its end (the
+        next segment's start, the same expression). T is the durations added left to right."""
+        fractions = breakpoint_fractions(self.structure.time_law)
+        out, start = [], 0
+        for i in range(self.structure.segments):
+            end = start + d[i]
+            out.append([start, *[start + fr * d[i] for fr in fractions[1:]], end])
+            start = end
+        return out
+
+    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX, c: ca.SX | None = None, *, side: str = "after"
+                       ) -> tuple[ca.SX, ca.SX, ca.SX]:
         """X, Xdot, Xddot at time t on straight segments between the waypoints (columns of w), durations d, plus
-        the path correction of the redundancy variables with coefficients c (if the structure has one)."""
+        the path correction of the redundancy variables with coefficients c (if the structure has one).
+
+        Where the acceleration jumps (a waypoint, a trapezoid knee) the rates are one-sided limits: `side`
+        "after" (the evaluator's own convention) gives each piece [start, end) and the path's last piece
+        [start, T], so an instant belongs to the piece that starts there and T to the last segment; "before"
+        gives each piece (start, end], the limits from the left (t = 0 is then rest). Ownership is decided on the
+        instants themselves, each edge widened by JUMP_TOL·T against the rounding of t, so a grid point on a
+        knee up to rounding still gets the chosen side.
+        """
+        if side not in ("after", "before"):
+            raise ParameterError(f"side must be 'after' or 'before', got {side!r}")
+        edges = self.segment_edges(d)
+        tol = JUMP_TOL * edges[-1][-1]
         x = w[:, 0]
         xd = ca.SX.zeros(self.nx)
         xdd = ca.SX.zeros(self.nx)
-        start = 0
-        for i in range(self.structure.segments):
-            # the segment owns [start, end) (the last one [start, end]), decided on the instants themselves: each
-            # end is the next start, the same expression, so an instant belongs to exactly one segment
-            end = start + d[i]
+        for i, seg in enumerate(edges):
             last = i == self.structure.segments - 1
-            owns = ca.logic_and(t >= start, t <= end if last else t < end)
-            s, ds, dds = profile(self.structure.time_law, (t - start) / d[i], owns=owns)
+            active = []
+            for j, (lo, hi) in enumerate(zip(seg[:-1], seg[1:], strict=True)):
+                if side == "after":
+                    end_ok = t <= hi + tol if last and j == len(seg) - 2 else t < hi - tol
+                    active.append(ca.logic_and(t >= lo - tol, end_ok))
+                else:
+                    active.append(ca.logic_and(t > lo + tol, t <= hi + tol))
+            s, ds, dds = profile(self.structure.time_law, (t - seg[0]) / d[i], active=active)
             delta = w[:, i + 1] - w[:, i]
             x = x + s * delta
             xd = xd + ds / d[i] * delta
             xdd = xdd + dds / d[i] ** 2 * delta
-            start = end
+        start = edges[-1][-1]
         corr = self.structure.correction
         if corr is not None:
             if c is None:
@@ -184,6 +214,21 @@ class Model:
             xd = xd + ca.vertcat(zero, dzd)
             xdd = xdd + ca.vertcat(zero, dzdd)
         return x, xd, xdd
+
+    def jumps_expr(self, d: ca.SX) -> list[ca.SX]:
+        """The interior instants where the reference's acceleration (linear law: velocity) may jump: interior
+        waypoints and the time law's knees. Not t = 0 and T: outside [0, T] the robot rests, which every motor
+        holds (zero speed, zero torque), so the side outside the path adds no limit."""
+        edges = self.segment_edges(d)
+        return [b for seg in edges for b in seg[1:-1]] + [seg[0] for seg in edges[1:]]
+
+    def jump_expr(self, t: ca.SX, d: ca.SX) -> ca.SX:
+        """1 where t lies on an interior jump (`jumps_expr`) up to JUMP_TOL·T: there both sides must be checked."""
+        tol = JUMP_TOL * self.segment_edges(d)[-1][-1]
+        on = ca.SX(0)
+        for b in self.jumps_expr(d):
+            on = ca.logic_or(on, ca.fabs(t - b) <= tol)
+        return on
 
     @cached_property
     def task_rate(self) -> ca.Function:
@@ -208,12 +253,9 @@ class Model:
     def breakpoints_expr(self, d: ca.SX) -> list[ca.SX]:
         """Instants where the reference's acceleration jumps: segment starts, the time law's knees, the path's end
         and a path correction's knots (the correction's third derivative jumps there)."""
-        fractions = breakpoint_fractions(self.structure.time_law)
-        out: list[ca.SX] = []
-        start = 0
-        for i in range(self.structure.segments):
-            out += [start + fr * d[i] for fr in fractions]
-            start = start + d[i]
+        edges = self.segment_edges(d)
+        out: list[ca.SX] = [b for seg in edges for b in seg[:-1]]
+        start = edges[-1][-1]
         out.append(start)
         if self.structure.correction is not None:
             out += [fr * start for fr in self.structure.correction.knots()]
@@ -319,28 +361,38 @@ class Model:
         return self._cache[key]
 
     # ---------------------------------------------------------------- per grid point
-    @cached_property
-    def point(self) -> ca.Function:
-        """Everything at one grid point from q and t: rates, det J_a, residual, both Newton–Euler passes, speeds."""
+    POINT_OUTPUTS = ("qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
+                     "speeds", "tip")
+
+    def _point(self, side: str, name: str, extra: tuple[str, ...] = ()) -> ca.Function:
         t = ca.SX.sym("t")
         task, names = self.task_symbols()
         trial = ca.SX.sym("trial_load")
-        x, xd, xdd = self.reference_expr(t, *task)
+        x, xd, xdd = self.reference_expr(t, *task, side=side)
         qdot, qddot = self.rates_expr(xd, xdd)
         residual = ca.norm_inf(self.h - x)
         m_ee = self.params.m_ee
         tau_nl, lat_nl, wheel_speeds = self.torques_expr(qdot, qddot, m_ee)
         tau_all, lat_all, _ = self.torques_expr(qdot, qddot, m_ee + trial)
         speeds = ca.vertcat(qdot[3:], wheel_speeds)
-        return ca.Function(
-            "point",
-            [self.q, t, self.params.p, *task, trial],
-            [qdot, qddot, self.det, self.det_ratio, residual, tau_nl, tau_all - tau_nl, lat_nl, lat_all - lat_nl,
-             speeds, self.geo.tip],
-            ["q", "t", "p", *names, "trial_load"],
-            ["qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
-             "speeds", "tip"],
-        )
+        outs = [qdot, qddot, self.det, self.det_ratio, residual, tau_nl, tau_all - tau_nl, lat_nl, lat_all - lat_nl,
+                speeds, self.geo.tip]
+        if "jump" in extra:
+            outs.append(self.jump_expr(t, task[1]))
+        return ca.Function(name, [self.q, t, self.params.p, *task, trial], outs,
+                           ["q", "t", "p", *names, "trial_load"], [*self.POINT_OUTPUTS, *extra])
+
+    @cached_property
+    def point(self) -> ca.Function:
+        """Everything at one grid point from q and t: rates, det J_a, residual, both Newton–Euler passes, speeds,
+        and `jump`, 1 where t lies on an interior acceleration jump (`jump_expr`). The reference's side "after"."""
+        return self._point("after", "point", ("jump",))
+
+    @cached_property
+    def point_before(self) -> ca.Function:
+        """`point` from the reference's limits from the left (side "before"), without `jump`: evaluated only where
+        `point` flags a jump, and its load limits intersected with `point`'s (`capacity.intersect_function`)."""
+        return self._point("before", "point_before")
 
     def trajectory(self, m: int) -> ca.Function:
         """The whole per-trajectory evaluation on an m-point grid, one call.
@@ -352,7 +404,8 @@ class Model:
         key = ("trajectory", m)
         if key in self._cache:
             return self._cache[key]
-        from .capacity import interval_function  # capacity is the next stage; imported late to keep one-way flow
+        # capacity is the next stage; imported late to keep one-way flow
+        from .capacity import interval_function, jump_select_function
 
         if m < 1:
             raise ParameterError("grid: the trajectory needs at least one grid point")
@@ -376,11 +429,18 @@ class Model:
         else:
             qgrid = q0
         pt = self.point.map(m)(qgrid, tg, p, w, d, *extra, trial)
-        qdot, qddot, det, ratio, resid, tau_nl, tau_l, lat_nl, lat_l, speeds, tip = pt
-        c_lo, c_hi, code = interval_function(nj).map(m)(tau_nl, tau_l, speeds, stall, no_load)
+        qdot, qddot, det, ratio, resid, tau_nl, tau_l, lat_nl, lat_l, speeds, tip, jump = pt
+        interval = interval_function(nj).map(m)
+        c_lo, c_hi, code = interval(tau_nl, tau_l, speeds, stall, no_load)
+        # the reference model evaluates the other side everywhere and keeps it where `jump` says (the kernels
+        # evaluate it only there: the same values)
+        pb = dict(zip(self.point_before.name_out(), self.point_before.map(m)(qgrid, tg, p, w, d, *extra, trial),
+                      strict=True))
+        both = interval(pb["tau_nl"], pb["tau_l"], pb["speeds"], stall, no_load)
+        c_lo, c_hi, code, before = jump_select_function(nj).map(m)(jump, c_lo, c_hi, code, *both)
         outs = dict(q=qgrid, qdot=qdot, qddot=qddot, det=det, det_ratio=ratio, residual=resid, tau_nl=tau_nl,
                     tau_l=tau_l, lateral_nl=lat_nl, lateral_l=lat_l, speeds=speeds, tip=tip, c_lo=c_lo, c_hi=c_hi,
-                    code=code)
+                    code=code, jump=jump, before=before)
         fn = ca.Function(f"trajectory_{m}", [q0, tg, p, w, d, trial, stall, no_load, *extra], list(outs.values()),
                          ["q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load"]
                          + (["coefficients"] if extra else []), list(outs.keys()))

@@ -22,7 +22,7 @@ from .capacity import NO_FIT, OK, OVERSPEED
 from .constraints import BasePosition, ElbowAndToolAngle, JointAngles, ToolAngle
 from .correction import PathCorrection
 from .errors import ParameterError
-from .model import MIN_TOTAL_STEPS, RESTART_RATIO, WINDOW_MARGIN, Structure
+from .model import JUMP_TOL, MIN_TOTAL_STEPS, RESTART_RATIO, WINDOW_MARGIN, Structure
 from .timelaw import TRAPEZOID_ACCEL_FRACTION
 
 
@@ -32,36 +32,78 @@ def substeps(m: int) -> int:
 
 
 # ------------------------------------------------------------------------------------------ time law, reference
-def profile(law: str, tau: np.ndarray, owns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates zero where the
-    segment does not own the instant (`owns`: decided on the instants, a waypoint instant belongs to the next
-    segment)."""
-    inside = owns
+def profile(law: str, tau: np.ndarray, active: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, ds/dtau, d²s/dtau² of the time law; s clipped to [0, 1] outside the segment, its rates those of the piece
+    flagged in `active` (one flag array per piece: the trapezoid's accelerating, cruising, braking; one for the
+    other laws), zero where none is (the caller decides ownership on the instants)."""
     x = np.clip(tau, 0.0, 1.0)
     if law == "linear":
-        s, ds, dds = x, np.ones_like(x), np.zeros_like(x)
+        s, rates = x, [(np.ones_like(x), np.zeros_like(x))]
     elif law == "cubic":
-        s, ds, dds = 3 * x**2 - 2 * x**3, 6 * x - 6 * x**2, 6 - 12 * x
+        s, rates = 3 * x**2 - 2 * x**3, [(6 * x - 6 * x**2, 6 - 12 * x)]
     elif law == "quintic":
         s = 10 * x**3 - 15 * x**4 + 6 * x**5
-        ds = 30 * x**2 - 60 * x**3 + 30 * x**4
-        dds = 60 * x - 180 * x**2 + 120 * x**3
+        rates = [(30 * x**2 - 60 * x**3 + 30 * x**4, 60 * x - 180 * x**2 + 120 * x**3)]
     elif law == "trapezoid":
         a = TRAPEZOID_ACCEL_FRACTION
         v = 1.0 / (1.0 - a)
         rise, cruise = x < a, x <= 1 - a
         s = np.where(rise, v * x**2 / (2 * a), np.where(cruise, v * (x - a / 2), 1 - v * (1 - x) ** 2 / (2 * a)))
-        ds = np.where(rise, v * x / a, np.where(cruise, v, v * (1 - x) / a))
-        dds = np.where(rise, v / a, np.where(cruise, 0.0, -v / a))
+        one = np.ones_like(x)
+        rates = [(v * x / a, v / a * one), (v * one, 0 * one), (v * (1 - x) / a, -v / a * one)]
     else:
         raise ParameterError(f"time_law '{law}' is unknown")
-    return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
+    ds, dds = np.zeros_like(x), np.zeros_like(x)
+    for on, (r1, r2) in zip(active, rates, strict=True):
+        ds, dds = np.where(on, r1, ds), np.where(on, r2, dds)
+    return s, ds, dds
 
 
-def _rates(law: str, tau: float, owns: bool) -> tuple[float, float]:
-    """ds/dtau and d²s/dtau² of `profile` at one scalar tau (the integrator's hot path)."""
-    if not owns:
+def edges(law: str, d: np.ndarray) -> list[list[float]]:
+    """Per segment: its start, the law's knees, its end (the model's `segment_edges`, the same arithmetic)."""
+    a = TRAPEZOID_ACCEL_FRACTION
+    knees = (a, 1.0 - a) if law == "trapezoid" else ()
+    out, start = [], 0.0
+    for di in d:
+        end = start + float(di)
+        out.append([start, *[start + f * float(di) for f in knees], end])
+        start = end
+    return out
+
+
+def owners(law: str, t: np.ndarray, d: np.ndarray, side: str = "after") -> list[list[np.ndarray]]:
+    """Per segment and piece, where it owns the instants t: [start, end) on the side "after" (the path's last
+    piece [start, T]), (start, end] on the side "before", each edge widened by JUMP_TOL·T against rounding."""
+    e = edges(law, d)
+    tol = JUMP_TOL * e[-1][-1]
+    out = []
+    for i, seg in enumerate(e):
+        row = []
+        for j, (lo, hi) in enumerate(zip(seg[:-1], seg[1:], strict=True)):
+            if side == "before":
+                row.append((t > lo + tol) & (t <= hi + tol))
+            elif i == len(e) - 1 and j == len(seg) - 2:
+                row.append((t >= lo - tol) & (t <= hi + tol))
+            else:
+                row.append((t >= lo - tol) & (t < hi - tol))
+        out.append(row)
+    return out
+
+
+def on_jump(law: str, t: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Where t lies on an interior waypoint or knee, up to JUMP_TOL·T (the model's `jump_expr`)."""
+    e = edges(law, d)
+    inner = [b for seg in e for b in seg[1:-1]] + [seg[0] for seg in e[1:]]
+    tol = JUMP_TOL * e[-1][-1]
+    return np.any([np.abs(t - b) <= tol for b in inner], axis=0) if inner else np.zeros(t.shape, bool)
+
+
+def _rates(law: str, tau: float, piece: int | None) -> tuple[float, float]:
+    """ds/dtau and d²s/dtau² of `profile` at one scalar tau on the given piece (None: not owned; the integrator's
+    hot path)."""
+    if piece is None:
         return 0.0, 0.0
+    tau = min(max(tau, 0.0), 1.0)
     if law == "linear":
         return 1.0, 0.0
     if law == "cubic":
@@ -70,37 +112,32 @@ def _rates(law: str, tau: float, owns: bool) -> tuple[float, float]:
         return 30 * tau**2 - 60 * tau**3 + 30 * tau**4, 60 * tau - 180 * tau**2 + 120 * tau**3
     a = TRAPEZOID_ACCEL_FRACTION
     v = 1.0 / (1.0 - a)
-    if tau < a:
-        return v * tau / a, v / a
-    return (v, 0.0) if tau <= 1 - a else (v * (1 - tau) / a, -v / a)
+    return ((v * tau / a, v / a), (v, 0.0), (v * (1 - tau) / a, -v / a))[piece]
 
 
 def breakpoints(law: str, d: np.ndarray) -> np.ndarray:
     """Where the reference's acceleration jumps: every segment start, the trapezoid's knees, the path's end."""
-    a = TRAPEZOID_ACCEL_FRACTION
-    fractions = (0.0, a, 1.0 - a) if law == "trapezoid" else (0.0,)
-    starts = np.concatenate([[0.0], np.cumsum(d)])
-    return np.array([starts[i] + f * d[i] for i in range(d.size) for f in fractions] + [starts[-1]])
+    e = edges(law, d)
+    return np.array([b for seg in e for b in seg[:-1]] + [e[-1][-1]])
 
 
 def reference(law: str, t: np.ndarray, w: np.ndarray, d: np.ndarray, correction: PathCorrection | None = None,
-              c: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+              c: np.ndarray | None = None, side: str = "after") -> tuple[np.ndarray, ...]:
     """X, Xdot, Xddot, each (m, nx), on straight segments between the columns of w with durations d, plus the path
-    correction of the redundancy variables (coefficients c, r x K) if there is one."""
+    correction of the redundancy variables (coefficients c, r x K) if there is one; at a jump the one-sided limits
+    of `side` ("after" or "before", see `owners`)."""
     t = np.asarray(t, dtype=float).ravel()
     x = np.repeat(w[None, :, 0], t.size, axis=0)
     xd = np.zeros_like(x)
     xdd = np.zeros_like(x)
-    start = 0.0
-    for i in range(d.size):
-        end = start + d[i]
-        owns = (t >= start) & ((t <= end) if i == d.size - 1 else (t < end))
-        s, ds, dds = profile(law, (t - start) / d[i], owns)
+    e = edges(law, d)
+    for i, own in enumerate(owners(law, t, d, side)):
+        s, ds, dds = profile(law, (t - e[i][0]) / d[i], own)
         delta = w[:, i + 1] - w[:, i]
         x = x + s[:, None] * delta
         xd = xd + (ds / d[i])[:, None] * delta
         xdd = xdd + (dds / d[i] ** 2)[:, None] * delta
-        start = end
+    start = e[-1][-1]
     if correction is not None:
         if c is None:
             raise ParameterError("this structure has a path correction: give its coefficients")
@@ -320,6 +357,17 @@ def intervals(tau_nl: np.ndarray, tau_l: np.ndarray, speed: np.ndarray, stall: n
     return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code.astype(float)
 
 
+def intersect(lo_a: np.ndarray, hi_a: np.ndarray, code_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray,
+              code_b: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Both sides' intervals intersected: c_lo, c_hi, code, before (as `capacity.intersect_function`)."""
+    bad_a, bad_b = code_a != OK, code_b != OK
+    lo, hi = np.fmax(lo_a, lo_b), np.fmin(hi_a, hi_b)
+    code = np.where(bad_a, code_a, np.where(bad_b, code_b, np.where(lo > hi, NO_FIT, OK)))
+    bad = code != OK
+    before = np.where(bad_a, 0.0, np.where(bad_b, 1.0, (hi_b < hi_a).astype(float)))
+    return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code.astype(float), before
+
+
 # ------------------------------------------------------------------------------------------ the pipeline
 def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
               correction: PathCorrection | None = None, c: np.ndarray | None = None) -> np.ndarray:
@@ -336,9 +384,9 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     ja = kin.jacobian(np.asarray(q0, dtype=float)[None, :])[0]  # the constant rows stay; the rest is refreshed
     rhs = np.zeros(kin.nq)
     deltas = [(w[:, i + 1] - w[:, i]) / d[i] for i in range(d.size)]
-    ends = [float(v) for v in np.cumsum(d)]  # np.cumsum adds left to right: the same instants as `reference`
-    starts = [0.0, *ends[:-1]]
-    total = ends[-1]
+    e = edges(law, d)
+    total = e[-1][-1]
+    tol = JUMP_TOL * total
     jumps = breakpoints(law, d)
     if correction is not None:
         jumps = np.concatenate([jumps, correction_knots(correction, total)])
@@ -352,11 +400,24 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
         ja[0, 3:], ja[1, 3:] = -tail_s, tail_c
         ja[-1, 0], ja[-1, 1] = -math.sin(q[2]), math.cos(q[2])
 
-    def task_rates(ti: float) -> tuple[np.ndarray, np.ndarray]:
+    def piece(i: int, ti: float, side: str) -> int | None:
+        seg = e[i]
+        for j in range(len(seg) - 1):
+            lo, hi = seg[j], seg[j + 1]
+            if side == "before":
+                owns = lo + tol < ti <= hi + tol
+            elif i == d.size - 1 and j == len(seg) - 2:
+                owns = lo - tol <= ti <= hi + tol
+            else:
+                owns = lo - tol <= ti < hi - tol
+            if owns:
+                return j
+        return None
+
+    def task_rates(ti: float, side: str = "after") -> tuple[np.ndarray, np.ndarray]:
         xd, xdd = np.zeros(kin.nq - 1), np.zeros(kin.nq - 1)
         for i in range(d.size):
-            owns = starts[i] <= ti <= ends[i] if i == d.size - 1 else starts[i] <= ti < ends[i]
-            ds, dds = _rates(law, (ti - starts[i]) / d[i], owns)
+            ds, dds = _rates(law, (ti - e[i][0]) / d[i], piece(i, ti, side))
             xd += ds * deltas[i]
             xdd += dds / d[i] * deltas[i]
         if correction is not None:
@@ -365,9 +426,9 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
             xdd[2:] += zdd[0]
         return xd, xdd
 
-    def f(q: np.ndarray, ti: float) -> np.ndarray:
+    def f(q: np.ndarray, ti: float, side: str = "after") -> np.ndarray:
         refresh(q)
-        rhs[:-1] = task_rates(ti)[0]
+        rhs[:-1] = task_rates(ti, side)[0]
         return np.linalg.solve(ja, rhs)
 
     def fg(q: np.ndarray, ti: float) -> tuple[np.ndarray, np.ndarray]:
@@ -426,10 +487,22 @@ def points(kin: Kinematics, law: str, q: np.ndarray, t: np.ndarray, w: np.ndarra
     tau_l = tau_all - tau_nl
     speeds = np.hstack([qdot[:, 3:], wheel])
     c_lo, c_hi, code = intervals(tau_nl, tau_l, speeds, stall, no_load)
+    jump = on_jump(law, np.asarray(t, dtype=float).ravel(), d)
+    before = np.zeros_like(c_lo)
+    if jump.any():  # the points on an acceleration jump: the limits from the other side too, intersected
+        k = np.flatnonzero(jump)
+        _, xd_b, xdd_b = reference(law, np.asarray(t, dtype=float).ravel()[k], w, d, correction, c, side="before")
+        qk = q[k]
+        qdot_b = _solve(ja[k], np.hstack([xd_b, zero[k]]))
+        qddot_b = _solve(ja[k], np.hstack([xdd_b, zero[k]]) - kin.jdot_qdot(qk, qdot_b))
+        nl_b, _, wheel_b = newton_euler(kin, qk, qdot_b, qddot_b, kin.m_ee)
+        all_b, _, _ = newton_euler(kin, qk, qdot_b, qddot_b, kin.m_ee + trial_load)
+        lo_b, hi_b, code_b = intervals(nl_b, all_b - nl_b, np.hstack([qdot_b[:, 3:], wheel_b]), stall, no_load)
+        c_lo[k], c_hi[k], code[k], before[k] = intersect(c_lo[k], c_hi[k], code[k], lo_b, hi_b, code_b)
     return dict(q=q, qdot=qdot, qddot=qddot, det=det[:, None], det_ratio=ratio[:, None],
                 residual=residual[:, None], tau_nl=tau_nl, tau_l=tau_l, lateral_nl=lat_nl[:, None],
                 lateral_l=(lat_all - lat_nl)[:, None], speeds=speeds, tip=kin.tip(q), c_lo=c_lo, c_hi=c_hi,
-                code=code)
+                code=code, jump=jump[:, None].astype(float), before=before)
 
 
 def trajectory(structure: Structure, q0: np.ndarray, t: np.ndarray, p: np.ndarray, waypoints: np.ndarray,
