@@ -202,7 +202,7 @@ class Kernels:
         steps = ["q", "t", "dt", "dt_prev", "history", "qdot_prev", "qddot_prev"]
         point = self._point_outputs()
         qdot, qddot = self.model.rates_at()(s["q"], s["t"], s["p"], *task)
-        rk4 = self.model.rk4_step(s["q"], s["t"], s["dt"], self.model.task_rate, *task)
+        rk4 = self.model.restart_step(s["q"], s["t"], s["dt"], *task)
         return {
             "point": (["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load"], point,
                       list(OUTPUTS[1:])),

@@ -237,6 +237,14 @@ class Model:
         return self.reference.slice("rate", list(range(n_in)), [1], {})
 
     @cached_property
+    def task_rate_before(self) -> ca.Function:
+        """`task_rate` from the left at a jump (side "before"): an RK4 step's last stage, at the step's end."""
+        t = ca.SX.sym("t")
+        task, names = self.task_symbols()
+        return ca.Function("rate_before", [t, *task], [self.reference_expr(t, *task, side="before")[1]],
+                           ["t", *names], ["xd"])
+
+    @cached_property
     def reference(self) -> ca.Function:
         """(t, waypoints (nx x segments+1), durations[, coefficients]) -> X, Xdot, Xddot."""
         t = ca.SX.sym("t")
@@ -300,14 +308,13 @@ class Model:
             p = self.params.p
             fp, gp = ca.SX.sym("qdot_prev", self.nq), ca.SX.sym("qddot_prev", self.nq)
             dtp, hist, t0, t1 = (ca.SX.sym(k) for k in ("dt_prev", "history", "t0", "t1"))
-            rate = self.task_rate
             dt = (t1 - t0) / substeps
             q, f_prev, g_prev, dt_prev, history = self.q, fp, gp, dtp, hist
             for i in range(substeps):
                 ti = t0 + i * dt
                 f, g = self.rates_at()(q, ti, p, *task)
                 hermite = hermite_step(q, f, g, f_prev, g_prev, dt, dt_prev)
-                rk4 = self.rk4_step(q, ti, dt, rate, *task)
+                rk4 = self.restart_step(q, ti, dt, *task)
                 q = ca.if_else(self.restart_expr(ti, dt, dt_prev, history, task[1]), rk4, hermite)
                 f_prev, g_prev, dt_prev, history = f, g, dt, ca.SX(1)
             self._cache[key] = ca.Function(
@@ -328,9 +335,28 @@ class Model:
         """
         return self.rk4_stages(q, ti, dt, task_rate, *args)[0]
 
-    def rk4_stages(self, q: ca.SX, ti: ca.SX, dt: ca.SX, task_rate: ca.Function, *args: ca.SX
-                   ) -> tuple[ca.SX, list[ca.SX]]:
-        """`rk4_step`'s result and its four stage derivatives k1..k4 (the optimiser's NLP has them as variables)."""
+    def restart_step(self, q: ca.SX, ti: ca.SX, dt: ca.SX, *task: ca.SX) -> ca.SX:
+        """The evaluator's restart: RK4 from ti over dt along the reference, split in two RK4 steps at the first
+        breakpoint strictly inside the step (beyond WINDOW_MARGIN of a step from its ends), so that no stage
+        straddles an acceleration (linear law: velocity) jump; each step's last stage takes the rates from the
+        left, its first from the right. Without a breakpoint inside, the second step has length 0 and changes
+        nothing: one RK4 step, as before.
+        """
+        end = ti + dt
+        lo, hi = ti + dt * WINDOW_MARGIN, ti + dt * (1 - WINDOW_MARGIN)
+        cut = end
+        for b in self.breakpoints_expr(task[1]):
+            cut = ca.if_else(ca.logic_and(ca.logic_and(b > lo, b < hi), b < cut), b, cut)
+        split = cut < end
+        first = self.rk4_stages(q, ti, ca.if_else(split, cut - ti, dt), self.task_rate, *task,
+                                end_rate=self.task_rate_before)[0]
+        return self.rk4_stages(first, cut, ca.if_else(split, end - cut, 0), self.task_rate, *task,
+                               end_rate=self.task_rate_before)[0]
+
+    def rk4_stages(self, q: ca.SX, ti: ca.SX, dt: ca.SX, task_rate: ca.Function, *args: ca.SX,
+                   end_rate: ca.Function | None = None) -> tuple[ca.SX, list[ca.SX]]:
+        """`rk4_step`'s result and its four stage derivatives k1..k4 (the optimiser's NLP has them as variables);
+        `end_rate`, if given, gives Xdot for the last stage (at ti + dt) instead of task_rate."""
         if "qdot" not in self._cache:
             xd = ca.SX.sym("xd", self.nx)
             self._cache["qdot"] = ca.Function("qdot", [self.q, xd, self.params.p], [self.qdot_expr(xd)])
@@ -339,7 +365,7 @@ class Model:
         k1 = f(q, task_rate(ti, *args), p)
         k2 = f(q + dt / 2 * k1, task_rate(ti + dt / 2, *args), p)
         k3 = f(q + dt / 2 * k2, task_rate(ti + dt / 2, *args), p)
-        k4 = f(q + dt * k3, task_rate(ti + dt, *args), p)
+        k4 = f(q + dt * k3, (end_rate or task_rate)(ti + dt, *args), p)
         return q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), [k1, k2, k3, k4]
 
     def step(self, substeps: int, *, stages: bool = False) -> ca.Function:

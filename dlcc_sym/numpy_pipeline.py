@@ -438,6 +438,13 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
         qdd = np.linalg.solve(ja, np.r_[xdd, 0.0] - kin.jdot_qdot(q[None, :], qd[None, :])[0])
         return qd, qdd
 
+    def rk4(q: np.ndarray, ti: float, h: float, k1: np.ndarray | None = None) -> np.ndarray:
+        k1 = f(q, ti) if k1 is None else k1
+        k2 = f(q + h / 2 * k1, ti + h / 2)
+        k3 = f(q + h / 2 * k2, ti + h / 2)
+        k4 = f(q + h * k3, ti + h, "before")
+        return q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
     qs = np.empty((m, kin.nq))
     q = np.asarray(q0, dtype=float).copy()
     qs[0] = q
@@ -458,12 +465,13 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
                 rho = dt / dtp
                 q = (q + dt * (qd + (rho**2 + rho**3 / 2) * (fp - qd))
                      + dt**2 * ((rho / 3 + rho**2 / 4) * gp + (0.5 + 2 * rho / 3 + rho**2 / 4) * qdd))
-            else:
-                k1 = qd
-                k2 = f(q + dt / 2 * k1, ti + dt / 2)
-                k3 = f(q + dt / 2 * k2, ti + dt / 2)
-                k4 = f(q + dt * k3, ti + dt)
-                q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            else:  # RK4, split at a breakpoint strictly inside the step; each last stage from the left
+                inside = jumps[(jumps > ti + dt * WINDOW_MARGIN) & (jumps < ti + dt * (1 - WINDOW_MARGIN))]
+                if inside.size:
+                    cut = float(inside.min())
+                    q = rk4(rk4(q, ti, cut - ti, qd), cut, ti + dt - cut)
+                else:
+                    q = rk4(q, ti, dt, qd)
             fp, gp, dtp, history = qd, qdd, dt, True
         qs[k + 1] = q
     return qs

@@ -267,3 +267,115 @@ def test_points_and_joints_count_from_one_everywhere(cases):
     assert f"first at k={k}, {joint})" in fast.capacity.status
     assert fast.capacity.code[k - 1, c.robot.joint_names().index(joint)] != 0
     assert result_dict(fast)["unrealizable"][0]["k"] == k
+
+
+# ---------------------------------------------------------------------------------------------- acceleration jumps
+def _grid_outputs(case, task, t):
+    """The whole-trajectory outputs (compiled path) and the numpy pipeline's on an arbitrary grid t, by point."""
+    from dlcc_sym import numpy_pipeline
+    from dlcc_sym.backend import trajectory_function
+    from dlcc_sym.evaluate import get_model, structure_of
+    from dlcc_sym.trajectory import start_configuration
+
+    structure = structure_of(case.robot, task, case.redundancy)
+    model = get_model(structure)
+    p = case.robot.parameter_vector()
+    stall, no_load = case.robot.motor_vectors()
+    args = dict(q0=start_configuration(model, p, task), t=np.asarray(t, dtype=float)[None, :], p=p,
+                waypoints=task.waypoint_matrix(), durations=np.array(task.durations), trial_load=1.0, stall=stall,
+                no_load=no_load)
+    out = trajectory_function(model, len(t))(**args)
+    ref = numpy_pipeline.trajectory(structure, **args)
+    return ({k: np.asarray(v, dtype=float).T for k, v in out.items()},
+            {k: np.asarray(v, dtype=float).T for k, v in ref.items()})
+
+
+def _check_both_sides(case, task, k, eps=1e-9):
+    """At grid point k (on a jump) the limits must be the intersection of those just before and just after it:
+    points t_k ∓ eps, where each side is the only one there (an independent evaluation, no jump logic involved)."""
+    t = task.times()
+    at, at_np = _grid_outputs(case, task, t[:k + 1])
+    left, _ = _grid_outputs(case, task, np.r_[t[:k], t[k] - eps])
+    right, _ = _grid_outputs(case, task, np.r_[t[:k], t[k] + eps])
+    assert at["jump"][k, 0] == 1 and at["jump"][:k].sum() == 0
+    assert left["jump"][k, 0] == 0 and right["jump"][k, 0] == 0
+    bad = (left["code"][k] != OK) | (right["code"][k] != OK)
+    assert np.array_equal(at["code"][k] != OK, bad)
+    hi = np.minimum(left["c_hi"][k], right["c_hi"][k])
+    assert np.allclose(at["c_hi"][k][~bad], hi[~bad], rtol=1e-6)
+    # the independent numpy pipeline flags the same point and intersects the same way
+    assert at_np["jump"][k, 0] == 1
+    assert np.array_equal(at_np["code"][k], at["code"][k])
+    felt = np.isfinite(at["c_hi"][k])  # (numpy has no threshold for a rounding-level load torque)
+    assert np.allclose(at_np["c_hi"][k][felt], at["c_hi"][k][felt], rtol=1e-9)
+    decided = felt | (at["code"][k] != OK)
+    assert np.array_equal(at_np["before"][k][decided], at["before"][k][decided])
+    return at, left, right
+
+
+def test_trapezoid_knee_checks_both_sides(cases):
+    """Issue 10 item 12: Case 2's constraints, trapezoid law, T = 1.5 s, 15 points. At the knee t = 0.5 s the end
+    of the accelerating phase (full acceleration at full speed) admits no load; only the cruise side was checked
+    (3.974 kg, "ok"). Now both sides: the knee is unrealizable, decided by the side before it."""
+    c = cases["case2"]
+    task = dataclasses.replace(c.task, time_law="trapezoid", durations=(1.5,), grid=15)
+    at, left, right = _check_both_sides(c, task, 5)
+    assert left["code"][5, 0] == NO_FIT and right["code"][5, 0] == OK  # the two sides really differ
+    assert at["before"][5, 0] == 1
+    res = evaluate(c.robot, task, c.redundancy, c.options)
+    assert np.flatnonzero(res.capacity.jump).tolist() == [5, 10]  # the knees t = 0.5 and 1.0, not t = 0
+    assert res.m_load == 0 and not res.capacity.realizable
+    assert res.capacity.limiting.side == "before" and res.capacity.limiting.t == pytest.approx(0.5)
+    assert "before an acceleration jump" in res.capacity.status
+    # the fine grid's own verdict: unrealizable just before the knee
+    fine = evaluate(c.robot, dataclasses.replace(task, grid=150), c.redundancy, c.options)
+    assert fine.m_load == 0
+
+
+def test_interior_waypoint_checks_both_sides(cases):
+    """Two segments under the cubic law: at the waypoint the acceleration jumps from braking to starting. The
+    first segment is the shorter, so its braking is the harder and the side before the waypoint binds."""
+    c = cases["case2"]
+    w0, w1 = np.array(c.task.waypoints[0]), np.array(c.task.waypoints[1])
+    mid = (w0 + w1) / 2 + np.r_[0.1, -0.1, 0.0, 0.0]
+    task = dataclasses.replace(c.task, waypoints=(tuple(w0), tuple(mid), tuple(w1)), durations=(0.8, 1.6), grid=24)
+    at, left, right = _check_both_sides(c, task, 8)
+    arm = slice(0, 2)
+    assert np.all(left["c_hi"][8, arm] < 0.9 * right["c_hi"][8, arm])  # the side before binds both arm joints
+    assert np.all(at["before"][8, arm] == 1)
+    res = evaluate(c.robot, task, c.redundancy, c.options)
+    assert np.flatnonzero(res.capacity.jump).tolist() == [8]
+    assert np.allclose(res.capacity.allowable[8, arm], left["c_hi"][8, arm], rtol=1e-6)
+
+
+def test_linear_corner_checks_both_sides(cases):
+    """Under the linear law the velocity jumps at an interior waypoint: a fast first segment (joint 2 beyond its
+    no-load speed) then a slow one. The corner point belongs to the slow segment; its fast side must count too."""
+    c = cases["case2"]
+    w0 = np.array(c.task.waypoints[0])
+    w1 = w0 + np.r_[0.05, 0.02, 0.0, -1.0]  # beta falls by 1 rad in 0.25 s: theta2 at 4 rad/s > 3.5
+    w2 = w1 + np.r_[0.05, 0.02, 0.0, 0.0]
+    task = dataclasses.replace(c.task, waypoints=(tuple(w0), tuple(w1), tuple(w2)), durations=(0.25, 1.0),
+                               time_law="linear", grid=25)
+    at, left, right = _check_both_sides(c, task, 5)
+    assert left["code"][5, 1] == OVERSPEED and right["code"][5, 1] == OK
+    assert at["code"][5, 1] == OVERSPEED and at["before"][5, 1] == 1
+
+
+def test_sides_intersect_by_hand():
+    """The intersection of two sides' intervals: the tighter end of each, a bad code from either side (the side
+    after's first), an empty overlap is NO_FIT; `before` says which side decided."""
+    from dlcc_sym.capacity import intersect_function
+
+    f = intersect_function(1)
+    cases = [  # (after: lo, hi, code), (before: lo, hi, code) -> lo, hi, code, before
+        ((0.0, 5.0, OK), (1.0, 3.0, OK), (1.0, 3.0, OK, 1)),
+        ((0.0, 3.0, OK), (0.0, 5.0, OK), (0.0, 3.0, OK, 0)),
+        ((0.0, 3.0, OK), (math.inf, 0.0, NO_FIT), (math.inf, 0.0, NO_FIT, 1)),
+        ((math.inf, 0.0, OVERSPEED), (math.inf, 0.0, NO_FIT), (math.inf, 0.0, OVERSPEED, 0)),
+        ((4.0, 6.0, OK), (0.0, 3.0, OK), (math.inf, 0.0, NO_FIT, 1)),  # each fine, no common load
+        ((0.0, math.inf, OK), (0.0, math.inf, OK), (0.0, math.inf, OK, 0)),
+    ]
+    for after, before, want in cases:
+        got = [float(v) for v in f(*after, *before)]
+        assert got == list(want), (after, before)

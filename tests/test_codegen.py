@@ -379,3 +379,27 @@ def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
     capsys.readouterr()
     expected = config.run(config.load(path)).m_load
     assert printed == pytest.approx(expected, rel=1e-12)
+
+
+@needs_cc
+@pytest.mark.parametrize(("law", "grid"), [("trapezoid", 72), ("trapezoid", 77), ("cubic", 72)])
+def test_jumps_agree(law, grid):
+    """A three-segment path whose knees and waypoints fall on grid points (72: the both-sides check there) or
+    inside integrator steps (77: the split restart step): compiled = VM to the bit, = the reference model with
+    the same dense solve to the bit, and the independent numpy pipeline agrees, its jump flags included."""
+    import dataclasses
+    from pathlib import Path
+
+    from dlcc_sym import config
+
+    c = config.load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
+    task = dataclasses.replace(c.task, time_law=law, grid=grid)
+    structure, args = inputs(c.robot, task, c.redundancy)
+    out_c = codegen.compiled(structure)(**args)
+    assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(grid)(**args)))
+    assert_bitwise(as_arrays(codegen.Kernels(structure, solve="qr").vm_trajectory(grid)(**args)),
+                   as_arrays(get_model(structure).trajectory(grid)(**args)))
+    out_n = numpy_pipeline.trajectory(structure, **args)
+    assert_agree(out_c, out_n)
+    assert np.array_equal(out_c["jump"], out_n["jump"])
+    assert out_c["jump"].sum() == {("trapezoid", 72): 8, ("cubic", 72): 2, ("trapezoid", 77): 0}[law, grid]

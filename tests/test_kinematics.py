@@ -326,3 +326,27 @@ def test_elbow_branch_is_kept_or_refused(cases):
     c2 = cases["case2"]
     with pytest.raises(TaskError, match="elbow = -1 branch"):
         evaluate(c2.robot, dataclasses.replace(c2.task, elbow=-1), c2.redundancy)
+
+
+@pytest.mark.parametrize(("law", "grid", "bound"), [
+    ("trapezoid", 90, 1e-9),  # every knee and waypoint on a step point
+    ("trapezoid", 77, 1e-9),  # knees and waypoints inside steps: the restart splits the step there
+    ("cubic", 77, 1e-9),
+    ("quintic", 90, 6e-9),  # the largest higher derivatives of the four laws
+])
+def test_multi_waypoint_resolution_bound(law, grid, bound):
+    """Issue 10 item 13: the documented bound on the examples' three-segment path against CVODES. The error is the
+    scheme's fourth-order truncation (measured: 16x smaller on a 2x finer step), largest in the base heading at the
+    end of the first accelerating phase; where a jump fell inside a step, that step was only first-order accurate
+    (1.2e-6 rad on 77 points) until the restart step was split at the jump."""
+    import dataclasses
+    from pathlib import Path
+
+    from dlcc_sym.config import load
+
+    c = load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
+    task = dataclasses.replace(c.task, time_law=law, grid=grid)
+    model = _model_for(c.robot, task, c.redundancy)
+    res = evaluate(c.robot, task, c.redundancy)
+    ref = _cvodes_reference(model, c.robot, task, res.motion.q[0], res.motion.t)
+    assert np.max(np.abs(res.motion.q - ref)) < bound
