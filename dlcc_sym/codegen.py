@@ -544,6 +544,7 @@ typedef struct {{
   double c_min;    /* smallest admissible load coefficient */
   long long k;     /* 0-based grid index of the limit (-1 with no counted joint) */
   int joint;       /* 0-based joint index of the limit */
+  int side;        /* at a point on an acceleration jump: -1 the side before it decided, +1 the side after; else 0 */
   long long n_unrealizable;  /* counted (point, joint) pairs that are unrealizable */
 }} dlcc_capacity_t;
 
@@ -664,7 +665,7 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
   int j, any = 0, broken = 0, all_bad = 1;
   double lo_ok_max = -HUGE_VAL, lo_min = HUGE_VAL;
   cap->m_load = HUGE_VAL; cap->c_max = HUGE_VAL; cap->c_min = 0.0; cap->k = -1; cap->joint = -1;
-  cap->n_unrealizable = 0;
+  cap->side = 0; cap->n_unrealizable = 0;
   for (j = 0; j < DLCC_NJ; ++j) any |= counted[j] != 0;
   if (m < 1) return 1;
   for (k = 0; k < m; ++k) {{
@@ -683,10 +684,13 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
       if (code != DLCC_OK) cap->n_unrealizable++;
       else {{ all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }}
       if (lo < lo_min) lo_min = lo;
-      if (cap->k < 0 || hi < cap->c_max) {{ cap->c_max = hi; cap->k = k; cap->joint = j; }}
+      if (cap->k < 0 || hi < cap->c_max) {{
+        cap->c_max = hi; cap->k = k; cap->joint = j;
+        cap->side = out[DLCC_OUT_JUMP][k] == 0.0 ? 0 : out[DLCC_OUT_BEFORE][at] != 0.0 ? -1 : 1;
+      }}
     }}
   }}
-  if (!any) {{ cap->k = -1; cap->joint = -1; cap->c_max = HUGE_VAL; return 0; }}
+  if (!any) {{ cap->k = -1; cap->joint = -1; cap->side = 0; cap->c_max = HUGE_VAL; return 0; }}
   cap->c_min = all_bad ? lo_min : lo_ok_max;
   cap->m_load = cap->c_min <= cap->c_max ? cap->c_max * trial_load : 0.0;
   return 0;
