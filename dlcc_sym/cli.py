@@ -21,6 +21,7 @@ from .presets import PAPER_VALUES, paper_cases
 from .report import result_dict
 from .run_cli import register as register_run
 from .run_cli import write_outputs
+from .study.cli import register as register_study
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -46,7 +47,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = [register_run, codegen_cli.register, register_optimize]
+_COMMANDS: list = [register_run, codegen_cli.register, register_optimize, register_study]
 
 
 def build_parser() -> argparse.ArgumentParser:

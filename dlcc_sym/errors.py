@@ -15,3 +15,7 @@ class TaskError(DlccError, ValueError):
 
 class ConfigError(DlccError, ValueError):
     """A configuration file is malformed."""
+
+
+class StudyError(DlccError, ValueError):
+    """A design study is malformed: a bad --vary range, a sweep that cannot resume, an unreachable scheduler."""
