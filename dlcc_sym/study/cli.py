@@ -29,7 +29,7 @@ def _sweep(args: argparse.Namespace) -> int:
     study = make_study(Path(args.config), args.vary or [], samples=args.samples, seed=args.seed,
                        optimize=args.optimize, coefficients=args.coefficients)
     out = _out(args, "sweep")
-    outcome = sweep(study, out, jobs=args.jobs, scheduler=args.scheduler,
+    outcome = sweep(study, out, jobs=args.jobs, scheduler=args.scheduler, connect_timeout=args.connect_timeout,
                     progress=None if not args.quiet else False)
     written = [out / "results.csv", write_summary(out, study, outcome)]
     if not args.no_plots and outcome.rows:
@@ -133,6 +133,8 @@ def register(subparsers: Any) -> None:
                                                             "sweep)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:8786); needs the "
                                                           "[cluster] extra")
+    s.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
+                   help="seconds to wait for the Dask scheduler (default 5)")
     s.add_argument("--out", help="output directory (default: <config dir>/<config stem>_sweep)")
     s.add_argument("--no-plots", action="store_true", help="skip the figure")
     s.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -404,13 +404,15 @@ class Outcome:
 
 
 def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = None, progress: bool | None = None,
-          limit: int | None = None) -> Outcome:
+          limit: int | None = None, connect_timeout: float = CONNECT_TIMEOUT) -> Outcome:
     """Evaluate every design of `study` not yet in out/results.csv, appending rows as they come.
 
     jobs : worker processes on this machine (default `default_jobs`); scheduler : a Dask scheduler address or
-    cluster (then jobs is ignored). limit : stop after this many new designs (for tests and partial runs).
+    cluster (then jobs is ignored; connect_timeout s to reach it). limit : stop after this many new designs
+    (for tests and partial runs).
     """
-    client = connect(scheduler) if scheduler is not None else None  # an unreachable scheduler fails first
+    # an unreachable scheduler fails before anything is written
+    client = connect(scheduler, connect_timeout) if scheduler is not None else None
     results = ResultsFile(out, study)
     done_rows = results.open()
     done = {tuple(repr(v) for v in r.values) for r in done_rows}
