@@ -249,8 +249,9 @@ def test_cli_errors_are_one_line_and_exit_2(case1_file, tmp_path, capsys, argv, 
 def test_cli_sweep_fastest_solve_write_their_files(case1_file, tmp_path, capsys):
     out = tmp_path / "sw"
     assert cli.main(["sweep", str(case1_file), "--vary", "trajectory.duration=1:3:4", "--vary",
-                     "base.mass=40,60", "--out", str(out), "--quiet"]) == 0
+                     "base.mass=40,60", "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} >= {"results.csv", "summary.json", "m_load.png", "study.json"}
+    assert capsys.readouterr().err == ""  # no progress bar when stderr is not a terminal
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] and summary["done"] == 8 and summary["best"]["values"]["trajectory.duration"] == 3
     assert cli.main(["fastest", str(case1_file), "--load", "30", "--out", str(tmp_path / "f")]) == 0
@@ -260,3 +261,10 @@ def test_cli_sweep_fastest_solve_write_their_files(case1_file, tmp_path, capsys)
     answer = json.loads(capsys.readouterr().out)
     assert answer["m_load_kg"] >= 80 and answer["direction"] == "increasing"
     assert np.isfinite(answer["value"])
+
+
+def test_the_progress_bar_counts_designs_when_enabled(capsys):
+    bar = run.Progress(10, 4, enabled=True)
+    bar.update(3)
+    bar.close()
+    assert "7/10 designs" in capsys.readouterr().err

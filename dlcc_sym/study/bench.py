@@ -1,14 +1,16 @@
 """`dlcc sweep --bench`: designs per second of a sweep at m = 40 (the paper's Case 1, a duration grid) in one
 process, with 2 worker processes and on a 2-worker Dask LocalCluster; writes reports/study_bench.json.
 
-Each rate is end to end — the pool's or the cluster's start-up included, as a user sees it — over DESIGNS designs;
-the serial rate is also the per-design cost of the evaluation loop (config.from_dict + config.run per design).
+Each rate is end to end — the pool's or the cluster's start-up included, as a user sees it — over DESIGNS designs,
+and again after the first batch came back (start-up excluded); the serial rate is the per-design cost of the
+evaluation loop (config.from_dict + config.run per design).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import tempfile
 import time
@@ -26,12 +28,14 @@ def _timed(label: str, fn) -> dict[str, Any]:
     outcome = fn()
     seconds = time.perf_counter() - t0
     return {"backend": label, "designs": outcome.evaluated, "seconds": seconds,
-            "designs_per_second": outcome.evaluated / seconds}
+            "designs_per_second": outcome.evaluated / seconds, "first_batch_s": outcome.first[0],
+            "designs_per_second_after_first_batch": outcome.steady_rate}
 
 
 def run(designs: int = DESIGNS) -> dict[str, Any]:
     study = make_study(DATA_DIR / "paper_case1.toml", [f"trajectory.duration=1.5:3:{designs}"])
     rows = []
+    load = _load()
     with tempfile.TemporaryDirectory() as tmp:
         sweep(study, Path(tmp) / "warm", jobs=1, progress=False, limit=5)  # the kernels in the disk cache
         rows.append(_timed("1 process", lambda: sweep(study, Path(tmp) / "serial", jobs=1, progress=False)))
@@ -47,17 +51,29 @@ def run(designs: int = DESIGNS) -> dict[str, Any]:
             rows.append(_timed("LocalCluster, 2 workers", on_cluster))
     return {"case": "paper case1", "grid": 40, "designs": designs, "rows": rows, "cores": cores(),
             "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
-            "note": "end to end, worker start-up included; " + BATCH_NOTE + ". Measured on a 2-core machine shared "
-                    "with other jobs: expect a large run-to-run spread."}
+            "load_average_before": load, "load_average_after": _load(),
+            "note": "designs/s end to end (worker start-up included) and after the first batch; " + BATCH_NOTE
+                    + ". Measured on a 2-core machine shared with other jobs (see the load averages): expect a "
+                      "large run-to-run spread."}
+
+
+def _load() -> list[float] | None:
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
 
 
 def table(rep: dict[str, Any]) -> str:
-    lines = ["| backend | designs/s | wall [s] |", "|---|---:|---:|"]
+    lines = ["| backend | designs/s (end to end) | designs/s after the first batch | first batch back [s] | wall [s] |",
+             "|---|---:|---:|---:|---:|"]
     for r in rep["rows"]:
         if "skipped" in r:
-            lines.append(f"| {r['backend']} | skipped: {r['skipped']} | |")
+            lines.append(f"| {r['backend']} | skipped: {r['skipped']} | | | |")
         else:
-            lines.append(f"| {r['backend']} | {r['designs_per_second']:.0f} | {r['seconds']:.2f} |")
+            lines.append(f"| {r['backend']} | {r['designs_per_second']:.0f} | "
+                         f"{r['designs_per_second_after_first_batch']:.0f} | {r['first_batch_s']:.2f} | "
+                         f"{r['seconds']:.2f} |")
     return "\n".join(lines)
 
 

@@ -24,6 +24,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -227,6 +228,9 @@ def processes(study: Study, jobs: int) -> Runner:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in done:
                         yield f.result()
+            except BrokenProcessPool as exc:
+                raise StudyError(f"--jobs {jobs}: a worker process died ({exc}); the rows so far are in the CSV: "
+                                 "run the same command again to resume") from None
             finally:
                 for f in pending:
                     f.cancel()
@@ -242,7 +246,14 @@ def dask(study: Study, client: Any) -> Runner:
             futures = [client.submit(run_batch, study.data, study.keys, b, study.optimize, study.coefficients,
                                      pure=False) for b in batches]
             for f in as_completed(futures, loop=client.loop):
-                yield f.result()
+                try:
+                    rows = f.result()
+                except Exception as exc:  # noqa: BLE001  (a design's own errors are rows: this is the cluster's)
+                    text = " ".join(str(exc).split())[:200] or type(exc).__name__
+                    raise StudyError(f"--scheduler: a Dask task failed ({type(exc).__name__}: {text}); is dlcc "
+                                     "installed on every worker? The rows so far are in the CSV: run again to "
+                                     "resume") from None
+                yield rows
         finally:
             client.close()
     return run
@@ -396,11 +407,19 @@ class Outcome:
     workers: int
     seconds: float
     failed: list[Row] = field(default_factory=list)
+    first: tuple[float, int] = (math.nan, 0)
+    """(s, designs): when the first batch came back, and its size (the workers' start-up is in that time)."""
 
     @property
     def rate(self) -> float:
         """Designs per second in this run (start-up of the workers included)."""
         return self.evaluated / self.seconds if self.seconds > 0 else math.nan
+
+    @property
+    def steady_rate(self) -> float:
+        """Designs per second after the first batch came back (start-up excluded)."""
+        span, rest = self.seconds - self.first[0], self.evaluated - self.first[1]
+        return rest / span if rest > 0 and span > 0 else math.nan
 
 
 def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = None, progress: bool | None = None,
@@ -435,9 +454,12 @@ def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = 
     if todo:
         warm(study.data)  # compile once here, before the workers load the library from the disk cache
     new: list[Row] = []
+    first = (math.nan, 0)
     try:
         for rows in runner(batches):
             results.append(rows)
+            if not new:
+                first = (time.perf_counter() - t0, len(rows))
             new += rows
             bar.update(len(rows))
     finally:
@@ -448,7 +470,7 @@ def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = 
         results.finish(rows)
     rows.sort(key=lambda r: r.number)
     return Outcome(rows, len(new), len(done_rows), backend, workers, seconds,
-                   [r for r in rows if r.status == "failed"])
+                   [r for r in rows if r.status == "failed"], first)
 
 
 def config_hash(path: Path) -> str:
@@ -512,6 +534,7 @@ def summary(study: Study, outcome: Outcome) -> dict[str, Any]:
                    for r in outcome.failed[:20]],
         "run": {"backend": outcome.backend, "workers": outcome.workers, "evaluated": outcome.evaluated,
                 "resumed": outcome.resumed, "seconds": outcome.seconds, "designs_per_second": outcome.rate,
+                "designs_per_second_after_start_up": outcome.steady_rate,
                 "note": BATCH_NOTE},
     }
 
