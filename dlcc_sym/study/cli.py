@@ -51,14 +51,14 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _search(args: argparse.Namespace, key: str, name: str) -> int:
-    from .run import read_config
+    from .run import json_safe, read_config
     from .search import solve
 
     data = read_config(Path(args.config))
     bracket = _range(args.range) if getattr(args, "range", None) else None
     result = solve(data, key, args.load, tol=args.tol, bracket=bracket)
     if args.json == "-":
-        print(json.dumps(result.as_dict()))
+        print(json.dumps(json_safe(result.as_dict())))
         return 0
     r = result.row
     unit = " s" if result.key == keys.DURATION else ""
@@ -72,7 +72,7 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
         print(f"note: {note}")
     out = _out(args, name)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{name}.json").write_text(json.dumps(result.as_dict(), indent=1).replace("Infinity", '"inf"') + "\n")
+    (out / f"{name}.json").write_text(json.dumps(json_safe(result.as_dict()), indent=1) + "\n")
     written = [out / f"{name}.json"]
     if not args.no_plots:
         from .plots import search_figure

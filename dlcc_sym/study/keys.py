@@ -72,7 +72,8 @@ def _step(node: Any, part: str | int, parent: Path, key: str) -> Any:
         kind = "an array: give an index, e.g. [0]" if isinstance(node, list) else "a value, not a table"
         raise ConfigError(f"{key}: {where} is {kind}")
     if part not in node:
-        raise ConfigError(f"{key}: {where} has no key '{part}' in this config; {_suggest(part, node)}")
+        raise ConfigError(f"{key}: {where} has no key '{part}' in this config; {_suggest(part, node)} (to vary a "
+                          "key left at its default, write it into the config first)")
     return node[part]
 
 

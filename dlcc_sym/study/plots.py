@@ -42,7 +42,7 @@ def sweep_figure(study: Study, rows: list[Row], out: Path) -> Path:
     """out/m_load.png."""
     plt = _pyplot()
     names = study.keys
-    grid2 = len(names) == 2 and study.samples is None
+    grid2 = len(names) == 2 and study.samples is None and min(len(v.values) for v in study.varies) > 1
     if grid2:
         fig, ax = plt.subplots(figsize=(7, 5.5))
         _heat_map(ax, fig, study, rows)
@@ -68,7 +68,7 @@ def sweep_figure(study: Study, rows: list[Row], out: Path) -> Path:
 def _heat_map(ax, fig, study: Study, rows: list[Row]) -> None:
     import numpy as np
 
-    xv, yv = study.varies[0].values, study.varies[1].values
+    xv, yv = sorted(study.varies[0].values), sorted(study.varies[1].values)
     z = np.full((len(yv), len(xv)), np.nan)
     ix = {v: i for i, v in enumerate(xv)}
     iy = {v: i for i, v in enumerate(yv)}

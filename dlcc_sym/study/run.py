@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -116,8 +117,7 @@ def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design
             from optim.nlp import OptimSettings
             from optim.nlp import optimize as run_optimizer
 
-            checked = config.validate(case)
-            del checked
+            config.validate(case)  # the checks `dlcc run` makes, before the optimiser
             result = run_optimizer(case.robot, case.task, case.redundancy, case.options,
                                    OptimSettings(coefficients=coefficients)).optimised
         else:
@@ -163,24 +163,23 @@ def warm(data: dict[str, Any]) -> None:
         trajectory_function(model, case.task.grid)
 
 
-class _cache_lock:  # noqa: N801  (a context manager used like a function)
-    def __init__(self, folder: Path) -> None:
-        self.folder = folder
-        self.handle: Any = None
+@contextmanager
+def _cache_lock(folder: Path) -> Iterator[None]:
+    """An exclusive lock file in the kernel cache (none where fcntl is missing or the cache is read-only)."""
+    handle = None
+    try:
+        import fcntl
 
-    def __enter__(self) -> None:
-        try:
-            import fcntl
-
-            self.folder.mkdir(parents=True, exist_ok=True)
-            self.handle = open(self.folder / "study.lock", "w")  # noqa: SIM115
-            fcntl.flock(self.handle, fcntl.LOCK_EX)
-        except (ImportError, OSError):  # no fcntl (Windows) or a read-only cache: compile unlocked
-            self.handle = None
-
-    def __exit__(self, *exc: object) -> None:
-        if self.handle is not None:
-            self.handle.close()
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / "study.lock", "w")  # noqa: SIM115  (held until the end of the block)
+        fcntl.flock(handle, fcntl.LOCK_EX)
+    except (ImportError, OSError):
+        pass
+    try:
+        yield
+    finally:
+        if handle is not None:
+            handle.close()
 
 
 # ---------------------------------------------------------------- execution backends
@@ -481,8 +480,7 @@ def read_config(path: Path) -> dict[str, Any]:
     """The parsed TOML of a config file, checked against the schema (the same errors as `dlcc check`)."""
     import tomllib
 
-    case = config.load(path)  # one clear line for a missing file, bad TOML or a schema error
-    del case
+    config.load(path)  # one clear line for a missing file, bad TOML or a schema error
     return tomllib.loads(path.read_bytes().decode("utf-8"))
 
 
@@ -539,8 +537,18 @@ def summary(study: Study, outcome: Outcome) -> dict[str, Any]:
     }
 
 
+def json_safe(value: Any) -> Any:
+    """NaN -> None and ±inf -> "inf"/"-inf" (as results.json writes them), recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def write_summary(out: Path, study: Study, outcome: Outcome) -> Path:
     path = out / SUMMARY
-    text = json.dumps(summary(study, outcome), indent=1, default=lambda x: None)
-    path.write_text(text.replace("NaN", "null").replace("Infinity", '"inf"') + "\n")
+    path.write_text(json.dumps(json_safe(summary(study, outcome)), indent=1) + "\n")
     return path

@@ -194,7 +194,7 @@ def _check_monotone(f: _Objective, fail: float, ok: float, direction: int, load:
     """Sample m_load on the bracket; if it is not monotone, say so and keep the first crossing among the samples
     (the smallest passing value if m_load grows, the largest if it falls)."""
     a, b = sorted((fail, ok))
-    xs = [a + (b - a) * i / (samples - 1) for i in range(samples)]
+    xs = [a] + [a + (b - a) * i / (samples - 1) for i in range(1, samples - 1)] + [b]  # the ends exactly
     ms = [f.m(x) for x in xs]
     scale = max(max(ms), 1e-300)
     drops = [i for i in range(samples - 1) if direction * (ms[i + 1] - ms[i]) < -1e-9 * scale]
