@@ -36,10 +36,12 @@ def _sweep(args: argparse.Namespace) -> int:
         from .plots import sweep_figure
 
         written.append(sweep_figure(study, outcome.rows, out))
-    ok = sum(r.status == "ok" for r in outcome.rows)
+    counts: dict[str, int] = {}
+    for r in outcome.rows:
+        counts[r.status] = counts.get(r.status, 0) + 1
     resumed = f", {outcome.resumed} resumed from an earlier run" if outcome.resumed else ""
     print(f"{len(outcome.rows)} designs ({outcome.evaluated} evaluated in {outcome.seconds:.2f} s on "
-          f"{outcome.backend} x{outcome.workers}{resumed}): {ok} ok, {len(outcome.failed)} failed")
+          f"{outcome.backend} x{outcome.workers}{resumed}): " + ", ".join(f"{n} {k}" for k, n in counts.items()))
     best = max((r for r in outcome.rows if r.status != "failed"), key=lambda r: r.m_load, default=None)
     if best is not None:
         values = ", ".join(f"{k} = {v:.6g}" for k, v in zip(study.keys, best.values, strict=True))
@@ -63,9 +65,9 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
     r = result.row
     unit = " s" if result.key == keys.DURATION else ""
     what = "shortest duration" if result.key == keys.DURATION else result.key
-    word = "from" if result.direction > 0 else "up to"
-    print(f"{what}: {result.value:.6g}{unit} (carries {r.m_load:.6g} kg >= {args.load:g} kg; the config has "
-          f"{result.start:.6g}{unit}; {word} there on, within {result.tol:.3g}{unit})")
+    which = "smallest" if result.direction > 0 else "largest"
+    print(f"{what}: {result.value:.6g}{unit}, within {result.tol:.3g}{unit} (the {which} value that carries "
+          f"{args.load:g} kg: m_load {r.m_load:.6g} kg; the config has {result.start:.6g}{unit})")
     if r.limit:
         print(f"binding: {r.limit} at k = {r.k}, t = {r.t:.4g} s")
     for note in result.notes:
