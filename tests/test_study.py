@@ -115,7 +115,7 @@ def test_sweep_rows_equal_single_runs(case1_file, tmp_path):
         task = dataclasses.replace(base.task, durations=(duration,))
         direct = evaluate(robot, task, base.redundancy, base.options)
         assert direct.m_load == pytest.approx(r.m_load, rel=1e-12)
-        assert (r.limit, r.k) == (direct.capacity.limiting.joint_name, direct.capacity.limiting.k + 1)
+        assert r.limit == direct.capacity.limiting.joint_name and r.t == direct.motion.t[r.k - 1]  # k from 1
     csv_rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
     assert csv_rows[0] == ("design,trajectory.duration,arm.links[1].length,m_load_kg,status,limit,k,t_s,detail")
     assert len(csv_rows) == 5

@@ -92,11 +92,11 @@ class Row:
 def limiting_columns(result: Any) -> tuple[str, int | None, float | None]:
     """(binding limit, its 1-based point k, its time t) for the CSV; ("", None, None) when nothing binds.
 
-    The one place that reads `capacity.Limiting` (k is 0-based there today)."""
+    The one place that reads `capacity.Limiting`."""
     lim = result.capacity.limiting
     if lim is None:
         return "", None, None
-    return lim.joint_name, lim.k + 1, lim.t
+    return lim.joint_name, lim.k, lim.t
 
 
 def _status(text: str) -> str:
