@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..cli_options import add_json, add_no_plots, add_out, add_quiet, check_out_dir
 from ..errors import StudyError
 from . import keys
 
@@ -28,7 +29,7 @@ def _sweep(args: argparse.Namespace) -> int:
         raise StudyError("sweep: give a CONFIG file (or --bench)")
     study = make_study(Path(args.config), args.vary or [], samples=args.samples, seed=args.seed,
                        optimize=args.optimize, coefficients=args.coefficients)
-    out = _out(args, "sweep")
+    out = check_out_dir(_out(args, "sweep"))
     outcome = sweep(study, out, jobs=args.jobs, scheduler=args.scheduler, connect_timeout=args.connect_timeout,
                     progress=None if not args.quiet else False)
     written = [out / "results.csv", write_summary(out, study, outcome)]
@@ -58,8 +59,9 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
 
     data = read_config(Path(args.config))
     bracket = _range(args.range) if getattr(args, "range", None) else None
+    out = None if args.json == "-" else check_out_dir(_out(args, name))
     result = solve(data, key, args.load, tol=args.tol, bracket=bracket)
-    if args.json == "-":
+    if out is None:
         print(json.dumps(json_safe(result.as_dict())))
         return 0
     r = result.row
@@ -72,7 +74,6 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
         print(f"binding: {r.limit} at k = {r.k}, t = {r.t:.4g} s")
     for note in result.notes:
         print(f"note: {note}")
-    out = _out(args, name)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.json").write_text(json.dumps(json_safe(result.as_dict()), indent=1) + "\n")
     written = [out / f"{name}.json"]
@@ -112,9 +113,9 @@ def _search_options(p: Any) -> None:
     p.add_argument("--load", type=float, required=True, metavar="KG", help="the load to carry, kg")
     p.add_argument("--tol", type=float, help="tolerance on the value (default: 1 ms for the duration, else "
                                              "1e-6 of the config value)")
-    p.add_argument("--out", help="output directory (default: <config dir>/<config stem>_<command>)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figure")
-    p.add_argument("--json", metavar="-", choices=["-"], help="'-': print the JSON on stdout, no files")
+    add_out(p, "output directory (default: <config dir>/<config stem>_<command>)")
+    add_no_plots(p, "skip the figure")
+    add_json(p)
 
 
 def register(subparsers: Any) -> None:
@@ -137,9 +138,9 @@ def register(subparsers: Any) -> None:
                                                           "[cluster] extra")
     s.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
                    help="seconds to wait for the Dask scheduler (default 5)")
-    s.add_argument("--out", help="output directory (default: <config dir>/<config stem>_sweep)")
-    s.add_argument("--no-plots", action="store_true", help="skip the figure")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_out(s, "output directory (default: <config dir>/<config stem>_sweep; with --bench: reports)")
+    add_no_plots(s, "skip the figure")
+    add_quiet(s, "no progress bar")
     s.add_argument("--bench", action="store_true", help="measure designs per second (serial, 2 processes, a "
                                                         "2-worker LocalCluster) into reports/study_bench.json")
     s.set_defaults(func=_sweep)
