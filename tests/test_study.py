@@ -268,3 +268,56 @@ def test_the_progress_bar_counts_designs_when_enabled(capsys):
     bar.update(3)
     bar.close()
     assert "7/10 designs" in capsys.readouterr().err
+
+
+def test_a_killed_sweep_resumes_where_it_stopped(case1_file, tmp_path, monkeypatch):
+    """A real kill (SIGKILL of `dlcc sweep` once its first rows are in the CSV), then the same sweep again."""
+    import subprocess
+    import sys
+    import time
+
+    out, n = tmp_path / "killed", 160
+    argv = ["sweep", str(case1_file), "--vary", f"trajectory.duration=1:3:{n}", "--jobs", "1", "--out", str(out),
+            "--no-plots", "--quiet"]
+    proc = subprocess.Popen([sys.executable, "-m", "dlcc_sym.cli", *argv], cwd=Path(__file__).resolve().parents[1],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    csv_path = out / run.RESULTS
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_path.exists() and len(csv_path.read_text().splitlines()) > 1:
+            break
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait()
+    before = {r.number for r in run.read_rows(csv_path, ("trajectory.duration",))}  # drops a cut-off line
+    if len(before) >= n:
+        pytest.skip("the sweep finished before it could be killed")
+    seen: list[int] = []
+    original = run.evaluate_design
+
+    def counting(data, names, design, **kw):
+        seen.append(design.number)
+        return original(data, names, design, **kw)
+
+    monkeypatch.setattr(run, "evaluate_design", counting)
+    rows = run.sweep(run.make_study(case1_file, [f"trajectory.duration=1:3:{n}"]), out, jobs=1, progress=False).rows
+    assert [r.number for r in rows] == list(range(1, n + 1))
+    assert len(seen) == len(set(seen)) and set(seen).isdisjoint(before)  # no design evaluated twice
+    assert set(seen) | before == set(range(1, n + 1))
+
+
+def test_fastest_scales_every_segment_of_a_multi_segment_path(tmp_path):
+    text = re.sub(r"(?m)^grid = 90", "grid = 30", (EXAMPLES / "multi_waypoint.toml").read_text())
+    path = tmp_path / "multi.toml"
+    path.write_text(text)
+    case = config.load(path)
+    base = np.array(case.task.durations)  # 1.5, 1.5, 1.0 s
+
+    def m(total: float) -> float:
+        task = dataclasses.replace(case.task, durations=tuple(base * (total / base.sum())))
+        return evaluate(case.robot, task, case.redundancy, case.options).m_load
+
+    ref = _bisect(m, 1.0, 8.0, 10.0, 1e-5)
+    found = search.solve(_data(path), keys.DURATION, 10.0)
+    assert abs(found.value - ref) <= 1e-3 and found.row.m_load >= 10.0
+    assert found.row.m_load == pytest.approx(m(found.value), rel=1e-12)
