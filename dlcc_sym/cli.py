@@ -17,7 +17,7 @@ from . import codegen_cli, config
 from .cli_options import add_debug, add_json, add_no_plots, add_out, check_out_dir
 from .errors import DlccError
 from .evaluate import Result
-from .presets import PAPER_VALUES, paper_cases
+from .presets import PAPER_VALUES, paper_cases, tipover_cases
 from .report import result_dict
 from .run_cli import register as register_run
 from .run_cli import write_outputs
@@ -25,12 +25,14 @@ from .study.cli import register as register_study
 
 
 def _paper(args: argparse.Namespace) -> int:
-    """`dlcc run` on the two shipped config files (presets.paper_cases), with the paper's column and paper.md."""
+    """`dlcc run` on the two shipped config files (presets.paper_cases), with the paper's column and paper.md, and
+    each case again with tip-over counted on the assumed footprint (presets.tipover_cases)."""
     out = Path(args.out)
     if args.json != "-":
         check_out_dir(out)
     start = time.perf_counter()
-    results: list[Result] = [config.run(c) for c in paper_cases()]
+    cases = paper_cases()
+    results: list[Result] = [config.run(c) for c in cases + tipover_cases(cases)]
     elapsed = time.perf_counter() - start
     if args.json == "-":
         print(json.dumps({"cases": [result_dict(r) for r in results]}))
@@ -40,7 +42,7 @@ def _paper(args: argparse.Namespace) -> int:
     if not args.no_plots:
         from .paper_report import write_paper_report
 
-        written.append(write_paper_report(out / "paper.md", results))
+        written.append(write_paper_report(out / "paper.md", results[:len(cases)], results[len(cases):]))
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 

@@ -12,7 +12,7 @@ serves every grid size m (map/mapaccum would fix m at generation time):
   the previous point's rates as inputs) and whether that step must be an RK4 step instead (`Model.restart_expr`);
 * ``substep`` the step alone, for the remaining substeps of a coarse grid; ``rk4`` one classical RK4 step.
 * ``before``  (q, t, ..., the point's c_lo, c_hi, code, c) -> the load intervals from the reference's side before
-  an acceleration jump, intersected with the point's (`capacity.intersect_function`), and which side decided: called
+  an acceleration jump, intersected with the point's (`limits.intersect_function`), and which side decided: called
   only at the points that ``point``/``fused`` flag as lying on a jump (output ``jump``).
 
 The driver ``dlcc_trajectory(m, ...)`` walks the grid: at point k it calls ``fused`` with
@@ -43,8 +43,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .capacity import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, intersect_function, interval_function
 from .errors import DlccError, ParameterError
+from .limits import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, TIPOVER, TRACTION, intersect_function
 from .model import MIN_TOTAL_STEPS, Model, Structure, hermite_step
 from .trajectory import path_duration
 
@@ -54,10 +54,9 @@ log.addHandler(logging.NullHandler())
 CODEGEN_VERSION = "1"
 """Bump when the generated code changes in a way the source hash would not see (it sees everything today)."""
 
-OUTPUTS = ("q", "qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
-           "speeds", "tip", "c_lo", "c_hi", "code", "jump", "before")
-"""The outputs of `Model.trajectory(m)`, in its order; the C driver writes them in the same order."""
 INPUTS = ("q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load")
+"""The inputs every structure has, in `Model.trajectory_inputs`' order; coefficients and support follow when the
+structure has them."""
 
 CACHE_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition")
 """Flags of the cached library. -fno-math-errno only lets sqrt compile to one instruction (values unchanged);
@@ -142,6 +141,16 @@ class Kernels:
     def nj(self) -> int:
         return self.model.n + 2
 
+    @property
+    def nc(self) -> int:
+        """Columns of the capacity table: the motors, then the support's limits (`Model.limits.columns`)."""
+        return len(self.model.limits.columns)
+
+    @cached_property
+    def outputs(self) -> tuple[str, ...]:
+        """The outputs of `Model.trajectory(m)`, in its order; the C driver writes them in the same order."""
+        return ("q", *self.model.point.name_out(), "before")
+
     @cached_property
     def _symbols(self) -> dict[str, ca.SX]:
         m = self.model
@@ -150,9 +159,9 @@ class Kernels:
         return dict(q=m.q, t=ca.SX.sym("t"), dt=ca.SX.sym("dt"), dt_prev=ca.SX.sym("dt_prev"),
                     history=ca.SX.sym("history"), qdot_prev=ca.SX.sym("qdot_prev", nq),
                     qddot_prev=ca.SX.sym("qddot_prev", nq), p=m.params.p, **dict(zip(names, task, strict=True)),
-                    trial_load=ca.SX.sym("trial_load"), stall=ca.SX.sym("stall", self.nj),
-                    no_load=ca.SX.sym("no_load", self.nj), c_lo_after=ca.SX.sym("c_lo_after", self.nj),
-                    c_hi_after=ca.SX.sym("c_hi_after", self.nj), code_after=ca.SX.sym("code_after", self.nj))
+                    trial_load=ca.SX.sym("trial_load"),
+                    **dict(zip(m.limit_names, m.limit_symbols(), strict=True)),
+                    **{f"{k}_after": ca.SX.sym(f"{k}_after", self.nc) for k in ("c_lo", "c_hi", "code")})
 
     @cached_property
     def task_names(self) -> list[str]:
@@ -162,26 +171,28 @@ class Kernels:
     @property
     def inputs(self) -> tuple[str, ...]:
         """The whole-trajectory inputs, in `Model.trajectory(m)`'s order."""
-        return INPUTS + tuple(self.task_names[2:])
+        return tuple(self.model.trajectory_inputs)
+
+    @property
+    def limit_inputs(self) -> list[str]:
+        """stall, no_load and, with a support, support: the limits' inputs (`Model.limit_names`)."""
+        return self.model.limit_names
 
     def _point_outputs(self) -> list[ca.SX]:
         s = self._symbols
-        task = [s[k] for k in self.task_names]
-        outs = self.model.point(s["q"], s["t"], s["p"], *task, s["trial_load"])
-        o = dict(zip(self.model.point.name_out(), outs, strict=True))
-        c_lo, c_hi, code = interval_function(self.nj)(o["tau_nl"], o["tau_l"], o["speeds"], s["stall"], s["no_load"])
-        o.update(c_lo=c_lo, c_hi=c_hi, code=code, before=ca.SX.zeros(self.nj))
-        return [o[k] for k in OUTPUTS[1:]]
+        o = dict(zip(self.model.point.name_out(), self.model.point(*[s[k] for k in self.model.point.name_in()]),
+                     strict=True))
+        o["before"] = ca.SX.zeros(self.nc)
+        return [o[k] for k in self.outputs[1:]]
 
     def _before_outputs(self) -> list[ca.SX]:
         """The load intervals from the side before a jump, intersected with the side after's (inputs c_lo_after,
         c_hi_after, code_after): c_lo, c_hi, code, before."""
         s = self._symbols
-        task = [s[k] for k in self.task_names]
         fb = self.model.point_before
-        o = dict(zip(fb.name_out(), fb(s["q"], s["t"], s["p"], *task, s["trial_load"]), strict=True))
-        other = interval_function(self.nj)(o["tau_nl"], o["tau_l"], o["speeds"], s["stall"], s["no_load"])
-        return intersect_function(self.nj)(s["c_lo_after"], s["c_hi_after"], s["code_after"], *other)
+        o = dict(zip(fb.name_out(), fb(*[s[k] for k in fb.name_in()]), strict=True))
+        return intersect_function(self.nc, self.model.limits.empty_codes)(
+            s["c_lo_after"], s["c_hi_after"], s["code_after"], o["c_lo"], o["c_hi"], o["code"])
 
     def _next(self, qdot: ca.SX, qddot: ca.SX) -> list[ca.SX]:
         """The two-step Hermite step from (q, t) given the rates there, and whether an RK4 step must replace it."""
@@ -193,7 +204,7 @@ class Kernels:
     @property
     def invariant_inputs(self) -> list[str]:
         """The inputs that stay fixed along a trajectory: robot, task, trial load and motors."""
-        return ["p", *self.task_names, "trial_load", "stall", "no_load"]
+        return ["p", *self.task_names, "trial_load", *self.limit_inputs]
 
     def _raw(self) -> dict[str, tuple[list[str], list[ca.SX], list[str]]]:
         """Each kernel's inputs, output expressions and output names, before hoisting."""
@@ -204,14 +215,14 @@ class Kernels:
         qdot, qddot = self.model.rates_at()(s["q"], s["t"], s["p"], *task)
         rk4 = self.model.restart_step(s["q"], s["t"], s["dt"], *task)
         return {
-            "point": (["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load"], point,
-                      list(OUTPUTS[1:])),
-            "fused": ([*steps, "p", *self.task_names, "trial_load", "stall", "no_load"],
-                      point + self._next(point[0], point[1]), list(OUTPUTS[1:]) + ["q_next", "restart"]),
+            "point": (["q", "t", "p", *self.task_names, "trial_load", *self.limit_inputs], point,
+                      list(self.outputs[1:])),
+            "fused": ([*steps, "p", *self.task_names, "trial_load", *self.limit_inputs],
+                      point + self._next(point[0], point[1]), list(self.outputs[1:]) + ["q_next", "restart"]),
             "substep": ([*steps, "p", *self.task_names], [*self._next(qdot, qddot), qdot, qddot],
                         ["q_next", "restart", "qdot", "qddot"]),
             "rk4": (["q", "t", "dt", "p", *self.task_names], [rk4], ["q_next"]),
-            "before": (["q", "t", "p", *self.task_names, "trial_load", "stall", "no_load", "c_lo_after", "c_hi_after",
+            "before": (["q", "t", "p", *self.task_names, "trial_load", *self.limit_inputs, "c_lo_after", "c_hi_after",
                         "code_after"], self._before_outputs(), ["c_lo", "c_hi", "code", "before"]),
         }
 
@@ -276,13 +287,13 @@ class Kernels:
         return self.setup, self.point, self.fused, self.substep, self.rk4, self.before
 
     def rows(self) -> list[int]:
-        """Rows of each output in OUTPUTS order (one column per grid point)."""
+        """Rows of each output in `outputs` order (one column per grid point)."""
         return [self.nq] + [self.point.size1_out(i) for i in range(self.point.n_out())]
 
     def input_sizes(self) -> dict[str, int]:
         s = self._symbols
-        sizes = {"q0": self.nq, "p": s["p"].numel(), "stall": self.nj, "no_load": self.nj}
-        sizes.update({k: s[k].numel() for k in self.task_names})
+        sizes = {"q0": self.nq, "p": s["p"].numel()}
+        sizes.update({k: s[k].numel() for k in [*self.task_names, *self.limit_inputs]})
         return sizes
 
     def op_counts(self) -> dict[str, int]:
@@ -308,7 +319,7 @@ class Kernels:
         sym = {k: ca.MX.sym(k, sx[k].sparsity()) for k in self.invariant_inputs}
         q0, tg = ca.MX.sym("q0", self.nq), ca.MX.sym("t", 1, m)
         p, task = sym["p"], [sym[k] for k in self.task_names]
-        rest = [*task, sym["trial_load"], sym["stall"], sym["no_load"]]
+        rest = [*task, sym["trial_load"], *[sym[k] for k in self.limit_inputs]]
         c = self.setup(*[sym[k] for k in self.invariant_inputs])
         if m > 1:
             q, fp, gp = (ca.MX.sym(k, self.nq) for k in ("q", "qdot_prev", "qddot_prev"))
@@ -336,13 +347,13 @@ class Kernels:
         else:
             outs = [q0, *self._both_sides(list(self.point(q0, tg, p, *rest, c)), q0, tg, p, rest, c)]
         ins = {"q0": q0, "t": tg, **sym}
-        return ca.Function(f"dlcc_vm_{m}", [ins[k] for k in self.inputs], outs, list(self.inputs), list(OUTPUTS))
+        return ca.Function(f"dlcc_vm_{m}", [ins[k] for k in self.inputs], outs, list(self.inputs), list(self.outputs))
 
     def _both_sides(self, outs: list[ca.MX], q: ca.MX, t: ca.MX, p: ca.MX, rest: list[ca.MX], c: ca.MX
                     ) -> list[ca.MX]:
-        """A point's outputs (OUTPUTS[1:]) with c_lo, c_hi, code, before replaced by the `before` kernel's where
+        """A point's outputs (`outputs`[1:]) with c_lo, c_hi, code, before replaced by the `before` kernel's where
         the point flags a jump: a switch that evaluates that kernel only there, as the C driver does."""
-        at = {k: i for i, k in enumerate(OUTPUTS[1:])}
+        at = {k: i for i, k in enumerate(self.outputs[1:])}
         limits = [outs[at[k]] for k in ("c_lo", "c_hi", "code", "before")]
         new = self._jump_switch()(outs[at["jump"]], q, t, p, *rest, *limits[:3], c, limits[3])
         for k, v in zip(("c_lo", "c_hi", "code", "before"), new, strict=True):
@@ -354,7 +365,7 @@ class Kernels:
         c_hi, code inputs and before unchanged."""
         f = self.before
         ins = [ca.SX.sym(k, f.sparsity_in(i)) for i, k in enumerate(f.name_in())]
-        before = ca.SX.sym("before", self.nj)
+        before = ca.SX.sym("before", self.nc)
         other = ca.Function("other_side", [*ins, before], f(*ins))
         named = dict(zip(f.name_in(), ins, strict=True))
         keep = ca.Function("keep", [*ins, before], [named["c_lo_after"], named["c_hi_after"], named["code_after"],
@@ -486,10 +497,10 @@ def _c_array(values: list[int]) -> str:
 
 
 def _signature(k: Kernels) -> str:
-    coef = ", const double* coefficients" if "coefficients" in k.task_names else ""
+    extra = "".join(f", const double* {name}" for name in k.inputs[len(INPUTS):])
     return ("int dlcc_trajectory(long long m, const double* q0, const double* t, const double* p, "
             "const double* waypoints,\n                    const double* durations, double trial_load, "
-            f"const double* stall, const double* no_load{coef},\n                    double* const* out)")
+            f"const double* stall, const double* no_load{extra},\n                    double* const* out)")
 
 
 def _assign(values: list[str]) -> str:
@@ -501,8 +512,11 @@ def _header(k: Kernels) -> str:
     signature = _signature(k)
     coef_doc = (", coefficients (path correction, DLCC_NX-2 x K column-major)" if "coefficients" in k.task_names
                 else "")
+    if "support" in k.inputs:
+        coef_doc += ", support (DLCC_NSUPPORT values, the order of support.Support.vector())"
     rows = k.rows()
-    enum = ",\n".join(f"  DLCC_OUT_{name.upper()} = {i}" for i, name in enumerate(OUTPUTS))
+    enum = ",\n".join(f"  DLCC_OUT_{name.upper()} = {i}" for i, name in enumerate(k.outputs))
+    columns = ", ".join(k.model.limits.columns)
     return f"""/* dlcc: whole-trajectory load capacity of a wheeled mobile manipulator (generated; do not edit).
  * Model structure: {json.dumps(k.description())}
  * Arrays are column-major with one column per grid point, as the Python API's outputs (transposed).
@@ -516,11 +530,13 @@ extern "C" {{
 #define DLCC_N {k.model.n}          /* arm links */
 #define DLCC_NQ {k.nq}         /* joint vector: x_f, y_f, theta0, theta1..theta_n */
 #define DLCC_NJ {k.nj}         /* motors: arm joints 1..n, wheel_right, wheel_left */
+#define DLCC_NC {k.nc}         /* capacity columns: {columns} */
+#define DLCC_NSUPPORT {sizes.get("support", 0)}
 #define DLCC_NX {k.model.nx}         /* task vector (x_e, y_e, X_z) */
 #define DLCC_NP {sizes["p"]}        /* robot parameters, order of Robot.parameter_vector() */
 #define DLCC_SEGMENTS {k.structure.segments}
 #define DLCC_MIN_TOTAL_STEPS {MIN_TOTAL_STEPS}
-#define DLCC_N_OUT {len(OUTPUTS)}
+#define DLCC_N_OUT {len(k.outputs)}
 
 /* Output index: out[DLCC_OUT_X] points to dlcc_out_rows[DLCC_OUT_X] x m doubles. */
 enum dlcc_output {{
@@ -534,22 +550,23 @@ static const int dlcc_out_rows[DLCC_N_OUT] = {_c_array(rows)};
  * (see enum dlcc_output). Returns 0, or 1 if m < 1. */
 {signature};
 
-/* Reason codes (capacity.py) */
+/* Reason codes (limits.py) */
 enum dlcc_code {{ DLCC_OK = {OK}, DLCC_OVERSPEED = {OVERSPEED}, DLCC_NO_FIT = {NO_FIT}, DLCC_SINGULAR = {SINGULAR},
-                 DLCC_NOT_FOLLOWED = {NOT_FOLLOWED}, DLCC_NONFINITE = {NONFINITE} }};
+                 DLCC_NOT_FOLLOWED = {NOT_FOLLOWED}, DLCC_NONFINITE = {NONFINITE}, DLCC_TIPOVER = {TIPOVER},
+                 DLCC_TRACTION = {TRACTION} }};
 
 typedef struct {{
   double m_load;   /* kg, the maximum allowable load (0 if unrealizable, HUGE_VAL with no counted joint) */
   double c_max;    /* m_load / trial_load */
   double c_min;    /* smallest admissible load coefficient */
-  long long k;     /* 0-based grid index of the limit (-1 with no counted joint) */
-  int joint;       /* 0-based joint index of the limit */
+  long long k;     /* 0-based grid index of the limit (-1 with no counted column) */
+  int joint;       /* 0-based capacity column of the limit (a motor, then the support's columns) */
   int side;        /* at a point on an acceleration jump: -1 the side before it decided, +1 the side after; else 0 */
-  long long n_unrealizable;  /* counted (point, joint) pairs that are unrealizable */
+  long long n_unrealizable;  /* counted (point, column) pairs that are unrealizable */
 }} dlcc_capacity_t;
 
-/* Reduce dlcc_trajectory's outputs to m_load (eqs 23-25), as capacity.capacity(): counted[j] != 0 for the motors
- * that limit the load (the paper: the arm joints), the singular and residual tolerances of Options. */
+/* Reduce dlcc_trajectory's outputs to m_load (eqs 23-25), as capacity.capacity(): counted[j] != 0 (DLCC_NC) for
+ * the columns that limit the load (the paper: the arm joints), the singular and residual tolerances of Options. */
 int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
                   double trial_load, dlcc_capacity_t* cap);
 
@@ -566,7 +583,8 @@ def _driver(k: Kernels) -> str:
     sz_res = max(f.sz_res() for f in fns)
     sz_iw = max(f.sz_iw() for f in fns) + 1
     sz_w = max(f.sz_w() for f in fns) + 1
-    nout = len(OUTPUTS)
+    nout = len(k.outputs)
+    limits = k.limit_inputs  # stall, no_load[, support]: the C parameters of the same names
     task = list(k.task_names)
     return f"""
 /* ---------------------------------------------------------------- dlcc driver (generated) */
@@ -586,12 +604,12 @@ static long long dlcc_substeps(long long m) {{
   casadi_real w[{sz_w}];
   casadi_real qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
   casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, c[{max(1, k.n_invariant)}];
-  casadi_real side[4][DLCC_NJ];  /* the before kernel's outputs, copied into out afterwards */
+  casadi_real side[4][DLCC_NC];  /* the before kernel's outputs, copied into out afterwards */
   long long k, i, s;
   int r;
   if (m < 1) return 1;
   s = dlcc_substeps(m);
-  {_assign(["p", *task, "&trial_load", "stall", "no_load"])}
+  {_assign(["p", *task, "&trial_load", *limits])}
   res[0] = c;
   dlcc_setup(arg, res, iw, w, 0);  /* the trajectory-invariant values, once */
   for (r = 0; r < DLCC_NQ; ++r) {{ out[0][r] = q0[r]; fp[r] = 0.0; gp[r] = 0.0; }}
@@ -601,8 +619,8 @@ static long long dlcc_substeps(long long m) {{
     if (k + 1 < m) {{
       dt = (t[k + 1] - t[k]) / (casadi_real)s;
       if (k == 0) dtp = dt;  /* any finite value: history 0 makes the first step an RK4 step */
-      {_assign(["qk", "t + k", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "&trial_load", "stall",
-                "no_load", "c"])}
+      {_assign(["qk", "t + k", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "&trial_load", *limits,
+                "c"])}
       res[{nout - 1}] = qa;
       res[{nout}] = &restart;
       dlcc_fused(arg, res, iw, w, 0);
@@ -631,17 +649,17 @@ static long long dlcc_substeps(long long m) {{
       }}
       for (r = 0; r < DLCC_NQ; ++r) qk[DLCC_NQ + r] = qa[r];
     }} else {{
-      {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load", "c"])}
+      {_assign(["qk", "t + k", "p", *task, "&trial_load", *limits, "c"])}
       dlcc_point(arg, res, iw, w, 0);
     }}
     if (out[DLCC_OUT_JUMP][k] != 0.0) {{  /* on an acceleration jump: intersect with the side before it */
       casadi_real* lim[4];
-      lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NJ; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NJ;
-      lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NJ; lim[3] = out[DLCC_OUT_BEFORE] + k * DLCC_NJ;
-      {_assign(["qk", "t + k", "p", *task, "&trial_load", "stall", "no_load", "lim[0]", "lim[1]", "lim[2]", "c"])}
+      lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NC; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NC;
+      lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NC; lim[3] = out[DLCC_OUT_BEFORE] + k * DLCC_NC;
+      {_assign(["qk", "t + k", "p", *task, "&trial_load", *limits, "lim[0]", "lim[1]", "lim[2]", "c"])}
       for (r = 0; r < 4; ++r) res[r] = side[r];
       dlcc_before(arg, res, iw, w, 0);
-      for (r = 0; r < 4 * DLCC_NJ; ++r) lim[r / DLCC_NJ][r % DLCC_NJ] = side[r / DLCC_NJ][r % DLCC_NJ];
+      for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = side[r / DLCC_NC][r % DLCC_NC];
     }}
   }}
   return 0;
@@ -663,10 +681,10 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
                   double trial_load, dlcc_capacity_t* cap) {{
   long long k;
   int j, any = 0, broken = 0, all_bad = 1;
-  double lo_ok_max = -HUGE_VAL, lo_min = HUGE_VAL;
+  double lo_ok_max = -HUGE_VAL;
   cap->m_load = HUGE_VAL; cap->c_max = HUGE_VAL; cap->c_min = 0.0; cap->k = -1; cap->joint = -1;
   cap->side = 0; cap->n_unrealizable = 0;
-  for (j = 0; j < DLCC_NJ; ++j) any |= counted[j] != 0;
+  for (j = 0; j < DLCC_NC; ++j) any |= counted[j] != 0;
   if (m < 1) return 1;
   for (k = 0; k < m; ++k) {{
     int finite = dlcc_all_finite(out, k), motion = DLCC_OK;
@@ -675,15 +693,14 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
     if (broken) motion = DLCC_NOT_FOLLOWED;
     if (!finite) motion = DLCC_NONFINITE;
     if (motion == DLCC_OK && !(ratio >= singular_tol)) motion = DLCC_SINGULAR;
-    for (j = 0; j < DLCC_NJ; ++j) {{
-      long long at = k * DLCC_NJ + j;
+    for (j = 0; j < DLCC_NC; ++j) {{
+      long long at = k * DLCC_NC + j;
       int code = motion != DLCC_OK ? motion : (int)out[DLCC_OUT_CODE][at];
       double hi = code != DLCC_OK ? 0.0 : out[DLCC_OUT_C_HI][at];
       double lo = code != DLCC_OK ? HUGE_VAL : out[DLCC_OUT_C_LO][at];
       if (!counted[j]) continue;
       if (code != DLCC_OK) cap->n_unrealizable++;
       else {{ all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }}
-      if (lo < lo_min) lo_min = lo;
       if (cap->k < 0 || hi < cap->c_max) {{
         cap->c_max = hi; cap->k = k; cap->joint = j;
         cap->side = out[DLCC_OUT_JUMP][k] == 0.0 ? 0 : out[DLCC_OUT_BEFORE][at] != 0.0 ? -1 : 1;
@@ -691,7 +708,7 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
     }}
   }}
   if (!any) {{ cap->k = -1; cap->joint = -1; cap->side = 0; cap->c_max = HUGE_VAL; return 0; }}
-  cap->c_min = all_bad ? lo_min : lo_ok_max;
+  cap->c_min = all_bad ? 0.0 : lo_ok_max;  /* no admissible point: no lower bound, as capacity.capacity() */
   cap->m_load = cap->c_min <= cap->c_max ? cap->c_max * trial_load : 0.0;
   return 0;
 }}
@@ -795,8 +812,8 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
 class CompiledTrajectory:
     """The compiled whole-trajectory evaluation, called like `Model.trajectory(m)`'s Function.
 
-    ``f(q0=..., t=..., p=..., ...)`` returns a dict of (rows, m) arrays, ``f(q0, t, ...)`` a tuple in OUTPUTS order;
-    one library serves every m (the grid size is read from t).
+    ``f(q0=..., t=..., p=..., ...)`` returns a dict of (rows, m) arrays, ``f(q0, t, ...)`` a tuple in
+    `Kernels.outputs` order; one library serves every m (the grid size is read from t).
     """
 
     def __init__(self, kernels: Kernels, info: BuildInfo) -> None:
@@ -819,7 +836,7 @@ class CompiledTrajectory:
         return list(self._inputs)
 
     def name_out(self) -> list[str]:
-        return list(OUTPUTS)
+        return list(self.kernels.outputs)
 
     def _vec(self, name: str, value: object) -> np.ndarray:
         a = np.ascontiguousarray(np.asarray(value, dtype=float).reshape(-1, order="F"))
@@ -843,10 +860,10 @@ class CompiledTrajectory:
             outs.append(block[at:at + r * m].reshape((r, m), order="F"))
             at += r * m
         self.evaluate_into(outs, **named)
-        return dict(zip(OUTPUTS, outs, strict=True)) if kwargs else tuple(outs)
+        return dict(zip(self.kernels.outputs, outs, strict=True)) if kwargs else tuple(outs)
 
     def evaluate_into(self, outs: list[np.ndarray], **named: object) -> None:
-        """Evaluate into preallocated outputs (OUTPUTS order, each (rows, m) float64 in Fortran order).
+        """Evaluate into preallocated outputs (`Kernels.outputs` order, each (rows, m) float64 in Fortran order).
 
         Reusing the buffers avoids the page faults of fresh output memory (~100 ns per grid point at m = 1e5).
         """
@@ -936,6 +953,9 @@ def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
     total = path_duration(np.asarray(ex["durations"], dtype=float).ravel())
     if "coefficients" in k.task_names:
         raise CodegenError("the example main.c covers models without a path correction")
+    support = ""
+    if "support" in k.inputs:
+        support = f"\n  static const double support[DLCC_NSUPPORT] = {_c_doubles(ex['support'])};"
     return f"""/* Example: evaluate {case_name} of the paper with the generated library and print m_load. */
 #include <stdio.h>
 #include <stdlib.h>
@@ -950,7 +970,7 @@ int main(void) {{
   static const double durations[DLCC_SEGMENTS] = {_c_doubles(ex["durations"])};
   static const double stall[DLCC_NJ] = {_c_doubles(ex["stall"])};
   static const double no_load[DLCC_NJ] = {_c_doubles(ex["no_load"])};
-  static const int counted[DLCC_NJ] = {_c_array(counted)};
+  static const int counted[DLCC_NC] = {_c_array(counted)};{support}
   const double total = {total!r}, trial_load = {float(ex["trial_load"])!r};
   double t[M], *out[DLCC_N_OUT];
   dlcc_capacity_t cap;
@@ -960,7 +980,8 @@ int main(void) {{
     out[i] = malloc(sizeof(double) * dlcc_out_rows[i] * M);
     if (!out[i]) return 1;
   }}
-  if (dlcc_trajectory(M, q0, t, p, waypoints, durations, trial_load, stall, no_load, out)) return 1;
+  if (dlcc_trajectory(M, q0, t, p, waypoints, durations, trial_load, stall, no_load{", support" if support else ""},
+                      out)) return 1;
   if (dlcc_capacity(M, out, counted, {float(ex["singular_tol"])!r}, {float(ex["residual_tol"])!r}, trial_load, &cap))
     return 1;
   printf("m_load_kg %.17g\\n", cap.m_load);

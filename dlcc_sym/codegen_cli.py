@@ -44,8 +44,10 @@ def _codegen(args: argparse.Namespace) -> int:
     example = dict(q0=start_configuration(get_model(structure), p, case.task), t=case.task.times(), p=p,
                    waypoints=case.task.waypoint_matrix(), durations=case.task.durations,
                    trial_load=case.options.trial_load, stall=stall, no_load=no_load,
-                   counted=case.options.counted_mask(case.robot.n), singular_tol=case.options.singular_tol,
-                   residual_tol=case.options.residual_tol)
+                   counted=case.options.counted_mask(case.robot.n, get_model(structure).limits.kinds),
+                   singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+    if case.robot.support is not None:
+        example["support"] = case.robot.support_vector()
     label = f"config {args.config}" if args.config else f"paper {case.name}"
     written = export(Path(args.out), kernels_for(structure), example, case_name=label)
     print("wrote " + ", ".join(str(w) for w in written))

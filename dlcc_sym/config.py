@@ -26,11 +26,12 @@ import numpy as np
 from . import expression
 from .constraints import FAMILIES, BasePosition, Constraint, Custom, JointAngles, Redundancy
 from .errors import ConfigError, DlccError
-from .evaluate import COUNTED, Options, Result, evaluate, get_model, singular_start, structure_of
+from .evaluate import COUNTED_PARTS, Options, Result, counted_parts, evaluate, get_model, singular_start, structure_of
 from .kinematics import Geometry
 from .model import Model
 from .presets import Case
 from .robot import L0_ZERO, Base, Link, Motor, Robot
+from .support import Support
 from .timelaw import TIME_LAWS
 from .trajectory import Task, start_configuration
 
@@ -176,7 +177,8 @@ def _at(path: str) -> Iterator[None]:
 ROOT_KEYS = ("name", "title", "arm", "base", "motors", "redundancy", "trajectory", "options")
 ARM_KEYS = ("links", "uniform", "ee_mass")
 LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
-BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track")
+BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
+SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu")
 MOTOR_KEYS = ("stall_torque", "no_load_speed")
 CONSTRAINT_KEYS = ("family", "joints", "label", "expression", "angle")
 TRAJECTORY_KEYS = ("waypoints", "duration", "durations", "time_law", "grid", "include_end", "heading0",
@@ -211,16 +213,21 @@ def from_dict(data: dict[str, Any], *, name: str = "case") -> Case:
     title = root.string("title", "a one-line description", case_name)
     links, ee_mass = _arm(root.raw("arm", "the [arm] table with its links"))
     n = len(links)
-    base = _base(root.raw("base", "the [base] table"))
+    base, support = _base(root.raw("base", "the [base] table"))
     arm_motors, wheel_motors = _motors(root.raw("motors", "the [motors] table"), n)
     with _at("arm"):  # a safety net: the values are checked above, key by key
         robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name)
+    if support is not None:
+        with _support_errors():
+            robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, support=support)
     redundancy = _redundancy(root.raw("redundancy", "the redundancy constraints, e.g. redundancy = "
                                       "\"base_position\""), n)
     labels = ("x_e", "y_e") + redundancy.labels(n)
     angular = (False, False) + redundancy.angular(n)
     task = _trajectory(root.raw("trajectory", "the [trajectory] table with its waypoints"), n, labels, angular)
     options = _options(root.raw("options", "", {}))
+    with _at("options.counted"):
+        options.resolved(robot)  # tip-over and traction need a support (and mu)
     return Case(case_name, title, robot, task, redundancy, options)
 
 
@@ -252,17 +259,48 @@ def _arm(value: Any) -> tuple[list[Link], float]:
     return links, ee_mass
 
 
-def _base(value: Any) -> Base:
+def _base(value: Any) -> tuple[Base, Support | None]:
     t = _Table(value, "base", BASE_KEYS)
     if t.data.get("l0") == 0 and not isinstance(t.data.get("l0"), bool):
         raise ConfigError(f"base.l0: must be positive, got 0: {L0_ZERO}")
-    return Base(
+    base = Base(
         l0=t.number("l0", "m, from the axle centre G forward to the arm mount F", sign="positive"),
         mass=t.number("mass", "kg", sign="nonnegative"),
         inertia=t.number("inertia", "kg·m², about G", sign="nonnegative"),
         wheel_radius=t.number("wheel_radius", "m", sign="positive"),
         half_track=t.number("half_track", "m, half the wheel distance", sign="positive"),
     )
+    return base, (_support(t.raw("support", "", None)) if "support" in t else None)
+
+
+@contextmanager
+def _support_errors() -> Iterator[None]:
+    """Support's own checks name their key as `support.<key>`: the config's key is `base.support.<key>`."""
+    try:
+        yield
+    except ConfigError:
+        raise
+    except DlccError as exc:
+        text = str(exc)
+        raise ConfigError(f"base.{text}" if text.startswith("support.") else f"base.support: {text}") from exc
+
+
+def _support(value: Any) -> Support:
+    t = _Table(value, "base.support", SUPPORT_KEYS)
+    rows = t.array("points", "the contact points [x, y] in m, base frame (origin G, x forward, y left)")
+    points = []
+    for i, row in enumerate(rows):
+        at = _index("base.support.points", i)
+        if not isinstance(row, list) or len(row) != 2:
+            raise ConfigError(f"{at}: give [x, y] in m (base frame), got {_kind(row)} {row!r}")
+        points.append((_number(row[0], f"{at}[0]", "m", "any"), _number(row[1], f"{at}[1]", "m", "any")))
+    mu = t.number("mu", "the drive wheels' friction coefficient", sign="positive", default=None) \
+        if "mu" in t else None
+    with _support_errors():
+        return Support(tuple(points), h_base=t.number("h_base", "m, height of G", sign="nonnegative"),
+                       h_arm=t.number("h_arm", "m, height of the arm's plane", sign="nonnegative"),
+                       margin=t.number("margin", "m", sign="nonnegative", default=0.0),
+                       g=t.number("g", "m/s²", sign="positive", default=9.81), mu=mu)
 
 
 def _motor(value: Any, path: str) -> Motor:
@@ -493,7 +531,11 @@ def _durations(t: _Table, stamps: list[float | None], segments: int) -> tuple[fl
 def _options(value: Any) -> Options:
     t = _Table(value, "options", OPTION_KEYS)
     defaults = Options()
-    counted = t.string("counted", "which motors limit the load", defaults.counted, COUNTED)
+    counted = t.string("counted", f"what limits the load: some of {', '.join(COUNTED_PARTS)} joined by '+'", None) \
+        if "counted" in t else None
+    if counted is not None:
+        with _at("options.counted"):
+            counted_parts(counted)
     trial_load = t.number("trial_load", "kg", sign="positive", default=defaults.trial_load)
     singular_tol = t.number("singular_tol", "|det J_a| / product of row norms", sign="nonnegative",
                             default=defaults.singular_tol)
@@ -694,8 +736,12 @@ def from_result(entry: dict[str, Any]) -> Case:
     else:
         names = ["x_f", "y_f", *(f"theta{i}" for i in range(len(robot["links"]) + 1))]
         trajectory["q0"] = dict(zip(names, task["q0"], strict=True))
+    base = dict(robot["base"])
+    if robot.get("support") is not None:
+        sup = robot["support"]
+        base["support"] = {k: sup[k] for k in SUPPORT_KEYS if sup.get(k) is not None}
     data = {"name": entry["name"], "arm": {"links": robot["links"], "ee_mass": robot["ee_mass"]},
-            "base": robot["base"], "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
+            "base": base, "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
             "options": a["options"]}
     case = from_dict(data, name=entry["name"])
     correction = task.get("correction")

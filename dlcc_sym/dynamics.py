@@ -22,11 +22,14 @@ class ArmWrench:
     tau : arm joint torques (n), N·m.
     f1 : force the base exerts on link 1 at F (2), N.
     n1 : moment the base exerts on link 1 about F, N·m (= tau[0] for a revolute joint).
+    a_com : the links' mass-centre accelerations (2 each), m/s², world frame. a_tip : the tip's.
     """
 
     tau: ca.SX
     f1: ca.SX
     n1: ca.SX
+    a_com: tuple[ca.SX, ...]
+    a_tip: ca.SX
 
 
 def arm_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> ArmWrench:
@@ -49,7 +52,8 @@ def arm_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> A
         a_com.append(a_joint + par.com[i] * relative)
         a_joint = a_joint + par.length[i] * relative
         alphas.append(alpha)
-    f = tip_mass * a_joint  # a_joint is now the tip's acceleration
+    a_tip = a_joint
+    f = tip_mass * a_tip
     moment = ca.SX(0)
     taus = [None] * n
     for i in reversed(range(n)):
@@ -59,7 +63,7 @@ def arm_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> A
         moment = moment + par.inertia[i] * alphas[i] + cross2(r_com, force_i) + cross2(r_next, f)
         f = f + force_i
         taus[i] = moment
-    return ArmWrench(tau=ca.vertcat(*taus), f1=f, n1=moment)
+    return ArmWrench(tau=ca.vertcat(*taus), f1=f, n1=moment, a_com=tuple(a_com), a_tip=a_tip)
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,7 @@ class BaseForces:
 
     right, left : longitudinal wheel-ground forces, N. lateral : the no-slip force along the axle, N.
     wheel_torques : (right, left) = wheel_radius·force, N·m. wheel_speeds : (right, left) wheel rates, rad/s.
+    a_centre : G's acceleration (2), m/s², world frame.
     """
 
     right: ca.SX
@@ -75,6 +80,7 @@ class BaseForces:
     lateral: ca.SX
     wheel_torques: ca.SX
     wheel_speeds: ca.SX
+    a_centre: ca.SX
 
 
 def base_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, arm: ArmWrench) -> BaseForces:
@@ -96,4 +102,4 @@ def base_newton_euler(geo: Geometry, qd: ca.SX, qdd: ca.SX, arm: ArmWrench) -> B
     left = (total - turning) / 2
     v = ca.dot(e, qd[0:2])  # G's forward speed equals F's: F − G lies along e
     speeds = ca.vertcat(v + par.half_track * w0, v - par.half_track * w0) / par.wheel_radius
-    return BaseForces(right, left, lateral, par.wheel_radius * ca.vertcat(right, left), speeds)
+    return BaseForces(right, left, lateral, par.wheel_radius * ca.vertcat(right, left), speeds, a_centre)

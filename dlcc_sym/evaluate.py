@@ -6,9 +6,11 @@ mapped Function per grid size, so a whole trajectory costs one call (and one com
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 
+import casadi as ca
 import numpy as np
 
 from .backend import trajectory_function
@@ -17,29 +19,45 @@ from .constraints import Redundancy
 from .errors import ParameterError, TaskError
 from .model import Model, Structure
 from .robot import Robot
+from .support import Edge
 from .trajectory import Task, start_configuration
 
+COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
+"""What can limit the load: the arm motors, the wheel motors, the ZMP in the support polygon, the wheels' friction."""
 COUNTED = ("arm", "arm+wheels")
+"""The motor choices of the paper's model (no support)."""
+
+
+def counted_parts(counted: str) -> tuple[str, ...]:
+    """'arm+wheels+tipover' -> ("arm", "wheels", "tipover"), in COUNTED_PARTS order; a ParameterError otherwise."""
+    parts = [p.strip() for p in str(counted).split("+")]
+    unknown = [p for p in parts if p not in COUNTED_PARTS]
+    if unknown or not parts or len(set(parts)) != len(parts):
+        raise ParameterError(f"counted must join some of {', '.join(COUNTED_PARTS)} with '+' (e.g. 'arm+tipover'), "
+                             f"each once, got {counted!r}")
+    return tuple(p for p in COUNTED_PARTS if p in parts)
 
 
 @dataclass(frozen=True)
 class Options:
     """Evaluation options.
 
-    counted : which motors limit the load, "arm" (the paper) or "arm+wheels".
+    counted : what limits the load, parts of COUNTED_PARTS joined by '+': "arm" (the paper), "arm+wheels",
+        "arm+tipover", "arm+wheels+tipover+traction"... None (the default): "arm", plus "tipover" when the robot has
+        a support polygon and "traction" when it also has a friction coefficient (`resolved`).
     trial_load : kg, the trial load m_l used to compute tau_l; m_load does not depend on it.
     singular_tol : a point is singular when |det J_a| / (product of J_a's row norms) is below this.
     residual_tol : a point does not follow the task when max |h(q) − X(t)| exceeds this (m or rad).
     """
 
-    counted: str = "arm"
+    counted: str | None = None
     trial_load: float = 1.0
     singular_tol: float = 1e-4
     residual_tol: float = 1e-6
 
     def __post_init__(self) -> None:
-        if self.counted not in COUNTED:
-            raise ParameterError(f"counted must be one of {COUNTED}, got {self.counted!r}")
+        if self.counted is not None:
+            object.__setattr__(self, "counted", "+".join(counted_parts(self.counted)))
         if not (np.isfinite(self.trial_load) and 1e-3 <= self.trial_load <= 1e6):
             # tau_l = tau(m_ee + m_l) − tau(m_ee) loses its digits for a trial load far below the robot's masses
             raise ParameterError(f"trial_load must be a mass between 1e-3 and 1e6 kg, got {self.trial_load!r}")
@@ -48,11 +66,36 @@ class Options:
         if not self.residual_tol > 0:
             raise ParameterError(f"residual_tol must be positive, got {self.residual_tol!r}")
 
-    def counted_mask(self, n: int) -> np.ndarray:
-        mask = np.zeros(n + 2, dtype=bool)
-        mask[:n] = True
-        if self.counted == "arm+wheels":
-            mask[n:] = True
+    def resolved(self, robot: Robot) -> Options:
+        """These options with `counted` made explicit for `robot` and checked against it."""
+        if self.counted is None:
+            parts = ["arm"]
+            if robot.support is not None:
+                parts.append("tipover")
+                if robot.support.mu is not None:
+                    parts.append("traction")
+            return dataclasses.replace(self, counted="+".join(parts))
+        parts = counted_parts(self.counted)
+        if "tipover" in parts and robot.support is None:
+            raise ParameterError("counted: 'tipover' needs the base's support polygon (Robot.support; [base.support] "
+                                 "in a config)")
+        if "traction" in parts and (robot.support is None or robot.support.mu is None):
+            raise ParameterError("counted: 'traction' needs the drive wheels' friction coefficient (Support.mu; "
+                                 "base.support.mu in a config)")
+        return self
+
+    def counted_mask(self, n: int, kinds: tuple[str, ...] | None = None) -> np.ndarray:
+        """Which capacity columns count: the first n motors are the arm's, the next two the wheels'; the other
+        columns are counted by their limit's name (`kinds`, from `Model.limits.kinds`)."""
+        kinds = kinds if kinds is not None else ("motor",) * (n + 2)
+        # the default (None) as `resolved` makes it: the arm, and the support's limits wherever the model has them
+        parts = counted_parts(self.counted) if self.counted is not None else ("arm", *sorted(set(kinds) - {"motor"}))
+        mask = np.zeros(len(kinds), dtype=bool)
+        for j, kind in enumerate(kinds):
+            if kind == "motor":
+                mask[j] = ("arm" if j < n else "wheels") in parts
+            else:
+                mask[j] = kind in parts
         return mask
 
 
@@ -93,6 +136,41 @@ class Torques:
 
 
 @dataclass(frozen=True)
+class Balance:
+    """The base's balance on its support (only with a support polygon). Arrays have one row per grid point.
+
+    zmp_nl : (m, 2) m, the zero-moment point without load, world frame. zmp_load : (m, 2) m, the load's own ZMP,
+    tip − h_arm·a_tip/g: the ZMP with a load m_L is (M·zmp_nl + m_L·zmp_load) / (M + m_L), M the robot's mass.
+    robot_mass : kg, M. l0 : m, G to F (to place G from q). edges : the support polygon's edges (base frame).
+    With traction: normal_nl, normal_l (m, 3) N, the normal loads (right wheel, left wheel, casters) without load and
+    per kg of load; wheel_force_nl, wheel_force_l (m, 2) N, the longitudinal wheel forces likewise.
+    """
+
+    zmp_nl: np.ndarray
+    zmp_load: np.ndarray
+    robot_mass: float
+    l0: float
+    edges: tuple[Edge, ...]
+    normal_nl: np.ndarray | None = None
+    normal_l: np.ndarray | None = None
+    wheel_force_nl: np.ndarray | None = None
+    wheel_force_l: np.ndarray | None = None
+
+    def zmp(self, load: float | np.ndarray) -> np.ndarray:
+        """(m, 2) m, the ZMP with `load` kg at the tip (one value, or one per point), world frame."""
+        m_l = np.broadcast_to(np.asarray(load, dtype=float), self.zmp_nl.shape[:1])[:, None]
+        return (self.robot_mass * self.zmp_nl + m_l * self.zmp_load) / (self.robot_mass + m_l)
+
+    def edge_distance(self, q: np.ndarray, load: float | np.ndarray) -> np.ndarray:
+        """(m, E) m, how far the ZMP with `load` kg (one value, or one per point) lies inside each edge (negative:
+        outside, the robot tips); q is the motion's (m, 3+n) joint trajectory."""
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        rel = self.zmp(load) - (q[:, :2] - self.l0 * np.stack([c, s], axis=1))  # relative to G
+        xb, yb = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]
+        return np.stack([e.offset - (e.normal[0] * xb + e.normal[1] * yb) for e in self.edges], axis=1)
+
+
+@dataclass(frozen=True)
 class Result:
     name: str
     robot: Robot
@@ -102,6 +180,7 @@ class Result:
     motion: Motion
     torques: Torques
     capacity: Capacity
+    balance: Balance | None = None
 
     @property
     def m_load(self) -> float:
@@ -129,13 +208,36 @@ def get_model(structure: Structure) -> Model:
 
 
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
-    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction)
+    support = None if robot.support is None else robot.support.layout()
+    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support)
+
+
+def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
+    """The model's parameter and limit symbols (p, stall, no_load[, support]) stacked, and `robot`'s numbers for
+    them: substitute them to build a Function of the motion alone (the optimiser's NLP, the start bound)."""
+    values = [robot.parameter_vector(), *robot.motor_vectors()]
+    if model.support is not None:
+        values.append(robot.support_vector())
+    return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
+
+
+def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray) -> dict[str, np.ndarray]:
+    """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name."""
+    ts, wnl = robot.motor_vectors()
+    ins = dict(q0=q0, t=task.times()[None, :], p=robot.parameter_vector(), waypoints=task.waypoint_matrix(),
+               durations=np.array(task.durations), trial_load=options.trial_load, stall=ts, no_load=wnl)
+    if task.correction is not None:
+        ins["coefficients"] = np.array(task.coefficients)
+    if robot.support is not None:
+        ins["support"] = robot.support_vector()
+    return ins
 
 
 def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options = Options(), *,
              name: str = "case", model: Model | None = None) -> Result:
     """Maximum allowable load of `robot` along `task` with the redundancy resolved by `redundancy`."""
     model = model or get_model(structure_of(robot, task, redundancy))
+    options = options.resolved(robot)
     if len(task.waypoints[0]) != model.nx:
         raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
                              f"got {len(task.waypoints[0])}")
@@ -144,19 +246,17 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     ratio = float(model.kinematics(q0, p)[7])
     if not ratio >= options.singular_tol:
         raise TaskError(singular_start(ratio, options.singular_tol))
-    ts, wnl = robot.motor_vectors()
-    t = task.times()
     fn = trajectory_function(model, task.grid)
-    extra = {} if task.correction is None else {"coefficients": np.array(task.coefficients)}
-    out = fn(q0=q0, t=t[None, :], p=p, waypoints=task.waypoint_matrix(), durations=np.array(task.durations),
-             trial_load=options.trial_load, stall=ts, no_load=wnl, **extra)
+    out = fn(**trajectory_inputs(robot, task, options, q0))
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
-    return assemble(name, robot, task, redundancy, options, a)
+    return assemble(name, robot, task, redundancy, options, a, model)
 
 
 def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options,
-             a: dict[str, np.ndarray]) -> Result:
+             a: dict[str, np.ndarray], model: Model | None = None) -> Result:
     """Split the pipeline's raw outputs (one row per grid point) into the stage results."""
+    model = model or get_model(structure_of(robot, task, redundancy))
+    options = options.resolved(robot)
     t = task.times()
     m_l = options.trial_load
     finite = np.all(np.isfinite(np.hstack([a["q"], a["qdot"], a["qddot"], a["tau_nl"], a["tau_l"]])), axis=1)
@@ -168,6 +268,26 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     speeds = a["speeds"]
     torques = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l,
                       speeds, -ts - ts / wnl * speeds, ts - ts / wnl * speeds)
-    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code, options.counted_mask(robot.n), m_l,
-                   t, a["tip"], robot.joint_names(), jump=a["jump"].ravel(), before=a["before"])
-    return Result(name, robot, task, redundancy, options, motion, torques, cap)
+    limits = model.limits
+    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
+                   options.counted_mask(robot.n, limits.kinds), m_l, t, a["tip"], list(limits.columns),
+                   limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), before=a["before"])
+    return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))
+
+
+def column_details(robot: Robot, kinds: tuple[str, ...]) -> tuple[str, ...]:
+    """Per capacity column, what a user needs to find it: a tip-over edge's two points; else empty."""
+    edges = iter(robot.support.edges if robot.support is not None else ())
+    return tuple(f"edge {next(edges).name} m (base frame)" if kind == "tipover" else "" for kind in kinds)
+
+
+def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float) -> Balance | None:
+    sup = robot.support
+    if sup is None:
+        return None
+    mass = robot.base.mass + robot.ee_mass + sum(link.mass for link in robot.links)
+    extra = {}
+    if "normal_nl" in a:
+        extra = dict(normal_nl=a["normal_nl"], normal_l=a["normal_l"] / m_l, wheel_force_nl=a["wheel_force_nl"],
+                     wheel_force_l=a["wheel_force_l"] / m_l)
+    return Balance(a["zmp_nl"], a["zmp_load"], mass, robot.base.l0, sup.edges, **extra)

@@ -18,6 +18,8 @@ from .correction import PathCorrection
 from .dynamics import arm_newton_euler, base_newton_euler
 from .errors import ParameterError
 from .kinematics import Geometry, ParamSymbols
+from .limits import LimitSet, PointState, balance, jump_select_function, limit_set, normal_loads
+from .support import SupportLayout, SupportSymbols
 from .timelaw import breakpoint_fractions, check_time_law, profile
 
 MIN_TOTAL_STEPS = 1000
@@ -52,13 +54,18 @@ def hermite_step(q, f, g, f_prev, g_prev, dt, dt_prev):  # noqa: ANN001, ANN201 
 
 @dataclass(frozen=True)
 class Structure:
-    """What fixes the symbolic model; two equal structures give identical Functions."""
+    """What fixes the symbolic model; two equal structures give identical Functions.
+
+    support : the support polygon's number of edges and whether traction is modelled (None: no support given,
+        no tip-over or traction limit).
+    """
 
     n: int
     redundancy: Redundancy
     segments: int = 1
     time_law: str = "cubic"
     correction: PathCorrection | None = None
+    support: SupportLayout | None = None
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -102,6 +109,19 @@ class Model:
         rows = [ca.sumsqr(self.ja[i, :]) for i in range(self.nq)]
         # |det| / product of row norms (Hadamard ratio) is scale-free in [0, 1]: 0 singular, 1 orthogonal rows
         self.det_ratio = ca.fabs(self.det) / ca.sqrt(math.prod(rows))
+        lay = s.support
+        self.support = None if lay is None else SupportSymbols.create(lay)
+        self.limits: LimitSet = limit_set(n, 0 if lay is None else lay.edges, lay is not None and lay.traction)
+        self.stall = ca.SX.sym("stall", n + 2)
+        self.no_load = ca.SX.sym("no_load", n + 2)
+
+    @property
+    def limit_names(self) -> list[str]:
+        """The limits' inputs besides the trial load: the motors' constants and, with a support, its vector."""
+        return ["stall", "no_load"] + ([] if self.support is None else ["support"])
+
+    def limit_symbols(self) -> list[ca.SX]:
+        return [self.stall, self.no_load] + ([] if self.support is None else [self.support.vector])
 
     # ---------------------------------------------------------------- kinematics
     @cached_property
@@ -138,6 +158,38 @@ class Model:
         arm = arm_newton_euler(self.geo, qd, qdd, tip_mass)
         base = base_newton_euler(self.geo, qd, qdd, arm)
         return ca.vertcat(arm.tau, base.wheel_torques), base.lateral, base.wheel_speeds
+
+    def state_expr(self, qd: ca.SX, qdd: ca.SX, trial: ca.SX) -> PointState:
+        """Everything the limits read at a point with rates qd, qdd: both Newton–Euler passes (eqs 10–15, without
+        the load and with the trial load at the tip), the motor speeds, the bodies' accelerations."""
+        m_ee = self.params.m_ee
+        arm0 = arm_newton_euler(self.geo, qd, qdd, m_ee)
+        base0 = base_newton_euler(self.geo, qd, qdd, arm0)
+        arm1 = arm_newton_euler(self.geo, qd, qdd, m_ee + trial)
+        base1 = base_newton_euler(self.geo, qd, qdd, arm1)
+        tau_nl = ca.vertcat(arm0.tau, base0.wheel_torques)
+        tau_all = ca.vertcat(arm1.tau, base1.wheel_torques)
+        force_nl = ca.vertcat(base0.right, base0.left)
+        return PointState(self.geo, tau_nl, tau_all - tau_nl, ca.vertcat(qd[3:], base0.wheel_speeds), force_nl,
+                          ca.vertcat(base1.right, base1.left) - force_nl, base0.lateral, base1.lateral - base0.lateral,
+                          base0.a_centre, arm0.a_com, arm0.a_tip, trial, self.stall, self.no_load, self.support)
+
+    def balance_outputs(self, state: PointState) -> dict[str, ca.SX]:
+        """With a support: the ZMP without load and the load's own ZMP (tip − h_arm·a_tip/g), world frame, and with
+        traction the normal loads (right, left, casters) and longitudinal wheel forces, without load and per trial
+        load. ZMP at load m: (W0·zmp_nl + m·g·zmp_load) / (W0 + m·g)."""
+        if self.support is None:
+            return {}
+        w0, q0, _, _ = balance(state)
+        e, nrm = ca.vertcat(ca.cos(self.q[2]), ca.sin(self.q[2])), ca.vertcat(-ca.sin(self.q[2]), ca.cos(self.q[2]))
+        world = e * q0[0] + nrm * q0[1]
+        out = {"zmp_nl": self.geo.centre + world / w0,
+               "zmp_load": self.geo.tip - self.support.h_arm * state.a_tip / self.support.g}
+        if self.structure.support is not None and self.structure.support.traction:
+            _, _, w1, q1 = balance(state)
+            out.update(normal_nl=normal_loads(state, w0, q0), normal_l=normal_loads(state, w1, q1) * state.trial_load,
+                       wheel_force_nl=state.wheel_force_nl, wheel_force_l=state.wheel_force_l)
+        return out
 
     @cached_property
     def dynamics(self) -> ca.Function:
@@ -387,88 +439,85 @@ class Model:
         return self._cache[key]
 
     # ---------------------------------------------------------------- per grid point
-    POINT_OUTPUTS = ("qdot", "qddot", "det", "det_ratio", "residual", "tau_nl", "tau_l", "lateral_nl", "lateral_l",
-                     "speeds", "tip")
-
-    def _point(self, side: str, name: str, extra: tuple[str, ...] = ()) -> ca.Function:
+    def _point(self, side: str, name: str, jump: bool) -> ca.Function:
+        """Everything at one grid point from q and t, with the reference's rates from `side` of an acceleration
+        jump: rates, det J_a, residual, both Newton–Euler passes, speeds, the limits' load intervals per column
+        (`limits.LimitSet.intervals`), with a support the balance, and with `jump` the flag `jump_expr`."""
         t = ca.SX.sym("t")
         task, names = self.task_symbols()
         trial = ca.SX.sym("trial_load")
         x, xd, xdd = self.reference_expr(t, *task, side=side)
         qdot, qddot = self.rates_expr(xd, xdd)
         residual = ca.norm_inf(self.h - x)
-        m_ee = self.params.m_ee
-        tau_nl, lat_nl, wheel_speeds = self.torques_expr(qdot, qddot, m_ee)
-        tau_all, lat_all, _ = self.torques_expr(qdot, qddot, m_ee + trial)
-        speeds = ca.vertcat(qdot[3:], wheel_speeds)
-        outs = [qdot, qddot, self.det, self.det_ratio, residual, tau_nl, tau_all - tau_nl, lat_nl, lat_all - lat_nl,
-                speeds, self.geo.tip]
-        if "jump" in extra:
-            outs.append(self.jump_expr(t, task[1]))
-        return ca.Function(name, [self.q, t, self.params.p, *task, trial], outs,
-                           ["q", "t", "p", *names, "trial_load"], [*self.POINT_OUTPUTS, *extra])
+        state = self.state_expr(qdot, qddot, trial)
+        c_lo, c_hi, code = self.limits.intervals(state)
+        outs = dict(qdot=qdot, qddot=qddot, det=self.det, det_ratio=self.det_ratio, residual=residual,
+                    tau_nl=state.tau_nl, tau_l=state.tau_l, lateral_nl=state.lateral_nl, lateral_l=state.lateral_l,
+                    speeds=state.speeds, tip=self.geo.tip, c_lo=c_lo, c_hi=c_hi, code=code,
+                    **self.balance_outputs(state))
+        if jump:
+            outs["jump"] = self.jump_expr(t, task[1])
+        return ca.Function(name, [self.q, t, self.params.p, *task, trial, *self.limit_symbols()],
+                           list(outs.values()), ["q", "t", "p", *names, "trial_load", *self.limit_names],
+                           list(outs.keys()))
 
     @cached_property
     def point(self) -> ca.Function:
-        """Everything at one grid point from q and t: rates, det J_a, residual, both Newton–Euler passes, speeds,
-        and `jump`, 1 where t lies on an interior acceleration jump (`jump_expr`). The reference's side "after"."""
-        return self._point("after", "point", ("jump",))
+        """`_point` on the reference's side "after" (the evaluator's own convention), with `jump`, 1 where t lies
+        on an interior acceleration jump (`jump_expr`)."""
+        return self._point("after", "point", True)
 
     @cached_property
     def point_before(self) -> ca.Function:
         """`point` from the reference's limits from the left (side "before"), without `jump`: evaluated only where
-        `point` flags a jump, and its load limits intersected with `point`'s (`capacity.intersect_function`)."""
-        return self._point("before", "point_before")
+        `point` flags a jump, and its load intervals intersected with `point`'s (`limits.intersect_function`)."""
+        return self._point("before", "point_before", False)
+
+    @property
+    def trajectory_inputs(self) -> list[str]:
+        """The whole-trajectory inputs in order: q0, t, p, waypoints, durations, trial_load, stall, no_load, then
+        the optional ones: coefficients (a path correction), support (a support polygon)."""
+        names = self.task_symbols()[1]
+        return ["q0", "t", "p", *names[:2], "trial_load", "stall", "no_load", *names[2:]] + \
+            ([] if self.support is None else ["support"])
 
     def trajectory(self, m: int) -> ca.Function:
         """The whole per-trajectory evaluation on an m-point grid, one call.
 
-        Inputs: q0 (start configuration at t[0]), t (1 x m grid), p, waypoints, durations, trial_load,
-        stall (J), no_load (J), and last, with a path correction, coefficients. Outputs are stacked with one column
-        per grid point.
+        Inputs: `trajectory_inputs`. Outputs: q and `point`'s outputs, one column per grid point.
         """
         key = ("trajectory", m)
         if key in self._cache:
             return self._cache[key]
-        # capacity is the next stage; imported late to keep one-way flow
-        from .capacity import interval_function, jump_select_function
-
         if m < 1:
             raise ParameterError("grid: the trajectory needs at least one grid point")
-        q0 = ca.MX.sym("q0", self.nq)
-        tg = ca.MX.sym("t", 1, m)
-        p = ca.MX.sym("p", self.params.p.numel())
-        w = ca.MX.sym("waypoints", self.nx, self.structure.segments + 1)
-        d = ca.MX.sym("durations", self.structure.segments)
-        corr = self.structure.correction
-        extra = [] if corr is None else [ca.MX.sym("coefficients", self.nx - 2, corr.coefficients)]
-        trial = ca.MX.sym("trial_load")
-        nj = self.n + 2
-        stall = ca.MX.sym("stall", nj)
-        no_load = ca.MX.sym("no_load", nj)
+        sizes = {"q0": (self.nq, 1), "t": (1, m), "p": (self.params.p.numel(), 1), "trial_load": (1, 1)}
+        task, task_names = self.task_symbols()
+        sizes.update({k: v.shape for k, v in zip(task_names, task, strict=True)})
+        sizes.update({k: v.shape for k, v in zip(self.limit_names, self.limit_symbols(), strict=True)})
+        ins = {k: ca.MX.sym(k, *sizes[k]) for k in self.trajectory_inputs}
+        q0, tg, p = ins["q0"], ins["t"], ins["p"]
+        ref = [ins[k] for k in task_names]
         if m > 1:
             step = self.advance(self.substeps(m)).mapaccum("integrate", m - 1, 5)
             zero = ca.MX.zeros(self.nq)
             dt0 = (tg[0, 1] - tg[0, 0]) / self.substeps(m)  # any finite value: history 0 forces an RK4 start
-            qs = step(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, w, d, *extra)[0]
+            qs = step(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, *ref)[0]
             qgrid = ca.horzcat(q0, qs)
         else:
             qgrid = q0
-        pt = self.point.map(m)(qgrid, tg, p, w, d, *extra, trial)
-        qdot, qddot, det, ratio, resid, tau_nl, tau_l, lat_nl, lat_l, speeds, tip, jump = pt
-        interval = interval_function(nj).map(m)
-        c_lo, c_hi, code = interval(tau_nl, tau_l, speeds, stall, no_load)
+        args = [ins["trial_load"], *[ins[k] for k in self.limit_names]]
+        pt = dict(zip(self.point.name_out(), self.point.map(m)(qgrid, tg, p, *ref, *args), strict=True))
         # the reference model evaluates the other side everywhere and keeps it where `jump` says (the kernels
         # evaluate it only there: the same values)
-        pb = dict(zip(self.point_before.name_out(), self.point_before.map(m)(qgrid, tg, p, w, d, *extra, trial),
+        pb = dict(zip(self.point_before.name_out(), self.point_before.map(m)(qgrid, tg, p, *ref, *args),
                       strict=True))
-        both = interval(pb["tau_nl"], pb["tau_l"], pb["speeds"], stall, no_load)
-        c_lo, c_hi, code, before = jump_select_function(nj).map(m)(jump, c_lo, c_hi, code, *both)
-        outs = dict(q=qgrid, qdot=qdot, qddot=qddot, det=det, det_ratio=ratio, residual=resid, tau_nl=tau_nl,
-                    tau_l=tau_l, lateral_nl=lat_nl, lateral_l=lat_l, speeds=speeds, tip=tip, c_lo=c_lo, c_hi=c_hi,
-                    code=code, jump=jump, before=before)
-        fn = ca.Function(f"trajectory_{m}", [q0, tg, p, w, d, trial, stall, no_load, *extra], list(outs.values()),
-                         ["q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load"]
-                         + (["coefficients"] if extra else []), list(outs.keys()))
+        select = jump_select_function(len(self.limits.columns), self.limits.empty_codes).map(m)
+        c_lo, c_hi, code, before = select(pt["jump"], pt["c_lo"], pt["c_hi"], pt["code"], pb["c_lo"], pb["c_hi"],
+                                          pb["code"])
+        pt.update(c_lo=c_lo, c_hi=c_hi, code=code)
+        outs = {"q": qgrid, **pt, "before": before}
+        fn = ca.Function(f"trajectory_{m}", list(ins.values()), list(outs.values()), list(ins.keys()),
+                         list(outs.keys()))
         self._cache[key] = fn
         return fn

@@ -342,7 +342,8 @@ def newton_euler(kin: Kinematics, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
 # ------------------------------------------------------------------------------------------ capacity
 def intervals(tau_nl: np.ndarray, tau_l: np.ndarray, speed: np.ndarray, stall: np.ndarray, no_load: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """c_lo, c_hi, code per (point, joint) (eqs 16–22), as `capacity.interval_function`."""
+    """c_lo, c_hi, code per (point, joint) (eqs 16–22), as `limits.LimitSet.intervals` computes the motors' columns
+    (written again here, independently: this module is the cross-check)."""
     upper = stall - stall / no_load * speed
     lower = -stall - stall / no_load * speed
     inside = (tau_nl >= lower) & (tau_nl <= upper)

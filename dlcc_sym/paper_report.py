@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .evaluate import Result, evaluate
-from .presets import PAPER_LIMITING_POINT, PAPER_VALUES, paper_cases
+from .presets import PAPER_LIMITING_POINT, PAPER_SUPPORT, PAPER_VALUES, paper_cases
 from .robot import Link, Motor
 
 
@@ -49,7 +49,42 @@ def _sensitivity() -> list[tuple[str, float, float]]:
     return rows
 
 
-def write_paper_report(path: Path, results: list[Result]) -> Path:
+def _tipover_section(results: list[Result], tipover: list[Result]) -> list[str]:
+    """The cases again with tip-over counted on the assumed footprint (our assumption; the paper ignores it)."""
+    if not tipover:
+        return []
+    sup = PAPER_SUPPORT
+    by_name = {r.name: r for r in results}
+    lines = [
+        "",
+        "## With tip-over (our assumption, not the paper's)",
+        "",
+        "The paper counts only the motors. A load the robot cannot carry without falling over is not an allowable",
+        "load, so `dlcc paper` evaluates both cases again with the zero-moment point (ZMP) required to stay inside the",
+        "base's support polygon. Assumed footprint (base frame: origin G, x forward, y left): "
+        + ", ".join(f"({x:g}, {y:g})" for x, y in sup.points) + " m (the drive wheels and two casters);",
+        f"G at h_base = {sup.h_base:g} m, the arm's plane (links, end effector, load) at h_arm = {sup.h_arm:g} m,",
+        f"margin {sup.margin:g} m, g = {sup.g:g} m/s², no traction limit. The model: docs/design.md, 'Tip-over and",
+        "traction'.",
+        "",
+        "| case | m_load, motors only [kg] | m_load with tip-over [kg] | binding limit | edge (base frame) [m] |"
+        " k | t [s] | end effector [m] |",
+        "|---|---:|---:|---|---|---:|---:|---|",
+    ]
+    for r in tipover:
+        base = by_name.get(r.name.removesuffix("_tipover"))
+        lim = r.capacity.limiting
+        if lim is None:
+            lines.append(f"| {r.name} | {base.m_load if base else math.nan:.3f} | {r.m_load:.3f} | - | - | - | - | - |")
+            continue
+        edge = lim.detail.removeprefix("edge ").removesuffix(" m (base frame)") if lim.limit == "tipover" else "-"
+        lines.append(f"| {r.name} | {base.m_load if base else math.nan:.3f} | {r.m_load:.3f} | {lim.joint_name} |"
+                     f" {edge} | {lim.k} | {lim.t:.3f} | ({lim.ee_xy[0]:.3f}, {lim.ee_xy[1]:.3f}) |")
+    lines += ["", "Figures: `paper/<case>_tipover_*.png` (the support polygon and the ZMP trace in the motion plot)."]
+    return lines
+
+
+def write_paper_report(path: Path, results: list[Result], tipover: list[Result] | None = None) -> Path:
     by_name = {r.name: r for r in results}
     lines = [
         "# The paper's two case studies, reproduced",
@@ -145,7 +180,8 @@ def write_paper_report(path: Path, results: list[Result]) -> Path:
             f"![torques](paper/{r.name}_torques.png)",
             "",
         ]
-    lines += ["Machine-readable results: [paper/results.json](paper/results.json).", ""]
+    lines += _tipover_section(results, tipover or [])
+    lines += ["", "Machine-readable results: [paper/results.json](paper/results.json).", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))
     return path

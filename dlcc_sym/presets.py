@@ -9,17 +9,24 @@ the A-7 grid t_k = (k−1)·T/m, base 50 kg and 2.0 kg·m² about G, wheel radiu
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from .constraints import Redundancy
 from .evaluate import Options
 from .robot import Base, Link, Motor, Robot
+from .support import Support
 from .trajectory import Task
 
 PAPER_VALUES = {"case1": 37.147, "case2": 20.188}
 """kg, m_load as printed in the paper."""
 PAPER_LIMITING_POINT = {"case1": (1.276, 0.612), "case2": (0.5, 0.0)}
 """m, the end-effector point where the paper reports the limit."""
+
+PAPER_SUPPORT = Support(points=((0.0, -0.25), (0.0, 0.25), (0.5, 0.20), (0.5, -0.20)), h_base=0.25, h_arm=0.60,
+                        margin=0.0, g=9.81, mu=None)
+"""Our assumption, not the paper's (the paper ignores stability): the drive wheels at (0, ±0.25) m and two casters at
+(0.5, ±0.20) m from G, G 0.25 m and the arm's plane 0.60 m above the ground, no ZMP margin, no traction limit."""
 
 
 def paper_robot() -> Robot:
@@ -51,3 +58,15 @@ def paper_cases() -> list[Case]:
     from .config import DATA_DIR, load  # config builds on this module's Case
 
     return [load(DATA_DIR / f"paper_{name}.toml") for name in PAPER_VALUES]
+
+
+def tipover_cases(cases: list[Case] | None = None) -> list[Case]:
+    """The paper's cases on the assumed footprint `PAPER_SUPPORT`, counting the arm motors and tip-over: named
+    "<case>_tipover"."""
+    out = []
+    for c in cases if cases is not None else paper_cases():
+        robot = dataclasses.replace(c.robot, support=PAPER_SUPPORT)
+        options = dataclasses.replace(c.options, counted="arm+tipover")
+        out.append(dataclasses.replace(c, name=f"{c.name}_tipover", title=f"{c.title}, with tip-over", robot=robot,
+                                       options=options))
+    return out

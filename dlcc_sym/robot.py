@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ParameterError
+from .support import Support
 
 
 def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool = False) -> None:
@@ -122,6 +123,8 @@ class Robot:
     arm_motors : one motor per arm joint.
     wheel_motors : (right, left) wheel motors.
     ee_mass : kg, end-effector mass, a point mass at the tip (carried in both dynamics passes).
+    support : the base's ground contact and heights (`support.Support`): enables the tip-over limit and, with a
+        friction coefficient, the traction limit. None: neither (the paper's model).
     """
 
     links: tuple[Link, ...]
@@ -130,6 +133,7 @@ class Robot:
     wheel_motors: tuple[Motor, Motor]
     ee_mass: float = 0.0
     name: str = field(default="robot", compare=False)
+    support: Support | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -151,6 +155,16 @@ class Robot:
         for side, motor in zip(("right", "left"), self.wheel_motors, strict=True):
             motor.validate(f"wheel_motors.{side}")
         _check("ee_mass", self.ee_mass, allow_zero=True)
+        if self.support is not None and not isinstance(self.support, Support):
+            raise ParameterError(f"support must be a dlcc Support, got {type(self.support).__name__}")
+        if self.support is not None and self.support.mu is not None:
+            self.support.caster_centroid(self.base.half_track)  # traction needs the wheels and a caster: check now
+
+    def support_vector(self) -> np.ndarray:
+        """The model input `support` (`Support.vector`); an error without a support."""
+        if self.support is None:
+            raise ParameterError("this robot has no support polygon (Robot.support)")
+        return self.support.vector(self.base.half_track)
 
     @property
     def n(self) -> int:

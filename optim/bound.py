@@ -35,16 +35,19 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
 
     At t = 0 the robot is at rest (every correction has zero rate there) in the given start pose, and the end
     effector's acceleration is the path's. The only freedom left is the redundancy variables' acceleration z, and
-    qddot = J_a⁻¹ [Xddot_e(0); z; 0] is affine in z, so the torques are too: the largest load coefficient C with
-    T− <= tau_nl(z) + C·tau_l <= T+ and T− <= tau_nl(z) <= T+ (zero speed: T± = ±T_s) for every counted motor is a
-    small linear programme in (z, C). Returns (bound in kg, the motors at their limit in the solution).
+    qddot = J_a⁻¹ [Xddot_e(0); z; 0] is affine in z, so every limit's bands are too (at zero speed the motor band
+    is T− = −T_s, T+ = T_s). The largest load coefficient C with every counted limit's rows (`limits.
+    constraint_rows`: with the load C and without it) is a small programme in (z, C). Returns (bound in kg, the
+    capacity columns at their limit in the solution).
     """
     import casadi as ca
     import numpy as np
 
-    from dlcc_sym.evaluate import get_model, structure_of
+    from dlcc_sym.evaluate import get_model, limit_values, structure_of
+    from dlcc_sym.limits import constraint_rows
     from dlcc_sym.trajectory import start_configuration
 
+    options = options.resolved(robot)
     model = get_model(structure_of(robot, task, redundancy))
     p = robot.parameter_vector()
     q0 = start_configuration(model, p, task)
@@ -54,18 +57,17 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     c = ca.SX.sym("C")
     ja = ca.Function("ja", [model.q, model.params.p], [model.ja])(q0, p)
     qdd = ca.solve(ja, ca.vertcat(ca.DM(xdd[:2]), z, 0))
-    zero = np.zeros(model.nq)
-    tau_nl = model.dynamics(q0, zero, qdd, p, robot.ee_mass)[0]
-    tau_l = model.dynamics(q0, zero, qdd, p, robot.ee_mass + options.trial_load)[0] - tau_nl
-    counted = np.flatnonzero(options.counted_mask(robot.n))
-    ts = robot.motor_vectors()[0][counted]
-    g = ca.vertcat((tau_nl[counted] + c * tau_l[counted]) / ts, tau_nl[counted] / ts)
+    counted = list(options.counted_mask(robot.n, model.limits.kinds))
+    state = model.state_expr(ca.SX.zeros(model.nq), qdd, ca.SX(options.trial_load))
+    rows = constraint_rows(model.limits, state, counted, c)
+    symbols, values = limit_values(model, robot)
+    g = ca.substitute(ca.substitute(ca.vertcat(*rows.load), symbols, values), model.q, ca.DM(q0))
     solver = ca.nlpsol("start_bound", "ipopt", {"x": ca.vertcat(z, c), "f": -c, "g": g},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
     cap = 1e6 / options.trial_load
     sol = solver(x0=np.zeros(model.nx - 1), lbx=[-np.inf] * (model.nx - 2) + [0.0],
-                 ubx=[np.inf] * (model.nx - 2) + [cap], lbg=-1.0, ubg=1.0)
-    gv = np.asarray(sol["g"]).ravel()[: len(counted)]
-    names = robot.joint_names()
-    active = [names[j] for j, v in zip(counted, gv, strict=True) if abs(abs(v) - 1) < 1e-6]
-    return float(sol["x"][-1]) * options.trial_load, active
+                 ubx=[np.inf] * (model.nx - 2) + [cap], lbg=-np.inf, ubg=0.0)
+    gv = np.asarray(sol["g"]).ravel()
+    names = model.limits.columns
+    active = sorted({rows.columns[i] for i, v in enumerate(gv) if abs(v) < 1e-6}, key=int)
+    return float(sol["x"][-1]) * options.trial_load, [names[j] for j in active]

@@ -19,7 +19,8 @@ import numpy as np
 from dlcc_sym.constraints import Redundancy
 from dlcc_sym.correction import PathCorrection
 from dlcc_sym.errors import DlccError, ParameterError
-from dlcc_sym.evaluate import Options, Result, evaluate, get_model, structure_of
+from dlcc_sym.evaluate import Options, Result, evaluate, get_model, limit_values, structure_of
+from dlcc_sym.limits import constraint_rows
 from dlcc_sym.robot import Robot
 from dlcc_sym.trajectory import Task, start_configuration
 
@@ -160,13 +161,18 @@ class LoadNLP:
                               [ca.substitute(ca.mtimes(ja, v) - ca.vertcat(xd, 0), model.params.p, p)])
         acc_res = ca.Function("acc_res", [model.q, v, a, t_sym, c_sym],
                               [ca.substitute(ca.mtimes(ja, a) + jdot_v - ca.vertcat(xdd, 0), model.params.p, p)])
-        m_ee = float(robot.ee_mass)
-        tau_nl, _, wheel_speeds = model.torques_expr(v, a, m_ee)
-        tau_1, _, _ = model.torques_expr(v, a, m_ee + 1.0)
-        torque_fn = ca.Function("torques", [model.q, v, a], [ca.substitute(ca.vertcat(tau_nl, tau_1 - tau_nl,
-                                ca.vertcat(v[3:], wheel_speeds)), model.params.p, p)])
+        # the limits' rows at a point (q, v, a) for a load of m kg (trial load 1 kg), with every number substituted
+        counted = list(options.counted_mask(robot.n, model.limits.kinds))
+        m_sym = ca.SX.sym("m")
+        rows = constraint_rows(model.limits, model.state_expr(v, a, ca.SX(1.0)), counted, m_sym,
+                               {"speed": settings.speed_margin})
+        symbols, values = limit_values(model, robot)
+        row_fn = ca.Function("rows", [model.q, v, a, m_sym], [ca.substitute(ca.vertcat(*rows.load, *rows.gate),
+                                                                            symbols, values)])
+        gate_lb = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_lb), symbols, values))).ravel()
+        gate_ub = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_ub), symbols, values))).ravel()
+        n_load = len(rows.load)
         det_fn = ca.Function("det_ratio", [model.q], [ca.substitute(model.det_ratio, model.params.p, p)])
-        nj = robot.n + 2
 
         c = ca.SX.sym("coef", self.r, self.k)
         load = ca.SX.sym("m_load")
@@ -174,23 +180,13 @@ class LoadNLP:
         vs = [ca.SX.sym(f"v{i}", nq) for i in range(npts)]
         accs = [ca.SX.sym(f"a{i}", nq) for i in range(npts)]
         stages = [ca.SX.sym(f"k{i}", nq, 4 * sub - 1) for i in range(npts - 1)]  # K1 of substep 0 is v_i
-        ts, wnl = robot.motor_vectors()
-        counted = np.flatnonzero(options.counted_mask(robot.n))
         eq, ineq_tau, speed, dets = [], [], [], []
         for i in range(npts):
             eq.append(vel_res(qs[i], vs[i], times[i], c))
             eq.append(acc_res(qs[i], vs[i], accs[i], times[i], c))
-            out = torque_fn(qs[i], vs[i], accs[i])
-            tnl, tl, spd = out[:nj], out[nj:2 * nj], out[2 * nj:]
-            for j in counted:
-                upper = ts[j] - ts[j] / wnl[j] * spd[j]
-                lower = -ts[j] - ts[j] / wnl[j] * spd[j]
-                tau = tnl[j] + load * tl[j]
-                ineq_tau += [(tau - upper) / ts[j], (lower - tau) / ts[j]]
-                # and without the load: then every load in [0, m] fits (the band is linear in m), so the
-                # optimiser cannot use the load itself as a counterweight that lighter loads would lack
-                ineq_tau += [(tnl[j] - upper) / ts[j], (lower - tnl[j]) / ts[j]]
-                speed.append(spd[j] / wnl[j])
+            out = row_fn(qs[i], vs[i], accs[i], load)
+            ineq_tau.append(out[:n_load])
+            speed.append(out[n_load:])
             dets.append(det_fn(qs[i]))
             if i == npts - 1:
                 continue
@@ -213,11 +209,9 @@ class LoadNLP:
         g_det = ca.vertcat(*dets)
         x = ca.vertcat(ca.vec(c), load, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
         self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
-                                   -(1 - settings.speed_margin) * np.ones(g_speed.numel()),
-                                   self.det_margin * np.ones(g_det.numel())])
+                                   np.tile(gate_lb, npts), self.det_margin * np.ones(g_det.numel())])
         self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.zeros(g_tau.numel()),
-                                   (1 - settings.speed_margin) * np.ones(g_speed.numel()),
-                                   np.inf * np.ones(g_det.numel())])
+                                   np.tile(gate_ub, npts), np.inf * np.ones(g_det.numel())])
         ncoef = self.r * self.k
         rest = x.numel() - ncoef - 1
         labels = model.task_labels[2:]

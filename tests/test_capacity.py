@@ -10,11 +10,12 @@ import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, TaskError, evaluate
-from dlcc_sym.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, interval_function
+from dlcc_sym.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR
+from dlcc_sym.limits import motor_intervals
 
 
 def _interval(tau_nl, tau_l, speed=0.0, stall=50.0, no_load=5.0):
-    lo, hi, code = interval_function(1)(tau_nl, tau_l, speed, stall, no_load)
+    lo, hi, code = motor_intervals(1)(tau_nl, tau_l, speed, stall, no_load)
     return float(lo), float(hi), int(code)
 
 
@@ -217,9 +218,14 @@ def test_invalid_task(cases, changes, message):
         dataclasses.replace(cases["case1"].task, **changes)
 
 
-def test_invalid_options():
-    with pytest.raises(ParameterError, match="counted"):
-        Options(counted="wheels")
+def test_invalid_options(cases):
+    for bad in ("legs", "arm+arm", "arm+", ""):
+        with pytest.raises(ParameterError, match="counted"):
+            Options(counted=bad)
+    c = cases["case1"]  # no support polygon: tip-over and traction cannot be counted
+    for needs in ("arm+tipover", "arm+traction"):
+        with pytest.raises(ParameterError, match="counted"):
+            evaluate(c.robot, c.task, c.redundancy, Options(counted=needs))
     with pytest.raises(ParameterError, match="trial_load"):
         Options(trial_load=0)
 

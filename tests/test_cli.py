@@ -288,7 +288,7 @@ def test_elbow_sets_the_sign_of_theta2_only():
 
 
 def test_load_torque_threshold_is_documented_with_its_value():
-    from dlcc_sym.capacity import LOAD_TORQUE_EPS
+    from dlcc_sym.limits import LOAD_TORQUE_EPS
 
     for doc in ("README.md", "docs/design.md"):
         text = (ROOT / doc).read_text()

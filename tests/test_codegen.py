@@ -58,7 +58,8 @@ def as_arrays(out):
 
 
 def assert_bitwise(a, b):
-    for k in codegen.OUTPUTS:
+    assert a.keys() == b.keys()
+    for k in a:
         assert np.array_equal(a[k], b[k], equal_nan=True), k
 
 

@@ -258,8 +258,19 @@ BAD = [
     ("elbow", CASE1, "elbow = 1", "elbow = 2", "check", "trajectory.elbow: must be +1 or -1, got 2"),
     ("one waypoint", CASE1, "    { x_e = 1.5, y_e = 0.75, x_f = 0.5, y_f = 0.75 },\n", "", "check",
      "trajectory.waypoints: give at least two waypoints"),
-    ("counted", CASE1, 'counted = "arm"', 'counted = "wheels"', "check",
-     "options.counted: 'wheels' is not one of arm, arm+wheels"),
+    ("counted", CASE1, 'counted = "arm"', 'counted = "arm+legs"', "check",
+     "options.counted: counted must join some of arm, wheels, tipover, traction with '+'"),
+    ("counted tipover", CASE1, 'counted = "arm"', 'counted = "arm+tipover"', "check",
+     "options.counted: counted: 'tipover' needs the base's support polygon"),
+    ("support points", CASE1, "half_track = 0.25", "half_track = 0.25\n[base.support]\npoints = [[0, -0.25], [0, 0.25]]"
+     "\nh_base = 0.2\nh_arm = 0.5", "check", "base.support.points: the support polygon needs at least 3"),
+    ("support key", CASE1, "half_track = 0.25", "half_track = 0.25\n[base.support]\npoints = [[0, -0.25], [0, 0.25], "
+     "[0.5, 0]]\nh_base = 0.2\nharm = 0.5", "check", "base.support.harm: unknown key; did you mean 'h_arm'?"),
+    ("support point", CASE1, "half_track = 0.25", "half_track = 0.25\n[base.support]\npoints = [[0, -0.25], [0, 0.25], "
+     "[0.5]]\nh_base = 0.2\nh_arm = 0.5", "check", "base.support.points[2]: give [x, y] in m"),
+    ("support traction", CASE1, "half_track = 0.25", "half_track = 0.25\n[base.support]\npoints = [[0, -0.3], "
+     "[0, 0.3], [0.5, 0]]\nh_base = 0.2\nh_arm = 0.5\nmu = 0.6", "check",
+     "base.support.points: traction (mu) needs the drive wheels among the contact points, at (0, -0.25) m"),
     ("trial load", CASE1, 'counted = "arm"', "trial_load = 0", "check",
      "options.trial_load: must be positive (kg), got 0"),
     ("expression typo", CASE1, R1, CUSTOM_G.format(x="x_f - l0*cos(thta0)"), "check",

@@ -185,3 +185,28 @@ def test_warm_start_solves_the_nlp_equations(cases):
     equal = (nlp.lbg == 0) & (nlp.ubg == 0)
     assert equal.sum() > 1000
     assert np.abs(values[equal]).max() < 1e-12
+
+
+def test_tipover_rows_reach_the_nlp_and_the_start_bound(cases):
+    """The NLP and the start bound read the tip-over limit's rows from the same objects as the evaluator: with
+    tip-over counted the NLP's optimum is what the ordinary evaluator gives on its grid, never above the start bound
+    with tip-over, which itself is at most the bound without it (one more limit can only lower it)."""
+    from dlcc_sym.presets import PAPER_SUPPORT
+    from optim.bound import start_bound
+
+    c = cases["case1"]
+    robot = dataclasses.replace(c.robot, support=PAPER_SUPPORT)
+    task = dataclasses.replace(c.task, grid=15)
+    tip = Options(counted="arm+wheels+tipover")
+    bound_tip, active = start_bound(robot, task, c.redundancy, tip)
+    bound, _ = start_bound(robot, task, c.redundancy, WHEELS)
+    assert bound_tip < bound * (1 - 1e-3)
+    assert any(a.startswith("tipover") for a in active)
+    best = optimize(robot, task, c.redundancy, tip, OptimSettings(coefficients=4))
+    assert best.optimised.options.counted == "arm+wheels+tipover"
+    assert best.agreement < 1e-6 * best.m_load
+    assert best.m_load > best.fixed.m_load
+    assert best.m_load <= bound_tip * (1 + 1e-6)
+    # the evaluator confirms that the tip-over limit is respected along the optimised path
+    tipover = best.optimised.capacity.allowable_of("tipover")
+    assert np.all(tipover >= best.m_load * (1 - 1e-9))
