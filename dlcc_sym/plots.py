@@ -48,6 +48,8 @@ STYLE = {
 }
 UNREALIZABLE_COLOR = "#d62728"
 LIMIT_COLOR = "#d62728"
+ZMP_COLOR = "#6a3d9a"
+"""The zero-moment point and the tip-over limit."""
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#bcbd22", "#e377c2", "#7f7f7f")
 """Joint colours, without the red kept for the limit and unrealizable points."""
 
@@ -102,7 +104,7 @@ def _assumptions(result: Result) -> list[str]:
     end = "incl. t = T" if task.include_end else "t_k = (k−1)T/m"
     motors = ", ".join(sorted({f"{m.stall_torque:g} N·m / {m.no_load_speed:g} rad/s" for m in robot.arm_motors}))
     return [f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
-            f"m = {task.grid} points ({end}); limiting motors: {opts.counted}",
+            f"m = {task.grid} points ({end}); counted limits: {opts.counted}",
             f"links {lengths} m, {links} kg; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
             f"arm motors {motors}"]
 
@@ -213,12 +215,17 @@ def _base_outline(result: Result) -> dict[str, np.ndarray]:
     front = b.l0 + max(0.25 * b.l0, 0.5 * r)
     body = np.array([[-rear, -half], [front, -half], [front, half], [-rear, half], [-rear, -half]])
     wheel = np.array([[-r, -tw / 2], [r, -tw / 2], [r, tw / 2], [-r, tw / 2], [-r, -tw / 2]])
-    return {
+    out = {
         "body": body,
         "wheel_right": wheel + [0.0, -w],
         "wheel_left": wheel + [0.0, w],
         "axle": np.array([[0.0, -w], [0.0, w]]),
     }
+    sup = result.robot.support
+    if sup is not None:  # the support polygon, closed, counter-clockwise
+        corners = [e.a for e in sup.edges]
+        out["support"] = np.array([*corners, corners[0]])
+    return out
 
 
 def _place(points: np.ndarray, centre: np.ndarray, heading: float) -> np.ndarray:
@@ -235,6 +242,9 @@ def _draw_robot(ax: Axes, outline: dict[str, np.ndarray], joints: np.ndarray, ce
     for side in ("wheel_right", "wheel_left"):
         wheel = _place(outline[side], centre, heading)
         ax.fill(wheel[:, 0], wheel[:, 1], color=color, alpha=0.85 * alpha, lw=0, zorder=zorder + 0.1)
+    if "support" in outline:
+        poly = _place(outline["support"], centre, heading)
+        ax.plot(poly[:, 0], poly[:, 1], color=color, lw=0.8 * lw, ls=":", alpha=0.9 * alpha, zorder=zorder)
     axle = _place(outline["axle"], centre, heading)
     ax.plot(axle[:, 0], axle[:, 1], color=color, lw=0.7 * lw, ls="--", alpha=0.7 * alpha, zorder=zorder)
     ax.plot(*centre, marker="+", ms=6, color=color, alpha=alpha, zorder=zorder + 0.2)
@@ -316,6 +326,15 @@ def motion_figure(result: Result) -> Figure:
     ax.plot(g[:, 0], g[:, 1], color="#8c564b", lw=1.0, ls="-.", zorder=4, label="path of G (axle centre)")
     ax.plot(f[:, 0], f[:, 1], color="#1f77b4", lw=1.6, marker=".", ms=4, zorder=4, label="path of F (arm mount)")
     ax.plot(e[:, 0], e[:, 1], color="black", lw=1.6, marker=".", ms=4, zorder=4, label="end-effector path")
+    bal = result.balance
+    if bal is not None:  # the ZMP without load and at m_load; the dotted polygons are the support at each snapshot
+        z0 = np.where(drawable[:, None], bal.zmp_nl, np.nan)
+        ax.plot(z0[:, 0], z0[:, 1], color=ZMP_COLOR, lw=1.0, ls=":", zorder=4, label="ZMP without load")
+        load = result.capacity.m_load
+        if math.isfinite(load) and load > 0:
+            z = np.where(drawable[:, None], bal.zmp(load), np.nan)
+            ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.6, zorder=4,
+                    label=f"ZMP with m_load = {_fmt_kg(load)} (support polygon dotted)")
     if bad.any():
         shown = bad & drawable
         pts = tip[shown]
@@ -397,7 +416,7 @@ def allowable_load_figure(result: Result) -> Figure:
     if any_counted:  # the envelope first, underneath the joint lines
         low = series(cap.allowable_min)
         ax.plot(t, low, color="0.15", lw=6.0, alpha=0.22, solid_capstyle="round", zorder=1,
-                label="allowable load (min over counted joints)")
+                label="allowable load (min over everything counted)")
         axl.plot(t, np.where(low > 0, low, np.nan), color="0.15", lw=5.0, alpha=0.22, zorder=1)
     for j, name in enumerate(names):
         y = series(cap.allowable[:, j])
@@ -407,8 +426,20 @@ def allowable_load_figure(result: Result) -> Figure:
         style.pop("label")
         style.pop("marker", None)
         axl.plot(t, np.where(y > 0, y, np.nan), color=_color(j), zorder=3, **style)
+    for kind, label, color in (("tipover", "tip-over (min over the support edges)", ZMP_COLOR),
+                               ("traction", "traction (min over the drive wheels)", "#b15928")):
+        if kind not in cap.kinds:
+            continue
+        counted = bool(cap.counted[[k == kind for k in cap.kinds]].any())
+        y = series(cap.allowable_of(kind))
+        style = {"lw": 2.0, "label": label} if counted else {"lw": 1.2, "ls": "--", "alpha": 0.7,
+                                                            "label": f"{label} (not counted)"}
+        ax.plot(t, y, color=color, zorder=3, **style)
+        style.pop("label")
+        axl.plot(t, np.where(y > 0, y, np.nan), color=color, zorder=3, **style)
     cols = cap.counted if any_counted else np.ones_like(cap.counted)
-    off = np.any(cap.allowable[:, cols] > log_hi, axis=1)
+    motors = cols & (np.asarray(cap.kinds or ("motor",) * cols.size) == "motor")  # the support's drawn above
+    off = np.any(cap.allowable[:, motors] > log_hi, axis=1)
     if off.any():
         axl.plot(t[off], np.full(off.sum(), log_hi), "^", color="0.25", ms=6, clip_on=False, zorder=5,
                  label="a counted joint's load is unbounded (load torque ≈ 0) or off scale")

@@ -253,3 +253,27 @@ def test_results_json_recomputes_every_tipover_number(tmp_path):
     allowed = np.array([np.inf if v == "inf" else v for v in bal["allowable_load_tipover_kg"]], dtype=float)
     np.testing.assert_allclose(allowed, roots.min(axis=1), rtol=1e-10)
     assert d["limiting"]["limit"] == "tipover" and len(d["limiting"]["edge"]) == 2
+
+
+def test_figures_show_the_support_the_zmp_and_each_limit(cases):
+    """The motion figure draws the ZMP at m_load and the support polygon; the allowable-load figure has one curve per
+    support limit, equal to that limit's allowable load (read back from the artists)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from dlcc_sym.plots import allowable_load_figure, motion_figure
+
+    c = cases["case1"]
+    robot = dataclasses.replace(c.robot, support=_support(mu=0.8))
+    res = evaluate(robot, c.task, c.redundancy, Options(counted="arm+tipover"))
+    fig = motion_figure(res)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    zmp = next(ln for label, ln in lines.items() if label.startswith("ZMP with m_load"))
+    np.testing.assert_allclose(np.column_stack(zmp.get_data()), res.balance.zmp(res.m_load))
+    polygons = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":" and len(ln.get_xdata()) == 5]
+    assert polygons  # a closed quadrilateral per snapshot
+    fig = allowable_load_figure(res)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    tip = lines["tip-over (min over the support edges)"]
+    np.testing.assert_allclose(tip.get_ydata(), res.capacity.allowable_of("tipover"))
+    assert "traction (min over the drive wheels) (not counted)" in lines
