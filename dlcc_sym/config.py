@@ -750,7 +750,8 @@ def from_result(entry: dict[str, Any]) -> Case:
 
         from .correction import PathCorrection
 
-        shape = PathCorrection(correction["coefficients"], correction["free_end"])
+        shape = PathCorrection(correction["coefficients"], correction["free_end"],
+                               correction.get("free_start", False))
         values = tuple(tuple(row) for row in correction["values"])
         case = dataclasses.replace(case, task=dataclasses.replace(case.task, correction=shape,
                                                                   coefficients=values))

@@ -3,6 +3,8 @@
 The B_i are clamped uniform cubic B-splines on the whole path duration T, combined so that the correction and its
 rate vanish at t = 0 (the start configuration and the rest start are kept) and its rate vanishes at t = T (the
 robot ends at rest); with `free_end=False` the correction also vanishes at t = T (the end task vector is kept).
+With `free_start=True` the first coefficient is the start value's offset (shape B_0 + B_1: value 1 and rate 0 at
+t = 0), so the redundancy variables may start elsewhere, the robot still at rest and the end effector's start kept.
 The optimiser (`optim/`) searches over the coefficients; the ordinary evaluator takes them as an input.
 """
 
@@ -53,32 +55,45 @@ class PathCorrection:
 
     Attributes
     ----------
-    coefficients : K >= 1, free coefficients per redundancy variable (unit: the variable's, m or rad).
+    coefficients : K >= 1, free coefficients per redundancy variable (unit: the variable's, m or rad); with a free
+        start and a free end K >= 2.
     free_end : whether the end value of the redundancy variables may move (it always ends at rest).
+    free_start : whether their start value may move (the first coefficient; it always starts at rest).
     """
 
     coefficients: int
     free_end: bool = True
+    free_start: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.coefficients, bool) or not isinstance(self.coefficients, int) or self.coefficients < 1:
             raise ParameterError(f"coefficients must be a whole number >= 1, got {self.coefficients!r}")
+        if self.free_start and self.free_end and self.coefficients < 2:
+            raise ParameterError("coefficients: a free start and a free end need at least 2 coefficients (one each)")
+
+    @property
+    def basis_size(self) -> int:
+        """The number of clamped cubic B-splines the shapes are made of."""
+        return self.coefficients + (3 if self.free_end else 4) - (1 if self.free_start else 0)
 
     def functions(self, tau: ca.SX) -> ca.SX:
         """(K,) the correction's shape functions at tau = t/T: zero value and slope at 0, zero slope at 1."""
-        k = self.coefficients
+        b = bspline_basis(tau, self.basis_size)
+        shapes = b[2:-2]
         if self.free_end:
-            b = bspline_basis(tau, k + 3)
-            shapes = b[2:-2] + [b[-2] + b[-1]]  # equal last two coefficients: zero end slope, free end value
-        else:
-            b = bspline_basis(tau, k + 4)
-            shapes = b[2:-2]
+            shapes = shapes + [b[-2] + b[-1]]  # equal last two coefficients: zero end slope, free end value
+        if self.free_start:
+            shapes = [b[0] + b[1]] + shapes  # equal first two: zero start slope, free start value
         return ca.vertcat(*shapes)
+
+    def start_value(self, coefficients: np.ndarray) -> np.ndarray:
+        """(r,) the correction at t = 0: the first coefficient with a free start (its shape is 1 there), else 0."""
+        c = np.asarray(coefficients, dtype=float)
+        return c[:, 0].copy() if self.free_start else np.zeros(c.shape[0])
 
     def knots(self) -> tuple[float, ...]:
         """Interior knots as fractions of the path duration: the correction's third derivative jumps there."""
-        count = self.coefficients + (3 if self.free_end else 4)
-        inner = count - DEGREE - 1
+        inner = self.basis_size - DEGREE - 1
         return tuple((j + 1) / (inner + 1) for j in range(inner))
 
     def offset(self, t: ca.SX, total: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:

@@ -184,20 +184,26 @@ def correction_offsets(correction: PathCorrection, t: np.ndarray, total: float, 
     """The path correction of the redundancy variables and its two rates, each (m, r), for coefficients c (r, K).
 
     Shapes as documented in `correction.py`: with a free end the clamped cubic basis of K + 3 functions without
-    its first two and with its last two summed; with a fixed end that of K + 4 without the first and last two.
+    its first two and with its last two summed; with a fixed end that of K + 4 without the first and last two; a
+    free start takes one basis function less and puts its first two, summed, in front.
     Before t = 0 and after T the shapes are those at the path's ends."""
     k = correction.coefficients
     tau = np.clip(np.asarray(t, dtype=float).ravel() / total, 0.0, 1.0)
-    if correction.free_end:
-        shapes = [np.column_stack([b[:, 2:-2], b[:, -2] + b[:, -1]]) for b in bspline(tau, k + 3)]
-    else:
-        shapes = [b[:, 2:-2] for b in bspline(tau, k + 4)]
+    count = k + (3 if correction.free_end else 4) - (1 if correction.free_start else 0)
+    shapes = []
+    for b in bspline(tau, count):
+        parts = [b[:, 2:-2]]
+        if correction.free_end:
+            parts.append(b[:, -2:-1] + b[:, -1:])
+        if correction.free_start:
+            parts.insert(0, b[:, 0:1] + b[:, 1:2])
+        shapes.append(np.column_stack(parts))
     return shapes[0] @ c.T, shapes[1] @ c.T / total, shapes[2] @ c.T / total**2
 
 
 def correction_knots(correction: PathCorrection, total: float) -> np.ndarray:
     """Interior knot instants of the correction's basis (its third derivative jumps there)."""
-    inner = correction.coefficients + (3 if correction.free_end else 4) - 4
+    inner = correction.coefficients + (3 if correction.free_end else 4) - (1 if correction.free_start else 0) - 4
     return (np.arange(inner) + 1) / (inner + 1) * total
 
 

@@ -109,6 +109,15 @@ class Task:
         """(nx, segments+1), one column per waypoint: the model's `waypoints` input."""
         return np.asarray(self.waypoints, dtype=float).T
 
+    def start_vector(self) -> np.ndarray:
+        """The task vector at t = 0: the first waypoint, with a free-start correction's start offset added to the
+        redundancy variables (`PathCorrection.start_value`)."""
+        x0 = np.asarray(self.waypoints[0], dtype=float)
+        if self.correction is not None and self.correction.free_start:
+            x0 = x0.copy()
+            x0[2:] += self.correction.start_value(np.asarray(self.coefficients))
+        return x0
+
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2 * np.pi) - np.pi
@@ -129,7 +138,7 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     requested elbow branch. Raises TaskError naming how far the closest configuration misses, or that only the
     other elbow branch meets the task.
     """
-    x0 = np.asarray(task.waypoints[0], dtype=float)
+    x0 = task.start_vector()
     kin = model.kinematics
     if task.q0 is not None:
         q0 = np.asarray(task.q0, dtype=float)

@@ -139,8 +139,8 @@ def test_random_robots_agree(maker, seed):
 
 
 @needs_cc
-@pytest.mark.parametrize("free_end", [True, False])
-def test_path_corrections_agree(cases, free_end):
+@pytest.mark.parametrize(("free_end", "free_start"), [(True, False), (False, False), (True, True)])
+def test_path_corrections_agree(cases, free_end, free_start):
     """An optimiser-style corrected path (cubic B-spline offsets of the redundancy variables): compiled = VM to the
     bit, and the independent numpy B-splines agree."""
     import dataclasses
@@ -148,11 +148,15 @@ def test_path_corrections_agree(cases, free_end):
     from dlcc_sym.correction import PathCorrection
 
     c = cases["case2"]
-    corr = PathCorrection(5, free_end)
+    corr = PathCorrection(5, free_end, free_start)
     coef = 0.05 * np.random.default_rng(7).standard_normal((2, 5))
     task = dataclasses.replace(c.task, correction=corr, coefficients=tuple(map(tuple, coef)), grid=60)
     structure, args = inputs(c.robot, task, c.redundancy)
     args["coefficients"] = coef
+    if free_start:  # the start configuration meets the shifted start (`Task.start_vector`)
+        model = get_model(structure)
+        start = np.asarray(model.kinematics(q=args["q0"], p=args["p"])["task"]).ravel()
+        np.testing.assert_allclose(start[2:], np.asarray(task.waypoints[0])[2:] + coef[:, 0], atol=1e-12)
     out_c = codegen.compiled(structure)(**args)
     assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args)))
     out_n = numpy_pipeline.trajectory(structure, **args)

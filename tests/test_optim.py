@@ -18,12 +18,16 @@ WHEELS = Options(counted="arm+wheels")
 
 def test_correction_keeps_start_and_rests_at_both_ends():
     tau = ca.SX.sym("tau")
-    for corr in (PathCorrection(5, True), PathCorrection(5, False), PathCorrection(1, True)):
+    for corr in (PathCorrection(5, True), PathCorrection(5, False), PathCorrection(1, True),
+                 PathCorrection(5, True, True), PathCorrection(3, False, True), PathCorrection(2, True, True)):
         shape = corr.functions(tau)
+        assert shape.numel() == corr.coefficients
         f = ca.Function("f", [tau], [shape, ca.jacobian(shape, tau)])
         v0, d0 = (np.asarray(x).ravel() for x in f(0.0))
         v1, d1 = (np.asarray(x).ravel() for x in f(1.0))
-        assert np.allclose(v0, 0) and np.allclose(d0, 0) and np.allclose(d1, 0)
+        assert np.allclose(d0, 0) and np.allclose(d1, 0)  # at rest at both ends
+        # a free start moves only through the first coefficient (its shape is 1 at t = 0), a kept one not at all
+        np.testing.assert_allclose(v0, np.eye(corr.coefficients)[0] if corr.free_start else 0, atol=1e-15)
         assert np.allclose(v1, 0) != corr.free_end  # a free end moves, a fixed one does not
 
 
