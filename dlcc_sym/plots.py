@@ -52,6 +52,9 @@ ZMP_COLOR = "#6a3d9a"
 """The zero-moment point and the tip-over limit."""
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#bcbd22", "#e377c2", "#7f7f7f")
 """Joint colours, without the red kept for the limit and unrealizable points."""
+WIDE_PALETTE = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#9467bd", "#c5b0d5", "#8c564b",
+                "#c49c94", "#e377c2", "#f7b6d2", "#7f7f7f", "#c7c7c7", "#bcbd22", "#dbdb8d", "#17becf", "#9edae5")
+"""matplotlib's tab20 without its two reds: the joint colours of robots with more motors than PALETTE has."""
 
 
 # ---------------------------------------------------------------------------------------------------- public API
@@ -102,11 +105,24 @@ def _assumptions(result: Result) -> list[str]:
     links = ", ".join(f"{link.mass:g}" for link in robot.links)
     lengths = ", ".join(f"{link.length:g}" for link in robot.links)
     end = "incl. t = T" if task.include_end else "t_k = (k−1)T/m"
-    motors = ", ".join(sorted({f"{m.stall_torque:g} N·m / {m.no_load_speed:g} rad/s" for m in robot.arm_motors}))
     return [f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
             f"m = {task.grid} points ({end}); counted limits: {opts.counted}",
             f"links {lengths} m, {links} kg; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
-            f"arm motors {motors}"]
+            f"arm motors {_arm_motors(robot)}"]
+
+
+def _arm_motors(robot: Any) -> str:
+    """The arm motors in joint order: one entry if all are equal, else runs of equal motors by joint number."""
+    specs = [f"{m.stall_torque:g} N·m / {m.no_load_speed:g} rad/s" for m in robot.arm_motors]
+    if len(set(specs)) == 1:
+        return specs[0]
+    runs: list[tuple[int, int, str]] = []  # (first joint, last joint, motor), 1-based
+    for j, spec in enumerate(specs, start=1):
+        if runs and runs[-1][2] == spec:
+            runs[-1] = (runs[-1][0], j, spec)
+        else:
+            runs.append((j, j, spec))
+    return ", ".join(f"joint {a}: {spec}" if a == b else f"joints {a}–{b}: {spec}" for a, b, spec in runs)
 
 
 def _suptitle(fig: Figure, result: Result, what: str) -> None:
@@ -146,9 +162,22 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return runs
 
 
-def _shade_bad(ax: Axes, t: np.ndarray, bad: np.ndarray, *, label: bool = False) -> None:
-    """Shade the time spans of unrealizable points (half a grid step either side)."""
-    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+def _grid_step(result: Result) -> float:
+    """s between grid points; a one-point grid's point owns the whole duration T (t_k = (k−1)·T/m, m = 1)."""
+    t = result.motion.t
+    return float(t[1] - t[0]) if t.size > 1 else result.task.duration / max(result.task.grid, 1)
+
+
+def _time_span(result: Result) -> tuple[float, float]:
+    """The time axis: half a grid step either side of the grid; for one point, the motion's [0, T] padded."""
+    t, dt = result.motion.t, _grid_step(result)
+    if t.size > 1:
+        return float(t[0]) - dt / 2, float(t[-1]) + dt / 2
+    return float(t[0]) - 0.05 * dt, float(t[0]) + 1.05 * dt
+
+
+def _shade_bad(ax: Axes, t: np.ndarray, bad: np.ndarray, dt: float, *, label: bool = False) -> None:
+    """Shade the time spans of unrealizable points (half a grid step dt either side)."""
     for i, (a, b) in enumerate(_runs(bad)):
         ax.axvspan(t[a] - dt / 2, t[b] + dt / 2, color=UNREALIZABLE_COLOR, alpha=0.10, lw=0,
                    label="unrealizable points" if label and i == 0 else None)
@@ -171,14 +200,29 @@ def _k_axis(ax: Axes, t: np.ndarray) -> None:
     sec.tick_params(labelsize=8)
 
 
-def _time_limits(ax: Axes, t: np.ndarray) -> None:
-    if t.size > 1:
-        dt = float(t[1] - t[0])
-        ax.set_xlim(t[0] - dt / 2, t[-1] + dt / 2)
+def _time_limits(ax: Axes, result: Result) -> None:
+    ax.set_xlim(*_time_span(result))
 
 
-def _color(j: int) -> str:
-    return PALETTE[j % len(PALETTE)]
+def joint_colors(count: int) -> list[Any]:
+    """`count` distinct colours for the motors (arm joints 1..n, then the wheels), none of them the limit's red.
+
+    PALETTE up to 8 motors, WIDE_PALETTE up to 18; beyond that evenly spaced hues outside the red band,
+    alternately dark and light so that neighbours differ in two ways.
+    """
+    if count <= len(PALETTE):
+        return list(PALETTE[:count])
+    if count <= len(WIDE_PALETTE):
+        return list(WIDE_PALETTE[:count])
+    from matplotlib.colors import hsv_to_rgb
+
+    hues = np.linspace(0.06, 0.94, count)
+    return [tuple(hsv_to_rgb((h, 0.85, 0.6 if i % 2 else 0.95))) for i, h in enumerate(hues)]
+
+
+def _theta(i: int, *, rate: bool = False) -> str:
+    """mathtext for θ_i (or its rate): the subscript braced, so θ_10 is not typeset as θ₁0."""
+    return rf"$\dot\theta_{{{i}}}$" if rate else rf"$\theta_{{{i}}}$"
 
 
 def _joint_label(name: str) -> str:
@@ -307,7 +351,7 @@ def motion_figure(result: Result) -> Figure:
     fig = _figure(10.0, 7.4)
     ax = fig.add_subplot()
     cmap = mpl.colormaps["viridis"]
-    norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + 1.0)
+    norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + result.task.duration)
 
     lim = result.capacity.limiting
     show_limit = lim is not None and math.isfinite(result.capacity.m_load) and bool(drawable[lim.row])
@@ -402,6 +446,7 @@ def allowable_load_figure(result: Result) -> Figure:
     lim = cap.limiting
     any_counted = bool(cap.counted.any())
     finite_load = math.isfinite(cap.m_load)
+    colors = joint_colors(len(names))
 
     fig = _figure(9.0, 7.2)
     ax, axl = fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1.0])
@@ -422,10 +467,10 @@ def allowable_load_figure(result: Result) -> Figure:
         y = series(cap.allowable[:, j])
         style = ({"marker": "o", "ms": 2.8, "lw": 1.4, "label": _joint_label(name)} if cap.counted[j] else
                  {"lw": 1.0, "ls": "--", "alpha": 0.6, "label": f"{_joint_label(name)} (not counted)"})
-        ax.plot(t, y, color=_color(j), zorder=3, **style)
+        ax.plot(t, y, color=colors[j], zorder=3, **style)
         style.pop("label")
         style.pop("marker", None)
-        axl.plot(t, np.where(y > 0, y, np.nan), color=_color(j), zorder=3, **style)
+        axl.plot(t, np.where(y > 0, y, np.nan), color=colors[j], zorder=3, **style)
     for kind, label, color in (("tipover", "tip-over (min over the support edges)", ZMP_COLOR),
                                ("traction", "traction (min over the drive wheels)", "#b15928")):
         if kind not in cap.kinds:
@@ -451,8 +496,9 @@ def allowable_load_figure(result: Result) -> Figure:
     if lim is not None and finite_load:
         ax.plot(lim.t, cap.m_load, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
                 label=f"m_load = {_fmt_kg(cap.m_load)}", clip_on=False)
-        span = float(t[-1] - t[0]) if t.size > 1 else 1.0
-        right = lim.t > t[0] + 0.6 * span
+        x0, x1 = _time_span(result)  # place the box by the axis, which a one-point grid widens to [0, T]
+        span = x1 - x0
+        right = lim.t > x0 + 0.6 * span
         x_text = lim.t - 0.06 * span if right else lim.t + 0.06 * span
         y_text = cap.m_load + 0.3 * top if cap.m_load < 0.55 * top else cap.m_load - 0.3 * top
         head = f"m_load = {_fmt_kg(cap.m_load)}" if cap.realizable else "unrealizable: m_load = 0, first at"
@@ -470,8 +516,8 @@ def allowable_load_figure(result: Result) -> Figure:
         ax.axhline(m_min, color="0.3", ls="-.", lw=1.0, label=f"least load needed = {m_min:.3g} kg")
 
     if bad.any():
-        _shade_bad(ax, t, bad, label=True)
-        _shade_bad(axl, t, bad)
+        _shade_bad(ax, t, bad, _grid_step(result), label=True)
+        _shade_bad(axl, t, bad, _grid_step(result))
         cols = np.flatnonzero(cap.counted) if any_counted else np.arange(len(names))
         kk, jj = np.nonzero(cap.code[:, cols] != OK)
         ax.plot(t[kk], np.zeros(kk.size), "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.5, zorder=6, clip_on=False,
@@ -484,7 +530,7 @@ def allowable_load_figure(result: Result) -> Figure:
     ax.set_ylim(0, top)
     ax.set_ylabel(f"allowable load [kg]\n(axis clipped at {top:.4g} kg)")
     ax.legend(loc="best", framealpha=0.9, ncols=2 if len(names) > 4 else 1)
-    _time_limits(ax, t)
+    _time_limits(ax, result)
     _k_axis(ax, t)
     _mark_limit_time(ax, result)
 
@@ -516,11 +562,12 @@ def joints_figure(result: Result) -> Figure:
     a_rate = fig.add_subplot(gs[0, 1], sharex=a_ang)
     a_pos = fig.add_subplot(gs[1, 0], sharex=a_ang)
     a_vel = fig.add_subplot(gs[1, 1], sharex=a_ang)
-    labels = [r"$\theta_0$ (base heading)"] + [rf"$\theta_{i}$" for i in range(1, n + 1)]
+    labels = [r"$\theta_0$ (base heading)"] + [_theta(i) for i in range(1, n + 1)]
+    colors = joint_colors(n + 2)
     for i, label in enumerate(labels):
-        style = {"color": "0.2", "ls": "-", "lw": 2.0} if i == 0 else {"color": _color(i - 1)}
+        style = {"color": "0.2", "ls": "-", "lw": 2.0} if i == 0 else {"color": colors[i - 1]}
         a_ang.plot(t, np.degrees(q[:, 2 + i]), marker=".", ms=3.5, label=label, **style)
-        rate_label = r"$\dot\theta_0$" if i == 0 else rf"$\dot\theta_{i}$"
+        rate_label = _theta(i, rate=True)
         a_rate.plot(t, np.degrees(qd[:, 2 + i]), marker=".", ms=3.5, label=rate_label, **style)
     a_ang.set_ylabel("angle [deg]")
     a_ang.set_title("base heading and relative arm joint angles")
@@ -551,9 +598,9 @@ def joints_figure(result: Result) -> Figure:
 
     for ax in (a_ang, a_rate, a_pos, a_vel):
         if bad.any():
-            _shade_bad(ax, t, bad, label=ax is a_ang)
+            _shade_bad(ax, t, bad, _grid_step(result), label=ax is a_ang)
         _mark_limit_time(ax, result)
-        _time_limits(ax, t)
+        _time_limits(ax, result)
         ax.legend(loc="best", framealpha=0.9, ncols=2 if ax in (a_ang, a_rate) and n > 2 else 1)
     for ax in (a_pos, a_vel):
         ax.set_xlabel("time t [s]")
@@ -572,6 +619,7 @@ def torques_figure(result: Result) -> Figure:
     t = mot.t
     names = result.robot.joint_names()
     nj = len(names)
+    colors = joint_colors(nj)
     bad = _bad_points(result)
     lim = cap.limiting
     load = cap.m_load if math.isfinite(cap.m_load) else 0.0
@@ -589,7 +637,7 @@ def torques_figure(result: Result) -> Figure:
     for j, name in enumerate(names):
         ax = axes[j]
         counted = bool(cap.counted[j])
-        color = _color(j)
+        color = colors[j]
         ax.fill_between(t, lower[:, j], upper[:, j], color="0.5", alpha=0.12, lw=0,
                         label="motor band T−…T+ at the joint speed")
         ax.plot(t, upper[:, j], color="0.35", lw=1.0, label="T+ / T−")
@@ -609,7 +657,7 @@ def torques_figure(result: Result) -> Figure:
             ax.plot(lim.t, tau[lim.row, j], "*", ms=15, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=6,
                     label=f"{what} (k = {lim.k})")
         if bad.any():
-            _shade_bad(ax, t, bad, label=True)
+            _shade_bad(ax, t, bad, _grid_step(result), label=True)
             badj = (cap.code[:, j] != OK) & ok[:, 0]
             ax.plot(t[badj], tau[badj, j], "x", color=UNREALIZABLE_COLOR, ms=6, mew=1.4, zorder=5,
                     label="unrealizable here")
@@ -617,7 +665,7 @@ def torques_figure(result: Result) -> Figure:
         kind = "" if counted else " (not counted)"
         ax.set_title(_joint_label(name) + kind, color="black" if counted else "0.4")
         ax.set_ylabel("torque [N·m]")
-        _time_limits(ax, t)
+        _time_limits(ax, result)
         if j >= nj - ncols:  # the lowest panel of its column
             ax.set_xlabel("time t [s]")
             ax.tick_params(labelbottom=True)
