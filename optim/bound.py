@@ -1,11 +1,13 @@
 """The free-base bound: the same NLP with the redundancy variables free at every grid interval.
 
-One cubic B-spline coefficient per grid interval and variable (K = m − 1) with 3 extra constraint points per
-interval is as fine as the grid can resolve, so no smooth parameterised family on that grid can do better than
-this (up to local optima: it is warm-started from the family's optimum, so it is never below it).
+One cubic B-spline coefficient per grid interval and variable (K = m − 1, or the family's K if that is more) with 3
+extra constraint points per interval is as fine as the grid can resolve, so no smooth parameterised family on that
+grid can do better than this (up to local optima: it is warm-started from the family's optimum, refitted).
 """
 
 from __future__ import annotations
+
+import math
 
 from dlcc_sym.constraints import Redundancy
 from dlcc_sym.correction import PathCorrection, refit
@@ -18,8 +20,9 @@ from .nlp import OptimResult, OptimSettings, optimize
 
 def free_base_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
                     warm: OptimResult | None = None, *, between: int = 3, progress=None) -> OptimResult:
-    k = max(task.grid - 1, 1)
     base = warm.settings if warm is not None else OptimSettings()
+    # one coefficient per grid interval, and never fewer than the family it is warm-started from (a short grid)
+    k = max(task.grid - 1, base.coefficients if warm is not None else 1, 1)
     settings = OptimSettings(coefficients=k, free_end=base.free_end, bound=base.bound, substeps=base.substeps,
                              between=between, det_margin=base.det_margin, speed_margin=base.speed_margin,
                              max_between=max(between, base.max_between))
@@ -38,7 +41,8 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     qddot = J_a⁻¹ [Xddot_e(0); z; 0] is affine in z, so every limit's bands are too (at zero speed the motor band
     is T− = −T_s, T+ = T_s). The largest load coefficient C with every counted limit's rows (`limits.
     constraint_rows`: with the load C and without it) is a small programme in (z, C). Returns (bound in kg, the
-    capacity columns at their limit in the solution).
+    capacity columns at their limit in the solution); the bound is inf (and no column is named) where nothing
+    counted limits the load at t = 0.
     """
     import casadi as ca
     import numpy as np
@@ -67,7 +71,10 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     cap = 1e6 / options.trial_load
     sol = solver(x0=np.zeros(model.nx - 1), lbx=[-np.inf] * (model.nx - 2) + [0.0],
                  ubx=[np.inf] * (model.nx - 2) + [cap], lbg=-np.inf, ubg=0.0)
+    value = float(sol["x"][-1])
+    if value >= cap * (1 - 1e-9):
+        return math.inf, []  # the cap binds, not a limit: t = 0 bounds nothing (e.g. a path that starts unaccelerated)
     gv = np.asarray(sol["g"]).ravel()
     names = model.limits.columns
     active = sorted({rows.columns[i] for i, v in enumerate(gv) if abs(v) < 1e-6}, key=int)
-    return float(sol["x"][-1]) * options.trial_load, [names[j] for j in active]
+    return value * options.trial_load, [names[j] for j in active]

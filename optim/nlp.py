@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -23,6 +24,8 @@ from dlcc_sym.evaluate import Options, Result, evaluate, get_model, limit_values
 from dlcc_sym.limits import constraint_rows
 from dlcc_sym.robot import Robot
 from dlcc_sym.trajectory import Task, start_configuration
+
+from .end_pose import singular_end
 
 
 class OptimError(DlccError):
@@ -40,11 +43,11 @@ class OptimSettings:
     between : extra constraint points inside every grid interval (0: constraints at the grid points only).
     det_margin : lower bound on J_a's Hadamard ratio |det| / product of row norms.
     speed_margin : speeds are kept within (1 − speed_margin)·w_nl at the constraint points, so that the speed
-        between them (checked on the 10x finer grid) does not pass the no-load speed.
+        between them (checked on the 10x grid, `fine_task`) does not pass the no-load speed.
     starts : number of IPOPT runs: the straight line first, then random starts (seeded).
     seed : seed of the random starts.
     vary : the redundancy variables that get a correction (by label, e.g. ("beta",)); None: all of them.
-    max_drop : largest accepted relative loss of m_load from the optimiser's grid to the 10x finer grid.
+    max_drop : largest accepted relative loss of m_load from the optimiser's grid to its 10x grid.
     max_between : the most constraint points per interval the refinement goes to.
     max_iter : IPOPT iteration limit.
     max_seconds : IPOPT wall-time limit per run, s.
@@ -82,7 +85,8 @@ class OptimResult:
     """The optimum and its checks.
 
     m_load_nlp : kg, the NLP's optimal load. coefficients : (r, K). fixed : the straight-line evaluation.
-    optimised : the ordinary evaluator on the optimiser's grid; fine : the same on a 10x finer grid.
+    optimised : the ordinary evaluator on the optimiser's grid; fine : the same on that grid's 10x grid
+    (`fine_task`).
     """
 
     settings: OptimSettings
@@ -96,7 +100,7 @@ class OptimResult:
     iterations: list[int]
     history: list[tuple[int, float, str]] = field(default_factory=list)
     refinements: list[tuple[int, float, float]] = field(default_factory=list)
-    """(between, m_load on the optimiser's grid, m_load on the 10x grid) for every solve of the refinement."""
+    """(between, m_load on the optimiser's grid, m_load on its 10x grid) for every solve of the refinement."""
 
     @property
     def m_load(self) -> float:
@@ -109,8 +113,36 @@ class OptimResult:
 
     @property
     def fine_drop(self) -> float:
-        """Relative drop of m_load from the optimiser's grid to the 10x finer grid."""
+        """Relative drop of m_load from the optimiser's grid to its 10x grid."""
         return 1 - self.fine.m_load / self.optimised.m_load if self.optimised.m_load > 0 else 0.0
+
+
+NO_LOAD_MARGIN = 1e-7
+"""The no-load band is kept this far (per stall torque) inside its limits. Outside it the evaluator calls a point
+unrealizable (m_load 0, a cliff), and an optimum that rests on it — within IPOPT's tolerance and the NLP's own
+discretisation, ~1e-9 — was rejected: the free-base bound of examples/three_link.toml (-K 6 --fixed-end) fell back
+to the straight line that way. The band with the load needs no margin: there a violation only lowers m_load."""
+
+FINE_FACTOR = 10
+"""The "10x grid" of a grid: `fine_task`."""
+
+
+def fine_task(task: Task) -> Task:
+    """The 10x grid of `task`'s grid: the same time span and end convention, 10x as many intervals.
+
+    The one definition of "the 10x grid" in the optimiser and its report. Without t = T (t_k = (k−1)·T/m) that is
+    10·m points; with t = T included ((m − 1) intervals) it is 10·(m − 1) + 1 points. Either way every point of
+    the grid is a point of its 10x grid, and the spacing is a tenth.
+    """
+    if task.include_end:
+        return dataclasses.replace(task, grid=(task.grid - 1) * FINE_FACTOR + 1)
+    return dataclasses.replace(task, grid=task.grid * FINE_FACTOR)
+
+
+def det_margin(settings: OptimSettings, start_ratio: float) -> float:
+    """The NLP's lower bound on J_a's Hadamard ratio: the settings', or half the start pose's if that is lower
+    (the start pose is fixed: a margin above its own ratio would make every resolution infeasible)."""
+    return min(settings.det_margin, 0.5 * start_ratio)
 
 
 def optimiser_task(task: Task, settings: OptimSettings) -> Task:
@@ -140,9 +172,7 @@ class LoadNLP:
         self.r, self.k = model.nx - 2, settings.coefficients
         p = ca.DM(robot.parameter_vector())
         self.q0 = start_configuration(model, robot.parameter_vector(), self.task)
-        start_ratio = float(model.kinematics(self.q0, robot.parameter_vector())[7])
-        # the start pose is fixed: a margin above its own ratio would make every resolution infeasible
-        self.det_margin = min(settings.det_margin, 0.5 * start_ratio)
+        self.det_margin = det_margin(settings, float(model.kinematics(self.q0, robot.parameter_vector())[7]))
         self.times = times = self.task.times()
         npts, nq, sub = len(times), model.nq, settings.substeps
         w = ca.DM(self.task.waypoint_matrix())
@@ -172,6 +202,8 @@ class LoadNLP:
         gate_lb = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_lb), symbols, values))).ravel()
         gate_ub = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_ub), symbols, values))).ravel()
         n_load = len(rows.load)
+        # the rows without the load (they do not depend on it) are kept NO_LOAD_MARGIN inside their band
+        load_ub = np.array([0.0 if ca.depends_on(row, m_sym) else -NO_LOAD_MARGIN for row in rows.load])
         det_fn = ca.Function("det_ratio", [model.q], [ca.substitute(model.det_ratio, model.params.p, p)])
 
         c = ca.SX.sym("coef", self.r, self.k)
@@ -210,7 +242,7 @@ class LoadNLP:
         x = ca.vertcat(ca.vec(c), load, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
         self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
                                    np.tile(gate_lb, npts), self.det_margin * np.ones(g_det.numel())])
-        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.zeros(g_tau.numel()),
+        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.tile(load_ub, npts),
                                    np.tile(gate_ub, npts), np.inf * np.ones(g_det.numel())])
         ncoef = self.r * self.k
         rest = x.numel() - ncoef - 1
@@ -260,15 +292,34 @@ class LoadNLP:
         rest = np.asarray(self._guess(c0)).ravel()
         return np.concatenate([c0.ravel(order="F"), [load0], rest])
 
-    def solve(self, c0: np.ndarray, load0: float) -> tuple[np.ndarray, float, str, int, float]:
+    def solve(self, c0: np.ndarray, load0: float) -> Solve:
         x0 = self.initial_guess(c0, load0)
         start = time.perf_counter()
         sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         seconds = time.perf_counter() - start
         stats = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
+        g = np.asarray(sol["g"]).ravel()
+        violation = float(np.max(np.concatenate([[0.0], self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx])))
         c = x[: self.r * self.k].reshape((self.r, self.k), order="F")
-        return c, float(x[self.r * self.k]), str(stats["return_status"]), int(stats["iter_count"]), seconds
+        return Solve(c, float(x[self.r * self.k]), str(stats["return_status"]), int(stats["iter_count"]), seconds,
+                     violation)
+
+
+class Solve(NamedTuple):
+    """One IPOPT run: its last iterate (c, load in kg), status, iterations, wall time in s, and the iterate's
+    largest constraint violation (scaled units: torques per stall torque, speeds per no-load speed)."""
+
+    c: np.ndarray
+    load: float
+    status: str
+    iterations: int
+    seconds: float
+    violation: float
+
+    @property
+    def converged(self) -> bool:
+        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def evaluate_with(robot: Robot, task: Task, redundancy: Redundancy, options: Options, coefficients: np.ndarray,
@@ -312,11 +363,12 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
 
 def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
                    warm: np.ndarray | None, progress) -> OptimResult:
-    nlp = LoadNLP(robot, task, redundancy, options, settings)
-    grid_task = nlp.task
-    fine_task = dataclasses.replace(grid_task, grid=(grid_task.grid - 1) * 10 + 1)
-    zero = np.zeros((nlp.r, nlp.k))
+    grid_task = optimiser_task(task, settings)
+    zero = np.zeros((len(task.waypoints[0]) - 2, settings.coefficients))
     fixed = evaluate_with(robot, grid_task, redundancy, options, zero, name="fixed")
+    if not settings.free_end:
+        _check_fixed_end(robot, grid_task, redundancy, settings, fixed, progress)
+    nlp = LoadNLP(robot, task, redundancy, options, settings)
     rng = np.random.default_rng(settings.seed)
     best: tuple[float, np.ndarray, float] | None = None
     seconds, statuses, iters, history = [], [], [], []
@@ -326,19 +378,19 @@ def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Op
         else:
             c0 = rng.uniform(-0.3, 0.3, zero.shape) * settings.bound * nlp.varied[:, None]
         load0 = fixed.m_load if i == 0 and np.isfinite(fixed.m_load) else 0.0
-        c, load, status, it, sec = nlp.solve(c0, load0)
-        seconds.append(sec)
-        statuses.append(status)
-        iters.append(it)
-        ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        evaluated = evaluate_with(robot, grid_task, redundancy, options, c, name="optimised") if ok else None
+        run = nlp.solve(c0, load0)
+        seconds.append(run.seconds)
+        statuses.append(run.status)
+        iters.append(run.iterations)
+        evaluated = evaluate_with(robot, grid_task, redundancy, options, run.c, name="optimised") \
+            if run.converged else None
         checked = evaluated.m_load if evaluated is not None else 0.0
-        history.append((i + 1, checked, status))
+        history.append((i + 1, checked, run.status))
         if progress:
-            progress(f"start {i + 1}/{settings.starts}: {status}, {it} iterations, {sec:.2f} s, "
-                     f"m_load {load:.4f} kg (evaluator {checked:.4f} kg)")
+            progress(f"start {i + 1}/{settings.starts}: {run.status}, {run.iterations} iterations, "
+                     f"{run.seconds:.2f} s, {_outcome(run, evaluated)}")
         if evaluated is not None and (best is None or checked > best[0].m_load):
-            best = (evaluated, c, load)
+            best = (evaluated, run.c, run.load)
     if best is None and fixed.m_load > 0:
         # no run converged, but the straight line (c = 0) is itself a member of the family: report it
         best = (fixed, zero, fixed.m_load)
@@ -351,11 +403,33 @@ def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Op
         # never worse than the start: the straight line is itself a member of the family (c = 0)
         optimised, c, load = fixed, zero, fixed.m_load
     optimised = dataclasses.replace(optimised, name="optimised")
-    fine = evaluate_with(robot, fine_task, redundancy, options, c, name="optimised_fine")
+    fine = evaluate_with(robot, fine_task(grid_task), redundancy, options, c, name="optimised_fine")
     return OptimResult(settings, c, load, fixed, optimised, fine, seconds, statuses, iters, history)
+
+
+def _outcome(run: Solve, evaluated: Result | None) -> str:
+    """The progress line's verdict on one IPOPT run: the NLP's load beside the ordinary evaluator's, or why the
+    evaluator was not asked (an unconverged iterate violates the NLP's own constraints: its load means nothing)."""
+    if evaluated is None:
+        return (f"not converged: the last iterate (m_load {run.load:.4f} kg) violates the constraints by "
+                f"{run.violation:.1e}, not evaluated")
+    why = "" if evaluated.m_load > 0 else f": {evaluated.capacity.status}"
+    return f"m_load {run.load:.4f} kg (evaluator {evaluated.m_load:.4f} kg{why})"
+
+
+def _check_fixed_end(robot: Robot, grid_task: Task, redundancy: Redundancy, settings: OptimSettings, fixed: Result,
+                     progress) -> None:
+    """Raise OptimError before any IPOPT run if no fixed end pose can meet the NLP's singularity margin."""
+    model = get_model(structure_of(robot, grid_task, redundancy))
+    p = robot.parameter_vector()
+    q0 = start_configuration(model, p, grid_task)
+    margin = det_margin(settings, float(model.kinematics(q0, p)[7]))
+    why = singular_end(model, p, np.asarray(grid_task.waypoints[-1]), fixed.motion.q[-1], margin, progress)
+    if why is not None:
+        raise OptimError(why)
 
 
 def _infeasible_message(fixed: Result, statuses: list[str]) -> str:
     why = fixed.capacity.status
-    return (f"no resolution in this family keeps every counted motor within its limits (IPOPT: "
+    return (f"IPOPT found no resolution in this family that keeps every counted motor within its limits ("
             f"{', '.join(sorted(set(statuses)))}); the straight-line resolution is {why}")

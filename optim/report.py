@@ -3,7 +3,6 @@ reports/optim.md, reports/optim/results.json and figures."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -18,7 +17,7 @@ from dlcc_sym.presets import Case
 from dlcc_sym.report import result_dict
 
 from .bound import free_base_bound, start_bound
-from .nlp import OptimResult, OptimSettings, optimize
+from .nlp import OptimResult, OptimSettings, fine_task, optimize
 from .search import SearchResult, random_search
 
 
@@ -32,7 +31,8 @@ class CaseStudy:
     search: SearchResult | None = None
     search_k: int = 0
     seconds: float = 0.0
-    start_bound: float = math.nan
+    start_bound: float | None = None
+    """kg; inf where t = 0 limits nothing; None if not computed (`bound=False`, `--no-bound`)."""
     start_active: list[str] = field(default_factory=list)
     fixed_fine_grid: Result | None = None
 
@@ -43,12 +43,15 @@ class CaseStudy:
 
 def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, bound: bool = True,
           search_evaluations: int = 0, progress=None) -> CaseStudy:
+    """The fixed resolution, the optimised family members (one per K) and, with `bound`, the free-base bound and
+    the start bound."""
     start = time.perf_counter()
     fixed = evaluate(case.robot, case.task, case.redundancy, options, name=f"{case.name}_fixed")
     s = CaseStudy(case, options, fixed)
-    s.fixed_fine_grid = evaluate(case.robot, dataclasses.replace(case.task, grid=case.task.grid * 10),
-                                 case.redundancy, options, name=f"{case.name}_fixed_fine")
-    s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
+    s.fixed_fine_grid = evaluate(case.robot, fine_task(case.task), case.redundancy, options,
+                                 name=f"{case.name}_fixed_fine")
+    if bound:
+        s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
     for k in ks:
         settings = OptimSettings(**{**asdict(base), "coefficients": k})
         if progress:
@@ -115,8 +118,10 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
         " if that is lower), at the points of the optimiser's grid: the task's grid"
         f" ({', '.join(map(str, grids))} points) spread over [0, T] with the end point t = T included and"
         f" {base.between} constraint point(s) inside every interval (more where the 10x check asks for it).",
-        "Each optimum is re-evaluated by the ordinary evaluator (RK4, step ≤ T/1000) on the optimiser's grid and on a"
-        " 10x finer grid.",
+        "Each optimum is re-evaluated by the ordinary evaluator (RK4, step ≤ T/1000) on the optimiser's grid and on"
+        " its 10x grid. The **10x grid** of a grid (`optim.nlp.fine_task`) spans the same times with ten times as"
+        " many intervals and holds every point of the grid: for the fixed rows that of the task's grid, for the"
+        " optimised rows that of the optimiser's grid (constraint points included).",
         "",
         "The **start bound** is rigorous: at t = 0 every resolution that keeps the start pose has the robot at rest",
         "with the path's end-effector acceleration; only the redundancy variables' acceleration is free, the torques",
@@ -131,7 +136,7 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
         lines += [
             f"## {c.name}: {c.redundancy.name}",
             "",
-            "| resolution | m_load [kg] | on the 10x grid [kg] | drop | NLP − evaluator [kg] | IPOPT |",
+            "| resolution | m_load [kg] | on its 10x grid [kg] | drop | NLP − evaluator [kg] | IPOPT |",
             "|---|---:|---:|---:|---:|---|",
             f"| fixed (straight line), the task's grid | {s.fixed_paper_grid.m_load:.3f} |"
             f" {s.fixed_fine_grid.m_load:.3f} | {100 * _drop(s.fixed_paper_grid, s.fixed_fine_grid):.2f} % | | |",
@@ -148,16 +153,13 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
                          f" (between = {b.settings.between}) |"
                          f" {b.m_load:.3f} | {b.fine.m_load:.3f} | {100 * b.fine_drop:.2f} % | {b.agreement:.1e} |"
                          f" {_ipopt_line(b)} |")
-        lines.append(f"| **start bound** (t = 0, any resolution keeping the start pose) | {s.start_bound:.3f} |"
+        lines.append(f"| **start bound** (t = 0, any resolution keeping the start pose) | {_kg(s.start_bound)} |"
                      " | | | |")
         best = s.best
         lines += ["", f"Best family member: K = {best.settings.coefficients}, {best.m_load:.3f} kg"
                       f" ({best.m_load / s.fixed_paper_grid.m_load:.2f}x the fixed resolution on the task's grid,"
-                      f" {best.m_load / max(s.fixed_fine_grid.m_load, 1e-300):.2f}x on the 10x grid)."
-                      f" The start bound is {s.start_bound:.3f} kg with {', '.join(s.start_active) or 'no motor'} at"
-                      " the limit" + (": the optimum reaches it, so no resolution that keeps the start pose carries"
-                                      " more." if best.m_load >= s.start_bound * (1 - 1e-6) else
-                                      "; the optimum is limited later in the motion.")]
+                      f" {best.m_load / max(s.fixed_fine_grid.m_load, 1e-300):.2f}x the fixed one on the task's 10x"
+                      f" grid). {_start_bound_sentence(s)}"]
         if s.bound is not None:
             gap = 1 - best.m_load / s.bound.m_load
             lines.append(f"It is within {100 * gap:.2f} % of the free-base bound {s.bound.m_load:.3f} kg"
@@ -167,9 +169,11 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
             lines.append(f"Derivative-free (1+λ) search over the same K = {s.search_k} coefficients:"
                          f" {s.search.m_load:.3f} kg after {s.search.evaluations} evaluations in"
                          f" {s.search.seconds:.1f} s, against IPOPT's {same.m_load:.3f} kg in {_ipopt_line(same)}.")
-        lines += ["", "Where the optimum is limited (smallest allowable load per counted motor on the 10x grid):", "",
-                  "| motor | smallest allowable load [kg] | at t [s] |", "|---|---:|---:|"]
         ref = s.bound if s.bound is not None else best
+        which = ("the free-base optimum" if s.bound is not None else
+                 f"the best family member (K = {ref.settings.coefficients})")
+        lines += ["", f"Where {which} is limited (smallest allowable load per counted motor on its 10x grid):", "",
+                  "| motor | smallest allowable load [kg] | at t [s] |", "|---|---:|---:|"]
         for name, kg, t in _limits(ref.fine):
             lines.append(f"| {name} | {kg:.3f} | {t:.3f} |")
         lines += ["", f"![before/after](optim/{c.name}_compare.png)",
@@ -177,6 +181,25 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
                   f"![optimised torques](optim/{c.name}_optimised_torques.png)", ""]
     lines += _targets(studies)
     return "\n".join(lines) + "\n"
+
+
+def _kg(bound: float | None) -> str:
+    """A start bound for the tables: kg, "inf" where t = 0 limits nothing, "-" where it was not computed."""
+    if bound is None:
+        return "-"
+    return f"{bound:.3f}" if math.isfinite(bound) else "inf"
+
+
+def _start_bound_sentence(s: CaseStudy) -> str:
+    if s.start_bound is None:
+        return "The start bound was not computed (--no-bound)."
+    if not math.isfinite(s.start_bound):
+        return ("The start bound is inf: no counted motor limits the load at t = 0 (the path starts without"
+                " acceleration), so it bounds nothing.")
+    reached = s.best.m_load >= s.start_bound * (1 - 1e-6)
+    return (f"The start bound is {s.start_bound:.3f} kg with {', '.join(s.start_active) or 'no motor'} at the limit"
+            + (": the optimum reaches it, so no resolution that keeps the start pose carries more." if reached else
+               "; the optimum is limited later in the motion."))
 
 
 def _targets(studies: list[CaseStudy]) -> list[str]:
@@ -190,13 +213,16 @@ def _targets(studies: list[CaseStudy]) -> list[str]:
                  f" straight at t = T): on the 10x grid the better fixed case carries {fine_fixed:.3f} kg, against"
                  f" which the best optimum is {best.best.m_load / max(fine_fixed, 1e-300):.2f}x.")
     top = max(studies, key=lambda s: s.best.m_load)
-    if top.start_bound < 2 * better_fixed:
+    if top.start_bound is None:
+        lines.append("- The start bound was not computed (--no-bound).")
+    elif top.start_bound < 2 * better_fixed:
+        reached = top.best.m_load >= top.start_bound * (1 - 1e-6)
         lines.append(f"- 2x the task-grid value is out of reach for any resolution that keeps the start pose:"
                      f" {top.case.name}'s start bound is {top.start_bound:.3f} kg"
                      f" ({', '.join(top.start_active)} at their limits at t = 0), and its optimum"
-                     f" {top.best.m_load:.3f} kg reaches it.")
+                     f" {top.best.m_load:.3f} kg {'reaches it' if reached else 'is below it'}.")
     else:
-        lines.append(f"- The start bound {top.start_bound:.3f} kg does not rule out 2x.")
+        lines.append(f"- The start bound {_kg(top.start_bound)} kg does not rule out 2x.")
     worst_drop = max(r.fine_drop for s in studies for r in s.families)
     worst_agree = max(r.agreement / max(r.m_load, 1e-300) for s in studies for r in s.families)
     slow = max(sum(r.solve_seconds) for s in studies for r in s.families)
@@ -207,38 +233,62 @@ def _targets(studies: list[CaseStudy]) -> list[str]:
     return lines
 
 
+COMPARE_CUT = 4.0
+"""The comparison figure's allowable-load axis ends at this multiple of the largest m_load it shows."""
+
+
+def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotlib is imported lazily)
+    """The straight line against the best family member (the table's "optimised"), and the free-base bound if
+    computed: base paths with arm snapshots, and the allowable load along the trajectory, all three on the best
+    member's optimiser grid (the straight line is evaluated there too)."""
+    from dlcc_sym.plots import _figure, positions
+
+    best = s.best
+    curves = [(best.fixed, "--", "#7f7f7f", "straight line"),
+              (best.optimised, "-", "#1f77b4", f"optimised, K = {best.settings.coefficients}")]
+    if s.bound is not None:
+        curves.append((s.bound.optimised, ":", "#2ca02c", f"free base, K = {s.bound.settings.coefficients}"))
+    cut = COMPARE_CUT * max(max(res.m_load for res, *_ in curves), 1.0)
+    fig = _figure(12, 5)
+    ax1, ax2 = fig.subplots(1, 2)
+    for res, style, _, label in curves[:2]:
+        pos = positions(res)
+        ax1.plot(pos["mount"][:, 0], pos["mount"][:, 1], style, color="#1f77b4", label=f"F, {label}")
+        ax1.plot(pos["centre"][:, 0], pos["centre"][:, 1], style, color="#8c564b", label=f"G, {label}")
+        for k in np.linspace(0, len(res.motion.t) - 1, 5).astype(int):
+            j = pos["joints"][k]
+            ax1.plot(j[:, 0], j[:, 1], style, color="#7f7f7f", lw=1.5, alpha=0.8)
+    ax1.plot(pos["joints"][:, -1, 0], pos["joints"][:, -1, 1], "k-", lw=2, label="end effector")
+    for res, style, color, label in curves:
+        # above the cut (or unbounded) the curve is drawn just past the top edge, so it visibly leaves the axis
+        ax2.plot(res.motion.t, np.minimum(res.capacity.allowable_min, 1.05 * cut), style, color=color,
+                 label=f"{label}: m_load {res.m_load:.3f} kg")
+        ax2.axhline(res.m_load, ls=":", lw=0.8, color=color)
+    ax2.set_ylim(0, cut)
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("x [m]")
+    ax1.set_ylabel("y [m]")
+    ax1.legend(fontsize=8)
+    ax1.set_title("base path and arm snapshots: straight line vs optimised")
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("allowable load, min over counted motors [kg]")
+    ax2.set_title("allowable load along the trajectory")
+    ax2.text(0.5, 0.98, f"axis cut at {cut:.4g} kg = {COMPARE_CUT:g}x the largest m_load:\ncurves that leave the top"
+             " allow more there", transform=ax2.transAxes, ha="center", va="top", fontsize=8,
+             bbox={"fc": "white", "ec": "0.7", "alpha": 0.9})
+    ax2.legend(fontsize=8)
+    fig.suptitle(f"{s.case.name}: {s.case.redundancy.name}, straight line vs optimised"
+                 f" ({s.options.counted} counted)")
+    return fig
+
+
 def _compare_figure(s: CaseStudy, path: Path) -> None:
     import matplotlib
 
-    from dlcc_sym.plots import STYLE, _figure, _save, positions
+    from dlcc_sym.plots import STYLE, _save
 
-    best = s.bound if s.bound is not None else s.best
-    before, after = s.families[0].fixed, best.optimised
     with matplotlib.rc_context(STYLE):
-        fig = _figure(12, 5)
-        ax1, ax2 = fig.subplots(1, 2)
-        for res, style, label in ((before, "--", "straight line"), (after, "-", "optimised")):
-            pos = positions(res)
-            ax1.plot(pos["mount"][:, 0], pos["mount"][:, 1], style, color="#1f77b4", label=f"F, {label}")
-            ax1.plot(pos["centre"][:, 0], pos["centre"][:, 1], style, color="#8c564b", label=f"G, {label}")
-            for k in np.linspace(0, len(res.motion.t) - 1, 5).astype(int):
-                j = pos["joints"][k]
-                ax1.plot(j[:, 0], j[:, 1], style, color="#7f7f7f", lw=1.5, alpha=0.8)
-            ax2.plot(res.motion.t, np.minimum(res.capacity.allowable_min, 4 * max(after.m_load, 1)), style,
-                     label=f"{label}: m_load {res.m_load:.2f} kg")
-            ax2.axhline(res.m_load, ls=":", color="#d62728")
-        ax1.plot(pos["joints"][:, -1, 0], pos["joints"][:, -1, 1], "k-", lw=2, label="end effector")
-        ax1.set_aspect("equal")
-        ax1.set_xlabel("x [m]")
-        ax1.set_ylabel("y [m]")
-        ax1.legend(fontsize=8)
-        ax1.set_title("base path and arm snapshots")
-        ax2.set_xlabel("t [s]")
-        ax2.set_ylabel("allowable load, min over counted motors [kg]")
-        ax2.set_title("allowable load along the trajectory")
-        ax2.legend(fontsize=8)
-        fig.suptitle(f"{s.case.name}: {s.case.redundancy.name}, straight line vs optimised (arm + wheels counted)")
-        _save(fig, path)
+        _save(compare_figure(s), path)
 
 
 def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bool = True,
@@ -252,8 +302,11 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
             "family": s.case.redundancy.name,
             "fixed_paper_grid": result_dict(s.fixed_paper_grid),
             "fixed_fine_grid_m_load_kg": s.fixed_fine_grid.m_load if s.fixed_fine_grid else None,
-            "start_bound_kg": s.start_bound,
+            "start_bound_kg": (None if s.start_bound is None else s.start_bound if math.isfinite(s.start_bound)
+                               else "inf"),
             "start_bound_active": s.start_active,
+            "start_bound_note": ("not computed (--no-bound)" if s.start_bound is None else
+                                 None if math.isfinite(s.start_bound) else "no counted motor limits the load at t = 0"),
             "optimised": [_optim_dict(r) for r in s.families],
             "free_base_bound": None if s.bound is None else _optim_dict(s.bound),
             "search": None if s.search is None else {"coefficients_per_variable": s.search_k,
@@ -269,8 +322,7 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
         from dlcc_sym.plots import case_figures
 
         for s in studies:
-            best = s.bound if s.bound is not None else s.best
-            res = best.optimised
+            res = s.best.optimised  # the table's "optimised": the best family member, not the free-base bound
             res = Result(f"{s.case.name}_optimised", res.robot, res.task, res.redundancy, res.options, res.motion,
                          res.torques, res.capacity)
             written += case_figures(res, folder)
@@ -309,8 +361,8 @@ def table(studies: list[CaseStudy]) -> str:
         best = s.best
         bound = f"{s.bound.m_load:>11.3f}" if s.bound is not None else f"{'-':>11}"
         rows.append(f"{s.case.name:<{w}} {s.case.redundancy.name:<{f}} {s.fixed_paper_grid.m_load:>11.3f}"
-                    f" {best.m_load:>15.3f} {best.settings.coefficients:>3} {bound} {s.start_bound:>12.3f}")
+                    f" {best.m_load:>15.3f} {best.settings.coefficients:>3} {bound} {_kg(s.start_bound):>12}")
     return "\n".join(rows)
 
 
-__all__ = ["CaseStudy", "study", "table", "write"]
+__all__ = ["CaseStudy", "compare_figure", "study", "table", "write"]

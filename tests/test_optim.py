@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import three_link_case
 
 from dlcc_sym import Options, ParameterError, Task, evaluate
 from dlcc_sym.correction import PathCorrection, refit
 from optim.nlp import OptimError, OptimSettings, optimize
 
 WHEELS = Options(counted="arm+wheels")
+EXAMPLES = Path(__file__).parents[1] / "examples"
 
 
 def test_correction_keeps_start_and_rests_at_both_ends():
@@ -135,6 +139,13 @@ def test_optimize_command_writes_its_report(tmp_path, capsys):
     assert rc == 0 and "case2" in out
     doc = json.loads((tmp_path / "optim" / "results.json").read_text())
     (case,) = doc["cases"]
+    # --no-bound: neither bound is computed, and neither the table nor the JSON pretends otherwise
+    lines = out.splitlines()
+    i = next(i for i, line in enumerate(lines) if line.startswith("case "))
+    head, row = lines[i], lines[i + 2]
+    assert head.split()[-2:] == ["start", "bound"] and row.split()[-2:] == ["-", "-"]
+    assert case["start_bound_kg"] is None and "not computed" in case["start_bound_note"]
+    assert case["free_base_bound"] is None
     best = case["optimised"][0]
     assert best["m_load_kg"] >= case["fixed_paper_grid"]["m_load_kg"] * 0.999
     assert len(best["coefficients"]) == 2 and len(best["coefficients"][0]) == 2
@@ -214,3 +225,164 @@ def test_tipover_rows_reach_the_nlp_and_the_start_bound(cases):
     # the evaluator confirms that the tip-over limit is respected along the optimised path
     tipover = best.optimised.capacity.allowable_of("tipover")
     assert np.all(tipover >= best.m_load * (1 - 1e-9))
+
+
+# ---------------------------------------------------------------------------------------------------- fixed end
+def test_singular_fixed_end_is_one_line_before_any_ipopt_run(monkeypatch, capsys, tmp_path):
+    """Case 1 ends with the arm straight (|E − F| = l1 + l2 at t = T). With --fixed-end that pose is fixed but for
+    the heading, which cannot help: the command must say so at once, not after IPOPT's 120 s time limit."""
+    import time
+
+    import optim.nlp
+    from dlcc_sym.cli import main
+
+    def no_nlp(*args, **kwargs):
+        raise AssertionError("the NLP was built: the singular end was not detected first")
+
+    monkeypatch.setattr(optim.nlp, "LoadNLP", no_nlp)
+    start = time.perf_counter()
+    rc = main(["optimize", str(EXAMPLES / "paper_case1.toml"), "-K", "4", "--fixed-end", "--no-plots", "--out",
+               str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and time.perf_counter() - start < 30
+    assert err[-1].startswith("dlcc: error: --fixed-end:") and "heading" in err[-1] and "straight" in err[-1]
+    assert "Traceback" not in "\n".join(err)
+
+
+def test_fixed_end_singularity_is_judged_over_the_free_heading(cases):
+    """What a fixed end leaves free is the heading. Where the family's task vector does not see the base turn
+    about F (base_position, elbow_and_tool_angle), J_a's ratio is the same at every heading of the end pose (the
+    proof in optim.end_pose): Case 1's straight arm is singular whatever the heading, and is reported. Where the
+    task vector does see it (θ1 measured from the base), the ratio moves with the heading: a straight line that
+    ends singular is then not reported as hopeless."""
+    from dlcc_sym import BasePosition, JointAngles, Redundancy
+    from dlcc_sym.evaluate import get_model, structure_of
+    from optim.end_pose import singular_end, turn_direction, turn_invariant
+
+    for name in ("case1", "case2"):
+        c = cases[name]
+        task = dataclasses.replace(c.task, include_end=True)
+        model = get_model(structure_of(c.robot, task, c.redundancy))
+        p = c.robot.parameter_vector()
+        end = evaluate(c.robot, task, c.redundancy).motion.q[-1]
+        x_end = np.asarray(task.waypoints[-1])
+        assert turn_invariant(model, p)
+        base = model.kinematics(end, p)
+        for s in np.linspace(-math.pi, math.pi, 13):  # the base turned about F, the arm held in place
+            turned = model.kinematics(end + s * turn_direction(model.nq), p)
+            assert np.allclose(np.asarray(turned[0]), np.asarray(base[0]), atol=1e-12)  # the same end task vector
+            assert float(turned[7]) == pytest.approx(float(base[7]), rel=1e-9, abs=1e-15)  # the same J_a ratio
+        why = singular_end(model, p, x_end, end, 0.02)
+        assert (why is not None) == (name == "case1")
+
+    # 3 links, F and θ1 prescribed; at the end link 1 points away from the tip and links 2–3 come back straight
+    # (θ2 = π, θ3 = 0): at that heading the tip is at the full reach of links 2–3 from joint 2, at others it is not
+    robot, _, _ = three_link_case()
+    red = Redundancy(BasePosition(), JointAngles((1,)))
+    probe = Task(waypoints=((0.0,) * 5, (1.0,) * 5), durations=(2.0,))
+    model = get_model(structure_of(robot, probe, red))
+    p = robot.parameter_vector()
+    end = np.array([0.0, 0.0, 0.0, 0.0, math.pi, 0.0])
+    x_end = np.asarray(model.kinematics(end, p)[0]).ravel()
+    assert not turn_invariant(model, p)
+    assert float(model.kinematics(end, p)[7]) < 1e-6
+    notes = []
+    assert singular_end(model, p, x_end, end, 0.02, notes.append) is None
+    assert len(notes) == 1 and "turn the base" in notes[0]
+
+
+def test_an_unconverged_run_is_not_reported_as_checked(cases):
+    """IPOPT stopped early: its last iterate violates the NLP's constraints, so its load is no result and the
+    evaluator was never asked. The progress line used to print "m_load 1.6108 kg (evaluator 0.0000 kg)", as if
+    the two disagreed."""
+    c = cases["case2"]
+    lines: list[str] = []
+    res = optimize(c.robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=2, between=0, max_iter=2,
+                                                                        max_drop=1.0), progress=lines.append)
+    (run,) = [line for line in lines if line.startswith("start 1/1")]
+    assert "Maximum_Iterations_Exceeded" in run
+    assert "evaluator" not in run and "not converged" in run and "not evaluated" in run
+    violation = float(re.search(r"violates the constraints by ([\d.e+-]+)", run).group(1))
+    assert violation > 1e-10  # the NLP's own constraint tolerance: this iterate is not feasible
+    assert res.m_load == res.fixed.m_load  # and the straight line is kept
+
+
+def test_an_optimum_on_the_no_load_limit_stays_realizable_without_load(cases):
+    """The NLP promises every load in [0, m] (the band with the load and without it). Where the optimum rests on
+    the no-load limit, IPOPT's tolerance (~1e-10) used to leave the no-load torque just outside the band: the
+    evaluator then wanted a minimum load of 6e-9 kg (Case 2, K = 5 on 6 points), and on
+    examples/three_link.toml's free-base bound it rejected the optimum outright (m_load 0)."""
+    c = cases["case2"]
+    task = dataclasses.replace(c.task, grid=6)
+    res = optimize(c.robot, task, c.redundancy, WHEELS, OptimSettings(coefficients=5, between=0, max_drop=1.0))
+    tau = res.optimised.torques
+    ts = c.robot.motor_vectors()[0]
+    gap = np.min(np.minimum(tau.upper - tau.tau_nl, tau.tau_nl - tau.lower) / ts)
+    assert res.m_load > 1.2 * res.fixed.m_load  # the optimum does use the freedom
+    assert gap >= 0  # the robot alone follows the path: no load is needed
+    assert res.optimised.capacity.c_min == 0 and res.optimised.capacity.status == "ok"
+    assert res.agreement <= 1e-6 * res.m_load
+
+
+def test_the_readmes_fixed_end_call_works_on_a_shipped_example(capsys, tmp_path):
+    """README: `dlcc optimize examples/three_link.toml -K 6 --fixed-end` (here on 6 grid points to stay fast). The
+    path's quintic law starts without acceleration, so t = 0 bounds nothing: the start bound is inf, not the LP's
+    1e6 cap printed as a number."""
+    import json
+
+    from dlcc_sym.cli import main
+
+    rc = main(["optimize", str(EXAMPLES / "three_link.toml"), "-K", "6", "--fixed-end", "--grid", "6", "--no-plots",
+               "--quiet", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    (case,) = json.loads((tmp_path / "optim" / "results.json").read_text())["cases"]
+    (best,) = case["optimised"]
+    assert best["status"] == "ok" and best["coefficients_per_variable"] == 6
+    assert best["m_load_kg"] > case["fixed_paper_grid"]["m_load_kg"]
+    assert case["free_base_bound"]["m_load_kg"] >= best["m_load_kg"] * (1 - 1e-9)
+    x_f, y_f, *angles = best["q"][-1]  # fixed end: the end task vector did not move (last waypoint of the TOML)
+    assert best["t"][-1] == pytest.approx(2.5) and (x_f, y_f) == pytest.approx((0.6, 0.3), abs=1e-6)
+    assert sum(angles) == pytest.approx(math.radians(45), abs=1e-6)
+    assert case["start_bound_kg"] == "inf" and out.splitlines()[2].split()[-1] == "inf"
+
+
+def test_compare_figure_labels_each_curve_with_its_own_result(cases, monkeypatch):
+    """reports/optim/case2_compare.png called the free-base bound "optimised" (44.61 kg, while the table's optimised
+    is the best family member, 44.367 kg) and cut the load curves at 4x m_load without saying so. Built here from
+    three evaluated resolutions with different loads (no IPOPT): each curve must carry its own result's data and
+    label, and the figure must state the cut."""
+    from optim.nlp import OptimResult, optimiser_task
+    from optim.report import CaseStudy, compare_figure
+
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    c = cases["case2"]
+    grid = optimiser_task(dataclasses.replace(c.task, grid=8), OptimSettings(coefficients=1))
+
+    def member(k: int, shift: float) -> OptimResult:
+        settings = OptimSettings(coefficients=k)
+        coef = np.zeros((2, k))
+        coef[1, :] = shift
+
+        def on_grid(cf: np.ndarray):
+            task = dataclasses.replace(grid, correction=PathCorrection(k), coefficients=tuple(map(tuple, cf)))
+            return evaluate(c.robot, task, c.redundancy, WHEELS)
+
+        run, fixed = on_grid(coef), on_grid(np.zeros((2, k)))
+        return OptimResult(settings, coef, run.m_load, fixed, run, run, [0.0], ["Solve_Succeeded"], [0])
+
+    family, bound = member(1, 0.1), member(3, 0.2)
+    assert len({family.fixed.m_load, family.m_load, bound.m_load}) == 3
+    study = CaseStudy(c, WHEELS, family.fixed, families=[family], bound=bound)
+    ax = compare_figure(study).axes[1]
+    curves = {line.get_label().split(":")[0]: line for line in ax.get_lines() if "m_load" in line.get_label()}
+    assert set(curves) == {"straight line", "optimised, K = 1", "free base, K = 3"}
+    top = ax.get_ylim()[1]
+    for key, res in (("straight line", family.fixed), ("optimised, K = 1", family.optimised),
+                     ("free base, K = 3", bound.optimised)):
+        assert f"{res.m_load:.3f} kg" in curves[key].get_label()
+        shown, true = np.asarray(curves[key].get_ydata()), res.capacity.allowable_min
+        below = true < top
+        assert np.allclose(shown[below], true[below]) and np.all(shown[~below] >= top)  # cut only above the top
+    assert top == pytest.approx(4 * max(family.m_load, bound.m_load, family.fixed.m_load))
+    assert any(f"cut at {top:.4g} kg" in text.get_text() for text in ax.texts)
