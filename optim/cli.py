@@ -77,7 +77,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--between", type=int, default=1, help="constraint points inside every interval (default 1)")
     p.add_argument("--bound", type=float, default=1.0, help="box on the coefficients, m or rad (default 1)")
     p.add_argument("--starts", type=int, default=1, help="IPOPT runs: the straight line, then random starts")
-    p.add_argument("--no-bound", action="store_true", help="skip the free-base bound")
+    p.add_argument("--no-bound", action="store_true", help="skip the free-base bound and the start bound")
     p.add_argument("--search", type=_non_negative, default=0, metavar="N",
                    help="also run a derivative-free search with N evaluations (first K)")
     add_out(p, "report directory (default: reports, or <config>_optim next to a config)")
