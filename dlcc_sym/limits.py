@@ -427,6 +427,8 @@ class ConstraintRows:
     (affine in C, so every load in [0, C] fits), `gate` rows (the no-load speed) with the limit's margin."""
 
     load: list[ca.SX]
+    load_ub: list[float]
+    """Per load row its upper bound: 0 with the load, −no_load_margin without it."""
     gate: list[ca.SX]
     gate_lb: list[ca.SX]
     gate_ub: list[ca.SX]
@@ -435,13 +437,14 @@ class ConstraintRows:
 
 
 def constraint_rows(limits: LimitSet, s: PointState, counted: list[bool], load: ca.SX,
-                    margins: dict[str, float] | None = None) -> ConstraintRows:
+                    margins: dict[str, float] | None = None, no_load_margin: float = 0.0) -> ConstraintRows:
     """The NLP's and the start bound's rows of every counted column at one point (normalised by the bands' norms):
     (value + C·per_load − upper)/norm <= 0 and (lower − value − C·per_load)/norm <= 0, then the same at C = 0;
     gates value/norm within [lower/norm + margin, upper/norm − margin], margin the limit's `nlp_margin` unless
-    `margins` gives one by limit name."""
+    `margins` gives one by limit name. The rows without the load can be kept `no_load_margin` (per norm) inside:
+    there the evaluator's cliff is (no load fits), while with the load a violation only lowers m_load."""
     margins = margins or {}
-    rows = ConstraintRows([], [], [], [], [])
+    rows = ConstraintRows([], [], [], [], [], [])
     loaded: dict[int, list[ca.SX]] = {}
     unloaded: dict[int, list[ca.SX]] = {}
     for lim, b in limits.bands(s):
@@ -458,5 +461,6 @@ def constraint_rows(limits: LimitSet, s: PointState, counted: list[bool], load: 
             out.setdefault(b.column, []).extend(side + [(b.lower - value) / b.norm])
     for j in loaded:  # per column: with the load, then without (the order the NLP always had)
         rows.load.extend(loaded[j] + unloaded[j])
+        rows.load_ub.extend([0.0] * len(loaded[j]) + [-no_load_margin] * len(unloaded[j]))
         rows.columns.extend([j] * (len(loaded[j]) + len(unloaded[j])))
     return rows

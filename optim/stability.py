@@ -1,0 +1,105 @@
+"""The optimiser with stability: fixed vs optimised resolutions with tip-over counted, and what freeing the start
+pose gains, for the paper's cases on the assumed footprint (`presets.PAPER_SUPPORT`); a section of reports/optim.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from dlcc_sym.evaluate import Options, evaluate
+from dlcc_sym.presets import PAPER_SUPPORT, Case
+
+from .bound import start_bound
+from .nlp import OptimError, OptimResult, OptimSettings, optimize
+
+COUNTED = ("arm+wheels", "arm+wheels+tipover")
+"""The optimiser's default (wheels counted: otherwise the base pushes the load for free), without and with tip-over."""
+
+
+@dataclass
+class StabilityRow:
+    """One optimisation: a case, what is counted, whether the start pose is kept."""
+
+    case: str
+    counted: str
+    free_start: bool
+    fixed_paper_grid: float
+    """kg, the straight-line resolution on the paper's grid."""
+    result: OptimResult | None
+    start_bound: float | None
+    """kg, the start bound (only for a kept start pose: with a free start there is none)."""
+    error: str = ""
+
+    @property
+    def m_load(self) -> float:
+        return self.result.m_load if self.result is not None else math.nan
+
+
+def stability_study(cases: list[Case], coefficients: int, base: OptimSettings, progress=None) -> list[StabilityRow]:
+    """Every case on the assumed footprint, optimised with `coefficients` per variable for each of COUNTED, with the
+    start pose kept and freed."""
+    rows = []
+    for case in cases:
+        robot = dataclasses.replace(case.robot, support=PAPER_SUPPORT)
+        for counted in COUNTED:
+            options = Options(counted=counted, trial_load=case.options.trial_load,
+                              singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+            fixed = evaluate(robot, case.task, case.redundancy, options).m_load
+            bound, _ = start_bound(robot, case.task, case.redundancy, options)
+            for free in (False, True):
+                settings = dataclasses.replace(base, coefficients=coefficients, free_start=free)
+                if progress:
+                    progress(f"{case.name} with {counted}, start {'free' if free else 'kept'}, K = {coefficients}")
+                try:
+                    result = optimize(robot, case.task, case.redundancy, options, settings, progress=progress)
+                    rows.append(StabilityRow(case.name, counted, free, fixed, result, None if free else bound))
+                except OptimError as exc:
+                    rows.append(StabilityRow(case.name, counted, free, fixed, None, None if free else bound,
+                                             str(exc)))
+    return rows
+
+
+def markdown(rows: list[StabilityRow], coefficients: int) -> list[str]:
+    """The section of reports/optim.md."""
+    sup = PAPER_SUPPORT
+    lines = [
+        "## With tip-over, and with a free start pose",
+        "",
+        "The paper's cases again on an assumed footprint (our assumption, as in `reports/paper.md`: drive wheels at",
+        "(0, ±0.25) m, casters at (0.5, ±0.20) m from G, h_base = "
+        f"{sup.h_base:g} m, h_arm = {sup.h_arm:g} m, margin {sup.margin:g} m), the wheels counted as above, without and",
+        "with the tip-over limit. The NLP takes the tip-over rows from the same limit objects as the evaluator; every",
+        "optimum is re-evaluated by the ordinary evaluator. **Kept start**: the start pose is the straight line's (the",
+        "start bound caps every such resolution). **Free start**: the redundancy variables' start values are free too",
+        f"(the end effector's start is kept and the robot starts at rest; one more coefficient of the K = {coefficients}),",
+        "so the start bound no longer applies.",
+        "",
+        "| case | counted | start | fixed, paper grid [kg] | optimised [kg] | 10x grid [kg] | start bound [kg] |"
+        " binding limit (optimised) | gain of the free start |",
+        "|---|---|---|---:|---:|---:|---:|---|---:|",
+    ]
+    kept = {(r.case, r.counted): r for r in rows if not r.free_start}
+    for r in rows:
+        if r.result is None:
+            lines.append(f"| {r.case} | {r.counted} | {'free' if r.free_start else 'kept'} | {r.fixed_paper_grid:.3f}"
+                         f" | - | - | {_kg(r.start_bound)} | {r.error} | - |")
+            continue
+        lim = r.result.optimised.capacity.limiting
+        where = "-" if lim is None else f"{lim.joint_name}, t = {lim.t:.3f} s"
+        gain = "-"
+        if r.free_start:
+            base = kept.get((r.case, r.counted))
+            if base is not None and base.result is not None and base.m_load > 0:
+                gain = f"{r.m_load / base.m_load:.3f}x"
+        lines.append(f"| {r.case} | {r.counted} | {'free' if r.free_start else 'kept'} | {r.fixed_paper_grid:.3f} |"
+                     f" {r.m_load:.3f} | {r.result.fine.m_load:.3f} | {_kg(r.start_bound)} | {where} | {gain} |")
+    lines.append("")
+    return lines
+
+
+def _kg(value: float | None) -> str:
+    if value is None:
+        return "-"
+    return "inf" if math.isinf(value) else f"{value:.3f}"
