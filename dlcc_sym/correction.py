@@ -3,8 +3,9 @@
 The B_i are clamped uniform cubic B-splines on the whole path duration T, combined so that the correction and its
 rate vanish at t = 0 (the start configuration and the rest start are kept) and its rate vanishes at t = T (the
 robot ends at rest); with `free_end=False` the correction also vanishes at t = T (the end task vector is kept).
-With `free_start=True` the first coefficient is the start value's offset (shape B_0 + B_1: value 1 and rate 0 at
-t = 0), so the redundancy variables may start elsewhere, the robot still at rest and the end effector's start kept.
+With `free_start=True` one more coefficient, the first, is the start value's offset (shape B_0 + B_1: value 1 and
+rate 0 at t = 0), so the redundancy variables may start elsewhere, the robot still at rest and the end effector's
+start kept; the other K shapes are those of the kept start, so the kept family is a member (start offset 0).
 The optimiser (`optim/`) searches over the coefficients; the ordinary evaluator takes them as an input.
 """
 
@@ -55,10 +56,10 @@ class PathCorrection:
 
     Attributes
     ----------
-    coefficients : K >= 1, free coefficients per redundancy variable (unit: the variable's, m or rad); with a free
-        start and a free end K >= 2.
+    coefficients : K >= 1, free coefficients per redundancy variable (unit: the variable's, m or rad).
     free_end : whether the end value of the redundancy variables may move (it always ends at rest).
-    free_start : whether their start value may move (the first coefficient; it always starts at rest).
+    free_start : whether their start value may move (one more coefficient, the first; it always starts at rest):
+        `count` = K + 1 coefficients per variable then.
     """
 
     coefficients: int
@@ -68,16 +69,20 @@ class PathCorrection:
     def __post_init__(self) -> None:
         if isinstance(self.coefficients, bool) or not isinstance(self.coefficients, int) or self.coefficients < 1:
             raise ParameterError(f"coefficients must be a whole number >= 1, got {self.coefficients!r}")
-        if self.free_start and self.free_end and self.coefficients < 2:
-            raise ParameterError("coefficients: a free start and a free end need at least 2 coefficients (one each)")
+
+    @property
+    def count(self) -> int:
+        """Coefficients per redundancy variable: K, plus the start offset with a free start."""
+        return self.coefficients + (1 if self.free_start else 0)
 
     @property
     def basis_size(self) -> int:
         """The number of clamped cubic B-splines the shapes are made of."""
-        return self.coefficients + (3 if self.free_end else 4) - (1 if self.free_start else 0)
+        return self.coefficients + (3 if self.free_end else 4)
 
     def functions(self, tau: ca.SX) -> ca.SX:
-        """(K,) the correction's shape functions at tau = t/T: zero value and slope at 0, zero slope at 1."""
+        """(count,) the correction's shape functions at tau = t/T: zero slope at 0 and 1, zero value at 0 but for
+        a free start's first shape."""
         b = bspline_basis(tau, self.basis_size)
         shapes = b[2:-2]
         if self.free_end:

@@ -207,7 +207,7 @@ class Model:
         names = ["waypoints", "durations"]
         corr = self.structure.correction
         if corr is not None:
-            syms.append(ca.SX.sym("coefficients", self.nx - 2, corr.coefficients))
+            syms.append(ca.SX.sym("coefficients", self.nx - 2, corr.count))
             names.append("coefficients")
         return syms, names
 

@@ -185,11 +185,11 @@ def correction_offsets(correction: PathCorrection, t: np.ndarray, total: float, 
 
     Shapes as documented in `correction.py`: with a free end the clamped cubic basis of K + 3 functions without
     its first two and with its last two summed; with a fixed end that of K + 4 without the first and last two; a
-    free start takes one basis function less and puts its first two, summed, in front.
+    free start puts the basis' first two, summed, in front (one coefficient more).
     Before t = 0 and after T the shapes are those at the path's ends."""
     k = correction.coefficients
     tau = np.clip(np.asarray(t, dtype=float).ravel() / total, 0.0, 1.0)
-    count = k + (3 if correction.free_end else 4) - (1 if correction.free_start else 0)
+    count = k + (3 if correction.free_end else 4)
     shapes = []
     for b in bspline(tau, count):
         parts = [b[:, 2:-2]]
@@ -203,7 +203,7 @@ def correction_offsets(correction: PathCorrection, t: np.ndarray, total: float, 
 
 def correction_knots(correction: PathCorrection, total: float) -> np.ndarray:
     """Interior knot instants of the correction's basis (its third derivative jumps there)."""
-    inner = correction.coefficients + (3 if correction.free_end else 4) - (1 if correction.free_start else 0) - 4
+    inner = correction.coefficients + (3 if correction.free_end else 4) - 4
     return (np.arange(inner) + 1) / (inner + 1) * total
 
 
@@ -536,7 +536,7 @@ def trajectory(structure: Structure, q0: np.ndarray, t: np.ndarray, p: np.ndarra
     if corr is not None:
         if coefficients is None:
             raise ParameterError("this structure has a path correction: give its coefficients")
-        c = np.asarray(coefficients, dtype=float).reshape(kin.n, corr.coefficients, order="F")
+        c = np.asarray(coefficients, dtype=float).reshape(kin.n, corr.count, order="F")
     q = integrate(kin, structure.time_law, np.asarray(q0, dtype=float).ravel(), t, w, d, corr, c)
     out = points(kin, structure.time_law, q, t, w, d, float(trial_load), stall, no_load, corr, c)
     return {k: np.ascontiguousarray(v.T) for k, v in out.items()}

@@ -80,7 +80,7 @@ class Task:
         if not math.isfinite(self.heading0):
             raise ParameterError("heading0 must be finite")
         if self.correction is not None:
-            r, k = len(wp[0]) - 2, self.correction.coefficients
+            r, k = len(wp[0]) - 2, self.correction.count
             c = np.asarray(self.coefficients if self.coefficients is not None else np.zeros((r, k)), dtype=float)
             if c.shape != (r, k) or not np.all(np.isfinite(c)):
                 raise ParameterError(f"coefficients: give {r} rows of {k} finite values (one row per redundancy"

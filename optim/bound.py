@@ -23,13 +23,14 @@ def free_base_bound(robot: Robot, task: Task, redundancy: Redundancy, options: O
     base = warm.settings if warm is not None else OptimSettings()
     # one coefficient per grid interval, and never fewer than the family it is warm-started from (a short grid)
     k = max(task.grid - 1, base.coefficients if warm is not None else 1, 1)
-    settings = OptimSettings(coefficients=k, free_end=base.free_end, bound=base.bound, substeps=base.substeps,
+    settings = OptimSettings(coefficients=k, free_end=base.free_end, free_start=base.free_start, bound=base.bound,
+                             substeps=base.substeps,
                              between=between, det_margin=base.det_margin, speed_margin=base.speed_margin,
                              max_between=max(between, base.max_between))
     start = None
     if warm is not None:
-        start = refit(PathCorrection(base.coefficients, base.free_end), warm.coefficients,
-                      PathCorrection(k, base.free_end))
+        start = refit(PathCorrection(base.coefficients, base.free_end, base.free_start), warm.coefficients,
+                      PathCorrection(k, base.free_end, base.free_start))
     return optimize(robot, task, redundancy, options, settings, warm=start, progress=progress)
 
 

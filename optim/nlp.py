@@ -38,6 +38,8 @@ class OptimSettings:
 
     coefficients : K, correction coefficients per redundancy variable.
     free_end : whether the redundancy variables' end values may move.
+    free_start : whether their start values may move too (the first coefficient; the end effector's start is kept
+        and the robot starts at rest): the start pose becomes an NLP variable, so the start bound no longer caps it.
     bound : box on every coefficient, in the variable's unit (m or rad).
     substeps : RK4 steps per grid interval inside the NLP (the evaluator that checks the result uses its own).
     between : extra constraint points inside every grid interval (0: constraints at the grid points only).
@@ -55,6 +57,7 @@ class OptimSettings:
 
     coefficients: int = 4
     free_end: bool = True
+    free_start: bool = False
     bound: float = 1.0
     substeps: int = 2
     between: int = 1
@@ -70,7 +73,7 @@ class OptimSettings:
     verbose: bool = False
 
     def __post_init__(self) -> None:
-        PathCorrection(self.coefficients, self.free_end)
+        PathCorrection(self.coefficients, self.free_end, self.free_start)
         for name in ("substeps", "starts"):
             if getattr(self, name) < 1:
                 raise ParameterError(f"{name} must be >= 1")
@@ -153,7 +156,7 @@ def optimiser_task(task: Task, settings: OptimSettings) -> Task:
     finish between the last point of the paper's grid (which stops at (m − 1)·T/m) and T.
     """
     points = (task.grid - 1) * (settings.between + 1) + 1
-    corr = PathCorrection(settings.coefficients, settings.free_end)
+    corr = PathCorrection(settings.coefficients, settings.free_end, settings.free_start)
     return dataclasses.replace(task, grid=max(points, 2), include_end=True, correction=corr, coefficients=None)
 
 
@@ -170,7 +173,7 @@ class LoadNLP:
         self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
         self.task = optimiser_task(task, settings)
         self.model = model = get_model(structure_of(robot, self.task, redundancy))
-        self.r, self.k = model.nx - 2, settings.coefficients
+        self.r, self.k = model.nx - 2, self.task.correction.count
         p = ca.DM(robot.parameter_vector())
         self.q0 = start_configuration(model, robot.parameter_vector(), self.task)
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, robot.parameter_vector())[7]))
@@ -209,11 +212,18 @@ class LoadNLP:
 
         c = ca.SX.sym("coef", self.r, self.k)
         load = ca.SX.sym("m_load")
-        qs = [ca.DM(self.q0)] + [ca.SX.sym(f"q{i}", nq) for i in range(1, npts)]
+        # with a free start the start pose is a variable: it meets the task at t = 0 (the end effector's start and
+        # the redundancy variables' shifted start) with the task's heading
+        start = ca.SX.sym("q0", nq) if settings.free_start else ca.DM(self.q0)
+        qs = [start] + [ca.SX.sym(f"q{i}", nq) for i in range(1, npts)]
         vs = [ca.SX.sym(f"v{i}", nq) for i in range(npts)]
         accs = [ca.SX.sym(f"a{i}", nq) for i in range(npts)]
         stages = [ca.SX.sym(f"k{i}", nq, 4 * sub - 1) for i in range(npts - 1)]  # K1 of substep 0 is v_i
         eq, ineq_tau, speed, dets = [], [], [], []
+        if settings.free_start:
+            x_start = model.reference_expr(ca.SX(times[0]), w, d, c)[0]
+            h = ca.Function("h", [model.q], [ca.substitute(model.h, model.params.p, p)])
+            eq += [h(start) - x_start, start[2] - self.q0[2]]
         for i in range(npts):
             eq.append(vel_res(qs[i], vs[i], times[i], c))
             eq.append(acc_res(qs[i], vs[i], accs[i], times[i], c))
@@ -240,7 +250,8 @@ class LoadNLP:
         g_tau = ca.vertcat(*ineq_tau)
         g_speed = ca.vertcat(*speed)
         g_det = ca.vertcat(*dets)
-        x = ca.vertcat(ca.vec(c), load, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
+        free = [start] if settings.free_start else []
+        x = ca.vertcat(ca.vec(c), load, *free, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
         self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
                                    np.tile(gate_lb, npts), self.det_margin * np.ones(g_det.numel())])
         self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.tile(load_ub, npts),
@@ -267,8 +278,9 @@ class LoadNLP:
         self._guess = self._guess_function(model, p, w, d, times, sub)
 
     def _guess_function(self, model, p, w, d, times, sub) -> ca.Function:
-        """c -> the NLP variables (but c and the load) by explicit integration, for warm starts."""
+        """(c, q0) -> the NLP variables (but c and the load) by explicit integration from q0, for warm starts."""
         c = ca.MX.sym("c", self.r, self.k)
+        q0 = ca.MX.sym("q0", model.nq)
         t_sym = ca.SX.sym("t")
         cs = ca.SX.sym("c", self.r, self.k)
         _, xd, xdd = model.reference_expr(t_sym, w, d, cs)
@@ -276,8 +288,8 @@ class LoadNLP:
         rates = ca.Function("rates", [model.q, t_sym, cs], [ca.substitute(qdot, model.params.p, p),
                                                               ca.substitute(qddot, model.params.p, p)])
         step = model.step(sub, stages=True)
-        q = ca.DM(self.q0)
-        qs, vs, accs, stages = [], [], [], []
+        q = q0
+        qs, vs, accs, stages = ([q0] if self.settings.free_start else []), [], [], []
         for i in range(len(times)):
             v, a = rates(q, times[i], c)
             vs.append(v)
@@ -287,10 +299,18 @@ class LoadNLP:
             q, ks = step(q, times[i], times[i + 1], p, w, d, c)
             qs.append(q)
             stages.append(ks[:, 1:])  # the first stage is the point's own qdot, a variable already
-        return ca.Function("guess", [c], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
+        return ca.Function("guess", [c, q0], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
+
+    def start_pose(self, c0: np.ndarray) -> np.ndarray:
+        """The start configuration for coefficients c0: the kept one, or with a free start the one that meets the
+        shifted start task vector (`Task.start_vector`)."""
+        if not self.settings.free_start:
+            return self.q0
+        task = dataclasses.replace(self.task, coefficients=tuple(map(tuple, np.asarray(c0, dtype=float))))
+        return start_configuration(self.model, self.robot.parameter_vector(), task)
 
     def initial_guess(self, c0: np.ndarray, load0: float) -> np.ndarray:
-        rest = np.asarray(self._guess(c0)).ravel()
+        rest = np.asarray(self._guess(c0, self.start_pose(c0))).ravel()
         return np.concatenate([c0.ravel(order="F"), [load0], rest])
 
     def solve(self, c0: np.ndarray, load0: float) -> Solve:

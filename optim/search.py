@@ -30,7 +30,7 @@ def random_search(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
     grid_task = optimiser_task(task, settings)
     rng = np.random.default_rng(seed)
     r = len(task.waypoints[0]) - 2
-    shape = (r, settings.coefficients)
+    shape = (r, settings.coefficients + (1 if settings.free_start else 0))
 
     def load(c: np.ndarray) -> float:
         return evaluate_with(robot, grid_task, redundancy, options, c).m_load

@@ -8,11 +8,13 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from dlcc_sym.evaluate import Options, evaluate
 from dlcc_sym.presets import PAPER_SUPPORT, Case
 
 from .bound import start_bound
-from .nlp import OptimError, OptimResult, OptimSettings, optimize
+from .nlp import OptimError, OptimResult, OptimSettings, evaluate_with, optimiser_task, optimize
 
 COUNTED = ("arm+wheels", "arm+wheels+tipover")
 """The optimiser's default (wheels counted: otherwise the base pushes the load for free), without and with tip-over."""
@@ -39,26 +41,60 @@ class StabilityRow:
 
 def stability_study(cases: list[Case], coefficients: int, base: OptimSettings, progress=None) -> list[StabilityRow]:
     """Every case on the assumed footprint, optimised with `coefficients` per variable for each of COUNTED, with the
-    start pose kept and freed."""
+    start pose kept and freed.
+
+    The four problems of a case are nested: a free start contains the kept one (start offset 0), and dropping the
+    tip-over limit only enlarges the feasible set. Each NLP is local, so each is warm-started from the best member
+    of a smaller problem already solved, and never reported below it: the table's orderings then hold by
+    construction, not by luck of the local solver."""
     rows = []
     for case in cases:
         robot = dataclasses.replace(case.robot, support=PAPER_SUPPORT)
-        for counted in COUNTED:
+        solved: dict[tuple[str, bool], OptimResult] = {}
+        for counted, free in ((COUNTED[1], False), (COUNTED[1], True), (COUNTED[0], False), (COUNTED[0], True)):
             options = Options(counted=counted, trial_load=case.options.trial_load,
                               singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
             fixed = evaluate(robot, case.task, case.redundancy, options).m_load
-            bound, _ = start_bound(robot, case.task, case.redundancy, options)
-            for free in (False, True):
-                settings = dataclasses.replace(base, coefficients=coefficients, free_start=free)
-                if progress:
-                    progress(f"{case.name} with {counted}, start {'free' if free else 'kept'}, K = {coefficients}")
-                try:
-                    result = optimize(robot, case.task, case.redundancy, options, settings, progress=progress)
-                    rows.append(StabilityRow(case.name, counted, free, fixed, result, None if free else bound))
-                except OptimError as exc:
-                    rows.append(StabilityRow(case.name, counted, free, fixed, None, None if free else bound,
-                                             str(exc)))
+            bound = None if free else start_bound(robot, case.task, case.redundancy, options)[0]
+            settings = dataclasses.replace(base, coefficients=coefficients, free_start=free)
+            warms = [(_with_start(r.coefficients, free, r.settings.free_start)) for (cnt, fr), r in solved.items()
+                     if fr <= free and (cnt == counted or cnt == COUNTED[1])]
+            if progress:
+                progress(f"{case.name} with {counted}, start {'free' if free else 'kept'}, K = {coefficients}")
+            try:
+                result = _best_of(robot, case, options, settings, warms, progress)
+            except OptimError as exc:
+                rows.append(StabilityRow(case.name, counted, free, fixed, None, bound, str(exc)))
+                continue
+            solved[(counted, free)] = result
+            rows.append(StabilityRow(case.name, counted, free, fixed, result, bound))
     return rows
+
+
+def _with_start(c: np.ndarray, free: bool, has_start: bool) -> np.ndarray:
+    """Coefficients of a kept-start member in a free-start family: a zero start offset in front."""
+    c = np.asarray(c, dtype=float)
+    return np.hstack([np.zeros((c.shape[0], 1)), c]) if free and not has_start else c
+
+
+def _best_of(robot, case: Case, options: Options, settings: OptimSettings, warms: list[np.ndarray],
+             progress) -> OptimResult:
+    """The optimum warm-started from the best of `warms` (members of this family), or that member itself if the
+    local solver ends below it."""
+    best_warm, best_value = None, -math.inf
+    for w in warms:
+        value = evaluate_with(robot, optimiser_task(case.task, settings), case.redundancy, options, w).m_load
+        if value > best_value:
+            best_warm, best_value = w, value
+    result = optimize(robot, case.task, case.redundancy, options, settings, warm=best_warm, progress=progress)
+    if best_warm is not None and result.m_load < best_value:
+        grid = result.optimised.task
+        optimised = evaluate_with(robot, grid, case.redundancy, options, best_warm)
+        fine = evaluate_with(robot, dataclasses.replace(grid, grid=(grid.grid - 1) * 10 + 1), case.redundancy,
+                             options, best_warm, name="optimised_fine")
+        result = dataclasses.replace(result, coefficients=best_warm, m_load_nlp=math.nan, optimised=optimised,
+                                     fine=fine)
+    return result
 
 
 def markdown(rows: list[StabilityRow], coefficients: int) -> list[str]:
@@ -67,14 +103,14 @@ def markdown(rows: list[StabilityRow], coefficients: int) -> list[str]:
     lines = [
         "## With tip-over, and with a free start pose",
         "",
-        "The paper's cases again on an assumed footprint (our assumption, as in `reports/paper.md`: drive wheels at",
-        "(0, ±0.25) m, casters at (0.5, ±0.20) m from G, h_base = "
-        f"{sup.h_base:g} m, h_arm = {sup.h_arm:g} m, margin {sup.margin:g} m), the wheels counted as above, without and",
-        "with the tip-over limit. The NLP takes the tip-over rows from the same limit objects as the evaluator; every",
-        "optimum is re-evaluated by the ordinary evaluator. **Kept start**: the start pose is the straight line's (the",
-        "start bound caps every such resolution). **Free start**: the redundancy variables' start values are free too",
-        f"(the end effector's start is kept and the robot starts at rest; one more coefficient of the K = {coefficients}),",
-        "so the start bound no longer applies.",
+        "The paper's cases again on an assumed footprint (our assumption, as in `reports/paper.md`: drive wheels",
+        f"at (0, ±0.25) m, casters at (0.5, ±0.20) m from G, h_base = {sup.h_base:g} m, h_arm = {sup.h_arm:g} m,",
+        f"margin {sup.margin:g} m), the wheels counted as above, without and with the tip-over limit. The NLP takes",
+        "the tip-over rows from the same limit objects as the evaluator; every optimum is re-evaluated by the",
+        "ordinary evaluator. **Kept start**: the start pose is the straight line's (the start bound caps every such",
+        "resolution). **Free start**: the redundancy variables' start values are free too (the end effector's start",
+        f"is kept and the robot starts at rest; the first of the K = {coefficients} coefficients is the start's",
+        "offset), so the start bound no longer applies.",
         "",
         "| case | counted | start | fixed, paper grid [kg] | optimised [kg] | 10x grid [kg] | start bound [kg] |"
         " binding limit (optimised) | gain of the free start |",

@@ -149,7 +149,7 @@ def test_path_corrections_agree(cases, free_end, free_start):
 
     c = cases["case2"]
     corr = PathCorrection(5, free_end, free_start)
-    coef = 0.05 * np.random.default_rng(7).standard_normal((2, 5))
+    coef = 0.05 * np.random.default_rng(7).standard_normal((2, corr.count))
     task = dataclasses.replace(c.task, correction=corr, coefficients=tuple(map(tuple, coef)), grid=60)
     structure, args = inputs(c.robot, task, c.redundancy)
     args["coefficients"] = coef

@@ -23,16 +23,29 @@ EXAMPLES = Path(__file__).parents[1] / "examples"
 def test_correction_keeps_start_and_rests_at_both_ends():
     tau = ca.SX.sym("tau")
     for corr in (PathCorrection(5, True), PathCorrection(5, False), PathCorrection(1, True),
-                 PathCorrection(5, True, True), PathCorrection(3, False, True), PathCorrection(2, True, True)):
+                 PathCorrection(5, True, True), PathCorrection(3, False, True), PathCorrection(1, True, True)):
         shape = corr.functions(tau)
-        assert shape.numel() == corr.coefficients
+        assert shape.numel() == corr.count
         f = ca.Function("f", [tau], [shape, ca.jacobian(shape, tau)])
         v0, d0 = (np.asarray(x).ravel() for x in f(0.0))
         v1, d1 = (np.asarray(x).ravel() for x in f(1.0))
         assert np.allclose(d0, 0) and np.allclose(d1, 0)  # at rest at both ends
         # a free start moves only through the first coefficient (its shape is 1 at t = 0), a kept one not at all
-        np.testing.assert_allclose(v0, np.eye(corr.coefficients)[0] if corr.free_start else 0, atol=1e-15)
+        np.testing.assert_allclose(v0, np.eye(corr.count)[0] if corr.free_start else 0, atol=1e-15)
         assert np.allclose(v1, 0) != corr.free_end  # a free end moves, a fixed one does not
+
+
+def test_a_kept_start_is_a_member_of_the_free_start_family(cases):
+    """A free start adds one shape (the start offset) in front of the kept start's: with offset 0 both corrections
+    are the same path, so the kept family is a member of the free one (what the optimiser's comparison relies on)."""
+    c = cases["case2"]
+    coef = 0.05 * np.random.default_rng(3).standard_normal((2, 4))
+    kept = dataclasses.replace(c.task, correction=PathCorrection(4), coefficients=tuple(map(tuple, coef)))
+    free = dataclasses.replace(c.task, correction=PathCorrection(4, True, True),
+                               coefficients=tuple(map(tuple, np.hstack([np.zeros((2, 1)), coef]))))
+    a, b = evaluate(c.robot, kept, c.redundancy), evaluate(c.robot, free, c.redundancy)
+    assert b.m_load == pytest.approx(a.m_load, rel=1e-12)
+    np.testing.assert_allclose(b.motion.q, a.motion.q, atol=1e-12)
 
 
 def test_single_coefficient_equals_moving_the_end_value(cases):
