@@ -198,16 +198,16 @@ class LoadNLP:
         # the limits' rows at a point (q, v, a) for a load of m kg (trial load 1 kg), with every number substituted
         counted = list(options.counted_mask(robot.n, model.limits.kinds))
         m_sym = ca.SX.sym("m")
+        # (the rows without the load are kept NO_LOAD_MARGIN inside their band)
         rows = constraint_rows(model.limits, model.state_expr(v, a, ca.SX(1.0)), counted, m_sym,
-                               {"speed": settings.speed_margin})
+                               {"speed": settings.speed_margin}, no_load_margin=NO_LOAD_MARGIN)
         symbols, values = limit_values(model, robot)
         row_fn = ca.Function("rows", [model.q, v, a, m_sym], [ca.substitute(ca.vertcat(*rows.load, *rows.gate),
                                                                             symbols, values)])
         gate_lb = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_lb), symbols, values))).ravel()
         gate_ub = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_ub), symbols, values))).ravel()
         n_load = len(rows.load)
-        # the rows without the load (they do not depend on it) are kept NO_LOAD_MARGIN inside their band
-        load_ub = np.array([0.0 if ca.depends_on(row, m_sym) else -NO_LOAD_MARGIN for row in rows.load])
+        load_ub = np.array(rows.load_ub)
         det_fn = ca.Function("det_ratio", [model.q], [ca.substitute(model.det_ratio, model.params.p, p)])
 
         c = ca.SX.sym("coef", self.r, self.k)
