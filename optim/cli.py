@@ -9,7 +9,7 @@ from typing import Any
 
 from dlcc_sym.cli_options import add_no_plots, add_out, add_quiet, check_out_dir
 from dlcc_sym.errors import ParameterError
-from dlcc_sym.evaluate import Options
+from dlcc_sym.evaluate import Options, counted_parts
 
 
 def _optimize(args: argparse.Namespace) -> int:
@@ -31,13 +31,18 @@ def _optimize(args: argparse.Namespace) -> int:
         out = Path(args.out or "reports")
         source = "the paper preset"
     check_out_dir(out)
-    counted = args.counted or "arm+wheels"
-    base = OptimSettings(free_end=not args.fixed_end, bound=args.bound, between=args.between, starts=args.starts)
+    base = OptimSettings(free_end=not args.fixed_end, free_start=args.free_start, bound=args.bound,
+                         between=args.between, starts=args.starts)
     progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
     studies = []
+    if args.stability is not None and args.config:
+        raise ParameterError("--stability: studies the paper's cases on the assumed footprint; drop the config")
     for case in cases:
-        if args.config and args.counted is None and case.options.counted != counted and not args.quiet:
-            print(f"  note: optimising with {counted} counted (the config counts {case.options.counted});"
+        counted = args.counted or default_counted(case.robot)
+        if args.config and args.counted is None and case.options.resolved(case.robot).counted != counted \
+                and not args.quiet:
+            print(f"  note: optimising with {counted} counted (the config counts "
+                  f"{case.options.resolved(case.robot).counted});"
                   " --counted chooses", file=sys.stderr)
         options = Options(counted=counted, trial_load=case.options.trial_load,
                           singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
@@ -47,10 +52,34 @@ def _optimize(args: argparse.Namespace) -> int:
             case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
         studies.append(study(case, options, args.coefficients, base, bound=not args.no_bound,
                              search_evaluations=args.search, progress=progress))
+    stability = None
+    if args.stability is not None:
+        from .stability import stability_study
+
+        stability = stability_study(cases, args.stability, base, progress)
     print(table(studies))
-    written = write(studies, base, out, plots=not args.no_plots, source=source)
+    written = write(studies, base, out, plots=not args.no_plots, source=source, stability=stability,
+                    stability_k=args.stability or 0)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+def default_counted(robot) -> str:  # noqa: ANN001
+    """The optimiser's default: the arm and wheel motors (otherwise the base pushes the load for free) and, with a
+    support polygon, its limits (tip-over, and traction with a friction coefficient)."""
+    parts = ["arm", "wheels"]
+    if robot.support is not None:
+        parts.append("tipover")
+        if robot.support.mu is not None:
+            parts.append("traction")
+    return "+".join(parts)
+
+
+def _counted(text: str) -> str:
+    try:
+        return "+".join(counted_parts(text))
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _non_negative(text: str) -> int:
@@ -71,8 +100,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--coefficients", "-K", type=int, nargs="+", default=[4, 8, 12],
                    help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12)")
     p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
-    p.add_argument("--counted", default=None, choices=("arm", "arm+wheels"),
-                   help="motors that limit the load (default: arm+wheels; with 'arm' the base pushes for free)")
+    p.add_argument("--counted", default=None, type=_counted,
+                   help="what limits the load: arm, wheels, tipover, traction joined by '+' (default: arm+wheels, "
+                        "plus the support's limits if the robot has one; with 'arm' alone the base pushes for free)")
+    p.add_argument("--free-start", action="store_true",
+                   help="free the redundancy variables' start values too (the end effector's start is kept, the "
+                        "robot starts at rest; the start bound then no longer applies)")
+    p.add_argument("--stability", type=int, metavar="K", default=None,
+                   help="also optimise the paper's cases on the assumed footprint with K coefficients, with and "
+                        "without tip-over, start kept and free (a section of optim.md; several minutes)")
     p.add_argument("--grid", type=int, help="grid points (default: the task's)")
     p.add_argument("--between", type=int, default=1, help="constraint points inside every interval (default 1)")
     p.add_argument("--bound", type=float, default=1.0, help="box on the coefficients, m or rad (default 1)")

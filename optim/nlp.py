@@ -385,7 +385,7 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
 def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
                    warm: np.ndarray | None, progress) -> OptimResult:
     grid_task = optimiser_task(task, settings)
-    zero = np.zeros((len(task.waypoints[0]) - 2, settings.coefficients))
+    zero = np.zeros((len(task.waypoints[0]) - 2, grid_task.correction.count))
     fixed = evaluate_with(robot, grid_task, redundancy, options, zero, name="fixed")
     if not settings.free_end:
         _check_fixed_end(robot, grid_task, redundancy, settings, fixed, progress)

@@ -3,6 +3,7 @@ reports/optim.md, reports/optim/results.json and figures."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -19,6 +20,8 @@ from dlcc_sym.report import result_dict
 from .bound import free_base_bound, start_bound
 from .nlp import OptimResult, OptimSettings, fine_task, optimize
 from .search import SearchResult, random_search
+from .stability import StabilityRow
+from .stability import markdown as stability_markdown
 
 
 @dataclass
@@ -292,7 +295,8 @@ def _compare_figure(s: CaseStudy, path: Path) -> None:
 
 
 def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bool = True,
-          source: str = "the paper preset") -> list[Path]:
+          source: str = "the paper preset", stability: list[StabilityRow] | None = None,
+          stability_k: int = 0) -> list[Path]:
     folder = out / "optim"
     folder.mkdir(parents=True, exist_ok=True)
     doc: dict[str, Any] = {"settings": asdict(base), "cases": []}
@@ -316,6 +320,11 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
                                                      "coefficients": s.search.coefficients.tolist()},
         }
         doc["cases"].append(entry)
+    if stability:
+        doc["stability"] = [{"case": r.case, "counted": r.counted, "free_start": r.free_start,
+                             "fixed_paper_grid_kg": r.fixed_paper_grid, "start_bound_kg": r.start_bound,
+                             "error": r.error or None, "optimised": None if r.result is None else _optim_dict(r.result)}
+                            for r in stability]
     (folder / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     written = [folder / "results.json"]
     if plots:
@@ -323,13 +332,15 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
 
         for s in studies:
             res = s.best.optimised  # the table's "optimised": the best family member, not the free-base bound
-            res = Result(f"{s.case.name}_optimised", res.robot, res.task, res.redundancy, res.options, res.motion,
-                         res.torques, res.capacity)
+            res = dataclasses.replace(res, name=f"{s.case.name}_optimised")
             written += case_figures(res, folder)
             _compare_figure(s, folder / f"{s.case.name}_compare.png")
             written.append(folder / f"{s.case.name}_compare.png")
     md = out / "optim.md"
-    md.write_text(markdown(studies, base, source))
+    text = markdown(studies, base, source)
+    if stability:
+        text = text.rstrip("\n") + "\n\n" + "\n".join(stability_markdown(stability, stability_k))
+    md.write_text(text)
     written.append(md)
     return written
 

@@ -14,7 +14,7 @@ from dlcc_sym.evaluate import Options, evaluate
 from dlcc_sym.presets import PAPER_SUPPORT, Case
 
 from .bound import start_bound
-from .nlp import OptimError, OptimResult, OptimSettings, evaluate_with, optimiser_task, optimize
+from .nlp import OptimError, OptimResult, OptimSettings, evaluate_with, fine_task, optimiser_task, optimize
 
 COUNTED = ("arm+wheels", "arm+wheels+tipover")
 """The optimiser's default (wheels counted: otherwise the base pushes the load for free), without and with tip-over."""
@@ -90,8 +90,7 @@ def _best_of(robot, case: Case, options: Options, settings: OptimSettings, warms
     if best_warm is not None and result.m_load < best_value:
         grid = result.optimised.task
         optimised = evaluate_with(robot, grid, case.redundancy, options, best_warm)
-        fine = evaluate_with(robot, dataclasses.replace(grid, grid=(grid.grid - 1) * 10 + 1), case.redundancy,
-                             options, best_warm, name="optimised_fine")
+        fine = evaluate_with(robot, fine_task(grid), case.redundancy, options, best_warm, name="optimised_fine")
         result = dataclasses.replace(result, coefficients=best_warm, m_load_nlp=math.nan, optimised=optimised,
                                      fine=fine)
     return result

@@ -399,3 +399,23 @@ def test_compare_figure_labels_each_curve_with_its_own_result(cases, monkeypatch
         assert np.allclose(shown[below], true[below]) and np.all(shown[~below] >= top)  # cut only above the top
     assert top == pytest.approx(4 * max(family.m_load, bound.m_load, family.fixed.m_load))
     assert any(f"cut at {top:.4g} kg" in text.get_text() for text in ax.texts)
+
+
+def test_free_start_moves_the_start_pose_only_through_its_offset(cases):
+    """With a free start the NLP's start pose is a variable: the optimum is checked by the ordinary evaluator,
+    which solves the start configuration for the shifted start task vector; the end effector's start and the rest
+    start are kept, and the kept straight line is a feasible member (so the optimum is never below it)."""
+    from dlcc_sym.evaluate import get_model, structure_of
+
+    c = cases["case2"]
+    task = dataclasses.replace(c.task, grid=15)
+    best = optimize(c.robot, task, c.redundancy, WHEELS, OptimSettings(coefficients=2, free_start=True))
+    res = best.optimised
+    assert best.coefficients.shape == (2, 3)  # the start offset in front of K = 2
+    assert best.agreement < 1e-6 * best.m_load
+    assert best.m_load >= best.fixed.m_load
+    model = get_model(structure_of(c.robot, res.task, c.redundancy))
+    start = np.asarray(model.kinematics(q=res.motion.q[0], p=c.robot.parameter_vector())["task"]).ravel()
+    np.testing.assert_allclose(start[:2], task.waypoints[0][:2], atol=1e-10)
+    np.testing.assert_allclose(start[2:], np.asarray(task.waypoints[0][2:]) + best.coefficients[:, 0], atol=1e-10)
+    assert np.abs(res.motion.qdot[0]).max() < 1e-12
