@@ -17,6 +17,7 @@ from .backend import trajectory_function
 from .capacity import Capacity, capacity, point_flags
 from .constraints import Redundancy
 from .errors import ParameterError, TaskError
+from .limits import motor_lines
 from .model import Model, Structure
 from .robot import Robot
 from .support import Edge
@@ -267,7 +268,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     ts, wnl = robot.motor_vectors()
     speeds = a["speeds"]
     torques = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l,
-                      speeds, -ts - ts / wnl * speeds, ts - ts / wnl * speeds)
+                      speeds, *motor_lines(ts, wnl, speeds))
     limits = model.limits
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
                    options.counted_mask(robot.n, limits.kinds), m_l, t, a["tip"], list(limits.columns),

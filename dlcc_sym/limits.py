@@ -122,6 +122,13 @@ def joint_names(n: int) -> tuple[str, ...]:
     return tuple(f"joint{i + 1}" for i in range(n)) + ("wheel_right", "wheel_left")
 
 
+def motor_lines(stall, no_load, speed):  # noqa: ANN001, ANN201  (SX or numpy alike)
+    """The motor's torque–speed lines (eq 16): T− = −T_s − (T_s/w_nl)·speed, T+ = T_s − (T_s/w_nl)·speed. The one
+    place eq 16 is written: the limits' bands and the evaluator's reported lines both use it."""
+    v = stall / no_load * speed
+    return -stall - v, stall - v
+
+
 @dataclass(frozen=True)
 class MotorBand(Limit):
     """The motor's torque–speed band (eq 16) for every motor: T− <= tau_nl + C·tau_l <= T+."""
@@ -134,9 +141,9 @@ class MotorBand(Limit):
     def bands(self, s: PointState) -> list[Band]:
         out = []
         for j in range(s.tau_nl.numel()):
-            ts, wnl = s.stall[j], s.no_load[j]
-            v = ts / wnl * s.speeds[j]
-            out.append(Band(j, s.tau_nl[j], s.tau_l[j], -ts - v, ts - v, ts, ts, NO_FIT))  # T− and T+ (eq 16)
+            ts = s.stall[j]
+            lower, upper = motor_lines(ts, s.no_load[j], s.speeds[j])
+            out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
         return out
 
 
