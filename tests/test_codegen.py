@@ -408,3 +408,31 @@ def test_jumps_agree(law, grid):
     assert_agree(out_c, out_n)
     assert np.array_equal(out_c["jump"], out_n["jump"])
     assert out_c["jump"].sum() == {("trapezoid", 72): 8, ("cubic", 72): 2, ("trapezoid", 77): 0}[law, grid]
+
+
+@needs_cc
+def test_support_limits_agree_compiled_vm_and_model():
+    """A robot with a support polygon and traction on a path with acceleration jumps on grid points: the compiled
+    library (with its `support` input and DLCC_NC capacity columns) equals the VM to the bit, and the VM with the
+    dense solve equals the reference model's trajectory Function to the bit, every output (tip-over and traction
+    intervals, the ZMP, normal loads, the both-sides check) included."""
+    import dataclasses
+    from pathlib import Path
+
+    from dlcc_sym import config
+    from dlcc_sym.evaluate import Options, trajectory_inputs
+    from dlcc_sym.support import Support
+
+    c = config.load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
+    sup = Support(((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2)), h_base=0.25, h_arm=0.6, margin=0.01, mu=0.7)
+    robot = dataclasses.replace(c.robot, support=sup)
+    task = dataclasses.replace(c.task, time_law="trapezoid", grid=72)
+    structure = structure_of(robot, task, c.redundancy)
+    model = get_model(structure)
+    args = trajectory_inputs(robot, task, Options(), start_configuration(model, robot.parameter_vector(), task))
+    out_c = codegen.compiled(structure)(**args)
+    assert out_c["c_hi"].shape[0] == len(model.limits.columns) == robot.n + 2 + 4 + 3
+    assert out_c["jump"].sum() > 0
+    assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args)))
+    assert_bitwise(as_arrays(codegen.Kernels(structure, solve="qr").vm_trajectory(task.grid)(**args)),
+                   as_arrays(model.trajectory(task.grid)(**args)))
