@@ -765,6 +765,17 @@ def cache_key(kernels: Kernels, sources: dict[str, str], cc: str, flags: tuple[s
 _build_lock = threading.Lock()
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, ...] = CACHE_FLAGS,
                   directory: Path | None = None) -> BuildInfo:
     """The compiled library of `kernels` in the cache, compiling it only if it is not there yet."""
@@ -784,10 +795,12 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
         return info
     with _build_lock:
         folder.mkdir(parents=True, exist_ok=True)
+        # each file replaced whole: another process compiling the same key (a study's workers) reads the old copy
+        # or the new one, which are the same text, never a half-written one
         for name, text in sources.items():
-            (folder / name).write_text(text)
-        (folder / "meta.json").write_text(json.dumps({"structure": kernels.description(), "casadi": ca.__version__,
-                                                      "compiler": cc, "flags": list(flags)}, indent=1) + "\n")
+            _write_atomic(folder / name, text)
+        _write_atomic(folder / "meta.json", json.dumps({"structure": kernels.description(), "casadi": ca.__version__,
+                                                        "compiler": cc, "flags": list(flags)}, indent=1) + "\n")
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
         os.close(fd)
         try:
