@@ -26,10 +26,19 @@ import numpy as np
 from . import expression
 from .constraints import FAMILIES, BasePosition, Constraint, Custom, JointAngles, Redundancy
 from .errors import ConfigError, DlccError
-from .evaluate import COUNTED_PARTS, Options, Result, counted_parts, evaluate, get_model, singular_start, structure_of
+from .evaluate import (
+    COUNTED_PARTS,
+    Case,
+    Options,
+    Result,
+    counted_parts,
+    evaluate,
+    get_model,
+    singular_start,
+    structure_of,
+)
 from .kinematics import Geometry
 from .model import Model
-from .presets import Case
 from .robot import L0_ZERO, Base, Link, Motor, Robot
 from .support import Support
 from .timelaw import TIME_LAWS

@@ -172,6 +172,18 @@ class Balance:
 
 
 @dataclass(frozen=True)
+class Case:
+    """A named problem: a robot, a task, its redundancy constraints and the options (what a config file holds)."""
+
+    name: str
+    title: str
+    robot: Robot
+    task: Task
+    redundancy: Redundancy
+    options: Options
+
+
+@dataclass(frozen=True)
 class Result:
     name: str
     robot: Robot

@@ -10,13 +10,10 @@ the A-7 grid t_k = (k−1)·T/m, base 50 kg and 2.0 kg·m² about G, wheel radiu
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
-from .constraints import Redundancy
-from .evaluate import Options
-from .robot import Base, Link, Motor, Robot
+from .evaluate import Case
+from .robot import Robot
 from .support import Support
-from .trajectory import Task
 
 PAPER_VALUES = {"case1": 37.147, "case2": 20.188}
 """kg, m_load as printed in the paper."""
@@ -30,26 +27,8 @@ PAPER_SUPPORT = Support(points=((0.0, -0.25), (0.0, 0.25), (0.5, 0.20), (0.5, -0
 
 
 def paper_robot() -> Robot:
-    arm_motor = Motor(stall_torque=63.22, no_load_speed=3.5)
-    wheel_motor = Motor(stall_torque=30.0, no_load_speed=25.0)
-    return Robot(
-        links=(Link.uniform(0.5, 5.0), Link.uniform(0.5, 5.0)),
-        base=Base(l0=0.40, mass=50.0, inertia=2.0, wheel_radius=0.10, half_track=0.25),
-        arm_motors=(arm_motor, arm_motor),
-        wheel_motors=(wheel_motor, wheel_motor),
-        ee_mass=0.0,
-        name="paper",
-    )
-
-
-@dataclass(frozen=True)
-class Case:
-    name: str
-    title: str
-    robot: Robot
-    task: Task
-    redundancy: Redundancy
-    options: Options
+    """The paper's robot as the shipped Case 1 file describes it (the one copy of its values)."""
+    return paper_cases()[0].robot
 
 
 def paper_cases() -> list[Case]:

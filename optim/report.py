@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from dlcc_sym.evaluate import Options, Result, evaluate
-from dlcc_sym.presets import Case
+from dlcc_sym.evaluate import Case, Options, Result, evaluate
 from dlcc_sym.report import result_dict
 
 from .bound import free_base_bound, start_bound

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlcc_sym.evaluate import Options, evaluate
-from dlcc_sym.presets import PAPER_SUPPORT, Case
+from dlcc_sym.evaluate import Case, Options, evaluate
+from dlcc_sym.presets import PAPER_SUPPORT
 
 from .bound import start_bound
 from .nlp import OptimError, OptimResult, OptimSettings, evaluate_with, fine_task, optimiser_task, optimize

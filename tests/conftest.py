@@ -34,7 +34,9 @@ def robot():
     return paper_robot()
 
 
-def random_robot(n: int, rng: np.random.Generator) -> Robot:
+def random_robot(n: int, rng: np.random.Generator, *, ee_mass: float | None = None) -> Robot:
+    """A robot of n links with random geometry, masses, inertias and motors (the shared test factory); the
+    end-effector mass random too unless given."""
     links = []
     for _ in range(n):
         length = rng.uniform(0.3, 0.7)
@@ -43,7 +45,8 @@ def random_robot(n: int, rng: np.random.Generator) -> Robot:
     return Robot(links=tuple(links),
                  base=Base(rng.uniform(0.2, 0.5), rng.uniform(20, 80), rng.uniform(0.5, 4), rng.uniform(0.05, 0.2),
                            rng.uniform(0.15, 0.4)),
-                 arm_motors=(motor,) * n, wheel_motors=(Motor(30, 25), Motor(35, 20)), ee_mass=rng.uniform(0, 2))
+                 arm_motors=(motor,) * n, wheel_motors=(Motor(30, 25), Motor(35, 20)),
+                 ee_mass=rng.uniform(0, 2) if ee_mass is None else ee_mass)
 
 
 def three_link_case(rng: np.random.Generator | None = None):

@@ -239,10 +239,14 @@ def test_linear_time_law_gives_no_load_torque(cases):
     assert res.capacity.status.startswith("unbounded")
 
 
-def test_task_object_round_trip():
-    t = Task(waypoints=((0, 0, 0, 0), (1, 1, 1, 1)), durations=(2,))
-    assert t.times()[1] == pytest.approx(2 / 40)
-    assert t.times()[-1] == pytest.approx(2 * 39 / 40)
+def test_task_grid_is_the_papers_and_ends_on_the_models_t():
+    """The default grid is the paper's A-7, t_k = (k − 1)·T/m, which leaves out t = T; with include_end the last
+    point is T to the bit as the model adds the durations (else it would fall past the last segment)."""
+    t = Task(waypoints=((0, 0, 0, 0), (1, 1, 1, 1), (2, 0, 0, 0)), durations=(0.1, 0.2), grid=30)
+    np.testing.assert_array_equal(t.times(), np.arange(30) * (t.duration / 30))
+    assert t.times()[-1] < t.duration
+    end = dataclasses.replace(t, include_end=True).times()
+    assert end[0] == 0.0 and end[-1] == t.duration == 0.1 + 0.2
 
 
 def test_zero_acceleration_point_is_unbounded_not_huge(cases):

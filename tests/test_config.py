@@ -64,11 +64,10 @@ def test_every_example_listed_in_readme():
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
 def test_paper_configs_are_the_presets(name):
-    """The shipped files, the examples and paper_robot() describe the same case, value for value."""
+    """The shipped file (package data, what `dlcc paper` reads) and its copy among the examples (for users to
+    start from) are the same bytes, and hold what the paper prints (NOTES.md): the task vectors and the grid."""
     shipped = config.load(config.DATA_DIR / f"paper_{name}.toml")
-    example = config.load(EXAMPLES / f"paper_{name}.toml")
-    assert shipped == example
-    assert shipped.robot == paper_robot()
+    assert (config.DATA_DIR / f"paper_{name}.toml").read_bytes() == (EXAMPLES / f"paper_{name}.toml").read_bytes()
     expected_task = {
         "case1": Task(((0.5, 0.0, 0.0, 0.0), (1.5, 0.75, 0.5, 0.75)), (2.0,), "cubic", 40, 0.0, 1),
         "case2": Task(((0.5, 0.0, 0.0, math.radians(120)), (1.5, 0.75, math.radians(60), math.radians(180))),
@@ -79,18 +78,18 @@ def test_paper_configs_are_the_presets(name):
                                   "case2": Redundancy(ElbowAndToolAngle())}[name]
 
 
-def test_paper_configs_give_dlcc_paper_numbers(capsys):
+def test_dlcc_paper_is_the_evaluator_on_the_shipped_cases(capsys):
+    """`dlcc paper --json -` reports what `evaluate` gives for the shipped cases, and its tip-over rows are the same
+    cases with the assumed footprint: their m_load never exceeds the motors-only value (one more limit)."""
     rc, out, _ = dlcc("paper", "--json", "-", capsys=capsys)
     assert rc == 0
     paper = {c["name"]: c for c in json.loads(out)["cases"]}
-    for name in ("case1", "case2"):
-        rc, out, _ = dlcc("run", str(EXAMPLES / f"paper_{name}.toml"), "--json", "-", capsys=capsys)
-        assert rc == 0
-        (case,) = json.loads(out)["cases"]
-        assert case == paper[name]  # every number, bit for bit
     for c in paper_cases():
         direct = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
         assert paper[c.name]["m_load_kg"] == direct.m_load
+        assert paper[c.name]["limiting"]["k"] == direct.capacity.limiting.k
+        tip = paper[f"{c.name}_tipover"]
+        assert tip["limiting"]["limit"] == "tipover" and 0 < tip["m_load_kg"] < direct.m_load
 
 
 def test_run_default_out_dir_and_figures(tmp_path, capsys):

@@ -22,8 +22,9 @@ import functools
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import random_robot
 
-from dlcc_sym import Base, JointAngles, Link, Model, Motor, Redundancy, Robot, Structure
+from dlcc_sym import JointAngles, Model, Redundancy, Robot, Structure
 
 NS = (1, 2, 3)
 N_STATES = 8
@@ -35,18 +36,6 @@ TOL = 1e-10
 def model(n: int) -> Model:
     """A model for n links; the dynamics does not depend on the redundancy choice."""
     return Model(Structure(n, Redundancy(JointAngles(tuple(range(1, n + 1))))))
-
-
-def random_robot(rng: np.random.Generator, n: int, ee_mass: float = 0.0) -> Robot:
-    links = []
-    for _ in range(n):
-        length = rng.uniform(0.2, 1.0)
-        links.append(Link(length=length, mass=rng.uniform(0.5, 10.0), com=rng.uniform(0.05, 1.0) * length,
-                          inertia=rng.uniform(0.01, 1.0)))
-    base = Base(l0=rng.uniform(0.1, 0.8), mass=rng.uniform(5.0, 60.0), inertia=rng.uniform(0.5, 10.0),
-                wheel_radius=rng.uniform(0.05, 0.3), half_track=rng.uniform(0.15, 0.5))
-    motor = Motor(stall_torque=50.0, no_load_speed=3.5)
-    return Robot(links=links, base=base, arm_motors=[motor] * n, wheel_motors=(motor, motor), ee_mass=ee_mass)
 
 
 def random_state(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,7 +136,7 @@ def base_generalised_forces(th0: float, l0: float, b: float, f_r: float, f_l: fl
 def test_newton_euler_matches_lagrange(n: int, tip_mass: float) -> None:
     rng = np.random.default_rng(1000 + 10 * n + int(tip_mass > 0))
     for _ in range(N_STATES):
-        robot = random_robot(rng, n, ee_mass=rng.uniform(0.0, 2.0))
+        robot = random_robot(n, rng, ee_mass=rng.uniform(0.0, 2.0))
         p = robot.parameter_vector()
         q, qd, qdd = random_state(rng, n)
         tau, lateral, _ = call_dynamics(n, q, qd, qdd, p, tip_mass)
@@ -170,7 +159,7 @@ def test_base_mapping_is_discriminating() -> None:
     """The base check above would catch a swapped wheel pair or a flipped lateral-force sign."""
     n = 2
     rng = np.random.default_rng(7)
-    robot = random_robot(rng, n)
+    robot = random_robot(n, rng, ee_mass=0.0)
     p = robot.parameter_vector()
     q, qd, qdd = random_state(rng, n)
     tau, lateral, _ = call_dynamics(n, q, qd, qdd, p, 1.0)
@@ -221,7 +210,7 @@ def test_paper_eqs_27_28(tip_mass: float) -> None:
     rng = np.random.default_rng(2700 + int(tip_mass))
     printed_errors = []
     for _ in range(N_STATES):
-        robot = random_robot(rng, n)
+        robot = random_robot(n, rng, ee_mass=0.0)
         p = robot.parameter_vector()
         q, qd, qdd = random_state(rng, n)
         tau, _, _ = call_dynamics(n, q, qd, qdd, p, tip_mass)
@@ -245,7 +234,7 @@ def test_paper_eqs_27_28(tip_mass: float) -> None:
 def test_load_torque_is_linear_in_tip_mass(n: int) -> None:
     rng = np.random.default_rng(3000 + n)
     for _ in range(N_STATES):
-        robot = random_robot(rng, n, ee_mass=rng.uniform(0.0, 3.0))
+        robot = random_robot(n, rng, ee_mass=rng.uniform(0.0, 3.0))
         p = robot.parameter_vector()
         m_ee = robot.ee_mass
         q, qd, qdd = random_state(rng, n)
@@ -278,7 +267,7 @@ def on_manifold(q: np.ndarray, qd: np.ndarray, l0: float) -> np.ndarray:
 def test_power_balance_on_no_slip_manifold(n: int, tip_mass: float) -> None:
     rng = np.random.default_rng(4000 + 10 * n + int(tip_mass))
     for _ in range(N_STATES):
-        robot = random_robot(rng, n)
+        robot = random_robot(n, rng, ee_mass=0.0)
         p = robot.parameter_vector()
         q, qd, qdd = random_state(rng, n)
         qd = on_manifold(q, qd, robot.base.l0)
@@ -298,7 +287,7 @@ def test_power_balance_off_manifold_needs_lateral_work(n: int) -> None:
     """Off the manifold the lateral force works: P_arm + P_wheels + F_lat·(ν·Ġ) = dT/dt, and without it ≠."""
     rng = np.random.default_rng(4500 + n)
     for _ in range(N_STATES):
-        robot = random_robot(rng, n)
+        robot = random_robot(n, rng, ee_mass=0.0)
         p = robot.parameter_vector()
         q, qd, qdd = random_state(rng, n)
         tau, lateral, speeds = call_dynamics(n, q, qd, qdd, p, 1.5)
@@ -316,7 +305,7 @@ def test_wheel_speeds_from_own_kinematics(n: int) -> None:
     """Wheel rates = forward speed of the contact points G ∓ b ν divided by the wheel radius (right, left)."""
     rng = np.random.default_rng(4800 + n)
     for _ in range(N_STATES):
-        robot = random_robot(rng, n)
+        robot = random_robot(n, rng, ee_mass=0.0)
         p = robot.parameter_vector()
         q, qd, qdd = random_state(rng, n)
         qd = on_manifold(q, qd, robot.base.l0)
