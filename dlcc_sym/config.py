@@ -42,7 +42,7 @@ from .model import Model
 from .robot import L0_ZERO, Base, Link, Motor, Robot
 from .support import Support
 from .timelaw import TIME_LAWS
-from .trajectory import Task, start_configuration
+from .trajectory import Task, gauss_newton, kinematics_at, seed_configuration, start_pose
 
 DATA_DIR = Path(__file__).with_name("data")
 """The shipped config files (the paper's cases)."""
@@ -584,16 +584,6 @@ def _base_position_reach(case: Case, i: int, x: np.ndarray) -> None:
         raise ConfigError(f"{where} but the arm cannot fold closer than {inner:.4g} m ({inner - d:.4g} m too close)")
 
 
-def _seed(model: Model, p: np.ndarray, x: np.ndarray, heading: float, spread: float) -> np.ndarray:
-    """A trial configuration with the tip on x: the given heading, the distal joints bent by `spread`."""
-    q = np.zeros(model.nq)
-    q[2] = heading
-    q[4:] = spread
-    q[3] = -spread / 2
-    q[0:2] = x[0:2] - np.asarray(model.kinematics(q, p)[1]).ravel()
-    return q
-
-
 def closest_miss(model: Model, p: np.ndarray, x: np.ndarray, *, tol: float = 1e-10) -> np.ndarray | None:
     """h(q) − x for the closest configuration found to task vector x over all joints (theta0 free), or None if x
     is reached (within tol).
@@ -601,23 +591,17 @@ def closest_miss(model: Model, p: np.ndarray, x: np.ndarray, *, tol: float = 1e-
     Damped Gauss–Newton with minimum-norm steps from several headings and elbow spreads, for the waypoints after the
     start, where the heading is not known before the path is integrated.
     """
-    kin = model.kinematics
     best: np.ndarray | None = None
     for heading in np.arange(8) * (math.pi / 4):
         for spread in (1.0, -1.0, 2.0, -2.0):
-            q = _seed(model, p, x, heading, spread)
-            for _ in range(60):
-                out = kin(q, p)
-                res = np.asarray(out[0]).ravel() - x
-                jac = np.asarray(out[5])[: model.nx]
+            q = seed_configuration(model, p, x, heading, spread)
+            for res, jac in gauss_newton(model, p, x, q, range(model.nq), iterations=60):
                 if not (np.all(np.isfinite(res)) and np.all(np.isfinite(jac))):
                     break
                 if np.max(np.abs(res)) < tol:
                     return None
                 if best is None or np.linalg.norm(res) < np.linalg.norm(best):
                     best = res
-                step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
-                q += min(1.0, 0.5 / max(np.max(np.abs(step)), 1e-300)) * step
     return best if best is not None else np.full(model.nx, np.inf)
 
 
@@ -637,8 +621,8 @@ def _constraint_key(case: Case, row: int) -> str:
 def _not_finite(case: Case, model: Model, p: np.ndarray, x: np.ndarray, i: int) -> None:
     """Raise the ConfigError for a task function that is not finite (it overflows, or is undefined) at waypoint
     i's first trial configuration, naming the constraint's key: an overflow is not a distance."""
-    out = model.kinematics(_seed(model, p, x, 0.0, 1.0), p)
-    values, jac = np.asarray(out[0]).ravel(), np.asarray(out[5])[: model.nx]
+    out = kinematics_at(model, seed_configuration(model, p, x, 0.0, 1.0), p)
+    values, jac = out["task"].ravel(), out["ja"][: model.nx]
     bad = [j for j in range(model.nx) if not (np.isfinite(values[j]) and np.all(np.isfinite(jac[j])))] or [2]
     j = bad[0]
     label = model.task_labels[j]
@@ -677,16 +661,16 @@ def validate(case: Case) -> Checked:
                               + ", ".join(parts))
     where = "trajectory.q0" if case.task.q0 is not None else "trajectory.waypoints[0]"
     try:
-        q0 = start_configuration(model, p, case.task)
+        start = start_pose(model, p, case.task)
     except DlccError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     except np.linalg.LinAlgError as exc:
         raise ConfigError(f"{where}: the start configuration solve failed ({exc}); an expression may be undefined "
                           "there") from None
-    ratio = float(model.kinematics(q0, p)[7])
+    ratio = start.det_ratio
     if not ratio >= case.options.singular_tol:
         raise ConfigError(f"{where}: {singular_start(ratio, case.options.singular_tol, 'options.singular_tol')}")
-    return Checked(model, q0, ratio)
+    return Checked(model, start.q0, ratio)
 
 
 def run(case: Case) -> Result:

@@ -21,7 +21,7 @@ from .limits import motor_lines
 from .model import Model, Structure
 from .robot import Robot
 from .support import Edge
-from .trajectory import Task, start_configuration
+from .trajectory import Task, start_pose
 
 COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
 """What can limit the load: the arm motors, the wheel motors, the ZMP in the support polygon, the wheels' friction."""
@@ -255,10 +255,10 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
         raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
                              f"got {len(task.waypoints[0])}")
     p = robot.parameter_vector()
-    q0 = start_configuration(model, p, task)
-    ratio = float(model.kinematics(q0, p)[7])
-    if not ratio >= options.singular_tol:
-        raise TaskError(singular_start(ratio, options.singular_tol))
+    start = start_pose(model, p, task)
+    if not start.det_ratio >= options.singular_tol:
+        raise TaskError(singular_start(start.det_ratio, options.singular_tol))
+    q0 = start.q0
     fn = trajectory_function(model, task.grid)
     out = fn(**trajectory_inputs(robot, task, options, q0))
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point

@@ -9,7 +9,8 @@ integration error is checked in the tests against Case 1's closed form and a CVO
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,20 +132,98 @@ def path_duration(durations: Sequence[float]) -> float:
     return total
 
 
+def kinematics_at(model: Model, q: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
+    """`Model.kinematics` at (q, p), its outputs by name (task, tip, mount, centre, joints, ja, det, det_ratio)."""
+    kin = model.kinematics
+    return dict(zip(kin.name_out(), (np.asarray(v) for v in kin(q, p)), strict=True))
+
+
+def seed_configuration(model: Model, p: np.ndarray, x: np.ndarray, heading: float, spread: float,
+                       shoulder: float = 0.0) -> np.ndarray:
+    """A trial configuration with the tip on task vector x: base heading `heading`, the distal joints bent by
+    `spread`, the shoulder at `shoulder` − spread/2, F placed so that the tip is on x."""
+    q = np.zeros(model.nq)
+    q[2] = heading
+    q[4:] = spread
+    q[3] = shoulder - spread / 2
+    q[0:2] = x[0:2] - kinematics_at(model, q, p)["tip"].ravel()  # with F at the origin, put the tip on target
+    return q
+
+
+def gauss_newton(model: Model, p: np.ndarray, x: np.ndarray, q: np.ndarray, free: Sequence[int], *,
+                 iterations: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The start-pose solver: damped Gauss–Newton on h(q) = x over the joints `free`, from q (updated in place).
+
+    Yields (h(q) − x, the task rows of J_a over the free joints) at the current q, then, when resumed, takes one
+    minimum-norm least-squares step, scaled to move no joint by more than 0.5; stop by leaving the loop. Used by
+    `start_configuration` (theta0 fixed) and `config.closest_miss` (every joint free).
+    """
+    free = list(free)
+    for _ in range(iterations):
+        out = kinematics_at(model, q, p)
+        res = out["task"].ravel() - x
+        jac = out["ja"][: model.nx][:, free]
+        yield res, jac
+        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        scale = min(1.0, 0.5 / max(np.max(np.abs(step)), 1e-300))
+        q[free] += scale * step
+
+
+@dataclass(frozen=True)
+class StartPose:
+    """A solved start configuration q0 and |det J_a| / (product of its row norms) there."""
+
+    q0: np.ndarray
+    det_ratio: float
+
+
+START_CACHE_SIZE = 256
+_start_cache: OrderedDict[tuple, StartPose] = OrderedDict()
+
+
+def start_key(model: Model, p: np.ndarray, task: Task, tol: float) -> tuple:
+    """What the start configuration depends on: the redundancy structure (the model), the geometry parameters, the
+    start task vector (`Task.start_vector`: with a free-start correction, its coefficients move it), heading0,
+    elbow, a given q0 and the tolerance."""
+    return (model.structure, np.asarray(p, dtype=float).tobytes(), task.start_vector().tobytes(), task.heading0,
+            task.elbow, task.q0, tol)
+
+
+def start_pose(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> StartPose:
+    """`start_configuration` and the det ratio there, remembered per `start_key` (the last START_CACHE_SIZE keys):
+    a design study or a validated case evaluates the same start many times. A failure is not remembered."""
+    key = start_key(model, p, task, tol)
+    hit = _start_cache.get(key)
+    if hit is not None:
+        _start_cache.move_to_end(key)
+        return hit
+    q0 = start_configuration(model, p, task, tol=tol)
+    q0.setflags(write=False)
+    pose = StartPose(q0, float(kinematics_at(model, q0, p)["det_ratio"].item()))
+    _start_cache[key] = pose
+    if len(_start_cache) > START_CACHE_SIZE:
+        _start_cache.popitem(last=False)
+    return pose
+
+
+def clear_start_cache() -> None:
+    """Forget the remembered start configurations."""
+    _start_cache.clear()
+
+
 def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> np.ndarray:
     """The configuration q0 that meets the task vector at t = 0 with the given heading (or checks task.q0).
 
-    Solved by damped Gauss–Newton on h(q) = X(0) over all joints but theta0, from several starting guesses on the
-    requested elbow branch. Raises TaskError naming how far the closest configuration misses, or that only the
-    other elbow branch meets the task.
+    Solved by damped Gauss–Newton on h(q) = X(0) over all joints but theta0 (`gauss_newton`), from several
+    starting guesses on the requested elbow branch. Raises TaskError naming how far the closest configuration
+    misses, or that only the other elbow branch meets the task. Always solves; `start_pose` remembers the answer.
     """
     x0 = task.start_vector()
-    kin = model.kinematics
     if task.q0 is not None:
         q0 = np.asarray(task.q0, dtype=float)
         if q0.shape != (model.nq,):
             raise ParameterError(f"q0 must have {model.nq} entries (x_f, y_f, theta0, theta1..theta{model.n})")
-        miss = np.asarray(kin(q0, p)[0]).ravel() - x0
+        miss = kinematics_at(model, q0, p)["task"].ravel() - x0
         if np.max(np.abs(miss)) > 1e-9:
             i = int(np.argmax(np.abs(miss)))
             raise TaskError(f"q0 is inconsistent with the start task vector: {model.task_labels[i]} is off by "
@@ -154,31 +233,27 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     best: tuple[float, np.ndarray] | None = None
     found = []
     n = model.n
+
     def on_branch(q: np.ndarray) -> bool:
         return n < 2 or q[4] * task.elbow >= 0
+
+    def task_miss(q: np.ndarray) -> np.ndarray:
+        return kinematics_at(model, q, p)["task"].ravel() - x0
 
     seeds = [(spread, shoulder) for shoulder in (0.0, np.pi / 2, -np.pi / 2, np.pi)
              for spread in (1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9)]
     for spread, shoulder in seeds:
-        q = np.zeros(model.nq)
-        q[2] = task.heading0
-        q[4:] = task.elbow * spread
-        q[3] = shoulder - task.elbow * spread / 2
-        q[0:2] = x0[0:2] - np.asarray(kin(q, p)[1]).ravel()  # with F at the origin, put the tip on target
-        for _ in range(100):
-            out = kin(q, p)
-            res = np.asarray(out[0]).ravel() - x0
-            jac = np.asarray(out[5])[: model.nx][:, free]
-            step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
-            scale = min(1.0, 0.5 / max(np.max(np.abs(step)), 1e-300))
-            q[free] += scale * step
-            if np.max(np.abs(res)) < tol:
+        q = seed_configuration(model, p, x0, task.heading0, task.elbow * spread, shoulder)
+        converged = False
+        for res, _ in gauss_newton(model, p, x0, q, free, iterations=100):
+            if converged:  # the step after the residual fell below tol is taken, then the solve stops
                 break
-        miss = float(np.max(np.abs(np.asarray(kin(q, p)[0]).ravel() - x0)))
+            converged = bool(np.max(np.abs(res)) < tol)
+        miss = float(np.max(np.abs(task_miss(q))))
         wrapped = q.copy()
         wrapped[3:] = _wrap(q[3:])
         # wrap the arm angles into (−pi, pi] unless a task variable sums them (a tool angle would move by 2 pi)
-        if float(np.max(np.abs(np.asarray(kin(wrapped, p)[0]).ravel() - x0))) <= max(miss, 1e-12):
+        if float(np.max(np.abs(task_miss(wrapped)))) <= max(miss, 1e-12):
             q = wrapped
         if best is None or miss < best[0]:
             best = (miss, q.copy())
@@ -189,7 +264,7 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     if not found:
         assert best is not None
         miss, q = best
-        res = np.asarray(kin(q, p)[0]).ravel() - x0
+        res = task_miss(q)
         i = int(np.argmax(np.abs(res)))
         raise TaskError(f"the start task vector is unreachable: the closest configuration misses "
                         f"{model.task_labels[i]} by {abs(res[i]):.4g} (arm reach {_reach(p, n):.4g} m)")
