@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from .lazy import Lazy, build
 from .limits import (  # noqa: F401  (the reason codes live with the limits; re-exported for the capacity's users)
     LOAD_TORQUE_EPS,
     NO_FIT,
@@ -67,7 +70,7 @@ class Limiting:
 
 
 @dataclass(frozen=True)
-class Capacity:
+class Capacity(Lazy):
     """The capacity stage's result.
 
     Attributes
@@ -160,6 +163,27 @@ def point_flags(det_ratio: np.ndarray, residual: np.ndarray, finite: np.ndarray,
     return code
 
 
+def effective_codes(code: np.ndarray, motion_code: np.ndarray) -> np.ndarray:
+    """(m, C) reason codes: the point's motion code where it is not OK, else the column's own."""
+    return np.where(motion_code[:, None] != OK, motion_code[:, None], code)
+
+
+def unrealizable_pairs(code: np.ndarray, counted: np.ndarray, joint_names: list[str] | tuple[str, ...]
+                       ) -> list[tuple[int, str, str]]:
+    """(k from 1, column name, reason) for every counted (point, column) whose effective code is not OK."""
+    cols = np.flatnonzero(counted)
+    ks, js = np.nonzero(code[:, cols] != OK)
+    return [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])]) for k, j in zip(ks, js, strict=True)]
+
+
+def jump_flags(m: int, shape: tuple[int, ...], jump: np.ndarray | None, before: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) bool points on a jump and (m, C) bool where the side before decided, from the raw outputs."""
+    jump = np.zeros(m, bool) if jump is None else np.asarray(jump, dtype=float).ravel() != 0
+    before = np.zeros(shape, bool) if before is None else (np.asarray(before, dtype=float) != 0) & jump[:, None]
+    return jump, before
+
+
 def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray, counted: np.ndarray,
              trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
              kinds: tuple[str, ...] | None = None, details: tuple[str, ...] | None = None, *,
@@ -168,22 +192,21 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
 
     joint_names : the column names; kinds : each column's limit (default: all "motor"); details : a description
     of each column for the `Limiting` (e.g. a support edge's two points). At the points flagged by `jump` (m,) the
-    intervals are already both sides' intersection; `before` (m, C) says where the side before the jump decided."""
+    intervals are already both sides' intersection; `before` (m, C) says where the side before the jump decided.
+    The compiled path's `dlcc_reduce` gives the same m_load, c_max, c_min, limiting point, column and side
+    (`reduced_capacity`; tested)."""
     m = code.shape[0]
-    jump = np.zeros(m, bool) if jump is None else np.asarray(jump, dtype=float).ravel() != 0
-    before = np.zeros(code.shape, bool) if before is None else (np.asarray(before, dtype=float) != 0) & jump[:, None]
+    jump, before = jump_flags(m, code.shape, jump, before)
     columns = tuple(joint_names)
     kinds = tuple(kinds) if kinds is not None else ("motor",) * len(columns)
     details = tuple(details) if details is not None else ("",) * len(columns)
-    code = np.where(motion_code[:, None] != OK, motion_code[:, None], code)
+    code = effective_codes(code, motion_code)
     bad = code != OK
     hi = np.where(bad, 0.0, c_hi)
     lo = np.where(bad, np.inf, c_lo)
     allowable = hi * trial_load
     cols = np.flatnonzero(counted)
-    ks, js = np.nonzero(bad[:, cols])
-    unrealizable = [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])])
-                    for k, j in zip(ks, js, strict=True)]
+    unrealizable = unrealizable_pairs(code, counted, joint_names)
     if cols.size == 0:
         return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable, columns, kinds,
                         jump, before)
@@ -201,3 +224,44 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     lim = Limiting(j + 1, columns[j], int(k) + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
                    details[j], cap.side_at(int(k), j))
     return dataclasses.replace(cap, limiting=lim)
+
+
+SIDES = {0: None, -1: "before", 1: "after"}
+"""The C reduction's side code -> `Limiting.side`."""
+
+
+def reduced_capacity(summary: Any, c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray,
+                     counted: np.ndarray, trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
+                     kinds: tuple[str, ...], details: tuple[str, ...], *, jump: np.ndarray,
+                     before: np.ndarray) -> Capacity:
+    """The `Capacity` of the compiled reduction `summary` (`codegen.CapacityStruct`: m_load, c_max, c_min, k,
+    joint, side, n_unrealizable), the arguments as `capacity`'s (views of the kernel's outputs): the tables
+    (allowable, code, unrealizable, jump, before) are computed when first read."""
+    columns = tuple(joint_names)
+    k, j = int(summary.k), int(summary.joint)
+    limiting = None
+    if j >= 0 and not math.isinf(summary.c_max):
+        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
+                            details[j], SIDES[int(summary.side)])
+    cache: dict[str, Any] = {}
+
+    def codes() -> np.ndarray:
+        if "code" not in cache:
+            cache["code"] = effective_codes(code.astype(int), motion_code)
+        return cache["code"]
+
+    def flags() -> tuple[np.ndarray, np.ndarray]:
+        if "flags" not in cache:
+            cache["flags"] = jump_flags(code.shape[0], code.shape, jump, before)
+        return cache["flags"]
+
+    later: dict[str, Callable[[], Any]] = {
+        "allowable": lambda: np.where(codes() != OK, 0.0, c_hi) * trial_load,
+        "code": codes,
+        "unrealizable": lambda: unrealizable_pairs(codes(), counted, columns) if summary.n_unrealizable else [],
+        "jump": lambda: flags()[0],
+        "before": lambda: flags()[1],
+    }
+    ready = dict(m_load=float(summary.m_load), c_max=float(summary.c_max), c_min=float(summary.c_min),
+                 trial_load=trial_load, counted=counted, limiting=limiting, columns=columns, kinds=tuple(kinds))
+    return build(Capacity, ready, later)

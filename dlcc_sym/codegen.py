@@ -570,6 +570,20 @@ typedef struct {{
 int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
                   double trial_load, dlcc_capacity_t* cap);
 
+/* The same, also writing each point's motion code (DLCC_OK, DLCC_SINGULAR, DLCC_NOT_FOLLOWED, DLCC_NONFINITE) into
+ * motion_code[0..m-1] unless it is NULL. */
+int dlcc_reduce(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
+                double trial_load, dlcc_capacity_t* cap, long long* motion_code);
+
+/* dlcc_trajectory then dlcc_reduce for `designs` parameter sets of this structure on grids of m points: the inputs
+ * of design d follow those of design d-1 (q0 + d*DLCC_NQ, t + d*m, p + d*DLCC_NP, ..., trial_load[d]); extra[i] the
+ * inputs after no_load (coefficients, support) likewise; out + d*DLCC_N_OUT its outputs, cap[d] its capacity,
+ * motion_code + d*m its motion codes. Returns 0, or the first non-zero return code. */
+int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
+              const double* waypoints, const double* durations, const double* trial_load, const double* stall,
+              const double* no_load, const double* const* extra, double* const* out, const int* counted,
+              double singular_tol, double residual_tol, dlcc_capacity_t* cap, long long* motion_code);
+
 #ifdef __cplusplus
 }}
 #endif
@@ -586,6 +600,8 @@ def _driver(k: Kernels) -> str:
     nout = len(k.outputs)
     limits = k.limit_inputs  # stall, no_load[, support]: the C parameters of the same names
     task = list(k.task_names)
+    sizes = k.input_sizes()
+    many_extra = "".join(f", extra[{i}] + d * {sizes[name]}" for i, name in enumerate(k.inputs[len(INPUTS):]))
     return f"""
 /* ---------------------------------------------------------------- dlcc driver (generated) */
 #include <math.h>
@@ -677,8 +693,8 @@ static int dlcc_all_finite(double* const* out, long long k) {{
   return 1;
 }}
 
-int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
-                  double trial_load, dlcc_capacity_t* cap) {{
+int dlcc_reduce(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
+                double trial_load, dlcc_capacity_t* cap, long long* motion_code) {{
   long long k;
   int j, any = 0, broken = 0, all_bad = 1;
   double lo_ok_max = -HUGE_VAL;
@@ -693,6 +709,7 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
     if (broken) motion = DLCC_NOT_FOLLOWED;
     if (!finite) motion = DLCC_NONFINITE;
     if (motion == DLCC_OK && !(ratio >= singular_tol)) motion = DLCC_SINGULAR;
+    if (motion_code) motion_code[k] = motion;
     for (j = 0; j < DLCC_NC; ++j) {{
       long long at = k * DLCC_NC + j;
       int code = motion != DLCC_OK ? motion : (int)out[DLCC_OUT_CODE][at];
@@ -710,6 +727,30 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
   if (!any) {{ cap->k = -1; cap->joint = -1; cap->side = 0; cap->c_max = HUGE_VAL; return 0; }}
   cap->c_min = all_bad ? 0.0 : lo_ok_max;  /* no admissible point: no lower bound, as capacity.capacity() */
   cap->m_load = cap->c_min <= cap->c_max ? cap->c_max * trial_load : 0.0;
+  return 0;
+}}
+
+int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
+                  double trial_load, dlcc_capacity_t* cap) {{
+  return dlcc_reduce(m, out, counted, singular_tol, residual_tol, trial_load, cap, 0);
+}}
+
+int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
+              const double* waypoints, const double* durations, const double* trial_load, const double* stall,
+              const double* no_load, const double* const* extra, double* const* out, const int* counted,
+              double singular_tol, double residual_tol, dlcc_capacity_t* cap, long long* motion_code) {{
+  long long d;
+  int rc;
+  (void)extra;
+  for (d = 0; d < designs; ++d) {{
+    double* const* o = out + d * DLCC_N_OUT;
+    rc = dlcc_trajectory(m, q0 + d * DLCC_NQ, t + d * m, p + d * DLCC_NP,
+                         waypoints + d * DLCC_NX * (DLCC_SEGMENTS + 1), durations + d * DLCC_SEGMENTS, trial_load[d],
+                         stall + d * DLCC_NJ, no_load + d * DLCC_NJ{many_extra}, o);
+    if (rc) return rc;
+    rc = dlcc_reduce(m, o, counted, singular_tol, residual_tol, trial_load[d], cap + d, motion_code + d * m);
+    if (rc) return rc;
+  }}
   return 0;
 }}
 """
@@ -843,6 +884,18 @@ class CompiledTrajectory:
         self._fn = fn
         self._rows = kernels.rows()
         self._sizes = kernels.input_sizes()
+        self._offsets = np.concatenate([[0], np.cumsum(self._rows)[:-1]]).tolist()
+        self._per_point = sum(self._rows)
+        reduce = self._lib.dlcc_reduce
+        reduce.argtypes = [ctypes.c_longlong, ctypes.POINTER(vp), vp, ctypes.c_double, ctypes.c_double,
+                           ctypes.c_double, ctypes.POINTER(CapacityStruct), vp]
+        reduce.restype = ctypes.c_int
+        self._reduce = reduce
+        many = self._lib.dlcc_many
+        many.argtypes = [ctypes.c_longlong, ctypes.c_longlong, *[vp] * 8, ctypes.POINTER(vp), ctypes.POINTER(vp), vp,
+                         ctypes.c_double, ctypes.c_double, vp, vp]
+        many.restype = ctypes.c_int
+        self._many = many
         info.load_s = time.perf_counter() - t0
 
     def name_in(self) -> list[str]:
@@ -863,42 +916,137 @@ class CompiledTrajectory:
             raise TypeError("give the inputs either by position or by name")
         named = dict(zip(self._inputs, args, strict=False)) if args else kwargs
         m = np.asarray(named.get("t", ()), dtype=float).size
-        # one block for all outputs, each a Fortran-ordered view of its own slice: large enough for the kernel's
-        # transparent huge pages (numpy advises them from 4 MiB), so fresh outputs cost ~512x fewer page faults
-        # (at m = 1e5, ~230 -> ~170 ns per point) than one array per output. Any output kept alive keeps the
-        # whole block (46 doubles per grid point for Case 1); copy one out if only it is kept at a very large m.
-        block = np.empty(sum(self._rows) * m)
-        outs, at = [], 0
-        for r in self._rows:
-            outs.append(block[at:at + r * m].reshape((r, m), order="F"))
-            at += r * m
+        outs = self.new_outputs(m)
         self.evaluate_into(outs, **named)
         return dict(zip(self.kernels.outputs, outs, strict=True)) if kwargs else tuple(outs)
+
+    def new_outputs(self, m: int, designs: int = 1) -> list[np.ndarray]:
+        """Fresh outputs for `designs` trajectories of m points: `Kernels.outputs` order, design after design.
+
+        One block for all outputs, each a Fortran-ordered view of its own slice: large enough for the kernel's
+        transparent huge pages (numpy advises them from 4 MiB), so fresh outputs cost ~512x fewer page faults
+        (at m = 1e5, ~230 -> ~170 ns per point) than one array per output. Any output kept alive keeps the
+        whole block (46 doubles per grid point for Case 1); copy one out if only it is kept at a very large m.
+        """
+        block = np.empty(self._per_point * m * designs)
+        outs = []
+        for d in range(designs):
+            at = d * self._per_point * m
+            for r, off in zip(self._rows, self._offsets, strict=True):
+                outs.append(block[at + off * m:at + (off + r) * m].reshape((r, m), order="F"))
+        self._last = (block, outs, m, designs)  # `_pointers` of these outputs: from the block's address
+        return outs
+
+    def _inputs_of(self, named: dict[str, object]) -> tuple[dict[str, np.ndarray], float]:
+        missing = [k for k in self._inputs if k not in named]
+        unknown = [k for k in named if k not in self._inputs]
+        if missing or unknown:
+            raise TypeError(f"inputs: missing {missing}, unknown {unknown}; expected {list(self._inputs)}")
+        vec = {k: self._vec(k, named[k]) for k in self._inputs if k != "trial_load"}
+        return vec, float(np.asarray(named["trial_load"], dtype=float))
+
+    def evaluate_reduce(self, counted: np.ndarray, singular_tol: float, residual_tol: float, **named: object
+                        ) -> tuple[list[np.ndarray], CapacityStruct, np.ndarray]:
+        """Evaluate into fresh outputs and reduce them in C (`dlcc_reduce`, the answer of `capacity.capacity`):
+        the outputs (`Kernels.outputs` order, (rows, m) views of one block), the capacity and the per-point motion
+        codes. `counted`: per capacity column, whether it counts."""
+        vec, trial_load = self._inputs_of(named)
+        outs = self.new_outputs(vec["t"].size)
+        self._call(outs, vec, trial_load)
+        return (outs, *self.reduce(outs, counted, singular_tol, residual_tol, trial_load))
+
+    def reduce(self, outs: list[np.ndarray], counted: np.ndarray, singular_tol: float, residual_tol: float,
+               trial_load: float) -> tuple[CapacityStruct, np.ndarray]:
+        """`dlcc_reduce` on outputs (`Kernels.outputs` order, (rows, m) Fortran-ordered float64): the capacity and
+        the per-point motion codes."""
+        m = outs[0].shape[1]
+        for o, r in zip(outs, self._rows, strict=True):
+            if o.shape != (r, m) or o.dtype != np.float64 or not o.flags.f_contiguous:
+                raise ParameterError(f"outputs: need ({r}, {m}) float64 arrays in Fortran order")
+        cap = CapacityStruct()
+        motion = np.empty(m, dtype=np.int64)
+        rc = self._reduce(m, self._pointers(outs), _counted_vector(counted, self.kernels.nc).ctypes.data,
+                          float(singular_tol), float(residual_tol), float(trial_load), ctypes.byref(cap),
+                          motion.ctypes.data)
+        if rc != 0:
+            raise CodegenError(f"dlcc_reduce returned {rc}")
+        return cap, motion
+
+    def evaluate_many(self, inputs: dict[str, np.ndarray], counted: np.ndarray, singular_tol: float,
+                      residual_tol: float) -> tuple[list[list[np.ndarray]], list[CapacityStruct], np.ndarray]:
+        """`evaluate_reduce` for D designs in one C call (`dlcc_many`): `inputs` by name, each (D, size) (t: (D, m),
+        trial_load: (D,)). Returns per design its outputs, its capacity, and the (D, m) motion codes."""
+        missing = [k for k in self._inputs if k not in inputs]
+        if missing:
+            raise TypeError(f"inputs: missing {missing}; expected {list(self._inputs)}")
+        t = np.ascontiguousarray(inputs["t"], dtype=float)
+        designs, m = t.shape
+        if m < 1 or designs < 1:
+            raise ParameterError("evaluate_many: give at least one design and one grid point")
+        vec = {"t": t, "trial_load": np.ascontiguousarray(inputs["trial_load"], dtype=float).reshape(designs)}
+        for k in self._inputs:
+            if k not in vec:
+                a = np.ascontiguousarray(np.asarray(inputs[k], dtype=float).reshape(designs, -1))
+                if a.shape[1] != self._sizes[k]:
+                    raise ParameterError(f"{k}: expected {self._sizes[k]} values per design, got {a.shape[1]}")
+                vec[k] = a
+        outs = self.new_outputs(m, designs)
+        caps = (CapacityStruct * designs)()
+        motion = np.empty((designs, m), dtype=np.int64)
+        extra = [vec[k] for k in self._inputs[len(INPUTS):]]
+        extra_ptrs = (ctypes.c_void_p * max(1, len(extra)))(*[a.ctypes.data for a in extra])
+        rc = self._many(designs, m, *[vec[k].ctypes.data for k in INPUTS], extra_ptrs, self._pointers(outs),
+                        _counted_vector(counted, self.kernels.nc).ctypes.data, float(singular_tol),
+                        float(residual_tol), ctypes.addressof(caps), motion.ctypes.data)
+        if rc != 0:
+            raise CodegenError(f"dlcc_many returned {rc}")
+        n = len(self._rows)
+        return [outs[d * n:(d + 1) * n] for d in range(designs)], list(caps), motion
+
+    def _pointers(self, outs: list[np.ndarray]) -> ctypes.Array:
+        last = getattr(self, "_last", None)
+        if last is not None and last[1] is outs:
+            block, _, m, designs = last
+            base, step = block.ctypes.data, self._per_point * m
+            return (ctypes.c_void_p * len(outs))(*[base + 8 * (d * step + off * m) for d in range(designs)
+                                                   for off in self._offsets])
+        return (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
 
     def evaluate_into(self, outs: list[np.ndarray], **named: object) -> None:
         """Evaluate into preallocated outputs (`Kernels.outputs` order, each (rows, m) float64 in Fortran order).
 
         Reusing the buffers avoids the page faults of fresh output memory (~100 ns per grid point at m = 1e5).
         """
-        missing = [k for k in self._inputs if k not in named]
-        unknown = [k for k in named if k not in self._inputs]
-        if missing or unknown:
-            raise TypeError(f"inputs: missing {missing}, unknown {unknown}; expected {list(self._inputs)}")
-        vec = {k: self._vec(k, named[k]) for k in self._inputs if k != "trial_load"}
-        t = vec["t"]
-        m = t.size
-        if m < 1:
-            raise ParameterError("grid: the trajectory needs at least one grid point")
+        vec, trial_load = self._inputs_of(named)
+        m = vec["t"].size
         for o, r in zip(outs, self._rows, strict=True):
             if o.shape != (r, m) or o.dtype != np.float64 or not o.flags.f_contiguous:
                 raise ParameterError(f"outputs: need ({r}, {m}) float64 arrays in Fortran order")
-        ptrs = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
-        rc = self._fn(m, vec["q0"].ctypes.data, t.ctypes.data, vec["p"].ctypes.data, vec["waypoints"].ctypes.data,
-                      vec["durations"].ctypes.data, float(np.asarray(named["trial_load"], dtype=float)),
-                      vec["stall"].ctypes.data, vec["no_load"].ctypes.data,
-                      *[vec[k].ctypes.data for k in self._inputs[len(INPUTS):]], ptrs)
+        self._call(outs, vec, trial_load)
+
+    def _call(self, outs: list[np.ndarray], vec: dict[str, np.ndarray], trial_load: float) -> None:
+        m = vec["t"].size
+        if m < 1:
+            raise ParameterError("grid: the trajectory needs at least one grid point")
+        rc = self._fn(m, *[vec[k].ctypes.data if k != "trial_load" else trial_load for k in self._inputs],
+                      self._pointers(outs))
         if rc != 0:
             raise CodegenError(f"dlcc_trajectory returned {rc}")
+
+
+class CapacityStruct(ctypes.Structure):
+    """The C `dlcc_capacity_t` (0-based k and joint; side −1 before, +1 after a jump, 0 elsewhere)."""
+
+    _fields_ = [("m_load", ctypes.c_double), ("c_max", ctypes.c_double), ("c_min", ctypes.c_double),
+                ("k", ctypes.c_longlong), ("joint", ctypes.c_int), ("side", ctypes.c_int),
+                ("n_unrealizable", ctypes.c_longlong)]
+
+
+def _counted_vector(counted: np.ndarray, nc: int) -> np.ndarray:
+    c = np.ascontiguousarray(np.asarray(counted).ravel() != 0, dtype=np.intc)
+    if c.size != nc:
+        raise ParameterError(f"counted: expected {nc} columns, got {c.size}")
+    return c
 
 
 # ---------------------------------------------------------------------------------------------- process-wide state

@@ -14,9 +14,11 @@ import casadi as ca
 import numpy as np
 
 from .backend import trajectory_function
-from .capacity import Capacity, capacity, point_flags
+from .capacity import Capacity, capacity, point_flags, reduced_capacity
+from .codegen import CompiledTrajectory
 from .constraints import Redundancy
 from .errors import ParameterError, TaskError
+from .lazy import Lazy, build
 from .limits import motor_lines
 from .model import Model, Structure
 from .robot import Robot
@@ -120,7 +122,7 @@ class Motion:
 
 
 @dataclass(frozen=True)
-class Torques:
+class Torques(Lazy):
     """Joint torques on the grid, (m, n+2): arm joints, wheel_right, wheel_left.
 
     tau_nl : N·m without load (end-effector mass included). tau_l : N·m per kg of load (eq 15 divided by m_l).
@@ -137,7 +139,7 @@ class Torques:
 
 
 @dataclass(frozen=True)
-class Balance:
+class Balance(Lazy):
     """The base's balance on its support (only with a support polygon). Arrays have one row per grid point.
 
     zmp_nl : (m, 2) m, the zero-moment point without load, world frame. zmp_load : (m, 2) m, the load's own ZMP,
@@ -260,9 +262,44 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
         raise TaskError(singular_start(start.det_ratio, options.singular_tol))
     q0 = start.q0
     fn = trajectory_function(model, task.grid)
-    out = fn(**trajectory_inputs(robot, task, options, q0))
+    ins = trajectory_inputs(robot, task, options, q0)
+    if isinstance(fn, CompiledTrajectory):  # the reduction in C, the outputs handed out as views
+        kinds = model.limits.kinds
+        outs, summary, motion_code = fn.evaluate_reduce(_counted(options, robot.n, kinds), options.singular_tol,
+                                                        options.residual_tol, **ins)
+        a = {k: o.T for k, o in zip(fn.kernels.outputs, outs, strict=True)}
+        return _assemble_reduced(name, robot, task, redundancy, options, a, model, summary, motion_code)
+    out = fn(**ins)
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
     return assemble(name, robot, task, redundancy, options, a, model)
+
+
+@lru_cache(maxsize=256)
+def _counted(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
+    mask = options.counted_mask(n, kinds)
+    mask.setflags(write=False)
+    return mask
+
+
+def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options,
+                      a: dict[str, np.ndarray], model: Model, summary: object, motion_code: np.ndarray) -> Result:
+    """`assemble` for the compiled path, whose C reduction gave the capacity and the motion codes: the same
+    Result, its arrays views of the kernel's outputs, the derived tables computed when first read."""
+    t = task.times()
+    m_l = options.trial_load
+    motion = Motion(t, a["q"], a["qdot"], a["qddot"], a["det"].ravel(), a["det_ratio"].ravel(),
+                    a["residual"].ravel(), a["tip"], motion_code)
+    ts, wnl = robot.motor_vectors()
+    speeds = a["speeds"]
+    torques = build(Torques, dict(tau_nl=a["tau_nl"], speeds=speeds), dict(
+        tau_l=lambda: a["tau_l"] / m_l, lateral_nl=lambda: a["lateral_nl"].ravel(),
+        lateral_l=lambda: a["lateral_l"].ravel() / m_l, lower=lambda: motor_lines(ts, wnl, speeds)[0],
+        upper=lambda: motor_lines(ts, wnl, speeds)[1]))
+    limits = model.limits
+    cap = reduced_capacity(summary, a["c_lo"], a["c_hi"], a["code"], motion_code, _counted(options, robot.n,
+                           limits.kinds), m_l, t, a["tip"], list(limits.columns), limits.kinds,
+                           _column_details(robot, limits.kinds), jump=a["jump"], before=a["before"])
+    return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
 
 def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options,
@@ -294,13 +331,20 @@ def column_details(robot: Robot, kinds: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(f"edge {next(edges).name} m (base frame)" if kind == "tipover" else "" for kind in kinds)
 
 
-def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float) -> Balance | None:
+def _column_details(robot: Robot, kinds: tuple[str, ...]) -> tuple[str, ...]:
+    return column_details(robot, kinds) if robot.support is not None else ("",) * len(kinds)
+
+
+def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool = False) -> Balance | None:
     sup = robot.support
     if sup is None:
         return None
     mass = robot.base.mass + robot.ee_mass + sum(link.mass for link in robot.links)
-    extra = {}
+    ready = dict(zmp_nl=a["zmp_nl"], zmp_load=a["zmp_load"], robot_mass=mass, l0=robot.base.l0, edges=sup.edges)
+    later = dict.fromkeys(("normal_nl", "normal_l", "wheel_force_nl", "wheel_force_l"), lambda: None)
     if "normal_nl" in a:
-        extra = dict(normal_nl=a["normal_nl"], normal_l=a["normal_l"] / m_l, wheel_force_nl=a["wheel_force_nl"],
-                     wheel_force_l=a["wheel_force_l"] / m_l)
-    return Balance(a["zmp_nl"], a["zmp_load"], mass, robot.base.l0, sup.edges, **extra)
+        later = dict(normal_nl=lambda: a["normal_nl"], normal_l=lambda: a["normal_l"] / m_l,
+                     wheel_force_nl=lambda: a["wheel_force_nl"], wheel_force_l=lambda: a["wheel_force_l"] / m_l)
+    if lazy:
+        return build(Balance, ready, later)
+    return Balance(**ready, **{k: f() for k, f in later.items()})

@@ -88,3 +88,175 @@ def test_evaluate_uses_the_cached_start_and_gives_the_same_result(cases, solves)
     assert len(solves) == 1
     assert first.m_load == second.m_load
     assert np.array_equal(first.motion.q, second.motion.q)
+
+
+# ---------------------------------------------------------------- the compiled reduction against capacity.capacity
+def _footprint():
+    from pathlib import Path
+
+    from dlcc_sym import config
+
+    return config.load(Path(__file__).resolve().parents[1] / "examples" / "footprint.toml")
+
+
+def _synthetic(fn, m, rng, *, codes, counted):
+    """Outputs of the footprint structure's kernel filled with chosen values: every reason code, a singular point,
+    a non-finite torque, the path leaving the task, points on a jump with either side deciding."""
+    k = fn.kernels
+    outs = fn.new_outputs(m)
+    o = dict(zip(k.outputs, outs, strict=True))
+    for v in outs:
+        v[:] = rng.uniform(-1, 1, v.shape)
+    nc = k.nc
+    o["det_ratio"][:] = rng.uniform(0.01, 1, m)
+    o["residual"][:] = 1e-9
+    o["code"][:] = codes(rng, (nc, m))
+    o["c_lo"][:] = rng.uniform(-2, 0.5, (nc, m))
+    o["c_hi"][:] = rng.uniform(0.5, 30, (nc, m))
+    o["jump"][:] = 0.0
+    o["before"][:] = rng.integers(0, 2, (nc, m))  # must be ignored off the jumps
+    return o, outs
+
+
+def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e-6):
+    from dlcc_sym.capacity import capacity, point_flags
+
+    a = {key: v.T for key, v in o.items()}
+    finite = np.all(np.isfinite(np.hstack([a["q"], a["qdot"], a["qddot"], a["tau_nl"], a["tau_l"]])), axis=1)
+    motion = point_flags(a["det_ratio"].ravel(), a["residual"].ravel(), finite, singular_tol=singular_tol,
+                         residual_tol=residual_tol)
+    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion, counted, trial_load, t, a["tip"],
+                   list(model.limits.columns), model.limits.kinds, jump=a["jump"].ravel(), before=a["before"])
+    return cap, motion
+
+
+def _same_answer(fn, o, outs, model, counted, trial_load=1.7):
+    from dlcc_sym.capacity import SIDES
+
+    m = outs[0].shape[1]
+    t = np.arange(m) * 0.01
+    py, motion_py = _python(o, model, counted, trial_load, t)
+    c, motion_c = fn.reduce(outs, counted, 1e-4, 1e-6, trial_load)
+    assert np.array_equal(motion_c, motion_py)
+    assert (c.m_load, c.c_max, c.c_min) == (py.m_load, py.c_max, py.c_min)
+    assert c.n_unrealizable == len(py.unrealizable)
+    if py.limiting is None:
+        assert c.k == -1 or np.isinf(c.c_max)
+    else:
+        assert (c.k + 1, c.joint + 1, SIDES[c.side]) == (py.limiting.k, py.limiting.joint, py.limiting.side)
+    return py
+
+
+def test_c_reduction_equals_capacity_on_every_reason_code():
+    from dlcc_sym.capacity import OK, REASONS
+    from dlcc_sym.codegen import compiled
+
+    case = _footprint()
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    fn = compiled(model.structure)
+    nc, nj = fn.kernels.nc, case.robot.n + 2
+    assert nc > nj  # tip-over edges and traction columns beyond the motors
+    rng = np.random.default_rng(12)
+    m = 60
+
+    def mixed(rng, shape):  # mostly OK, every reason somewhere
+        c = np.where(rng.uniform(size=shape) < 0.7, OK, rng.choice(sorted(REASONS), size=shape))
+        return c.astype(float)
+
+    seen_reasons: set[str] = set()
+    seen_sides: set[str | None] = set()
+    for trial in range(40):
+        counted = rng.uniform(size=nc) < 0.6
+        counted[nj + rng.integers(0, nc - nj)] = True  # always a column beyond the motors
+        o, outs = _synthetic(fn, m, rng, codes=mixed, counted=counted)
+        o["det_ratio"][0, rng.integers(0, m)] = 1e-6  # a singular point
+        if trial % 3 == 0:
+            o["tau_l"][rng.integers(0, nj), rng.integers(0, m)] = np.nan  # a non-finite point
+        if trial % 4 == 0:
+            o["residual"][0, rng.integers(m // 2, m)] = 1e-3  # leaves the task: sticky from there
+        jumps = rng.choice(m, 6, replace=False)
+        o["jump"][0, jumps] = 1.0
+        if trial % 2 == 0:  # the limit on a jump
+            k = jumps[0]
+            o["code"][:, k] = OK
+            o["c_hi"][:, k] = 0.1
+        py = _same_answer(fn, o, outs, model, counted)
+        seen_reasons |= {r for _, _, r in py.unrealizable}
+        if py.limiting is not None:
+            seen_sides.add(py.limiting.side)
+    assert seen_reasons == set(REASONS.values()) - {REASONS[OK]}
+    assert seen_sides == {None, "before", "after"}
+
+
+def test_c_reduction_equals_capacity_in_the_corner_cases():
+    from dlcc_sym.capacity import NO_FIT, OK, TIPOVER
+    from dlcc_sym.codegen import compiled
+
+    case = _footprint()
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    fn = compiled(model.structure)
+    nc = fn.kernels.nc
+    rng = np.random.default_rng(5)
+    every = np.ones(nc, bool)
+
+    # every counted point unrealizable: m_load 0, the limit at the first point
+    o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.5, NO_FIT, TIPOVER),
+                         counted=every)
+    py = _same_answer(fn, o, outs, model, every)
+    assert py.m_load == 0.0 and len(py.unrealizable) == 20 * nc
+
+    # only uncounted columns bad; no column counted at all
+    o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.full(s, OK), counted=every)
+    py = _same_answer(fn, o, outs, model, np.zeros(nc, bool))
+    assert py.limiting is None and np.isinf(py.m_load)
+
+    # a lower bound above the upper one: unrealizable by c_min > c_max
+    o["c_lo"][0, 3] = 1e3
+    py = _same_answer(fn, o, outs, model, every)
+    assert py.c_min > py.c_max and py.m_load == 0.0
+
+    # nothing feels the load (every c_hi inf): unbounded, no limiting point
+    o["c_lo"][:] = -1.0
+    o["c_hi"][:] = np.inf
+    py = _same_answer(fn, o, outs, model, every)
+    assert np.isinf(py.m_load) and py.limiting is None
+
+
+def _fields_equal(x, y, path="result"):
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        assert type(x) is type(y), path
+        for f in dataclasses.fields(x):
+            _fields_equal(getattr(x, f.name), getattr(y, f.name), f"{path}.{f.name}")
+    elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        x, y = np.asarray(x), np.asarray(y)
+        assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), path
+    elif isinstance(x, tuple | list) and x and dataclasses.is_dataclass(x[0]):
+        assert len(x) == len(y), path
+        for i, (u, v) in enumerate(zip(x, y, strict=True)):
+            _fields_equal(u, v, f"{path}[{i}]")
+    elif isinstance(x, float) and np.isnan(x):
+        assert np.isnan(y), path
+    else:
+        assert x == y, path
+
+
+@pytest.mark.parametrize("which", ["case1", "footprint", "multi_waypoint"])
+def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
+    """The compiled path (C reduction, lazy tables) gives the Result the VM path assembles in Python, field by
+    field and bit for bit: with a support (columns beyond the motors) and with acceleration jumps on the grid."""
+    from pathlib import Path
+
+    from dlcc_sym import config
+
+    if which in cases:
+        c = cases[which]
+    else:
+        c = config.load(Path(__file__).resolve().parents[1] / "examples" / f"{which}.toml")
+    if which == "multi_waypoint":  # t_k = k * 0.05 s: grid points on the interior waypoints 1.5 s and 3 s
+        c = dataclasses.replace(c, task=dataclasses.replace(c.task, grid=80))
+    fast = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    slow = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
+    _fields_equal(fast, slow)
+    if which == "multi_waypoint":
+        assert slow.capacity.jump.any()

@@ -1,0 +1,50 @@
+"""Dataclass fields computed on first access: the evaluation hands out its results without a second pass over the
+outputs, and a field nobody reads costs nothing.
+
+A class that derives from `Lazy` (before `@dataclass(frozen=True)`) is built by `build(cls, ready, later)`: the
+fields in `ready` are set, those in `later` are zero-argument functions called the first time the field is read
+(then stored). Everything else (equality, repr, `dataclasses.replace`, pickling, copying) reads the fields as usual
+and so computes them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class Lazy:
+    """Mixin: see the module docstring."""
+
+    def __getattribute__(self, name: str) -> Any:
+        # not __getattr__: a field with a default is a class attribute, found before __getattr__ is asked
+        later = object.__getattribute__(self, "__dict__").get("_later")
+        if later and name in later:
+            value = later.pop(name)()
+            object.__setattr__(self, name, value)
+            return value
+        return object.__getattribute__(self, name)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+
+
+def build(cls: type[T], ready: dict[str, Any], later: dict[str, Callable[[], Any]]) -> T:
+    """An instance of the (frozen) dataclass `cls` with the fields `ready` set and the fields `later` computed when
+    first read; every field must be in one of them."""
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    if names != set(ready) | set(later) or set(ready) & set(later):
+        raise TypeError(f"{cls.__name__}: give each of {sorted(names)} once, ready or later")
+    obj = object.__new__(cls)
+    for k, v in ready.items():
+        object.__setattr__(obj, k, v)
+    object.__setattr__(obj, "_later", dict(later))
+    return obj
