@@ -1,4 +1,5 @@
-"""`dlcc bench`: the compiled path, CasADi's virtual machine and the numpy pipeline on the same inputs.
+"""`dlcc bench`: the compiled path, `evaluate()`, `evaluate_many`, CasADi's virtual machine, the numpy pipeline and
+(when `pin` is installed) a Pinocchio loop, on the same inputs.
 
 Measures, for the paper's Case 1 (or Case 2) at m = 40, 1e3, 1e4, 1e5 (and 1e6 with --large): the whole-trajectory
 evaluation time of each path (median of repeated runs), the first-run cost (build the SX kernels, generate C,
@@ -147,12 +148,16 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7)
                                  30.0)
         row["numpy"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9,
                         "agreement_with_compiled": _agreement(out_c, out_n)}
+        row.update(_user_paths(c, m, repeat, out_c))
         row["ratio_numpy_over_compiled"] = row["numpy"]["median_s"] / row["compiled"]["median_s"]
         row["ratio_vm_over_compiled"] = row["vm"]["median_s"] / row["compiled"]["median_s"]
         rows.append(row)
         print(f"m={m:>8}: compiled {row['compiled']['ns_per_point']:9.1f} ns/pt, vm {row['vm']['ns_per_point']:9.1f},"
               f" numpy {row['numpy']['ns_per_point']:10.1f}; numpy/compiled {row['ratio_numpy_over_compiled']:7.1f},"
-              f" vm/compiled {row['ratio_vm_over_compiled']:5.1f}", flush=True)
+              f" vm/compiled {row['ratio_vm_over_compiled']:5.1f}; evaluate() {row['evaluate']['median_s'] * 1e6:.1f}"
+              f" us, evaluate_many {row['evaluate_many']['us_per_design']:.1f} us/design"
+              + (f", pinocchio loop {row['pinocchio']['median_s'] * 1e6:.1f} us" if "pinocchio" in row else ""),
+              flush=True)
     report["grids"] = rows
     report["analysis"] = _analysis(rows)
     report["paper_cli"] = _paper_cli()
@@ -162,6 +167,58 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7)
     (out / "bench.json").write_text(json.dumps(report, indent=1) + "\n")
     _plot(rows, out / "bench.png", case)
     return report
+
+
+MANY_POINTS = 200_000
+"""`evaluate_many` is timed on about this many grid points in all (designs x m), at least 2 designs."""
+
+
+def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any]) -> dict[str, Any]:
+    """What users call, on the same case and grid: `evaluate()` (start configuration cached, as in a loop),
+    `evaluate_many` over designs of varied durations, and — when `pin` is installed — the Pinocchio loop given the
+    motion (`pinocchio_ref`), its torques checked against ours first."""
+    import dataclasses
+
+    import numpy as np
+
+    from . import pinocchio_ref
+    from .evaluate import evaluate, evaluate_many
+
+    task = dataclasses.replace(c.task, grid=m)
+    rows: dict[str, Any] = {}
+    result = evaluate(c.robot, task, c.redundancy, c.options)
+    if not np.array_equal(result.motion.q, np.asarray(out_c["q"]).T):
+        raise AssertionError("evaluate() and the compiled call disagree")
+    runs_n = repeat * 5 if m <= 1_000 else repeat if m < LARGE else 3
+    med, runs = _median_time(lambda: evaluate(c.robot, task, c.redundancy, c.options), runs_n, 20.0)
+    rows["evaluate"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
+    designs = max(2, MANY_POINTS // m)
+    scale = np.linspace(1.0, 1.5, designs)
+    tasks = [dataclasses.replace(task, durations=tuple(d * f for d in task.durations)) for f in scale]
+    evaluate_many(c.robot, tasks, c.redundancy, c.options)  # warm the start-pose cache as a study would
+    med, runs = _median_time(lambda: evaluate_many(c.robot, tasks, c.redundancy, c.options), 5, 30.0)
+    per_point = med / designs / m * 1e9
+    rows["evaluate_many"] = {"designs": designs, "median_s": med, "runs_s": runs, "us_per_design": med / designs * 1e6,
+                             "ns_per_point_per_design": per_point, "ns_per_point": per_point}
+    if pinocchio_ref.available():
+        mo, ml = result.motion, c.options.trial_load
+        models = (pinocchio_ref.build_model(c.robot, c.robot.ee_mass),
+                  pinocchio_ref.build_model(c.robot, c.robot.ee_mass + ml))
+        tau_nl, tau_l = pinocchio_ref.joint_torques(c.robot, models, mo.q, mo.qdot, mo.qddot)
+        agree = max(float(np.max(np.abs(tau_nl - result.torques.tau_nl))) / float(np.max(np.abs(tau_nl))),
+                    float(np.max(np.abs(tau_l / ml - result.torques.tau_l))) / float(np.max(np.abs(tau_l / ml))))
+        if not agree < 1e-9:
+            raise AssertionError(f"the Pinocchio model's torques differ from ours by {agree:.3g} (relative)")
+
+        def pin_loop() -> float:
+            return pinocchio_ref.loop(c.robot, models, mo.q, mo.qdot, mo.qddot, result.torques.speeds,
+                                      result.capacity.counted, ml)
+
+        med, runs = _median_time(pin_loop, repeat if m <= 10_000 else 1, 30.0)
+        rows["pinocchio"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9,
+                             "torque_agreement": agree, "m_load_kg": pin_loop(), "ours_kg": result.m_load}
+        rows["ratio_evaluate_over_pinocchio"] = rows["evaluate"]["median_s"] / med
+    return rows
 
 
 def _cached_startup(cache: str, case: str) -> dict[str, float]:
@@ -232,6 +289,23 @@ def _targets(rep: dict[str, Any]) -> dict[str, Any]:
                                     "with_fresh_outputs": r["compiled"]["ns_per_point"]}
         t["numpy_over_compiled_at_1e5"] = {"value": r["ratio_numpy_over_compiled"], "target": TARGET_RATIO,
                                            "met": r["ratio_numpy_over_compiled"] >= TARGET_RATIO}
+    if 100_000 in rows:
+        r = rows[100_000]
+        ratio = r["evaluate"]["median_s"] / r["compiled"]["median_s"]
+        t["evaluate_over_kernel_at_1e5"] = {"value": ratio, "target": 1.3, "met": ratio <= 1.3}
+    if 40 in rows:
+        r = rows[40]
+        us = r["evaluate"]["median_s"] * 1e6
+        t["evaluate_us_at_40"] = {"value": us, "target": 150.0, "met": us <= 150.0,
+                                  "kernel_us": r["compiled"]["median_s"] * 1e6}
+        many = r["evaluate_many"]["us_per_design"]
+        t["evaluate_many_us_per_design_at_40"] = {"value": many, "target": 50.0, "met": many <= 50.0}
+        if "pinocchio" in r:
+            t["evaluate_over_pinocchio_at_40"] = {"value": r["ratio_evaluate_over_pinocchio"], "target": 0.5,
+                                                  "met": r["ratio_evaluate_over_pinocchio"] <= 0.5}
+    if 1_000 in rows:
+        ns = rows[1_000]["evaluate_many"]["ns_per_point_per_design"]
+        t["evaluate_many_ns_per_point_at_1e3"] = {"value": ns, "target": 200.0, "met": ns <= 200.0}
     slope = rep["analysis"].get("slope_time_vs_m_1e3_1e5")
     if slope is not None:
         t["slope_1e3_1e5"] = {"value": slope, "target": [0.9, 1.1], "met": 0.9 <= slope <= 1.1,
@@ -277,7 +351,9 @@ def _plot(rows: list[dict[str, Any]], path: Path, case: str) -> None:
                               ("compiled_reused_outputs", "compiled C, outputs preallocated", "o:"),
                               ("vm", "CasADi SX VM (same kernels)", "s-"),
                               ("vm_model", "CasADi VM, Model.trajectory (dense QR)", "^--"),
-                              ("numpy", "numpy", "d-")):
+                              ("numpy", "numpy", "d-"), ("evaluate", "evaluate()", "v-"),
+                              ("evaluate_many", "evaluate_many, per design", "v:"),
+                              ("pinocchio", "Pinocchio loop (rnea x2 + capacity)", "x-")):
         pts = [(r["m"], r[key]["ns_per_point"]) for r in rows if key in r]
         if pts:
             ax.loglog(*zip(*pts, strict=True), style, label=label)
@@ -302,6 +378,9 @@ def summary(rep: dict[str, Any]) -> str:
                      f"{r['compiled_reused_outputs']['ns_per_point']:>10.1f} {r['vm']['ns_per_point']:>10.1f} "
                      f"{r['numpy']['ns_per_point']:>12.1f} {r['ratio_numpy_over_compiled']:>11.1f} "
                      f"{r['ratio_vm_over_compiled']:>8.1f}")
+    lines.append("")
+    lines.extend(user_table(rep))
+    lines.append("")
     fr, cs, pc = rep["first_run"], rep["cached_startup"], rep["paper_cli"]
     lines.append(f"first run: kernels {fr['kernels_s']:.3f} s + generate {fr['generate_s']:.3f} s + compile "
                  f"{fr['compile_s']:.3f} s + load {fr['load_s']:.4f} s = {fr['total_s']:.2f} s")
@@ -316,6 +395,25 @@ def summary(rep: dict[str, Any]) -> str:
         lines.append(f"target {k}: {v['value']:.3g} (target {v['target']}) {'met' if v['met'] else 'NOT met'}"
                      f"{extra}")
     return "\n".join(lines)
+
+
+def _time(seconds: float) -> str:
+    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("µs", 1e-6)):
+        if seconds >= scale:
+            return f"{seconds / scale:.3g} {unit}"
+    return f"{seconds * 1e9:.3g} ns"
+
+
+def user_table(rep: dict[str, Any]) -> list[str]:
+    """The README's table: per grid size, one call of each path (per design for evaluate_many)."""
+    head = "| m | kernel | `evaluate()` | `evaluate_many`, per design | CasADi VM | numpy | Pinocchio loop |"
+    lines = [head, "|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rep["grids"]:
+        pin = _time(r["pinocchio"]["median_s"]) if "pinocchio" in r else "–"
+        lines.append(f"| {r['m']:g} | {_time(r['compiled']['median_s'])} | {_time(r['evaluate']['median_s'])} | "
+                     f"{_time(r['evaluate_many']['median_s'] / r['evaluate_many']['designs'])} | "
+                     f"{_time(r['vm']['median_s'])} | {_time(r['numpy']['median_s'])} | {pin} |")
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:

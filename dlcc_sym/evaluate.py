@@ -7,6 +7,7 @@ mapped Function per grid size, so a whole trajectory costs one call (and one com
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -348,3 +349,92 @@ def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool =
     if lazy:
         return build(Balance, ready, later)
     return Balance(**ready, **{k: f() for k, f in later.items()})
+
+
+def _per_design(name: str, value: object, kind: type, designs: int | None) -> list:
+    items = [value] if isinstance(value, kind) else list(value)  # type: ignore[call-overload]
+    if not items or not all(isinstance(v, kind) for v in items):
+        raise ParameterError(f"evaluate_many: {name} must be a {kind.__name__} or a non-empty list of them")
+    if designs is not None and len(items) not in (1, designs):
+        raise ParameterError(f"evaluate_many: {name} gives {len(items)} values for {designs} designs (give one, "
+                             f"or one per design)")
+    return items
+
+
+def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
+                  options: Options | Sequence[Options] = Options(), *,
+                  names: Sequence[str] | None = None) -> list[Result]:
+    """`evaluate` for many parameter sets of one model structure in one compiled call (`codegen`'s `dlcc_many`).
+
+    robots, tasks, options : one each, or one per design (a single one is shared by every design). The designs may
+    differ in every number (link lengths and masses, motors, support polygon, waypoints, durations, correction
+    coefficients, trial load) but not in structure: the same number of links, segments, time law, correction and
+    support layout, the same grid size, counted columns and tolerances; else a ParameterError naming the design.
+    Returns one Result per design, each equal to the bit to `evaluate` of that design.
+    """
+    robot_list = _per_design("robots", robots, Robot, None)
+    task_list = _per_design("tasks", tasks, Task, None)
+    option_list = _per_design("options", options, Options, None)
+    designs = max(len(robot_list), len(task_list), len(option_list))
+    robot_list, task_list, option_list = (_per_design(n, v, k, designs) for n, v, k in (
+        ("robots", robot_list, Robot), ("tasks", task_list, Task), ("options", option_list, Options)))
+    pick = [lambda i, xs=xs: xs[i if len(xs) > 1 else 0] for xs in (robot_list, task_list, option_list)]
+    if names is not None and len(names) != designs:
+        raise ParameterError(f"evaluate_many: names gives {len(names)} names for {designs} designs")
+    label = list(names) if names is not None else [f"design{i + 1}" for i in range(designs)]
+    structure = structure_of(robot_list[0], task_list[0], redundancy)
+    model = get_model(structure)
+    first = option_list[0].resolved(robot_list[0])
+    for i in range(designs):
+        robot, task, opts = (p(i) for p in pick)
+        _same_structure(i, structure, structure_of(robot, task, redundancy), task, task_list[0], opts.resolved(robot),
+                        first)
+    fn = trajectory_function(model, task_list[0].grid)
+    if not isinstance(fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
+        return [evaluate(*(p(i) for p in pick[:2]), redundancy, pick[2](i), name=label[i], model=model)
+                for i in range(designs)]
+    inputs: dict[str, list[np.ndarray]] = {k: [] for k in fn.name_in()}
+    resolved = []
+    for i in range(designs):
+        robot, task, opts = (p(i) for p in pick)
+        opts = opts.resolved(robot)
+        resolved.append(opts)
+        if len(task.waypoints[0]) != model.nx:
+            raise ParameterError(f"design {i + 1}: waypoints: each task vector needs {model.nx} values "
+                                 f"{model.task_labels}, got {len(task.waypoints[0])}")
+        try:
+            start = start_pose(model, robot.parameter_vector(), task)
+        except TaskError as exc:
+            raise TaskError(f"design {i + 1}: {exc}") from None
+        if not start.det_ratio >= opts.singular_tol:
+            raise TaskError(f"design {i + 1}: {singular_start(start.det_ratio, opts.singular_tol)}")
+        for k, v in trajectory_inputs(robot, task, opts, start.q0).items():
+            inputs[k].append(np.asarray(v, dtype=float).reshape(-1, order="F"))
+    stacked = {k: np.stack(v) for k, v in inputs.items()}
+    outs, summaries, motion = fn.evaluate_many(stacked, _counted(first, structure.n, model.limits.kinds),
+                                               first.singular_tol, first.residual_tol)
+    results = []
+    for i in range(designs):
+        a = {k: o.T for k, o in zip(fn.kernels.outputs, outs[i], strict=True)}
+        results.append(_assemble_reduced(label[i], pick[0](i), pick[1](i), redundancy, resolved[i], a, model,
+                                         summaries[i], motion[i]))
+    return results
+
+
+def _same_structure(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,
+                    opts0: Options) -> None:
+    """A ParameterError if design i (0-based) cannot share design 1's compiled call."""
+    why = ""
+    if other != structure:
+        fields = [f.name for f in dataclasses.fields(Structure) if getattr(other, f.name) != getattr(structure, f.name)]
+        why = f"its model structure differs ({', '.join(fields)})"
+    elif task.grid != task0.grid:
+        why = f"its grid has {task.grid} points, design 1's {task0.grid}"
+    else:
+        for key in ("counted", "singular_tol", "residual_tol"):
+            if getattr(opts, key) != getattr(opts0, key):
+                why = f"its options.{key} is {getattr(opts, key)!r}, design 1's {getattr(opts0, key)!r}"
+                break
+    if why:
+        raise ParameterError(f"evaluate_many: design {i + 1} cannot be evaluated with design 1: {why}; evaluate "
+                             "designs of different structure in separate calls")

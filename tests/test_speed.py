@@ -260,3 +260,96 @@ def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
     _fields_equal(fast, slow)
     if which == "multi_waypoint":
         assert slow.capacity.jump.any()
+
+
+# ---------------------------------------------------------------- evaluate_many
+def _varied(c, rng, designs, *, correction=None):
+    """Designs around case c: link lengths and masses, motors, durations, the end waypoint, the trial load (and the
+    correction's coefficients) all varied."""
+    from dlcc_sym import Motor
+
+    robots, tasks, options = [], [], []
+    for _ in range(designs):
+        links = tuple(dataclasses.replace(link, length=link.length * rng.uniform(0.95, 1.1),
+                                          mass=link.mass * rng.uniform(0.5, 2)) for link in c.robot.links)
+        motors = tuple(Motor(m.stall_torque * rng.uniform(0.7, 1.5), m.no_load_speed * rng.uniform(0.8, 1.2))
+                       for m in c.robot.arm_motors)
+        robots.append(dataclasses.replace(c.robot, links=links, arm_motors=motors))
+        end = tuple(v + rng.uniform(-0.03, 0.03) for v in c.task.waypoints[-1])
+        task = dataclasses.replace(c.task, waypoints=(*c.task.waypoints[:-1], end),
+                                   durations=tuple(d * rng.uniform(0.8, 1.3) for d in c.task.durations))
+        if correction is not None:
+            r = len(end) - 2
+            task = dataclasses.replace(task, correction=correction,
+                                       coefficients=tuple(tuple(rng.uniform(-0.05, 0.05, correction.coefficients))
+                                                          for _ in range(r)))
+        tasks.append(task)
+        options.append(dataclasses.replace(c.options, trial_load=float(rng.uniform(0.5, 3))))
+    return robots, tasks, options
+
+
+@pytest.mark.parametrize("which", ["case1", "case2", "footprint", "correction"])
+def test_evaluate_many_equals_the_loop_of_single_evaluations(cases, which):
+    from dlcc_sym import evaluate_many
+    from dlcc_sym.correction import PathCorrection
+
+    c = _footprint() if which == "footprint" else cases["case2" if which == "correction" else which]
+    rng = np.random.default_rng(len(which))
+    robots, tasks, options = _varied(c, rng, 5, correction=PathCorrection(3) if which == "correction" else None)
+    many = evaluate_many(robots, tasks, c.redundancy, options, names=[f"d{i}" for i in range(5)])
+    loads = set()
+    for i, got in enumerate(many):
+        one = evaluate(robots[i], tasks[i], c.redundancy, options[i], name=f"d{i}")
+        _fields_equal(got, one)
+        loads.add(got.m_load)
+    assert len(loads) == 5  # the designs really differ
+
+
+def test_evaluate_many_shares_a_single_robot_or_task(cases):
+    from dlcc_sym import evaluate_many
+
+    c = cases["case1"]
+    tasks = [dataclasses.replace(c.task, durations=(d,)) for d in (1.5, 2.0, 3.0)]
+    many = evaluate_many(c.robot, tasks, c.redundancy, c.options)
+    assert [r.name for r in many] == ["design1", "design2", "design3"]
+    for got, task in zip(many, tasks, strict=True):
+        _fields_equal(got, evaluate(c.robot, task, c.redundancy, c.options, name=got.name))
+    assert many[0].m_load < many[1].m_load < many[2].m_load  # slower is lighter on the motors
+
+
+def test_evaluate_many_refuses_designs_of_different_structure(cases):
+    from dlcc_sym import Options, ParameterError, evaluate_many
+
+    c = cases["case1"]
+    cubic, quintic = c.task, dataclasses.replace(c.task, time_law="quintic")
+    with pytest.raises(ParameterError, match=r"design 2 cannot be evaluated with design 1: .*time_law"):
+        evaluate_many(c.robot, [cubic, quintic], c.redundancy)
+    with pytest.raises(ParameterError, match=r"design 2 .*grid has 41 points"):
+        evaluate_many(c.robot, [cubic, dataclasses.replace(cubic, grid=41)], c.redundancy)
+    with pytest.raises(ParameterError, match=r"design 2 .*options.counted"):
+        evaluate_many(c.robot, cubic, c.redundancy, [Options(counted="arm"), Options(counted="arm+wheels")])
+    with pytest.raises(ParameterError, match=r"gives 2 values for 3 designs"):
+        evaluate_many([c.robot] * 3, [cubic, cubic], c.redundancy)
+
+
+# ---------------------------------------------------------------- the Pinocchio reference of `dlcc bench`
+@pytest.mark.parametrize("which", ["case1", "case2"])
+def test_pinocchio_model_gives_our_torques_and_load(cases, which):
+    """The benchmark's Pinocchio loop (pin.rnea on a planar root joint plus revolute-z arm joints) computes the
+    same joint and wheel torques, with and without the load, and the same m_load on the paper's cases: an
+    independent inverse dynamics of the same robot."""
+    pytest.importorskip("pinocchio")
+    from dlcc_sym import pinocchio_ref
+
+    c = cases[which]
+    r = evaluate(c.robot, c.task, c.redundancy, c.options)
+    ml = c.options.trial_load
+    models = (pinocchio_ref.build_model(c.robot, c.robot.ee_mass),
+              pinocchio_ref.build_model(c.robot, c.robot.ee_mass + ml))
+    tau_nl, tau_l = pinocchio_ref.joint_torques(c.robot, models, r.motion.q, r.motion.qdot, r.motion.qddot)
+    scale = np.max(np.abs(r.torques.tau_nl))
+    assert np.max(np.abs(tau_nl - r.torques.tau_nl)) < 1e-12 * scale
+    assert np.max(np.abs(tau_l / ml - r.torques.tau_l)) < 1e-12 * np.max(np.abs(r.torques.tau_l))
+    m_load = pinocchio_ref.loop(c.robot, models, r.motion.q, r.motion.qdot, r.motion.qddot, r.torques.speeds,
+                                r.capacity.counted, ml)
+    assert m_load == pytest.approx(r.m_load, rel=1e-12)

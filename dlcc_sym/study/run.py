@@ -2,9 +2,9 @@
 
 A design is the config's parsed TOML with some keys replaced (`keys.replace`), checked and evaluated as `dlcc run`
 would (`config.from_dict`, `config.run`). Designs travel to the workers in batches (`run_batch`), so the per-task
-cost of a pool or a cluster (pickling, scheduling) is paid once per batch. Today a batch is a loop of single
-evaluations; a compiled batch API (`evaluate_many`) can replace that loop inside `run_batch` without changing
-anything above it.
+cost of a pool or a cluster (pickling, scheduling) is paid once per batch. A batch is a loop of single
+evaluations; the compiled batch API (`evaluate.evaluate_many`) can replace that loop inside `run_batch` without
+changing anything above it (`run_batch` says why it does not yet).
 
 Rows are appended to ``results.csv`` as batches finish; ``study.json`` holds the sweep definition. Running the same
 sweep into the same directory again skips the designs already in the CSV (identified by their varied values) and
@@ -134,8 +134,13 @@ def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design
 
 def run_batch(data: dict[str, Any], names: tuple[str, ...], designs: list[Design], optimize: bool = False,
               coefficients: int = 4) -> list[Row]:
-    """Evaluate a batch of designs (the unit of work sent to a worker). A loop of single evaluations today: the
-    place where a compiled `evaluate_many` goes."""
+    """Evaluate a batch of designs (the unit of work sent to a worker): a loop of single evaluations.
+
+    `evaluate_many` (one compiled call for many designs of one structure) exists, but is not used here yet: each
+    design must first pass `config.validate` (every waypoint's reachability by Gauss–Newton, the start pose), which
+    costs several times the evaluation itself, so batching the evaluations alone would gain little; and
+    `evaluate_design` is the per-design unit the resume logic and its tests count. Switching means validating per
+    design, grouping the checked designs by structure and grid, and falling back to this loop if a group fails."""
     warm(data)
     return [evaluate_design(data, names, d, optimize=optimize, coefficients=coefficients) for d in designs]
 
