@@ -384,21 +384,27 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     label = list(names) if names is not None else [f"design{i + 1}" for i in range(designs)]
     structure = structure_of(robot_list[0], task_list[0], redundancy)
     model = get_model(structure)
-    first = option_list[0].resolved(robot_list[0])
-    for i in range(designs):
-        robot, task, opts = (p(i) for p in pick)
-        _same_structure(i, structure, structure_of(robot, task, redundancy), task, task_list[0], opts.resolved(robot),
-                        first)
+    resolved_of: dict[tuple[int, int], Options] = {}  # Options.resolved once per distinct (options, support)
+
+    def resolve(opts: Options, robot: Robot) -> Options:
+        key = (id(opts), id(robot.support))
+        if key not in resolved_of:
+            resolved_of[key] = opts.resolved(robot)
+        return resolved_of[key]
+
+    resolved = [resolve(pick[2](i), pick[0](i)) for i in range(designs)]
+    first = resolved[0]
+    for i in range(1, designs):
+        robot, task = pick[0](i), pick[1](i)
+        other = structure if robot is robot_list[0] and task is task_list[0] else structure_of(robot, task, redundancy)
+        _same_structure(i, structure, other, task, task_list[0], resolved[i], first)
     fn = trajectory_function(model, task_list[0].grid)
     if not isinstance(fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
         return [evaluate(*(p(i) for p in pick[:2]), redundancy, pick[2](i), name=label[i], model=model)
                 for i in range(designs)]
     inputs: dict[str, list[np.ndarray]] = {k: [] for k in fn.name_in()}
-    resolved = []
     for i in range(designs):
-        robot, task, opts = (p(i) for p in pick)
-        opts = opts.resolved(robot)
-        resolved.append(opts)
+        robot, task, opts = pick[0](i), pick[1](i), resolved[i]
         if len(task.waypoints[0]) != model.nx:
             raise ParameterError(f"design {i + 1}: waypoints: each task vector needs {model.nx} values "
                                  f"{model.task_labels}, got {len(task.waypoints[0])}")
