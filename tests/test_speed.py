@@ -69,6 +69,22 @@ def test_start_pose_recomputes_when_what_it_depends_on_changes(cases, solves):
     assert np.sign(poses[3].q0[4]) == -np.sign(base.q0[4])
 
 
+def test_start_pose_recomputes_when_a_free_start_correction_moves_the_start(cases, solves):
+    from dlcc_sym.correction import PathCorrection
+
+    c = cases["case2"]
+    shape = PathCorrection(3, True, True)  # the first coefficient shifts the redundancy variables' start
+    tasks = [dataclasses.replace(c.task, correction=shape, coefficients=((a, 0.0, 0.0), (0.0, 0.0, 0.0)))
+             for a in (0.0, 0.05)]
+    poses = [_pose(c.robot, t, c.redundancy) for t in tasks]
+    assert len(solves) == 2
+    assert not np.array_equal(poses[0].q0, poses[1].q0)
+    for task, pose in zip(tasks, poses, strict=True):
+        fresh = start_configuration(get_model(structure_of(c.robot, task, c.redundancy)),
+                                    c.robot.parameter_vector(), task)
+        assert np.array_equal(pose.q0, fresh)
+
+
 def test_start_pose_recomputes_for_another_redundancy_structure(solves):
     from conftest import three_link_case
 
