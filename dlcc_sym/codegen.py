@@ -951,9 +951,17 @@ class CompiledTrajectory:
         the outputs (`Kernels.outputs` order, (rows, m) views of one block), the capacity and the per-point motion
         codes. `counted`: per capacity column, whether it counts."""
         vec, trial_load = self._inputs_of(named)
-        outs = self.new_outputs(vec["t"].size)
-        self._call(outs, vec, trial_load)
-        return (outs, *self.reduce(outs, counted, singular_tol, residual_tol, trial_load))
+        m = vec["t"].size
+        outs = self.new_outputs(m)
+        ptrs = self._pointers(outs)
+        self._call(outs, vec, trial_load, ptrs)
+        cap = CapacityStruct()
+        motion = np.empty(m, dtype=np.int64)
+        rc = self._reduce(m, ptrs, _counted_vector(counted, self.kernels.nc).ctypes.data, float(singular_tol),
+                          float(residual_tol), trial_load, ctypes.byref(cap), motion.ctypes.data)
+        if rc != 0:
+            raise CodegenError(f"dlcc_reduce returned {rc}")
+        return outs, cap, motion
 
     def reduce(self, outs: list[np.ndarray], counted: np.ndarray, singular_tol: float, residual_tol: float,
                trial_load: float) -> tuple[CapacityStruct, np.ndarray]:
@@ -1024,12 +1032,13 @@ class CompiledTrajectory:
                 raise ParameterError(f"outputs: need ({r}, {m}) float64 arrays in Fortran order")
         self._call(outs, vec, trial_load)
 
-    def _call(self, outs: list[np.ndarray], vec: dict[str, np.ndarray], trial_load: float) -> None:
+    def _call(self, outs: list[np.ndarray], vec: dict[str, np.ndarray], trial_load: float,
+              ptrs: ctypes.Array | None = None) -> None:
         m = vec["t"].size
         if m < 1:
             raise ParameterError("grid: the trajectory needs at least one grid point")
         rc = self._fn(m, *[vec[k].ctypes.data if k != "trial_load" else trial_load for k in self._inputs],
-                      self._pointers(outs))
+                      ptrs if ptrs is not None else self._pointers(outs))
         if rc != 0:
             raise CodegenError(f"dlcc_trajectory returned {rc}")
 
@@ -1042,10 +1051,21 @@ class CapacityStruct(ctypes.Structure):
                 ("n_unrealizable", ctypes.c_longlong)]
 
 
+_counted_vectors: dict[bytes, np.ndarray] = {}
+
+
 def _counted_vector(counted: np.ndarray, nc: int) -> np.ndarray:
+    """The C `counted` (int per column), built once per mask."""
+    key = np.asarray(counted).tobytes()
+    if key in _counted_vectors:
+        c = _counted_vectors[key]
+        if c.size == nc:
+            return c
     c = np.ascontiguousarray(np.asarray(counted).ravel() != 0, dtype=np.intc)
     if c.size != nc:
         raise ParameterError(f"counted: expected {nc} columns, got {c.size}")
+    if len(_counted_vectors) < 1024:
+        _counted_vectors[key] = c
     return c
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from functools import cache
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -37,11 +38,16 @@ class Lazy:
             object.__setattr__(self, k, v)
 
 
+@cache
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
 def build(cls: type[T], ready: dict[str, Any], later: dict[str, Callable[[], Any]]) -> T:
     """An instance of the (frozen) dataclass `cls` with the fields `ready` set and the fields `later` computed when
     first read; every field must be in one of them."""
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    if names != set(ready) | set(later) or set(ready) & set(later):
+    names = _field_names(cls)
+    if names != ready.keys() | later.keys() or ready.keys() & later.keys():
         raise TypeError(f"{cls.__name__}: give each of {sorted(names)} once, ready or later")
     obj = object.__new__(cls)
     for k, v in ready.items():
