@@ -74,8 +74,9 @@ def test_start_pose_recomputes_when_a_free_start_correction_moves_the_start(case
 
     c = cases["case2"]
     shape = PathCorrection(3, True, True)  # the first coefficient shifts the redundancy variables' start
-    tasks = [dataclasses.replace(c.task, correction=shape, coefficients=((a, 0.0, 0.0), (0.0, 0.0, 0.0)))
-             for a in (0.0, 0.05)]
+    rows = np.zeros((2, shape.count))
+    tasks = [dataclasses.replace(c.task, correction=shape, coefficients=tuple(map(tuple, rows + [[a], [0.0]] * (
+             np.arange(shape.count) == 0)))) for a in (0.0, 0.05)]
     poses = [_pose(c.robot, t, c.redundancy) for t in tasks]
     assert len(solves) == 2
     assert not np.array_equal(poses[0].q0, poses[1].q0)
@@ -297,7 +298,7 @@ def _varied(c, rng, designs, *, correction=None):
         if correction is not None:
             r = len(end) - 2
             task = dataclasses.replace(task, correction=correction,
-                                       coefficients=tuple(tuple(rng.uniform(-0.05, 0.05, correction.coefficients))
+                                       coefficients=tuple(tuple(rng.uniform(-0.05, 0.05, correction.count))
                                                           for _ in range(r)))
         tasks.append(task)
         options.append(dataclasses.replace(c.options, trial_load=float(rng.uniform(0.5, 3))))
