@@ -79,21 +79,41 @@ def _with_start(c: np.ndarray, free: bool, has_start: bool) -> np.ndarray:
 
 def _best_of(robot, case: Case, options: Options, settings: OptimSettings, warms: list[np.ndarray],
              progress) -> OptimResult:
-    """The optimum warm-started from the best of `warms` (members of this family), or that member itself if the
-    local solver ends below it."""
+    """The best of: the NLP from the straight line, the NLP warm-started from the best of `warms` (members of this
+    family found for smaller problems) and that member itself. IPOPT may fail or end lower from either start, so
+    neither alone is trusted; a member is a feasible resolution of this family whatever the solver does."""
+    grid = optimiser_task(case.task, settings)
     best_warm, best_value = None, -math.inf
     for w in warms:
-        value = evaluate_with(robot, optimiser_task(case.task, settings), case.redundancy, options, w).m_load
+        value = evaluate_with(robot, grid, case.redundancy, options, w).m_load
         if value > best_value:
             best_warm, best_value = w, value
-    result = optimize(robot, case.task, case.redundancy, options, settings, warm=best_warm, progress=progress)
-    if best_warm is not None and result.m_load < best_value:
-        grid = result.optimised.task
-        optimised = evaluate_with(robot, grid, case.redundancy, options, best_warm)
-        fine = evaluate_with(robot, fine_task(grid), case.redundancy, options, best_warm, name="optimised_fine")
-        result = dataclasses.replace(result, coefficients=best_warm, m_load_nlp=math.nan, optimised=optimised,
-                                     fine=fine)
-    return result
+    found: list[OptimResult] = []
+    error: OptimError | None = None
+    for warm in (None, best_warm):
+        if warm is not None and found and found[0].m_load >= best_value:
+            break  # the straight line's optimum already beats the member: no second run
+        if warm is None and best_warm is not None and found:
+            break
+        try:
+            found.append(optimize(robot, case.task, case.redundancy, options, settings, warm=warm,
+                                  progress=progress))
+        except OptimError as exc:
+            error = exc
+        if best_warm is None:
+            break
+    if best_warm is not None and all(r.m_load < best_value for r in found):
+        zero = np.zeros_like(best_warm)
+        found.append(OptimResult(settings, best_warm, math.nan,
+                                 evaluate_with(robot, grid, case.redundancy, options, zero, name="fixed"),
+                                 evaluate_with(robot, grid, case.redundancy, options, best_warm),
+                                 evaluate_with(robot, fine_task(grid), case.redundancy, options, best_warm,
+                                               name="optimised_fine"),
+                                 [], ["the warm member kept (IPOPT ended lower or failed)"], []))
+    if not found:
+        assert error is not None
+        raise error
+    return max(found, key=lambda r: r.m_load)
 
 
 def markdown(rows: list[StabilityRow], coefficients: int) -> list[str]:
