@@ -128,8 +128,11 @@ def markdown(rows: list[StabilityRow], coefficients: int) -> list[str]:
         "the tip-over rows from the same limit objects as the evaluator; every optimum is re-evaluated by the",
         "ordinary evaluator. **Kept start**: the start pose is the straight line's (the start bound caps every such",
         "resolution). **Free start**: the redundancy variables' start values are free too (the end effector's start",
-        f"is kept and the robot starts at rest; the first of the K = {coefficients} coefficients is the start's",
-        "offset), so the start bound no longer applies.",
+        "is kept and the robot starts at rest; one more coefficient per variable, the start's offset, beside the",
+        f"K = {coefficients}), so the start bound no longer applies. Each NLP is local: the table's problems are",
+        "nested (free ⊇ kept, without tip-over ⊇ with), so each is also started from the best member of the",
+        "smaller ones and never reported below it; the free-start values are local optima, lower bounds of what a",
+        "free start can gain.",
         "",
         "| case | counted | start | fixed, paper grid [kg] | optimised [kg] | 10x grid [kg] | start bound [kg] |"
         " binding limit (optimised) | gain of the free start |",
