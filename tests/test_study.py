@@ -133,13 +133,13 @@ def test_resume_skips_done_designs_and_ends_with_the_full_runs_file(case1_file, 
     full = tmp_path / "full"
     run.sweep(study, full, jobs=1, progress=False)
     seen: list[tuple[float, ...]] = []
-    original = run.evaluate_design
+    original = run.check_design
 
-    def counting(data, names, design, **kw):
+    def counting(data, names, design):
         seen.append(design.values)
-        return original(data, names, design, **kw)
+        return original(data, names, design)
 
-    monkeypatch.setattr(run, "evaluate_design", counting)
+    monkeypatch.setattr(run, "check_design", counting)
     part = tmp_path / "part"
     run.sweep(study, part, jobs=1, progress=False, limit=4)  # an interrupted run: 4 of 6 designs
     with open(part / "results.csv", "a") as f:
@@ -293,13 +293,13 @@ def test_a_killed_sweep_resumes_where_it_stopped(case1_file, tmp_path, monkeypat
     if len(before) >= n:
         pytest.skip("the sweep finished before it could be killed")
     seen: list[int] = []
-    original = run.evaluate_design
+    original = run.check_design
 
-    def counting(data, names, design, **kw):
+    def counting(data, names, design):
         seen.append(design.number)
-        return original(data, names, design, **kw)
+        return original(data, names, design)
 
-    monkeypatch.setattr(run, "evaluate_design", counting)
+    monkeypatch.setattr(run, "check_design", counting)
     rows = run.sweep(run.make_study(case1_file, [f"trajectory.duration=1:3:{n}"]), out, jobs=1, progress=False).rows
     assert [r.number for r in rows] == list(range(1, n + 1))
     assert len(seen) == len(set(seen)) and set(seen).isdisjoint(before)  # no design evaluated twice

@@ -33,6 +33,7 @@ from typing import Any
 
 from .. import config
 from ..errors import StudyError
+from ..evaluate import evaluate, evaluate_many, structure_of
 from . import keys
 from .designs import Design, Vary
 
@@ -107,42 +108,87 @@ def _status(text: str) -> str:
     return "other"
 
 
-def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design, *, optimize: bool = False,
-                    coefficients: int = 4) -> Row:
-    """Evaluate one design as `dlcc run` would; any error becomes a `failed` row with its message."""
-    try:
-        case = config.from_dict(keys.replace(data, dict(zip(names, design.values, strict=True))),
-                                name=str(data.get("name", "case")))
-        if optimize:
-            from optim.nlp import OptimSettings
-            from optim.nlp import optimize as run_optimizer
+def _failed(design: Design, exc: Exception) -> Row:
+    text = str(exc) or type(exc).__name__
+    if not isinstance(exc, ValueError | ArithmeticError):
+        text = f"{type(exc).__name__}: {text}"
+    return Row(design.number, design.values, math.nan, "failed", detail=" ".join(text.split()))
 
-            config.validate(case)  # the checks `dlcc run` makes, before the optimiser
-            result = run_optimizer(case.robot, case.task, case.redundancy, case.options,
-                                   OptimSettings(coefficients=coefficients)).optimised
-        else:
-            result = config.run(case)
-    except Exception as exc:  # noqa: BLE001  (a failing design is recorded, not fatal: its message says why)
-        text = str(exc) or type(exc).__name__
-        if not isinstance(exc, ValueError | ArithmeticError):
-            text = f"{type(exc).__name__}: {text}"
-        return Row(design.number, design.values, math.nan, "failed", detail=" ".join(text.split()))
+
+def _row(design: Design, result: Any) -> Row:
     limit, k, t = limiting_columns(result)
     status = result.capacity.status
     return Row(design.number, design.values, float(result.m_load), _status(status), limit, k, t, status)
 
 
+def check_design(data: dict[str, Any], names: tuple[str, ...], design: Design) -> Any:
+    """The design's Case after the checks `dlcc run` makes (`config.validate`), or a `failed` Row saying why."""
+    try:
+        case = config.from_dict(keys.replace(data, dict(zip(names, design.values, strict=True))),
+                                name=str(data.get("name", "case")))
+        config.validate(case)
+        return case
+    except Exception as exc:  # noqa: BLE001  (a failing design is recorded, not fatal: its message says why)
+        return _failed(design, exc)
+
+
+def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design, *, optimize: bool = False,
+                    coefficients: int = 4) -> Row:
+    """Evaluate one design as `dlcc run` would (or with the optimiser); any error becomes a `failed` row."""
+    case = check_design(data, names, design)
+    if isinstance(case, Row):
+        return case
+    try:
+        if optimize:
+            from optim.nlp import OptimSettings
+            from optim.nlp import optimize as run_optimizer
+
+            result = run_optimizer(case.robot, case.task, case.redundancy, case.options,
+                                   OptimSettings(coefficients=coefficients)).optimised
+        else:
+            result = evaluate(case.robot, case.task, case.redundancy, case.options, name=case.name)
+    except Exception as exc:  # noqa: BLE001
+        return _failed(design, exc)
+    return _row(design, result)
+
+
 def run_batch(data: dict[str, Any], names: tuple[str, ...], designs: list[Design], optimize: bool = False,
               coefficients: int = 4) -> list[Row]:
-    """Evaluate a batch of designs (the unit of work sent to a worker): a loop of single evaluations.
+    """Evaluate a batch of designs (the unit of work sent to a worker).
 
-    `evaluate_many` (one compiled call for many designs of one structure) exists, but is not used here yet: each
-    design must first pass `config.validate` (every waypoint's reachability by Gauss–Newton, the start pose), which
-    costs several times the evaluation itself, so batching the evaluations alone would gain little; and
-    `evaluate_design` is the per-design unit the resume logic and its tests count. Switching means validating per
-    design, grouping the checked designs by structure and grid, and falling back to this loop if a group fails."""
+    Each design is checked as `dlcc run` checks it (`check_design`); the checked designs of one model structure,
+    grid and options are then evaluated by `evaluate_many` in one compiled call, equal to the bit to single
+    `evaluate` calls. A group that `evaluate_many` refuses falls back to single evaluations; the optimiser runs per
+    design."""
     warm(data)
-    return [evaluate_design(data, names, d, optimize=optimize, coefficients=coefficients) for d in designs]
+    if optimize:
+        return [evaluate_design(data, names, d, optimize=True, coefficients=coefficients) for d in designs]
+    rows: dict[int, Row] = {}
+    groups: dict[tuple, list[tuple[Design, Any]]] = {}
+    for d in designs:
+        case = check_design(data, names, d)
+        if isinstance(case, Row):
+            rows[d.number] = case
+            continue
+        key = (structure_of(case.robot, case.task, case.redundancy), case.task.grid, case.options)
+        groups.setdefault(key, []).append((d, case))
+    for group in groups.values():
+        cases = [c for _, c in group]
+        try:
+            results = evaluate_many([c.robot for c in cases], [c.task for c in cases], cases[0].redundancy,
+                                    [c.options for c in cases], names=[c.name for c in cases])
+        except Exception:  # noqa: BLE001  (one design breaks the batch: evaluate them one by one)
+            results = None
+        for i, (d, case) in enumerate(group):
+            if results is not None:
+                rows[d.number] = _row(d, results[i])
+                continue
+            try:
+                rows[d.number] = _row(d, evaluate(case.robot, case.task, case.redundancy, case.options,
+                                                  name=case.name))
+            except Exception as exc:  # noqa: BLE001
+                rows[d.number] = _failed(d, exc)
+    return [rows[d.number] for d in designs]
 
 
 _warmed: set[str] = set()
