@@ -321,3 +321,23 @@ def test_fastest_scales_every_segment_of_a_multi_segment_path(tmp_path):
     found = search.solve(_data(path), keys.DURATION, 10.0)
     assert abs(found.value - ref) <= 1e-3 and found.row.m_load >= 10.0
     assert found.row.m_load == pytest.approx(m(found.value), rel=1e-12)
+
+
+def test_a_batch_is_one_evaluate_many_call_per_structure(case1_file, tmp_path, monkeypatch):
+    """The checked designs of one structure go through evaluate_many together (one call for a batch of 6 designs
+    of one structure; a design that fails its checks is a failed row and not part of the call), and the rows equal
+    single evaluations (test_sweep_rows_equal_single_runs checks the values)."""
+    calls: list[int] = []
+    original = run.evaluate_many
+
+    def counting(robots, tasks, redundancy, options, **kw):
+        calls.append(len(robots))
+        return original(robots, tasks, redundancy, options, **kw)
+
+    monkeypatch.setattr(run, "evaluate_many", counting)
+    study = _study(case1_file, "trajectory.duration=0.5,1,1.5,2,2.5,3,-1")
+    rows = run.run_batch(study.data, study.keys, list(study.designs))
+    assert calls == [6]
+    assert [r.status for r in rows][-1] == "failed"
+    single = [run.evaluate_design(study.data, study.keys, d) for d in study.designs]
+    assert [(r.m_load, r.limit, r.k) for r in rows[:-1]] == [(r.m_load, r.limit, r.k) for r in single[:-1]]
