@@ -42,6 +42,14 @@ def counted_parts(counted: str) -> tuple[str, ...]:
     return tuple(p for p in COUNTED_PARTS if p in parts)
 
 
+def support_parts(robot: Robot) -> tuple[str, ...]:
+    """The limits a robot's support brings, counted by default: "tipover" with a support polygon, and "traction"
+    with its friction coefficient."""
+    if robot.support is None:
+        return ()
+    return ("tipover",) if robot.support.mu is None else ("tipover", "traction")
+
+
 @dataclass(frozen=True)
 class Options:
     """Evaluation options.
@@ -73,12 +81,7 @@ class Options:
     def resolved(self, robot: Robot) -> Options:
         """These options with `counted` made explicit for `robot` and checked against it."""
         if self.counted is None:
-            parts = ["arm"]
-            if robot.support is not None:
-                parts.append("tipover")
-                if robot.support.mu is not None:
-                    parts.append("traction")
-            return dataclasses.replace(self, counted="+".join(parts))
+            return dataclasses.replace(self, counted="+".join(("arm", *support_parts(robot))))
         parts = counted_parts(self.counted)
         if "tipover" in parts and robot.support is None:
             raise ParameterError("counted: 'tipover' needs the base's support polygon (Robot.support; [base.support] "

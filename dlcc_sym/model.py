@@ -17,7 +17,7 @@ from .constraints import Redundancy
 from .correction import PathCorrection
 from .dynamics import arm_newton_euler, base_newton_euler
 from .errors import ParameterError
-from .kinematics import Geometry, ParamSymbols
+from .kinematics import Geometry, ParamSymbols, normal, unit
 from .limits import LimitSet, PointState, balance, jump_select_function, limit_set, normal_loads
 from .support import SupportLayout, SupportSymbols
 from .timelaw import breakpoint_fractions, check_time_law, profile
@@ -180,13 +180,12 @@ class Model:
         load. ZMP at load m: (W0·zmp_nl + m·g·zmp_load) / (W0 + m·g)."""
         if self.support is None:
             return {}
-        w0, q0, _, _ = balance(state)
-        e, nrm = ca.vertcat(ca.cos(self.q[2]), ca.sin(self.q[2])), ca.vertcat(-ca.sin(self.q[2]), ca.cos(self.q[2]))
-        world = e * q0[0] + nrm * q0[1]
+        w0, q0, w1, q1 = balance(state)
+        heading = self.geo.theta[0]
+        world = unit(heading) * q0[0] + normal(heading) * q0[1]  # the base-frame moment back in the world frame
         out = {"zmp_nl": self.geo.centre + world / w0,
                "zmp_load": self.geo.tip - self.support.h_arm * state.a_tip / self.support.g}
-        if self.structure.support is not None and self.structure.support.traction:
-            _, _, w1, q1 = balance(state)
+        if self.structure.support.traction:
             out.update(normal_nl=normal_loads(state, w0, q0), normal_l=normal_loads(state, w1, q1) * state.trial_load,
                        wheel_force_nl=state.wheel_force_nl, wheel_force_l=state.wheel_force_l)
         return out

@@ -9,7 +9,7 @@ from typing import Any
 
 from dlcc_sym.cli_options import add_no_plots, add_out, add_quiet, check_out_dir
 from dlcc_sym.errors import ParameterError
-from dlcc_sym.evaluate import Options, counted_parts
+from dlcc_sym.evaluate import Options, counted_parts, support_parts
 
 
 def _optimize(args: argparse.Namespace) -> int:
@@ -67,12 +67,7 @@ def _optimize(args: argparse.Namespace) -> int:
 def default_counted(robot) -> str:  # noqa: ANN001
     """The optimiser's default: the arm and wheel motors (otherwise the base pushes the load for free) and, with a
     support polygon, its limits (tip-over, and traction with a friction coefficient)."""
-    parts = ["arm", "wheels"]
-    if robot.support is not None:
-        parts.append("tipover")
-        if robot.support.mu is not None:
-            parts.append("traction")
-    return "+".join(parts)
+    return "+".join(("arm", "wheels", *support_parts(robot)))
 
 
 def _counted(text: str) -> str:

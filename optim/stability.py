@@ -90,18 +90,18 @@ def _best_of(robot, case: Case, options: Options, settings: OptimSettings, warms
             best_warm, best_value = w, value
     found: list[OptimResult] = []
     error: OptimError | None = None
-    for warm in (None, best_warm):
-        if warm is not None and found and found[0].m_load >= best_value:
-            break  # the straight line's optimum already beats the member: no second run
-        if warm is None and best_warm is not None and found:
-            break
+
+    def solve(warm: np.ndarray | None) -> None:
+        nonlocal error
         try:
             found.append(optimize(robot, case.task, case.redundancy, options, settings, warm=warm,
                                   progress=progress))
         except OptimError as exc:
             error = exc
-        if best_warm is None:
-            break
+
+    solve(None)
+    if best_warm is not None and not (found and found[0].m_load >= best_value):
+        solve(best_warm)  # from the member too: the straight line's optimum does not beat it
     if best_warm is not None and all(r.m_load < best_value for r in found):
         zero = np.zeros_like(best_warm)
         found.append(OptimResult(settings, best_warm, math.nan,
