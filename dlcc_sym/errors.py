@@ -19,3 +19,7 @@ class ConfigError(DlccError, ValueError):
 
 class StudyError(DlccError, ValueError):
     """A design study is malformed: a bad --vary range, a sweep that cannot resume, an unreachable scheduler."""
+
+
+class CodegenError(DlccError):
+    """Generating, compiling or loading the C library failed."""

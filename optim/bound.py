@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import math
 
-from dlcc_sym.constraints import Redundancy
-from dlcc_sym.correction import PathCorrection, refit
-from dlcc_sym.evaluate import Options
-from dlcc_sym.robot import Robot
-from dlcc_sym.trajectory import Task
-
-from .nlp import OptimResult, OptimSettings, optimize
+from dlcc_sym.model.correction import PathCorrection, refit
+from dlcc_sym.model.redundancy import Redundancy
+from dlcc_sym.model.robot import Robot
+from dlcc_sym.pipeline.evaluate import Options
+from dlcc_sym.pipeline.trajectory import Task
+from optim.nlp import OptimResult, OptimSettings, optimize
 
 
 def free_base_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
@@ -48,9 +47,9 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     import casadi as ca
     import numpy as np
 
-    from dlcc_sym.evaluate import get_model, limit_values, structure_of
-    from dlcc_sym.limits import constraint_rows
-    from dlcc_sym.trajectory import start_configuration
+    from dlcc_sym.limits.limits import constraint_rows
+    from dlcc_sym.pipeline.evaluate import get_model, limit_values, structure_of
+    from dlcc_sym.pipeline.trajectory import start_configuration
 
     options = options.resolved(robot)
     model = get_model(structure_of(robot, task, redundancy))

@@ -26,7 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dlcc_sym.model import Model
+from dlcc_sym.chain.model import Model
 
 TURN = 2
 """Index of θ0 in q; the base turns about F along e = (0, 0, 1, −1, 0, …)."""

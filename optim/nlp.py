@@ -17,15 +17,14 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from dlcc_sym.constraints import Redundancy
-from dlcc_sym.correction import PathCorrection
 from dlcc_sym.errors import DlccError, ParameterError
-from dlcc_sym.evaluate import Options, Result, evaluate, get_model, limit_values, structure_of
-from dlcc_sym.limits import constraint_rows
-from dlcc_sym.robot import Robot
-from dlcc_sym.trajectory import Task, start_configuration
-
-from .end_pose import singular_end
+from dlcc_sym.limits.limits import constraint_rows
+from dlcc_sym.model.correction import PathCorrection
+from dlcc_sym.model.redundancy import Redundancy
+from dlcc_sym.model.robot import Robot
+from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, limit_values, structure_of
+from dlcc_sym.pipeline.trajectory import Task, start_configuration
+from optim.end_pose import singular_end
 
 
 class OptimError(DlccError):

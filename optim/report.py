@@ -13,14 +13,13 @@ from typing import Any
 
 import numpy as np
 
-from dlcc_sym.evaluate import Case, Options, Result, evaluate
-from dlcc_sym.report import result_dict
-
-from .bound import free_base_bound, start_bound
-from .nlp import OptimResult, OptimSettings, fine_task, optimize
-from .search import SearchResult, random_search
-from .stability import StabilityRow
-from .stability import markdown as stability_markdown
+from dlcc_sym.io.report import result_dict
+from dlcc_sym.pipeline.evaluate import Case, Options, Result, evaluate
+from optim.bound import free_base_bound, start_bound
+from optim.nlp import OptimResult, OptimSettings, fine_task, optimize
+from optim.search import SearchResult, random_search
+from optim.stability import StabilityRow
+from optim.stability import markdown as stability_markdown
 
 
 @dataclass
@@ -243,7 +242,7 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     """The straight line against the best family member (the table's "optimised"), and the free-base bound if
     computed: base paths with arm snapshots, and the allowable load along the trajectory, all three on the best
     member's optimiser grid (the straight line is evaluated there too)."""
-    from dlcc_sym.plots import _figure, positions
+    from dlcc_sym.plots.figures import _figure, positions
 
     best = s.best
     curves = [(best.fixed, "--", "#7f7f7f", "straight line"),
@@ -287,7 +286,7 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
 def _compare_figure(s: CaseStudy, path: Path) -> None:
     import matplotlib
 
-    from dlcc_sym.plots import STYLE, _save
+    from dlcc_sym.plots.figures import STYLE, _save
 
     with matplotlib.rc_context(STYLE):
         _save(compare_figure(s), path)
@@ -327,7 +326,7 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
     (folder / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     written = [folder / "results.json"]
     if plots:
-        from dlcc_sym.plots import case_figures
+        from dlcc_sym.plots.figures import case_figures
 
         for s in studies:
             res = s.best.optimised  # the table's "optimised": the best family member, not the free-base bound

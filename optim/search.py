@@ -8,12 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlcc_sym.constraints import Redundancy
-from dlcc_sym.evaluate import Options
-from dlcc_sym.robot import Robot
-from dlcc_sym.trajectory import Task
-
-from .nlp import OptimSettings, evaluate_with, optimiser_task
+from dlcc_sym.model.redundancy import Redundancy
+from dlcc_sym.model.robot import Robot
+from dlcc_sym.pipeline.evaluate import Options
+from dlcc_sym.pipeline.trajectory import Task
+from optim.nlp import OptimSettings, evaluate_with, optimiser_task
 
 
 @dataclass(frozen=True)

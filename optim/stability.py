@@ -10,11 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlcc_sym.evaluate import Case, Options, evaluate
-from dlcc_sym.presets import PAPER_SUPPORT
-
-from .bound import start_bound
-from .nlp import OptimError, OptimResult, OptimSettings, evaluate_with, fine_task, optimiser_task, optimize
+from dlcc_sym.io.presets import PAPER_SUPPORT
+from dlcc_sym.pipeline.evaluate import Case, Options, evaluate
+from optim.bound import start_bound
+from optim.nlp import OptimError, OptimResult, OptimSettings, evaluate_with, fine_task, optimiser_task, optimize
 
 COUNTED = ("arm+wheels", "arm+wheels+tipover")
 """The optimiser's default (wheels counted: otherwise the base pushes the load for free), without and with tip-over."""

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Base, BasePosition, ElbowAndToolAngle, JointAngles, Link, Motor, Redundancy, Robot, Task
-from dlcc_sym.presets import paper_cases, paper_robot
+from dlcc_sym.io.presets import paper_cases, paper_robot
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -10,8 +10,8 @@ import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, TaskError, evaluate
-from dlcc_sym.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR
-from dlcc_sym.limits import motor_intervals
+from dlcc_sym.limits.limits import motor_intervals
+from dlcc_sym.pipeline.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR
 
 
 def _interval(tau_nl, tau_l, speed=0.0, stall=50.0, no_load=5.0):
@@ -262,7 +262,7 @@ def test_zero_acceleration_point_is_unbounded_not_huge(cases):
 def test_points_and_joints_count_from_one_everywhere(cases):
     """Limiting, unrealizable, the status text and results.json all count joints and grid points from 1 (issue:
     the API gave joint=1, k=39 for joint 2 at k = 40 while the CLI and JSON counted from 1)."""
-    from dlcc_sym.report import result_dict
+    from dlcc_sym.io.report import result_dict
 
     c = cases["case1"]
     res = evaluate(c.robot, c.task, c.redundancy, c.options)
@@ -282,10 +282,10 @@ def test_points_and_joints_count_from_one_everywhere(cases):
 # ---------------------------------------------------------------------------------------------- acceleration jumps
 def _grid_outputs(case, task, t):
     """The whole-trajectory outputs (compiled path) and the numpy pipeline's on an arbitrary grid t, by point."""
-    from dlcc_sym import numpy_pipeline
-    from dlcc_sym.backend import trajectory_function
-    from dlcc_sym.evaluate import get_model, structure_of
-    from dlcc_sym.trajectory import start_configuration
+    from dlcc_sym.compiled.backend import trajectory_function
+    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+    from dlcc_sym.pipeline.trajectory import start_configuration
+    from dlcc_sym.reference import numpy_pipeline
 
     structure = structure_of(case.robot, task, case.redundancy)
     model = get_model(structure)
@@ -375,7 +375,7 @@ def test_linear_corner_checks_both_sides(cases):
 def test_sides_intersect_by_hand():
     """The intersection of two sides' intervals: the tighter end of each, a bad code from either side (the side
     after's first), an empty overlap is NO_FIT; `before` says which side decided."""
-    from dlcc_sym.capacity import intersect_function
+    from dlcc_sym.pipeline.capacity import intersect_function
 
     f = intersect_function(1)
     cases = [  # (after: lo, hi, code), (before: lo, hi, code) -> lo, hi, code, before

@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 from conftest import elbow_tool_case_n3
 
-from dlcc_sym import Custom, Redundancy, Task, TaskError, ToolAngle, cli, config, evaluate
-from dlcc_sym.cli_options import check_out_dir
+from dlcc_sym import Custom, Redundancy, Task, TaskError, ToolAngle, cli, evaluate
+from dlcc_sym.cli.options import check_out_dir
 from dlcc_sym.errors import DlccError, ParameterError
-from dlcc_sym.evaluate import get_model, structure_of
-from dlcc_sym.presets import paper_cases
+from dlcc_sym.io import config
+from dlcc_sym.io.presets import paper_cases
+from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -101,7 +102,7 @@ def test_bad_output_paths_are_refused_before_the_work_naming_out(command, where,
 
     monkeypatch.setattr(config, "run", no_work)
     monkeypatch.setattr(optim.report, "study", no_work)
-    monkeypatch.setattr("dlcc_sym.bench.run_in_child", no_work)
+    monkeypatch.setattr("dlcc_sym.cli.bench.run_in_child", no_work)
     rc, stdout, err = dlcc(*command, "--out", out, capsys=capsys)
     assert rc == 2, err
     assert err.startswith("dlcc: error: --out:") and len(err.strip().splitlines()) == 1
@@ -160,8 +161,8 @@ def test_optimize_quiet_silences_the_note(quiet, tmp_path, capsys, monkeypatch):
 
 # ---------------------------------------------------------------- issue 9: the shared options, once
 def test_shared_options_are_defined_only_in_cli_options():
-    modules = [ROOT / "dlcc_sym" / name for name in ("cli.py", "run_cli.py", "codegen_cli.py", "bench.py")]
-    modules.append(ROOT / "optim" / "cli.py")
+    modules = [p for p in (ROOT / "dlcc_sym" / "cli").glob("*.py") if p.name != "options.py"]
+    assert len(modules) >= 7  # main, run, codegen, bench, study, optimize, __main__ (...)
     for path in modules:
         text = path.read_text()
         for option in ("--out", "--json", "--no-plots", "--quiet", "--debug"):
@@ -261,7 +262,7 @@ def test_results_json_rebuilds_the_case(text, tmp_path, capsys, monkeypatch):
 
 
 def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt():
-    from dlcc_sym.report import result_dict
+    from dlcc_sym.io.report import result_dict
 
     case1 = paper_cases()[0]
     reach = Custom(lambda g: ca.norm_2(g.tip - g.mount), ("reach",))
@@ -276,7 +277,7 @@ def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt(
 def test_elbow_sets_the_sign_of_theta2_only():
     """docs/config.md: `elbow` fixes θ2's sign; θ3 follows the task (here β3 = 200 deg: θ3 = −20 deg, elbow +1)."""
     from dlcc_sym import ElbowAndToolAngle
-    from dlcc_sym.trajectory import start_configuration
+    from dlcc_sym.pipeline.trajectory import start_configuration
 
     robot, _, _ = elbow_tool_case_n3()
     red = Redundancy(ElbowAndToolAngle())
@@ -288,7 +289,7 @@ def test_elbow_sets_the_sign_of_theta2_only():
 
 
 def test_load_torque_threshold_is_documented_with_its_value():
-    from dlcc_sym.limits import LOAD_TORQUE_EPS
+    from dlcc_sym.limits.limits import LOAD_TORQUE_EPS
 
     for doc in ("README.md", "docs/design.md"):
         text = (ROOT / doc).read_text()

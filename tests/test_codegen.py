@@ -11,14 +11,18 @@ import numpy as np
 import pytest
 from conftest import elbow_tool_case_n3, random_robot, three_link_case
 
-from dlcc_sym import BasePosition, Redundancy, Task, codegen, numpy_pipeline
-from dlcc_sym.backend import trajectory_function
+from dlcc_sym import BasePosition, Redundancy, Task
+from dlcc_sym.chain.model import Structure
 from dlcc_sym.cli import main as cli_main
-from dlcc_sym.evaluate import assemble, evaluate, get_model, structure_of
-from dlcc_sym.model import Structure
-from dlcc_sym.trajectory import start_configuration
+from dlcc_sym.compiled import build, csource, runtime
+from dlcc_sym.compiled.backend import trajectory_function
+from dlcc_sym.compiled.kernels import Kernels, block_solve
+from dlcc_sym.errors import CodegenError
+from dlcc_sym.pipeline.evaluate import assemble, evaluate, get_model, structure_of
+from dlcc_sym.pipeline.trajectory import start_configuration
+from dlcc_sym.reference import numpy_pipeline
 
-HAVE_CC = codegen.find_compiler() is not None
+HAVE_CC = build.find_compiler() is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
 MOTION = ("q", "qdot", "qddot", "det", "det_ratio", "tau_nl", "tau_l", "lateral_nl", "lateral_l", "speeds", "tip")
 
@@ -28,17 +32,17 @@ def cache(tmp_path, monkeypatch):
     """A private disk cache and a clean process memo for every test."""
     monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("DLCC_BACKEND", raising=False)
-    codegen.clear_memo()
+    runtime.clear_memo()
     yield tmp_path / "cache"
-    codegen.clear_memo()
+    runtime.clear_memo()
 
 
 @pytest.fixture
 def compiler_calls(monkeypatch):
     """The argument lists of every compiler invocation during the test (the compiler still runs)."""
     calls = []
-    real = codegen._run_compiler
-    monkeypatch.setattr(codegen, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
+    real = build._run_compiler
+    monkeypatch.setattr(build, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
     return calls
 
 
@@ -105,9 +109,9 @@ def two_link_random(rng):
 def test_paper_cases_agree(cases, name):
     c = cases[name]
     structure, args = inputs(c.robot, c.task, c.redundancy, c.options)
-    compiled = codegen.compiled(structure)
+    compiled = runtime.compiled(structure)
     out_c = compiled(**args)
-    out_v = as_arrays(codegen.kernels_for(structure).vm_trajectory(c.task.grid)(**args))
+    out_v = as_arrays(runtime.kernels_for(structure).vm_trajectory(c.task.grid)(**args))
     out_n = numpy_pipeline.trajectory(structure, **args)
     out_ref = as_arrays(get_model(structure).trajectory(c.task.grid)(**args))  # dense-QR reference model
     assert_bitwise(out_c, out_v)  # the same kernels: compiled and VM give the same bits
@@ -132,8 +136,8 @@ def test_random_robots_agree(maker, seed):
     else:
         robot, task, red = elbow_tool_case_n3()  # one fixed elbow/tool case
     structure, args = inputs(robot, task, red)
-    out_c = codegen.compiled(structure)(**args)
-    out_v = as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args))
+    out_c = runtime.compiled(structure)(**args)
+    out_v = as_arrays(runtime.kernels_for(structure).vm_trajectory(task.grid)(**args))
     assert_bitwise(out_c, out_v)
     assert_agree(out_c, numpy_pipeline.trajectory(structure, **args))
 
@@ -145,7 +149,7 @@ def test_path_corrections_agree(cases, free_end, free_start):
     bit, and the independent numpy B-splines agree."""
     import dataclasses
 
-    from dlcc_sym.correction import PathCorrection
+    from dlcc_sym.model.correction import PathCorrection
 
     c = cases["case2"]
     corr = PathCorrection(5, free_end, free_start)
@@ -157,8 +161,8 @@ def test_path_corrections_agree(cases, free_end, free_start):
         model = get_model(structure)
         start = np.asarray(model.kinematics(q=args["q0"], p=args["p"])["task"]).ravel()
         np.testing.assert_allclose(start[2:], np.asarray(task.waypoints[0])[2:] + coef[:, 0], atol=1e-12)
-    out_c = codegen.compiled(structure)(**args)
-    assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args)))
+    out_c = runtime.compiled(structure)(**args)
+    assert_bitwise(out_c, as_arrays(runtime.kernels_for(structure).vm_trajectory(task.grid)(**args)))
     out_n = numpy_pipeline.trajectory(structure, **args)
     assert_agree(out_c, out_n)
     straight = numpy_pipeline.trajectory(structure_of(c.robot, c.task, c.redundancy),
@@ -177,7 +181,7 @@ def test_one_library_serves_every_grid(cases, cache, compiler_calls):
         _, args = inputs(c.robot, c.task, c.redundancy, m=m)
         out = trajectory_function(get_model(structure), m)(**args)
         assert out["q"].shape == (5, m)
-        assert_bitwise(out, as_arrays(codegen.kernels_for(structure).vm_trajectory(m)(**args)))
+        assert_bitwise(out, as_arrays(runtime.kernels_for(structure).vm_trajectory(m)(**args)))
     assert len(calls) == 1
 
 
@@ -187,23 +191,23 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     c = cases["case1"]
     calls = compiler_calls
     structure = structure_of(c.robot, c.task, c.redundancy)
-    first = codegen.compiled(structure)
+    first = runtime.compiled(structure)
     assert len(calls) == 1 and not first.info.cached
     assert first.info.path.is_relative_to(cache)
 
-    codegen.clear_memo()  # a new process: only the disk cache is left
-    second = codegen.compiled(structure)
+    runtime.clear_memo()  # a new process: only the disk cache is left
+    second = runtime.compiled(structure)
     assert len(calls) == 1 and second.info.cached and second.info.path == first.info.path
 
-    codegen.clear_memo()  # another model structure: its own library
+    runtime.clear_memo()  # another model structure: its own library
     other = Structure(structure.n, structure.redundancy, structure.segments, "quintic")
-    assert codegen.compiled(other).info.key != first.info.key
+    assert runtime.compiled(other).info.key != first.info.key
     assert len(calls) == 2
 
-    codegen.clear_memo()  # the model's code changes (any change of the generated source): rebuilt
-    real_driver = codegen._driver
-    monkeypatch.setattr(codegen, "_driver", lambda k: real_driver(k) + "\n/* changed */\n")
-    changed = codegen.compiled(structure)
+    runtime.clear_memo()  # the model's code changes (any change of the generated source): rebuilt
+    real_driver = csource._driver
+    monkeypatch.setattr(csource, "_driver", lambda k: real_driver(k) + "\n/* changed */\n")
+    changed = runtime.compiled(structure)
     assert len(calls) == 3 and changed.info.key != first.info.key
 
 
@@ -212,20 +216,20 @@ def test_compiler_without_an_optional_flag(cases, tmp_path, monkeypatch):
     """A compiler that rejects a speed-only flag still builds the library, without that flag."""
     c = cases["case2"]
     calls = []
-    real = codegen._run_compiler
+    real = build._run_compiler
 
     def old_compiler(cc, a):
         calls.append(a)
         if "-fno-semantic-interposition" in a:
-            raise codegen.CodegenError("cc: error: unrecognized command-line option")
+            raise CodegenError("cc: error: unrecognized command-line option")
         real(cc, a)
 
-    monkeypatch.setattr(codegen, "_run_compiler", old_compiler)
-    kernels = codegen.kernels_for(structure_of(c.robot, c.task, c.redundancy))
-    info = codegen.build_library(kernels, directory=tmp_path)
+    monkeypatch.setattr(build, "_run_compiler", old_compiler)
+    kernels = runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy))
+    info = build.build_library(kernels, directory=tmp_path)
     assert info.path.exists() and len(calls) == 2 and "-fno-semantic-interposition" not in calls[1]
     _, args = inputs(c.robot, c.task, c.redundancy)
-    assert_bitwise(codegen.CompiledTrajectory(kernels, info)(**args),
+    assert_bitwise(runtime.CompiledTrajectory(kernels, info)(**args),
                    as_arrays(kernels.vm_trajectory(c.task.grid)(**args)))
 
 
@@ -238,7 +242,7 @@ def test_sincos_pairing_keeps_the_values():
         "  a0=(a0+a2);", "  a4=sin(a0);", "  a0=arg[0][1];", "  a5=cos(a0);",  # x changes between: no pair
         "  a6=sin(a6);", "  a7=cos(a6);",  # the first overwrites its argument: no pair
         "  return 0;", "}"])
-    out = codegen._pair_trig(code)
+    out = csource._pair_trig(code)
     assert out.count("dlcc_sincos(") - out.count("dlcc_sincos(double") == 1
     assert "dlcc_sincos(a0, &dlcc_s0, &dlcc_c0);\n  a1=dlcc_s0;" in out and "  a3=dlcc_c0;" in out
     for kept in ("  a4=sin(a0);", "  a5=cos(a0);", "  a6=sin(a6);", "  a7=cos(a6);"):
@@ -248,12 +252,12 @@ def test_sincos_pairing_keeps_the_values():
 def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
     monkeypatch.delenv("DLCC_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert codegen.cache_dir() == tmp_path / "xdg" / "dlcc"
+    assert build.cache_dir() == tmp_path / "xdg" / "dlcc"
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    assert codegen.cache_dir() == tmp_path / "home" / ".cache" / "dlcc"
+    assert build.cache_dir() == tmp_path / "home" / ".cache" / "dlcc"
     monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path / "own"))
-    assert codegen.cache_dir() == tmp_path / "own"
+    assert build.cache_dir() == tmp_path / "own"
 
 
 def test_no_compiler_falls_back_to_vm_once(cases, monkeypatch, caplog):
@@ -268,7 +272,7 @@ def test_no_compiler_falls_back_to_vm_once(cases, monkeypatch, caplog):
     out = as_arrays(fn(**args))
     if HAVE_CC:
         monkeypatch.delenv("CC")
-        assert_bitwise(codegen.compiled(structure)(**args), out)
+        assert_bitwise(runtime.compiled(structure)(**args), out)
 
 
 # ---------------------------------------------------------------------------------------------- export
@@ -279,10 +283,10 @@ def test_exported_example_builds_and_prints_m_load(cases, name, tmp_path):
     assert cli_main(["codegen", "--out", str(out), "--case", name]) == 0
     for f in ("dlcc_model.c", "dlcc_model.h", "main.c", "Makefile", "CMakeLists.txt"):
         assert (out / f).exists()
-    cc = codegen.find_compiler()
-    build = subprocess.run([cc, "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(out / "example"), str(out / "main.c"),
-                            str(out / "dlcc_model.c"), "-lm"], capture_output=True, text=True)
-    assert build.returncode == 0, build.stderr
+    cc = build.find_compiler()
+    made = subprocess.run([cc, "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(out / "example"), str(out / "main.c"),
+                           str(out / "dlcc_model.c"), "-lm"], capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
     run = subprocess.run([str(out / "example")], capture_output=True, text=True, check=True)
     values = dict(line.split(" ", 1) for line in run.stdout.splitlines())
     c = cases[name]
@@ -310,7 +314,7 @@ def test_block_solve_matches_dense_solve(cases):
     for c in cases.values():
         model = get_model(structure_of(c.robot, c.task, c.redundancy))
         b = ca.SX.sym("b", model.nq)
-        f = ca.Function("f", [model.q, model.params.p, b], [codegen.block_solve(model.ja, b), ca.solve(model.ja, b)])
+        f = ca.Function("f", [model.q, model.params.p, b], [block_solve(model.ja, b), ca.solve(model.ja, b)])
         rng = np.random.default_rng(0)
         for _ in range(5):
             x1, x2 = f(rng.normal(size=model.nq), c.robot.parameter_vector(), rng.normal(size=model.nq))
@@ -333,23 +337,23 @@ def test_kernel_loop_reproduces_model_trajectory_bit_for_bit(cases, name):
     solve changes rounding."""
     c = cases[name]
     structure, args = inputs(c.robot, c.task, c.redundancy, m=23)
-    kernels = codegen.Kernels(structure, solve="qr")
+    kernels = Kernels(structure, solve="qr")
     assert_bitwise(as_arrays(kernels.vm_trajectory(23)(**args)),
                    as_arrays(get_model(structure).trajectory(23)(**args)))
 
 
 @needs_cc
 def test_path_correction_is_an_input(cases):
-    from dlcc_sym.correction import PathCorrection
+    from dlcc_sym.model.correction import PathCorrection
 
     c = cases["case2"]
     base, args = inputs(c.robot, c.task, c.redundancy)
     structure = Structure(base.n, base.redundancy, base.segments, base.time_law, PathCorrection(3))
     args["coefficients"] = np.array([[0.01, 0.02, -0.01], [0.0, 0.01, 0.02]])
-    fn = codegen.compiled(structure)
+    fn = runtime.compiled(structure)
     assert fn.name_in()[-1] == "coefficients"
     out = fn(**args)
-    assert_bitwise(out, as_arrays(codegen.kernels_for(structure).vm_trajectory(c.task.grid)(**args)))
+    assert_bitwise(out, as_arrays(runtime.kernels_for(structure).vm_trajectory(c.task.grid)(**args)))
     assert_agree(out, as_arrays(get_model(structure).trajectory(c.task.grid)(**args)))
 
 
@@ -363,7 +367,7 @@ def test_structurally_zero_outputs_stay_in_place(cases, law):
     c = cases["case1"]
     task = dataclasses.replace(c.task, time_law=law)
     structure, args = inputs(c.robot, task, c.redundancy, c.options)
-    out_c = codegen.compiled(structure)(**args)
+    out_c = runtime.compiled(structure)(**args)
     out_ref = as_arrays(get_model(structure).trajectory(task.grid)(**args))
     for k in ("qdot", "qddot", "tau_nl", "tau_l"):
         assert np.allclose(out_c[k], out_ref[k], rtol=1e-10, atol=1e-10), k
@@ -374,7 +378,7 @@ def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
     """`dlcc codegen CONFIG` exports that config's model; its example prints the m_load that `dlcc run` computes."""
     from pathlib import Path
 
-    from dlcc_sym import config
+    from dlcc_sym.io import config
 
     path = Path(__file__).resolve().parents[1] / "examples" / "three_link.toml"
     assert cli_main(["codegen", str(path), "--out", str(tmp_path / "c")]) == 0
@@ -395,14 +399,14 @@ def test_jumps_agree(law, grid):
     import dataclasses
     from pathlib import Path
 
-    from dlcc_sym import config
+    from dlcc_sym.io import config
 
     c = config.load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
     task = dataclasses.replace(c.task, time_law=law, grid=grid)
     structure, args = inputs(c.robot, task, c.redundancy)
-    out_c = codegen.compiled(structure)(**args)
-    assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(grid)(**args)))
-    assert_bitwise(as_arrays(codegen.Kernels(structure, solve="qr").vm_trajectory(grid)(**args)),
+    out_c = runtime.compiled(structure)(**args)
+    assert_bitwise(out_c, as_arrays(runtime.kernels_for(structure).vm_trajectory(grid)(**args)))
+    assert_bitwise(as_arrays(Kernels(structure, solve="qr").vm_trajectory(grid)(**args)),
                    as_arrays(get_model(structure).trajectory(grid)(**args)))
     out_n = numpy_pipeline.trajectory(structure, **args)
     assert_agree(out_c, out_n)
@@ -419,9 +423,9 @@ def test_support_limits_agree_compiled_vm_and_model():
     import dataclasses
     from pathlib import Path
 
-    from dlcc_sym import config
-    from dlcc_sym.evaluate import Options, trajectory_inputs
-    from dlcc_sym.support import Support
+    from dlcc_sym.io import config
+    from dlcc_sym.model.support import Support
+    from dlcc_sym.pipeline.evaluate import Options, trajectory_inputs
 
     c = config.load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
     sup = Support(((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2)), h_base=0.25, h_arm=0.6, margin=0.01, mu=0.7)
@@ -430,9 +434,9 @@ def test_support_limits_agree_compiled_vm_and_model():
     structure = structure_of(robot, task, c.redundancy)
     model = get_model(structure)
     args = trajectory_inputs(robot, task, Options(), start_configuration(model, robot.parameter_vector(), task))
-    out_c = codegen.compiled(structure)(**args)
+    out_c = runtime.compiled(structure)(**args)
     assert out_c["c_hi"].shape[0] == len(model.limits.columns) == robot.n + 2 + 4 + 3
     assert out_c["jump"].sum() > 0
-    assert_bitwise(out_c, as_arrays(codegen.kernels_for(structure).vm_trajectory(task.grid)(**args)))
-    assert_bitwise(as_arrays(codegen.Kernels(structure, solve="qr").vm_trajectory(task.grid)(**args)),
+    assert_bitwise(out_c, as_arrays(runtime.kernels_for(structure).vm_trajectory(task.grid)(**args)))
+    assert_bitwise(as_arrays(Kernels(structure, solve="qr").vm_trajectory(task.grid)(**args)),
                    as_arrays(model.trajectory(task.grid)(**args)))

@@ -10,10 +10,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task, cli, config
-from dlcc_sym.evaluate import evaluate, get_model, structure_of
-from dlcc_sym.expression import parse
-from dlcc_sym.presets import paper_cases, paper_robot
+from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task, cli
+from dlcc_sym.io import config
+from dlcc_sym.io.expression import parse
+from dlcc_sym.io.presets import paper_cases, paper_robot
+from dlcc_sym.pipeline.evaluate import evaluate, get_model, structure_of
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -104,7 +105,7 @@ def test_run_default_out_dir_and_figures(tmp_path, capsys):
 
 
 def config_figures_available() -> bool:
-    from dlcc_sym.run_cli import case_figures_or_none
+    from dlcc_sym.cli.run import case_figures_or_none
 
     return case_figures_or_none() is not None
 

@@ -8,8 +8,8 @@ import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import evaluate, get_model
-from dlcc_sym.evaluate import structure_of
-from dlcc_sym.trajectory import start_configuration
+from dlcc_sym.pipeline.evaluate import structure_of
+from dlcc_sym.pipeline.trajectory import start_configuration
 
 
 def _model(case):
@@ -224,8 +224,8 @@ def test_the_grid_end_belongs_to_the_last_segment(cases, durations):
 
 def test_repeated_grid_time(cases):
     """A repeated instant in the grid (a zero-length interval) is a zero step, not a 0/0 in the step weights."""
-    from dlcc_sym import numpy_pipeline
-    from dlcc_sym.backend import trajectory_function
+    from dlcc_sym.compiled.backend import trajectory_function
+    from dlcc_sym.reference import numpy_pipeline
 
     c = cases["case2"]
     structure = structure_of(c.robot, c.task, c.redundancy)
@@ -246,10 +246,10 @@ def test_restart_rule(cases):
     """Where the generated step kernel must give up the two-step formula for an RK4 step: no history, a step size
     change beyond 2x or a zero step, a breakpoint (here the path's start 0 and end 2 s) in [t − dt_prev, t + dt),
     up to 1e-6 of a step against rounding."""
-    from dlcc_sym import codegen
+    from dlcc_sym.compiled import runtime
 
     c = cases["case1"]
-    k = codegen.kernels_for(structure_of(c.robot, c.task, c.redundancy))
+    k = runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy))
     m = k.model
     t, dt, dtp, hist, d = (ca.SX.sym(n) for n in ("t", "dt", "dtp", "hist", "d"))
     rule = ca.Function("rule", [t, dt, dtp, hist, d], [m.restart_expr(t, dt, dtp, hist, d)])
@@ -342,7 +342,7 @@ def test_multi_waypoint_resolution_bound(law, grid, bound):
     import dataclasses
     from pathlib import Path
 
-    from dlcc_sym.config import load
+    from dlcc_sym.io.config import load
 
     c = load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
     task = dataclasses.replace(c.task, time_law=law, grid=grid)

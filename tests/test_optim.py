@@ -13,7 +13,7 @@ import pytest
 from conftest import three_link_case
 
 from dlcc_sym import Options, ParameterError, Task, evaluate
-from dlcc_sym.correction import PathCorrection, refit
+from dlcc_sym.model.correction import PathCorrection, refit
 from optim.nlp import OptimError, OptimSettings, optimize
 
 WHEELS = Options(counted="arm+wheels")
@@ -219,7 +219,7 @@ def test_tipover_rows_reach_the_nlp_and_the_start_bound(cases):
     """The NLP and the start bound read the tip-over limit's rows from the same objects as the evaluator: with
     tip-over counted the NLP's optimum is what the ordinary evaluator gives on its grid, never above the start bound
     with tip-over, which itself is at most the bound without it (one more limit can only lower it)."""
-    from dlcc_sym.presets import PAPER_SUPPORT
+    from dlcc_sym.io.presets import PAPER_SUPPORT
     from optim.bound import start_bound
 
     c = cases["case1"]
@@ -269,7 +269,7 @@ def test_fixed_end_singularity_is_judged_over_the_free_heading(cases):
     task vector does see it (θ1 measured from the base), the ratio moves with the heading: a straight line that
     ends singular is then not reported as hopeless."""
     from dlcc_sym import BasePosition, JointAngles, Redundancy
-    from dlcc_sym.evaluate import get_model, structure_of
+    from dlcc_sym.pipeline.evaluate import get_model, structure_of
     from optim.end_pose import singular_end, turn_direction, turn_invariant
 
     for name in ("case1", "case2"):
@@ -405,7 +405,7 @@ def test_free_start_moves_the_start_pose_only_through_its_offset(cases):
     """With a free start the NLP's start pose is a variable: the optimum is checked by the ordinary evaluator,
     which solves the start configuration for the shifted start task vector; the end effector's start and the rest
     start are kept, and the kept straight line is a feasible member (so the optimum is never below it)."""
-    from dlcc_sym.evaluate import get_model, structure_of
+    from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
     c = cases["case2"]
     task = dataclasses.replace(c.task, grid=15)

@@ -15,8 +15,8 @@ import pytest
 matplotlib.use("Agg")
 
 from dlcc_sym import evaluate  # noqa: E402
-from dlcc_sym.plots import case_figures  # noqa: E402
-from dlcc_sym.presets import paper_cases  # noqa: E402
+from dlcc_sym.io.presets import paper_cases  # noqa: E402
+from dlcc_sym.plots.figures import case_figures  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -41,7 +41,7 @@ def test_case_figures_writes_four_pngs(case1, tmp_path):
 
 def test_importing_plots_does_not_import_matplotlib():
     # matplotlib is imported inside the figure functions, so importing the package stays fast
-    code = "import sys, dlcc_sym, dlcc_sym.plots; print('matplotlib' in sys.modules)"
+    code = "import sys, dlcc_sym, dlcc_sym.plots.figures; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -52,7 +52,7 @@ def _ten_link_result():
     from conftest import random_robot
 
     from dlcc_sym import BasePosition, JointAngles, Redundancy, Task
-    from dlcc_sym.evaluate import get_model, structure_of
+    from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
     n = 10
     robot = random_robot(n, np.random.default_rng(3))
@@ -82,7 +82,7 @@ def test_ten_links_get_whole_subscripts_and_distinct_colours(monkeypatch):
     motor line must have its own colour (the 8-colour palette used to repeat from joint 9 on)."""
     from matplotlib.colors import to_hex
 
-    from dlcc_sym.plots import allowable_load_figure, joints_figure
+    from dlcc_sym.plots.figures import allowable_load_figure, joints_figure
 
     monkeypatch.setenv("DLCC_BACKEND", "vm")
     res = _ten_link_result()
@@ -104,7 +104,7 @@ def test_ten_links_get_whole_subscripts_and_distinct_colours(monkeypatch):
 def test_one_point_grid_shows_the_motion_time_and_the_whole_annotation(cases, monkeypatch):
     """grid = 1: one point at t = 0. The time axis used to be matplotlib's default ±0.05 s around it, with the
     m_load annotation placed outside; it must span the motion's duration and hold the whole annotation box."""
-    from dlcc_sym.plots import allowable_load_figure, joints_figure, torques_figure
+    from dlcc_sym.plots.figures import allowable_load_figure, joints_figure, torques_figure
 
     monkeypatch.setenv("DLCC_BACKEND", "vm")
     c = cases["case2"]
@@ -127,8 +127,8 @@ def test_titles_list_the_arm_motors_in_joint_order(monkeypatch):
     list the motors sorted as text (40 before 80), i.e. out of joint order and without saying which is which."""
     from pathlib import Path
 
-    from dlcc_sym import config
-    from dlcc_sym.plots import torques_figure
+    from dlcc_sym.io import config
+    from dlcc_sym.plots.figures import torques_figure
 
     monkeypatch.setenv("DLCC_BACKEND", "vm")
     case = config.load(Path(__file__).parents[1] / "examples" / "three_link.toml")

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dlcc_sym import config
-from dlcc_sym.report import result_dict
+from dlcc_sym.io import config
+from dlcc_sym.io.report import result_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 PIN = json.loads((ROOT / "tests" / "data" / "regression_before_limits.json").read_text())

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Link, Redundancy, evaluate, get_model
-from dlcc_sym import trajectory as trajectory_module
-from dlcc_sym.constraints import BasePosition, JointAngles
-from dlcc_sym.evaluate import structure_of
-from dlcc_sym.trajectory import clear_start_cache, start_configuration, start_pose
+from dlcc_sym.model.redundancy import BasePosition, JointAngles
+from dlcc_sym.pipeline import trajectory as trajectory_module
+from dlcc_sym.pipeline.evaluate import structure_of
+from dlcc_sym.pipeline.trajectory import clear_start_cache, start_configuration, start_pose
 
 
 @pytest.fixture
@@ -70,7 +70,7 @@ def test_start_pose_recomputes_when_what_it_depends_on_changes(cases, solves):
 
 
 def test_start_pose_recomputes_when_a_free_start_correction_moves_the_start(cases, solves):
-    from dlcc_sym.correction import PathCorrection
+    from dlcc_sym.model.correction import PathCorrection
 
     c = cases["case2"]
     shape = PathCorrection(3, True, True)  # the first coefficient shifts the redundancy variables' start
@@ -111,7 +111,7 @@ def test_evaluate_uses_the_cached_start_and_gives_the_same_result(cases, solves)
 def _footprint():
     from pathlib import Path
 
-    from dlcc_sym import config
+    from dlcc_sym.io import config
 
     return config.load(Path(__file__).resolve().parents[1] / "examples" / "footprint.toml")
 
@@ -136,7 +136,7 @@ def _synthetic(fn, m, rng, *, codes, counted):
 
 
 def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e-6):
-    from dlcc_sym.capacity import capacity, point_flags
+    from dlcc_sym.pipeline.capacity import capacity, point_flags
 
     a = {key: v.T for key, v in o.items()}
     finite = np.all(np.isfinite(np.hstack([a["q"], a["qdot"], a["qddot"], a["tau_nl"], a["tau_l"]])), axis=1)
@@ -148,7 +148,7 @@ def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e
 
 
 def _same_answer(fn, o, outs, model, counted, trial_load=1.7):
-    from dlcc_sym.capacity import SIDES
+    from dlcc_sym.pipeline.capacity import SIDES
 
     m = outs[0].shape[1]
     t = np.arange(m) * 0.01
@@ -165,8 +165,8 @@ def _same_answer(fn, o, outs, model, counted, trial_load=1.7):
 
 
 def test_c_reduction_equals_capacity_on_every_reason_code():
-    from dlcc_sym.capacity import OK, REASONS
-    from dlcc_sym.codegen import compiled
+    from dlcc_sym.compiled.runtime import compiled
+    from dlcc_sym.pipeline.capacity import OK, REASONS
 
     case = _footprint()
     model = get_model(structure_of(case.robot, case.task, case.redundancy))
@@ -206,8 +206,8 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
 
 
 def test_c_reduction_equals_capacity_in_the_corner_cases():
-    from dlcc_sym.capacity import NO_FIT, OK, TIPOVER
-    from dlcc_sym.codegen import compiled
+    from dlcc_sym.compiled.runtime import compiled
+    from dlcc_sym.pipeline.capacity import NO_FIT, OK, TIPOVER
 
     case = _footprint()
     model = get_model(structure_of(case.robot, case.task, case.redundancy))
@@ -263,7 +263,7 @@ def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
     field and bit for bit: with a support (columns beyond the motors) and with acceleration jumps on the grid."""
     from pathlib import Path
 
-    from dlcc_sym import config
+    from dlcc_sym.io import config
 
     if which in cases:
         c = cases[which]
@@ -308,7 +308,7 @@ def _varied(c, rng, designs, *, correction=None):
 @pytest.mark.parametrize("which", ["case1", "case2", "footprint", "correction"])
 def test_evaluate_many_equals_the_loop_of_single_evaluations(cases, which):
     from dlcc_sym import evaluate_many
-    from dlcc_sym.correction import PathCorrection
+    from dlcc_sym.model.correction import PathCorrection
 
     c = _footprint() if which == "footprint" else cases["case2" if which == "correction" else which]
     rng = np.random.default_rng(len(which))
@@ -356,7 +356,7 @@ def test_pinocchio_model_gives_our_torques_and_load(cases, which):
     same joint and wheel torques, with and without the load, and the same m_load on the paper's cases: an
     independent inverse dynamics of the same robot."""
     pytest.importorskip("pinocchio")
-    from dlcc_sym import pinocchio_ref
+    from dlcc_sym.reference import pinocchio_ref
 
     c = cases[which]
     r = evaluate(c.robot, c.task, c.redundancy, c.options)

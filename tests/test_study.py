@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dlcc_sym import cli, config, evaluate
+from dlcc_sym import cli, evaluate
 from dlcc_sym.errors import ConfigError, StudyError
-from dlcc_sym.robot import Link, Motor
+from dlcc_sym.io import config
+from dlcc_sym.model.robot import Link, Motor
 from dlcc_sym.study import designs, keys, run, search
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

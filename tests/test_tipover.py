@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, evaluate
-from dlcc_sym.presets import paper_robot
-from dlcc_sym.support import Support
+from dlcc_sym.io.presets import paper_robot
+from dlcc_sym.model.support import Support
 
 FOOTPRINT = ((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2))
 G = 9.81
@@ -205,9 +205,9 @@ def test_results_json_recomputes_every_tipover_number(tmp_path):
     they equal what the file reports."""
     import json
 
-    from dlcc_sym.config import run
-    from dlcc_sym.presets import tipover_cases
-    from dlcc_sym.report import write_json
+    from dlcc_sym.io.config import run
+    from dlcc_sym.io.presets import tipover_cases
+    from dlcc_sym.io.report import write_json
 
     case = tipover_cases()[0]
     write_json(tmp_path / "results.json", [run(case)])
@@ -261,7 +261,7 @@ def test_figures_show_the_support_the_zmp_and_each_limit(cases):
     import matplotlib
 
     matplotlib.use("Agg")
-    from dlcc_sym.plots import allowable_load_figure, motion_figure
+    from dlcc_sym.plots.figures import allowable_load_figure, motion_figure
 
     c = cases["case1"]
     robot = dataclasses.replace(c.robot, support=_support(mu=0.8))

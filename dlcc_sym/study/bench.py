@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..config import DATA_DIR
+from ..io.config import DATA_DIR
 from .run import BATCH_NOTE, cores, make_study, sweep
 
 DESIGNS = 400

@@ -16,8 +16,8 @@ import math
 import re
 from typing import Any
 
-from ..config import _suggest
 from ..errors import ConfigError
+from ..io.config import _suggest
 
 DURATION = "trajectory.duration"
 """The total duration of the path, s; scales `durations` or the waypoints' `t` when those time the path."""

@@ -31,9 +31,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from .. import config
 from ..errors import StudyError
-from ..evaluate import evaluate, evaluate_many, structure_of
+from ..io import config
+from ..pipeline.evaluate import evaluate, evaluate_many, structure_of
 from . import keys
 from .designs import Design, Vary
 
@@ -201,9 +201,9 @@ def warm(data: dict[str, Any]) -> None:
     if token in _warmed:
         return
     _warmed.add(token)
-    from ..backend import trajectory_function
-    from ..codegen import cache_dir
-    from ..evaluate import get_model, structure_of
+    from ..compiled.backend import trajectory_function
+    from ..compiled.build import cache_dir
+    from ..pipeline.evaluate import get_model, structure_of
 
     try:
         case = config.from_dict(data, name=str(data.get("name", "case")))

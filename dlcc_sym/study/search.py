@@ -17,9 +17,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config import MAX_MAGNITUDE
 from ..errors import StudyError
-from ..trajectory import MAX_DURATION, MIN_DURATION
+from ..io.config import MAX_MAGNITUDE
+from ..pipeline.trajectory import MAX_DURATION, MIN_DURATION
 from . import keys
 from .designs import Design
 from .run import Row, evaluate_design

@@ -1,0 +1,7 @@
+"""`python -m dlcc_sym.cli`: the `dlcc` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

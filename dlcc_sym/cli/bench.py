@@ -1,0 +1,446 @@
+"""`dlcc bench`: the compiled path, `evaluate()`, `evaluate_many`, CasADi's virtual machine, the numpy pipeline and
+(when `pin` is installed) a Pinocchio loop, on the same inputs.
+
+Measures, for the paper's Case 1 (or Case 2) at m = 40, 1e3, 1e4, 1e5 (and 1e6 with --large): the whole-trajectory
+evaluation time of each path (median of repeated runs), the first-run cost (build the SX kernels, generate C,
+compile) apart from the cached start-up (kernels + hash + load the library from the disk cache) and from the
+evaluation, and the cached `dlcc paper` run against the bare Python imports. Runs pinned to one CPU with one BLAS
+thread (in a child process, so the BLAS setting takes effect before numpy loads). Writes reports/bench.json and
+reports/bench.png (time per grid point against m, log-log) and prints the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .options import add_out
+
+GRIDS = (40, 1_000, 10_000, 100_000)
+LARGE = 1_000_000
+TARGET_NS = 100.0
+TARGET_RATIO = 50.0
+SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _median_time(fn: Callable[[], Any], repeat: int, budget: float) -> tuple[float, list[float]]:
+    """Median wall time of fn over `repeat` runs (fewer if the runs exceed `budget` seconds)."""
+    runs: list[float] = []
+    start = time.perf_counter()
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - t0)
+        if time.perf_counter() - start > budget and len(runs) >= 1:
+            break
+    return statistics.median(runs), runs
+
+
+def _agreement(a: dict[str, Any], b: dict[str, Any]) -> float:
+    """Largest normwise relative difference over the motion and torque outputs (finite entries)."""
+    import numpy as np
+
+    worst = 0.0
+    for k in ("q", "qdot", "qddot", "tau_nl", "tau_l", "speeds", "tip", "det"):
+        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
+        fin = np.isfinite(x) & np.isfinite(y)
+        scale = max(float(np.max(np.abs(y[fin]), initial=0.0)), 1e-300)
+        worst = max(worst, float(np.max(np.abs(x - y)[fin], initial=0.0)) / scale)
+    return worst
+
+
+def _pin_one_cpu() -> int | None:
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+        return cpus[-1]
+    except (AttributeError, OSError):
+        return None
+
+
+def _subprocess_time(cmd: list[str], env: dict[str, str], repeat: int = 3) -> float:
+    runs = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True, capture_output=True)
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs)
+
+
+def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7) -> dict[str, Any]:
+    import casadi as ca
+    import numpy as np
+
+    from ..compiled import build, csource, runtime
+    from ..compiled import kernels as kernels_module
+    from ..io.presets import paper_cases
+    from ..pipeline.evaluate import get_model, structure_of
+    from ..pipeline.trajectory import start_configuration
+    from ..reference import numpy_pipeline
+
+    cpu = _pin_one_cpu()
+    c = {x.name: x for x in paper_cases()}[case]
+    structure = structure_of(c.robot, c.task, c.redundancy)
+    model = get_model(structure)
+    p = c.robot.parameter_vector()
+    q0 = start_configuration(model, p, c.task)
+    stall, no_load = c.robot.motor_vectors()
+    report: dict[str, Any] = {"case": case, "machine": _machine(cpu), "target_ns_per_point": TARGET_NS}
+
+    # first run: fresh kernels, a fresh cache directory
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        kernels = kernels_module.Kernels(structure)
+        kernels.functions  # noqa: B018
+        build_s = time.perf_counter() - t0
+        info = build.build_library(kernels, directory=Path(tmp))
+        fn = runtime.CompiledTrajectory(kernels, info)
+        report["first_run"] = {"kernels_s": build_s, "generate_s": info.generate_s, "compile_s": info.compile_s,
+                               "load_s": info.load_s, "total_s": build_s + info.generate_s + info.compile_s
+                               + info.load_s, "source_bytes": len(csource.sources(kernels)[csource.SOURCE]),
+                               "op_counts": kernels.op_counts(), "flags": list(build.CACHE_FLAGS)}
+        report["cached_startup"] = _cached_startup(tmp, case)
+
+    rows = []
+    grids = GRIDS + ((LARGE,) if large else ())
+    for m in grids:
+        t = np.arange(m) * (c.task.duration / m)
+        args = dict(q0=q0, t=t[None, :], p=p, waypoints=c.task.waypoint_matrix(),
+                    durations=np.array(c.task.durations), trial_load=c.options.trial_load, stall=stall,
+                    no_load=no_load)
+        row: dict[str, Any] = {"m": m, "substeps": model.substeps(m),
+                               "steps": model.substeps(m) * max(m - 1, 0)}
+        out_c = fn(**args)
+        med, runs = _median_time(lambda a=args: fn(**a), repeat if m < LARGE else 3, 20.0)
+        row["compiled"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
+        bufs = [np.empty_like(v, order="F") for v in out_c.values()]
+        fn.evaluate_into(bufs, **args)  # touch the pages once
+        med, runs = _median_time(lambda a=args, o=bufs: fn.evaluate_into(o, **a), repeat if m < LARGE else 3, 20.0)
+        row["compiled_reused_outputs"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
+        t0 = time.perf_counter()
+        vm = kernels.vm_trajectory(m)
+        out_v = vm(**args)
+        row["vm"] = {"build_and_first_call_s": time.perf_counter() - t0}
+        med, runs = _median_time(lambda a=args, f=vm: f(**a), 3, 20.0)
+        row["vm"].update(median_s=med, runs_s=runs, ns_per_point=med / m * 1e9,
+                         bitwise_equal_to_compiled=all(np.array_equal(np.asarray(out_v[k]), out_c[k], equal_nan=True)
+                                                       for k in out_c))
+        if m <= 100_000:
+            t0 = time.perf_counter()
+            ref = model.trajectory(m)
+            ref(**args)
+            build = time.perf_counter() - t0
+            med, runs = _median_time(lambda a=args, f=ref: f(**a), 3, 20.0)
+            row["vm_model"] = {"build_and_first_call_s": build, "median_s": med, "runs_s": runs,
+                               "ns_per_point": med / m * 1e9,
+                               "agreement_with_compiled": _agreement(out_c, {k: np.asarray(v)
+                                                                             for k, v in ref(**args).items()})}
+        out_n = numpy_pipeline.trajectory(structure, **args)
+        med, runs = _median_time(lambda a=args: numpy_pipeline.trajectory(structure, **a), 3 if m < LARGE else 1,
+                                 30.0)
+        row["numpy"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9,
+                        "agreement_with_compiled": _agreement(out_c, out_n)}
+        row.update(_user_paths(c, m, repeat, out_c))
+        row["ratio_numpy_over_compiled"] = row["numpy"]["median_s"] / row["compiled"]["median_s"]
+        row["ratio_vm_over_compiled"] = row["vm"]["median_s"] / row["compiled"]["median_s"]
+        rows.append(row)
+        print(f"m={m:>8}: compiled {row['compiled']['ns_per_point']:9.1f} ns/pt, vm {row['vm']['ns_per_point']:9.1f},"
+              f" numpy {row['numpy']['ns_per_point']:10.1f}; numpy/compiled {row['ratio_numpy_over_compiled']:7.1f},"
+              f" vm/compiled {row['ratio_vm_over_compiled']:5.1f}; evaluate() {row['evaluate']['median_s'] * 1e6:.1f}"
+              f" us, evaluate_many {row['evaluate_many']['us_per_design']:.1f} us/design"
+              + (f", pinocchio loop {row['pinocchio']['median_s'] * 1e6:.1f} us" if "pinocchio" in row else ""),
+              flush=True)
+    report["grids"] = rows
+    report["analysis"] = _analysis(rows)
+    report["paper_cli"] = _paper_cli()
+    report["casadi"] = ca.__version__
+    report["targets"] = _targets(report)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").write_text(json.dumps(report, indent=1) + "\n")
+    _plot(rows, out / "bench.png", case)
+    return report
+
+
+MANY_POINTS = 200_000
+"""`evaluate_many` is timed on about this many grid points in all (designs x m), at least 2 designs."""
+
+
+def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any]) -> dict[str, Any]:
+    """What users call, on the same case and grid: `evaluate()` (start configuration cached, as in a loop),
+    `evaluate_many` over designs of varied durations, and — when `pin` is installed — the Pinocchio loop given the
+    motion (`pinocchio_ref`), its torques checked against ours first."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..pipeline.evaluate import evaluate, evaluate_many
+    from ..reference import pinocchio_ref
+
+    task = dataclasses.replace(c.task, grid=m)
+    rows: dict[str, Any] = {}
+    result = evaluate(c.robot, task, c.redundancy, c.options)
+    if not np.array_equal(result.motion.q, np.asarray(out_c["q"]).T):
+        raise AssertionError("evaluate() and the compiled call disagree")
+    runs_n = repeat * 5 if m <= 1_000 else repeat if m < LARGE else 3
+    med, runs = _median_time(lambda: evaluate(c.robot, task, c.redundancy, c.options), runs_n, 20.0)
+    rows["evaluate"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
+    designs = max(2, MANY_POINTS // m)
+    scale = np.linspace(1.0, 1.5, designs)
+    tasks = [dataclasses.replace(task, durations=tuple(d * f for d in task.durations)) for f in scale]
+    evaluate_many(c.robot, tasks, c.redundancy, c.options)  # warm the start-pose cache as a study would
+    med, runs = _median_time(lambda: evaluate_many(c.robot, tasks, c.redundancy, c.options), 5, 30.0)
+    per_point = med / designs / m * 1e9
+    rows["evaluate_many"] = {"designs": designs, "median_s": med, "runs_s": runs, "us_per_design": med / designs * 1e6,
+                             "ns_per_point_per_design": per_point, "ns_per_point": per_point}
+    if pinocchio_ref.available():
+        mo, ml = result.motion, c.options.trial_load
+        models = (pinocchio_ref.build_model(c.robot, c.robot.ee_mass),
+                  pinocchio_ref.build_model(c.robot, c.robot.ee_mass + ml))
+        tau_nl, tau_l = pinocchio_ref.joint_torques(c.robot, models, mo.q, mo.qdot, mo.qddot)
+        agree = max(float(np.max(np.abs(tau_nl - result.torques.tau_nl))) / float(np.max(np.abs(tau_nl))),
+                    float(np.max(np.abs(tau_l / ml - result.torques.tau_l))) / float(np.max(np.abs(tau_l / ml))))
+        if not agree < 1e-9:
+            raise AssertionError(f"the Pinocchio model's torques differ from ours by {agree:.3g} (relative)")
+
+        def pin_loop() -> float:
+            return pinocchio_ref.loop(c.robot, models, mo.q, mo.qdot, mo.qddot, result.torques.speeds,
+                                      result.capacity.counted, ml)
+
+        med, runs = _median_time(pin_loop, repeat if m <= 10_000 else 1, 30.0)
+        rows["pinocchio"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9,
+                             "torque_agreement": agree, "m_load_kg": pin_loop(), "ours_kg": result.m_load}
+        rows["ratio_evaluate_over_pinocchio"] = rows["evaluate"]["median_s"] / med
+    return rows
+
+
+def _cached_startup(cache: str, case: str) -> dict[str, float]:
+    """In a fresh interpreter with the library in the cache: imports, then kernels + hash + load (no compiler)."""
+    code = ("import time; t0 = time.perf_counter(); import dlcc_sym; from dlcc_sym.compiled import build, runtime; "
+            "from dlcc_sym.pipeline.evaluate import structure_of; from dlcc_sym.io.presets import paper_cases; "
+            "t1 = time.perf_counter(); c = {x.name: x for x in paper_cases()}[CASE]; "
+            "build._run_compiler = None; "  # any compiler call would fail: the cache must serve
+            "f = runtime.compiled(structure_of(c.robot, c.task, c.redundancy)); t2 = time.perf_counter(); "
+            "import json; print(json.dumps({'imports_s': t1 - t0, 'startup_s': t2 - t1, 'cached': f.info.cached}))"
+            ).replace("CASE", repr(case))
+    env = dict(os.environ, DLCC_CACHE_DIR=cache, **SINGLE_THREAD_ENV)
+    runs = [json.loads(subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
+                                      text=True).stdout) for _ in range(3)]
+    return {"imports_s": statistics.median(r["imports_s"] for r in runs),
+            "startup_s": statistics.median(r["startup_s"] for r in runs), "cached": all(r["cached"] for r in runs)}
+
+
+def _paper_cli() -> dict[str, float]:
+    """Wall time of a cached `dlcc paper --no-plots` against `import dlcc_sym.cli` alone (fresh interpreters)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, **SINGLE_THREAD_ENV)
+        paper = [sys.executable, "-m", "dlcc_sym.cli", "paper", "--no-plots", "--out", tmp]
+        subprocess.run(paper, env=env, check=True, capture_output=True)  # fills the user's cache if empty
+        imports = _subprocess_time([sys.executable, "-c", "import dlcc_sym.cli"], env)
+        total = _subprocess_time(paper, env)
+    return {"imports_s": imports, "paper_s": total, "added_s": total - imports}
+
+
+def _analysis(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Log-log slopes of the compiled time in m, and per-kernel costs from the step/point counts.
+
+    The per-kernel costs and the `_reused` slope use the evaluation into preallocated outputs (no page faults)."""
+    import numpy as np
+
+    sel = [r for r in rows if 1_000 <= r["m"] <= 100_000]
+    out: dict[str, Any] = {}
+    if len(sel) >= 2:
+        x = np.log10([r["m"] for r in sel])
+        y = np.log10([r["compiled"]["median_s"] for r in sel])
+        out["slope_time_vs_m_1e3_1e5"] = float(np.polyfit(x, y, 1)[0])
+        yr = np.log10([r["compiled_reused_outputs"]["median_s"] for r in sel])
+        out["slope_time_vs_m_1e3_1e5_reused"] = float(np.polyfit(x, yr, 1)[0])
+        work = np.log10([r["steps"] + r["m"] for r in sel])
+        out["slope_time_vs_steps_plus_points_1e3_1e5"] = float(np.polyfit(work, y, 1)[0])
+    by_m = {r["m"]: r for r in rows}
+    coarse = [r for r in rows if r["substeps"] > 1 and r["m"] > 1]
+    if coarse and 100_000 in by_m:
+        # m = 1e5: one fused call (the point + its integrator step) per point; a coarse grid: plus (S − 1) substeps
+        fused = by_m[100_000]["compiled_reused_outputs"]["median_s"] / 100_000
+        r = max(coarse, key=lambda row: row["substeps"])
+        n_sub = (r["substeps"] - 1) * (r["m"] - 1)
+        sub = (r["compiled_reused_outputs"]["median_s"] - (r["m"] - 1) * fused) / n_sub
+        out["ns_fused_point_and_step"] = fused * 1e9
+        out["ns_substep"] = sub * 1e9
+    return out
+
+
+def _targets(rep: dict[str, Any]) -> dict[str, Any]:
+    rows = {r["m"]: r for r in rep["grids"]}
+    t: dict[str, Any] = {}
+    if 100_000 in rows:
+        r = rows[100_000]
+        # the evaluation itself (outputs preallocated, `evaluate_into`); fresh numpy outputs add the kernel's page
+        # faults of ~40 MB of new memory per call, reported next to it
+        reused = r["compiled_reused_outputs"]["ns_per_point"]
+        t["ns_per_point_at_1e5"] = {"value": reused, "target": TARGET_NS, "met": reused <= TARGET_NS,
+                                    "with_fresh_outputs": r["compiled"]["ns_per_point"]}
+        t["numpy_over_compiled_at_1e5"] = {"value": r["ratio_numpy_over_compiled"], "target": TARGET_RATIO,
+                                           "met": r["ratio_numpy_over_compiled"] >= TARGET_RATIO}
+    if 100_000 in rows:
+        r = rows[100_000]
+        ratio = r["evaluate"]["median_s"] / r["compiled"]["median_s"]
+        t["evaluate_over_kernel_at_1e5"] = {"value": ratio, "target": 1.3, "met": ratio <= 1.3}
+    if 40 in rows:
+        r = rows[40]
+        us = r["evaluate"]["median_s"] * 1e6
+        t["evaluate_us_at_40"] = {"value": us, "target": 150.0, "met": us <= 150.0,
+                                  "kernel_us": r["compiled"]["median_s"] * 1e6}
+        many = r["evaluate_many"]["us_per_design"]
+        t["evaluate_many_us_per_design_at_40"] = {"value": many, "target": 50.0, "met": many <= 50.0}
+        if "pinocchio" in r:
+            t["evaluate_over_pinocchio_at_40"] = {"value": r["ratio_evaluate_over_pinocchio"], "target": 0.5,
+                                                  "met": r["ratio_evaluate_over_pinocchio"] <= 0.5}
+    if 1_000 in rows:
+        ns = rows[1_000]["evaluate_many"]["ns_per_point_per_design"]
+        t["evaluate_many_ns_per_point_at_1e3"] = {"value": ns, "target": 200.0, "met": ns <= 200.0}
+    slope = rep["analysis"].get("slope_time_vs_m_1e3_1e5")
+    if slope is not None:
+        t["slope_1e3_1e5"] = {"value": slope, "target": [0.9, 1.1], "met": 0.9 <= slope <= 1.1,
+                              "with_reused_outputs": rep["analysis"]["slope_time_vs_m_1e3_1e5_reused"]}
+    fr = rep["first_run"]["total_s"]
+    t["first_run_s"] = {"value": fr, "target": 5.0, "met": fr <= 5.0}
+    added = rep["paper_cli"]["added_s"]
+    t["cached_paper_added_s"] = {"value": added, "target": 1.0, "met": added <= 1.0}
+    return t
+
+
+def _machine(cpu: int | None) -> dict[str, Any]:
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numpy as np
+
+    from ..compiled.build import find_compiler
+
+    cc = find_compiler()
+    version = ""
+    if cc:
+        version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    return {"cpu": model, "cpus": os.cpu_count(), "pinned_cpu": cpu, "python": platform.python_version(),
+            "numpy": np.__version__, "compiler": version, "platform": platform.platform(),
+            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+
+
+def _plot(rows: list[dict[str, Any]], path: Path, case: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    ms = [r["m"] for r in rows]
+    for key, label, style in (("compiled", "compiled C", "o-"),
+                              ("compiled_reused_outputs", "compiled C, outputs preallocated", "o:"),
+                              ("vm", "CasADi SX VM (same kernels)", "s-"),
+                              ("vm_model", "CasADi VM, Model.trajectory (dense QR)", "^--"),
+                              ("numpy", "numpy", "d-"), ("evaluate", "evaluate()", "v-"),
+                              ("evaluate_many", "evaluate_many, per design", "v:"),
+                              ("pinocchio", "Pinocchio loop (rnea x2 + capacity)", "x-")):
+        pts = [(r["m"], r[key]["ns_per_point"]) for r in rows if key in r]
+        if pts:
+            ax.loglog(*zip(*pts, strict=True), style, label=label)
+    ax.axhline(TARGET_NS, color="grey", lw=0.8, ls=":", label=f"target {TARGET_NS:.0f} ns")
+    ax.set_xlabel("grid points m")
+    ax.set_ylabel("time per grid point [ns]")
+    ax.set_title(f"dlcc whole-trajectory evaluation, paper {case}, one core")
+    ax.set_xticks(ms, [f"{m:g}" for m in ms])
+    ax.minorticks_off()
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def summary(rep: dict[str, Any]) -> str:
+    lines = [f"{'m':>8} {'compiled ns/pt':>15} {'(prealloc)':>10} {'vm ns/pt':>10} {'numpy ns/pt':>12} "
+             f"{'numpy/comp':>11} {'vm/comp':>8}"]
+    for r in rep["grids"]:
+        lines.append(f"{r['m']:>8} {r['compiled']['ns_per_point']:>15.1f} "
+                     f"{r['compiled_reused_outputs']['ns_per_point']:>10.1f} {r['vm']['ns_per_point']:>10.1f} "
+                     f"{r['numpy']['ns_per_point']:>12.1f} {r['ratio_numpy_over_compiled']:>11.1f} "
+                     f"{r['ratio_vm_over_compiled']:>8.1f}")
+    lines.append("")
+    lines.extend(user_table(rep))
+    lines.append("")
+    fr, cs, pc = rep["first_run"], rep["cached_startup"], rep["paper_cli"]
+    lines.append(f"first run: kernels {fr['kernels_s']:.3f} s + generate {fr['generate_s']:.3f} s + compile "
+                 f"{fr['compile_s']:.3f} s + load {fr['load_s']:.4f} s = {fr['total_s']:.2f} s")
+    lines.append(f"cached start-up: {cs['startup_s']:.3f} s after {cs['imports_s']:.3f} s of imports; "
+                 f"cached `dlcc paper --no-plots`: {pc['paper_s']:.2f} s vs imports {pc['imports_s']:.2f} s "
+                 f"(+{pc['added_s']:.2f} s)")
+    for k, v in rep["analysis"].items():
+        lines.append(f"{k}: {v:.3f}")
+    for k, v in rep["targets"].items():
+        extra = "".join(f"; {key.replace('_', ' ')} {v[key]:.3g}" for key in ("with_fresh_outputs",
+                                                                             "with_reused_outputs") if key in v)
+        lines.append(f"target {k}: {v['value']:.3g} (target {v['target']}) {'met' if v['met'] else 'NOT met'}"
+                     f"{extra}")
+    return "\n".join(lines)
+
+
+def _time(seconds: float) -> str:
+    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("µs", 1e-6)):
+        if seconds >= scale:
+            return f"{seconds / scale:.3g} {unit}"
+    return f"{seconds * 1e9:.3g} ns"
+
+
+def user_table(rep: dict[str, Any]) -> list[str]:
+    """The README's table: per grid size, one call of each path (per design for evaluate_many)."""
+    head = "| m | kernel | `evaluate()` | `evaluate_many`, per design | CasADi VM | numpy | Pinocchio loop |"
+    lines = [head, "|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rep["grids"]:
+        pin = _time(r["pinocchio"]["median_s"]) if "pinocchio" in r else "–"
+        lines.append(f"| {r['m']:g} | {_time(r['compiled']['median_s'])} | {_time(r['evaluate']['median_s'])} | "
+                     f"{_time(r['evaluate_many']['median_s'] / r['evaluate_many']['designs'])} | "
+                     f"{_time(r['vm']['median_s'])} | {_time(r['numpy']['median_s'])} | {pin} |")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m dlcc_sym.cli.bench")
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    rep = run(Path(args.out), large=args.large, case=args.case, repeat=args.repeat)
+    print(summary(rep))
+    print(f"wrote {Path(args.out) / 'bench.json'}, {Path(args.out) / 'bench.png'}")
+    return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_out(parser, "report directory (default: reports)", default="reports")
+    parser.add_argument("--large", action="store_true", help="also m = 1e6")
+    parser.add_argument("--case", choices=("case1", "case2"), default="case1", help="paper case (default case1)")
+    parser.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")
+
+
+def run_in_child(args: argparse.Namespace) -> int:
+    """Run the benchmark in a fresh interpreter with one BLAS thread (set before numpy loads)."""
+    cmd = [sys.executable, "-m", "dlcc_sym.cli.bench", "--out", args.out, "--case", args.case, "--repeat",
+           str(args.repeat)] + (["--large"] if args.large else [])
+    return subprocess.run(cmd, env=dict(os.environ, **SINGLE_THREAD_ENV)).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main())

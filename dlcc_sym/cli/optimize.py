@@ -1,0 +1,117 @@
+"""`dlcc optimize`: the optimised redundancy resolution against the fixed one, for the paper preset or a config."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import ParameterError
+from ..pipeline.evaluate import Options, counted_parts, support_parts
+from .options import add_no_plots, add_out, add_quiet, check_out_dir
+
+
+def _optimize(args: argparse.Namespace) -> int:
+    from optim.nlp import OptimSettings
+    from optim.report import study, table, write
+
+    from ..io import config
+    from ..io.presets import paper_cases
+
+    if args.config and args.case is not None:
+        raise ParameterError(f"--case: chooses a paper case, but the config {args.config} gives the case; drop "
+                             "--case or the config")
+    if args.config:
+        cases = [config.load(Path(args.config))]
+        out = Path(args.out) if args.out else Path(args.config).parent / f"{Path(args.config).stem}_optim"
+        source = f"`{args.config}`"
+    else:
+        cases = [c for c in paper_cases() if (args.case or "all") in ("all", c.name)]
+        out = Path(args.out or "reports")
+        source = "the paper preset"
+    check_out_dir(out)
+    base = OptimSettings(free_end=not args.fixed_end, free_start=args.free_start, bound=args.bound,
+                         between=args.between, starts=args.starts)
+    progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
+    studies = []
+    if args.stability is not None and args.config:
+        raise ParameterError("--stability: studies the paper's cases on the assumed footprint; drop the config")
+    for case in cases:
+        counted = args.counted or default_counted(case.robot)
+        if args.config and args.counted is None and case.options.resolved(case.robot).counted != counted \
+                and not args.quiet:
+            print(f"  note: optimising with {counted} counted (the config counts "
+                  f"{case.options.resolved(case.robot).counted});"
+                  " --counted chooses", file=sys.stderr)
+        options = Options(counted=counted, trial_load=case.options.trial_load,
+                          singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+        if args.grid is not None:
+            import dataclasses
+
+            case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
+        studies.append(study(case, options, args.coefficients, base, bound=not args.no_bound,
+                             search_evaluations=args.search, progress=progress))
+    stability = None
+    if args.stability is not None:
+        from optim.stability import stability_study
+
+        stability = stability_study(cases, args.stability, base, progress)
+    print(table(studies))
+    written = write(studies, base, out, plots=not args.no_plots, source=source, stability=stability,
+                    stability_k=args.stability or 0)
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def default_counted(robot) -> str:  # noqa: ANN001
+    """The optimiser's default: the arm and wheel motors (otherwise the base pushes the load for free) and, with a
+    support polygon, its limits (tip-over, and traction with a friction coefficient)."""
+    return "+".join(("arm", "wheels", *support_parts(robot)))
+
+
+def _counted(text: str) -> str:
+    try:
+        return "+".join(counted_parts(text))
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _non_negative(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("optimize", help="search the redundancy resolution that carries the most",
+                              description="Maximise m_load over smooth corrections of the redundancy variables' "
+                                          "straight lines (IPOPT), against the fixed resolution and the free-base "
+                                          "bound. Without CONFIG: the paper preset's two cases.")
+    p.add_argument("config", nargs="?", help="a config file (docs/config.md); default: the paper preset")
+    p.add_argument("--case", default=None, choices=("all", "case1", "case2"),
+                   help="without CONFIG: the paper case (default: all)")
+    p.add_argument("--coefficients", "-K", type=int, nargs="+", default=[4, 8, 12],
+                   help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12)")
+    p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
+    p.add_argument("--counted", default=None, type=_counted,
+                   help="what limits the load: arm, wheels, tipover, traction joined by '+' (default: arm+wheels, "
+                        "plus the support's limits if the robot has one; with 'arm' alone the base pushes for free)")
+    p.add_argument("--free-start", action="store_true",
+                   help="free the redundancy variables' start values too (the end effector's start is kept, the "
+                        "robot starts at rest; the start bound then no longer applies)")
+    p.add_argument("--stability", type=int, metavar="K", default=None,
+                   help="also optimise the paper's cases on the assumed footprint with K coefficients, with and "
+                        "without tip-over, start kept and free (a section of optim.md; several minutes)")
+    p.add_argument("--grid", type=int, help="grid points (default: the task's)")
+    p.add_argument("--between", type=int, default=1, help="constraint points inside every interval (default 1)")
+    p.add_argument("--bound", type=float, default=1.0, help="box on the coefficients, m or rad (default 1)")
+    p.add_argument("--starts", type=int, default=1, help="IPOPT runs: the straight line, then random starts")
+    p.add_argument("--no-bound", action="store_true", help="skip the free-base bound and the start bound")
+    p.add_argument("--search", type=_non_negative, default=0, metavar="N",
+                   help="also run a derivative-free search with N evaluations (first K)")
+    add_out(p, "report directory (default: reports, or <config>_optim next to a config)")
+    add_no_plots(p)
+    add_quiet(p, "no progress lines and no notes")
+    p.set_defaults(func=_optimize)

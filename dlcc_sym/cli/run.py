@@ -1,0 +1,83 @@
+"""`dlcc run CONFIG` and `dlcc check CONFIG`: evaluate or validate a config file (docs/config.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from ..io import config
+from ..io.report import result_dict, table, write_json
+from ..pipeline.evaluate import Result
+from .options import add_json, add_no_plots, add_out, check_out_dir
+
+
+def default_out(path: Path) -> Path:
+    """<config dir>/<config stem>_out/"""
+    return path.parent / f"{path.stem}_out"
+
+
+def case_figures_or_none() -> Any:
+    """plots.case_figures, or None where the plotting module is not available."""
+    try:
+        from ..plots.figures import case_figures
+    except ImportError:
+        return None
+    return case_figures
+
+
+def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[str, Any] | None = None,
+                  paper: dict[str, float] | None = None) -> list[Path]:
+    """Print the table; write out/results.json and, if `plots`, each case's figures into out. Returns the files."""
+    print(table(results, paper))
+    write_json(out / "results.json", results, extra)
+    written = [out / "results.json"]
+    figures = case_figures_or_none() if plots else None
+    for r in results if figures else []:
+        written += figures(r, out)
+    return written
+
+
+def _run(args: argparse.Namespace) -> int:
+    path = Path(args.config)
+    out = Path(args.out) if args.out else default_out(path)
+    start = time.perf_counter()
+    case = config.load(path)  # a bad file is reported before the output directory
+    if args.json != "-":
+        check_out_dir(out)
+    result = config.run(case)
+    elapsed = time.perf_counter() - start
+    extra = {"config": str(path.resolve())}
+    if args.json == "-":
+        print(json.dumps({"cases": [result_dict(result)], **extra}))
+        return 0
+    written = write_outputs([result], out, plots=not args.no_plots, extra=extra)
+    print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    path = Path(args.config)
+    case = config.load(path)
+    checked = config.validate(case)
+    print(f"{path}: ok")
+    print(config.describe(case, checked))
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("run", help="evaluate a config file: table, results.json, figures",
+                              description="Evaluate the maximum allowable load of the robot and trajectory in a "
+                              "TOML config file (schema: docs/config.md).")
+    p.add_argument("config", help="the TOML config file")
+    add_out(p, "output directory (default: <config dir>/<config stem>_out)")
+    add_no_plots(p)
+    add_json(p)
+    p.set_defaults(func=_run)
+    c = subparsers.add_parser("check", help="validate a config file without evaluating the trajectory",
+                              description="Check a config file: schema, units and ranges, every waypoint "
+                              "reachable, the start configuration solved and not singular.")
+    c.add_argument("config", help="the TOML config file")
+    c.set_defaults(func=_check)

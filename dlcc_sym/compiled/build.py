@@ -1,0 +1,147 @@
+"""Compiling the generated C with the system compiler, and the on-disk cache of libraries keyed by a hash of the
+model structure, the source, the flags, the compiler and CasADi.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from ..errors import CodegenError
+from . import csource
+from .csource import SOURCE
+from .kernels import Kernels
+
+log = logging.getLogger("dlcc")
+log.addHandler(logging.NullHandler())
+
+CODEGEN_VERSION = "1"
+"""Bump when the generated code changes in a way the source hash would not see (it sees everything today)."""
+
+
+CACHE_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition")
+"""Flags of the cached library. -fno-math-errno only lets sqrt compile to one instruction (values unchanged);
+-fno-semantic-interposition lets the compiler inline CasADi's small helpers (casadi_sq, casadi_fmax...) inside the
+shared library, which it must otherwise call through the PLT (about 15 ns per grid point). No -march=native and no
+-ffast-math, so the compiled path gives the same bits as CasADi's virtual machine."""
+OPTIONAL_FLAGS = ("-fno-semantic-interposition",)
+"""Flags that only make the library faster: if the compiler rejects them, it is built without them."""
+LIBRARY = "libdlcc_model.so"
+
+
+def cache_dir() -> Path:
+    """DLCC_CACHE_DIR, else $XDG_CACHE_HOME/dlcc, else ~/.cache/dlcc."""
+    if os.environ.get("DLCC_CACHE_DIR"):
+        return Path(os.environ["DLCC_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "dlcc"
+
+
+def find_compiler() -> str | None:
+    """The C compiler: $CC if set, else cc, gcc or clang on PATH; None if there is none."""
+    names = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    for name in names:
+        path = shutil.which(name.split()[0])
+        if path:
+            return path
+    return None
+
+
+def _run_compiler(cc: str, args: list[str]) -> None:
+    """One compiler invocation (tests watch this function to check the cache)."""
+    proc = subprocess.run([cc, *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise CodegenError(f"the C compiler failed ({cc} {' '.join(args)}):\n{proc.stderr.strip()[:4000]}")
+
+
+@dataclass
+class BuildInfo:
+    """Where a library came from and what building it cost (s); zeros for the phases that were skipped."""
+
+    key: str
+    path: Path
+    cached: bool
+    kernels_s: float = 0.0
+    generate_s: float = 0.0
+    compile_s: float = 0.0
+    load_s: float = 0.0
+
+
+def cache_key(kernels: Kernels, sources: dict[str, str], cc: str, flags: tuple[str, ...]) -> str:
+    """Hash of the model structure, the generated source (hence the model code), flags, compiler and CasADi."""
+    doc = {"structure": kernels.description(), "casadi": ca.__version__, "codegen": CODEGEN_VERSION,
+           "compiler": cc, "flags": list(flags),
+           "sources": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sorted(sources.items())}}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+_build_lock = threading.Lock()
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, ...] = CACHE_FLAGS,
+                  directory: Path | None = None) -> BuildInfo:
+    """The compiled library of `kernels` in the cache, compiling it only if it is not there yet."""
+    cc = cc or find_compiler()
+    if cc is None:
+        raise CodegenError("no C compiler found (set CC, or install gcc)")
+    t0 = time.perf_counter()
+    kernels.functions  # noqa: B018  (build the SX kernels, timed apart from the code generation)
+    t1 = time.perf_counter()
+    sources = csource.sources(kernels)
+    key = cache_key(kernels, sources, cc, flags)
+    t2 = time.perf_counter()
+    folder = (directory or cache_dir()) / key
+    lib = folder / LIBRARY
+    info = BuildInfo(key, lib, lib.exists(), kernels_s=t1 - t0, generate_s=t2 - t1)
+    if info.cached:
+        return info
+    with _build_lock:
+        folder.mkdir(parents=True, exist_ok=True)
+        # each file replaced whole: another process compiling the same key (a study's workers) reads the old copy
+        # or the new one, which are the same text, never a half-written one
+        for name, text in sources.items():
+            _write_atomic(folder / name, text)
+        _write_atomic(folder / "meta.json", json.dumps({"structure": kernels.description(), "casadi": ca.__version__,
+                                                        "compiler": cc, "flags": list(flags)}, indent=1) + "\n")
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+        os.close(fd)
+        try:
+            try:
+                _run_compiler(cc, [*flags, str(folder / SOURCE), "-o", tmp, "-lm"])
+            except CodegenError:
+                optional = [f for f in flags if f in OPTIONAL_FLAGS]
+                if not optional:
+                    raise
+                # an older compiler that lacks a speed-only flag: the same library without it
+                log.info("compiling again without %s", " ".join(optional))
+                _run_compiler(cc, [*[f for f in flags if f not in OPTIONAL_FLAGS], str(folder / SOURCE), "-o", tmp,
+                                   "-lm"])
+            os.replace(tmp, lib)  # atomic: a concurrent process sees no library or a whole one
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    info.compile_s = time.perf_counter() - t2
+    return info
+

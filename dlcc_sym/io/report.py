@@ -1,0 +1,183 @@
+"""Reports: the results table, results.json, and the paper comparison."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..pipeline.evaluate import Result
+
+
+def _num(x: float) -> float | str:
+    """JSON has no inf/NaN: write them as strings."""
+    if math.isfinite(x):
+        return float(x)
+    return "inf" if x > 0 else ("-inf" if x < 0 else "nan")
+
+
+def _arr(a: np.ndarray) -> Any:
+    a = np.asarray(a, dtype=float)
+    if np.all(np.isfinite(a)):
+        return a.tolist()
+    return [_arr(r) for r in a] if a.ndim > 1 else [_num(v) for v in a]
+
+
+def result_dict(result: Result) -> dict[str, Any]:
+    """The machine-readable result of one case (schema in README.md)."""
+    cap, mot, tor = result.capacity, result.motion, result.torques
+    lim = cap.limiting
+    robot = result.robot
+    return {
+        "name": result.name,
+        "m_load_kg": _num(cap.m_load),
+        "status": cap.status,
+        "limiting": None if lim is None else {
+            "joint": lim.joint if lim.joint <= robot.n else lim.joint_name,
+            "joint_name": lim.joint_name,
+            "limit": lim.limit,
+            **({"edge": _edge_of(result, lim.joint_name)} if lim.limit == "tipover" else {}),
+            "k": lim.k,
+            "t": lim.t,
+            "ee_xy": list(lim.ee_xy),
+            "side": lim.side,
+        },
+        "min_load_kg": _num(cap.c_min * cap.trial_load),
+        "joints": robot.joint_names(),
+        "columns": list(cap.columns),
+        "counted": [n for n, c in zip(cap.columns, cap.counted, strict=True) if c],
+        "task_labels": list(result.task.waypoints and _labels(result)),
+        "unrealizable": [{"k": k, "joint": j, "reason": r} for k, j, r in cap.unrealizable],
+        "jump_points": [] if cap.jump is None else [int(k) + 1 for k in np.flatnonzero(cap.jump)],
+        "decided_before_jump": None if cap.before is None else _arr(cap.before),
+        "t": _arr(mot.t),
+        "q": _arr(mot.q),
+        "qdot": _arr(mot.qdot),
+        "qddot": _arr(mot.qddot),
+        "det_ja": _arr(mot.det),
+        "tau_nl": _arr(tor.tau_nl),
+        "tau_l": _arr(tor.tau_l),
+        "speeds": _arr(tor.speeds),
+        "lateral_force_nl": _arr(tor.lateral_nl),
+        "lateral_force_l": _arr(tor.lateral_l),
+        "ee_xy": _arr(mot.tip),
+        "allowable_load_kg": _arr(cap.allowable_min),
+        "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
+        **({} if result.balance is None else _balance_dict(result)),
+        "assumptions": assumptions(result),
+    }
+
+
+def _edge_of(result: Result, column: str) -> list[list[float]]:
+    """The two points (base frame, m) of the support edge of a tipover_e<i> column."""
+    assert result.robot.support is not None
+    e = result.robot.support.edges[int(column.removeprefix("tipover_e")) - 1]
+    return [list(e.a), list(e.b)]
+
+
+def _balance_dict(result: Result) -> dict[str, Any]:
+    """Per point: the ZMP and its distance inside every support edge without load and at m_load, and the allowable
+    load of each support limit; enough, with q and the assumptions, to recompute every tip-over number."""
+    bal, cap, q = result.balance, result.capacity, result.motion.q
+    assert bal is not None
+    load = cap.m_load if math.isfinite(cap.m_load) else 0.0
+    out: dict[str, Any] = {
+        "allowable_load_tipover_kg": _arr(cap.allowable_of("tipover")),
+        "zmp_nl": _arr(bal.zmp_nl),
+        "zmp_at_m_load": _arr(bal.zmp(load)),
+        "zmp_load": _arr(bal.zmp_load),
+        "edge_distance_nl": _arr(bal.edge_distance(q, 0.0)),
+        "edge_distance_at_m_load": _arr(bal.edge_distance(q, load)),
+    }
+    if bal.normal_nl is not None:
+        out.update(allowable_load_traction_kg=_arr(cap.allowable_of("traction")), normal_load_nl=_arr(bal.normal_nl),
+                   normal_load_l=_arr(bal.normal_l), wheel_force_nl=_arr(bal.wheel_force_nl),
+                   wheel_force_l=_arr(bal.wheel_force_l))
+    return {"balance": out}
+
+
+def _labels(result: Result) -> list[str]:
+    return ["x_e", "y_e", *result.redundancy.labels(result.robot.n)]
+
+
+def assumptions(result: Result) -> dict[str, Any]:
+    """The full parameter set the result was computed with."""
+    robot = result.robot
+    task = result.task
+    return {
+        "robot": {
+            "links": [asdict(link) for link in robot.links],
+            "base": asdict(robot.base),
+            "arm_motors": [asdict(m) for m in robot.arm_motors],
+            "wheel_motors": {"right": asdict(robot.wheel_motors[0]), "left": asdict(robot.wheel_motors[1])},
+            "ee_mass": robot.ee_mass,
+            **({} if robot.support is None else {"support": _support_dict(robot)}),
+        },
+        "task": {
+            "waypoints": [list(w) for w in task.waypoints],
+            "task_labels": _labels(result),
+            "durations": list(task.durations),
+            "time_law": task.time_law,
+            "grid": task.grid,
+            "include_end": task.include_end,
+            "heading0": task.heading0,
+            "elbow": task.elbow,
+            "q0": None if task.q0 is None else list(task.q0),
+            "correction": None if task.correction is None else {
+                **asdict(task.correction), "values": [list(row) for row in task.coefficients or ()]},
+        },
+        # the constraints as config tables (docs/config.md), expressions as given: config.from_result
+        "redundancy": [c.settings(robot.n) for c in result.redundancy.constraints],
+        "options": asdict(result.options),
+        "units": "SI: m, kg, s, rad, N, N·m; tau_l and lateral_force_l per kg of load",
+    }
+
+
+def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
+    sup = robot.support
+    return {
+        "points": [list(p) for p in sup.points], "h_base": sup.h_base, "h_arm": sup.h_arm, "margin": sup.margin,
+        "g": sup.g, "mu": sup.mu,
+        "edges": [{"a": list(e.a), "b": list(e.b), "normal": list(e.normal), "offset": e.offset} for e in sup.edges],
+        "model": "ground z = 0; weights and d'Alembert forces of the base at G (height h_base) and of the links, the "
+                 "end-effector mass and the load at h_arm; no moments about horizontal axes; edge e holds when "
+                 "W·(offset − margin) − normal·Q_b >= 0 (Q_b the gravito-inertial moment about G, base frame)"
+                 + ("; traction: casters lumped at their centroid, friction pyramid |F| <= mu·N/sqrt(2) per "
+                    "direction" if sup.mu is not None else ""),
+    }
+
+
+def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = None) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {"cases": [result_dict(r) for r in cases]}
+    doc.update(extra or {})
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
+    """A plain-text table, one line per case."""
+    w = max([8] + [len(r.name) for r in cases])
+    lw = max([12] + [len(r.capacity.limiting.joint_name) for r in cases if r.capacity.limiting is not None])
+    head = f"{'case':<{w}} {'m_load [kg]':>12} {'limiting':>{lw}} {'k':>4} {'t [s]':>7} {'end effector [m]':>18}"
+    if paper:
+        head += f" {'paper [kg]':>11}"
+    lines = [head, "-" * len(head)]
+    for r in cases:
+        cap = r.capacity
+        lim = cap.limiting
+        where = "-" if lim is None else "({:.3f}, {:.3f})".format(*(v if abs(v) >= 5e-4 else 0.0 for v in lim.ee_xy))
+        t = "-" if lim is None else f"{lim.t:.3f}"
+        row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>{lw}} "
+               f"{lim.k if lim else '-':>4} {t:>7} {where:>18}")
+        if paper:
+            row += f" {paper[r.name]:>11.3f}" if r.name in paper else f" {'-':>11}"
+        lines.append(row)
+        if lim is not None and lim.detail:
+            lines.append(f"{'':<{w}} {lim.limit}: {lim.detail}")
+        if cap.status != "ok":
+            lines.append(f"{'':<{w}} {cap.status}")
+    return "\n".join(lines)

@@ -1,0 +1,473 @@
+"""The limits: every bound on the load, defined once, as objects the evaluator, the C kernels, the NLP and the
+start bound all consume (toppra's constraint objects, transposed to payload).
+
+A limit turns the symbolic quantities at one grid point (`PointState`) into *bands* that are affine in the load
+coefficient C (the load in units of the trial load m_l):
+
+    lower <= value + C·per_load <= upper        (upper may be absent: a one-sided band),
+
+each band in one *column* of the capacity table (a motor, a support-polygon edge, a drive wheel's friction). A
+band with no per_load is a *gate*: it does not depend on the load (the no-load speed). That one form serves every
+consumer:
+
+* the evaluator and the C kernel reduce a column's bands to its admissible interval [c_lo, c_hi] with C >= 0 and
+  a reason code when it is empty (`LimitSet.intervals`);
+* the NLP constrains every band at C = 0 and at C = m/m_l (both ends suffice: the bands are affine in C);
+* the start bound's programme takes the same bands at t = 0.
+
+The motor band T− <= tau_nl + C·tau_l <= T+ with T± = ±T_s − (T_s/w_nl)·speed (eq 16) is one band; eq 16 is written
+only in `MotorBand.bands`. A band whose per_load is rounding noise (|per_load| <= LOAD_TORQUE_EPS·scale) does not
+feel the load. To add a limit: a subclass of `Limit` here (its columns, its bands), a reason code, and its test.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from functools import cache
+
+import casadi as ca
+
+from ..model.kinematics import Geometry, unit
+from ..model.support import SupportSymbols
+
+# reason codes, per column and point (1-2 and 6-7 from the rows, 3-5 from the motion)
+OK, OVERSPEED, NO_FIT, SINGULAR, NOT_FOLLOWED, NONFINITE, TIPOVER, TRACTION = range(8)
+REASONS = {
+    OK: "ok",
+    OVERSPEED: "joint speed beyond the motor's no-load speed",
+    NO_FIT: "no load C >= 0 keeps the torque within the motor band (the robot alone cannot follow the path)",
+    SINGULAR: "augmented Jacobian J_a singular (|det| / product of row norms below tolerance)",
+    NOT_FOLLOWED: "the joint trajectory does not follow the task (unreachable, or past a singular point)",
+    NONFINITE: "non-finite value in the motion or torques",
+    TIPOVER: "no load C >= 0 keeps the zero-moment point inside the support polygon (the robot tips over)",
+    TRACTION: "no load C >= 0 keeps the drive wheel's ground force within friction (the wheel slips)",
+}
+
+LOAD_TORQUE_EPS = 1e-12
+"""A row's load coefficient |b| below this fraction of its scale counts as zero (rounding noise, e.g. where the
+path's acceleration is exactly zero): the row then does not feel the load, rather than giving a meaningless 1e17.
+For a motor the scale is the stall torque (|tau_l| for the trial load <= 1e-12·T_s)."""
+
+
+@dataclass(frozen=True)
+class PointState:
+    """The symbolic quantities at one grid point that the limits read. World frame, SI units.
+
+    tau_nl, tau_l : (n+2) joint torques (arm joints, wheel_right, wheel_left) without load, and the trial load's
+        share (eq 15). speeds : (n+2) motor speeds. wheel_force_nl/_l : (2) longitudinal wheel forces (right, left),
+        N. lateral_nl/_l : the no-slip force, N. a_centre, a_com, a_tip : accelerations of G, the links' mass
+        centres and the tip. stall, no_load : (n+2) motor constants. support : the support's symbols (or None).
+    """
+
+    geo: Geometry
+    tau_nl: ca.SX
+    tau_l: ca.SX
+    speeds: ca.SX
+    wheel_force_nl: ca.SX
+    wheel_force_l: ca.SX
+    lateral_nl: ca.SX
+    lateral_l: ca.SX
+    a_centre: ca.SX
+    a_com: tuple[ca.SX, ...]
+    a_tip: ca.SX
+    trial_load: ca.SX
+    stall: ca.SX
+    no_load: ca.SX
+    support: SupportSymbols | None = None
+
+
+@dataclass(frozen=True)
+class Band:
+    """lower <= value + C·per_load <= upper in one column.
+
+    upper None: no upper bound. per_load None: a gate, independent of the load. scale: |per_load| <=
+    LOAD_TORQUE_EPS·scale counts as 0. norm: a positive constant in the band's unit (the NLP divides by it).
+    code: the reason when the band is violated whatever the load (a gate's; for load bands the limit's
+    `empty_code` names an empty column).
+    """
+
+    column: int
+    value: ca.SX
+    per_load: ca.SX | None
+    lower: ca.SX
+    upper: ca.SX | None
+    scale: ca.SX
+    norm: ca.SX
+    code: int
+
+
+class Limit:
+    """One kind of bound on the load: its columns (names) and its bands at a point."""
+
+    name = "limit"
+    empty_code = NO_FIT
+    """The reason when the column's bands admit no common C >= 0."""
+    nlp_margin = 0.0
+    """The NLP keeps this limit's gates at least nlp_margin·norm inside their bounds (a cliff, such as the
+    no-load speed, is then not grazed between constraint points)."""
+    shares: str | None = None
+    """The name of an earlier limit whose columns this one's bands go into (None: columns of its own)."""
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        raise NotImplementedError
+
+    def bands(self, s: PointState) -> list[Band]:
+        raise NotImplementedError
+
+
+def joint_names(n: int) -> tuple[str, ...]:
+    """The motors in joint order: arm joints 1..n, then wheel_right, wheel_left."""
+    return tuple(f"joint{i + 1}" for i in range(n)) + ("wheel_right", "wheel_left")
+
+
+def motor_lines(stall, no_load, speed):  # noqa: ANN001, ANN201  (SX or numpy alike)
+    """The motor's torque–speed lines (eq 16): T− = −T_s − (T_s/w_nl)·speed, T+ = T_s − (T_s/w_nl)·speed. The one
+    place eq 16 is written: the limits' bands and the evaluator's reported lines both use it."""
+    v = stall / no_load * speed
+    return -stall - v, stall - v
+
+
+@dataclass(frozen=True)
+class MotorBand(Limit):
+    """The motor's torque–speed band (eq 16) for every motor: T− <= tau_nl + C·tau_l <= T+."""
+
+    name = "motor"
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return joint_names(n)
+
+    def bands(self, s: PointState) -> list[Band]:
+        out = []
+        for j in range(s.tau_nl.numel()):
+            ts = s.stall[j]
+            lower, upper = motor_lines(ts, s.no_load[j], s.speeds[j])
+            out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
+        return out
+
+
+@dataclass(frozen=True)
+class NoLoadSpeed(Limit):
+    """|speed| <= w_nl for every motor: beyond its no-load speed a motor gives no torque in the load's favour."""
+
+    name = "speed"
+    nlp_margin = 1e-2
+    shares = "motor"
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return joint_names(n)
+
+    def bands(self, s: PointState) -> list[Band]:
+        out = []
+        for j in range(s.speeds.numel()):
+            wnl = s.no_load[j]
+            out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, OVERSPEED))
+        return out
+
+
+def _base_frame(heading: ca.SX, v: ca.SX) -> ca.SX:
+    """A world-frame horizontal vector in the base frame (x along the heading, y to the left)."""
+    e = unit(heading)
+    return ca.vertcat(e[0] * v[0] + e[1] * v[1], -e[1] * v[0] + e[0] * v[1])
+
+
+def balance(s: PointState) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """(W0, Q0, w1, Q1): the weight W = W0 + m·w1 (N) and the gravito-inertial moment vector about G in the base
+    frame Q_b = Q0 + m·Q1 (N·m), without load and per kg of load at the tip. ZMP − G = Q_b / W (base frame).
+
+    Q = Σ m_i (g (r_i − G) − z_i a_i) over the base (at G, height h_base), the links' mass centres, the end-effector
+    mass and the load (at the tip, height h_arm): weights and d'Alembert forces, no moment about horizontal axes."""
+    sup, geo, par = s.support, s.geo, s.geo.params
+    assert sup is not None
+    g, centre = sup.g, geo.centre
+    q0 = -sup.h_base * par.m_base * s.a_centre  # the base's weight acts at G itself: no moment about G
+    mass = par.m_base + par.m_ee
+    for i in range(geo.n):
+        q0 = q0 + par.mass[i] * (g * (geo.coms[i] - centre) - sup.h_arm * s.a_com[i])
+        mass = mass + par.mass[i]
+    per_kg = g * (geo.tip - centre) - sup.h_arm * s.a_tip
+    q0 = q0 + par.m_ee * per_kg
+    heading = geo.theta[0]
+    return g * mass, _base_frame(heading, q0), g, _base_frame(heading, per_kg)
+
+
+@dataclass(frozen=True)
+class TipOver(Limit):
+    """The ZMP stays at least `margin` inside every edge of the support polygon: S_e = W·(c_e − margin) − n_e·Q_b
+    >= 0 per edge (support.py), affine in the load through W and Q_b."""
+
+    edges: int = 0
+    name = "tipover"
+    empty_code = TIPOVER
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return tuple(f"tipover_e{i + 1}" for i in range(self.edges))
+
+    def bands(self, s: PointState) -> list[Band]:
+        sup = s.support
+        assert sup is not None
+        w0, q0, w1, q1 = balance(s)
+        out = []
+        for i, (n_e, c_e) in enumerate(zip(sup.normals, sup.offsets, strict=True)):
+            inner = c_e - sup.margin
+            value = w0 * inner - ca.dot(n_e, q0)
+            per_load = s.trial_load * (w1 * inner - ca.dot(n_e, q1))
+            scale = s.trial_load * (w1 * ca.fabs(inner) + ca.fabs(n_e[0] * q1[0]) + ca.fabs(n_e[1] * q1[1]))
+            out.append(Band(i, value, per_load, ca.SX(0), None, scale, w0, TIPOVER))
+        return out
+
+
+def normal_loads(s: PointState, w: ca.SX, q: ca.SX) -> ca.SX:
+    """(N_right, N_left, N_casters), N: the normal loads for weight w and moment vector q (base frame, about G),
+    with the drive wheels at (0, ∓half_track) and the casters lumped at their centroid (x_c, y_c), x_c != 0:
+    N_c x_c = q_x, b (N_L − N_R) + y_c N_c = q_y, N_R + N_L + N_c = w. Linear in (w, q)."""
+    sup, b = s.support, s.geo.params.half_track
+    assert sup is not None
+    n_c = q[0] / sup.caster[0]
+    rest = w - n_c
+    diff = (q[1] - sup.caster[1] * n_c) / b
+    return ca.vertcat((rest - diff) / 2, (rest + diff) / 2, n_c)
+
+
+@dataclass(frozen=True)
+class Traction(Limit):
+    """Each drive wheel's ground force within friction, by the inner pyramid of the cone (|F_x|, |F_y| <=
+    mu·N/√2, inscribed in |F| <= mu·N): |F_R| <= k·N_R and |F_L| <= k·N_L for the longitudinal forces, and
+    |F_lat| <= k·(N_R + N_L) for the no-slip force, k = mu/√2. The lateral force is statically indeterminate between
+    the wheels (both lie on the axle through G); that row says some split keeps both within their pyramids."""
+
+    name = "traction"
+    empty_code = TRACTION
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return ("traction_right", "traction_left", "traction_lateral")
+
+    def bands(self, s: PointState) -> list[Band]:
+        sup = s.support
+        assert sup is not None
+        w0, q0, w1, q1 = balance(s)
+        k = sup.mu / math.sqrt(2)
+        n0 = normal_loads(s, w0, q0)
+        n1 = normal_loads(s, w1, q1) * s.trial_load
+        forces = [(s.wheel_force_nl[0], s.wheel_force_l[0], n0[0], n1[0]),
+                  (s.wheel_force_nl[1], s.wheel_force_l[1], n0[1], n1[1]),
+                  (s.lateral_nl, s.lateral_l, n0[0] + n0[1], n1[0] + n1[1])]
+        out = []
+        for col, (f0, f1, m0, m1) in enumerate(forces):
+            for sign in (1, -1):  # k·N − F >= 0 and k·N + F >= 0
+                out.append(Band(col, k * m0 - sign * f0, k * m1 - sign * f1, ca.SX(0), None,
+                                ca.fabs(k * m1) + ca.fabs(f1), w0, TRACTION))
+        return out
+
+
+@dataclass(frozen=True)
+class LimitSet:
+    """The limits of one model structure, their columns side by side: the capacity table's columns.
+
+    A limit whose `shares` names an earlier limit writes its rows into that limit's columns (the no-load speed
+    into the motors')."""
+
+    limits: tuple[Limit, ...]
+    n: int
+    offsets: tuple[int, ...] = field(init=False)
+    columns: tuple[str, ...] = field(init=False)
+    kinds: tuple[str, ...] = field(init=False)
+    """Per column, the name of the limit that owns it ("motor", "tipover", "traction")."""
+
+    def __post_init__(self) -> None:
+        offsets, columns, kinds, owner = [], [], [], {}
+        for lim in self.limits:
+            if lim.shares is not None:
+                offsets.append(owner[lim.shares])
+                continue
+            owner[lim.name] = len(columns)
+            offsets.append(len(columns))
+            names = lim.columns(self.n)
+            columns += names
+            kinds += [lim.name] * len(names)
+        object.__setattr__(self, "offsets", tuple(offsets))
+        object.__setattr__(self, "columns", tuple(columns))
+        object.__setattr__(self, "kinds", tuple(kinds))
+
+    @property
+    def empty_codes(self) -> tuple[int, ...]:
+        """Per column, the reason code when its bands admit no load (its limit's `empty_code`)."""
+        owner = {lim.name: lim for lim in self.limits}
+        return tuple(owner[kind].empty_code for kind in self.kinds)
+
+    def bands(self, s: PointState) -> list[tuple[Limit, Band]]:
+        """Every band with its column index in the whole table."""
+        out = []
+        for lim, at in zip(self.limits, self.offsets, strict=True):
+            out += [(lim, dataclasses.replace(b, column=at + b.column)) for b in lim.bands(s)]
+        return out
+
+    def intervals(self, s: PointState) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """Per column, the admissible load coefficients [c_lo, c_hi] (C >= 0) and the reason code (eqs 17–22).
+
+        A band's ends, in units of the load, are (lower − value)/per_load and (upper − value)/per_load, in either
+        order; a band that does not feel the load admits every C if its value lies within it and none otherwise
+        (lo 0 > hi −inf). A column is the intersection of its bands. An empty column gives c_lo = +inf, c_hi = 0
+        and its limit's `empty_code`; a violated gate gives the gate's code (OVERSPEED) instead.
+        """
+        ncol = len(self.columns)
+        lo: list[ca.SX | None] = [None] * ncol
+        hi: list[ca.SX | None] = [None] * ncol
+        gate: list[tuple[ca.SX, int] | None] = [None] * ncol
+        empty_code = [NO_FIT] * ncol
+        for lim, b in self.bands(s):
+            j = b.column
+            if lim.shares is None:
+                empty_code[j] = lim.empty_code
+            if b.per_load is None:
+                out = b.value < b.lower if b.upper is None else ca.fabs(b.value) > b.upper if _symmetric(b) else \
+                    ca.logic_or(b.value < b.lower, b.value > b.upper)
+                gate[j] = (out, b.code) if gate[j] is None else (ca.logic_or(gate[j][0], out), b.code)
+                continue
+            band_lo, band_hi = _band_interval(b)
+            lo[j] = band_lo if lo[j] is None else ca.fmax(lo[j], band_lo)
+            hi[j] = band_hi if hi[j] is None else ca.fmin(hi[j], band_hi)
+        c_lo, c_hi, code = [], [], []
+        for j in range(ncol):
+            lo_j = ca.SX(0) if lo[j] is None else lo[j]
+            hi_j = ca.SX(ca.inf) if hi[j] is None else hi[j]
+            empty = lo_j > hi_j
+            if gate[j] is None:
+                bad, cj = empty, empty * empty_code[j]
+            else:
+                out, gate_code = gate[j]
+                bad = ca.logic_or(out, empty)
+                cj = out * gate_code + ca.logic_and(empty, ca.logic_not(out)) * empty_code[j]
+            c_lo.append(ca.if_else(bad, ca.inf, lo_j))
+            c_hi.append(ca.if_else(bad, 0, hi_j))
+            code.append(cj)
+        return ca.vertcat(*c_lo), ca.vertcat(*c_hi), ca.vertcat(*code)
+
+
+def _symmetric(b: Band) -> bool:
+    """lower is structurally −upper (the no-load speed's ±w_nl): one |value| test instead of two."""
+    return b.upper is not None and ca.is_equal(b.lower, -b.upper, 2)
+
+
+def _band_interval(b: Band) -> tuple[ca.SX, ca.SX]:
+    """[lo, hi] of C >= 0 within one band (lo > hi: empty)."""
+    assert b.per_load is not None
+    loaded = ca.fabs(b.per_load) > LOAD_TORQUE_EPS * b.scale
+    to_lower = b.lower - b.value
+    if b.upper is None:
+        end = to_lower / b.per_load
+        inside = to_lower <= 0
+        hi = ca.if_else(loaded, ca.if_else(b.per_load < 0, end, ca.inf), ca.if_else(inside, ca.inf, -ca.inf))
+        lo = ca.if_else(loaded, ca.if_else(b.per_load > 0, ca.fmax(end, 0), 0), 0)
+        return lo, hi
+    to_upper = b.upper - b.value
+    x, y = to_upper / b.per_load, to_lower / b.per_load
+    inside = ca.logic_and(to_lower <= 0, to_upper >= 0)
+    hi = ca.if_else(loaded, ca.fmax(x, y), ca.if_else(inside, ca.inf, -ca.inf))
+    lo = ca.if_else(loaded, ca.fmax(ca.fmin(x, y), 0), 0)
+    return lo, hi
+
+
+@cache
+def intersect_function(rows: int, empty_codes: tuple[int, ...] | None = None) -> ca.Function:
+    """(c_lo, c_hi, code) of the two sides of an acceleration jump -> their intersection c_lo, c_hi, code and
+    `before`, elementwise over `rows` columns.
+
+    A column is bad (code != OK) if it is bad on either side (the code of the side "after" first), and its limit's
+    empty code (`empty_codes`, default NO_FIT) if both sides are fine but their intervals do not overlap. `before`
+    is 1 where the side before the jump decided the allowable load: its code is bad and the other's is not, or its
+    c_hi is strictly smaller.
+    """
+    lo_a, hi_a, code_a, lo_b, hi_b, code_b = (ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "lo_b", "hi_b",
+                                                                           "code_b"))
+    empty = ca.DM(list(empty_codes) if empty_codes is not None else [NO_FIT] * rows)
+    bad_a, bad_b = code_a != OK, code_b != OK
+    lo, hi = ca.fmax(lo_a, lo_b), ca.fmin(hi_a, hi_b)
+    code = ca.if_else(bad_a, code_a, ca.if_else(bad_b, code_b, ca.if_else(lo > hi, empty, OK)))
+    bad = code != OK
+    before = ca.if_else(bad_a, 0, ca.if_else(bad_b, 1, hi_b < hi_a))
+    return ca.Function("intersect", [lo_a, hi_a, code_a, lo_b, hi_b, code_b],
+                       [ca.if_else(bad, ca.inf, lo), ca.if_else(bad, 0, hi), code, before],
+                       ["c_lo_after", "c_hi_after", "code_after", "c_lo_before", "c_hi_before", "code_before"],
+                       ["c_lo", "c_hi", "code", "before"])
+
+
+@cache
+def jump_select_function(rows: int, empty_codes: tuple[int, ...] | None = None) -> ca.Function:
+    """(jump, the side after's c_lo, c_hi, code, the side before's) -> c_lo, c_hi, code, before: the intersection
+    (`intersect_function`) where jump is 1, the side after's limits (and before = 0) elsewhere."""
+    jump = ca.SX.sym("jump")
+    sides = [ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "lo_b", "hi_b", "code_b")]
+    inter = intersect_function(rows, empty_codes)
+    both = inter(*sides)
+    keep = [*sides[:3], ca.SX.zeros(rows)]
+    return ca.Function("jump_select", [jump, *sides], [ca.if_else(jump, x, y) for x, y in zip(both, keep, strict=True)],
+                       ["jump", *inter.name_in()], list(inter.name_out()))
+
+
+def limit_set(n: int, support_edges: int = 0, traction: bool = False) -> LimitSet:
+    """The limits of a structure: the motors (band and no-load speed), then the support's, if it has one."""
+    limits: list[Limit] = [MotorBand(), NoLoadSpeed()]
+    if support_edges:
+        limits.append(TipOver(support_edges))
+    if traction:
+        limits.append(Traction())
+    return LimitSet(tuple(limits), n)
+
+
+def motor_intervals(nj: int) -> ca.Function:
+    """(tau_nl, tau_l, speed, stall, no_load) -> c_lo, c_hi, code over nj motors: the motor band and the no-load
+    speed alone, as `LimitSet.intervals` computes them in the model (for tests and direct use)."""
+    sym = {k: ca.SX.sym(k, nj) for k in ("tau_nl", "tau_l", "speed", "stall", "no_load")}
+    none = ca.SX(0)
+    s = PointState(None, sym["tau_nl"], sym["tau_l"], sym["speed"], none, none, none, none, none, (), none,  # type: ignore[arg-type]
+                   ca.SX(1), sym["stall"], sym["no_load"])
+    limits = LimitSet((MotorBand(), NoLoadSpeed()), max(nj - 2, 0))  # columns named as an arm of nj − 2 joints
+    outs = [v[:nj] for v in limits.intervals(s)]
+    return ca.Function("interval", list(sym.values()), outs, list(sym), ["c_lo", "c_hi", "code"])
+
+
+@dataclass(frozen=True)
+class ConstraintRows:
+    """A limit set's rows for an optimiser, lb <= g <= ub: `load` rows hold with the load C on board and without it
+    (affine in C, so every load in [0, C] fits), `gate` rows (the no-load speed) with the limit's margin."""
+
+    load: list[ca.SX]
+    load_ub: list[float]
+    """Per load row its upper bound: 0 with the load, −no_load_margin without it."""
+    gate: list[ca.SX]
+    gate_lb: list[ca.SX]
+    gate_ub: list[ca.SX]
+    columns: list[int]
+    """Per load row, its capacity column (for naming the active limits)."""
+
+
+def constraint_rows(limits: LimitSet, s: PointState, counted: list[bool], load: ca.SX,
+                    margins: dict[str, float] | None = None, no_load_margin: float = 0.0) -> ConstraintRows:
+    """The NLP's and the start bound's rows of every counted column at one point (normalised by the bands' norms):
+    (value + C·per_load − upper)/norm <= 0 and (lower − value − C·per_load)/norm <= 0, then the same at C = 0;
+    gates value/norm within [lower/norm + margin, upper/norm − margin], margin the limit's `nlp_margin` unless
+    `margins` gives one by limit name. The rows without the load can be kept `no_load_margin` (per norm) inside:
+    there the evaluator's cliff is (no load fits), while with the load a violation only lowers m_load."""
+    margins = margins or {}
+    rows = ConstraintRows([], [], [], [], [], [])
+    loaded: dict[int, list[ca.SX]] = {}
+    unloaded: dict[int, list[ca.SX]] = {}
+    for lim, b in limits.bands(s):
+        if not counted[b.column]:
+            continue
+        if b.per_load is None:
+            rows.gate.append(b.value / b.norm)
+            margin = margins.get(lim.name, lim.nlp_margin)
+            rows.gate_lb.append(b.lower / b.norm + margin)
+            rows.gate_ub.append((ca.inf if b.upper is None else b.upper / b.norm) - margin)
+            continue
+        for value, out in ((b.value + load * b.per_load, loaded), (b.value, unloaded)):
+            side = [] if b.upper is None else [(value - b.upper) / b.norm]
+            out.setdefault(b.column, []).extend(side + [(b.lower - value) / b.norm])
+    for j in loaded:  # per column: with the load, then without (the order the NLP always had)
+        rows.load.extend(loaded[j] + unloaded[j])
+        rows.load_ub.extend([0.0] * len(loaded[j]) + [-no_load_margin] * len(unloaded[j]))
+        rows.columns.extend([j] * (len(loaded[j]) + len(unloaded[j])))
+    return rows

@@ -1,0 +1,200 @@
+"""Redundancy-resolving task functions X_z = g(q) (paper eq 6).
+
+A constraint is a small object that turns the model's `Geometry` into a vector of extra task variables. A
+`Redundancy` stacks constraints until they resolve all n extra degrees of freedom (3 + n joints, 2 end-effector
+coordinates, 1 no-slip row). To add a constraint family, subclass `Constraint` here; nothing else changes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+
+from ..errors import ParameterError
+from .kinematics import Geometry
+
+
+class Constraint:
+    """One or more extra task variables as functions of the configuration."""
+
+    name: str = "constraint"
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        """Names of the task variables, e.g. ("x_f", "y_f")."""
+        raise NotImplementedError
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        """Which of the variables are angles (rad), for display and degree input."""
+        return tuple(False for _ in self.labels(n))
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        """X_z as a column expression of geo.q and geo.params."""
+        raise NotImplementedError
+
+    def size(self, n: int) -> int:
+        return len(self.labels(n))
+
+    def settings(self, n: int) -> dict[str, Any]:
+        """The constraint as a config table (docs/config.md, `redundancy`): enough to rebuild it."""
+        return {"family": self.name}
+
+
+@dataclass(frozen=True)
+class BasePosition(Constraint):
+    """Case 1: prescribe the mount point F = (x_f, y_f)."""
+
+    name = "base_position"
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        return ("x_f", "y_f")
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        return geo.mount
+
+
+@dataclass(frozen=True)
+class ElbowAndToolAngle(Constraint):
+    """Case 2 (eq 29): alpha = theta0 + ... + theta_n (tool angle) and beta_i = pi − theta_i, i = 2..n (elbows).
+
+    For n = 2 this is the paper's (alpha, beta); for n links it gives n variables.
+    """
+
+    name = "elbow_and_tool_angle"
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        if n < 2:
+            raise ParameterError("elbow_and_tool_angle needs an arm of at least two links")
+        return ("alpha",) + (("beta",) if n == 2 else tuple(f"beta{i}" for i in range(2, n + 1)))
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        return tuple(True for _ in self.labels(n))
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        return ca.vertcat(geo.phi[-1], *[math.pi - geo.theta[i] for i in range(2, geo.n + 1)])
+
+
+@dataclass(frozen=True)
+class ToolAngle(Constraint):
+    """The absolute tool angle alpha = theta0 + ... + theta_n."""
+
+    name = "tool_angle"
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        return ("alpha",)
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        return (True,)
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        return geo.phi[-1]
+
+
+@dataclass(frozen=True)
+class JointAngles(Constraint):
+    """Prescribe relative arm joint angles theta_i for the given 1-based joint indices."""
+
+    joints: tuple[int, ...] = (2,)
+    name = "joint_angles"
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        for j in self.joints:
+            if not 1 <= j <= n:
+                raise ParameterError(f"joint_angles: joint {j} does not exist on a {n}-link arm (use 1..{n})")
+        return tuple(f"theta{j}" for j in self.joints)
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        return tuple(True for _ in self.joints)
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        return ca.vertcat(*[geo.theta[j] for j in self.joints])
+
+    def settings(self, n: int) -> dict[str, Any]:
+        return {"family": self.name, "joints": list(self.joints)}
+
+
+@dataclass(frozen=True)
+class Custom(Constraint):
+    """A user constraint: `function(geo)` returns a CasADi expression of geo.q (and geo.params).
+
+    Example: ``Custom(lambda g: ca.hypot(*(g.tip - g.mount)), ("reach",))`` keeps the distance from the mount F to
+    the end effector prescribed (with `ToolAngle` it resolves a 2-link arm). Prescribing the axle centre G cannot
+    work: its rows and the no-slip row are dependent everywhere (docs/design.md, "Prescribing G").
+
+    A config file's expression (`config.ParsedExpression`) carries its text as `function.source`; `settings`
+    records it. A Python function has no such text and is recorded by its labels only.
+    """
+
+    function: Callable[[Geometry], ca.SX] = lambda g: g.mount
+    names: tuple[str, ...] = ("x_f", "y_f")
+    angles: tuple[bool, ...] | None = None
+    name = "custom"
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        return tuple(self.names)
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        return tuple(self.angles) if self.angles is not None else tuple(False for _ in self.names)
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        expr = ca.SX(self.function(geo))
+        if expr.numel() != len(self.names):
+            raise ParameterError(
+                f"custom constraint returns {expr.numel()} values but names {len(self.names)}: {self.names}"
+            )
+        return ca.vec(expr)
+
+    def settings(self, n: int) -> dict[str, Any]:
+        source = getattr(self.function, "source", None)
+        angles = list(self.angular(n))
+        if source is not None and len(self.names) == 1:
+            return {"family": self.name, "label": self.names[0], "expression": source, "angle": angles[0]}
+        return {"family": self.name, "labels": list(self.names), "angles": angles, "expression": None,
+                "note": "a Python function: its source is not recorded"}
+
+
+FAMILIES: dict[str, type[Constraint]] = {
+    "base_position": BasePosition,
+    "elbow_and_tool_angle": ElbowAndToolAngle,
+    "tool_angle": ToolAngle,
+    "joint_angles": JointAngles,
+}
+
+
+@dataclass(frozen=True)
+class Redundancy:
+    """The stacked redundancy constraints; together they must give exactly n task variables."""
+
+    constraints: tuple[Constraint, ...]
+
+    def __init__(self, *constraints: Constraint | Sequence[Constraint]) -> None:
+        flat: list[Constraint] = []
+        for c in constraints:
+            flat.extend(c if isinstance(c, list | tuple) else [c])
+        if not flat:
+            raise ParameterError("redundancy: give at least one constraint")
+        object.__setattr__(self, "constraints", tuple(flat))
+
+    @property
+    def name(self) -> str:
+        return "+".join(c.name for c in self.constraints)
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        return tuple(label for c in self.constraints for label in c.labels(n))
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        return tuple(a for c in self.constraints for a in c.angular(n))
+
+    def check_size(self, n: int) -> None:
+        r = len(self.labels(n))
+        if r != n:
+            raise ParameterError(
+                f"redundancy '{self.name}' gives {r} task variables but a {n}-link arm on a differential base needs"
+                f" exactly {n} (3 + {n} joints − 2 end-effector coordinates − 1 no-slip constraint)"
+            )
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        return ca.vertcat(*[c.expression(geo) for c in self.constraints])

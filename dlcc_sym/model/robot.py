@@ -1,0 +1,199 @@
+"""Robot parameters: the arm links, the differentially driven base, the motors.
+
+All values are SI: metres, kilograms, kg·m², N·m, rad/s. The arm moves in the horizontal plane of the base (the
+paper's example), so gravity acts along the joint axes and produces no joint torque.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ParameterError
+from .support import Support
+
+
+def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    if positive and (value < 0 or (value == 0 and not allow_zero)):
+        need = "non-negative" if allow_zero else "positive"
+        raise ParameterError(f"{name} must be {need}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Link:
+    """One rigid link of the planar arm.
+
+    Attributes
+    ----------
+    length : m, joint axis to the next joint axis (or to the tip).
+    mass : kg.
+    com : m, distance of the mass centre from the link's own (proximal) joint, along the link.
+    inertia : kg·m², centroidal moment of inertia about the vertical axis.
+    """
+
+    length: float
+    mass: float
+    com: float
+    inertia: float
+
+    @classmethod
+    def uniform(cls, length: float, mass: float) -> Link:
+        """A slender uniform rod: com = l/2, I = m l²/12."""
+        return cls(length, mass, length / 2, mass * length**2 / 12)
+
+    def validate(self, where: str) -> None:
+        _check(f"{where}.length", self.length)
+        _check(f"{where}.mass", self.mass, allow_zero=True)
+        _check(f"{where}.com", self.com, allow_zero=True)
+        _check(f"{where}.inertia", self.inertia, allow_zero=True)
+        if self.com > self.length:
+            raise ParameterError(f"{where}.com = {self.com} m lies beyond the link (length {self.length} m)")
+
+
+L0_ZERO = ("l0 = 0 puts the axle centre G on the arm mount F, so the no-slip row (G cannot move sideways) "
+           "constrains F's velocity alone: with base_position it repeats F's own rows and J_a is singular everywhere, "
+           "and the base heading then enters the tip only through theta0 + theta1; give the distance from G forward "
+           "to F (docs/design.md, \"Prescribing G\")")
+"""Why l0 = 0 is refused (the reason the config and the Python API give)."""
+
+
+@dataclass(frozen=True)
+class Base:
+    """The differentially driven base.
+
+    Attributes
+    ----------
+    l0 : m, distance from G (wheel-axle midpoint, also the base mass centre) forward to the arm mount F.
+    mass : kg.
+    inertia : kg·m² about G (vertical axis).
+    wheel_radius : m.
+    half_track : m, half the distance between the two wheels.
+    """
+
+    l0: float
+    mass: float
+    inertia: float
+    wheel_radius: float
+    half_track: float
+
+    def validate(self) -> None:
+        if self.l0 == 0:
+            raise ParameterError(f"base.l0 must be positive, got 0: {L0_ZERO}")
+        _check("base.l0", self.l0)
+        _check("base.mass", self.mass, allow_zero=True)
+        _check("base.inertia", self.inertia, allow_zero=True)
+        _check("base.wheel_radius", self.wheel_radius)
+        _check("base.half_track", self.half_track)
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A DC motor's torque–speed line (eq 16): T± = ±stall_torque − (stall_torque/no_load_speed)·speed.
+
+    Attributes
+    ----------
+    stall_torque : N·m, k1 of the paper.
+    no_load_speed : rad/s, w_nl of the paper; k2 = stall_torque/no_load_speed.
+    """
+
+    stall_torque: float
+    no_load_speed: float
+
+    def validate(self, where: str) -> None:
+        _check(f"{where}.stall_torque", self.stall_torque)
+        _check(f"{where}.no_load_speed", self.no_load_speed)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A planar n-link arm on a differentially driven base.
+
+    q = (x_f, y_f, theta0, theta1, ..., theta_n): mount point F, base heading, relative arm joint angles.
+
+    Attributes
+    ----------
+    links : the arm links, base to tip.
+    base : the base.
+    arm_motors : one motor per arm joint.
+    wheel_motors : (right, left) wheel motors.
+    ee_mass : kg, end-effector mass, a point mass at the tip (carried in both dynamics passes).
+    support : the base's ground contact and heights (`support.Support`): enables the tip-over limit and, with a
+        friction coefficient, the traction limit. None: neither (the paper's model).
+    """
+
+    links: tuple[Link, ...]
+    base: Base
+    arm_motors: tuple[Motor, ...]
+    wheel_motors: tuple[Motor, Motor]
+    ee_mass: float = 0.0
+    name: str = field(default="robot", compare=False)
+    support: Support | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "links", tuple(self.links))
+        object.__setattr__(self, "arm_motors", tuple(self.arm_motors))
+        object.__setattr__(self, "wheel_motors", tuple(self.wheel_motors))
+        if len(self.links) < 1:
+            raise ParameterError("links: the arm needs at least one link")
+        for i, link in enumerate(self.links):
+            link.validate(f"links[{i}]")
+        self.base.validate()
+        if len(self.arm_motors) != len(self.links):
+            raise ParameterError(
+                f"arm_motors: {len(self.arm_motors)} motors given for {len(self.links)} arm joints; give one per joint"
+            )
+        for i, motor in enumerate(self.arm_motors):
+            motor.validate(f"arm_motors[{i}]")
+        if len(self.wheel_motors) != 2:
+            raise ParameterError(f"wheel_motors: give exactly two (right, left), got {len(self.wheel_motors)}")
+        for side, motor in zip(("right", "left"), self.wheel_motors, strict=True):
+            motor.validate(f"wheel_motors.{side}")
+        _check("ee_mass", self.ee_mass, allow_zero=True)
+        if self.support is not None and not isinstance(self.support, Support):
+            raise ParameterError(f"support must be a dlcc Support, got {type(self.support).__name__}")
+        if self.support is not None and self.support.mu is not None:
+            self.support.caster_centroid(self.base.half_track)  # traction needs the wheels and a caster: check now
+
+    def support_vector(self) -> np.ndarray:
+        """The model input `support` (`Support.vector`); an error without a support."""
+        if self.support is None:
+            raise ParameterError("this robot has no support polygon (Robot.support)")
+        return self.support.vector(self.base.half_track)
+
+    @property
+    def n(self) -> int:
+        """Number of arm joints."""
+        return len(self.links)
+
+    @property
+    def reach(self) -> float:
+        """m, the arm's full reach from F."""
+        return float(sum(link.length for link in self.links))
+
+    @property
+    def motors(self) -> tuple[Motor, ...]:
+        """All motors in joint order: arm joints 1..n, then wheel_right, wheel_left."""
+        return self.arm_motors + self.wheel_motors
+
+    def joint_names(self) -> list[str]:
+        return [f"joint{i + 1}" for i in range(self.n)] + ["wheel_right", "wheel_left"]
+
+    def parameter_vector(self) -> np.ndarray:
+        """The numeric parameters in the order of `kinematics.ParamSymbols` (model input `p`)."""
+        b = self.base
+        values = [b.l0, b.mass, b.inertia, b.wheel_radius, b.half_track, self.ee_mass]
+        for link in self.links:
+            values += [link.length, link.mass, link.com, link.inertia]
+        return np.asarray(values, dtype=float)
+
+    def motor_vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stall torques, no-load speeds) in joint order (arm joints, wheel_right, wheel_left)."""
+        ts = np.array([m.stall_torque for m in self.motors], dtype=float)
+        wnl = np.array([m.no_load_speed for m in self.motors], dtype=float)
+        return ts, wnl

@@ -1,0 +1,267 @@
+"""Load capacity (paper Section 4, eqs 16–25): admissible load coefficients, m_load, the limiting joint and point.
+
+At joint j and grid point k the load coefficient C is admissible when C ≥ 0 and
+T−(k) ≤ tau_nl(k) + C·tau_l(k) ≤ T+(k), with the motor lines T± = ±T_s − (T_s/w_nl)·speed (16). That is an
+interval [c_lo, c_hi] (the paper's eqs 17–21 are its upper end, with eq 21 the case where the load pulls an
+out-of-band torque back in); an empty interval is the paper's "unrealizable" C = 0 (22). m_load = C_max·m_l (25)
+with C_max = min over counted joints and points of c_hi (23–24), provided the intersection of all intervals is not
+empty.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..limits.limits import (  # noqa: F401  (the reason codes live with the limits; re-exported for the capacity's users)
+    LOAD_TORQUE_EPS,
+    NO_FIT,
+    NONFINITE,
+    NOT_FOLLOWED,
+    OK,
+    OVERSPEED,
+    REASONS,
+    SINGULAR,
+    TIPOVER,
+    TRACTION,
+    intersect_function,
+    jump_select_function,
+)
+from .lazy import Lazy, build
+
+
+@dataclass(frozen=True)
+class Limiting:
+    """Where the capacity is decided. Numbers count from 1, as everywhere a user reads them (CLI, results.json).
+
+    joint : 1-based capacity column: the motors in joint order (arm joints 1..n, wheel_right, wheel_left), then
+        the support's limits (`Capacity.columns`).
+    joint_name : the column's name, e.g. "joint2", "wheel_left", "tipover_e3", "traction_right".
+    k : 1-based grid point (t = t_k).
+    t : s. ee_xy : m, the end effector there.
+    limit : the limit that binds: "motor", "tipover" or "traction".
+    detail : for a tip-over edge its two points (base frame, m); else empty.
+    side : at a point on an acceleration jump, which side of it decided ("before" or "after"); None elsewhere.
+    """
+
+    joint: int
+    joint_name: str
+    k: int
+    t: float
+    ee_xy: tuple[float, float]
+    limit: str = "motor"
+    detail: str = ""
+    side: str | None = None
+
+    @property
+    def row(self) -> int:
+        """0-based grid index, for indexing the per-point arrays (row k − 1)."""
+        return self.k - 1
+
+    @property
+    def column(self) -> int:
+        """0-based column of the per-joint arrays (joint − 1)."""
+        return self.joint - 1
+
+
+@dataclass(frozen=True)
+class Capacity(Lazy):
+    """The capacity stage's result.
+
+    Attributes
+    ----------
+    m_load : kg, the maximum allowable load along the trajectory (0 if unrealizable).
+    c_max : m_load / trial_load.
+    c_min : the smallest admissible load coefficient (> 0 only when some torque is out of its band without load).
+    allowable : (m, C) kg, the largest load each column admits at each point (paper's Figs 4/7); 0 where
+        unrealizable. The columns are the motors in joint order (arm joints, wheel_right, wheel_left), then the
+        support's limits: tipover_e1.. (one per support-polygon edge), traction_right, traction_left,
+        traction_lateral (`columns`, `kinds`).
+    code : (m, C) reason codes (see REASONS); counted : (C,) bool, which columns count.
+    limiting : the column and point that decide m_load; None if nothing counted feels the load.
+    unrealizable : list of (k, column name, reason) for every unrealizable counted (column, point); k counts from 1.
+    columns : the column names. kinds : per column, its limit ("motor", "tipover", "traction").
+    jump : (m,) bool, the points on an interior acceleration jump, where both one-sided limits were checked.
+    before : (m, C) bool, where the side before the jump decided the allowable load (and code).
+    """
+
+    m_load: float
+    c_max: float
+    c_min: float
+    trial_load: float
+    allowable: np.ndarray
+    code: np.ndarray
+    counted: np.ndarray
+    limiting: Limiting | None
+    unrealizable: list[tuple[int, str, str]]
+    columns: tuple[str, ...] = ()
+    kinds: tuple[str, ...] = ()
+    jump: np.ndarray | None = None
+    before: np.ndarray | None = None
+
+    def side_at(self, row: int, column: int) -> str | None:
+        """"before" or "after" where grid row `row` (0-based, k − 1) lies on an acceleration jump: which side decided
+        the column `column` (0-based, joint − 1); None where the point is on no jump."""
+        if self.jump is None or self.before is None or not self.jump[row]:
+            return None
+        return "before" if self.before[row, column] else "after"
+
+    def _jump_note(self, row: int, column: str) -> str:
+        if self.jump is None or not self.jump[row] or column not in self.columns:
+            return ""
+        return f", on the side {self.side_at(row, self.columns.index(column))} an acceleration jump"
+
+    def allowable_of(self, kind: str) -> np.ndarray:
+        """(m,) kg, per point the smallest allowable load over the columns of one limit (e.g. "tipover"), counted
+        or not; inf where the limit has no column."""
+        cols = [j for j, k in enumerate(self.kinds) if k == kind]
+        return self.allowable[:, cols].min(axis=1) if cols else np.full(self.allowable.shape[0], np.inf)
+
+    @property
+    def realizable(self) -> bool:
+        return not self.unrealizable and self.c_min <= self.c_max
+
+    @property
+    def status(self) -> str:
+        if self.unrealizable:
+            first: dict[str, tuple[int, str]] = {}
+            for k, joint, reason in self.unrealizable:
+                first.setdefault(reason, (k, joint))
+            points = len({k for k, _, _ in self.unrealizable})
+            what = "; ".join(f"{reason} (first at k={k}, {joint}{self._jump_note(k - 1, joint)})"
+                             for reason, (k, joint) in first.items())
+            return f"unrealizable at {points} of {self.code.shape[0]} points: {what}"
+        if self.c_min > self.c_max:
+            return "unrealizable: no single load keeps every joint within its motor band"
+        if math.isinf(self.m_load):
+            return "unbounded: no counted joint feels the load (zero load torque, e.g. a constant-speed straight path)"
+        if self.c_min > 0:
+            return f"realizable only with at least {self.c_min * self.trial_load:.6g} kg on board"
+        return "ok"
+
+    @property
+    def allowable_min(self) -> np.ndarray:
+        """(m,) kg, per point the minimum over the counted joints of the allowable load."""
+        return self.allowable[:, self.counted].min(axis=1)
+
+
+def point_flags(det_ratio: np.ndarray, residual: np.ndarray, finite: np.ndarray, *, singular_tol: float,
+                residual_tol: float) -> np.ndarray:
+    """Per-point motion code: SINGULAR, NOT_FOLLOWED (sticky once it happens), NONFINITE, or OK."""
+    code = np.full(det_ratio.shape, OK)
+    broken = ~finite | ~np.isfinite(residual) | (residual > residual_tol)
+    if broken.any():
+        broken[np.argmax(broken):] = True  # after the integration leaves the task it never comes back
+    code[broken] = NOT_FOLLOWED
+    code[~finite] = NONFINITE
+    code[(code == OK) & ~(det_ratio >= singular_tol)] = SINGULAR
+    return code
+
+
+def effective_codes(code: np.ndarray, motion_code: np.ndarray) -> np.ndarray:
+    """(m, C) reason codes: the point's motion code where it is not OK, else the column's own."""
+    return np.where(motion_code[:, None] != OK, motion_code[:, None], code)
+
+
+def unrealizable_pairs(code: np.ndarray, counted: np.ndarray, joint_names: list[str] | tuple[str, ...]
+                       ) -> list[tuple[int, str, str]]:
+    """(k from 1, column name, reason) for every counted (point, column) whose effective code is not OK."""
+    cols = np.flatnonzero(counted)
+    ks, js = np.nonzero(code[:, cols] != OK)
+    return [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])]) for k, j in zip(ks, js, strict=True)]
+
+
+def jump_flags(m: int, shape: tuple[int, ...], jump: np.ndarray | None, before: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) bool points on a jump and (m, C) bool where the side before decided, from the raw outputs."""
+    jump = np.zeros(m, bool) if jump is None else np.asarray(jump, dtype=float).ravel() != 0
+    before = np.zeros(shape, bool) if before is None else (np.asarray(before, dtype=float) != 0) & jump[:, None]
+    return jump, before
+
+
+def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray, counted: np.ndarray,
+             trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
+             kinds: tuple[str, ...] | None = None, details: tuple[str, ...] | None = None, *,
+             jump: np.ndarray | None = None, before: np.ndarray | None = None) -> Capacity:
+    """Reduce the per-(point, column) intervals to m_load (eqs 23–25). Arrays are (m, C); tip is (m, 2).
+
+    joint_names : the column names; kinds : each column's limit (default: all "motor"); details : a description
+    of each column for the `Limiting` (e.g. a support edge's two points). At the points flagged by `jump` (m,) the
+    intervals are already both sides' intersection; `before` (m, C) says where the side before the jump decided.
+    The compiled path's `dlcc_reduce` gives the same m_load, c_max, c_min, limiting point, column and side
+    (`reduced_capacity`; tested)."""
+    m = code.shape[0]
+    jump, before = jump_flags(m, code.shape, jump, before)
+    columns = tuple(joint_names)
+    kinds = tuple(kinds) if kinds is not None else ("motor",) * len(columns)
+    details = tuple(details) if details is not None else ("",) * len(columns)
+    code = effective_codes(code, motion_code)
+    bad = code != OK
+    hi = np.where(bad, 0.0, c_hi)
+    lo = np.where(bad, np.inf, c_lo)
+    allowable = hi * trial_load
+    cols = np.flatnonzero(counted)
+    unrealizable = unrealizable_pairs(code, counted, joint_names)
+    if cols.size == 0:
+        return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable, columns, kinds,
+                        jump, before)
+    sub = hi[:, cols]
+    k, jj = np.unravel_index(np.argmin(sub), sub.shape)
+    c_max = float(sub[k, jj])
+    good = ~bad[:, cols]
+    c_min = float(lo[:, cols][good].max()) if good.any() else 0.0
+    m_load = c_max * trial_load if c_min <= c_max else 0.0
+    j = int(cols[jj])
+    cap = Capacity(m_load, c_max, c_min, trial_load, allowable, code, counted, None, unrealizable, columns, kinds,
+                   jump, before)
+    if math.isinf(c_max):
+        return cap
+    lim = Limiting(j + 1, columns[j], int(k) + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
+                   details[j], cap.side_at(int(k), j))
+    return dataclasses.replace(cap, limiting=lim)
+
+
+SIDES = {0: None, -1: "before", 1: "after"}
+"""The C reduction's side code -> `Limiting.side`."""
+
+
+def reduced_capacity(summary: Any, c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray,
+                     counted: np.ndarray, trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
+                     kinds: tuple[str, ...], details: tuple[str, ...], *, jump: np.ndarray,
+                     before: np.ndarray) -> Capacity:
+    """The `Capacity` of the compiled reduction `summary` (`codegen.CapacityStruct`: m_load, c_max, c_min, k,
+    joint, side, n_unrealizable), the arguments as `capacity`'s (views of the kernel's outputs): the tables
+    (allowable, code, unrealizable, jump, before) are computed when first read."""
+    columns = tuple(joint_names)
+    k, j = int(summary.k), int(summary.joint)
+    limiting = None
+    if j >= 0 and not math.isinf(summary.c_max):
+        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
+                            details[j], SIDES[int(summary.side)])
+    cache: dict[str, Any] = {}
+
+    def codes() -> np.ndarray:
+        if "code" not in cache:
+            cache["code"] = effective_codes(code.astype(int), motion_code)
+        return cache["code"]
+
+    def flags() -> tuple[np.ndarray, np.ndarray]:
+        if "flags" not in cache:
+            cache["flags"] = jump_flags(code.shape[0], code.shape, jump, before)
+        return cache["flags"]
+
+    later: dict[str, Callable[[], Any]] = {
+        "allowable": lambda: np.where(codes() != OK, 0.0, c_hi) * trial_load,
+        "code": codes,
+        "unrealizable": lambda: unrealizable_pairs(codes(), counted, columns) if summary.n_unrealizable else [],
+        "jump": lambda: flags()[0],
+        "before": lambda: flags()[1],
+    }
+    ready = dict(m_load=float(summary.m_load), c_max=float(summary.c_max), c_min=float(summary.c_min),
+                 trial_load=trial_load, counted=counted, limiting=limiting, columns=columns, kinds=tuple(kinds))
+    return build(Capacity, ready, later)

@@ -1,0 +1,449 @@
+"""The pipeline: Robot + Task + Redundancy -> Motion -> Torques -> Capacity, in one call of one CasADi Function.
+
+The stages are separate symbolic pieces (`trajectory`, `model`, `dynamics`, `capacity`) composed into a single
+mapped Function per grid size, so a whole trajectory costs one call (and one compiled C function later).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..chain.model import Model, Structure
+from ..compiled.backend import trajectory_function
+from ..compiled.runtime import CompiledTrajectory
+from ..errors import ParameterError, TaskError
+from ..limits.limits import motor_lines
+from ..model.redundancy import Redundancy
+from ..model.robot import Robot
+from ..model.support import Edge
+from .capacity import Capacity, capacity, point_flags, reduced_capacity
+from .lazy import Lazy, build
+from .trajectory import Task, start_pose
+
+COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
+"""What can limit the load: the arm motors, the wheel motors, the ZMP in the support polygon, the wheels' friction."""
+COUNTED = ("arm", "arm+wheels")
+"""The motor choices of the paper's model (no support)."""
+
+
+def counted_parts(counted: str) -> tuple[str, ...]:
+    """'arm+wheels+tipover' -> ("arm", "wheels", "tipover"), in COUNTED_PARTS order; a ParameterError otherwise."""
+    parts = [p.strip() for p in str(counted).split("+")]
+    unknown = [p for p in parts if p not in COUNTED_PARTS]
+    if unknown or not parts or len(set(parts)) != len(parts):
+        raise ParameterError(f"counted must join some of {', '.join(COUNTED_PARTS)} with '+' (e.g. 'arm+tipover'), "
+                             f"each once, got {counted!r}")
+    return tuple(p for p in COUNTED_PARTS if p in parts)
+
+
+def support_parts(robot: Robot) -> tuple[str, ...]:
+    """The limits a robot's support brings, counted by default: "tipover" with a support polygon, and "traction"
+    with its friction coefficient."""
+    if robot.support is None:
+        return ()
+    return ("tipover",) if robot.support.mu is None else ("tipover", "traction")
+
+
+@dataclass(frozen=True)
+class Options:
+    """Evaluation options.
+
+    counted : what limits the load, parts of COUNTED_PARTS joined by '+': "arm" (the paper), "arm+wheels",
+        "arm+tipover", "arm+wheels+tipover+traction"... None (the default): "arm", plus "tipover" when the robot has
+        a support polygon and "traction" when it also has a friction coefficient (`resolved`).
+    trial_load : kg, the trial load m_l used to compute tau_l; m_load does not depend on it.
+    singular_tol : a point is singular when |det J_a| / (product of J_a's row norms) is below this.
+    residual_tol : a point does not follow the task when max |h(q) − X(t)| exceeds this (m or rad).
+    """
+
+    counted: str | None = None
+    trial_load: float = 1.0
+    singular_tol: float = 1e-4
+    residual_tol: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if self.counted is not None:
+            object.__setattr__(self, "counted", "+".join(counted_parts(self.counted)))
+        if not (np.isfinite(self.trial_load) and 1e-3 <= self.trial_load <= 1e6):
+            # tau_l = tau(m_ee + m_l) − tau(m_ee) loses its digits for a trial load far below the robot's masses
+            raise ParameterError(f"trial_load must be a mass between 1e-3 and 1e6 kg, got {self.trial_load!r}")
+        if not (0 <= self.singular_tol < 1):
+            raise ParameterError(f"singular_tol must lie in [0, 1), got {self.singular_tol!r}")
+        if not self.residual_tol > 0:
+            raise ParameterError(f"residual_tol must be positive, got {self.residual_tol!r}")
+
+    def resolved(self, robot: Robot) -> Options:
+        """These options with `counted` made explicit for `robot` and checked against it."""
+        if self.counted is None:
+            return dataclasses.replace(self, counted="+".join(("arm", *support_parts(robot))))
+        parts = counted_parts(self.counted)
+        if "tipover" in parts and robot.support is None:
+            raise ParameterError("counted: 'tipover' needs the base's support polygon (Robot.support; [base.support] "
+                                 "in a config)")
+        if "traction" in parts and (robot.support is None or robot.support.mu is None):
+            raise ParameterError("counted: 'traction' needs the drive wheels' friction coefficient (Support.mu; "
+                                 "base.support.mu in a config)")
+        return self
+
+    def counted_mask(self, n: int, kinds: tuple[str, ...] | None = None) -> np.ndarray:
+        """Which capacity columns count: the first n motors are the arm's, the next two the wheels'; the other
+        columns are counted by their limit's name (`kinds`, from `Model.limits.kinds`)."""
+        kinds = kinds if kinds is not None else ("motor",) * (n + 2)
+        # the default (None) as `resolved` makes it: the arm, and the support's limits wherever the model has them
+        parts = counted_parts(self.counted) if self.counted is not None else ("arm", *sorted(set(kinds) - {"motor"}))
+        mask = np.zeros(len(kinds), dtype=bool)
+        for j, kind in enumerate(kinds):
+            if kind == "motor":
+                mask[j] = ("arm" if j < n else "wheels") in parts
+            else:
+                mask[j] = kind in parts
+        return mask
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The resolved motion on the grid. Arrays have one row per grid point.
+
+    t : s. q, qdot, qddot : (m, 3+n) in m, rad, /s, /s². det : det J_a. det_ratio : |det| / product of row norms.
+    residual : max |h(q) − X(t)| (m or rad). tip : (m, 2) end-effector position, m. code : per-point motion code.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    qddot: np.ndarray
+    det: np.ndarray
+    det_ratio: np.ndarray
+    residual: np.ndarray
+    tip: np.ndarray
+    code: np.ndarray
+
+
+@dataclass(frozen=True)
+class Torques(Lazy):
+    """Joint torques on the grid, (m, n+2): arm joints, wheel_right, wheel_left.
+
+    tau_nl : N·m without load (end-effector mass included). tau_l : N·m per kg of load (eq 15 divided by m_l).
+    lateral_nl, lateral_l : N, the no-slip force, without load and per kg. speeds : rad/s, motor speeds.
+    """
+
+    tau_nl: np.ndarray
+    tau_l: np.ndarray
+    lateral_nl: np.ndarray
+    lateral_l: np.ndarray
+    speeds: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass(frozen=True)
+class Balance(Lazy):
+    """The base's balance on its support (only with a support polygon). Arrays have one row per grid point.
+
+    zmp_nl : (m, 2) m, the zero-moment point without load, world frame. zmp_load : (m, 2) m, the load's own ZMP,
+    tip − h_arm·a_tip/g: the ZMP with a load m_L is (M·zmp_nl + m_L·zmp_load) / (M + m_L), M the robot's mass.
+    robot_mass : kg, M. l0 : m, G to F (to place G from q). edges : the support polygon's edges (base frame).
+    With traction: normal_nl, normal_l (m, 3) N, the normal loads (right wheel, left wheel, casters) without load and
+    per kg of load; wheel_force_nl, wheel_force_l (m, 2) N, the longitudinal wheel forces likewise.
+    """
+
+    zmp_nl: np.ndarray
+    zmp_load: np.ndarray
+    robot_mass: float
+    l0: float
+    edges: tuple[Edge, ...]
+    normal_nl: np.ndarray | None = None
+    normal_l: np.ndarray | None = None
+    wheel_force_nl: np.ndarray | None = None
+    wheel_force_l: np.ndarray | None = None
+
+    def zmp(self, load: float | np.ndarray) -> np.ndarray:
+        """(m, 2) m, the ZMP with `load` kg at the tip (one value, or one per point), world frame."""
+        m_l = np.broadcast_to(np.asarray(load, dtype=float), self.zmp_nl.shape[:1])[:, None]
+        return (self.robot_mass * self.zmp_nl + m_l * self.zmp_load) / (self.robot_mass + m_l)
+
+    def edge_distance(self, q: np.ndarray, load: float | np.ndarray) -> np.ndarray:
+        """(m, E) m, how far the ZMP with `load` kg (one value, or one per point) lies inside each edge (negative:
+        outside, the robot tips); q is the motion's (m, 3+n) joint trajectory."""
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        rel = self.zmp(load) - (q[:, :2] - self.l0 * np.stack([c, s], axis=1))  # relative to G
+        xb, yb = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]
+        return np.stack([e.offset - (e.normal[0] * xb + e.normal[1] * yb) for e in self.edges], axis=1)
+
+
+@dataclass(frozen=True)
+class Case:
+    """A named problem: a robot, a task, its redundancy constraints and the options (what a config file holds)."""
+
+    name: str
+    title: str
+    robot: Robot
+    task: Task
+    redundancy: Redundancy
+    options: Options
+
+
+@dataclass(frozen=True)
+class Result:
+    name: str
+    robot: Robot
+    task: Task
+    redundancy: Redundancy
+    options: Options
+    motion: Motion
+    torques: Torques
+    capacity: Capacity
+    balance: Balance | None = None
+
+    @property
+    def m_load(self) -> float:
+        return self.capacity.m_load
+
+
+DEPENDENT_RATIO = 1e-12
+"""A start det ratio below this is zero to rounding: the constraints are dependent rows, not a nearby singularity."""
+
+
+def singular_start(ratio: float, tol: float, tol_name: str = "Options.singular_tol") -> str:
+    """The message for a singular start configuration (det ratio `ratio` below `tol`)."""
+    why = ("J_a is singular to rounding: the constraints and the no-slip row are dependent, at every configuration "
+           "if a constraint prescribes the axle centre G (or F with l0 = 0; docs/design.md, \"Prescribing G\"), or "
+           "the start pose is exactly singular (a stretched or folded arm)" if ratio < DEPENDENT_RATIO else
+           "the constraints do not fix the motion there (e.g. a stretched or folded arm with F prescribed)")
+    return (f"the start configuration is singular: |det J_a| / (product of its row norms) = {ratio:.3g}, below "
+            f"{tol_name} = {tol:g}; {why}")
+
+
+@lru_cache(maxsize=32)
+def get_model(structure: Structure) -> Model:
+    """The symbolic model for a structure, built once per process."""
+    return Model(structure)
+
+
+def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
+    support = None if robot.support is None else robot.support.layout()
+    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support)
+
+
+def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
+    """The model's parameter and limit symbols (p, stall, no_load[, support]) stacked, and `robot`'s numbers for
+    them: substitute them to build a Function of the motion alone (the optimiser's NLP, the start bound)."""
+    values = [robot.parameter_vector(), *robot.motor_vectors()]
+    if model.support is not None:
+        values.append(robot.support_vector())
+    return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
+
+
+def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray) -> dict[str, np.ndarray]:
+    """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name."""
+    ts, wnl = robot.motor_vectors()
+    ins = dict(q0=q0, t=task.times()[None, :], p=robot.parameter_vector(), waypoints=task.waypoint_matrix(),
+               durations=np.array(task.durations), trial_load=options.trial_load, stall=ts, no_load=wnl)
+    if task.correction is not None:
+        ins["coefficients"] = np.array(task.coefficients)
+    if robot.support is not None:
+        ins["support"] = robot.support_vector()
+    return ins
+
+
+def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options = Options(), *,
+             name: str = "case", model: Model | None = None) -> Result:
+    """Maximum allowable load of `robot` along `task` with the redundancy resolved by `redundancy`."""
+    model = model or get_model(structure_of(robot, task, redundancy))
+    options = options.resolved(robot)
+    if len(task.waypoints[0]) != model.nx:
+        raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
+                             f"got {len(task.waypoints[0])}")
+    p = robot.parameter_vector()
+    start = start_pose(model, p, task)
+    if not start.det_ratio >= options.singular_tol:
+        raise TaskError(singular_start(start.det_ratio, options.singular_tol))
+    q0 = start.q0
+    fn = trajectory_function(model, task.grid)
+    ins = trajectory_inputs(robot, task, options, q0)
+    if isinstance(fn, CompiledTrajectory):  # the reduction in C, the outputs handed out as views
+        kinds = model.limits.kinds
+        outs, summary, motion_code = fn.evaluate_reduce(_counted(options, robot.n, kinds), options.singular_tol,
+                                                        options.residual_tol, **ins)
+        a = {k: o.T for k, o in zip(fn.kernels.outputs, outs, strict=True)}
+        return _assemble_reduced(name, robot, task, redundancy, options, a, model, summary, motion_code)
+    out = fn(**ins)
+    a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
+    return assemble(name, robot, task, redundancy, options, a, model)
+
+
+@lru_cache(maxsize=256)
+def _counted(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
+    mask = options.counted_mask(n, kinds)
+    mask.setflags(write=False)
+    return mask
+
+
+def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options,
+                      a: dict[str, np.ndarray], model: Model, summary: object, motion_code: np.ndarray) -> Result:
+    """`assemble` for the compiled path, whose C reduction gave the capacity and the motion codes: the same
+    Result, its arrays views of the kernel's outputs, the derived tables computed when first read."""
+    t = task.times()
+    m_l = options.trial_load
+    motion = Motion(t, a["q"], a["qdot"], a["qddot"], a["det"].ravel(), a["det_ratio"].ravel(),
+                    a["residual"].ravel(), a["tip"], motion_code)
+    ts, wnl = robot.motor_vectors()
+    speeds = a["speeds"]
+    torques = build(Torques, dict(tau_nl=a["tau_nl"], speeds=speeds), dict(
+        tau_l=lambda: a["tau_l"] / m_l, lateral_nl=lambda: a["lateral_nl"].ravel(),
+        lateral_l=lambda: a["lateral_l"].ravel() / m_l, lower=lambda: motor_lines(ts, wnl, speeds)[0],
+        upper=lambda: motor_lines(ts, wnl, speeds)[1]))
+    limits = model.limits
+    cap = reduced_capacity(summary, a["c_lo"], a["c_hi"], a["code"], motion_code, _counted(options, robot.n,
+                           limits.kinds), m_l, t, a["tip"], list(limits.columns), limits.kinds,
+                           _column_details(robot, limits.kinds), jump=a["jump"], before=a["before"])
+    return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
+
+
+def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options,
+             a: dict[str, np.ndarray], model: Model | None = None) -> Result:
+    """Split the pipeline's raw outputs (one row per grid point) into the stage results."""
+    model = model or get_model(structure_of(robot, task, redundancy))
+    options = options.resolved(robot)
+    t = task.times()
+    m_l = options.trial_load
+    finite = np.all(np.isfinite(np.hstack([a["q"], a["qdot"], a["qddot"], a["tau_nl"], a["tau_l"]])), axis=1)
+    motion_code = point_flags(a["det_ratio"].ravel(), a["residual"].ravel(), finite,
+                              singular_tol=options.singular_tol, residual_tol=options.residual_tol)
+    motion = Motion(t, a["q"], a["qdot"], a["qddot"], a["det"].ravel(), a["det_ratio"].ravel(),
+                    a["residual"].ravel(), a["tip"], motion_code)
+    ts, wnl = robot.motor_vectors()
+    speeds = a["speeds"]
+    torques = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l,
+                      speeds, *motor_lines(ts, wnl, speeds))
+    limits = model.limits
+    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
+                   options.counted_mask(robot.n, limits.kinds), m_l, t, a["tip"], list(limits.columns),
+                   limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), before=a["before"])
+    return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))
+
+
+def column_details(robot: Robot, kinds: tuple[str, ...]) -> tuple[str, ...]:
+    """Per capacity column, what a user needs to find it: a tip-over edge's two points; else empty."""
+    edges = iter(robot.support.edges if robot.support is not None else ())
+    return tuple(f"edge {next(edges).name} m (base frame)" if kind == "tipover" else "" for kind in kinds)
+
+
+def _column_details(robot: Robot, kinds: tuple[str, ...]) -> tuple[str, ...]:
+    return column_details(robot, kinds) if robot.support is not None else ("",) * len(kinds)
+
+
+def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool = False) -> Balance | None:
+    sup = robot.support
+    if sup is None:
+        return None
+    mass = robot.base.mass + robot.ee_mass + sum(link.mass for link in robot.links)
+    ready = dict(zmp_nl=a["zmp_nl"], zmp_load=a["zmp_load"], robot_mass=mass, l0=robot.base.l0, edges=sup.edges)
+    later = dict.fromkeys(("normal_nl", "normal_l", "wheel_force_nl", "wheel_force_l"), lambda: None)
+    if "normal_nl" in a:
+        later = dict(normal_nl=lambda: a["normal_nl"], normal_l=lambda: a["normal_l"] / m_l,
+                     wheel_force_nl=lambda: a["wheel_force_nl"], wheel_force_l=lambda: a["wheel_force_l"] / m_l)
+    if lazy:
+        return build(Balance, ready, later)
+    return Balance(**ready, **{k: f() for k, f in later.items()})
+
+
+def _per_design(name: str, value: object, kind: type, designs: int | None) -> list:
+    items = [value] if isinstance(value, kind) else list(value)  # type: ignore[call-overload]
+    if not items or not all(isinstance(v, kind) for v in items):
+        raise ParameterError(f"evaluate_many: {name} must be a {kind.__name__} or a non-empty list of them")
+    if designs is not None and len(items) not in (1, designs):
+        raise ParameterError(f"evaluate_many: {name} gives {len(items)} values for {designs} designs (give one, "
+                             f"or one per design)")
+    return items
+
+
+def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
+                  options: Options | Sequence[Options] = Options(), *,
+                  names: Sequence[str] | None = None) -> list[Result]:
+    """`evaluate` for many parameter sets of one model structure in one compiled call (`codegen`'s `dlcc_many`).
+
+    robots, tasks, options : one each, or one per design (a single one is shared by every design). The designs may
+    differ in every number (link lengths and masses, motors, support polygon, waypoints, durations, correction
+    coefficients, trial load) but not in structure: the same number of links, segments, time law, correction and
+    support layout, the same grid size, counted columns and tolerances; else a ParameterError naming the design.
+    Returns one Result per design, each equal to the bit to `evaluate` of that design.
+    """
+    robot_list = _per_design("robots", robots, Robot, None)
+    task_list = _per_design("tasks", tasks, Task, None)
+    option_list = _per_design("options", options, Options, None)
+    designs = max(len(robot_list), len(task_list), len(option_list))
+    robot_list, task_list, option_list = (_per_design(n, v, k, designs) for n, v, k in (
+        ("robots", robot_list, Robot), ("tasks", task_list, Task), ("options", option_list, Options)))
+    pick = [lambda i, xs=xs: xs[i if len(xs) > 1 else 0] for xs in (robot_list, task_list, option_list)]
+    if names is not None and len(names) != designs:
+        raise ParameterError(f"evaluate_many: names gives {len(names)} names for {designs} designs")
+    label = list(names) if names is not None else [f"design{i + 1}" for i in range(designs)]
+    structure = structure_of(robot_list[0], task_list[0], redundancy)
+    model = get_model(structure)
+    resolved_of: dict[tuple[int, int], Options] = {}  # Options.resolved once per distinct (options, support)
+
+    def resolve(opts: Options, robot: Robot) -> Options:
+        key = (id(opts), id(robot.support))
+        if key not in resolved_of:
+            resolved_of[key] = opts.resolved(robot)
+        return resolved_of[key]
+
+    resolved = [resolve(pick[2](i), pick[0](i)) for i in range(designs)]
+    first = resolved[0]
+    for i in range(1, designs):
+        robot, task = pick[0](i), pick[1](i)
+        other = structure if robot is robot_list[0] and task is task_list[0] else structure_of(robot, task, redundancy)
+        _same_structure(i, structure, other, task, task_list[0], resolved[i], first)
+    fn = trajectory_function(model, task_list[0].grid)
+    if not isinstance(fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
+        return [evaluate(*(p(i) for p in pick[:2]), redundancy, pick[2](i), name=label[i], model=model)
+                for i in range(designs)]
+    inputs: dict[str, list[np.ndarray]] = {k: [] for k in fn.name_in()}
+    for i in range(designs):
+        robot, task, opts = pick[0](i), pick[1](i), resolved[i]
+        if len(task.waypoints[0]) != model.nx:
+            raise ParameterError(f"design {i + 1}: waypoints: each task vector needs {model.nx} values "
+                                 f"{model.task_labels}, got {len(task.waypoints[0])}")
+        try:
+            start = start_pose(model, robot.parameter_vector(), task)
+        except TaskError as exc:
+            raise TaskError(f"design {i + 1}: {exc}") from None
+        if not start.det_ratio >= opts.singular_tol:
+            raise TaskError(f"design {i + 1}: {singular_start(start.det_ratio, opts.singular_tol)}")
+        for k, v in trajectory_inputs(robot, task, opts, start.q0).items():
+            inputs[k].append(np.asarray(v, dtype=float).reshape(-1, order="F"))
+    stacked = {k: np.stack(v) for k, v in inputs.items()}
+    outs, summaries, motion = fn.evaluate_many(stacked, _counted(first, structure.n, model.limits.kinds),
+                                               first.singular_tol, first.residual_tol)
+    results = []
+    for i in range(designs):
+        a = {k: o.T for k, o in zip(fn.kernels.outputs, outs[i], strict=True)}
+        results.append(_assemble_reduced(label[i], pick[0](i), pick[1](i), redundancy, resolved[i], a, model,
+                                         summaries[i], motion[i]))
+    return results
+
+
+def _same_structure(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,
+                    opts0: Options) -> None:
+    """A ParameterError if design i (0-based) cannot share design 1's compiled call."""
+    why = ""
+    if other != structure:
+        fields = [f.name for f in dataclasses.fields(Structure) if getattr(other, f.name) != getattr(structure, f.name)]
+        why = f"its model structure differs ({', '.join(fields)})"
+    elif task.grid != task0.grid:
+        why = f"its grid has {task.grid} points, design 1's {task0.grid}"
+    else:
+        for key in ("counted", "singular_tol", "residual_tol"):
+            if getattr(opts, key) != getattr(opts0, key):
+                why = f"its options.{key} is {getattr(opts, key)!r}, design 1's {getattr(opts0, key)!r}"
+                break
+    if why:
+        raise ParameterError(f"evaluate_many: design {i + 1} cannot be evaluated with design 1: {why}; evaluate "
+                             "designs of different structure in separate calls")

@@ -1,0 +1,2 @@
+"""Stage 7, plots: the figures of one evaluated case (`figures`); matplotlib is imported only when a figure is drawn.
+"""
