@@ -1,0 +1,160 @@
+"""The layout shows the architecture: each module of `dlcc_sym` and `optim` belongs to a stage, imports only from its
+own stage or earlier ones, and no modules import each other in a circle (imports inside functions count too; imports
+under ``if TYPE_CHECKING:`` do not, they never run)."""
+
+from __future__ import annotations
+
+import ast
+import re
+from functools import cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+STAGES = (
+    ("errors",),
+    ("model", "spatial"),  # what the robot is and how it may move (spatial: the spatial arm's model)
+    ("limits",),  # every limit as an object, from the model's per-point quantities
+    ("chain",),  # Structure/Model: the model and the limits as named CasADi Functions
+    ("compiled",),  # the chain generated to C, built, cached, called
+    ("pipeline",),  # resolve the motion, reduce the capacity
+    ("reference",),  # independent implementations the tests and the benchmark check against
+    ("io",),  # configs, expressions, presets, reports
+    ("plots",),
+    ("optim",),  # the optimiser, a layer above dlcc_sym's stages
+    ("study",),  # design studies (a sweep may run the optimiser)
+    ("api",),  # dlcc_sym/__init__.py, the public API
+    ("cli",),  # the top floor
+)
+RANK = {name: i for i, names in enumerate(STAGES) for name in names}
+KNOWN_LATE = {("dlcc_sym.compiled.export", "dlcc_sym.pipeline.trajectory")}
+"""To be removed: the task (path_duration) moves out of the pipeline stage."""
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def modules() -> dict[str, Path]:
+    files = [*(ROOT / "dlcc_sym").rglob("*.py"), *(ROOT / "optim").rglob("*.py")]
+    return {module_name(p): p for p in files}
+
+
+def stage(module: str) -> str:
+    parts = module.split(".")
+    if parts[0] == "optim":
+        return "optim"
+    if module == "dlcc_sym":
+        return "api"
+    name = parts[1]
+    if name not in RANK:
+        raise AssertionError(f"{module}: not in a stage; add dlcc_sym/{name} to STAGES in tests/test_layout.py")
+    return name
+
+
+def _type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def imported(module: str, path: Path, known: dict[str, Path]) -> set[str]:
+    """The modules of dlcc_sym and optim that `module` imports."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    out: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _type_checking(node):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.split(".")[0] in ("dlcc_sym", "optim"))
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                source = ".".join(base + ([node.module] if node.module else []))
+            else:
+                source = node.module or ""
+            if source.split(".")[0] in ("dlcc_sym", "optim"):
+                for a in node.names:  # `from pkg import submodule` imports the submodule
+                    out.add(f"{source}.{a.name}" if f"{source}.{a.name}" in known else source)
+        for field in ("body", "orelse", "handlers", "finalbody", "cases"):  # statements only: imports are statements
+            for child in getattr(node, field, ()):
+                visit(child)
+
+    visit(ast.parse(path.read_text()))
+    out.discard(module)
+    return out
+
+
+@cache
+def graph() -> dict[str, set[str]]:
+    known = modules()
+    return {name: imported(name, path, known) & set(known) for name, path in known.items()}
+
+
+def test_every_module_imports_only_its_own_stage_or_earlier():
+    wrong = []
+    for module, targets in graph().items():
+        for target in targets:
+            if RANK[stage(target)] > RANK[stage(module)] and (module, target) not in KNOWN_LATE:
+                wrong.append(f"{module} ({stage(module)}) imports {target} ({stage(target)})")
+    assert not wrong, "imports from a later stage:\n" + "\n".join(sorted(wrong))
+
+
+def find_circle(edges: dict[str, set[str]]) -> list[str] | None:
+    """A circle of imports (its modules, the first repeated at the end), or None."""
+    state: dict[str, int] = {}  # 1 on the path, 2 done
+    path: list[str] = []
+
+    def walk(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(edges.get(node, ())):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state and (circle := walk(nxt)):
+                return circle
+        path.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(edges):
+        if node not in state and (circle := walk(node)):
+            return circle
+    return None
+
+
+def test_no_import_circle():
+    circle = find_circle(graph())
+    assert circle is None, "import circle: " + " -> ".join(circle or ())
+
+
+def test_the_checker_sees_a_late_import_and_a_circle(tmp_path):
+    """The checks above can fail: a model module importing the pipeline inside a function is seen, and so is a
+    circle of three modules."""
+    path = tmp_path / "kinematics.py"
+    path.write_text("def f():\n    from ..pipeline.evaluate import evaluate\n")
+    known = {"dlcc_sym.pipeline.evaluate": path}
+    assert imported("dlcc_sym.model.kinematics", path, known) == {"dlcc_sym.pipeline.evaluate"}
+    assert RANK[stage("dlcc_sym.pipeline.evaluate")] > RANK[stage("dlcc_sym.model.kinematics")]
+    assert find_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_circle({"a": {"b"}, "b": {"c"}, "d": {"a", "c"}}) is None
+
+
+def test_readme_layout_names_every_module():
+    """README's Layout section lists each sub-package and module (the docs match the tree)."""
+    text = (ROOT / "README.md").read_text()
+    layout = text[text.index("## Layout"):]
+    layout = layout[: layout.index("\n## ")] if "\n## " in layout else layout
+    missing = []
+    for name, path in modules().items():
+        leaf = path.parent.name if path.name == "__init__.py" else path.stem
+        if leaf in ("__main__", "dlcc_sym"):
+            continue
+        word = rf"\b{leaf}/" if path.name == "__init__.py" else rf"\b{leaf}\b"
+        if not re.search(word, layout):
+            missing.append(name)
+    assert not missing, "README's Layout section does not name: " + ", ".join(sorted(missing)) + " (add them)"
