@@ -11,7 +11,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dlcc_sym.spatial import RootMotion, UrdfArm, forward, rnea
+from dlcc_sym.spatial.rnea import RootMotion, forward, rnea
+from dlcc_sym.spatial.urdf import UrdfArm
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pin_models import GRAVITY, arm_functions, arm_q, free_flyer_state, planar_state, random_urdf, reduced_model, rz
 
-from dlcc_sym.spatial import load_arm, vendored
+from dlcc_sym.spatial.urdf import load_arm, vendored
 
 pin = pytest.importorskip("pinocchio")
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dlcc_sym.errors import ConfigError, ParameterError
-from dlcc_sym.spatial import ArmInertia, UrdfError, load_arm, vendored
+from dlcc_sym.spatial.urdf import ArmInertia, UrdfError, load_arm, vendored
 
 INERTIAL = '<inertial><mass value="{m}"/><inertia ixx="{ixx}" ixy="{ixy}" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/>' \
            '</inertial>'

@@ -8,8 +8,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from dlcc_sym.spatial import load_arm
-from dlcc_sym.spatial.urdf import VENDORED
+from dlcc_sym.spatial.urdf import VENDORED, load_arm
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "vendor_urdf.py"
 
