@@ -5,9 +5,9 @@ from .errors import ConfigError, DlccError, ParameterError, TaskError
 from .model.redundancy import BasePosition, Constraint, Custom, ElbowAndToolAngle, JointAngles, Redundancy, ToolAngle
 from .model.robot import Base, Link, Motor, Robot
 from .model.support import Support
+from .model.task import Task
 from .pipeline.capacity import Capacity, Limiting
 from .pipeline.evaluate import Balance, Case, Motion, Options, Result, Torques, evaluate, evaluate_many, get_model
-from .pipeline.trajectory import Task
 
 __all__ = [
     "Balance", "Base", "BasePosition", "Capacity", "Case", "ConfigError", "Constraint", "Custom", "DlccError",

@@ -12,8 +12,8 @@ import math
 from dlcc_sym.model.correction import PathCorrection, refit
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
+from dlcc_sym.model.task import Task
 from dlcc_sym.pipeline.evaluate import Options
-from dlcc_sym.pipeline.trajectory import Task
 from optim.nlp import OptimResult, OptimSettings, optimize
 
 
@@ -49,7 +49,7 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
 
     from dlcc_sym.limits.limits import constraint_rows
     from dlcc_sym.pipeline.evaluate import get_model, limit_values, structure_of
-    from dlcc_sym.pipeline.trajectory import start_configuration
+    from dlcc_sym.pipeline.start_pose import start_configuration
 
     options = options.resolved(robot)
     model = get_model(structure_of(robot, task, redundancy))

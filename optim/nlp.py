@@ -22,8 +22,9 @@ from dlcc_sym.limits.limits import constraint_rows
 from dlcc_sym.model.correction import PathCorrection
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
+from dlcc_sym.model.task import Task
 from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, limit_values, structure_of
-from dlcc_sym.pipeline.trajectory import Task, start_configuration
+from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
 
 

@@ -242,7 +242,7 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     """The straight line against the best family member (the table's "optimised"), and the free-base bound if
     computed: base paths with arm snapshots, and the allowable load along the trajectory, all three on the best
     member's optimiser grid (the straight line is evaluated there too)."""
-    from dlcc_sym.plots.figures import _figure, positions
+    from dlcc_sym.plots.figures import _figure
 
     best = s.best
     curves = [(best.fixed, "--", "#7f7f7f", "straight line"),
@@ -253,13 +253,13 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     fig = _figure(12, 5)
     ax1, ax2 = fig.subplots(1, 2)
     for res, style, _, label in curves[:2]:
-        pos = positions(res)
-        ax1.plot(pos["mount"][:, 0], pos["mount"][:, 1], style, color="#1f77b4", label=f"F, {label}")
-        ax1.plot(pos["centre"][:, 0], pos["centre"][:, 1], style, color="#8c564b", label=f"G, {label}")
+        pos = res.positions
+        ax1.plot(pos.mount[:, 0], pos.mount[:, 1], style, color="#1f77b4", label=f"F, {label}")
+        ax1.plot(pos.centre[:, 0], pos.centre[:, 1], style, color="#8c564b", label=f"G, {label}")
         for k in np.linspace(0, len(res.motion.t) - 1, 5).astype(int):
-            j = pos["joints"][k]
+            j = pos.joints[k]
             ax1.plot(j[:, 0], j[:, 1], style, color="#7f7f7f", lw=1.5, alpha=0.8)
-    ax1.plot(pos["joints"][:, -1, 0], pos["joints"][:, -1, 1], "k-", lw=2, label="end effector")
+    ax1.plot(pos.joints[:, -1, 0], pos.joints[:, -1, 1], "k-", lw=2, label="end effector")
     for res, style, color, label in curves:
         # above the cut (or unbounded) the curve is drawn just past the top edge, so it visibly leaves the axis
         ax2.plot(res.motion.t, np.minimum(res.capacity.allowable_min, 1.05 * cut), style, color=color,

@@ -10,8 +10,8 @@ import numpy as np
 
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
+from dlcc_sym.model.task import Task
 from dlcc_sym.pipeline.evaluate import Options
-from dlcc_sym.pipeline.trajectory import Task
 from optim.nlp import OptimSettings, evaluate_with, optimiser_task
 
 

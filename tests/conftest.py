@@ -1,15 +1,35 @@
-"""Shared test problems: the paper robot and cases, random robots of n links."""
+"""Shared test problems (the paper robot and cases, random robots of n links) and helpers (`dlcc`, `write`)."""
 
 from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dlcc_sym import Base, BasePosition, ElbowAndToolAngle, JointAngles, Link, Motor, Redundancy, Robot, Task
 from dlcc_sym.io.presets import paper_cases, paper_robot
+
+
+def dlcc(*argv: object, capsys) -> tuple[int, str, str]:
+    """Run the CLI in-process, as the `dlcc` entry point does: (exit code, stdout, stderr)."""
+    from dlcc_sym import cli
+
+    try:
+        rc = cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse: --help, usage errors
+        rc = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
+    """`text` written to tmp_path/name."""
+    path = tmp_path / name
+    path.write_text(text)
+    return path
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -27,7 +27,7 @@ STAGES = (
     ("cli",),  # the top floor
 )
 RANK = {name: i for i, names in enumerate(STAGES) for name in names}
-KNOWN_LATE = {("dlcc_sym.compiled.export", "dlcc_sym.pipeline.trajectory")}
+KNOWN_LATE: set[tuple[str, str]] = set()
 """To be removed: the task (path_duration) moves out of the pipeline stage."""
 
 
@@ -158,3 +158,17 @@ def test_readme_layout_names_every_module():
         if not re.search(word, layout):
             missing.append(name)
     assert not missing, "README's Layout section does not name: " + ", ".join(sorted(missing)) + " (add them)"
+
+
+def test_tests_mirror_the_package():
+    """Each test file sits in tests/<sub-package>/ (a sub-package of dlcc_sym, or optim); only the checks of the
+    whole (this file, the regression pin) sit at the top."""
+    packages = {p.parent.name for p in (ROOT / "dlcc_sym").glob("*/__init__.py")} | {"optim"}
+    misplaced = []
+    for path in (ROOT / "tests").rglob("test_*.py"):
+        folder = path.parent.relative_to(ROOT / "tests").as_posix()
+        if folder == "." and path.name in ("test_layout.py", "test_regression.py"):
+            continue
+        if folder not in packages:
+            misplaced.append(path.relative_to(ROOT).as_posix())
+    assert not misplaced, "tests outside tests/<sub-package>/: " + ", ".join(sorted(misplaced))

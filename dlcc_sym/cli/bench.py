@@ -85,7 +85,7 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7)
     from ..compiled import kernels as kernels_module
     from ..io.presets import paper_cases
     from ..pipeline.evaluate import get_model, structure_of
-    from ..pipeline.trajectory import start_configuration
+    from ..pipeline.start_pose import start_configuration
     from ..reference import numpy_pipeline
 
     cpu = _pin_one_cpu()

@@ -27,7 +27,7 @@ def _codegen(args: argparse.Namespace) -> int:
     from ..compiled.runtime import kernels_for
     from ..io.presets import paper_cases
     from ..pipeline.evaluate import get_model, structure_of
-    from ..pipeline.trajectory import start_configuration
+    from ..pipeline.start_pose import start_configuration
 
     if args.config and args.case is not None:
         raise ParameterError(f"--case: chooses a paper case, but the config {args.config} gives the case; drop "

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CodegenError
-from ..pipeline.trajectory import path_duration
+from ..model.task import path_duration
 from .csource import HEADER, _c_array, sources
 from .kernels import Kernels
 

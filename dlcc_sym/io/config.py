@@ -29,6 +29,7 @@ from ..model.kinematics import Geometry
 from ..model.redundancy import FAMILIES, BasePosition, Constraint, Custom, JointAngles, Redundancy
 from ..model.robot import L0_ZERO, Base, Link, Motor, Robot
 from ..model.support import Support
+from ..model.task import Task
 from ..model.timelaw import TIME_LAWS
 from ..pipeline.evaluate import (
     COUNTED_PARTS,
@@ -41,7 +42,7 @@ from ..pipeline.evaluate import (
     singular_start,
     structure_of,
 )
-from ..pipeline.trajectory import Task, gauss_newton, kinematics_at, seed_configuration, start_pose
+from ..pipeline.start_pose import gauss_newton, kinematics_at, seed_configuration, start_pose
 from . import expression
 
 DATA_DIR = Path(__file__).with_name("data")

@@ -138,8 +138,8 @@ def write_paper_report(path: Path, results: list[Result], tipover: list[Result] 
         "   the time law enter every torque, and the paper gives none of them. The table below shows how far the",
         "   answer moves when one assumption changes. We do not fit them to the paper's numbers.",
         "2. **The sign misprint in eqs 27–28.** As printed, H16 and H25 (the omega1² terms) carry a minus sign;",
-        "   Newton–Euler and an independent Lagrangian derivation both give plus (tests/test_dynamics.py checks our",
-        "   Newton–Euler against both the Lagrangian and the corrected eqs 27–28 to 1e-10, and that the printed",
+        "   Newton–Euler and an independent Lagrangian derivation both give plus (tests/model/test_dynamics.py checks",
+        "   our Newton–Euler against both the Lagrangian and the corrected eqs 27–28 to 1e-10, and that the printed",
         "   version does not match). If the authors computed with the printed sign, their torques differ from ours.",
     ]
     if c1:

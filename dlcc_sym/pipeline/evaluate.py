@@ -1,6 +1,6 @@
 """The pipeline: Robot + Task + Redundancy -> Motion -> Torques -> Capacity, in one call of one CasADi Function.
 
-The stages are separate symbolic pieces (`trajectory`, `model`, `dynamics`, `capacity`) composed into a single
+The stages are separate symbolic pieces (`start_pose`, `model`, `dynamics`, `capacity`) composed into a single
 mapped Function per grid size, so a whole trajectory costs one call (and one compiled C function later).
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -22,9 +22,10 @@ from ..limits.limits import motor_lines
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.support import Edge
+from ..model.task import Task
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
-from .trajectory import Task, start_pose
+from .start_pose import start_pose
 
 COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
 """What can limit the load: the arm motors, the wheel motors, the ZMP in the support polygon, the wheels' friction."""
@@ -190,6 +191,21 @@ class Case:
 
 
 @dataclass(frozen=True)
+class Positions:
+    """Where the mechanism is at each grid point, for the figures (`Result.positions`).
+
+    joints : (m, n+1, 2) F, P_2..P_n, tip. mount : (m, 2) F. centre : (m, 2) G. theta0 : (m,) the base heading.
+    commanded_tip : (m, 2) the end-effector position the task commands at each grid time. All in m and rad.
+    """
+
+    joints: np.ndarray
+    mount: np.ndarray
+    centre: np.ndarray
+    theta0: np.ndarray
+    commanded_tip: np.ndarray
+
+
+@dataclass(frozen=True)
 class Result:
     name: str
     robot: Robot
@@ -204,6 +220,27 @@ class Result:
     @property
     def m_load(self) -> float:
         return self.capacity.m_load
+
+    @cached_property
+    def positions(self) -> Positions:
+        """The mechanism's positions on the grid, computed on first read: the model's `kinematics` and
+        `reference` Functions, each mapped over the grid in one call."""
+        return positions_of(self)
+
+
+def positions_of(result: Result) -> Positions:
+    """`Result.positions`, computed."""
+    model = get_model(structure_of(result.robot, result.task, result.redundancy))
+    q, t, task = result.motion.q, result.motion.t, result.task
+    m, n = q.shape[0], result.robot.n
+    kin = model.kinematics.map(m)(q=q.T, p=result.robot.parameter_vector())
+    given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
+    if task.correction is not None:
+        given["coefficients"] = np.array(task.coefficients)
+    x = model.reference.map(t.size)(t=t[None, :], **given)["x"]
+    return Positions(joints=np.asarray(kin["joints"], dtype=float).reshape(2, m, n + 1).transpose(1, 2, 0),
+                     mount=np.asarray(kin["mount"], dtype=float).T, centre=np.asarray(kin["centre"], dtype=float).T,
+                     theta0=q[:, 2].copy(), commanded_tip=np.asarray(x, dtype=float)[:2].T)
 
 
 DEPENDENT_RATIO = 1e-12

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..pipeline.capacity import NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, REASONS
-from ..pipeline.evaluate import Result, get_model, structure_of
+from ..pipeline.evaluate import Positions, Result
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -229,25 +229,6 @@ def _joint_label(name: str) -> str:
     return name.replace("joint", "joint ").replace("wheel_", "wheel ")
 
 
-def positions(result: Result) -> dict[str, np.ndarray]:
-    """Mechanism positions on the grid from the model's kinematics, mapped over the grid in one call.
-
-    Returns joints (m, n+1, 2) = F, P_2..P_n, tip; mount (m, 2) = F; centre (m, 2) = G; theta0 (m,).
-    """
-    model = get_model(structure_of(result.robot, result.task, result.redundancy))
-    q = result.motion.q
-    m = q.shape[0]
-    out = model.kinematics.map(m)(q.T, result.robot.parameter_vector())
-    n = result.robot.n
-    joints = np.asarray(out[4], dtype=float).reshape(2, m, n + 1).transpose(1, 2, 0)
-    return {
-        "joints": joints,
-        "mount": np.asarray(out[2], dtype=float).T,
-        "centre": np.asarray(out[3], dtype=float).T,
-        "theta0": q[:, 2].copy(),
-    }
-
-
 # ---------------------------------------------------------------------------------------------------- 1. motion
 def _base_outline(result: Result) -> dict[str, np.ndarray]:
     """The base drawn in its own frame (x forward from G along the heading, y to the left), metres."""
@@ -299,15 +280,7 @@ def _draw_robot(ax: Axes, outline: dict[str, np.ndarray], joints: np.ndarray, ce
     ax.plot(joints[-1, 0], joints[-1, 1], "s", ms=3.5, color=color, alpha=alpha, zorder=zorder + 0.4)
 
 
-def _commanded_tip(result: Result) -> np.ndarray:
-    """(m, 2) the commanded end-effector position at each grid time (the model's task reference)."""
-    model = get_model(structure_of(result.robot, result.task, result.redundancy))
-    t = result.motion.t
-    x = model.reference.map(t.size)(t[None, :], result.task.waypoint_matrix(), np.array(result.task.durations))[0]
-    return np.asarray(x, dtype=float)[:2].T
-
-
-def _snapshot_indices(pos: dict[str, np.ndarray], drawable: np.ndarray, limit_k: int | None) -> list[int]:
+def _snapshot_indices(pos: Positions, drawable: np.ndarray, limit_k: int | None) -> list[int]:
     """About SNAPSHOTS grid points spread evenly along the path travelled (tip and F), first and last included.
 
     Spacing by distance rather than time keeps snapshots apart where a smooth time law starts and ends slowly.
@@ -316,8 +289,8 @@ def _snapshot_indices(pos: dict[str, np.ndarray], drawable: np.ndarray, limit_k:
     good = np.flatnonzero(drawable)
     if good.size == 0:
         return []
-    tip = pos["joints"][good, -1, :]
-    mount = pos["mount"][good]
+    tip = pos.joints[good, -1, :]
+    mount = pos.mount[good]
     step = np.linalg.norm(np.diff(tip, axis=0), axis=1) + np.linalg.norm(np.diff(mount, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     if s[-1] <= 0:
@@ -338,12 +311,12 @@ def motion_figure(result: Result) -> Figure:
     """Snapshots of the robot with the end-effector path and the path of F (paper Figs 3/6)."""
     import matplotlib as mpl
 
-    pos = positions(result)
+    pos = result.positions
     mot = result.motion
     t = mot.t
     m = t.size
-    tip = pos["joints"][:, -1, :]
-    finite = np.all(np.isfinite(pos["joints"].reshape(m, -1)), axis=1) & np.isfinite(pos["theta0"])
+    tip = pos.joints[:, -1, :]
+    finite = np.all(np.isfinite(pos.joints.reshape(m, -1)), axis=1) & np.isfinite(pos.theta0)
     drawable = finite & ~np.isin(mot.code, (NOT_FOLLOWED, NONFINITE))
     bad = _bad_points(result)
     outline = _base_outline(result)
@@ -356,16 +329,16 @@ def motion_figure(result: Result) -> Figure:
     lim = result.capacity.limiting
     show_limit = lim is not None and math.isfinite(result.capacity.m_load) and bool(drawable[lim.row])
     for k in _snapshot_indices(pos, drawable, lim.row if show_limit and lim is not None else None):
-        _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], cmap(norm(t[k]) * 0.9),
+        _draw_robot(ax, outline, pos.joints[k], pos.centre[k], pos.theta0[k], cmap(norm(t[k]) * 0.9),
                     alpha=0.85, zorder=2)
-        ax.annotate(f"t = {t[k]:.3g} s", pos["joints"][k, -1], xytext=(5, -12), textcoords="offset points",
+        ax.annotate(f"t = {t[k]:.3g} s", pos.joints[k, -1], xytext=(5, -12), textcoords="offset points",
                     fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
 
     # the desired straight task path through the waypoints, then the realised paths
     wp = np.asarray(result.task.waypoints, dtype=float)
     ax.plot(wp[:, 0], wp[:, 1], color="0.55", lw=1.0, ls=(0, (4, 3)), zorder=3, label="commanded end-effector path")
-    f = np.where(drawable[:, None], pos["mount"], np.nan)
-    g = np.where(drawable[:, None], pos["centre"], np.nan)
+    f = np.where(drawable[:, None], pos.mount, np.nan)
+    g = np.where(drawable[:, None], pos.centre, np.nan)
     e = np.where(drawable[:, None], tip, np.nan)
     ax.plot(g[:, 0], g[:, 1], color="#8c564b", lw=1.0, ls="-.", zorder=4, label="path of G (axle centre)")
     ax.plot(f[:, 0], f[:, 1], color="#1f77b4", lw=1.6, marker=".", ms=4, zorder=4, label="path of F (arm mount)")
@@ -386,14 +359,14 @@ def motion_figure(result: Result) -> Figure:
                 label=f"unrealizable points ({int(bad.sum())} of {m})")
         lost = bad & ~drawable  # the motion left the task there: mark the commanded positions instead
         if lost.any():
-            ref = _commanded_tip(result)[lost]
+            ref = pos.commanded_tip[lost]
             ax.plot(ref[:, 0], ref[:, 1], "o", mfc="none", mec=UNREALIZABLE_COLOR, ms=6, mew=1.2, zorder=6,
                     label=f"task not followed ({int(lost.sum())} points, at the commanded position)")
 
     if show_limit and lim is not None:
         k = lim.row
         what = "limiting point" if result.capacity.realizable else "first unrealizable point"
-        _draw_robot(ax, outline, pos["joints"][k], pos["centre"][k], pos["theta0"][k], LIMIT_COLOR, lw=1.2,
+        _draw_robot(ax, outline, pos.joints[k], pos.centre[k], pos.theta0[k], LIMIT_COLOR, lw=1.2,
                     alpha=0.9, zorder=5, fill=0.03)
         ax.plot(*lim.ee_xy, "*", ms=16, color=LIMIT_COLOR, mec="black", mew=0.6, zorder=7,
                 label=f"{what} ({_joint_label(lim.joint_name)}, k = {k + 1})")

@@ -19,7 +19,7 @@ from typing import Any
 
 from ..errors import StudyError
 from ..io.config import MAX_MAGNITUDE
-from ..pipeline.trajectory import MAX_DURATION, MIN_DURATION
+from ..model.task import MAX_DURATION, MIN_DURATION
 from . import keys
 from .designs import Design
 from .run import Row, evaluate_design

@@ -9,23 +9,23 @@ import pytest
 
 from dlcc_sym import Link, Redundancy, evaluate, get_model
 from dlcc_sym.model.redundancy import BasePosition, JointAngles
-from dlcc_sym.pipeline import trajectory as trajectory_module
+from dlcc_sym.pipeline import start_pose as start_pose_module
 from dlcc_sym.pipeline.evaluate import structure_of
-from dlcc_sym.pipeline.trajectory import clear_start_cache, start_configuration, start_pose
+from dlcc_sym.pipeline.start_pose import clear_start_cache, start_configuration, start_pose
 
 
 @pytest.fixture
 def solves(monkeypatch):
     """Counts the real start-configuration solves behind `start_pose`."""
     calls = []
-    real = trajectory_module.start_configuration
+    real = start_pose_module.start_configuration
 
     def counted(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
 
     clear_start_cache()
-    monkeypatch.setattr(trajectory_module, "start_configuration", counted)
+    monkeypatch.setattr(start_pose_module, "start_configuration", counted)
     yield calls
     clear_start_cache()
 
@@ -113,7 +113,7 @@ def _footprint():
 
     from dlcc_sym.io import config
 
-    return config.load(Path(__file__).resolve().parents[1] / "examples" / "footprint.toml")
+    return config.load(Path(__file__).resolve().parents[2] / "examples" / "footprint.toml")
 
 
 def _synthetic(fn, m, rng, *, codes, counted):
@@ -268,7 +268,7 @@ def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
     if which in cases:
         c = cases[which]
     else:
-        c = config.load(Path(__file__).resolve().parents[1] / "examples" / f"{which}.toml")
+        c = config.load(Path(__file__).resolve().parents[2] / "examples" / f"{which}.toml")
     if which == "multi_waypoint":  # t_k = k * 0.05 s: grid points on the interior waypoints 1.5 s and 3 s
         c = dataclasses.replace(c, task=dataclasses.replace(c.task, grid=80))
     fast = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
@@ -350,23 +350,3 @@ def test_evaluate_many_refuses_designs_of_different_structure(cases):
 
 
 # ---------------------------------------------------------------- the Pinocchio reference of `dlcc bench`
-@pytest.mark.parametrize("which", ["case1", "case2"])
-def test_pinocchio_model_gives_our_torques_and_load(cases, which):
-    """The benchmark's Pinocchio loop (pin.rnea on a planar root joint plus revolute-z arm joints) computes the
-    same joint and wheel torques, with and without the load, and the same m_load on the paper's cases: an
-    independent inverse dynamics of the same robot."""
-    pytest.importorskip("pinocchio")
-    from dlcc_sym.reference import pinocchio_ref
-
-    c = cases[which]
-    r = evaluate(c.robot, c.task, c.redundancy, c.options)
-    ml = c.options.trial_load
-    models = (pinocchio_ref.build_model(c.robot, c.robot.ee_mass),
-              pinocchio_ref.build_model(c.robot, c.robot.ee_mass + ml))
-    tau_nl, tau_l = pinocchio_ref.joint_torques(c.robot, models, r.motion.q, r.motion.qdot, r.motion.qddot)
-    scale = np.max(np.abs(r.torques.tau_nl))
-    assert np.max(np.abs(tau_nl - r.torques.tau_nl)) < 1e-12 * scale
-    assert np.max(np.abs(tau_l / ml - r.torques.tau_l)) < 1e-12 * np.max(np.abs(r.torques.tau_l))
-    m_load = pinocchio_ref.loop(c.robot, models, r.motion.q, r.motion.qdot, r.motion.qddot, r.torques.speeds,
-                                r.capacity.counted, ml)
-    assert m_load == pytest.approx(r.m_load, rel=1e-12)

@@ -9,7 +9,7 @@ from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import evaluate, get_model
 from dlcc_sym.pipeline.evaluate import structure_of
-from dlcc_sym.pipeline.trajectory import start_configuration
+from dlcc_sym.pipeline.start_pose import start_configuration
 
 
 def _model(case):
@@ -344,7 +344,7 @@ def test_multi_waypoint_resolution_bound(law, grid, bound):
 
     from dlcc_sym.io.config import load
 
-    c = load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
+    c = load(Path(__file__).resolve().parents[2] / "examples" / "multi_waypoint.toml")
     task = dataclasses.replace(c.task, time_law=law, grid=grid)
     model = _model_for(c.robot, task, c.redundancy)
     res = evaluate(c.robot, task, c.redundancy)

@@ -9,14 +9,15 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import dlcc, write
 
-from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task, cli
+from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task
 from dlcc_sym.io import config
 from dlcc_sym.io.expression import parse
 from dlcc_sym.io.presets import paper_cases, paper_robot
 from dlcc_sym.pipeline.evaluate import evaluate, get_model, structure_of
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 CASE1 = (EXAMPLES / "paper_case1.toml").read_text()
 CASE2 = (EXAMPLES / "paper_case2.toml").read_text()
@@ -27,22 +28,6 @@ def readme_values() -> dict[str, float]:
 
     rows = re.findall(r"^\| `(\w+)\.toml` \|[^|]*\| ([0-9.]+) \|", (EXAMPLES / "README.md").read_text(), re.M)
     return {stem: float(value) for stem, value in rows}
-
-
-def dlcc(*argv: str, capsys) -> tuple[int, str, str]:
-    """Run the CLI in-process: (exit code, stdout, stderr)."""
-    try:
-        rc = cli.main(list(argv))
-    except SystemExit as exc:  # argparse errors
-        rc = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
 
 
 # ---------------------------------------------------------------- the examples and the paper files

@@ -14,7 +14,7 @@ import pytest
 
 matplotlib.use("Agg")
 
-from dlcc_sym import evaluate  # noqa: E402
+from dlcc_sym import BasePosition, Options, Redundancy, Support, Task, evaluate  # noqa: E402
 from dlcc_sym.io.presets import paper_cases  # noqa: E402
 from dlcc_sym.plots.figures import case_figures  # noqa: E402
 
@@ -51,7 +51,7 @@ def _ten_link_result():
     """A random 10-link arm (12 motors) on a short 6-point path, evaluated on CasADi's VM (no 15 s compile)."""
     from conftest import random_robot
 
-    from dlcc_sym import BasePosition, JointAngles, Redundancy, Task
+    from dlcc_sym import JointAngles
     from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
     n = 10
@@ -131,7 +131,7 @@ def test_titles_list_the_arm_motors_in_joint_order(monkeypatch):
     from dlcc_sym.plots.figures import torques_figure
 
     monkeypatch.setenv("DLCC_BACKEND", "vm")
-    case = config.load(Path(__file__).parents[1] / "examples" / "three_link.toml")
+    case = config.load(Path(__file__).parents[2] / "examples" / "three_link.toml")
     res = evaluate(case.robot, dataclasses.replace(case.task, grid=6), case.redundancy, case.options)
     title = torques_figure(res)._suptitle.get_text().replace("\n", " ")
     listed = {}
@@ -141,3 +141,28 @@ def test_titles_list_the_arm_motors_in_joint_order(monkeypatch):
     motors = case.robot.arm_motors
     assert listed == {j: (m.stall_torque, m.no_load_speed) for j, m in enumerate(motors, start=1)}
     assert motors[0].stall_torque == 80.0
+
+
+def test_figures_show_the_support_the_zmp_and_each_limit(cases):
+    """The motion figure draws the ZMP at m_load and the support polygon; the allowable-load figure has one curve per
+    support limit, equal to that limit's allowable load (read back from the artists)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from dlcc_sym.plots.figures import allowable_load_figure, motion_figure
+
+    c = cases["case1"]
+    footprint = ((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2))
+    robot = dataclasses.replace(c.robot, support=Support(footprint, h_base=0.25, h_arm=0.6, mu=0.8))
+    res = evaluate(robot, c.task, c.redundancy, Options(counted="arm+tipover"))
+    fig = motion_figure(res)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    zmp = next(ln for label, ln in lines.items() if label.startswith("ZMP with m_load"))
+    np.testing.assert_allclose(np.column_stack(zmp.get_data()), res.balance.zmp(res.m_load))
+    polygons = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":" and len(ln.get_xdata()) == 5]
+    assert polygons  # a closed quadrilateral per snapshot
+    fig = allowable_load_figure(res)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    tip = lines["tip-over (min over the support edges)"]
+    np.testing.assert_allclose(tip.get_ydata(), res.capacity.allowable_of("tipover"))
+    assert "traction (min over the drive wheels) (not counted)" in lines

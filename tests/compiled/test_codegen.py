@@ -19,7 +19,7 @@ from dlcc_sym.compiled.backend import trajectory_function
 from dlcc_sym.compiled.kernels import Kernels, block_solve
 from dlcc_sym.errors import CodegenError
 from dlcc_sym.pipeline.evaluate import assemble, evaluate, get_model, structure_of
-from dlcc_sym.pipeline.trajectory import start_configuration
+from dlcc_sym.pipeline.start_pose import start_configuration
 from dlcc_sym.reference import numpy_pipeline
 
 HAVE_CC = build.find_compiler() is not None
@@ -321,16 +321,6 @@ def test_block_solve_matches_dense_solve(cases):
             assert np.allclose(np.asarray(x1), np.asarray(x2), rtol=1e-12, atol=1e-12)
 
 
-def test_numpy_pipeline_rejects_custom_constraints(cases):
-    from dlcc_sym import Custom
-
-    c = cases["case1"]
-    red = Redundancy(Custom(lambda g: g.centre, ("x_g", "y_g")))
-    structure = Structure(2, red)
-    with pytest.raises(Exception, match="built-in redundancy"):
-        numpy_pipeline.Kinematics(structure, c.robot.parameter_vector())
-
-
 @pytest.mark.parametrize("name", ["case1", "case2"])
 def test_kernel_loop_reproduces_model_trajectory_bit_for_bit(cases, name):
     """With CasADi's dense solve the fused kernels and driver loop give Model.trajectory's bits: only the block
@@ -380,7 +370,7 @@ def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
 
     from dlcc_sym.io import config
 
-    path = Path(__file__).resolve().parents[1] / "examples" / "three_link.toml"
+    path = Path(__file__).resolve().parents[2] / "examples" / "three_link.toml"
     assert cli_main(["codegen", str(path), "--out", str(tmp_path / "c")]) == 0
     subprocess.run(["make", "-s", "-C", str(tmp_path / "c")], check=True, capture_output=True)
     out = subprocess.run([str(tmp_path / "c" / "example")], check=True, capture_output=True, text=True).stdout
@@ -401,7 +391,7 @@ def test_jumps_agree(law, grid):
 
     from dlcc_sym.io import config
 
-    c = config.load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
+    c = config.load(Path(__file__).resolve().parents[2] / "examples" / "multi_waypoint.toml")
     task = dataclasses.replace(c.task, time_law=law, grid=grid)
     structure, args = inputs(c.robot, task, c.redundancy)
     out_c = runtime.compiled(structure)(**args)
@@ -427,7 +417,7 @@ def test_support_limits_agree_compiled_vm_and_model():
     from dlcc_sym.model.support import Support
     from dlcc_sym.pipeline.evaluate import Options, trajectory_inputs
 
-    c = config.load(Path(__file__).resolve().parents[1] / "examples" / "multi_waypoint.toml")
+    c = config.load(Path(__file__).resolve().parents[2] / "examples" / "multi_waypoint.toml")
     sup = Support(((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2)), h_base=0.25, h_arm=0.6, margin=0.01, mu=0.7)
     robot = dataclasses.replace(c.robot, support=sup)
     task = dataclasses.replace(c.task, time_law="trapezoid", grid=72)

@@ -19,7 +19,7 @@ from dlcc_sym.io import config
 from dlcc_sym.model.robot import Link, Motor
 from dlcc_sym.study import designs, keys, run, search
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 GRID = 20
 
 
@@ -280,7 +280,7 @@ def test_a_killed_sweep_resumes_where_it_stopped(case1_file, tmp_path, monkeypat
     out, n = tmp_path / "killed", 160
     argv = ["sweep", str(case1_file), "--vary", f"trajectory.duration=1:3:{n}", "--jobs", "1", "--out", str(out),
             "--no-plots", "--quiet"]
-    proc = subprocess.Popen([sys.executable, "-m", "dlcc_sym.cli", *argv], cwd=Path(__file__).resolve().parents[1],
+    proc = subprocess.Popen([sys.executable, "-m", "dlcc_sym.cli", *argv], cwd=Path(__file__).resolve().parents[2],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     csv_path = out / run.RESULTS
     deadline = time.monotonic() + 60

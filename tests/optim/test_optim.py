@@ -17,7 +17,7 @@ from dlcc_sym.model.correction import PathCorrection, refit
 from optim.nlp import OptimError, OptimSettings, optimize
 
 WHEELS = Options(counted="arm+wheels")
-EXAMPLES = Path(__file__).parents[1] / "examples"
+EXAMPLES = Path(__file__).parents[2] / "examples"
 
 
 def test_correction_keeps_start_and_rests_at_both_ends():

@@ -11,7 +11,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import elbow_tool_case_n3
+from conftest import dlcc, elbow_tool_case_n3, write
 
 from dlcc_sym import Custom, Redundancy, Task, TaskError, ToolAngle, cli, evaluate
 from dlcc_sym.cli.options import check_out_dir
@@ -20,26 +20,10 @@ from dlcc_sym.io import config
 from dlcc_sym.io.presets import paper_cases
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 CUSTOM = (EXAMPLES / "custom_constraint.toml").read_text()
 CASE1 = (EXAMPLES / "paper_case1.toml").read_text()
-
-
-def dlcc(*argv: str, capsys) -> tuple[int, str, str]:
-    """Run the CLI in-process: (exit code, stdout, stderr)."""
-    try:
-        rc = cli.main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse: --help, usage errors
-        rc = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
 
 
 def replaced(text: str, *pairs: tuple[str, str]) -> str:
@@ -277,7 +261,7 @@ def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt(
 def test_elbow_sets_the_sign_of_theta2_only():
     """docs/config.md: `elbow` fixes θ2's sign; θ3 follows the task (here β3 = 200 deg: θ3 = −20 deg, elbow +1)."""
     from dlcc_sym import ElbowAndToolAngle
-    from dlcc_sym.pipeline.trajectory import start_configuration
+    from dlcc_sym.pipeline.start_pose import start_configuration
 
     robot, _, _ = elbow_tool_case_n3()
     red = Redundancy(ElbowAndToolAngle())

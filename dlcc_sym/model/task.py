@@ -1,0 +1,121 @@
+"""The task: straight segments between task vectors X = (x_e, y_e, X_z), a time law, a grid, and the path
+corrections of the redundancy variables. A plain value: it knows nothing of the model that follows it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from .correction import PathCorrection
+from .timelaw import check_time_law
+
+MIN_DURATION, MAX_DURATION = 1e-6, 1e6
+"""s: a segment shorter than a microsecond overflows the accelerations (1/T²) into inf and NaN."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """An end-effector path with its redundancy variables.
+
+    Attributes
+    ----------
+    waypoints : task vectors (x_e [m], y_e [m], X_z... [m or rad]) at the segment ends; at least two.
+    durations : s, one per segment.
+    time_law : "linear", "cubic", "quintic" or "trapezoid", applied on every segment.
+    grid : number of grid points m; t_k = (k−1)·T/m, k = 1..m (the paper's A-7 grid, excluding t = T), or
+        k·T/(m−1) with include_end.
+    heading0 : rad, base heading theta0 at the start (the start configuration is otherwise solved for).
+    elbow : +1 or −1, the sign of theta2 in the start configuration (the elbow branch); an error if the start task
+        vector has no configuration on that branch.
+    q0 : the start configuration, if given instead of solved for; it must satisfy the task at t = 0.
+    include_end : put the last grid point at t = T.
+    correction : an optional smooth offset of the redundancy variables (see `correction.PathCorrection`).
+    coefficients : its (r x K) coefficients, one row per redundancy variable.
+    """
+
+    waypoints: tuple[tuple[float, ...], ...]
+    durations: tuple[float, ...]
+    time_law: str = "cubic"
+    grid: int = 40
+    heading0: float = 0.0
+    elbow: int = 1
+    q0: tuple[float, ...] | None = None
+    include_end: bool = False
+    correction: PathCorrection | None = None
+    coefficients: tuple[tuple[float, ...], ...] | None = None
+
+    def __post_init__(self) -> None:
+        wp = tuple(tuple(float(v) for v in row) for row in self.waypoints)
+        object.__setattr__(self, "waypoints", wp)
+        object.__setattr__(self, "durations", tuple(float(d) for d in self.durations))
+        if len(wp) < 2:
+            raise ParameterError("waypoints: give at least two task vectors (start and end)")
+        if len({len(r) for r in wp}) != 1:
+            raise ParameterError("waypoints: every task vector must have the same length")
+        if not all(math.isfinite(v) for r in wp for v in r):
+            raise ParameterError("waypoints: values must be finite")
+        if len(self.durations) != len(wp) - 1:
+            raise ParameterError(f"durations: give one per segment ({len(wp) - 1}), got {len(self.durations)}")
+        for i, d in enumerate(self.durations):
+            if not (math.isfinite(d) and MIN_DURATION <= d <= MAX_DURATION):
+                raise ParameterError(f"durations[{i}] must be a time between {MIN_DURATION:g} and {MAX_DURATION:g} s,"
+                                     f" got {d}")
+        check_time_law(self.time_law)
+        if isinstance(self.grid, bool) or not isinstance(self.grid, int) or self.grid < 1:
+            raise ParameterError(f"grid must be a whole number of points >= 1, got {self.grid!r}")
+        if self.include_end and self.grid < 2:
+            raise ParameterError("grid must have at least 2 points with include_end")
+        if self.elbow not in (1, -1):
+            raise ParameterError(f"elbow must be +1 or -1, got {self.elbow!r}")
+        if not math.isfinite(self.heading0):
+            raise ParameterError("heading0 must be finite")
+        if self.correction is not None:
+            r, k = len(wp[0]) - 2, self.correction.count
+            c = np.asarray(self.coefficients if self.coefficients is not None else np.zeros((r, k)), dtype=float)
+            if c.shape != (r, k) or not np.all(np.isfinite(c)):
+                raise ParameterError(f"coefficients: give {r} rows of {k} finite values (one row per redundancy"
+                                     f" variable), got shape {c.shape}")
+            object.__setattr__(self, "coefficients", tuple(tuple(row) for row in c.tolist()))
+        elif self.coefficients is not None:
+            raise ParameterError("coefficients given without a correction")
+
+    @property
+    def duration(self) -> float:
+        """T, the durations added left to right as the model adds them (`Model.reference_expr`): the grid's last
+        instant must be the last segment's end to the bit (Python 3.12's `sum` rounds differently)."""
+        return path_duration(self.durations)
+
+    @property
+    def segments(self) -> int:
+        return len(self.durations)
+
+    def times(self) -> np.ndarray:
+        m, total = self.grid, self.duration
+        if self.include_end:
+            return np.linspace(0.0, total, m)
+        return np.arange(m) * (total / m)
+
+    def waypoint_matrix(self) -> np.ndarray:
+        """(nx, segments+1), one column per waypoint: the model's `waypoints` input."""
+        return np.asarray(self.waypoints, dtype=float).T
+
+    def start_vector(self) -> np.ndarray:
+        """The task vector at t = 0: the first waypoint, with a free-start correction's start offset added to the
+        redundancy variables (`PathCorrection.start_value`)."""
+        x0 = np.asarray(self.waypoints[0], dtype=float)
+        if self.correction is not None and self.correction.free_start:
+            x0 = x0.copy()
+            x0[2:] += self.correction.start_value(np.asarray(self.coefficients))
+        return x0
+
+
+def path_duration(durations: Sequence[float]) -> float:
+    """The sum of the segment durations, added left to right from the first (the model's arithmetic)."""
+    total = 0.0
+    for d in durations:
+        total = total + float(d)
+    return total

@@ -1,0 +1,69 @@
+"""results.json as a record: what it reports can be recomputed from what it holds."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _unit(a):
+    return np.stack([np.cos(a), np.sin(a)], axis=-1)
+
+
+def _normal(a):
+    return np.stack([-np.sin(a), np.cos(a)], axis=-1)
+
+
+def test_results_json_recomputes_every_tipover_number(tmp_path):
+    """From results.json alone (q, q̇, q̈ and the recorded assumptions), plane kinematics in numpy give the bodies'
+    positions and accelerations, hence the ZMP, its distance inside every edge and the tip-over allowable load:
+    they equal what the file reports."""
+    import json
+
+    from dlcc_sym.io.config import run
+    from dlcc_sym.io.presets import tipover_cases
+    from dlcc_sym.io.report import write_json
+
+    case = tipover_cases()[0]
+    write_json(tmp_path / "results.json", [run(case)])
+    d = json.loads((tmp_path / "results.json").read_text())["cases"][0]
+    rob = d["assumptions"]["robot"]
+    sup = rob["support"]
+    q, qd, qdd = (np.array(d[k], dtype=float) for k in ("q", "qdot", "qddot"))
+    g, h_b, h_a = sup["g"], sup["h_base"], sup["h_arm"]
+    th, w, al = q[:, 2], qd[:, 2], qdd[:, 2]
+    l0 = rob["base"]["l0"]
+    centre = q[:, :2] - l0 * _unit(th)
+    a_centre = qdd[:, :2] - l0 * (al[:, None] * _normal(th) - (w**2)[:, None] * _unit(th))
+    bodies = [(rob["base"]["mass"], centre, a_centre, h_b)]
+    pos, acc = q[:, :2].copy(), qdd[:, :2].copy()
+    phi, dphi, ddphi = th.copy(), w.copy(), al.copy()
+    for i, link in enumerate(rob["links"]):
+        phi, dphi, ddphi = phi + q[:, 3 + i], dphi + qd[:, 3 + i], ddphi + qdd[:, 3 + i]
+        rel = ddphi[:, None] * _normal(phi) - (dphi**2)[:, None] * _unit(phi)
+        bodies.append((link["mass"], pos + link["com"] * _unit(phi), acc + link["com"] * rel, h_a))
+        pos, acc = pos + link["length"] * _unit(phi), acc + link["length"] * rel
+    bodies.append((rob["ee_mass"], pos, acc, h_a))
+    mass = sum(b[0] for b in bodies)
+    zmp_nl = sum(m * (g * r - z * a) for m, r, a, z in bodies) / (g * mass)
+    zmp_load = pos - h_a * acc / g
+    bal = d["balance"]
+    np.testing.assert_allclose(bal["zmp_nl"], zmp_nl, atol=1e-12)
+    np.testing.assert_allclose(bal["zmp_load"], zmp_load, atol=1e-12)
+
+    def inside(z):
+        rel = z - centre
+        xb = np.cos(th) * rel[:, 0] + np.sin(th) * rel[:, 1]
+        yb = -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
+        return np.stack([e["offset"] - e["normal"][0] * xb - e["normal"][1] * yb for e in sup["edges"]], axis=1)
+
+    m_load = d["m_load_kg"]
+    np.testing.assert_allclose(bal["edge_distance_nl"], inside(zmp_nl), atol=1e-12)
+    np.testing.assert_allclose(bal["edge_distance_at_m_load"],
+                               inside((mass * zmp_nl + m_load * zmp_load) / (mass + m_load)), atol=1e-12)
+    # the tip-over allowable load: per edge, the load that puts the ZMP `margin` inside it
+    d0, d1 = inside(zmp_nl) - sup["margin"], inside(zmp_load) - sup["margin"]
+    with np.errstate(divide="ignore"):
+        roots = np.where(d1 < 0, mass * d0 / -d1, np.inf)
+    allowed = np.array([np.inf if v == "inf" else v for v in bal["allowable_load_tipover_kg"]], dtype=float)
+    np.testing.assert_allclose(allowed, roots.min(axis=1), rtol=1e-10)
+    assert d["limiting"]["limit"] == "tipover" and len(d["limiting"]["edge"]) == 2
