@@ -22,9 +22,21 @@ from ..model.redundancy import Redundancy
 from ..model.support import SupportLayout, SupportSymbols
 from ..model.timelaw import breakpoint_fractions, check_time_law, profile
 
-MIN_TOTAL_STEPS = 1000
-"""Integrator steps per path duration at least: on the paper's grid (spacing T/m) every interval gets ceil(1000/m)
-steps, so the step is at most T/1000 (see `Model.substeps`)."""
+STEPS_PER_SEGMENT = 300
+"""Integrator steps per path segment at least: on an m-point grid every interval gets
+ceil(STEPS_PER_SEGMENT·segments / m) steps (`substeps`), so the step is at most T/(300·segments). The accuracy this
+gives was measured against CVODES on the paper's cases and the examples (docs/design.md, "Trajectory resolution")."""
+
+
+def min_total_steps(segments: int) -> int:
+    """The integrator steps per path duration at least, for a path of `segments` segments."""
+    return STEPS_PER_SEGMENT * max(segments, 1)
+
+
+def substeps(m: int, segments: int) -> int:
+    """Integrator steps per grid interval on an m-point grid: ceil(min_total_steps(segments) / m), at least one."""
+    return max(1, math.ceil(min_total_steps(segments) / max(m, 1)))
+
 
 RESTART_RATIO = 2.0
 """The two-step scheme restarts (one RK4 step) where the step size changes by more than this factor."""
@@ -305,9 +317,9 @@ class Model:
 
     # ---------------------------------------------------------------- trajectory resolution
     def substeps(self, m: int) -> int:
-        """Integrator steps per grid interval: ceil(MIN_TOTAL_STEPS / m), at least one (a step of at most T/1000 on the
-        paper's grid, whose spacing is T/m)."""
-        return max(1, math.ceil(MIN_TOTAL_STEPS / max(m, 1)))
+        """Integrator steps per grid interval on an m-point grid (`substeps`: a step of at most
+        T/(STEPS_PER_SEGMENT·segments) on the paper's grid, whose spacing is T/m)."""
+        return substeps(m, self.structure.segments)
 
     def breakpoints_expr(self, d: ca.SX) -> list[ca.SX]:
         """Instants where the reference's acceleration jumps: segment starts, the time law's knees, the path's end

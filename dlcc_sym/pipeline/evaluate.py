@@ -7,8 +7,9 @@ mapped Function per grid size, so a whole trajectory costs one call (and one com
 from __future__ import annotations
 
 import dataclasses
+from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import casadi as ca
@@ -17,7 +18,7 @@ import numpy as np
 from ..chain.model import Model, Structure
 from ..compiled.backend import trajectory_function
 from ..compiled.runtime import CompiledTrajectory
-from ..errors import ParameterError, TaskError
+from ..errors import DlccError, ParameterError, TaskError
 from ..limits.limits import motor_lines
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
@@ -25,7 +26,7 @@ from ..model.support import Edge
 from ..model.task import Task
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
-from .start_pose import start_pose
+from .start_pose import start_cache_generation, start_pose
 
 COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
 """What can limit the load: the arm motors, the wheel motors, the ZMP in the support polygon, the wheels' friction."""
@@ -277,10 +278,13 @@ def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
     return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
 
 
-def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray) -> dict[str, np.ndarray]:
-    """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name."""
+def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray, p: np.ndarray | None = None
+                      ) -> dict[str, np.ndarray]:
+    """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name; p: the robot's
+    `parameter_vector`, if already at hand."""
     ts, wnl = robot.motor_vectors()
-    ins = dict(q0=q0, t=task.times()[None, :], p=robot.parameter_vector(), waypoints=task.waypoint_matrix(),
+    ins = dict(q0=q0, t=task.times()[None, :], p=robot.parameter_vector() if p is None else p,
+               waypoints=task.waypoint_matrix(),
                durations=np.array(task.durations), trial_load=options.trial_load, stall=ts, no_load=wnl)
     if task.correction is not None:
         ins["coefficients"] = np.array(task.coefficients)
@@ -289,30 +293,83 @@ def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray
     return ins
 
 
-def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options = Options(), *,
-             name: str = "case", model: Model | None = None) -> Result:
-    """Maximum allowable load of `robot` along `task` with the redundancy resolved by `redundancy`."""
+@dataclass
+class Prepared:
+    """What `evaluate` derives from its arguments before the trajectory call, checked: the model, the resolved
+    options, the numeric inputs (read-only arrays, `trajectory_inputs`), the counted columns, the motors' vectors.
+    Kept per identical argument objects (`prepare`), so a loop over the same robot and task pays it once."""
+
+    args: tuple  # the argument objects themselves: kept alive, their ids stay theirs while remembered
+    model: Model
+    options: Options
+    inputs: dict[str, np.ndarray]
+    counted: np.ndarray
+    motors: tuple[np.ndarray, np.ndarray]
+    generation: int
+    packed: dict = field(default_factory=dict)  # per compiled trajectory object: its packed inputs
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.inputs["t"][0]
+
+
+PREPARED_SIZE = 64
+_prepared: OrderedDict[tuple[int, ...], Prepared] = OrderedDict()
+
+
+def _read_only(a: object) -> np.ndarray:
+    out = np.array(a, dtype=float)  # a copy: the caller's array stays theirs
+    out.setflags(write=False)
+    return out
+
+
+def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, model: Model | None = None, *,
+            remember: bool = True) -> Prepared:
+    """The checked arguments of `evaluate`: the same errors as evaluating (bad waypoints, options that do not fit
+    the robot, an unreachable or singular start). Remembered per argument objects (the last PREPARED_SIZE; the
+    arguments are frozen dataclasses, so the same objects give the same answer) until the start configurations
+    are forgotten (`trajectory.clear_start_cache`)."""
+    key = (id(robot), id(task), id(redundancy), id(options), id(model))
+    hit = _prepared.get(key)
+    generation = start_cache_generation()
+    if hit is not None and hit.generation == generation:
+        return hit
     model = model or get_model(structure_of(robot, task, redundancy))
-    options = options.resolved(robot)
+    resolved = options.resolved(robot)
     if len(task.waypoints[0]) != model.nx:
         raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
                              f"got {len(task.waypoints[0])}")
     p = robot.parameter_vector()
     start = start_pose(model, p, task)
-    if not start.det_ratio >= options.singular_tol:
-        raise TaskError(singular_start(start.det_ratio, options.singular_tol))
-    q0 = start.q0
-    fn = trajectory_function(model, task.grid)
-    ins = trajectory_inputs(robot, task, options, q0)
+    if not start.det_ratio >= resolved.singular_tol:
+        raise TaskError(singular_start(start.det_ratio, resolved.singular_tol))
+    inputs = {k: v if k == "trial_load" else _read_only(v)
+              for k, v in trajectory_inputs(robot, task, resolved, start.q0, p).items()}
+    prep = Prepared((robot, task, redundancy, options, model), model, resolved, inputs,
+                    _counted(resolved, robot.n, model.limits.kinds), (inputs["stall"], inputs["no_load"]),
+                    generation)
+    if remember:
+        _prepared[key] = prep
+        if len(_prepared) > PREPARED_SIZE:
+            _prepared.popitem(last=False)
+    return prep
+
+
+def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options = Options(), *,
+             name: str = "case", model: Model | None = None) -> Result:
+    """Maximum allowable load of `robot` along `task` with the redundancy resolved by `redundancy`."""
+    prep = prepare(robot, task, redundancy, options, model)
+    fn = trajectory_function(prep.model, task.grid)
     if isinstance(fn, CompiledTrajectory):  # the reduction in C, the outputs handed out as views
-        kinds = model.limits.kinds
-        outs, summary, motion_code = fn.evaluate_reduce(_counted(options, robot.n, kinds), options.singular_tol,
-                                                        options.residual_tol, **ins)
-        a = {k: o.T for k, o in zip(fn.kernels.outputs, outs, strict=True)}
-        return _assemble_reduced(name, robot, task, redundancy, options, a, model, summary, motion_code)
-    out = fn(**ins)
+        packed = prep.packed.get(fn)
+        if packed is None:
+            packed = prep.packed[fn] = fn.pack(prep.inputs)
+        a, summary, motion_code = fn.evaluate_packed(packed, prep.counted, prep.options.singular_tol,
+                                                     prep.options.residual_tol)
+        return _assemble_reduced(name, robot, task, redundancy, prep, a, summary, motion_code)
+    out = fn(**prep.inputs)
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
-    return assemble(name, robot, task, redundancy, options, a, model)
+    return assemble(name, robot, task, redundancy, prep.options, a, prep.model)
 
 
 @lru_cache(maxsize=256)
@@ -322,24 +379,24 @@ def _counted(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
     return mask
 
 
-def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options,
-                      a: dict[str, np.ndarray], model: Model, summary: object, motion_code: np.ndarray) -> Result:
+def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, prep: Prepared,
+                      a: dict[str, np.ndarray], summary: object, motion_code: np.ndarray) -> Result:
     """`assemble` for the compiled path, whose C reduction gave the capacity and the motion codes: the same
-    Result, its arrays views of the kernel's outputs, the derived tables computed when first read."""
-    t = task.times()
+    Result, its arrays views of the kernel's outputs (`a`: one row per grid point), the derived tables computed
+    when first read."""
+    t, options, limits = prep.t, prep.options, prep.model.limits
     m_l = options.trial_load
     motion = Motion(t, a["q"], a["qdot"], a["qddot"], a["det"].ravel(), a["det_ratio"].ravel(),
                     a["residual"].ravel(), a["tip"], motion_code)
-    ts, wnl = robot.motor_vectors()
+    ts, wnl = prep.motors
     speeds = a["speeds"]
     torques = build(Torques, dict(tau_nl=a["tau_nl"], speeds=speeds), dict(
         tau_l=lambda: a["tau_l"] / m_l, lateral_nl=lambda: a["lateral_nl"].ravel(),
         lateral_l=lambda: a["lateral_l"].ravel() / m_l, lower=lambda: motor_lines(ts, wnl, speeds)[0],
         upper=lambda: motor_lines(ts, wnl, speeds)[1]))
-    limits = model.limits
-    cap = reduced_capacity(summary, a["c_lo"], a["c_hi"], a["code"], motion_code, _counted(options, robot.n,
-                           limits.kinds), m_l, t, a["tip"], list(limits.columns), limits.kinds,
-                           _column_details(robot, limits.kinds), jump=a["jump"], before=a["before"])
+    cap = reduced_capacity(summary, a["c_lo"], a["c_hi"], a["code"], motion_code, prep.counted, m_l, t, a["tip"],
+                           limits.columns, limits.kinds, _column_details(robot, limits.kinds), jump=a["jump"],
+                           before=a["before"])
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
 
@@ -442,29 +499,16 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     if not isinstance(fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
         return [evaluate(*(p(i) for p in pick[:2]), redundancy, pick[2](i), name=label[i], model=model)
                 for i in range(designs)]
-    inputs: dict[str, list[np.ndarray]] = {k: [] for k in fn.name_in()}
+    preps = []
     for i in range(designs):
-        robot, task, opts = pick[0](i), pick[1](i), resolved[i]
-        if len(task.waypoints[0]) != model.nx:
-            raise ParameterError(f"design {i + 1}: waypoints: each task vector needs {model.nx} values "
-                                 f"{model.task_labels}, got {len(task.waypoints[0])}")
         try:
-            start = start_pose(model, robot.parameter_vector(), task)
-        except TaskError as exc:
-            raise TaskError(f"design {i + 1}: {exc}") from None
-        if not start.det_ratio >= opts.singular_tol:
-            raise TaskError(f"design {i + 1}: {singular_start(start.det_ratio, opts.singular_tol)}")
-        for k, v in trajectory_inputs(robot, task, opts, start.q0).items():
-            inputs[k].append(np.asarray(v, dtype=float).reshape(-1, order="F"))
-    stacked = {k: np.stack(v) for k, v in inputs.items()}
-    outs, summaries, motion = fn.evaluate_many(stacked, _counted(first, structure.n, model.limits.kinds),
-                                               first.singular_tol, first.residual_tol)
-    results = []
-    for i in range(designs):
-        a = {k: o.T for k, o in zip(fn.kernels.outputs, outs[i], strict=True)}
-        results.append(_assemble_reduced(label[i], pick[0](i), pick[1](i), redundancy, resolved[i], a, model,
-                                         summaries[i], motion[i]))
-    return results
+            preps.append(prepare(pick[0](i), pick[1](i), redundancy, resolved[i], model, remember=False))
+        except DlccError as exc:
+            raise type(exc)(f"design {i + 1}: {exc}") from None
+    views, summaries, motion = fn.evaluate_many_views([prep.inputs for prep in preps], preps[0].counted,
+                                                      first.singular_tol, first.residual_tol)
+    return [_assemble_reduced(label[i], pick[0](i), pick[1](i), redundancy, preps[i], views[i], summaries[i],
+                              motion[i]) for i in range(designs)]
 
 
 def _same_structure(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,

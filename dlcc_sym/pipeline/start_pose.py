@@ -98,9 +98,19 @@ def start_pose(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -
     return pose
 
 
+_generation = [0]
+
+
+def start_cache_generation() -> int:
+    """A number that changes whenever the remembered start configurations are forgotten (`clear_start_cache`): a
+    caller that keeps a start pose of its own (`evaluate`'s prepared arguments) drops it then."""
+    return _generation[0]
+
+
 def clear_start_cache() -> None:
     """Forget the remembered start configurations."""
     _start_cache.clear()
+    _generation[0] += 1
 
 
 def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> np.ndarray:

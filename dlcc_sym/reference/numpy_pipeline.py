@@ -18,17 +18,12 @@ import math
 
 import numpy as np
 
-from ..chain.model import JUMP_TOL, MIN_TOTAL_STEPS, RESTART_RATIO, WINDOW_MARGIN, Structure
+from ..chain.model import JUMP_TOL, RESTART_RATIO, WINDOW_MARGIN, Structure, substeps
 from ..errors import ParameterError
 from ..model.correction import PathCorrection
 from ..model.redundancy import BasePosition, ElbowAndToolAngle, JointAngles, ToolAngle
 from ..model.timelaw import TRAPEZOID_ACCEL_FRACTION
 from ..pipeline.capacity import NO_FIT, OK, OVERSPEED
-
-
-def substeps(m: int) -> int:
-    """Integrator steps per grid interval, as `Model.substeps`."""
-    return max(1, math.ceil(MIN_TOTAL_STEPS / max(m, 1)))
 
 
 # ------------------------------------------------------------------------------------------ time law, reference
@@ -378,7 +373,7 @@ def intersect(lo_a: np.ndarray, hi_a: np.ndarray, code_a: np.ndarray, lo_b: np.n
 # ------------------------------------------------------------------------------------------ the pipeline
 def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
               correction: PathCorrection | None = None, c: np.ndarray | None = None) -> np.ndarray:
-    """q on the grid (m, nq) from qdot = J_a⁻¹ [Xdot; 0] (eq 8), `substeps(m)` steps per interval.
+    """q on the grid (m, nq) from qdot = J_a⁻¹ [Xdot; 0] (eq 8), `substeps(m, segments)` steps per interval.
 
     Each step is the two-step Hermite step: the cubic through (qdot, qddot) at the previous and the current step
     point, integrated over the next step, with qddot from eq 9. Where there is no previous point, the step size
@@ -386,7 +381,7 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
     [t − dt_prev, t + dt), it is one classical RK4 step instead.
     """
     m = t.size
-    S = substeps(m)
+    S = substeps(m, d.size)
     L = kin.length
     ja = kin.jacobian(np.asarray(q0, dtype=float)[None, :])[0]  # the constant rows stay; the rest is refreshed
     rhs = np.zeros(kin.nq)

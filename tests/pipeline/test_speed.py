@@ -349,4 +349,17 @@ def test_evaluate_many_refuses_designs_of_different_structure(cases):
         evaluate_many([c.robot] * 3, [cubic, cubic], c.redundancy)
 
 
-# ---------------------------------------------------------------- the Pinocchio reference of `dlcc bench`
+# ---------------------------------------------------------------- evaluate()'s prepared arguments
+def test_prepared_arguments_follow_their_objects(cases, solves):
+    """`evaluate` remembers its checked inputs per argument objects: a fresh task of each duration (the previous
+    one garbage, its id free for reuse) must give its own result, and forgetting the start configurations must
+    solve the start again."""
+    c = cases["case1"]
+    loads = [evaluate(c.robot, dataclasses.replace(c.task, durations=(d,)), c.redundancy, c.options).m_load
+             for d in (1.5, 2.0, 3.0, 2.0)]
+    assert loads[0] < loads[1] < loads[2] and loads[3] == loads[1]  # slower is lighter on the motors
+    assert len(solves) == 1  # durations do not move the start
+    evaluate(c.robot, c.task, c.redundancy, c.options)
+    clear_start_cache()
+    evaluate(c.robot, c.task, c.redundancy, c.options)
+    assert len(solves) == 2
