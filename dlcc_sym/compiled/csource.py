@@ -10,7 +10,7 @@ import re
 
 import casadi as ca
 
-from ..chain.model import MIN_TOTAL_STEPS
+from ..chain.model import min_total_steps
 from ..errors import CodegenError
 from ..limits.limits import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, TIPOVER, TRACTION
 from .kernels import INPUTS, Kernels
@@ -163,7 +163,7 @@ extern "C" {{
 #define DLCC_NX {k.model.nx}         /* task vector (x_e, y_e, X_z) */
 #define DLCC_NP {sizes["p"]}        /* robot parameters, order of Robot.parameter_vector() */
 #define DLCC_SEGMENTS {k.structure.segments}
-#define DLCC_MIN_TOTAL_STEPS {MIN_TOTAL_STEPS}
+#define DLCC_MIN_TOTAL_STEPS {min_total_steps(k.structure.segments)}
 #define DLCC_N_OUT {len(k.outputs)}
 
 /* Output index: out[DLCC_OUT_X] points to dlcc_out_rows[DLCC_OUT_X] x m doubles. */

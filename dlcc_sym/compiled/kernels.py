@@ -11,7 +11,7 @@ from functools import cached_property
 
 import casadi as ca
 
-from ..chain.model import MIN_TOTAL_STEPS, Model, Structure, hermite_step
+from ..chain.model import Model, Structure, hermite_step, min_total_steps
 from ..errors import ParameterError
 from ..limits.limits import intersect_function
 
@@ -333,5 +333,5 @@ class Kernels:
         return {"n": s.n, "redundancy": s.redundancy.name, "task_labels": list(self.model.task_labels),
                 "segments": s.segments, "time_law": s.time_law, "solve": self.solve,
                 "correction": None if s.correction is None else repr(s.correction),
-                "min_total_steps": MIN_TOTAL_STEPS}
+                "min_total_steps": min_total_steps(s.segments)}
 

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,6 +18,51 @@ from .build import BuildInfo, build_library
 from .kernels import INPUTS, Kernels
 
 log = logging.getLogger("dlcc")
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where the outputs of `designs` trajectories of m points lie in one float64 block: design d's outputs from
+    d·per_design (doubles), each output (rows, m) in Fortran order (one column per point); then every design's
+    motion codes, (designs, m) int64 from `motion`."""
+
+    m: int
+    per_design: int
+    views: dict[str, tuple[int, int]]  # output name -> (start within a design, rows)
+    offsets: np.ndarray  # bytes from the block's start, per (design, output)
+    motion: int
+    size: int
+
+
+class OutputViews(dict):
+    """One trajectory's outputs by name, each (m, rows) with one row per grid point (the transpose of the C
+    layout): a view of the output block, made when first read."""
+
+    def __init__(self, block: np.ndarray, start: int, layout: _Layout) -> None:
+        super().__init__()
+        self._block, self._start, self._layout = block, start, layout
+
+    def __missing__(self, key: str) -> np.ndarray:
+        at, rows = self._layout.views[key]
+        at += self._start
+        view = self._block[at:at + rows * self._layout.m].reshape(self._layout.m, rows)
+        self[key] = view
+        return view
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._layout.views
+
+
+@dataclass(frozen=True)
+class Packed:
+    """One trajectory's inputs as `dlcc_many` takes them (`CompiledTrajectory.pack`): the checked contiguous
+    arrays, kept alive here, and their addresses."""
+
+    m: int
+    arrays: dict[str, np.ndarray]
+    addresses: tuple[int, ...]  # INPUTS order, trial_load as a one-element array
+    extra: ctypes.Array
+    extra_address: int
 
 
 class CompiledTrajectory:
@@ -51,6 +98,12 @@ class CompiledTrajectory:
                          ctypes.c_double, ctypes.c_double, vp, vp]
         many.restype = ctypes.c_int
         self._many = many
+        fast = self._lib["dlcc_many"]  # the same function, every pointer passed as an address
+        fast.argtypes = [ctypes.c_longlong, ctypes.c_longlong, *[vp] * 11, ctypes.c_double, ctypes.c_double, vp, vp]
+        fast.restype = ctypes.c_int
+        self._many_fast = fast
+        self._layouts: dict[tuple[int, int], _Layout] = {}
+        self._tls = threading.local()
         info.load_s = time.perf_counter() - t0
 
     def name_in(self) -> list[str]:
@@ -100,24 +153,6 @@ class CompiledTrajectory:
         vec = {k: self._vec(k, named[k]) for k in self._inputs if k != "trial_load"}
         return vec, float(np.asarray(named["trial_load"], dtype=float))
 
-    def evaluate_reduce(self, counted: np.ndarray, singular_tol: float, residual_tol: float, **named: object
-                        ) -> tuple[list[np.ndarray], CapacityStruct, np.ndarray]:
-        """Evaluate into fresh outputs and reduce them in C (`dlcc_reduce`, the answer of `capacity.capacity`):
-        the outputs (`Kernels.outputs` order, (rows, m) views of one block), the capacity and the per-point motion
-        codes. `counted`: per capacity column, whether it counts."""
-        vec, trial_load = self._inputs_of(named)
-        m = vec["t"].size
-        outs = self.new_outputs(m)
-        ptrs = self._pointers(outs)
-        self._call(outs, vec, trial_load, ptrs)
-        cap = CapacityStruct()
-        motion = np.empty(m, dtype=np.int64)
-        rc = self._reduce(m, ptrs, _counted_vector(counted, self.kernels.nc).ctypes.data, float(singular_tol),
-                          float(residual_tol), trial_load, ctypes.byref(cap), motion.ctypes.data)
-        if rc != 0:
-            raise CodegenError(f"dlcc_reduce returned {rc}")
-        return outs, cap, motion
-
     def reduce(self, outs: list[np.ndarray], counted: np.ndarray, singular_tol: float, residual_tol: float,
                trial_load: float) -> tuple[CapacityStruct, np.ndarray]:
         """`dlcc_reduce` on outputs (`Kernels.outputs` order, (rows, m) Fortran-ordered float64): the capacity and
@@ -135,36 +170,84 @@ class CompiledTrajectory:
             raise CodegenError(f"dlcc_reduce returned {rc}")
         return cap, motion
 
-    def evaluate_many(self, inputs: dict[str, np.ndarray], counted: np.ndarray, singular_tol: float,
-                      residual_tol: float) -> tuple[list[list[np.ndarray]], list[CapacityStruct], np.ndarray]:
-        """`evaluate_reduce` for D designs in one C call (`dlcc_many`): `inputs` by name, each (D, size) (t: (D, m),
-        trial_load: (D,)). Returns per design its outputs, its capacity, and the (D, m) motion codes."""
-        missing = [k for k in self._inputs if k not in inputs]
-        if missing:
-            raise TypeError(f"inputs: missing {missing}; expected {list(self._inputs)}")
-        t = np.ascontiguousarray(inputs["t"], dtype=float)
-        designs, m = t.shape
-        if m < 1 or designs < 1:
-            raise ParameterError("evaluate_many: give at least one design and one grid point")
-        vec = {"t": t, "trial_load": np.ascontiguousarray(inputs["trial_load"], dtype=float).reshape(designs)}
-        for k in self._inputs:
-            if k not in vec:
-                a = np.ascontiguousarray(np.asarray(inputs[k], dtype=float).reshape(designs, -1))
-                if a.shape[1] != self._sizes[k]:
-                    raise ParameterError(f"{k}: expected {self._sizes[k]} values per design, got {a.shape[1]}")
-                vec[k] = a
-        outs = self.new_outputs(m, designs)
-        caps = (CapacityStruct * designs)()
-        motion = np.empty((designs, m), dtype=np.int64)
+    # ------------------------------------------------------------------ the evaluator's calls
+    def _layout(self, m: int, designs: int = 1) -> _Layout:
+        key = (m, designs)
+        lay = self._layouts.get(key)
+        if lay is None:
+            per = self._per_point * m
+            views = {name: (off * m, r) for name, off, r in zip(self.kernels.outputs, self._offsets, self._rows,
+                                                               strict=True)}
+            offsets = np.array([8 * (d * per + off * m) for d in range(designs) for off in self._offsets],
+                               dtype=np.uintp)
+            lay = _Layout(m, per, views, offsets, per * designs, per * designs + m * designs)
+            if len(self._layouts) < 64:
+                self._layouts[key] = lay
+        return lay
+
+    def pack(self, named: dict[str, object]) -> Packed:
+        """One trajectory's inputs (by name, as `Model.trajectory`'s) checked and laid out for the C call."""
+        vec, trial_load = self._inputs_of(named)
+        vec["trial_load"] = np.array([trial_load])
         extra = [vec[k] for k in self._inputs[len(INPUTS):]]
         extra_ptrs = (ctypes.c_void_p * max(1, len(extra)))(*[a.ctypes.data for a in extra])
-        rc = self._many(designs, m, *[vec[k].ctypes.data for k in INPUTS], extra_ptrs, self._pointers(outs),
-                        _counted_vector(counted, self.kernels.nc).ctypes.data, float(singular_tol),
-                        float(residual_tol), ctypes.addressof(caps), motion.ctypes.data)
+        return Packed(vec["t"].size, vec, tuple(vec[k].ctypes.data for k in INPUTS), extra_ptrs,
+                      ctypes.addressof(extra_ptrs))
+
+    def _run(self, designs: int, m: int, addresses: tuple[int, ...], extra: int, counted: np.ndarray,
+             singular_tol: float, residual_tol: float) -> tuple[np.ndarray, _Layout, ctypes.Array]:
+        """`dlcc_many` into a fresh block: the block, its layout, the capacities."""
+        if m < 1:
+            raise ParameterError("grid: the trajectory needs at least one grid point")
+        lay = self._layout(m, designs)
+        block = np.empty(lay.size)
+        base = ctypes.addressof(ctypes.c_char.from_buffer(block))
+        n = lay.offsets.size
+        tls = self._tls
+        ptrs = getattr(tls, "ptrs", None)
+        if ptrs is None or ptrs.size < n:  # per thread: the C call releases the GIL
+            ptrs = tls.ptrs = np.empty(max(n, 64), dtype=np.uintp)
+            tls.address = ptrs.ctypes.data
+        np.add(lay.offsets, base, out=ptrs[:n])
+        caps = (CapacityStruct * designs)()
+        mask, mask_address = _counted_address(counted, self.kernels.nc)
+        rc = self._many_fast(designs, m, *addresses, extra, tls.address, mask_address, float(singular_tol),
+                             float(residual_tol), ctypes.addressof(caps), base + 8 * lay.motion)
+        del mask  # kept alive until here
         if rc != 0:
             raise CodegenError(f"dlcc_many returned {rc}")
-        n = len(self._rows)
-        return [outs[d * n:(d + 1) * n] for d in range(designs)], list(caps), motion
+        return block, lay, caps
+
+    def evaluate_packed(self, packed: Packed, counted: np.ndarray, singular_tol: float, residual_tol: float
+                        ) -> tuple[OutputViews, CapacityStruct, np.ndarray]:
+        """Evaluate and reduce in C (`dlcc_many` for one design: `dlcc_trajectory`, then `dlcc_reduce`, the answer
+        of `capacity.capacity`) on packed inputs (`pack`): the outputs as (m, rows) views by name of one fresh
+        block, the capacity, the (m,) motion codes. `counted`: per capacity column, whether it counts."""
+        block, lay, caps = self._run(1, packed.m, packed.addresses, packed.extra_address, counted, singular_tol,
+                                     residual_tol)
+        return OutputViews(block, 0, lay), caps[0], block[lay.motion:].view(np.int64)
+
+    def evaluate_many_views(self, inputs: list[dict[str, np.ndarray]], counted: np.ndarray, singular_tol: float,
+                            residual_tol: float) -> tuple[list[OutputViews], list[CapacityStruct], np.ndarray]:
+        """`evaluate_packed` for D designs in one C call (`dlcc_many`), one dict of inputs per design (by name, as
+        `Model.trajectory`'s): per design its outputs as (m, rows) views by name and its capacity, and the (D, m)
+        motion codes."""
+        designs = len(inputs)
+        if designs < 1:
+            raise ParameterError("evaluate_many: give at least one design and one grid point")
+        stacked = {k: np.stack([np.asarray(x[k], dtype=float).reshape(-1, order="F") for x in inputs])
+                   for k in self._inputs}
+        m = stacked["t"].shape[1]
+        for k in self._inputs:
+            want = self._sizes.get(k, 1 if k == "trial_load" else m)
+            if stacked[k].shape[1] != want:
+                raise ParameterError(f"{k}: expected {want} values per design, got {stacked[k].shape[1]}")
+        extra = [stacked[k] for k in self._inputs[len(INPUTS):]]
+        extra_ptrs = (ctypes.c_void_p * max(1, len(extra)))(*[a.ctypes.data for a in extra])
+        block, lay, caps = self._run(designs, m, tuple(stacked[k].ctypes.data for k in INPUTS),
+                                     ctypes.addressof(extra_ptrs), counted, singular_tol, residual_tol)
+        motion = block[lay.motion:].view(np.int64).reshape(designs, m)
+        return [OutputViews(block, d * lay.per_design, lay) for d in range(designs)], list(caps), motion
 
     def _pointers(self, outs: list[np.ndarray]) -> ctypes.Array:
         last = getattr(self, "_last", None)
@@ -222,6 +305,21 @@ def _counted_vector(counted: np.ndarray, nc: int) -> np.ndarray:
     if len(_counted_vectors) < 1024:
         _counted_vectors[key] = c
     return c
+
+
+_counted_addresses: dict[bytes, tuple[np.ndarray, int]] = {}
+
+
+def _counted_address(counted: np.ndarray, nc: int) -> tuple[np.ndarray, int]:
+    """`_counted_vector` for this mask and its address (keep the array while the address is used)."""
+    key = np.asarray(counted).tobytes()
+    hit = _counted_addresses.get(key)
+    if hit is None or hit[0].size != nc:
+        vector = _counted_vector(counted, nc)
+        hit = (vector, vector.ctypes.data)
+        if len(_counted_addresses) < 1024:
+            _counted_addresses[key] = hit
+    return hit
 
 
 # ---------------------------------------------------------------------------------------------- process-wide state
