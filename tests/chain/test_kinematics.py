@@ -93,7 +93,8 @@ def test_case1_heading_matches_closed_form(cases):
     psi = np.arctan2(d[1], d[0])
     u = 2 * np.arctan(np.tan((0 - psi) / 2) * np.exp(-np.linalg.norm(d) * s / 0.40))
     theta0 = psi + u
-    assert np.max(np.abs(res.motion.q[:, 2] - theta0)) < 1e-9
+    # the integration error at STEPS_PER_SEGMENT = 300 (8 steps per interval here): measured 1.4e-9, 2.4e-9, 1.5e-9
+    assert np.max(np.abs(res.motion.q[:, 2] - theta0)) < 5e-9
     # elbow and shoulder by planar IK (elbow branch theta2 > 0)
     e = np.array([0.5, 0.0]) + s[:, None] * np.array([1.0, 0.75])
     f = s[:, None] * d
@@ -101,8 +102,8 @@ def test_case1_heading_matches_closed_form(cases):
     c2 = (np.sum(r**2, axis=1) - 0.5) / 0.5
     th2 = np.arccos(np.clip(c2, -1, 1))
     th1 = np.arctan2(r[:, 1], r[:, 0]) - np.arctan2(0.5 * np.sin(th2), 0.5 + 0.5 * np.cos(th2)) - theta0
-    assert np.max(np.abs(res.motion.q[:, 4] - th2)) < 1e-9
-    assert np.max(np.abs(np.angle(np.exp(1j * (res.motion.q[:, 3] - th1))))) < 1e-9
+    assert np.max(np.abs(res.motion.q[:, 4] - th2)) < 5e-9
+    assert np.max(np.abs(np.angle(np.exp(1j * (res.motion.q[:, 3] - th1))))) < 5e-9
 
 
 def _cvodes_reference(model, robot, task, q0, t):
@@ -118,14 +119,47 @@ def _cvodes_reference(model, robot, task, q0, t):
     return np.hstack([q0[:, None], np.asarray(sim(x0=q0)["xf"])]).T
 
 
+@pytest.mark.parametrize(("which", "q_bound", "drift_bound", "load_bound"), [
+    ("case2", 1.5e-8, 6e-9, 1e-9),  # measured 6.0e-9, 2.4e-9, 3.8e-10
+    ("case1", 5e-8, 2e-10, 3e-6),  # 2.1e-8, 6.6e-11, 1.3e-6: its last points lie next to the straight-arm singularity
+])
+def test_accuracy_at_the_largest_step_the_step_rule_allows(cases, monkeypatch, which, q_bound, drift_bound,
+                                                           load_bound):
+    """docs/design.md's accuracy claim for STEPS_PER_SEGMENT at its largest step: on m = STEPS_PER_SEGMENT points
+    every interval is one step of T/m. q against CVODES, the task drift (far below Options.residual_tol = 1e-6,
+    which a coarser rule crossed: Case 2 at 40 steps was "not followed", 0 kg) and m_load against four times as many
+    steps (the VM rebuilt with the finer rule)."""
+    import dataclasses
+
+    from dlcc_sym.chain import model as chain_model
+    from dlcc_sym.compiled import runtime
+
+    c = cases[which]
+    task = dataclasses.replace(c.task, grid=chain_model.STEPS_PER_SEGMENT)
+    model = _model_for(c.robot, task, c.redundancy)
+    assert model.substeps(task.grid) == 1
+    res = evaluate(c.robot, task, c.redundancy, c.options)
+    ref = _cvodes_reference(model, c.robot, task, res.motion.q[0], res.motion.t)
+    assert np.max(np.abs(res.motion.q - ref)) < q_bound
+    assert np.max(res.motion.residual) < drift_bound
+    monkeypatch.setattr(chain_model, "STEPS_PER_SEGMENT", 4 * chain_model.STEPS_PER_SEGMENT)
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    runtime.clear_memo()
+    try:
+        fine = evaluate(c.robot, task, c.redundancy, c.options)
+    finally:
+        runtime.clear_memo()
+    assert abs(res.m_load - fine.m_load) < load_bound * fine.m_load
+
+
 @pytest.mark.parametrize("which", ["case2", "n3_base", "n3_elbow"])
 def test_resolution_matches_cvodes(cases, which):
     robot, task, red = _problem(cases, which)
     model = _model_for(robot, task, red)
     res = evaluate(robot, task, red)
     ref = _cvodes_reference(model, robot, task, res.motion.q[0], res.motion.t)
-    assert np.max(np.abs(res.motion.q - ref)) < 1e-9
-    assert np.max(res.motion.residual) < 1e-10
+    assert np.max(np.abs(res.motion.q - ref)) < 1e-8  # measured 4.6e-9 (case2), 1.4e-9, 4.6e-9 at 300 steps
+    assert np.max(res.motion.residual) < 5e-9  # 1.7e-9, 9e-11, 1.2e-9
 
 
 def test_resolution_is_fourth_order(cases):
@@ -154,7 +188,7 @@ def test_restarts_keep_accuracy_across_acceleration_jumps(cases, law):
     model = _model_for(c.robot, task, c.redundancy)
     res = evaluate(c.robot, task, c.redundancy)
     ref = _cvodes_reference(model, c.robot, task, res.motion.q[0], res.motion.t)
-    assert np.max(np.abs(res.motion.q - ref)) < 1e-9
+    assert np.max(np.abs(res.motion.q - ref)) < 5e-9  # measured 1.4e-9 (cubic), 1.2e-9 at 2 x 300 steps
 
 
 @pytest.mark.parametrize("durations, law, grid, include_end", [
@@ -175,7 +209,7 @@ def test_breakpoints_on_step_points_despite_rounding(cases, durations, law, grid
     model = _model_for(c.robot, task, c.redundancy)
     res = evaluate(c.robot, task, c.redundancy)
     ref = _cvodes_reference(model, c.robot, task, res.motion.q[0], res.motion.t)
-    assert np.max(np.abs(res.motion.q - ref)) < 1e-9
+    assert np.max(np.abs(res.motion.q - ref)) < 1e-8  # measured 3.6e-9 (trapezoid), 1.6e-9 (cubic)
     assert res.capacity.realizable and res.m_load > 0
 
 
@@ -191,13 +225,13 @@ def test_linear_law_corner_on_a_step_point(cases):
     task = dataclasses.replace(c.task, waypoints=(tuple(w0), tuple(mid), tuple(w1)), durations=(1.0, 1.0),
                                time_law="linear")
     res = evaluate(c.robot, task, c.redundancy)
-    assert res.motion.residual.max() < 1e-8
+    assert res.motion.residual.max() < 5e-8  # the integration drift at 2 x 300 steps, measured 1.5e-8
     assert res.capacity.realizable and res.m_load == np.inf
 
 
 def test_singular_end_is_reached_accurately(cases):
     """Case 1 ends with the arm exactly straight: on a grid that includes t = T the integration must get there
-    (det ratio ~1e-10, far below the 1e-4 singular tolerance), not stop short of the singularity."""
+    (det ratio ~3e-9 at 300 steps, far below the 1e-4 singular tolerance), not stop short of the singularity."""
     import dataclasses
 
     c = cases["case1"]
