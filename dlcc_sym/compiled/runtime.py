@@ -342,12 +342,22 @@ def compiled(structure: Structure) -> CompiledTrajectory:
     return _compiled[structure]
 
 
+_generation = [0]
+
+
+def memo_generation() -> int:
+    """A number that changes whenever the loaded libraries are forgotten (`clear_memo`): a caller that keeps a
+    trajectory function of its own (`evaluate`'s prepared arguments) fetches it again then."""
+    return _generation[0]
+
+
 def clear_memo() -> None:
     """Forget the libraries loaded in this process (the disk cache stays)."""
     global _warned
     _kernels.clear()
     _compiled.clear()
     _warned = False
+    _generation[0] += 1
 
 
 def warn_once(message: str) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -230,33 +230,35 @@ SIDES = {0: None, -1: "before", 1: "after"}
 """The C reduction's side code -> `Limiting.side`."""
 
 
-def reduced_capacity(summary: Any, c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray,
-                     counted: np.ndarray, trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
-                     kinds: tuple[str, ...], details: tuple[str, ...], *, jump: np.ndarray,
-                     before: np.ndarray) -> Capacity:
-    """The `Capacity` of the compiled reduction `summary` (`codegen.CapacityStruct`: m_load, c_max, c_min, k,
-    joint, side, n_unrealizable), the arguments as `capacity`'s (views of the kernel's outputs): the tables
-    (allowable, code, unrealizable, jump, before) are computed when first read."""
+def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: np.ndarray, counted: np.ndarray,
+                     trial_load: float, t: np.ndarray, joint_names: Sequence[str], kinds: tuple[str, ...],
+                     details: tuple[str, ...]) -> Capacity:
+    """The `Capacity` of the compiled reduction `summary` (`CapacityStruct`: m_load, c_max, c_min, k, joint, side,
+    n_unrealizable); `outs` the kernel's outputs by name, one row per point (c_lo, c_hi, code, tip, jump, before:
+    views, read when needed), the other arguments as `capacity`'s. The tables (allowable, code, unrealizable, jump,
+    before) are computed when first read."""
     columns = tuple(joint_names)
     k, j = int(summary.k), int(summary.joint)
     limiting = None
     if j >= 0 and not math.isinf(summary.c_max):
-        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
+        tip = outs["tip"][k]
+        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), (float(tip[0]), float(tip[1])), kinds[j],
                             details[j], SIDES[int(summary.side)])
     cache: dict[str, Any] = {}
 
     def codes() -> np.ndarray:
         if "code" not in cache:
-            cache["code"] = effective_codes(code.astype(int), motion_code)
+            cache["code"] = effective_codes(outs["code"].astype(int), motion_code)
         return cache["code"]
 
     def flags() -> tuple[np.ndarray, np.ndarray]:
         if "flags" not in cache:
-            cache["flags"] = jump_flags(code.shape[0], code.shape, jump, before)
+            code = outs["code"]
+            cache["flags"] = jump_flags(code.shape[0], code.shape, outs["jump"], outs["before"])
         return cache["flags"]
 
     later: dict[str, Callable[[], Any]] = {
-        "allowable": lambda: np.where(codes() != OK, 0.0, c_hi) * trial_load,
+        "allowable": lambda: np.where(codes() != OK, 0.0, outs["c_hi"]) * trial_load,
         "code": codes,
         "unrealizable": lambda: unrealizable_pairs(codes(), counted, columns) if summary.n_unrealizable else [],
         "jump": lambda: flags()[0],

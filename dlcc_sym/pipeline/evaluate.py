@@ -16,7 +16,8 @@ import casadi as ca
 import numpy as np
 
 from ..chain.model import Model, Structure
-from ..compiled.backend import trajectory_function
+from ..compiled import runtime
+from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
 from ..errors import DlccError, ParameterError, TaskError
 from ..limits.limits import motor_lines
@@ -307,6 +308,15 @@ class Prepared:
     motors: tuple[np.ndarray, np.ndarray]
     generation: int
     packed: dict = field(default_factory=dict)  # per compiled trajectory object: its packed inputs
+    function: tuple = ()  # (backend name, runtime.memo_generation(), the trajectory function)
+
+    def trajectory_function(self) -> object:
+        """`backend.trajectory_function` for this model and grid, fetched again when the backend is switched
+        (DLCC_BACKEND) or the loaded libraries are forgotten (`runtime.clear_memo`)."""
+        name, generation = backend_name(), runtime.memo_generation()
+        if self.function[:2] != (name, generation):
+            self.function = (name, generation, trajectory_function(self.model, self.inputs["t"].shape[1], name))
+        return self.function[2]
 
     @property
     def t(self) -> np.ndarray:
@@ -359,7 +369,7 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
              name: str = "case", model: Model | None = None) -> Result:
     """Maximum allowable load of `robot` along `task` with the redundancy resolved by `redundancy`."""
     prep = prepare(robot, task, redundancy, options, model)
-    fn = trajectory_function(prep.model, task.grid)
+    fn = prep.trajectory_function()
     if isinstance(fn, CompiledTrajectory):  # the reduction in C, the outputs handed out as views
         packed = prep.packed.get(fn)
         if packed is None:
@@ -394,9 +404,8 @@ def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundanc
         tau_l=lambda: a["tau_l"] / m_l, lateral_nl=lambda: a["lateral_nl"].ravel(),
         lateral_l=lambda: a["lateral_l"].ravel() / m_l, lower=lambda: motor_lines(ts, wnl, speeds)[0],
         upper=lambda: motor_lines(ts, wnl, speeds)[1]))
-    cap = reduced_capacity(summary, a["c_lo"], a["c_hi"], a["code"], motion_code, prep.counted, m_l, t, a["tip"],
-                           limits.columns, limits.kinds, _column_details(robot, limits.kinds), jump=a["jump"],
-                           before=a["before"])
+    cap = reduced_capacity(summary, a, motion_code, prep.counted, m_l, t, limits.columns, limits.kinds,
+                           _column_details(robot, limits.kinds))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
 
