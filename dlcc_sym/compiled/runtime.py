@@ -235,8 +235,7 @@ class CompiledTrajectory:
         designs = len(inputs)
         if designs < 1:
             raise ParameterError("evaluate_many: give at least one design and one grid point")
-        stacked = {k: np.stack([np.asarray(x[k], dtype=float).reshape(-1, order="F") for x in inputs])
-                   for k in self._inputs}
+        stacked = {k: np.stack([_flat(x[k]) for x in inputs]) for k in self._inputs}
         m = stacked["t"].shape[1]
         for k in self._inputs:
             want = self._sizes.get(k, 1 if k == "trial_load" else m)
@@ -305,6 +304,13 @@ def _counted_vector(counted: np.ndarray, nc: int) -> np.ndarray:
     if len(_counted_vectors) < 1024:
         _counted_vectors[key] = c
     return c
+
+
+def _flat(value: object) -> np.ndarray:
+    """An input's values in the C order of its matrix (column-major), one row of a stacked input."""
+    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
+        return value
+    return np.asarray(value, dtype=float).reshape(-1, order="F")
 
 
 _counted_addresses: dict[bytes, tuple[np.ndarray, int]] = {}

@@ -110,7 +110,7 @@ class Options:
 
 
 @dataclass(frozen=True)
-class Motion:
+class Motion(Lazy):
     """The resolved motion on the grid. Arrays have one row per grid point.
 
     t : s. q, qdot, qddot : (m, 3+n) in m, rad, /s, /s². det : det J_a. det_ratio : |det| / product of row norms.
@@ -328,24 +328,25 @@ _prepared: OrderedDict[tuple[int, ...], Prepared] = OrderedDict()
 
 
 def _read_only(a: object) -> np.ndarray:
-    out = np.array(a, dtype=float)  # a copy: the caller's array stays theirs
+    out = np.asarray(a, dtype=float)  # `trajectory_inputs` made it (or it is the start cache's read-only q0)
     out.setflags(write=False)
     return out
 
 
 def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, model: Model | None = None, *,
-            remember: bool = True) -> Prepared:
+            remember: bool = True, resolved: bool = False) -> Prepared:
     """The checked arguments of `evaluate`: the same errors as evaluating (bad waypoints, options that do not fit
     the robot, an unreachable or singular start). Remembered per argument objects (the last PREPARED_SIZE; the
     arguments are frozen dataclasses, so the same objects give the same answer) until the start configurations
-    are forgotten (`trajectory.clear_start_cache`)."""
+    are forgotten (`trajectory.clear_start_cache`); not remembered with `remember=False`. `resolved`: the options
+    are already `Options.resolved` for this robot."""
     key = (id(robot), id(task), id(redundancy), id(options), id(model))
     hit = _prepared.get(key)
     generation = start_cache_generation()
     if hit is not None and hit.generation == generation:
         return hit
     model = model or get_model(structure_of(robot, task, redundancy))
-    resolved = options.resolved(robot)
+    resolved = options if resolved else options.resolved(robot)
     if len(task.waypoints[0]) != model.nx:
         raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
                              f"got {len(task.waypoints[0])}")
@@ -353,8 +354,9 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
     start = start_pose(model, p, task)
     if not start.det_ratio >= resolved.singular_tol:
         raise TaskError(singular_start(start.det_ratio, resolved.singular_tol))
-    inputs = {k: v if k == "trial_load" else _read_only(v)
-              for k, v in trajectory_inputs(robot, task, resolved, start.q0, p).items()}
+    inputs = trajectory_inputs(robot, task, resolved, start.q0, p)
+    if remember:  # shared by later calls: nobody may change them
+        inputs = {k: v if k == "trial_load" else _read_only(v) for k, v in inputs.items()}
     prep = Prepared((robot, task, redundancy, options, model), model, resolved, inputs,
                     _counted(resolved, robot.n, model.limits.kinds), (inputs["stall"], inputs["no_load"]),
                     generation)
@@ -396,14 +398,14 @@ def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundanc
     when first read."""
     t, options, limits = prep.t, prep.options, prep.model.limits
     m_l = options.trial_load
-    motion = Motion(t, a["q"], a["qdot"], a["qddot"], a["det"].ravel(), a["det_ratio"].ravel(),
-                    a["residual"].ravel(), a["tip"], motion_code)
+    motion = build(Motion, dict(t=t, code=motion_code), dict(
+        q=lambda: a["q"], qdot=lambda: a["qdot"], qddot=lambda: a["qddot"], det=lambda: a["det"].ravel(),
+        det_ratio=lambda: a["det_ratio"].ravel(), residual=lambda: a["residual"].ravel(), tip=lambda: a["tip"]))
     ts, wnl = prep.motors
-    speeds = a["speeds"]
-    torques = build(Torques, dict(tau_nl=a["tau_nl"], speeds=speeds), dict(
-        tau_l=lambda: a["tau_l"] / m_l, lateral_nl=lambda: a["lateral_nl"].ravel(),
-        lateral_l=lambda: a["lateral_l"].ravel() / m_l, lower=lambda: motor_lines(ts, wnl, speeds)[0],
-        upper=lambda: motor_lines(ts, wnl, speeds)[1]))
+    torques = build(Torques, {}, dict(
+        tau_nl=lambda: a["tau_nl"], speeds=lambda: a["speeds"], tau_l=lambda: a["tau_l"] / m_l,
+        lateral_nl=lambda: a["lateral_nl"].ravel(), lateral_l=lambda: a["lateral_l"].ravel() / m_l,
+        lower=lambda: motor_lines(ts, wnl, a["speeds"])[0], upper=lambda: motor_lines(ts, wnl, a["speeds"])[1]))
     cap = reduced_capacity(summary, a, motion_code, prep.counted, m_l, t, limits.columns, limits.kinds,
                            _column_details(robot, limits.kinds))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
@@ -511,7 +513,8 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     preps = []
     for i in range(designs):
         try:
-            preps.append(prepare(pick[0](i), pick[1](i), redundancy, resolved[i], model, remember=False))
+            preps.append(prepare(pick[0](i), pick[1](i), redundancy, resolved[i], model, remember=False,
+                                 resolved=True))
         except DlccError as exc:
             raise type(exc)(f"design {i + 1}: {exc}") from None
     views, summaries, motion = fn.evaluate_many_views([prep.inputs for prep in preps], preps[0].counted,
