@@ -279,18 +279,27 @@ def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
     return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
 
 
-def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray, p: np.ndarray | None = None
-                      ) -> dict[str, np.ndarray]:
-    """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name; p: the robot's
-    `parameter_vector`, if already at hand."""
+RobotArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+def robot_arrays(robot: Robot) -> RobotArrays:
+    """A robot's numeric inputs: p (`parameter_vector`), stall torques, no-load speeds, the support vector (None
+    without a support)."""
     ts, wnl = robot.motor_vectors()
-    ins = dict(q0=q0, t=task.times()[None, :], p=robot.parameter_vector() if p is None else p,
-               waypoints=task.waypoint_matrix(),
+    return robot.parameter_vector(), ts, wnl, None if robot.support is None else robot.support_vector()
+
+
+def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray, arrays: RobotArrays | None = None
+                      ) -> dict[str, np.ndarray]:
+    """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name; `arrays`: the robot's
+    (`robot_arrays`), if already at hand."""
+    p, ts, wnl, support = robot_arrays(robot) if arrays is None else arrays
+    ins = dict(q0=q0, t=task.times()[None, :], p=p, waypoints=task.waypoint_matrix(),
                durations=np.array(task.durations), trial_load=options.trial_load, stall=ts, no_load=wnl)
     if task.correction is not None:
         ins["coefficients"] = np.array(task.coefficients)
-    if robot.support is not None:
-        ins["support"] = robot.support_vector()
+    if support is not None:
+        ins["support"] = support
     return ins
 
 
@@ -334,12 +343,12 @@ def _read_only(a: object) -> np.ndarray:
 
 
 def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, model: Model | None = None, *,
-            remember: bool = True, resolved: bool = False) -> Prepared:
+            remember: bool = True, resolved: bool = False, arrays: RobotArrays | None = None) -> Prepared:
     """The checked arguments of `evaluate`: the same errors as evaluating (bad waypoints, options that do not fit
     the robot, an unreachable or singular start). Remembered per argument objects (the last PREPARED_SIZE; the
     arguments are frozen dataclasses, so the same objects give the same answer) until the start configurations
     are forgotten (`trajectory.clear_start_cache`); not remembered with `remember=False`. `resolved`: the options
-    are already `Options.resolved` for this robot."""
+    are already `Options.resolved` for this robot; `arrays`: the robot's `robot_arrays`, if at hand."""
     key = (id(robot), id(task), id(redundancy), id(options), id(model))
     hit = _prepared.get(key)
     generation = start_cache_generation()
@@ -350,11 +359,11 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
     if len(task.waypoints[0]) != model.nx:
         raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
                              f"got {len(task.waypoints[0])}")
-    p = robot.parameter_vector()
-    start = start_pose(model, p, task)
+    arrays = robot_arrays(robot) if arrays is None else arrays
+    start = start_pose(model, arrays[0], task)
     if not start.det_ratio >= resolved.singular_tol:
         raise TaskError(singular_start(start.det_ratio, resolved.singular_tol))
-    inputs = trajectory_inputs(robot, task, resolved, start.q0, p)
+    inputs = trajectory_inputs(robot, task, resolved, start.q0, arrays)
     if remember:  # shared by later calls: nobody may change them
         inputs = {k: v if k == "trial_load" else _read_only(v) for k, v in inputs.items()}
     prep = Prepared((robot, task, redundancy, options, model), model, resolved, inputs,
@@ -511,10 +520,14 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
         return [evaluate(*(p(i) for p in pick[:2]), redundancy, pick[2](i), name=label[i], model=model)
                 for i in range(designs)]
     preps = []
+    arrays: dict[int, RobotArrays] = {}  # per distinct robot object
     for i in range(designs):
+        robot = pick[0](i)
+        if id(robot) not in arrays:
+            arrays[id(robot)] = robot_arrays(robot)
         try:
-            preps.append(prepare(pick[0](i), pick[1](i), redundancy, resolved[i], model, remember=False,
-                                 resolved=True))
+            preps.append(prepare(robot, pick[1](i), redundancy, resolved[i], model, remember=False, resolved=True,
+                                 arrays=arrays[id(robot)]))
         except DlccError as exc:
             raise type(exc)(f"design {i + 1}: {exc}") from None
     views, summaries, motion = fn.evaluate_many_views([prep.inputs for prep in preps], preps[0].counted,
