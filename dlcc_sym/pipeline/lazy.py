@@ -43,12 +43,19 @@ def _field_names(cls: type) -> frozenset[str]:
     return frozenset(f.name for f in dataclasses.fields(cls))
 
 
+_checked: set[tuple] = set()
+
+
 def build(cls: type[T], ready: dict[str, Any], later: dict[str, Callable[[], Any]]) -> T:
     """An instance of the (frozen) dataclass `cls` with the fields `ready` set and the fields `later` computed when
     first read; every field must be in one of them."""
-    names = _field_names(cls)
-    if names != ready.keys() | later.keys() or ready.keys() & later.keys():
-        raise TypeError(f"{cls.__name__}: give each of {sorted(names)} once, ready or later")
+    key = (cls, tuple(ready), tuple(later))
+    if key not in _checked:  # the same call site gives the same keys: check each combination once
+        names = _field_names(cls)
+        if names != ready.keys() | later.keys() or ready.keys() & later.keys():
+            raise TypeError(f"{cls.__name__}: give each of {sorted(names)} once, ready or later")
+        if len(_checked) < 4096:
+            _checked.add(key)
     obj = object.__new__(cls)
     for k, v in ready.items():
         object.__setattr__(obj, k, v)
