@@ -14,10 +14,11 @@ from functools import cached_property
 import casadi as ca
 
 from ..errors import ParameterError
-from ..limits.limits import LimitSet, PointState, balance, jump_select_function, limit_set, normal_loads
+from ..limits.limits import LimitSet, PointState, jump_select_function, limit_set, normal_loads
+from ..model.arm import PlanarArm
 from ..model.correction import PathCorrection
-from ..model.dynamics import arm_newton_euler, base_newton_euler
-from ..model.kinematics import Geometry, ParamSymbols, normal, unit
+from ..model.dynamics import base_newton_euler
+from ..model.kinematics import normal, unit
 from ..model.redundancy import Redundancy
 from ..model.support import SupportLayout, SupportSymbols
 from ..model.timelaw import breakpoint_fractions, check_time_law, profile
@@ -70,6 +71,7 @@ class Structure:
 
     support : the support polygon's number of edges and whether traction is modelled (None: no support given,
         no tip-over or traction limit).
+    arm : the arm kind (`arm.PlanarArm`, `spatial.SpatialArm`); None: the planar arm of n links.
     """
 
     n: int
@@ -78,21 +80,30 @@ class Structure:
     time_law: str = "cubic"
     correction: PathCorrection | None = None
     support: SupportLayout | None = None
+    arm: object | None = None
 
     def __post_init__(self) -> None:
         if self.n < 1:
             raise ParameterError("n: the arm needs at least one link")
+        if self.arm is not None and self.arm.n != self.n:
+            raise ParameterError(f"n = {self.n} but the arm has {self.arm.n} joints")
         if self.segments < 1:
             raise ParameterError("segments: a path needs at least one segment")
         check_time_law(self.time_law)
-        self.redundancy.check_size(self.n)
+        self.redundancy.check_size(self.n, self.kind.task_dim)
+
+    @property
+    def kind(self):  # noqa: ANN201 (an arm kind: PlanarArm or spatial.SpatialArm)
+        """The arm kind: `arm`, or the planar arm of n links."""
+        return self.arm if self.arm is not None else PlanarArm(self.n)
 
 
 @dataclass
 class Model:
     """CasADi Functions of the mobile manipulator for one `Structure`.
 
-    Joint vector q = (x_f, y_f, theta0, theta1..theta_n); task vector X = (x_e, y_e, X_z) with X_z the redundancy
+    Joint vector q = (x_f, y_f, theta0, q_1..q_n); task vector X = (tool point, X_z) with the tool point's
+    `task_dim` coordinates (x_e, y_e for a planar arm; x_e, y_e, z_e for a spatial one) and X_z the redundancy
     variables; torque/joint vector order: arm joints 1..n, wheel_right, wheel_left.
     """
 
@@ -106,14 +117,16 @@ class Model:
         n = s.n
         self.n = n
         self.nq = n + 3
-        self.nx = n + 2
+        self.nx = n + 2  # nq − 1 (the no-slip row): the tool point and the redundancy variables
+        self.arm = arm = s.kind
+        self.task_dim = arm.task_dim
         self.q = ca.SX.sym("q", self.nq)
         self.qd = ca.SX.sym("qd", self.nq)
         self.qdd = ca.SX.sym("qdd", self.nq)
-        self.params = ParamSymbols.create(n)
-        self.geo = Geometry.create(self.q, self.params)
-        self.task_labels = ("x_e", "y_e") + s.redundancy.labels(n)
-        self.task_angular = (False, False) + s.redundancy.angular(n)
+        self.params = arm.parameters()
+        self.geo = arm.geometry(self.q, self.params)
+        self.task_labels = tuple(arm.position_labels) + s.redundancy.labels(n)
+        self.task_angular = (False,) * arm.task_dim + s.redundancy.angular(n)
         self.h = ca.vertcat(self.geo.tip, s.redundancy.expression(self.geo))
         self.jc = self.geo.no_slip_row()
         self.ja = ca.vertcat(ca.jacobian(self.h, self.q), self.jc)
@@ -167,7 +180,7 @@ class Model:
 
     # ---------------------------------------------------------------- dynamics
     def torques_expr(self, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        arm = arm_newton_euler(self.geo, qd, qdd, tip_mass)
+        arm = self.arm.wrench(self.geo, qd, qdd, tip_mass)
         base = base_newton_euler(self.geo, qd, qdd, arm)
         return ca.vertcat(arm.tau, base.wheel_torques), base.lateral, base.wheel_speeds
 
@@ -175,28 +188,32 @@ class Model:
         """Everything the limits read at a point with rates qd, qdd: both Newton–Euler passes (eqs 10–15, without
         the load and with the trial load at the tip), the motor speeds, the bodies' accelerations."""
         m_ee = self.params.m_ee
-        arm0 = arm_newton_euler(self.geo, qd, qdd, m_ee)
+        arm0 = self.arm.wrench(self.geo, qd, qdd, m_ee)
         base0 = base_newton_euler(self.geo, qd, qdd, arm0)
-        arm1 = arm_newton_euler(self.geo, qd, qdd, m_ee + trial)
+        arm1 = self.arm.wrench(self.geo, qd, qdd, m_ee + trial)
         base1 = base_newton_euler(self.geo, qd, qdd, arm1)
         tau_nl = ca.vertcat(arm0.tau, base0.wheel_torques)
         tau_all = ca.vertcat(arm1.tau, base1.wheel_torques)
         force_nl = ca.vertcat(base0.right, base0.left)
+        bal = None if self.support is None else self.arm.balance(self.geo, self.support, base0, arm0)
         return PointState(self.geo, tau_nl, tau_all - tau_nl, ca.vertcat(qd[3:], base0.wheel_speeds), force_nl,
                           ca.vertcat(base1.right, base1.left) - force_nl, base0.lateral, base1.lateral - base0.lateral,
-                          base0.a_centre, arm0.a_com, arm0.a_tip, trial, self.stall, self.no_load, self.support)
+                          trial, self.stall, self.no_load, self.support, bal)
 
     def balance_outputs(self, state: PointState) -> dict[str, ca.SX]:
-        """With a support: the ZMP without load and the load's own ZMP (tip − h_arm·a_tip/g), world frame, and with
-        traction the normal loads (right, left, casters) and longitudinal wheel forces, without load and per trial
-        load. ZMP at load m: (W0·zmp_nl + m·g·zmp_load) / (W0 + m·g)."""
+        """With a support: the ZMP without load and the load's own ZMP (G + Q1/w1: for a planar arm
+        tip − h_arm·a_tip/g), world frame, and with traction the normal loads (right, left, casters) and
+        longitudinal wheel forces, without load and per trial load. ZMP at load m: (W0·zmp_nl + m·w1·zmp_load) /
+        (W0 + m·w1)."""
         if self.support is None:
             return {}
-        w0, q0, w1, q1 = balance(state)
+        bal = state.balance
+        assert bal is not None
+        w0, q0, w1, q1 = bal.w0, bal.q0, bal.w1, bal.q1
         heading = self.geo.theta[0]
-        world = unit(heading) * q0[0] + normal(heading) * q0[1]  # the base-frame moment back in the world frame
-        out = {"zmp_nl": self.geo.centre + world / w0,
-               "zmp_load": self.geo.tip - self.support.h_arm * state.a_tip / self.support.g}
+        e, nu = unit(heading), normal(heading)  # base-frame moments back in the world frame
+        out = {"zmp_nl": self.geo.centre + (e * q0[0] + nu * q0[1]) / w0,
+               "zmp_load": self.geo.centre + (e * q1[0] + nu * q1[1]) / w1}
         if self.structure.support.traction:
             out.update(normal_nl=normal_loads(state, w0, q0), normal_l=normal_loads(state, w1, q1) * state.trial_load,
                        wheel_force_nl=state.wheel_force_nl, wheel_force_l=state.wheel_force_l)
@@ -218,7 +235,7 @@ class Model:
         names = ["waypoints", "durations"]
         corr = self.structure.correction
         if corr is not None:
-            syms.append(ca.SX.sym("coefficients", self.nx - 2, corr.count))
+            syms.append(ca.SX.sym("coefficients", self.nx - self.task_dim, corr.count))
             names.append("coefficients")
         return syms, names
 
@@ -272,7 +289,7 @@ class Model:
             if c is None:
                 raise ParameterError("this model has a path correction: give its coefficients")
             dz, dzd, dzdd = corr.offset(t, start, c)
-            zero = ca.SX.zeros(2)
+            zero = ca.SX.zeros(self.task_dim)
             x = x + ca.vertcat(zero, dz)
             xd = xd + ca.vertcat(zero, dzd)
             xdd = xdd + ca.vertcat(zero, dzdd)

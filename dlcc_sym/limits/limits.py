@@ -29,7 +29,8 @@ from functools import cache
 
 import casadi as ca
 
-from ..model.kinematics import Geometry, unit
+from ..model.arm import Balance
+from ..model.kinematics import Geometry
 from ..model.support import SupportSymbols
 
 # reason codes, per column and point (1-2 and 6-7 from the rows, 3-5 from the motion)
@@ -57,8 +58,9 @@ class PointState:
 
     tau_nl, tau_l : (n+2) joint torques (arm joints, wheel_right, wheel_left) without load, and the trial load's
         share (eq 15). speeds : (n+2) motor speeds. wheel_force_nl/_l : (2) longitudinal wheel forces (right, left),
-        N. lateral_nl/_l : the no-slip force, N. a_centre, a_com, a_tip : accelerations of G, the links' mass
-        centres and the tip. stall, no_load : (n+2) motor constants. support : the support's symbols (or None).
+        N. lateral_nl/_l : the no-slip force, N. stall, no_load : (n+2) motor constants. support : the support's
+        symbols (or None). balance : with a support, the weight and the gravito-inertial moment about G (the arm
+        kind's `balance`, `arm.Balance`).
     """
 
     geo: Geometry
@@ -69,13 +71,11 @@ class PointState:
     wheel_force_l: ca.SX
     lateral_nl: ca.SX
     lateral_l: ca.SX
-    a_centre: ca.SX
-    a_com: tuple[ca.SX, ...]
-    a_tip: ca.SX
     trial_load: ca.SX
     stall: ca.SX
     no_load: ca.SX
     support: SupportSymbols | None = None
+    balance: Balance | None = None
 
 
 @dataclass(frozen=True)
@@ -166,32 +166,6 @@ class NoLoadSpeed(Limit):
         return out
 
 
-def _base_frame(heading: ca.SX, v: ca.SX) -> ca.SX:
-    """A world-frame horizontal vector in the base frame (x along the heading, y to the left)."""
-    e = unit(heading)
-    return ca.vertcat(e[0] * v[0] + e[1] * v[1], -e[1] * v[0] + e[0] * v[1])
-
-
-def balance(s: PointState) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """(W0, Q0, w1, Q1): the weight W = W0 + m·w1 (N) and the gravito-inertial moment vector about G in the base
-    frame Q_b = Q0 + m·Q1 (N·m), without load and per kg of load at the tip. ZMP − G = Q_b / W (base frame).
-
-    Q = Σ m_i (g (r_i − G) − z_i a_i) over the base (at G, height h_base), the links' mass centres, the end-effector
-    mass and the load (at the tip, height h_arm): weights and d'Alembert forces, no moment about horizontal axes."""
-    sup, geo, par = s.support, s.geo, s.geo.params
-    assert sup is not None
-    g, centre = sup.g, geo.centre
-    q0 = -sup.h_base * par.m_base * s.a_centre  # the base's weight acts at G itself: no moment about G
-    mass = par.m_base + par.m_ee
-    for i in range(geo.n):
-        q0 = q0 + par.mass[i] * (g * (geo.coms[i] - centre) - sup.h_arm * s.a_com[i])
-        mass = mass + par.mass[i]
-    per_kg = g * (geo.tip - centre) - sup.h_arm * s.a_tip
-    q0 = q0 + par.m_ee * per_kg
-    heading = geo.theta[0]
-    return g * mass, _base_frame(heading, q0), g, _base_frame(heading, per_kg)
-
-
 @dataclass(frozen=True)
 class TipOver(Limit):
     """The ZMP stays at least `margin` inside every edge of the support polygon: S_e = W·(c_e − margin) − n_e·Q_b
@@ -205,9 +179,9 @@ class TipOver(Limit):
         return tuple(f"tipover_e{i + 1}" for i in range(self.edges))
 
     def bands(self, s: PointState) -> list[Band]:
-        sup = s.support
-        assert sup is not None
-        w0, q0, w1, q1 = balance(s)
+        sup, bal = s.support, s.balance
+        assert sup is not None and bal is not None
+        w0, q0, w1, q1 = bal.w0, bal.q0, bal.w1, bal.q1
         out = []
         for i, (n_e, c_e) in enumerate(zip(sup.normals, sup.offsets, strict=True)):
             inner = c_e - sup.margin
@@ -244,9 +218,9 @@ class Traction(Limit):
         return ("traction_right", "traction_left", "traction_lateral")
 
     def bands(self, s: PointState) -> list[Band]:
-        sup = s.support
-        assert sup is not None
-        w0, q0, w1, q1 = balance(s)
+        sup, bal = s.support, s.balance
+        assert sup is not None and bal is not None
+        w0, q0, w1, q1 = bal.w0, bal.q0, bal.w1, bal.q1
         k = sup.mu / math.sqrt(2)
         n0 = normal_loads(s, w0, q0)
         n1 = normal_loads(s, w1, q1) * s.trial_load
@@ -421,7 +395,7 @@ def motor_intervals(nj: int) -> ca.Function:
     speed alone, as `LimitSet.intervals` computes them in the model (for tests and direct use)."""
     sym = {k: ca.SX.sym(k, nj) for k in ("tau_nl", "tau_l", "speed", "stall", "no_load")}
     none = ca.SX(0)
-    s = PointState(None, sym["tau_nl"], sym["tau_l"], sym["speed"], none, none, none, none, none, (), none,  # type: ignore[arg-type]
+    s = PointState(None, sym["tau_nl"], sym["tau_l"], sym["speed"], none, none, none, none,  # type: ignore[arg-type]
                    ca.SX(1), sym["stall"], sym["no_load"])
     limits = LimitSet((MotorBand(), NoLoadSpeed()), max(nj - 2, 0))  # columns named as an arm of nj − 2 joints
     outs = [v[:nj] for v in limits.intervals(s)]

@@ -188,12 +188,14 @@ class Redundancy:
     def angular(self, n: int) -> tuple[bool, ...]:
         return tuple(a for c in self.constraints for a in c.angular(n))
 
-    def check_size(self, n: int) -> None:
-        r = len(self.labels(n))
-        if r != n:
+    def check_size(self, n: int, task_dim: int = 2) -> None:
+        """The constraints must square J_a: 3 + n joints − task_dim tool coordinates − 1 no-slip row."""
+        r, need = len(self.labels(n)), n + 2 - task_dim
+        if r != need:
+            arm = f"a {n}-link arm" if task_dim == 2 else f"a {n}-joint spatial arm"
             raise ParameterError(
-                f"redundancy '{self.name}' gives {r} task variables but a {n}-link arm on a differential base needs"
-                f" exactly {n} (3 + {n} joints − 2 end-effector coordinates − 1 no-slip constraint)"
+                f"redundancy '{self.name}' gives {r} task variables but {arm} on a differential base needs"
+                f" exactly {need} (3 + {n} joints − {task_dim} tool coordinates − 1 no-slip constraint)"
             )
 
     def expression(self, geo: Geometry) -> ca.SX:
