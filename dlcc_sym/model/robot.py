@@ -8,11 +8,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ParameterError
 from .support import Support
+
+if TYPE_CHECKING:
+    from .spatial.urdf import UrdfArm
+
+STANDARD_GRAVITY = 9.81
+"""m/s², a URDF arm's default free-fall acceleration (the support's default g: the two must agree)."""
+IDENTITY = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i in range(4))
 
 
 def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool = False) -> None:
@@ -112,19 +120,23 @@ class Motor:
 
 @dataclass(frozen=True)
 class Robot:
-    """A planar n-link arm on a differentially driven base.
+    """An arm on a differentially driven base: the paper's planar n-link arm (`links`), or a spatial serial arm
+    from a URDF (`urdf`, with `links` empty).
 
-    q = (x_f, y_f, theta0, theta1, ..., theta_n): mount point F, base heading, relative arm joint angles.
+    q = (x_f, y_f, theta0, q_1, ..., q_n): base point F, base heading, the arm's joint coordinates (relative angles).
 
     Attributes
     ----------
-    links : the arm links, base to tip.
+    links : the planar arm's links, base to tip (empty for a URDF arm).
     base : the base.
     arm_motors : one motor per arm joint.
     wheel_motors : (right, left) wheel motors.
     ee_mass : kg, end-effector mass, a point mass at the tip (carried in both dynamics passes).
     support : the base's ground contact and heights (`support.Support`): enables the tip-over limit and, with a
         friction coefficient, the traction limit. None: neither (the paper's model).
+    urdf : a spatial arm (`spatial.urdf.UrdfArm`: chain, inertials, URDF limits), or None (the planar arm).
+    mount : 4x4, the URDF arm's base_link pose in the base's ground frame (origin G on the ground, x forward, z up).
+    gravity : m/s², the free-fall acceleration along −z (a URDF arm; the planar arm moves in the horizontal plane).
     """
 
     links: tuple[Link, ...]
@@ -134,19 +146,24 @@ class Robot:
     ee_mass: float = 0.0
     name: str = field(default="robot", compare=False)
     support: Support | None = None
+    urdf: UrdfArm | None = None
+    mount: tuple[tuple[float, ...], ...] = IDENTITY
+    gravity: float = STANDARD_GRAVITY
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
         object.__setattr__(self, "arm_motors", tuple(self.arm_motors))
         object.__setattr__(self, "wheel_motors", tuple(self.wheel_motors))
-        if len(self.links) < 1:
+        if self.urdf is not None:
+            self._check_urdf()
+        elif len(self.links) < 1:
             raise ParameterError("links: the arm needs at least one link")
         for i, link in enumerate(self.links):
             link.validate(f"links[{i}]")
         self.base.validate()
-        if len(self.arm_motors) != len(self.links):
+        if len(self.arm_motors) != self.n:
             raise ParameterError(
-                f"arm_motors: {len(self.arm_motors)} motors given for {len(self.links)} arm joints; give one per joint"
+                f"arm_motors: {len(self.arm_motors)} motors given for {self.n} arm joints; give one per joint"
             )
         for i, motor in enumerate(self.arm_motors):
             motor.validate(f"arm_motors[{i}]")
@@ -160,6 +177,37 @@ class Robot:
         if self.support is not None and self.support.mu is not None:
             self.support.caster_centroid(self.base.half_track)  # traction needs the wheels and a caster: check now
 
+    def _check_urdf(self) -> None:
+        if self.links:
+            raise ParameterError("links: a URDF arm takes its links from the URDF; give no planar links")
+        mount = np.asarray(self.mount, dtype=float)
+        if mount.shape != (4, 4) or not np.all(np.isfinite(mount)):
+            raise ParameterError("mount must be a finite 4x4 homogeneous transform")
+        rot = mount[:3, :3]
+        if not (np.allclose(rot.T @ rot, np.eye(3), atol=1e-9) and np.linalg.det(rot) > 0
+                and np.allclose(mount[3], [0, 0, 0, 1])):
+            raise ParameterError("mount: its rotation part must be a proper rotation and its last row 0 0 0 1")
+        _check("gravity", self.gravity, allow_zero=True)
+        if self.support is not None and self.support.g != self.gravity:
+            raise ParameterError(f"support.g = {self.support.g} differs from the robot's gravity {self.gravity}: "
+                                 "a URDF arm's weight and the tip-over limit must use the same g")
+
+    @property
+    def arm_kind(self):  # noqa: ANN201 (None or a spatial.SpatialArm)
+        """The model's arm kind (`Structure.arm`): None for the planar arm, a `SpatialArm` for a URDF arm."""
+        if self.urdf is None:
+            return None
+        from .spatial.kind import SpatialArm
+
+        return SpatialArm(self.urdf.chain, tuple(tuple(float(v) for v in row) for row in self.mount))
+
+    @property
+    def arm_mass(self) -> float:
+        """kg, the arm's moving bodies (a URDF arm: with the fixed body on the base) without the end effector."""
+        if self.urdf is not None:
+            return self.urdf.inertia.total_mass + self.urdf.fixed_inertia.mass
+        return float(sum(link.mass for link in self.links))
+
     def support_vector(self) -> np.ndarray:
         """The model input `support` (`Support.vector`); an error without a support."""
         if self.support is None:
@@ -169,11 +217,16 @@ class Robot:
     @property
     def n(self) -> int:
         """Number of arm joints."""
-        return len(self.links)
+        return self.urdf.n if self.urdf is not None else len(self.links)
 
     @property
     def reach(self) -> float:
-        """m, the arm's full reach from F."""
+        """m, the arm's full reach from its first joint (a URDF arm: the joint origins' distances and the tool's, an
+        upper bound)."""
+        if self.urdf is not None:
+            chain = self.urdf.chain
+            steps = [j.origin_matrix()[:3, 3] for j in chain.joints[1:]] + [chain.tool_matrix()[:3, 3]]
+            return float(sum(np.linalg.norm(v) for v in steps))
         return float(sum(link.length for link in self.links))
 
     @property
@@ -185,9 +238,13 @@ class Robot:
         return [f"joint{i + 1}" for i in range(self.n)] + ["wheel_right", "wheel_left"]
 
     def parameter_vector(self) -> np.ndarray:
-        """The numeric parameters in the order of `kinematics.ParamSymbols` (model input `p`)."""
+        """The numeric parameters in the order of `kinematics.ParamSymbols` (model input `p`); a URDF arm's in the
+        order of `spatial.kind.SpatialParams`."""
         b = self.base
         values = [b.l0, b.mass, b.inertia, b.wheel_radius, b.half_track, self.ee_mass]
+        if self.urdf is not None:
+            return np.concatenate([values, [self.gravity], self.urdf.fixed_inertia.vector(),
+                                   self.urdf.inertia.vector()]).astype(float)
         for link in self.links:
             values += [link.length, link.mass, link.com, link.inertia]
         return np.asarray(values, dtype=float)

@@ -267,7 +267,7 @@ def get_model(structure: Structure) -> Model:
 
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
     support = None if robot.support is None else robot.support.layout()
-    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support)
+    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support, robot.arm_kind)
 
 
 def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
@@ -457,7 +457,7 @@ def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool =
     sup = robot.support
     if sup is None:
         return None
-    mass = robot.base.mass + robot.ee_mass + sum(link.mass for link in robot.links)
+    mass = robot.base.mass + robot.ee_mass + robot.arm_mass
     ready = dict(zmp_nl=a["zmp_nl"], zmp_load=a["zmp_load"], robot_mass=mass, l0=robot.base.l0, edges=sup.edges)
     later = dict.fromkeys(("normal_nl", "normal_l", "wheel_force_nl", "wheel_force_l"), lambda: None)
     if "normal_nl" in a:

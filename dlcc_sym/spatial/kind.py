@@ -1,0 +1,185 @@
+"""The spatial arm kind: a URDF chain with gravity on the differentially driven base (`arm.PlanarArm`'s sibling).
+
+Frames: the base's ground frame sits at G (the wheel-axle midpoint) on the ground, x along the heading theta0, z up.
+The chain's base_link frame is at the constant `mount` pose in that frame (4x4), so its world pose is
+Rz(theta0)·mount with origin (G, 0) + Rz(theta0)·t_mount. q = (x_f, y_f, theta0, q_1..q_n): F = G + l0·(cos theta0,
+sin theta0) is the base point the `base_position` family prescribes (l0 > 0, as for the planar arm), q_i the
+chain's moving joints. The tool point (x_e, y_e, z_e) is the chain's tool frame origin.
+
+Parameters p (`parameter_vector` of a URDF robot): l0, m_base, i_base, wheel_radius, half_track, m_ee (as the planar
+arm's first six), g (free fall, m/s², along −z), the fixed body's 10 (base_link and the links rigidly attached to it:
+they ride on the base), then 10 per moving body (`spatial.urdf.ArmInertia.vector`). m_base and i_base are the base's
+mass and inertia about G *besides* the fixed body (zero when the URDF holds the whole base).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..arm import Balance, base_frame
+from ..dynamics import BaseForces
+from ..kinematics import normal, unit
+from ..support import SupportSymbols
+from .rnea import RootMotion, forward, rnea
+from .urdf import Chain
+
+IDENTITY = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i in range(4))
+BASE_PARAMS = 7
+"""p's entries before the bodies: l0, m_base, i_base, wheel_radius, half_track, m_ee, g."""
+
+
+@dataclass(frozen=True)
+class SpatialParams:
+    """The symbolic p of a spatial arm (layout: the module docstring)."""
+
+    p: ca.SX
+    l0: ca.SX
+    m_base: ca.SX
+    i_base: ca.SX
+    wheel_radius: ca.SX
+    half_track: ca.SX
+    m_ee: ca.SX
+    gravity: ca.SX
+    fixed: ca.SX
+    inertia: ca.SX
+
+    @classmethod
+    def create(cls, n: int) -> SpatialParams:
+        p = ca.SX.sym("p", BASE_PARAMS + 10 + 10 * n)
+        return cls(p, p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[BASE_PARAMS:BASE_PARAMS + 10],
+                   p[BASE_PARAMS + 10:])
+
+
+def _rz(angle: ca.SX) -> ca.SX:
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _inertia_tensor(v: ca.SX) -> ca.SX:
+    ixx, ixy, ixz, iyy, iyz, izz = (v[4 + k] for k in range(6))
+    return ca.vertcat(ca.horzcat(ixx, ixy, ixz), ca.horzcat(ixy, iyy, iyz), ca.horzcat(ixz, iyz, izz))
+
+
+@dataclass(frozen=True)
+class SpatialGeometry:
+    """Positions of a spatial arm on the base as expressions of q and p (the attributes `Model` and the redundancy
+    families read: q, params, theta, mount, centre, tip, joints; plus the root and tool frames)."""
+
+    q: ca.SX
+    params: SpatialParams
+    theta: tuple[ca.SX, ...]
+    mount: ca.SX
+    centre: ca.SX
+    root_rotation: ca.SX
+    root_position: ca.SX
+    joints: tuple[ca.SX, ...]
+    tool_rotation: ca.SX
+
+    @property
+    def n(self) -> int:
+        return len(self.theta) - 1
+
+    @property
+    def tip(self) -> ca.SX:
+        return self.joints[-1]
+
+    def no_slip_row(self) -> ca.SX:
+        """J_c: G's lateral velocity per unit qdot (= 0), normal(theta0)ᵀ ∂G/∂q, as for the planar arm."""
+        return ca.mtimes(normal(self.theta[0]).T, ca.jacobian(self.centre, self.q))
+
+
+@dataclass(frozen=True)
+class SpatialWrench:
+    """The arm's inverse dynamics on the base (`SpatialArm.wrench`).
+
+    tau : joint torques/forces. f1 : (2) horizontal force the base exerts on the arm (world). n1 : its moment about
+    the vertical through F. force, moment : the whole wrench the base exerts on the arm and the fixed body (world,
+    the moment about the root origin), gravity included. tool_position, tool_acceleration : world, m and m/s².
+    """
+
+    tau: ca.SX
+    f1: ca.SX
+    n1: ca.SX
+    force: ca.SX
+    moment: ca.SX
+    root_position: ca.SX
+    tool_position: ca.SX
+    tool_acceleration: ca.SX
+
+
+@dataclass(frozen=True)
+class SpatialArm:
+    """A serial URDF arm (`spatial.urdf.Chain`, structural) at the constant `mount` pose on the base."""
+
+    chain: Chain
+    mount: tuple[tuple[float, ...], ...] = IDENTITY
+    kind = "spatial"
+    task_dim = 3
+    position_labels = ("x_e", "y_e", "z_e")
+
+    @property
+    def n(self) -> int:
+        return self.chain.n
+
+    def parameters(self) -> SpatialParams:
+        return SpatialParams.create(self.n)
+
+    def geometry(self, q: ca.SX, params: SpatialParams) -> SpatialGeometry:
+        n = q.numel() - 3
+        theta = tuple(q[2 + i] for i in range(n + 1))
+        mount = q[0:2]
+        centre = mount - params.l0 * unit(theta[0])
+        m = np.array(self.mount, dtype=float)
+        rz = _rz(theta[0])
+        root_r = ca.mtimes(rz, ca.DM(m[:3, :3]))
+        root_p = ca.vertcat(centre, 0) + ca.mtimes(rz, ca.DM(m[:3, 3]))
+        kin = forward(self.chain, q[3:], root_r, root_p)
+        joints = (root_p, *kin.joint_positions, kin.tool_position)
+        return SpatialGeometry(q, params, theta, mount, centre, root_r, root_p, joints, kin.tool_rotation)
+
+    def root_motion(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX) -> RootMotion:
+        """The base_link frame's world motion from the base's rates (chain rule on the root's position)."""
+        q, pos = geo.q, geo.root_position
+        vel = ca.jtimes(pos, q, qd)
+        acc = ca.jtimes(pos, q, qdd) + ca.jtimes(vel, q, qd)
+        return RootMotion(geo.root_rotation, pos, ca.vertcat(0, 0, qd[2]), ca.vertcat(0, 0, qdd[2]), acc)
+
+    def wrench(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> SpatialWrench:
+        """Newton–Euler of the chain (`rnea`, gravity −g·z) plus the fixed body riding on the root."""
+        par = geo.params
+        gravity = ca.vertcat(0, 0, -par.gravity)
+        root = self.root_motion(geo, qd, qdd)
+        dyn = rnea(self.chain, par.inertia, geo.q[3:], qd[3:], qdd[3:], root, gravity, tip_mass)
+        # the fixed body: a rigid body of the root frame
+        rot, omega, alpha = root.rotation, root.angular_velocity, root.angular_acceleration
+        mass, com = par.fixed[0], ca.mtimes(rot, par.fixed[1:4])
+        tensor = ca.mtimes(ca.mtimes(rot, _inertia_tensor(par.fixed)), rot.T)
+        a_com = root.acceleration + ca.cross(alpha, com) + ca.cross(omega, ca.cross(omega, com))
+        f_fixed = mass * (a_com - gravity)
+        m_fixed = ca.cross(com, f_fixed) + ca.mtimes(tensor, alpha) + ca.cross(omega, ca.mtimes(tensor, omega))
+        force, moment = dyn.force + f_fixed, dyn.moment + m_fixed
+        d = root.position[0:2] - geo.mount
+        n1 = moment[2] + d[0] * force[1] - d[1] * force[0]
+        return SpatialWrench(dyn.tau, force[0:2], n1, force, moment, root.position, dyn.tool_position,
+                             dyn.tool_acceleration)
+
+    def balance(self, geo: SpatialGeometry, sup: SupportSymbols, base: BaseForces, arm: SpatialWrench) -> Balance:
+        """The ground's reaction, W = m_base·g + F_z and the moment M about the ground point under G; ZMP − G =
+        (−M_y, M_x)/W (world), from every body's weight, d'Alembert force and rate of angular momentum: the wrench
+        the base passes to the arm (gravity included) plus the base's own mass at G, height h_base. Per kg of load
+        at the tool: w1 = g + a_z and M1 = (tool − G) × (a − g)."""
+        par = geo.params
+        g = par.gravity
+        ground = ca.vertcat(geo.centre, 0)
+        a_g = base.a_centre
+        moment = arm.moment + ca.cross(arm.root_position - ground, arm.force)
+        moment = moment + sup.h_base * par.m_base * ca.vertcat(-a_g[1], a_g[0], 0)
+        w0 = par.m_base * g + arm.force[2]
+        per_kg = arm.tool_acceleration + ca.vertcat(0, 0, g)
+        m1 = ca.cross(arm.tool_position - ground, per_kg)
+        heading = geo.theta[0]
+        return Balance(w0, base_frame(heading, ca.vertcat(-moment[1], moment[0])), per_kg[2],
+                       base_frame(heading, ca.vertcat(-m1[1], m1[0])))
