@@ -22,6 +22,8 @@ class Constraint:
     """One or more extra task variables as functions of the configuration."""
 
     name: str = "constraint"
+    planar_only: bool = False
+    """The constraint reads the planar arm's absolute link angles (`Geometry.phi`): no spatial arm has them."""
 
     def labels(self, n: int) -> tuple[str, ...]:
         """Names of the task variables, e.g. ("x_f", "y_f")."""
@@ -64,6 +66,7 @@ class ElbowAndToolAngle(Constraint):
     """
 
     name = "elbow_and_tool_angle"
+    planar_only = True
 
     def labels(self, n: int) -> tuple[str, ...]:
         if n < 2:
@@ -82,6 +85,7 @@ class ToolAngle(Constraint):
     """The absolute tool angle alpha = theta0 + ... + theta_n."""
 
     name = "tool_angle"
+    planar_only = True
 
     def labels(self, n: int) -> tuple[str, ...]:
         return ("alpha",)
@@ -190,6 +194,11 @@ class Redundancy:
 
     def check_size(self, n: int, task_dim: int = 2) -> None:
         """The constraints must square J_a: 3 + n joints − task_dim tool coordinates − 1 no-slip row."""
+        if task_dim != 2:
+            for c in self.constraints:
+                if c.planar_only:
+                    raise ParameterError(f"redundancy '{c.name}' reads the planar arm's link angles; a spatial arm "
+                                         "takes base_position, joint_angles or a custom expression")
         r, need = len(self.labels(n)), n + 2 - task_dim
         if r != need:
             arm = f"a {n}-link arm" if task_dim == 2 else f"a {n}-joint spatial arm"

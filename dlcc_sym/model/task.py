@@ -35,6 +35,8 @@ class Task:
     include_end : put the last grid point at t = T.
     correction : an optional smooth offset of the redundancy variables (see `correction.PathCorrection`).
     coefficients : its (r x K) coefficients, one row per redundancy variable.
+    tool_coordinates : how many entries at the front of each task vector are the tool point's (2: a planar arm's
+        x_e, y_e; 3: a spatial arm's x_e, y_e, z_e); the rest are the redundancy variables.
     """
 
     waypoints: tuple[tuple[float, ...], ...]
@@ -47,6 +49,7 @@ class Task:
     include_end: bool = False
     correction: PathCorrection | None = None
     coefficients: tuple[tuple[float, ...], ...] | None = None
+    tool_coordinates: int = 2
 
     def __post_init__(self) -> None:
         wp = tuple(tuple(float(v) for v in row) for row in self.waypoints)
@@ -73,8 +76,10 @@ class Task:
             raise ParameterError(f"elbow must be +1 or -1, got {self.elbow!r}")
         if not math.isfinite(self.heading0):
             raise ParameterError("heading0 must be finite")
+        if self.tool_coordinates not in (2, 3):
+            raise ParameterError(f"tool_coordinates must be 2 (planar) or 3 (spatial), got {self.tool_coordinates!r}")
         if self.correction is not None:
-            r, k = len(wp[0]) - 2, self.correction.count
+            r, k = len(wp[0]) - self.tool_coordinates, self.correction.count
             c = np.asarray(self.coefficients if self.coefficients is not None else np.zeros((r, k)), dtype=float)
             if c.shape != (r, k) or not np.all(np.isfinite(c)):
                 raise ParameterError(f"coefficients: give {r} rows of {k} finite values (one row per redundancy"
@@ -109,7 +114,7 @@ class Task:
         x0 = np.asarray(self.waypoints[0], dtype=float)
         if self.correction is not None and self.correction.free_start:
             x0 = x0.copy()
-            x0[2:] += self.correction.start_value(np.asarray(self.coefficients))
+            x0[self.tool_coordinates:] += self.correction.start_value(np.asarray(self.coefficients))
         return x0
 
 

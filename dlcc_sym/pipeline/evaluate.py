@@ -303,6 +303,17 @@ def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray
     return ins
 
 
+def check_task(model: Model, task: Task, where: str = "") -> None:
+    """The task vectors fit the model: their length and how many of their entries are the tool point's."""
+    if len(task.waypoints[0]) != model.nx:
+        raise ParameterError(f"{where}waypoints: each task vector needs {model.nx} values {model.task_labels}, "
+                             f"got {len(task.waypoints[0])}")
+    if task.tool_coordinates != model.task_dim:
+        kind = "a planar" if model.task_dim == 2 else "a spatial"
+        raise ParameterError(f"{where}task.tool_coordinates = {task.tool_coordinates}, but {kind} arm's tool point has "
+                             f"{model.task_dim} coordinates")
+
+
 @dataclass
 class Prepared:
     """What `evaluate` derives from its arguments before the trajectory call, checked: the model, the resolved
@@ -356,9 +367,7 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
         return hit
     model = model or get_model(structure_of(robot, task, redundancy))
     resolved = options if resolved else options.resolved(robot)
-    if len(task.waypoints[0]) != model.nx:
-        raise ParameterError(f"waypoints: each task vector needs {model.nx} values {model.task_labels}, "
-                             f"got {len(task.waypoints[0])}")
+    check_task(model, task)
     arrays = robot_arrays(robot) if arrays is None else arrays
     start = start_pose(model, arrays[0], task)
     if not start.det_ratio >= resolved.singular_tol:

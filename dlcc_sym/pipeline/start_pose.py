@@ -32,13 +32,14 @@ def kinematics_at(model: Model, q: np.ndarray, p: np.ndarray) -> dict[str, np.nd
 
 def seed_configuration(model: Model, p: np.ndarray, x: np.ndarray, heading: float, spread: float,
                        shoulder: float = 0.0) -> np.ndarray:
-    """A trial configuration with the tip on task vector x: base heading `heading`, the distal joints bent by
-    `spread`, the shoulder at `shoulder` − spread/2, F placed so that the tip is on x."""
+    """A trial configuration with the tip on task vector x (a spatial arm: over it): base heading `heading`, the
+    distal joints bent by `spread`, the shoulder at `shoulder` − spread/2 (a spatial arm: every joint at `spread`,
+    the first at `shoulder`), F placed so that the tip is on x."""
     q = np.zeros(model.nq)
     q[2] = heading
     q[4:] = spread
-    q[3] = shoulder - spread / 2
-    q[0:2] = x[0:2] - kinematics_at(model, q, p)["tip"].ravel()  # with F at the origin, put the tip on target
+    q[3] = shoulder - spread / 2 if model.task_dim == 2 else shoulder
+    q[0:2] = x[0:2] - kinematics_at(model, q, p)["tip"].ravel()[:2]  # with F at the origin, put the tip on target
     return q
 
 
@@ -136,14 +137,16 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     found = []
     n = model.n
 
-    def on_branch(q: np.ndarray) -> bool:
-        return n < 2 or q[4] * task.elbow >= 0
+    planar = model.task_dim == 2
+
+    def on_branch(q: np.ndarray) -> bool:  # a spatial arm has no single elbow sign: any solution will do
+        return not planar or n < 2 or q[4] * task.elbow >= 0
 
     def task_miss(q: np.ndarray) -> np.ndarray:
         return kinematics_at(model, q, p)["task"].ravel() - x0
 
     seeds = [(spread, shoulder) for shoulder in (0.0, np.pi / 2, -np.pi / 2, np.pi)
-             for spread in (1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9)]
+             for spread in ((1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9) if planar else (0.3, -0.3, 0.8, -0.8, 0.0))]
     for spread, shoulder in seeds:
         q = seed_configuration(model, p, x0, task.heading0, task.elbow * spread, shoulder)
         converged = False
@@ -168,8 +171,9 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
         miss, q = best
         res = task_miss(q)
         i = int(np.argmax(np.abs(res)))
+        reach = f" (arm reach {_reach(p, n):.4g} m)" if planar else ""
         raise TaskError(f"the start task vector is unreachable: the closest configuration misses "
-                        f"{model.task_labels[i]} by {abs(res[i]):.4g} (arm reach {_reach(p, n):.4g} m)")
+                        f"{model.task_labels[i]} by {abs(res[i]):.4g}{reach}")
     preferred = [q for q in found if on_branch(q)]
     if not preferred:
         raise TaskError(f"no start configuration on the elbow = {task.elbow:+d} branch (theta2 "
