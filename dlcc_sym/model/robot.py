@@ -137,6 +137,7 @@ class Robot:
     urdf : a spatial arm (`spatial.urdf.UrdfArm`: chain, inertials, URDF limits), or None (the planar arm).
     mount : 4x4, the URDF arm's base_link pose in the base's ground frame (origin G on the ground, x forward, z up).
     gravity : m/s², the free-fall acceleration along −z (a URDF arm; the planar arm moves in the horizontal plane).
+    tool_axes : the tool point's world coordinates the task prescribes (a URDF arm; 0, 1, 2 = x, y, z).
     """
 
     links: tuple[Link, ...]
@@ -149,6 +150,7 @@ class Robot:
     urdf: UrdfArm | None = None
     mount: tuple[tuple[float, ...], ...] = IDENTITY
     gravity: float = STANDARD_GRAVITY
+    tool_axes: tuple[int, ...] = (0, 1, 2)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -199,7 +201,13 @@ class Robot:
             return None
         from .spatial.kind import SpatialArm
 
-        return SpatialArm(self.urdf.chain, tuple(tuple(float(v) for v in row) for row in self.mount))
+        return SpatialArm(self.urdf.chain, tuple(tuple(float(v) for v in row) for row in self.mount),
+                          tuple(self.tool_axes))
+
+    @property
+    def tool_coordinates(self) -> int:
+        """How many tool coordinates the task prescribes (`Task.tool_coordinates`): 2 for the planar arm."""
+        return 2 if self.urdf is None else len(self.tool_axes)
 
     @property
     def arm_mass(self) -> float:

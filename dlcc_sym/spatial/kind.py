@@ -21,6 +21,7 @@ import numpy as np
 
 from ..arm import Balance, base_frame
 from ..dynamics import BaseForces
+from ..errors import ParameterError
 from ..kinematics import normal, unit
 from ..support import SupportSymbols
 from .rnea import RootMotion, forward, rnea
@@ -82,8 +83,16 @@ class SpatialGeometry:
     def n(self) -> int:
         return len(self.theta) - 1
 
+    axes: tuple[int, ...] = (0, 1, 2)
+
     @property
     def tip(self) -> ca.SX:
+        """The task's tool coordinates (`SpatialArm.axes` of the tool point)."""
+        return ca.vertcat(*[self.joints[-1][i] for i in self.axes])
+
+    @property
+    def tool(self) -> ca.SX:
+        """The tool point (3), world frame."""
         return self.joints[-1]
 
     def no_slip_row(self) -> ca.SX:
@@ -110,19 +119,37 @@ class SpatialWrench:
     tool_acceleration: ca.SX
 
 
+AXES = ("x_e", "y_e", "z_e")
+
+
 @dataclass(frozen=True)
 class SpatialArm:
-    """A serial URDF arm (`spatial.urdf.Chain`, structural) at the constant `mount` pose on the base."""
+    """A serial URDF arm (`spatial.urdf.Chain`, structural) at the constant `mount` pose on the base.
+
+    axes : which world coordinates of the tool point the task prescribes (0, 1, 2 = x, y, z; default all three).
+        An arm whose tool stays in a horizontal plane (the paper's) prescribes (0, 1): its z is no task variable.
+    """
 
     chain: Chain
     mount: tuple[tuple[float, ...], ...] = IDENTITY
+    axes: tuple[int, ...] = (0, 1, 2)
     kind = "spatial"
-    task_dim = 3
-    position_labels = ("x_e", "y_e", "z_e")
+
+    def __post_init__(self) -> None:
+        if not self.axes or len(set(self.axes)) != len(self.axes) or not set(self.axes) <= {0, 1, 2}:
+            raise ParameterError(f"axes: give distinct tool coordinates among 0, 1, 2 (x, y, z), got {self.axes}")
 
     @property
     def n(self) -> int:
         return self.chain.n
+
+    @property
+    def task_dim(self) -> int:
+        return len(self.axes)
+
+    @property
+    def position_labels(self) -> tuple[str, ...]:
+        return tuple(AXES[i] for i in self.axes)
 
     def parameters(self) -> SpatialParams:
         return SpatialParams.create(self.n)
@@ -138,7 +165,7 @@ class SpatialArm:
         root_p = ca.vertcat(centre, 0) + ca.mtimes(rz, ca.DM(m[:3, 3]))
         kin = forward(self.chain, q[3:], root_r, root_p)
         joints = (root_p, *kin.joint_positions, kin.tool_position)
-        return SpatialGeometry(q, params, theta, mount, centre, root_r, root_p, joints, kin.tool_rotation)
+        return SpatialGeometry(q, params, theta, mount, centre, root_r, root_p, joints, kin.tool_rotation, self.axes)
 
     def root_motion(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX) -> RootMotion:
         """The base_link frame's world motion from the base's rates (chain rule on the root's position)."""
