@@ -186,6 +186,10 @@ def _at(path: str) -> Iterator[None]:
 # ---------------------------------------------------------------- the schema
 ROOT_KEYS = ("name", "title", "arm", "base", "motors", "redundancy", "trajectory", "options")
 ARM_KEYS = ("links", "uniform", "ee_mass")
+URDF_KEYS = ("urdf", "base_link", "tool_link", "locked", "tool_offset", "mount", "tool_axes", "gravity", "ee_mass")
+MOUNT_KEYS = ("xyz", "rpy", "rpy_deg")
+URDF_PREFIX = "dlcc:"
+"""`arm.urdf = "dlcc:<file>"` names a URDF shipped with dlcc (dlcc_sym/data/urdf/)."""
 LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
 BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
 SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu")
@@ -198,7 +202,8 @@ CUSTOM = "custom"
 
 
 def load(path: str | Path) -> Case:
-    """Read and check a TOML config file (schema: docs/config.md). The case name defaults to the file stem."""
+    """Read and check a TOML config file (schema: docs/config.md). The case name defaults to the file stem; a
+    relative `arm.urdf` path is relative to the file's folder."""
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -210,35 +215,112 @@ def load(path: str | Path) -> Case:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return from_dict(data, name=path.stem)
+    return from_dict(data, name=path.stem, base_dir=path.parent)
 
 
-def from_dict(data: dict[str, Any], *, name: str = "case") -> Case:
-    """Check a parsed config (the dict `tomllib` gives) and build the Case."""
+def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path | None = None) -> Case:
+    """Check a parsed config (the dict `tomllib` gives) and build the Case; `base_dir` is where a relative
+    `arm.urdf` path starts (default: the working directory)."""
     root = _Table(data, "", ROOT_KEYS)
     case_name = root.string("name", "the case name", name)
     if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", case_name):
         # it names the output files: no path separators, no spaces
         raise ConfigError(f"name: {case_name!r} must be letters, digits, '_', '-' or '.' (it names the output files)")
     title = root.string("title", "a one-line description", case_name)
-    links, ee_mass = _arm(root.raw("arm", "the [arm] table with its links"))
-    n = len(links)
-    base, support = _base(root.raw("base", "the [base] table"))
-    arm_motors, wheel_motors = _motors(root.raw("motors", "the [motors] table"), n)
+    arm_value = root.raw("arm", "the [arm] table with its links (or its urdf)")
+    spatial = isinstance(arm_value, dict) and "urdf" in arm_value
+    if spatial:
+        links, (ee_mass, extra) = [], _urdf_arm(arm_value, base_dir)
+        n = extra["urdf"].n
+    else:
+        (links, ee_mass), extra = _arm(arm_value), {}
+        n = len(links)
+    base, support = _base(root.raw("base", "the [base] table"), spatial)
+    arm_motors, wheel_motors = _motors(root.raw("motors", "the [motors] table"), n, extra.get("urdf"))
     with _at("arm"):  # a safety net: the values are checked above, key by key
-        robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name)
+        robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, **extra)
     if support is not None:
         with _support_errors():
-            robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, support=support)
+            robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, support=support,
+                          **extra)
+    tool = tool_labels(robot)
     redundancy = _redundancy(root.raw("redundancy", "the redundancy constraints, e.g. redundancy = "
-                                      "\"base_position\""), n)
-    labels = ("x_e", "y_e") + redundancy.labels(n)
-    angular = (False, False) + redundancy.angular(n)
-    task = _trajectory(root.raw("trajectory", "the [trajectory] table with its waypoints"), n, labels, angular)
+                                      "\"base_position\""), n, tool, spatial)
+    labels = tool + redundancy.labels(n)
+    angular = (False,) * len(tool) + redundancy.angular(n)
+    task = _trajectory(root.raw("trajectory", "the [trajectory] table with its waypoints"), n, labels, angular,
+                       len(tool))
     options = _options(root.raw("options", "", {}))
     with _at("options.counted"):
         options.resolved(robot)  # tip-over and traction need a support (and mu)
     return Case(case_name, title, robot, task, redundancy, options)
+
+
+def tool_labels(robot: Robot) -> tuple[str, ...]:
+    """The task's tool coordinates: x_e, y_e for the planar arm; a URDF arm's `tool_axes` of x_e, y_e, z_e."""
+    return ("x_e", "y_e") if robot.urdf is None else tuple(("x_e", "y_e", "z_e")[i] for i in robot.tool_axes)
+
+
+def urdf_path(text: str, base_dir: str | Path | None) -> Path:
+    """`arm.urdf`: "dlcc:<file>" (shipped), an absolute path, or a path relative to the config's folder."""
+    if text.startswith(URDF_PREFIX):
+        return DATA_DIR / "urdf" / text[len(URDF_PREFIX):]
+    path = Path(text).expanduser()
+    return path if path.is_absolute() or base_dir is None else Path(base_dir) / path
+
+
+def _vector3(t: _Table, key: str, unit: str, default: Any = _MISSING, *, angles: bool = False) -> list[float]:
+    values = t.array(key, f"three numbers ({unit})", default)
+    if len(values) != 3:
+        raise ConfigError(f"{t.at(key)}: give three numbers ({unit}), got {len(values)}")
+    return [_number(v, _index(t.at(key), i), unit, "any") for i, v in enumerate(values)]
+
+
+def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
+    from .spatial.urdf import rpy_matrix
+
+    t = _Table(value, "arm.mount", MOUNT_KEYS)
+    xyz = _vector3(t, "xyz", "m, in the base's ground frame at G", [0.0, 0.0, 0.0])
+    if "rpy" in t and "rpy_deg" in t:
+        raise ConfigError("arm.mount.rpy_deg: the rotation is given twice (rpy and rpy_deg); keep one")
+    rpy = _vector3(t, "rpy_deg", "deg") if "rpy_deg" in t else _vector3(t, "rpy", "rad", [0.0, 0.0, 0.0])
+    if "rpy_deg" in t:
+        rpy = [math.radians(v) for v in rpy]
+    m = np.eye(4)
+    m[:3, :3] = rpy_matrix(rpy)
+    m[:3, 3] = xyz
+    return tuple(tuple(float(v) for v in row) for row in m)
+
+
+def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str, Any]]:
+    """A URDF arm's table: (ee_mass, the Robot fields urdf, mount, tool_axes, gravity)."""
+    from .spatial.urdf import load_arm
+
+    t = _Table(value, "arm", URDF_KEYS)
+    text = t.string("urdf", "the URDF file: a path relative to this file, or dlcc:<file> for a shipped one")
+    base_link = t.string("base_link", "the link the arm is mounted by (the chain's root)")
+    tool_link = t.string("tool_link", "the link that carries the load (the chain's end)")
+    locked_raw = t.raw("locked", "joint name = value (rad or m)", {})
+    if not isinstance(locked_raw, dict):
+        raise ConfigError(f"arm.locked: must be a table of joint name = value (rad or m), got {_kind(locked_raw)}")
+    locked = {k: _number(v, f"arm.locked.{k}", "rad or m", "any") for k, v in locked_raw.items()}
+    offset = _vector3(t, "tool_offset", "m, in the tool link's frame", [0.0, 0.0, 0.0])
+    axes_names = t.array("tool_axes", "the tool coordinates the task prescribes, e.g. [\"x\", \"y\", \"z\"]",
+                         ["x", "y", "z"])
+    axes = []
+    for i, a in enumerate(axes_names):
+        if a not in ("x", "y", "z") or a in axes_names[:i]:
+            raise ConfigError(f"{_index('arm.tool_axes', i)}: give distinct axes among \"x\", \"y\", \"z\", got {a!r}")
+        axes.append("xyz".index(a))
+    if not axes:
+        raise ConfigError("arm.tool_axes: give at least one of \"x\", \"y\", \"z\"")
+    gravity = t.number("gravity", "m/s², free fall along −z", sign="nonnegative", default=9.81)
+    ee_mass = t.number("ee_mass", "kg", sign="nonnegative", default=0.0)
+    mount = _mount(t.raw("mount", "", {}))
+    path = urdf_path(text, base_dir)
+    with _at("arm.urdf"):
+        arm = load_arm(path, base_link, tool_link, locked, offset)
+    return ee_mass, {"urdf": arm, "mount": mount, "tool_axes": tuple(sorted(axes)), "gravity": gravity}
 
 
 def _arm(value: Any) -> tuple[list[Link], float]:
@@ -269,7 +351,7 @@ def _arm(value: Any) -> tuple[list[Link], float]:
     return links, ee_mass
 
 
-def _base(value: Any) -> tuple[Base, Support | None]:
+def _base(value: Any, spatial: bool = False) -> tuple[Base, Support | None]:
     t = _Table(value, "base", BASE_KEYS)
     if t.data.get("l0") == 0 and not isinstance(t.data.get("l0"), bool):
         raise ConfigError(f"base.l0: must be positive, got 0: {L0_ZERO}")
@@ -280,7 +362,7 @@ def _base(value: Any) -> tuple[Base, Support | None]:
         wheel_radius=t.number("wheel_radius", "m", sign="positive"),
         half_track=t.number("half_track", "m, half the wheel distance", sign="positive"),
     )
-    return base, (_support(t.raw("support", "", None)) if "support" in t else None)
+    return base, (_support(t.raw("support", "", None), spatial) if "support" in t else None)
 
 
 @contextmanager
@@ -295,7 +377,7 @@ def _support_errors() -> Iterator[None]:
         raise ConfigError(f"base.{text}" if text.startswith("support.") else f"base.support: {text}") from exc
 
 
-def _support(value: Any) -> Support:
+def _support(value: Any, spatial: bool = False) -> Support:
     t = _Table(value, "base.support", SUPPORT_KEYS)
     rows = t.array("points", "the contact points [x, y] in m, base frame (origin G, x forward, y left)")
     points = []
@@ -308,7 +390,8 @@ def _support(value: Any) -> Support:
         if "mu" in t else None
     with _support_errors():
         return Support(tuple(points), h_base=t.number("h_base", "m, height of G", sign="nonnegative"),
-                       h_arm=t.number("h_arm", "m, height of the arm's plane", sign="nonnegative"),
+                       h_arm=t.number("h_arm", "m, height of the arm's plane", sign="nonnegative",
+                                      **({"default": 0.0} if spatial else {})),
                        margin=t.number("margin", "m", sign="nonnegative", default=0.0),
                        g=t.number("g", "m/s²", sign="positive", default=9.81), mu=mu)
 
@@ -318,16 +401,21 @@ def _motor(value: Any, path: str) -> Motor:
     return Motor(t.number("stall_torque", "N·m", sign="positive"), t.number("no_load_speed", "rad/s", sign="positive"))
 
 
-def _motors(value: Any, n: int) -> tuple[list[Motor], list[Motor]]:
+def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Motor]]:
     """Each joint's motor: its own key (joint1.., wheel_right, wheel_left), else its group (arm, wheels), else
-    `default`."""
+    `default`. A URDF arm's group `arm` defaults to "urdf": each joint's URDF effort as the stall torque and its
+    velocity limit as the no-load speed."""
     joints = [f"joint{i + 1}" for i in range(n)]
     wheels = ["wheel_right", "wheel_left"]
     t = _Table(value, "motors", ["default", "arm", "wheels", *joints, *wheels])
     default = _motor(t.data["default"], t.at("default")) if "default" in t else None
     group: dict[str, Motor | None] = {j: None for j in joints + wheels}
-    if "arm" in t:
-        arm = t.data["arm"]
+    arm = t.data.get("arm", "urdf" if urdf is not None else None)
+    if arm == "urdf":
+        if urdf is None:
+            raise ConfigError("motors.arm: \"urdf\" takes the motors from a URDF arm's limits; this arm has no urdf")
+        group.update({j: Motor(lim.effort, lim.velocity) for j, lim in zip(joints, urdf.limits, strict=True)})
+    elif arm is not None:
         if isinstance(arm, list):
             if len(arm) != n:
                 raise ConfigError(f"motors.arm: {len(arm)} motors for {n} arm joints; give one per joint, or one "
@@ -353,8 +441,11 @@ def _motors(value: Any, n: int) -> tuple[list[Motor], list[Motor]]:
 
 
 # ---------------------------------------------------------------- redundancy constraints
-def expression_names(n: int) -> tuple[str, ...]:
-    """The variables a custom constraint expression may use on an n-link arm."""
+def expression_names(n: int, spatial: bool = False) -> tuple[str, ...]:
+    """The variables a custom constraint expression may use on an n-link arm (a URDF arm: no link angles phi or
+    lengths, and the tool's z_e)."""
+    if spatial:
+        return ("x_f", "y_f", "x_g", "y_g", "x_e", "y_e", "z_e", *(f"theta{i}" for i in range(n + 1)), "l0")
     return ("x_f", "y_f", "x_g", "y_g", "x_e", "y_e", *(f"theta{i}" for i in range(n + 1)),
             *(f"phi{i}" for i in range(1, n + 1)), "l0", *(f"l{i}" for i in range(1, n + 1)))
 
@@ -363,6 +454,10 @@ def _environment(geo: Geometry) -> dict[str, ca.SX]:
     env = {"x_f": geo.mount[0], "y_f": geo.mount[1], "x_g": geo.centre[0], "y_g": geo.centre[1],
            "x_e": geo.tip[0], "y_e": geo.tip[1], "l0": geo.params.l0}
     env.update({f"theta{i}": th for i, th in enumerate(geo.theta)})
+    if not isinstance(geo, Geometry):  # a spatial arm: the tool point in 3-D
+        tool = geo.tool
+        env.update(x_e=tool[0], y_e=tool[1], z_e=tool[2])
+        return env
     env.update({f"phi{i + 1}": ph for i, ph in enumerate(geo.phi)})
     env.update({f"l{i + 1}": length for i, length in enumerate(geo.params.length)})
     return env
@@ -386,7 +481,7 @@ class ParsedExpression:
 _LABEL = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
-def _constraint(value: Any, path: str, n: int) -> Constraint:
+def _constraint(value: Any, path: str, n: int, spatial: bool = False) -> Constraint:
     families = (*FAMILIES, CUSTOM)
     if isinstance(value, str):
         if value in ("joint_angles", CUSTOM):
@@ -424,7 +519,7 @@ def _constraint(value: Any, path: str, n: int) -> Constraint:
             raise ConfigError(f"{t.at('label')}: '{label}' is not a usable name (letters, digits, _; starting with "
                               f"a letter; not ending in {DEG}; not t)")
         text = t.string("expression", "an expression of the configuration, e.g. \"x_f - l0*cos(theta0)\"")
-        names = expression_names(n)
+        names = expression_names(n, spatial)
         try:
             parsed = expression.parse(text, names)
         except DlccError as exc:
@@ -437,7 +532,7 @@ def _constraint(value: Any, path: str, n: int) -> Constraint:
     return FAMILIES[family]()
 
 
-def _redundancy(value: Any, n: int) -> Redundancy:
+def _redundancy(value: Any, n: int, tool: tuple[str, ...] = ("x_e", "y_e"), spatial: bool = False) -> Redundancy:
     if isinstance(value, list):
         items = [(_index("redundancy", i), v) for i, v in enumerate(value)]
         if not items:
@@ -445,11 +540,11 @@ def _redundancy(value: Any, n: int) -> Redundancy:
     else:
         items = [("redundancy", value)]
     constraints = []
-    seen: dict[str, str] = {"x_e": "the end effector", "y_e": "the end effector"}
+    seen: dict[str, str] = dict.fromkeys(tool, "the end effector")
     for path, item in items:
         if not isinstance(item, str | dict):
             raise ConfigError(f"{path}: must be a family name or a table, got {_kind(item)}")
-        c = _constraint(item, path, n)
+        c = _constraint(item, path, n, spatial)
         with _at(path):
             labels = c.labels(n)
         for label in labels:
@@ -459,12 +554,13 @@ def _redundancy(value: Any, n: int) -> Redundancy:
         constraints.append(c)
     with _at("redundancy"):
         redundancy = Redundancy(*constraints)
-        redundancy.check_size(n)
+        redundancy.check_size(n, len(tool))
     return redundancy
 
 
 # ---------------------------------------------------------------- trajectory
-def _trajectory(value: Any, n: int, labels: tuple[str, ...], angular: tuple[bool, ...]) -> Task:
+def _trajectory(value: Any, n: int, labels: tuple[str, ...], angular: tuple[bool, ...], tool_coordinates: int = 2
+                ) -> Task:
     t = _Table(value, "trajectory", TRAJECTORY_KEYS)
     rows = t.array("waypoints", "one table per waypoint, e.g. {" + ", ".join(f"{k} = ..." for k in labels) + "}")
     if len(rows) < 2:
@@ -502,7 +598,7 @@ def _trajectory(value: Any, n: int, labels: tuple[str, ...], angular: tuple[bool
         heading0 = q0[2]
     with _at("trajectory"):
         return Task(tuple(waypoints), durations, time_law=time_law, grid=grid, heading0=heading0, elbow=elbow,
-                    q0=q0, include_end=include_end)
+                    q0=q0, include_end=include_end, tool_coordinates=tool_coordinates)
 
 
 def _durations(t: _Table, stamps: list[float | None], segments: int) -> tuple[float, ...]:
@@ -607,10 +703,10 @@ def closest_miss(model: Model, p: np.ndarray, x: np.ndarray, *, tol: float = 1e-
 
 
 def _constraint_key(case: Case, row: int) -> str:
-    """The config key of the constraint that gives task row `row` (rows 0, 1 are x_e, y_e)."""
+    """The config key of the constraint that gives task row `row` (the first rows are the tool point's)."""
     n = case.robot.n
     constraints = case.redundancy.constraints
-    first = 2
+    first = case.robot.tool_coordinates
     for i, c in enumerate(constraints):
         if row < first + c.size(n):
             key = f"redundancy[{i}]" if len(constraints) > 1 else "redundancy"
@@ -645,7 +741,7 @@ def validate(case: Case) -> Checked:
     only_f = all(isinstance(c, BasePosition) for c in case.redundancy.constraints)
     for i, w in enumerate(case.task.waypoints):  # the start too: the first unreachable waypoint is named
         x = np.asarray(w, dtype=float)
-        if prescribed_f:
+        if prescribed_f and case.robot.urdf is None:
             _base_position_reach(case, i, x)
         if only_f:
             continue
@@ -694,8 +790,10 @@ def describe(case: Case, checked: Checked) -> str:
     """A few lines on what a config describes and where it starts, for `dlcc check`."""
     task, robot, model = case.task, case.robot, checked.model
     segs = task.segments
+    arm = f"{robot.n}-link arm" if robot.urdf is None else \
+        f"{robot.n}-joint URDF arm {Path(robot.urdf.path).name} ({robot.urdf.base_link} to {robot.urdf.tool_link})"
     head = (f"{case.name}: {case.title}\n"
-            f"  {robot.n}-link arm (reach {robot.reach:.4g} m), redundancy {case.redundancy.name}, "
+            f"  {arm} (reach {robot.reach:.4g} m), redundancy {case.redundancy.name}, "
             f"task ({', '.join(model.task_labels)})\n"
             f"  {len(task.waypoints)} waypoints, {segs} segment{'s' if segs > 1 else ''}, {task.duration:g} s, "
             f"time law {task.time_law}, {task.grid} grid points")
