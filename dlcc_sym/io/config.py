@@ -187,7 +187,7 @@ def _at(path: str) -> Iterator[None]:
 ROOT_KEYS = ("name", "title", "arm", "base", "motors", "redundancy", "trajectory", "options")
 ARM_KEYS = ("links", "uniform", "ee_mass")
 URDF_KEYS = ("urdf", "base_link", "tool_link", "locked", "tool_offset", "mount", "tool_axes", "gravity", "ee_mass")
-MOUNT_KEYS = ("xyz", "rpy", "rpy_deg")
+MOUNT_KEYS = ("xyz", "rpy", "rpy_deg", "matrix")
 URDF_PREFIX = "dlcc:"
 """`arm.urdf = "dlcc:<file>"` names a URDF shipped with dlcc (dlcc_sym/data/urdf/)."""
 LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
@@ -243,7 +243,7 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
         with _support_errors():
             robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, support=support,
                           **extra)
-    tool = tool_labels(robot)
+    tool = robot.tool_labels
     redundancy = _redundancy(root.raw("redundancy", "the redundancy constraints, e.g. redundancy = "
                                       "\"base_position\""), n, tool, spatial)
     labels = tool + redundancy.labels(n)
@@ -254,11 +254,6 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
     with _at("options.counted"):
         options.resolved(robot)  # tip-over and traction need a support (and mu)
     return Case(case_name, title, robot, task, redundancy, options)
-
-
-def tool_labels(robot: Robot) -> tuple[str, ...]:
-    """The task's tool coordinates: x_e, y_e for the planar arm; a URDF arm's `tool_axes` of x_e, y_e, z_e."""
-    return ("x_e", "y_e") if robot.urdf is None else tuple(("x_e", "y_e", "z_e")[i] for i in robot.tool_axes)
 
 
 def urdf_path(text: str, base_dir: str | Path | None) -> Path:
@@ -280,6 +275,14 @@ def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
     from .spatial.urdf import rpy_matrix
 
     t = _Table(value, "arm.mount", MOUNT_KEYS)
+    if "matrix" in t:  # the 4x4 transform itself (results.json records it so)
+        if len(t.data) > 1:
+            raise ConfigError("arm.mount.matrix: give the matrix alone, or xyz and rpy")
+        rows = t.array("matrix", "four rows of four numbers")
+        if len(rows) != 4 or not all(isinstance(r, list) and len(r) == 4 for r in rows):
+            raise ConfigError("arm.mount.matrix: give four rows of four numbers (a homogeneous transform)")
+        return tuple(tuple(_number(v, f"arm.mount.matrix[{i}][{j}]", "", "any") for j, v in enumerate(r))
+                     for i, r in enumerate(rows))
     xyz = _vector3(t, "xyz", "m, in the base's ground frame at G", [0.0, 0.0, 0.0])
     if "rpy" in t and "rpy_deg" in t:
         raise ConfigError("arm.mount.rpy_deg: the rotation is given twice (rpy and rpy_deg); keep one")
@@ -826,13 +829,19 @@ def from_result(entry: dict[str, Any]) -> Case:
     if task.get("q0") is None:
         trajectory["heading0"] = task["heading0"]
     else:
-        names = ["x_f", "y_f", *(f"theta{i}" for i in range(len(robot["links"]) + 1))]
+        names = ["x_f", "y_f", *(f"theta{i}" for i in range(len(robot["arm_motors"]) + 1))]
         trajectory["q0"] = dict(zip(names, task["q0"], strict=True))
     base = dict(robot["base"])
     if robot.get("support") is not None:
         sup = robot["support"]
         base["support"] = {k: sup[k] for k in SUPPORT_KEYS if sup.get(k) is not None}
-    data = {"name": entry["name"], "arm": {"links": robot["links"], "ee_mass": robot["ee_mass"]},
+    arm: dict[str, Any] = {"links": robot["links"], "ee_mass": robot["ee_mass"]}
+    if robot.get("urdf") is not None:
+        u = robot["urdf"]
+        arm = {"urdf": u["urdf"], "base_link": u["base_link"], "tool_link": u["tool_link"], "locked": u["locked"],
+               "tool_offset": u["tool_offset"], "mount": {"matrix": u["mount"]}, "tool_axes": u["tool_axes"],
+               "gravity": u["gravity"], "ee_mass": robot["ee_mass"]}
+    data = {"name": entry["name"], "arm": arm,
             "base": base, "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
             "options": a["options"]}
     case = from_dict(data, name=entry["name"])

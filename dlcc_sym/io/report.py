@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model.robot import Robot
 from ..pipeline.evaluate import Result
 
 
@@ -44,6 +45,7 @@ def result_dict(result: Result) -> dict[str, Any]:
             "k": lim.k,
             "t": lim.t,
             "ee_xy": list(lim.ee_xy),
+            "ee": list(lim.ee),
             "side": lim.side,
         },
         "min_load_kg": _num(cap.c_min * cap.trial_load),
@@ -101,7 +103,18 @@ def _balance_dict(result: Result) -> dict[str, Any]:
 
 
 def _labels(result: Result) -> list[str]:
-    return ["x_e", "y_e", *result.redundancy.labels(result.robot.n)]
+    return [*result.robot.tool_labels, *result.redundancy.labels(result.robot.n)]
+
+
+def _urdf_dict(robot: Robot) -> dict[str, Any]:
+    """A URDF arm as config keys (`config.from_result` rebuilds it): the file, the chain, the mount."""
+    arm = robot.urdf
+    assert arm is not None
+    return {"urdf": str(Path(arm.path).resolve()), "base_link": arm.base_link, "tool_link": arm.tool_link,
+            "locked": dict(arm.locked), "tool_offset": list(arm.tool_offset), "mount": [list(r) for r in robot.mount],
+            "tool_axes": ["xyz"[i] for i in robot.tool_axes], "gravity": robot.gravity,
+            "joints": list(arm.chain.names), "inertia": arm.inertia.vector().tolist(),
+            "fixed_inertia": arm.fixed_inertia.vector().tolist()}
 
 
 def assumptions(result: Result) -> dict[str, Any]:
@@ -111,6 +124,7 @@ def assumptions(result: Result) -> dict[str, Any]:
     return {
         "robot": {
             "links": [asdict(link) for link in robot.links],
+            **({} if robot.urdf is None else {"urdf": _urdf_dict(robot)}),
             "base": asdict(robot.base),
             "arm_motors": [asdict(m) for m in robot.arm_motors],
             "wheel_motors": {"right": asdict(robot.wheel_motors[0]), "left": asdict(robot.wheel_motors[1])},
@@ -169,7 +183,8 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
     for r in cases:
         cap = r.capacity
         lim = cap.limiting
-        where = "-" if lim is None else "({:.3f}, {:.3f})".format(*(v if abs(v) >= 5e-4 else 0.0 for v in lim.ee_xy))
+        where = "-" if lim is None else "({})".format(", ".join(f"{v if abs(v) >= 5e-4 else 0.0:.3f}"
+                                                               for v in (lim.ee if len(lim.ee) == 3 else lim.ee_xy)))
         t = "-" if lim is None else f"{lim.t:.3f}"
         row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>{lw}} "
                f"{lim.k if lim else '-':>4} {t:>7} {where:>18}")

@@ -205,6 +205,11 @@ class Robot:
                           tuple(self.tool_axes))
 
     @property
+    def tool_labels(self) -> tuple[str, ...]:
+        """The task's tool coordinates: x_e, y_e for the planar arm; a URDF arm's `tool_axes` of x_e, y_e, z_e."""
+        return ("x_e", "y_e") if self.urdf is None else tuple(("x_e", "y_e", "z_e")[i] for i in self.tool_axes)
+
+    @property
     def tool_coordinates(self) -> int:
         """How many tool coordinates the task prescribes (`Task.tool_coordinates`): 2 for the planar arm."""
         return 2 if self.urdf is None else len(self.tool_axes)

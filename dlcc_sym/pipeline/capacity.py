@@ -43,7 +43,8 @@ class Limiting:
         the support's limits (`Capacity.columns`).
     joint_name : the column's name, e.g. "joint2", "wheel_left", "tipover_e3", "traction_right".
     k : 1-based grid point (t = t_k).
-    t : s. ee_xy : m, the end effector there.
+    t : s. ee_xy : m, the end effector there (x, y). ee : m, every tool coordinate the task prescribes (a spatial arm:
+        x, y, z).
     limit : the limit that binds: "motor", "tipover" or "traction".
     detail : for a tip-over edge its two points (base frame, m); else empty.
     side : at a point on an acceleration jump, which side of it decided ("before" or "after"); None elsewhere.
@@ -57,6 +58,7 @@ class Limiting:
     limit: str = "motor"
     detail: str = ""
     side: str | None = None
+    ee: tuple[float, ...] = ()
 
     @property
     def row(self) -> int:
@@ -222,7 +224,7 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     if math.isinf(c_max):
         return cap
     lim = Limiting(j + 1, columns[j], int(k) + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
-                   details[j], cap.side_at(int(k), j))
+                   details[j], cap.side_at(int(k), j), tuple(float(v) for v in tip[k]))
     return dataclasses.replace(cap, limiting=lim)
 
 
@@ -243,7 +245,7 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
     if j >= 0 and not math.isinf(summary.c_max):
         tip = outs["tip"][k]
         limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), (float(tip[0]), float(tip[1])), kinds[j],
-                            details[j], SIDES[int(summary.side)])
+                            details[j], SIDES[int(summary.side)], tuple(float(v) for v in tip))
     cache: dict[str, Any] = {}
 
     def codes() -> np.ndarray:
