@@ -149,8 +149,11 @@ class Torques(Lazy):
 class Balance(Lazy):
     """The base's balance on its support (only with a support polygon). Arrays have one row per grid point.
 
-    zmp_nl : (m, 2) m, the zero-moment point without load, world frame. zmp_load : (m, 2) m, the load's own ZMP,
-    tip − h_arm·a_tip/g: the ZMP with a load m_L is (M·zmp_nl + m_L·zmp_load) / (M + m_L), M the robot's mass.
+    zmp_nl : (m, 2) m, the zero-moment point without load, world frame. zmp_load : (m, 2) m, the load's own ZMP
+    (a planar arm: tip − h_arm·a_tip/g). weight_nl : (m,) N, the ground's normal force without load (W0 = M·g for a
+    planar arm, M the robot's mass; a spatial arm's vertical accelerations change it), weight_l : (m,) N per kg of
+    load (g + the tool's vertical acceleration). The ZMP with a load m_L is (W0·zmp_nl + m_L·w1·zmp_load) /
+    (W0 + m_L·w1).
     robot_mass : kg, M. l0 : m, G to F (to place G from q). edges : the support polygon's edges (base frame).
     With traction: normal_nl, normal_l (m, 3) N, the normal loads (right wheel, left wheel, casters) without load and
     per kg of load; wheel_force_nl, wheel_force_l (m, 2) N, the longitudinal wheel forces likewise.
@@ -158,6 +161,8 @@ class Balance(Lazy):
 
     zmp_nl: np.ndarray
     zmp_load: np.ndarray
+    weight_nl: np.ndarray
+    weight_l: np.ndarray
     robot_mass: float
     l0: float
     edges: tuple[Edge, ...]
@@ -169,7 +174,8 @@ class Balance(Lazy):
     def zmp(self, load: float | np.ndarray) -> np.ndarray:
         """(m, 2) m, the ZMP with `load` kg at the tip (one value, or one per point), world frame."""
         m_l = np.broadcast_to(np.asarray(load, dtype=float), self.zmp_nl.shape[:1])[:, None]
-        return (self.robot_mass * self.zmp_nl + m_l * self.zmp_load) / (self.robot_mass + m_l)
+        w0, w1 = self.weight_nl[:, None], m_l * self.weight_l[:, None]
+        return (w0 * self.zmp_nl + w1 * self.zmp_load) / (w0 + w1)
 
     def edge_distance(self, q: np.ndarray, load: float | np.ndarray) -> np.ndarray:
         """(m, E) m, how far the ZMP with `load` kg (one value, or one per point) lies inside each edge (negative:
@@ -467,7 +473,8 @@ def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool =
     if sup is None:
         return None
     mass = robot.base.mass + robot.ee_mass + robot.arm_mass
-    ready = dict(zmp_nl=a["zmp_nl"], zmp_load=a["zmp_load"], robot_mass=mass, l0=robot.base.l0, edges=sup.edges)
+    ready = dict(zmp_nl=a["zmp_nl"], zmp_load=a["zmp_load"], weight_nl=a["weight_nl"].ravel(),
+                 weight_l=a["weight_l"].ravel(), robot_mass=mass, l0=robot.base.l0, edges=sup.edges)
     later = dict.fromkeys(("normal_nl", "normal_l", "wheel_force_nl", "wheel_force_l"), lambda: None)
     if "normal_nl" in a:
         later = dict(normal_nl=lambda: a["normal_nl"], normal_l=lambda: a["normal_l"] / m_l,

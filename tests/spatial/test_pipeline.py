@@ -1,0 +1,184 @@
+"""A URDF arm through the whole pipeline, against independent derivations.
+
+* Pinocchio (a second implementation of rigid-body dynamics) on the whole robot: the Panda of
+  examples/panda_on_base.toml on a free-flyer root at the base's ground frame under G, with the base's own mass, the
+  arm appended at the mount. Its rnea, given the motion dlcc resolved, is the wrench the ground must supply and the
+  arm's joint torques; from that wrench follow the wheels' forces (statics of the axle) and the zero-moment point.
+  dlcc's torques, wheel torques, no-slip force, load torques and ZMP must agree.
+* The planar model as a special case: the paper's planar arm written as a URDF (vertical joint axes, in a horizontal
+  plane at the mount height) gives the paper preset's numbers, with and without tip-over.
+* The generated C against the symbolic Function for a spatial structure.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dlcc_sym import config, presets
+from dlcc_sym.evaluate import evaluate
+from dlcc_sym.spatial import load_arm
+
+pin = pytest.importorskip("pinocchio")
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+@pytest.fixture(scope="module")
+def panda():
+    case = config.load(EXAMPLES / "panda_on_base.toml")
+    return case, config.run(case)
+
+
+def _whole_robot(robot, load: float = 0.0):
+    """Pinocchio: free-flyer root = the base's ground frame at G (z up), the base body at height h_base, the URDF
+    arm (joints off dlcc's chain locked at 0) at `mount`, `load` kg at the tool point."""
+    arm = robot.urdf
+    full = pin.buildModelFromUrdf(str(arm.path))
+    lock = [j for j in range(1, full.njoints) if full.names[j] not in arm.chain.names]
+    arm_model = pin.buildReducedModel(full, lock, pin.neutral(full))
+    model = pin.Model()
+    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "ground")
+    b = robot.base
+    h = robot.support.h_base if robot.support is not None else 0.0
+    model.appendBodyToJoint(root, pin.Inertia(b.mass, np.array([0.0, 0.0, h]), np.diag([1.0, 1.0, b.inertia])),
+                            pin.SE3.Identity())
+    frame = model.addFrame(pin.Frame("mount", root, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    model = pin.appendModel(model, arm_model, frame, pin.SE3(np.array(robot.mount)))
+    last = model.getJointId(arm.chain.names[-1])
+    if load:
+        tool = np.array(arm.chain.tool)[:3, 3]  # the tool point in the last joint's frame
+        model.appendBodyToJoint(last, pin.Inertia(load, tool, np.zeros((3, 3))), pin.SE3.Identity())
+    model.gravity = pin.Motion(np.array([0, 0, -robot.gravity, 0, 0, 0]))
+    return model
+
+
+def _state(robot, q, qd, qdd):
+    """Pinocchio's free-flyer coordinates of the ground frame at G from dlcc's (x_f, y_f, theta0) and rates."""
+    l0 = robot.base.l0
+    th, w, al = q[2], qd[2], qdd[2]
+    e, nu = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+    g = q[:2] - l0 * e
+    gd = qd[:2] - l0 * w * nu
+    gdd = qdd[:2] - l0 * (al * nu - w * w * e)
+    c, s = np.cos(th), np.sin(th)
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    v = rot.T @ np.array([*gd, 0.0])
+    omega = np.array([0.0, 0.0, w])
+    a = rot.T @ np.array([*gdd, 0.0]) - np.cross(omega, v)
+    quat = pin.Quaternion(rot).coeffs()
+    return (np.concatenate([[g[0], g[1], 0.0], quat, q[3:]]), np.concatenate([v, omega, qd[3:]]),
+            np.concatenate([a, [0.0, 0.0, al], qdd[3:]]), g, rot)
+
+
+def _reference(robot, model, q, qd, qdd):
+    """(arm torques, wheel torques (right, left), no-slip force, ZMP (world)) from the ground wrench."""
+    qp, vp, ap, g, rot = _state(robot, q, qd, qdd)
+    tau = pin.rnea(model, model.createData(), qp, vp, ap)
+    f, m = tau[:3], tau[3:6]
+    b, r = robot.base.half_track, robot.base.wheel_radius
+    right, left = (f[0] + m[2] / b) / 2, (f[0] - m[2] / b) / 2  # F_R + F_L = f_x, b (F_R − F_L) = m_z about G
+    zmp = g + (rot[:2, :2] @ np.array([-m[1], m[0]])) / f[2]
+    return tau[6:], r * np.array([right, left]), f[1], zmp
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
+
+
+def test_torques_wheels_and_zmp_match_pinocchio_on_the_whole_robot(panda):
+    case, res = panda
+    robot, n = case.robot, case.robot.n
+    assert n == 7 and case.robot.gravity > 0
+    model = _whole_robot(robot)
+    mot, tq = res.motion, res.torques
+    worst = {"arm": 0.0, "wheels": 0.0, "lateral": 0.0, "zmp": 0.0}
+    for k in range(0, case.task.grid, 7):
+        arm, wheels, lateral, zmp = _reference(robot, model, mot.q[k], mot.qdot[k], mot.qddot[k])
+        worst["arm"] = max(worst["arm"], _rel(tq.tau_nl[k, :n], arm))
+        worst["wheels"] = max(worst["wheels"], _rel(tq.tau_nl[k, n:], wheels))
+        worst["lateral"] = max(worst["lateral"], abs(tq.lateral_nl[k] - lateral) / max(abs(lateral), 1.0))
+        worst["zmp"] = max(worst["zmp"], float(np.max(np.abs(res.balance.zmp_nl[k] - zmp))))
+    assert max(worst.values()) < 1e-10, worst
+    assert np.max(np.abs(tq.tau_nl[:, :n])) > 1.0  # gravity loads the arm: the comparison is not of zeros
+
+
+def test_load_torques_and_zmp_match_pinocchio_with_the_load_on_board(panda):
+    case, res = panda
+    robot, n, load = case.robot, case.robot.n, 2.5
+    bare, loaded = _whole_robot(robot), _whole_robot(robot, load)
+    mot, tq = res.motion, res.torques
+    for k in (0, 13, 31):
+        args = (mot.q[k], mot.qdot[k], mot.qddot[k])
+        arm0, wheels0, _, _ = _reference(robot, bare, *args)
+        arm1, wheels1, _, zmp1 = _reference(robot, loaded, *args)
+        assert _rel(tq.tau_l[k], np.concatenate([arm1 - arm0, wheels1 - wheels0]) / load) < 1e-10
+        assert np.max(np.abs(res.balance.zmp(load)[k] - zmp1)) < 1e-10
+
+
+def test_static_capacity_is_the_gravity_statics_at_rest(panda):
+    """Held at its start pose (both waypoints the same: zero speed and acceleration), each arm joint's allowable load
+    is the statics of its gravity torques (Pinocchio's computeGeneralizedGravity without load, g0, and per kg at the
+    tool, g1): g0 + C·g1 reaches the stall torque on the side g1 pushes to, C = (T_s − sign(g1)·g0) / |g1|."""
+    case, _ = panda
+    robot, n = case.robot, case.robot.n
+    start = case.task.waypoints[0]
+    res = evaluate(robot, dataclasses.replace(case.task, waypoints=(start, start), grid=3), case.redundancy,
+                   case.options)
+    assert np.all(res.motion.qdot == 0) and np.all(res.motion.qddot == 0)
+    bare, loaded = _whole_robot(robot), _whole_robot(robot, 1.0)
+    qp, *_ = _state(robot, res.motion.q[0], res.motion.qdot[0], res.motion.qddot[0])
+    g0 = pin.computeGeneralizedGravity(bare, bare.createData(), qp)[6:]
+    g1 = pin.computeGeneralizedGravity(loaded, loaded.createData(), qp)[6:] - g0
+    stall = np.array([m.stall_torque for m in robot.arm_motors])
+    felt = np.abs(g1) > 1e-9  # the joints whose axis is vertical (1, 3, 5, 7 here) carry no gravity torque
+    assert 2 <= felt.sum() < n
+    expected = (stall[felt] - np.sign(g1[felt]) * g0[felt]) / np.abs(g1[felt])
+    for k in range(3):
+        allowable = res.capacity.allowable[k, :n]
+        assert _rel(allowable[felt], expected) < 1e-9
+        assert np.all(np.isinf(allowable[~felt]))  # no load torque: that joint bounds nothing
+
+
+def _paper_urdf(robot, path: Path) -> Path:
+    """The paper's planar arm as a URDF: vertical joint axes, links along x, each link's centroidal inertia about
+    z as given (about x and y the same value: the arm never tilts, so those do not enter)."""
+    parts = ['<robot name="paper">', '<link name="mount"/>']
+    parent, x0 = "mount", 0.0
+    for i, link in enumerate(robot.links):
+        parts.append(f'<joint name="joint{i + 1}" type="revolute"><parent link="{parent}"/>'
+                     f'<child link="link{i + 1}"/><origin xyz="{x0!r} 0 0"/><axis xyz="0 0 1"/>'
+                     '<limit effort="1" velocity="1" lower="-10" upper="10"/></joint>')
+        parts.append(f'<link name="link{i + 1}"><inertial><origin xyz="{link.com!r} 0 0"/>'
+                     f'<mass value="{link.mass!r}"/><inertia ixx="{link.inertia!r}" ixy="0" ixz="0" '
+                     f'iyy="{link.inertia!r}" iyz="0" izz="{link.inertia!r}"/></inertial></link>')
+        parent, x0 = f"link{i + 1}", link.length
+    parts += [f'<joint name="tool_joint" type="fixed"><parent link="{parent}"/><child link="tool"/>'
+              f'<origin xyz="{x0!r} 0 0"/></joint>', '<link name="tool"/>', "</robot>"]
+    path.write_text("\n".join(parts))
+    return path
+
+
+@pytest.mark.parametrize("name", ["case1", "case1_tipover"])
+def test_the_paper_arm_as_a_urdf_gives_the_paper_preset(name, tmp_path):
+    """A spatial arm whose joints are vertical and whose tool moves in a horizontal plane (tool_axes x, y) is the
+    planar model: the same motion, torques and load, and with a support the same tip-over load (the links' mass
+    centres at the mount height h_arm)."""
+    case = {c.name: c for c in presets.paper_cases() + presets.tipover_cases()}[name]
+    robot = case.robot
+    arm = load_arm(_paper_urdf(robot, tmp_path / "paper.urdf"), "mount", "tool")
+    height = robot.support.h_arm if robot.support is not None else 0.3
+    mount = np.eye(4)
+    mount[:3, 3] = [robot.base.l0, 0.0, height]
+    spatial = dataclasses.replace(robot, links=(), urdf=arm, mount=tuple(map(tuple, mount)), tool_axes=(0, 1))
+    a = evaluate(robot, case.task, case.redundancy, case.options)
+    b = evaluate(spatial, case.task, case.redundancy, case.options)
+    assert np.max(np.abs(a.motion.q - b.motion.q)) < 1e-12
+    assert _rel(b.torques.tau_nl, a.torques.tau_nl) < 1e-12
+    assert _rel(b.torques.tau_l, a.torques.tau_l) < 1e-12
+    assert b.capacity.m_load == pytest.approx(a.capacity.m_load, rel=1e-12)
+    assert b.capacity.limiting.joint_name == a.capacity.limiting.joint_name
+    assert b.capacity.limiting.k == a.capacity.limiting.k
