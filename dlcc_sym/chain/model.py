@@ -23,6 +23,9 @@ from ..model.redundancy import Redundancy
 from ..model.support import SupportLayout, SupportSymbols
 from ..model.timelaw import breakpoint_fractions, check_time_law, profile
 
+MOTOR_MODELS = ("line", "box")
+"""The arm motors' torque bounds: eq 16's torque–speed lines, or the box |tau| <= T_s."""
+
 STEPS_PER_SEGMENT = 300
 """Integrator steps per path segment at least: on an m-point grid every interval gets
 ceil(STEPS_PER_SEGMENT·segments / m) steps (`substeps`), so the step is at most T/(300·segments). The accuracy this
@@ -72,6 +75,8 @@ class Structure:
     support : the support polygon's number of edges and whether traction is modelled (None: no support given,
         no tip-over or traction limit).
     arm : the arm kind (`arm.PlanarArm`, `spatial.SpatialArm`); None: the planar arm of n links.
+    motor_model : "line" (eq 16, the default) or "box" (the arm joints' |tau| <= T_s, e.g. a URDF's effort limits;
+        the speed gate |qdot| <= w_nl stays).
     """
 
     n: int
@@ -81,6 +86,7 @@ class Structure:
     correction: PathCorrection | None = None
     support: SupportLayout | None = None
     arm: object | None = None
+    motor_model: str = "line"
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -89,6 +95,8 @@ class Structure:
             raise ParameterError(f"n = {self.n} but the arm has {self.arm.n} joints")
         if self.segments < 1:
             raise ParameterError("segments: a path needs at least one segment")
+        if self.motor_model not in MOTOR_MODELS:
+            raise ParameterError(f"motor_model must be one of {', '.join(MOTOR_MODELS)}, got {self.motor_model!r}")
         check_time_law(self.time_law)
         self.redundancy.check_size(self.n, self.kind.task_dim)
 
@@ -136,7 +144,8 @@ class Model:
         self.det_ratio = ca.fabs(self.det) / ca.sqrt(math.prod(rows))
         lay = s.support
         self.support = None if lay is None else SupportSymbols.create(lay)
-        self.limits: LimitSet = limit_set(n, 0 if lay is None else lay.edges, lay is not None and lay.traction)
+        self.limits: LimitSet = limit_set(n, 0 if lay is None else lay.edges, lay is not None and lay.traction,
+                                          s.motor_model == "box")
         self.stall = ca.SX.sym("stall", n + 2)
         self.no_load = ca.SX.sym("no_load", n + 2)
 

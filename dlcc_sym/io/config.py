@@ -236,7 +236,9 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
         (links, ee_mass), extra = _arm(arm_value), {}
         n = len(links)
     base, support = _base(root.raw("base", "the [base] table"), spatial)
-    arm_motors, wheel_motors = _motors(root.raw("motors", "the [motors] table"), n, extra.get("urdf"))
+    motors = root.raw("motors", "the [motors] table")
+    arm_motors, wheel_motors = _motors(motors, n, extra.get("urdf"))
+    extra["motor_model"] = _motor_model(motors)
     with _at("arm"):  # a safety net: the values are checked above, key by key
         robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, **extra)
     if support is not None:
@@ -404,13 +406,21 @@ def _motor(value: Any, path: str) -> Motor:
     return Motor(t.number("stall_torque", "N·m", sign="positive"), t.number("no_load_speed", "rad/s", sign="positive"))
 
 
+def _motor_model(value: Any) -> str:
+    """`motors.model`: "line" (eq 16, the default) or "box" (|tau| <= stall_torque, |speed| <= no_load_speed)."""
+    if not isinstance(value, dict) or "model" not in value:
+        return "line"
+    return _Table({"model": value["model"]}, "motors", ["model"]).string(
+        "model", "the arm motors' torque bounds: \"line\" (eq 16) or \"box\"", "line", ("line", "box"))
+
+
 def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Motor]]:
     """Each joint's motor: its own key (joint1.., wheel_right, wheel_left), else its group (arm, wheels), else
     `default`. A URDF arm's group `arm` defaults to "urdf": each joint's URDF effort as the stall torque and its
     velocity limit as the no-load speed."""
     joints = [f"joint{i + 1}" for i in range(n)]
     wheels = ["wheel_right", "wheel_left"]
-    t = _Table(value, "motors", ["default", "arm", "wheels", *joints, *wheels])
+    t = _Table(value, "motors", ["default", "arm", "wheels", "model", *joints, *wheels])
     default = _motor(t.data["default"], t.at("default")) if "default" in t else None
     group: dict[str, Motor | None] = {j: None for j in joints + wheels}
     arm = t.data.get("arm", "urdf" if urdf is not None else None)
@@ -820,7 +830,7 @@ def from_result(entry: dict[str, Any]) -> Case:
             raise ConfigError(f"assumptions.redundancy[{i}]: a constraint given as a Python function cannot be "
                               "rebuilt from results.json; give it as a config expression")
     motors = {"arm": robot["arm_motors"], "wheel_right": robot["wheel_motors"]["right"],
-              "wheel_left": robot["wheel_motors"]["left"]}
+              "wheel_left": robot["wheel_motors"]["left"], "model": robot.get("motor_model", "line")}
     labels = task["task_labels"]
     trajectory: dict[str, Any] = {
         "waypoints": [dict(zip(labels, w, strict=True)) for w in task["waypoints"]],

@@ -129,6 +129,7 @@ def assumptions(result: Result) -> dict[str, Any]:
             "arm_motors": [asdict(m) for m in robot.arm_motors],
             "wheel_motors": {"right": asdict(robot.wheel_motors[0]), "left": asdict(robot.wheel_motors[1])},
             "ee_mass": robot.ee_mass,
+            "motor_model": robot.motor_model,
             **({} if robot.support is None else {"support": _support_dict(robot)}),
         },
         "task": {

@@ -122,17 +122,22 @@ def joint_names(n: int) -> tuple[str, ...]:
     return tuple(f"joint{i + 1}" for i in range(n)) + ("wheel_right", "wheel_left")
 
 
-def motor_lines(stall, no_load, speed):  # noqa: ANN001, ANN201  (SX or numpy alike)
+def motor_lines(stall, no_load, speed, box: bool = False):  # noqa: ANN001, ANN201  (SX or numpy alike)
     """The motor's torque–speed lines (eq 16): T− = −T_s − (T_s/w_nl)·speed, T+ = T_s − (T_s/w_nl)·speed. The one
-    place eq 16 is written: the limits' bands and the evaluator's reported lines both use it."""
+    place eq 16 is written: the limits' bands and the evaluator's reported lines both use it. `box`: the box model
+    instead, ±T_s whatever the speed (a URDF's effort limit; the speed gate stays)."""
+    if box:
+        return -stall + 0 * speed, stall + 0 * speed
     v = stall / no_load * speed
     return -stall - v, stall - v
 
 
 @dataclass(frozen=True)
 class MotorBand(Limit):
-    """The motor's torque–speed band (eq 16) for every motor: T− <= tau_nl + C·tau_l <= T+."""
+    """The motor's torque–speed band (eq 16) for every motor: T− <= tau_nl + C·tau_l <= T+; with `box`, the box
+    model |tau_nl + C·tau_l| <= T_s (a URDF's effort limit) for the arm joints, the wheels keeping eq 16."""
 
+    box: bool = False
     name = "motor"
 
     def columns(self, n: int) -> tuple[str, ...]:
@@ -142,7 +147,7 @@ class MotorBand(Limit):
         out = []
         for j in range(s.tau_nl.numel()):
             ts = s.stall[j]
-            lower, upper = motor_lines(ts, s.no_load[j], s.speeds[j])
+            lower, upper = motor_lines(ts, s.no_load[j], s.speeds[j], self.box and j < s.tau_nl.numel() - 2)
             out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
         return out
 
@@ -265,6 +270,19 @@ class LimitSet:
         object.__setattr__(self, "kinds", tuple(kinds))
 
     @property
+    def box(self) -> bool:
+        """The arm joints' motors follow the box model (`MotorBand.box`)."""
+        return any(isinstance(lim, MotorBand) and lim.box for lim in self.limits)
+
+    def motor_bounds(self, stall, no_load, speed):  # noqa: ANN001, ANN201 (numpy, one row per point)
+        """(lower, upper) torque bounds of every motor at its speed (`motor_lines`; the box model's arm joints)."""
+        lower, upper = motor_lines(stall, no_load, speed)
+        if self.box:
+            n = self.n
+            lower[..., :n], upper[..., :n] = motor_lines(stall[:n], no_load[:n], speed[..., :n], True)
+        return lower, upper
+
+    @property
     def empty_codes(self) -> tuple[int, ...]:
         """Per column, the reason code when its bands admit no load (its limit's `empty_code`)."""
         owner = {lim.name: lim for lim in self.limits}
@@ -380,9 +398,10 @@ def jump_select_function(rows: int, empty_codes: tuple[int, ...] | None = None) 
                        ["jump", *inter.name_in()], list(inter.name_out()))
 
 
-def limit_set(n: int, support_edges: int = 0, traction: bool = False) -> LimitSet:
-    """The limits of a structure: the motors (band and no-load speed), then the support's, if it has one."""
-    limits: list[Limit] = [MotorBand(), NoLoadSpeed()]
+def limit_set(n: int, support_edges: int = 0, traction: bool = False, box: bool = False) -> LimitSet:
+    """The limits of a structure: the motors (band and no-load speed; `box`: the arm joints' box model), then the
+    support's, if it has one."""
+    limits: list[Limit] = [MotorBand(box), NoLoadSpeed()]
     if support_edges:
         limits.append(TipOver(support_edges))
     if traction:

@@ -138,6 +138,8 @@ class Robot:
     mount : 4x4, the URDF arm's base_link pose in the base's ground frame (origin G on the ground, x forward, z up).
     gravity : m/s², the free-fall acceleration along −z (a URDF arm; the planar arm moves in the horizontal plane).
     tool_axes : the tool point's world coordinates the task prescribes (a URDF arm; 0, 1, 2 = x, y, z).
+    motor_model : the arm motors' torque bounds: "line" (eq 16) or "box" (|tau| <= stall_torque whatever the speed,
+        and |speed| <= no_load_speed: a URDF's effort and velocity limits read literally). The wheels keep eq 16.
     """
 
     links: tuple[Link, ...]
@@ -151,6 +153,7 @@ class Robot:
     mount: tuple[tuple[float, ...], ...] = IDENTITY
     gravity: float = STANDARD_GRAVITY
     tool_axes: tuple[int, ...] = (0, 1, 2)
+    motor_model: str = "line"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -167,6 +170,8 @@ class Robot:
             raise ParameterError(
                 f"arm_motors: {len(self.arm_motors)} motors given for {self.n} arm joints; give one per joint"
             )
+        if self.motor_model not in ("line", "box"):
+            raise ParameterError(f"motor_model must be 'line' (eq 16) or 'box', got {self.motor_model!r}")
         for i, motor in enumerate(self.arm_motors):
             motor.validate(f"arm_motors[{i}]")
         if len(self.wheel_motors) != 2:

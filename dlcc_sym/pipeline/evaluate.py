@@ -20,7 +20,6 @@ from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
 from ..errors import DlccError, ParameterError, TaskError
-from ..limits.limits import motor_lines
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.support import Edge
@@ -273,7 +272,8 @@ def get_model(structure: Structure) -> Model:
 
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
     support = None if robot.support is None else robot.support.layout()
-    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support, robot.arm_kind)
+    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support, robot.arm_kind,
+                     robot.motor_model)
 
 
 def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
@@ -429,7 +429,8 @@ def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundanc
     torques = build(Torques, {}, dict(
         tau_nl=lambda: a["tau_nl"], speeds=lambda: a["speeds"], tau_l=lambda: a["tau_l"] / m_l,
         lateral_nl=lambda: a["lateral_nl"].ravel(), lateral_l=lambda: a["lateral_l"].ravel() / m_l,
-        lower=lambda: motor_lines(ts, wnl, a["speeds"])[0], upper=lambda: motor_lines(ts, wnl, a["speeds"])[1]))
+        lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[0],
+        upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[1]))
     cap = reduced_capacity(summary, a, motion_code, prep.counted, m_l, t, limits.columns, limits.kinds,
                            _column_details(robot, limits.kinds))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
@@ -450,7 +451,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     ts, wnl = robot.motor_vectors()
     speeds = a["speeds"]
     torques = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l,
-                      speeds, *motor_lines(ts, wnl, speeds))
+                      speeds, *model.limits.motor_bounds(ts, wnl, speeds))
     limits = model.limits
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
                    options.counted_mask(robot.n, limits.kinds), m_l, t, a["tip"], list(limits.columns),

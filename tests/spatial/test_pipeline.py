@@ -108,7 +108,7 @@ def test_torques_wheels_and_zmp_match_pinocchio_on_the_whole_robot(panda):
 
 def test_load_torques_and_zmp_match_pinocchio_with_the_load_on_board(panda):
     case, res = panda
-    robot, n, load = case.robot, case.robot.n, 2.5
+    robot, load = case.robot, 2.5
     bare, loaded = _whole_robot(robot), _whole_robot(robot, load)
     mot, tq = res.motion, res.torques
     for k in (0, 13, 31):
@@ -182,3 +182,40 @@ def test_the_paper_arm_as_a_urdf_gives_the_paper_preset(name, tmp_path):
     assert b.capacity.m_load == pytest.approx(a.capacity.m_load, rel=1e-12)
     assert b.capacity.limiting.joint_name == a.capacity.limiting.joint_name
     assert b.capacity.limiting.k == a.capacity.limiting.k
+
+
+def test_box_motor_model_bounds_the_torque_by_the_effort_alone(panda, monkeypatch):
+    """motors.model = "box": each arm joint holds |tau_nl + C·tau_l| <= effort whatever its speed, so the allowable
+    load per point is (effort − sign(tau_l)·tau_nl) / |tau_l| from the torques themselves, and the reported bounds are
+    ±effort; the line model (eq 16) at the same torques differs where the joints move."""
+    case, line = panda
+    robot, n = case.robot, case.robot.n
+    monkeypatch.setenv("DLCC_BACKEND", "vm")  # the same kernels, uncompiled: one structure fewer to compile in CI
+    box = evaluate(dataclasses.replace(robot, motor_model="box"), case.task, case.redundancy, case.options)
+    np.testing.assert_array_equal(box.torques.tau_nl, line.torques.tau_nl)
+    tau, per_kg = box.torques.tau_nl[:, :n], box.torques.tau_l[:, :n]
+    stall = np.array([m.stall_torque for m in robot.arm_motors])
+    felt = np.abs(per_kg) > 1e-9
+    expected = np.where(felt, (stall - np.sign(per_kg) * tau) / np.where(felt, np.abs(per_kg), 1.0), np.inf)
+    assert _rel(box.capacity.allowable[:, :n][felt], expected[felt]) < 1e-12
+    np.testing.assert_array_equal(box.torques.upper[:, :n], np.broadcast_to(stall, (case.task.grid, n)))
+    assert not np.allclose(box.capacity.allowable[:, :n], line.capacity.allowable[:, :n])
+
+
+def test_generated_c_equals_the_symbolic_functions(panda, monkeypatch):
+    """The Panda's compiled kernels (the fixture's default path) against the same kernels on CasADi's virtual
+    machine, bit for bit, and against `Model.trajectory` (the symbolic reference with its dense solve) to rounding."""
+    case, compiled = panda
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    vm = evaluate(case.robot, case.task, case.redundancy, case.options)
+    monkeypatch.setenv("DLCC_BACKEND", "model")
+    ref = evaluate(case.robot, case.task, case.redundancy, case.options)
+    for name in ("q", "qdot", "qddot"):
+        np.testing.assert_array_equal(getattr(vm.motion, name), getattr(compiled.motion, name))
+        assert _rel(getattr(ref.motion, name), getattr(compiled.motion, name)) < 1e-10
+    np.testing.assert_array_equal(vm.torques.tau_nl, compiled.torques.tau_nl)
+    np.testing.assert_array_equal(vm.capacity.allowable, compiled.capacity.allowable)
+    np.testing.assert_array_equal(vm.balance.zmp_nl, compiled.balance.zmp_nl)
+    assert _rel(ref.torques.tau_nl, compiled.torques.tau_nl) < 1e-10
+    assert ref.capacity.m_load == pytest.approx(compiled.capacity.m_load, rel=1e-10)
+    assert vm.capacity.m_load == compiled.capacity.m_load
