@@ -261,7 +261,9 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
 def urdf_path(text: str, base_dir: str | Path | None) -> Path:
     """`arm.urdf`: "dlcc:<file>" (shipped), an absolute path, or a path relative to the config's folder."""
     if text.startswith(URDF_PREFIX):
-        return DATA_DIR / "urdf" / text[len(URDF_PREFIX):]
+        from ..spatial.urdf import VENDORED
+
+        return VENDORED / text[len(URDF_PREFIX):]
     path = Path(text).expanduser()
     return path if path.is_absolute() or base_dir is None else Path(base_dir) / path
 
@@ -274,7 +276,7 @@ def _vector3(t: _Table, key: str, unit: str, default: Any = _MISSING, *, angles:
 
 
 def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
-    from .spatial.urdf import rpy_matrix
+    from ..spatial.urdf import rpy_matrix
 
     t = _Table(value, "arm.mount", MOUNT_KEYS)
     if "matrix" in t:  # the 4x4 transform itself (results.json records it so)
@@ -299,7 +301,7 @@ def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
 
 def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str, Any]]:
     """A URDF arm's table: (ee_mass, the Robot fields urdf, mount, tool_axes, gravity)."""
-    from .spatial.urdf import load_arm
+    from ..spatial.urdf import load_arm
 
     t = _Table(value, "arm", URDF_KEYS)
     text = t.string("urdf", "the URDF file: a path relative to this file, or dlcc:<file> for a shipped one")

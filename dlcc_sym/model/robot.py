@@ -16,7 +16,7 @@ from ..errors import ParameterError
 from .support import Support
 
 if TYPE_CHECKING:
-    from .spatial.urdf import UrdfArm
+    from ..spatial.urdf import UrdfArm
 
 STANDARD_GRAVITY = 9.81
 """m/s², a URDF arm's default free-fall acceleration (the support's default g: the two must agree)."""
@@ -204,7 +204,7 @@ class Robot:
         """The model's arm kind (`Structure.arm`): None for the planar arm, a `SpatialArm` for a URDF arm."""
         if self.urdf is None:
             return None
-        from .spatial.kind import SpatialArm
+        from ..spatial.kind import SpatialArm
 
         return SpatialArm(self.urdf.chain, tuple(tuple(float(v) for v in row) for row in self.mount),
                           tuple(self.tool_axes))

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..arm import Balance, base_frame
-from ..dynamics import BaseForces
+from ..model.arm import Balance, base_frame
+from ..model.dynamics import BaseForces
 from ..errors import ParameterError
-from ..kinematics import normal, unit
-from ..support import SupportSymbols
+from ..model.kinematics import normal, unit
+from ..model.support import SupportSymbols
 from .rnea import RootMotion, forward, rnea
 from .urdf import Chain
 

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dlcc_sym import config, presets
-from dlcc_sym.evaluate import evaluate
+from dlcc_sym.io import config, presets
+from dlcc_sym.pipeline.evaluate import evaluate
 from dlcc_sym.spatial import load_arm
 
 pin = pytest.importorskip("pinocchio")
