@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import ParameterError
 from ..model.arm import Balance, base_frame
 from ..model.dynamics import BaseForces
-from ..errors import ParameterError
 from ..model.kinematics import normal, unit
 from ..model.support import SupportSymbols
 from .rnea import RootMotion, forward, rnea
