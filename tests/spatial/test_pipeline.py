@@ -20,7 +20,7 @@ import pytest
 
 from dlcc_sym.io import config, presets
 from dlcc_sym.pipeline.evaluate import evaluate
-from dlcc_sym.spatial import load_arm
+from dlcc_sym.spatial.urdf import load_arm
 
 pin = pytest.importorskip("pinocchio")
 
