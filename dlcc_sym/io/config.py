@@ -396,7 +396,8 @@ def _support(value: Any, spatial: bool = False) -> Support:
     mu = t.number("mu", "the drive wheels' friction coefficient", sign="positive", default=None) \
         if "mu" in t else None
     with _support_errors():
-        return Support(tuple(points), h_base=t.number("h_base", "m, height of G", sign="nonnegative"),
+        return Support(tuple(points), h_base=t.number("h_base", "m, height of G", sign="nonnegative",
+                                                      **({"default": 0.0} if spatial else {})),
                        h_arm=t.number("h_arm", "m, height of the arm's plane", sign="nonnegative",
                                       **({"default": 0.0} if spatial else {})),
                        margin=t.number("margin", "m", sign="nonnegative", default=0.0),
