@@ -1,0 +1,92 @@
+"""URDF arms in config files: the examples load, run and come back from results.json; each malformed key gets one
+clear line naming it."""
+
+from __future__ import annotations
+
+import copy
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from dlcc_sym.errors import ConfigError
+from dlcc_sym.io import config
+from dlcc_sym.io.report import write_json
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _data(name: str) -> dict:
+    return tomllib.loads((EXAMPLES / name).read_text())
+
+
+def test_panda_example_reads_the_urdf_and_its_limits():
+    case = config.load(EXAMPLES / "panda_on_base.toml")
+    robot = case.robot
+    assert robot.n == 7 and robot.urdf.chain.names[0] == "panda_joint1"
+    assert [m.stall_torque for m in robot.arm_motors] == [lim.effort for lim in robot.urdf.limits]
+    assert [m.no_load_speed for m in robot.arm_motors] == [lim.velocity for lim in robot.urdf.limits]
+    assert case.task.tool_coordinates == 3 and len(case.task.waypoints[0]) == 9
+    assert robot.mount[0][3] == 0.40 and robot.mount[2][3] == 0.30
+
+
+def test_a_urdf_case_comes_back_from_results_json(tmp_path):
+    """results.json records the URDF, the chain, the mount and the motors: `from_result` rebuilds the case and it
+    recomputes the same answer."""
+    case = config.load(EXAMPLES / "tiago.toml")
+    first = config.run(case)
+    write_json(tmp_path / "results.json", [first])
+    entry = json.loads((tmp_path / "results.json").read_text())["cases"][0]
+    again = config.run(config.from_result(entry))
+    assert again.capacity.m_load == first.capacity.m_load
+    assert again.robot.urdf.chain == case.robot.urdf.chain and again.robot.mount == case.robot.mount
+
+
+def _with(data: dict, path: str, value) -> dict:
+    out = copy.deepcopy(data)
+    keys = path.split(".")
+    table = out
+    for k in keys[:-1]:
+        table = table[k]
+    if value is None:
+        del table[keys[-1]]
+    else:
+        table[keys[-1]] = value
+    return out
+
+
+@pytest.mark.parametrize(("path", "value", "message"), [
+    ("arm.urdf", "nowhere.urdf", "no such file"),
+    ("arm.urdf", "dlcc:nothing.urdf", "nothing.urdf"),
+    ("arm.tool_link", "panda_hand_tcpx", "panda_hand_tcp"),
+    ("arm.locked", {"panda_joint9": 0.0}, "panda_joint9"),
+    ("arm.locked", 3, "arm.locked"),
+    ("arm.tool_axes", ["x", "w"], "arm.tool_axes[1]"),
+    ("arm.mount", {"xyz": [0.4, 0.0]}, "arm.mount.xyz"),
+    ("arm.mount", {"rpy": [0, 0, 0], "rpy_deg": [0, 0, 0]}, "arm.mount.rpy_deg"),
+    ("arm.gravity", -9.81, "arm.gravity"),
+    ("motors.model", "cube", "motors.model"),
+    ("redundancy", ["base_position", "tool_angle"], "planar arm's link angles"),
+    ("redundancy", ["base_position"], "needs exactly 6"),
+])
+def test_bad_urdf_keys_are_one_clear_line(path, value, message):
+    data = _with(_data("panda_on_base.toml"), path, value)
+    with pytest.raises(ConfigError, match=None) as err:
+        config.from_dict(data, name="bad", base_dir=EXAMPLES)
+    text = str(err.value)
+    assert message in text and "\n" not in text, text
+
+
+def test_motors_from_the_urdf_need_a_urdf_arm():
+    data = _data("paper_case1.toml")
+    data["motors"]["arm"] = "urdf"
+    with pytest.raises(ConfigError, match="motors.arm"):
+        config.from_dict(data, name="bad")
+
+
+def test_a_support_g_other_than_the_arms_gravity_is_refused():
+    data = _data("panda_on_base.toml")
+    data["base"]["support"]["g"] = 9.7
+    with pytest.raises(ConfigError, match="gravity"):
+        config.from_dict(data, name="bad", base_dir=EXAMPLES)
