@@ -26,7 +26,16 @@ import numpy as np
 from ..chain.model import Model
 from ..errors import ConfigError, DlccError
 from ..model.kinematics import Geometry
-from ..model.redundancy import FAMILIES, BasePosition, Constraint, Custom, JointAngles, Redundancy
+from ..model.redundancy import (
+    FAMILIES,
+    ORIENTATION,
+    BasePosition,
+    Constraint,
+    Custom,
+    JointAngles,
+    Redundancy,
+    ToolOrientation,
+)
 from ..model.robot import L0_ZERO, Base, Link, Motor, Robot
 from ..model.support import Support
 from ..model.task import Task
@@ -194,7 +203,7 @@ LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
 BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
 SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu")
 MOTOR_KEYS = ("stall_torque", "no_load_speed")
-CONSTRAINT_KEYS = ("family", "joints", "label", "expression", "angle")
+CONSTRAINT_KEYS = ("family", "joints", "label", "expression", "angle", "angles", "reference", "reference_deg")
 TRAJECTORY_KEYS = ("waypoints", "duration", "durations", "time_law", "grid", "include_end", "heading0",
                    "heading0" + DEG, "elbow", "q0")
 OPTION_KEYS = ("counted", "trial_load", "singular_tol", "residual_tol")
@@ -510,7 +519,8 @@ def _constraint(value: Any, path: str, n: int, spatial: bool = False) -> Constra
         return FAMILIES[value]()
     t = _Table(value, path, CONSTRAINT_KEYS)
     family = t.string("family", "a constraint family", CUSTOM if "expression" in t else _MISSING, families)
-    allowed = {"joint_angles": {"family", "joints"}, CUSTOM: {"family", "label", "expression", "angle"}}
+    allowed = {"joint_angles": {"family", "joints"}, CUSTOM: {"family", "label", "expression", "angle"},
+               "tool_orientation": {"family", "angles", "reference", "reference_deg"}}
     for key in t.data:
         if key not in allowed.get(family, {"family"}):
             raise ConfigError(f"{t.at(key)}: not a setting of the '{family}' constraint")
@@ -529,6 +539,22 @@ def _constraint(value: Any, path: str, n: int, spatial: bool = False) -> Constra
         if not joints:
             raise ConfigError(f"{t.at('joints')}: give at least one joint")
         return JointAngles(tuple(joints))
+    if family == "tool_orientation":
+        angles = t.array("angles", "some of \"roll\", \"pitch\", \"yaw\" (the tool frame's Z-Y-X angles)",
+                         list(ORIENTATION))
+        for i, a in enumerate(angles):
+            if a not in ORIENTATION or a in angles[:i]:
+                raise ConfigError(f"{_index(t.at('angles'), i)}: give distinct angles among roll, pitch, yaw, "
+                                  f"got {a!r}")
+        if not angles:
+            raise ConfigError(f"{t.at('angles')}: give at least one of roll, pitch, yaw")
+        if "reference" in t and "reference_deg" in t:
+            raise ConfigError(f"{t.at('reference_deg')}: the reference is given twice (reference and reference_deg)")
+        if "reference_deg" in t:
+            ref = [math.radians(v) for v in _vector3(t, "reference_deg", "deg, roll pitch yaw")]
+        else:
+            ref = _vector3(t, "reference", "rad, roll pitch yaw", [0.0, 0.0, 0.0])
+        return ToolOrientation(tuple(angles), tuple(ref))
     if family == CUSTOM:
         label = t.string("label", "the name of the new task variable, used as a waypoint key")
         if not _LABEL.match(label) or label.endswith(DEG) or label == "t":

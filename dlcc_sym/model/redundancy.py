@@ -24,6 +24,8 @@ class Constraint:
     name: str = "constraint"
     planar_only: bool = False
     """The constraint reads the planar arm's absolute link angles (`Geometry.phi`): no spatial arm has them."""
+    spatial_only: bool = False
+    """The constraint reads a spatial arm's tool frame (`SpatialGeometry.tool_rotation`)."""
 
     def labels(self, n: int) -> tuple[str, ...]:
         """Names of the task variables, e.g. ("x_f", "y_f")."""
@@ -160,11 +162,49 @@ class Custom(Constraint):
                 "note": "a Python function: its source is not recorded"}
 
 
+ORIENTATION = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class ToolOrientation(Constraint):
+    """A spatial arm's tool orientation relative to a reference: some of the roll, pitch, yaw (Z-Y-X angles, rad)
+    of R_refᵀ·R, R the tool frame's world rotation and R_ref = Rz(y)·Ry(p)·Rx(r) of `reference` (URDF's rpy):
+    yaw = atan2(E10, E00), pitch = atan2(−E20, hypot(E00, E10)), roll = atan2(E21, E22) of E = R_refᵀ R. The angles
+    are defined away from pitch = ±90° and jump by 2π at ±180°: choose the reference near the orientations the path
+    takes (a tool pointing down: reference (π, 0, 0)), so that they stay near 0."""
+
+    angles: tuple[str, ...] = ORIENTATION
+    reference: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    name = "tool_orientation"
+    spatial_only = True
+
+    def labels(self, n: int) -> tuple[str, ...]:
+        if not self.angles or len(set(self.angles)) != len(self.angles) or not set(self.angles) <= set(ORIENTATION):
+            raise ParameterError(f"tool_orientation: angles must be distinct among roll, pitch, yaw, got "
+                                 f"{list(self.angles)}")
+        return tuple(f"{a}_e" for a in self.angles)
+
+    def angular(self, n: int) -> tuple[bool, ...]:
+        return tuple(True for _ in self.angles)
+
+    def expression(self, geo: Geometry) -> ca.SX:
+        from ..spatial.urdf import rpy_matrix
+
+        e = ca.mtimes(ca.DM(rpy_matrix(self.reference)).T, geo.tool_rotation)
+        value = {"yaw": ca.atan2(e[1, 0], e[0, 0]), "pitch": ca.atan2(-e[2, 0], ca.hypot(e[0, 0], e[1, 0])),
+                 "roll": ca.atan2(e[2, 1], e[2, 2])}
+        return ca.vertcat(*[value[a] for a in self.angles])
+
+    def settings(self, n: int) -> dict[str, Any]:
+        return {"family": self.name, "angles": list(self.angles), "reference": list(self.reference)}
+
+
 FAMILIES: dict[str, type[Constraint]] = {
     "base_position": BasePosition,
     "elbow_and_tool_angle": ElbowAndToolAngle,
     "tool_angle": ToolAngle,
     "joint_angles": JointAngles,
+    "tool_orientation": ToolOrientation,
 }
 
 
@@ -198,7 +238,13 @@ class Redundancy:
             for c in self.constraints:
                 if c.planar_only:
                     raise ParameterError(f"redundancy '{c.name}' reads the planar arm's link angles; a spatial arm "
-                                         "takes base_position, joint_angles or a custom expression")
+                                         "takes base_position, joint_angles, tool_orientation or a custom "
+                                         "expression")
+        else:
+            for c in self.constraints:
+                if c.spatial_only:
+                    raise ParameterError(f"redundancy '{c.name}' reads a spatial arm's tool frame; a planar arm "
+                                         "takes tool_angle for its tool's orientation")
         r, need = len(self.labels(n)), n + 2 - task_dim
         if r != need:
             arm = f"a {n}-link arm" if task_dim == 2 else f"a {n}-joint spatial arm"

@@ -511,4 +511,5 @@ def load_arm(path: str | Path, base_link: str, tool_link: str, locked: Mapping[s
     limits = tuple(_limit(j, k + 1, where) for k, j in enumerate(moving))
     return UrdfArm(chain=chain, inertia=ArmInertia(bodies[1:]), fixed_inertia=bodies[0], limits=limits,
                    base_link=base_link, tool_link=tool_link, locked=tuple(sorted(locked.items())),
-                   tool_offset=tuple(float(v) for v in offset), notes=tuple(notes), name=robot.name or path.stem, path=str(path))
+                   tool_offset=tuple(float(v) for v in offset), notes=tuple(notes), name=robot.name or path.stem,
+                   path=str(path))

@@ -219,3 +219,40 @@ def test_generated_c_equals_the_symbolic_functions(panda, monkeypatch):
     assert _rel(ref.torques.tau_nl, compiled.torques.tau_nl) < 1e-10
     assert ref.capacity.m_load == pytest.approx(compiled.capacity.m_load, rel=1e-10)
     assert vm.capacity.m_load == compiled.capacity.m_load
+
+
+def test_tool_orientation_is_held_along_the_path(panda, monkeypatch):
+    """The tool_orientation family: F, joint 3 and the tool's roll, pitch and yaw prescribed (held at the start
+    pose's) while the tool point moves; the resolved motion keeps the tool frame's rotation, measured by Pinocchio's
+    forward kinematics on the URDF, equal to the start's."""
+    case, _ = panda
+    from dlcc_sym.model.redundancy import BasePosition, JointAngles, Redundancy, ToolOrientation
+
+    robot = case.robot
+    full = pin.buildModelFromUrdf(str(robot.urdf.path))
+    tool = full.getFrameId(robot.urdf.tool_link)
+    q0 = np.array(case.task.q0)
+    data = full.createData()
+
+    def rotation(q):
+        qp = pin.neutral(full)
+        for name, v in zip(robot.urdf.chain.names, q[3:], strict=True):
+            qp[full.joints[full.getJointId(name)].idx_q] = v
+        pin.framesForwardKinematics(full, data, qp)
+        return np.array(data.oMf[tool].rotation)
+
+    r0 = rotation(q0)
+    yaw, pitch, roll = np.arctan2(r0[1, 0], r0[0, 0]), np.arctan2(-r0[2, 0], np.hypot(r0[0, 0], r0[1, 0])), \
+        np.arctan2(r0[2, 1], r0[2, 2])
+    assert abs(abs(roll) - np.pi) < 0.1  # the tool points down: roll sits on the ±180° cut of the plain angles
+    red = Redundancy(BasePosition(), JointAngles((3,)), ToolOrientation(reference=(roll, pitch, yaw)))
+    rows = [(*w[:5], w[5], 0.0, 0.0, 0.0) for w in case.task.waypoints]  # relative to the reference: held
+    task = dataclasses.replace(case.task, waypoints=tuple(rows))
+    monkeypatch.setenv("DLCC_BACKEND", "vm")  # the same kernels, uncompiled: one structure fewer to compile in CI
+    res = evaluate(robot, task, red, case.options)
+    assert res.capacity.status == "ok"
+    for k in range(0, task.grid, 9):  # the base turns (theta0 moves): the arm's own rotation compensates
+        c, s = np.cos(res.motion.q[k, 2]), np.sin(res.motion.q[k, 2])
+        world = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ rotation(res.motion.q[k])
+        assert np.max(np.abs(world - r0)) < 1e-8
+    assert np.ptp(res.motion.q[:, 2]) > 0.05
