@@ -320,6 +320,22 @@ def check_task(model: Model, task: Task, where: str = "") -> None:
                              f"{model.task_dim} coordinates")
 
 
+def hold(robot: Robot, q: np.ndarray, redundancy: Redundancy, options: Options = Options(), *,
+         name: str = "hold", grid: int = 2) -> Result:
+    """The static capacity: `robot` held still at configuration q, a path whose waypoints are both the task vector
+    h(q), so every speed and acceleration is zero (the load then meets gravity alone, for a URDF arm)."""
+    q = np.asarray(q, dtype=float)
+    nx = robot.n + 2
+    probe = Task(((0.0,) * nx,) * 2, (1.0,), tool_coordinates=robot.tool_coordinates)
+    model = get_model(structure_of(robot, probe, redundancy))
+    if q.shape != (model.nq,):
+        raise ParameterError(f"hold: q needs {model.nq} values (x_f, y_f, theta0, the arm's joints), got {q.size}")
+    x = tuple(float(v) for v in np.asarray(model.kinematics(q, robot.parameter_vector())[0]).ravel())
+    task = Task((x, x), (1.0,), grid=grid, q0=tuple(float(v) for v in q), heading0=float(q[2]),
+                tool_coordinates=robot.tool_coordinates)
+    return evaluate(robot, task, redundancy, options, name=name, model=model)
+
+
 @dataclass
 class Prepared:
     """What `evaluate` derives from its arguments before the trajectory call, checked: the model, the resolved

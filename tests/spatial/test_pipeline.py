@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from dlcc_sym.io import config, presets
-from dlcc_sym.pipeline.evaluate import evaluate
+from dlcc_sym.pipeline.evaluate import evaluate, hold
 from dlcc_sym.spatial.urdf import load_arm
 
 pin = pytest.importorskip("pinocchio")
@@ -120,14 +120,14 @@ def test_load_torques_and_zmp_match_pinocchio_with_the_load_on_board(panda):
 
 
 def test_static_capacity_is_the_gravity_statics_at_rest(panda):
-    """Held at its start pose (both waypoints the same: zero speed and acceleration), each arm joint's allowable load
-    is the statics of its gravity torques (Pinocchio's computeGeneralizedGravity without load, g0, and per kg at the
-    tool, g1): g0 + C·g1 reaches the stall torque on the side g1 pushes to, C = (T_s − sign(g1)·g0) / |g1|."""
-    case, _ = panda
+    """Held at a pose of the path (`hold`: both waypoints the same, zero speed and acceleration), each arm joint's
+    allowable load is the statics of its gravity torques (Pinocchio's computeGeneralizedGravity without load, g0, and
+    per kg at the tool, g1): g0 + C·g1 reaches the stall torque on the side g1 pushes to, C = (T_s − sign(g1)·g0) /
+    |g1|."""
+    case, moving = panda
     robot, n = case.robot, case.robot.n
-    start = case.task.waypoints[0]
-    res = evaluate(robot, dataclasses.replace(case.task, waypoints=(start, start), grid=3), case.redundancy,
-                   case.options)
+    res = hold(robot, moving.motion.q[20], case.redundancy, case.options, grid=3)  # `hold`: held still at q
+    np.testing.assert_array_equal(res.motion.q, np.broadcast_to(moving.motion.q[20], res.motion.q.shape))
     assert np.all(res.motion.qdot == 0) and np.all(res.motion.qddot == 0)
     bare, loaded = _whole_robot(robot), _whole_robot(robot, 1.0)
     qp, *_ = _state(robot, res.motion.q[0], res.motion.qdot[0], res.motion.qddot[0])
