@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..errors import ConfigError
 from ..io import config
 from ..io.report import result_dict, table, write_json
 from ..pipeline.evaluate import Result
@@ -67,6 +68,21 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robots(args: argparse.Namespace) -> int:
+    from ..io.robots_report import write_robots_report
+
+    cases = [config.load(Path(c)) for c in args.configs]
+    for path, case in zip(args.configs, cases, strict=True):
+        if case.robot.urdf is None:
+            raise ConfigError(f"{path}: arm: not a URDF arm (dlcc robots compares URDF robots with their makers)")
+    out = check_out_dir(Path(args.out))
+    start = time.perf_counter()
+    written = write_robots_report(cases, out)
+    print((out / "robots.md").read_text().split("\n\n## Why")[0])
+    print(f"\nevaluated in {time.perf_counter() - start:.2f} s; wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("run", help="evaluate a config file: table, results.json, figures",
                               description="Evaluate the maximum allowable load of the robot and trajectory in a "
@@ -81,3 +97,11 @@ def register(subparsers: Any) -> None:
                               "reachable, the start configuration solved and not singular.")
     c.add_argument("config", help="the TOML config file")
     c.set_defaults(func=_check)
+    r = subparsers.add_parser("robots", help="URDF robots: the load along the path, held still, and the maker's "
+                              "payload (robots.md)",
+                              description="For each URDF config: m_load along its path, the static capacity held "
+                              "still at every pose of the path and with the arm stretched out, beside the maker's "
+                              "published payload; writes <out>/robots.md and robots.json.")
+    r.add_argument("configs", nargs="+", help="TOML config files of URDF arms, e.g. examples/tiago.toml")
+    add_out(r, "report directory (default: reports)", default="reports")
+    r.set_defaults(func=_robots)
