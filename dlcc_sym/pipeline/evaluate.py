@@ -201,8 +201,10 @@ class Case:
 class Positions:
     """Where the mechanism is at each grid point, for the figures (`Result.positions`).
 
-    joints : (m, n+1, 2) F, P_2..P_n, tip. mount : (m, 2) F. centre : (m, 2) G. theta0 : (m,) the base heading.
-    commanded_tip : (m, 2) the end-effector position the task commands at each grid time. All in m and rad.
+    joints : (m, n+1, 2) F, P_2..P_n, tip (a URDF arm: (m, n+2, 2), its root, joints and tool point, seen from
+    above). mount : (m, 2) F. centre : (m, 2) G. theta0 : (m,) the base heading. commanded_tip : (m, 2) the
+    end-effector position the task commands at each grid time. joints3 : a URDF arm's (m, n+2, 3) joints in 3-D
+    (None for the planar arm). All in m and rad.
     """
 
     joints: np.ndarray
@@ -210,6 +212,7 @@ class Positions:
     centre: np.ndarray
     theta0: np.ndarray
     commanded_tip: np.ndarray
+    joints3: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -239,15 +242,18 @@ def positions_of(result: Result) -> Positions:
     """`Result.positions`, computed."""
     model = get_model(structure_of(result.robot, result.task, result.redundancy))
     q, t, task = result.motion.q, result.motion.t, result.task
-    m, n = q.shape[0], result.robot.n
+    m = q.shape[0]
     kin = model.kinematics.map(m)(q=q.T, p=result.robot.parameter_vector())
     given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
     if task.correction is not None:
         given["coefficients"] = np.array(task.coefficients)
     x = model.reference.map(t.size)(t=t[None, :], **given)["x"]
-    return Positions(joints=np.asarray(kin["joints"], dtype=float).reshape(2, m, n + 1).transpose(1, 2, 0),
-                     mount=np.asarray(kin["mount"], dtype=float).T, centre=np.asarray(kin["centre"], dtype=float).T,
-                     theta0=q[:, 2].copy(), commanded_tip=np.asarray(x, dtype=float)[:2].T)
+    raw = np.asarray(kin["joints"], dtype=float)  # (dim, m·count): each point's joints side by side
+    dim = raw.shape[0]
+    joints = raw.reshape(dim, m, raw.shape[1] // max(m, 1)).transpose(1, 2, 0)
+    return Positions(joints=joints[..., :2], mount=np.asarray(kin["mount"], dtype=float).T,
+                     centre=np.asarray(kin["centre"], dtype=float).T, theta0=q[:, 2].copy(),
+                     commanded_tip=np.asarray(x, dtype=float)[:2].T, joints3=joints if dim == 3 else None)
 
 
 DEPENDENT_RATIO = 1e-12

@@ -59,13 +59,16 @@ WIDE_PALETTE = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a"
 
 # ---------------------------------------------------------------------------------------------------- public API
 def case_figures(result: Result, outdir: Path) -> list[Path]:
-    """Write the four figures of `result` into `outdir` (created if missing) and return their paths."""
+    """Write the figures of `result` into `outdir` (created if missing) and return their paths: motion (the top
+    view), allowable load, joints, torques; a URDF arm's side view too."""
     import matplotlib
 
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     makers = (("motion", motion_figure), ("allowable_load", allowable_load_figure), ("joints", joints_figure),
               ("torques", torques_figure))
+    if result.robot.urdf is not None:  # a spatial arm: the top view above, and the side view
+        makers = (*makers[:1], ("side", side_figure), *makers[1:])
     paths = []
     with matplotlib.rc_context(STYLE):
         for suffix, make in makers:
@@ -105,9 +108,11 @@ def _assumptions(result: Result) -> list[str]:
     links = ", ".join(f"{link.mass:g}" for link in robot.links)
     lengths = ", ".join(f"{link.length:g}" for link in robot.links)
     end = "incl. t = T" if task.include_end else "t_k = (k−1)T/m"
+    arm = f"links {lengths} m, {links} kg" if robot.urdf is None else \
+        f"URDF {Path(robot.urdf.path).name} ({robot.n} joints, {robot.urdf.inertia.total_mass:.3g} kg moving)"
     return [f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
             f"m = {task.grid} points ({end}); counted limits: {opts.counted}",
-            f"links {lengths} m, {links} kg; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
+            f"{arm}; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
             f"arm motors {_arm_motors(robot)}"]
 
 
@@ -383,6 +388,47 @@ def motion_figure(result: Result) -> Figure:
     sm = mpl.cm.ScalarMappable(norm=norm, cmap=mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256))))
     fig.colorbar(sm, ax=ax, label="snapshot time t [s]", shrink=0.7, pad=0.02)
     _suptitle(fig, result, "motion along the trajectory")
+    return fig
+
+
+def side_figure(result: Result) -> Figure:
+    """A URDF arm seen from the side: snapshots of the chain in the plane of the base's start heading (horizontal
+    distance along it, height), the tool's path, with the ground line."""
+    import matplotlib as mpl
+
+    pos = result.positions
+    mot = result.motion
+    t, m = mot.t, mot.t.size
+    joints = pos.joints3
+    heading = float(mot.q[0, 2])
+    along = np.array([math.cos(heading), math.sin(heading)])
+    finite = np.all(np.isfinite(joints.reshape(m, -1)), axis=1)
+    drawable = finite & ~np.isin(mot.code, (NOT_FOLLOWED, NONFINITE))
+    fig = _figure(10.0, 5.6)
+    ax = fig.add_subplot()
+    cmap = mpl.colormaps["viridis"]
+    norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + result.task.duration)
+    x = joints[..., :2] @ along  # (m, count): distance along the start heading
+    z = joints[..., 2]
+    for k in _snapshot_indices(pos, drawable, None):
+        color = cmap(norm(t[k]) * 0.9)
+        ax.plot(x[k], z[k], color=color, lw=2.4, alpha=0.85, solid_capstyle="round", zorder=2)
+        ax.plot(x[k, :-1], z[k, :-1], "o", ms=4, mfc="white", mec=color, mew=1.1, zorder=3)
+        ax.annotate(f"t = {t[k]:.3g} s", (x[k, -1], z[k, -1]), xytext=(5, 6), textcoords="offset points",
+                    fontsize=7.5, color=color)
+    tool = np.where(drawable, x[:, -1], np.nan), np.where(drawable, z[:, -1], np.nan)
+    ax.plot(*tool, color="black", lw=1.6, marker=".", ms=4, zorder=4, label="tool path")
+    lim = result.capacity.limiting
+    if lim is not None and math.isfinite(result.capacity.m_load) and drawable[lim.row]:
+        k = lim.row
+        ax.plot(x[k], z[k], color=LIMIT_COLOR, lw=1.8, zorder=5,
+                label=f"limiting point ({_joint_label(lim.joint_name)}, k = {k + 1})")
+    ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("distance along the start heading [m]")
+    ax.set_ylabel("height z [m]")
+    ax.legend(loc="upper left", framealpha=0.9)
+    _suptitle(fig, result, "side view")
     return fig
 
 
