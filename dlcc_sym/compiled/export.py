@@ -77,7 +77,9 @@ int main(void) {{
     return 1;
   printf("m_load_kg %.17g\\n", cap.m_load);
   printf("limiting_joint %d\\nlimiting_k %lld\\n", cap.joint + 1, cap.k + 1);
-  printf("end_effector %.6f %.6f\\n", out[DLCC_OUT_TIP][2 * cap.k], out[DLCC_OUT_TIP][2 * cap.k + 1]);
+  printf("end_effector");
+  for (i = 0; i < {k.model.task_dim}; ++i) printf(" %.6f", out[DLCC_OUT_TIP][{k.model.task_dim} * cap.k + i]);
+  printf("\\n");
   for (i = 0; i < DLCC_N_OUT; ++i) free(out[i]);
   return 0;
 }}
