@@ -1,9 +1,9 @@
 """A URDF arm through the whole pipeline, against independent derivations.
 
-* Pinocchio (a second implementation of rigid-body dynamics) on the whole robot: the Panda of
-  examples/panda_on_base.toml on a free-flyer root at the base's ground frame under G, with the base's own mass, the
-  arm appended at the mount. Its rnea, given the motion dlcc resolved, is the wrench the ground must supply and the
-  arm's joint torques; from that wrench follow the wheels' forces (statics of the axle) and the zero-moment point.
+* Pinocchio (a second implementation of rigid-body dynamics) on the whole robot (`reference.pinocchio_spatial`):
+  the Panda of examples/panda_on_base.toml on a free-flyer root at the base's ground frame under G, with the base's
+  own mass, the arm appended at the mount. Its rnea, given the motion dlcc resolved, is the wrench the ground must
+  supply and the arm's joint torques; from that wrench follow the wheels' forces (statics of the axle) and the ZMP.
   dlcc's torques, wheel torques, no-slip force, load torques and ZMP must agree.
 * The planar model as a special case: the paper's planar arm written as a URDF (vertical joint axes, in a horizontal
   plane at the mount height) gives the paper preset's numbers, with and without tip-over.
@@ -20,6 +20,7 @@ import pytest
 
 from dlcc_sym.io import config, presets
 from dlcc_sym.pipeline.evaluate import evaluate, hold
+from dlcc_sym.reference import pinocchio_spatial
 from dlcc_sym.spatial.urdf import load_arm
 
 pin = pytest.importorskip("pinocchio")
@@ -34,55 +35,16 @@ def panda():
 
 
 def _whole_robot(robot, load: float = 0.0):
-    """Pinocchio: free-flyer root = the base's ground frame at G (z up), the base body at height h_base, the URDF
-    arm (joints off dlcc's chain locked at 0) at `mount`, `load` kg at the tool point."""
-    arm = robot.urdf
-    full = pin.buildModelFromUrdf(str(arm.path))
-    lock = [j for j in range(1, full.njoints) if full.names[j] not in arm.chain.names]
-    arm_model = pin.buildReducedModel(full, lock, pin.neutral(full))
-    model = pin.Model()
-    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "ground")
-    b = robot.base
-    h = robot.support.h_base if robot.support is not None else 0.0
-    model.appendBodyToJoint(root, pin.Inertia(b.mass, np.array([0.0, 0.0, h]), np.diag([1.0, 1.0, b.inertia])),
-                            pin.SE3.Identity())
-    frame = model.addFrame(pin.Frame("mount", root, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    model = pin.appendModel(model, arm_model, frame, pin.SE3(np.array(robot.mount)))
-    last = model.getJointId(arm.chain.names[-1])
-    if load:
-        tool = np.array(arm.chain.tool)[:3, 3]  # the tool point in the last joint's frame
-        model.appendBodyToJoint(last, pin.Inertia(load, tool, np.zeros((3, 3))), pin.SE3.Identity())
-    model.gravity = pin.Motion(np.array([0, 0, -robot.gravity, 0, 0, 0]))
-    return model
+    return pinocchio_spatial.build_model(robot, load)
 
 
 def _state(robot, q, qd, qdd):
-    """Pinocchio's free-flyer coordinates of the ground frame at G from dlcc's (x_f, y_f, theta0) and rates."""
-    l0 = robot.base.l0
-    th, w, al = q[2], qd[2], qdd[2]
-    e, nu = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
-    g = q[:2] - l0 * e
-    gd = qd[:2] - l0 * w * nu
-    gdd = qdd[:2] - l0 * (al * nu - w * w * e)
-    c, s = np.cos(th), np.sin(th)
-    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-    v = rot.T @ np.array([*gd, 0.0])
-    omega = np.array([0.0, 0.0, w])
-    a = rot.T @ np.array([*gdd, 0.0]) - np.cross(omega, v)
-    quat = pin.Quaternion(rot).coeffs()
-    return (np.concatenate([[g[0], g[1], 0.0], quat, q[3:]]), np.concatenate([v, omega, qd[3:]]),
-            np.concatenate([a, [0.0, 0.0, al], qdd[3:]]), g, rot)
+    return pinocchio_spatial.state(robot, q, qd, qdd)
 
 
 def _reference(robot, model, q, qd, qdd):
     """(arm torques, wheel torques (right, left), no-slip force, ZMP (world)) from the ground wrench."""
-    qp, vp, ap, g, rot = _state(robot, q, qd, qdd)
-    tau = pin.rnea(model, model.createData(), qp, vp, ap)
-    f, m = tau[:3], tau[3:6]
-    b, r = robot.base.half_track, robot.base.wheel_radius
-    right, left = (f[0] + m[2] / b) / 2, (f[0] - m[2] / b) / 2  # F_R + F_L = f_x, b (F_R − F_L) = m_z about G
-    zmp = g + (rot[:2, :2] @ np.array([-m[1], m[0]])) / f[2]
-    return tau[6:], r * np.array([right, left]), f[1], zmp
+    return pinocchio_spatial.point(robot, model, model.createData(), q, qd, qdd)
 
 
 def _rel(a, b):

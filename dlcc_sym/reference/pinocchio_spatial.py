@@ -1,0 +1,118 @@
+"""A Pinocchio reference for URDF robots: the whole robot as one Pinocchio model and the loop a robotics engineer
+would write by hand given the motion (`pin.rnea` without and with the load at every grid point, then the load
+interval per motor and point).
+
+Needs `pin` (the `test` extra). The model: a free-flyer root at the base's ground frame under G (z up), the base's
+own mass at height h_base, the URDF arm (joints off dlcc's chain locked at 0, as dlcc folds them) appended at the
+mount, the end effector and the load a point mass at the tool point. Pinocchio's rnea then gives the wrench the
+ground must supply (in the root's frame: x along the heading) and the arm's joint torques; the wheels' forces follow
+from the axle's statics: F_R + F_L = f_x, b·(F_R − F_L) = m_z (about G), the no-slip force f_y; the ZMP from the
+same wrench: ZMP − G = (−m_y, m_x)/f_z in the base frame.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..model.robot import Robot
+
+
+def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
+    """The Pinocchio model of a URDF `robot` with `tip_mass` kg at the tool point."""
+    import pinocchio as pin
+
+    arm = robot.urdf
+    if arm is None:
+        raise ValueError("pinocchio_spatial: a URDF robot is needed (pinocchio_ref models the planar arm)")
+    full = pin.buildModelFromUrdf(str(arm.path))
+    locked = dict(arm.locked)
+    q_lock = pin.neutral(full)
+    lock = []
+    for j in range(1, full.njoints):
+        name = full.names[j]
+        if name in arm.chain.names:
+            continue
+        lock.append(j)
+        if name in locked:
+            q_lock[full.joints[j].idx_q] = locked[name]
+    arm_model = pin.buildReducedModel(full, lock, q_lock)
+    model = pin.Model()
+    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "ground")
+    b = robot.base
+    h = robot.support.h_base if robot.support is not None else 0.0
+    model.appendBodyToJoint(root, pin.Inertia(b.mass, np.array([0.0, 0.0, h]), np.diag([1.0, 1.0, b.inertia])),
+                            pin.SE3.Identity())
+    frame = model.addFrame(pin.Frame("mount", root, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    model = pin.appendModel(model, arm_model, frame, pin.SE3(np.array(robot.mount)))
+    if tip_mass:
+        last = model.getJointId(arm.chain.names[-1])
+        tool = np.array(arm.chain.tool)[:3, 3]  # the tool point in the last joint's frame
+        model.appendBodyToJoint(last, pin.Inertia(tip_mass, tool, np.zeros((3, 3))), pin.SE3.Identity())
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -robot.gravity, 0.0, 0.0, 0.0]))
+    return model
+
+
+def state(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Pinocchio's (q, v, a) of the free-flyer at the ground frame under G from dlcc's (x_f, y_f, theta0, arm) and
+    their rates, plus G and the base rotation: G = F − l0·e, its rates by differentiation; the free flyer's velocity
+    in its own frame and its spatial acceleration (the local velocity's derivative)."""
+    import pinocchio as pin
+
+    l0 = robot.base.l0
+    th, w, al = q[2], qd[2], qdd[2]
+    e, nu = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+    g = q[:2] - l0 * e
+    gd = qd[:2] - l0 * w * nu
+    gdd = qdd[:2] - l0 * (al * nu - w * w * e)
+    c, s = np.cos(th), np.sin(th)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    v = rot.T @ np.array([*gd, 0.0])
+    omega = np.array([0.0, 0.0, w])
+    a = rot.T @ np.array([*gdd, 0.0]) - np.cross(omega, v)
+    quat = pin.Quaternion(rot).coeffs()
+    return (np.concatenate([[g[0], g[1], 0.0], quat, q[3:]]), np.concatenate([v, omega, qd[3:]]),
+            np.concatenate([a, [0.0, 0.0, al], qdd[3:]]), g, rot)
+
+
+def point(robot: Robot, model: Any, data: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """(arm torques, wheel torques (right, left), no-slip force, ZMP (world)) at one point of the motion."""
+    import pinocchio as pin
+
+    qp, vp, ap, g, rot = state(robot, q, qd, qdd)
+    tau = pin.rnea(model, data, qp, vp, ap)
+    f, m = tau[:3], tau[3:6]
+    b, r = robot.base.half_track, robot.base.wheel_radius
+    right, left = (f[0] + m[2] / b) / 2, (f[0] - m[2] / b) / 2
+    zmp = g + (rot[:2, :2] @ np.array([-m[1], m[0]])) / f[2]
+    return tau[6:], r * np.array([right, left]), float(f[1]), zmp
+
+
+def joint_torques(robot: Robot, models: tuple[Any, Any], q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(tau without load, tau of the trial load), (m, n+2): arm joints, wheel_right, wheel_left, by `pin.rnea` at
+    every point of the motion; `models` without and with the trial load."""
+    n = robot.n
+    out = []
+    for model in models:
+        data = model.createData()
+        tau = np.empty((q.shape[0], n + 2))
+        for k in range(q.shape[0]):
+            arm, wheels, _, _ = point(robot, model, data, q[k], qdot[k], qddot[k])
+            tau[k, :n], tau[k, n:] = arm, wheels
+        out.append(tau)
+    return out[0], out[1] - out[0]
+
+
+def loop(robot: Robot, models: tuple[Any, Any], q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray,
+         speeds: np.ndarray, counted: np.ndarray, trial_load: float) -> float:
+    """m_load (kg) from the Pinocchio torques: per motor and point the load interval inside the motor band
+    ±T_s − (T_s/w_nl)·speed, the smallest upper end over the counted motors and the points (motors only)."""
+    tau_nl, tau_l = joint_torques(robot, models, q, qdot, qddot)
+    ts, wnl = robot.motor_vectors()
+    upper, lower = ts - ts / wnl * speeds, -ts - ts / wnl * speeds
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hi = np.where(tau_l > 0, (upper - tau_nl) / tau_l, np.where(tau_l < 0, (lower - tau_nl) / tau_l, np.inf))
+    return float(np.min(hi[:, counted[: robot.n + 2]]) * trial_load)
