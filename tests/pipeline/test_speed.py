@@ -166,7 +166,7 @@ def _same_answer(fn, o, outs, model, counted, trial_load=1.7):
 
 def test_c_reduction_equals_capacity_on_every_reason_code():
     from dlcc_sym.compiled.runtime import compiled
-    from dlcc_sym.pipeline.capacity import OK, REASONS
+    from dlcc_sym.pipeline.capacity import NO_FIT, OK, REASONS
 
     case = _footprint()
     model = get_model(structure_of(case.robot, case.task, case.redundancy))
@@ -193,10 +193,14 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
             o["residual"][0, rng.integers(m // 2, m)] = 1e-3  # leaves the task: sticky from there
         jumps = rng.choice(m, 6, replace=False)
         o["jump"][0, jumps] = 1.0
-        if trial % 2 == 0:  # the limit on a jump
+        if trial % 2 == 0:  # the first unrealizable point on a jump, decided by either side in turn
             k = jumps[0]
-            o["code"][:, k] = OK
-            o["c_hi"][:, k] = 0.1
+            o["code"][:, :k] = OK
+            o["code"][:, k] = NO_FIT
+            o["det_ratio"][0, : k + 1] = 0.5
+            o["residual"][0, : k + 1] = 1e-9
+            o["tau_l"][:, : k + 1] = 0.5
+            o["before"][:, k] = float(trial % 4 == 0)
         py = _same_answer(fn, o, outs, model, counted)
         seen_reasons |= {r for _, _, r in py.unrealizable}
         if py.limiting is not None:
