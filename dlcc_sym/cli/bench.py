@@ -165,6 +165,11 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7)
     report["paper_cli"] = _paper_cli()
     report["casadi"] = ca.__version__
     report["targets"] = _targets(report)
+    from .bench_spatial import run as spatial_run
+
+    spatial = spatial_run()
+    if spatial is not None:  # a 7-joint URDF arm on the base (examples/panda_on_base.toml)
+        report["spatial"] = spatial
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(report, indent=1) + "\n")
     _plot(rows, out / "bench.png", case)
