@@ -195,7 +195,8 @@ def _at(path: str) -> Iterator[None]:
 # ---------------------------------------------------------------- the schema
 ROOT_KEYS = ("name", "title", "arm", "base", "motors", "redundancy", "trajectory", "options")
 ARM_KEYS = ("links", "uniform", "ee_mass")
-URDF_KEYS = ("urdf", "base_link", "tool_link", "locked", "tool_offset", "mount", "tool_axes", "gravity", "ee_mass")
+URDF_KEYS = ("urdf", "base_link", "tool_link", "locked", "tool_offset", "mount", "tool_axes", "gravity", "ee_mass",
+             "load_inertia")
 MOUNT_KEYS = ("xyz", "rpy", "rpy_deg", "matrix")
 URDF_PREFIX = "dlcc:"
 """`arm.urdf = "dlcc:<file>"` names a URDF shipped with dlcc (dlcc_sym/data/urdf/)."""
@@ -333,10 +334,19 @@ def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str,
     gravity = t.number("gravity", "m/s², free fall along −z", sign="nonnegative", default=9.81)
     ee_mass = t.number("ee_mass", "kg", sign="nonnegative", default=0.0)
     mount = _mount(t.raw("mount", "", {}))
+    gyration = None
+    if "load_inertia" in t:
+        values = t.array("load_inertia", "the load's inertia per kg about the tool point, tool frame: ixx, ixy, ixz, "
+                         "iyy, iyz, izz in m²")
+        if len(values) != 6:
+            raise ConfigError(f"arm.load_inertia: give six numbers (ixx, ixy, ixz, iyy, iyz, izz in m², per kg), "
+                              f"got {len(values)}")
+        gyration = tuple(_number(v, _index("arm.load_inertia", i), "m²", "any") for i, v in enumerate(values))
     path = urdf_path(text, base_dir)
     with _at("arm.urdf"):
         arm = load_arm(path, base_link, tool_link, locked, offset)
-    return ee_mass, {"urdf": arm, "mount": mount, "tool_axes": tuple(sorted(axes)), "gravity": gravity}
+    return ee_mass, {"urdf": arm, "mount": mount, "tool_axes": tuple(sorted(axes)), "gravity": gravity,
+                     "load_gyration": gyration}
 
 
 def _arm(value: Any) -> tuple[list[Link], float]:
@@ -879,7 +889,8 @@ def from_result(entry: dict[str, Any]) -> Case:
         u = robot["urdf"]
         arm = {"urdf": u["urdf"], "base_link": u["base_link"], "tool_link": u["tool_link"], "locked": u["locked"],
                "tool_offset": u["tool_offset"], "mount": {"matrix": u["mount"]}, "tool_axes": u["tool_axes"],
-               "gravity": u["gravity"], "ee_mass": robot["ee_mass"]}
+               "gravity": u["gravity"], "ee_mass": robot["ee_mass"],
+               **({} if u.get("load_inertia") is None else {"load_inertia": u["load_inertia"]})}
     data = {"name": entry["name"], "arm": arm,
             "base": base, "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
             "options": a["options"]}

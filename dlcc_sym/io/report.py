@@ -113,6 +113,7 @@ def _urdf_dict(robot: Robot) -> dict[str, Any]:
     return {"urdf": str(Path(arm.path).resolve()), "base_link": arm.base_link, "tool_link": arm.tool_link,
             "locked": dict(arm.locked), "tool_offset": list(arm.tool_offset), "mount": [list(r) for r in robot.mount],
             "tool_axes": ["xyz"[i] for i in robot.tool_axes], "gravity": robot.gravity,
+            "load_inertia": None if robot.load_gyration is None else list(robot.load_gyration),
             "joints": list(arm.chain.names), "inertia": arm.inertia.vector().tolist(),
             "fixed_inertia": arm.fixed_inertia.vector().tolist()}
 

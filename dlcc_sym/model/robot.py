@@ -138,6 +138,8 @@ class Robot:
     mount : 4x4, the URDF arm's base_link pose in the base's ground frame (origin G on the ground, x forward, z up).
     gravity : m/s², the free-fall acceleration along −z (a URDF arm; the planar arm moves in the horizontal plane).
     tool_axes : the tool point's world coordinates the task prescribes (a URDF arm; 0, 1, 2 = x, y, z).
+    load_gyration : a URDF arm's load as a rigid body: its inertia per kg about the tool point, tool frame (ixx, ixy,
+        ixz, iyy, iyz, izz in m², the squared radii of gyration); None: a point mass.
     motor_model : the arm motors' torque bounds: "line" (eq 16) or "box" (|tau| <= stall_torque whatever the speed,
         and |speed| <= no_load_speed: a URDF's effort and velocity limits read literally). The wheels keep eq 16.
     """
@@ -154,6 +156,7 @@ class Robot:
     gravity: float = STANDARD_GRAVITY
     tool_axes: tuple[int, ...] = (0, 1, 2)
     motor_model: str = "line"
+    load_gyration: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -161,6 +164,9 @@ class Robot:
         object.__setattr__(self, "wheel_motors", tuple(self.wheel_motors))
         if self.urdf is not None:
             self._check_urdf()
+        elif self.load_gyration is not None:
+            raise ParameterError("load_gyration: the planar arm's load is a point mass; a load's inertia needs a URDF "
+                                 "arm")
         elif len(self.links) < 1:
             raise ParameterError("links: the arm needs at least one link")
         for i, link in enumerate(self.links):
@@ -195,6 +201,15 @@ class Robot:
                 and np.allclose(mount[3], [0, 0, 0, 1])):
             raise ParameterError("mount: its rotation part must be a proper rotation and its last row 0 0 0 1")
         _check("gravity", self.gravity, allow_zero=True)
+        if self.load_gyration is not None:
+            g = np.asarray(self.load_gyration, dtype=float)
+            if g.shape != (6,) or not np.all(np.isfinite(g)):
+                raise ParameterError("load_gyration: give six finite numbers (ixx, ixy, ixz, iyy, iyz, izz, m²)")
+            ixx, ixy, ixz, iyy, iyz, izz = g
+            eig = np.linalg.eigvalsh([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            if eig[0] < -1e-12 * max(abs(eig[-1]), 1e-300) or eig[0] + eig[1] < eig[2] * (1 - 1e-12):
+                raise ParameterError("load_gyration: not a rigid body's inertia (it must be positive semidefinite "
+                                     "and its principal values must satisfy the triangle inequality)")
         if self.support is not None and self.support.g != self.gravity:
             raise ParameterError(f"support.g = {self.support.g} differs from the robot's gravity {self.gravity}: "
                                  "a URDF arm's weight and the tip-over limit must use the same g")
@@ -207,7 +222,7 @@ class Robot:
         from ..spatial.kind import SpatialArm
 
         return SpatialArm(self.urdf.chain, tuple(tuple(float(v) for v in row) for row in self.mount),
-                          tuple(self.tool_axes))
+                          tuple(self.tool_axes), self.load_gyration)
 
     @property
     def tool_labels(self) -> tuple[str, ...]:

@@ -4,7 +4,8 @@ interval per motor and point).
 
 Needs `pin` (the `test` extra). The model: a free-flyer root at the base's ground frame under G (z up), the base's
 own mass at height h_base, the URDF arm (joints off dlcc's chain locked at 0, as dlcc folds them) appended at the
-mount, the end effector and the load a point mass at the tool point. Pinocchio's rnea then gives the wrench the
+mount, the end effector and the load at the tool point (a point mass, or a body of the robot's
+`load_gyration`). Pinocchio's rnea then gives the wrench the
 ground must supply (in the root's frame: x along the heading) and the arm's joint torques; the wheels' forces follow
 from the axle's statics: F_R + F_L = f_x, b·(F_R − F_L) = m_z (about G), the no-slip force f_y; the ZMP from the
 same wrench: ZMP − G = (−m_y, m_x)/f_z in the base frame.
@@ -48,8 +49,13 @@ def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
     model = pin.appendModel(model, arm_model, frame, pin.SE3(np.array(robot.mount)))
     if tip_mass:
         last = model.getJointId(arm.chain.names[-1])
-        tool = np.array(arm.chain.tool)[:3, 3]  # the tool point in the last joint's frame
-        model.appendBodyToJoint(last, pin.Inertia(tip_mass, tool, np.zeros((3, 3))), pin.SE3.Identity())
+        tool = np.array(arm.chain.tool)  # the tool frame in the last joint's frame
+        inertia = np.zeros((3, 3))
+        if robot.load_gyration is not None:  # the load's inertia per kg (tool frame) in the last joint's frame
+            ixx, ixy, ixz, iyy, iyz, izz = robot.load_gyration
+            per_kg = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            inertia = tip_mass * tool[:3, :3] @ per_kg @ tool[:3, :3].T
+        model.appendBodyToJoint(last, pin.Inertia(tip_mass, tool[:3, 3], inertia), pin.SE3.Identity())
     model.gravity = pin.Motion(np.array([0.0, 0.0, -robot.gravity, 0.0, 0.0, 0.0]))
     return model
 

@@ -107,6 +107,7 @@ class SpatialWrench:
     tau : joint torques/forces. f1 : (2) horizontal force the base exerts on the arm (world). n1 : its moment about
     the vertical through F. force, moment : the whole wrench the base exerts on the arm and the fixed body (world,
     the moment about the root origin), gravity included. tool_position, tool_acceleration : world, m and m/s².
+    tool_rotation, tool_angular_velocity, tool_angular_acceleration : the tool frame's, world.
     """
 
     tau: ca.SX
@@ -117,6 +118,9 @@ class SpatialWrench:
     root_position: ca.SX
     tool_position: ca.SX
     tool_acceleration: ca.SX
+    tool_rotation: ca.SX
+    tool_angular_velocity: ca.SX
+    tool_angular_acceleration: ca.SX
 
 
 AXES = ("x_e", "y_e", "z_e")
@@ -128,11 +132,14 @@ class SpatialArm:
 
     axes : which world coordinates of the tool point the task prescribes (0, 1, 2 = x, y, z; default all three).
         An arm whose tool stays in a horizontal plane (the paper's) prescribes (0, 1): its z is no task variable.
+    load_gyration : the load's inertia per kg about the tool point, tool frame (ixx, ixy, ixz, iyy, iyz, izz in
+        m²), or None: a point mass.
     """
 
     chain: Chain
     mount: tuple[tuple[float, ...], ...] = IDENTITY
     axes: tuple[int, ...] = (0, 1, 2)
+    load_gyration: tuple[float, ...] | None = None
     kind = "spatial"
 
     def __post_init__(self) -> None:
@@ -179,7 +186,7 @@ class SpatialArm:
         par = geo.params
         gravity = ca.vertcat(0, 0, -par.gravity)
         root = self.root_motion(geo, qd, qdd)
-        dyn = rnea(self.chain, par.inertia, geo.q[3:], qd[3:], qdd[3:], root, gravity, tip_mass)
+        dyn = rnea(self.chain, par.inertia, geo.q[3:], qd[3:], qdd[3:], root, gravity, tip_mass, self.gyration())
         # the fixed body: a rigid body of the root frame
         rot, omega, alpha = root.rotation, root.angular_velocity, root.angular_acceleration
         mass, com = par.fixed[0], ca.mtimes(rot, par.fixed[1:4])
@@ -191,7 +198,15 @@ class SpatialArm:
         d = root.position[0:2] - geo.mount
         n1 = moment[2] + d[0] * force[1] - d[1] * force[0]
         return SpatialWrench(dyn.tau, force[0:2], n1, force, moment, root.position, dyn.tool_position,
-                             dyn.tool_acceleration)
+                             dyn.tool_acceleration, dyn.tool_rotation, dyn.tool_angular_velocity,
+                             dyn.tool_angular_acceleration)
+
+    def gyration(self) -> np.ndarray | None:
+        """The load's inertia per kg as a 3x3 tensor (tool frame), or None."""
+        if self.load_gyration is None:
+            return None
+        ixx, ixy, ixz, iyy, iyz, izz = self.load_gyration
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], dtype=float)
 
     def balance(self, geo: SpatialGeometry, sup: SupportSymbols, base: BaseForces, arm: SpatialWrench) -> Balance:
         """The ground's reaction, W = m_base·g + F_z and the moment M about the ground point under G; ZMP − G =
@@ -207,6 +222,12 @@ class SpatialArm:
         w0 = par.m_base * g + arm.force[2]
         per_kg = arm.tool_acceleration + ca.vertcat(0, 0, g)
         m1 = ca.cross(arm.tool_position - ground, per_kg)
+        gyration = self.gyration()
+        if gyration is not None:  # the load's own rate of angular momentum per kg, world frame
+            rot = arm.tool_rotation
+            world = ca.mtimes(ca.mtimes(rot, ca.DM(gyration)), rot.T)
+            w, a = arm.tool_angular_velocity, arm.tool_angular_acceleration
+            m1 = m1 + ca.mtimes(world, a) + ca.cross(w, ca.mtimes(world, w))
         heading = geo.theta[0]
         return Balance(w0, base_frame(heading, ca.vertcat(-moment[1], moment[0])), per_kg[2],
                        base_frame(heading, ca.vertcat(-m1[1], m1[0])))

@@ -115,6 +115,7 @@ class ArmDynamics:
         (gravity included), the moment about the root frame's origin, world frame, N and N·m.
     tool_position, tool_rotation, tool_acceleration : the tool frame's world origin (m), orientation, and the
         acceleration of its origin (m/s², world, gravity not included: the real acceleration).
+    tool_angular_velocity, tool_angular_acceleration : the tool's (= the last body's), world frame, rad/s, rad/s².
     com_positions, com_accelerations : per body its mass centre's world position (m) and acceleration (m/s²).
     """
 
@@ -124,6 +125,8 @@ class ArmDynamics:
     tool_position: ca.SX
     tool_rotation: ca.SX
     tool_acceleration: ca.SX
+    tool_angular_velocity: ca.SX
+    tool_angular_acceleration: ca.SX
     com_positions: tuple[ca.SX, ...]
     com_accelerations: tuple[ca.SX, ...]
 
@@ -141,11 +144,14 @@ def _transport(omega: ca.SX, alpha: ca.SX, acc: ca.SX, r: ca.SX) -> ca.SX:
 
 
 def rnea(chain: Chain, inertia: ca.SX, q: ca.SX, qd: ca.SX, qdd: ca.SX, root: RootMotion, gravity: ca.SX,
-         tip_mass: ca.SX) -> ArmDynamics:
-    """Inverse dynamics of the arm on the moving root with gravity and a point load `tip_mass` at the tool.
+         tip_mass: ca.SX, tip_gyration: np.ndarray | None = None) -> ArmDynamics:
+    """Inverse dynamics of the arm on the moving root with gravity and a load `tip_mass` at the tool.
 
     inertia : (10 n) the bodies' inertials in the layout of `ArmInertia.vector()`.
     q, qd, qdd : (n) joint positions, rates, accelerations. gravity : (3) world free-fall acceleration.
+    tip_gyration : (3x3) m², the load's inertia tensor per kg about its mass centre (the tool point), in the tool
+        frame: the load is a rigid body of inertia tip_mass·tip_gyration, not a point (None: a point mass). Every
+        quantity stays affine in tip_mass.
     """
     n = chain.n
     R0 = root.rotation
@@ -181,6 +187,11 @@ def rnea(chain: Chain, inertia: ca.SX, q: ca.SX, qd: ca.SX, qdd: ca.SX, root: Ro
     a_tool = _transport(omega, alpha, acc, tool_r)
     f = tip_mass * a_tool
     m = ca.cross(tool_r, f)
+    if tip_gyration is not None:  # the load's own rotation: I α + ω × I ω about its centre, in the last body's frame
+        rt = tool[:3, :3]
+        per_kg = ca.DM(rt @ np.asarray(tip_gyration, dtype=float) @ rt.T)
+        m = m + tip_mass * (ca.mtimes(per_kg, alpha) + ca.cross(omega, ca.mtimes(per_kg, omega)))
+    tool_omega, tool_alpha = ca.mtimes(rot, omega), ca.mtimes(rot, alpha)
     taus = [None] * n
     for i in reversed(range(n)):
         s, force, moment = states[i]
@@ -202,6 +213,8 @@ def rnea(chain: Chain, inertia: ca.SX, q: ca.SX, qd: ca.SX, qdd: ca.SX, root: Ro
         tool_position=tool_pos,
         tool_rotation=tool_rot,
         tool_acceleration=ca.mtimes(rot, a_tool) + gravity,
+        tool_angular_velocity=tool_omega,
+        tool_angular_acceleration=tool_alpha,
         com_positions=tuple(com_pos),
         com_accelerations=tuple(com_acc),
     )

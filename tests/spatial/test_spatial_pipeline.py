@@ -218,3 +218,24 @@ def test_tool_orientation_is_held_along_the_path(panda, monkeypatch):
         world = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ rotation(res.motion.q[k])
         assert np.max(np.abs(world - r0)) < 1e-8
     assert np.ptp(res.motion.q[:, 2]) > 0.05
+
+
+def test_a_load_with_inertia_matches_pinocchio(panda, monkeypatch):
+    """arm.load_inertia: the load as a rigid body (inertia per kg about the tool point, tool frame). Its torques per
+    kg and the ZMP with it on board equal Pinocchio's with that body at the tool; they differ from the point mass's
+    where the tool turns."""
+    case, point = panda
+    gyration = (0.02, 0.003, -0.001, 0.015, 0.002, 0.01)  # m², per kg: a box of a few decimetres, tilted
+    robot = dataclasses.replace(case.robot, load_gyration=gyration)
+    monkeypatch.setenv("DLCC_BACKEND", "vm")  # the same kernels, uncompiled: one structure fewer to compile in CI
+    res = evaluate(robot, case.task, case.redundancy, case.options)
+    load = 2.0
+    bare, loaded = _whole_robot(robot), _whole_robot(robot, load)
+    mot = res.motion
+    for k in (3, 17, 29):
+        args = (mot.q[k], mot.qdot[k], mot.qddot[k])
+        arm0, wheels0, _, _ = _reference(robot, bare, *args)
+        arm1, wheels1, _, zmp1 = _reference(robot, loaded, *args)
+        assert _rel(res.torques.tau_l[k], np.concatenate([arm1 - arm0, wheels1 - wheels0]) / load) < 1e-10
+        assert np.max(np.abs(res.balance.zmp(load)[k] - zmp1)) < 1e-10
+    assert _rel(res.torques.tau_l, point.torques.tau_l) > 1e-4  # the inertia matters here
