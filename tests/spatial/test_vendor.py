@@ -1,23 +1,17 @@
-"""The vendoring script: it removes visuals and collisions and nothing the dynamics reads; the shipped files are
-its output."""
+"""The vendoring script (`python -m dlcc_sym.spatial.vendor`): it removes visuals and collisions and nothing the
+dynamics reads; the shipped files are its output."""
 
 from __future__ import annotations
-
-import importlib.util
-from pathlib import Path
 
 from lxml import etree
 
 from dlcc_sym.spatial.urdf import VENDORED, load_arm
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "vendor_urdf.py"
-
 
 def _strip():
-    spec = importlib.util.spec_from_file_location("vendor_urdf", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.strip
+    from dlcc_sym.spatial.vendor import strip
+
+    return strip
 
 
 def test_strip_removes_visuals_and_collisions_only(tmp_path):

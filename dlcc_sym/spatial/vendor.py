@@ -3,7 +3,7 @@ not install it): copy TIAGo's and Panda's URDFs with their <visual> and <collisi
 never loaded), and the licence texts, into dlcc_sym/spatial/data/.
 
     python -m pip download --no-deps example-robot-data -d /tmp/erd
-    python scripts/vendor_urdf.py /tmp/erd/example_robot_data-*.whl
+    python -m dlcc_sym.spatial.vendor /tmp/erd/example_robot_data-*.whl
 
 Takes the wheel (or an unpacked `.../share/example-robot-data/robots` folder). Comments (the files' own notices) are
 kept; nothing else changes.
@@ -29,7 +29,7 @@ LICENCES = {
     "README.tiago_description.md": "tiago_description/README.md",
     "README.panda_description.md": "panda_description/README.md",
 }
-OUT = Path(__file__).resolve().parent.parent / "dlcc_sym" / "spatial" / "data"
+OUT = Path(__file__).resolve().parent / "data"
 
 
 def strip(data: bytes) -> bytes:
