@@ -18,14 +18,14 @@ import casadi as ca
 import numpy as np
 
 from dlcc_sym.errors import DlccError, ParameterError
-from dlcc_sym.limits.limits import constraint_rows
 from dlcc_sym.model.correction import PathCorrection
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
-from dlcc_sym.model.task import Task
-from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, limit_values, structure_of
+from dlcc_sym.model.task import Task, path_duration
+from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
+from optim.nlp_build import PARAM_ORDER, NlpStructure, coefficient_windows, nlp_functions, point_instants
 
 
 class OptimError(DlccError):
@@ -167,6 +167,10 @@ class LoadNLP:
     QR differentiated twice). Instead every RK4 stage derivative, and qdot, qddot at every constraint point, is a
     decision variable tied by the linear-in-the-unknown residuals J_a(q) k − [Xdot; 0] = 0 and
     J_a qddot + Jdot_a qdot − [Xddot; 0] = 0: the same discretisation as `Model.step`, with cheap Hessians.
+
+    The NLP's functions depend on the structure only (`nlp_build.NlpStructure`); this object holds the numbers:
+    the parameter vector `p` (robot, motors, support, waypoints, durations, grid times, start pose, B-spline
+    values) and the bounds (boxes, margins).
     """
 
     def __init__(self, robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings):
@@ -174,132 +178,72 @@ class LoadNLP:
         self.task = optimiser_task(task, settings)
         self.model = model = get_model(structure_of(robot, self.task, redundancy))
         self.r, self.k = model.nx - 2, self.task.correction.count
-        p = ca.DM(robot.parameter_vector())
-        self.q0 = start_configuration(model, robot.parameter_vector(), self.task)
-        self.det_margin = det_margin(settings, float(model.kinematics(self.q0, robot.parameter_vector())[7]))
+        pv = robot.parameter_vector()
+        self.q0 = start_configuration(model, pv, self.task)
+        self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))
         self.times = times = self.task.times()
-        npts, nq, sub = len(times), model.nq, settings.substeps
-        w = ca.DM(self.task.waypoint_matrix())
-        d = ca.DM(np.array(self.task.durations))
-
-        # small SX building blocks in (q, ...) with the numeric parameters substituted
-        c_sym = ca.SX.sym("c", self.r, self.k)
-        t_sym = ca.SX.sym("t")
-        v = ca.SX.sym("v", nq)
-        a = ca.SX.sym("a", nq)
-        _, xd, xdd = model.reference_expr(t_sym, w, d, c_sym)
-        ja = model.ja
-        jdot_v = ca.jtimes(ca.mtimes(ja, model.qd), model.q, model.qd)
-        jdot_v = ca.substitute(jdot_v, model.qd, v)
-        vel_res = ca.Function("vel_res", [model.q, v, t_sym, c_sym],
-                              [ca.substitute(ca.mtimes(ja, v) - ca.vertcat(xd, 0), model.params.p, p)])
-        acc_res = ca.Function("acc_res", [model.q, v, a, t_sym, c_sym],
-                              [ca.substitute(ca.mtimes(ja, a) + jdot_v - ca.vertcat(xdd, 0), model.params.p, p)])
-        # the limits' rows at a point (q, v, a) for a load of m kg (trial load 1 kg), with every number substituted
-        counted = list(options.counted_mask(robot.n, model.limits.kinds))
-        m_sym = ca.SX.sym("m")
-        # (the rows without the load are kept NO_LOAD_MARGIN inside their band)
-        rows = constraint_rows(model.limits, model.state_expr(v, a, ca.SX(1.0)), counted, m_sym,
-                               {"speed": settings.speed_margin}, no_load_margin=NO_LOAD_MARGIN)
-        symbols, values = limit_values(model, robot)
-        row_fn = ca.Function("rows", [model.q, v, a, m_sym], [ca.substitute(ca.vertcat(*rows.load, *rows.gate),
-                                                                            symbols, values)])
-        gate_lb = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_lb), symbols, values))).ravel()
-        gate_ub = np.asarray(ca.evalf(ca.substitute(ca.vertcat(*rows.gate_ub), symbols, values))).ravel()
-        n_load = len(rows.load)
-        load_ub = np.array(rows.load_ub)
-        det_fn = ca.Function("det_ratio", [model.q], [ca.substitute(model.det_ratio, model.params.p, p)])
-
-        c = ca.SX.sym("coef", self.r, self.k)
-        load = ca.SX.sym("m_load")
-        # with a free start the start pose is a variable: it meets the task at t = 0 (the end effector's start and
-        # the redundancy variables' shifted start) with the task's heading
-        start = ca.SX.sym("q0", nq) if settings.free_start else ca.DM(self.q0)
-        qs = [start] + [ca.SX.sym(f"q{i}", nq) for i in range(1, npts)]
-        vs = [ca.SX.sym(f"v{i}", nq) for i in range(npts)]
-        accs = [ca.SX.sym(f"a{i}", nq) for i in range(npts)]
-        stages = [ca.SX.sym(f"k{i}", nq, 4 * sub - 1) for i in range(npts - 1)]  # K1 of substep 0 is v_i
-        eq, ineq_tau, speed, dets = [], [], [], []
-        if settings.free_start:
-            x_start = model.reference_expr(ca.SX(times[0]), w, d, c)[0]
-            h = ca.Function("h", [model.q], [ca.substitute(model.h, model.params.p, p)])
-            eq += [h(start) - x_start, start[2] - self.q0[2]]
-        for i in range(npts):
-            eq.append(vel_res(qs[i], vs[i], times[i], c))
-            eq.append(acc_res(qs[i], vs[i], accs[i], times[i], c))
-            out = row_fn(qs[i], vs[i], accs[i], load)
-            ineq_tau.append(out[:n_load])
-            speed.append(out[n_load:])
-            dets.append(det_fn(qs[i]))
-            if i == npts - 1:
-                continue
-            h = (times[i + 1] - times[i]) / sub
-            z = qs[i]
-            ks = [vs[i]] + [stages[i][:, j] for j in range(4 * sub - 1)]
-            for j in range(sub):
-                t0 = times[i] + j * h
-                k1, k2, k3, k4 = ks[4 * j: 4 * j + 4]
-                if j > 0:
-                    eq.append(vel_res(z, k1, t0, c))
-                eq.append(vel_res(z + h / 2 * k1, k2, t0 + h / 2, c))
-                eq.append(vel_res(z + h / 2 * k2, k3, t0 + h / 2, c))
-                eq.append(vel_res(z + h * k3, k4, t0 + h, c))
-                z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            eq.append(z - qs[i + 1])
-        g_eq = ca.vertcat(*eq)
-        g_tau = ca.vertcat(*ineq_tau)
-        g_speed = ca.vertcat(*speed)
-        g_det = ca.vertcat(*dets)
-        free = [start] if settings.free_start else []
-        x = ca.vertcat(ca.vec(c), load, *free, *qs[1:], *vs, *accs, *[ca.vec(s_) for s_ in stages])
-        self.lbg = np.concatenate([np.zeros(g_eq.numel()), -np.inf * np.ones(g_tau.numel()),
-                                   np.tile(gate_lb, npts), self.det_margin * np.ones(g_det.numel())])
-        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.tile(load_ub, npts),
-                                   np.tile(gate_ub, npts), np.inf * np.ones(g_det.numel())])
-        ncoef = self.r * self.k
-        rest = x.numel() - ncoef - 1
         labels = model.task_labels[2:]
         vary = labels if settings.vary is None else settings.vary
         unknown = [v for v in vary if v not in labels]
         if unknown:
             raise ParameterError(f"vary: {unknown} are not redundancy variables of this family ({labels})")
+        counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))
+        windows, width = coefficient_windows(self.task.correction, len(times))
+        self.structure = NlpStructure(model.structure, len(times), settings.substeps, counted, windows, width)
+        self.functions = fns = nlp_functions(model, self.structure)
+        lay = fns.layout
+        limits = [*robot.motor_vectors(), *([] if model.support is None else [robot.support_vector()])]
+        self.p = self._parameters(limits)
+        gate_lb, gate_ub = (np.asarray(v).ravel() for v in fns.bounds(pv, *limits, settings.speed_margin))
+        npts, n_eq = len(times), lay.g_tau
+        self.lbg = np.concatenate([np.zeros(n_eq), -np.inf * np.ones(lay.n_load * npts), np.tile(gate_lb, npts),
+                                   self.det_margin * np.ones(npts)])
+        self.ubg = np.concatenate([np.zeros(n_eq), np.tile(lay.load_ub, npts), np.tile(gate_ub, npts),
+                                   np.inf * np.ones(npts)])
         self.varied = np.array([label in vary for label in labels])
         box = settings.bound * np.repeat(self.varied[:, None], self.k, axis=1).ravel(order="F")  # c is vec'd
+        rest = lay.nvar - self.r * self.k - 1
         self.lbx = np.concatenate([-box, [0.0], -np.inf * np.ones(rest)])
         self.ubx = np.concatenate([box, [np.inf], np.inf * np.ones(rest)])
-        opts = {"ipopt.print_level": 5 if settings.verbose else 0, "print_time": False,
-                "ipopt.max_iter": settings.max_iter, "ipopt.max_wall_time": settings.max_seconds,
-                "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-10,
-                "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive",
-                # AMF ordering without MUMPS scaling: ~35 % less time per iteration on these banded KKT systems
-                "ipopt.mumps_pivot_order": 2, "ipopt.mumps_scaling": 0}
-        self.solver = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "f": -load, "g": ca.vertcat(g_eq, g_tau, g_speed,
-                                                                                         g_det)}, opts)
-        self._guess = self._guess_function(model, p, w, d, times, sub)
 
-    def _guess_function(self, model, p, w, d, times, sub) -> ca.Function:
-        """(c, q0) -> the NLP variables (but c and the load) by explicit integration from q0, for warm starts."""
-        c = ca.MX.sym("c", self.r, self.k)
-        q0 = ca.MX.sym("q0", model.nq)
-        t_sym = ca.SX.sym("t")
-        cs = ca.SX.sym("c", self.r, self.k)
-        _, xd, xdd = model.reference_expr(t_sym, w, d, cs)
-        qdot, qddot = model.rates_expr(xd, xdd)
-        rates = ca.Function("rates", [model.q, t_sym, cs], [ca.substitute(qdot, model.params.p, p),
-                                                              ca.substitute(qddot, model.params.p, p)])
-        step = model.step(sub, stages=True)
-        q = q0
-        qs, vs, accs, stages = ([q0] if self.settings.free_start else []), [], [], []
-        for i in range(len(times)):
-            v, a = rates(q, times[i], c)
-            vs.append(v)
-            accs.append(a)
-            if i == len(times) - 1:
-                break
-            q, ks = step(q, times[i], times[i + 1], p, w, d, c)
-            qs.append(q)
-            stages.append(ks[:, 1:])  # the first stage is the point's own qdot, a variable already
-        return ca.Function("guess", [c, q0], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
+    @property
+    def solver(self) -> ca.Function:
+        """IPOPT on this NLP with the settings' iteration and time limits (its `p` is `self.p`)."""
+        s = self.settings
+        return self.functions.solver(s.max_iter, s.max_seconds, s.verbose)
+
+    def _parameters(self, limits: list[np.ndarray]) -> np.ndarray:
+        """The NLP's parameter vector (`nlp_build.PARAM_ORDER`); the B-spline values at the instants the NLP
+        evaluates the reference, computed as the evaluator computes them (tau = t/T clipped to [0, 1])."""
+        st, lay = self.structure, self.functions.layout
+        times = self.times
+        points, stages = point_instants(times, st.substeps)
+        total = path_duration(self.task.durations)
+        tau = np.minimum(np.maximum(np.concatenate([points, stages.ravel()]) / total, 0.0), 1.0)
+        s0, s1, s2 = (np.asarray(v) for v in self.functions.basis(tau[None, :]))
+        n, w, ni = len(times), st.width, stages.shape[1]
+        win = [st.windows[min(i, n - 2)] for i in range(n)]
+        used = np.zeros(s0.shape, dtype=bool)
+        table_pt = np.empty((3 * w, n))
+        for i in range(n):
+            cols = slice(win[i], win[i] + w)
+            table_pt[:, i] = np.concatenate([s0[cols, i], s1[cols, i], s2[cols, i]])
+            used[cols, i] = True
+        table_int = np.empty((ni * w, n - 1))
+        for i in range(n - 1):
+            cols, at = slice(st.windows[i], st.windows[i] + w), n + i * ni + np.arange(ni)
+            table_int[:, i] = s1[cols][:, at].ravel(order="F")
+            used[cols, n + i * ni: n + (i + 1) * ni] = True
+        if any(np.any(s[~used] != 0) for s in (s0, s1, s2)):
+            raise OptimError("internal: a B-spline is nonzero outside its interval's coefficient window "
+                             "(nlp_build.coefficient_windows)")
+        parts = {"p": self.robot.parameter_vector(), "limits": np.concatenate(limits),
+                 "waypoints": self.task.waypoint_matrix().ravel(order="F"), "durations": np.array(self.task.durations),
+                 "times": times, "q0": self.q0, "basis_point": table_pt.ravel(order="F"),
+                 "basis_interval": table_int.ravel(order="F")}
+        for name, size in lay.param_sizes.items():
+            assert parts[name].size == size, name
+        return np.concatenate([np.asarray(parts[name], dtype=float).ravel() for name in PARAM_ORDER])
 
     def start_pose(self, c0: np.ndarray) -> np.ndarray:
         """The start configuration for coefficients c0: the kept one, or with a free start the one that meets the
@@ -310,15 +254,16 @@ class LoadNLP:
         return start_configuration(self.model, self.robot.parameter_vector(), task)
 
     def initial_guess(self, c0: np.ndarray, load0: float) -> np.ndarray:
-        rest = np.asarray(self._guess(c0, self.start_pose(c0))).ravel()
+        rest = np.asarray(self.functions.guess(c0, self.start_pose(c0), self.p)).ravel()
         return np.concatenate([c0.ravel(order="F"), [load0], rest])
 
     def solve(self, c0: np.ndarray, load0: float) -> Solve:
         x0 = self.initial_guess(c0, load0)
+        solver = self.solver
         start = time.perf_counter()
-        sol = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        sol = solver(x0=x0, p=self.p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         seconds = time.perf_counter() - start
-        stats = self.solver.stats()
+        stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()
         g = np.asarray(sol["g"]).ravel()
         violation = float(np.max(np.concatenate([[0.0], self.lbg - g, g - self.ubg, self.lbx - x, x - self.ubx])))

@@ -209,7 +209,7 @@ def test_warm_start_solves_the_nlp_equations(cases):
     nlp = LoadNLP(c.robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=3))
     g = nlp.solver.get_function("nlp_g")
     c0 = 0.05 * np.random.default_rng(1).standard_normal((nlp.r, nlp.k))
-    values = np.asarray(g(nlp.initial_guess(c0, 1.0), [])).ravel()
+    values = np.asarray(g(nlp.initial_guess(c0, 1.0), nlp.p)).ravel()
     equal = (nlp.lbg == 0) & (nlp.ubg == 0)
     assert equal.sum() > 1000
     assert np.abs(values[equal]).max() < 1e-12

@@ -1,0 +1,634 @@
+"""The load NLP's functions for one structure, every number an input (issue 12); built once, compiled, cached.
+
+The NLP of `optim.nlp.LoadNLP` has one constraint block per grid point (the velocity and acceleration residuals,
+the limits' rows, the det ratio) and one per grid interval (the RK4 stage residuals and the continuity). Each kind
+is one small SX Function of its own variables, mapped over the points or intervals; its Jacobian and the Hessian
+of its multiplier-weighted outputs are SX Functions of the block too, and the NLP's sparse Jacobian and Hessian
+are assembled from the mapped blocks' nonzeros by constant index maps. The path correction's B-spline values are
+inputs (computed from the grid times), and each interval sees only the window of coefficients whose splines are
+nonzero on it, so the Jacobian keeps the banded sparsity of an NLP built with the numbers in it.
+
+Robot parameters, motor constants, support, waypoints, durations, grid times, the start pose and the B-spline
+values are the NLP's parameter vector `p`; margins and boxes are its bounds. One set of functions therefore
+serves every robot and task of an `NlpStructure`; they are generated as C once, compiled (gcc -O3 like the
+evaluator's kernels) and kept in the disk cache. A warm process finds the library by a lookup key (the structure
+and the hash of the Python code that generates it) without building any graph.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from dlcc_sym.chain.model import Model, Structure
+from dlcc_sym.limits.limits import constraint_rows
+from dlcc_sym.model.correction import DEGREE, PathCorrection
+
+log = logging.getLogger("dlcc")
+
+NLP_VERSION = "1"
+"""Bump when the generated NLP changes in a way neither the structure nor the code hash sees."""
+
+CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
+LIBRARY = "libdlcc_nlp.so"
+SOURCE = "dlcc_nlp.c"
+META = "meta.json"
+
+
+@dataclass(frozen=True)
+class NlpStructure:
+    """What fixes the NLP's functions: the model structure (with its path correction), the number of constraint
+    points, RK4 substeps per interval, the counted limit columns, and each interval's coefficient window."""
+
+    model: Structure
+    points: int
+    substeps: int
+    counted: tuple[bool, ...]
+    windows: tuple[int, ...]
+    width: int
+
+    @property
+    def correction(self) -> PathCorrection:
+        assert self.model.correction is not None
+        return self.model.correction
+
+    def description(self) -> dict[str, object]:
+        s = self.model
+        return {"n": s.n, "redundancy": s.redundancy.name, "segments": s.segments, "time_law": s.time_law,
+                "correction": repr(s.correction), "support": repr(s.support), "points": self.points,
+                "substeps": self.substeps, "counted": list(self.counted), "windows": list(self.windows),
+                "width": self.width, "version": NLP_VERSION}
+
+
+def coefficient_windows(corr: PathCorrection, points: int) -> tuple[tuple[int, ...], int]:
+    """Per grid interval of a uniform `points`-point grid on [0, T], the first of the `width` consecutive
+    coefficients (per redundancy variable) whose shape functions may be nonzero on it, and that width.
+
+    A cubic B-spline b_j lives on [knot_j, knot_{j+4}]; a shape is one spline or the sum of two (the tied ends).
+    The intervals are widened by 1e-9 of T, so rounding of the grid times cannot leave a spline out (the values are
+    checked against the window when the NLP is solved, `NlpFunctions.parameters`)."""
+    nb = corr.basis_size
+    knots = [0.0] * (DEGREE + 1) + list(corr.knots()) + [1.0] * (DEGREE + 1)
+    shapes = [{j} for j in range(2, nb - 2)]
+    if corr.free_end:
+        shapes.append({nb - 2, nb - 1})
+    if corr.free_start:
+        shapes.insert(0, {0, 1})
+    spans = []
+    for i in range(points - 1):
+        lo, hi = i / (points - 1) - 1e-9, (i + 1) / (points - 1) + 1e-9
+        live = {j for j in range(nb) if knots[j] < hi and knots[j + DEGREE + 1] > lo}
+        active = [s for s, parts in enumerate(shapes) if parts & live] or [0]
+        spans.append((min(active), max(active)))
+    width = min(max(b - a + 1 for a, b in spans), corr.count)
+    return tuple(min(a, corr.count - width) for a, _ in spans), width
+
+
+# ---------------------------------------------------------------------------------------------- layout
+@dataclass
+class Layout:
+    """Sizes and offsets of the NLP's variables x, constraints g and parameters p (all plain ints and lists, kept
+    in the cache's meta.json so that a warm process needs no graph)."""
+
+    nq: int
+    nx_task: int
+    r: int
+    k: int
+    points: int
+    substeps: int
+    width: int
+    free_start: bool
+    n_load: int
+    n_gate: int
+    load_ub: list[float]
+    param_sizes: dict[str, int]
+    n_inst: int = 0
+
+    @property
+    def n_stage(self) -> int:
+        return self.nq * (4 * self.substeps - 1)
+
+    @property
+    def n_int(self) -> int:
+        """Outputs of one interval block: the RK4 stage residuals and the continuity."""
+        return self.nq * 4 * self.substeps
+
+    @property
+    def n_pt(self) -> int:
+        return 2 * self.nq + self.n_load + self.n_gate + 1
+
+    @property
+    def n_start(self) -> int:
+        return self.nx_task + 1 if self.free_start else 0
+
+    @property
+    def nvar(self) -> int:
+        n = self.points
+        return self.r * self.k + 1 + (self.nq if self.free_start else 0) + self.nq * (n - 1) + 2 * self.nq * n \
+            + self.n_stage * (n - 1)
+
+    @property
+    def ncon(self) -> int:
+        n = self.points
+        return self.n_start + 2 * self.nq * n + self.n_int * (n - 1) + (self.n_load + self.n_gate + 1) * n
+
+    @property
+    def nparam(self) -> int:
+        return sum(self.param_sizes.values())
+
+    # variable offsets
+    @property
+    def i_load(self) -> int:
+        return self.r * self.k
+
+    @property
+    def i_start(self) -> int:
+        return self.r * self.k + 1
+
+    @property
+    def i_q(self) -> int:
+        return self.i_start + (self.nq if self.free_start else 0)
+
+    @property
+    def i_v(self) -> int:
+        return self.i_q + self.nq * (self.points - 1)
+
+    @property
+    def i_a(self) -> int:
+        return self.i_v + self.nq * self.points
+
+    @property
+    def i_stage(self) -> int:
+        return self.i_a + self.nq * self.points
+
+    def q_index(self, i: int) -> np.ndarray:
+        """x indices of point i's joint state; the kept start pose (a parameter) is indexed past x."""
+        if i == 0:
+            return np.arange(self.nq) + (self.i_start if self.free_start else self.nvar)
+        return self.i_q + self.nq * (i - 1) + np.arange(self.nq)
+
+    def window_index(self, start: int) -> np.ndarray:
+        """x indices of vec(c[:, start:start + width]) (c is vec'd column by column)."""
+        return np.array([(start + w) * self.r + rho for w in range(self.width) for rho in range(self.r)])
+
+    def eq_offset(self, i: int) -> int:
+        return self.n_start + i * (2 * self.nq + self.n_int)
+
+    @property
+    def g_tau(self) -> int:
+        return self.eq_offset(self.points - 1) + 2 * self.nq
+
+    @property
+    def g_speed(self) -> int:
+        return self.g_tau + self.n_load * self.points
+
+    @property
+    def g_det(self) -> int:
+        return self.g_speed + self.n_gate * self.points
+
+    def to_json(self) -> dict[str, object]:
+        return dict(self.__dict__)
+
+
+PARAM_ORDER = ("p", "limits", "waypoints", "durations", "times", "q0", "basis_point", "basis_interval")
+
+
+def point_instants(times: np.ndarray, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The instants where the NLP evaluates the reference: the grid points, and per interval its RK4 stage instants
+    in the order the interval block uses them (each computed by the same arithmetic as in the block)."""
+    out = []
+    for i in range(len(times) - 1):
+        h = (times[i + 1] - times[i]) / substeps
+        for j in range(substeps):
+            t0 = times[i] + j * h
+            out += ([t0] if j > 0 else []) + [t0 + h / 2, t0 + h]
+    return np.asarray(times, dtype=float), np.array(out, dtype=float).reshape(len(times) - 1, 3 * substeps - 1)
+
+
+# ---------------------------------------------------------------------------------------------- the blocks
+class _Blocks:
+    """The SX blocks of one structure (point, interval, free start) and their derivative blocks."""
+
+    def __init__(self, model: Model, st: NlpStructure):
+        self.model, self.st = model, st
+        nq, nx, sub, width = model.nq, model.nx, st.substeps, st.width
+        self.r = r = nx - 2
+        corr = st.correction
+        w = ca.SX.sym("waypoints", nx, st.model.segments + 1)
+        d = ca.SX.sym("durations", st.model.segments)
+        self.glob = [model.params.p, *model.limit_symbols(), w, d]
+        total = model.segment_edges(d)[-1][-1]
+        none = ca.SX(r, corr.count)  # a structural zero: the straight line's reference alone
+        t = ca.SX.sym("t")
+        x_s, xd_s, xdd_s = model.reference_expr(t, w, d, none)
+        ref = ca.Function("ref", [t, w, d], [x_s, xd_s, xdd_s])
+        ja = ca.Function("ja", [model.q, model.params.p], [model.ja])
+        p = model.params.p
+        zero = ca.SX.zeros(2)
+
+        # --- a grid point: q, v, a, the coefficient window, the load; data: t and the window's s0, s1, s2 there
+        cw = ca.SX.sym("cw", r, width)
+        v, a, m = ca.SX.sym("v", nq), ca.SX.sym("a", nq), ca.SX.sym("m")
+        tab = ca.SX.sym("tab", width, 3)
+        _, xd, xdd = ref(t, w, d)
+        xd = xd + ca.vertcat(zero, ca.mtimes(cw, tab[:, 1]) / total)
+        xdd = xdd + ca.vertcat(zero, ca.mtimes(cw, tab[:, 2]) / total ** 2)
+        jdot_v = ca.substitute(ca.jtimes(ca.mtimes(model.ja, model.qd), model.q, model.qd), model.qd, v)
+        vel = ca.mtimes(model.ja, v) - ca.vertcat(xd, 0)
+        acc = ca.mtimes(model.ja, a) + jdot_v - ca.vertcat(xdd, 0)
+        from optim.nlp import NO_LOAD_MARGIN  # (optim.nlp imports this module)
+
+        margin = ca.SX.sym("speed_margin")
+        rows = constraint_rows(model.limits, model.state_expr(v, a, ca.SX(1.0)), list(st.counted), m,
+                               {"speed": margin}, no_load_margin=NO_LOAD_MARGIN)
+        self.n_load, self.n_gate, self.load_ub = len(rows.load), len(rows.gate), [float(u) for u in rows.load_ub]
+        self.bounds = ca.Function("gate_bounds", [*self.glob[:-2], margin],
+                                  [ca.vertcat(*rows.gate_lb), ca.vertcat(*rows.gate_ub)])
+        u = ca.vertcat(model.q, v, a, ca.vec(cw), m)
+        y = ca.vertcat(vel, acc, *rows.load, *rows.gate, model.det_ratio)
+        self.point = (u, ca.vertcat(t, ca.vec(tab)), y)
+
+        # --- an interval: q_i, v_i, the stage derivatives, q_{i+1}, the window; data: t_i, t_{i+1}, s1 at stages
+        qi, qn = ca.SX.sym("qi", nq), ca.SX.sym("qn", nq)
+        stages = ca.SX.sym("k", nq, 4 * sub - 1)
+        t1, t2 = ca.SX.sym("t1"), ca.SX.sym("t2")
+        tab_i = ca.SX.sym("tab", width, 3 * sub - 1)
+        cwi = ca.SX.sym("cw", r, width)
+        col = iter(range(3 * sub - 1))
+
+        def rate(tk: ca.SX) -> ca.SX:
+            xdk = ref(tk, w, d)[1] + ca.vertcat(zero, ca.mtimes(cwi, tab_i[:, next(col)]) / total)
+            return ca.vertcat(xdk, 0)
+
+        h = (t2 - t1) / sub
+        vi = ca.SX.sym("vi", nq)
+        z, eq = qi, []
+        ks = [vi] + [stages[:, j] for j in range(4 * sub - 1)]
+        for j in range(sub):
+            t0 = t1 + j * h
+            k1, k2, k3, k4 = ks[4 * j: 4 * j + 4]
+            if j > 0:
+                eq.append(ca.mtimes(ja(z, p), k1) - rate(t0))
+            r_half = rate(t0 + h / 2)
+            eq.append(ca.mtimes(ja(z + h / 2 * k1, p), k2) - r_half)
+            eq.append(ca.mtimes(ja(z + h / 2 * k2, p), k3) - r_half)
+            eq.append(ca.mtimes(ja(z + h * k3, p), k4) - rate(t0 + h))
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        eq.append(z - qn)
+        u_i = ca.vertcat(qi, vi, ca.vec(stages), qn, ca.vec(cwi))
+        self.interval = (u_i, ca.vertcat(t1, t2, ca.vec(tab_i)), ca.vertcat(*eq))
+
+        # --- a free start: h(q0) meets the shifted start task vector, the heading is the task's
+        self.start = None
+        if corr.free_start:
+            q0, head = ca.SX.sym("q0", nq), ca.SX.sym("heading0")
+            cws, tab_s = ca.SX.sym("cw", r, width), ca.SX.sym("tab", width)
+            x0 = ref(t, w, d)[0] + ca.vertcat(zero, ca.mtimes(cws, tab_s))
+            h_fn = ca.Function("h", [model.q, p], [model.h])
+            self.start = (ca.vertcat(q0, ca.vec(cws)), ca.vertcat(t, tab_s, head),
+                          ca.vertcat(h_fn(q0, p) - x0, q0[2] - head))
+
+    def functions(self, name: str, block: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.Function, ...]:
+        """(value, Jacobian nonzeros, triu Hessian nonzeros of lamᵀy) of one block, and their sparsities."""
+        u, data, y = block
+        lam = ca.SX.sym("lam", y.numel())
+        jac = ca.jacobian(y, u)
+        hess = ca.triu(ca.hessian(ca.dot(lam, y), u)[0])
+        nz_j = ca.sparsity_cast(jac, ca.Sparsity.dense(jac.nnz(), 1))
+        nz_h = ca.sparsity_cast(hess, ca.Sparsity.dense(hess.nnz(), 1))
+        f = ca.Function(f"{name}_y", [u, data, *self.glob], [y])
+        fj = ca.Function(f"{name}_jac", [u, data, *self.glob], [nz_j])
+        fh = ca.Function(f"{name}_hess", [u, lam, data, *self.glob], [nz_h])
+        return f, fj, fh, jac.sparsity(), hess.sparsity()
+
+
+def _assembly(triplets: list[tuple[np.ndarray, np.ndarray, np.ndarray]], shape: tuple[int, int], n_src: int
+              ) -> tuple[ca.Sparsity, ca.DM]:
+    """The sparsity of a matrix whose nonzeros are sums of source values, and the constant (nnz x sources)
+    matrix that sums them: triplets of (rows, cols, source indices)."""
+    rows = np.concatenate([t[0] for t in triplets])
+    cols = np.concatenate([t[1] for t in triplets])
+    src = np.concatenate([t[2] for t in triplets])
+    order = np.lexsort((rows, cols))
+    rows, cols, src = rows[order], cols[order], src[order]
+    new = np.ones(rows.size, dtype=bool)
+    new[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+    target = np.cumsum(new) - 1
+    ur, uc = rows[new], cols[new]
+    colind = np.searchsorted(uc, np.arange(shape[1] + 1))
+    sp = ca.Sparsity(shape[0], shape[1], colind.tolist(), ur.tolist())
+    a = ca.DM(ca.Sparsity.triplet(int(ur.size), n_src, target.tolist(), src.tolist()), 1.0)
+    return sp, a
+
+
+def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], Layout]:
+    """Every function the solver and `LoadNLP` need, as CasADi Functions, and the layout."""
+    b = _Blocks(model, st)
+    corr = st.correction
+    n, sub, nq, width = st.points, st.substeps, model.nq, st.width
+    sizes = {"p": model.params.p.numel(), "limits": sum(s.numel() for s in model.limit_symbols()),
+             "waypoints": model.nx * (st.model.segments + 1), "durations": st.model.segments, "times": n,
+             "q0": nq, "basis_point": 3 * width * n, "basis_interval": (3 * sub - 1) * width * (n - 1)}
+    lay = Layout(nq, model.nx, b.r, corr.count, n, sub, width, corr.free_start, b.n_load, b.n_gate, b.load_ub,
+                 sizes, n + (n - 1) * (3 * sub - 1))
+    x, par = ca.MX.sym("x", lay.nvar), ca.MX.sym("p", lay.nparam)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", lay.ncon)
+    parts = dict(zip(PARAM_ORDER, ca.vertsplit(par, np.cumsum([0, *[sizes[k] for k in PARAM_ORDER]]).tolist()),
+                     strict=True))
+    limit_parts = ca.vertsplit(parts["limits"], np.cumsum([0, *[s.numel() for s in model.limit_symbols()]]).tolist())
+    glob = [parts["p"], *limit_parts, ca.reshape(parts["waypoints"], model.nx, st.model.segments + 1),
+            parts["durations"]]
+    xe = ca.vertcat(x, parts["q0"])
+    times = parts["times"].T
+    pieces = []  # (functions, sparsities, U index (nu x calls), rows (ny x calls), data MX)
+    win = [st.windows[min(i, n - 2)] for i in range(n)]
+    idx_pt = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq), lay.i_a + nq * i +
+                                       np.arange(nq), lay.window_index(win[i]), [lay.i_load]]) for i in range(n)], 1)
+    rows_pt = np.stack([np.concatenate([lay.eq_offset(i) + np.arange(2 * nq), lay.g_tau + lay.n_load * i +
+                                        np.arange(lay.n_load), lay.g_speed + lay.n_gate * i + np.arange(lay.n_gate),
+                                        [lay.g_det + i]]) for i in range(n)], 1)
+    data_pt = ca.vertcat(times, ca.reshape(parts["basis_point"], 3 * width, n))
+    pieces.append((b.functions("point", b.point), idx_pt, rows_pt, data_pt))
+    idx_int = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq),
+                                        lay.i_stage + lay.n_stage * i + np.arange(lay.n_stage), lay.q_index(i + 1),
+                                        lay.window_index(st.windows[i])]) for i in range(n - 1)], 1)
+    rows_int = np.stack([lay.eq_offset(i) + 2 * nq + np.arange(lay.n_int) for i in range(n - 1)], 1)
+    data_int = ca.vertcat(times[:, 0:n - 1], times[:, 1:n],
+                          ca.reshape(parts["basis_interval"], (3 * sub - 1) * width, n - 1))
+    pieces.append((b.functions("interval", b.interval), idx_int, rows_int, data_int))
+    if b.start is not None:
+        idx_s = np.concatenate([lay.q_index(0), lay.window_index(st.windows[0])])[:, None]
+        rows_s = np.arange(lay.n_start)[:, None]
+        data_s = ca.vertcat(times[:, 0], parts["basis_point"][:width], parts["q0"][2])  # s0 at t_0, heading
+        pieces.append((b.functions("start", b.start), idx_s, rows_s, data_s))
+
+    g_src, jac_src, hess_src = [], [], []
+    g_trip, jac_trip, hess_trip = [], [], []
+    off = {"g": 0, "j": 0, "h": 0}
+    for (f, fj, fh, sp_j, sp_h), idx, rows, data in pieces:
+        calls = idx.shape[1]
+        u = ca.reshape(xe[idx.ravel(order="F").tolist()], idx.shape[0], calls)
+        lam = ca.reshape(lam_g[rows.ravel(order="F").tolist()], rows.shape[0], calls)
+        g_src.append(ca.vec(f.map(calls)(u, data, *glob)))
+        jac_src.append(ca.vec(fj.map(calls)(u, data, *glob)))
+        hess_src.append(ca.vec(fh.map(calls)(u, lam, data, *glob)))
+        g_trip.append((rows.ravel(order="F"), np.zeros(rows.size, dtype=int), off["g"] + np.arange(rows.size)))
+        off["g"] += rows.size
+        jr, jc = (np.array(v, dtype=int) for v in sp_j.get_triplet())
+        hr, hc = (np.array(v, dtype=int) for v in sp_h.get_triplet())
+        for c in range(calls):
+            gr, gc = rows[jr, c], idx[jc, c]
+            keep = gc < lay.nvar
+            jac_trip.append((gr[keep], gc[keep], off["j"] + c * jr.size + np.flatnonzero(keep)))
+            a, bb = idx[hr, c], idx[hc, c]
+            keep = (a < lay.nvar) & (bb < lay.nvar)
+            hess_trip.append((np.minimum(a, bb)[keep], np.maximum(a, bb)[keep],
+                              off["h"] + c * hr.size + np.flatnonzero(keep)))
+        off["j"] += calls * jr.size
+        off["h"] += calls * hr.size
+    sp_g, a_g = _assembly(g_trip, (lay.ncon, 1), off["g"])
+    assert sp_g.nnz() == lay.ncon and a_g.nnz() == lay.ncon, "every constraint row from exactly one block"
+    g = ca.mtimes(a_g, ca.vertcat(*g_src))
+    sp_jac, a_jac = _assembly(jac_trip, (lay.ncon, lay.nvar), off["j"])
+    jac = ca.sparsity_cast(ca.mtimes(a_jac, ca.vertcat(*jac_src)), sp_jac)
+    sp_hess, a_hess = _assembly(hess_trip, (lay.nvar, lay.nvar), off["h"])
+    hess = ca.sparsity_cast(ca.mtimes(a_hess, ca.vertcat(*hess_src)), sp_hess)  # f is linear: no lam_f term
+    f = -x[lay.i_load]
+    grad_f = ca.DM.zeros(lay.nvar)
+    grad_f[lay.i_load] = -1.0
+    xp = ["x", "p"]
+    fns = [ca.Function("nlp", [x, par], [f, g], xp, ["f", "g"]),
+           ca.Function("nlp_f", [x, par], [f], xp, ["f"]),
+           ca.Function("nlp_g", [x, par], [g], xp, ["g"]),
+           ca.Function("nlp_grad_f", [x, par], [f, grad_f], xp, ["f", "grad_f_x"]),
+           ca.Function("nlp_jac_g", [x, par], [g, jac], xp, ["g", "jac_g_x"]),
+           ca.Function("nlp_hess_l", [x, par, lam_f, lam_g], [hess], [*xp, "lam_f", "lam_g"],
+                       ["triu_hess_gamma_x_x"]),
+           # lam_p is not computed (calc_lam_p off): its gradient is not needed
+           ca.Function("nlp_grad", [x, par, lam_f, lam_g], [f, g, lam_f * grad_f + ca.mtimes(jac.T, lam_g),
+                                                            ca.MX(lay.nparam, 1)],
+                       [*xp, "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
+           b.bounds, _basis_function(corr, lay.n_inst), _guess_function(model, st, lay)]
+    return fns, lay
+
+
+def _basis_function(corr: PathCorrection, count: int) -> ca.Function:
+    """tau (1 x count) -> the shape functions and their first two tau-derivatives, each (K x count)."""
+    tau = ca.SX.sym("tau")
+    shape = corr.functions(tau)
+    d1 = ca.jacobian(shape, tau)
+    d2 = ca.jacobian(d1, tau)
+    return ca.Function("shape", [tau], [shape, d1, d2]).map("basis", "serial", count, [], [])
+
+
+def _guess_function(model: Model, st: NlpStructure, lay: Layout) -> ca.Function:
+    """(c, q0, p) -> the NLP variables but c and the load, by explicit RK4 integration from q0 (warm starts)."""
+    c, q0, par = ca.MX.sym("c", lay.r, lay.k), ca.MX.sym("q0", lay.nq), ca.MX.sym("p", lay.nparam)
+    sizes = lay.param_sizes
+    parts = dict(zip(PARAM_ORDER, ca.vertsplit(par, np.cumsum([0, *[sizes[k] for k in PARAM_ORDER]]).tolist()),
+                     strict=True))
+    p, d, times = parts["p"], parts["durations"], parts["times"]
+    w = ca.reshape(parts["waypoints"], model.nx, st.model.segments + 1)
+    t_sym = ca.SX.sym("t")
+    task, _ = model.task_symbols()
+    _, xd, xdd = model.reference_expr(t_sym, *task)
+    qdot, qddot = model.rates_expr(xd, xdd)
+    rates = ca.Function("rates", [model.q, t_sym, model.params.p, *task], [qdot, qddot])
+    step = model.step(st.substeps, stages=True)
+    q = q0
+    qs, vs, accs, stages = ([q0] if lay.free_start else []), [], [], []
+    for i in range(lay.points):
+        v, a = rates(q, times[i], p, w, d, c)
+        vs.append(v)
+        accs.append(a)
+        if i == lay.points - 1:
+            break
+        q, ks = step(q, times[i], times[i + 1], p, w, d, c)
+        qs.append(q)
+        stages.append(ks[:, 1:])  # the first stage is the point's own qdot, a variable already
+    return ca.Function("guess", [c, q0, par], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
+
+
+# ---------------------------------------------------------------------------------------------- cache
+@dataclass
+class NlpBuild:
+    """Where an NLP's functions came from and what it cost (s)."""
+
+    key: str
+    path: Path | None
+    cached: bool
+    build_s: float = 0.0
+    generate_s: float = 0.0
+    compile_s: float = 0.0
+    load_s: float = 0.0
+    compiled: bool = True
+
+
+@dataclass
+class NlpFunctions:
+    """The functions of one structure's NLP: a solver per IPOPT option set, the gate bounds, the B-spline values
+    and the warm-start integration. `library` is the compiled library (None: uncompiled, `functions` instead)."""
+
+    structure: NlpStructure
+    layout: Layout
+    bounds: ca.Function
+    basis: ca.Function
+    guess: ca.Function
+    build: NlpBuild
+    library: Path | None = None
+    functions: dict[str, ca.Function] = field(default_factory=dict)
+    _solvers: dict[tuple, ca.Function] = field(default_factory=dict)
+
+    def solver(self, max_iter: int, max_seconds: float, verbose: bool = False) -> ca.Function:
+        """IPOPT on this NLP (made once per option set: from the library, a load; uncompiled, a small MX graph)."""
+        key = (max_iter, max_seconds, verbose)
+        if key not in self._solvers:
+            opts = {**IPOPT_OPTIONS, "ipopt.print_level": 5 if verbose else 0, "ipopt.max_iter": max_iter,
+                    "ipopt.max_wall_time": max_seconds}
+            if self.library is not None:
+                self._solvers[key] = ca.nlpsol("dlcc_load", "ipopt", str(self.library), opts)
+            else:
+                by = self.functions
+                x, par = ca.MX.sym("x", self.layout.nvar), ca.MX.sym("p", self.layout.nparam)
+                f, g = by["nlp"](x, par)
+                opts.update(grad_f=by["nlp_grad_f"], jac_g=by["nlp_jac_g"], hess_lag=by["nlp_hess_l"])
+                self._solvers[key] = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
+        return self._solvers[key]
+
+
+def _code_hash() -> str:
+    """Hash of the Python code that generates the NLP (dlcc_sym and optim): any change makes a new lookup key."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for folder in ("dlcc_sym", "optim"):
+        for path in sorted((root / folder).rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def lookup_key(st: NlpStructure, cc: str | None) -> str:
+    doc = {"structure": st.description(), "casadi": ca.__version__, "code": _code_hash(), "compiler": cc,
+           "flags": list(CFLAGS)}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def cache_key(st: NlpStructure, source: str, cc: str) -> str:
+    """Hash of the generated source, the structure, compiler, flags and CasADi (the library's folder name)."""
+    doc = {"structure": st.description(), "casadi": ca.__version__, "compiler": cc, "flags": list(CFLAGS),
+           "source": hashlib.sha256(source.encode()).hexdigest()}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def _write_atomic(path: Path, data: str | bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+IPOPT_OPTIONS = {"print_time": False, "calc_lam_p": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+                 "ipopt.constr_viol_tol": 1e-10, "ipopt.mu_strategy": "adaptive",
+                 # AMF ordering without MUMPS scaling: ~35 % less time per iteration on these banded KKT systems
+                 "ipopt.mumps_pivot_order": 2, "ipopt.mumps_scaling": 0}
+
+_memo: dict[NlpStructure, NlpFunctions] = {}
+_lock = threading.Lock()
+
+
+def clear_memo() -> None:
+    """Forget the NLPs built or loaded in this process (the disk cache stays)."""
+    _memo.clear()
+
+
+def nlp_functions(model: Model, st: NlpStructure) -> NlpFunctions:
+    """The NLP of `st`: from this process's memo, the disk cache, or built (and compiled into the cache)."""
+    with _lock:
+        if st not in _memo:
+            _memo[st] = _load_or_build(model, st)
+        return _memo[st]
+
+
+def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
+    from dlcc_sym.compiled.build import _run_compiler, cache_dir, find_compiler
+    from dlcc_sym.compiled.runtime import warn_once
+    from dlcc_sym.errors import CodegenError
+
+    cc = find_compiler()
+    root = cache_dir() / "nlp"
+    index = root / "index" / f"{lookup_key(st, cc)}.json"
+    if cc is not None and index.exists():
+        try:
+            meta = json.loads(index.read_text())
+            lib = root / meta["key"] / LIBRARY
+            if lib.exists():
+                return _load(st, Layout(**meta["layout"]), lib, NlpBuild(meta["key"], lib, True))
+        except (OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
+            log.info("NLP cache entry %s unusable (%s): building", index, exc)
+    t0 = time.perf_counter()
+    fns, lay = build_functions(model, st)
+    info = NlpBuild("", None, False, build_s=time.perf_counter() - t0)
+    if cc is None:
+        warn_once("no C compiler found (set CC, or install gcc): the optimiser's NLP runs uncompiled (slower)")
+        return _uncompiled(st, lay, fns, info)
+    try:
+        t1 = time.perf_counter()
+        cg = ca.CodeGenerator(SOURCE, {"with_header": False, "verbose": False})
+        for f in fns:
+            cg.add(f)
+        source = cg.dump()
+        key = cache_key(st, source, cc)
+        info.key = key
+        info.generate_s = time.perf_counter() - t1
+        folder = root / key
+        lib = folder / LIBRARY
+        if not lib.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            # each file replaced whole: parallel workers compiling the same key see an old copy or a new one
+            _write_atomic(folder / SOURCE, source)
+            fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+            os.close(fd)
+            try:
+                _run_compiler(cc, [*CFLAGS, str(folder / SOURCE), "-o", tmp, "-lm"])
+                os.replace(tmp, lib)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+            info.compile_s = time.perf_counter() - t1 - info.generate_s
+        info.path = lib
+        meta = {"key": key, "structure": st.description(), "layout": lay.to_json()}
+        _write_atomic(folder / META, json.dumps(meta, indent=1) + "\n")
+        index.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(index, json.dumps(meta) + "\n")
+        return _load(st, lay, lib, info)
+    except (CodegenError, OSError, RuntimeError) as exc:
+        warn_once(f"compiling the optimiser's NLP failed ({str(exc).splitlines()[0]}): it runs uncompiled (slower)")
+        return _uncompiled(st, lay, fns, info)
+
+
+def _load(st: NlpStructure, lay: Layout, lib: Path, info: NlpBuild) -> NlpFunctions:
+    t0 = time.perf_counter()
+    out = NlpFunctions(st, lay, ca.external("gate_bounds", str(lib)), ca.external("basis", str(lib)),
+                       ca.external("guess", str(lib)), info, library=lib)
+    info.load_s = time.perf_counter() - t0
+    return out
+
+
+def _uncompiled(st: NlpStructure, lay: Layout, fns: list[ca.Function], info: NlpBuild) -> NlpFunctions:
+    by = {f.name(): f for f in fns}
+    info.compiled = False
+    return NlpFunctions(st, lay, by["gate_bounds"], by["basis"], by["guess"], info, functions=by)
