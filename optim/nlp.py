@@ -120,13 +120,6 @@ class OptimResult:
         return 1 - self.fine.m_load / self.optimised.m_load if self.optimised.m_load > 0 else 0.0
 
 
-NO_LOAD_MARGIN = 1e-7
-"""The rows without the load are kept this far inside their band (in units of the band's norm, e.g. the stall
-torque). Outside it the evaluator calls a point unrealizable (m_load 0, a cliff), and an optimum that rests on it —
-within IPOPT's tolerance and the NLP's own discretisation, ~1e-9 — was rejected: the free-base bound of
-examples/three_link.toml (-K 6 --fixed-end) fell back to the straight line that way. The rows with the load need no
-margin: there a violation only lowers m_load."""
-
 FINE_FACTOR = 10
 """The "10x grid" of a grid: `fine_task`."""
 

@@ -39,6 +39,13 @@ log = logging.getLogger("dlcc")
 NLP_VERSION = "1"
 """Bump when the generated NLP changes in a way neither the structure nor the code hash sees."""
 
+NO_LOAD_MARGIN = 1e-7
+"""The rows without the load are kept this far inside their band (in units of the band's norm, e.g. the stall
+torque). Outside it the evaluator calls a point unrealizable (m_load 0, a cliff), and an optimum that rests on it —
+within IPOPT's tolerance and the NLP's own discretisation, ~1e-9 — was rejected: the free-base bound of
+examples/three_link.toml (-K 6 --fixed-end) fell back to the straight line that way. The rows with the load need no
+margin: there a violation only lowers m_load."""
+
 CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
 LIBRARY = "libdlcc_nlp.so"
 SOURCE = "dlcc_nlp.c"
@@ -246,8 +253,6 @@ class _Blocks:
         jdot_v = ca.substitute(ca.jtimes(ca.mtimes(model.ja, model.qd), model.q, model.qd), model.qd, v)
         vel = ca.mtimes(model.ja, v) - ca.vertcat(xd, 0)
         acc = ca.mtimes(model.ja, a) + jdot_v - ca.vertcat(xdd, 0)
-        from optim.nlp import NO_LOAD_MARGIN  # (optim.nlp imports this module)
-
         margin = ca.SX.sym("speed_margin")
         rows = constraint_rows(model.limits, model.state_expr(v, a, ca.SX(1.0)), list(st.counted), m,
                                {"speed": margin}, no_load_margin=NO_LOAD_MARGIN)
@@ -548,6 +553,14 @@ IPOPT_OPTIONS = {"print_time": False, "calc_lam_p": False, "ipopt.sb": "yes", "i
 
 _memo: dict[NlpStructure, NlpFunctions] = {}
 _lock = threading.Lock()
+_warned: list[str] = []
+
+
+def warn_once(message: str) -> None:
+    """One warning per process that the NLP runs uncompiled (the evaluator warns for its own kernels)."""
+    if not _warned:
+        _warned.append(message)
+        log.warning(message)
 
 
 def clear_memo() -> None:
@@ -565,7 +578,6 @@ def nlp_functions(model: Model, st: NlpStructure) -> NlpFunctions:
 
 def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
     from dlcc_sym.compiled.build import _run_compiler, cache_dir, find_compiler
-    from dlcc_sym.compiled.runtime import warn_once
     from dlcc_sym.errors import CodegenError
 
     cc = find_compiler()
