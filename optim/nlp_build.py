@@ -46,7 +46,11 @@ within IPOPT's tolerance and the NLP's own discretisation, ~1e-9 — was rejecte
 examples/three_link.toml (-K 6 --fixed-end) fell back to the straight line that way. The rows with the load need no
 margin: there a violation only lowers m_load."""
 
-CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
+CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
+"""-O1, not the evaluator's -O3: the NLP's source is ~1 MB (Hessian blocks), -O3 takes twice as long to compile and
+the function evaluations are a few per cent of IPOPT's time."""
+COMPILE_ENV = "DLCC_NLP_COMPILE"
+"""Set to 0 to run the NLP uncompiled (CasADi's virtual machine) and leave the cache alone (the tests do)."""
 LIBRARY = "libdlcc_nlp.so"
 SOURCE = "dlcc_nlp.c"
 META = "meta.json"
@@ -580,7 +584,8 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
     from dlcc_sym.compiled.build import _run_compiler, cache_dir, find_compiler
     from dlcc_sym.errors import CodegenError
 
-    cc = find_compiler()
+    compile_ = os.environ.get(COMPILE_ENV, "1") != "0"
+    cc = find_compiler() if compile_ else None
     root = cache_dir() / "nlp"
     index = root / "index" / f"{lookup_key(st, cc)}.json"
     if cc is not None and index.exists():
@@ -594,6 +599,8 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
     t0 = time.perf_counter()
     fns, lay = build_functions(model, st)
     info = NlpBuild("", None, False, build_s=time.perf_counter() - t0)
+    if not compile_:
+        return _uncompiled(st, lay, fns, info)
     if cc is None:
         warn_once("no C compiler found (set CC, or install gcc): the optimiser's NLP runs uncompiled (slower)")
         return _uncompiled(st, lay, fns, info)

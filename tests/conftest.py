@@ -34,14 +34,18 @@ def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
 
 @pytest.fixture(scope="session", autouse=True)
 def private_cache(tmp_path_factory):
-    """Compiled libraries go to a per-run cache, not the user's ~/.cache/dlcc."""
-    old = os.environ.get("DLCC_CACHE_DIR")
+    """Compiled libraries go to a per-run cache, not the user's ~/.cache/dlcc. The optimiser's NLPs run uncompiled
+    (`optim.nlp_build.COMPILE_ENV`): each test's structure is new to a fresh cache, and compiling one takes longer
+    than its solves; tests/test_nlp_build.py checks the compiled path against the uncompiled one."""
+    old = {k: os.environ.get(k) for k in ("DLCC_CACHE_DIR", "DLCC_NLP_COMPILE")}
     os.environ["DLCC_CACHE_DIR"] = str(tmp_path_factory.mktemp("dlcc-cache"))
+    os.environ["DLCC_NLP_COMPILE"] = "0"
     yield
-    if old is None:
-        os.environ.pop("DLCC_CACHE_DIR", None)
-    else:
-        os.environ["DLCC_CACHE_DIR"] = old
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 @pytest.fixture(scope="session")
