@@ -77,7 +77,8 @@ def _subprocess_time(cmd: list[str], env: dict[str, str], repeat: int = 3) -> fl
     return statistics.median(runs)
 
 
-def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7) -> dict[str, Any]:
+def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7, optimiser: bool = True
+        ) -> dict[str, Any]:
     import casadi as ca
     import numpy as np
 
@@ -163,6 +164,10 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7)
     report["grids"] = rows
     report["analysis"] = _analysis(rows)
     report["paper_cli"] = _paper_cli()
+    if optimiser:  # the NLP's build cold and warm, IPOPT per run, `dlcc optimize` (optim/bench.py)
+        from optim import bench as optim_bench
+
+        report["optimiser"] = optim_bench.run()
     report["casadi"] = ca.__version__
     report["targets"] = _targets(report)
     from .bench_spatial import run as spatial_run
@@ -396,6 +401,10 @@ def summary(rep: dict[str, Any]) -> str:
                  f"(+{pc['added_s']:.2f} s)")
     for k, v in rep["analysis"].items():
         lines.append(f"{k}: {v:.3f}")
+    if "optimiser" in rep:
+        from optim import bench as optim_bench
+
+        lines.extend(optim_bench.summary(rep["optimiser"]))
     for k, v in rep["targets"].items():
         extra = "".join(f"; {key.replace('_', ' ')} {v[key]:.3g}" for key in ("with_fresh_outputs",
                                                                              "with_reused_outputs") if key in v)
@@ -427,7 +436,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dlcc_sym.cli.bench")
     add_arguments(parser)
     args = parser.parse_args(argv)
-    rep = run(Path(args.out), large=args.large, case=args.case, repeat=args.repeat)
+    rep = run(Path(args.out), large=args.large, case=args.case, repeat=args.repeat, optimiser=not args.no_optimiser)
     print(summary(rep))
     print(f"wrote {Path(args.out) / 'bench.json'}, {Path(args.out) / 'bench.png'}")
     return 0
@@ -438,12 +447,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--large", action="store_true", help="also m = 1e6")
     parser.add_argument("--case", choices=("case1", "case2"), default="case1", help="paper case (default case1)")
     parser.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")
+    parser.add_argument("--no-optimiser", action="store_true",
+                        help="skip the optimiser's timings (NLP build, IPOPT per run, `dlcc optimize`; minutes)")
 
 
 def run_in_child(args: argparse.Namespace) -> int:
     """Run the benchmark in a fresh interpreter with one BLAS thread (set before numpy loads)."""
     cmd = [sys.executable, "-m", "dlcc_sym.cli.bench", "--out", args.out, "--case", args.case, "--repeat",
-           str(args.repeat)] + (["--large"] if args.large else [])
+           str(args.repeat)] + (["--large"] if args.large else []) + (["--no-optimiser"] if args.no_optimiser else [])
     return subprocess.run(cmd, env=dict(os.environ, **SINGLE_THREAD_ENV)).returncode
 
 

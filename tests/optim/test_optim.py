@@ -115,8 +115,10 @@ def test_unreachable_fixed_end_is_a_clear_error(cases):
     c = cases["case1"]
     task = dataclasses.replace(c.task, waypoints=(c.task.waypoints[0], (1.5, 0.75, 0.0, 0.75)))
     with pytest.raises(OptimError, match="no resolution in this family"):
+        # 15 iterations are enough to give up: past them IPOPT's iterates diverge (dual infeasibility ~1e13) and
+        # each iteration refactorises many times, seconds to minutes depending on rounding
         optimize(c.robot, task, c.redundancy, WHEELS,
-                 OptimSettings(coefficients=2, free_end=False, between=0, max_iter=150))
+                 OptimSettings(coefficients=2, free_end=False, between=0, max_iter=15))
 
 
 def test_unknown_varied_variable(cases):
