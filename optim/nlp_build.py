@@ -515,19 +515,10 @@ class NlpFunctions:
         return self._solvers[key]
 
 
-def _code_hash() -> str:
-    """Hash of the Python code that generates the NLP (dlcc_sym and optim): any change makes a new lookup key."""
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for folder in ("dlcc_sym", "optim"):
-        for path in sorted((root / folder).rglob("*.py")):
-            h.update(str(path.relative_to(root)).encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()
-
-
 def lookup_key(st: NlpStructure, cc: str | None) -> str:
-    doc = {"structure": st.description(), "casadi": ca.__version__, "code": _code_hash(), "compiler": cc,
+    from dlcc_sym.compiled.build import code_hash
+
+    doc = {"structure": st.description(), "casadi": ca.__version__, "code": code_hash("optim"), "compiler": cc,
            "flags": list(CFLAGS)}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
 

@@ -1,9 +1,14 @@
 """Compiling the generated C with the system compiler, and the on-disk cache of libraries keyed by a hash of the
 model structure, the source, the flags, the compiler and CasADi.
+
+A warm process finds a library without building the SX kernels: `<cache>/index/<lookup key>.json` maps a hash of
+the structure and of the Python code that generates the kernels (`code_hash`) to the library's key and the sizes
+the runtime needs (issue 12: ~0.7 s of kernels per structure and process before).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -78,6 +83,39 @@ class BuildInfo:
     load_s: float = 0.0
 
 
+@functools.cache
+def code_hash(*folders: str) -> str:
+    """Hash of the Python sources of `dlcc_sym` (and of the given sibling folders, e.g. "optim"): the code that
+    generates the kernels; any change of it gives new lookup keys (the libraries' own keys hash their sources)."""
+    pkg = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for folder in (pkg, *(pkg.parent / f for f in folders)):
+        for path in sorted(folder.rglob("*.py")):
+            h.update(str(path.relative_to(pkg.parent)).encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def lookup_key(kernels: Kernels, cc: str, flags: tuple[str, ...]) -> str:
+    """The index entry's name: the structure, the generating code, flags, compiler and CasADi (no kernels built)."""
+    doc = {"structure": kernels.description(), "casadi": ca.__version__, "codegen": CODEGEN_VERSION,
+           "compiler": cc, "flags": list(flags), "code": code_hash()}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def _from_index(index: Path, root: Path, kernels: Kernels) -> BuildInfo | None:
+    """The cached library an index entry points to, with the sizes it records; None if there is none."""
+    try:
+        meta = json.loads(index.read_text())
+        lib = root / meta["key"] / LIBRARY
+        if not lib.exists():
+            return None
+        kernels.known.update(rows=list(meta["rows"]), outputs=list(meta["outputs"]))
+        return BuildInfo(meta["key"], lib, True)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def cache_key(kernels: Kernels, sources: dict[str, str], cc: str, flags: tuple[str, ...]) -> str:
     """Hash of the model structure, the generated source (hence the model code), flags, compiler and CasADi."""
     doc = {"structure": kernels.description(), "casadi": ca.__version__, "codegen": CODEGEN_VERSION,
@@ -106,16 +144,22 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
     cc = cc or find_compiler()
     if cc is None:
         raise CodegenError("no C compiler found (set CC, or install gcc)")
+    root = directory or cache_dir()
+    index = root / "index" / f"{lookup_key(kernels, cc, flags)}.json"
+    hit = _from_index(index, root, kernels)
+    if hit is not None:
+        return hit
     t0 = time.perf_counter()
     kernels.functions  # noqa: B018  (build the SX kernels, timed apart from the code generation)
     t1 = time.perf_counter()
     sources = csource.sources(kernels)
     key = cache_key(kernels, sources, cc, flags)
     t2 = time.perf_counter()
-    folder = (directory or cache_dir()) / key
+    folder = root / key
     lib = folder / LIBRARY
     info = BuildInfo(key, lib, lib.exists(), kernels_s=t1 - t0, generate_s=t2 - t1)
     if info.cached:
+        _write_index(index, key, kernels)
         return info
     with _build_lock:
         folder.mkdir(parents=True, exist_ok=True)
@@ -143,5 +187,13 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
             if os.path.exists(tmp):
                 os.unlink(tmp)
     info.compile_s = time.perf_counter() - t2
+    _write_index(index, key, kernels)
     return info
+
+
+def _write_index(index: Path, key: str, kernels: Kernels) -> None:
+    """Record the library's key and the runtime's sizes under the lookup key (replaced whole: parallel workers)."""
+    index.parent.mkdir(parents=True, exist_ok=True)
+    _write_atomic(index, json.dumps({"key": key, "structure": kernels.description(), "rows": kernels.rows(),
+                                     "outputs": list(kernels.outputs)}) + "\n")
 

@@ -71,6 +71,9 @@ class Kernels:
     solve: str = "block"
     model: Model = field(init=False, repr=False)
     _vm: dict = field(default_factory=dict, init=False, repr=False)
+    known: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """`rows` and `outputs` read from the disk cache's index (`build.build_library`): a cached library is called
+    without building the SX kernels."""
 
     def __post_init__(self) -> None:
         if self.solve not in ("block", "qr"):
@@ -94,6 +97,8 @@ class Kernels:
     @cached_property
     def outputs(self) -> tuple[str, ...]:
         """The outputs of `Model.trajectory(m)`, in its order; the C driver writes them in the same order."""
+        if "outputs" in self.known:
+            return tuple(self.known["outputs"])
         return ("q", *self.model.point.name_out(), "before")
 
     @cached_property
@@ -233,6 +238,8 @@ class Kernels:
 
     def rows(self) -> list[int]:
         """Rows of each output in `outputs` order (one column per grid point)."""
+        if "rows" in self.known:
+            return list(self.known["rows"])
         return [self.nq] + [self.point.size1_out(i) for i in range(self.point.n_out())]
 
     def input_sizes(self) -> dict[str, int]:

@@ -198,15 +198,25 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     runtime.clear_memo()  # a new process: only the disk cache is left
     second = runtime.compiled(structure)
     assert len(calls) == 1 and second.info.cached and second.info.path == first.info.path
+    # found through the index without building the SX kernels, and it computes the same
+    assert "_hoisted" not in vars(second.kernels)
+    _, args = inputs(c.robot, c.task, c.redundancy)
+    assert_bitwise(second(**args), first(**args))
 
     runtime.clear_memo()  # another model structure: its own library
     other = Structure(structure.n, structure.redundancy, structure.segments, "quintic")
     assert runtime.compiled(other).info.key != first.info.key
     assert len(calls) == 2
 
+    runtime.clear_memo()  # the Python code changes but generates the same source: the same library, no compiler
+    monkeypatch.setattr(build, "code_hash", lambda *folders: "edited")
+    same = runtime.compiled(structure)
+    assert len(calls) == 2 and same.info.key == first.info.key
+
     runtime.clear_memo()  # the model's code changes (any change of the generated source): rebuilt
     real_driver = csource._driver
     monkeypatch.setattr(csource, "_driver", lambda k: real_driver(k) + "\n/* changed */\n")
+    monkeypatch.setattr(build, "code_hash", lambda *folders: "edited again")
     changed = runtime.compiled(structure)
     assert len(calls) == 3 and changed.info.key != first.info.key
 
