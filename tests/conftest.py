@@ -36,7 +36,7 @@ def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
 def private_cache(tmp_path_factory):
     """Compiled libraries go to a per-run cache, not the user's ~/.cache/dlcc. The optimiser's NLPs run uncompiled
     (`optim.nlp_build.COMPILE_ENV`): each test's structure is new to a fresh cache, and compiling one takes longer
-    than its solves; tests/test_nlp_build.py checks the compiled path against the uncompiled one."""
+    than its solves; tests/optim/test_nlp_build.py checks the compiled path against the uncompiled one."""
     old = {k: os.environ.get(k) for k in ("DLCC_CACHE_DIR", "DLCC_NLP_COMPILE")}
     os.environ["DLCC_CACHE_DIR"] = str(tmp_path_factory.mktemp("dlcc-cache"))
     os.environ["DLCC_NLP_COMPILE"] = "0"
