@@ -515,10 +515,13 @@ class NlpFunctions:
         return self._solvers[key]
 
 
-def lookup_key(st: NlpStructure, cc: str | None) -> str:
-    from dlcc_sym.compiled.build import code_hash
+def lookup_key(model: Model, st: NlpStructure, cc: str | None) -> str:
+    """The index entry's name: the structure (the task expression itself, `build.structure_identity`), the
+    generating code (`dlcc_sym` and `optim`), compiler, flags and CasADi: no graph needed."""
+    from dlcc_sym.compiled.build import code_hash, structure_identity
 
-    doc = {"structure": st.description(), "casadi": ca.__version__, "code": code_hash("optim"), "compiler": cc,
+    doc = {"structure": st.description(), "identity": structure_identity(model), "casadi": ca.__version__,
+           "code": code_hash("optim"), "compiler": cc,
            "flags": list(CFLAGS)}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
 
@@ -578,7 +581,7 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
     compile_ = os.environ.get(COMPILE_ENV, "1") != "0"
     cc = find_compiler() if compile_ else None
     root = cache_dir() / "nlp"
-    index = root / "index" / f"{lookup_key(st, cc)}.json"
+    index = root / "index" / f"{lookup_key(model, st, cc)}.json"
     if cc is not None and index.exists():
         try:
             meta = json.loads(index.read_text())

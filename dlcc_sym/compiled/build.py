@@ -23,6 +23,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..chain.model import MIN_TOTAL_STEPS, Model
 from ..errors import CodegenError
 from . import csource
 from .csource import SOURCE
@@ -98,9 +99,19 @@ def code_hash(*folders: str) -> str:
 
 def lookup_key(kernels: Kernels, cc: str, flags: tuple[str, ...]) -> str:
     """The index entry's name: the structure, the generating code, flags, compiler and CasADi (no kernels built)."""
-    doc = {"structure": kernels.description(), "casadi": ca.__version__, "codegen": CODEGEN_VERSION,
-           "compiler": cc, "flags": list(flags), "code": code_hash()}
+    doc = {"structure": structure_identity(kernels.model), "solve": kernels.solve, "casadi": ca.__version__,
+           "codegen": CODEGEN_VERSION, "compiler": cc, "flags": list(flags), "code": code_hash()}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def structure_identity(model: Model) -> dict[str, object]:
+    """Everything of a structure the generated code depends on, as text: the task expression h(q) itself (a
+    user's Custom constraint is known by its expression, not its name), labels, angular flags, segments, time law,
+    path correction, support layout."""
+    s = model.structure
+    return {"n": s.n, "h": str(model.h), "labels": list(model.task_labels), "angular": list(model.task_angular),
+            "segments": s.segments, "time_law": s.time_law, "correction": repr(s.correction),
+            "support": repr(s.support), "min_total_steps": MIN_TOTAL_STEPS}
 
 
 def _from_index(index: Path, root: Path, kernels: Kernels) -> BuildInfo | None:

@@ -18,6 +18,7 @@ from dlcc_sym.compiled import build, csource, runtime
 from dlcc_sym.compiled.backend import trajectory_function
 from dlcc_sym.compiled.kernels import Kernels, block_solve
 from dlcc_sym.errors import CodegenError
+from dlcc_sym.model.support import SupportLayout
 from dlcc_sym.pipeline.evaluate import assemble, evaluate, get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 from dlcc_sym.reference import numpy_pipeline
@@ -208,17 +209,23 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     assert runtime.compiled(other).info.key != first.info.key
     assert len(calls) == 2
 
+    runtime.clear_memo()  # differing only in the support layout (the index once mixed these up: a segfault)
+    with_support = Structure(structure.n, structure.redundancy, structure.segments, support=SupportLayout(4, False))
+    supported = runtime.compiled(with_support)
+    assert len(calls) == 3 and supported.info.key != first.info.key
+    assert supported.name_out() != first.name_out()
+
     runtime.clear_memo()  # the Python code changes but generates the same source: the same library, no compiler
     monkeypatch.setattr(build, "code_hash", lambda *folders: "edited")
     same = runtime.compiled(structure)
-    assert len(calls) == 2 and same.info.key == first.info.key
+    assert len(calls) == 3 and same.info.key == first.info.key
 
     runtime.clear_memo()  # the model's code changes (any change of the generated source): rebuilt
     real_driver = csource._driver
     monkeypatch.setattr(csource, "_driver", lambda k: real_driver(k) + "\n/* changed */\n")
     monkeypatch.setattr(build, "code_hash", lambda *folders: "edited again")
     changed = runtime.compiled(structure)
-    assert len(calls) == 3 and changed.info.key != first.info.key
+    assert len(calls) == 4 and changed.info.key != first.info.key
 
 
 @needs_cc
