@@ -23,7 +23,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..chain.model import MIN_TOTAL_STEPS, Model
+from ..chain.model import STEPS_PER_SEGMENT, Model
 from ..errors import CodegenError
 from . import csource
 from .csource import SOURCE
@@ -111,7 +111,7 @@ def structure_identity(model: Model) -> dict[str, object]:
     s = model.structure
     return {"n": s.n, "h": str(model.h), "labels": list(model.task_labels), "angular": list(model.task_angular),
             "segments": s.segments, "time_law": s.time_law, "correction": repr(s.correction),
-            "support": repr(s.support), "min_total_steps": MIN_TOTAL_STEPS}
+            "support": repr(s.support), "steps_per_segment": STEPS_PER_SEGMENT}
 
 
 def _from_index(index: Path, root: Path, kernels: Kernels) -> BuildInfo | None:

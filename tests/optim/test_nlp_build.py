@@ -25,14 +25,14 @@ def fresh_memo():
 def test_regression_pin_of_the_optimum(cases, fresh_memo):
     """A regression pin, not a correctness check: the optimum of one small free-start problem as the NLP gave it
     before it was rebuilt from mapped blocks with every number an input (main at ffab7f5, values printed there).
-    The rebuilt NLP has the same constraint values bit for bit, so the optimum may differ only by rounding."""
+    The rebuilt NLP has the same constraint values bit for bit, so the optimum may differ only by rounding. Only the
+    NLP's own results are pinned: the evaluator's check of them moved with its integration steps since (its own
+    pins are in tests/test_regression.py)."""
     c = cases["case2"]
     task = dataclasses.replace(c.task, grid=6)
     res = optimize(c.robot, task, c.redundancy, WHEELS,
                    OptimSettings(coefficients=2, free_start=True, between=0, max_drop=1.0))
     assert res.m_load_nlp == pytest.approx(230.44598443650307, rel=1e-9)
-    assert res.m_load == pytest.approx(230.4070522510713, rel=1e-9)
-    assert res.fine.m_load == pytest.approx(223.66756332054646, rel=1e-9)
     np.testing.assert_allclose(res.coefficients, [[0.9397907679911456, -0.4529093839417951, -0.1125883896086191],
                                                   [0.7652518878489444, 1.0000000000948757, -0.329576464614688]],
                                rtol=0, atol=1e-7)
