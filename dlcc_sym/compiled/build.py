@@ -8,6 +8,7 @@ the runtime needs (issue 12: ~0.7 s of kernels per structure and process before)
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -106,12 +107,13 @@ def lookup_key(kernels: Kernels, cc: str, flags: tuple[str, ...]) -> str:
 
 def structure_identity(model: Model) -> dict[str, object]:
     """Everything of a structure the generated code depends on, as text: the task expression h(q) itself (a
-    user's Custom constraint is known by its expression, not its name), labels, angular flags, segments, time law,
-    path correction, support layout."""
+    user's Custom constraint is known by its expression, not its name), labels, angular flags, and every other
+    field of the `Structure` (segments, time law, path correction, support layout, the arm kind with a URDF chain's
+    geometry and the load's inertia, the motor model: a field added later is covered without a change here)."""
     s = model.structure
-    return {"n": s.n, "h": str(model.h), "labels": list(model.task_labels), "angular": list(model.task_angular),
-            "segments": s.segments, "time_law": s.time_law, "correction": repr(s.correction),
-            "support": repr(s.support), "steps_per_segment": STEPS_PER_SEGMENT}
+    fields = {f.name: repr(getattr(s, f.name)) for f in dataclasses.fields(s) if f.name != "redundancy"}
+    return {**fields, "h": str(model.h), "labels": list(model.task_labels), "angular": list(model.task_angular),
+            "steps_per_segment": STEPS_PER_SEGMENT}
 
 
 def _from_index(index: Path, root: Path, kernels: Kernels) -> BuildInfo | None:

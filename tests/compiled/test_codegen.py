@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import shutil
@@ -215,17 +216,27 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     assert len(calls) == 3 and supported.info.key != first.info.key
     assert supported.name_out() != first.name_out()
 
+    # differing only in the motor model, which h(q) does not show (the index once mixed these up: the box model's
+    # structure loaded the line model's library and gave its numbers)
+    runtime.clear_memo()
+    box = dataclasses.replace(structure, motor_model="box")
+    boxed = runtime.compiled(box)
+    assert len(calls) == 4 and boxed.info.key != first.info.key
+    out_box = boxed(**args)
+    assert_bitwise(out_box, as_arrays(runtime.kernels_for(box).vm_trajectory(c.task.grid)(**args)))
+    assert not np.array_equal(out_box["c_hi"], first(**args)["c_hi"])  # the arm moves: the two bands differ
+
     runtime.clear_memo()  # the Python code changes but generates the same source: the same library, no compiler
     monkeypatch.setattr(build, "code_hash", lambda *folders: "edited")
     same = runtime.compiled(structure)
-    assert len(calls) == 3 and same.info.key == first.info.key
+    assert len(calls) == 4 and same.info.key == first.info.key
 
     runtime.clear_memo()  # the model's code changes (any change of the generated source): rebuilt
     real_driver = csource._driver
     monkeypatch.setattr(csource, "_driver", lambda k: real_driver(k) + "\n/* changed */\n")
     monkeypatch.setattr(build, "code_hash", lambda *folders: "edited again")
     changed = runtime.compiled(structure)
-    assert len(calls) == 4 and changed.info.key != first.info.key
+    assert len(calls) == 5 and changed.info.key != first.info.key
 
 
 @needs_cc
