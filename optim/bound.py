@@ -57,10 +57,11 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     q0 = start_configuration(model, p, task)
     _, _, xdd = (np.asarray(v).ravel() for v in model.reference(0.0, task.waypoint_matrix(),
                                                                   np.array(task.durations)))
-    z = ca.SX.sym("z", model.nx - 2)
+    r = model.nx - model.task_dim  # the redundancy variables
+    z = ca.SX.sym("z", r)
     c = ca.SX.sym("C")
     ja = ca.Function("ja", [model.q, model.params.p], [model.ja])(q0, p)
-    qdd = ca.solve(ja, ca.vertcat(ca.DM(xdd[:2]), z, 0))
+    qdd = ca.solve(ja, ca.vertcat(ca.DM(xdd[:model.task_dim]), z, 0))
     counted = list(options.counted_mask(robot.n, model.limits.kinds))
     state = model.state_expr(ca.SX.zeros(model.nq), qdd, ca.SX(options.trial_load))
     rows = constraint_rows(model.limits, state, counted, c)
@@ -69,8 +70,7 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     solver = ca.nlpsol("start_bound", "ipopt", {"x": ca.vertcat(z, c), "f": -c, "g": g},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
     cap = 1e6 / options.trial_load
-    sol = solver(x0=np.zeros(model.nx - 1), lbx=[-np.inf] * (model.nx - 2) + [0.0],
-                 ubx=[np.inf] * (model.nx - 2) + [cap], lbg=-np.inf, ubg=0.0)
+    sol = solver(x0=np.zeros(r + 1), lbx=[-np.inf] * r + [0.0], ubx=[np.inf] * r + [cap], lbg=-np.inf, ubg=0.0)
     value = float(sol["x"][-1])
     if value >= cap * (1 - 1e-9):
         return math.inf, []  # the cap binds, not a limit: t = 0 bounds nothing (e.g. a path that starts unaccelerated)

@@ -170,12 +170,12 @@ class LoadNLP:
         self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
         self.task = optimiser_task(task, settings)
         self.model = model = get_model(structure_of(robot, self.task, redundancy))
-        self.r, self.k = model.nx - 2, self.task.correction.count
+        self.r, self.k = model.nx - model.task_dim, self.task.correction.count
         pv = robot.parameter_vector()
         self.q0 = start_configuration(model, pv, self.task)
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))
         self.times = times = self.task.times()
-        labels = model.task_labels[2:]
+        labels = model.task_labels[model.task_dim:]
         vary = labels if settings.vary is None else settings.vary
         unknown = [v for v in vary if v not in labels]
         if unknown:
@@ -323,7 +323,7 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
 def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
                    warm: np.ndarray | None, progress) -> OptimResult:
     grid_task = optimiser_task(task, settings)
-    zero = np.zeros((len(task.waypoints[0]) - 2, grid_task.correction.count))
+    zero = np.zeros((len(task.waypoints[0]) - task.tool_coordinates, grid_task.correction.count))
     fixed = evaluate_with(robot, grid_task, redundancy, options, zero, name="fixed")
     if not settings.free_end:
         _check_fixed_end(robot, grid_task, redundancy, settings, fixed, progress)

@@ -233,7 +233,7 @@ class _Blocks:
     def __init__(self, model: Model, st: NlpStructure):
         self.model, self.st = model, st
         nq, nx, sub, width = model.nq, model.nx, st.substeps, st.width
-        self.r = r = nx - 2
+        self.r = r = nx - model.task_dim  # the redundancy variables (after the tool's coordinates)
         corr = st.correction
         w = ca.SX.sym("waypoints", nx, st.model.segments + 1)
         d = ca.SX.sym("durations", st.model.segments)
@@ -245,7 +245,7 @@ class _Blocks:
         ref = ca.Function("ref", [t, w, d], [x_s, xd_s, xdd_s])
         ja = ca.Function("ja", [model.q, model.params.p], [model.ja])
         p = model.params.p
-        zero = ca.SX.zeros(2)
+        zero = ca.SX.zeros(model.task_dim)
 
         # --- a grid point: q, v, a, the coefficient window, the load; data: t and the window's s0, s1, s2 there
         cw = ca.SX.sym("cw", r, width)

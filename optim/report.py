@@ -74,9 +74,10 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
 
 
 def _limits(result: Result) -> list[tuple[str, float, float]]:
-    """Per counted joint: (name, smallest allowable load in kg, where in s)."""
+    """Per counted column (a motor, a support edge, a wheel's friction): (name, smallest allowable load in kg,
+    where in s)."""
     cap = result.capacity
-    names = result.robot.joint_names()
+    names = list(cap.columns) if cap.columns else result.robot.joint_names()
     rows = []
     for j in np.flatnonzero(cap.counted):
         k = int(np.argmin(cap.allowable[:, j]))

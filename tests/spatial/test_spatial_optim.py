@@ -1,0 +1,71 @@
+"""The optimiser on a spatial arm (three tool coordinates, gravity): a yaw–pitch–pitch arm on the paper's base
+with F prescribed, its correction found by IPOPT and checked by the ordinary evaluator (a different integrator on
+the same grid) and on the 10x grid; never below the straight line."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dlcc_sym.io.presets import PAPER_SUPPORT, paper_robot
+from dlcc_sym.model.redundancy import BasePosition, Redundancy
+from dlcc_sym.model.robot import Motor
+from dlcc_sym.model.task import Task
+from dlcc_sym.pipeline.evaluate import Options, evaluate, get_model, structure_of
+from dlcc_sym.spatial.urdf import load_arm
+from optim.nlp import OptimSettings, optimize
+
+URDF = """<robot name="ypp">
+<link name="mount"/>
+<joint name="yaw" type="revolute"><parent link="mount"/><child link="l1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
+ <limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="2"/>
+ <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.004"/></inertial></link>
+<joint name="shoulder" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/>
+ <axis xyz="0 1 0"/><limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l2"><inertial><origin xyz="0.2 0 0"/><mass value="2"/>
+ <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
+<joint name="elbow" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.4 0 0"/>
+ <axis xyz="0 1 0"/><limit effort="25" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l3"><inertial><origin xyz="0.15 0 0"/><mass value="1"/>
+ <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.008" iyz="0" izz="0.008"/></inertial></link>
+<joint name="tool_joint" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
+<link name="tool"/>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    path = Path(tmp_path_factory.mktemp("urdf")) / "ypp.urdf"
+    path.write_text(URDF)
+    arm = load_arm(path, "mount", "tool")
+    base = paper_robot()
+    mount = np.eye(4)
+    mount[:3, 3] = [base.base.l0, 0.0, 0.3]
+    robot = dataclasses.replace(base, links=(), urdf=arm, mount=tuple(map(tuple, mount)),
+                                arm_motors=tuple(Motor(lim.effort, lim.velocity) for lim in arm.limits),
+                                support=PAPER_SUPPORT)
+    red = Redundancy(BasePosition())
+    q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.6, 1.2])
+    probe = Task(((0.0,) * 5,) * 2, (1.0,), tool_coordinates=3)
+    model = get_model(structure_of(robot, probe, red))
+    x0 = np.asarray(model.kinematics(q0, robot.parameter_vector())[0]).ravel()
+    x1 = x0 + np.array([0.5, 0.25, 0.1, 0.5, 0.25])
+    task = Task((tuple(x0), tuple(x1)), (2.0,), grid=16, q0=tuple(q0), tool_coordinates=3)
+    return robot, task, red
+
+
+def test_the_optimiser_works_on_a_spatial_arm(case):
+    robot, task, red = case
+    options = Options(counted="arm+wheels")
+    fixed = evaluate(robot, task, red, options)
+    assert fixed.capacity.status == "ok" and 0 < fixed.capacity.m_load < 1e3
+    res = optimize(robot, task, red, options, OptimSettings(coefficients=2, starts=1))
+    assert res.coefficients.shape == (2, 2)  # x_f, y_f: two redundancy variables after three tool coordinates
+    assert res.m_load >= fixed.capacity.m_load * (1 - 1e-9)  # never below the straight line it starts from
+    assert res.agreement < 1e-4 * max(res.m_load, 1.0)  # the NLP's RK4 and the evaluator's scheme agree
+    assert res.fine_drop < 0.05
+    assert np.max(np.abs(res.coefficients)) > 1e-3  # it did move the base off the straight line
