@@ -120,7 +120,8 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
         " if that is lower), at the points of the optimiser's grid: the task's grid"
         f" ({', '.join(map(str, grids))} points) spread over [0, T] with the end point t = T included and"
         f" {base.between} constraint point(s) inside every interval (more where the 10x check asks for it).",
-        "Each optimum is re-evaluated by the ordinary evaluator (RK4, step ≤ T/1000) on the optimiser's grid and on"
+        "Each optimum is re-evaluated by the ordinary evaluator (its two-step scheme, 300 steps per path segment at"
+        " least) on the optimiser's grid and on"
         " its 10x grid. The **10x grid** of a grid (`optim.nlp.fine_task`) spans the same times with ten times as"
         " many intervals and holds every point of the grid: for the fixed rows that of the task's grid, for the"
         " optimised rows that of the optimiser's grid (constraint points included).",
