@@ -106,11 +106,19 @@ def _labels(result: Result) -> list[str]:
     return [*result.robot.tool_labels, *result.redundancy.labels(result.robot.n)]
 
 
+def _urdf_reference(path: Path) -> str:
+    """A shipped URDF as `dlcc:<file>` (valid on every machine), any other as its absolute path."""
+    from ..spatial.urdf import VENDORED
+
+    path = path.resolve()
+    return f"dlcc:{path.name}" if path.parent == VENDORED.resolve() else str(path)
+
+
 def _urdf_dict(robot: Robot) -> dict[str, Any]:
     """A URDF arm as config keys (`config.from_result` rebuilds it): the file, the chain, the mount."""
     arm = robot.urdf
     assert arm is not None
-    return {"urdf": str(Path(arm.path).resolve()), "base_link": arm.base_link, "tool_link": arm.tool_link,
+    return {"urdf": _urdf_reference(Path(arm.path)), "base_link": arm.base_link, "tool_link": arm.tool_link,
             "locked": dict(arm.locked), "tool_offset": list(arm.tool_offset), "mount": [list(r) for r in robot.mount],
             "tool_axes": ["xyz"[i] for i in robot.tool_axes], "gravity": robot.gravity,
             "load_inertia": None if robot.load_gyration is None else list(robot.load_gyration),

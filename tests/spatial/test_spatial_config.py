@@ -38,6 +38,7 @@ def test_a_urdf_case_comes_back_from_results_json(tmp_path):
     first = config.run(case)
     write_json(tmp_path / "results.json", [first])
     entry = json.loads((tmp_path / "results.json").read_text())["cases"][0]
+    assert entry["assumptions"]["robot"]["urdf"]["urdf"] == "dlcc:tiago_no_hand.urdf"  # valid on any machine
     again = config.run(config.from_result(entry))
     assert again.capacity.m_load == first.capacity.m_load
     assert again.robot.urdf.chain == case.robot.urdf.chain and again.robot.mount == case.robot.mount
