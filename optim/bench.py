@@ -38,7 +38,7 @@ for name, k in json.loads(sys.argv[1]):
     opts = Options(counted="arm+wheels")
     t0 = time.perf_counter()
     grid = optimiser_task(c.task, s)
-    zero = np.zeros((len(c.task.waypoints[0]) - c.task.tool_coordinates, grid.correction.count))
+    zero = np.zeros((c.task.redundancy_size, grid.correction.count))
     fixed = evaluate_with(c.robot, grid, c.redundancy, opts, zero, name="fixed")
     t1 = time.perf_counter()
     nlp = LoadNLP(c.robot, c.task, c.redundancy, opts, s)

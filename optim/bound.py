@@ -57,7 +57,7 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     q0 = start_configuration(model, p, task)
     _, _, xdd = (np.asarray(v).ravel() for v in model.reference(0.0, task.waypoint_matrix(),
                                                                   np.array(task.durations)))
-    r = model.nx - model.task_dim  # the redundancy variables
+    r = model.nr
     z = ca.SX.sym("z", r)
     c = ca.SX.sym("C")
     ja = ca.Function("ja", [model.q, model.params.p], [model.ja])(q0, p)

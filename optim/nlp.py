@@ -170,7 +170,7 @@ class LoadNLP:
         self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
         self.task = optimiser_task(task, settings)
         self.model = model = get_model(structure_of(robot, self.task, redundancy))
-        self.r, self.k = model.nx - model.task_dim, self.task.correction.count
+        self.r, self.k = model.nr, self.task.correction.count
         pv = robot.parameter_vector()
         self.q0 = start_configuration(model, pv, self.task)
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))
@@ -323,7 +323,7 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
 def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
                    warm: np.ndarray | None, progress) -> OptimResult:
     grid_task = optimiser_task(task, settings)
-    zero = np.zeros((len(task.waypoints[0]) - task.tool_coordinates, grid_task.correction.count))
+    zero = np.zeros((task.redundancy_size, grid_task.correction.count))
     fixed = evaluate_with(robot, grid_task, redundancy, options, zero, name="fixed")
     if not settings.free_end:
         _check_fixed_end(robot, grid_task, redundancy, settings, fixed, progress)

@@ -233,7 +233,7 @@ class _Blocks:
     def __init__(self, model: Model, st: NlpStructure):
         self.model, self.st = model, st
         nq, nx, sub, width = model.nq, model.nx, st.substeps, st.width
-        self.r = r = nx - model.task_dim  # the redundancy variables (after the tool's coordinates)
+        self.r = r = model.nr
         corr = st.correction
         w = ca.SX.sym("waypoints", nx, st.model.segments + 1)
         d = ca.SX.sym("durations", st.model.segments)

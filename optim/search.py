@@ -28,7 +28,7 @@ def random_search(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
     """Maximise m_load over the coefficients (box ±settings.bound) without derivatives, from c = 0."""
     grid_task = optimiser_task(task, settings)
     rng = np.random.default_rng(seed)
-    r = len(task.waypoints[0]) - task.tool_coordinates
+    r = task.redundancy_size
     shape = (r, settings.coefficients + (1 if settings.free_start else 0))
 
     def load(c: np.ndarray) -> float:

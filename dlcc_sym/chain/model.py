@@ -128,6 +128,7 @@ class Model:
         self.nx = n + 2  # nq − 1 (the no-slip row): the tool point and the redundancy variables
         self.arm = arm = s.kind
         self.task_dim = arm.task_dim
+        self.nr = self.nx - self.task_dim  # the redundancy variables, after the tool's coordinates
         self.q = ca.SX.sym("q", self.nq)
         self.qd = ca.SX.sym("qd", self.nq)
         self.qdd = ca.SX.sym("qdd", self.nq)
@@ -245,7 +246,7 @@ class Model:
         names = ["waypoints", "durations"]
         corr = self.structure.correction
         if corr is not None:
-            syms.append(ca.SX.sym("coefficients", self.nx - self.task_dim, corr.count))
+            syms.append(ca.SX.sym("coefficients", self.nr, corr.count))
             names.append("coefficients")
         return syms, names
 

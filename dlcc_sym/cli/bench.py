@@ -172,7 +172,7 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
     report["targets"] = _targets(report)
     from .bench_spatial import run as spatial_run
 
-    spatial = spatial_run()
+    spatial = spatial_run(_median_time)
     if spatial is not None:  # a 7-joint URDF arm on the base (examples/panda_on_base.toml)
         report["spatial"] = spatial
     out.mkdir(parents=True, exist_ok=True)

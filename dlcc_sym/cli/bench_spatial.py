@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -37,18 +36,10 @@ def _first_run(path: Path, cache: str) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def _median(fn: Any, repeat: int, budget: float = 20.0) -> float:
-    runs: list[float] = []
-    start = time.perf_counter()
-    while len(runs) < repeat and (len(runs) < 3 or time.perf_counter() - start < budget):
-        t0 = time.perf_counter()
-        fn()
-        runs.append(time.perf_counter() - t0)
-    return statistics.median(runs)
-
-
-def run(repeat: int = 5) -> dict[str, Any] | None:
-    """The spatial rows of bench.json, or None where the example config is not at hand (an installed package)."""
+def run(median_time: Callable[[Callable[[], Any], int, float], tuple[float, list[float]]], repeat: int = 5
+        ) -> dict[str, Any] | None:
+    """The spatial rows of bench.json, or None where the example config is not at hand (an installed package).
+    `median_time(fn, repeat, budget)` is the benchmark's own timer (`bench._median_time`)."""
     import numpy as np
 
     from ..io import config
@@ -67,7 +58,7 @@ def run(repeat: int = 5) -> dict[str, Any] | None:
     for m in GRIDS:
         task = dataclasses.replace(case.task, grid=m)
         result = evaluate(case.robot, task, case.redundancy, case.options)
-        med = _median(lambda t=task: evaluate(case.robot, t, case.redundancy, case.options), repeat)
+        med = median_time(lambda t=task: evaluate(case.robot, t, case.redundancy, case.options), repeat, 20.0)[0]
         row: dict[str, Any] = {"m": m, "evaluate_s": med, "evaluate_ns_per_point": med / m * 1e9,
                                "m_load_kg": result.capacity.m_load}
         if pinocchio_ref.available() and m <= 1_000:
@@ -85,7 +76,7 @@ def run(repeat: int = 5) -> dict[str, Any] | None:
                          ml=ml) -> float:
                 return pinocchio_spatial.loop(robot, models, mo.q, mo.qdot, mo.qddot, speeds, counted, ml)
 
-            med_p = _median(pin_loop, 3)
+            med_p = median_time(pin_loop, 3, 20.0)[0]
             row["pinocchio"] = {"median_s": med_p, "ns_per_point": med_p / m * 1e9,
                                 "torque_agreement_relative": agree}
             row["ratio_evaluate_over_pinocchio"] = med / med_p

@@ -278,7 +278,7 @@ def urdf_path(text: str, base_dir: str | Path | None) -> Path:
     return path if path.is_absolute() or base_dir is None else Path(base_dir) / path
 
 
-def _vector3(t: _Table, key: str, unit: str, default: Any = _MISSING, *, angles: bool = False) -> list[float]:
+def _vector3(t: _Table, key: str, unit: str, default: Any = _MISSING) -> list[float]:
     values = t.array(key, f"three numbers ({unit})", default)
     if len(values) != 3:
         raise ConfigError(f"{t.at(key)}: give three numbers ({unit}), got {len(values)}")

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import ParameterError
+from .arm import PlanarArm
 from .support import Support
 
 if TYPE_CHECKING:
@@ -202,14 +203,15 @@ class Robot:
             raise ParameterError("mount: its rotation part must be a proper rotation and its last row 0 0 0 1")
         _check("gravity", self.gravity, allow_zero=True)
         if self.load_gyration is not None:
+            from ..spatial.urdf import inertia_matrix, inertia_violation
+
             g = np.asarray(self.load_gyration, dtype=float)
             if g.shape != (6,) or not np.all(np.isfinite(g)):
                 raise ParameterError("load_gyration: give six finite numbers (ixx, ixy, ixz, iyy, iyz, izz, m²)")
-            ixx, ixy, ixz, iyy, iyz, izz = g
-            eig = np.linalg.eigvalsh([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-            if eig[0] < -1e-12 * max(abs(eig[-1]), 1e-300) or eig[0] + eig[1] < eig[2] * (1 - 1e-12):
-                raise ParameterError("load_gyration: not a rigid body's inertia (it must be positive semidefinite "
-                                     "and its principal values must satisfy the triangle inequality)")
+            tensor = inertia_matrix(g)
+            amount, why = inertia_violation(tensor)
+            if amount > 1e-12 * max(float(np.max(np.abs(np.linalg.eigvalsh(tensor)))), 1e-300):
+                raise ParameterError(f"load_gyration: not a rigid body's inertia: the tensor {why} (per kg)")
         if self.support is not None and self.support.g != self.gravity:
             raise ParameterError(f"support.g = {self.support.g} differs from the robot's gravity {self.gravity}: "
                                  "a URDF arm's weight and the tip-over limit must use the same g")
@@ -227,7 +229,7 @@ class Robot:
     @property
     def tool_labels(self) -> tuple[str, ...]:
         """The task's tool coordinates: x_e, y_e for the planar arm; a URDF arm's `tool_axes` of x_e, y_e, z_e."""
-        return ("x_e", "y_e") if self.urdf is None else tuple(("x_e", "y_e", "z_e")[i] for i in self.tool_axes)
+        return tuple((self.arm_kind or PlanarArm(self.n)).position_labels)
 
     @property
     def tool_coordinates(self) -> int:

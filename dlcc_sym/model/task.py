@@ -79,7 +79,7 @@ class Task:
         if self.tool_coordinates not in (2, 3):
             raise ParameterError(f"tool_coordinates must be 2 (planar) or 3 (spatial), got {self.tool_coordinates!r}")
         if self.correction is not None:
-            r, k = len(wp[0]) - self.tool_coordinates, self.correction.count
+            r, k = self.redundancy_size, self.correction.count
             c = np.asarray(self.coefficients if self.coefficients is not None else np.zeros((r, k)), dtype=float)
             if c.shape != (r, k) or not np.all(np.isfinite(c)):
                 raise ParameterError(f"coefficients: give {r} rows of {k} finite values (one row per redundancy"
@@ -93,6 +93,11 @@ class Task:
         """T, the durations added left to right as the model adds them (`Model.reference_expr`): the grid's last
         instant must be the last segment's end to the bit (Python 3.12's `sum` rounds differently)."""
         return path_duration(self.durations)
+
+    @property
+    def redundancy_size(self) -> int:
+        """How many redundancy variables each task vector holds (after the tool's `tool_coordinates`)."""
+        return len(self.waypoints[0]) - self.tool_coordinates
 
     @property
     def segments(self) -> int:

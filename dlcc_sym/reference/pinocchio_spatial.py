@@ -18,6 +18,23 @@ from typing import Any
 import numpy as np
 
 from ..model.robot import Robot
+from ..spatial.urdf import inertia_matrix
+
+
+def reduced_model(pin: Any, path: Any, arm: Any, folded: dict[str, float], root: Any = None) -> Any:
+    """The URDF as Pinocchio reads it (fixed base, or on the root joint `root`), every joint off dlcc's chain
+    (`arm.chain`) locked at `folded` (or 0), as dlcc folds them."""
+    full = pin.buildModelFromUrdf(str(path)) if root is None else pin.buildModelFromUrdf(str(path), root)
+    q_lock = pin.neutral(full)
+    lock = []
+    for j in range(1 if root is None else 2, full.njoints):
+        name = full.names[j]
+        if name in arm.chain.names:
+            continue
+        lock.append(j)
+        if name in folded:
+            q_lock[full.joints[j].idx_q] = folded[name]
+    return pin.buildReducedModel(full, lock, q_lock)
 
 
 def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
@@ -27,18 +44,7 @@ def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
     arm = robot.urdf
     if arm is None:
         raise ValueError("pinocchio_spatial: a URDF robot is needed (pinocchio_ref models the planar arm)")
-    full = pin.buildModelFromUrdf(str(arm.path))
-    locked = dict(arm.locked)
-    q_lock = pin.neutral(full)
-    lock = []
-    for j in range(1, full.njoints):
-        name = full.names[j]
-        if name in arm.chain.names:
-            continue
-        lock.append(j)
-        if name in locked:
-            q_lock[full.joints[j].idx_q] = locked[name]
-    arm_model = pin.buildReducedModel(full, lock, q_lock)
+    arm_model = reduced_model(pin, arm.path, arm, dict(arm.locked))
     model = pin.Model()
     root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "ground")
     b = robot.base
@@ -52,9 +58,7 @@ def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
         tool = np.array(arm.chain.tool)  # the tool frame in the last joint's frame
         inertia = np.zeros((3, 3))
         if robot.load_gyration is not None:  # the load's inertia per kg (tool frame) in the last joint's frame
-            ixx, ixy, ixz, iyy, iyz, izz = robot.load_gyration
-            per_kg = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-            inertia = tip_mass * tool[:3, :3] @ per_kg @ tool[:3, :3].T
+            inertia = tip_mass * tool[:3, :3] @ inertia_matrix(robot.load_gyration) @ tool[:3, :3].T
         model.appendBodyToJoint(last, pin.Inertia(tip_mass, tool[:3, 3], inertia), pin.SE3.Identity())
     model.gravity = pin.Motion(np.array([0.0, 0.0, -robot.gravity, 0.0, 0.0, 0.0]))
     return model

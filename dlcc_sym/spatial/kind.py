@@ -24,8 +24,8 @@ from ..model.arm import Balance, base_frame
 from ..model.dynamics import BaseForces
 from ..model.kinematics import normal, unit
 from ..model.support import SupportSymbols
-from .rnea import RootMotion, forward, rnea
-from .urdf import Chain
+from .rnea import RootMotion, body_inertial, forward, rnea
+from .urdf import Chain, inertia_matrix
 
 IDENTITY = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i in range(4))
 BASE_PARAMS = 7
@@ -57,11 +57,6 @@ class SpatialParams:
 def _rz(angle: ca.SX) -> ca.SX:
     c, s = ca.cos(angle), ca.sin(angle)
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-
-
-def _inertia_tensor(v: ca.SX) -> ca.SX:
-    ixx, ixy, ixz, iyy, iyz, izz = (v[4 + k] for k in range(6))
-    return ca.vertcat(ca.horzcat(ixx, ixy, ixz), ca.horzcat(ixy, iyy, iyz), ca.horzcat(ixz, iyz, izz))
 
 
 @dataclass(frozen=True)
@@ -189,8 +184,9 @@ class SpatialArm:
         dyn = rnea(self.chain, par.inertia, geo.q[3:], qd[3:], qdd[3:], root, gravity, tip_mass, self.gyration())
         # the fixed body: a rigid body of the root frame
         rot, omega, alpha = root.rotation, root.angular_velocity, root.angular_acceleration
-        mass, com = par.fixed[0], ca.mtimes(rot, par.fixed[1:4])
-        tensor = ca.mtimes(ca.mtimes(rot, _inertia_tensor(par.fixed)), rot.T)
+        mass, com, local = body_inertial(par.fixed, 0)
+        com = ca.mtimes(rot, com)
+        tensor = ca.mtimes(ca.mtimes(rot, local), rot.T)
         a_com = root.acceleration + ca.cross(alpha, com) + ca.cross(omega, ca.cross(omega, com))
         f_fixed = mass * (a_com - gravity)
         m_fixed = ca.cross(com, f_fixed) + ca.mtimes(tensor, alpha) + ca.cross(omega, ca.mtimes(tensor, omega))
@@ -203,10 +199,7 @@ class SpatialArm:
 
     def gyration(self) -> np.ndarray | None:
         """The load's inertia per kg as a 3x3 tensor (tool frame), or None."""
-        if self.load_gyration is None:
-            return None
-        ixx, ixy, ixz, iyy, iyz, izz = self.load_gyration
-        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], dtype=float)
+        return None if self.load_gyration is None else inertia_matrix(self.load_gyration)
 
     def balance(self, geo: SpatialGeometry, sup: SupportSymbols, base: BaseForces, arm: SpatialWrench) -> Balance:
         """The ground's reaction, W = m_base·g + F_z and the moment M about the ground point under G; ZMP − G =

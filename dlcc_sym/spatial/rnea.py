@@ -131,7 +131,9 @@ class ArmDynamics:
     com_accelerations: tuple[ca.SX, ...]
 
 
-def _body(inertia: ca.SX, i: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+def body_inertial(inertia: ca.SX, i: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Body i's (mass, mass centre (3), inertia tensor about it (3x3)) from a vector of 10 per body
+    (`ArmInertia.vector()` layout)."""
     v = inertia[10 * i : 10 * i + 10]
     ixx, ixy, ixz, iyy, iyz, izz = (v[4 + k] for k in range(6))
     tensor = ca.vertcat(ca.horzcat(ixx, ixy, ixz), ca.horzcat(ixy, iyy, iyz), ca.horzcat(ixz, iyz, izz))
@@ -173,7 +175,7 @@ def rnea(chain: Chain, inertia: ca.SX, q: ca.SX, qd: ca.SX, qdd: ca.SX, root: Ro
             alpha = alpha + s * qdd[i] + ca.cross(omega, s * qd[i])
         pos = pos + ca.mtimes(rot, rel_pos)
         rot = ca.mtimes(rot, rel_rot)
-        mass, com, tensor = _body(inertia, i)
+        mass, com, tensor = body_inertial(inertia, i)
         a_com = _transport(omega, alpha, acc, com)
         force = mass * a_com
         moment = ca.mtimes(tensor, alpha) + ca.cross(omega, ca.mtimes(tensor, omega)) + ca.cross(com, force)

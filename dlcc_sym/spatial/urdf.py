@@ -376,7 +376,7 @@ def _link_inertial(link: Any, where: str) -> tuple[float, np.ndarray, np.ndarray
     return mass, pose[:3, 3], pose[:3, :3] @ tensor @ pose[:3, :3].T
 
 
-def _violation(tensor: np.ndarray) -> tuple[float, str]:
+def inertia_violation(tensor: np.ndarray) -> tuple[float, str]:
     """How far (kg·m²) a tensor is from a physical one (positive semidefinite, I1 + I2 >= I3), and why."""
     moments = np.linalg.eigvalsh(tensor)
     listed = ", ".join(f"{m:.6g}" for m in moments)
@@ -395,7 +395,7 @@ def _check_tensors(links: list[tuple[str, np.ndarray]], body: BodyInertia, where
     """Every link's tensor physical, or its defect negligible against the body it joins (noted); the body strictly."""
     scale = float(np.max(np.abs(np.linalg.eigvalsh(body.matrix())))) if body.mass >= 0 else 0.0
     for name, tensor in links:
-        amount, why = _violation(tensor)
+        amount, why = inertia_violation(tensor)
         own = float(np.max(np.abs(np.linalg.eigvalsh(tensor))))
         if amount <= PHYSICAL_TOL * own:
             continue
@@ -403,7 +403,7 @@ def _check_tensors(links: list[tuple[str, np.ndarray]], body: BodyInertia, where
             raise ParameterError(f"{where}: link {name!r}: the inertia tensor {why}; fix its <inertia> in the URDF")
         notes.append(f"link {name!r}: the inertia tensor {why}; tolerated, {amount:.3g} kg·m² is negligible "
                      "against the body it belongs to")
-    amount, why = _violation(body.matrix())
+    amount, why = inertia_violation(body.matrix())
     if amount > PHYSICAL_TOL * scale:
         raise ParameterError(f"{where}: the links rigidly joined as one body ({', '.join(n for n, _ in links)}): the "
                              f"composite inertia tensor {why}; fix their <inertia> in the URDF")

@@ -11,6 +11,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from dlcc_sym.reference import pinocchio_spatial
 from dlcc_sym.spatial.rnea import RootMotion, forward, rnea
 from dlcc_sym.spatial.urdf import UrdfArm
 
@@ -105,17 +106,7 @@ def arm_functions(arm: UrdfArm) -> ArmFunctions:
 
 def reduced_model(pin: Any, path: Path, root: Any, arm: UrdfArm, folded: dict[str, float]) -> Any:
     """The URDF as Pinocchio reads it with `root`, every joint off dlcc's chain locked at `folded` (or 0)."""
-    model = pin.buildModelFromUrdf(str(path), root)
-    q0 = pin.neutral(model)
-    lock = []
-    for jid in range(2, model.njoints):
-        name = model.names[jid]
-        if name in arm.chain.names:
-            continue
-        lock.append(jid)
-        if name in folded:
-            q0[model.joints[jid].idx_q] = folded[name]
-    return pin.buildReducedModel(model, lock, q0)
+    return pinocchio_spatial.reduced_model(pin, path, arm, folded, root)
 
 
 def arm_q(model: Any, arm: UrdfArm, q: np.ndarray) -> np.ndarray:
