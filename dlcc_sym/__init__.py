@@ -6,11 +6,12 @@ from .model.redundancy import BasePosition, Constraint, Custom, ElbowAndToolAngl
 from .model.robot import Base, Link, Motor, Robot
 from .model.support import Support
 from .model.task import Task
+from .pipeline.batch import Batch, evaluate_many
 from .pipeline.capacity import Capacity, Limiting
-from .pipeline.evaluate import Balance, Case, Motion, Options, Result, Torques, evaluate, evaluate_many, get_model
+from .pipeline.evaluate import Balance, Case, Motion, Options, Result, Torques, evaluate, get_model
 
 __all__ = [
-    "Balance", "Base", "BasePosition", "Capacity", "Case", "ConfigError", "Constraint", "Custom", "DlccError",
+    "Balance", "Base", "BasePosition", "Batch", "Capacity", "Case", "ConfigError", "Constraint", "Custom", "DlccError",
     "ElbowAndToolAngle", "evaluate", "evaluate_many", "get_model", "JointAngles", "Limiting", "Link", "Model",
     "Motion", "Motor", "Options", "ParameterError", "Redundancy", "Result", "Robot", "Structure", "Support", "Task",
     "TaskError", "ToolAngle", "Torques",

@@ -193,7 +193,8 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any]) -> dict[str,
 
     import numpy as np
 
-    from ..pipeline.evaluate import evaluate, evaluate_many
+    from ..pipeline.batch import evaluate_many, stack_designs
+    from ..pipeline.evaluate import evaluate
     from ..reference import pinocchio_ref
 
     task = dataclasses.replace(c.task, grid=m)
@@ -210,8 +211,14 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any]) -> dict[str,
     evaluate_many(c.robot, tasks, c.redundancy, c.options)  # warm the start-pose cache as a study would
     med, runs = _median_time(lambda: evaluate_many(c.robot, tasks, c.redundancy, c.options), 5, 30.0)
     per_point = med / designs / m * 1e9
+    # the batch's compiled call alone (`Stacked.run`, `dlcc_many` on the stacked inputs): what is left of the
+    # per-design time is Python (checking and stacking the arguments, the Batch)
+    kernel, _ = _median_time(stack_designs(c.robot, tasks, c.redundancy, c.options).run, 5, 30.0)
     rows["evaluate_many"] = {"designs": designs, "median_s": med, "runs_s": runs, "us_per_design": med / designs * 1e6,
-                             "ns_per_point_per_design": per_point, "ns_per_point": per_point}
+                             "ns_per_point_per_design": per_point, "ns_per_point": per_point,
+                             "kernel_us_per_design": kernel / designs * 1e6,
+                             "kernel_ns_per_point_per_design": kernel / designs / m * 1e9,
+                             "python_us_per_design": (med - kernel) / designs * 1e6}
     if pinocchio_ref.available():
         mo, ml = result.motion, c.options.trial_load
         models = (pinocchio_ref.build_model(c.robot, c.robot.ee_mass),
@@ -310,14 +317,18 @@ def _targets(rep: dict[str, Any]) -> dict[str, Any]:
         us = r["evaluate"]["median_s"] * 1e6
         t["evaluate_us_at_40"] = {"value": us, "target": 150.0, "met": us <= 150.0,
                                   "kernel_us": r["compiled"]["median_s"] * 1e6}
-        many = r["evaluate_many"]["us_per_design"]
-        t["evaluate_many_us_per_design_at_40"] = {"value": many, "target": 50.0, "met": many <= 50.0}
+        many = r["evaluate_many"]
+        t["evaluate_many_us_per_design_at_40"] = {"value": many["us_per_design"], "target": 50.0,
+                                                  "met": many["us_per_design"] <= 50.0,
+                                                  "kernel_us_per_design": many.get("kernel_us_per_design")}
         if "pinocchio" in r:
             t["evaluate_over_pinocchio_at_40"] = {"value": r["ratio_evaluate_over_pinocchio"], "target": 0.5,
                                                   "met": r["ratio_evaluate_over_pinocchio"] <= 0.5}
     if 1_000 in rows:
-        ns = rows[1_000]["evaluate_many"]["ns_per_point_per_design"]
-        t["evaluate_many_ns_per_point_at_1e3"] = {"value": ns, "target": 200.0, "met": ns <= 200.0}
+        many = rows[1_000]["evaluate_many"]
+        ns = many["ns_per_point_per_design"]
+        t["evaluate_many_ns_per_point_at_1e3"] = {"value": ns, "target": 200.0, "met": ns <= 200.0,
+                                                  "kernel_ns": many.get("kernel_ns_per_point_per_design")}
     slope = rep["analysis"].get("slope_time_vs_m_1e3_1e5")
     if slope is not None:
         t["slope_1e3_1e5"] = {"value": slope, "target": [0.9, 1.1], "met": 0.9 <= slope <= 1.1,
@@ -422,14 +433,21 @@ def _time(seconds: float) -> str:
 
 def user_table(rep: dict[str, Any]) -> list[str]:
     """The README's table: per grid size, one call of each path (per design for evaluate_many)."""
-    head = "| m | kernel | `evaluate()` | `evaluate_many`, per design | CasADi VM | numpy | Pinocchio loop |"
+    head = ("| m | kernel | `evaluate()` | `evaluate_many`, per design (its C call) | CasADi VM | numpy | "
+            "Pinocchio loop |")
     lines = [head, "|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rep["grids"]:
         pin = _time(r["pinocchio"]["median_s"]) if "pinocchio" in r else "–"
         lines.append(f"| {r['m']:g} | {_time(r['compiled']['median_s'])} | {_time(r['evaluate']['median_s'])} | "
-                     f"{_time(r['evaluate_many']['median_s'] / r['evaluate_many']['designs'])} | "
+                     f"{_many_cell(r['evaluate_many'])} | "
                      f"{_time(r['vm']['median_s'])} | {_time(r['numpy']['median_s'])} | {pin} |")
     return lines
+
+
+def _many_cell(many: dict[str, Any]) -> str:
+    cell = _time(many["median_s"] / many["designs"])
+    kernel = many.get("kernel_us_per_design")
+    return cell if kernel is None else f"{cell} ({_time(kernel * 1e-6)})"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -232,21 +232,32 @@ class CompiledTrajectory:
         """`evaluate_packed` for D designs in one C call (`dlcc_many`), one dict of inputs per design (by name, as
         `Model.trajectory`'s): per design its outputs as (m, rows) views by name and its capacity, and the (D, m)
         motion codes."""
-        designs = len(inputs)
-        if designs < 1:
+        if len(inputs) < 1:
             raise ParameterError("evaluate_many: give at least one design and one grid point")
         stacked = {k: np.stack([_flat(x[k]) for x in inputs]) for k in self._inputs}
-        m = stacked["t"].shape[1]
+        block, lay, caps = self.evaluate_stacked(stacked, counted, singular_tol, residual_tol)
+        designs = len(inputs)
+        return [OutputViews(block, d * lay.per_design, lay) for d in range(designs)], list(caps), \
+            block[lay.motion:].view(np.int64).reshape(designs, -1)
+
+    def evaluate_stacked(self, stacked: dict[str, np.ndarray], counted: np.ndarray, singular_tol: float,
+                         residual_tol: float) -> tuple[np.ndarray, _Layout, ctypes.Array]:
+        """`dlcc_many` on D designs' inputs stacked by name, each a C-contiguous (D, size) float64 array (one row
+        per design, a matrix input in column-major order; `t` (D, m), `trial_load` (D, 1)): the output block, its
+        layout (`OutputViews(block, d·layout.per_design, layout)` is design d's outputs, `block[layout.motion:]`
+        the (D, m) int64 motion codes) and the D capacities."""
+        designs, m = stacked["t"].shape
         for k in self._inputs:
+            a = stacked[k]
             want = self._sizes.get(k, 1 if k == "trial_load" else m)
-            if stacked[k].shape[1] != want:
-                raise ParameterError(f"{k}: expected {want} values per design, got {stacked[k].shape[1]}")
+            if a.shape != (designs, want):
+                raise ParameterError(f"{k}: expected {want} values per design, got {a.shape[1:] or a.shape}")
+            if a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise ParameterError(f"{k}: the stacked inputs must be C-contiguous float64 arrays")
         extra = [stacked[k] for k in self._inputs[len(INPUTS):]]
         extra_ptrs = (ctypes.c_void_p * max(1, len(extra)))(*[a.ctypes.data for a in extra])
-        block, lay, caps = self._run(designs, m, tuple(stacked[k].ctypes.data for k in INPUTS),
-                                     ctypes.addressof(extra_ptrs), counted, singular_tol, residual_tol)
-        motion = block[lay.motion:].view(np.int64).reshape(designs, m)
-        return [OutputViews(block, d * lay.per_design, lay) for d in range(designs)], list(caps), motion
+        return self._run(designs, m, tuple(stacked[k].ctypes.data for k in INPUTS), ctypes.addressof(extra_ptrs),
+                         counted, singular_tol, residual_tol)
 
     def _pointers(self, outs: list[np.ndarray]) -> ctypes.Array:
         last = getattr(self, "_last", None)

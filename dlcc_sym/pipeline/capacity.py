@@ -243,9 +243,9 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
     k, j = int(summary.k), int(summary.joint)
     limiting = None
     if j >= 0 and not math.isinf(summary.c_max):
-        tip = outs["tip"][k]
-        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), (float(tip[0]), float(tip[1])), kinds[j],
-                            details[j], SIDES[int(summary.side)], tuple(float(v) for v in tip))
+        tip = tuple(outs["tip"][k].tolist())
+        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), tip[:2], kinds[j], details[j],
+                            SIDES[int(summary.side)], tip)
     cache: dict[str, Any] = {}
 
     def codes() -> np.ndarray:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections import OrderedDict
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -19,7 +18,7 @@ from ..chain.model import Model, Structure
 from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
-from ..errors import DlccError, ParameterError, TaskError
+from ..errors import ParameterError, TaskError
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.support import Edge
@@ -404,7 +403,7 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
     if remember:  # shared by later calls: nobody may change them
         inputs = {k: v if k == "trial_load" else _read_only(v) for k, v in inputs.items()}
     prep = Prepared((robot, task, redundancy, options, model), model, resolved, inputs,
-                    _counted(resolved, robot.n, model.limits.kinds), (inputs["stall"], inputs["no_load"]),
+                    counted_columns(resolved, robot.n, model.limits.kinds), (inputs["stall"], inputs["no_load"]),
                     generation)
     if remember:
         _prepared[key] = prep
@@ -431,7 +430,8 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
 
 
 @lru_cache(maxsize=256)
-def _counted(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
+def counted_columns(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
+    """`Options.counted_mask`, made once per (options, n, kinds) and read-only."""
     mask = options.counted_mask(n, kinds)
     mask.setflags(write=False)
     return mask
@@ -439,21 +439,29 @@ def _counted(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
 
 def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, prep: Prepared,
                       a: dict[str, np.ndarray], summary: object, motion_code: np.ndarray) -> Result:
-    """`assemble` for the compiled path, whose C reduction gave the capacity and the motion codes: the same
-    Result, its arrays views of the kernel's outputs (`a`: one row per grid point), the derived tables computed
-    when first read."""
-    t, options, limits = prep.t, prep.options, prep.model.limits
+    return assemble_reduced(name, robot, task, redundancy, prep.options, prep.model, prep.t, prep.motors,
+                            prep.counted, a, summary, motion_code)
+
+
+def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options, model: Model,
+                     t: np.ndarray, motors: tuple[np.ndarray, np.ndarray], counted: np.ndarray,
+                     a: dict[str, np.ndarray], summary: object, motion_code: np.ndarray) -> Result:
+    """`assemble` for the compiled path, whose C reduction gave the capacity (`summary`) and the motion codes: the
+    same Result, its arrays views of the kernel's outputs (`a`: one row per grid point), the derived tables
+    computed when first read. `options` resolved for the robot, `motors` its (stall, no-load) vectors, `counted`
+    the counted columns."""
+    limits = model.limits
     m_l = options.trial_load
     motion = build(Motion, dict(t=t, code=motion_code), dict(
         q=lambda: a["q"], qdot=lambda: a["qdot"], qddot=lambda: a["qddot"], det=lambda: a["det"].ravel(),
         det_ratio=lambda: a["det_ratio"].ravel(), residual=lambda: a["residual"].ravel(), tip=lambda: a["tip"]))
-    ts, wnl = prep.motors
+    ts, wnl = motors
     torques = build(Torques, {}, dict(
         tau_nl=lambda: a["tau_nl"], speeds=lambda: a["speeds"], tau_l=lambda: a["tau_l"] / m_l,
         lateral_nl=lambda: a["lateral_nl"].ravel(), lateral_l=lambda: a["lateral_l"].ravel() / m_l,
         lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[0],
         upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[1]))
-    cap = reduced_capacity(summary, a, motion_code, prep.counted, m_l, t, limits.columns, limits.kinds,
+    cap = reduced_capacity(summary, a, motion_code, counted, m_l, t, limits.columns, limits.kinds,
                            _column_details(robot, limits.kinds))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
@@ -505,90 +513,3 @@ def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool =
     if lazy:
         return build(Balance, ready, later)
     return Balance(**ready, **{k: f() for k, f in later.items()})
-
-
-def _per_design(name: str, value: object, kind: type, designs: int | None) -> list:
-    items = [value] if isinstance(value, kind) else list(value)  # type: ignore[call-overload]
-    if not items or not all(isinstance(v, kind) for v in items):
-        raise ParameterError(f"evaluate_many: {name} must be a {kind.__name__} or a non-empty list of them")
-    if designs is not None and len(items) not in (1, designs):
-        raise ParameterError(f"evaluate_many: {name} gives {len(items)} values for {designs} designs (give one, "
-                             f"or one per design)")
-    return items
-
-
-def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
-                  options: Options | Sequence[Options] = Options(), *,
-                  names: Sequence[str] | None = None) -> list[Result]:
-    """`evaluate` for many parameter sets of one model structure in one compiled call (`codegen`'s `dlcc_many`).
-
-    robots, tasks, options : one each, or one per design (a single one is shared by every design). The designs may
-    differ in every number (link lengths and masses, motors, support polygon, waypoints, durations, correction
-    coefficients, trial load) but not in structure: the same number of links, segments, time law, correction and
-    support layout, the same grid size, counted columns and tolerances; else a ParameterError naming the design.
-    Returns one Result per design, each equal to the bit to `evaluate` of that design.
-    """
-    robot_list = _per_design("robots", robots, Robot, None)
-    task_list = _per_design("tasks", tasks, Task, None)
-    option_list = _per_design("options", options, Options, None)
-    designs = max(len(robot_list), len(task_list), len(option_list))
-    robot_list, task_list, option_list = (_per_design(n, v, k, designs) for n, v, k in (
-        ("robots", robot_list, Robot), ("tasks", task_list, Task), ("options", option_list, Options)))
-    pick = [lambda i, xs=xs: xs[i if len(xs) > 1 else 0] for xs in (robot_list, task_list, option_list)]
-    if names is not None and len(names) != designs:
-        raise ParameterError(f"evaluate_many: names gives {len(names)} names for {designs} designs")
-    label = list(names) if names is not None else [f"design{i + 1}" for i in range(designs)]
-    structure = structure_of(robot_list[0], task_list[0], redundancy)
-    model = get_model(structure)
-    resolved_of: dict[tuple[int, int], Options] = {}  # Options.resolved once per distinct (options, support)
-
-    def resolve(opts: Options, robot: Robot) -> Options:
-        key = (id(opts), id(robot.support))
-        if key not in resolved_of:
-            resolved_of[key] = opts.resolved(robot)
-        return resolved_of[key]
-
-    resolved = [resolve(pick[2](i), pick[0](i)) for i in range(designs)]
-    first = resolved[0]
-    for i in range(1, designs):
-        robot, task = pick[0](i), pick[1](i)
-        other = structure if robot is robot_list[0] and task is task_list[0] else structure_of(robot, task, redundancy)
-        _same_structure(i, structure, other, task, task_list[0], resolved[i], first)
-    fn = trajectory_function(model, task_list[0].grid)
-    if not isinstance(fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
-        return [evaluate(*(p(i) for p in pick[:2]), redundancy, pick[2](i), name=label[i], model=model)
-                for i in range(designs)]
-    preps = []
-    arrays: dict[int, RobotArrays] = {}  # per distinct robot object
-    for i in range(designs):
-        robot = pick[0](i)
-        if id(robot) not in arrays:
-            arrays[id(robot)] = robot_arrays(robot)
-        try:
-            preps.append(prepare(robot, pick[1](i), redundancy, resolved[i], model, remember=False, resolved=True,
-                                 arrays=arrays[id(robot)]))
-        except DlccError as exc:
-            raise type(exc)(f"design {i + 1}: {exc}") from None
-    views, summaries, motion = fn.evaluate_many_views([prep.inputs for prep in preps], preps[0].counted,
-                                                      first.singular_tol, first.residual_tol)
-    return [_assemble_reduced(label[i], pick[0](i), pick[1](i), redundancy, preps[i], views[i], summaries[i],
-                              motion[i]) for i in range(designs)]
-
-
-def _same_structure(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,
-                    opts0: Options) -> None:
-    """A ParameterError if design i (0-based) cannot share design 1's compiled call."""
-    why = ""
-    if other != structure:
-        fields = [f.name for f in dataclasses.fields(Structure) if getattr(other, f.name) != getattr(structure, f.name)]
-        why = f"its model structure differs ({', '.join(fields)})"
-    elif task.grid != task0.grid:
-        why = f"its grid has {task.grid} points, design 1's {task0.grid}"
-    else:
-        for key in ("counted", "singular_tol", "residual_tol"):
-            if getattr(opts, key) != getattr(opts0, key):
-                why = f"its options.{key} is {getattr(opts, key)!r}, design 1's {getattr(opts0, key)!r}"
-                break
-    if why:
-        raise ParameterError(f"evaluate_many: design {i + 1} cannot be evaluated with design 1: {why}; evaluate "
-                             "designs of different structure in separate calls")

@@ -33,7 +33,8 @@ from typing import Any
 
 from ..errors import StudyError
 from ..io import config
-from ..pipeline.evaluate import evaluate, evaluate_many, structure_of
+from ..pipeline.batch import evaluate_many
+from ..pipeline.evaluate import evaluate, structure_of
 from . import keys
 from .designs import Design, Vary
 

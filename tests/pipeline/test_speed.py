@@ -309,21 +309,43 @@ def _varied(c, rng, designs, *, correction=None):
     return robots, tasks, options
 
 
-@pytest.mark.parametrize("which", ["case1", "case2", "footprint", "correction"])
+@pytest.mark.parametrize("which", ["case1", "case2", "footprint", "correction", "include_end"])
 def test_evaluate_many_equals_the_loop_of_single_evaluations(cases, which):
     from dlcc_sym import evaluate_many
     from dlcc_sym.model.correction import PathCorrection
 
-    c = _footprint() if which == "footprint" else cases["case2" if which == "correction" else which]
+    c = _footprint() if which == "footprint" else cases["case2" if which in ("correction", "include_end") else which]
     rng = np.random.default_rng(len(which))
     robots, tasks, options = _varied(c, rng, 5, correction=PathCorrection(3) if which == "correction" else None)
+    if which == "include_end":  # the grid through t = T (np.linspace on every row at once)
+        tasks = [dataclasses.replace(t, include_end=True, grid=57) for t in tasks]
     many = evaluate_many(robots, tasks, c.redundancy, options, names=[f"d{i}" for i in range(5)])
+    assert many.names == tuple(f"d{i}" for i in range(5))
     loads = set()
     for i, got in enumerate(many):
         one = evaluate(robots[i], tasks[i], c.redundancy, options[i], name=f"d{i}")
         _fields_equal(got, one)
+        assert many.m_load[i] == one.m_load  # the batch's loads, read without making a Result
         loads.add(got.m_load)
     assert len(loads) == 5  # the designs really differ
+
+
+def test_a_batch_is_a_sequence_of_results_made_once(cases):
+    import pickle
+
+    from dlcc_sym import Batch, evaluate_many
+
+    c = cases["case1"]
+    tasks = [dataclasses.replace(c.task, durations=(d,)) for d in (1.5, 2.0, 3.0, 4.0)]
+    many = evaluate_many(c.robot, tasks, c.redundancy, c.options)
+    assert isinstance(many, Batch) and len(many) == 4
+    assert many[-1] is many[3] and [r is s for r, s in zip(many[1:3], (many[1], many[2]), strict=True)] == [True] * 2
+    with pytest.raises(IndexError):
+        many[4]
+    assert not many.m_load.flags.writeable
+    back = pickle.loads(pickle.dumps(many))
+    assert back.names == many.names and np.array_equal(back.m_load, many.m_load)
+    _fields_equal(back[2], many[2])  # made once, then kept (above); a pickle holds the results themselves
 
 
 def test_evaluate_many_shares_a_single_robot_or_task(cases):

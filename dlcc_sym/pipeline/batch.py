@@ -1,0 +1,312 @@
+"""`evaluate_many`: many parameter sets of one model structure in one compiled call, and its `Batch` of results.
+
+The designs' inputs are stacked row by row straight from the arguments (each distinct robot, task and start pose
+read once), the compiled library evaluates and reduces every design in one C call (`dlcc_many`), and each design's
+`Result` is made only when it is first read: a study that reads the loads (`Batch.m_load`) pays for no `Result`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import overload
+
+import numpy as np
+
+from ..chain.model import Model, Structure
+from ..compiled.backend import trajectory_function
+from ..compiled.runtime import CompiledTrajectory, OutputViews
+from ..errors import DlccError, ParameterError, TaskError
+from ..model.redundancy import Redundancy
+from ..model.robot import Robot
+from ..model.task import Task
+from .evaluate import (
+    Options,
+    Result,
+    RobotArrays,
+    assemble_reduced,
+    check_task,
+    counted_columns,
+    evaluate,
+    get_model,
+    robot_arrays,
+    singular_start,
+    structure_of,
+)
+from .start_pose import StartPose, start_pose
+
+
+class Batch(Sequence[Result]):
+    """The results of `evaluate_many`, one per design, in the order given: a sequence of `Result` (index, slice,
+    iterate, `len`), each made when first read and then kept. `names` are the designs' names and `m_load` (kg, one
+    per design) their loads, read without making any `Result`."""
+
+    def __init__(self, names: Sequence[str], m_load: np.ndarray, make: Callable[[int], Result] | None = None,
+                 results: Sequence[Result] | None = None) -> None:
+        self.names = tuple(names)
+        self.m_load = np.array(m_load, dtype=float)
+        self.m_load.setflags(write=False)
+        self._make = make
+        self._results: list[Result | None] = list(results) if results is not None else [None] * len(self.names)
+
+    @classmethod
+    def of(cls, results: Sequence[Result]) -> Batch:
+        """A batch of results already made."""
+        return cls([r.name for r in results], np.array([r.m_load for r in results], dtype=float), results=results)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @overload
+    def __getitem__(self, i: int) -> Result: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[Result]: ...
+
+    def __getitem__(self, i: int | slice) -> Result | list[Result]:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        j = range(len(self))[i]  # an IndexError past either end, negative indices from the end
+        got = self._results[j]
+        if got is None:
+            assert self._make is not None
+            got = self._results[j] = self._make(j)
+        return got
+
+    def __iter__(self) -> Iterator[Result]:
+        return (self[j] for j in range(len(self)))
+
+    def __reduce__(self) -> tuple:
+        return (Batch.of, (list(self),))
+
+    def __repr__(self) -> str:
+        return f"Batch({len(self)} designs, m_load {self.m_load.min():.6g}..{self.m_load.max():.6g} kg)"
+
+
+def _per_design(name: str, value: object, kind: type, designs: int | None) -> list:
+    items = [value] if isinstance(value, kind) else list(value)  # type: ignore[call-overload]
+    if not items or not all(isinstance(v, kind) for v in items):
+        raise ParameterError(f"evaluate_many: {name} must be a {kind.__name__} or a non-empty list of them")
+    if designs is not None and len(items) not in (1, designs):
+        raise ParameterError(f"evaluate_many: {name} gives {len(items)} values for {designs} designs (give one, "
+                             f"or one per design)")
+    return items
+
+
+def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
+                  options: Options | Sequence[Options] | None = None, *,
+                  names: Sequence[str] | None = None) -> Batch:
+    """`evaluate` for many parameter sets of one model structure in one compiled call (`codegen`'s `dlcc_many`).
+
+    robots, tasks, options : one each, or one per design (a single one is shared by every design; no options: the
+    default `Options()`). The designs may differ in every number (link lengths and masses, motors, support
+    polygon, waypoints, durations, correction coefficients, trial load) but not in structure: the same number of
+    links, segments, time law, correction and support layout, the same grid size, counted columns and tolerances;
+    else a ParameterError naming the design.
+    Returns a `Batch`: one Result per design, each equal to the bit to `evaluate` of that design.
+    """
+    call = stack_designs(robots, tasks, redundancy, options, names=names)
+    if not isinstance(call.fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
+        d = call.designs
+        return Batch.of([evaluate(d.robot(i), d.task(i), redundancy, d.option(i), name=call.names[i],
+                                  model=call.model) for i in range(d.designs)])
+    block, lay, caps = call.run()
+    motion = block[lay.motion:].view(np.int64).reshape(call.designs.designs, -1)
+    d, model, times, motors, counted = call.designs, call.model, call.times, call.motors, call.counted
+
+    def make(i: int) -> Result:
+        return assemble_reduced(call.names[i], d.robot(i), d.task(i), redundancy, d.resolved(i), model, times[i],
+                                motors[i], counted, OutputViews(block, i * lay.per_design, lay), caps[i], motion[i])
+
+    return Batch(call.names, np.ctypeslib.as_array(caps)["m_load"], make)
+
+
+@dataclass
+class Stacked:
+    """`evaluate_many`'s checked arguments before the compiled call: the designs, their model and trajectory
+    function (compiled, or the VM's when it cannot be), and — for a compiled function — the inputs stacked one row
+    per design (`CompiledTrajectory.evaluate_stacked`), the (D, m) grid times, the motor vectors per design and the
+    counted columns. `run()` is the compiled call alone (what `dlcc bench` times as the batch's kernel)."""
+
+    designs: _Designs
+    names: list[str]
+    model: Model
+    fn: object
+    inputs: dict[str, np.ndarray] = field(default_factory=dict)
+    times: np.ndarray | None = None
+    motors: list = field(default_factory=list)
+    counted: np.ndarray | None = None
+    options: Options | None = None
+
+    def run(self) -> tuple[np.ndarray, object, object]:
+        """`CompiledTrajectory.evaluate_stacked` on the stacked inputs: the output block, its layout, the capacities."""
+        assert isinstance(self.fn, CompiledTrajectory) and self.options is not None
+        return self.fn.evaluate_stacked(self.inputs, self.counted, self.options.singular_tol,
+                                        self.options.residual_tol)
+
+
+def stack_designs(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
+                  options: Options | Sequence[Options] | None = None, *,
+                  names: Sequence[str] | None = None) -> Stacked:
+    """The arguments of `evaluate_many` checked (the same errors, naming the design) and, for the compiled path,
+    stacked for its one call."""
+    robot_list = _per_design("robots", robots, Robot, None)
+    task_list = _per_design("tasks", tasks, Task, None)
+    option_list = _per_design("options", Options() if options is None else options, Options, None)
+    designs = max(len(robot_list), len(task_list), len(option_list))
+    robot_list, task_list, option_list = (_per_design(n, v, k, designs) for n, v, k in (
+        ("robots", robot_list, Robot), ("tasks", task_list, Task), ("options", option_list, Options)))
+    if names is not None and len(names) != designs:
+        raise ParameterError(f"evaluate_many: names gives {len(names)} names for {designs} designs")
+    label = list(names) if names is not None else [f"design{i + 1}" for i in range(designs)]
+    designs_of = _Designs(robot_list, task_list, option_list, designs)
+    structure = structure_of(robot_list[0], task_list[0], redundancy)
+    model = get_model(structure)
+    designs_of.check_structure(structure, redundancy)
+    fn = trajectory_function(model, task_list[0].grid)
+    if not isinstance(fn, CompiledTrajectory):
+        return Stacked(designs_of, label, model, fn)
+    stacked, times, motors = designs_of.stack(model, fn)
+    times.setflags(write=False)
+    first = designs_of.resolved(0)
+    counted = counted_columns(first, robot_list[0].n, model.limits.kinds)
+    return Stacked(designs_of, label, model, fn, stacked, times, motors, counted, first)
+
+
+class _Designs:
+    """The designs' arguments (each list one long, shared, or one per design) and what is derived from them, once
+    per distinct object: a robot's arrays, a task's inputs, a start pose, resolved options."""
+
+    def __init__(self, robots: list[Robot], tasks: list[Task], options: list[Options], designs: int) -> None:
+        self.robots, self.tasks, self.options, self.designs = robots, tasks, options, designs
+        self._resolved: dict[tuple[int, int], Options] = {}
+
+    def robot(self, i: int) -> Robot:
+        return self.robots[i if len(self.robots) > 1 else 0]
+
+    def task(self, i: int) -> Task:
+        return self.tasks[i if len(self.tasks) > 1 else 0]
+
+    def option(self, i: int) -> Options:
+        return self.options[i if len(self.options) > 1 else 0]
+
+    def resolved(self, i: int) -> Options:
+        """Design i's options, `Options.resolved` once per distinct (options, support)."""
+        opts, robot = self.option(i), self.robot(i)
+        key = (id(opts), id(robot.support))
+        hit = self._resolved.get(key)
+        if hit is None:
+            hit = self._resolved[key] = opts.resolved(robot)
+        return hit
+
+    def check_structure(self, structure: Structure, redundancy: Redundancy) -> None:
+        """A ParameterError naming the first design that cannot share design 1's compiled call."""
+        robot0, task0, first = self.robots[0], self.tasks[0], self.resolved(0)
+        robot_part = {id(robot0): _robot_part(robot0)}
+        task_part = {id(task0): _task_part(task0)}
+        want = (robot_part[id(robot0)], task_part[id(task0)])
+        tolerances = (first.counted, first.singular_tol, first.residual_tol)
+        for i in range(1, self.designs):
+            robot, task, opts = self.robot(i), self.task(i), self.resolved(i)
+            if id(robot) not in robot_part:
+                robot_part[id(robot)] = _robot_part(robot)
+            if id(task) not in task_part:
+                task_part[id(task)] = _task_part(task)
+            if (robot_part[id(robot)], task_part[id(task)]) != want or \
+                    (opts.counted, opts.singular_tol, opts.residual_tol) != tolerances:
+                _refuse(i, structure, structure_of(robot, task, redundancy), task, task0, opts, first)
+
+    def stack(self, model: Model, fn: CompiledTrajectory) -> tuple[dict[str, np.ndarray], np.ndarray, list]:
+        """The compiled call's inputs, one row per design (`CompiledTrajectory.evaluate_stacked`), the (D, m) grid
+        times and per design its motor vectors; the errors of `evaluate` (a bad task, a singular or unreachable
+        start) naming the design. Each input is built for all designs at once from the arguments, with the same
+        arithmetic as `trajectory_inputs` on one design (so the same bits)."""
+        d, robots, tasks = self.designs, self.robots, self.tasks
+        arrays: dict[int, RobotArrays] = {}
+        for robot in robots:
+            if id(robot) not in arrays:
+                arrays[id(robot)] = robot_arrays(robot)
+        checked: set[int] = set()
+        starts: dict[tuple, StartPose] = {}
+        q0 = np.empty((d, model.nq))
+        resolved = [self.resolved(i) for i in range(d)]
+        for i in range(d):
+            robot, task, opts = self.robot(i), self.task(i), resolved[i]
+            try:
+                if id(task) not in checked:
+                    check_task(model, task)
+                    checked.add(id(task))
+                key = (id(robot), task.waypoints[0], task.heading0, task.elbow, task.q0, task.correction,
+                       task.coefficients if task.correction is not None and task.correction.free_start else None)
+                start = starts.get(key)
+                if start is None:
+                    start = starts[key] = start_pose(model, arrays[id(robot)][0], task)
+                if not start.det_ratio >= opts.singular_tol:
+                    raise TaskError(singular_start(start.det_ratio, opts.singular_tol))
+            except DlccError as exc:
+                raise type(exc)(f"design {i + 1}: {exc}") from None
+            q0[i] = start.q0
+        per_robot = [arrays[id(r)] for r in robots]
+        stacked = {"q0": q0, "trial_load": _rows([[o.trial_load] for o in resolved], d)}
+        for j, name in enumerate(("p", "stall", "no_load", "support")):
+            if name in fn.name_in():
+                stacked[name] = _rows([a[j] for a in per_robot], d)
+        stacked.update(_task_inputs(tasks, d))
+        motors = [(a[1], a[2]) for a in per_robot]
+        return stacked, stacked["t"], motors if len(motors) > 1 else motors * d
+
+
+def _rows(values: list, designs: int) -> np.ndarray:
+    """A (designs, size) C-contiguous float64 array: one row per value, or one value repeated on every row."""
+    a = np.array(values, dtype=float).reshape(len(values), -1)
+    return a if len(values) == designs else np.ascontiguousarray(np.broadcast_to(a, (designs, a.shape[1])))
+
+
+def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
+    """The task inputs (t, waypoints, durations, coefficients) of every design, as `trajectory_inputs` makes them
+    for one (the waypoint and coefficient matrices in column-major order), computed for all designs at once."""
+    first = tasks[0]
+    totals = np.array([t.duration for t in tasks])
+    m = first.grid
+    if first.include_end:  # np.linspace per row: the same steps as `Task.times` on each
+        times = np.linspace(np.zeros_like(totals), totals, m, axis=1)
+    else:
+        times = np.arange(m)[None, :] * (totals / m)[:, None]
+    out = {"t": times,
+           # (nx, segments+1) in column-major order: the waypoints one after the other
+           "waypoints": np.array([t.waypoints for t in tasks], dtype=float).reshape(len(tasks), -1),
+           "durations": np.array([t.durations for t in tasks], dtype=float)}
+    if first.correction is not None:  # (r, K) in column-major order
+        out["coefficients"] = np.array([t.coefficients for t in tasks], dtype=float).transpose(0, 2, 1).reshape(
+            len(tasks), -1)
+    return {k: np.ascontiguousarray(v) if len(tasks) == designs else
+            np.ascontiguousarray(np.broadcast_to(v, (designs, v.shape[1]))) for k, v in out.items()}
+
+
+def _robot_part(robot: Robot) -> tuple:
+    """The robot's share of its `Structure` (`structure_of`)."""
+    return (robot.n, None if robot.support is None else robot.support.layout(), robot.arm_kind, robot.motor_model)
+
+
+def _task_part(task: Task) -> tuple:
+    """The task's share of its `Structure` and of the compiled call (the grid size)."""
+    return (task.segments, task.time_law, task.correction, task.grid)
+
+
+def _refuse(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,
+            opts0: Options) -> None:
+    """The ParameterError saying why design i (0-based) cannot share design 1's compiled call."""
+    why = ""
+    if other != structure:
+        fields = [f.name for f in dataclasses.fields(Structure) if getattr(other, f.name) != getattr(structure, f.name)]
+        why = f"its model structure differs ({', '.join(fields)})"
+    elif task.grid != task0.grid:
+        why = f"its grid has {task.grid} points, design 1's {task0.grid}"
+    else:
+        for key in ("counted", "singular_tol", "residual_tol"):
+            if getattr(opts, key) != getattr(opts0, key):
+                why = f"its options.{key} is {getattr(opts, key)!r}, design 1's {getattr(opts0, key)!r}"
+                break
+    raise ParameterError(f"evaluate_many: design {i + 1} cannot be evaluated with design 1: {why or 'internal'}; "
+                         "evaluate designs of different structure in separate calls")
