@@ -2,9 +2,8 @@
 
 A design is the config's parsed TOML with some keys replaced (`keys.replace`), checked and evaluated as `dlcc run`
 would (`config.from_dict`, `config.run`). Designs travel to the workers in batches (`run_batch`), so the per-task
-cost of a pool or a cluster (pickling, scheduling) is paid once per batch. A batch is a loop of single
-evaluations; the compiled batch API (`evaluate.evaluate_many`) can replace that loop inside `run_batch` without
-changing anything above it (`run_batch` says why it does not yet).
+cost of a pool or a cluster (pickling, scheduling) is paid once per batch. Inside a batch, the checked designs of
+one model structure, grid and options are evaluated by `batch.evaluate_many` in one compiled call (`run_batch`).
 
 Rows are appended to ``results.csv`` as batches finish; ``study.json`` holds the sweep definition. Running the same
 sweep into the same directory again skips the designs already in the CSV (identified by their varied values) and
@@ -554,8 +553,8 @@ def make_study(path: Path, vary: list[str], *, samples: int | None = None, seed:
                  config_hash(path))
 
 
-BATCH_NOTE = ("designs are evaluated in batches per worker task; a batch is a loop of single evaluations "
-              "(config.from_dict + config.run) until a compiled evaluate_many replaces it")
+BATCH_NOTE = ("designs are evaluated in batches per worker task; each design is checked as dlcc run checks it "
+              "(config.from_dict), then the designs of one structure, grid and options in one evaluate_many call")
 
 
 def summary(study: Study, outcome: Outcome) -> dict[str, Any]:
