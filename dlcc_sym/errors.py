@@ -23,3 +23,7 @@ class StudyError(DlccError, ValueError):
 
 class CodegenError(DlccError):
     """Generating, compiling or loading the C library failed."""
+
+
+class PlotError(DlccError):
+    """Drawing the figures failed outside the figure code: a worker process died or hung."""

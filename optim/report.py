@@ -285,15 +285,6 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     return fig
 
 
-def _compare_figure(s: CaseStudy, path: Path) -> None:
-    import matplotlib
-
-    from dlcc_sym.plots.figures import STYLE, _save
-
-    with matplotlib.rc_context(STYLE):
-        _save(compare_figure(s), path)
-
-
 def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bool = True,
           source: str = "the paper preset", stability: list[StabilityRow] | None = None,
           stability_k: int = 0) -> list[Path]:
@@ -327,15 +318,15 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
                             for r in stability]
     (folder / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     written = [folder / "results.json"]
-    if plots:
-        from dlcc_sym.plots.figures import case_figures
+    if plots:  # every case's figures at once, in worker processes where there are cores
+        from dlcc_sym.plots.figures import FigureJob, case_jobs, draw
 
+        jobs = []
         for s in studies:
             res = s.best.optimised  # the table's "optimised": the best family member, not the free-base bound
             res = dataclasses.replace(res, name=f"{s.case.name}_optimised")
-            written += case_figures(res, folder)
-            _compare_figure(s, folder / f"{s.case.name}_compare.png")
-            written.append(folder / f"{s.case.name}_compare.png")
+            jobs += [*case_jobs(res, folder), FigureJob(compare_figure, (s,), folder / f"{s.case.name}_compare.png")]
+        written += draw(jobs)
     md = out / "optim.md"
     text = markdown(studies, base, source)
     if stability:

@@ -31,13 +31,15 @@ def case_figures_or_none() -> Any:
 
 def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[str, Any] | None = None,
                   paper: dict[str, float] | None = None) -> list[Path]:
-    """Print the table; write out/results.json and, if `plots`, each case's figures into out. Returns the files."""
+    """Print the table; write out/results.json and, if `plots`, each case's figures into out (all cases' at once,
+    in worker processes where there are cores). Returns the files."""
     print(table(results, paper))
     write_json(out / "results.json", results, extra)
     written = [out / "results.json"]
-    figures = case_figures_or_none() if plots else None
-    for r in results if figures else []:
-        written += figures(r, out)
+    if plots and case_figures_or_none() is not None:
+        from ..plots.figures import case_jobs, draw
+
+        written += draw([job for r in results for job in case_jobs(r, out)])
     return written
 
 

@@ -7,6 +7,9 @@
 - ``{name}_joints.png``: base heading and arm joint angles and rates, and the mount point F (Figs 5/8);
 - ``{name}_torques.png``: each joint's torque at capacity, tau_nl + m_load·tau_l, inside its motor band.
 
+`draw(jobs)` writes many figures (several cases', a report's) at once, in worker processes where there are cores
+to spare (`DLCC_FIGURE_WORKERS`, docs/design.md "Figures").
+
 matplotlib is imported inside the functions (importing dlcc_sym stays fast) and used through its object-oriented
 API with the Agg canvas, so no global backend is switched and no pyplot state is touched.
 """
@@ -14,11 +17,16 @@ API with the Agg canvas, so no global backend is switched and no pyplot state is
 from __future__ import annotations
 
 import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import ParameterError, PlotError
 from ..pipeline.capacity import NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, REASONS
 from ..pipeline.evaluate import Positions, Result
 
@@ -27,10 +35,16 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 DPI = 120
+PNG_COMPRESSION = 1
+"""zlib level of the PNGs: level 1 writes them in a third of the time of PIL's default 6, files ~8 % larger."""
 ALLOWABLE_CLIP = 5.0
 """The allowable-load plot's y-axis ends at this multiple of m_load (the load is unbounded where tau_l ≈ 0)."""
 SNAPSHOTS = 7
 """Robot snapshots drawn in the motion figure (plus the limiting configuration)."""
+WORKERS_ENV = "DLCC_FIGURE_WORKERS"
+"""Worker processes drawing figures: unset = one per core (at most one per figure), 0 or 1 = in this process."""
+STALL_SECONDS = 300.0
+"""A worker pool in which no figure has finished for this long is taken as hung: stopped, and reported."""
 
 STYLE = {
     "font.size": 10,
@@ -57,25 +71,131 @@ WIDE_PALETTE = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a"
 """matplotlib's tab20 without its two reds: the joint colours of robots with more motors than PALETTE has."""
 
 
-# ---------------------------------------------------------------------------------------------------- public API
-def case_figures(result: Result, outdir: Path) -> list[Path]:
-    """Write the figures of `result` into `outdir` (created if missing) and return their paths: motion (the top
-    view), allowable load, joints, torques; a URDF arm's side view too."""
-    import matplotlib
+@dataclass(frozen=True)
+class FigureJob:
+    """One PNG: `make(*args)` builds the figure (a module-level function, so that a worker process can run it),
+    written to `path`."""
 
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    make: Callable[..., Figure]
+    args: tuple[Any, ...]
+    path: Path
+
+
+# ---------------------------------------------------------------------------------------------------- public API
+def case_jobs(result: Result, outdir: Path) -> list[FigureJob]:
+    """The figures of `result` in `outdir`: motion (the top view), a URDF arm's side view, allowable load, joints,
+    torques."""
     makers = (("motion", motion_figure), ("allowable_load", allowable_load_figure), ("joints", joints_figure),
               ("torques", torques_figure))
     if result.robot.urdf is not None:  # a spatial arm: the top view above, and the side view
         makers = (*makers[:1], ("side", side_figure), *makers[1:])
-    paths = []
+    return [FigureJob(make, (result,), Path(outdir) / f"{result.name}_{suffix}.png") for suffix, make in makers]
+
+
+def case_figures(result: Result, outdir: Path) -> list[Path]:
+    """Write the figures of `result` into `outdir` (created if missing) and return their paths: motion (the top
+    view), allowable load, joints, torques; a URDF arm's side view too."""
+    return draw(case_jobs(result, outdir))
+
+
+def draw(jobs: Sequence[FigureJob], workers: int | None = None) -> list[Path]:
+    """Draw and write every job's PNG (folders created if missing); return the paths in the jobs' order.
+
+    `workers` (default: `figure_workers(len(jobs))`) > 1 draws them in that many worker processes. An exception in
+    a worker is raised here, with a note naming the figure; a worker that dies or hangs raises PlotError.
+    """
+    jobs = list(jobs)
+    for folder in dict.fromkeys(job.path.parent for job in jobs):
+        folder.mkdir(parents=True, exist_ok=True)
+    count = figure_workers(len(jobs)) if workers is None else min(workers, len(jobs))
+    if count <= 1:
+        for job in jobs:
+            _draw_job(job)
+    else:
+        _draw_in_workers(jobs, count)
+    return [job.path for job in jobs]
+
+
+def figure_workers(jobs: int) -> int:
+    """Worker processes for `jobs` figures: $DLCC_FIGURE_WORKERS if set, else one per core where processes can be
+    forked (Linux), at most one per figure; 1 means in this process."""
+    text = os.environ.get(WORKERS_ENV, "").strip()
+    if text:
+        try:
+            wanted = int(text)
+        except ValueError:
+            wanted = -1
+        if wanted < 0:
+            raise ParameterError(f"{WORKERS_ENV}={text!r}: not a whole number >= 0 (0 or 1 draws the figures in "
+                                 "this process, N in N worker processes)")
+    elif sys.platform.startswith("linux"):
+        wanted = len(os.sched_getaffinity(0))
+    else:  # spawned workers would each import matplotlib again: not worth it for a few figures
+        wanted = 1
+    return max(1, min(wanted, jobs))
+
+
+# ---------------------------------------------------------------------------------------------------- workers
+_WORKER_JOBS: list[FigureJob] = []
+"""The jobs of the pool this worker process belongs to (set by _init_worker; inherited, not pickled, when forked)."""
+
+
+def _init_worker(jobs: list[FigureJob]) -> None:
+    global _WORKER_JOBS
+    _WORKER_JOBS = jobs
+
+
+def _draw_indexed(i: int) -> None:
+    _draw_job(_WORKER_JOBS[i])
+
+
+def _draw_job(job: FigureJob) -> None:
+    import matplotlib
+
     with matplotlib.rc_context(STYLE):
-        for suffix, make in makers:
-            path = outdir / f"{result.name}_{suffix}.png"
-            _save(make(result), path)
-            paths.append(path)
-    return paths
+        _save(job.make(*job.args), job.path)
+
+
+def _draw_in_workers(jobs: list[FigureJob], count: int) -> None:
+    """Draw `jobs` in `count` processes (forked on Linux: the jobs and the imported modules are inherited)."""
+    import multiprocessing
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    import matplotlib.figure  # noqa: F401 (imported once here, inherited by the forked workers)
+
+    context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
+    pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker, initargs=(jobs,))
+    futures = [pool.submit(_draw_indexed, i) for i in range(len(jobs))]
+    try:
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=STALL_SECONDS, return_when=FIRST_EXCEPTION)
+            if not done:
+                _stop(pool)
+                raise PlotError(f"drawing the figures: none finished in {STALL_SECONDS:g} s in {count} worker "
+                                f"processes (hung?); {WORKERS_ENV}=1 draws them in this process")
+            if any(f.exception() is not None for f in done):
+                break
+        pool.shutdown(wait=True, cancel_futures=True)
+        for job, future in zip(jobs, futures, strict=True):
+            exc = None if future.cancelled() else future.exception()
+            if isinstance(exc, BrokenProcessPool):
+                raise PlotError(f"drawing {job.path.name}: the worker process died ({exc}); {WORKERS_ENV}=1 draws "
+                                "the figures in this process") from None
+            if exc is not None:
+                exc.add_note(f"(while drawing {job.path} in a worker process; {WORKERS_ENV}=1 draws the figures "
+                             "in this process)")
+                raise exc
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _stop(pool: Any) -> None:
+    """Terminate a hung pool's processes (ProcessPoolExecutor has no public way to)."""
+    for process in list(getattr(pool, "_processes", {}).values()):
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 # ---------------------------------------------------------------------------------------------------- helpers
@@ -89,7 +209,14 @@ def _figure(width: float, height: float) -> Figure:
 
 
 def _save(fig: Figure, path: Path) -> None:
-    fig.savefig(path, dpi=DPI)
+    """Write `fig` as a PNG, drawn once: the layout done first, then one draw (savefig draws the whole figure twice,
+    the first time only to run the layout); the pixels are savefig's."""
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine("none")
+    fig.patch.set_facecolor(STYLE["savefig.facecolor"])
+    fig.canvas.print_png(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
 
 
 def _fmt_kg(x: float) -> str:

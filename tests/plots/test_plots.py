@@ -1,9 +1,11 @@
 """The figures: four non-empty PNGs per case, written with the Agg canvas; their artists (legend texts, colours,
-axis limits, titles) checked against the data they show."""
+axis limits, titles) checked against the data they show; figures drawn in worker processes come back in order, and a
+worker's failure is reported."""
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import subprocess
 import sys
@@ -15,8 +17,9 @@ import pytest
 matplotlib.use("Agg")
 
 from dlcc_sym import BasePosition, Options, Redundancy, Support, Task, evaluate  # noqa: E402
+from dlcc_sym.errors import ParameterError, PlotError  # noqa: E402
 from dlcc_sym.io.presets import paper_cases  # noqa: E402
-from dlcc_sym.plots.figures import case_figures  # noqa: E402
+from dlcc_sym.plots.figures import WORKERS_ENV, FigureJob, case_figures, draw, figure_workers  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -166,3 +169,53 @@ def test_figures_show_the_support_the_zmp_and_each_limit(cases):
     tip = lines["tip-over (min over the support edges)"]
     np.testing.assert_allclose(tip.get_ydata(), res.capacity.allowable_of("tipover"))
     assert "traction (min over the drive wheels) (not counted)" in lines
+
+
+# ---------------------------------------------------------------------------------------------------- workers
+def _dot(color: str):  # noqa: ANN202 (a small figure, drawn in a worker process)
+    from dlcc_sym.plots.figures import _figure
+
+    fig = _figure(1.0, 1.0)
+    fig.add_subplot().plot([0, 1], [0, 1], color=color)
+    return fig
+
+
+def _broken():  # noqa: ANN202
+    raise ValueError("no data to draw")
+
+
+def _dies():  # noqa: ANN202
+    os._exit(3)
+
+
+def test_workers_draw_in_order_and_report_a_failing_figure(tmp_path):
+    """Each worker's PNG is the one its job asked for, the paths come back in the jobs' order; an exception in a worker
+    reaches the caller as itself, with a note naming the figure, and the pool does not hang."""
+    from PIL import Image
+
+    colours = ("#ff0000", "#00aa00", "#0000ff")
+    jobs = [FigureJob(_dot, (c,), tmp_path / f"dot{i}.png") for i, c in enumerate(colours)]
+    assert draw(jobs, workers=2) == [job.path for job in jobs]
+    for job, colour in zip(jobs, colours, strict=True):
+        pixels = np.asarray(Image.open(job.path).convert("RGB")).reshape(-1, 3)
+        assert (pixels == [int(colour[k:k + 2], 16) for k in (1, 3, 5)]).all(axis=1).any(), job.path.name
+    with pytest.raises(ValueError, match="no data to draw") as info:
+        draw([jobs[0], FigureJob(_broken, (), tmp_path / "broken.png")], workers=2)
+    assert any("broken.png" in note and WORKERS_ENV in note for note in info.value.__notes__)
+
+
+def test_a_worker_that_dies_is_one_clear_error(tmp_path):
+    jobs = [FigureJob(_dies, (), tmp_path / "dies.png"), FigureJob(_dot, ("k",), tmp_path / "dot.png")]
+    with pytest.raises(PlotError, match=f"drawing dies.png: the worker process died.*{WORKERS_ENV}=1"):
+        draw(jobs, workers=2)
+
+
+def test_worker_count_from_the_environment(monkeypatch):
+    monkeypatch.setenv(WORKERS_ENV, "3")
+    assert figure_workers(5) == 3 and figure_workers(2) == 2  # never more workers than figures
+    monkeypatch.setenv(WORKERS_ENV, "0")
+    assert figure_workers(5) == 1  # in this process
+    for bad in ("two", "-1"):
+        monkeypatch.setenv(WORKERS_ENV, bad)
+        with pytest.raises(ParameterError, match=WORKERS_ENV):
+            figure_workers(5)
