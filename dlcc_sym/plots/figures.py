@@ -140,9 +140,35 @@ _WORKER_JOBS: list[FigureJob] = []
 """The jobs of the pool this worker process belongs to (set by _init_worker; inherited, not pickled, when forked)."""
 
 
-def _init_worker(jobs: list[FigureJob]) -> None:
+def _init_worker(jobs: list[FigureJob], parent: int) -> None:
     global _WORKER_JOBS
     _WORKER_JOBS = jobs
+    _exit_with(parent)
+
+
+def _exit_with(parent: int) -> None:
+    """End this worker when process `parent` ends: a worker whose parent is killed would otherwise wait for work
+    forever (it holds the work queue's pipe open itself)."""
+    import signal
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+        from contextlib import suppress
+
+        with suppress(OSError, AttributeError):  # the kernel sends SIGTERM when the parent ends
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # it ended before that
+            os._exit(1)
+        return
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="dlcc-parent-watch", daemon=True).start()
 
 
 def _draw_indexed(i: int) -> None:
@@ -165,7 +191,7 @@ def _draw_in_workers(jobs: list[FigureJob], count: int) -> None:
     import matplotlib.figure  # noqa: F401 (imported once here, inherited by the forked workers)
 
     context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
-    pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker, initargs=(jobs,))
+    pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker, initargs=(jobs, os.getpid()))
     futures = [pool.submit(_draw_indexed, i) for i in range(len(jobs))]
     try:
         pending = set(futures)

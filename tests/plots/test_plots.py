@@ -9,6 +9,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import matplotlib
 import numpy as np
@@ -219,3 +220,49 @@ def test_worker_count_from_the_environment(monkeypatch):
         monkeypatch.setenv(WORKERS_ENV, bad)
         with pytest.raises(ParameterError, match=WORKERS_ENV):
             figure_workers(5)
+
+
+KILLED_PARENT = """
+import os, sys, time
+from pathlib import Path
+from dlcc_sym.plots.figures import FigureJob, draw
+
+def slow(folder):
+    (folder / f"{os.getpid()}.pid").write_text("")
+    time.sleep(60)
+
+folder = Path(sys.argv[1])
+draw([FigureJob(slow, (folder,), folder / "a.png"), FigureJob(slow, (folder,), folder / "b.png")], workers=2)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_end_when_their_parent_is_killed(tmp_path):
+    """`kill` of a dlcc drawing figures used to leave its worker processes asleep forever."""
+    import signal
+    import time
+
+    parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT, str(tmp_path)])
+    try:
+        deadline = time.monotonic() + 30
+        while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline and parent.poll() is None:
+            time.sleep(0.05)
+        workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
+        assert len(workers) == 2
+    finally:
+        parent.send_signal(signal.SIGTERM)
+        parent.wait(10)
+    deadline = time.monotonic() + 10
+
+    def alive(pid: int) -> bool:  # a zombie (ended, not yet reaped by init) counts as ended
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    while any(alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    left = [pid for pid in workers if alive(pid)]
+    for pid in left:  # do not leave them behind when the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert not left
