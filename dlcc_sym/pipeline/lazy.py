@@ -48,7 +48,7 @@ _checked: set[tuple] = set()
 
 def build(cls: type[T], ready: dict[str, Any], later: dict[str, Callable[[], Any]]) -> T:
     """An instance of the (frozen) dataclass `cls` with the fields `ready` set and the fields `later` computed when
-    first read; every field must be in one of them."""
+    first read; every field must be in one of them. `later` becomes the instance's own (give a fresh dict)."""
     key = (cls, tuple(ready), tuple(later))
     if key not in _checked:  # the same call site gives the same keys: check each combination once
         names = _field_names(cls)
@@ -57,7 +57,7 @@ def build(cls: type[T], ready: dict[str, Any], later: dict[str, Callable[[], Any
         if len(_checked) < 4096:
             _checked.add(key)
     obj = object.__new__(cls)
-    for k, v in ready.items():
-        object.__setattr__(obj, k, v)
-    object.__setattr__(obj, "_later", dict(later))
+    fields = object.__getattribute__(obj, "__dict__")  # what object.__setattr__ would set, field by field
+    fields.update(ready)
+    fields["_later"] = later
     return obj
