@@ -1,10 +1,10 @@
 """The outer NLP: maximise the load over the coefficients of a path correction (epigraph form).
 
-Decision variables: the correction coefficients c (r x K), the load m (kg), and the joint states at the grid points
-(multiple shooting: each grid interval is integrated by RK4 and must meet the next state). Constraints at every grid
-point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg) and the same with no load
-(so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin. IPOPT through
-`nlpsol`, exact derivatives by CasADi, warm-started from the straight-line resolution (c = 0).
+Decision variables: the correction coefficients c (r x K), the load m (kg), and the joint states and rates at the
+grid points (multiple shooting: each grid interval is integrated by RK4 and must meet the next state). Constraints at
+every grid point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg) and the same
+with no load (so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin.
+IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the straight-line resolution (c = 0).
 """
 
 from __future__ import annotations
@@ -26,6 +26,10 @@ from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, str
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
 from optim.nlp_build import PARAM_ORDER, NlpStructure, coefficient_windows, nlp_functions, point_instants
+
+SHOOTING_ITERATIONS = 80
+"""IPOPT iterations the shooting NLP gets before `LoadNLP.solve_with_fallback` hands over to the lifted one (the
+paper cases converge in 10-45)."""
 
 
 class OptimError(DlccError):
@@ -154,20 +158,24 @@ def optimiser_task(task: Task, settings: OptimSettings) -> Task:
 
 
 class LoadNLP:
-    """The NLP for one robot, task, family and settings, in lifted form.
+    """The NLP for one robot, task, family and settings: multiple shooting, lifted at the constraint points only.
 
-    Solving J_a qdot = rhs symbolically inside the RK4 stages makes second derivatives expensive (a 5x5 symbolic
-    QR differentiated twice). Instead every RK4 stage derivative, and qdot, qddot at every constraint point, is a
-    decision variable tied by the linear-in-the-unknown residuals J_a(q) k − [Xdot; 0] = 0 and
-    J_a qddot + Jdot_a qdot − [Xddot; 0] = 0: the same discretisation as `Model.step`, with cheap Hessians.
+    q, qdot and qddot at every constraint point are decision variables tied by J_a(q) qdot − [Xdot; 0] = 0 and
+    J_a qddot + Jdot_a qdot − [Xddot; 0] = 0; each interval is `substeps` RK4 steps from (q_i, qdot_i) whose stage
+    derivatives are solved inside the block (`nlp_build.small_solve`: block triangular form and adjugates, cheap
+    to differentiate twice, where a symbolic QR was not), and must meet q_{i+1}: the discretisation of
+    `Model.step`. (Every stage derivative a variable too, as before, made a KKT system 3x as costly per IPOPT
+    iteration; docs/design.md.)
 
     The NLP's functions depend on the structure only (`nlp_build.NlpStructure`); this object holds the numbers:
     the parameter vector `p` (robot, motors, support, waypoints, durations, grid times, start pose, B-spline
     values) and the bounds (boxes, margins).
     """
 
-    def __init__(self, robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings):
+    def __init__(self, robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
+                 *, stages: bool = False):
         self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
+        self.given_task, self._lifted = task, None
         self.task = optimiser_task(task, settings)
         self.model = model = get_model(structure_of(robot, self.task, redundancy))
         self.r, self.k = model.nr, self.task.correction.count
@@ -182,7 +190,7 @@ class LoadNLP:
             raise ParameterError(f"vary: {unknown} are not redundancy variables of this family ({labels})")
         counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))
         windows, width = coefficient_windows(self.task.correction, len(times))
-        self.structure = NlpStructure(model.structure, len(times), settings.substeps, counted, windows, width)
+        self.structure = NlpStructure(model.structure, len(times), settings.substeps, counted, windows, width, stages)
         self.functions = fns = nlp_functions(model, self.structure)
         lay = fns.layout
         limits = [*robot.motor_vectors(), *([] if model.support is None else [robot.support_vector()])]
@@ -204,6 +212,19 @@ class LoadNLP:
         """IPOPT on this NLP with the settings' iteration and time limits (its `p` is `self.p`)."""
         s = self.settings
         return self.functions.solver(s.max_iter, s.max_seconds, s.verbose)
+
+    def solve_with_fallback(self, c0: np.ndarray, load0: float) -> Solve:
+        """`solve` with at most `SHOOTING_ITERATIONS` iterations, then, if that did not converge, the lifted NLP
+        (every stage derivative a variable: its iterates may leave the dynamics, which moves them off a singular
+        straight line the shooting intervals cannot cross, e.g. Case 1 on a 6-point grid) from the same start."""
+        run = self.solve(c0, load0, min(self.settings.max_iter, SHOOTING_ITERATIONS))
+        if run.converged or self.structure.stages:
+            return run
+        if self._lifted is None:
+            self._lifted = LoadNLP(self.robot, self.given_task, self.redundancy, self.options, self.settings,
+                                   stages=True)
+        lifted = self._lifted.solve(c0, load0)
+        return lifted._replace(seconds=run.seconds + lifted.seconds, iterations=run.iterations + lifted.iterations)
 
     def _parameters(self, limits: list[np.ndarray]) -> np.ndarray:
         """The NLP's parameter vector (`nlp_build.PARAM_ORDER`); the B-spline values at the instants the NLP
@@ -250,9 +271,10 @@ class LoadNLP:
         rest = np.asarray(self.functions.guess(c0, self.start_pose(c0), self.p)).ravel()
         return np.concatenate([c0.ravel(order="F"), [load0], rest])
 
-    def solve(self, c0: np.ndarray, load0: float) -> Solve:
+    def solve(self, c0: np.ndarray, load0: float, max_iter: int | None = None) -> Solve:
         x0 = self.initial_guess(c0, load0)
-        solver = self.solver
+        s = self.settings
+        solver = self.functions.solver(s.max_iter if max_iter is None else max_iter, s.max_seconds, s.verbose)
         start = time.perf_counter()
         sol = solver(x0=x0, p=self.p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         seconds = time.perf_counter() - start
@@ -337,7 +359,12 @@ def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Op
         else:
             c0 = rng.uniform(-0.3, 0.3, zero.shape) * settings.bound * nlp.varied[:, None]
         load0 = fixed.m_load if i == 0 and np.isfinite(fixed.m_load) else 0.0
-        run = nlp.solve(c0, load0)
+        if i == 0 and warm is not None:
+            # the warm start's own load on this grid: IPOPT's first iterate then meets the load rows (from the
+            # straight line's, a refinement took 71 iterations instead of 21, Case 2 K = 8 between = 3)
+            own = evaluate_with(robot, grid_task, redundancy, options, c0, name="warm").m_load
+            load0 = own if 0 < own < np.inf else load0
+        run = nlp.solve_with_fallback(c0, load0)
         seconds.append(run.seconds)
         statuses.append(run.status)
         iters.append(run.iterations)

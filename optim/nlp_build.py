@@ -1,7 +1,8 @@
 """The load NLP's functions for one structure, every number an input (issue 12); built once, compiled, cached.
 
 The NLP of `optim.nlp.LoadNLP` has one constraint block per grid point (the velocity and acceleration residuals,
-the limits' rows, the det ratio) and one per grid interval (the RK4 stage residuals and the continuity). Each kind
+the limits' rows, the det ratio) and one per grid interval (RK4 with its stage derivatives solved inside, and the
+continuity). Each kind
 is one small SX Function of its own variables, mapped over the points or intervals; its Jacobian and the Hessian
 of its multiplier-weighted outputs are SX Functions of the block too, and the NLP's sparse Jacobian and Hessian
 are assembled from the mapped blocks' nonzeros by constant index maps. The path correction's B-spline values are
@@ -67,6 +68,8 @@ class NlpStructure:
     counted: tuple[bool, ...]
     windows: tuple[int, ...]
     width: int
+    stages: bool = False
+    """Every RK4 stage derivative a variable (the lifted fallback, `optim.nlp.optimize`); else solved inside."""
 
     @property
     def correction(self) -> PathCorrection:
@@ -78,7 +81,7 @@ class NlpStructure:
         return {"n": s.n, "redundancy": s.redundancy.name, "segments": s.segments, "time_law": s.time_law,
                 "correction": repr(s.correction), "support": repr(s.support), "points": self.points,
                 "substeps": self.substeps, "counted": list(self.counted), "windows": list(self.windows),
-                "width": self.width, "version": NLP_VERSION}
+                "width": self.width, "stages": self.stages, "version": NLP_VERSION}
 
 
 def coefficient_windows(corr: PathCorrection, points: int) -> tuple[tuple[int, ...], int]:
@@ -124,15 +127,17 @@ class Layout:
     load_ub: list[float]
     param_sizes: dict[str, int]
     n_inst: int = 0
+    stages: bool = False
 
     @property
     def n_stage(self) -> int:
-        return self.nq * (4 * self.substeps - 1)
+        """Stage derivative variables per interval (lifted: all but the first, the point's own qdot)."""
+        return self.nq * (4 * self.substeps - 1) if self.stages else 0
 
     @property
     def n_int(self) -> int:
-        """Outputs of one interval block: the RK4 stage residuals and the continuity."""
-        return self.nq * 4 * self.substeps
+        """Outputs of one interval block: (lifted) the RK4 stage residuals, and the continuity."""
+        return self.nq * 4 * self.substeps if self.stages else self.nq
 
     @property
     def n_pt(self) -> int:
@@ -227,6 +232,44 @@ def point_instants(times: np.ndarray, substeps: int) -> tuple[np.ndarray, np.nda
 
 
 # ---------------------------------------------------------------------------------------------- the blocks
+def small_solve(a: ca.SX, b: ca.SX) -> ca.SX:
+    """x with a·x = b for a small J_a, cheap to differentiate twice: forward substitution over the block triangular
+    form of a's sparsity (`compiled.kernels.block_solve`), each irreducible diagonal block up to 4x4 by its adjugate
+    (Cramer's rule: polynomials and one division, where a symbolic QR's square roots and divisions make the NLP's
+    Hessian blocks ~10x larger), larger ones by `ca.solve`. Singular exactly when a diagonal block is."""
+    nb, rowperm, colperm, rowblock, colblock, _, _ = a.sparsity().btf()
+    ap, bp = a[rowperm, colperm], b[rowperm, :]
+    parts: list[ca.SX] = []
+    for k in range(nb):
+        r0, r1, c0, c1 = rowblock[k], rowblock[k + 1], colblock[k], colblock[k + 1]
+        rhs = bp[r0:r1, :]
+        if c0 > 0:  # casadi's BTF is block lower triangular: subtract the known columns
+            rhs = rhs - ca.mtimes(ap[r0:r1, 0:c0], ca.vertcat(*parts))
+        blk = ap[r0:r1, c0:c1]
+        if blk.shape[0] == 1:
+            parts.append(rhs / blk)
+        elif blk.shape[0] <= 4:
+            parts.append(ca.mtimes(_adjugate(blk), rhs) / ca.det(blk))
+        else:
+            parts.append(ca.solve(blk, rhs))
+    xp = ca.vertcat(*parts)
+    x = ca.SX(xp.shape[0], xp.shape[1])
+    x[colperm, :] = xp
+    return x
+
+
+def _adjugate(a: ca.SX) -> ca.SX:
+    """The adjugate of a small square matrix: cofactors by `ca.det` of the minors (Laplace expansion)."""
+    n = a.shape[0]
+    adj = ca.SX(n, n)
+    for i in range(n):
+        for j in range(n):
+            rows = [r for r in range(n) if r != j]
+            cols = [c for c in range(n) if c != i]
+            adj[i, j] = (-1) ** (i + j) * ca.det(a[rows, cols])
+    return adj
+
+
 class _Blocks:
     """The SX blocks of one structure (point, interval, free start) and their derivative blocks."""
 
@@ -267,9 +310,9 @@ class _Blocks:
         y = ca.vertcat(vel, acc, *rows.load, *rows.gate, model.det_ratio)
         self.point = (u, ca.vertcat(t, ca.vec(tab)), y)
 
-        # --- an interval: q_i, v_i, the stage derivatives, q_{i+1}, the window; data: t_i, t_{i+1}, s1 at stages
+        # --- an interval: q_i, v_i, q_{i+1}, the window; data: t_i, t_{i+1}, s1 at the stages; the stage
+        # derivatives solved inside (J_a(z) k = [Xdot; 0]), as in `Model.step`
         qi, qn = ca.SX.sym("qi", nq), ca.SX.sym("qn", nq)
-        stages = ca.SX.sym("k", nq, 4 * sub - 1)
         t1, t2 = ca.SX.sym("t1"), ca.SX.sym("t2")
         tab_i = ca.SX.sym("tab", width, 3 * sub - 1)
         cwi = ca.SX.sym("cw", r, width)
@@ -281,21 +324,30 @@ class _Blocks:
 
         h = (t2 - t1) / sub
         vi = ca.SX.sym("vi", nq)
-        z, eq = qi, []
-        ks = [vi] + [stages[:, j] for j in range(4 * sub - 1)]
+
+        stage_vars = ca.SX.sym("k", nq, 4 * sub - 1)
+        lifted = iter([stage_vars[:, j] for j in range(4 * sub - 1)])
+        eq = []
+
+        def stage(zk: ca.SX, rhs: ca.SX) -> ca.SX:
+            """The stage derivative at zk: solved, or (lifted) the next variable with its residual."""
+            if not st.stages:
+                return small_solve(ja(zk, p), rhs)
+            k = next(lifted)
+            eq.append(ca.mtimes(ja(zk, p), k) - rhs)
+            return k
+
+        z = qi
         for j in range(sub):
             t0 = t1 + j * h
-            k1, k2, k3, k4 = ks[4 * j: 4 * j + 4]
-            if j > 0:
-                eq.append(ca.mtimes(ja(z, p), k1) - rate(t0))
+            k1 = vi if j == 0 else stage(z, rate(t0))  # the point's own qdot is a variable
             r_half = rate(t0 + h / 2)
-            eq.append(ca.mtimes(ja(z + h / 2 * k1, p), k2) - r_half)
-            eq.append(ca.mtimes(ja(z + h / 2 * k2, p), k3) - r_half)
-            eq.append(ca.mtimes(ja(z + h * k3, p), k4) - rate(t0 + h))
+            k2 = stage(z + h / 2 * k1, r_half)
+            k3 = stage(z + h / 2 * k2, r_half)
+            k4 = stage(z + h * k3, rate(t0 + h))
             z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        eq.append(z - qn)
-        u_i = ca.vertcat(qi, vi, ca.vec(stages), qn, ca.vec(cwi))
-        self.interval = (u_i, ca.vertcat(t1, t2, ca.vec(tab_i)), ca.vertcat(*eq))
+        u_i = ca.vertcat(qi, vi, *([ca.vec(stage_vars)] if st.stages else []), qn, ca.vec(cwi))
+        self.interval = (u_i, ca.vertcat(t1, t2, ca.vec(tab_i)), ca.vertcat(*eq, z - qn))
 
         # --- a free start: h(q0) meets the shifted start task vector, the heading is the task's
         self.start = None
@@ -349,7 +401,7 @@ def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], 
              "waypoints": model.nx * (st.model.segments + 1), "durations": st.model.segments, "times": n,
              "q0": nq, "basis_point": 3 * width * n, "basis_interval": (3 * sub - 1) * width * (n - 1)}
     lay = Layout(nq, model.nx, b.r, corr.count, n, sub, width, corr.free_start, b.n_load, b.n_gate, b.load_ub,
-                 sizes, n + (n - 1) * (3 * sub - 1))
+                 sizes, n + (n - 1) * (3 * sub - 1), st.stages)
     x, par = ca.MX.sym("x", lay.nvar), ca.MX.sym("p", lay.nparam)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", lay.ncon)
     parts = dict(zip(PARAM_ORDER, ca.vertsplit(par, np.cumsum([0, *[sizes[k] for k in PARAM_ORDER]]).tolist()),
@@ -464,7 +516,8 @@ def _guess_function(model: Model, st: NlpStructure, lay: Layout) -> ca.Function:
             break
         q, ks = step(q, times[i], times[i + 1], p, w, d, c)
         qs.append(q)
-        stages.append(ks[:, 1:])  # the first stage is the point's own qdot, a variable already
+        if lay.stages:
+            stages.append(ks[:, 1:])  # the first stage is the point's own qdot, a variable already
     return ca.Function("guess", [c, q0, par], [ca.vertcat(*qs, *vs, *accs, *[ca.vec(s_) for s_ in stages])])
 
 

@@ -62,8 +62,8 @@ def test_one_nlp_serves_every_robot_and_task_of_a_structure(cases, fresh_memo):
 def test_compiled_nlp_equals_uncompiled_and_is_found_in_the_cache(cases, fresh_memo, monkeypatch, tmp_path):
     """The compiled library computes the same constraints, Jacobian and Hessian as the uncompiled functions, and a
     fresh process (memo cleared) loads it from the disk cache without building a graph or compiling. (Slow: one
-    compile of the NLP's C, ~5 s of CPU.)"""
-    c = cases["case2"]
+    compile of the NLP's C, ~15 s: Case 1's, whose J_a blocks are at most 2x2, compiles in half Case 2's time.)"""
+    c = cases["case1"]
     task = dataclasses.replace(c.task, grid=4)
     settings = OptimSettings(coefficients=1, between=0)
     monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path))
@@ -108,3 +108,55 @@ def test_a_failing_compiler_falls_back_to_the_uncompiled_nlp(cases, fresh_memo, 
     assert [r.getMessage() for r in caplog.records if "uncompiled" in r.getMessage()][0].startswith(
         "compiling the optimiser's NLP failed")
     assert nlp.solve(np.zeros((nlp.r, nlp.k)), 1.0).converged
+
+
+def test_small_solve_equals_a_dense_solve_on_both_jacobian_patterns(cases):
+    """The NLP's stage solve (block triangular form, blocks up to 4x4 by the adjugate) gives J_a⁻¹ b as numpy's
+    LU does, on Case 1's J_a (blocks 1+1+1+2) and Case 2's (1+4), at random poses."""
+    import casadi as ca
+
+    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+
+    rng = np.random.default_rng(5)
+    for name in ("case1", "case2"):
+        c = cases[name]
+        model = get_model(structure_of(c.robot, c.task, c.redundancy))
+        b = ca.SX.sym("b", model.nq, 2)
+        solve = ca.Function("s", [model.q, model.params.p, b], [nb.small_solve(model.ja, b)])
+        ja = ca.Function("ja", [model.q, model.params.p], [model.ja])
+        p = c.robot.parameter_vector()
+        for _ in range(3):
+            q, rhs = rng.uniform(-1.5, 1.5, model.nq), rng.standard_normal((model.nq, 2))
+            want = np.linalg.solve(np.asarray(ja(q, p)), rhs)
+            np.testing.assert_allclose(np.asarray(solve(q, p, rhs)), want, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("free_start", [False, True])
+def test_jacobian_and_hessian_equal_finite_differences(cases, fresh_memo, free_start):
+    """The NLP's constraint Jacobian and Lagrangian Hessian (blocks differentiated by CasADi through the stage
+    solves, assembled by index maps) equal central differences of its constraints and of Jᵀλ at a random point."""
+    c = cases["case2"]
+    nlp = LoadNLP(c.robot, dataclasses.replace(c.task, grid=3), c.redundancy, WHEELS,
+                  OptimSettings(coefficients=2, between=0, free_start=free_start))
+    s = nlp.solver
+    g, jac, hess = (s.get_function(n) for n in ("nlp_g", "nlp_jac_g", "nlp_hess_l"))
+    rng = np.random.default_rng(7)
+    x = nlp.initial_guess(0.1 * rng.standard_normal((nlp.r, nlp.k)), 3.0) + 1e-3 * rng.standard_normal(nlp.lbx.size)
+    lam = rng.standard_normal(nlp.lbg.size)
+    j = np.asarray(ca_dense(jac(x, nlp.p)[1]))
+    h = np.asarray(ca_dense(hess(x, nlp.p, 1.0, lam)))
+    h = np.triu(h) + np.triu(h, 1).T
+    eps = 1e-6
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = eps
+        dg = (np.asarray(g(x + e, nlp.p)).ravel() - np.asarray(g(x - e, nlp.p)).ravel()) / (2 * eps)
+        np.testing.assert_allclose(j[:, i], dg, rtol=1e-5, atol=1e-6)
+        dj = (np.asarray(ca_dense(jac(x + e, nlp.p)[1])) - np.asarray(ca_dense(jac(x - e, nlp.p)[1]))) / (2 * eps)
+        np.testing.assert_allclose(h[:, i], dj.T @ lam, rtol=1e-5, atol=1e-5)
+
+
+def ca_dense(m):
+    import casadi as ca
+
+    return ca.densify(ca.DM(m)).full()
