@@ -164,8 +164,8 @@ class LoadNLP:
     J_a qddot + Jdot_a qdot − [Xddot; 0] = 0; each interval is `substeps` RK4 steps from (q_i, qdot_i) whose stage
     derivatives are solved inside the block (`nlp_build.small_solve`: block triangular form and adjugates, cheap
     to differentiate twice, where a symbolic QR was not), and must meet q_{i+1}: the discretisation of
-    `Model.step`. (Every stage derivative a variable too, as before, made a KKT system 3x as costly per IPOPT
-    iteration; docs/design.md.)
+    `Model.step`. With `stages`, every stage derivative is a variable too (the lifted NLP: a KKT system ~3x as
+    costly per IPOPT iteration, but iterates that may leave the dynamics: `solve_with_fallback`; docs/design.md).
 
     The NLP's functions depend on the structure only (`nlp_build.NlpStructure`); this object holds the numbers:
     the parameter vector `p` (robot, motors, support, waypoints, durations, grid times, start pose, B-spline
