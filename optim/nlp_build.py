@@ -47,9 +47,14 @@ within IPOPT's tolerance and the NLP's own discretisation, ~1e-9 — was rejecte
 examples/three_link.toml (-K 6 --fixed-end) fell back to the straight line that way. The rows with the load need no
 margin: there a violation only lowers m_load."""
 
-CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
-"""-O1, not the evaluator's -O3: the NLP's source is ~1 MB (Hessian blocks), -O3 takes twice as long to compile and
-the function evaluations are a few per cent of IPOPT's time."""
+CFLAGS = ("-O1", "-fira-region=one", "-fira-algorithm=priority", "-fPIC", "-shared", "-fno-math-errno")
+"""-O1, not the evaluator's -O3: the NLP's source is 2–6 MB (Hessian blocks), -O3 takes twice as long to compile and
+the function evaluations are a few per cent of IPOPT's time. Register allocation is most of -O1's time on these
+long straight-line functions: one region and the priority colouring compile paper Case 1's K = 4 NLP (2.4 MB) in
+10.7 s instead of 14.1 s with IPOPT's time per run unchanged (0.39–0.49 s against 0.40–0.41 s, measured
+alternating); -O0 compiles in 4 s but makes a run 50 % slower."""
+OPTIONAL_CFLAGS = ("-fira-region=one", "-fira-algorithm=priority")
+"""Flags a compiler may not know (GCC's): compiled again without them if the first build fails."""
 COMPILE_ENV = "DLCC_NLP_COMPILE"
 """Set to 0 to run the NLP uncompiled (CasADi's virtual machine) and leave the cache alone (the tests do)."""
 LIBRARY = "libdlcc_nlp.so"
@@ -669,7 +674,11 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
             fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
             os.close(fd)
             try:
-                _run_compiler(cc, [*CFLAGS, str(folder / SOURCE), "-o", tmp, "-lm"])
+                try:
+                    _run_compiler(cc, [*CFLAGS, str(folder / SOURCE), "-o", tmp, "-lm"])
+                except CodegenError:  # e.g. clang, which has no -fira-*: the plain -O1 build
+                    _run_compiler(cc, [*[f for f in CFLAGS if f not in OPTIONAL_CFLAGS], str(folder / SOURCE),
+                                       "-o", tmp, "-lm"])
                 os.replace(tmp, lib)
             finally:
                 if os.path.exists(tmp):

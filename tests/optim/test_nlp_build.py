@@ -71,8 +71,21 @@ def test_compiled_nlp_equals_uncompiled_and_is_found_in_the_cache(cases, fresh_m
     assert not plain.functions.build.compiled
     nb.clear_memo()
     monkeypatch.setenv(nb.COMPILE_ENV, "1")
+    from dlcc_sym.compiled import build
+    from dlcc_sym.errors import CodegenError
+
+    calls, real = [], build._run_compiler
+
+    def without_ira(cc, args):  # a compiler without GCC's -fira-* (clang): the plain -O1 build instead
+        calls.append(args)
+        if any(f.startswith("-fira") for f in args):
+            raise CodegenError("cc: error: unknown argument: '-fira-region=one'")
+        real(cc, args)
+
+    monkeypatch.setattr(build, "_run_compiler", without_ira)
     built = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
     assert built.functions.build.compiled and not built.functions.build.cached
+    assert len(calls) == 2 and "-O1" in calls[1] and not any(f.startswith("-fira") for f in calls[1])
     rng = np.random.default_rng(3)
     x = built.initial_guess(0.1 * rng.standard_normal((built.r, built.k)), 2.0)
     lam = rng.standard_normal(built.lbg.size)
