@@ -86,6 +86,14 @@ def loop(robot: Robot, models: tuple[Any, Any], q: np.ndarray, qdot: np.ndarray,
     """m_load (kg) from the Pinocchio torques: per motor and point the load interval inside the motor band
     ±T_s − (T_s/w_nl)·speed, the smallest upper end over the counted motors and the points."""
     tau_nl, tau_l = joint_torques(robot, models, q, qdot, qddot)
+    return motor_capacity(robot, tau_nl, tau_l, speeds, counted, trial_load)
+
+
+def motor_capacity(robot: Robot, tau_nl: np.ndarray, tau_l: np.ndarray, speeds: np.ndarray, counted: np.ndarray,
+                   trial_load: float) -> float:
+    """m_load (kg) from joint torques without load and per trial load (one row per point), computed here by hand
+    (not by the pipeline): per motor and point the load interval inside the motor band ±T_s − (T_s/w_nl)·speed, the
+    smallest upper end over the counted motors and the points."""
     ts, wnl = robot.motor_vectors()
     upper, lower = ts - ts / wnl * speeds, -ts - ts / wnl * speeds
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..model.robot import Robot
 from ..spatial.urdf import inertia_matrix
+from .pinocchio_ref import motor_capacity
 
 
 def reduced_model(pin: Any, path: Any, arm: Any, folded: dict[str, float], root: Any = None) -> Any:
@@ -121,8 +122,4 @@ def loop(robot: Robot, models: tuple[Any, Any], q: np.ndarray, qdot: np.ndarray,
     """m_load (kg) from the Pinocchio torques: per motor and point the load interval inside the motor band
     ±T_s − (T_s/w_nl)·speed, the smallest upper end over the counted motors and the points (motors only)."""
     tau_nl, tau_l = joint_torques(robot, models, q, qdot, qddot)
-    ts, wnl = robot.motor_vectors()
-    upper, lower = ts - ts / wnl * speeds, -ts - ts / wnl * speeds
-    with np.errstate(divide="ignore", invalid="ignore"):
-        hi = np.where(tau_l > 0, (upper - tau_nl) / tau_l, np.where(tau_l < 0, (lower - tau_nl) / tau_l, np.inf))
-    return float(np.min(hi[:, counted[: robot.n + 2]]) * trial_load)
+    return motor_capacity(robot, tau_nl, tau_l, speeds, counted, trial_load)
