@@ -26,9 +26,14 @@ def cross2(a: ca.SX, b: ca.SX) -> ca.SX:
     return a[0] * b[1] - a[1] * b[0]
 
 
+BASE_FIELDS = 6
+"""p's first entries, every arm kind's: l0, m_base, i_base, wheel_radius, half_track, m_ee."""
+
+
 @dataclass(frozen=True)
-class ParamSymbols:
-    """The symbolic parameter vector p; its order is `Robot.parameter_vector()`."""
+class BaseParams:
+    """The symbolic parameter vector p and the base's entries at its front (`Robot.parameter_vector()`), shared by
+    every arm kind's parameters (`ParamSymbols`, `spatial.kind.SpatialParams`)."""
 
     p: ca.SX
     l0: ca.SX
@@ -37,6 +42,17 @@ class ParamSymbols:
     wheel_radius: ca.SX
     half_track: ca.SX
     m_ee: ca.SX
+
+    @staticmethod
+    def fields(p: ca.SX) -> dict[str, ca.SX]:
+        """The base fields of p, by name (p[0 .. BASE_FIELDS − 1])."""
+        return dict(p=p, l0=p[0], m_base=p[1], i_base=p[2], wheel_radius=p[3], half_track=p[4], m_ee=p[5])
+
+
+@dataclass(frozen=True)
+class ParamSymbols(BaseParams):
+    """The symbolic parameter vector p of the planar arm; its order is `Robot.parameter_vector()`."""
+
     length: tuple[ca.SX, ...]
     mass: tuple[ca.SX, ...]
     com: tuple[ca.SX, ...]
@@ -44,16 +60,10 @@ class ParamSymbols:
 
     @classmethod
     def create(cls, n: int) -> ParamSymbols:
-        p = ca.SX.sym("p", 6 + 4 * n)
-        link = [p[6 + 4 * i : 6 + 4 * i + 4] for i in range(n)]
+        p = ca.SX.sym("p", BASE_FIELDS + 4 * n)
+        link = [p[BASE_FIELDS + 4 * i : BASE_FIELDS + 4 * i + 4] for i in range(n)]
         return cls(
-            p=p,
-            l0=p[0],
-            m_base=p[1],
-            i_base=p[2],
-            wheel_radius=p[3],
-            half_track=p[4],
-            m_ee=p[5],
+            **BaseParams.fields(p),
             length=tuple(v[0] for v in link),
             mass=tuple(v[1] for v in link),
             com=tuple(v[2] for v in link),

@@ -22,27 +22,20 @@ import numpy as np
 from ..errors import ParameterError
 from ..model.arm import Balance, base_frame
 from ..model.dynamics import BaseForces
-from ..model.kinematics import normal, unit
+from ..model.kinematics import BASE_FIELDS, BaseParams, normal, unit
 from ..model.support import SupportSymbols
 from .rnea import RootMotion, body_inertial, forward, rnea
 from .urdf import Chain, inertia_matrix
 
 IDENTITY = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i in range(4))
-BASE_PARAMS = 7
-"""p's entries before the bodies: l0, m_base, i_base, wheel_radius, half_track, m_ee, g."""
+BASE_PARAMS = BASE_FIELDS + 1
+"""p's entries before the bodies: the base's (`BaseParams`), then g."""
 
 
 @dataclass(frozen=True)
-class SpatialParams:
+class SpatialParams(BaseParams):
     """The symbolic p of a spatial arm (layout: the module docstring)."""
 
-    p: ca.SX
-    l0: ca.SX
-    m_base: ca.SX
-    i_base: ca.SX
-    wheel_radius: ca.SX
-    half_track: ca.SX
-    m_ee: ca.SX
     gravity: ca.SX
     fixed: ca.SX
     inertia: ca.SX
@@ -50,8 +43,8 @@ class SpatialParams:
     @classmethod
     def create(cls, n: int) -> SpatialParams:
         p = ca.SX.sym("p", BASE_PARAMS + 10 + 10 * n)
-        return cls(p, p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[BASE_PARAMS:BASE_PARAMS + 10],
-                   p[BASE_PARAMS + 10:])
+        return cls(**BaseParams.fields(p), gravity=p[BASE_FIELDS], fixed=p[BASE_PARAMS:BASE_PARAMS + 10],
+                   inertia=p[BASE_PARAMS + 10:])
 
 
 def _rz(angle: ca.SX) -> ca.SX:
