@@ -227,19 +227,6 @@ class CompiledTrajectory:
                                      residual_tol)
         return OutputViews(block, 0, lay), caps[0], block[lay.motion:].view(np.int64)
 
-    def evaluate_many_views(self, inputs: list[dict[str, np.ndarray]], counted: np.ndarray, singular_tol: float,
-                            residual_tol: float) -> tuple[list[OutputViews], list[CapacityStruct], np.ndarray]:
-        """`evaluate_packed` for D designs in one C call (`dlcc_many`), one dict of inputs per design (by name, as
-        `Model.trajectory`'s): per design its outputs as (m, rows) views by name and its capacity, and the (D, m)
-        motion codes."""
-        if len(inputs) < 1:
-            raise ParameterError("evaluate_many: give at least one design and one grid point")
-        stacked = {k: np.stack([_flat(x[k]) for x in inputs]) for k in self._inputs}
-        block, lay, caps = self.evaluate_stacked(stacked, counted, singular_tol, residual_tol)
-        designs = len(inputs)
-        return [OutputViews(block, d * lay.per_design, lay) for d in range(designs)], list(caps), \
-            block[lay.motion:].view(np.int64).reshape(designs, -1)
-
     def evaluate_stacked(self, stacked: dict[str, np.ndarray], counted: np.ndarray, singular_tol: float,
                          residual_tol: float) -> tuple[np.ndarray, _Layout, ctypes.Array]:
         """`dlcc_many` on D designs' inputs stacked by name, each a C-contiguous (D, size) float64 array (one row
@@ -315,13 +302,6 @@ def _counted_vector(counted: np.ndarray, nc: int) -> np.ndarray:
     if len(_counted_vectors) < 1024:
         _counted_vectors[key] = c
     return c
-
-
-def _flat(value: object) -> np.ndarray:
-    """An input's values in the C order of its matrix (column-major), one row of a stacked input."""
-    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
-        return value
-    return np.asarray(value, dtype=float).reshape(-1, order="F")
 
 
 _counted_addresses: dict[bytes, tuple[np.ndarray, int]] = {}

@@ -31,8 +31,10 @@ from .evaluate import (
     evaluate,
     get_model,
     robot_arrays,
+    robot_structure,
     singular_start,
     structure_of,
+    task_structure,
 )
 from .start_pose import StartPose, start_pose
 
@@ -203,16 +205,16 @@ class _Designs:
     def check_structure(self, structure: Structure, redundancy: Redundancy) -> None:
         """A ParameterError naming the first design that cannot share design 1's compiled call."""
         robot0, task0, first = self.robots[0], self.tasks[0], self.resolved(0)
-        robot_part = {id(robot0): _robot_part(robot0)}
-        task_part = {id(task0): _task_part(task0)}
+        robot_part = {id(robot0): robot_structure(robot0)}
+        task_part = {id(task0): (*task_structure(task0), task0.grid)}
         want = (robot_part[id(robot0)], task_part[id(task0)])
         tolerances = (first.counted, first.singular_tol, first.residual_tol)
         for i in range(1, self.designs):
             robot, task, opts = self.robot(i), self.task(i), self.resolved(i)
             if id(robot) not in robot_part:
-                robot_part[id(robot)] = _robot_part(robot)
-            if id(task) not in task_part:
-                task_part[id(task)] = _task_part(task)
+                robot_part[id(robot)] = robot_structure(robot)
+            if id(task) not in task_part:  # with the grid size, which the compiled call shares too
+                task_part[id(task)] = (*task_structure(task), task.grid)
             if (robot_part[id(robot)], task_part[id(task)]) != want or \
                     (opts.counted, opts.singular_tol, opts.residual_tol) != tolerances:
                 _refuse(i, structure, structure_of(robot, task, redundancy), task, task0, opts, first)
@@ -282,16 +284,6 @@ def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
             len(tasks), -1)
     return {k: np.ascontiguousarray(v) if len(tasks) == designs else
             np.ascontiguousarray(np.broadcast_to(v, (designs, v.shape[1]))) for k, v in out.items()}
-
-
-def _robot_part(robot: Robot) -> tuple:
-    """The robot's share of its `Structure` (`structure_of`)."""
-    return (robot.n, None if robot.support is None else robot.support.layout(), robot.arm_kind, robot.motor_model)
-
-
-def _task_part(task: Task) -> tuple:
-    """The task's share of its `Structure` and of the compiled call (the grid size)."""
-    return (task.segments, task.time_law, task.correction, task.grid)
 
 
 def _refuse(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,

@@ -275,10 +275,22 @@ def get_model(structure: Structure) -> Model:
     return Model(structure)
 
 
+def robot_structure(robot: Robot) -> tuple:
+    """The robot's share of its model `Structure`: (n, support layout, arm kind, motor model)."""
+    return (robot.n, None if robot.support is None else robot.support.layout(), robot.arm_kind, robot.motor_model)
+
+
+def task_structure(task: Task) -> tuple:
+    """The task's share of its model `Structure`: (segments, time law, correction)."""
+    return (task.segments, task.time_law, task.correction)
+
+
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
-    support = None if robot.support is None else robot.support.layout()
-    return Structure(robot.n, redundancy, task.segments, task.time_law, task.correction, support, robot.arm_kind,
-                     robot.motor_model)
+    """The model structure of a robot, task and redundancy: `robot_structure` and `task_structure` (a batch compares
+    those parts per distinct robot and task) with the redundancy."""
+    n, support, arm_kind, motor_model = robot_structure(robot)
+    segments, time_law, correction = task_structure(task)
+    return Structure(n, redundancy, segments, time_law, correction, support, arm_kind, motor_model)
 
 
 def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
@@ -423,7 +435,8 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
             packed = prep.packed[fn] = fn.pack(prep.inputs)
         a, summary, motion_code = fn.evaluate_packed(packed, prep.counted, prep.options.singular_tol,
                                                      prep.options.residual_tol)
-        return _assemble_reduced(name, robot, task, redundancy, prep, a, summary, motion_code)
+        return assemble_reduced(name, robot, task, redundancy, prep.options, prep.model, prep.t, prep.motors,
+                                prep.counted, a, summary, motion_code)
     out = fn(**prep.inputs)
     a = {k: np.asarray(v, dtype=float).T for k, v in out.items()}  # one row per grid point
     return assemble(name, robot, task, redundancy, prep.options, a, prep.model)
@@ -435,12 +448,6 @@ def counted_columns(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndar
     mask = options.counted_mask(n, kinds)
     mask.setflags(write=False)
     return mask
-
-
-def _assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, prep: Prepared,
-                      a: dict[str, np.ndarray], summary: object, motion_code: np.ndarray) -> Result:
-    return assemble_reduced(name, robot, task, redundancy, prep.options, prep.model, prep.t, prep.motors,
-                            prep.counted, a, summary, motion_code)
 
 
 def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy, options: Options, model: Model,
