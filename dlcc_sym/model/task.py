@@ -104,10 +104,8 @@ class Task:
         return len(self.durations)
 
     def times(self) -> np.ndarray:
-        m, total = self.grid, self.duration
-        if self.include_end:
-            return np.linspace(0.0, total, m)
-        return np.arange(m) * (total / m)
+        """The grid instants t_k (`grid_times` of this task alone)."""
+        return grid_times(np.array([self.duration]), self.grid, np.array([self.include_end]))[0]
 
     def waypoint_matrix(self) -> np.ndarray:
         """(nx, segments+1), one column per waypoint: the model's `waypoints` input."""
@@ -121,6 +119,18 @@ class Task:
             x0 = x0.copy()
             x0[self.tool_coordinates:] += self.correction.start_value(np.asarray(self.coefficients))
         return x0
+
+
+def grid_times(totals: np.ndarray, m: int, include_end: np.ndarray) -> np.ndarray:
+    """(len(totals), m) s: per path duration T one row of grid instants, t = 0 .. T inclusive where `include_end`,
+    else t_k = (k−1)·T/m (the paper's grid). One task's `Task.times` and a batch of tasks' (`evaluate_many`) are
+    this one computation, so their instants agree to the bit."""
+    totals = np.asarray(totals, dtype=float)
+    rows = np.arange(m)[None, :] * (totals / m)[:, None]
+    ends = np.asarray(include_end, dtype=bool)
+    if ends.any():
+        rows[ends] = np.linspace(np.zeros(int(ends.sum())), totals[ends], m, axis=1)
+    return rows
 
 
 def path_duration(durations: Sequence[float]) -> float:

@@ -20,7 +20,7 @@ from ..compiled.runtime import CompiledTrajectory, OutputViews
 from ..errors import DlccError, ParameterError, TaskError
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
-from ..model.task import Task
+from ..model.task import Task, grid_times
 from .evaluate import (
     Options,
     Result,
@@ -269,12 +269,7 @@ def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
     """The task inputs (t, waypoints, durations, coefficients) of every design, as `trajectory_inputs` makes them
     for one (the waypoint and coefficient matrices in column-major order), computed for all designs at once."""
     first = tasks[0]
-    totals = np.array([t.duration for t in tasks])
-    m = first.grid
-    if first.include_end:  # np.linspace per row: the same steps as `Task.times` on each
-        times = np.linspace(np.zeros_like(totals), totals, m, axis=1)
-    else:
-        times = np.arange(m)[None, :] * (totals / m)[:, None]
+    times = grid_times(np.array([t.duration for t in tasks]), first.grid, np.array([t.include_end for t in tasks]))
     out = {"t": times,
            # (nx, segments+1) in column-major order: the waypoints one after the other
            "waypoints": np.array([t.waypoints for t in tasks], dtype=float).reshape(len(tasks), -1),

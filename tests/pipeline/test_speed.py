@@ -317,8 +317,8 @@ def test_evaluate_many_equals_the_loop_of_single_evaluations(cases, which):
     c = _footprint() if which == "footprint" else cases["case2" if which in ("correction", "include_end") else which]
     rng = np.random.default_rng(len(which))
     robots, tasks, options = _varied(c, rng, 5, correction=PathCorrection(3) if which == "correction" else None)
-    if which == "include_end":  # the grid through t = T (np.linspace on every row at once)
-        tasks = [dataclasses.replace(t, include_end=True, grid=57) for t in tasks]
+    if which == "include_end":  # grids through t = T and the paper's grid, mixed in one batch
+        tasks = [dataclasses.replace(t, include_end=i % 2 == 0, grid=57) for i, t in enumerate(tasks)]
     many = evaluate_many(robots, tasks, c.redundancy, options, names=[f"d{i}" for i in range(5)])
     assert many.names == tuple(f"d{i}" for i in range(5))
     loads = set()
