@@ -210,8 +210,12 @@ class LoadNLP:
     @property
     def solver(self) -> ca.Function:
         """IPOPT on this NLP with the settings' iteration and time limits (its `p` is `self.p`)."""
+        return self.solver_for()
+
+    def solver_for(self, max_iter: int | None = None) -> ca.Function:
+        """`solver` with another iteration limit (None: the settings')."""
         s = self.settings
-        return self.functions.solver(s.max_iter, s.max_seconds, s.verbose)
+        return self.functions.solver(s.max_iter if max_iter is None else max_iter, s.max_seconds, s.verbose)
 
     def solve_with_fallback(self, c0: np.ndarray, load0: float) -> Solve:
         """`solve` with at most `SHOOTING_ITERATIONS` iterations, then, if that did not converge, the lifted NLP
@@ -273,8 +277,7 @@ class LoadNLP:
 
     def solve(self, c0: np.ndarray, load0: float, max_iter: int | None = None) -> Solve:
         x0 = self.initial_guess(c0, load0)
-        s = self.settings
-        solver = self.functions.solver(s.max_iter if max_iter is None else max_iter, s.max_seconds, s.verbose)
+        solver = self.solver_for(max_iter)
         start = time.perf_counter()
         sol = solver(x0=x0, p=self.p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         seconds = time.perf_counter() - start
