@@ -7,9 +7,10 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from optim.nlp import OptimResult, OptimSettings, fine_task, optimize
 from optim.search import SearchResult, random_search
 from optim.stability import StabilityRow
 from optim.stability import markdown as stability_markdown
+
+if TYPE_CHECKING:
+    from dlcc_sym.plots.figures import Drawing, FigureJob
 
 
 @dataclass
@@ -43,9 +47,11 @@ class CaseStudy:
 
 
 def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, bound: bool = True,
-          search_evaluations: int = 0, progress=None) -> CaseStudy:
+          search_evaluations: int = 0, progress=None,
+          optimised: Callable[[CaseStudy], object] | None = None) -> CaseStudy:
     """The fixed resolution, the optimised family members (one per K) and, with `bound`, the free-base bound and
-    the start bound."""
+    the start bound. `optimised(study)` is called once the family members are in (`CaseStudy.best` known), before
+    the bounds: `dlcc optimize` starts drawing the best member's figures there."""
     start = time.perf_counter()
     fixed = evaluate(case.robot, case.task, case.redundancy, options, name=f"{case.name}_fixed")
     s = CaseStudy(case, options, fixed)
@@ -58,6 +64,8 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
         if progress:
             progress(f"{case.name}: {case.redundancy.name}, K = {k}")
         s.families.append(optimize(case.robot, case.task, case.redundancy, options, settings, progress=progress))
+    if optimised is not None:
+        optimised(s)
     if bound:
         if progress:
             progress(f"{case.name}: free-base bound (K = {case.task.grid - 1})")
@@ -285,9 +293,31 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     return fig
 
 
+def optimised_jobs(s: CaseStudy, out: Path) -> list[FigureJob]:
+    """The figures of a study's optimised resolution: the table's "optimised", the best family member (not the
+    free-base bound), in `out`/optim."""
+    from dlcc_sym.plots.figures import case_jobs
+
+    res = dataclasses.replace(s.best.optimised, name=f"{s.case.name}_optimised")
+    return case_jobs(res, out / "optim")
+
+
+def compare_job(s: CaseStudy, out: Path) -> FigureJob:
+    """The straight line against the optimised resolution and the bounds (needs the finished study)."""
+    from dlcc_sym.plots.figures import FigureJob
+
+    return FigureJob(compare_figure, (s,), out / "optim" / f"{s.case.name}_compare.png")
+
+
+def figure_jobs(s: CaseStudy, out: Path) -> list[FigureJob]:
+    return [*optimised_jobs(s, out), compare_job(s, out)]
+
+
 def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bool = True,
           source: str = "the paper preset", stability: list[StabilityRow] | None = None,
-          stability_k: int = 0) -> list[Path]:
+          stability_k: int = 0, drawings: Sequence[Drawing] | None = None) -> list[Path]:
+    """results.json, the figures and optim.md. `drawings`: the figures already being drawn (`figure_jobs` through
+    `figures.draw_later`), waited for here; otherwise, with `plots`, every study's figures are drawn here."""
     folder = out / "optim"
     folder.mkdir(parents=True, exist_ok=True)
     doc: dict[str, Any] = {"settings": asdict(base), "cases": []}
@@ -318,15 +348,13 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
                             for r in stability]
     (folder / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     written = [folder / "results.json"]
-    if plots:  # every case's figures at once, in worker processes where there are cores
-        from dlcc_sym.plots.figures import FigureJob, case_jobs, draw
+    if drawings is not None:  # started by the caller while it computed
+        for drawing in drawings:
+            written += drawing.wait()
+    elif plots:  # every case's figures at once, in worker processes where there are cores
+        from dlcc_sym.plots.figures import draw
 
-        jobs = []
-        for s in studies:
-            res = s.best.optimised  # the table's "optimised": the best family member, not the free-base bound
-            res = dataclasses.replace(res, name=f"{s.case.name}_optimised")
-            jobs += [*case_jobs(res, folder), FigureJob(compare_figure, (s,), folder / f"{s.case.name}_compare.png")]
-        written += draw(jobs)
+        written += draw([job for s in studies for job in figure_jobs(s, out)])
     md = out / "optim.md"
     text = markdown(studies, base, source)
     if stability:

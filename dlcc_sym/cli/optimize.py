@@ -14,7 +14,7 @@ from .options import add_no_plots, add_out, add_quiet, check_out_dir
 
 def _optimize(args: argparse.Namespace) -> int:
     from optim.nlp import OptimSettings
-    from optim.report import study, table, write
+    from optim.report import compare_job, optimised_jobs, study, table, write
 
     from ..io import config
     from ..io.presets import paper_cases
@@ -37,29 +37,43 @@ def _optimize(args: argparse.Namespace) -> int:
     studies = []
     if args.stability is not None and args.config:
         raise ParameterError("--stability: studies the paper's cases on the assumed footprint; drop the config")
-    for case in cases:
-        counted = args.counted or default_counted(case.robot)
-        if args.config and args.counted is None and case.options.resolved(case.robot).counted != counted \
-                and not args.quiet:
-            print(f"  note: optimising with {counted} counted (the config counts "
-                  f"{case.options.resolved(case.robot).counted});"
-                  " --counted chooses", file=sys.stderr)
-        options = Options(counted=counted, trial_load=case.options.trial_load,
-                          singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-        if args.grid is not None:
-            import dataclasses
+    drawings: list = []  # figures drawn in worker processes while the next study computes
+    try:
+        for case in cases:
+            counted = args.counted or default_counted(case.robot)
+            if args.config and args.counted is None and case.options.resolved(case.robot).counted != counted \
+                    and not args.quiet:
+                print(f"  note: optimising with {counted} counted (the config counts "
+                      f"{case.options.resolved(case.robot).counted});"
+                      " --counted chooses", file=sys.stderr)
+            options = Options(counted=counted, trial_load=case.options.trial_load,
+                              singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+            if args.grid is not None:
+                import dataclasses
 
-            case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
-        studies.append(study(case, options, args.coefficients, base, bound=not args.no_bound,
-                             search_evaluations=args.search, progress=progress))
-    stability = None
-    if args.stability is not None:
-        from optim.stability import stability_study
+                case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
+            start = None
+            if not args.no_plots:
+                from ..plots.figures import draw_later
 
-        stability = stability_study(cases, args.stability, base, progress)
-    print(table(studies))
-    written = write(studies, base, out, plots=not args.no_plots, source=source, stability=stability,
-                    stability_k=args.stability or 0)
+                def start(s: Any) -> None:
+                    drawings.append(draw_later(optimised_jobs(s, out), background=True))
+            s = study(case, options, args.coefficients, base, bound=not args.no_bound,
+                      search_evaluations=args.search, progress=progress, optimised=start)
+            studies.append(s)
+            if start is not None:
+                drawings.append(draw_later([compare_job(s, out)], background=True))
+        stability = None
+        if args.stability is not None:
+            from optim.stability import stability_study
+
+            stability = stability_study(cases, args.stability, base, progress)
+        print(table(studies))
+        written = write(studies, base, out, plots=not args.no_plots, source=source, stability=stability,
+                        stability_k=args.stability or 0, drawings=drawings)
+    finally:
+        for drawing in drawings:
+            drawing.close()
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
 

@@ -8,7 +8,8 @@
 - ``{name}_torques.png``: each joint's torque at capacity, tau_nl + m_load·tau_l, inside its motor band.
 
 `draw(jobs)` writes many figures (several cases', a report's) at once, in worker processes where there are cores
-to spare (`DLCC_FIGURE_WORKERS`, docs/design.md "Figures").
+to spare (`DLCC_FIGURE_WORKERS`, docs/design.md "Figures"); `draw_later(jobs)` starts them there and returns, so
+the caller computes on while they are drawn.
 
 matplotlib is imported inside the functions (importing dlcc_sym stays fast) and used through its object-oriented
 API with the Agg canvas, so no global backend is switched and no pyplot state is touched.
@@ -104,16 +105,50 @@ def draw(jobs: Sequence[FigureJob], workers: int | None = None) -> list[Path]:
     `workers` (default: `figure_workers(len(jobs))`) > 1 draws them in that many worker processes. An exception in
     a worker is raised here, with a note naming the figure; a worker that dies or hangs raises PlotError.
     """
+    return draw_later(jobs, workers).wait()
+
+
+def draw_later(jobs: Sequence[FigureJob], workers: int | None = None, *, background: bool = False) -> Drawing:
+    """Start drawing `jobs` and return at once where they go to worker processes (`workers` as in `draw`), so the
+    caller can compute the next figures' data meanwhile; with one worker they are drawn here, before returning.
+    `background`: a single job goes to a worker process too, where there is more than one core (the caller has
+    work of its own to do meanwhile). `Drawing.wait()` gives the paths, or raises what `draw` raises."""
     jobs = list(jobs)
     for folder in dict.fromkeys(job.path.parent for job in jobs):
         folder.mkdir(parents=True, exist_ok=True)
     count = figure_workers(len(jobs)) if workers is None else min(workers, len(jobs))
+    if background and jobs and workers is None and figure_workers(2) > 1:
+        count = max(count, 2)  # a pool of one process for one job: _Pool takes min(count, jobs)
     if count <= 1:
         for job in jobs:
             _draw_job(job)
-    else:
-        _draw_in_workers(jobs, count)
-    return [job.path for job in jobs]
+        return Drawing(jobs)
+    return Drawing(jobs, _Pool(jobs, count))
+
+
+class Drawing:
+    """Figures being drawn (`draw_later`). `wait()` returns their paths once all are written; `close()` stops the
+    workers of a drawing nobody will wait for (after an error elsewhere). A context manager that closes."""
+
+    def __init__(self, jobs: list[FigureJob], pool: _Pool | None = None) -> None:
+        self.jobs, self._pool = jobs, pool
+
+    def wait(self) -> list[Path]:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.finish()
+        return [job.path for job in self.jobs]
+
+    def close(self) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.stop()
+
+    def __enter__(self) -> Drawing:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def figure_workers(jobs: int) -> int:
@@ -182,39 +217,54 @@ def _draw_job(job: FigureJob) -> None:
         _save(job.make(*job.args), job.path)
 
 
-def _draw_in_workers(jobs: list[FigureJob], count: int) -> None:
-    """Draw `jobs` in `count` processes (forked on Linux: the jobs and the imported modules are inherited)."""
-    import multiprocessing
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
+class _Pool:
+    """`jobs` drawn in `count` processes (forked on Linux: the jobs and the imported modules are inherited, so the
+    jobs are taken as they are when the pool starts)."""
 
-    import matplotlib.figure  # noqa: F401 (imported once here, inherited by the forked workers)
+    def __init__(self, jobs: list[FigureJob], count: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-    context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
-    pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker, initargs=(jobs, os.getpid()))
-    futures = [pool.submit(_draw_indexed, i) for i in range(len(jobs))]
-    try:
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, timeout=STALL_SECONDS, return_when=FIRST_EXCEPTION)
-            if not done:
-                _stop(pool)
-                raise PlotError(f"drawing the figures: none finished in {STALL_SECONDS:g} s in {count} worker "
-                                f"processes (hung?); {WORKERS_ENV}=1 draws them in this process")
-            if any(f.exception() is not None for f in done):
-                break
-        pool.shutdown(wait=True, cancel_futures=True)
-        for job, future in zip(jobs, futures, strict=True):
-            exc = None if future.cancelled() else future.exception()
-            if isinstance(exc, BrokenProcessPool):
-                raise PlotError(f"drawing {job.path.name}: the worker process died ({exc}); {WORKERS_ENV}=1 draws "
-                                "the figures in this process") from None
-            if exc is not None:
-                exc.add_note(f"(while drawing {job.path} in a worker process; {WORKERS_ENV}=1 draws the figures "
-                             "in this process)")
-                raise exc
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+        import matplotlib.figure  # noqa: F401 (imported once here, inherited by the forked workers)
+
+        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
+        count = min(count, len(jobs))
+        self.jobs, self.count = jobs, count
+        self.pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
+                                        initargs=(jobs, os.getpid()))
+        self.futures = [self.pool.submit(_draw_indexed, i) for i in range(len(jobs))]
+
+    def finish(self) -> None:
+        """Wait for every figure; raise the first error (a worker's exception, a dead or hung worker)."""
+        from concurrent.futures import FIRST_EXCEPTION, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        pool, count = self.pool, self.count
+        try:
+            pending = set(self.futures)
+            while pending:
+                done, pending = wait(pending, timeout=STALL_SECONDS, return_when=FIRST_EXCEPTION)
+                if not done:
+                    _stop(pool)
+                    raise PlotError(f"drawing the figures: none finished in {STALL_SECONDS:g} s in {count} worker "
+                                    f"processes (hung?); {WORKERS_ENV}=1 draws them in this process")
+                if any(f.exception() is not None for f in done):
+                    break
+            pool.shutdown(wait=True, cancel_futures=True)
+            for job, future in zip(self.jobs, self.futures, strict=True):
+                exc = None if future.cancelled() else future.exception()
+                if isinstance(exc, BrokenProcessPool):
+                    raise PlotError(f"drawing {job.path.name}: the worker process died ({exc}); {WORKERS_ENV}=1 "
+                                    "draws the figures in this process") from None
+                if exc is not None:
+                    exc.add_note(f"(while drawing {job.path} in a worker process; {WORKERS_ENV}=1 draws the "
+                                 "figures in this process)")
+                    raise exc
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    def stop(self) -> None:
+        _stop(self.pool)
 
 
 def _stop(pool: Any) -> None:

@@ -144,14 +144,34 @@ def test_task_rejects_bad_coefficients(cases):
              coefficients=((0.0,), (0.0,)))
 
 
-def test_optimize_command_writes_its_report(tmp_path, capsys):
+def _tiny(label: str):  # noqa: ANN202 (a stand-in figure: the command's orchestration is tested, not the plots)
+    from dlcc_sym.plots.figures import _figure
+
+    fig = _figure(1.0, 1.0)
+    fig.add_subplot().set_title(label)
+    return fig
+
+
+def test_optimize_command_writes_its_report(tmp_path, capsys, monkeypatch):
+    """The report, and the figures started while the study goes on (`draw_later`) all written and listed."""
     import json
 
+    import dlcc_sym.plots.figures as figures
+    import optim.report
     from dlcc_sym.cli import main
 
-    rc = main(["optimize", "--case", "case2", "-K", "2", "--no-bound", "--no-plots", "--quiet", "--out", str(tmp_path)])
+    monkeypatch.setattr(figures, "case_jobs", lambda res, folder: [
+        figures.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
+    monkeypatch.setattr(optim.report, "compare_figure", lambda s: _tiny(s.case.name))
+    monkeypatch.setenv(figures.WORKERS_ENV, "2")
+    rc = main(["optimize", "--case", "case2", "-K", "2", "--no-bound", "--quiet", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 0 and "case2" in out
+    folder = tmp_path / "optim"
+    wrote = [folder / "results.json", folder / "case2_optimised_motion.png", folder / "case2_compare.png",
+             tmp_path / "optim.md"]
+    assert out.splitlines()[-1] == "wrote " + ", ".join(map(str, wrote))
+    assert all(p.stat().st_size > 0 for p in wrote)
     doc = json.loads((tmp_path / "optim" / "results.json").read_text())
     (case,) = doc["cases"]
     # --no-bound: neither bound is computed, and neither the table nor the JSON pretends otherwise

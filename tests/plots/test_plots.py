@@ -20,7 +20,14 @@ matplotlib.use("Agg")
 from dlcc_sym import BasePosition, Options, Redundancy, Support, Task, evaluate  # noqa: E402
 from dlcc_sym.errors import ParameterError, PlotError  # noqa: E402
 from dlcc_sym.io.presets import paper_cases  # noqa: E402
-from dlcc_sym.plots.figures import WORKERS_ENV, FigureJob, case_figures, draw, figure_workers  # noqa: E402
+from dlcc_sym.plots.figures import (  # noqa: E402
+    WORKERS_ENV,
+    FigureJob,
+    case_figures,
+    draw,
+    draw_later,
+    figure_workers,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -209,6 +216,61 @@ def test_a_worker_that_dies_is_one_clear_error(tmp_path):
     jobs = [FigureJob(_dies, (), tmp_path / "dies.png"), FigureJob(_dot, ("k",), tmp_path / "dot.png")]
     with pytest.raises(PlotError, match=f"drawing dies.png: the worker process died.*{WORKERS_ENV}=1"):
         draw(jobs, workers=2)
+
+
+def _after(go: Path, color: str):  # noqa: ANN202 (waits for the caller's go, then draws a dot)
+    import time
+
+    (go.parent / f"{go.name}.{os.getpid()}.pid").write_text("")
+    deadline = time.monotonic() + 30
+    while not go.exists():
+        if time.monotonic() > deadline:
+            raise TimeoutError("the caller never said go")
+        time.sleep(0.01)
+    return _dot(color)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
+def test_a_background_drawing_returns_before_its_figure_is_drawn(tmp_path, monkeypatch):
+    """`draw_later(background=True)` hands even a single figure to another process and returns at once (the figure
+    waits for a file the caller writes only afterwards: drawn here, it would time out); `wait()` gives the path once
+    written, and a worker's error is raised by `wait()`."""
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    go = tmp_path / "go"
+    drawing = draw_later([FigureJob(_after, (go, "#ff0000"), tmp_path / "late.png")], background=True)
+    assert not (tmp_path / "late.png").exists()
+    go.write_text("")
+    assert drawing.wait() == [tmp_path / "late.png"] and (tmp_path / "late.png").stat().st_size > 0
+    pids = {int(f.name.split(".")[1]) for f in tmp_path.glob("go.*.pid")}
+    assert pids and os.getpid() not in pids
+    with pytest.raises(ValueError, match="no data to draw"):
+        draw_later([FigureJob(_broken, (), tmp_path / "broken.png")], background=True).wait()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_closing_a_drawing_nobody_waits_for_stops_its_workers(tmp_path, monkeypatch):
+    """After an error elsewhere `dlcc optimize` closes the drawings it started: their workers must not linger."""
+    import time
+
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    go = tmp_path / "never"
+    with draw_later([FigureJob(_after, (go, "k"), tmp_path / "a.png")], background=True):
+        deadline = time.monotonic() + 30
+        while not list(tmp_path.glob("never.*.pid")) and time.monotonic() < deadline:
+            time.sleep(0.01)
+    pid = int(next(tmp_path.glob("never.*.pid")).name.split(".")[1])
+    deadline = time.monotonic() + 10
+    while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z" \
+            and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+
+
+def test_background_drawing_with_one_worker_draws_here(tmp_path, monkeypatch):
+    """DLCC_FIGURE_WORKERS=1 means in this process, background or not."""
+    monkeypatch.setenv(WORKERS_ENV, "1")
+    drawing = draw_later([FigureJob(_dot, ("k",), tmp_path / "here.png")], background=True)
+    assert (tmp_path / "here.png").exists() and drawing.wait() == [tmp_path / "here.png"]
 
 
 def test_worker_count_from_the_environment(monkeypatch):
