@@ -17,15 +17,20 @@ from dlcc_sym.pipeline.evaluate import Options
 from optim.nlp import OptimResult, OptimSettings, optimize
 
 
+def bound_settings(task: Task, base: OptimSettings, family_k: int = 1, *, between: int = 3) -> OptimSettings:
+    """The free-base bound's settings: one coefficient per grid interval, and never fewer than the family's
+    `family_k` it is warm-started from (a short grid); `base`'s ends, box, substeps and margins."""
+    k = max(task.grid - 1, family_k, 1)
+    return OptimSettings(coefficients=k, free_end=base.free_end, free_start=base.free_start, bound=base.bound,
+                         substeps=base.substeps, between=between, det_margin=base.det_margin,
+                         speed_margin=base.speed_margin, max_between=max(between, base.max_between))
+
+
 def free_base_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
                     warm: OptimResult | None = None, *, between: int = 3, progress=None) -> OptimResult:
     base = warm.settings if warm is not None else OptimSettings()
-    # one coefficient per grid interval, and never fewer than the family it is warm-started from (a short grid)
-    k = max(task.grid - 1, base.coefficients if warm is not None else 1, 1)
-    settings = OptimSettings(coefficients=k, free_end=base.free_end, free_start=base.free_start, bound=base.bound,
-                             substeps=base.substeps,
-                             between=between, det_margin=base.det_margin, speed_margin=base.speed_margin,
-                             max_between=max(between, base.max_between))
+    settings = bound_settings(task, base, base.coefficients if warm is not None else 1, between=between)
+    k = settings.coefficients
     start = None
     if warm is not None:
         start = refit(PathCorrection(base.coefficients, base.free_end, base.free_start), warm.coefficients,

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from dlcc_sym.chain.model import Model
 from dlcc_sym.errors import DlccError, ParameterError
 from dlcc_sym.model.correction import PathCorrection
 from dlcc_sym.model.redundancy import Redundancy
@@ -157,6 +158,17 @@ def optimiser_task(task: Task, settings: OptimSettings) -> Task:
     return dataclasses.replace(task, grid=max(points, 2), include_end=True, correction=corr, coefficients=None)
 
 
+def nlp_structure(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
+                  *, stages: bool = False) -> tuple[Model, NlpStructure]:
+    """The model and the NLP structure of `LoadNLP(robot, task, ...)`, without building anything (`compile_ahead`
+    compiles a study's NLPs side by side from these)."""
+    grid = optimiser_task(task, settings)
+    model = get_model(structure_of(robot, grid, redundancy))
+    counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))
+    windows, width = coefficient_windows(grid.correction, grid.grid)
+    return model, NlpStructure(model.structure, grid.grid, settings.substeps, counted, windows, width, stages)
+
+
 class LoadNLP:
     """The NLP for one robot, task, family and settings: multiple shooting, lifted at the constraint points only.
 
@@ -177,7 +189,8 @@ class LoadNLP:
         self.robot, self.redundancy, self.options, self.settings = robot, redundancy, options, settings
         self.given_task, self._lifted = task, None
         self.task = optimiser_task(task, settings)
-        self.model = model = get_model(structure_of(robot, self.task, redundancy))
+        self.model, self.structure = model, st = nlp_structure(robot, task, redundancy, options, settings,
+                                                               stages=stages)
         self.r, self.k = model.nr, self.task.correction.count
         pv = robot.parameter_vector()
         self.q0 = start_configuration(model, pv, self.task)
@@ -188,10 +201,7 @@ class LoadNLP:
         unknown = [v for v in vary if v not in labels]
         if unknown:
             raise ParameterError(f"vary: {unknown} are not redundancy variables of this family ({labels})")
-        counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))
-        windows, width = coefficient_windows(self.task.correction, len(times))
-        self.structure = NlpStructure(model.structure, len(times), settings.substeps, counted, windows, width, stages)
-        self.functions = fns = nlp_functions(model, self.structure)
+        self.functions = fns = nlp_functions(model, st)
         lay = fns.layout
         limits = [*robot.motor_vectors(), *([] if model.support is None else [robot.support_vector()])]
         self.p = self._parameters(limits)

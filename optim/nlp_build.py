@@ -18,6 +18,8 @@ and the hash of the Python code that generates it) without building any graph.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import hashlib
 import json
 import logging
@@ -25,6 +27,8 @@ import os
 import tempfile
 import threading
 import time
+from collections.abc import Iterable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -608,6 +612,8 @@ IPOPT_OPTIONS = {"print_time": False, "calc_lam_p": False, "ipopt.sb": "yes", "i
                  "ipopt.mumps_pivot_order": 2, "ipopt.mumps_scaling": 0}
 
 _memo: dict[NlpStructure, NlpFunctions] = {}
+_building: dict[NlpStructure, Future] = {}
+"""Structures being built now, by the thread that resolves the future (`nlp_functions`)."""
 _lock = threading.Lock()
 _warned: list[str] = []
 
@@ -625,11 +631,61 @@ def clear_memo() -> None:
 
 
 def nlp_functions(model: Model, st: NlpStructure) -> NlpFunctions:
-    """The NLP of `st`: from this process's memo, the disk cache, or built (and compiled into the cache)."""
+    """The NLP of `st`: from this process's memo, the disk cache, or built (and compiled into the cache); one build
+    per structure at a time (another thread's, e.g. `compile_ahead`'s, is waited for)."""
     with _lock:
-        if st not in _memo:
-            _memo[st] = _load_or_build(model, st)
-        return _memo[st]
+        if st in _memo:
+            return _memo[st]
+        pending = _building.get(st)
+        if pending is None:
+            _building[st] = mine = Future()
+    if pending is not None:
+        return pending.result()
+    try:
+        fns = _load_or_build(model, st)
+    except BaseException as exc:
+        with _lock:
+            del _building[st]
+        mine.set_exception(exc)
+        raise
+    with _lock:
+        _memo[st] = fns
+        del _building[st]
+    mine.set_result(fns)
+    return fns
+
+
+def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> int:
+    """Build and compile, in background threads, the NLPs of `items` that are neither in this process nor in the
+    disk cache, so that their compilers run side by side, one per core (a cold Case 2 NLP is ~40 s of gcc, a
+    study needs four); `nlp_functions` then waits for its structure's. Returns how many were started. Nothing is
+    started uncompiled (`DLCC_NLP_COMPILE=0`) or without a compiler: a build there is a few tenths of a second of
+    Python, which threads would not speed up. A failed build is the caller's own `nlp_functions` error again."""
+    from dlcc_sym.compiled.build import cache_dir, find_compiler
+
+    cc = find_compiler() if os.environ.get(COMPILE_ENV, "1") != "0" else None
+    if cc is None:
+        return 0
+    started = 0
+    for model, st in items:
+        with _lock:
+            known = st in _memo or st in _building
+        if known or (cache_dir() / "nlp" / "index" / f"{lookup_key(model, st, cc)}.json").exists():
+            continue
+        _ahead().submit(_quietly, model, st)
+        started += 1
+    return started
+
+
+def _quietly(model: Model, st: NlpStructure) -> None:
+    with contextlib.suppress(Exception):  # raised again where the structure is needed
+        nlp_functions(model, st)
+
+
+@functools.cache
+def _ahead() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                                  else os.cpu_count() or 1), thread_name_prefix="dlcc-nlp-build")
 
 
 def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:

@@ -3,6 +3,7 @@ reports/optim.md, reports/optim/results.json and figures."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -14,10 +15,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dlcc_sym.errors import DlccError
 from dlcc_sym.io.report import result_dict
 from dlcc_sym.pipeline.evaluate import Case, Options, Result, evaluate
-from optim.bound import free_base_bound, start_bound
-from optim.nlp import OptimResult, OptimSettings, fine_task, optimize
+from optim.bound import bound_settings, free_base_bound, start_bound
+from optim.nlp import OptimResult, OptimSettings, fine_task, nlp_structure, optimize
+from optim.nlp_build import compile_ahead
 from optim.search import SearchResult, random_search
 from optim.stability import StabilityRow
 from optim.stability import markdown as stability_markdown
@@ -57,6 +60,7 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
     s = CaseStudy(case, options, fixed)
     s.fixed_fine_grid = evaluate(case.robot, fine_task(case.task), case.redundancy, options,
                                  name=f"{case.name}_fixed_fine")
+    _compile_ahead(case, options, ks, base, bound)
     if bound:
         s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
     for k in ks:
@@ -79,6 +83,19 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
         s.search_k = k
     s.seconds = time.perf_counter() - start
     return s
+
+
+def _compile_ahead(case: Case, options: Options, ks: list[int], base: OptimSettings, bound: bool) -> None:
+    """Start compiling the study's NLPs that are not in the disk cache side by side (`nlp_build.compile_ahead`):
+    one per K, and the free-base bound's when its K does not depend on which member is best."""
+    try:
+        settings = [OptimSettings(**{**asdict(base), "coefficients": k}) for k in ks]
+        if bound and settings and max(ks) <= case.task.grid - 1:
+            settings.append(bound_settings(case.task, settings[-1], max(ks)))
+    except DlccError:
+        return
+    with contextlib.suppress(DlccError):  # bad settings are reported where they are used, as without this
+        compile_ahead([nlp_structure(case.robot, case.task, case.redundancy, options, s) for s in settings])
 
 
 def _limits(result: Result) -> list[tuple[str, float, float]]:

@@ -1,8 +1,10 @@
-"""The NLP built once per structure (optim/nlp_build.py): every number an input, compiled into the disk cache."""
+"""The NLP built once per structure (optim/nb.py): every number an input, compiled into the disk cache."""
 
 from __future__ import annotations
 
 import dataclasses
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -173,3 +175,77 @@ def ca_dense(m):
     import casadi as ca
 
     return ca.densify(ca.DM(m)).full()
+
+
+# ---------------------------------------------------------------------------------------------- builds in threads
+class _SlowBuild:
+    """A stand-in for `_load_or_build`: counts its calls per structure, takes `seconds`, fails where told."""
+
+    def __init__(self, seconds: float = 0.2, fail: bool = False):
+        self.calls: dict[object, int] = {}
+        self.seconds, self.fail = seconds, fail
+        self.lock = threading.Lock()
+
+    def __call__(self, model, st):  # noqa: ANN001, ANN204
+        with self.lock:
+            self.calls[st] = self.calls.get(st, 0) + 1
+        time.sleep(self.seconds)
+        if self.fail:
+            raise RuntimeError("gcc said no")
+        return ("functions of", st)
+
+
+def test_one_build_per_structure_when_threads_ask_at_once(monkeypatch, fresh_memo):
+    """Threads asking for the same structure while it is built wait for that build (it used to be one global lock:
+    a background build of K = 12 held up the main thread's K = 4); a failed build is not remembered."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    slow = _SlowBuild()
+    b_started = threading.Event()
+
+    def build(model, st):  # noqa: ANN001, ANN202 (a's build needs b's to have started: not under one lock)
+        if st == "a" and not b_started.wait(5.0):
+            raise TimeoutError("b's build never started while a's ran")
+        if st == "b":
+            b_started.set()
+        return slow(model, st)
+
+    monkeypatch.setattr(nb, "_load_or_build", build)
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda st: nb.nlp_functions(None, st), ["a", "a", "b", "a"]))
+    assert got == [("functions of", "a")] * 2 + [("functions of", "b"), ("functions of", "a")]
+    assert slow.calls == {"a": 1, "b": 1} and got[0] is got[1] is got[3]
+    start = time.perf_counter()
+    assert nb.nlp_functions(None, "b") is got[2] and time.perf_counter() - start < slow.seconds  # memoised
+    failing = _SlowBuild(fail=True)
+    monkeypatch.setattr(nb, "_load_or_build", failing)
+    with ThreadPoolExecutor(2) as pool:
+        futures = [pool.submit(nb.nlp_functions, None, "c") for _ in range(2)]
+    assert all(isinstance(f.exception(), RuntimeError) for f in futures) and failing.calls == {"c": 1}
+    with pytest.raises(RuntimeError, match="gcc said no"):
+        nb.nlp_functions(None, "c")
+    assert failing.calls == {"c": 2}
+
+
+def test_compile_ahead_starts_only_what_is_neither_built_nor_cached(monkeypatch, tmp_path, fresh_memo):
+    """`compile_ahead` builds the missing structures in the background (`nlp_functions` then takes that build),
+    skips the ones in the disk cache's index or already built, and starts nothing uncompiled."""
+    import dlcc_sym.compiled.build as build
+
+    slow = _SlowBuild(seconds=0.3)
+    monkeypatch.setattr(nb, "_load_or_build", slow)
+    monkeypatch.setattr(nb, "lookup_key", lambda model, st, cc: f"key-{st}")
+    monkeypatch.setattr(build, "find_compiler", lambda: "gcc")
+    monkeypatch.setattr(build, "cache_dir", lambda: tmp_path)
+    (tmp_path / "nlp" / "index").mkdir(parents=True)
+    (tmp_path / "nlp" / "index" / "key-cached.json").write_text("{}")
+    monkeypatch.setenv(nb.COMPILE_ENV, "1")
+    start = time.perf_counter()
+    assert nb.compile_ahead([(None, "k4"), (None, "k8"), (None, "cached")]) == 2
+    assert time.perf_counter() - start < slow.seconds  # returned at once
+    assert nb.nlp_functions(None, "k8") == ("functions of", "k8")
+    assert nb.nlp_functions(None, "k4") == ("functions of", "k4")
+    assert slow.calls == {"k4": 1, "k8": 1}
+    assert nb.compile_ahead([(None, "k4")]) == 0  # built
+    monkeypatch.setenv(nb.COMPILE_ENV, "0")
+    assert nb.compile_ahead([(None, "k12")]) == 0 and "k12" not in slow.calls
