@@ -655,25 +655,26 @@ def nlp_functions(model: Model, st: NlpStructure) -> NlpFunctions:
     return fns
 
 
-def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> int:
+def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> list[Future]:
     """Build and compile, in background threads, the NLPs of `items` that are neither in this process nor in the
     disk cache, so that their compilers run side by side, one per core (a cold Case 2 NLP is ~40 s of gcc, a
-    study needs four); `nlp_functions` then waits for its structure's. Returns how many were started. Nothing is
-    started uncompiled (`DLCC_NLP_COMPILE=0`) or without a compiler: a build there is a few tenths of a second of
-    Python, which threads would not speed up. A failed build is the caller's own `nlp_functions` error again."""
+    study needs four); `nlp_functions` then waits for its structure's. Returns the started builds' futures: a
+    caller that stops early cancels them (the queued ones do not run; an exiting interpreter would wait for them
+    all). Nothing is started uncompiled (`DLCC_NLP_COMPILE=0`) or without a compiler: a build there is a few
+    tenths of a second of CasADi, which runs under its own global lock anyway. A failed build is the caller's own
+    `nlp_functions` error again."""
     from dlcc_sym.compiled.build import cache_dir, find_compiler
 
     cc = find_compiler() if os.environ.get(COMPILE_ENV, "1") != "0" else None
     if cc is None:
-        return 0
-    started = 0
+        return []
+    started = []
     for model, st in items:
         with _lock:
             known = st in _memo or st in _building
         if known or (cache_dir() / "nlp" / "index" / f"{lookup_key(model, st, cc)}.json").exists():
             continue
-        _ahead().submit(_quietly, model, st)
-        started += 1
+        started.append(_ahead().submit(_quietly, model, st))
     return started
 
 

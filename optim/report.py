@@ -3,7 +3,6 @@ reports/optim.md, reports/optim/results.json and figures."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
@@ -60,20 +59,26 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
     s = CaseStudy(case, options, fixed)
     s.fixed_fine_grid = evaluate(case.robot, fine_task(case.task), case.redundancy, options,
                                  name=f"{case.name}_fixed_fine")
-    _compile_ahead(case, options, ks, base, bound)
-    if bound:
-        s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
-    for k in ks:
-        settings = OptimSettings(**{**asdict(base), "coefficients": k})
-        if progress:
-            progress(f"{case.name}: {case.redundancy.name}, K = {k}")
-        s.families.append(optimize(case.robot, case.task, case.redundancy, options, settings, progress=progress))
-    if optimised is not None:
-        optimised(s)
-    if bound:
-        if progress:
-            progress(f"{case.name}: free-base bound (K = {case.task.grid - 1})")
-        s.bound = free_base_bound(case.robot, case.task, case.redundancy, options, s.best, progress=progress)
+    ahead = _compile_ahead(case, options, ks, base, bound)
+    try:
+        if bound:
+            s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
+        for k in ks:
+            settings = OptimSettings(**{**asdict(base), "coefficients": k})
+            if progress:
+                progress(f"{case.name}: {case.redundancy.name}, K = {k}")
+            s.families.append(optimize(case.robot, case.task, case.redundancy, options, settings,
+                                       progress=progress))
+        if optimised is not None:
+            optimised(s)
+        if bound:
+            if progress:
+                progress(f"{case.name}: free-base bound (K = {case.task.grid - 1})")
+            s.bound = free_base_bound(case.robot, case.task, case.redundancy, options, s.best, progress=progress)
+    except BaseException:
+        for future in ahead:  # an error ends the command: do not compile what it will not use
+            future.cancel()
+        raise
     if search_evaluations:
         k = ks[0]
         if progress:
@@ -85,17 +90,17 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
     return s
 
 
-def _compile_ahead(case: Case, options: Options, ks: list[int], base: OptimSettings, bound: bool) -> None:
+def _compile_ahead(case: Case, options: Options, ks: list[int], base: OptimSettings, bound: bool) -> list:
     """Start compiling the study's NLPs that are not in the disk cache side by side (`nlp_build.compile_ahead`):
-    one per K, and the free-base bound's when its K does not depend on which member is best."""
+    one per K, and the free-base bound's when its K does not depend on which member is best. Returns the builds'
+    futures. Bad settings are reported where they are used, as without this."""
     try:
         settings = [OptimSettings(**{**asdict(base), "coefficients": k}) for k in ks]
         if bound and settings and max(ks) <= case.task.grid - 1:
             settings.append(bound_settings(case.task, settings[-1], max(ks)))
+        return compile_ahead([nlp_structure(case.robot, case.task, case.redundancy, options, s) for s in settings])
     except DlccError:
-        return
-    with contextlib.suppress(DlccError):  # bad settings are reported where they are used, as without this
-        compile_ahead([nlp_structure(case.robot, case.task, case.redundancy, options, s) for s in settings])
+        return []
 
 
 def _limits(result: Result) -> list[tuple[str, float, float]]:
@@ -323,6 +328,8 @@ def compare_job(s: CaseStudy, out: Path) -> FigureJob:
     """The straight line against the optimised resolution and the bounds (needs the finished study)."""
     from dlcc_sym.plots.figures import FigureJob
 
+    for res in (s.best.fixed, s.best.optimised):  # computed here, not in a worker (`figures._Pool`)
+        res.positions  # noqa: B018
     return FigureJob(compare_figure, (s,), out / "optim" / f"{s.case.name}_compare.png")
 
 

@@ -66,10 +66,16 @@ def find_compiler() -> str | None:
 
 
 def _run_compiler(cc: str, args: list[str]) -> None:
-    """One compiler invocation (tests watch this function to check the cache)."""
-    proc = subprocess.run([cc, *args], capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise CodegenError(f"the C compiler failed ({cc} {' '.join(args)}):\n{proc.stderr.strip()[:4000]}")
+    """One compiler invocation (tests watch this function to check the cache).
+
+    Its output goes to a temporary file, not a pipe: a process forked while the compiler runs (a figure worker,
+    `plots.figures`) would inherit the pipe's write end, and reading the pipe to its end would wait for that
+    process too (`optim.nlp_build.compile_ahead` compiles in a thread while figures are forked)."""
+    with tempfile.TemporaryFile(mode="w+") as log:
+        proc = subprocess.run([cc, *args], stdout=log, stderr=subprocess.STDOUT, text=True)
+        if proc.returncode != 0:
+            log.seek(0)
+            raise CodegenError(f"the C compiler failed ({cc} {' '.join(args)}):\n{log.read().strip()[:4000]}")
 
 
 @dataclass

@@ -44,6 +44,8 @@ SNAPSHOTS = 7
 """Robot snapshots drawn in the motion figure (plus the limiting configuration)."""
 WORKERS_ENV = "DLCC_FIGURE_WORKERS"
 """Worker processes drawing figures: unset = one per core (at most one per figure), 0 or 1 = in this process."""
+CLOSE_SECONDS = 30.0
+"""Closing a drawing nobody waits for lets its running figures finish for this long, then terminates them."""
 STALL_SECONDS = 300.0
 """A worker pool in which no figure has finished for this long is taken as hung: stopped, and reported."""
 
@@ -90,6 +92,7 @@ def case_jobs(result: Result, outdir: Path) -> list[FigureJob]:
               ("torques", torques_figure))
     if result.robot.urdf is not None:  # a spatial arm: the top view above, and the side view
         makers = (*makers[:1], ("side", side_figure), *makers[1:])
+    result.positions  # noqa: B018 (computed here, in the caller: a worker must not build CasADi Functions, `_Pool`)
     return [FigureJob(make, (result,), Path(outdir) / f"{result.name}_{suffix}.png") for suffix, make in makers]
 
 
@@ -219,7 +222,12 @@ def _draw_job(job: FigureJob) -> None:
 
 class _Pool:
     """`jobs` drawn in `count` processes (forked on Linux: the jobs and the imported modules are inherited, so the
-    jobs are taken as they are when the pool starts)."""
+    jobs are taken as they are when the pool starts).
+
+    A job must not build a CasADi Function in the worker: CasADi releases the GIL and builds under its own global
+    lock, so a fork while another thread of the parent builds one (`nlp_build.compile_ahead`) leaves that lock held
+    in the child for good. The jobs' data is computed before they are handed over (`case_jobs` reads
+    `Result.positions`, whose mapped Functions are built on first read)."""
 
     def __init__(self, jobs: list[FigureJob], count: int) -> None:
         import multiprocessing
@@ -264,7 +272,19 @@ class _Pool:
             pool.shutdown(wait=False, cancel_futures=True)
 
     def stop(self) -> None:
-        _stop(self.pool)
+        """Cancel the figures not started; let the running ones finish (a figure is never left half-written), for
+        at most CLOSE_SECONDS, then terminate the workers."""
+        import threading
+
+        done = threading.Event()
+
+        def shutdown() -> None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            done.set()
+
+        threading.Thread(target=shutdown, name="dlcc-figures-close", daemon=True).start()
+        if not done.wait(CLOSE_SECONDS):
+            _stop(self.pool)
 
 
 def _stop(pool: Any) -> None:
@@ -286,13 +306,20 @@ def _figure(width: float, height: float) -> Figure:
 
 def _save(fig: Figure, path: Path) -> None:
     """Write `fig` as a PNG, drawn once: the layout done first, then one draw (savefig draws the whole figure twice,
-    the first time only to run the layout); the pixels are savefig's."""
+    the first time only to run the layout); the pixels are savefig's. Written to a temporary name, then renamed."""
     engine = fig.get_layout_engine()
     if engine is not None:
         engine.execute(fig)
         fig.set_layout_engine("none")
     fig.patch.set_facecolor(STYLE["savefig.facecolor"])
-    fig.canvas.print_png(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:  # written whole or not at all: a worker stopped mid-draw leaves no truncated PNG behind
+        fig.canvas.print_png(tmp, pil_kwargs={"compress_level": PNG_COMPRESSION})
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def _fmt_kg(x: float) -> str:

@@ -1,4 +1,4 @@
-"""The NLP built once per structure (optim/nb.py): every number an input, compiled into the disk cache."""
+"""The NLP built once per structure (optim/nlp_build.py): every number an input, compiled into the disk cache."""
 
 from __future__ import annotations
 
@@ -215,16 +215,16 @@ def test_one_build_per_structure_when_threads_ask_at_once(monkeypatch, fresh_mem
         got = list(pool.map(lambda st: nb.nlp_functions(None, st), ["a", "a", "b", "a"]))
     assert got == [("functions of", "a")] * 2 + [("functions of", "b"), ("functions of", "a")]
     assert slow.calls == {"a": 1, "b": 1} and got[0] is got[1] is got[3]
-    start = time.perf_counter()
-    assert nb.nlp_functions(None, "b") is got[2] and time.perf_counter() - start < slow.seconds  # memoised
+    assert nb.nlp_functions(None, "b") is got[2] and slow.calls == {"a": 1, "b": 1}  # memoised
     failing = _SlowBuild(fail=True)
     monkeypatch.setattr(nb, "_load_or_build", failing)
-    with ThreadPoolExecutor(2) as pool:
+    with ThreadPoolExecutor(2) as pool:  # whether the second caller shares the build or makes its own, it fails
         futures = [pool.submit(nb.nlp_functions, None, "c") for _ in range(2)]
-    assert all(isinstance(f.exception(), RuntimeError) for f in futures) and failing.calls == {"c": 1}
+    assert all(isinstance(f.exception(), RuntimeError) for f in futures)
+    before = failing.calls["c"]
     with pytest.raises(RuntimeError, match="gcc said no"):
         nb.nlp_functions(None, "c")
-    assert failing.calls == {"c": 2}
+    assert failing.calls["c"] == before + 1 and "c" not in nb._building  # a failure is not remembered
 
 
 def test_compile_ahead_starts_only_what_is_neither_built_nor_cached(monkeypatch, tmp_path, fresh_memo):
@@ -232,20 +232,26 @@ def test_compile_ahead_starts_only_what_is_neither_built_nor_cached(monkeypatch,
     skips the ones in the disk cache's index or already built, and starts nothing uncompiled."""
     import dlcc_sym.compiled.build as build
 
-    slow = _SlowBuild(seconds=0.3)
-    monkeypatch.setattr(nb, "_load_or_build", slow)
+    slow = _SlowBuild(seconds=0.0)
+    returned = threading.Event()
+
+    def after_return(model, st):  # noqa: ANN001, ANN202 (only once compile_ahead has returned: it must not wait)
+        if not returned.wait(5.0):
+            raise TimeoutError("compile_ahead waited for its builds")
+        return slow(model, st)
+
+    monkeypatch.setattr(nb, "_load_or_build", after_return)
     monkeypatch.setattr(nb, "lookup_key", lambda model, st, cc: f"key-{st}")
     monkeypatch.setattr(build, "find_compiler", lambda: "gcc")
     monkeypatch.setattr(build, "cache_dir", lambda: tmp_path)
     (tmp_path / "nlp" / "index").mkdir(parents=True)
     (tmp_path / "nlp" / "index" / "key-cached.json").write_text("{}")
     monkeypatch.setenv(nb.COMPILE_ENV, "1")
-    start = time.perf_counter()
-    assert nb.compile_ahead([(None, "k4"), (None, "k8"), (None, "cached")]) == 2
-    assert time.perf_counter() - start < slow.seconds  # returned at once
+    assert len(nb.compile_ahead([(None, "k4"), (None, "k8"), (None, "cached")])) == 2
+    returned.set()
     assert nb.nlp_functions(None, "k8") == ("functions of", "k8")
     assert nb.nlp_functions(None, "k4") == ("functions of", "k4")
     assert slow.calls == {"k4": 1, "k8": 1}
-    assert nb.compile_ahead([(None, "k4")]) == 0  # built
+    assert nb.compile_ahead([(None, "k4")]) == []  # built
     monkeypatch.setenv(nb.COMPILE_ENV, "0")
-    assert nb.compile_ahead([(None, "k12")]) == 0 and "k12" not in slow.calls
+    assert nb.compile_ahead([(None, "k12")]) == [] and "k12" not in slow.calls

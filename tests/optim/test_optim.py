@@ -152,6 +152,36 @@ def _tiny(label: str):  # noqa: ANN202 (a stand-in figure: the command's orchest
     return fig
 
 
+def test_optimize_draws_the_optimised_figures_while_the_bound_is_computed(tmp_path, capsys, monkeypatch):
+    """The optimised resolution's figures are started before the free-base bound: a stand-in bound that returns
+    only once that figure is on disk would time out if they were drawn after the study."""
+    import time
+
+    import dlcc_sym.plots.figures as figures
+    import optim.report
+    from dlcc_sym.cli import main
+
+    monkeypatch.setattr(figures, "case_jobs", lambda res, folder: [
+        figures.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
+    monkeypatch.setattr(optim.report, "compare_figure", lambda s: _tiny(s.case.name))
+    monkeypatch.setenv(figures.WORKERS_ENV, "2")
+    figure = tmp_path / "optim" / "case2_optimised_motion.png"
+
+    def bound(robot, task, redundancy, options, warm, progress=None):  # noqa: ANN001, ANN202
+        deadline = time.monotonic() + 60
+        while not figure.exists():
+            if time.monotonic() > deadline:
+                raise TimeoutError("the optimised figures were not drawn during the bound")
+            time.sleep(0.02)
+        return warm
+
+    monkeypatch.setattr(optim.report, "free_base_bound", bound)
+    monkeypatch.setattr(optim.report, "start_bound", lambda *args: (math.inf, []))
+    rc = main(["optimize", "--case", "case2", "-K", "2", "--grid", "12", "--quiet", "--out", str(tmp_path)])
+    assert rc == 0 and figure.stat().st_size > 0 and (tmp_path / "optim" / "case2_compare.png").exists()
+    assert not list((tmp_path / "optim").glob(".*.tmp"))  # each PNG written whole, then renamed
+
+
 def test_optimize_command_writes_its_report(tmp_path, capsys, monkeypatch):
     """The report, and the figures started while the study goes on (`draw_later`) all written and listed."""
     import json

@@ -247,23 +247,52 @@ def test_a_background_drawing_returns_before_its_figure_is_drawn(tmp_path, monke
         draw_later([FigureJob(_broken, (), tmp_path / "broken.png")], background=True).wait()
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_closing_a_drawing_nobody_waits_for_stops_its_workers(tmp_path, monkeypatch):
-    """After an error elsewhere `dlcc optimize` closes the drawings it started: their workers must not linger."""
+def _wait_for(pattern: str, folder: Path) -> int:
+    """The pid in the first `pattern` file of `folder` (a job's worker writes it when it starts)."""
     import time
 
+    deadline = time.monotonic() + 30
+    while not list(folder.glob(pattern)):
+        assert time.monotonic() < deadline, f"no worker started ({pattern})"
+        time.sleep(0.01)
+    return int(next(folder.glob(pattern)).name.split(".")[1])
+
+
+def _gone(pid: int) -> bool:
+    stat = Path(f"/proc/{pid}/stat")
+    return not stat.exists() or stat.read_text().split()[2] == "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_closing_a_drawing_lets_its_running_figure_finish(tmp_path, monkeypatch):
+    """After an error elsewhere `dlcc optimize` closes the drawings it started: a figure being drawn is finished (a
+    worker killed mid-write left a truncated PNG), whole; one that does not finish in CLOSE_SECONDS is stopped."""
+    import threading
+    import time
+
+    from PIL import Image
+
+    import dlcc_sym.plots.figures as figures
+
     monkeypatch.setenv(WORKERS_ENV, "2")
-    go = tmp_path / "never"
-    with draw_later([FigureJob(_after, (go, "k"), tmp_path / "a.png")], background=True):
-        deadline = time.monotonic() + 30
-        while not list(tmp_path.glob("never.*.pid")) and time.monotonic() < deadline:
-            time.sleep(0.01)
-    pid = int(next(tmp_path.glob("never.*.pid")).name.split(".")[1])
+    go = tmp_path / "go"
+    drawing = draw_later([FigureJob(_after, (go, "#00aa00"), tmp_path / "a.png")], background=True)
+    _wait_for("go.*.pid", tmp_path)
+    closer = threading.Thread(target=drawing.close)
+    closer.start()
+    time.sleep(0.2)
+    assert closer.is_alive()  # waiting for the running figure
+    go.write_text("")
+    closer.join(30)
+    assert not closer.is_alive() and Image.open(tmp_path / "a.png").size == (120, 120)
+    monkeypatch.setattr(figures, "CLOSE_SECONDS", 0.5)
+    never = tmp_path / "never"
+    with draw_later([FigureJob(_after, (never, "k"), tmp_path / "b.png")], background=True):
+        pid = _wait_for("never.*.pid", tmp_path)
     deadline = time.monotonic() + 10
-    while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z" \
-            and time.monotonic() < deadline:
+    while not _gone(pid) and time.monotonic() < deadline:
         time.sleep(0.02)
-    assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+    assert _gone(pid) and not (tmp_path / "b.png").exists() and not list(tmp_path.glob(".*.tmp"))
 
 
 def test_background_drawing_with_one_worker_draws_here(tmp_path, monkeypatch):
