@@ -12,6 +12,7 @@ wall time of `dlcc optimize`, each in a fresh process (as users meet them).
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -69,11 +70,21 @@ def _python(code: str, args: list[str], env: dict[str, str]) -> dict[str, Any]:
 
 
 def _wall(cmd: list[str], env: dict[str, str]) -> dict[str, float]:
+    """Wall and CPU seconds of `dlcc optimize ...` (its worker processes' CPU included), and `answer_s`: when its
+    result table came out (the figures are still being drawn then)."""
     t0, c0 = time.perf_counter(), os.times()
-    subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True)
+    answer = None
+    with subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                          text=True) as proc:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if answer is None and line.startswith("case "):
+                answer = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
     c1 = os.times()
-    return {"wall_s": time.perf_counter() - t0, "cpu_s": (c1.children_user - c0.children_user)
-            + (c1.children_system - c0.children_system)}
+    return {"wall_s": time.perf_counter() - t0, "answer_s": answer if answer is not None else float("nan"),
+            "cpu_s": (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)}
 
 
 def run(*, repeat: int = 3, commands: bool = True) -> dict[str, Any]:
@@ -117,6 +128,7 @@ def summary(rep: dict[str, Any]) -> list[str]:
     for key, label in (("optimize_case1_k4", "dlcc optimize examples/paper_case1.toml -K 4"),
                        ("optimize_paper", "dlcc optimize")):
         if key in rep:
-            lines.append(f"{label}: {rep[key]['warm']['wall_s']:.1f} s warm ({rep[key]['warm']['cpu_s']:.1f} s CPU),"
-                         f" {rep[key]['first']['wall_s']:.1f} s first")
+            warm = rep[key]["warm"]
+            lines.append(f"{label}: {warm['wall_s']:.1f} s warm, the table after {warm.get('answer_s', math.nan):.1f}"
+                         f" s ({warm['cpu_s']:.1f} s CPU), {rep[key]['first']['wall_s']:.1f} s first")
     return lines

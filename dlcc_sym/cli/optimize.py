@@ -68,7 +68,7 @@ def _optimize(args: argparse.Namespace) -> int:
             from optim.stability import stability_study
 
             stability = stability_study(cases, args.stability, base, progress)
-        print(table(studies))
+        print(table(studies), flush=True)  # the answer, before the figures are waited for
         written = write(studies, base, out, plots=not args.no_plots, source=source, stability=stability,
                         stability_k=args.stability or 0, drawings=drawings)
     finally:

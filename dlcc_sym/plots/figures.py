@@ -17,6 +17,7 @@ API with the Agg canvas, so no global backend is switched and no pyplot state is
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -44,6 +45,10 @@ SNAPSHOTS = 7
 """Robot snapshots drawn in the motion figure (plus the limiting configuration)."""
 WORKERS_ENV = "DLCC_FIGURE_WORKERS"
 """Worker processes drawing figures: unset = one per core (at most one per figure), 0 or 1 = in this process."""
+BACKGROUND_NICE = 10
+"""Niceness of the workers of a background drawing (`draw_later(background=True)`): the caller's own computation
+(the optimiser's next solve) keeps its core, the figures take what is left (on 2 cores they had slowed the solves
+by a third and delayed the result table)."""
 CLOSE_SECONDS = 30.0
 """Closing a drawing nobody waits for lets its running figures finish for this long, then terminates them."""
 STALL_SECONDS = 300.0
@@ -126,7 +131,7 @@ def draw_later(jobs: Sequence[FigureJob], workers: int | None = None, *, backgro
         for job in jobs:
             _draw_job(job)
         return Drawing(jobs)
-    return Drawing(jobs, _Pool(jobs, count))
+    return Drawing(jobs, _Pool(jobs, count, BACKGROUND_NICE if background else 0))
 
 
 class Drawing:
@@ -178,10 +183,13 @@ _WORKER_JOBS: list[FigureJob] = []
 """The jobs of the pool this worker process belongs to (set by _init_worker; inherited, not pickled, when forked)."""
 
 
-def _init_worker(jobs: list[FigureJob], parent: int) -> None:
+def _init_worker(jobs: list[FigureJob], parent: int, nice: int = 0) -> None:
     global _WORKER_JOBS
     _WORKER_JOBS = jobs
     _exit_with(parent)
+    if nice and hasattr(os, "nice"):
+        with contextlib.suppress(OSError):
+            os.nice(nice)
 
 
 def _exit_with(parent: int) -> None:
@@ -229,7 +237,7 @@ class _Pool:
     in the child for good. The jobs' data is computed before they are handed over (`case_jobs` reads
     `Result.positions`, whose mapped Functions are built on first read)."""
 
-    def __init__(self, jobs: list[FigureJob], count: int) -> None:
+    def __init__(self, jobs: list[FigureJob], count: int, nice: int = 0) -> None:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
@@ -239,7 +247,7 @@ class _Pool:
         count = min(count, len(jobs))
         self.jobs, self.count = jobs, count
         self.pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
-                                        initargs=(jobs, os.getpid()))
+                                        initargs=(jobs, os.getpid(), nice))
         self.futures = [self.pool.submit(_draw_indexed, i) for i in range(len(jobs))]
 
     def finish(self) -> None:

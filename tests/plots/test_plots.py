@@ -295,6 +295,25 @@ def test_closing_a_drawing_lets_its_running_figure_finish(tmp_path, monkeypatch)
     assert _gone(pid) and not (tmp_path / "b.png").exists() and not list(tmp_path.glob(".*.tmp"))
 
 
+def _niceness(record: Path):  # noqa: ANN202 (writes its process's niceness, then draws a dot)
+    record.write_text(str(os.nice(0)))
+    return _dot("k")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
+def test_background_workers_yield_the_cores_to_the_caller(tmp_path, monkeypatch):
+    """A background drawing's workers run niced (the optimiser's next solve keeps its core: on 2 cores the figures
+    had delayed `dlcc optimize`'s result table); a drawing that is waited for at once is not niced."""
+    from dlcc_sym.plots.figures import BACKGROUND_NICE
+
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    mine = os.nice(0)
+    draw_later([FigureJob(_niceness, (tmp_path / "bg",), tmp_path / "bg.png")], background=True).wait()
+    draw([FigureJob(_niceness, (tmp_path / f"fg{i}",), tmp_path / f"fg{i}.png") for i in range(2)])
+    assert int((tmp_path / "bg").read_text()) == min(mine + BACKGROUND_NICE, 19)
+    assert int((tmp_path / "fg0").read_text()) == int((tmp_path / "fg1").read_text()) == mine
+
+
 def test_background_drawing_with_one_worker_draws_here(tmp_path, monkeypatch):
     """DLCC_FIGURE_WORKERS=1 means in this process, background or not."""
     monkeypatch.setenv(WORKERS_ENV, "1")
