@@ -38,6 +38,10 @@ def _optimize(args: argparse.Namespace) -> int:
     if args.stability is not None and args.config:
         raise ParameterError("--stability: studies the paper's cases on the assumed footprint; drop the config")
     drawings: list = []  # figures drawn in worker processes while the next study computes
+    if not args.no_plots:
+        from ..plots.figures import import_soon
+
+        import_soon()
     try:
         for case in cases:
             counted = args.counted or default_counted(case.robot)

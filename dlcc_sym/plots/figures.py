@@ -228,6 +228,32 @@ def _draw_job(job: FigureJob) -> None:
         _save(job.make(*job.args), job.path)
 
 
+_IMPORTING: list[Any] = []
+"""The thread started by `import_soon`, joined before a pool forks."""
+
+
+def import_soon() -> None:
+    """Import matplotlib (what the workers draw with) in a background thread now, while the caller computes: the
+    forked workers inherit it, and the ~0.8 s of imports no longer delay the fork (`dlcc optimize` calls this at
+    its start; CasADi's solves release the GIL, so the imports run beside them)."""
+    import threading
+
+    if not _IMPORTING and "matplotlib.backends.backend_agg" not in sys.modules:
+        thread = threading.Thread(target=_import_quietly, name="dlcc-import-matplotlib", daemon=True)
+        _IMPORTING.append(thread)
+        thread.start()
+
+
+def _import_quietly() -> None:
+    with contextlib.suppress(Exception):  # a failing import is raised again, clearly, where the figures start
+        _import_matplotlib()
+
+
+def _import_matplotlib() -> None:
+    import matplotlib.figure  # noqa: F401
+    from matplotlib.backends import backend_agg  # noqa: F401
+
+
 class _Pool:
     """`jobs` drawn in `count` processes (forked on Linux: the jobs and the imported modules are inherited, so the
     jobs are taken as they are when the pool starts).
@@ -241,7 +267,9 @@ class _Pool:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        import matplotlib.figure  # noqa: F401 (imported once here, inherited by the forked workers)
+        for thread in _IMPORTING:  # never fork in the middle of an import (its locks would stay held in the child)
+            thread.join()
+        _import_matplotlib()  # imported once here, inherited by the forked workers
 
         context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
         count = min(count, len(jobs))
