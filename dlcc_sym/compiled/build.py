@@ -37,12 +37,33 @@ CODEGEN_VERSION = "1"
 """Bump when the generated code changes in a way the source hash would not see (it sees everything today)."""
 
 
-CACHE_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition")
+def cpu_flags() -> frozenset[str]:
+    """The instruction-set flags of this machine's CPU (/proc/cpuinfo; empty elsewhere)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return frozenset(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return frozenset()
+
+
+def simd_flags() -> tuple[str, ...]:
+    """-mavx2 where the CPU has AVX2: the lanes (`lanes`, 4 designs per vector) then use 256-bit registers; without
+    it gcc lowers the same vector type to SSE2 pairs, with the same bits. No FMA (-mfma), and -ffp-contract=off
+    anyway, so no multiply-add is fused: the bits stay those of CasADi's scalar C and its virtual machine."""
+    return ("-mavx2",) if "avx2" in cpu_flags() else ()
+
+
+CACHE_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition", "-ffp-contract=off",
+               *simd_flags())
 """Flags of the cached library. -fno-math-errno only lets sqrt compile to one instruction (values unchanged);
 -fno-semantic-interposition lets the compiler inline CasADi's small helpers (casadi_sq, casadi_fmax...) inside the
 shared library, which it must otherwise call through the PLT (about 15 ns per grid point). No -march=native and no
--ffast-math, so the compiled path gives the same bits as CasADi's virtual machine."""
-OPTIONAL_FLAGS = ("-fno-semantic-interposition",)
+-ffast-math, so the compiled path gives the same bits as CasADi's virtual machine; the SIMD flag (`simd_flags`)
+depends on this machine's CPU and is part of the cache key like every flag."""
+OPTIONAL_FLAGS = ("-fno-semantic-interposition", "-mavx2")
 """Flags that only make the library faster: if the compiler rejects them, it is built without them."""
 LIBRARY = "libdlcc_model.so"
 

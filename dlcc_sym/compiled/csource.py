@@ -13,6 +13,7 @@ import casadi as ca
 from ..chain.model import min_total_steps
 from ..errors import CodegenError
 from ..limits.limits import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, TIPOVER, TRACTION
+from . import lanes
 from .kernels import INPUTS, Kernels
 
 SOURCE = "dlcc_model.c"
@@ -229,11 +230,19 @@ def _driver(k: Kernels) -> str:
     limits = k.limit_inputs  # stall, no_load[, support]: the C parameters of the same names
     task = list(k.task_names)
     sizes = k.input_sizes()
+    rows_of = dict(zip(k.outputs, k.rows(), strict=True))
+    finite_checks = "\n".join(f"  bad |= dlcc_nonfinite(out[DLCC_OUT_{n.upper()}] + k * {rows_of[n]}, {rows_of[n]});"
+                              for n in ("q", "qdot", "qddot", "tau_nl", "tau_l"))
     many_extra = "".join(f", extra[{i}] + d * {sizes[name]}" for i, name in enumerate(k.inputs[len(INPUTS):]))
     return f"""
 /* ---------------------------------------------------------------- dlcc driver (generated) */
 #include <math.h>
+#include <string.h>
 #include "{HEADER}"
+
+#ifndef DLCC_LANE_MIN
+#define DLCC_LANE_MIN 2  /* the fewest designs run in lanes: a single one takes the scalar kernels */
+#endif
 
 static long long dlcc_substeps(long long m) {{
   long long points = m > 1 ? m : 1;
@@ -309,30 +318,39 @@ static long long dlcc_substeps(long long m) {{
   return 0;
 }}
 
-static int dlcc_all_finite(double* const* out, long long k) {{
-  static const int checked[] = {{DLCC_OUT_Q, DLCC_OUT_QDOT, DLCC_OUT_QDDOT, DLCC_OUT_TAU_NL, DLCC_OUT_TAU_L}};
-  unsigned c;
+/* 1 if one of v[0..n-1] is infinite or NaN (all exponent bits set): a branch-free test the compiler vectorises */
+static unsigned long long dlcc_nonfinite(const double* v, int n) {{
+  unsigned long long bad = 0, b;
   int r;
-  for (c = 0; c < sizeof checked / sizeof checked[0]; ++c) {{
-    const double* v = out[checked[c]] + k * dlcc_out_rows[checked[c]];
-    for (r = 0; r < dlcc_out_rows[checked[c]]; ++r)
-      if (!isfinite(v[r])) return 0;
+  for (r = 0; r < n; ++r) {{
+    memcpy(&b, v + r, sizeof b);
+    bad |= (b & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL;
   }}
-  return 1;
+  return bad;
+}}
+
+static int dlcc_all_finite(double* const* out, long long k) {{
+  unsigned long long bad = 0;
+{finite_checks}
+  return !bad;
 }}
 
 int dlcc_reduce(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
                 double trial_load, dlcc_capacity_t* cap, long long* motion_code) {{
-  long long k;
-  int j, any = 0, broken = 0, all_bad = 1;
-  double lo_ok_max = -HUGE_VAL;
+  /* the running minimum in locals (cap and motion_code could alias them for the compiler), written at the end */
+  const double *c_lo = out[DLCC_OUT_C_LO], *c_hi = out[DLCC_OUT_C_HI], *codes = out[DLCC_OUT_CODE];
+  const double *jump = out[DLCC_OUT_JUMP], *before = out[DLCC_OUT_BEFORE];
+  const double *residual = out[DLCC_OUT_RESIDUAL], *det_ratio = out[DLCC_OUT_DET_RATIO];
+  long long k, best_k = -1, n_unrealizable = 0;
+  int j, any = 0, broken = 0, all_bad = 1, joint = -1, side = 0;
+  double lo_ok_max = -HUGE_VAL, c_max = HUGE_VAL, c_min;
   cap->m_load = HUGE_VAL; cap->c_max = HUGE_VAL; cap->c_min = 0.0; cap->k = -1; cap->joint = -1;
   cap->side = 0; cap->n_unrealizable = 0;
   for (j = 0; j < DLCC_NC; ++j) any |= counted[j] != 0;
   if (m < 1) return 1;
   for (k = 0; k < m; ++k) {{
     int finite = dlcc_all_finite(out, k), motion = DLCC_OK;
-    double resid = out[DLCC_OUT_RESIDUAL][k], ratio = out[DLCC_OUT_DET_RATIO][k];
+    double resid = residual[k], ratio = det_ratio[k];
     if (!finite || !isfinite(resid) || resid > residual_tol) broken = 1;  /* sticky: never back on the task */
     if (broken) motion = DLCC_NOT_FOLLOWED;
     if (!finite) motion = DLCC_NONFINITE;
@@ -340,21 +358,26 @@ int dlcc_reduce(long long m, double* const* out, const int* counted, double sing
     if (motion_code) motion_code[k] = motion;
     for (j = 0; j < DLCC_NC; ++j) {{
       long long at = k * DLCC_NC + j;
-      int code = motion != DLCC_OK ? motion : (int)out[DLCC_OUT_CODE][at];
-      double hi = code != DLCC_OK ? 0.0 : out[DLCC_OUT_C_HI][at];
-      double lo = code != DLCC_OK ? HUGE_VAL : out[DLCC_OUT_C_LO][at];
+      int code;
+      double hi, lo;
       if (!counted[j]) continue;
-      if (code != DLCC_OK) cap->n_unrealizable++;
+      code = motion != DLCC_OK ? motion : (int)codes[at];
+      hi = code != DLCC_OK ? 0.0 : c_hi[at];
+      lo = code != DLCC_OK ? HUGE_VAL : c_lo[at];
+      if (code != DLCC_OK) n_unrealizable++;
       else {{ all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }}
-      if (cap->k < 0 || hi < cap->c_max) {{
-        cap->c_max = hi; cap->k = k; cap->joint = j;
-        cap->side = out[DLCC_OUT_JUMP][k] == 0.0 ? 0 : out[DLCC_OUT_BEFORE][at] != 0.0 ? -1 : 1;
+      if (best_k < 0 || hi < c_max) {{
+        c_max = hi; best_k = k; joint = j;
+        side = jump[k] == 0.0 ? 0 : before[at] != 0.0 ? -1 : 1;
       }}
     }}
   }}
-  if (!any) {{ cap->k = -1; cap->joint = -1; cap->side = 0; cap->c_max = HUGE_VAL; return 0; }}
-  cap->c_min = all_bad ? 0.0 : lo_ok_max;  /* no admissible point: no lower bound, as capacity.capacity() */
-  cap->m_load = cap->c_min <= cap->c_max ? cap->c_max * trial_load : 0.0;
+  cap->n_unrealizable = n_unrealizable;
+  if (!any) return 0;  /* k, joint, side, c_max as set above: no counted column */
+  cap->c_max = c_max; cap->k = best_k; cap->joint = joint; cap->side = side;
+  c_min = all_bad ? 0.0 : lo_ok_max;  /* no admissible point: no lower bound, as capacity.capacity() */
+  cap->c_min = c_min;
+  cap->m_load = c_min <= c_max ? c_max * trial_load : 0.0;
   return 0;
 }}
 
@@ -363,21 +386,52 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
   return dlcc_reduce(m, out, counted, singular_tol, residual_tol, trial_load, cap, 0);
 }}
 
+""" + lanes.lanes_source(k) + f"""
+static int dlcc_many_scalar(long long from, long long to, long long m, const double* q0, const double* t,
+                            const double* p, const double* waypoints, const double* durations,
+                            const double* trial_load, const double* stall, const double* no_load,
+                            const double* const* extra, double* const* out) {{
+  long long d;
+  int rc;
+  (void)extra;
+  for (d = from; d < to; ++d) {{
+    rc = dlcc_trajectory(m, q0 + d * DLCC_NQ, t + d * m, p + d * DLCC_NP,
+                         waypoints + d * DLCC_NX * (DLCC_SEGMENTS + 1), durations + d * DLCC_SEGMENTS, trial_load[d],
+                         stall + d * DLCC_NJ, no_load + d * DLCC_NJ{many_extra}, out + d * DLCC_N_OUT);
+    if (rc) return rc;
+  }}
+  return 0;
+}}
+
 int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
               const double* waypoints, const double* durations, const double* trial_load, const double* stall,
               const double* no_load, const double* const* extra, double* const* out, const int* counted,
               double singular_tol, double residual_tol, dlcc_capacity_t* cap, long long* motion_code) {{
-  long long d;
+  long long d = 0, e, end;
   int rc;
-  (void)extra;
-  for (d = 0; d < designs; ++d) {{
-    double* const* o = out + d * DLCC_N_OUT;
-    rc = dlcc_trajectory(m, q0 + d * DLCC_NQ, t + d * m, p + d * DLCC_NP,
-                         waypoints + d * DLCC_NX * (DLCC_SEGMENTS + 1), durations + d * DLCC_SEGMENTS, trial_load[d],
-                         stall + d * DLCC_NJ, no_load + d * DLCC_NJ{many_extra}, o);
-    if (rc) return rc;
-    rc = dlcc_reduce(m, o, counted, singular_tol, residual_tol, trial_load[d], cap + d, motion_code + d * m);
-    if (rc) return rc;
+  if (m < 1) return 1;
+  while (d < designs) {{  /* DLCC_L designs at a time in lanes; a remainder of one alone on the scalar kernels */
+#ifdef DLCC_LANES
+    end = d + DLCC_L < designs ? d + DLCC_L : designs;
+    if (end - d >= DLCC_LANE_MIN) {{
+      long long idx[DLCC_L];
+      int l;
+      for (l = 0; l < DLCC_L; ++l) idx[l] = d + l < end ? d + l : end - 1;  /* padding repeats the last design */
+      dlcc_lane_group(m, idx, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, out);
+    }} else
+#else
+    end = designs;
+#endif
+    {{
+      rc = dlcc_many_scalar(d, end, m, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, out);
+      if (rc) return rc;
+    }}
+    for (e = d; e < end; ++e) {{  /* the capacities while the group's outputs are in cache */
+      rc = dlcc_reduce(m, out + e * DLCC_N_OUT, counted, singular_tol, residual_tol, trial_load[e], cap + e,
+                       motion_code + e * m);
+      if (rc) return rc;
+    }}
+    d = end;
   }}
   return 0;
 }}

@@ -330,6 +330,77 @@ def test_evaluate_many_equals_the_loop_of_single_evaluations(cases, which):
     assert len(loads) == 5  # the designs really differ
 
 
+def _bits_equal(x: np.ndarray, y: np.ndarray) -> bool:
+    """Equal to the bit (so -0.0 is not 0.0), any NaN equal to any NaN."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    return x.shape == y.shape and bool(np.all((np.isnan(x) & np.isnan(y)) | (x.view(np.int64) == y.view(np.int64))))
+
+
+def _lanes_case(cases, which):
+    """Six designs (one full group of four lanes, then two padded to four) that differ where lanes can diverge:
+    durations (restart steps and acceleration jumps on different grid indices, the before kernel run for some
+    lanes only), robots, loads, one design whose path leaves the arm's reach (singular, then not followed: NaN and
+    codes in its lane only) and one with motors too weak for any load, beside designs that are fine."""
+    from pathlib import Path
+
+    from dlcc_sym import Motor
+    from dlcc_sym.io import config
+
+    rng = np.random.default_rng(12)
+    if which == "jumps":  # three segments, trapezoid: waypoints and knees on the grid for some durations only
+        c = config.load(Path(__file__).resolve().parents[2] / "examples" / "multi_waypoint.toml")
+        base = dataclasses.replace(c.task, time_law="trapezoid", grid=72)
+        durations = [(1.5, 1.5, 1.0), (1.8, 1.8, 1.2), (1.3, 1.7, 1.0), (1.6, 1.2, 1.2), (1.5, 1.5, 1.0),
+                     (1.5, 1.2, 1.3)]
+    else:
+        c = cases["case1"]
+        base = c.task
+        durations = [(d,) for d in (2.0, 1.7, 2.6, 3.1, 2.2, 1.9)]
+    robots, tasks, options = [], [], []
+    for i, dur in enumerate(durations):
+        links = tuple(dataclasses.replace(link, mass=link.mass * rng.uniform(0.7, 1.4)) for link in c.robot.links)
+        scale = 0.02 if i == 4 else rng.uniform(0.8, 1.3)  # design 5: no load fits
+        motors = tuple(Motor(m.stall_torque * scale, m.no_load_speed) for m in c.robot.arm_motors)
+        robots.append(dataclasses.replace(c.robot, links=links, arm_motors=motors))
+        task = dataclasses.replace(base, durations=dur)
+        if i == 2 and which != "jumps":  # design 3 reaches past the straight arm
+            end = (task.waypoints[-1][0] + 0.1, *task.waypoints[-1][1:])
+            task = dataclasses.replace(task, waypoints=(task.waypoints[0], end))
+        tasks.append(task)
+        options.append(dataclasses.replace(c.options, trial_load=float(rng.uniform(0.5, 3))))
+    return c, robots, tasks, options
+
+
+@pytest.mark.parametrize("which", ["case1", "jumps"])
+def test_evaluate_many_in_lanes_equals_single_evaluations(cases, which):
+    """The lanes (`compiled/lanes.py`: four designs per vector in lockstep) give each design the bits of its own
+    `evaluate()`, whatever its neighbours do."""
+    from dlcc_sym import evaluate_many
+    from dlcc_sym.compiled import runtime
+    from dlcc_sym.compiled.backend import trajectory_function
+
+    c, robots, tasks, options = _lanes_case(cases, which)
+    fn = trajectory_function(get_model(structure_of(robots[0], tasks[0], c.redundancy)), tasks[0].grid)
+    if isinstance(fn, runtime.CompiledTrajectory):
+        assert fn._lib.dlcc_lane_width() >= 2  # the batch really runs in lanes
+    many = evaluate_many(robots, tasks, c.redundancy, options)
+    singles = [evaluate(r, t, c.redundancy, o, name=f"design{i + 1}")
+               for i, (r, t, o) in enumerate(zip(robots, tasks, options, strict=True))]
+    for got, one in zip(many, singles, strict=True):
+        _fields_equal(got, one)
+        for part, names in (("motion", ("q", "qdot", "qddot", "det", "residual")), ("torques", ("tau_nl", "tau_l"))):
+            for name in names:
+                assert _bits_equal(getattr(getattr(got, part), name), getattr(getattr(one, part), name)), name
+    loads = [r.m_load for r in singles]
+    assert loads[4] == 0 and min(np.delete(loads, [2, 4])) > 0  # the weak design alone carries nothing
+    if which == "jumps":  # jumps on the grid for some designs only: the before kernel ran in some lanes
+        on_jump = [int(np.asarray(r.capacity.jump).sum()) for r in singles]
+        assert min(on_jump) < max(on_jump) and max(on_jump) > 0
+    else:  # design 3 leaves the task; the others follow it to the end
+        codes = [np.asarray(r.motion.code) for r in singles]
+        assert np.any(codes[2] != 0) and all(np.all(codes[i] == 0) for i in (0, 1, 3, 5))
+
+
 def test_a_batch_is_a_sequence_of_results_made_once(cases):
     import pickle
 
