@@ -1,7 +1,8 @@
 """Stage 4, the compiled path: the pipeline generated to C, compiled once, cached on disk, called through ctypes.
 
 Modules by concern: `kernels` (the SX kernels and their VM twin), `csource` (the C header, the driver loop and the
-post-processing of CasADi's code), `build` (compiler and on-disk cache), `runtime` (the ctypes wrapper and the
+post-processing of CasADi's code), `lanes` (the per-step kernels again over vectors of designs, for `dlcc_many`),
+`build` (compiler and on-disk cache), `runtime` (the ctypes wrapper and the
 libraries loaded in this process), `backend` (which path evaluates a trajectory), `export` (`dlcc codegen`).
 
 The pipeline is generated as five CasADi SX kernels and one hand-written C loop, so that one compiled library
