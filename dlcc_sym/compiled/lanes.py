@@ -10,12 +10,15 @@ vector extensions (gcc, clang); other compilers get the scalar loop of `dlcc_man
 
 from __future__ import annotations
 
+import logging
 import math
 
 import casadi as ca
 
 from ..errors import CodegenError
 from .kernels import Kernels
+
+log = logging.getLogger("dlcc")
 
 LANE_KERNELS = ("fused", "substep")
 """The kernels written in lanes (`dlcc_lane_kernel`'s numbering): the per-step work. The rare ones (setup once
@@ -50,6 +53,10 @@ _PER_LANE = {
     ca.OP_FLOOR: ("floor", 1), ca.OP_CEIL: ("ceil", 1),
     ca.OP_ATAN2: ("atan2", 2),
     ca.OP_POW: ("pow", 2), ca.OP_CONSTPOW: ("pow", 2), ca.OP_FMOD: ("fmod", 2),
+    ca.OP_HYPOT: ("casadi_hypot", 2), ca.OP_SIGN: ("casadi_sign", 1), ca.OP_LOG1P: ("casadi_log1p", 1),
+    ca.OP_EXPM1: ("casadi_expm1", 1), ca.OP_COPYSIGN: ("copysign", 2), ca.OP_ERF: ("erf", 1),
+    ca.OP_ASINH: ("asinh", 1), ca.OP_ACOSH: ("acosh", 1), ca.OP_ATANH: ("atanh", 1),
+    ca.OP_REMAINDER: ("remainder", 2),
 }
 SUPPORTED = frozenset(_VECTOR) | frozenset(_MASK) | frozenset(_PER_LANE) | {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST}
 
@@ -275,8 +282,14 @@ int dlcc_lane_width(void) {{ return DLCC_L; }}
 
 def lanes_source(k: Kernels) -> str:
     """The lane kernels of `k` and the lane driver `dlcc_lane_group` (inside `#if DLCC_LANES`; `#else` the lane
-    width 0): to be placed after the scalar driver and before `dlcc_many`."""
-    return kernel_code([k.fused, k.substep], list(LANE_KERNELS), kernel_modes(k)) + _driver(k) + """
+    width 0): to be placed after the scalar driver and before `dlcc_many`. A kernel with an operation that has no
+    lane form (a user's constraint may use any) gets no lanes: `dlcc_many` is then the loop of scalar calls."""
+    try:
+        code = kernel_code([k.fused, k.substep], list(LANE_KERNELS), kernel_modes(k)) + _driver(k)
+    except CodegenError as exc:
+        log.info("dlcc: %s; evaluate_many runs the designs one after another", exc)
+        return f"\n/* no lanes: {exc} */\nint dlcc_lane_width(void) {{ return 0; }}\n"
+    return code + """
 #else
 int dlcc_lane_width(void) { return 0; }
 #endif

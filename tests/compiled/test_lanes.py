@@ -83,7 +83,8 @@ def _every_op_function() -> ca.Function:
              ca.fmod(a, b), ca.fabs(a), a < b, a <= b, a == b, a != b, ca.logic_not(a), ca.logic_and(a, b),
              ca.logic_or(a, b),
              ca.if_else(a < b, x[2], 0), ca.if_else(a, y[3], 0), 2 * x[3], 1 / y[1], ca.cos(x[1]) * ca.sin(a),
-             ca.SX(np.inf) + 0 * a, ca.SX(-0.0) * b, ca.SX(0.1) * a]
+             ca.SX(np.inf) + 0 * a, ca.SX(-0.0) * b, ca.SX(0.1) * a, ca.hypot(a, b), ca.sign(a), ca.log1p(a),
+             ca.expm1(a), ca.copysign(a, b), ca.erf(a), ca.asinh(a), ca.acosh(a), ca.atanh(a), ca.remainder(a, b)]
     return ca.Function("every_op", [x, y], [ca.vertcat(*exprs)])
 
 
@@ -122,11 +123,21 @@ def test_every_operation_gives_the_scalar_bits_in_every_lane(every_op):
             assert _same_bits(got[0][lane], want[0]), (chunk[lane], got[0][lane], want[0])
 
 
-def test_an_operation_without_a_lane_form_is_refused():
+def test_an_operation_without_a_lane_form_is_refused(cases, monkeypatch):
+    """The emitter refuses an op it has no exact lane form for (never guesses one); a model whose kernels use one
+    still compiles, with dlcc_many as the loop of scalar calls."""
+    from dlcc_sym.compiled import csource
+
     x = ca.SX.sym("x")
-    f = ca.Function("g", [x], [ca.erf(x) + ca.sin(x)])
-    with pytest.raises(CodegenError, match=r"lanes: g uses OP_ERF"):
+    f = ca.Function("g", [x], [ca.erfinv(x) + ca.sin(x)])
+    with pytest.raises(CodegenError, match=r"lanes: g uses OP_ERFINV, which have no exact lane form"):
         lanes.emit_kernel(f, "dlcc_v_g")
+    c = cases["case1"]
+    k = runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy))
+    assert "dlcc_lane_group(m, idx" in csource.sources(k)[csource.SOURCE]
+    monkeypatch.setattr(lanes, "SUPPORTED", lanes.SUPPORTED - {ca.OP_FMAX})
+    source = csource.sources(k)[csource.SOURCE]
+    assert "no lanes: lanes: dlcc_fused uses OP_FMAX" in source and "static void dlcc_lane_group(" not in source
 
 
 def _kernel_inputs(k, f: ca.Function, c, rng: np.random.Generator, width: int) -> list[np.ndarray]:
