@@ -69,7 +69,7 @@ def _python(code: str, args: list[str], env: dict[str, str]) -> dict[str, Any]:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _wall(cmd: list[str], env: dict[str, str]) -> dict[str, float]:
+def _wall(cmd: list[str], env: dict[str, str], cpus: set[int] | None = None) -> dict[str, float]:
     """Wall and CPU seconds of `dlcc optimize ...` (its worker processes' CPU included), and `answer_s`: when its
     result table came out (the figures are still being drawn then)."""
     t0, c0 = time.perf_counter(), os.times()
@@ -77,6 +77,8 @@ def _wall(cmd: list[str], env: dict[str, str]) -> dict[str, float]:
     with subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                           text=True) as proc:
         assert proc.stdout is not None
+        if cpus is not None:  # at once, before it imports anything or forks a figure worker
+            os.sched_setaffinity(proc.pid, cpus)
         for line in proc.stdout:
             if answer is None and line.startswith("case "):
                 answer = time.perf_counter() - t0
@@ -87,8 +89,10 @@ def _wall(cmd: list[str], env: dict[str, str]) -> dict[str, float]:
             "cpu_s": (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)}
 
 
-def run(*, repeat: int = 3, commands: bool = True) -> dict[str, Any]:
-    """The optimiser's timings (bench.json's "optimiser" entry)."""
+def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None) -> dict[str, Any]:
+    """The optimiser's timings (bench.json's "optimiser" entry). The NLP's builds and IPOPT's runs are timed in this
+    process's affinity (`dlcc bench` pins one CPU); the `dlcc optimize` commands on `cpus` (all it had before:
+    they draw their figures in worker processes beside the solves, as users run them)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     env.pop("DLCC_NLP_COMPILE", None)
     rep: dict[str, Any] = {"load_before": os.getloadavg()}
@@ -106,12 +110,13 @@ def run(*, repeat: int = 3, commands: bool = True) -> dict[str, Any]:
     rep["before_first_iteration_s"] = {f"{r['case']} K={r['K']}": r["before_first_iteration_s"]
                                        for r in warm["runs"]}
     if commands:
+        rep["command_cpus"] = None if cpus is None else len(cpus)
         cli = [sys.executable, "-m", "dlcc_sym.cli", "optimize"]
         with tempfile.TemporaryDirectory() as out:
             one = [*cli, "examples/paper_case1.toml", "-K", "4", "--out", out]
-            rep["optimize_case1_k4"] = {"first": _wall(one, env), "warm": _wall(one, env)}
+            rep["optimize_case1_k4"] = {"first": _wall(one, env, cpus), "warm": _wall(one, env, cpus)}
             both = [*cli, "--out", out]
-            rep["optimize_paper"] = {"first": _wall(both, env), "warm": _wall(both, env)}
+            rep["optimize_paper"] = {"first": _wall(both, env, cpus), "warm": _wall(both, env, cpus)}
     rep["load_after"] = os.getloadavg()
     return rep
 

@@ -59,6 +59,14 @@ def _agreement(a: dict[str, Any], b: dict[str, Any]) -> float:
     return worst
 
 
+def _cpus() -> set[int] | None:
+    """The CPUs this process may run on (before `_pin_one_cpu`), or None where that is not known."""
+    try:
+        return set(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return None
+
+
 def _pin_one_cpu() -> int | None:
     try:
         cpus = sorted(os.sched_getaffinity(0))
@@ -89,6 +97,7 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
     from ..pipeline.start_pose import start_configuration
     from ..reference import numpy_pipeline
 
+    cpus = _cpus()
     cpu = _pin_one_cpu()
     c = {x.name: x for x in paper_cases()}[case]
     structure = structure_of(c.robot, c.task, c.redundancy)
@@ -167,7 +176,7 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
     if optimiser:  # the NLP's build cold and warm, IPOPT per run, `dlcc optimize` (optim/bench.py)
         from optim import bench as optim_bench
 
-        report["optimiser"] = optim_bench.run()
+        report["optimiser"] = optim_bench.run(cpus=cpus)
     report["casadi"] = ca.__version__
     report["targets"] = _targets(report)
     from .bench_spatial import run as spatial_run
