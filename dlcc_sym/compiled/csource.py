@@ -243,6 +243,13 @@ def _driver(k: Kernels) -> str:
 #ifndef DLCC_LANE_MIN
 #define DLCC_LANE_MIN 2  /* the fewest designs run in lanes: a single one takes the scalar kernels */
 #endif
+#ifndef DLCC_PAD_MAX_M
+/* a group that is not full is padded to DLCC_L lanes only on grids of at most this many points: there the
+ * integration steps dominate and a lane costs ~0.45 of a scalar design (two designs padded to four: ~0.9 of two
+ * scalar runs); on longer grids the lanes save less (~0.65 at m = 1e3, ~0.9 at 1e5, where the outputs' memory
+ * traffic dominates) and two padded designs took 1.7x the scalar time at m = 1e5 (dlcc bench) */
+#define DLCC_PAD_MAX_M 100
+#endif
 
 static long long dlcc_substeps(long long m) {{
   long long points = m > 1 ? m : 1;
@@ -410,10 +417,11 @@ int dlcc_many(long long designs, long long m, const double* q0, const double* t,
   long long d = 0, e, end;
   int rc;
   if (m < 1) return 1;
-  while (d < designs) {{  /* DLCC_L designs at a time in lanes; a remainder of one alone on the scalar kernels */
+  while (d < designs) {{  /* DLCC_L designs at a time in lanes; a remainder on the scalar kernels (padded on short
+                            grids, DLCC_PAD_MAX_M) */
 #ifdef DLCC_LANES
     end = d + DLCC_L < designs ? d + DLCC_L : designs;
-    if (end - d >= DLCC_LANE_MIN) {{
+    if (end - d == DLCC_L || (end - d >= DLCC_LANE_MIN && m <= DLCC_PAD_MAX_M)) {{
       long long idx[DLCC_L];
       int l;
       for (l = 0; l < DLCC_L; ++l) idx[l] = d + l < end ? d + l : end - 1;  /* padding repeats the last design */
