@@ -663,7 +663,7 @@ def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> list[Future]:
     all). Nothing is started uncompiled (`DLCC_NLP_COMPILE=0`) or without a compiler: a build there is a few
     tenths of a second of CasADi, which runs under its own global lock anyway. A failed build is the caller's own
     `nlp_functions` error again."""
-    from dlcc_sym.compiled.build import cache_dir, find_compiler
+    from dlcc_sym.compiled.build import find_compiler
 
     cc = find_compiler() if os.environ.get(COMPILE_ENV, "1") != "0" else None
     if cc is None:
@@ -672,7 +672,7 @@ def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> list[Future]:
     for model, st in items:
         with _lock:
             known = st in _memo or st in _building
-        if known or (cache_dir() / "nlp" / "index" / f"{lookup_key(model, st, cc)}.json").exists():
+        if known or _index_path(model, st, cc).exists():
             continue
         started.append(_ahead().submit(_quietly, model, st))
     return started
@@ -685,8 +685,16 @@ def _quietly(model: Model, st: NlpStructure) -> None:
 
 @functools.cache
 def _ahead() -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                                  else os.cpu_count() or 1), thread_name_prefix="dlcc-nlp-build")
+    from dlcc_sym.compiled.build import cores
+
+    return ThreadPoolExecutor(cores(), thread_name_prefix="dlcc-nlp-build")
+
+
+def _index_path(model: Model, st: NlpStructure, cc: str | None) -> Path:
+    """The disk cache's index entry of `st` (`lookup_key`), which names its library."""
+    from dlcc_sym.compiled.build import cache_dir
+
+    return cache_dir() / "nlp" / "index" / f"{lookup_key(model, st, cc)}.json"
 
 
 def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
@@ -696,7 +704,7 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
     compile_ = os.environ.get(COMPILE_ENV, "1") != "0"
     cc = find_compiler() if compile_ else None
     root = cache_dir() / "nlp"
-    index = root / "index" / f"{lookup_key(model, st, cc)}.json"
+    index = _index_path(model, st, cc)
     if cc is not None and index.exists():
         try:
             meta = json.loads(index.read_text())

@@ -38,10 +38,14 @@ def _optimize(args: argparse.Namespace) -> int:
     if args.stability is not None and args.config:
         raise ParameterError("--stability: studies the paper's cases on the assumed footprint; drop the config")
     drawings: list = []  # figures drawn in worker processes while the next study computes
+    start = None
     if not args.no_plots:
-        from ..plots.figures import import_soon
+        from ..plots.figures import draw_later, import_soon
 
         import_soon()
+
+        def start(s: Any) -> None:  # the optimised resolution's figures, once a study's family members are in
+            drawings.append(draw_later(optimised_jobs(s, out), background=True))
     try:
         for case in cases:
             counted = args.counted or default_counted(case.robot)
@@ -56,12 +60,6 @@ def _optimize(args: argparse.Namespace) -> int:
                 import dataclasses
 
                 case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
-            start = None
-            if not args.no_plots:
-                from ..plots.figures import draw_later
-
-                def start(s: Any) -> None:
-                    drawings.append(draw_later(optimised_jobs(s, out), background=True))
             s = study(case, options, args.coefficients, base, bound=not args.no_bound,
                       search_evaluations=args.search, progress=progress, optimised=start)
             studies.append(s)

@@ -37,6 +37,15 @@ CODEGEN_VERSION = "1"
 """Bump when the generated code changes in a way the source hash would not see (it sees everything today)."""
 
 
+def cores() -> int:
+    """The CPUs this process may run on (its affinity on Linux, else the machine's count): the one count the figure
+    workers, the design studies and the NLP builds in the background size themselves by."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def cpu_flags() -> frozenset[str]:
     """The instruction-set flags of this machine's CPU (/proc/cpuinfo; empty elsewhere)."""
     try:

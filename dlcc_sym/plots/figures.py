@@ -125,9 +125,8 @@ def draw_later(jobs: Sequence[FigureJob], workers: int | None = None, *, backgro
     for folder in dict.fromkeys(job.path.parent for job in jobs):
         folder.mkdir(parents=True, exist_ok=True)
     count = figure_workers(len(jobs)) if workers is None else min(workers, len(jobs))
-    if background and jobs and workers is None and figure_workers(2) > 1:
-        count = max(count, 2)  # a pool of one process for one job: _Pool takes min(count, jobs)
-    if count <= 1:
+    elsewhere = count > 1 or (background and bool(jobs) and workers is None and figure_workers(2) > 1)
+    if not elsewhere:
         for job in jobs:
             _draw_job(job)
         return Drawing(jobs)
@@ -172,7 +171,9 @@ def figure_workers(jobs: int) -> int:
             raise ParameterError(f"{WORKERS_ENV}={text!r}: not a whole number >= 0 (0 or 1 draws the figures in "
                                  "this process, N in N worker processes)")
     elif sys.platform.startswith("linux"):
-        wanted = len(os.sched_getaffinity(0))
+        from ..compiled.build import cores
+
+        wanted = cores()
     else:  # spawned workers would each import matplotlib again: not worth it for a few figures
         wanted = 1
     return max(1, min(wanted, jobs))

@@ -30,6 +30,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from ..compiled.build import cores
 from ..errors import StudyError
 from ..io import config
 from ..pipeline.batch import evaluate_many
@@ -236,13 +237,6 @@ def _cache_lock(folder: Path) -> Iterator[None]:
 # ---------------------------------------------------------------- execution backends
 Batch = list[Design]
 Runner = Callable[[list[Batch]], Iterator[list[Row]]]
-
-
-def cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def default_jobs(designs: int, optimize: bool) -> int:
