@@ -234,6 +234,18 @@ def _driver(k: Kernels) -> str:
     finite_checks = "\n".join(f"  bad |= dlcc_nonfinite(out[DLCC_OUT_{n.upper()}] + k * {rows_of[n]}, {rows_of[n]});"
                               for n in ("q", "qdot", "qddot", "tau_nl", "tau_l"))
     many_extra = "".join(f", extra[{i}] + d * {sizes[name]}" for i, name in enumerate(k.inputs[len(INPUTS):]))
+    extra_names = list(k.inputs[len(INPUTS):])
+    extra_params = "".join(f", const double* {name}" for name in extra_names)
+    extra_args = "".join(f", {name}" for name in extra_names)
+    n_inv = max(1, k.n_invariant)
+    # the point lanes' invariant inputs as lane vectors (post's inputs from p on: p, task, trial load, limits, c)
+    lane_inputs = [*k.invariant_inputs, "c"]
+    lane_sizes = {**sizes, "trial_load": 1, "c": n_inv}
+    lane_from = {n: n for n in lane_inputs} | {"trial_load": "&trial_load"}
+    lane_decl = "\n".join(f"  dlcc_v lv_{n}[{lane_sizes[n]}];" for n in lane_inputs)
+    lane_list = ", ".join(f"lv_{n}" for n in lane_inputs)
+    lane_splat = "\n".join(f"  for (r = 0; r < {lane_sizes[n] if n != 'c' else max(0, k.n_invariant)}; ++r) "
+                            f"lv_{n}[r] = DLCC_SPLAT(({lane_from[n]})[r]);" for n in lane_inputs)
     return f"""
 /* ---------------------------------------------------------------- dlcc driver (generated) */
 #include <math.h>
@@ -256,34 +268,80 @@ static long long dlcc_substeps(long long m) {{
   long long s = (DLCC_MIN_TOTAL_STEPS + points - 1) / points;
   return s > 1 ? s : 1;
 }}
+""" + lanes.lanes_source(k) + f"""
+/* Point k's outputs from det on by the scalar kernels: with `whole`, the point kernel (all of them, from q and t);
+ * then, on an acceleration jump, the limits intersected with the side before it (the before kernel). */
+static void dlcc_point_at(long long k, int whole, const double* t, const double* p, const double* waypoints,
+                          const double* durations, const double* trial_load, const double* stall,
+                          const double* no_load{extra_params}, const double* c, double* const* out) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  casadi_real w[{sz_w}];
+  casadi_real side[4][DLCC_NC];  /* the before kernel's outputs, copied into out afterwards */
+  const double* qk = out[0] + k * DLCC_NQ;
+  int r;
+  if (whole) {{
+    {_assign(["qk", "t + k", "p", *task, "trial_load", *limits, "c"])}
+    for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
+    dlcc_point(arg, res, iw, w, 0);
+  }}
+  if (out[DLCC_OUT_JUMP][k] != 0.0) {{  /* on an acceleration jump: intersect with the side before it */
+    casadi_real* lim[4];
+    lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NC; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NC;
+    lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NC; lim[3] = out[DLCC_OUT_BEFORE] + k * DLCC_NC;
+    {_assign(["qk", "t + k", "p", *task, "trial_load", *limits, "lim[0]", "lim[1]", "lim[2]", "c"])}
+    for (r = 0; r < 4; ++r) res[r] = side[r];
+    dlcc_before(arg, res, iw, w, 0);
+    for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = side[r / DLCC_NC][r % DLCC_NC];
+  }}
+}}
 
+/* The trajectory: the integration point by point (the step kernel, RK4 restarts, substeps); with lanes
+ * (DLCC_POINT_LANES) the point outputs of each DLCC_L points by the post kernel in lanes once their q is known,
+ * the fewer than DLCC_L left and the last point by the scalar point kernel; without, the fused kernel does both at
+ * each point. The same bits either way. */
 {_signature(k)} {{
   const casadi_real* arg[{sz_arg}];
   casadi_real* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
   casadi_real qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
-  casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, c[{max(1, k.n_invariant)}];
-  casadi_real side[4][DLCC_NC];  /* the before kernel's outputs, copied into out afterwards */
+  casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, c[{n_inv}];
   long long k, i, s;
   int r;
+#ifdef DLCC_POINT_LANES
+  double cuts[DLCC_L][DLCC_NCUT];
+{lane_decl}
+  const dlcc_v* inv[] = {{{lane_list}}};
+  long long done = 0;  /* the points before `done` have their outputs */
+#endif
   if (m < 1) return 1;
   s = dlcc_substeps(m);
   {_assign(["p", *task, "&trial_load", *limits])}
   res[0] = c;
   dlcc_setup(arg, res, iw, w, 0);  /* the trajectory-invariant values, once */
+#ifdef DLCC_POINT_LANES
+{lane_splat}
+#endif
   for (r = 0; r < DLCC_NQ; ++r) {{ out[0][r] = q0[r]; fp[r] = 0.0; gp[r] = 0.0; }}
   for (k = 0; k < m; ++k) {{
     double* qk = out[0] + k * DLCC_NQ;
-    for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
     if (k + 1 < m) {{
       dt = (t[k + 1] - t[k]) / (casadi_real)s;
       if (k == 0) dtp = dt;  /* any finite value: history 0 makes the first step an RK4 step */
       {_assign(["qk", "t + k", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "&trial_load", *limits,
                 "c"])}
+#ifdef DLCC_POINT_LANES
+      res[0] = out[DLCC_OUT_QDOT] + k * DLCC_NQ; res[1] = out[DLCC_OUT_QDDOT] + k * DLCC_NQ;
+      res[2] = qa; res[3] = &restart; res[4] = cuts[k - done];
+      dlcc_step(arg, res, iw, w, 0);
+#else
+      for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
       res[{nout - 1}] = qa;
       res[{nout}] = &restart;
       dlcc_fused(arg, res, iw, w, 0);
+#endif
       if (restart != 0.0) {{
         {_assign(["qk", "t + k", "&dt", "p", *task, "c"])}
         res[0] = qa;
@@ -308,18 +366,22 @@ static long long dlcc_substeps(long long m) {{
         for (r = 0; r < DLCC_NQ; ++r) {{ qa[r] = qb[r]; fp[r] = fa[r]; gp[r] = ga[r]; }}
       }}
       for (r = 0; r < DLCC_NQ; ++r) qk[DLCC_NQ + r] = qa[r];
+#ifdef DLCC_POINT_LANES
+      if (k + 1 - done == DLCC_L) {{  /* DLCC_L points with their q and cut values: their outputs in lanes */
+        dlcc_point_lanes(done, t, (const double (*)[DLCC_NCUT])cuts, inv, out);
+        for (; done <= k; ++done)
+          if (out[DLCC_OUT_JUMP][done] != 0.0)
+            dlcc_point_at(done, 0, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
+      }}
+#else
+      dlcc_point_at(k, 0, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
+#endif
     }} else {{
-      {_assign(["qk", "t + k", "p", *task, "&trial_load", *limits, "c"])}
-      dlcc_point(arg, res, iw, w, 0);
-    }}
-    if (out[DLCC_OUT_JUMP][k] != 0.0) {{  /* on an acceleration jump: intersect with the side before it */
-      casadi_real* lim[4];
-      lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NC; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NC;
-      lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NC; lim[3] = out[DLCC_OUT_BEFORE] + k * DLCC_NC;
-      {_assign(["qk", "t + k", "p", *task, "&trial_load", *limits, "lim[0]", "lim[1]", "lim[2]", "c"])}
-      for (r = 0; r < 4; ++r) res[r] = side[r];
-      dlcc_before(arg, res, iw, w, 0);
-      for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = side[r / DLCC_NC][r % DLCC_NC];
+#ifdef DLCC_POINT_LANES
+      for (; done < k; ++done)  /* fewer than DLCC_L points left: the scalar point kernel */
+        dlcc_point_at(done, 1, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
+#endif
+      dlcc_point_at(k, 1, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
     }}
   }}
   return 0;
@@ -393,7 +455,6 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
   return dlcc_reduce(m, out, counted, singular_tol, residual_tol, trial_load, cap, 0);
 }}
 
-""" + lanes.lanes_source(k) + f"""
 static int dlcc_many_scalar(long long from, long long to, long long m, const double* q0, const double* t,
                             const double* p, const double* waypoints, const double* durations,
                             const double* trial_load, const double* stall, const double* no_load,

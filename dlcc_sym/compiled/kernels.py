@@ -62,6 +62,39 @@ def _solve_block(blk: ca.SX, rhs: ca.SX) -> ca.SX:
     return ca.solve(blk, rhs)
 
 
+def _elements(outs: list[ca.SX]) -> list[ca.SX]:
+    return [o.nz[i] for o in outs for i in range(o.nnz())]
+
+
+def _frontier(seq: list[ca.SX], post: list[ca.SX]) -> list[ca.SX]:
+    """The nodes of `post`'s graph that `seq`'s graph computes too, where `post`'s graph first meets them (no node
+    below another), without leaves (inputs, constants): the values post can take from seq instead of recomputing.
+    In a deterministic order (the walk's), so the generated source is the same in every process."""
+    shared: set[int] = set()
+    stack = _elements(seq)
+    while stack:
+        e = stack.pop()
+        h = e.element_hash()
+        if h in shared or e.is_leaf():
+            continue
+        shared.add(h)
+        stack.extend(e.dep(i) for i in range(e.n_dep()))
+    found: dict[int, ca.SX] = {}
+    seen: set[int] = set()
+    stack = _elements(post)[::-1]
+    while stack:
+        e = stack.pop()
+        h = e.element_hash()
+        if h in seen or e.is_leaf():
+            continue
+        seen.add(h)
+        if h in shared:
+            found[h] = e
+        else:
+            stack.extend(e.dep(i) for i in reversed(range(e.n_dep())))
+    return list(found.values())
+
+
 # ---------------------------------------------------------------------------------------------- kernels
 @dataclass
 class Kernels:
@@ -197,11 +230,34 @@ class Kernels:
             syms = [s[k] for k in inputs] + [c]
             # dense outputs: the C driver copies whole columns, and a structurally zero entry (e.g. qddot under
             # the linear time law) would otherwise shift the nonzeros
-            kernels[name] = ca.Function(f"dlcc_{name}", syms, [ca.densify(o) for o in ca.cse(part)],
-                                        [*inputs, "c"], out_names)
+            dense = [ca.densify(o) for o in ca.cse(part)]
+            kernels[name] = ca.Function(f"dlcc_{name}", syms, dense, [*inputs, "c"], out_names)
+            if name == "fused":
+                kernels.update(self._split(syms, [*inputs, "c"], dense, out_names))
         setup = ca.Function("dlcc_setup", invariant, [ca.vertcat(*values) if values else ca.SX(0, 1)],
                             self.invariant_inputs, ["c"])
         return kernels, setup
+
+    @staticmethod
+    def _split(syms: list[ca.SX], names: list[str], outs: list[ca.SX], out_names: list[str]
+               ) -> dict[str, ca.Function]:
+        """`fused` cut in two on its own expression nodes: `step` (qdot, qddot, the step and its restart flag, and
+        `cut`: the values the point outputs share with them) and `post` (the point outputs from det on, and `cut`).
+
+        The integration needs only `step`; the point outputs are independent across grid points, so the C driver
+        computes them in lanes from `post`'s instructions with the `cut` values loaded instead of recomputed
+        (`lanes.emit_kernel(cut=...)`). Both are built on fused's nodes themselves, not rebuilt, so each value is
+        computed by the same operations on the same operands as in fused: the bits cannot differ.
+        """
+        at = {name: i for i, name in enumerate(out_names)}
+        seq = [outs[at[k]] for k in ("qdot", "qddot", "q_next", "restart")]
+        point = outs[at["qddot"] + 1:at["q_next"]]
+        cut = _frontier(seq, point)
+        cut_out = ca.vertcat(*cut) if cut else ca.SX(0, 1)
+        return {"step": ca.Function("dlcc_step", syms, [*seq, cut_out], names, ["qdot", "qddot", "q_next", "restart",
+                                                                               "cut"]),
+                "post": ca.Function("dlcc_post", syms, [*point, cut_out], names,
+                                    [*out_names[at["qddot"] + 1:at["q_next"]], "cut"])}
 
     @property
     def n_invariant(self) -> int:
@@ -233,8 +289,19 @@ class Kernels:
         return self._hoisted[0]["before"]
 
     @property
+    def step(self) -> ca.Function:
+        """fused's step alone, with the values the point outputs share with it (`_split`)."""
+        return self._hoisted[0]["step"]
+
+    @property
+    def post(self) -> ca.Function:
+        """fused's point outputs from det on, given the `cut` values (`_split`): only emitted as lanes."""
+        return self._hoisted[0]["post"]
+
+    @property
     def functions(self) -> tuple[ca.Function, ...]:
-        return self.setup, self.point, self.fused, self.substep, self.rk4, self.before
+        """The scalar kernels of the C source (`post` is emitted as lanes only)."""
+        return self.setup, self.point, self.fused, self.substep, self.rk4, self.before, self.step
 
     def rows(self) -> list[int]:
         """Rows of each output in `outputs` order (one column per grid point)."""

@@ -20,10 +20,12 @@ from .kernels import Kernels
 
 log = logging.getLogger("dlcc")
 
-LANE_KERNELS = ("fused", "substep")
-"""The kernels written in lanes (`dlcc_lane_kernel`'s numbering): the per-step work. The rare ones (setup once
-per trajectory, an RK4 restart, the last point, the side before a jump) run as the scalar kernels, lane by lane
-where that lane's own flag asks: exact by construction, and half the vector code to compile."""
+LANE_KERNELS = ("fused", "substep", "post")
+"""The kernels written in lanes (`dlcc_lane_kernel`'s numbering): fused and substep, the per-step work of
+`dlcc_many`'s designs in lockstep, and post, the point outputs of DLCC_L grid points of one trajectory
+(`dlcc_trajectory`). The rare ones (setup once per trajectory, an RK4 restart, the last point, the side before a
+jump) run as the scalar kernels, lane by lane where that lane's own flag asks: exact by construction, and less
+vector code to compile."""
 
 _OP_NAMES = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -84,18 +86,54 @@ def _trig_partner(f: ca.Function, k: int, ops: list[int]) -> int | None:
     return None
 
 
-def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset(), keep: frozenset[int] = frozenset()
-                ) -> tuple[str, set[str]]:
+def _cut_plan(f: ca.Function, ops: list[int], cut: int) -> tuple[dict[int, int], set[int]]:
+    """For `f` with output `cut` holding values of its own graph: the instructions that produce those values
+    (instruction -> their nonzero in `cut`), and the instructions the other outputs still need when those values
+    are read instead of computed (a backward liveness pass over the work slots)."""
+    loads: dict[int, int] = {}
+    last: dict[int, int] = {}  # work slot -> the instruction that last wrote it
+    for k, op in enumerate(ops):
+        if op == ca.OP_OUTPUT:
+            i, nz = f.instruction_output(k)
+            if i == cut:
+                loads[last[f.instruction_input(k)[0]]] = nz
+        else:
+            last[f.instruction_output(k)[0]] = k
+    live: set[int] = set()
+    needed: set[int] = set()
+    for k in reversed(range(len(ops))):
+        op = ops[k]
+        if op == ca.OP_OUTPUT:
+            if f.instruction_output(k)[0] != cut:
+                needed.add(k)
+                live.add(f.instruction_input(k)[0])
+            continue
+        r = f.instruction_output(k)[0]
+        if r not in live:
+            continue
+        needed.add(k)
+        live.discard(r)
+        if k not in loads and op not in (ca.OP_INPUT, ca.OP_CONST):
+            live.update(f.instruction_input(k))
+    return loads, needed
+
+
+def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset(), keep: frozenset[int] = frozenset(),
+                cut: int | None = None) -> tuple[str, set[str]]:
     """`f` as a C function over lane vectors: ``static void name(const dlcc_v* const* arg, dlcc_v* const* res,
     double* const* sres, long long kk)``. Input i is arg[i][0..nnz-1]; output i is res[i][..] as lane vectors, or
     — if i is in `scatter` — written lane by lane to sres[j*DLCC_L + l][kk*nnz + ..] (j its rank among the
-    scattered outputs: lane l's own output array, column kk), and also to res[i] if i is in `keep`. Returns the
+    scattered outputs: lane l's own output array, column kk), and also to res[i] if i is in `keep`. With `cut`,
+    output `cut` is not written but read: the instructions that produce its values take them from
+    arg[f.n_in()][nz] instead, and only what the other outputs still need is emitted (`_cut_plan`). Returns the
     code and the per-lane helpers it calls.
 
     Raises CodegenError on an operation it has no exact lane form for."""
     n = f.n_instructions()
     ops = [f.instruction_id(k) for k in range(n)]
-    unknown = sorted({_OP_NAMES.get(op, str(op)) for op in ops if op not in SUPPORTED})
+    loads, needed = _cut_plan(f, ops, cut) if cut is not None else ({}, set(range(n)))
+    ops = [op if k in needed and k not in loads else -1 for k, op in enumerate(ops)]  # -1: not computed here
+    unknown = sorted({_OP_NAMES.get(op, str(op)) for op in ops if op not in SUPPORTED and op != -1})
     if unknown:
         raise CodegenError(f"lanes: {f.name()} uses {', '.join(unknown)}, which have no exact lane form; add them to "
                            "dlcc_sym/compiled/lanes.py")
@@ -106,7 +144,13 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
     temps = 0
     width = 0
     for k, op in enumerate(ops):
+        if k not in needed:
+            continue
         ins, outs = f.instruction_input(k), f.instruction_output(k)
+        if k in loads:
+            width = max(width, outs[0] + 1)
+            body.append(f"  w{outs[0]} = arg[{f.n_in()}][{loads[k]}];")
+            continue
         if op == ca.OP_OUTPUT:
             i, nz = outs
             w = f"w{ins[0]}"
@@ -249,17 +293,20 @@ def kernel_modes(k: Kernels) -> dict[str, tuple[frozenset[int], frozenset[int]]]
     qdot and qddot (the next step's history); substep's outputs stay lane vectors."""
     point = frozenset(range(len(k.outputs) - 1))
     at = {name: i for i, name in enumerate(k.outputs[1:])}
-    return {"fused": (point, frozenset({at["qdot"], at["qddot"]})), "substep": (frozenset(), frozenset())}
+    return {"fused": (point, frozenset({at["qdot"], at["qddot"]})), "substep": (frozenset(), frozenset()),
+            "post": (frozenset(range(k.post.n_out() - 1)), frozenset())}
 
 def kernel_code(functions: list[ca.Function], names: list[str],
-                modes: dict[str, tuple[frozenset[int], frozenset[int]]] | None = None) -> str:
+                modes: dict[str, tuple[frozenset[int], frozenset[int]]] | None = None,
+                cuts: dict[str, int] | None = None) -> str:
     """The prelude, the helpers and `functions` as lane kernels `dlcc_v_<name>`, plus the test entry
     `dlcc_lane_kernel(which, arg, res, sres)` that calls kernel number `which` (arrays aligned to 8·DLCC_L bytes)
-    and `dlcc_lane_width()`. Ends inside the `#if` of the prelude (the caller closes it)."""
-    modes = modes or {}
+    and `dlcc_lane_width()`. `cuts`: per name, the output read instead of written (`emit_kernel`'s cut). Ends
+    inside the `#if` of the prelude (the caller closes it)."""
+    modes, cuts = modes or {}, cuts or {}
     code, used = [], set()
     for f, name in zip(functions, names, strict=True):
-        text, u = emit_kernel(f, f"dlcc_v_{name}", *modes.get(name, (frozenset(), frozenset())))
+        text, u = emit_kernel(f, f"dlcc_v_{name}", *modes.get(name, (frozenset(), frozenset())), cut=cuts.get(name))
         code.append(text)
         used |= u
     cases = "\n".join(f"    case {i}: dlcc_v_{name}((const dlcc_v* const*)arg, (dlcc_v* const*)res, sres, 0); return 0;"
@@ -285,7 +332,8 @@ def lanes_source(k: Kernels) -> str:
     width 0): to be placed after the scalar driver and before `dlcc_many`. A kernel with an operation that has no
     lane form (a user's constraint may use any) gets no lanes: `dlcc_many` is then the loop of scalar calls."""
     try:
-        code = kernel_code([k.fused, k.substep], list(LANE_KERNELS), kernel_modes(k)) + _driver(k)
+        code = (kernel_code([k.fused, k.substep, k.post], list(LANE_KERNELS), kernel_modes(k),
+                            {"post": k.post.n_out() - 1}) + _point_driver(k) + _driver(k))
     except CodegenError as exc:
         log.info("dlcc: %s; evaluate_many runs the designs one after another", exc)
         return f"\n/* no lanes: {exc} */\nint dlcc_lane_width(void) {{ return 0; }}\n"
@@ -293,6 +341,62 @@ def lanes_source(k: Kernels) -> str:
 #else
 int dlcc_lane_width(void) { return 0; }
 #endif
+"""
+
+
+POINT_INPUTS = ("q", "t", "p")
+"""The post kernel's inputs that vary along the trajectory, q and t, and the first of the invariant ones: it must
+not read the integrator's (dt, dt_prev, history, qdot_prev, qddot_prev), which the point lanes do not pass."""
+
+
+def _point_driver(k: Kernels) -> str:
+    """`dlcc_point_lanes`: the post kernel on DLCC_L consecutive grid points of one trajectory, for
+    `dlcc_trajectory` (csource)."""
+    f = k.post
+    names = [f.name_in(i) for i in range(f.n_in())]
+    first = names.index("p")
+    ops = [f.instruction_id(i) for i in range(f.n_instructions())]
+    _, needed = _cut_plan(f, ops, f.n_out() - 1)
+    read = {names[f.instruction_input(i)[0]] for i in needed if ops[i] == ca.OP_INPUT}
+    if read & set(names[2:first]):
+        raise CodegenError(f"lanes: the post kernel reads {sorted(read & set(names[2:first]))}")
+    n_post = f.n_out() - 1
+    if list(k.outputs[3:]) != [f.name_out(i) for i in range(n_post)]:
+        raise CodegenError("lanes: the post kernel's outputs are not the trajectory's from det on")
+    args = ["q", "&tk", *["0"] * (first - 2), *[f"inv[{i}]" for i in range(f.n_in() - first)], "cv"]
+    ncut = f.nnz_out(n_post)
+    return f"""
+#define DLCC_POINT_LANES 1
+#define DLCC_NCUT {max(1, ncut)}
+/* The point outputs from det on of the DLCC_L grid points k0.. of one trajectory in lanes (the post kernel: fused's
+ * instructions for them, the values it shares with the step taken from the step kernel's cut output, cuts[l] for
+ * point k0 + l): from their q (out[0]) and t. inv: the invariant inputs (p, task, trial load, limits, c) as lane
+ * vectors. Each lane gets the bits of the scalar fused kernel at its point. */
+static void dlcc_point_lanes(long long k0, const double* t, const double (*cuts)[DLCC_NCUT], const dlcc_v* const* inv,
+                             double* const* out) {{
+  dlcc_v q[DLCC_NQ], tk, cv[DLCC_NCUT];
+  double* dst[{n_post} * DLCC_L];
+  int r, l;
+  for (r = 0; r < DLCC_NQ; ++r) {{
+#define DLCC_E(l) out[0][(k0 + l) * DLCC_NQ + r]
+    q[r] = DLCC_LANES_OF(DLCC_E);
+#undef DLCC_E
+  }}
+#define DLCC_E(l) t[k0 + l]
+  tk = DLCC_LANES_OF(DLCC_E);
+#undef DLCC_E
+  for (r = 0; r < {ncut}; ++r) {{
+#define DLCC_E(l) cuts[l][r]
+    cv[r] = DLCC_LANES_OF(DLCC_E);
+#undef DLCC_E
+  }}
+  for (r = 0; r < {n_post}; ++r)
+    for (l = 0; l < DLCC_L; ++l) dst[r * DLCC_L + l] = out[3 + r] + l * dlcc_out_rows[3 + r];
+  {{
+    const dlcc_v* varg[] = {_list(args)};
+    dlcc_v_post(varg, 0, dst, k0);
+  }}
+}}
 """
 
 
