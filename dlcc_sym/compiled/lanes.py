@@ -142,13 +142,13 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
     body: list[str] = []
     paired: dict[int, str] = {}  # instruction -> the temporary holding its value
     temps = 0
-    width = 0
+    slots: set[int] = set()  # the work slots written (and so declared)
     for k, op in enumerate(ops):
         if k not in needed:
             continue
         ins, outs = f.instruction_input(k), f.instruction_output(k)
         if k in loads:
-            width = max(width, outs[0] + 1)
+            slots.add(outs[0])
             body.append(f"  w{outs[0]} = arg[{f.n_in()}][{loads[k]}];")
             continue
         if op == ca.OP_OUTPUT:
@@ -160,7 +160,7 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
                 body.append(f"  res[{i}][{nz}] = {w};")
             continue
         r = f"w{outs[0]}"
-        width = max(width, outs[0] + 1)
+        slots.add(outs[0])
         if op == ca.OP_INPUT:
             body.append(f"  {r} = arg[{ins[0]}][{ins[1]}];")
         elif op == ca.OP_CONST:
@@ -185,7 +185,7 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
             used.add(fn)
             args = ", ".join(f"&w{i}" for i in ins[:arity])  # by address: no vector ABI between functions
             body.append(f"  {r} = dlcc_l_{fn}({args});")
-    decl = [f"  dlcc_v {', '.join(f'w{i}' for i in range(width))};"] if width else []
+    decl = [f"  dlcc_v {', '.join(f'w{i}' for i in sorted(slots))};"] if slots else []
     if temps:
         decl.append(f"  dlcc_v {', '.join(f't{i}' for i in range(temps))};")
     decl += [f"  const long long o{rank[i]} = kk * {f.nnz_out(i)};" for i in sorted(scatter)]
@@ -328,9 +328,10 @@ int dlcc_lane_width(void) {{ return DLCC_L; }}
 
 
 def lanes_source(k: Kernels) -> str:
-    """The lane kernels of `k` and the lane driver `dlcc_lane_group` (inside `#if DLCC_LANES`; `#else` the lane
-    width 0): to be placed after the scalar driver and before `dlcc_many`. A kernel with an operation that has no
-    lane form (a user's constraint may use any) gets no lanes: `dlcc_many` is then the loop of scalar calls."""
+    """The lane kernels of `k`, the point lanes `dlcc_point_lanes` and the lane driver `dlcc_lane_group` (inside
+    `#if DLCC_LANES`; `#else` the lane width 0): to be placed before `dlcc_trajectory` and `dlcc_many`. A kernel
+    with an operation that has no lane form (a user's constraint may use any) gets no lanes: `dlcc_trajectory` is
+    then the fused kernel at each point, `dlcc_many` the loop of scalar calls."""
     try:
         code = (kernel_code([k.fused, k.substep, k.post], list(LANE_KERNELS), kernel_modes(k),
                             {"post": k.post.n_out() - 1}) + _point_driver(k) + _driver(k))

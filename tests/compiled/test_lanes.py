@@ -178,8 +178,8 @@ def _kernel_inputs(k, f: ca.Function, c, rng: np.random.Generator, width: int) -
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
 def test_model_kernels_in_lanes_equal_the_casadi_functions(cases, name):
-    """Each of the six kernels as compiled into the library (lane kernels with their scattered outputs), against
-    CasADi's Function on each lane's inputs."""
+    """Each lane kernel as compiled into the library (with their scattered outputs; post with its cut values
+    read), against CasADi's Function on each lane's inputs."""
     c = cases[name]
     structure = structure_of(c.robot, c.task, c.redundancy)
     k = runtime.kernels_for(structure)
@@ -189,11 +189,19 @@ def test_model_kernels_in_lanes_equal_the_casadi_functions(cases, name):
         pytest.skip("built without lanes")
     modes = lanes.kernel_modes(k)
     rng = np.random.default_rng(len(name))
-    for which, (kname, f) in enumerate(zip(lanes.LANE_KERNELS, (k.fused, k.substep), strict=True)):
+    for which, (kname, f) in enumerate(zip(lanes.LANE_KERNELS, (k.fused, k.substep, k.post), strict=True)):
         for _ in range(3):
             inputs = _kernel_inputs(k, f, c, rng, call.width)
-            got = call(which, f, inputs, *modes[kname])
+            n_out = f.n_out()
+            shape = f
+            if kname == "post":  # its cut output is an input: the values of its own graph at these inputs
+                n_out -= 1
+                inputs.append(np.array([_reference(f, inputs, lane)[n_out] for lane in range(call.width)]))
+                cut = ca.SX.sym("cut", f.nnz_out(n_out))
+                sym = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+                shape = ca.Function("shape", [*sym, cut], f.call(sym))
+            got = call(which, shape, inputs, *modes[kname])
             for lane in range(call.width):
-                want = _reference(f, inputs, lane)
-                for o in range(f.n_out()):
+                want = _reference(f, inputs[:f.n_in()], lane)
+                for o in range(n_out):
                     assert _same_bits(got[o][lane], want[o]), (kname, f.name_out(o), lane)
