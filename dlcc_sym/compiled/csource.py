@@ -26,7 +26,29 @@ def sources(k: Kernels) -> dict[str, str]:
                                          "casadi_int": "long long int"})
     for f in k.functions:
         cg.add(f)
-    return {SOURCE: _postprocess(cg.dump()) + _driver(k), HEADER: _header(k)}
+    code, driver = _postprocess(cg.dump()), _driver(k)
+    if "#define DLCC_POINT_LANES 1" in driver:
+        code = _fused_without_lanes(code)
+    return {SOURCE: code + driver, HEADER: _header(k)}
+
+
+_LANES_IF = "#if (defined(__GNUC__) || defined(__clang__)) && !defined(DLCC_NO_LANES)"
+"""The compilers that build the lanes (`lanes.PRELUDE`'s test)."""
+
+
+def _fused_without_lanes(code: str) -> str:
+    """The scalar fused kernel only where the lanes are not built: with them, `dlcc_trajectory` runs step and the
+    point lanes and `dlcc_many` the lane kernels, so nothing calls it, and it is ~0.3 s of the library's compile."""
+    head = code.index("/* dlcc_fused:(")
+    body = code.index("\n}\n", head) + 3
+    export = code.index("CASADI_SYMBOL_EXPORT int dlcc_fused(const casadi_real** arg")
+    end = code.index("\n}\n", export) + 3
+    guard = f"{_LANES_IF}\n#define DLCC_HAVE_LANES 1\n#endif\n"
+    first = re.search(r"^static int casadi_f\d+\(", code, re.M)
+    assert first is not None and first.start() < head < body < export
+    return (code[:first.start()] + guard + code[first.start():head] + "#ifndef DLCC_HAVE_LANES\n" + code[head:body]
+            + "#endif\n" + code[body:export] + "#ifndef DLCC_HAVE_LANES\n" + code[export:end] + "#endif\n"
+            + code[end:])
 
 
 _UNUSED = (

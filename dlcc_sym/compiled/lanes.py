@@ -20,12 +20,13 @@ from .kernels import Kernels
 
 log = logging.getLogger("dlcc")
 
-LANE_KERNELS = ("fused", "substep", "post")
-"""The kernels written in lanes (`dlcc_lane_kernel`'s numbering): fused and substep, the per-step work of
-`dlcc_many`'s designs in lockstep, and post, the point outputs of DLCC_L grid points of one trajectory
-(`dlcc_trajectory`). The rare ones (setup once per trajectory, an RK4 restart, the last point, the side before a
-jump) run as the scalar kernels, lane by lane where that lane's own flag asks: exact by construction, and less
-vector code to compile."""
+LANE_KERNELS = ("step", "substep", "post")
+"""The kernels written in lanes (`dlcc_lane_kernel`'s numbering): step and substep, the integration of
+`dlcc_many`'s designs in lockstep, and post, the point outputs (`Kernels._split`: step and post are fused cut in
+two), of DLCC_L designs at one grid point there and of DLCC_L grid points of one trajectory in `dlcc_trajectory`.
+The rare ones (setup once per trajectory, an RK4 restart, the last point, the side before a jump) run as the
+scalar kernels, lane by lane where that lane's own flag asks: exact by construction, and less vector code to
+compile."""
 
 _OP_NAMES = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -289,11 +290,11 @@ static void dlcc_lane_sincos(double x, double* s, double* c) { *s = sin(x); *c =
 
 def kernel_modes(k: Kernels) -> dict[str, tuple[frozenset[int], frozenset[int]]]:
     """Per lane kernel, its outputs written lane by lane into the designs' output arrays, and those of them also
-    kept as lane vectors: fused writes the point's outputs straight into the designs' arrays (no copy) and keeps
-    qdot and qddot (the next step's history); substep's outputs stay lane vectors."""
-    point = frozenset(range(len(k.outputs) - 1))
-    at = {name: i for i, name in enumerate(k.outputs[1:])}
-    return {"fused": (point, frozenset({at["qdot"], at["qddot"]})), "substep": (frozenset(), frozenset()),
+    kept as lane vectors: step writes qdot and qddot straight into the designs' arrays (no copy) and keeps them
+    (the next step's history), post writes the point's other outputs (its cut values are read, not written);
+    substep's outputs stay lane vectors."""
+    rates = frozenset({0, 1})  # step's qdot, qddot
+    return {"step": (rates, rates), "substep": (frozenset(), frozenset()),
             "post": (frozenset(range(k.post.n_out() - 1)), frozenset())}
 
 def kernel_code(functions: list[ca.Function], names: list[str],
@@ -333,7 +334,7 @@ def lanes_source(k: Kernels) -> str:
     with an operation that has no lane form (a user's constraint may use any) gets no lanes: `dlcc_trajectory` is
     then the fused kernel at each point, `dlcc_many` the loop of scalar calls."""
     try:
-        code = (kernel_code([k.fused, k.substep, k.post], list(LANE_KERNELS), kernel_modes(k),
+        code = (kernel_code([k.step, k.substep, k.post], list(LANE_KERNELS), kernel_modes(k),
                             {"post": k.post.n_out() - 1}) + _point_driver(k) + _driver(k))
     except CodegenError as exc:
         log.info("dlcc: %s; evaluate_many runs the designs one after another", exc)
@@ -411,7 +412,6 @@ def _driver(k: Kernels) -> str:
     limits = k.limit_inputs
     extra_names = list(k.inputs[8:])
     nout = len(k.outputs)
-    at = {name: i for i, name in enumerate(k.outputs)}
     stacked = {"p": "p", "waypoints": "waypoints", "durations": "durations", "trial_load": "trial_load",
                "stall": "stall", "no_load": "no_load", **{n: f"extra[{i}]" for i, n in enumerate(extra_names)}}
     invariant = ["p", *task, "trial_load", *limits]
@@ -429,7 +429,8 @@ def _driver(k: Kernels) -> str:
 
     fused_args = ["q", "&tk", "&dt", "&dtp", "&history", "fp", "gp", *inv, "c"]
     substep_args = ["qa", "&ti", "&dt", "&dtp", "&history", "fp", "gp", "in_p", *tsk, "c"]
-    for f, args in ((k.fused, fused_args), (k.substep, substep_args)):
+    post_args = ["q", "&tk", *["0"] * 5, *inv, "c", "cv"]
+    for f, args in ((k.step, fused_args), (k.substep, substep_args), (k.post, post_args[:-1])):
         if len(args) != f.n_in():
             raise CodegenError(f"lanes: the driver passes {len(args)} inputs to {f.name()}, which takes {f.n_in()}")
 
@@ -446,8 +447,8 @@ static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n,
   }}
 }}
 
-/* dlcc_trajectory for the DLCC_L designs idx[0..DLCC_L-1] (as dlcc_many lays them out) in lockstep: the fused
- * and substep kernels in lanes, each lane the bits of the scalar kernel; the rare steps (the setup, an RK4
+/* dlcc_trajectory for the DLCC_L designs idx[0..DLCC_L-1] (as dlcc_many lays them out) in lockstep: the step,
+ * post and substep kernels in lanes, each lane the bits of the scalar kernel; the rare steps (the setup, an RK4
  * restart, the last point, the side before a jump) by the scalar kernels themselves, for the lanes whose own
  * flags ask for them. A design may fill two lanes (padding): it writes the same bits twice. */
 static void dlcc_lane_group(long long m, const long long* idx, const double* q0, const double* t, const double* p,
@@ -461,6 +462,7 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
   casadi_real w[{sz_w}];
   double cs[DLCC_L][{n_inv}], qs[DLCC_NQ], rk[DLCC_NQ], side[4][DLCC_NC], dts, tis;
   dlcc_v c[{n_inv}], q[DLCC_NQ], qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
+  dlcc_v cv[DLCC_NCUT];  /* the step's cut values, read by post */
   dlcc_v tk = DLCC_ZERO, tn = DLCC_ZERO, dt, dtp = DLCC_ZERO, history = DLCC_ZERO, restart, ti, sv;
   double* dst[{nout - 1} * DLCC_L];  /* lane l's output r+1: dst[r*DLCC_L + l] */
   double* const* o[DLCC_L];
@@ -499,9 +501,12 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
       if (kk == 0) dtp = dt;
       {{
         const dlcc_v* varg[] = {_list(fused_args)};
-        dlcc_v* vres[{nout + 1}] = {{0}};
-        vres[{at["qdot"] - 1}] = fa; vres[{at["qddot"] - 1}] = ga; vres[{nout - 1}] = qa; vres[{nout}] = &restart;
-        dlcc_v_fused(varg, vres, dst, kk);
+        dlcc_v* vres[] = {{fa, ga, qa, &restart, cv}};
+        dlcc_v_step(varg, vres, dst, kk);  /* qdot, qddot into dst[0..2*DLCC_L-1]: the designs' outputs 1, 2 */
+      }}
+      {{
+        const dlcc_v* varg[] = {_list(post_args)};
+        dlcc_v_post(varg, 0, dst + 2 * DLCC_L, kk);  /* the point's other outputs, from det on */
       }}
       for (l = 0; l < DLCC_L; ++l)
         if (restart[l] != 0.0) {{  /* this lane's step is an RK4 step: the scalar kernel, as dlcc_trajectory */

@@ -137,7 +137,7 @@ def test_an_operation_without_a_lane_form_is_refused(cases, monkeypatch):
     assert "dlcc_lane_group(m, idx" in csource.sources(k)[csource.SOURCE]
     monkeypatch.setattr(lanes, "SUPPORTED", lanes.SUPPORTED - {ca.OP_FMAX})
     source = csource.sources(k)[csource.SOURCE]
-    assert "no lanes: lanes: dlcc_fused uses OP_FMAX" in source and "static void dlcc_lane_group(" not in source
+    assert "no lanes: lanes: dlcc_step uses OP_FMAX" in source and "static void dlcc_lane_group(" not in source
 
 
 def _kernel_inputs(k, f: ca.Function, c, rng: np.random.Generator, width: int) -> list[np.ndarray]:
@@ -189,7 +189,7 @@ def test_model_kernels_in_lanes_equal_the_casadi_functions(cases, name):
         pytest.skip("built without lanes")
     modes = lanes.kernel_modes(k)
     rng = np.random.default_rng(len(name))
-    for which, (kname, f) in enumerate(zip(lanes.LANE_KERNELS, (k.fused, k.substep, k.post), strict=True)):
+    for which, (kname, f) in enumerate(zip(lanes.LANE_KERNELS, (k.step, k.substep, k.post), strict=True)):
         for _ in range(3):
             inputs = _kernel_inputs(k, f, c, rng, call.width)
             n_out = f.n_out()
