@@ -28,12 +28,26 @@ def sources(k: Kernels) -> dict[str, str]:
         cg.add(f)
     code, driver = _postprocess(cg.dump()), _driver(k)
     if "#define DLCC_POINT_LANES 1" in driver:
-        code = _fused_without_lanes(code)
+        code = _interleaved_cut(_fused_without_lanes(code))
     return {SOURCE: code + driver, HEADER: _header(k)}
 
 
 _LANES_IF = "#if (defined(__GNUC__) || defined(__clang__)) && !defined(DLCC_NO_LANES)"
 """The compilers that build the lanes (`lanes.PRELUDE`'s test)."""
+_CUT_STRIDE = "#if defined(__AVX__)\n#define DLCC_CUT_STRIDE 4\n#else\n#define DLCC_CUT_STRIDE 2\n#endif\n"
+"""DLCC_L, known before the kernels (`lanes.PRELUDE` defines it after them; the point lanes check they agree)."""
+
+
+def _interleaved_cut(code: str) -> str:
+    """The scalar step kernel writes its cut value j at res[4][j·DLCC_CUT_STRIDE]: `dlcc_trajectory` points res[4]
+    at lane l of a vector array, so the point lanes read the cut of DLCC_L points as vectors, with no transposition
+    (it was ~12 ns per point)."""
+    head = code.index("/* dlcc_step:(")
+    end = code.index("\n}\n", head)
+    body, n = re.subn(r"^  res\[4\]\[(\d+)\]=", r"  res[4][\1*DLCC_CUT_STRIDE]=", code[head:end], flags=re.M)
+    if n == 0 or re.search(r"res\[4\]\[\d+\]", body):
+        raise CodegenError("unexpected form of the step kernel's cut output in CasADi's generated code")
+    return code[:head] + body + code[end:]
 
 
 def _fused_without_lanes(code: str) -> str:
@@ -43,7 +57,7 @@ def _fused_without_lanes(code: str) -> str:
     body = code.index("\n}\n", head) + 3
     export = code.index("CASADI_SYMBOL_EXPORT int dlcc_fused(const casadi_real** arg")
     end = code.index("\n}\n", export) + 3
-    guard = f"{_LANES_IF}\n#define DLCC_HAVE_LANES 1\n#endif\n"
+    guard = f"{_LANES_IF}\n#define DLCC_HAVE_LANES 1\n{_CUT_STRIDE}#else\n#define DLCC_CUT_STRIDE 1\n#endif\n"
     first = re.search(r"^static int casadi_f\d+\(", code, re.M)
     assert first is not None and first.start() < head < body < export
     return (code[:first.start()] + guard + code[first.start():head] + "#ifndef DLCC_HAVE_LANES\n" + code[head:body]
@@ -333,7 +347,7 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
   long long k, i, s;
   int r;
 #ifdef DLCC_POINT_LANES
-  double cuts[DLCC_L][DLCC_NCUT];
+  dlcc_v cuts[DLCC_NCUT];  /* the step kernel's cut values of the points done.., point done + l in lane l */
 {lane_decl}
   const dlcc_v* inv[] = {{{lane_list}}};
   long long done = 0;  /* the points before `done` have their outputs */
@@ -356,7 +370,7 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
                 "c"])}
 #ifdef DLCC_POINT_LANES
       res[0] = out[DLCC_OUT_QDOT] + k * DLCC_NQ; res[1] = out[DLCC_OUT_QDDOT] + k * DLCC_NQ;
-      res[2] = qa; res[3] = &restart; res[4] = cuts[k - done];
+      res[2] = qa; res[3] = &restart; res[4] = (double*)cuts + (k - done);
       dlcc_step(arg, res, iw, w, 0);
 #else
       for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
@@ -390,7 +404,7 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
       for (r = 0; r < DLCC_NQ; ++r) qk[DLCC_NQ + r] = qa[r];
 #ifdef DLCC_POINT_LANES
       if (k + 1 - done == DLCC_L) {{  /* DLCC_L points with their q and cut values: their outputs in lanes */
-        dlcc_point_lanes(done, t, (const double (*)[DLCC_NCUT])cuts, inv, out);
+        dlcc_point_lanes(done, t, cuts, inv, out);
         for (; done <= k; ++done)
           if (out[DLCC_OUT_JUMP][done] != 0.0)
             dlcc_point_at(done, 0, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);

@@ -370,13 +370,16 @@ def _point_driver(k: Kernels) -> str:
     return f"""
 #define DLCC_POINT_LANES 1
 #define DLCC_NCUT {max(1, ncut)}
+#if defined(DLCC_CUT_STRIDE) && DLCC_CUT_STRIDE != DLCC_L
+#error "the step kernel's cut stride is not the lane width"
+#endif
 /* The point outputs from det on of the DLCC_L grid points k0.. of one trajectory in lanes (the post kernel: fused's
- * instructions for them, the values it shares with the step taken from the step kernel's cut output, cuts[l] for
- * point k0 + l): from their q (out[0]) and t. inv: the invariant inputs (p, task, trial load, limits, c) as lane
- * vectors. Each lane gets the bits of the scalar fused kernel at its point. */
-static void dlcc_point_lanes(long long k0, const double* t, const double (*cuts)[DLCC_NCUT], const dlcc_v* const* inv,
+ * instructions for them, the values it shares with the step taken from the step kernel's cut output, lane l of
+ * cv for point k0 + l): from their q (out[0]) and t. inv: the invariant inputs (p, task, trial load, limits, c) as
+ * lane vectors. Each lane gets the bits of the scalar fused kernel at its point. */
+static void dlcc_point_lanes(long long k0, const double* t, const dlcc_v* cv, const dlcc_v* const* inv,
                              double* const* out) {{
-  dlcc_v q[DLCC_NQ], tk, cv[DLCC_NCUT];
+  dlcc_v q[DLCC_NQ], tk;
   double* dst[{n_post} * DLCC_L];
   int r, l;
   for (r = 0; r < DLCC_NQ; ++r) {{
@@ -387,11 +390,6 @@ static void dlcc_point_lanes(long long k0, const double* t, const double (*cuts)
 #define DLCC_E(l) t[k0 + l]
   tk = DLCC_LANES_OF(DLCC_E);
 #undef DLCC_E
-  for (r = 0; r < {ncut}; ++r) {{
-#define DLCC_E(l) cuts[l][r]
-    cv[r] = DLCC_LANES_OF(DLCC_E);
-#undef DLCC_E
-  }}
   for (r = 0; r < {n_post}; ++r)
     for (l = 0; l < DLCC_L; ++l) dst[r * DLCC_L + l] = out[3 + r] + l * dlcc_out_rows[3 + r];
   {{
