@@ -14,6 +14,7 @@ import casadi as ca
 from ..chain.model import Model, Structure, hermite_step, min_total_steps
 from ..errors import ParameterError
 from ..limits.limits import intersect_function
+from . import trig
 
 INPUTS = ("q0", "t", "p", "waypoints", "durations", "trial_load", "stall", "no_load")
 """The inputs every structure has, in `Model.trajectory_inputs`' order; coefficients and support follow when the
@@ -102,6 +103,9 @@ class Kernels:
 
     structure: Structure
     solve: str = "block"
+    trig: str = "poly"
+    """"poly": every sin/cos is `trig.sincos`'s arithmetic (the C, the VM and the lanes); "libm": CasADi's sin/cos
+    (Model.trajectory's bits, for tests of the loop)."""
     model: Model = field(init=False, repr=False)
     _vm: dict = field(default_factory=dict, init=False, repr=False)
     known: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -111,6 +115,8 @@ class Kernels:
     def __post_init__(self) -> None:
         if self.solve not in ("block", "qr"):
             raise ParameterError(f"solve must be 'block' or 'qr', got {self.solve!r}")
+        if self.trig not in ("poly", "libm"):
+            raise ParameterError(f"trig must be 'poly' or 'libm', got {self.trig!r}")
         lin = block_solve if self.solve == "block" else ca.solve
         self.model = Model(self.structure, linear_solve=lin)
 
@@ -214,7 +220,9 @@ class Kernels:
         """The kernels with their trajectory-invariant subexpressions (parameter products, reciprocals, motor
         slopes, breakpoints...) moved into one `setup` kernel, evaluated once per trajectory: its output c is an
         extra input of every kernel. `ca.extract_parametric` finds them; values are unchanged (the same operations
-        on the same operands, only evaluated once)."""
+        on the same operands, only evaluated once). Then every sin/cos becomes `trig.sincos`'s arithmetic (after
+        all differentiation: the derivatives are CasADi's), so the VM, the C and the lanes compute the same IEEE
+        operations and no kernel calls libm's trig."""
         s = self._symbols
         raw = self._raw()
         flat = [e for _, outs, _ in raw.values() for e in outs]
@@ -231,12 +239,16 @@ class Kernels:
             # dense outputs: the C driver copies whole columns, and a structurally zero entry (e.g. qddot under
             # the linear time law) would otherwise shift the nonzeros
             dense = [ca.densify(o) for o in ca.cse(part)]
-            kernels[name] = ca.Function(f"dlcc_{name}", syms, dense, [*inputs, "c"], out_names)
-            if name == "fused":
+            f = ca.Function(f"dlcc_{name}", syms, dense, [*inputs, "c"], out_names)
+            if self.trig == "poly" and trig.has_trig(f):
+                syms, dense = trig.rewritten(f)
+                f = ca.Function(f.name(), syms, dense, f.name_in(), f.name_out())
+            kernels[name] = f
+            if name == "fused":  # cut on the (rewritten) fused's own nodes
                 kernels.update(self._split(syms, [*inputs, "c"], dense, out_names))
         setup = ca.Function("dlcc_setup", invariant, [ca.vertcat(*values) if values else ca.SX(0, 1)],
                             self.invariant_inputs, ["c"])
-        return kernels, setup
+        return kernels, trig.rewrite(setup) if self.trig == "poly" else setup
 
     @staticmethod
     def _split(syms: list[ca.SX], names: list[str], outs: list[ca.SX], out_names: list[str]

@@ -1,10 +1,11 @@
 """SIMD across designs ("lanes"): the SX kernels written again as C over a vector of DLCC_L doubles, lane l one
 design, and the driver that runs DLCC_L trajectories of one structure in lockstep for `dlcc_many`.
 
-Every operation gives, lane by lane, the bits of CasADi's scalar C for it: +, −, ×, ÷, negation, squares,
-comparisons and selects are IEEE operations or bit masks on the vector; sqrt, sin/cos (paired into one sincos as
-`csource._pair_trig` does), fmin/fmax and every other function are the same scalar libm call per lane. An operation
-not in `_VECTOR`, `_MASK` or `_PER_LANE` is refused at generation (`CodegenError`), never guessed. The code is GCC
+Every operation gives, lane by lane, the bits of CasADi's scalar C for it: +, −, ×, ÷, negation, squares, floor,
+comparisons and selects are IEEE operations or bit masks on the vector; sqrt, fmin/fmax and every other function
+are the same scalar libm call per lane. The kernels have no sin/cos (`trig.rewrite` made them arithmetic), and the
+lanes refuse them: an operation not in `_VECTOR`, `_MASK` or `_PER_LANE` is refused at generation
+(`CodegenError`), never guessed. The code is GCC
 vector extensions (gcc, clang); other compilers get the scalar loop of `dlcc_many` (the `#if` below).
 """
 
@@ -34,7 +35,7 @@ _OP_NAMES = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 _VECTOR = {
     ca.OP_ADD: "({a}+{b})", ca.OP_SUB: "({a}-{b})", ca.OP_MUL: "({a}*{b})", ca.OP_DIV: "({a}/{b})",
     ca.OP_NEG: "(-{a})", ca.OP_SQ: "({a}*{a})", ca.OP_TWICE: "(2.*{a})", ca.OP_INV: "(1./{a})",
-    ca.OP_FABS: "dlcc_vfabs({a})",
+    ca.OP_FABS: "dlcc_vfabs({a})", ca.OP_FLOOR: "dlcc_vfloor({a})",
     # where every lane's operands are ordered and unequal, fmin/fmax have one answer in every libm (C99 F.9.9.2);
     # else (a tie, e.g. ±0, or a NaN) the lanes take CasADi's own casadi_fmin/fmax call
     ca.OP_FMIN: "dlcc_vfmin({a},{b})", ca.OP_FMAX: "dlcc_vfmax({a},{b})",
@@ -50,10 +51,10 @@ _MASK = {
 }
 # per lane, the scalar call CasADi's C makes (its casadi_fmin/fmax helpers are fmin/fmax)
 _PER_LANE = {
-    ca.OP_SQRT: ("sqrt", 1), ca.OP_SIN: ("sin", 1), ca.OP_COS: ("cos", 1), ca.OP_TAN: ("tan", 1),
+    ca.OP_SQRT: ("sqrt", 1), ca.OP_TAN: ("tan", 1),
     ca.OP_EXP: ("exp", 1), ca.OP_LOG: ("log", 1), ca.OP_ATAN: ("atan", 1), ca.OP_ASIN: ("asin", 1),
     ca.OP_ACOS: ("acos", 1), ca.OP_SINH: ("sinh", 1), ca.OP_COSH: ("cosh", 1), ca.OP_TANH: ("tanh", 1),
-    ca.OP_FLOOR: ("floor", 1), ca.OP_CEIL: ("ceil", 1),
+    ca.OP_CEIL: ("ceil", 1),
     ca.OP_ATAN2: ("atan2", 2),
     ca.OP_POW: ("pow", 2), ca.OP_CONSTPOW: ("pow", 2), ca.OP_FMOD: ("fmod", 2),
     ca.OP_HYPOT: ("casadi_hypot", 2), ca.OP_SIGN: ("casadi_sign", 1), ca.OP_LOG1P: ("casadi_log1p", 1),
@@ -70,21 +71,6 @@ def _constant(v: float) -> str:
     if math.isinf(v):
         return "DLCC_SPLAT(HUGE_VAL)" if v > 0 else "DLCC_SPLAT(-HUGE_VAL)"
     return f"DLCC_SPLAT({v.hex()})"  # a hexadecimal literal: exactly the double
-
-
-def _trig_partner(f: ca.Function, k: int, ops: list[int]) -> int | None:
-    """The later instruction computing the other of sin/cos of instruction k's argument, before that argument is
-    overwritten; None if there is none or instruction k overwrites its own argument."""
-    (arg,), (res,) = f.instruction_input(k), f.instruction_output(k)
-    if res == arg:
-        return None
-    other = ca.OP_COS if ops[k] == ca.OP_SIN else ca.OP_SIN
-    for j in range(k + 1, len(ops)):
-        if ops[j] == other and f.instruction_input(j)[0] == arg:
-            return j
-        if ops[j] != ca.OP_OUTPUT and arg in f.instruction_output(j):
-            return None
-    return None
 
 
 def _cut_plan(f: ca.Function, ops: list[int], cut: int) -> tuple[dict[int, int], set[int]]:
@@ -141,8 +127,6 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
     rank = {i: j for j, i in enumerate(sorted(scatter))}
     used: set[str] = set()
     body: list[str] = []
-    paired: dict[int, str] = {}  # instruction -> the temporary holding its value
-    temps = 0
     slots: set[int] = set()  # the work slots written (and so declared)
     for k, op in enumerate(ops):
         if k not in needed:
@@ -166,15 +150,6 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
             body.append(f"  {r} = arg[{ins[0]}][{ins[1]}];")
         elif op == ca.OP_CONST:
             body.append(f"  {r} = {_constant(f.instruction_constant(k))};")
-        elif k in paired:
-            body.append(f"  {r} = {paired.pop(k)};")
-        elif op in (ca.OP_SIN, ca.OP_COS) and (j := _trig_partner(f, k, ops)) is not None:
-            t = f"t{temps}"
-            temps += 1
-            s, c = (r, t) if op == ca.OP_SIN else (t, r)
-            body.append(f"  dlcc_vsincos(&w{ins[0]}, &{s}, &{c});")
-            paired[j] = t
-            used.add("sincos")
         elif op in _VECTOR or op in _MASK:
             if op in (ca.OP_FMIN, ca.OP_FMAX):
                 used.add("fmin" if op == ca.OP_FMIN else "fmax")
@@ -187,8 +162,6 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
             args = ", ".join(f"&w{i}" for i in ins[:arity])  # by address: no vector ABI between functions
             body.append(f"  {r} = dlcc_l_{fn}({args});")
     decl = [f"  dlcc_v {', '.join(f'w{i}' for i in sorted(slots))};"] if slots else []
-    if temps:
-        decl.append(f"  dlcc_v {', '.join(f't{i}' for i in range(temps))};")
     decl += [f"  const long long o{rank[i]} = kk * {f.nnz_out(i)};" for i in sorted(scatter)]
     head = (f"static void {name}(const dlcc_v* const* arg, dlcc_v* const* res, double* const* sres, long long kk) "
             "{")
@@ -245,6 +218,20 @@ typedef long long dlcc_m __attribute__((vector_size(8 * DLCC_L)));
 static inline dlcc_v dlcc_b2d(dlcc_m k) { return (dlcc_v)(k & (dlcc_m)DLCC_SPLAT(1.0)); }
 static inline dlcc_v dlcc_keep(dlcc_v x, dlcc_m k) { return (dlcc_v)((dlcc_m)x & k); }
 static inline dlcc_v dlcc_vfabs(dlcc_v x) { return (dlcc_v)((dlcc_m)x & ~(dlcc_m)DLCC_SPLAT(-0.0)); }
+/* floor is exact: one rounding instruction on the vector where the CPU has one (9: toward -inf, no inexact
+ * exception; the builtins of gcc's and clang's _mm256_floor_pd/_mm_floor_pd, without their ~1 s headers), else
+ * floor per lane */
+#if defined(__AVX__)
+static inline dlcc_v dlcc_vfloor(dlcc_v x) { return __builtin_ia32_roundpd256(x, 9); }
+#elif defined(__SSE4_1__)
+static inline dlcc_v dlcc_vfloor(dlcc_v x) { return __builtin_ia32_roundpd(x, 9); }
+#else
+static inline dlcc_v dlcc_vfloor(dlcc_v x) {
+#define DLCC_E(l) floor(x[l])
+  return DLCC_LANES_OF(DLCC_E);
+#undef DLCC_E
+}
+#endif
 static inline int dlcc_all(dlcc_m k) {
   int l;
   for (l = 0; l < DLCC_L; ++l) if (!k[l]) return 0;
@@ -259,32 +246,6 @@ static inline void dlcc_scatter(double* const* to, long long at, dlcc_v x) {
   int l;
   for (l = 0; l < DLCC_L; ++l) to[l][at] = x[l];
 }
-"""
-
-_SINCOS = r"""/* results gathered from scalars in registers: a vector load of values just stored one by one would stall
- * (store forwarding fails) */
-static inline void dlcc_vsincos(const dlcc_v* xp, dlcc_v* s, dlcc_v* c) {
-  dlcc_v x = *xp;
-  double s0, c0, s1, c1;
-#if DLCC_L == 4
-  double s2, c2, s3, c3;
-#endif
-  dlcc_lane_sincos(x[0], &s0, &c0); dlcc_lane_sincos(x[1], &s1, &c1);
-#if DLCC_L == 4
-  dlcc_lane_sincos(x[2], &s2, &c2); dlcc_lane_sincos(x[3], &s3, &c3);
-  *s = (dlcc_v){s0, s1, s2, s3}; *c = (dlcc_v){c0, c1, c2, c3};
-#else
-  *s = (dlcc_v){s0, s1}; *c = (dlcc_v){c0, c1};
-#endif
-}
-"""
-_SINCOS_FALLBACK = """/* the same sincos as the scalar kernels (csource._SINCOS) */
-#if defined(__linux__) && !defined(DLCC_NO_SINCOS)
-void sincos(double x, double* s, double* c);
-#define dlcc_lane_sincos sincos
-#else
-static void dlcc_lane_sincos(double x, double* s, double* c) { *s = sin(x); *c = cos(x); }
-#endif
 """
 
 
@@ -324,8 +285,7 @@ int dlcc_lane_kernel(int which, const double* const* arg, double* const* res, do
 
 int dlcc_lane_width(void) {{ return DLCC_L; }}
 """
-    return "".join([PRELUDE, _SINCOS_FALLBACK if "sincos" in used else "", _SINCOS if "sincos" in used else "",
-                    _helpers(used), "\n", *code, entry])
+    return "".join([PRELUDE, _helpers(used), "\n", *code, entry])
 
 
 def lanes_source(k: Kernels) -> str:

@@ -261,22 +261,6 @@ def test_compiler_without_an_optional_flag(cases, tmp_path, monkeypatch):
                    as_arrays(kernels.vm_trajectory(c.task.grid)(**args)))
 
 
-def test_sincos_pairing_keeps_the_values():
-    """The post-processing merges sin(x), cos(x) of one x into one call, and only those: not across a change of
-    x, not where the first line overwrites x (CasADi reuses work variables)."""
-    code = "\n".join([
-        "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {",
-        "  a0=arg[0][0];", "  a1=sin(a0);", "  a2=(a1*a1);", "  a3=cos(a0);",  # a pair
-        "  a0=(a0+a2);", "  a4=sin(a0);", "  a0=arg[0][1];", "  a5=cos(a0);",  # x changes between: no pair
-        "  a6=sin(a6);", "  a7=cos(a6);",  # the first overwrites its argument: no pair
-        "  return 0;", "}"])
-    out = csource._pair_trig(code)
-    assert out.count("dlcc_sincos(") - out.count("dlcc_sincos(double") == 1
-    assert "dlcc_sincos(a0, &dlcc_s0, &dlcc_c0);\n  a1=dlcc_s0;" in out and "  a3=dlcc_c0;" in out
-    for kept in ("  a4=sin(a0);", "  a5=cos(a0);", "  a6=sin(a6);", "  a7=cos(a6);"):
-        assert kept in out
-
-
 def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
     monkeypatch.delenv("DLCC_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
@@ -351,11 +335,11 @@ def test_block_solve_matches_dense_solve(cases):
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
 def test_kernel_loop_reproduces_model_trajectory_bit_for_bit(cases, name):
-    """With CasADi's dense solve the fused kernels and driver loop give Model.trajectory's bits: only the block
-    solve changes rounding."""
+    """With CasADi's dense solve and libm's sin/cos the fused kernels and driver loop give Model.trajectory's bits:
+    only the block solve and the kernels' own sin/cos (trig.py) change rounding."""
     c = cases[name]
     structure, args = inputs(c.robot, c.task, c.redundancy, m=23)
-    kernels = Kernels(structure, solve="qr")
+    kernels = Kernels(structure, solve="qr", trig="libm")
     assert_bitwise(as_arrays(kernels.vm_trajectory(23)(**args)),
                    as_arrays(get_model(structure).trajectory(23)(**args)))
 
@@ -413,7 +397,8 @@ def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
 def test_jumps_agree(law, grid):
     """A three-segment path whose knees and waypoints fall on grid points (72: the both-sides check there) or
     inside integrator steps (77: the split restart step): compiled = VM to the bit, = the reference model with
-    the same dense solve to the bit, and the independent numpy pipeline agrees, its jump flags included."""
+    the same dense solve and libm's sin/cos to the bit, and the independent numpy pipeline agrees, its jump flags
+    included."""
     import dataclasses
     from pathlib import Path
 
@@ -424,7 +409,7 @@ def test_jumps_agree(law, grid):
     structure, args = inputs(c.robot, task, c.redundancy)
     out_c = runtime.compiled(structure)(**args)
     assert_bitwise(out_c, as_arrays(runtime.kernels_for(structure).vm_trajectory(grid)(**args)))
-    assert_bitwise(as_arrays(Kernels(structure, solve="qr").vm_trajectory(grid)(**args)),
+    assert_bitwise(as_arrays(Kernels(structure, solve="qr", trig="libm").vm_trajectory(grid)(**args)),
                    as_arrays(get_model(structure).trajectory(grid)(**args)))
     out_n = numpy_pipeline.trajectory(structure, **args)
     assert_agree(out_c, out_n)
@@ -456,5 +441,5 @@ def test_support_limits_agree_compiled_vm_and_model():
     assert out_c["c_hi"].shape[0] == len(model.limits.columns) == robot.n + 2 + 4 + 3
     assert out_c["jump"].sum() > 0
     assert_bitwise(out_c, as_arrays(runtime.kernels_for(structure).vm_trajectory(task.grid)(**args)))
-    assert_bitwise(as_arrays(Kernels(structure, solve="qr").vm_trajectory(task.grid)(**args)),
+    assert_bitwise(as_arrays(Kernels(structure, solve="qr", trig="libm").vm_trajectory(task.grid)(**args)),
                    as_arrays(model.trajectory(task.grid)(**args)))

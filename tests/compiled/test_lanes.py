@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dlcc_sym.compiled import build, lanes, runtime
+from dlcc_sym.compiled import build, lanes, runtime, trig
 from dlcc_sym.errors import CodegenError
 from dlcc_sym.pipeline.evaluate import prepare, structure_of
 
@@ -85,7 +85,8 @@ def _every_op_function() -> ca.Function:
              ca.if_else(a < b, x[2], 0), ca.if_else(a, y[3], 0), 2 * x[3], 1 / y[1], ca.cos(x[1]) * ca.sin(a),
              ca.SX(np.inf) + 0 * a, ca.SX(-0.0) * b, ca.SX(0.1) * a, ca.hypot(a, b), ca.sign(a), ca.log1p(a),
              ca.expm1(a), ca.copysign(a, b), ca.erf(a), ca.asinh(a), ca.acosh(a), ca.atanh(a), ca.remainder(a, b)]
-    return ca.Function("every_op", [x, y], [ca.vertcat(*exprs)])
+    # sin/cos as the kernels compute them: trig.rewrite's arithmetic (the lanes have no sin/cos of their own)
+    return trig.rewrite(ca.Function("every_op", [x, y], [ca.vertcat(*exprs)]))
 
 
 @pytest.fixture(scope="module")
@@ -129,8 +130,8 @@ def test_an_operation_without_a_lane_form_is_refused(cases, monkeypatch):
     from dlcc_sym.compiled import csource
 
     x = ca.SX.sym("x")
-    f = ca.Function("g", [x], [ca.erfinv(x) + ca.sin(x)])
-    with pytest.raises(CodegenError, match=r"lanes: g uses OP_ERFINV, which have no exact lane form"):
+    f = ca.Function("g", [x], [ca.erfinv(x) + ca.sin(x)])  # sin too: the kernels have it as trig.rewrite's
+    with pytest.raises(CodegenError, match=r"lanes: g uses OP_ERFINV, OP_SIN, which have no exact lane form"):
         lanes.emit_kernel(f, "dlcc_v_g")
     c = cases["case1"]
     k = runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy))
