@@ -10,8 +10,8 @@ The algorithm is fdlibm's (FreeBSD, musl) without its branches, constants from t
 * Cody–Waite reduction in the three rounds of musl's `__rem_pio2` medium case, all three always: y0 + y1 =
   x − fn·π/2 to ~151 bits, the products fn·pio2_k exact for |fn| ≤ 2^20;
 * FreeBSD's `__sin(y0, y1, 1)` and `__cos(y0, y1)` polynomials on [−π/4, π/4];
-* the quadrant q = fn mod 4 (exact) picks ±sin/±cos by `if_else_zero` and a subtraction of +0, which keep every
-  value's bits including signed zeros (sin(−0) = −0), and NaN propagates.
+* the quadrant q = fn mod 4 (exact) rotates (sin y, cos y) by q·π/2 through products with 0 and ±1 and a sum
+  whose other term is a zero: exact, signed zeros included (sin(−0) = −0), NaN propagating.
 Valid for |x| ≤ 2^19·π/2 (`LIMIT`, ~8.2e5 rad); beyond it, and for ±inf and NaN, both are NaN (a kernel then
 reports its point as non-finite), never a wrong finite number. Accuracy: tests/compiled/test_trig.py (≤ 1 ulp
 against mpmath).
@@ -19,6 +19,7 @@ against mpmath).
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 
@@ -91,17 +92,20 @@ def sincos(x: ca.SX) -> tuple[ca.SX, ca.SX]:
     w = z * z
     s, c = _sin_kernel(y0, y1, z, w), _cos_kernel(y0, y1, z, w)
     q = fn - 4.0 * ca.floor(0.25 * fn)  # fn mod 4, exact
-    h = ca.floor(0.5 * q)  # 0 for q = 0, 1; 1 for q = 2, 3
-    odd = q - 2.0 * h
-    even = ca.logic_not(odd)
-    sign_s = 1.0 - 2.0 * h  # sin: +s, +c, −s, −c
-    sign_c = sign_s * (1.0 - 2.0 * odd)  # cos: +c, −s, −c, +s
-    minus_c = -c
-    # a − (+0) is a, for every a, and +0 − (−c) is c because c is never 0 (|y| ≲ π/4): an exact select. s comes
-    # first, as it can be ±0 (x = ±0). NaN: odd is NaN (true), even false, so the c side (NaN) is chosen.
-    mag_s = _keep(even, s) - _keep(odd, minus_c)
-    mag_c = _keep(odd, s) - _keep(even, minus_c)
-    return sign_s * mag_s, sign_c * mag_c
+    h2 = 2.0 * ca.floor(0.5 * q)  # 0, 0, 2, 2
+    sign = 1.0 - h2  # 1, 1, −1, −1
+    odd = -(h2 - q)  # −0, 1, −0, 1
+    # (cos, sin) of q·π/2: (1, −0), (0, 1), (−1, +0), (−0, −1). Each result is one exact product plus a zero
+    # product, and a + (−0) = a for every a, so sin(±0) = ±0; elsewhere the value is not zero (|y| ≲ π/4 and
+    # y = 0 only at x = 0), so the sign of the other zero does not matter. NaN propagates.
+    sin_q, cos_q = sign * odd, sign * (1.0 - odd)
+    return s * cos_q + c * sin_q, c * cos_q - s * sin_q
+
+
+@functools.cache
+def _sincos_function() -> ca.Function:
+    x = ca.SX.sym("x")
+    return ca.Function("dlcc_sincos", [x], list(sincos(x)))
 
 
 def has_trig(f: ca.Function) -> bool:
@@ -134,8 +138,8 @@ def rewritten(f: ca.Function) -> tuple[list[ca.SX], list[ca.SX]]:
         elif op == ca.OP_CONST:
             value = ca.SX(f.instruction_constant(k))
         elif op in (ca.OP_SIN, ca.OP_COS):
-            if ins[0] not in trig:
-                trig[ins[0]] = sincos(work[ins[0]])
+            if ins[0] not in trig:  # `sincos` on this argument (an SX Function called on SX: its graph, inlined)
+                trig[ins[0]] = tuple(_sincos_function().call([work[ins[0]]]))
             value = trig[ins[0]][op == ca.OP_COS]
         elif len(ins) == 1:
             value = ca.SX.unary(op, work[ins[0]])
