@@ -1,6 +1,7 @@
 """Stage 4, the compiled path: the pipeline generated to C, compiled once, cached on disk, called through ctypes.
 
-Modules by concern: `kernels` (the SX kernels and their VM twin), `csource` (the C header, the driver loop and the
+Modules by concern: `kernels` (the SX kernels and their VM twin), `trig` (their sin/cos as plain arithmetic, the
+same IEEE operations in the VM, the C and the lanes), `csource` (the C header, the driver loop and the
 post-processing of CasADi's code), `lanes` (the per-step kernels again over vectors of designs, for `dlcc_many`),
 `build` (compiler and on-disk cache), `runtime` (the ctypes wrapper and the
 libraries loaded in this process), `backend` (which path evaluates a trajectory), `export` (`dlcc codegen`).

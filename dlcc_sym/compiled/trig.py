@@ -1,7 +1,8 @@
 """sin and cos as plain SX arithmetic, and the rewrite of an SX Function that puts them in place of OP_SIN/OP_COS.
 
 Why: CasADi's VM, its generated C and the SIMD lanes (`lanes.py`) must give the same bits. With sin/cos as libm
-calls, the lanes had to call libm once per lane (glibc's sincos, ~115 instructions, was ~60 % of a lane step).
+calls, the lanes had to call libm once per lane (glibc's sincos and the gathering around it were ~60 % of a lane
+step's instructions).
 Written as +, −, ×, floor and selects, the same IEEE operations run everywhere (bit-equality by construction, no
 libm trig at all) and the lanes do them four designs at a time.
 
@@ -13,8 +14,8 @@ The algorithm is fdlibm's (FreeBSD, musl) without its branches, constants from t
 * the quadrant q = fn mod 4 (exact) rotates (sin y, cos y) by q·π/2 through products with 0 and ±1 and a sum
   whose other term is a zero: exact, signed zeros included (sin(−0) = −0), NaN propagating.
 Valid for |x| ≤ 2^19·π/2 (`LIMIT`, ~8.2e5 rad); beyond it, and for ±inf and NaN, both are NaN (a kernel then
-reports its point as non-finite), never a wrong finite number. Accuracy: tests/compiled/test_trig.py (≤ 1 ulp
-against mpmath).
+reports its point as non-finite), never a wrong finite number. Accuracy: under 0.77 ulp, measured
+(tests/compiled/test_trig.py, docs/codegen.md "sin and cos").
 """
 
 from __future__ import annotations
@@ -127,7 +128,7 @@ def rewritten(f: ca.Function) -> tuple[list[ca.SX], list[ca.SX]]:
     syms = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     outs: list[list[ca.SX]] = [[ca.SX(0)] * f.nnz_out(i) for i in range(f.n_out())]
     work: dict[int, ca.SX] = {}
-    trig: dict[int, tuple[ca.SX, ca.SX]] = {}  # work slot of an argument -> (sin, cos), until that slot is written
+    pairs: dict[int, tuple[ca.SX, ca.SX]] = {}  # work slot of an argument -> (sin, cos), until that slot is written
     for k in range(f.n_instructions()):
         op, ins, out = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
         if op == ca.OP_OUTPUT:
@@ -138,14 +139,14 @@ def rewritten(f: ca.Function) -> tuple[list[ca.SX], list[ca.SX]]:
         elif op == ca.OP_CONST:
             value = ca.SX(f.instruction_constant(k))
         elif op in (ca.OP_SIN, ca.OP_COS):
-            if ins[0] not in trig:  # `sincos` on this argument (an SX Function called on SX: its graph, inlined)
-                trig[ins[0]] = tuple(_sincos_function().call([work[ins[0]]]))
-            value = trig[ins[0]][op == ca.OP_COS]
+            if ins[0] not in pairs:  # `sincos` on this argument (an SX Function called on SX: its graph, inlined)
+                pairs[ins[0]] = tuple(_sincos_function().call([work[ins[0]]]))
+            value = pairs[ins[0]][op == ca.OP_COS]
         elif len(ins) == 1:
             value = ca.SX.unary(op, work[ins[0]])
         else:
             value = ca.SX.binary(op, work[ins[0]], work[ins[1]])
-        trig.pop(out[0], None)
+        pairs.pop(out[0], None)
         work[out[0]] = value
     results = [ca.SX(f.sparsity_out(i), ca.vertcat(*nz)) if nz else ca.SX(f.sparsity_out(i))
                for i, nz in enumerate(outs)]
