@@ -38,14 +38,16 @@ def _optimize(args: argparse.Namespace) -> int:
     if args.stability is not None and args.config:
         raise ParameterError("--stability: studies the paper's cases on the assumed footprint; drop the config")
     drawings: list = []  # figures drawn in worker processes while the next study computes
-    start = None
+    start = workers = None
     if not args.no_plots:
-        from ..plots.figures import draw_later, import_soon
+        from ..plots.figures import draw_later, import_soon, start_workers
 
-        import_soon()
+        workers = start_workers(background=True)  # forked now, before the study starts any thread
+        if workers is None:
+            import_soon()
 
         def start(s: Any) -> None:  # the optimised resolution's figures, once a study's family members are in
-            drawings.append(draw_later(optimised_jobs(s, out), background=True))
+            drawings.append(draw_later(optimised_jobs(s, out), background=True, pool=workers))
     try:
         for case in cases:
             counted = args.counted or default_counted(case.robot)
@@ -64,7 +66,7 @@ def _optimize(args: argparse.Namespace) -> int:
                       search_evaluations=args.search, progress=progress, optimised=start)
             studies.append(s)
             if start is not None:
-                drawings.append(draw_later([compare_job(s, out)], background=True))
+                drawings.append(draw_later([compare_job(s, out)], background=True, pool=workers))
         stability = None
         if args.stability is not None:
             from optim.stability import stability_study
@@ -76,6 +78,8 @@ def _optimize(args: argparse.Namespace) -> int:
     finally:
         for drawing in drawings:
             drawing.close()
+        if workers is not None:
+            workers.close()
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
 

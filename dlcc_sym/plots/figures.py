@@ -81,8 +81,8 @@ WIDE_PALETTE = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a"
 
 @dataclass(frozen=True)
 class FigureJob:
-    """One PNG: `make(*args)` builds the figure (a module-level function, so that a worker process can run it),
-    written to `path`."""
+    """One PNG: `make(*args)` builds the figure (a module-level function, so that a worker process can run it; with
+    picklable args, which a command's `Workers` get pickled), written to `path`."""
 
     make: Callable[..., Figure]
     args: tuple[Any, ...]
@@ -116,14 +116,18 @@ def draw(jobs: Sequence[FigureJob], workers: int | None = None) -> list[Path]:
     return draw_later(jobs, workers).wait()
 
 
-def draw_later(jobs: Sequence[FigureJob], workers: int | None = None, *, background: bool = False) -> Drawing:
+def draw_later(jobs: Sequence[FigureJob], workers: int | None = None, *, background: bool = False,
+               pool: Workers | None = None) -> Drawing:
     """Start drawing `jobs` and return at once where they go to worker processes (`workers` as in `draw`), so the
     caller can compute the next figures' data meanwhile; with one worker they are drawn here, before returning.
     `background`: a single job goes to a worker process too, where there is more than one core (the caller has
-    work of its own to do meanwhile). `Drawing.wait()` gives the paths, or raises what `draw` raises."""
+    work of its own to do meanwhile). `pool`: the command's workers started early (`start_workers`), which get
+    the jobs pickled. `Drawing.wait()` gives the paths, or raises what `draw` raises."""
     jobs = list(jobs)
     for folder in dict.fromkeys(job.path.parent for job in jobs):
         folder.mkdir(parents=True, exist_ok=True)
+    if pool is not None:
+        return Drawing(jobs, pool.submit(jobs))
     count = figure_workers(len(jobs)) if workers is None else min(workers, len(jobs))
     elsewhere = count > 1 or (background and bool(jobs) and workers is None and figure_workers(2) > 1)
     if not elsewhere:
@@ -137,7 +141,7 @@ class Drawing:
     """Figures being drawn (`draw_later`). `wait()` returns their paths once all are written; `close()` stops the
     workers of a drawing nobody will wait for (after an error elsewhere). A context manager that closes."""
 
-    def __init__(self, jobs: list[FigureJob], pool: _Pool | None = None) -> None:
+    def __init__(self, jobs: list[FigureJob], pool: _Pool | _Batch | None = None) -> None:
         self.jobs, self._pool = jobs, pool
 
     def wait(self) -> list[Path]:
@@ -236,7 +240,8 @@ _IMPORTING: list[Any] = []
 def import_soon() -> None:
     """Import matplotlib (what the workers draw with) in a background thread now, while the caller computes: the
     forked workers inherit it, and the ~0.8 s of imports no longer delay the fork (`dlcc optimize` calls this at
-    its start; CasADi's solves release the GIL, so the imports run beside them)."""
+    its start when it has no `Workers`, i.e. draws in this process: the thread's Python slows the caller's own, a
+    convoy on the GIL with its many short CasADi calls)."""
     import threading
 
     if not _IMPORTING and "matplotlib.backends.backend_agg" not in sys.modules:
@@ -281,47 +286,132 @@ class _Pool:
 
     def finish(self) -> None:
         """Wait for every figure; raise the first error (a worker's exception, a dead or hung worker)."""
-        from concurrent.futures import FIRST_EXCEPTION, wait
-        from concurrent.futures.process import BrokenProcessPool
-
-        pool, count = self.pool, self.count
         try:
-            pending = set(self.futures)
-            while pending:
-                done, pending = wait(pending, timeout=STALL_SECONDS, return_when=FIRST_EXCEPTION)
-                if not done:
-                    _stop(pool)
-                    raise PlotError(f"drawing the figures: none finished in {STALL_SECONDS:g} s in {count} worker "
-                                    f"processes (hung?); {WORKERS_ENV}=1 draws them in this process")
-                if any(f.exception() is not None for f in done):
-                    break
-            pool.shutdown(wait=True, cancel_futures=True)
-            for job, future in zip(self.jobs, self.futures, strict=True):
-                exc = None if future.cancelled() else future.exception()
-                if isinstance(exc, BrokenProcessPool):
-                    raise PlotError(f"drawing {job.path.name}: the worker process died ({exc}); {WORKERS_ENV}=1 "
-                                    "draws the figures in this process") from None
-                if exc is not None:
-                    exc.add_note(f"(while drawing {job.path} in a worker process; {WORKERS_ENV}=1 draws the "
-                                 "figures in this process)")
-                    raise exc
+            _finish(self.jobs, self.futures, self.pool, self.count)
+            self.pool.shutdown(wait=True, cancel_futures=True)
         finally:
-            pool.shutdown(wait=False, cancel_futures=True)
+            self.pool.shutdown(wait=False, cancel_futures=True)
 
     def stop(self) -> None:
         """Cancel the figures not started; let the running ones finish (a figure is never left half-written), for
         at most CLOSE_SECONDS, then terminate the workers."""
-        import threading
+        _shutdown(self.pool)
 
-        done = threading.Event()
 
-        def shutdown() -> None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            done.set()
+class Workers:
+    """A command's figure workers, forked when the command starts, before it starts any thread (the NLP builds of
+    `nlp_build.compile_ahead`): each imports matplotlib itself while the command computes, on another core and
+    without the parent's GIL (imported in a thread of the parent, ~0.6 s of Python, it had slowed the optimiser's
+    CasADi calls by as much), and the jobs are pickled to them as they come (`draw_later(jobs, pool=...)`: a
+    figure's data is ~50 kB). `close()` ends them (in a `with` block, at its end)."""
 
-        threading.Thread(target=shutdown, name="dlcc-figures-close", daemon=True).start()
-        if not done.wait(CLOSE_SECONDS):
-            _stop(self.pool)
+    def __init__(self, count: int, nice: int = 0) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
+        self.count = count
+        self.pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_early,
+                                        initargs=(os.getpid(), nice))
+        self.pool.submit(int)  # forked now (a fork context starts every worker at the first submit)
+
+    def submit(self, jobs: list[FigureJob]) -> _Batch:
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            futures = [self.pool.submit(_draw_job, job) for job in jobs]
+        except (BrokenProcessPool, RuntimeError) as exc:  # a worker died before (reported by that drawing)
+            raise PlotError(f"drawing {jobs[0].path.name if jobs else 'figures'}: the figure workers are gone "
+                            f"({exc}); {WORKERS_ENV}=1 draws the figures in this process") from None
+        return _Batch(jobs, futures, self)
+
+    def close(self) -> None:
+        """Cancel the figures not started; let the running ones finish, for at most CLOSE_SECONDS, then terminate
+        the workers."""
+        _shutdown(self.pool)
+
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def start_workers(*, background: bool = True) -> Workers | None:
+    """The command's figure workers (`Workers`), one per core (`figure_workers`), niced when `background`; None
+    where the figures are drawn in this process (one core, `DLCC_FIGURE_WORKERS=1`, or no fork)."""
+    count = figure_workers(FIGURES_PER_POOL)
+    if count <= 1 or not sys.platform.startswith("linux"):
+        return None
+    return Workers(count, BACKGROUND_NICE if background else 0)
+
+
+FIGURES_PER_POOL = 64
+"""`start_workers` asks `figure_workers` for this many figures: as many workers as it allows."""
+
+
+def _init_early(parent: int, nice: int) -> None:
+    _init_worker([], parent, nice)
+    with contextlib.suppress(Exception):  # a failing import is raised again, clearly, by the first job
+        _import_matplotlib()
+
+
+class _Batch:
+    """The futures of one drawing handed to a command's `Workers`."""
+
+    def __init__(self, jobs: list[FigureJob], futures: list, workers: Workers) -> None:
+        self.jobs, self.futures, self.workers = jobs, futures, workers
+
+    def finish(self) -> None:
+        _finish(self.jobs, self.futures, self.workers.pool, self.workers.count)
+
+    def stop(self) -> None:
+        for future in self.futures:
+            future.cancel()
+
+
+def _finish(jobs: list[FigureJob], futures: list, pool: Any, count: int) -> None:
+    """Wait for every future of `jobs`; raise the first error (a worker's exception, a dead or hung worker)."""
+    from concurrent.futures import FIRST_EXCEPTION, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = set(futures)
+    while pending:
+        done, pending = wait(pending, timeout=STALL_SECONDS, return_when=FIRST_EXCEPTION)
+        if not done:
+            _stop(pool)
+            raise PlotError(f"drawing the figures: none finished in {STALL_SECONDS:g} s in {count} worker "
+                            f"processes (hung?); {WORKERS_ENV}=1 draws them in this process")
+        if any(f.exception() is not None for f in done):
+            break
+    for future in futures:  # after an error: the figures not started are cancelled, the running ones finish
+        future.cancel()
+    wait(futures)
+    for job, future in zip(jobs, futures, strict=True):
+        exc = None if future.cancelled() else future.exception()
+        if isinstance(exc, BrokenProcessPool):
+            raise PlotError(f"drawing {job.path.name}: the worker process died ({exc}); {WORKERS_ENV}=1 "
+                            "draws the figures in this process") from None
+        if exc is not None:
+            exc.add_note(f"(while drawing {job.path} in a worker process; {WORKERS_ENV}=1 draws the "
+                         "figures in this process)")
+            raise exc
+
+
+def _shutdown(pool: Any) -> None:
+    """Shut `pool` down: the figures not started cancelled, the running ones finished (a figure is never left
+    half-written) for at most CLOSE_SECONDS, then the workers terminated."""
+    import threading
+
+    done = threading.Event()
+
+    def shutdown() -> None:
+        pool.shutdown(wait=True, cancel_futures=True)
+        done.set()
+
+    threading.Thread(target=shutdown, name="dlcc-figures-close", daemon=True).start()
+    if not done.wait(CLOSE_SECONDS):
+        _stop(pool)
 
 
 def _stop(pool: Any) -> None:

@@ -152,6 +152,10 @@ def _tiny(label: str):  # noqa: ANN202 (a stand-in figure: the command's orchest
     return fig
 
 
+def _tiny_compare(s):  # noqa: ANN001, ANN202 (module level: the command's workers get their jobs pickled)
+    return _tiny(s.case.name)
+
+
 def test_optimize_draws_the_optimised_figures_while_the_bound_is_computed(tmp_path, capsys, monkeypatch):
     """The optimised resolution's figures are started before the free-base bound: a stand-in bound that returns
     only once that figure is on disk would time out if they were drawn after the study."""
@@ -163,7 +167,7 @@ def test_optimize_draws_the_optimised_figures_while_the_bound_is_computed(tmp_pa
 
     monkeypatch.setattr(figures, "case_jobs", lambda res, folder: [
         figures.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
-    monkeypatch.setattr(optim.report, "compare_figure", lambda s: _tiny(s.case.name))
+    monkeypatch.setattr(optim.report, "compare_figure", _tiny_compare)
     monkeypatch.setenv(figures.WORKERS_ENV, "2")
     figure = tmp_path / "optim" / "case2_optimised_motion.png"
 
@@ -192,7 +196,7 @@ def test_optimize_command_writes_its_report(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(figures, "case_jobs", lambda res, folder: [
         figures.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
-    monkeypatch.setattr(optim.report, "compare_figure", lambda s: _tiny(s.case.name))
+    monkeypatch.setattr(optim.report, "compare_figure", _tiny_compare)
     monkeypatch.setenv(figures.WORKERS_ENV, "2")
     rc = main(["optimize", "--case", "case2", "-K", "2", "--no-bound", "--quiet", "--out", str(tmp_path)])
     out = capsys.readouterr().out

@@ -314,6 +314,49 @@ def test_background_workers_yield_the_cores_to_the_caller(tmp_path, monkeypatch)
     assert int((tmp_path / "fg0").read_text()) == int((tmp_path / "fg1").read_text()) == mine
 
 
+def _pid_dot(record: Path, color: str):  # noqa: ANN202 (writes its process id, then draws a dot)
+    record.write_text(str(os.getpid()))
+    return _dot(color)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
+def test_a_commands_workers_draw_every_drawing_it_hands_them(tmp_path, monkeypatch):
+    """`start_workers` forks the command's workers once, niced, before the data exists: each drawing's jobs go to
+    them pickled (a job made after the fork is drawn, by one of the same processes, not by this one), the paths
+    come back in order, a failing figure is raised by its own drawing's `wait()` with its note, and the next
+    drawing is still drawn; with one worker there are none (the figures are drawn here)."""
+    from dlcc_sym.plots.figures import BACKGROUND_NICE, start_workers
+
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    with start_workers(background=True) as workers:
+        first = draw_later([FigureJob(_pid_dot, (tmp_path / f"a{i}", "k"), tmp_path / f"a{i}.png") for i in range(3)],
+                           pool=workers)
+        broken = draw_later([FigureJob(_broken, (), tmp_path / "broken.png")], pool=workers)
+        last = draw_later([FigureJob(_niceness, (tmp_path / "nice",), tmp_path / "b.png")], pool=workers)
+        assert first.wait() == [tmp_path / f"a{i}.png" for i in range(3)]
+        with pytest.raises(ValueError, match="no data to draw") as info:
+            broken.wait()
+        assert any("broken.png" in note for note in info.value.__notes__)
+        assert last.wait() == [tmp_path / "b.png"] and (tmp_path / "b.png").stat().st_size > 0
+        pids = {int((tmp_path / f"a{i}").read_text()) for i in range(3)}
+        assert os.getpid() not in pids and pids <= {p.pid for p in workers.pool._processes.values()}
+    assert int((tmp_path / "nice").read_text()) == min(os.nice(0) + BACKGROUND_NICE, 19)
+    monkeypatch.setenv(WORKERS_ENV, "1")
+    assert start_workers() is None
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
+def test_a_dead_command_worker_is_one_clear_error_then_and_later(tmp_path, monkeypatch):
+    from dlcc_sym.plots.figures import start_workers
+
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    with start_workers() as workers:
+        with pytest.raises(PlotError, match=f"drawing dies.png: the worker process died.*{WORKERS_ENV}=1"):
+            draw_later([FigureJob(_dies, (), tmp_path / "dies.png")], pool=workers).wait()
+        with pytest.raises(PlotError, match=f"drawing dot.png: the figure workers are gone.*{WORKERS_ENV}=1"):
+            draw_later([FigureJob(_dot, ("k",), tmp_path / "dot.png")], pool=workers)
+
+
 def test_background_drawing_with_one_worker_draws_here(tmp_path, monkeypatch):
     """DLCC_FIGURE_WORKERS=1 means in this process, background or not."""
     monkeypatch.setenv(WORKERS_ENV, "1")
