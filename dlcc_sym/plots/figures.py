@@ -260,6 +260,15 @@ def _import_matplotlib() -> None:
     from matplotlib.backends import backend_agg  # noqa: F401
 
 
+def _executor(count: int, initializer: Callable[..., None], initargs: tuple[Any, ...]) -> Any:
+    """A process pool of `count` figure workers, forked on Linux (elsewhere the platform's default start)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
+    return ProcessPoolExecutor(count, mp_context=context, initializer=initializer, initargs=initargs)
+
+
 class _Pool:
     """`jobs` drawn in `count` processes (forked on Linux: the jobs and the imported modules are inherited, so the
     jobs are taken as they are when the pool starts).
@@ -270,18 +279,13 @@ class _Pool:
     `Result.positions`, whose mapped Functions are built on first read)."""
 
     def __init__(self, jobs: list[FigureJob], count: int, nice: int = 0) -> None:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
         for thread in _IMPORTING:  # never fork in the middle of an import (its locks would stay held in the child)
             thread.join()
         _import_matplotlib()  # imported once here, inherited by the forked workers
 
-        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
         count = min(count, len(jobs))
         self.jobs, self.count = jobs, count
-        self.pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
-                                        initargs=(jobs, os.getpid(), nice))
+        self.pool = _executor(count, _init_worker, (jobs, os.getpid(), nice))
         self.futures = [self.pool.submit(_draw_indexed, i) for i in range(len(jobs))]
 
     def finish(self) -> None:
@@ -306,13 +310,8 @@ class Workers:
     figure's data is ~50 kB). `close()` ends them (in a `with` block, at its end)."""
 
     def __init__(self, count: int, nice: int = 0) -> None:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
         self.count = count
-        self.pool = ProcessPoolExecutor(count, mp_context=context, initializer=_init_early,
-                                        initargs=(os.getpid(), nice))
+        self.pool = _executor(count, _init_early, (os.getpid(), nice))
         self.pool.submit(int)  # forked now (a fork context starts every worker at the first submit)
 
     def submit(self, jobs: list[FigureJob]) -> _Batch:
