@@ -226,6 +226,12 @@ def _draw_indexed(i: int) -> None:
     _draw_job(_WORKER_JOBS[i])
 
 
+def _draw_pickled(data: bytes) -> None:
+    import pickle
+
+    _draw_job(pickle.loads(data))
+
+
 def _draw_job(job: FigureJob) -> None:
     import matplotlib
 
@@ -315,10 +321,14 @@ class Workers:
         self.pool.submit(int)  # forked now (a fork context starts every worker at the first submit)
 
     def submit(self, jobs: list[FigureJob]) -> _Batch:
+        import pickle
         from concurrent.futures.process import BrokenProcessPool
 
         try:
-            futures = [self.pool.submit(_draw_job, job) for job in jobs]
+            # pickled here, in the caller's thread, at the call: the pool's feeder thread would pickle them later,
+            # while the caller goes on reading (and so filling) the same lazy Results (`pipeline.lazy`), and an
+            # object caught half-filled arrived without the field (a compare figure failed that way)
+            futures = [self.pool.submit(_draw_pickled, pickle.dumps(job)) for job in jobs]
         except (BrokenProcessPool, RuntimeError) as exc:  # a worker died before (reported by that drawing)
             raise PlotError(f"drawing {jobs[0].path.name if jobs else 'figures'}: the figure workers are gone "
                             f"({exc}); {WORKERS_ENV}=1 draws the figures in this process") from None

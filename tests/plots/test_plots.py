@@ -345,6 +345,40 @@ def test_a_commands_workers_draw_every_drawing_it_hands_them(tmp_path, monkeypat
     assert start_workers() is None
 
 
+class _PickledWhere:
+    """Records the thread that pickles it (a lazy Result is filled as it is read: pickled by another thread while the
+    caller reads it, it can be caught half-filled)."""
+
+    threads: list[str] = []
+
+    def __getstate__(self) -> dict:
+        import threading
+
+        _PickledWhere.threads.append(threading.current_thread().name)
+        return {}
+
+
+def _dot_of(_obj: object):  # noqa: ANN202
+    return _dot("k")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
+def test_a_commands_workers_get_each_job_pickled_at_the_call(tmp_path, monkeypatch):
+    """The jobs handed to a command's workers are pickled in the caller's thread when `draw_later` is called, not
+    later by the pool's feeder thread (which raced the caller's own reads of the same lazy Results: a compare figure
+    failed with "'Capacity' object has no attribute 'allowable'")."""
+    import threading
+
+    from dlcc_sym.plots.figures import start_workers
+
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    _PickledWhere.threads.clear()
+    with start_workers() as workers:
+        drawing = draw_later([FigureJob(_dot_of, (_PickledWhere(),), tmp_path / "a.png")], pool=workers)
+        assert _PickledWhere.threads == [threading.current_thread().name]  # already, and here
+        assert drawing.wait() == [tmp_path / "a.png"]
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
 def test_a_dead_command_worker_is_one_clear_error_then_and_later(tmp_path, monkeypatch):
     from dlcc_sym.plots.figures import start_workers
