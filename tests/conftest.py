@@ -38,7 +38,7 @@ def private_cache(tmp_path_factory):
     (`optim.nlp_build.COMPILE_ENV`): each test's structure is new to a fresh cache, and compiling one takes longer
     than its solves; tests/optim/test_nlp_build.py checks the compiled path against the uncompiled one."""
     old = {k: os.environ.get(k) for k in ("DLCC_CACHE_DIR", "DLCC_NLP_COMPILE")}
-    os.environ["DLCC_CACHE_DIR"] = str(tmp_path_factory.mktemp("dlcc-cache"))
+    os.environ["DLCC_CACHE_DIR"] = str(_run_cache(tmp_path_factory))
     os.environ["DLCC_NLP_COMPILE"] = "0"
     yield
     for k, v in old.items():
@@ -46,6 +46,17 @@ def private_cache(tmp_path_factory):
             os.environ.pop(k, None)
         else:
             os.environ[k] = v
+
+
+def _run_cache(tmp_path_factory) -> Path:
+    """This run's cache: under pytest-xdist one for all its workers (their base directories share a parent made for
+    this run), so a structure several workers need is compiled once (`build.build_library` locks it) instead of once
+    per worker; without xdist the run's own base directory."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    path = root / "dlcc-cache"
+    path.mkdir(exist_ok=True)
+    return path
 
 
 @pytest.fixture(scope="session")

@@ -19,6 +19,8 @@ import subprocess
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -198,6 +200,38 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
     hit = _from_index(index, root, kernels)
     if hit is not None:
         return hit
+    with _locked(index):  # another process building the same structure: wait for it, then take its library
+        hit = _from_index(index, root, kernels)
+        if hit is not None:
+            return hit
+        return _build(kernels, cc, flags, root, index)
+
+
+@contextmanager
+def _locked(index: Path) -> Iterator[None]:
+    """An exclusive lock on `index`'s structure between processes and threads (`flock` on a file beside it), so a
+    structure is compiled once however many processes need it at once (pytest-xdist's workers, a study's pool, two
+    commands). Without `fcntl` or a writable cache, none: concurrent builds then compile the same library twice,
+    which the atomic writes keep safe."""
+    try:
+        import fcntl
+
+        index.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(index.with_suffix(".lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    except (ImportError, OSError):  # not POSIX, or a read-only cache (whose libraries are served before the lock)
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)  # explicit: a process forked meanwhile holds a copy of fd
+    finally:
+        os.close(fd)
+
+
+def _build(kernels: Kernels, cc: str, flags: tuple[str, ...], root: Path, index: Path) -> BuildInfo:
     t0 = time.perf_counter()
     kernels.functions  # noqa: B018  (build the SX kernels, timed apart from the code generation)
     t1 = time.perf_counter()

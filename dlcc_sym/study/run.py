@@ -24,7 +24,6 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -196,14 +195,13 @@ _warmed: set[str] = set()
 
 
 def warm(data: dict[str, Any]) -> None:
-    """Build or load the compiled kernels of the config's model structure once per process, holding a lock file in
-    the kernel cache, so that workers that share a cache (one machine) do not compile the same library at once."""
+    """Build or load the compiled kernels of the config's model structure once per process (workers that share a
+    cache wait for one another's compile: `build.build_library` locks the structure)."""
     token = json.dumps(data, sort_keys=True, default=str)
     if token in _warmed:
         return
     _warmed.add(token)
     from ..compiled.backend import trajectory_function
-    from ..compiled.build import cache_dir
     from ..pipeline.evaluate import get_model, structure_of
 
     try:
@@ -211,27 +209,7 @@ def warm(data: dict[str, Any]) -> None:
         model = get_model(structure_of(case.robot, case.task, case.redundancy))
     except Exception:  # noqa: BLE001  (a config that does not build fails per design, with its message)
         return
-    with _cache_lock(cache_dir()):
-        trajectory_function(model, case.task.grid)
-
-
-@contextmanager
-def _cache_lock(folder: Path) -> Iterator[None]:
-    """An exclusive lock file in the kernel cache (none where fcntl is missing or the cache is read-only)."""
-    handle = None
-    try:
-        import fcntl
-
-        folder.mkdir(parents=True, exist_ok=True)
-        handle = open(folder / "study.lock", "w")  # noqa: SIM115  (held until the end of the block)
-        fcntl.flock(handle, fcntl.LOCK_EX)
-    except (ImportError, OSError):
-        pass
-    try:
-        yield
-    finally:
-        if handle is not None:
-            handle.close()
+    trajectory_function(model, case.task.grid)
 
 
 # ---------------------------------------------------------------- execution backends

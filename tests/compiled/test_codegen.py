@@ -30,13 +30,20 @@ MOTION = ("q", "qdot", "qddot", "det", "det_ratio", "tau_nl", "tau_l", "lateral_
 
 
 @pytest.fixture(autouse=True)
-def cache(tmp_path, monkeypatch):
-    """A private disk cache and a clean process memo for every test."""
-    monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path / "cache"))
+def fresh_memo(monkeypatch):
+    """A clean process memo for every test: its libraries come from the run's disk cache (conftest), compiled by
+    the first test of the run that needs them."""
     monkeypatch.delenv("DLCC_BACKEND", raising=False)
     runtime.clear_memo()
-    yield tmp_path / "cache"
+    yield
     runtime.clear_memo()
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A private, empty disk cache: for the tests of the cache and of the compiler itself."""
+    monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path / "cache"
 
 
 @pytest.fixture
@@ -239,6 +246,31 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     assert len(calls) == 5 and changed.info.key != first.info.key
 
 
+def test_a_structure_another_process_is_building_is_waited_for(cases, cache, monkeypatch):
+    """While another process holds a structure's build lock, `build_library` waits, then takes the library that
+    process left in the cache instead of building (and compiling) it a second time."""
+    import json
+    import threading
+
+    c = cases["case1"]
+    kernels = Kernels(structure_of(c.robot, c.task, c.redundancy))
+    cc, flags = build.find_compiler() or "cc", build.CACHE_FLAGS
+    index = cache / "index" / f"{build.lookup_key(kernels, cc, flags)}.json"
+    built = []
+    monkeypatch.setattr(build, "_build", lambda *a: built.append(a))
+    got = []
+    with build._locked(index):  # "another process" (flock: another open file, here in this process)
+        waiting = threading.Thread(target=lambda: got.append(build.build_library(kernels, cc=cc, directory=cache)))
+        waiting.start()
+        waiting.join(0.3)
+        assert waiting.is_alive()  # blocked on the lock, not building
+        (cache / "theirs").mkdir()
+        (cache / "theirs" / build.LIBRARY).write_bytes(b"")
+        index.write_text(json.dumps({"key": "theirs", "rows": [], "outputs": ["q"]}))
+    waiting.join(10)
+    assert not built and got[0].cached and got[0].key == "theirs"
+
+
 @needs_cc
 def test_compiler_without_an_optional_flag(cases, tmp_path, monkeypatch):
     """A compiler that rejects a speed-only flag still builds the library, without that flag."""
@@ -272,7 +304,7 @@ def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
     assert build.cache_dir() == tmp_path / "own"
 
 
-def test_no_compiler_falls_back_to_vm_once(cases, monkeypatch, caplog):
+def test_no_compiler_falls_back_to_vm_once(cases, cache, monkeypatch, caplog):
     c = cases["case1"]
     monkeypatch.setenv("CC", "/nonexistent/cc")
     structure, args = inputs(c.robot, c.task, c.redundancy)
