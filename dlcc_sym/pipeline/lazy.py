@@ -23,9 +23,13 @@ class Lazy:
     def __getattribute__(self, name: str) -> Any:
         # not __getattr__: a field with a default is a class attribute, found before __getattr__ is asked
         later = object.__getattribute__(self, "__dict__").get("_later")
-        if later and name in later:
-            value = later.pop(name)()
+        make = later.get(name) if later else None
+        if make is not None:
+            # set before it leaves `later`: a second thread reading the field meanwhile computes it too (the same
+            # value) instead of finding it neither pending nor set
+            value = make()
             object.__setattr__(self, name, value)
+            later.pop(name, None)
             return value
         return object.__getattribute__(self, name)
 
