@@ -46,6 +46,19 @@ def _median_time(fn: Callable[[], Any], repeat: int, budget: float) -> tuple[flo
     return statistics.median(runs), runs
 
 
+def _alternated(a: Callable[[], Any], b: Callable[[], Any], repeat: int) -> tuple[float, float]:
+    """Median wall times of a and b run alternately `repeat` times each (a ratio that the machine's drifts between
+    two separate timings do not bias)."""
+    ta: list[float] = []
+    tb: list[float] = []
+    for _ in range(repeat):
+        for fn, runs in ((a, ta), (b, tb)):
+            t0 = time.perf_counter()
+            fn()
+            runs.append(time.perf_counter() - t0)
+    return statistics.median(ta), statistics.median(tb)
+
+
 def _agreement(a: dict[str, Any], b: dict[str, Any]) -> float:
     """Largest normwise relative difference over the motion and torque outputs (finite entries)."""
     import numpy as np
@@ -137,6 +150,9 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
         fn.evaluate_into(bufs, **args)  # touch the pages once
         med, runs = _median_time(lambda a=args, o=bufs: fn.evaluate_into(o, **a), repeat if m < LARGE else 3, 20.0)
         row["compiled_reused_outputs"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
+        # what users call, measured next to the kernel (before the VM's and numpy's rows fill the heap with
+        # their large temporaries, which made later fresh allocations slower in the same process)
+        row.update(_user_paths(c, m, repeat, out_c, lambda a=args: fn(**a)))
         t0 = time.perf_counter()
         vm = kernels.vm_trajectory(m)
         out_v = vm(**args)
@@ -160,7 +176,6 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
                                  30.0)
         row["numpy"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9,
                         "agreement_with_compiled": _agreement(out_c, out_n)}
-        row.update(_user_paths(c, m, repeat, out_c))
         row["ratio_numpy_over_compiled"] = row["numpy"]["median_s"] / row["compiled"]["median_s"]
         row["ratio_vm_over_compiled"] = row["vm"]["median_s"] / row["compiled"]["median_s"]
         rows.append(row)
@@ -194,10 +209,11 @@ MANY_POINTS = 200_000
 """`evaluate_many` is timed on about this many grid points in all (designs x m), at least 2 designs."""
 
 
-def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any]) -> dict[str, Any]:
-    """What users call, on the same case and grid: `evaluate()` (start configuration cached, as in a loop),
-    `evaluate_many` over designs of varied durations, and — when `pin` is installed — the Pinocchio loop given the
-    motion (`pinocchio_ref`), its torques checked against ours first."""
+def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Callable[[], Any]) -> dict[str, Any]:
+    """What users call, on the same case and grid: `evaluate()` (start configuration cached, as in a loop), also
+    alternated with the kernel's own call (`kernel`, fresh outputs) for their ratio, `evaluate_many` over designs of
+    varied durations, and — when `pin` is installed — the Pinocchio loop given the motion (`pinocchio_ref`), its
+    torques checked against ours first."""
     import dataclasses
 
     import numpy as np
@@ -214,6 +230,9 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any]) -> dict[str,
     runs_n = repeat * 5 if m <= 1_000 else repeat if m < LARGE else 3
     med, runs = _median_time(lambda: evaluate(c.robot, task, c.redundancy, c.options), runs_n, 20.0)
     rows["evaluate"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
+    if m >= 10_000:
+        ev, ke = _alternated(lambda: evaluate(c.robot, task, c.redundancy, c.options), kernel, repeat)
+        rows["evaluate_vs_kernel"] = {"evaluate_median_s": ev, "kernel_median_s": ke, "ratio": ev / ke}
     designs = max(2, MANY_POINTS // m)
     scale = np.linspace(1.0, 1.5, designs)
     tasks = [dataclasses.replace(task, durations=tuple(d * f for d in task.durations)) for f in scale]
@@ -319,8 +338,9 @@ def _targets(rep: dict[str, Any]) -> dict[str, Any]:
                                            "met": r["ratio_numpy_over_compiled"] >= TARGET_RATIO}
     if 100_000 in rows:
         r = rows[100_000]
-        ratio = r["evaluate"]["median_s"] / r["compiled"]["median_s"]
-        t["evaluate_over_kernel_at_1e5"] = {"value": ratio, "target": 1.3, "met": ratio <= 1.3}
+        ratio = r["evaluate_vs_kernel"]["ratio"]  # alternated in one loop; the separate medians' ratio beside it
+        t["evaluate_over_kernel_at_1e5"] = {"value": ratio, "target": 1.3, "met": ratio <= 1.3,
+                                            "separate_medians": r["evaluate"]["median_s"] / r["compiled"]["median_s"]}
     if 40 in rows:
         r = rows[40]
         us = r["evaluate"]["median_s"] * 1e6
