@@ -225,6 +225,7 @@ def _driver(k: Kernels) -> str:
     return f"""
 /* ---------------------------------------------------------------- dlcc driver (generated) */
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 #include "{HEADER}"
 
@@ -431,20 +432,14 @@ int dlcc_capacity(long long m, double* const* out, const int* counted, double si
   return dlcc_reduce(m, out, counted, singular_tol, residual_tol, trial_load, cap, 0);
 }}
 
-static int dlcc_many_scalar(long long from, long long to, long long m, const double* q0, const double* t,
-                            const double* p, const double* waypoints, const double* durations,
-                            const double* trial_load, const double* stall, const double* no_load,
-                            const double* const* extra, double* const* out) {{
-  long long d;
-  int rc;
+/* dlcc_trajectory for design d of dlcc_many's stacked inputs, into o (its DLCC_N_OUT outputs) */
+static int dlcc_one(long long d, long long m, const double* q0, const double* t, const double* p,
+                    const double* waypoints, const double* durations, const double* trial_load, const double* stall,
+                    const double* no_load, const double* const* extra, double* const* o) {{
   (void)extra;
-  for (d = from; d < to; ++d) {{
-    rc = dlcc_trajectory(m, q0 + d * DLCC_NQ, t + d * m, p + d * DLCC_NP,
+  return dlcc_trajectory(m, q0 + d * DLCC_NQ, t + d * m, p + d * DLCC_NP,
                          waypoints + d * DLCC_NX * (DLCC_SEGMENTS + 1), durations + d * DLCC_SEGMENTS, trial_load[d],
-                         stall + d * DLCC_NJ, no_load + d * DLCC_NJ{many_extra}, out + d * DLCC_N_OUT);
-    if (rc) return rc;
-  }}
-  return 0;
+                         stall + d * DLCC_NJ, no_load + d * DLCC_NJ{many_extra}, o);
 }}
 
 int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
@@ -454,26 +449,40 @@ int dlcc_many(long long designs, long long m, const double* q0, const double* t,
   long long d = 0, e, end;
   int rc;
   if (m < 1) return 1;
-  while (d < designs) {{  /* DLCC_L designs at a time in lanes; a remainder on the scalar kernels (padded on short
-                            grids, DLCC_PAD_MAX_M) */
+  while (d < designs) {{  /* DLCC_L designs at a time in lanes, each lane's capacity reduced as it goes; a remainder
+                            on the scalar kernels (padded on short grids, DLCC_PAD_MAX_M, and always without
+                            outputs: then the padding costs no memory traffic) */
 #ifdef DLCC_LANES
     end = d + DLCC_L < designs ? d + DLCC_L : designs;
-    if (end - d == DLCC_L || (end - d >= DLCC_LANE_MIN && m <= DLCC_PAD_MAX_M)) {{
+    if (end - d == DLCC_L || (end - d >= DLCC_LANE_MIN && (m <= DLCC_PAD_MAX_M || !out))) {{
       long long idx[DLCC_L];
       int l;
       for (l = 0; l < DLCC_L; ++l) idx[l] = d + l < end ? d + l : end - 1;  /* padding repeats the last design */
-      dlcc_lane_group(m, idx, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, out);
-    }} else
+      dlcc_lane_group(m, idx, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, out, counted,
+                      singular_tol, residual_tol, cap, motion_code);
+      d = end;
+      continue;
+    }}
 #else
     end = designs;
 #endif
-    {{
-      rc = dlcc_many_scalar(d, end, m, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, out);
-      if (rc) return rc;
-    }}
-    for (e = d; e < end; ++e) {{  /* the capacities while the group's outputs are in cache */
-      rc = dlcc_reduce(m, out + e * DLCC_N_OUT, counted, singular_tol, residual_tol, trial_load[e], cap + e,
-                       motion_code + e * m);
+    for (e = d; e < end; ++e) {{  /* one design on the scalar kernels, then its capacity (outputs in cache) */
+      double* scratch = 0;
+      double* own[DLCC_N_OUT];
+      double* const* o = out ? out + e * DLCC_N_OUT : own;
+      if (!out) {{  /* no outputs wanted: this design's in a block of its own, freed after its reduction */
+        long long at = 0;
+        int r;
+        for (r = 0; r < DLCC_N_OUT; ++r) at += dlcc_out_rows[r];
+        scratch = (double*)malloc(sizeof(double) * (size_t)(at * m));
+        if (!scratch) return 2;
+        for (r = 0, at = 0; r < DLCC_N_OUT; at += dlcc_out_rows[r] * m, ++r) own[r] = scratch + at;
+      }}
+      rc = dlcc_one(e, m, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, o);
+      if (!rc)
+        rc = dlcc_reduce(m, o, counted, singular_tol, residual_tol, trial_load[e], cap + e,
+                         motion_code ? motion_code + e * m : 0);
+      free(scratch);
       if (rc) return rc;
     }}
     d = end;

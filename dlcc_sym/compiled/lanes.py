@@ -17,6 +17,7 @@ import math
 import casadi as ca
 
 from ..errors import CodegenError
+from ..limits.limits import OK
 from .kernels import Kernels
 
 log = logging.getLogger("dlcc")
@@ -250,13 +251,13 @@ static inline void dlcc_scatter(double* const* to, long long at, dlcc_v x) {
 
 
 def kernel_modes(k: Kernels) -> dict[str, tuple[frozenset[int], frozenset[int]]]:
-    """Per lane kernel, its outputs written lane by lane into the designs' output arrays, and those of them also
-    kept as lane vectors: step writes qdot and qddot straight into the designs' arrays (no copy) and keeps them
-    (the next step's history), post writes the point's other outputs (its cut values are read, not written);
-    substep's outputs stay lane vectors."""
-    rates = frozenset({0, 1})  # step's qdot, qddot
-    return {"step": (rates, rates), "substep": (frozenset(), frozenset()),
-            "post": (frozenset(range(k.post.n_out() - 1)), frozenset())}
+    """Per lane kernel, its outputs written lane by lane into output arrays (`emit_kernel`'s scatter), and those of
+    them also kept as lane vectors: none. Every output is a lane vector: post's go to a tile of the point's
+    outputs (`dlcc_v tile[DLCC_NTILE]`), which the fused capacity reduction reads as vectors and the drivers copy
+    into the output arrays only where they are wanted (issue 12: the scattered stores were ~1/3 of post's
+    instructions, and `evaluate_many(outputs="loads")` writes none)."""
+    none = (frozenset(), frozenset())
+    return {"step": none, "substep": none, "post": none}
 
 def kernel_code(functions: list[ca.Function], names: list[str],
                 modes: dict[str, tuple[frozenset[int], frozenset[int]]] | None = None,
@@ -311,6 +312,29 @@ POINT_INPUTS = ("q", "t", "p")
 not read the integrator's (dt, dt_prev, history, qdot_prev, qddot_prev), which the point lanes do not pass."""
 
 
+def tile_layout(k: Kernels) -> dict[str, tuple[int, int]]:
+    """The point outputs from det on (post's outputs, `Kernels.outputs[3:]`) in a tile of lane vectors: name ->
+    (first vector, rows)."""
+    rows = dict(zip(k.outputs, k.rows(), strict=True))
+    at, layout = 0, {}
+    for name in k.outputs[3:]:
+        layout[name] = (at, rows[name])
+        at += rows[name]
+    return layout
+
+
+def _tile_defines(k: Kernels) -> str:
+    layout = tile_layout(k)
+    size = sum(r for _, r in layout.values())
+    return "".join(f"#define DLCC_T_{name.upper()} {at}\n" for name, (at, _) in layout.items()) + \
+        f"#define DLCC_NTILE {size}\n"
+
+
+def _tile_results(k: Kernels, tile: str) -> str:
+    """post's res array: each of its outputs (from det on) at its place in the tile."""
+    return "{" + ", ".join(f"{tile} + DLCC_T_{name.upper()}" for name in k.outputs[3:]) + "}"
+
+
 def _point_driver(k: Kernels) -> str:
     """`dlcc_point_lanes`: the post kernel on DLCC_L consecutive grid points of one trajectory, for
     `dlcc_trajectory` (csource)."""
@@ -327,20 +351,29 @@ def _point_driver(k: Kernels) -> str:
         raise CodegenError("lanes: the post kernel's outputs are not the trajectory's from det on")
     args = ["q", "&tk", *["0"] * (first - 2), *[f"inv[{i}]" for i in range(f.n_in() - first)], "cv"]
     ncut = f.nnz_out(n_post)
+    copy = []
+    for i, (name, (at, rows)) in enumerate(tile_layout(k).items()):
+        to = f"out[{3 + i}] + k0 * {rows}"
+        if rows == 1:  # DLCC_L consecutive points: one vector store
+            copy.append(f"  memcpy({to}, &tile[{at}], sizeof(dlcc_v));  /* {name} */")
+        else:  # point k0 + l's rows from lane l of the tile's vectors
+            copy.append(f"  for (l = 0; l < DLCC_L; ++l) for (r = 0; r < {rows}; ++r) ({to})[l * {rows} + r] = "
+                        f"tile[{at} + r][l];  /* {name} */")
+    copy_code = "\n".join(copy)
     return f"""
 #define DLCC_POINT_LANES 1
 #define DLCC_NCUT {max(1, ncut)}
-#if defined(DLCC_CUT_STRIDE) && DLCC_CUT_STRIDE != DLCC_L
+{_tile_defines(k)}#if defined(DLCC_CUT_STRIDE) && DLCC_CUT_STRIDE != DLCC_L
 #error "the step kernel's cut stride is not the lane width"
 #endif
 /* The point outputs from det on of the DLCC_L grid points k0.. of one trajectory in lanes (the post kernel: fused's
  * instructions for them, the values it shares with the step taken from the step kernel's cut output, lane l of
- * cv for point k0 + l): from their q (out[0]) and t. inv: the invariant inputs (p, task, trial load, limits, c) as
+ * cv for point k0 + l): from their q (out[0]) and t, into a tile of lane vectors, then copied to the outputs
+ * (a row of lanes is DLCC_L consecutive points). inv: the invariant inputs (p, task, trial load, limits, c) as
  * lane vectors. Each lane gets the bits of the scalar fused kernel at its point. */
 static void dlcc_point_lanes(long long k0, const double* t, const dlcc_v* cv, const dlcc_v* const* inv,
                              double* const* out) {{
-  dlcc_v q[DLCC_NQ], tk;
-  double* dst[{n_post} * DLCC_L];
+  dlcc_v q[DLCC_NQ], tk, tile[DLCC_NTILE];
   int r, l;
   for (r = 0; r < DLCC_NQ; ++r) {{
 #define DLCC_E(l) out[0][(k0 + l) * DLCC_NQ + r]
@@ -350,12 +383,12 @@ static void dlcc_point_lanes(long long k0, const double* t, const dlcc_v* cv, co
 #define DLCC_E(l) t[k0 + l]
   tk = DLCC_LANES_OF(DLCC_E);
 #undef DLCC_E
-  for (r = 0; r < {n_post}; ++r)
-    for (l = 0; l < DLCC_L; ++l) dst[r * DLCC_L + l] = out[3 + r] + l * dlcc_out_rows[3 + r];
   {{
     const dlcc_v* varg[] = {_list(args)};
-    dlcc_v_post(varg, 0, dst, k0);
+    dlcc_v* vres[] = {_tile_results(k, "tile")};
+    dlcc_v_post(varg, vres, 0, 0);
   }}
+{copy_code}
 }}
 """
 
@@ -369,7 +402,6 @@ def _driver(k: Kernels) -> str:
     task = list(k.task_names)
     limits = k.limit_inputs
     extra_names = list(k.inputs[8:])
-    nout = len(k.outputs)
     stacked = {"p": "p", "waypoints": "waypoints", "durations": "durations", "trial_load": "trial_load",
                "stall": "stall", "no_load": "no_load", **{n: f"extra[{i}]" for i, n in enumerate(extra_names)}}
     invariant = ["p", *task, "trial_load", *limits]
@@ -395,6 +427,11 @@ def _driver(k: Kernels) -> str:
     def assign(values: list[str]) -> str:
         return " ".join(f"arg[{i}] = {v};" for i, v in enumerate(values))
 
+    tile_copy = []
+    for i, (name, (at, rows)) in enumerate(tile_layout(k).items()):
+        tile_copy.append(f"      for (l = 0; l < DLCC_L; ++l) for (r = 0; r < {rows}; ++r) "
+                         f"o[l][{3 + i}][kk * {rows} + r] = tile[{at} + r][l];  /* {name} */")
+    tile_copy_code = "\n".join(tile_copy)
     return f"""
 static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n, const long long* idx) {{
   int e;
@@ -404,34 +441,44 @@ static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n,
 #undef DLCC_E
   }}
 }}
-
-/* dlcc_trajectory for the DLCC_L designs idx[0..DLCC_L-1] (as dlcc_many lays them out) in lockstep: the step,
- * post and substep kernels in lanes, each lane the bits of the scalar kernel; the rare steps (the setup, an RK4
- * restart, the last point, the side before a jump) by the scalar kernels themselves, for the lanes whose own
- * flags ask for them. A design may fill two lanes (padding): it writes the same bits twice. */
+{_lane_reduce(k)}
+/* dlcc_trajectory then dlcc_reduce for the DLCC_L designs idx[0..DLCC_L-1] (as dlcc_many lays them out) in
+ * lockstep: the step, post and substep kernels in lanes, each lane the bits of the scalar kernel; the rare steps
+ * (the setup, an RK4 restart, the last point, the side before a jump) by the scalar kernels themselves, for the
+ * lanes whose own flags ask for them. Each point's outputs go to a tile of lane vectors, which the capacity
+ * reduction reads in lanes (dlcc_lane_reduce_point: dlcc_reduce's decisions, lane by lane) and which is copied
+ * into the designs' outputs unless out is NULL (then only cap is written; motion_code may be NULL too). A design
+ * may fill two lanes (padding): it writes the same bits twice. */
 static void dlcc_lane_group(long long m, const long long* idx, const double* q0, const double* t, const double* p,
                             const double* waypoints, const double* durations, const double* trial_load,
                             const double* stall, const double* no_load, const double* const* extra,
-                            double* const* out) {{
+                            double* const* out, const int* counted, double singular_tol, double residual_tol,
+                            dlcc_capacity_t* cap, long long* motion_code) {{
 {decl}
   const casadi_real* arg[{sz_arg}];
   casadi_real* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
-  double cs[DLCC_L][{n_inv}], qs[DLCC_NQ], rk[DLCC_NQ], side[4][DLCC_NC], dts, tis;
+  double cs[DLCC_L][{n_inv}], qs[DLCC_NQ], ql[DLCC_NQ], rk[DLCC_NQ], side[4][DLCC_NC], lim[3][DLCC_NC], dts, tis;
+  double pt[2 * DLCC_NQ + DLCC_NTILE];  /* the scalar point kernel's outputs (qdot, qddot, the tile's) */
   dlcc_v c[{n_inv}], q[DLCC_NQ], qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
+  dlcc_v qd[DLCC_NQ], qdd[DLCC_NQ];  /* the rates at the point */
   dlcc_v cv[DLCC_NCUT];  /* the step's cut values, read by post */
+  dlcc_v tile[DLCC_NTILE];  /* the point's outputs from det on */
   dlcc_v tk = DLCC_ZERO, tn = DLCC_ZERO, dt, dtp = DLCC_ZERO, history = DLCC_ZERO, restart, ti, sv;
-  double* dst[{nout - 1} * DLCC_L];  /* lane l's output r+1: dst[r*DLCC_L + l] */
+  dlcc_lane_cap state;
+  dlcc_m motion;
   double* const* o[DLCC_L];
   const double* tl[DLCC_L];  /* lane l's grid */
   double* o0[DLCC_L];  /* lane l's q */
   long long kk, i, s = dlcc_substeps(m);
   int r, l, e, jumps;
   (void)extra;
-  for (l = 0; l < DLCC_L; ++l) {{ o[l] = out + idx[l] * DLCC_N_OUT; tl[l] = t + idx[l] * m; o0[l] = o[l][0]; }}
-  for (r = 0; r < {nout - 1}; ++r)
-    for (l = 0; l < DLCC_L; ++l) dst[r * DLCC_L + l] = o[l][r + 1];
+  for (l = 0; l < DLCC_L; ++l) {{
+    tl[l] = t + idx[l] * m;
+    o[l] = out ? out + idx[l] * DLCC_N_OUT : 0;
+    o0[l] = out ? o[l][0] : 0;
+  }}
 {gather}
   for (l = 0; l < DLCC_L; ++l) {{  /* the trajectory-invariant values, by the scalar setup kernel */
     {assign(inv_own)}
@@ -445,12 +492,12 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
   }}
   dlcc_gather(q, q0, DLCC_NQ, DLCC_NQ, idx);
   for (r = 0; r < DLCC_NQ; ++r) {{ fp[r] = DLCC_ZERO; gp[r] = DLCC_ZERO; }}
+  dlcc_lane_reduce_start(&state);
   sv = DLCC_SPLAT((double)s);
   for (kk = 0; kk < m; ++kk) {{
 #define DLCC_E(l) tl[l][kk]
     tk = DLCC_LANES_OF(DLCC_E);
 #undef DLCC_E
-    for (r = 0; r < DLCC_NQ; ++r) dlcc_scatter(o0, kk * DLCC_NQ + r, q[r]);
     if (kk + 1 < m) {{
 #define DLCC_E(l) tl[l][kk + 1]
       tn = DLCC_LANES_OF(DLCC_E);
@@ -459,22 +506,24 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
       if (kk == 0) dtp = dt;
       {{
         const dlcc_v* varg[] = {_list(fused_args)};
-        dlcc_v* vres[] = {{fa, ga, qa, &restart, cv}};
-        dlcc_v_step(varg, vres, dst, kk);  /* qdot, qddot into dst[0..2*DLCC_L-1]: the designs' outputs 1, 2 */
+        dlcc_v* vres[] = {{qd, qdd, qa, &restart, cv}};
+        dlcc_v_step(varg, vres, 0, 0);
       }}
       {{
         const dlcc_v* varg[] = {_list(post_args)};
-        dlcc_v_post(varg, 0, dst + 2 * DLCC_L, kk);  /* the point's other outputs, from det on */
+        dlcc_v* vres[] = {_tile_results(k, "tile")};
+        dlcc_v_post(varg, vres, 0, 0);  /* the point's other outputs, from det on */
       }}
       for (l = 0; l < DLCC_L; ++l)
         if (restart[l] != 0.0) {{  /* this lane's step is an RK4 step: the scalar kernel, as dlcc_trajectory */
           dts = dt[l];
-          {assign(["o0[l] + kk * DLCC_NQ", "tl[l] + kk", "&dts", own["p"], *[own[n] for n in task], "cs[l]"])}
+          for (r = 0; r < DLCC_NQ; ++r) ql[r] = q[r][l];
+          {assign(["ql", "tl[l] + kk", "&dts", own["p"], *[own[n] for n in task], "cs[l]"])}
           res[0] = rk;
           dlcc_rk4(arg, res, iw, w, 0);
           for (r = 0; r < DLCC_NQ; ++r) qa[r][l] = rk[r];
         }}
-      for (r = 0; r < DLCC_NQ; ++r) {{ fp[r] = fa[r]; gp[r] = ga[r]; }}
+      for (r = 0; r < DLCC_NQ; ++r) {{ fp[r] = qd[r]; gp[r] = qdd[r]; }}
       dtp = dt;
       history = DLCC_SPLAT(1.0);
       for (i = 1; i < s; ++i) {{
@@ -497,29 +546,168 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
       }}
     }} else {{
       for (l = 0; l < DLCC_L; ++l) {{  /* the last point: the scalar point kernel per design */
-        if (l > 0 && idx[l] == idx[l - 1]) continue;
-        {assign(["o0[l] + kk * DLCC_NQ", "tl[l] + kk", *inv_own, "cs[l]"])}
-        for (r = 1; r < DLCC_N_OUT; ++r) res[r - 1] = o[l][r] + kk * dlcc_out_rows[r];
-        dlcc_point(arg, res, iw, w, 0);
+        for (r = 0; r < DLCC_NQ; ++r) ql[r] = q[r][l];
+        if (l == 0 || idx[l] != idx[l - 1]) {{
+          {assign(["ql", "tl[l] + kk", *inv_own, "cs[l]"])}
+          for (r = 1, e = 0; r < DLCC_N_OUT; e += dlcc_out_rows[r], ++r) res[r - 1] = pt + e;
+          dlcc_point(arg, res, iw, w, 0);
+        }}  /* else a padding lane: the same design's bits again */
+        for (r = 0; r < DLCC_NQ; ++r) {{ qd[r][l] = pt[r]; qdd[r][l] = pt[DLCC_NQ + r]; }}
+        for (e = 0; e < DLCC_NTILE; ++e) tile[e][l] = pt[2 * DLCC_NQ + e];
       }}
     }}
-    for (l = 0, jumps = 0; l < DLCC_L; ++l) jumps |= o[l][DLCC_OUT_JUMP][kk] != 0.0;
+    for (l = 0, jumps = 0; l < DLCC_L; ++l) jumps |= tile[DLCC_T_JUMP][l] != 0.0;
     if (jumps)
       for (l = 0; l < DLCC_L; ++l) {{  /* on an acceleration jump: that lane's side before it, as dlcc_trajectory */
-        casadi_real* lim[4];
-        if (o[l][DLCC_OUT_JUMP][kk] == 0.0 || (l > 0 && idx[l] == idx[l - 1])) continue;
-        lim[0] = o[l][DLCC_OUT_C_LO] + kk * DLCC_NC; lim[1] = o[l][DLCC_OUT_C_HI] + kk * DLCC_NC;
-        lim[2] = o[l][DLCC_OUT_CODE] + kk * DLCC_NC; lim[3] = o[l][DLCC_OUT_BEFORE] + kk * DLCC_NC;
-        {assign(["o0[l] + kk * DLCC_NQ", "tl[l] + kk", *inv_own, "lim[0]", "lim[1]", "lim[2]", "cs[l]"])}
+        if (tile[DLCC_T_JUMP][l] == 0.0) continue;
+        for (r = 0; r < DLCC_NQ; ++r) ql[r] = q[r][l];
+        for (r = 0; r < DLCC_NC; ++r) {{
+          lim[0][r] = tile[DLCC_T_C_LO + r][l]; lim[1][r] = tile[DLCC_T_C_HI + r][l];
+          lim[2][r] = tile[DLCC_T_CODE + r][l];
+        }}
+        {assign(["ql", "tl[l] + kk", *inv_own, "lim[0]", "lim[1]", "lim[2]", "cs[l]"])}
         for (r = 0; r < 4; ++r) res[r] = side[r];
         dlcc_before(arg, res, iw, w, 0);
-        for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = side[r / DLCC_NC][r % DLCC_NC];
+        for (r = 0; r < DLCC_NC; ++r) {{
+          tile[DLCC_T_C_LO + r][l] = side[0][r]; tile[DLCC_T_C_HI + r][l] = side[1][r];
+          tile[DLCC_T_CODE + r][l] = side[2][r]; tile[DLCC_T_BEFORE + r][l] = side[3][r];
+        }}
       }}
+    motion = dlcc_lane_reduce_point(&state, kk, q, qd, qdd, tile, counted, singular_tol, residual_tol);
+    if (motion_code)
+      for (l = 0; l < DLCC_L; ++l) motion_code[idx[l] * m + kk] = motion[l];
+    if (out) {{  /* the point's outputs into each design's arrays */
+      for (r = 0; r < DLCC_NQ; ++r) dlcc_scatter(o0, kk * DLCC_NQ + r, q[r]);
+      for (l = 0; l < DLCC_L; ++l)
+        for (r = 0; r < DLCC_NQ; ++r) {{
+          o[l][1][kk * DLCC_NQ + r] = qd[r][l];
+          o[l][2][kk * DLCC_NQ + r] = qdd[r][l];
+        }}
+{tile_copy_code}
+    }}
     if (kk + 1 < m)
       for (r = 0; r < DLCC_NQ; ++r) q[r] = qa[r];
   }}
+  dlcc_lane_reduce_end(&state, counted, idx, trial_load, cap);
+}}
+
+/* For tests: the reduction in lanes on DLCC_L designs' outputs as dlcc_trajectory writes them (design l's from
+ * out + l * DLCC_N_OUT): cap[l] and motion_code[l * m ..] are dlcc_reduce's answer for each. */
+int dlcc_reduce_lanes(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
+                      const double* trial_load, dlcc_capacity_t* cap, long long* motion_code) {{
+  dlcc_lane_cap state;
+  dlcc_v q[DLCC_NQ], qd[DLCC_NQ], qdd[DLCC_NQ], tile[DLCC_NTILE];
+  dlcc_m motion;
+  long long k, idx[DLCC_L];
+  int l, r, e, i;
+  if (m < 1) return 1;
+  for (l = 0; l < DLCC_L; ++l) idx[l] = l;
+  dlcc_lane_reduce_start(&state);
+  for (k = 0; k < m; ++k) {{
+    for (l = 0; l < DLCC_L; ++l) {{
+      double* const* o = out + l * DLCC_N_OUT;
+      for (r = 0; r < DLCC_NQ; ++r) {{
+        q[r][l] = o[0][k * DLCC_NQ + r]; qd[r][l] = o[1][k * DLCC_NQ + r]; qdd[r][l] = o[2][k * DLCC_NQ + r];
+      }}
+      for (r = 3, e = 0; r < DLCC_N_OUT; ++r)
+        for (i = 0; i < dlcc_out_rows[r]; ++i, ++e) tile[e][l] = o[r][k * dlcc_out_rows[r] + i];
+    }}
+    motion = dlcc_lane_reduce_point(&state, k, q, qd, qdd, tile, counted, singular_tol, residual_tol);
+    for (l = 0; l < DLCC_L; ++l) motion_code[l * m + k] = motion[l];
+  }}
+  dlcc_lane_reduce_end(&state, counted, idx, trial_load, cap);
+  return 0;
 }}
 """
+
+
+def _lane_reduce(k: Kernels) -> str:
+    """`dlcc_reduce` in lanes, one point at a time from the tile: the same decisions in the same order, lane by lane
+    (comparisons and selects only, so each lane's capacity is the bits of `dlcc_reduce` on its design's outputs)."""
+    if OK != 0:
+        raise CodegenError("lanes: the capacity reduction in lanes assumes the OK code is 0")
+    finite = "\n".join(f"  for (r = 0; r < {rows}; ++r) bad |= dlcc_vnonfinite(tile[DLCC_T_{n.upper()} + r]);"
+                       for n, (_, rows) in tile_layout(k).items() if n in ("tau_nl", "tau_l"))
+    return f"""
+/* dlcc_reduce's running state, lane by lane (masks: all bits set for true) */
+typedef struct {{
+  dlcc_v c_max, lo_ok_max;
+  dlcc_m k, joint, side, broken, all_bad, n_unrealizable;
+}} dlcc_lane_cap;
+
+static inline dlcc_m dlcc_msplat(long long x) {{ dlcc_m v = {{0}}; return v + x; }}
+static inline dlcc_m dlcc_msel(dlcc_m k, dlcc_m a, dlcc_m b) {{ return (k & a) | (~k & b); }}
+static inline dlcc_v dlcc_vsel(dlcc_m k, dlcc_v a, dlcc_v b) {{ return (dlcc_v)((k & (dlcc_m)a) | (~k & (dlcc_m)b)); }}
+/* infinite or NaN: all exponent bits set */
+static inline dlcc_m dlcc_vnonfinite(dlcc_v x) {{
+  const dlcc_m e = dlcc_msplat(0x7ff0000000000000LL);
+  return ((dlcc_m)x & e) == e;
+}}
+
+static void dlcc_lane_reduce_start(dlcc_lane_cap* s) {{
+  s->c_max = DLCC_SPLAT(HUGE_VAL); s->lo_ok_max = DLCC_SPLAT(-HUGE_VAL);
+  s->k = dlcc_msplat(-1); s->joint = dlcc_msplat(-1); s->side = dlcc_msplat(0);
+  s->broken = dlcc_msplat(0); s->all_bad = dlcc_msplat(-1); s->n_unrealizable = dlcc_msplat(0);
+}}
+
+/* Point k of each lane (its q, rates and tile), as one iteration of dlcc_reduce's loop: returns the motion codes */
+static inline dlcc_m dlcc_lane_reduce_point(dlcc_lane_cap* s, long long k, const dlcc_v* q, const dlcc_v* qd,
+                                            const dlcc_v* qdd, const dlcc_v* tile, const int* counted,
+                                            double singular_tol, double residual_tol) {{
+  dlcc_m bad = dlcc_msplat(0), motion, ok, upd, at_jump, side;
+  const dlcc_m okc = dlcc_msplat(DLCC_OK), one = dlcc_msplat(1), kv = dlcc_msplat(k);
+  dlcc_v resid = tile[DLCC_T_RESIDUAL], ratio = tile[DLCC_T_DET_RATIO], hi, lo, code;
+  int r, j;
+  for (r = 0; r < DLCC_NQ; ++r) bad |= dlcc_vnonfinite(q[r]) | dlcc_vnonfinite(qd[r]) | dlcc_vnonfinite(qdd[r]);
+{finite}
+  /* sticky: never back on the task */
+  s->broken |= bad | dlcc_vnonfinite(resid) | (dlcc_m)(resid > DLCC_SPLAT(residual_tol));
+  motion = dlcc_msel(s->broken, dlcc_msplat(DLCC_NOT_FOLLOWED), okc);
+  motion = dlcc_msel(bad, dlcc_msplat(DLCC_NONFINITE), motion);
+  motion = dlcc_msel((motion == okc) & ~(dlcc_m)(ratio >= DLCC_SPLAT(singular_tol)), dlcc_msplat(DLCC_SINGULAR),
+                     motion);
+  at_jump = ~(dlcc_m)(tile[DLCC_T_JUMP] == DLCC_ZERO);
+  for (j = 0; j < DLCC_NC; ++j) {{
+    if (!counted[j]) continue;
+    /* (int)code == DLCC_OK (0): -1 < code < 1; NaN is not (x86 converts it to INT_MIN) */
+    code = tile[DLCC_T_CODE + j];
+    ok = (motion == okc) & (dlcc_m)(code > DLCC_SPLAT(-1.0)) & (dlcc_m)(code < DLCC_SPLAT(1.0));
+    hi = (dlcc_v)((dlcc_m)tile[DLCC_T_C_HI + j] & ok);  /* +0.0 where not ok */
+    lo = dlcc_vsel(ok, tile[DLCC_T_C_LO + j], DLCC_SPLAT(HUGE_VAL));
+    s->n_unrealizable += ~ok & one;
+    s->all_bad &= ~ok;
+    upd = ok & (dlcc_m)(lo > s->lo_ok_max);
+    s->lo_ok_max = dlcc_vsel(upd, lo, s->lo_ok_max);
+    upd = (s->k < dlcc_msplat(0)) | (dlcc_m)(hi < s->c_max);
+    side = dlcc_msel(at_jump, dlcc_msel(~(dlcc_m)(tile[DLCC_T_BEFORE + j] == DLCC_ZERO), dlcc_msplat(-1), one),
+                     dlcc_msplat(0));
+    s->c_max = dlcc_vsel(upd, hi, s->c_max);
+    s->k = dlcc_msel(upd, kv, s->k);
+    s->joint = dlcc_msel(upd, dlcc_msplat(j), s->joint);
+    s->side = dlcc_msel(upd, side, s->side);
+  }}
+  return motion;
+}}
+
+/* Each lane's capacity, as dlcc_reduce ends */
+static void dlcc_lane_reduce_end(const dlcc_lane_cap* s, const int* counted, const long long* idx,
+                                 const double* trial_load, dlcc_capacity_t* cap) {{
+  int j, l, any = 0;
+  for (j = 0; j < DLCC_NC; ++j) any |= counted[j] != 0;
+  for (l = 0; l < DLCC_L; ++l) {{
+    dlcc_capacity_t* c = cap + idx[l];
+    double c_min;
+    c->m_load = HUGE_VAL; c->c_max = HUGE_VAL; c->c_min = 0.0; c->k = -1; c->joint = -1; c->side = 0;
+    c->n_unrealizable = s->n_unrealizable[l];
+    if (!any) continue;
+    c->c_max = s->c_max[l]; c->k = s->k[l]; c->joint = (int)s->joint[l]; c->side = (int)s->side[l];
+    c_min = s->all_bad[l] ? 0.0 : s->lo_ok_max[l];
+    c->c_min = c_min;
+    c->m_load = c_min <= c->c_max ? c->c_max * trial_load[idx[l]] : 0.0;
+  }}
+}}
+"""
+
 
 def standalone(functions: list[ca.Function]) -> str:
     """A C file of `functions` alone, as lane kernels `dlcc_v_f<i>` behind `dlcc_lane_kernel(i, ...)` beside

@@ -2,12 +2,15 @@
 
 The designs' inputs are stacked row by row straight from the arguments (each distinct robot, task and start pose
 read once), the compiled library evaluates and reduces every design in one C call (`dlcc_many`), and each design's
-`Result` is made only when it is first read: a study that reads the loads (`Batch.m_load`) pays for no `Result`.
+`Result` is made only when it is first read: a study that reads the loads (`Batch.m_load`) pays for no `Result`,
+and with ``outputs="loads"`` the C call writes no per-point output at all (`Batch.summary` gives where each load
+is decided; a `Result` read is then that design's own `evaluate()`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import overload
@@ -21,6 +24,7 @@ from ..errors import DlccError, ParameterError, TaskError
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.task import Task, grid_times
+from .capacity import SIDES
 from .evaluate import (
     Options,
     Result,
@@ -38,24 +42,61 @@ from .evaluate import (
 )
 from .start_pose import StartPose, start_pose
 
+OUTPUTS = ("all", "loads")
+"""`evaluate_many`'s outputs= choices."""
+
+
+@dataclass(frozen=True)
+class Summary:
+    """One design's capacity as the compiled reduction gives it, without any per-point output (`Batch.summary`):
+    the fields of its `Result.capacity` of the same meaning, equal to them.
+
+    m_load : kg. c_max, c_min : the load coefficients (`Capacity.c_max`, `.c_min`).
+    limit : the limiting column's name (`Limiting.joint_name`), k its 1-based grid point, t (s) its time, side
+        "before"/"after" at an acceleration jump; all None where `Capacity.limiting` is None.
+    unrealizable : the number of counted (point, column) pairs that are unrealizable (`len(Capacity.unrealizable)`).
+    """
+
+    m_load: float
+    c_max: float
+    c_min: float
+    limit: str | None
+    k: int | None
+    t: float | None
+    side: str | None
+    unrealizable: int
+
 
 class Batch(Sequence[Result]):
     """The results of `evaluate_many`, one per design, in the order given: a sequence of `Result` (index, slice,
     iterate, `len`), each made when first read and then kept. `names` are the designs' names and `m_load` (kg, one
-    per design) their loads, read without making any `Result`."""
+    per design) their loads, read without making any `Result`; `summary(i)` where design i's load is decided."""
 
     def __init__(self, names: Sequence[str], m_load: np.ndarray, make: Callable[[int], Result] | None = None,
-                 results: Sequence[Result] | None = None) -> None:
+                 results: Sequence[Result] | None = None,
+                 summaries: Callable[[int], Summary] | None = None) -> None:
         self.names = tuple(names)
         self.m_load = np.array(m_load, dtype=float)
         self.m_load.setflags(write=False)
         self._make = make
         self._results: list[Result | None] = list(results) if results is not None else [None] * len(self.names)
+        self._summaries = summaries
 
     @classmethod
     def of(cls, results: Sequence[Result]) -> Batch:
         """A batch of results already made."""
         return cls([r.name for r in results], np.array([r.m_load for r in results], dtype=float), results=results)
+
+    def summary(self, i: int) -> Summary:
+        """Design i's `Summary`: from the compiled capacities, without making its `Result` (from the `Result` where
+        the batch holds results already made)."""
+        j = range(len(self))[i]
+        if self._summaries is not None:
+            return self._summaries(j)
+        cap = self[j].capacity
+        lim = cap.limiting
+        return Summary(cap.m_load, cap.c_max, cap.c_min, lim.joint_name if lim else None, lim.k if lim else None,
+                       lim.t if lim else None, lim.side if lim else None, len(cap.unrealizable))
 
     def __len__(self) -> int:
         return len(self.names)
@@ -98,7 +139,7 @@ def _per_design(name: str, value: object, kind: type, designs: int | None) -> li
 
 def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
                   options: Options | Sequence[Options] | None = None, *,
-                  names: Sequence[str] | None = None) -> Batch:
+                  names: Sequence[str] | None = None, outputs: str = "all") -> Batch:
     """`evaluate` for many parameter sets of one model structure in one compiled call (`codegen`'s `dlcc_many`).
 
     robots, tasks, options : one each, or one per design (a single one is shared by every design; no options: the
@@ -106,22 +147,53 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     polygon, waypoints, durations, correction coefficients, trial load) but not in structure: the same number of
     links, segments, time law, correction and support layout, the same grid size, counted columns and tolerances;
     else a ParameterError naming the design.
-    Returns a `Batch`: one Result per design, each equal to the bit to `evaluate` of that design.
+    outputs : "all" (the default): the C call writes every design's per-point outputs (~51 doubles per point for
+        Case 1), and each Result is made from views of them when first read. "loads": the C call computes the
+        capacities alone and writes no per-point output (about 0.45x the time at m = 1e3, where the outputs'
+        memory traffic dominates; the same at m = 40); `Batch.m_load` and `Batch.summary` come from it, and a
+        Result, when first read, is that design's own `evaluate()` call (its full cost, once). Choose "loads" when
+        most designs are read by their loads only (a sweep, a search), "all" when most Results are read.
+    Returns a `Batch`: one Result per design, each equal to the bit to `evaluate` of that design, and the loads and
+    summaries equal to those Results' own.
     """
+    if outputs not in OUTPUTS:
+        raise ParameterError(f"evaluate_many: outputs must be 'all' or 'loads', got {outputs!r}")
     call = stack_designs(robots, tasks, redundancy, options, names=names)
+    d, model = call.designs, call.model
+
+    def single(i: int) -> Result:
+        return evaluate(d.robot(i), d.task(i), redundancy, d.option(i), name=call.names[i], model=model)
+
     if not isinstance(call.fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
-        d = call.designs
-        return Batch.of([evaluate(d.robot(i), d.task(i), redundancy, d.option(i), name=call.names[i],
-                                  model=call.model) for i in range(d.designs)])
-    block, lay, caps = call.run()
-    motion = block[lay.motion:].view(np.int64).reshape(call.designs.designs, -1)
-    d, model, times, motors, counted = call.designs, call.model, call.times, call.motors, call.counted
+        return Batch.of([single(i) for i in range(d.designs)])
+    block, lay, caps = call.run(outputs=outputs == "all")
+    summaries = _summaries(caps, call)
+    if block is None:  # loads only: a Result is the design's own evaluate(), made when first read
+        return Batch(call.names, np.ctypeslib.as_array(caps)["m_load"], single, summaries=summaries)
+    motion = block[lay.motion:].view(np.int64).reshape(d.designs, -1)
+    times, motors, counted = call.times, call.motors, call.counted
 
     def make(i: int) -> Result:
         return assemble_reduced(call.names[i], d.robot(i), d.task(i), redundancy, d.resolved(i), model, times[i],
                                 motors[i], counted, OutputViews(block, i * lay.per_design, lay), caps[i], motion[i])
 
-    return Batch(call.names, np.ctypeslib.as_array(caps)["m_load"], make)
+    return Batch(call.names, np.ctypeslib.as_array(caps)["m_load"], make, summaries=summaries)
+
+
+def _summaries(caps: object, call: Stacked) -> Callable[[int], Summary]:
+    """Design i's `Summary` from the C capacities (as `capacity.reduced_capacity` reads them for its `Capacity`)."""
+    columns = call.model.limits.columns
+    assert call.times is not None
+
+    def summary(i: int) -> Summary:
+        cap = caps[i]  # type: ignore[index]
+        k, j = int(cap.k), int(cap.joint)
+        limiting = j >= 0 and not math.isinf(cap.c_max)
+        return Summary(float(cap.m_load), float(cap.c_max), float(cap.c_min), columns[j] if limiting else None,
+                       k + 1 if limiting else None, float(call.times[i, k]) if limiting else None,
+                       SIDES[int(cap.side)] if limiting else None, int(cap.n_unrealizable))
+
+    return summary
 
 
 @dataclass
@@ -141,11 +213,12 @@ class Stacked:
     counted: np.ndarray | None = None
     options: Options | None = None
 
-    def run(self) -> tuple[np.ndarray, object, object]:
-        """`CompiledTrajectory.evaluate_stacked` on the stacked inputs: the output block, its layout, the capacities."""
+    def run(self, outputs: bool = True) -> tuple[np.ndarray | None, object, object]:
+        """`CompiledTrajectory.evaluate_stacked` on the stacked inputs: the output block (None without `outputs`),
+        its layout, the capacities."""
         assert isinstance(self.fn, CompiledTrajectory) and self.options is not None
         return self.fn.evaluate_stacked(self.inputs, self.counted, self.options.singular_tol,
-                                        self.options.residual_tol)
+                                        self.options.residual_tol, outputs)
 
 
 def stack_designs(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,

@@ -147,7 +147,10 @@ def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e
     return cap, motion
 
 
-def _same_answer(fn, o, outs, model, counted, trial_load=1.7):
+def _same_answer(fn, o, outs, model, counted, trial_load=1.7, others=()):
+    """The C reduction (`dlcc_reduce`) against `capacity.capacity`; and the reduction in lanes (`dlcc_reduce_lanes`,
+    what `evaluate_many`'s lane pass runs) on these outputs beside `others` (outputs of the same m) in the other
+    lanes, each lane against `dlcc_reduce` of its own outputs."""
     from dlcc_sym.pipeline.capacity import SIDES
 
     m = outs[0].shape[1]
@@ -161,7 +164,37 @@ def _same_answer(fn, o, outs, model, counted, trial_load=1.7):
         assert c.k == -1 or np.isinf(c.c_max)
     else:
         assert (c.k + 1, c.joint + 1, SIDES[c.side]) == (py.limiting.k, py.limiting.joint, py.limiting.side)
+    width = fn._lib.dlcc_lane_width()
+    if width:
+        designs = ([outs, *others] + [outs] * width)[:width]
+        loads = [trial_load, 0.9, 2.3, 1.1, 0.7, 1.3, 3.1, 0.4][:width]
+        caps, motion = _lanes_reduce(fn, designs, counted, loads)
+        for lane, (got, design) in enumerate(zip(caps, designs, strict=True)):
+            want, want_motion = fn.reduce(design, counted, 1e-4, 1e-6, loads[lane])
+            assert bytes(got) == bytes(want), lane  # every field, to the bit
+            assert np.array_equal(motion[lane], want_motion), lane
     return py
+
+
+def _lanes_reduce(fn, designs, counted, trial_loads, singular_tol=1e-4, residual_tol=1e-6):
+    """`dlcc_reduce_lanes` on dlcc_lane_width() designs' outputs at once: their capacities and (width, m) motion
+    codes."""
+    import ctypes
+
+    from dlcc_sym.compiled.runtime import CapacityStruct, _counted_vector
+
+    f = fn._lib.dlcc_reduce_lanes
+    vp = ctypes.c_void_p
+    f.argtypes = [ctypes.c_longlong, vp, vp, ctypes.c_double, ctypes.c_double, vp, vp, vp]
+    m = designs[0][0].shape[1]
+    ptrs = (vp * sum(len(d) for d in designs))(*[o.ctypes.data for d in designs for o in d])
+    caps = (CapacityStruct * len(designs))()
+    motion = np.empty((len(designs), m), dtype=np.int64)
+    loads = np.array(trial_loads, dtype=float)
+    mask = _counted_vector(counted, fn.kernels.nc)
+    assert f(m, ptrs, mask.ctypes.data, singular_tol, residual_tol, loads.ctypes.data, ctypes.addressof(caps),
+             motion.ctypes.data) == 0
+    return caps, motion
 
 
 def test_c_reduction_equals_capacity_on_every_reason_code():
@@ -182,6 +215,7 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
 
     seen_reasons: set[str] = set()
     seen_sides: set[str | None] = set()
+    earlier: list = []  # the trials before, in the other lanes
     for trial in range(40):
         counted = rng.uniform(size=nc) < 0.6
         counted[nj + rng.integers(0, nc - nj)] = True  # always a column beyond the motors
@@ -201,7 +235,8 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
             o["residual"][0, : k + 1] = 1e-9
             o["tau_l"][:, : k + 1] = 0.5
             o["before"][:, k] = float(trial % 4 == 0)
-        py = _same_answer(fn, o, outs, model, counted)
+        py = _same_answer(fn, o, outs, model, counted, others=earlier[-7:])
+        earlier.append(outs)
         seen_reasons |= {r for _, _, r in py.unrealizable}
         if py.limiting is not None:
             seen_sides.add(py.limiting.side)
@@ -219,27 +254,29 @@ def test_c_reduction_equals_capacity_in_the_corner_cases():
     nc = fn.kernels.nc
     rng = np.random.default_rng(5)
     every = np.ones(nc, bool)
+    others = [_synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.8, OK, NO_FIT),
+                         counted=every)[1] for _ in range(7)]
 
     # every counted point unrealizable: m_load 0, the limit at the first point
     o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.5, NO_FIT, TIPOVER),
                          counted=every)
-    py = _same_answer(fn, o, outs, model, every)
+    py = _same_answer(fn, o, outs, model, every, others=others)
     assert py.m_load == 0.0 and len(py.unrealizable) == 20 * nc
 
     # only uncounted columns bad; no column counted at all
     o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.full(s, OK), counted=every)
-    py = _same_answer(fn, o, outs, model, np.zeros(nc, bool))
+    py = _same_answer(fn, o, outs, model, np.zeros(nc, bool), others=others)
     assert py.limiting is None and np.isinf(py.m_load)
 
     # a lower bound above the upper one: unrealizable by c_min > c_max
     o["c_lo"][0, 3] = 1e3
-    py = _same_answer(fn, o, outs, model, every)
+    py = _same_answer(fn, o, outs, model, every, others=others)
     assert py.c_min > py.c_max and py.m_load == 0.0
 
     # nothing feels the load (every c_hi inf): unbounded, no limiting point
     o["c_lo"][:] = -1.0
     o["c_hi"][:] = np.inf
-    py = _same_answer(fn, o, outs, model, every)
+    py = _same_answer(fn, o, outs, model, every, others=others)
     assert np.isinf(py.m_load) and py.limiting is None
 
 
@@ -460,3 +497,78 @@ def test_prepared_arguments_follow_their_objects(cases, solves):
     clear_start_cache()
     evaluate(c.robot, c.task, c.redundancy, c.options)
     assert len(solves) == 2
+
+
+def _summary_of(result):
+    """What `Batch.summary` must give for a Result, from its own capacity."""
+    from dlcc_sym.pipeline.batch import Summary
+
+    cap, lim = result.capacity, result.capacity.limiting
+    return Summary(cap.m_load, cap.c_max, cap.c_min, lim.joint_name if lim else None, lim.k if lim else None,
+                   lim.t if lim else None, lim.side if lim else None, len(cap.unrealizable))
+
+
+def _bits(summary):
+    return tuple(np.float64(v).tobytes() if isinstance(v, float) else v for v in dataclasses.astuple(summary))
+
+
+@pytest.mark.parametrize("which", ["case1", "jumps", "long"])
+def test_evaluate_many_loads_only_equals_single_evaluations(cases, which):
+    """outputs="loads": no per-point output written, the capacities reduced in the lane pass (or, for a lone
+    remainder design, by the scalar kernels into a block of its own); the loads and summaries equal each design's
+    own evaluate() to the bit, as do the full batch's; a Result read is that evaluate() itself. "long": grids past
+    DLCC_PAD_MAX_M, where the full batch runs a remainder on the scalar kernels and the loads-only batch pads it
+    (7 designs: 4 + 3) or runs it alone (5: 4 + 1)."""
+    from dlcc_sym import evaluate_many
+
+    c, robots, tasks, options = _lanes_case(cases, "case1" if which == "long" else which)
+    if which == "long":
+        tasks = [dataclasses.replace(t, grid=150) for t in tasks]
+        robots, tasks, options = [*robots, robots[0]], [*tasks, tasks[3]], [*options, options[1]]
+    singles = [evaluate(r, t, c.redundancy, o, name=f"design{i + 1}")
+               for i, (r, t, o) in enumerate(zip(robots, tasks, options, strict=True))]
+    for designs in ((len(singles), 5) if which == "long" else (len(singles),)):
+        loads = evaluate_many(robots[:designs], tasks[:designs], c.redundancy, options[:designs], outputs="loads")
+        full = evaluate_many(robots[:designs], tasks[:designs], c.redundancy, options[:designs])
+        for i, one in enumerate(singles[:designs]):
+            want = _summary_of(one)
+            assert _bits(loads.summary(i)) == _bits(want) == _bits(full.summary(i)), i
+            assert loads.m_load[i].tobytes() == np.float64(one.m_load).tobytes()
+        _fields_equal(loads[2], singles[2])  # the design's own evaluate(), made when read
+    statuses = {r.capacity.status.split(" ")[0] for r in singles}
+    assert {"ok", "unrealizable"} <= statuses and any(_summary_of(r).unrealizable for r in singles)
+    with pytest.raises(Exception, match="outputs must be 'all' or 'loads'"):
+        evaluate_many(robots, tasks, c.redundancy, options, outputs="some")
+
+
+def test_loads_only_batch_equals_the_full_batch_on_nonfinite_and_singular_designs(cases):
+    """NaN parameters (non-finite points from the start), a start off the task (not followed), singular points
+    (det_ratio below a raised singular_tol near the stretched end), in a full group and in a remainder padded only
+    without outputs (m = 150): the capacities of the loads-only C call equal, to the bit, those of the full call and
+    `dlcc_reduce` of each design's outputs written by it."""
+    from dlcc_sym.compiled.runtime import CompiledTrajectory
+    from dlcc_sym.limits.limits import NONFINITE, NOT_FOLLOWED, OK, SINGULAR
+    from dlcc_sym.pipeline.batch import stack_designs
+
+    c = cases["case1"]
+    task = dataclasses.replace(c.task, grid=150)
+    tasks = [dataclasses.replace(task, durations=(d,)) for d in (2.0, 1.7, 2.6, 3.1, 2.2, 1.9, 2.4)]
+    call = stack_designs(c.robot, tasks, c.redundancy, dataclasses.replace(c.options, singular_tol=0.01))
+    if not isinstance(call.fn, CompiledTrajectory):
+        pytest.skip("no compiled library")
+    call.inputs["p"][1, 0] = np.nan  # in the full group
+    call.inputs["p"][5, 3] = np.nan  # in the remainder
+    call.inputs["q0"][2, 4] += 1e-3  # off the task from the start
+    block, lay, caps = call.run()
+    none, _, caps_loads = call.run(outputs=False)
+    assert none is None
+    codes = block[lay.motion:].view(np.int64).reshape(len(tasks), -1)
+    assert NONFINITE in codes[1] and NONFINITE in codes[5] and np.all(codes[2] == NOT_FOLLOWED)
+    assert SINGULAR in codes[0] and SINGULAR in codes[6] and OK in codes[6]
+    for i in range(len(tasks)):
+        assert bytes(caps_loads[i]) == bytes(caps[i]), i
+        outs = [block[i * lay.per_design + at:i * lay.per_design + at + rows * lay.m].reshape((rows, lay.m), order="F")
+                for at, rows in lay.views.values()]
+        want, motion = call.fn.reduce(outs, call.counted, call.options.singular_tol, call.options.residual_tol,
+                                      float(call.inputs["trial_load"][i, 0]))
+        assert bytes(want) == bytes(caps[i]) and np.array_equal(motion, codes[i]), i
