@@ -107,14 +107,15 @@ def _cut_plan(f: ca.Function, ops: list[int], cut: int) -> tuple[dict[int, int],
 
 
 def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset(), keep: frozenset[int] = frozenset(),
-                cut: int | None = None) -> tuple[str, set[str]]:
+                cut: int | None = None, guard: bool = False) -> tuple[str, set[str]]:
     """`f` as a C function over lane vectors: ``static void name(const dlcc_v* const* arg, dlcc_v* const* res,
     double* const* sres, long long kk)``. Input i is arg[i][0..nnz-1]; output i is res[i][..] as lane vectors, or
     — if i is in `scatter` — written lane by lane to sres[j*DLCC_L + l][kk*nnz + ..] (j its rank among the
     scattered outputs: lane l's own output array, column kk), and also to res[i] if i is in `keep`. With `cut`,
     output `cut` is not written but read: the instructions that produce its values take them from
-    arg[f.n_in()][nz] instead, and only what the other outputs still need is emitted (`_cut_plan`). Returns the
-    code and the per-lane helpers it calls.
+    arg[f.n_in()][nz] instead, and only what the other outputs still need is emitted (`_cut_plan`). With `guard`,
+    the scattered writes are made only if sres is not NULL (the kept lane vectors always). Returns the code and the
+    per-lane helpers it calls.
 
     Raises CodegenError on an operation it has no exact lane form for."""
     n = f.n_instructions()
@@ -141,7 +142,8 @@ def emit_kernel(f: ca.Function, name: str, scatter: frozenset[int] = frozenset()
             i, nz = outs
             w = f"w{ins[0]}"
             if i in scatter:
-                body.append(f"  dlcc_scatter(sres + {rank[i]} * DLCC_L, o{rank[i]} + {nz}, {w});")
+                body.append(f"  {'if (sres) ' if guard else ''}dlcc_scatter(sres + {rank[i]} * DLCC_L, "
+                            f"o{rank[i]} + {nz}, {w});")
             if i not in scatter or i in keep:
                 body.append(f"  res[{i}][{nz}] = {w};")
             continue
@@ -250,14 +252,22 @@ static inline void dlcc_scatter(double* const* to, long long at, dlcc_v x) {
 """
 
 
+GUARDED = frozenset({"step", "post"})
+"""The lane kernels whose scattered writes are skipped when sres is NULL (`emit_kernel`'s guard):
+`evaluate_many(outputs="loads")` passes NULL and writes no per-point output; the lane vectors are always written."""
+
+
 def kernel_modes(k: Kernels) -> dict[str, tuple[frozenset[int], frozenset[int]]]:
-    """Per lane kernel, its outputs written lane by lane into output arrays (`emit_kernel`'s scatter), and those of
-    them also kept as lane vectors: none. Every output is a lane vector: post's go to a tile of the point's
-    outputs (`dlcc_v tile[DLCC_NTILE]`), which the fused capacity reduction reads as vectors and the drivers copy
-    into the output arrays only where they are wanted (issue 12: the scattered stores were ~1/3 of post's
-    instructions, and `evaluate_many(outputs="loads")` writes none)."""
-    none = (frozenset(), frozenset())
-    return {"step": none, "substep": none, "post": none}
+    """Per lane kernel, its outputs written lane by lane into the designs' output arrays, and those of them also
+    kept as lane vectors: step writes qdot and qddot straight into the designs' arrays (no copy) and keeps them
+    (the next step's history); post writes the point's other outputs (its cut values are read, not written) and
+    keeps them too, in a tile of lane vectors that the capacity reduction reads in lanes (`_lane_reduce`); both
+    scatter only where sres is not NULL (`GUARDED`). Writing while computing, not copying the tile afterwards:
+    the copy's burst of ~200 stores per point stalled on the store buffer (315 -> 437 ns per point per design at
+    m = 1e3, outputs reused). substep's outputs stay lane vectors."""
+    rates = frozenset({0, 1})  # step's qdot, qddot
+    point = frozenset(range(k.post.n_out() - 1))
+    return {"step": (rates, rates), "substep": (frozenset(), frozenset()), "post": (point, point)}
 
 def kernel_code(functions: list[ca.Function], names: list[str],
                 modes: dict[str, tuple[frozenset[int], frozenset[int]]] | None = None,
@@ -269,7 +279,8 @@ def kernel_code(functions: list[ca.Function], names: list[str],
     modes, cuts = modes or {}, cuts or {}
     code, used = [], set()
     for f, name in zip(functions, names, strict=True):
-        text, u = emit_kernel(f, f"dlcc_v_{name}", *modes.get(name, (frozenset(), frozenset())), cut=cuts.get(name))
+        text, u = emit_kernel(f, f"dlcc_v_{name}", *modes.get(name, (frozenset(), frozenset())), cut=cuts.get(name),
+                              guard=name in GUARDED)
         code.append(text)
         used |= u
     cases = "\n".join(f"    case {i}: dlcc_v_{name}((const dlcc_v* const*)arg, (dlcc_v* const*)res, sres, 0); return 0;"
@@ -351,15 +362,6 @@ def _point_driver(k: Kernels) -> str:
         raise CodegenError("lanes: the post kernel's outputs are not the trajectory's from det on")
     args = ["q", "&tk", *["0"] * (first - 2), *[f"inv[{i}]" for i in range(f.n_in() - first)], "cv"]
     ncut = f.nnz_out(n_post)
-    copy = []
-    for i, (name, (at, rows)) in enumerate(tile_layout(k).items()):
-        to = f"out[{3 + i}] + k0 * {rows}"
-        if rows == 1:  # DLCC_L consecutive points: one vector store
-            copy.append(f"  memcpy({to}, &tile[{at}], sizeof(dlcc_v));  /* {name} */")
-        else:  # point k0 + l's rows from lane l of the tile's vectors
-            copy.append(f"  for (l = 0; l < DLCC_L; ++l) for (r = 0; r < {rows}; ++r) ({to})[l * {rows} + r] = "
-                        f"tile[{at} + r][l];  /* {name} */")
-    copy_code = "\n".join(copy)
     return f"""
 #define DLCC_POINT_LANES 1
 #define DLCC_NCUT {max(1, ncut)}
@@ -368,12 +370,13 @@ def _point_driver(k: Kernels) -> str:
 #endif
 /* The point outputs from det on of the DLCC_L grid points k0.. of one trajectory in lanes (the post kernel: fused's
  * instructions for them, the values it shares with the step taken from the step kernel's cut output, lane l of
- * cv for point k0 + l): from their q (out[0]) and t, into a tile of lane vectors, then copied to the outputs
- * (a row of lanes is DLCC_L consecutive points). inv: the invariant inputs (p, task, trial load, limits, c) as
- * lane vectors. Each lane gets the bits of the scalar fused kernel at its point. */
+ * cv for point k0 + l): from their q (out[0]) and t, written lane by lane into the outputs (and into a tile of lane
+ * vectors, unused here). inv: the invariant inputs (p, task, trial load, limits, c) as lane vectors. Each lane
+ * gets the bits of the scalar fused kernel at its point. */
 static void dlcc_point_lanes(long long k0, const double* t, const dlcc_v* cv, const dlcc_v* const* inv,
                              double* const* out) {{
   dlcc_v q[DLCC_NQ], tk, tile[DLCC_NTILE];
+  double* dst[{n_post} * DLCC_L];
   int r, l;
   for (r = 0; r < DLCC_NQ; ++r) {{
 #define DLCC_E(l) out[0][(k0 + l) * DLCC_NQ + r]
@@ -383,12 +386,13 @@ static void dlcc_point_lanes(long long k0, const double* t, const dlcc_v* cv, co
 #define DLCC_E(l) t[k0 + l]
   tk = DLCC_LANES_OF(DLCC_E);
 #undef DLCC_E
+  for (r = 0; r < {n_post}; ++r)
+    for (l = 0; l < DLCC_L; ++l) dst[r * DLCC_L + l] = out[3 + r] + l * dlcc_out_rows[3 + r];
   {{
     const dlcc_v* varg[] = {_list(args)};
     dlcc_v* vres[] = {_tile_results(k, "tile")};
-    dlcc_v_post(varg, vres, 0, 0);
+    dlcc_v_post(varg, vres, dst, k0);
   }}
-{copy_code}
 }}
 """
 
@@ -402,6 +406,7 @@ def _driver(k: Kernels) -> str:
     task = list(k.task_names)
     limits = k.limit_inputs
     extra_names = list(k.inputs[8:])
+    nout = len(k.outputs)
     stacked = {"p": "p", "waypoints": "waypoints", "durations": "durations", "trial_load": "trial_load",
                "stall": "stall", "no_load": "no_load", **{n: f"extra[{i}]" for i, n in enumerate(extra_names)}}
     invariant = ["p", *task, "trial_load", *limits]
@@ -427,11 +432,6 @@ def _driver(k: Kernels) -> str:
     def assign(values: list[str]) -> str:
         return " ".join(f"arg[{i}] = {v};" for i, v in enumerate(values))
 
-    tile_copy = []
-    for i, (name, (at, rows)) in enumerate(tile_layout(k).items()):
-        tile_copy.append(f"      for (l = 0; l < DLCC_L; ++l) for (r = 0; r < {rows}; ++r) "
-                         f"o[l][{3 + i}][kk * {rows} + r] = tile[{at} + r][l];  /* {name} */")
-    tile_copy_code = "\n".join(tile_copy)
     return f"""
 static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n, const long long* idx) {{
   int e;
@@ -446,9 +446,9 @@ static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n,
  * lockstep: the step, post and substep kernels in lanes, each lane the bits of the scalar kernel; the rare steps
  * (the setup, an RK4 restart, the last point, the side before a jump) by the scalar kernels themselves, for the
  * lanes whose own flags ask for them. Each point's outputs go to a tile of lane vectors, which the capacity
- * reduction reads in lanes (dlcc_lane_reduce_point: dlcc_reduce's decisions, lane by lane) and which is copied
- * into the designs' outputs unless out is NULL (then only cap is written; motion_code may be NULL too). A design
- * may fill two lanes (padding): it writes the same bits twice. */
+ * reduction reads in lanes (dlcc_lane_reduce_point: dlcc_reduce's decisions, lane by lane), and, unless out is
+ * NULL, lane by lane into the designs' outputs as the kernels compute them (out NULL: only cap is written;
+ * motion_code may be NULL too). A design may fill two lanes (padding): it writes the same bits twice. */
 static void dlcc_lane_group(long long m, const long long* idx, const double* q0, const double* t, const double* p,
                             const double* waypoints, const double* durations, const double* trial_load,
                             const double* stall, const double* no_load, const double* const* extra,
@@ -468,6 +468,8 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
   dlcc_v tk = DLCC_ZERO, tn = DLCC_ZERO, dt, dtp = DLCC_ZERO, history = DLCC_ZERO, restart, ti, sv;
   dlcc_lane_cap state;
   dlcc_m motion;
+  double* dst[{nout - 1} * DLCC_L];  /* lane l's output r+1: dst[r*DLCC_L + l] */
+  double* const* sdst = out ? dst : 0;  /* the lane kernels' scattered writes: none without outputs */
   double* const* o[DLCC_L];
   const double* tl[DLCC_L];  /* lane l's grid */
   double* o0[DLCC_L];  /* lane l's q */
@@ -478,6 +480,7 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
     tl[l] = t + idx[l] * m;
     o[l] = out ? out + idx[l] * DLCC_N_OUT : 0;
     o0[l] = out ? o[l][0] : 0;
+    for (r = 0; r < {nout - 1}; ++r) dst[r * DLCC_L + l] = out ? o[l][r + 1] : 0;
   }}
 {gather}
   for (l = 0; l < DLCC_L; ++l) {{  /* the trajectory-invariant values, by the scalar setup kernel */
@@ -498,6 +501,8 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
 #define DLCC_E(l) tl[l][kk]
     tk = DLCC_LANES_OF(DLCC_E);
 #undef DLCC_E
+    if (out)
+      for (r = 0; r < DLCC_NQ; ++r) dlcc_scatter(o0, kk * DLCC_NQ + r, q[r]);
     if (kk + 1 < m) {{
 #define DLCC_E(l) tl[l][kk + 1]
       tn = DLCC_LANES_OF(DLCC_E);
@@ -507,12 +512,12 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
       {{
         const dlcc_v* varg[] = {_list(fused_args)};
         dlcc_v* vres[] = {{qd, qdd, qa, &restart, cv}};
-        dlcc_v_step(varg, vres, 0, 0);
+        dlcc_v_step(varg, vres, sdst, kk);  /* qdot, qddot: the designs' outputs 1, 2 (with outputs) */
       }}
       {{
         const dlcc_v* varg[] = {_list(post_args)};
         dlcc_v* vres[] = {_tile_results(k, "tile")};
-        dlcc_v_post(varg, vres, 0, 0);  /* the point's other outputs, from det on */
+        dlcc_v_post(varg, vres, sdst ? sdst + 2 * DLCC_L : 0, kk);  /* the point's other outputs, from det on */
       }}
       for (l = 0; l < DLCC_L; ++l)
         if (restart[l] != 0.0) {{  /* this lane's step is an RK4 step: the scalar kernel, as dlcc_trajectory */
@@ -554,6 +559,9 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
         }}  /* else a padding lane: the same design's bits again */
         for (r = 0; r < DLCC_NQ; ++r) {{ qd[r][l] = pt[r]; qdd[r][l] = pt[DLCC_NQ + r]; }}
         for (e = 0; e < DLCC_NTILE; ++e) tile[e][l] = pt[2 * DLCC_NQ + e];
+        if (out)
+          for (r = 1, e = 0; r < DLCC_N_OUT; ++r)
+            for (i = 0; i < dlcc_out_rows[r]; ++i, ++e) o[l][r][kk * dlcc_out_rows[r] + i] = pt[e];
       }}
     }}
     for (l = 0, jumps = 0; l < DLCC_L; ++l) jumps |= tile[DLCC_T_JUMP][l] != 0.0;
@@ -571,20 +579,15 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
         for (r = 0; r < DLCC_NC; ++r) {{
           tile[DLCC_T_C_LO + r][l] = side[0][r]; tile[DLCC_T_C_HI + r][l] = side[1][r];
           tile[DLCC_T_CODE + r][l] = side[2][r]; tile[DLCC_T_BEFORE + r][l] = side[3][r];
+          if (out) {{
+            o[l][DLCC_OUT_C_LO][kk * DLCC_NC + r] = side[0][r]; o[l][DLCC_OUT_C_HI][kk * DLCC_NC + r] = side[1][r];
+            o[l][DLCC_OUT_CODE][kk * DLCC_NC + r] = side[2][r]; o[l][DLCC_OUT_BEFORE][kk * DLCC_NC + r] = side[3][r];
+          }}
         }}
       }}
     motion = dlcc_lane_reduce_point(&state, kk, q, qd, qdd, tile, counted, singular_tol, residual_tol);
     if (motion_code)
       for (l = 0; l < DLCC_L; ++l) motion_code[idx[l] * m + kk] = motion[l];
-    if (out) {{  /* the point's outputs into each design's arrays */
-      for (r = 0; r < DLCC_NQ; ++r) dlcc_scatter(o0, kk * DLCC_NQ + r, q[r]);
-      for (l = 0; l < DLCC_L; ++l)
-        for (r = 0; r < DLCC_NQ; ++r) {{
-          o[l][1][kk * DLCC_NQ + r] = qd[r][l];
-          o[l][2][kk * DLCC_NQ + r] = qdd[r][l];
-        }}
-{tile_copy_code}
-    }}
     if (kk + 1 < m)
       for (r = 0; r < DLCC_NQ; ++r) q[r] = qa[r];
   }}
