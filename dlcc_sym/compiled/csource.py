@@ -183,7 +183,9 @@ int dlcc_reduce(long long m, double* const* out, const int* counted, double sing
 /* dlcc_trajectory then dlcc_reduce for `designs` parameter sets of this structure on grids of m points: the inputs
  * of design d follow those of design d-1 (q0 + d*DLCC_NQ, t + d*m, p + d*DLCC_NP, ..., trial_load[d]); extra[i] the
  * inputs after no_load (coefficients, support) likewise; out + d*DLCC_N_OUT its outputs, cap[d] its capacity,
- * motion_code + d*m its motion codes. Returns 0, or the first non-zero return code. */
+ * motion_code + d*m its motion codes. out NULL: no per-point output is written, only cap (motion_code may be NULL
+ * then, or always); a design left alone outside a lane group then borrows a block of its own (malloc). Returns 0,
+ * 2 if that allocation fails, or the first non-zero return code. */
 int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
               const double* waypoints, const double* durations, const double* trial_load, const double* stall,
               const double* no_load, const double* const* extra, double* const* out, const int* counted,
