@@ -128,3 +128,23 @@ def test_scalar_build_gives_the_same_bits(cases, tmp_path):
         got, want = lane(**a), scalar(**a)
         for name in want:
             assert _same_bits(got[name], want[name]), name
+    # dlcc_many, with and without outputs (the scalar build: each design into its own block, then dlcc_reduce)
+    # against the lane build's groups with their reduction in lanes; six designs (a group and a padded pair), one
+    # with a NaN parameter
+    from dlcc_sym.pipeline.batch import stack_designs
+
+    tasks = [dataclasses.replace(c.task, grid=42, durations=(d,)) for d in (2.0, 1.7, 2.6, 3.1, 2.2, 1.9)]
+    call = stack_designs(c.robot, tasks, c.redundancy, c.options)
+    call.inputs["p"][4, 3] = np.nan
+    runs = {}
+    for name, fn in (("lane", lane), ("scalar", scalar)):
+        for outputs in (True, False):
+            runs[name, outputs] = fn.evaluate_stacked(call.inputs, call.counted, call.options.singular_tol,
+                                                      call.options.residual_tol, outputs)
+    assert runs["lane", False][0] is None and runs["scalar", False][0] is None
+    assert _same_bits(runs["lane", True][0], runs["scalar", True][0])
+    caps = {key: bytes(run[2]) for key, run in runs.items()}
+    assert len(set(caps.values())) == 1
+    nan = runs["lane", True][2][4]
+    assert (nan.m_load, nan.n_unrealizable) == (0.0, 42 * 2)  # every point non-finite, for both counted joints
+    assert all(runs["lane", True][2][i].m_load > 0 for i in (0, 1, 2, 3, 5))
