@@ -149,8 +149,9 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     else a ParameterError naming the design.
     outputs : "all" (the default): the C call writes every design's per-point outputs (~51 doubles per point for
         Case 1), and each Result is made from views of them when first read. "loads": the C call computes the
-        capacities alone and writes no per-point output (about 0.45x the time at m = 1e3, where the outputs'
-        memory traffic dominates; the same at m = 40); `Batch.m_load` and `Batch.summary` come from it, and a
+        capacities alone and writes no per-point output (about 0.4x the time at m = 1e3, where the outputs'
+        memory traffic dominates; ~0.85x at m = 40, where the integration's substeps do); `Batch.m_load` and
+        `Batch.summary` come from it, and a
         Result, when first read, is that design's own `evaluate()` call (its full cost, once). Choose "loads" when
         most designs are read by their loads only (a sweep, a search), "all" when most Results are read.
     Returns a `Batch`: one Result per design, each equal to the bit to `evaluate` of that design, and the loads and
