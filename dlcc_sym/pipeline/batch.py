@@ -257,6 +257,7 @@ class _Designs:
     def __init__(self, robots: list[Robot], tasks: list[Task], options: list[Options], designs: int) -> None:
         self.robots, self.tasks, self.options, self.designs = robots, tasks, options, designs
         self._resolved: dict[tuple[int, int], Options] = {}
+        self._all: list[Options] | None = None
 
     def robot(self, i: int) -> Robot:
         return self.robots[i if len(self.robots) > 1 else 0]
@@ -267,6 +268,12 @@ class _Designs:
     def option(self, i: int) -> Options:
         return self.options[i if len(self.options) > 1 else 0]
 
+    def per_design(self) -> tuple[list[Robot], list[Task]]:
+        """The robot and the task of every design (a shared one repeated)."""
+        d = self.designs
+        return (self.robots if len(self.robots) > 1 else self.robots * d,
+                self.tasks if len(self.tasks) > 1 else self.tasks * d)
+
     def resolved(self, i: int) -> Options:
         """Design i's options, `Options.resolved` once per distinct (options, support)."""
         opts, robot = self.option(i), self.robot(i)
@@ -276,21 +283,36 @@ class _Designs:
             hit = self._resolved[key] = opts.resolved(robot)
         return hit
 
+    def all_resolved(self) -> list[Options]:
+        """`resolved` of every design (one object per distinct (options, support))."""
+        if self._all is None:
+            shared = len(self.options) == 1 and len(self.robots) == 1
+            self._all = [self.resolved(0)] * self.designs if shared else [self.resolved(i)
+                                                                          for i in range(self.designs)]
+        return self._all
+
     def check_structure(self, structure: Structure, redundancy: Redundancy) -> None:
-        """A ParameterError naming the first design that cannot share design 1's compiled call."""
+        """A ParameterError naming the first design that cannot share design 1's compiled call: each distinct robot,
+        task and resolved options compared with design 1's once."""
         robot0, task0, first = self.robots[0], self.tasks[0], self.resolved(0)
-        robot_part = {id(robot0): robot_structure(robot0)}
-        task_part = {id(task0): (*task_structure(task0), task0.grid)}
-        want = (robot_part[id(robot0)], task_part[id(task0)])
+        want_robot, want_task = robot_structure(robot0), (*task_structure(task0), task0.grid)
         tolerances = (first.counted, first.singular_tol, first.residual_tol)
+        robot_ok: dict[int, bool] = {}
+        for robot in self.robots:
+            if id(robot) not in robot_ok:
+                robot_ok[id(robot)] = robot is robot0 or robot_structure(robot) == want_robot
+        task_ok: dict[int, bool] = {}
+        for task in self.tasks:  # with the grid size, which the compiled call shares too
+            if id(task) not in task_ok:
+                task_ok[id(task)] = task is task0 or (*task_structure(task), task.grid) == want_task
+        resolved = self.all_resolved()
+        opts_ok = {id(o): (o.counted, o.singular_tol, o.residual_tol) == tolerances for o in self._resolved.values()}
+        if all(robot_ok.values()) and all(task_ok.values()) and all(opts_ok.values()):
+            return
+        robots, tasks = self.per_design()
         for i in range(1, self.designs):
-            robot, task, opts = self.robot(i), self.task(i), self.resolved(i)
-            if id(robot) not in robot_part:
-                robot_part[id(robot)] = robot_structure(robot)
-            if id(task) not in task_part:  # with the grid size, which the compiled call shares too
-                task_part[id(task)] = (*task_structure(task), task.grid)
-            if (robot_part[id(robot)], task_part[id(task)]) != want or \
-                    (opts.counted, opts.singular_tol, opts.residual_tol) != tolerances:
+            robot, task, opts = robots[i], tasks[i], resolved[i]
+            if not (robot_ok[id(robot)] and task_ok[id(task)] and opts_ok[id(opts)]):
                 _refuse(i, structure, structure_of(robot, task, redundancy), task, task0, opts, first)
 
     def stack(self, model: Model, fn: CompiledTrajectory) -> tuple[dict[str, np.ndarray], np.ndarray, list]:
@@ -306,9 +328,10 @@ class _Designs:
         checked: set[int] = set()
         starts: dict[tuple, StartPose] = {}
         q0 = np.empty((d, model.nq))
-        resolved = [self.resolved(i) for i in range(d)]
+        resolved = self.all_resolved()
+        robot_of, task_of = self.per_design()
         for i in range(d):
-            robot, task, opts = self.robot(i), self.task(i), resolved[i]
+            robot, task, opts = robot_of[i], task_of[i], resolved[i]
             try:
                 if id(task) not in checked:
                     check_task(model, task)
@@ -346,13 +369,29 @@ def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
     times = grid_times(np.array([t.duration for t in tasks]), first.grid, np.array([t.include_end for t in tasks]))
     out = {"t": times,
            # (nx, segments+1) in column-major order: the waypoints one after the other
-           "waypoints": np.array([t.waypoints for t in tasks], dtype=float).reshape(len(tasks), -1),
+           "waypoints": _distinct_rows([t.waypoints for t in tasks]),
            "durations": np.array([t.durations for t in tasks], dtype=float)}
     if first.correction is not None:  # (r, K) in column-major order
         out["coefficients"] = np.array([t.coefficients for t in tasks], dtype=float).transpose(0, 2, 1).reshape(
             len(tasks), -1)
     return {k: np.ascontiguousarray(v) if len(tasks) == designs else
             np.ascontiguousarray(np.broadcast_to(v, (designs, v.shape[1]))) for k, v in out.items()}
+
+
+def _distinct_rows(values: list) -> np.ndarray:
+    """`np.array(values, dtype=float).reshape(len(values), -1)`, each distinct object (e.g. the waypoints that the
+    tasks of a duration sweep share) converted once: the same numbers, ~1 us per design less."""
+    index: dict[int, int] = {}
+    rows: list = []
+    at = []
+    for v in values:
+        j = index.get(id(v))
+        if j is None:
+            j = index[id(v)] = len(rows)
+            rows.append(v)
+        at.append(j)
+    a = np.array(rows, dtype=float).reshape(len(rows), -1)
+    return a if len(rows) == len(values) else a[at]
 
 
 def _refuse(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,
