@@ -11,8 +11,8 @@ nonzero on it, so the Jacobian keeps the banded sparsity of an NLP built with th
 
 Robot parameters, motor constants, support, waypoints, durations, grid times, the start pose and the B-spline
 values are the NLP's parameter vector `p`; margins and boxes are its bounds. One set of functions therefore
-serves every robot and task of an `NlpStructure`; they are generated as C once, compiled (gcc -O3 like the
-evaluator's kernels) and kept in the disk cache. A warm process finds the library by a lookup key (the structure
+serves every robot and task of an `NlpStructure`; they are generated as C once, compiled (gcc -O1, `CFLAGS`) and
+kept in the disk cache. A warm process finds the library by a lookup key (the structure
 and the hash of the Python code that generates it) without building any graph.
 """
 
@@ -382,23 +382,53 @@ class _Blocks:
         return f, fj, fh, jac.sparsity(), hess.sparsity()
 
 
-def _assembly(triplets: list[tuple[np.ndarray, np.ndarray, np.ndarray]], shape: tuple[int, int], n_src: int
-              ) -> tuple[ca.Sparsity, ca.DM]:
-    """The sparsity of a matrix whose nonzeros are sums of source values, and the constant (nnz x sources)
-    matrix that sums them: triplets of (rows, cols, source indices)."""
+def _assembly(triplets: list[tuple[np.ndarray, np.ndarray, np.ndarray]], shape: tuple[int, int]
+              ) -> tuple[ca.Sparsity, list[np.ndarray], np.ndarray]:
+    """The sparsity of a matrix whose nonzeros are sums of source values (triplets of rows, cols, source indices),
+    and how `_summed` adds them up: the nonzeros ordered by their number of sources, most first, and per level k
+    the k-th source (in increasing source order) of each of the nonzeros that have more than k (a prefix of that
+    order); then where each nonzero ends up in `_summed`'s concatenation."""
     rows = np.concatenate([t[0] for t in triplets])
     cols = np.concatenate([t[1] for t in triplets])
     src = np.concatenate([t[2] for t in triplets])
-    order = np.lexsort((rows, cols))
+    order = np.lexsort((src, rows, cols))
     rows, cols, src = rows[order], cols[order], src[order]
     new = np.ones(rows.size, dtype=bool)
     new[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
     target = np.cumsum(new) - 1
+    rank = np.arange(rows.size) - np.flatnonzero(new)[target]  # the source's place among its nonzero's sources
     ur, uc = rows[new], cols[new]
     colind = np.searchsorted(uc, np.arange(shape[1] + 1))
     sp = ca.Sparsity(shape[0], shape[1], colind.tolist(), ur.tolist())
-    a = ca.DM(ca.Sparsity.triplet(int(ur.size), n_src, target.tolist(), src.tolist()), 1.0)
-    return sp, a
+    count = np.bincount(target)
+    by_count = np.argsort(-count, kind="stable")
+    place = np.empty_like(by_count)
+    place[by_count] = np.arange(by_count.size)
+    levels = []
+    for k in range(int(count.max())):
+        level = np.empty(int(np.sum(count > k)), dtype=int)
+        level[place[target[rank == k]]] = src[rank == k]
+        levels.append(level)
+    done = [by_count[levels[k + 1].size if k + 1 < len(levels) else 0: levels[k].size] for k in range(len(levels))]
+    where = np.empty(count.size, dtype=int)
+    where[np.concatenate(done)] = np.arange(count.size)
+    return sp, levels, where
+
+
+def _summed(src: ca.MX, levels: list[np.ndarray], where: np.ndarray) -> ca.MX:
+    """The nonzeros of `_assembly`, each its sources added in increasing source order, s_a + s_b + ...: the
+    arithmetic of the product by a constant 0/1 matrix that assembled them before (casadi_mtimes adds the sources
+    one after another into a zeroed entry; the values are the same, up to the sign of an exact zero), without that
+    product's sparse bookkeeping (a quarter of a Hessian evaluation). Each level adds one source to the nonzeros
+    that have that many; those with no more are done."""
+    acc = src[levels[0].tolist()]
+    done = []
+    for level in levels[1:]:
+        if level.size < acc.numel():
+            done.append(acc[level.size:])
+        acc = acc[:level.size] + src[level.tolist()]
+    done.append(acc)
+    return ca.vertcat(*done)[where.tolist()]
 
 
 def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], Layout]:
@@ -449,9 +479,10 @@ def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], 
         calls = idx.shape[1]
         u = ca.reshape(xe[idx.ravel(order="F").tolist()], idx.shape[0], calls)
         lam = ca.reshape(lam_g[rows.ravel(order="F").tolist()], rows.shape[0], calls)
-        g_src.append(ca.vec(f.map(calls)(u, data, *glob)))
-        jac_src.append(ca.vec(fj.map(calls)(u, data, *glob)))
-        hess_src.append(ca.vec(fh.map(calls)(u, lam, data, *glob)))
+        shared = [True] * len(glob)  # the robot's and task's numbers: one copy for every call, not one per call
+        g_src.append(ca.vec(f.map(calls, [False, False, *shared], [False])(u, data, *glob)))
+        jac_src.append(ca.vec(fj.map(calls, [False, False, *shared], [False])(u, data, *glob)))
+        hess_src.append(ca.vec(fh.map(calls, [False, False, False, *shared], [False])(u, lam, data, *glob)))
         g_trip.append((rows.ravel(order="F"), np.zeros(rows.size, dtype=int), off["g"] + np.arange(rows.size)))
         off["g"] += rows.size
         jr, jc = (np.array(v, dtype=int) for v in sp_j.get_triplet())
@@ -466,13 +497,13 @@ def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], 
                               off["h"] + c * hr.size + np.flatnonzero(keep)))
         off["j"] += calls * jr.size
         off["h"] += calls * hr.size
-    sp_g, a_g = _assembly(g_trip, (lay.ncon, 1), off["g"])
-    assert sp_g.nnz() == lay.ncon and a_g.nnz() == lay.ncon, "every constraint row from exactly one block"
-    g = ca.mtimes(a_g, ca.vertcat(*g_src))
-    sp_jac, a_jac = _assembly(jac_trip, (lay.ncon, lay.nvar), off["j"])
-    jac = ca.sparsity_cast(ca.mtimes(a_jac, ca.vertcat(*jac_src)), sp_jac)
-    sp_hess, a_hess = _assembly(hess_trip, (lay.nvar, lay.nvar), off["h"])
-    hess = ca.sparsity_cast(ca.mtimes(a_hess, ca.vertcat(*hess_src)), sp_hess)  # f is linear: no lam_f term
+    sp_g, *sum_g = _assembly(g_trip, (lay.ncon, 1))
+    assert sp_g.nnz() == lay.ncon and len(sum_g[0]) == 1, "every constraint row from exactly one block"
+    g = _summed(ca.vertcat(*g_src), *sum_g)
+    sp_jac, *sum_jac = _assembly(jac_trip, (lay.ncon, lay.nvar))
+    jac = ca.sparsity_cast(_summed(ca.vertcat(*jac_src), *sum_jac), sp_jac)
+    sp_hess, *sum_hess = _assembly(hess_trip, (lay.nvar, lay.nvar))
+    hess = ca.sparsity_cast(_summed(ca.vertcat(*hess_src), *sum_hess), sp_hess)  # f is linear: no lam_f term
     f = -x[lay.i_load]
     grad_f = ca.DM.zeros(lay.nvar)
     grad_f[lay.i_load] = -1.0

@@ -146,6 +146,36 @@ def test_small_solve_equals_a_dense_solve_on_both_jacobian_patterns(cases):
             np.testing.assert_allclose(np.asarray(solve(q, p, rhs)), want, rtol=1e-10, atol=1e-12)
 
 
+def test_summed_nonzeros_add_their_sources_in_the_order_of_the_zero_one_product():
+    """The NLP's Jacobian and Hessian entries are sums of the mapped blocks' nonzeros. `_summed` adds them without
+    the sparse product by a constant 0/1 matrix they were assembled with before; IPOPT's iterates stay the same only
+    if every sum is the same bit for bit, i.e. its sources are added in the product's order (increasing source
+    index). Sources of mixed magnitude make the order visible: (1e16 + 1) - 1e16 = 0, but (1e16 - 1e16) + 1 = 1."""
+    import casadi as ca
+
+    rng = np.random.default_rng(3)
+    n_src, shape = 400, (30, 20)
+    src_rows, src_cols = rng.integers(0, shape[0], n_src), rng.integers(0, shape[1], n_src)
+    src_rows[:60], src_cols[:60] = 3, 7  # one entry with 60 sources, many with a few
+    triplets = [(src_rows[:250], src_cols[:250], np.arange(250)),
+                (src_rows[250:], src_cols[250:], np.arange(250, n_src))]
+    sp, levels, where = nb._assembly(triplets, shape)
+    values = rng.choice([1e16, -1e16, 1.0, -1.0, 0.1, 3e-17, 0.0], n_src) * rng.uniform(0.5, 2.0, n_src)
+    x = ca.MX.sym("x", n_src)
+    summed = np.asarray(ca.Function("s", [x], [nb._summed(x, levels, where)])(values)).ravel()
+    # the product the NLP was assembled with: row k of the 0/1 matrix picks the sources of nonzero k
+    rr, cc = (np.array(v) for v in sp.get_triplet())
+    nz = {(r, c): k for k, (r, c) in enumerate(zip(rr, cc, strict=True))}
+    target = [nz[(r, c)] for r, c in zip(src_rows, src_cols, strict=True)]
+    product = ca.DM(ca.Sparsity.triplet(sp.nnz(), n_src, target, list(range(n_src))), 1.0)
+    want = np.asarray(ca.mtimes(product, ca.DM(values))).ravel()
+    assert sp.nnz() == len(set(zip(src_rows, src_cols, strict=True)))
+    assert len(levels) == 60
+    np.testing.assert_array_equal(summed, want)  # bit for bit (exact zeros compare equal whatever their sign)
+    assert not np.array_equal(want, [sum(values[np.flatnonzero(np.array(target) == k)][::-1])
+                                     for k in range(sp.nnz())])  # the order matters for these sources
+
+
 @pytest.mark.parametrize("free_start", [False, True])
 def test_jacobian_and_hessian_equal_finite_differences(cases, fresh_memo, free_start):
     """The NLP's constraint Jacobian and Lagrangian Hessian (blocks differentiated by CasADi through the stage
