@@ -572,3 +572,47 @@ def test_loads_only_batch_equals_the_full_batch_on_nonfinite_and_singular_design
         want, motion = call.fn.reduce(outs, call.counted, call.options.singular_tol, call.options.residual_tol,
                                       float(call.inputs["trial_load"][i, 0]))
         assert bytes(want) == bytes(caps[i]) and np.array_equal(motion, codes[i]), i
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_loads_only_on_the_shortest_grids_and_counted_subsets(cases, m):
+    """outputs="loads" where the lane group has no step at all (m = 1: only the last point's scalar kernel, its
+    values copied into the tile) or one or two steps, for 1, 2, 3, 5 and 8 designs (lone, padded and full groups,
+    two groups), each design's trial load its own, counted "arm" and "arm+wheels": the loads and summaries equal
+    each design's own evaluate() to the bit."""
+    from dlcc_sym import evaluate_many
+
+    c = cases["case1"]
+    rng = np.random.default_rng(m)
+    for designs, counted in ((1, "arm"), (2, "arm+wheels"), (3, "arm"), (5, "arm+wheels"), (8, "arm")):
+        tasks = [dataclasses.replace(c.task, grid=m, durations=(float(d),)) for d in rng.uniform(1.5, 3.0, designs)]
+        options = [dataclasses.replace(c.options, counted=counted, trial_load=float(w))
+                   for w in rng.uniform(0.5, 3.0, designs)]
+        loads = evaluate_many(c.robot, tasks, c.redundancy, options, outputs="loads")
+        for i, (task, opts) in enumerate(zip(tasks, options, strict=True)):
+            want = _summary_of(evaluate(c.robot, task, c.redundancy, opts))
+            assert _bits(loads.summary(i)) == _bits(want), (designs, i)
+            assert loads.m_load[i].tobytes() == np.float64(want.m_load).tobytes()
+        assert loads.summary(-1) == loads.summary(designs - 1)
+
+
+def test_evaluate_many_names_the_first_design_that_differs_among_shared_objects(cases):
+    """check_structure compares each distinct object once: a differing task, options or robot shared by several
+    designs, with design 1's objects repeated after it, still refuses, naming the first design that differs; equal
+    but distinct objects are accepted."""
+    from dlcc_sym import ParameterError, evaluate_many
+
+    c = cases["case1"]
+    cubic, quintic = c.task, dataclasses.replace(c.task, time_law="quintic")
+    other = dataclasses.replace(c.options, singular_tol=1e-3)
+    with pytest.raises(ParameterError, match=r"design 3 cannot be evaluated with design 1: .*time_law"):
+        evaluate_many(c.robot, [cubic, cubic, quintic, cubic, quintic], c.redundancy)
+    with pytest.raises(ParameterError, match=r"design 2 .*singular_tol"):  # options at 2 and 4, grid at 3
+        evaluate_many(c.robot, [cubic, cubic, dataclasses.replace(cubic, grid=41), cubic], c.redundancy,
+                      [c.options, other, c.options, other])
+    heavier = dataclasses.replace(c.robot, links=(*c.robot.links[:1], dataclasses.replace(c.robot.links[1], mass=3.0)))
+    longer = dataclasses.replace(c.robot, base=dataclasses.replace(c.robot.base, l0=0.5))
+    many = evaluate_many([c.robot, heavier, dataclasses.replace(c.robot), heavier], cubic, c.redundancy,
+                         [c.options, dataclasses.replace(c.options)] * 2, outputs="loads")
+    assert many.m_load[0] == many.m_load[2] != many.m_load[1] == many.m_load[3]
+    evaluate_many([c.robot, longer], cubic, c.redundancy)  # parameters only: the same structure
