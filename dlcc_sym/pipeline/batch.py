@@ -237,8 +237,11 @@ def stack_designs(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
         raise ParameterError(f"evaluate_many: names gives {len(names)} names for {designs} designs")
     label = list(names) if names is not None else [f"design{i + 1}" for i in range(designs)]
     designs_of = _Designs(robot_list, task_list, option_list, designs)
-    structure = structure_of(robot_list[0], task_list[0], redundancy)
-    model = get_model(structure)
+    try:
+        structure = structure_of(robot_list[0], task_list[0], redundancy)
+        model = get_model(structure)
+    except DlccError as exc:
+        raise type(exc)(f"design 1: {exc}") from None
     designs_of.check_structure(structure, redundancy)
     fn = trajectory_function(model, task_list[0].grid)
     if not isinstance(fn, CompiledTrajectory):
@@ -280,7 +283,10 @@ class _Designs:
         key = (id(opts), id(robot.support))
         hit = self._resolved.get(key)
         if hit is None:
-            hit = self._resolved[key] = opts.resolved(robot)
+            try:
+                hit = self._resolved[key] = opts.resolved(robot)
+            except DlccError as exc:  # e.g. a counted limit this design's robot lacks
+                raise type(exc)(f"design {i + 1}: {exc}") from None
         return hit
 
     def all_resolved(self) -> list[Options]:
@@ -305,15 +311,20 @@ class _Designs:
         for task in self.tasks:  # with the grid size, which the compiled call shares too
             if id(task) not in task_ok:
                 task_ok[id(task)] = task is task0 or (*task_structure(task), task.grid) == want_task
-        resolved = self.all_resolved()
-        opts_ok = {id(o): (o.counted, o.singular_tol, o.residual_tol) == tolerances for o in self._resolved.values()}
-        if all(robot_ok.values()) and all(task_ok.values()) and all(opts_ok.values()):
-            return
+        if all(robot_ok.values()) and all(task_ok.values()):
+            self.all_resolved()  # every design's options (one that fails is named), into self._resolved
+            opts_ok = {id(o): (o.counted, o.singular_tol, o.residual_tol) == tolerances
+                       for o in self._resolved.values()}
+            if all(opts_ok.values()):
+                return
         robots, tasks = self.per_design()
-        for i in range(1, self.designs):
-            robot, task, opts = robots[i], tasks[i], resolved[i]
-            if not (robot_ok[id(robot)] and task_ok[id(task)] and opts_ok[id(opts)]):
-                _refuse(i, structure, structure_of(robot, task, redundancy), task, task0, opts, first)
+        for i in range(1, self.designs):  # in design order: the first design that cannot join is the one named
+            robot, task = robots[i], tasks[i]
+            if not (robot_ok[id(robot)] and task_ok[id(task)]):
+                _refuse(i, structure, redundancy, robot, task, task0, None, first)
+            opts = self.resolved(i)
+            if (opts.counted, opts.singular_tol, opts.residual_tol) != tolerances:
+                _refuse(i, structure, redundancy, robot, task, task0, opts, first)
 
     def stack(self, model: Model, fn: CompiledTrajectory) -> tuple[dict[str, np.ndarray], np.ndarray, list]:
         """The compiled call's inputs, one row per design (`CompiledTrajectory.evaluate_stacked`), the (D, m) grid
@@ -394,16 +405,21 @@ def _distinct_rows(values: list) -> np.ndarray:
     return a if len(rows) == len(values) else a[at]
 
 
-def _refuse(i: int, structure: Structure, other: Structure, task: Task, task0: Task, opts: Options,
-            opts0: Options) -> None:
-    """The ParameterError saying why design i (0-based) cannot share design 1's compiled call."""
+def _refuse(i: int, structure: Structure, redundancy: Redundancy, robot: Robot, task: Task, task0: Task,
+            opts: Options | None, opts0: Options) -> None:
+    """The ParameterError saying why design i (0-based) cannot share design 1's compiled call (`opts` None: its
+    robot or task differs in structure or grid)."""
+    try:
+        other = structure_of(robot, task, redundancy)
+    except DlccError as exc:  # the design has no structure of its own with this redundancy
+        raise type(exc)(f"design {i + 1}: {exc}") from None
     why = ""
     if other != structure:
         fields = [f.name for f in dataclasses.fields(Structure) if getattr(other, f.name) != getattr(structure, f.name)]
         why = f"its model structure differs ({', '.join(fields)})"
     elif task.grid != task0.grid:
         why = f"its grid has {task.grid} points, design 1's {task0.grid}"
-    else:
+    elif opts is not None:
         for key in ("counted", "singular_tol", "residual_tol"):
             if getattr(opts, key) != getattr(opts0, key):
                 why = f"its options.{key} is {getattr(opts, key)!r}, design 1's {getattr(opts0, key)!r}"

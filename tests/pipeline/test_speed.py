@@ -616,3 +616,26 @@ def test_evaluate_many_names_the_first_design_that_differs_among_shared_objects(
                          [c.options, dataclasses.replace(c.options)] * 2, outputs="loads")
     assert many.m_load[0] == many.m_load[2] != many.m_load[1] == many.m_load[3]
     evaluate_many([c.robot, longer], cubic, c.redundancy)  # parameters only: the same structure
+
+
+def test_evaluate_many_names_the_design_whatever_check_fails_first():
+    """In design order: a later design's options that cannot resolve (tip-over counted on a robot without a
+    support) do not hide an earlier design's other structure, and a design whose robot has no structure with this
+    redundancy, or whose options fail, is named (a review found these unnamed)."""
+    from pathlib import Path
+
+    from dlcc_sym import ParameterError, evaluate_many
+    from dlcc_sym.io import config
+
+    fp = config.load(Path(__file__).resolve().parents[2] / "examples" / "footprint.toml")
+    bare = dataclasses.replace(fp.robot, support=None)
+    tipover = dataclasses.replace(fp.options, counted="arm+tipover")
+    cubic = dataclasses.replace(fp.task, time_law="cubic" if fp.task.time_law != "cubic" else "quintic")
+    with pytest.raises(ParameterError, match=r"design 2 cannot be evaluated with design 1: .*time_law"):
+        evaluate_many([fp.robot, fp.robot, bare], [fp.task, cubic, fp.task], fp.redundancy, tipover)
+    with pytest.raises(ParameterError, match=r"^design 1: counted: 'tipover' needs the base's support"):
+        evaluate_many([bare, fp.robot], fp.task, fp.redundancy, tipover)
+    longer = dataclasses.replace(fp.robot, links=(*fp.robot.links, fp.robot.links[-1]),
+                                 arm_motors=(*fp.robot.arm_motors, fp.robot.arm_motors[-1]))
+    with pytest.raises(ParameterError, match=r"^design 3: redundancy .* needs exactly"):
+        evaluate_many([fp.robot, fp.robot, longer], fp.task, fp.redundancy, fp.options)
