@@ -18,7 +18,7 @@ from dlcc_sym.errors import DlccError
 from dlcc_sym.io.report import result_dict
 from dlcc_sym.pipeline.evaluate import Case, Options, Result, evaluate
 from optim.bound import bound_settings, free_base_bound, start_bound
-from optim.nlp import OptimResult, OptimSettings, fine_task, nlp_structure, optimize
+from optim.nlp import OptimError, OptimResult, OptimSettings, fine_task, nlp_structure, optimize
 from optim.nlp_build import compile_ahead
 from optim.search import SearchResult, random_search
 from optim.stability import StabilityRow
@@ -42,6 +42,8 @@ class CaseStudy:
     """kg; inf where t = 0 limits nothing; None if not computed (`bound=False`, `--no-bound`)."""
     start_active: list[str] = field(default_factory=list)
     fixed_fine_grid: Result | None = None
+    failed: list[tuple[int, str]] = field(default_factory=list)
+    """(K, why) of the family members IPOPT found no optimum for, while another K found one."""
 
     @property
     def best(self) -> OptimResult:
@@ -63,12 +65,21 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
     try:
         if bound:
             s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
+        errors: list[OptimError] = []
         for k in ks:
             settings = OptimSettings(**{**asdict(base), "coefficients": k})
             if progress:
                 progress(f"{case.name}: {case.redundancy.name}, K = {k}")
-            s.families.append(optimize(case.robot, case.task, case.redundancy, options, settings,
-                                       progress=progress))
+            try:
+                s.families.append(optimize(case.robot, case.task, case.redundancy, options, settings,
+                                           progress=progress))
+            except OptimError as exc:  # this K found nothing: the study goes on with the others
+                errors.append(exc)
+                s.failed.append((k, str(exc)))
+                if progress:
+                    progress(f"{case.name}: K = {k} gave no optimum ({exc}); going on with the other K")
+        if not s.families:  # no K found one: the first K's reason
+            raise errors[0]
         if optimised is not None:
             optimised(s)
         if bound:
@@ -180,6 +191,8 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
             lines.append(f"| optimised, K = {r.settings.coefficients} (between = {r.settings.between}) |"
                          f" {r.m_load:.3f} | {r.fine.m_load:.3f} | {100 * r.fine_drop:.2f} % | {r.agreement:.1e} |"
                          f" {_ipopt_line(r)} |")
+        for k, why in s.failed:
+            lines.append(f"| optimised, K = {k} | no optimum: {why} | | | | |")
         if s.bound is not None:
             b = s.bound
             lines.append(f"| **free base** (finest family), K = {b.settings.coefficients}"
@@ -357,6 +370,7 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
             "start_bound_note": ("not computed (--no-bound)" if s.start_bound is None else
                                  None if math.isfinite(s.start_bound) else "no counted motor limits the load at t = 0"),
             "optimised": [_optim_dict(r) for r in s.families],
+            "failed": [{"coefficients_per_variable": k, "error": why} for k, why in s.failed],
             "free_base_bound": None if s.bound is None else _optim_dict(s.bound),
             "search": None if s.search is None else {"coefficients_per_variable": s.search_k,
                                                      "m_load_kg": s.search.m_load,

@@ -476,3 +476,33 @@ def test_free_start_moves_the_start_pose_only_through_its_offset(cases):
     np.testing.assert_allclose(start[:2], task.waypoints[0][:2], atol=1e-10)
     np.testing.assert_allclose(start[2:], np.asarray(task.waypoints[0][2:]) + best.coefficients[:, 0], atol=1e-10)
     assert np.abs(res.motion.qdot[0]).max() < 1e-12
+
+
+def test_a_family_member_without_optimum_does_not_end_the_study(tmp_path, capsys, monkeypatch):
+    """One K for which IPOPT finds nothing (seen with --free-start: K = 8 gave up after K = 4 had found 229 kg)
+    is reported in the table's files and the study goes on; only when no K finds one does the command fail, with
+    the first K's reason."""
+    import json
+
+    import optim.report
+    from dlcc_sym.cli import main
+    from optim.nlp import OptimError
+
+    real = optim.report.optimize
+
+    def second_k_fails(robot, task, redundancy, options, settings, **kw):
+        if settings.coefficients == 3:
+            raise OptimError("IPOPT found no resolution in this family (test)")
+        return real(robot, task, redundancy, options, settings, **kw)
+
+    monkeypatch.setattr(optim.report, "optimize", second_k_fails)
+    argv = ["optimize", "--case", "case2", "--grid", "12", "--no-bound", "--no-plots", "--quiet", "--out"]
+    assert main([*argv, str(tmp_path), "-K", "2", "3"]) == 0
+    (case,) = json.loads((tmp_path / "optim" / "results.json").read_text())["cases"]
+    assert [r["coefficients_per_variable"] for r in case["optimised"]] == [2]
+    assert case["failed"] == [{"coefficients_per_variable": 3, "error": "IPOPT found no resolution in this family "
+                                                                         "(test)"}]
+    assert "| optimised, K = 3 | no optimum: IPOPT found no resolution" in (tmp_path / "optim.md").read_text()
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "none"), "-K", "3"]) == 2
+    assert "dlcc: error: IPOPT found no resolution in this family (test)" in capsys.readouterr().err
