@@ -65,7 +65,7 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
     try:
         if bound:
             s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
-        errors: list[OptimError] = []
+        first_error: OptimError | None = None
         for k in ks:
             settings = OptimSettings(**{**asdict(base), "coefficients": k})
             if progress:
@@ -74,12 +74,12 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
                 s.families.append(optimize(case.robot, case.task, case.redundancy, options, settings,
                                            progress=progress))
             except OptimError as exc:  # this K found nothing: the study goes on with the others
-                errors.append(exc)
+                first_error = first_error or exc
                 s.failed.append((k, str(exc)))
                 if progress:
                     progress(f"{case.name}: K = {k} gave no optimum ({exc}); going on with the other K")
-        if not s.families:  # no K found one: the first K's reason
-            raise errors[0]
+        if first_error is not None and not s.families:  # no K found one: the first K's reason
+            raise first_error
         if optimised is not None:
             optimised(s)
         if bound:
@@ -211,10 +211,12 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
             lines.append(f"It is within {100 * gap:.2f} % of the free-base bound {s.bound.m_load:.3f} kg"
                          f" (target 5 %: {'met' if gap <= 0.05 else 'NOT met'}).")
         if s.search is not None:
-            same = [r for r in s.families if r.settings.coefficients == s.search_k][0]
+            same = next((r for r in s.families if r.settings.coefficients == s.search_k), None)
+            ipopt = ("no optimum at this K" if same is None else
+                     f"{same.m_load:.3f} kg in {_ipopt_line(same)}")  # that K may have failed (s.failed)
             lines.append(f"Derivative-free (1+λ) search over the same K = {s.search_k} coefficients:"
                          f" {s.search.m_load:.3f} kg after {s.search.evaluations} evaluations in"
-                         f" {s.search.seconds:.1f} s, against IPOPT's {same.m_load:.3f} kg in {_ipopt_line(same)}.")
+                         f" {s.search.seconds:.1f} s, against IPOPT's {ipopt}.")
         ref = s.bound if s.bound is not None else best
         which = ("the free-base optimum" if s.bound is not None else
                  f"the best family member (K = {ref.settings.coefficients})")

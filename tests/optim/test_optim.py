@@ -497,12 +497,14 @@ def test_a_family_member_without_optimum_does_not_end_the_study(tmp_path, capsys
 
     monkeypatch.setattr(optim.report, "optimize", second_k_fails)
     argv = ["optimize", "--case", "case2", "--grid", "12", "--no-bound", "--no-plots", "--quiet", "--out"]
-    assert main([*argv, str(tmp_path), "-K", "2", "3"]) == 0
+    assert main([*argv, str(tmp_path), "-K", "3", "2", "--search", "2"]) == 0  # the search takes the failed K
     (case,) = json.loads((tmp_path / "optim" / "results.json").read_text())["cases"]
     assert [r["coefficients_per_variable"] for r in case["optimised"]] == [2]
     assert case["failed"] == [{"coefficients_per_variable": 3, "error": "IPOPT found no resolution in this family "
                                                                          "(test)"}]
-    assert "| optimised, K = 3 | no optimum: IPOPT found no resolution" in (tmp_path / "optim.md").read_text()
+    md = (tmp_path / "optim.md").read_text()
+    assert "| optimised, K = 3 | no optimum: IPOPT found no resolution" in md
+    assert "search over the same K = 3 coefficients" in md and "against IPOPT's no optimum at this K." in md
     capsys.readouterr()
     assert main([*argv, str(tmp_path / "none"), "-K", "3"]) == 2
     assert "dlcc: error: IPOPT found no resolution in this family (test)" in capsys.readouterr().err
