@@ -202,28 +202,22 @@ class CompiledTrajectory:
         if m < 1:
             raise ParameterError("grid: the trajectory needs at least one grid point")
         lay = self._layout(m, designs)
-        if not outputs:
-            caps = (CapacityStruct * designs)()
-            mask, mask_address = _counted_address(counted, self.kernels.nc)
-            rc = self._many_fast(designs, m, *addresses, extra, None, mask_address, float(singular_tol),
-                                 float(residual_tol), ctypes.addressof(caps), None)
-            del mask
-            if rc != 0:
-                raise CodegenError(f"dlcc_many returned {rc}")
-            return None, lay, caps
-        block = np.empty(lay.size)
-        base = ctypes.addressof(ctypes.c_char.from_buffer(block))
-        n = lay.offsets.size
-        tls = self._tls
-        ptrs = getattr(tls, "ptrs", None)
-        if ptrs is None or ptrs.size < n:  # per thread: the C call releases the GIL
-            ptrs = tls.ptrs = np.empty(max(n, 64), dtype=np.uintp)
-            tls.address = ptrs.ctypes.data
-        np.add(lay.offsets, base, out=ptrs[:n])
+        block = out = motion = None  # without outputs: NULL output and motion-code pointers
+        if outputs:
+            block = np.empty(lay.size)
+            base = ctypes.addressof(ctypes.c_char.from_buffer(block))
+            n = lay.offsets.size
+            tls = self._tls
+            ptrs = getattr(tls, "ptrs", None)
+            if ptrs is None or ptrs.size < n:  # per thread: the C call releases the GIL
+                ptrs = tls.ptrs = np.empty(max(n, 64), dtype=np.uintp)
+                tls.address = ptrs.ctypes.data
+            np.add(lay.offsets, base, out=ptrs[:n])
+            out, motion = tls.address, base + 8 * lay.motion
         caps = (CapacityStruct * designs)()
         mask, mask_address = _counted_address(counted, self.kernels.nc)
-        rc = self._many_fast(designs, m, *addresses, extra, tls.address, mask_address, float(singular_tol),
-                             float(residual_tol), ctypes.addressof(caps), base + 8 * lay.motion)
+        rc = self._many_fast(designs, m, *addresses, extra, out, mask_address, float(singular_tol),
+                             float(residual_tol), ctypes.addressof(caps), motion)
         del mask  # kept alive until here
         if rc != 0:
             raise CodegenError(f"dlcc_many returned {rc}")
