@@ -729,21 +729,41 @@ def _index_path(model: Model, st: NlpStructure, cc: str | None) -> Path:
 
 
 def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
-    from dlcc_sym.compiled.build import _run_compiler, cache_dir, find_compiler
-    from dlcc_sym.errors import CodegenError
+    from dlcc_sym.compiled.build import _locked, cache_dir, find_compiler
 
     compile_ = os.environ.get(COMPILE_ENV, "1") != "0"
     cc = find_compiler() if compile_ else None
     root = cache_dir() / "nlp"
     index = _index_path(model, st, cc)
-    if cc is not None and index.exists():
-        try:
-            meta = json.loads(index.read_text())
-            lib = root / meta["key"] / LIBRARY
-            if lib.exists():
-                return _load(st, Layout(**meta["layout"]), lib, NlpBuild(meta["key"], lib, True))
-        except (OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
-            log.info("NLP cache entry %s unusable (%s): building", index, exc)
+    if cc is None:
+        return _build(model, st, compile_, cc, root, index)
+    hit = _cached(st, root, index)
+    if hit is not None:
+        return hit
+    with _locked(index):  # another process building the same NLP: wait for it, then take its library
+        hit = _cached(st, root, index)
+        return hit if hit is not None else _build(model, st, compile_, cc, root, index)
+
+
+def _cached(st: NlpStructure, root: Path, index: Path) -> NlpFunctions | None:
+    """The library the index entry names, loaded; None if there is none (or it is unusable)."""
+    if not index.exists():
+        return None
+    try:
+        meta = json.loads(index.read_text())
+        lib = root / meta["key"] / LIBRARY
+        if lib.exists():
+            return _load(st, Layout(**meta["layout"]), lib, NlpBuild(meta["key"], lib, True))
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
+        log.info("NLP cache entry %s unusable (%s): building", index, exc)
+    return None
+
+
+def _build(model: Model, st: NlpStructure, compile_: bool, cc: str | None, root: Path, index: Path
+           ) -> NlpFunctions:
+    from dlcc_sym.compiled.build import _run_compiler
+    from dlcc_sym.errors import CodegenError
+
     t0 = time.perf_counter()
     fns, lay = build_functions(model, st)
     info = NlpBuild("", None, False, build_s=time.perf_counter() - t0)
