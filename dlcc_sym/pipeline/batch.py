@@ -302,7 +302,7 @@ class _Designs:
         task and resolved options compared with design 1's once."""
         robot0, task0, first = self.robots[0], self.tasks[0], self.resolved(0)
         want_robot, want_task = robot_structure(robot0), (*task_structure(task0), task0.grid)
-        tolerances = (first.counted, first.singular_tol, first.residual_tol)
+        tolerances = _shared_options(first)
         robot_ok: dict[int, bool] = {}
         for robot in self.robots:
             if id(robot) not in robot_ok:
@@ -313,8 +313,7 @@ class _Designs:
                 task_ok[id(task)] = task is task0 or (*task_structure(task), task.grid) == want_task
         if all(robot_ok.values()) and all(task_ok.values()):
             self.all_resolved()  # every design's options (one that fails is named), into self._resolved
-            opts_ok = {id(o): (o.counted, o.singular_tol, o.residual_tol) == tolerances
-                       for o in self._resolved.values()}
+            opts_ok = {id(o): _shared_options(o) == tolerances for o in self._resolved.values()}
             if all(opts_ok.values()):
                 return
         robots, tasks = self.per_design()
@@ -323,7 +322,7 @@ class _Designs:
             if not (robot_ok[id(robot)] and task_ok[id(task)]):
                 _refuse(i, structure, redundancy, robot, task, task0, None, first)
             opts = self.resolved(i)
-            if (opts.counted, opts.singular_tol, opts.residual_tol) != tolerances:
+            if _shared_options(opts) != tolerances:
                 _refuse(i, structure, redundancy, robot, task, task0, opts, first)
 
     def stack(self, model: Model, fn: CompiledTrajectory) -> tuple[dict[str, np.ndarray], np.ndarray, list]:
@@ -389,6 +388,14 @@ def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
             np.ascontiguousarray(np.broadcast_to(v, (designs, v.shape[1]))) for k, v in out.items()}
 
 
+SHARED_OPTIONS = ("counted", "singular_tol", "residual_tol")
+"""The resolved options every design of one compiled call shares (`_refuse` names the one that differs)."""
+
+
+def _shared_options(opts: Options) -> tuple:
+    return tuple(getattr(opts, k) for k in SHARED_OPTIONS)
+
+
 def _distinct_rows(values: list) -> np.ndarray:
     """`np.array(values, dtype=float).reshape(len(values), -1)`, each distinct object (e.g. the waypoints that the
     tasks of a duration sweep share) converted once: the same numbers, ~1 us per design less."""
@@ -420,7 +427,7 @@ def _refuse(i: int, structure: Structure, redundancy: Redundancy, robot: Robot, 
     elif task.grid != task0.grid:
         why = f"its grid has {task.grid} points, design 1's {task0.grid}"
     elif opts is not None:
-        for key in ("counted", "singular_tol", "residual_tol"):
+        for key in SHARED_OPTIONS:
             if getattr(opts, key) != getattr(opts0, key):
                 why = f"its options.{key} is {getattr(opts, key)!r}, design 1's {getattr(opts0, key)!r}"
                 break
