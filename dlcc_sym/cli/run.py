@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..io import config
+from ..io import checks, config
 from ..io.report import result_dict, table, write_json
 from ..pipeline.evaluate import Result
 from .options import add_json, add_no_plots, add_out, check_out_dir
@@ -64,9 +64,9 @@ def _run(args: argparse.Namespace) -> int:
 def _check(args: argparse.Namespace) -> int:
     path = Path(args.config)
     case = config.load(path)
-    checked = config.validate(case)
+    checked = checks.validate(case)
     print(f"{path}: ok")
-    print(config.describe(case, checked))
+    print(checks.describe(case, checked))
     return 0
 
 

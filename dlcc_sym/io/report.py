@@ -1,4 +1,5 @@
-"""Reports: the results table, results.json, and the paper comparison."""
+"""Reports: the results table, results.json (`result_dict` writes an entry, `from_result` reads one back), and the
+paper comparison."""
 
 from __future__ import annotations
 
@@ -10,8 +11,11 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..model.robot import Robot
-from ..pipeline.evaluate import Result
+from ..pipeline.evaluate import Case, Result
+from .config import SUPPORT_KEYS, from_dict
+from .constraints import CUSTOM
 
 
 def _num(x: float) -> float | str:
@@ -115,7 +119,7 @@ def _urdf_reference(path: Path) -> str:
 
 
 def _urdf_dict(robot: Robot) -> dict[str, Any]:
-    """A URDF arm as config keys (`config.from_result` rebuilds it): the file, the chain, the mount."""
+    """A URDF arm as config keys (`from_result` rebuilds it): the file, the chain, the mount."""
     arm = robot.urdf
     assert arm is not None
     return {"urdf": _urdf_reference(Path(arm.path)), "base_link": arm.base_link, "tool_link": arm.tool_link,
@@ -154,7 +158,7 @@ def assumptions(result: Result) -> dict[str, Any]:
             "correction": None if task.correction is None else {
                 **asdict(task.correction), "values": [list(row) for row in task.coefficients or ()]},
         },
-        # the constraints as config tables (docs/config.md), expressions as given: config.from_result
+        # the constraints as config tables (docs/config.md), expressions as given: from_result
         "redundancy": [c.settings(robot.n) for c in result.redundancy.constraints],
         "options": asdict(result.options),
         "units": "SI: m, kg, s, rad, N, N·m; tau_l and lateral_force_l per kg of load",
@@ -173,6 +177,57 @@ def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
                  + ("; traction: casters lumped at their centroid, friction pyramid |F| <= mu·N/sqrt(2) per "
                     "direction" if sup.mu is not None else ""),
     }
+
+
+def from_result(entry: dict[str, Any]) -> Case:
+    """The Case one entry of a results.json's "cases" was computed from, rebuilt from its `assumptions` alone
+    (README.md, "results.json"): `config.run(from_result(entry))` recomputes it. A constraint given as a Python function
+    (not as a config expression) has no recorded source and raises ConfigError."""
+    a = entry["assumptions"]
+    robot, task = a["robot"], a["task"]
+    for i, c in enumerate(a["redundancy"]):
+        if c.get("family") == CUSTOM and c.get("expression") is None:
+            raise ConfigError(f"assumptions.redundancy[{i}]: a constraint given as a Python function cannot be "
+                              "rebuilt from results.json; give it as a config expression")
+    motors = {"arm": robot["arm_motors"], "wheel_right": robot["wheel_motors"]["right"],
+              "wheel_left": robot["wheel_motors"]["left"], "model": robot.get("motor_model", "line")}
+    labels = task["task_labels"]
+    trajectory: dict[str, Any] = {
+        "waypoints": [dict(zip(labels, w, strict=True)) for w in task["waypoints"]],
+        "durations": task["durations"], "time_law": task["time_law"], "grid": task["grid"],
+        "include_end": task["include_end"], "elbow": task["elbow"]}
+    if task.get("q0") is None:
+        trajectory["heading0"] = task["heading0"]
+    else:
+        names = ["x_f", "y_f", *(f"theta{i}" for i in range(len(robot["arm_motors"]) + 1))]
+        trajectory["q0"] = dict(zip(names, task["q0"], strict=True))
+    base = dict(robot["base"])
+    if robot.get("support") is not None:
+        sup = robot["support"]
+        base["support"] = {k: sup[k] for k in SUPPORT_KEYS if sup.get(k) is not None}
+    arm: dict[str, Any] = {"links": robot["links"], "ee_mass": robot["ee_mass"]}
+    if robot.get("urdf") is not None:
+        u = robot["urdf"]
+        arm = {"urdf": u["urdf"], "base_link": u["base_link"], "tool_link": u["tool_link"], "locked": u["locked"],
+               "tool_offset": u["tool_offset"], "mount": {"matrix": u["mount"]}, "tool_axes": u["tool_axes"],
+               "gravity": u["gravity"], "ee_mass": robot["ee_mass"],
+               **({} if u.get("load_inertia") is None else {"load_inertia": u["load_inertia"]})}
+    data = {"name": entry["name"], "arm": arm,
+            "base": base, "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
+            "options": a["options"]}
+    case = from_dict(data, name=entry["name"])
+    correction = task.get("correction")
+    if correction is not None:
+        import dataclasses
+
+        from ..model.correction import PathCorrection
+
+        shape = PathCorrection(correction["coefficients"], correction["free_end"],
+                               correction.get("free_start", False))
+        values = tuple(tuple(row) for row in correction["values"])
+        case = dataclasses.replace(case, task=dataclasses.replace(case.task, correction=shape,
+                                                                  coefficients=values))
+    return case
 
 
 def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = None) -> None:

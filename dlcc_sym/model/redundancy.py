@@ -130,7 +130,7 @@ class Custom(Constraint):
     the end effector prescribed (with `ToolAngle` it resolves a 2-link arm). Prescribing the axle centre G cannot
     work: its rows and the no-slip row are dependent everywhere (docs/design.md, "Prescribing G").
 
-    A config file's expression (`config.ParsedExpression`) carries its text as `function.source`; `settings`
+    A config file's expression (`io.constraints.ParsedExpression`) carries its text as `function.source`; `settings`
     records it. A Python function has no such text and is recorded by its labels only.
     """
 

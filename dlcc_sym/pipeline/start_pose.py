@@ -1,5 +1,5 @@
 """The start configuration that puts the robot on the task: one Gauss-Newton solver (`gauss_newton`), shared by
-`start_configuration` and `config.closest_miss`, and a cache of solved start poses (`start_pose`).
+`start_configuration` and `checks.closest_miss`, and a cache of solved start poses (`start_pose`).
 
 Joint positions along the path are then found by integrating qdot = J_a⁻¹ [Xdot; 0] (eq 8) from the start
 configuration with fixed-step RK4 (`Model.step`), which keeps the whole evaluation one code-generatable CasADi
@@ -49,7 +49,7 @@ def gauss_newton(model: Model, p: np.ndarray, x: np.ndarray, q: np.ndarray, free
 
     Yields (h(q) − x, the task rows of J_a over the free joints) at the current q, then, when resumed, takes one
     minimum-norm least-squares step, scaled to move no joint by more than 0.5; stop by leaving the loop. Used by
-    `start_configuration` (theta0 fixed) and `config.closest_miss` (every joint free).
+    `start_configuration` (theta0 fixed) and `checks.closest_miss` (every joint free).
     """
     free = list(free)
     for _ in range(iterations):

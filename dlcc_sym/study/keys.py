@@ -17,7 +17,7 @@ import re
 from typing import Any
 
 from ..errors import ConfigError
-from ..io.config import _suggest
+from ..io.tables import suggest
 
 DURATION = "trajectory.duration"
 """The total duration of the path, s; scales `durations` or the waypoints' `t` when those time the path."""
@@ -72,7 +72,7 @@ def _step(node: Any, part: str | int, parent: Path, key: str) -> Any:
         kind = "an array: give an index, e.g. [0]" if isinstance(node, list) else "a value, not a table"
         raise ConfigError(f"{key}: {where} is {kind}")
     if part not in node:
-        raise ConfigError(f"{key}: {where} has no key '{part}' in this config; {_suggest(part, node)} (to vary a "
+        raise ConfigError(f"{key}: {where} has no key '{part}' in this config; {suggest(part, node)} (to vary a "
                           "key left at its default, write it into the config first)")
     return node[part]
 

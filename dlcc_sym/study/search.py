@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import StudyError
-from ..io.config import MAX_MAGNITUDE
+from ..io.tables import MAX_MAGNITUDE
 from ..model.task import MAX_DURATION, MIN_DURATION
 from . import keys
 from .designs import Design

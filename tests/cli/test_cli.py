@@ -16,7 +16,7 @@ from conftest import dlcc, elbow_tool_case_n3, write
 from dlcc_sym import Custom, Redundancy, Task, TaskError, ToolAngle, cli, evaluate
 from dlcc_sym.cli.options import check_out_dir
 from dlcc_sym.errors import DlccError, ParameterError
-from dlcc_sym.io import config
+from dlcc_sym.io import config, report
 from dlcc_sym.io.presets import paper_cases
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
@@ -239,7 +239,7 @@ def test_results_json_rebuilds_the_case(text, tmp_path, capsys, monkeypatch):
     else:
         assert redundancy[0] == {"family": "joint_angles", "joints": [2]}
     (work / "mine.toml").unlink()  # the JSON alone
-    again = config.run(config.from_result(entry))
+    again = config.run(report.from_result(entry))
     assert again.m_load == pytest.approx(entry["m_load_kg"], rel=1e-12)
     np.testing.assert_allclose(again.motion.q, np.array(entry["q"]), rtol=0, atol=1e-12)
     assert again.capacity.limiting.joint_name == entry["limiting"]["joint_name"]
@@ -254,7 +254,7 @@ def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt(
     entry = json.loads(json.dumps(result_dict(evaluate(case1.robot, task, Redundancy(reach, ToolAngle())))))
     assert entry["assumptions"]["redundancy"][0]["labels"] == ["reach"]
     with pytest.raises(config.ConfigError, match=r"assumptions.redundancy\[0\].*Python function"):
-        config.from_result(entry)
+        report.from_result(entry)
 
 
 # ---------------------------------------------------------------- item 15: docs and messages

@@ -12,7 +12,7 @@ import pytest
 from conftest import dlcc, write
 
 from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task
-from dlcc_sym.io import config
+from dlcc_sym.io import config, constraints
 from dlcc_sym.io.expression import parse
 from dlcc_sym.io.presets import paper_cases, paper_robot
 from dlcc_sym.pipeline.evaluate import evaluate, get_model, structure_of
@@ -353,7 +353,7 @@ def random_config(rng: np.random.Generator) -> dict:
                3: [["base_position", "tool_angle"], ["elbow_and_tool_angle"]],
                4: [["base_position", {"family": "joint_angles", "joints": [3, 4]}], ["elbow_and_tool_angle"]]}
     redundancy = choices[n][int(rng.integers(len(choices[n])))]
-    labels = ("x_e", "y_e") + config._redundancy(redundancy, n).labels(n)
+    labels = ("x_e", "y_e") + constraints.read_redundancy(redundancy, n).labels(n)
     q = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-math.pi, math.pi, 1),
                         rng.uniform(-2.5, 2.5, 1), rng.choice([-1, 1]) * rng.uniform(0.3, 2.5, n - 1)])
     trajectory = {"time_law": str(rng.choice(["cubic", "quintic", "trapezoid", "linear"])),

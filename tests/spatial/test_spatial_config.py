@@ -12,7 +12,7 @@ import pytest
 
 from dlcc_sym.errors import ConfigError
 from dlcc_sym.io import config
-from dlcc_sym.io.report import write_json
+from dlcc_sym.io.report import from_result, write_json
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -39,7 +39,7 @@ def test_a_urdf_case_comes_back_from_results_json(tmp_path):
     write_json(tmp_path / "results.json", [first])
     entry = json.loads((tmp_path / "results.json").read_text())["cases"][0]
     assert entry["assumptions"]["robot"]["urdf"]["urdf"] == "dlcc:tiago_no_hand.urdf"  # valid on any machine
-    again = config.run(config.from_result(entry))
+    again = config.run(from_result(entry))
     assert again.capacity.m_load == first.capacity.m_load
     assert again.robot.urdf.chain == case.robot.urdf.chain and again.robot.mount == case.robot.mount
 
