@@ -122,7 +122,7 @@ def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None)
 
 
 def summary(rep: dict[str, Any]) -> list[str]:
-    """Lines for `dlcc bench`'s printout and the README."""
+    """Lines for `dlcc bench`'s printout and reports/bench.md."""
     cold = rep["cold"]["runs"][0]
     lines = [f"NLP cold (case1, K = 4): graph {cold['build_s']:.2f} s, C {cold['generate_s']:.2f} s, compile "
              f"{cold['compile_s']:.2f} s; warm: {max(rep['before_first_iteration_s'].values()):.2f} s at most "

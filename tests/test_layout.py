@@ -144,9 +144,9 @@ def test_the_checker_sees_a_late_import_and_a_circle(tmp_path):
     assert find_circle({"a": {"b"}, "b": {"c"}, "d": {"a", "c"}}) is None
 
 
-def test_readme_layout_names_every_module():
-    """README's Layout section lists each sub-package and module (the docs match the tree)."""
-    text = (ROOT / "README.md").read_text()
+def test_design_notes_layout_names_every_module():
+    """docs/design.md's Layout section lists each sub-package and module (the docs match the tree)."""
+    text = (ROOT / "docs" / "design.md").read_text()
     layout = text[text.index("## Layout"):]
     layout = layout[: layout.index("\n## ")] if "\n## " in layout else layout
     missing = []
@@ -157,17 +157,17 @@ def test_readme_layout_names_every_module():
         word = rf"\b{leaf}/" if path.name == "__init__.py" else rf"\b{leaf}\b"
         if not re.search(word, layout):
             missing.append(name)
-    assert not missing, "README's Layout section does not name: " + ", ".join(sorted(missing)) + " (add them)"
+    assert not missing, "docs/design.md's Layout section does not name: " + ", ".join(sorted(missing)) + " (add them)"
 
 
 def test_tests_mirror_the_package():
     """Each test file sits in tests/<sub-package>/ (a sub-package of dlcc_sym, or optim); only the checks of the
-    whole (this file, the regression pin) sit at the top."""
+    whole (this file, the regression pin, the documentation) sit at the top."""
     packages = {p.parent.name for p in (ROOT / "dlcc_sym").glob("*/__init__.py")} | {"optim"}
     misplaced = []
     for path in (ROOT / "tests").rglob("test_*.py"):
         folder = path.parent.relative_to(ROOT / "tests").as_posix()
-        if folder == "." and path.name in ("test_layout.py", "test_regression.py"):
+        if folder == "." and path.name in ("test_layout.py", "test_regression.py", "test_docs.py"):
             continue
         if folder not in packages:
             misplaced.append(path.relative_to(ROOT).as_posix())

@@ -251,8 +251,10 @@ def processes(study: Study, jobs: int) -> Runner:
                     for f in done:
                         yield f.result()
             except BrokenProcessPool as exc:
-                raise StudyError(f"--jobs {jobs}: a worker process died ({exc}); the rows so far are in the CSV: "
-                                 "run the same command again to resume") from None
+                raise StudyError(f"jobs={jobs}: a worker process died ({exc}); the rows so far are in "
+                                 "results.csv, and the same sweep again resumes. From a script, start the sweep under "
+                                 "`if __name__ == \"__main__\":` (each worker is a fresh interpreter that imports the "
+                                 "script first)") from None
             finally:
                 for f in pending:
                     f.cancel()

@@ -1,5 +1,6 @@
 """The `dlcc` command line through its real entry point (`dlcc_sym.cli.main`), and what a new user reads: the
-README's Python examples, the messages for bad input, results.json as a record that recomputes its result."""
+messages for bad input, results.json as a record that recomputes its result (the docs' examples:
+tests/test_docs.py)."""
 
 from __future__ import annotations
 
@@ -165,19 +166,7 @@ def test_shared_options_behave_alike_on_every_command():
 
 
 # ---------------------------------------------------------------- item 4: custom constraints
-def readme_python() -> str:
-    return "\n".join(re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S))
-
-
-def test_readme_python_examples_run(capsys):
-    code = readme_python()
-    assert "Custom(" in code
-    exec(compile(code, "README.md", "exec"), {})  # noqa: S102  (our own README)
-    printed = capsys.readouterr().out.split()
-    assert "39.192" in f"{float(printed[-1]):.3f}"  # the custom example: the TOML example's value
-
-
-def test_readme_custom_constraint_equals_the_toml_expression():
+def test_docs_custom_constraint_equals_the_toml_expression():
     """The Python lambda (CasADi) and the config's parsed expression text are two implementations of the same
     constraint: the same m_load, limit and motion."""
     case1 = paper_cases()[0]
@@ -275,7 +264,7 @@ def test_elbow_sets_the_sign_of_theta2_only():
 def test_load_torque_threshold_is_documented_with_its_value():
     from dlcc_sym.limits.limits import LOAD_TORQUE_EPS
 
-    for doc in ("README.md", "docs/design.md"):
+    for doc in ("docs/method.md", "docs/design.md"):
         text = (ROOT / doc).read_text()
         assert f"LOAD_TORQUE_EPS` = {LOAD_TORQUE_EPS:g}" in text or f"LOAD_TORQUE_EPS`·T_s = {LOAD_TORQUE_EPS:g}" \
             in text, doc

@@ -6,7 +6,10 @@ import dataclasses
 import io
 import json
 import math
+import os
 import re
+import subprocess
+import sys
 from contextlib import redirect_stdout
 from pathlib import Path
 
@@ -170,6 +173,22 @@ def test_process_pool_and_dask_give_the_serial_rows(case1_file, tmp_path):
         on_dask = run.sweep(study, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.backend == "dask" and on_dask.workers == 2 and on_dask.rows == serial
     assert (tmp_path / "dask" / "results.csv").read_text() == (tmp_path / "serial" / "results.csv").read_text()
+
+
+def test_a_script_without_a_main_guard_is_told_to_add_one(case1_file, tmp_path):
+    """run.sweep(..., jobs=2) from a script with no `if __name__ == "__main__":`: every spawned worker imports the
+    script and starts a sweep of its own, and the pool breaks. The error speaks of the Python API (jobs=, the guard),
+    not of the command's flags."""
+    script = tmp_path / "no_guard.py"
+    script.write_text("from pathlib import Path\nfrom dlcc_sym.study import run\n"
+                      f"study = run.make_study(Path({str(case1_file)!r}), ['trajectory.duration=1.5:3:2'])\n"
+                      "run.sweep(study, Path('out'), jobs=2, progress=False)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(EXAMPLES.parent), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, script.name], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=300)
+    last = done.stderr.strip().splitlines()[-1]
+    assert done.returncode != 0 and last.startswith("dlcc_sym.errors.StudyError: jobs=2: a worker process died")
+    assert 'if __name__ == "__main__":' in last and "--jobs" not in last
 
 
 def test_optimize_per_design_on_one_tiny_design(case1_file, tmp_path):

@@ -1,0 +1,168 @@
+"""The documentation says what the code does: the site builds with warnings as errors, every Python example of the
+README and of docs/ runs as written and prints what the page shows, the README's numbers are the generated
+report's, the generated reports are what their JSON renders to, and the command reference names what the parser
+has."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```\n", re.M | re.S)
+
+
+def python_blocks(text: str) -> list[tuple[int, str, str | None]]:
+    """Each ```python block of a page: (its first line, its code, the ```text block right after it or None)."""
+    fences = list(FENCE.finditer(text))
+    blocks = []
+    for i, f in enumerate(fences):
+        if f.group(1) != "python":
+            continue
+        after = fences[i + 1] if i + 1 < len(fences) else None
+        shown = (after.group(2) if after is not None and after.group(1) == "text"
+                 and not text[f.end():after.start()].strip() else None)
+        blocks.append((text.count("\n", 0, f.start()) + 2, f.group(2), shown))
+    return blocks
+
+
+MARK = "--- dlcc docs block {} ---"
+
+
+def page_script(page: Path) -> str:
+    """The page's Python blocks as one script, in the order the page shows them, each block's output marked (only
+    in the main process: a worker that imports the script prints nothing)."""
+    parts = []
+    for i, (line, code, _) in enumerate(python_blocks(page.read_text())):
+        parts.append(f'if __name__ == "__main__":\n    print({MARK.format(i)!r}, flush=True)\n'
+                     f"# {page.relative_to(ROOT)}, line {line}\n{code}")
+    return "\n".join(parts)
+
+
+def test_python_blocks_pair_code_with_its_output():
+    text = "a\n```python\nprint(1)\n```\n\n```text\n1\n```\n```python\nx = 2\n```\n```bash\nls\n```\n"
+    assert python_blocks(text) == [(3, "print(1)\n", "1\n"), (10, "x = 2\n", None)]
+
+
+@pytest.mark.parametrize("page", [p for p in PAGES if python_blocks(p.read_text())],
+                         ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_python_example_runs_as_written(page, tmp_path):
+    """The page's examples run as one script in a fresh interpreter, from a directory holding a copy of
+    examples/ (what the examples read), and each prints what the ```text block after it shows."""
+    shutil.copytree(ROOT / "examples", tmp_path / "examples", ignore=shutil.ignore_patterns("*_out", "*_optim"))
+    script = tmp_path / f"{page.stem}_examples.py"
+    script.write_text(page_script(page))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, script.name], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, f"{page.name}'s examples failed:\n{done.stderr[-3000:]}"
+    printed = re.split(r"^" + MARK.format(r"\d+") + r"\n", done.stdout, flags=re.M)[1:]
+    blocks = python_blocks(page.read_text())
+    assert len(printed) == len(blocks)
+    for (line, _, shown), out in zip(blocks, printed, strict=True):
+        if shown is not None:
+            assert out == shown, f"{page.name}, the example at line {line} printed\n{out}\nbut the page shows\n{shown}"
+
+
+def test_the_site_builds_with_warnings_as_errors(tmp_path):
+    """`mkdocs build --strict`: every page in the navigation, every link and anchor found, every docstring of the
+    API reference parsed (a broken one is a warning, so an error here)."""
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    api = (tmp_path / "site" / "api" / "index.html").read_text()
+    for name in ("evaluate", "evaluate_many", "Robot", "Task", "Redundancy", "Options", "Result"):
+        assert f'id="dlcc_sym.{name}"' in api, f"the API reference has no entry for {name}"
+    assert (tmp_path / "site" / "reports" / "paper" / "index.html").is_file()
+
+
+def fenced(text: str, lang: str) -> list[str]:
+    return [m.group(2) for m in FENCE.finditer(text) if m.group(1) == lang]
+
+
+def test_readme_quick_start_is_what_ci_runs():
+    """Two commands: the first installs and runs the paper's cases, the last runs the tests; .ci/run installs the
+    test extra as the README's line between them says and runs exactly the README's test command."""
+    quick = fenced((ROOT / "README.md").read_text(), "bash")[0].strip().splitlines()
+    assert quick[0] == "pip install . && dlcc paper"
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
+          if line.strip() and not line.lstrip().startswith("#")]
+    assert ci[-1] == quick[-1], "the README's test command is not the one .ci/run runs"
+    assert any(line.replace("python -m pip install --quiet", "pip install") == quick[1] for line in ci)
+
+
+def test_readme_paper_table_is_the_generated_report():
+    """The README shows `dlcc paper`'s printout; every number in it is reports/paper/results.json's (written by the
+    same command), so the README cannot drift from what the code computes."""
+    block = fenced((ROOT / "README.md").read_text(), "")[0]
+    report = json.loads((ROOT / "reports" / "paper" / "results.json").read_text())
+    cases = {c["name"]: c for c in report["cases"]}
+    rows = [line.split() for line in block.splitlines() if line.split() and line.split()[0] in cases]
+    assert [r[0] for r in rows] == list(cases)
+    for r in rows:
+        c = cases[r[0]]
+        lim = c["limiting"]
+        assert r[1] == f"{c['m_load_kg']:.3f}" and r[2] == lim["joint_name"] and r[3] == str(lim["k"])
+        assert r[4] == f"{lim['t']:.3f}" and " ".join(r[5:7]) == "({:.3f}, {:.3f})".format(*lim["ee_xy"])
+        paper = report["paper_values_kg"].get(r[0])
+        assert r[7] == (f"{paper:.3f}" if paper is not None else "-")
+
+
+def test_generated_reports_are_what_their_json_renders_to():
+    """reports/bench.md and reports/study_bench.md are written by their commands from the JSON beside them, never
+    by hand: rendering that JSON again gives the same bytes."""
+    from dlcc_sym.cli import bench
+    from dlcc_sym.study import bench as study_bench
+
+    for render, name in ((bench.markdown, "bench"), (study_bench.markdown, "study_bench")):
+        rep = json.loads((ROOT / "reports" / f"{name}.json").read_text())
+        assert (ROOT / "reports" / f"{name}.md").read_text() == render(rep), f"reports/{name}.md"
+
+
+def test_command_reference_names_every_command_and_shared_option():
+    """docs/commands.md's table has a row per subcommand of the parser, and each shared option's list of commands
+    is the parser's."""
+    from dlcc_sym.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    text = (ROOT / "docs" / "commands.md").read_text()
+    rows = re.findall(r"^\| `dlcc (\w+)", text, re.M)
+    assert sorted(rows) == sorted(sub.choices)
+    readme = re.findall(r"^\| `dlcc (\w+)", (ROOT / "README.md").read_text(), re.M)
+    assert sorted(readme) == sorted(sub.choices)
+    for option in ("--json", "--no-plots", "--quiet"):
+        listed = re.search(rf"^- `{option}[^`]*`: [^(]*\(([^)]*)\)", text, re.M)
+        assert listed is not None, option
+        have = {name for name, p in sub.choices.items() if any(option in a.option_strings for a in p._actions)}
+        assert set(re.findall(r"`(\w+)`", listed.group(1))) == have, option
+
+
+SHOWN_ERRORS = [  # config.md's error lines, each from one edit of a shipped example
+    ("paper_case1.toml", "mass = 50.0", "mas = 50.0"),
+    ("paper_case1.toml", "{ length = 0.5, mass = 5.0 },\n]", "{ length = 0.5, mass = -5.0 },\n]"),
+    ("paper_case1.toml", "{ x_e = 1.5, y_e = 0.75,", "{ x_e = 2.5, y_e = 0.75,"),
+    ("custom_constraint.toml", 'expression = "hypot(x_e - x_f, y_e - y_f)"', 'expression = "thta0 + 1"'),
+]
+
+
+@pytest.mark.parametrize(("example", "old", "new"), SHOWN_ERRORS, ids=[e[2] for e in SHOWN_ERRORS])
+def test_config_page_shows_the_errors_dlcc_prints(example, old, new, tmp_path, capsys):
+    from dlcc_sym import cli
+
+    text = (ROOT / "examples" / example).read_text()
+    assert old in text
+    path = tmp_path / example
+    path.write_text(text.replace(old, new, 1))
+    assert cli.main(["check", str(path)]) == 2
+    printed = capsys.readouterr().err.strip()
+    shown = fenced((ROOT / "docs" / "config.md").read_text(), "")
+    assert any(printed in block.splitlines() for block in shown), f"docs/config.md does not show\n{printed}"
