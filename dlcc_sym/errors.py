@@ -14,7 +14,7 @@ class TaskError(DlccError, ValueError):
 
 
 class ConfigError(DlccError, ValueError):
-    """A configuration file is malformed."""
+    """A configuration file is malformed, or a case it describes cannot be evaluated; the message names the key."""
 
 
 class StudyError(DlccError, ValueError):

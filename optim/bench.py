@@ -1,4 +1,4 @@
-"""The optimiser's part of `dlcc bench` (issue 12, goal 4): the NLP's build cold and warm, IPOPT per run, and the
+"""The optimiser's part of `dlcc bench`: the NLP's build cold and warm, IPOPT per run, and the
 wall time of `dlcc optimize`, each in a fresh process (as users meet them).
 
 - cold: a fresh cache directory, both paper cases with K = 4, 8, 12 (the NLP's graph, C generation, compile);

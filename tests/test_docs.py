@@ -166,3 +166,19 @@ def test_config_page_shows_the_errors_dlcc_prints(example, old, new, tmp_path, c
     printed = capsys.readouterr().err.strip()
     shown = fenced((ROOT / "docs" / "config.md").read_text(), "")
     assert any(printed in block.splitlines() for block in shown), f"docs/config.md does not show\n{printed}"
+
+
+WORK_WORDS = re.compile(r"\b(sessions?|helpers?|agents?|the lead|(issue|item|goal) \d+|(first|second|last) round)\b",
+                        re.I)
+COMMIT = re.compile(r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d{2})[0-9a-f]{7,40}\b")
+
+
+def test_the_docs_speak_of_the_code_not_of_how_it_was_made():
+    """The README, the docs, the examples' README and the generated reports name no work sessions, issue or item
+    numbers and no commit hashes: history is in git."""
+    found = []
+    for page in [*PAGES, ROOT / "examples" / "README.md", *sorted((ROOT / "reports").glob("*.md"))]:
+        for n, line in enumerate(page.read_text().splitlines(), 1):
+            for m in (*WORK_WORDS.finditer(line), *COMMIT.finditer(line)):
+                found.append(f"{page.relative_to(ROOT)}:{n}: {m.group(0)!r}")
+    assert not found, "\n".join(found)

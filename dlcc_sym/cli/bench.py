@@ -232,7 +232,7 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Call
     runs_n = repeat * 5 if m <= 1_000 else repeat if m < LARGE else 3
     med, runs = _median_time(lambda: evaluate(c.robot, task, c.redundancy, c.options), runs_n, 20.0)
     rows["evaluate"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
-    if m >= 100_000:  # goal 1's grid; on smaller ones alternating two block sizes defeats malloc's reuse
+    if m >= 100_000:  # the target's grid; on smaller ones alternating two block sizes defeats malloc's reuse
         ev, ke = _alternated(lambda: evaluate(c.robot, task, c.redundancy, c.options), kernel, repeat)
         rows["evaluate_vs_kernel"] = {"evaluate_median_s": ev, "kernel_median_s": ke, "ratio": ev / ke}
     designs = max(2, MANY_POINTS // m)

@@ -60,8 +60,23 @@ OPTION_KEYS = ("counted", "trial_load", "singular_tol", "residual_tol")
 
 
 def load(path: str | Path) -> Case:
-    """Read and check a TOML config file (schema: docs/config.md). The case name defaults to the file stem; a
-    relative `arm.urdf` path is relative to the file's folder."""
+    """Read and check a TOML config file (every key: docs/config.md).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file. A relative `arm.urdf` path in it is relative to the file's folder.
+
+    Returns
+    -------
+    Case
+        Its name (default: the file's stem), title, robot, task, redundancy and options.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the key at fault and the problem.
+    """
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -415,6 +430,22 @@ def _options(value: Any) -> Options:
 
 
 def run(case: Case) -> Result:
-    """`validate`, then `evaluate`: the case's Result."""
+    """`validate` (every waypoint reachable, the start pose solved and not singular), then `evaluate`.
+
+    Parameters
+    ----------
+    case : Case
+        From `load`, `from_dict` or `from_result`.
+
+    Returns
+    -------
+    Result
+        The case's result, named after the case.
+
+    Raises
+    ------
+    ConfigError
+        At the waypoint or key at fault.
+    """
     checked = validate(case)
     return evaluate(case.robot, case.task, case.redundancy, case.options, name=case.name, model=checked.model)

@@ -33,7 +33,7 @@ def _arr(a: np.ndarray) -> Any:
 
 
 def result_dict(result: Result) -> dict[str, Any]:
-    """The machine-readable result of one case (schema in README.md)."""
+    """The machine-readable result of one case (schema: docs/results.md)."""
     cap, mot, tor = result.capacity, result.motion, result.torques
     lim = cap.limiting
     robot = result.robot
@@ -181,8 +181,22 @@ def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
 
 def from_result(entry: dict[str, Any]) -> Case:
     """The Case one entry of a results.json's "cases" was computed from, rebuilt from its `assumptions` alone
-    (README.md, "results.json"): `config.run(from_result(entry))` recomputes it. A constraint given as a Python function
-    (not as a config expression) has no recorded source and raises ConfigError."""
+    (docs/results.md): `config.run(from_result(entry))` recomputes it.
+
+    Parameters
+    ----------
+    entry : dict
+        One entry of a results.json's "cases".
+
+    Returns
+    -------
+    Case
+
+    Raises
+    ------
+    ConfigError
+        For a constraint given as a Python function (not as a config expression): it has no recorded source.
+    """
     a = entry["assumptions"]
     robot, task = a["robot"], a["task"]
     for i, c in enumerate(a["redundancy"]):

@@ -49,7 +49,7 @@ class Constraint:
 
 @dataclass(frozen=True)
 class BasePosition(Constraint):
-    """Case 1: prescribe the mount point F = (x_f, y_f)."""
+    """The paper's Case 1: prescribe the arm mount F = (x_f, y_f), in m."""
 
     name = "base_position"
 
@@ -62,9 +62,10 @@ class BasePosition(Constraint):
 
 @dataclass(frozen=True)
 class ElbowAndToolAngle(Constraint):
-    """Case 2 (eq 29): alpha = theta0 + ... + theta_n (tool angle) and beta_i = pi − theta_i, i = 2..n (elbows).
+    """The paper's Case 2 (eq 29): the tool angle α = θ0 + … + θn and the elbows β_i = π − θ_i, i = 2..n (rad).
 
-    For n = 2 this is the paper's (alpha, beta); for n links it gives n variables.
+    For n = 2 this is the paper's (α, β); for n links it gives n variables (`alpha`, `beta2` … `betaN`). Planar
+    arms only.
     """
 
     name = "elbow_and_tool_angle"
@@ -84,7 +85,7 @@ class ElbowAndToolAngle(Constraint):
 
 @dataclass(frozen=True)
 class ToolAngle(Constraint):
-    """The absolute tool angle alpha = theta0 + ... + theta_n."""
+    """The absolute tool angle α = θ0 + … + θn (rad; planar arms only)."""
 
     name = "tool_angle"
     planar_only = True
@@ -101,7 +102,13 @@ class ToolAngle(Constraint):
 
 @dataclass(frozen=True)
 class JointAngles(Constraint):
-    """Prescribe relative arm joint angles theta_i for the given 1-based joint indices."""
+    """Prescribe relative arm joint angles θ_i (rad), variables `theta2`, ….
+
+    Attributes
+    ----------
+    joints : tuple of int
+        The joints, numbered from 1 (joint 1 is the arm's first).
+    """
 
     joints: tuple[int, ...] = (2,)
     name = "joint_angles"
@@ -124,14 +131,25 @@ class JointAngles(Constraint):
 
 @dataclass(frozen=True)
 class Custom(Constraint):
-    """A user constraint: `function(geo)` returns a CasADi expression of geo.q (and geo.params).
+    """A user constraint: `function(geo)` returns a CasADi expression of the geometry, differentiated by CasADi
+    for J_a.
 
-    Example: ``Custom(lambda g: ca.hypot(*(g.tip - g.mount)), ("reach",))`` keeps the distance from the mount F to
+    Example: ``Custom(lambda g: ca.norm_2(g.tip - g.mount), ("reach",))`` keeps the distance from the mount F to
     the end effector prescribed (with `ToolAngle` it resolves a 2-link arm). Prescribing the axle centre G cannot
     work: its rows and the no-slip row are dependent everywhere (docs/design.md, "Prescribing G").
 
     A config file's expression (`io.constraints.ParsedExpression`) carries its text as `function.source`; `settings`
     records it. A Python function has no such text and is recorded by its labels only.
+
+    Attributes
+    ----------
+    function : callable
+        `function(geo)` → an SX expression with one entry per name, from the geometry `geo`: `geo.q`, `geo.mount`
+        (F), `geo.centre` (G), `geo.tip`, `geo.theta`, `geo.phi` (absolute link angles), `geo.params`.
+    names : tuple of str
+        The task variables' names (the waypoint keys).
+    angles : tuple of bool or None
+        Which variables are angles (rad; shown in degrees); None: none.
     """
 
     function: Callable[[Geometry], ca.SX] = lambda g: g.mount
@@ -210,7 +228,17 @@ FAMILIES: dict[str, type[Constraint]] = {
 
 @dataclass(frozen=True)
 class Redundancy:
-    """The stacked redundancy constraints; together they must give exactly n task variables."""
+    """The redundancy constraints X_z = g(q) (eq 6), stacked in order: with the end effector and the no-slip row
+    they square the augmented Jacobian J_a, so together they give exactly n task variables for an n-link planar arm
+    (n − 1 for a URDF arm, whose tool point has three coordinates).
+
+    Parameters
+    ----------
+    *constraints : Constraint or sequence of Constraint
+        The built-in families (`BasePosition`, `ElbowAndToolAngle`, `ToolAngle`, `JointAngles`, and
+        `ToolOrientation` for a URDF arm) or `Custom` expressions. Their variables follow the tool point's in
+        every waypoint, in this order.
+    """
 
     constraints: tuple[Constraint, ...]
 

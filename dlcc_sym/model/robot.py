@@ -36,14 +36,18 @@ def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool =
 
 @dataclass(frozen=True)
 class Link:
-    """One rigid link of the planar arm.
+    """One rigid link of the planar arm (its Newton–Euler equations: eqs 10–14).
 
     Attributes
     ----------
-    length : m, joint axis to the next joint axis (or to the tip).
-    mass : kg.
-    com : m, distance of the mass centre from the link's own (proximal) joint, along the link.
-    inertia : kg·m², centroidal moment of inertia about the vertical axis.
+    length : float
+        m, joint axis to the next joint axis (or to the tip).
+    mass : float
+        kg.
+    com : float
+        m, distance of the mass centre from the link's own (proximal) joint, along the link.
+    inertia : float
+        kg·m², centroidal moment of inertia about the vertical axis.
     """
 
     length: float
@@ -53,7 +57,15 @@ class Link:
 
     @classmethod
     def uniform(cls, length: float, mass: float) -> Link:
-        """A slender uniform rod: com = l/2, I = m l²/12."""
+        """A slender uniform rod: com = length/2, inertia = mass·length²/12.
+
+        Parameters
+        ----------
+        length : float
+            m.
+        mass : float
+            kg.
+        """
         return cls(length, mass, length / 2, mass * length**2 / 12)
 
     def validate(self, where: str) -> None:
@@ -74,15 +86,22 @@ L0_ZERO = ("l0 = 0 puts the axle centre G on the arm mount F, so the no-slip row
 
 @dataclass(frozen=True)
 class Base:
-    """The differentially driven base.
+    """The differentially driven base: its wheel axle's midpoint G cannot move sideways (the no-slip constraint,
+    eq A-4).
 
     Attributes
     ----------
-    l0 : m, distance from G (wheel-axle midpoint, also the base mass centre) forward to the arm mount F.
-    mass : kg.
-    inertia : kg·m² about G (vertical axis).
-    wheel_radius : m.
-    half_track : m, half the distance between the two wheels.
+    l0 : float
+        m, distance from G (wheel-axle midpoint, also the base mass centre) forward to the arm mount F; positive
+        (with l0 = 0 the no-slip row repeats F's rows and J_a is singular everywhere).
+    mass : float
+        kg.
+    inertia : float
+        kg·m² about G (vertical axis).
+    wheel_radius : float
+        m.
+    half_track : float
+        m, half the distance between the two wheels.
     """
 
     l0: float
@@ -107,8 +126,10 @@ class Motor:
 
     Attributes
     ----------
-    stall_torque : N·m, k1 of the paper.
-    no_load_speed : rad/s, w_nl of the paper; k2 = stall_torque/no_load_speed.
+    stall_torque : float
+        N·m, k1 of the paper.
+    no_load_speed : float
+        rad/s, w_nl of the paper; k2 = stall_torque/no_load_speed.
     """
 
     stall_torque: float
@@ -124,25 +145,42 @@ class Robot:
     """An arm on a differentially driven base: the paper's planar n-link arm (`links`), or a spatial serial arm
     from a URDF (`urdf`, with `links` empty).
 
-    q = (x_f, y_f, theta0, q_1, ..., q_n): base point F, base heading, the arm's joint coordinates (relative angles).
+    q = (x_f, y_f, theta0, q_1, ..., q_n): base point F, base heading, the arm's joint coordinates (relative angles
+    for the planar arm). Every value is checked when the robot is made: a non-physical one raises `ParameterError`
+    naming it.
 
     Attributes
     ----------
-    links : the planar arm's links, base to tip (empty for a URDF arm).
-    base : the base.
-    arm_motors : one motor per arm joint.
-    wheel_motors : (right, left) wheel motors.
-    ee_mass : kg, end-effector mass, a point mass at the tip (carried in both dynamics passes).
-    support : the base's ground contact and heights (`support.Support`): enables the tip-over limit and, with a
-        friction coefficient, the traction limit. None: neither (the paper's model).
-    urdf : a spatial arm (`spatial.urdf.UrdfArm`: chain, inertials, URDF limits), or None (the planar arm).
-    mount : 4x4, the URDF arm's base_link pose in the base's ground frame (origin G on the ground, x forward, z up).
-    gravity : m/s², the free-fall acceleration along −z (a URDF arm; the planar arm moves in the horizontal plane).
-    tool_axes : the tool point's world coordinates the task prescribes (a URDF arm; 0, 1, 2 = x, y, z).
-    load_gyration : a URDF arm's load as a rigid body: its inertia per kg about the tool point, tool frame (ixx, ixy,
-        ixz, iyy, iyz, izz in m², the squared radii of gyration); None: a point mass.
-    motor_model : the arm motors' torque bounds: "line" (eq 16) or "box" (|tau| <= stall_torque whatever the speed,
-        and |speed| <= no_load_speed: a URDF's effort and velocity limits read literally). The wheels keep eq 16.
+    links : tuple of Link
+        The planar arm's links, base to tip (empty for a URDF arm).
+    base : Base
+        The differentially driven base.
+    arm_motors : tuple of Motor
+        One motor per arm joint, joint 1 first.
+    wheel_motors : tuple of Motor
+        The (right, left) wheel motors.
+    ee_mass : float
+        kg, end-effector mass, a point mass at the tip (carried in both dynamics passes, so the load's torque τ_l of
+        eq 15 is the load's share alone).
+    name : str
+        A label for reports and figures (not compared).
+    support : Support or None
+        The base's ground contact and heights: enables the tip-over limit and, with a friction coefficient, the
+        traction limit. None: neither (the paper's model).
+    urdf : UrdfArm or None
+        A spatial arm (`spatial.urdf.UrdfArm`: chain, inertials, URDF limits), or None (the planar arm).
+    mount : tuple of tuple of float
+        4x4, the URDF arm's base_link pose in the base's ground frame (origin G on the ground, x forward, z up).
+    gravity : float
+        m/s², the free-fall acceleration along −z (a URDF arm; the planar arm moves in the horizontal plane).
+    tool_axes : tuple of int
+        The tool point's world coordinates the task prescribes (a URDF arm; 0, 1, 2 = x, y, z).
+    motor_model : str
+        The arm motors' torque bounds: "line" (eq 16) or "box" (|τ| ≤ stall_torque whatever the speed, and
+        |speed| ≤ no_load_speed: a URDF's effort and velocity limits read literally). The wheels keep eq 16.
+    load_gyration : tuple of float or None
+        A URDF arm's load as a rigid body: its inertia per kg about the tool point, tool frame (ixx, ixy, ixz, iyy,
+        iyz, izz in m², the squared radii of gyration); None: a point mass.
     """
 
     links: tuple[Link, ...]

@@ -78,17 +78,25 @@ class Edge:
 
 @dataclass(frozen=True)
 class Support:
-    """The base's ground contact and the heights of the tip-over balance.
+    """The base's ground contact and the heights of the tip-over balance: with a support, the zero-moment point
+    must stay inside the support polygon (the `TipOver` limit) and, with `mu`, the drive wheels' ground forces
+    within friction (the `Traction` limit).
 
     Attributes
     ----------
-    points : contact points (x, y) in m, base frame (origin G, x forward, y left), e.g. the drive wheels at
+    points : tuple of (float, float)
+        Contact points (x, y) in m, base frame (origin G, x forward, y left), e.g. the drive wheels at
         (0, ±half_track) and the casters. At least 3, not all on one line, G inside the hull or on an edge.
-    h_base : m, height of the base's mass centre G above the ground.
-    h_arm : m, height of the arm's plane (every link's mass centre, the end-effector mass and the load).
-    margin : m, the ZMP must stay at least this far inside every edge (0: on the edge is still stable).
-    g : m/s², gravity.
-    mu : friction coefficient of the drive wheels; None: no traction limit.
+    h_base : float
+        m, height of the base's mass centre G above the ground.
+    h_arm : float
+        m, height of the arm's plane (every link's mass centre, the end-effector mass and the load).
+    margin : float
+        m, the ZMP must stay at least this far inside every edge (0: on the edge is still stable).
+    g : float
+        m/s², gravity.
+    mu : float or None
+        Friction coefficient of the drive wheels; None: no traction limit.
     """
 
     points: tuple[tuple[float, float], ...]

@@ -19,24 +19,39 @@ MIN_DURATION, MAX_DURATION = 1e-6, 1e6
 
 @dataclass(frozen=True)
 class Task:
-    """An end-effector path with its redundancy variables.
+    """An end-effector path with its redundancy variables: the task vector X = (x_e, y_e, X_z) moves on straight
+    lines between waypoints under a time law (eqs 6–9 take X, Ẋ and Ẍ from it).
 
     Attributes
     ----------
-    waypoints : task vectors (x_e [m], y_e [m], X_z... [m or rad]) at the segment ends; at least two.
-    durations : s, one per segment.
-    time_law : "linear", "cubic", "quintic" or "trapezoid", applied on every segment.
-    grid : number of grid points m; t_k = (k−1)·T/m, k = 1..m (the paper's A-7 grid, excluding t = T), or
-        k·T/(m−1) with include_end.
-    heading0 : rad, base heading theta0 at the start (the start configuration is otherwise solved for).
-    elbow : +1 or −1, the sign of theta2 in the start configuration (the elbow branch); an error if the start task
+    waypoints : tuple of tuple of float
+        Task vectors at the segment ends, at least two: the tool point (x_e, y_e [, z_e], m), then the redundancy
+        variables in the order of the `Redundancy` (m or rad).
+    durations : tuple of float
+        s, one per segment.
+    time_law : str
+        "linear", "cubic", "quintic" or "trapezoid", applied on every segment.
+    grid : int
+        Number of grid points m: t_k = (k−1)·T/m, k = 1..m (the paper's A-7 grid, without t = T), or
+        (k−1)·T/(m−1) with `include_end`.
+    heading0 : float
+        rad, base heading θ0 at the start (the rest of the start configuration is solved for).
+    elbow : int
+        +1 or −1, the sign of θ2 in the start configuration (the elbow branch); a `TaskError` if the start task
         vector has no configuration on that branch.
-    q0 : the start configuration, if given instead of solved for; it must satisfy the task at t = 0.
-    include_end : put the last grid point at t = T.
-    correction : an optional smooth offset of the redundancy variables (see `correction.PathCorrection`).
-    coefficients : its (r x K) coefficients, one row per redundancy variable.
-    tool_coordinates : how many entries at the front of each task vector are the tool point's (2: a planar arm's
-        x_e, y_e; 3: a spatial arm's x_e, y_e, z_e); the rest are the redundancy variables.
+    q0 : tuple of float or None
+        The start configuration (x_f, y_f in m, θ0, the joints in rad), if given instead of solved for; it must
+        meet the task at t = 0.
+    include_end : bool
+        Put the last grid point at t = T.
+    correction : PathCorrection or None
+        An optional smooth offset of the redundancy variables (B-splines, `model.correction.PathCorrection`): what
+        the optimiser varies.
+    coefficients : tuple of tuple of float or None
+        The correction's (r x K) coefficients, one row per redundancy variable (m or rad).
+    tool_coordinates : int
+        How many entries at the front of each task vector are the tool point's (2: a planar arm's x_e, y_e; 3: a
+        spatial arm's x_e, y_e, z_e); the rest are the redundancy variables.
     """
 
     waypoints: tuple[tuple[float, ...], ...]

@@ -69,8 +69,15 @@ class Summary:
 
 class Batch(Sequence[Result]):
     """The results of `evaluate_many`, one per design, in the order given: a sequence of `Result` (index, slice,
-    iterate, `len`), each made when first read and then kept. `names` are the designs' names and `m_load` (kg, one
-    per design) their loads, read without making any `Result`; `summary(i)` where design i's load is decided."""
+    iterate, `len`), each made when first read and then kept.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The designs' names.
+    m_load : ndarray
+        (designs,) kg, their loads, read without making any `Result` (read-only).
+    """
 
     def __init__(self, names: Sequence[str], m_load: np.ndarray, make: Callable[[int], Result] | None = None,
                  results: Sequence[Result] | None = None,
@@ -140,22 +147,43 @@ def _per_design(name: str, value: object, kind: type, designs: int | None) -> li
 def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
                   options: Options | Sequence[Options] | None = None, *,
                   names: Sequence[str] | None = None, outputs: str = "all") -> Batch:
-    """`evaluate` for many parameter sets of one model structure in one compiled call (`codegen`'s `dlcc_many`).
+    """`evaluate` for many parameter sets of one model structure in one compiled call (the C library's
+    `dlcc_many`, four designs at a time in SIMD lanes).
 
-    robots, tasks, options : one each, or one per design (a single one is shared by every design; no options: the
-    default `Options()`). The designs may differ in every number (link lengths and masses, motors, support
-    polygon, waypoints, durations, correction coefficients, trial load) but not in structure: the same number of
-    links, segments, time law, correction and support layout, the same grid size, counted columns and tolerances;
-    else a ParameterError naming the design.
-    outputs : "all" (the default): the C call writes every design's per-point outputs (~51 doubles per point for
-        Case 1), and each Result is made from views of them when first read. "loads": the C call computes the
-        capacities alone and writes no per-point output (about 0.4x the time at m = 1e3, where the outputs'
-        memory traffic dominates; ~0.85x at m = 40, where the integration's substeps do); `Batch.m_load` and
-        `Batch.summary` come from it, and a
-        Result, when first read, is that design's own `evaluate()` call (its full cost, once). Choose "loads" when
-        most designs are read by their loads only (a sweep, a search), "all" when most Results are read.
-    Returns a `Batch`: one Result per design, each equal to the bit to `evaluate` of that design, and the loads and
-    summaries equal to those Results' own.
+    The designs may differ in every number (link lengths and masses, motors, support polygon, waypoints,
+    durations, correction coefficients, trial load) but not in structure: the same number of links, segments, time
+    law, correction and support layout, the same grid size, counted columns and tolerances.
+
+    Parameters
+    ----------
+    robots : Robot or sequence of Robot
+        One robot shared by every design, or one per design.
+    tasks : Task or sequence of Task
+        Likewise.
+    redundancy : Redundancy
+        Shared by every design.
+    options : Options, sequence of Options, or None
+        Likewise; None: the default `Options()`.
+    names : sequence of str or None
+        The designs' names (default "design1", …).
+    outputs : str
+        "all" (the default): the C call writes every design's per-point outputs, and each Result is made from views
+        of them when first read. "loads": the C call computes the capacities alone and writes no per-point output
+        (less than half the time on long grids, where the outputs' memory traffic dominates); `Batch.m_load` and
+        `Batch.summary` come from it, and a Result, when first read, is that design's own `evaluate()` call (its
+        full cost, once). Choose "loads" when most designs are read by their loads only (a sweep, a search), "all"
+        when most Results are read.
+
+    Returns
+    -------
+    Batch
+        One Result per design, each equal to the bit to `evaluate` of that design, and the loads (kg) and
+        summaries equal to those Results' own.
+
+    Raises
+    ------
+    ParameterError
+        A design whose structure differs from the first's, named by its number (1-based).
     """
     if outputs not in OUTPUTS:
         raise ParameterError(f"evaluate_many: outputs must be 'all' or 'loads', got {outputs!r}")

@@ -37,17 +37,30 @@ from .lazy import Lazy, build
 
 @dataclass(frozen=True)
 class Limiting:
-    """Where the capacity is decided. Numbers count from 1, as everywhere a user reads them (CLI, results.json).
+    """Where the capacity is decided. Numbers count from 1, as everywhere a user reads them (CLI, results.json);
+    `row` and `column` are the 0-based indices into the per-point arrays.
 
-    joint : 1-based capacity column: the motors in joint order (arm joints 1..n, wheel_right, wheel_left), then
-        the support's limits (`Capacity.columns`).
-    joint_name : the column's name, e.g. "joint2", "wheel_left", "tipover_e3", "traction_right".
-    k : 1-based grid point (t = t_k).
-    t : s. ee_xy : m, the end effector there (x, y). ee : m, every tool coordinate the task prescribes (a spatial arm:
-        x, y, z).
-    limit : the limit that binds: "motor", "tipover" or "traction".
-    detail : for a tip-over edge its two points (base frame, m); else empty.
-    side : at a point on an acceleration jump, which side of it decided ("before" or "after"); None elsewhere.
+    Attributes
+    ----------
+    joint : int
+        1-based capacity column: the motors in joint order (arm joints 1..n, wheel_right, wheel_left), then the
+        support's limits (`Capacity.columns`).
+    joint_name : str
+        The column's name, e.g. "joint2", "wheel_left", "tipover_e3", "traction_right".
+    k : int
+        1-based grid point (t = t_k).
+    t : float
+        s, its time.
+    ee_xy : tuple of float
+        m, the end effector there (x, y).
+    limit : str
+        The limit that binds: "motor", "tipover" or "traction".
+    detail : str
+        For a tip-over edge its two points (base frame, m); else empty.
+    side : str or None
+        At a point on an acceleration jump, which side of it decided ("before" or "after"); None elsewhere.
+    ee : tuple of float
+        m, every tool coordinate the task prescribes there (a URDF arm: x, y, z).
     """
 
     joint: int
@@ -73,23 +86,41 @@ class Limiting:
 
 @dataclass(frozen=True)
 class Capacity(Lazy):
-    """The capacity stage's result.
+    """The capacity stage's result: per point and column the interval of admissible load coefficients C
+    (eqs 17–21), reduced to m_load = min C·m_l (eqs 22–25).
 
     Attributes
     ----------
-    m_load : kg, the maximum allowable load along the trajectory (0 if unrealizable).
-    c_max : m_load / trial_load.
-    c_min : the smallest admissible load coefficient (> 0 only when some torque is out of its band without load).
-    allowable : (m, C) kg, the largest load each column admits at each point (paper's Figs 4/7); 0 where
-        unrealizable. The columns are the motors in joint order (arm joints, wheel_right, wheel_left), then the
-        support's limits: tipover_e1.. (one per support-polygon edge), traction_right, traction_left,
-        traction_lateral (`columns`, `kinds`).
-    code : (m, C) reason codes (see REASONS); counted : (C,) bool, which columns count.
-    limiting : the column and point that decide m_load; None if nothing counted feels the load.
-    unrealizable : list of (k, column name, reason) for every unrealizable counted (column, point); k counts from 1.
-    columns : the column names. kinds : per column, its limit ("motor", "tipover", "traction").
-    jump : (m,) bool, the points on an interior acceleration jump, where both one-sided limits were checked.
-    before : (m, C) bool, where the side before the jump decided the allowable load (and code).
+    m_load : float
+        kg, the maximum allowable load along the trajectory (0 if unrealizable, inf if nothing counted feels the
+        load).
+    c_max : float
+        m_load / trial_load.
+    c_min : float
+        The smallest admissible load coefficient (> 0 only when some torque is out of its band without load).
+    trial_load : float
+        kg, the trial load m_l the coefficients are relative to.
+    allowable : ndarray
+        (m, C) kg, the largest load each column admits at each point (the paper's Figs 4/7); 0 where unrealizable.
+        The columns are the motors in joint order (arm joints, wheel_right, wheel_left), then the support's limits:
+        tipover_e1.. (one per support-polygon edge), traction_right, traction_left, traction_lateral (`columns`,
+        `kinds`).
+    code : ndarray
+        (m, C) reason codes (`limits.REASONS`).
+    counted : ndarray
+        (C,) bool, which columns count.
+    limiting : Limiting or None
+        The column and point that decide m_load; None if nothing counted feels the load.
+    unrealizable : list of (int, str, str)
+        (k, column name, reason) for every unrealizable counted (point, column); k counts from 1.
+    columns : tuple of str
+        The column names.
+    kinds : tuple of str
+        Per column, its limit ("motor", "tipover", "traction").
+    jump : ndarray or None
+        (m,) bool, the points on an interior acceleration jump, where both one-sided limits were checked.
+    before : ndarray or None
+        (m, C) bool, where the side before the jump decided the allowable load (and code).
     """
 
     m_load: float

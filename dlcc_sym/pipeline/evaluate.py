@@ -55,12 +55,19 @@ def support_parts(robot: Robot) -> tuple[str, ...]:
 class Options:
     """Evaluation options.
 
-    counted : what limits the load, parts of COUNTED_PARTS joined by '+': "arm" (the paper), "arm+wheels",
-        "arm+tipover", "arm+wheels+tipover+traction"... None (the default): "arm", plus "tipover" when the robot has
-        a support polygon and "traction" when it also has a friction coefficient (`resolved`).
-    trial_load : kg, the trial load m_l used to compute tau_l; m_load does not depend on it.
-    singular_tol : a point is singular when |det J_a| / (product of J_a's row norms) is below this.
-    residual_tol : a point does not follow the task when max |h(q) − X(t)| exceeds this (m or rad).
+    Attributes
+    ----------
+    counted : str or None
+        What limits the load, parts of COUNTED_PARTS joined by '+': "arm" (the paper), "arm+wheels",
+        "arm+tipover", "arm+wheels+tipover+traction"... None (the default): "arm", plus "tipover" when the robot
+        has a support polygon and "traction" when it also has a friction coefficient (`resolved`).
+    trial_load : float
+        kg, the trial load m_l used to compute τ_l (eq 15); m_load does not depend on it. Between 1e-3 and 1e6.
+    singular_tol : float
+        A point is singular when |det J_a| / (product of J_a's row norms) is below this (in [0, 1)).
+    residual_tol : float
+        m or rad, a point does not follow the task when max |h(q) − X(t)| exceeds this (from there on, the path is
+        "not followed").
     """
 
     counted: str | None = None
@@ -109,10 +116,25 @@ class Options:
 
 @dataclass(frozen=True)
 class Motion(Lazy):
-    """The resolved motion on the grid. Arrays have one row per grid point.
+    """The resolved motion on the grid (eqs 8–9). Arrays have one row per grid point.
 
-    t : s. q, qdot, qddot : (m, 3+n) in m, rad, /s, /s². det : det J_a. det_ratio : |det| / product of row norms.
-    residual : max |h(q) − X(t)| (m or rad). tip : (m, 2) end-effector position, m. code : per-point motion code.
+    Attributes
+    ----------
+    t : ndarray
+        (m,) s, the grid times.
+    q, qdot, qddot : ndarray
+        (m, 3+n): the configuration (x_f, y_f in m, θ0 and the joints in rad) and its first and second time
+        derivatives (/s, /s²).
+    det : ndarray
+        (m,) det J_a.
+    det_ratio : ndarray
+        (m,) |det J_a| / product of its row norms (the singularity measure, `Options.singular_tol`).
+    residual : ndarray
+        (m,) max |h(q) − X(t)|, m or rad (`Options.residual_tol`).
+    tip : ndarray
+        (m, 2) end-effector position, m ((m, 3) for a URDF arm).
+    code : ndarray
+        (m,) per-point motion code: ok, singular, not followed, non-finite (`limits.REASONS`).
     """
 
     t: np.ndarray
@@ -128,10 +150,20 @@ class Motion(Lazy):
 
 @dataclass(frozen=True)
 class Torques(Lazy):
-    """Joint torques on the grid, (m, n+2): arm joints, wheel_right, wheel_left.
+    """Joint torques on the grid, (m, n+2): arm joints, then wheel_right, wheel_left (eqs 10–15).
 
-    tau_nl : N·m without load (end-effector mass included). tau_l : N·m per kg of load (eq 15 divided by m_l).
-    lateral_nl, lateral_l : N, the no-slip force, without load and per kg. speeds : rad/s, motor speeds.
+    Attributes
+    ----------
+    tau_nl : ndarray
+        N·m, the torques without load (the end-effector mass included).
+    tau_l : ndarray
+        N·m per kg of load: eq 15's τ_l divided by the trial load m_l.
+    lateral_nl, lateral_l : ndarray
+        (m,) N, the wheels' lateral (no-slip) force, without load and per kg of load.
+    speeds : ndarray
+        rad/s, the motor speeds.
+    lower, upper : ndarray
+        N·m, each motor's torque band at its speed (eq 16's T− and T+).
     """
 
     tau_nl: np.ndarray
@@ -145,16 +177,30 @@ class Torques(Lazy):
 
 @dataclass(frozen=True)
 class Balance(Lazy):
-    """The base's balance on its support (only with a support polygon). Arrays have one row per grid point.
+    """The base's balance on its support (only with a support polygon). Arrays have one row per grid point. The
+    ZMP with a load m_L is (W0·zmp_nl + m_L·w1·zmp_load) / (W0 + m_L·w1), W0 = `weight_nl`, w1 = `weight_l`.
 
-    zmp_nl : (m, 2) m, the zero-moment point without load, world frame. zmp_load : (m, 2) m, the load's own ZMP
-    (a planar arm: tip − h_arm·a_tip/g). weight_nl : (m,) N, the ground's normal force without load (W0 = M·g for a
-    planar arm, M the robot's mass; a spatial arm's vertical accelerations change it), weight_l : (m,) N per kg of
-    load (g + the tool's vertical acceleration). The ZMP with a load m_L is (W0·zmp_nl + m_L·w1·zmp_load) /
-    (W0 + m_L·w1).
-    robot_mass : kg, M. l0 : m, G to F (to place G from q). edges : the support polygon's edges (base frame).
-    With traction: normal_nl, normal_l (m, 3) N, the normal loads (right wheel, left wheel, casters) without load and
-    per kg of load; wheel_force_nl, wheel_force_l (m, 2) N, the longitudinal wheel forces likewise.
+    Attributes
+    ----------
+    zmp_nl : ndarray
+        (m, 2) m, the zero-moment point without load, world frame.
+    zmp_load : ndarray
+        (m, 2) m, the load's own ZMP (a planar arm: tip − h_arm·a_tip/g).
+    weight_nl : ndarray
+        (m,) N, the ground's normal force without load (M·g for a planar arm, M the robot's mass; a spatial arm's
+        vertical accelerations change it).
+    weight_l : ndarray
+        (m,) N per kg of load (g + the tool's vertical acceleration).
+    robot_mass : float
+        kg, M.
+    l0 : float
+        m, G to F (to place G from q).
+    edges : tuple of Edge
+        The support polygon's edges (base frame).
+    normal_nl, normal_l : ndarray or None
+        With traction: (m, 3) N, the normal loads (right wheel, left wheel, casters) without load and per kg of load.
+    wheel_force_nl, wheel_force_l : ndarray or None
+        With traction: (m, 2) N, the right and left wheels' longitudinal ground forces, without load and per kg.
     """
 
     zmp_nl: np.ndarray
@@ -216,6 +262,27 @@ class Positions:
 
 @dataclass(frozen=True)
 class Result:
+    """The evaluation of one case: its inputs and the three stages (`evaluate` returns it).
+
+    Attributes
+    ----------
+    name : str
+        The case name.
+    robot : Robot
+    task : Task
+    redundancy : Redundancy
+    options : Options
+        The options as resolved for the robot (`counted` explicit).
+    motion : Motion
+        q, q̇, q̈, det J_a on the grid (eqs 8–9).
+    torques : Torques
+        Torques without load and per kg of load, the motor speeds and bands (eqs 10–16).
+    capacity : Capacity
+        m_load, where it is decided, the allowable load per point and column (eqs 17–25).
+    balance : Balance or None
+        The ZMP and (with traction) the wheel forces; None without a support polygon.
+    """
+
     name: str
     robot: Robot
     task: Task
@@ -228,6 +295,7 @@ class Result:
 
     @property
     def m_load(self) -> float:
+        """kg, the maximum allowable load along the trajectory (`Capacity.m_load`)."""
         return self.capacity.m_load
 
     @cached_property
@@ -426,7 +494,40 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
 
 def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options = Options(), *,
              name: str = "case", model: Model | None = None) -> Result:
-    """Maximum allowable load of `robot` along `task` with the redundancy resolved by `redundancy`."""
+    """The maximum allowable load of `robot` along `task`, with the redundancy resolved by `redundancy`.
+
+    Solves the start configuration, resolves the motion on the task's grid (eqs 8–9), computes the torques with
+    and without the load (eqs 10–15), each counted limit's interval of admissible loads per point (eq 16's motor
+    bands, eqs 17–25; tip-over and traction with a support) and their minimum, m_load. Runs the compiled C of the
+    model's structure (built once, then from the disk cache), or CasADi's VM without a compiler: the same bits.
+
+    Parameters
+    ----------
+    robot : Robot
+    task : Task
+        The path; its waypoints hold the tool point, then the redundancy variables.
+    redundancy : Redundancy
+        The constraints that resolve the redundancy.
+    options : Options
+        What is counted, the trial load, the tolerances.
+    name : str
+        The result's name (tables, results.json).
+    model : Model or None
+        The model of the structure, if the caller has it (else `get_model`).
+
+    Returns
+    -------
+    Result
+        `result.m_load` (kg; 0 where unrealizable, inf where nothing counted feels the load) and where it is
+        decided (`result.capacity.limiting`: column, 1-based point k, time, end effector).
+
+    Raises
+    ------
+    ParameterError
+        A non-physical parameter, or options that do not fit the robot.
+    TaskError
+        The start cannot be reached or is singular.
+    """
     prep = prepare(robot, task, redundancy, options, model)
     fn = prep.trajectory_function()
     if isinstance(fn, CompiledTrajectory):  # the reduction in C, the outputs handed out as views
