@@ -2,6 +2,7 @@
 
 from .chain.model import Model, Structure
 from .errors import ConfigError, DlccError, ParameterError, TaskError
+from .model.joint_trajectory import JointTrajectory
 from .model.redundancy import BasePosition, Constraint, Custom, ElbowAndToolAngle, JointAngles, Redundancy, ToolAngle
 from .model.robot import Base, Link, Motor, Robot
 from .model.support import Support
@@ -9,10 +10,12 @@ from .model.task import Task
 from .pipeline.batch import Batch, evaluate_many
 from .pipeline.capacity import Capacity, Limiting
 from .pipeline.evaluate import Balance, Case, Motion, Options, Result, Torques, evaluate, get_model
+from .pipeline.joint_motion import evaluate_motion
 
 __all__ = [
     "Balance", "Base", "BasePosition", "Batch", "Capacity", "Case", "ConfigError", "Constraint", "Custom", "DlccError",
-    "ElbowAndToolAngle", "evaluate", "evaluate_many", "get_model", "JointAngles", "Limiting", "Link", "Model",
+    "ElbowAndToolAngle", "evaluate", "evaluate_many", "evaluate_motion", "get_model", "JointAngles",
+    "JointTrajectory", "Limiting", "Link", "Model",
     "Motion", "Motor", "Options", "ParameterError", "Redundancy", "Result", "Robot", "Structure", "Support", "Task",
     "TaskError", "ToolAngle", "Torques",
 ]

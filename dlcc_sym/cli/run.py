@@ -48,6 +48,15 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_out(path)
     start = time.perf_counter()
     case = config.load(path)  # a bad file is reported before the output directory
+    if args.trajectory is not None:
+        from ..io.trajectory import SLIP_TOL, with_motion
+
+        replaced = case.redundancy is not None
+        case = with_motion(case, args.trajectory, slip_tol=SLIP_TOL if args.slip_tol is None else args.slip_tol,
+                           project=args.project_base)
+        if replaced and args.json != "-":
+            print(f"note: the motion is {args.trajectory}'s joint trajectory; the config's [trajectory] and "
+                  "redundancy are not used")
     if args.json != "-":
         check_out_dir(out)
     result = config.run(case)
@@ -73,6 +82,16 @@ def _check(args: argparse.Namespace) -> int:
 def _robots(args: argparse.Namespace) -> int:
     from ..io.robots_report import write_robots_report
 
+    if args.list:
+        from ..spatial.robots import listing
+
+        print(listing())
+        if not args.configs:
+            return 0
+    if not args.configs:
+        raise ConfigError("robots: give URDF configs (e.g. examples/tiago.toml), or --list for the robots of "
+                          "example-robot-data")
+
     cases = [config.load(Path(c)) for c in args.configs]
     for path, case in zip(args.configs, cases, strict=True):
         if case.robot.urdf is None:
@@ -90,6 +109,12 @@ def register(subparsers: Any) -> None:
                               description="Evaluate the maximum allowable load of the robot and trajectory in a "
                               "TOML config file (schema: docs/config.md).")
     p.add_argument("config", help="the TOML config file")
+    p.add_argument("--trajectory", metavar="FILE", help="evaluate the joint trajectory in FILE (CSV, JSON, ROS "
+                   "YAML: docs/trajectories.md) instead of the config's task path")
+    p.add_argument("--slip-tol", type=float, default=None, metavar="M_S", help="the base's largest sideways "
+                   "velocity along --trajectory, m/s (default 1e-3)")
+    p.add_argument("--project-base", action="store_true", help="project --trajectory's base motion onto the "
+                   "no-slip constraint instead of refusing it")
     add_out(p, "output directory (default: <config dir>/<config stem>_out)")
     add_no_plots(p)
     add_json(p)
@@ -104,6 +129,8 @@ def register(subparsers: Any) -> None:
                               description="For each URDF config: m_load along its path, the static capacity held "
                               "still at every pose of the path and with the arm stretched out, beside the maker's "
                               "published payload; writes <out>/robots.md and robots.json.")
-    r.add_argument("configs", nargs="+", help="TOML config files of URDF arms, e.g. examples/tiago.toml")
+    r.add_argument("configs", nargs="*", help="TOML config files of URDF arms, e.g. examples/tiago.toml")
+    r.add_argument("--list", action="store_true", help="list the robots arm.urdf = \"erd:NAME\" names (the "
+                   "example-robot-data package: pip install 'dlcc[robots]')")
     add_out(r, "report directory (default: reports)", default="reports")
     r.set_defaults(func=_robots)

@@ -12,8 +12,9 @@ import numpy as np
 
 from ..chain.model import Model
 from ..errors import ConfigError, DlccError
+from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import BasePosition, Custom
-from ..pipeline.evaluate import Case, get_model, singular_start, structure_of
+from ..pipeline.evaluate import Case, get_model, motion_structure, singular_start, structure_of
 from ..pipeline.start_pose import gauss_newton, kinematics_at, seed_configuration, start_pose
 from .constraints import ParsedExpression
 from .tables import errors_at
@@ -100,6 +101,8 @@ def _not_finite(case: Case, model: Model, p: np.ndarray, x: np.ndarray, i: int) 
 def validate(case: Case) -> Checked:
     """Check what needs the model: every waypoint is reachable, the start configuration exists (or the given q0
     meets the task) and J_a is not singular there. Raises ConfigError at the waypoint or key at fault."""
+    if isinstance(case.task, JointTrajectory):  # checked when read: names, samples, the no-slip constraint
+        return Checked(get_model(motion_structure(case.robot)), case.task.q[0].copy(), 1.0)
     with errors_at("redundancy"):
         model = get_model(structure_of(case.robot, case.task, case.redundancy))
     p = case.robot.parameter_vector()
@@ -146,9 +149,23 @@ def _denoise(value: float, scale: float) -> float:
     return 0.0 if abs(value) < NOISE * scale else float(value)
 
 
+def describe_motion(case: Case) -> str:
+    """`describe` for a joint trajectory: where it comes from, its grid, how its rates were found, the slip."""
+    task, robot = case.task, case.robot
+    assert isinstance(task, JointTrajectory)
+    arm = f"{robot.n}-link arm" if robot.urdf is None else \
+        f"{robot.n}-joint URDF arm {Path(robot.urdf.path).name} ({robot.urdf.base_link} to {robot.urdf.tool_link})"
+    moved = "" if task.moved is None else f"; projected onto the no-slip constraint: F moved by {task.moved:.3g} m"
+    return (f"{case.name}: {case.title}\n  {arm}, joint trajectory {task.source}\n"
+            f"  {task.grid} points from t = {task.t[0]:g} to {task.t[-1]:g} s; rates: {task.interpolation}\n"
+            f"  largest sideways velocity of G: {task.slip:.3g} m/s at t = {task.slip_t:g} s{moved}")
+
+
 def describe(case: Case, checked: Checked) -> str:
     """A few lines on what a config describes and where it starts, for `dlcc check`."""
     task, robot, model = case.task, case.robot, checked.model
+    if isinstance(task, JointTrajectory):
+        return describe_motion(case)
     segs = task.segments
     arm = f"{robot.n}-link arm" if robot.urdf is None else \
         f"{robot.n}-joint URDF arm {Path(robot.urdf.path).name} ({robot.urdf.base_link} to {robot.urdf.tool_link})"

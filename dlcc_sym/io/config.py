@@ -25,11 +25,13 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DlccError
+from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import L0_ZERO, Base, Link, Motor, Robot
 from ..model.support import Support
 from ..model.task import Task
 from ..model.timelaw import TIME_LAWS
 from ..pipeline.evaluate import COUNTED_PARTS, Case, Options, Result, counted_parts, evaluate
+from ..pipeline.joint_motion import evaluate_motion
 from .checks import validate
 from .constraints import read_redundancy
 from .tables import DEG, ROOT_KEYS, Table, errors_at, indexed, kind, number, vector3
@@ -91,9 +93,11 @@ def load(path: str | Path) -> Case:
     return from_dict(data, name=path.stem, base_dir=path.parent)
 
 
-def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path | None = None) -> Case:
+def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path | None = None,
+              motion: Any = None) -> Case:
     """Check a parsed config (the dict `tomllib` gives) and build the Case; `base_dir` is where a relative
-    `arm.urdf` path starts (default: the working directory)."""
+    `arm.urdf` or `trajectory.file` path starts (default: the working directory). `motion`: a `JointTrajectory`
+    that is the case's motion (the config then has no [trajectory] and no redundancy)."""
     root = Table(data, "", ROOT_KEYS)
     case_name = root.string("name", "the case name", name)
     if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", case_name):
@@ -119,12 +123,22 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
             robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, support=support,
                           **extra)
     tool = robot.tool_labels
-    redundancy = read_redundancy(root.raw("redundancy", "the redundancy constraints, e.g. redundancy = "
-                                      "\"base_position\""), n, tool, spatial)
-    labels = tool + redundancy.labels(n)
-    angular = (False,) * len(tool) + redundancy.angular(n)
-    task = _trajectory(root.raw("trajectory", "the [trajectory] table with its waypoints"), n, labels, angular,
-                       len(tool))
+    trajectory = root.raw("trajectory", "the [trajectory] table with its waypoints (or its file)") \
+        if motion is None else {}
+    if motion is not None:
+        task, redundancy = motion, None
+    elif isinstance(trajectory, dict) and "file" in trajectory:  # a joint trajectory: the motion is given
+        from .trajectory import from_table
+
+        if "redundancy" in root:
+            raise ConfigError("redundancy: a joint trajectory (trajectory.file) gives every joint; drop redundancy")
+        task, redundancy = from_table(trajectory, robot, base_dir), None
+    else:
+        redundancy = read_redundancy(root.raw("redundancy", "the redundancy constraints, e.g. redundancy = "
+                                              "\"base_position\""), n, tool, spatial)
+        labels = tool + redundancy.labels(n)
+        angular = (False,) * len(tool) + redundancy.angular(n)
+        task = _trajectory(trajectory, n, labels, angular, len(tool))
     options = _options(root.raw("options", "", {}))
     with errors_at("options.counted"):
         options.resolved(robot)  # tip-over and traction need a support (and mu)
@@ -132,7 +146,12 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
 
 
 def urdf_path(text: str, base_dir: str | Path | None) -> Path:
-    """`arm.urdf`: "dlcc:<file>" (shipped), an absolute path, or a path relative to the config's folder."""
+    """`arm.urdf`: "dlcc:<file>" (shipped), "erd:<name>" (a robot of the example-robot-data package,
+    `spatial.robots`), an absolute path, or a path relative to the config's folder."""
+    if text.startswith("erd:"):
+        from ..spatial.robots import resolve
+
+        return resolve(text)
     if text.startswith(URDF_PREFIX):
         from ..spatial.urdf import VENDORED
 
@@ -171,7 +190,8 @@ def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str,
     from ..spatial.urdf import load_arm
 
     t = Table(value, "arm", URDF_KEYS)
-    text = t.string("urdf", "the URDF file: a path relative to this file, or dlcc:<file> for a shipped one")
+    text = t.string("urdf", "the URDF file: a path relative to this file, dlcc:<file> for a shipped one, or "
+                    "erd:<name> for a robot of example-robot-data")
     base_link = t.string("base_link", "the link the arm is mounted by (the chain's root)")
     tool_link = t.string("tool_link", "the link that carries the load (the chain's end)")
     locked_raw = t.raw("locked", "joint name = value (rad or m)", {})
@@ -448,4 +468,6 @@ def run(case: Case) -> Result:
         At the waypoint or key at fault.
     """
     checked = validate(case)
+    if isinstance(case.task, JointTrajectory):
+        return evaluate_motion(case.robot, case.task, case.options, name=case.name)
     return evaluate(case.robot, case.task, case.redundancy, case.options, name=case.name, model=checked.model)

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..pipeline.evaluate import Case, Result
 from .config import SUPPORT_KEYS, from_dict
@@ -56,7 +57,7 @@ def result_dict(result: Result) -> dict[str, Any]:
         "joints": robot.joint_names(),
         "columns": list(cap.columns),
         "counted": [n for n, c in zip(cap.columns, cap.counted, strict=True) if c],
-        "task_labels": list(result.task.waypoints and _labels(result)),
+        "task_labels": _labels(result),
         "unrealizable": [{"k": k, "joint": j, "reason": r} for k, j, r in cap.unrealizable],
         "jump_points": [] if cap.jump is None else [int(k) + 1 for k in np.flatnonzero(cap.jump)],
         "decided_before_jump": None if cap.before is None else _arr(cap.before),
@@ -64,7 +65,7 @@ def result_dict(result: Result) -> dict[str, Any]:
         "q": _arr(mot.q),
         "qdot": _arr(mot.qdot),
         "qddot": _arr(mot.qddot),
-        "det_ja": _arr(mot.det),
+        "det_ja": None if isinstance(result.task, JointTrajectory) else _arr(mot.det),  # nothing inverted
         "tau_nl": _arr(tor.tau_nl),
         "tau_l": _arr(tor.tau_l),
         "speeds": _arr(tor.speeds),
@@ -107,15 +108,30 @@ def _balance_dict(result: Result) -> dict[str, Any]:
 
 
 def _labels(result: Result) -> list[str]:
+    if result.redundancy is None:  # a joint trajectory: no task vector
+        return []
     return [*result.robot.tool_labels, *result.redundancy.labels(result.robot.n)]
 
 
+def _motion_dict(task: JointTrajectory) -> dict[str, Any]:
+    """A joint trajectory's assumptions: where it came from and how; the motion itself is t, q, qdot, qddot."""
+    return {"kind": "joint_trajectory", "source": task.source, "columns": list(task.names), "grid": task.grid,
+            "interpolation": task.interpolation, "slip_m_s": task.slip, "slip_t": task.slip_t,
+            "projected_moved_m": task.moved,
+            "note": "the motion is given: t, q, qdot, qddot of this case (x_f, y_f, theta0, then the arm joints)"}
+
+
 def _urdf_reference(path: Path) -> str:
-    """A shipped URDF as `dlcc:<file>` (valid on every machine), any other as its absolute path."""
+    """A shipped URDF as `dlcc:<file>` (valid on every machine), an example-robot-data one as `erd:<name>`, any
+    other as its absolute path."""
     from ..spatial.urdf import VENDORED
 
     path = path.resolve()
-    return f"dlcc:{path.name}" if path.parent == VENDORED.resolve() else str(path)
+    if path.parent == VENDORED.resolve():
+        return f"dlcc:{path.name}"
+    from ..spatial.robots import name_of
+
+    return name_of(path) or str(path)
 
 
 def _urdf_dict(robot: Robot) -> dict[str, Any]:
@@ -145,7 +161,7 @@ def assumptions(result: Result) -> dict[str, Any]:
             "motor_model": robot.motor_model,
             **({} if robot.support is None else {"support": _support_dict(robot)}),
         },
-        "task": {
+        "task": _motion_dict(task) if isinstance(task, JointTrajectory) else {
             "waypoints": [list(w) for w in task.waypoints],
             "task_labels": _labels(result),
             "durations": list(task.durations),
@@ -159,7 +175,8 @@ def assumptions(result: Result) -> dict[str, Any]:
                 **asdict(task.correction), "values": [list(row) for row in task.coefficients or ()]},
         },
         # the constraints as config tables (docs/config.md), expressions as given: from_result
-        "redundancy": [c.settings(robot.n) for c in result.redundancy.constraints],
+        "redundancy": None if result.redundancy is None else [c.settings(robot.n)
+                                                              for c in result.redundancy.constraints],
         "options": asdict(result.options),
         "units": "SI: m, kg, s, rad, N, N·m; tau_l and lateral_force_l per kg of load",
     }
@@ -199,20 +216,26 @@ def from_result(entry: dict[str, Any]) -> Case:
     """
     a = entry["assumptions"]
     robot, task = a["robot"], a["task"]
-    for i, c in enumerate(a["redundancy"]):
+    for i, c in enumerate(a["redundancy"] or ()):
         if c.get("family") == CUSTOM and c.get("expression") is None:
             raise ConfigError(f"assumptions.redundancy[{i}]: a constraint given as a Python function cannot be "
                               "rebuilt from results.json; give it as a config expression")
     motors = {"arm": robot["arm_motors"], "wheel_right": robot["wheel_motors"]["right"],
               "wheel_left": robot["wheel_motors"]["left"], "model": robot.get("motor_model", "line")}
-    labels = task["task_labels"]
-    trajectory: dict[str, Any] = {
+    motion = None
+    if task.get("kind") == "joint_trajectory":  # the motion is the entry's own t, q, qdot, qddot
+        motion = JointTrajectory(np.asarray(entry["t"], dtype=float), np.asarray(entry["q"], dtype=float),
+                                 np.asarray(entry["qdot"], dtype=float), np.asarray(entry["qddot"], dtype=float),
+                                 tuple(task["columns"]), task["interpolation"], task["slip_m_s"], task["slip_t"],
+                                 task["projected_moved_m"], task["source"])
+    labels = task.get("task_labels", [])
+    trajectory: dict[str, Any] = {} if motion is not None else {
         "waypoints": [dict(zip(labels, w, strict=True)) for w in task["waypoints"]],
         "durations": task["durations"], "time_law": task["time_law"], "grid": task["grid"],
         "include_end": task["include_end"], "elbow": task["elbow"]}
-    if task.get("q0") is None:
+    if motion is None and task.get("q0") is None:
         trajectory["heading0"] = task["heading0"]
-    else:
+    elif motion is None:
         names = ["x_f", "y_f", *(f"theta{i}" for i in range(len(robot["arm_motors"]) + 1))]
         trajectory["q0"] = dict(zip(names, task["q0"], strict=True))
     base = dict(robot["base"])
@@ -226,10 +249,9 @@ def from_result(entry: dict[str, Any]) -> Case:
                "tool_offset": u["tool_offset"], "mount": {"matrix": u["mount"]}, "tool_axes": u["tool_axes"],
                "gravity": u["gravity"], "ee_mass": robot["ee_mass"],
                **({} if u.get("load_inertia") is None else {"load_inertia": u["load_inertia"]})}
-    data = {"name": entry["name"], "arm": arm,
-            "base": base, "motors": motors, "redundancy": a["redundancy"], "trajectory": trajectory,
-            "options": a["options"]}
-    case = from_dict(data, name=entry["name"])
+    data = {"name": entry["name"], "arm": arm, "base": base, "motors": motors, "options": a["options"],
+            **({} if motion is not None else {"redundancy": a["redundancy"], "trajectory": trajectory})}
+    case = from_dict(data, name=entry["name"], motion=motion)
     correction = task.get("correction")
     if correction is not None:
         import dataclasses

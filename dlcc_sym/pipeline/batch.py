@@ -21,6 +21,7 @@ from ..chain.model import Model, Structure
 from ..compiled.backend import trajectory_function
 from ..compiled.runtime import CompiledTrajectory, OutputViews
 from ..errors import DlccError, ParameterError, TaskError
+from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.task import Task, grid_times
@@ -40,6 +41,7 @@ from .evaluate import (
     structure_of,
     task_structure,
 )
+from .joint_motion import evaluate_motion, evaluate_motions
 from .start_pose import StartPose, start_pose
 
 OUTPUTS = ("all", "loads")
@@ -144,6 +146,15 @@ def _per_design(name: str, value: object, kind: type, designs: int | None) -> li
     return items
 
 
+def evaluate_one(robot: Robot, task: Task | JointTrajectory, redundancy: Redundancy | None, options: Options,
+                 name: str = "case") -> Result:
+    """`evaluate`, or `joint_motion.evaluate_motion` where the task is a joint trajectory."""
+    if isinstance(task, JointTrajectory):
+        return evaluate_motion(robot, task, options, name=name)
+    assert redundancy is not None
+    return evaluate(robot, task, redundancy, options, name=name)
+
+
 def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
                   options: Options | Sequence[Options] | None = None, *,
                   names: Sequence[str] | None = None, outputs: str = "all") -> Batch:
@@ -159,7 +170,8 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     robots : Robot or sequence of Robot
         One robot shared by every design, or one per design.
     tasks : Task or sequence of Task
-        Likewise.
+        Likewise; or joint trajectories (`JointTrajectory`, one or one per design; redundancy None): the capacity
+        along each given motion (`joint_motion.evaluate_motions`).
     redundancy : Redundancy
         Shared by every design.
     options : Options, sequence of Options, or None
@@ -187,6 +199,9 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     """
     if outputs not in OUTPUTS:
         raise ParameterError(f"evaluate_many: outputs must be 'all' or 'loads', got {outputs!r}")
+    if isinstance(tasks, JointTrajectory) or (isinstance(tasks, Sequence) and tasks
+                                              and isinstance(tasks[0], JointTrajectory)):
+        return Batch.of(evaluate_motions(robots, tasks, options, names=names))  # type: ignore[arg-type]
     call = stack_designs(robots, tasks, redundancy, options, names=names)
     d, model = call.designs, call.model
 

@@ -19,7 +19,8 @@ from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
 from ..errors import ParameterError, TaskError
-from ..model.redundancy import Redundancy
+from ..model.joint_trajectory import JointTrajectory
+from ..model.redundancy import BasePosition, JointAngles, Redundancy
 from ..model.robot import Robot
 from ..model.support import Edge
 from ..model.task import Task
@@ -232,13 +233,14 @@ class Balance(Lazy):
 
 @dataclass(frozen=True)
 class Case:
-    """A named problem: a robot, a task, its redundancy constraints and the options (what a config file holds)."""
+    """A named problem: a robot, a task, its redundancy constraints and the options (what a config file holds). A
+    joint trajectory (`JointTrajectory`) gives the motion itself: its redundancy is None."""
 
     name: str
     title: str
     robot: Robot
-    task: Task
-    redundancy: Redundancy
+    task: Task | JointTrajectory
+    redundancy: Redundancy | None
     options: Options
 
 
@@ -269,8 +271,10 @@ class Result:
     name : str
         The case name.
     robot : Robot
-    task : Task
-    redundancy : Redundancy
+    task : Task or JointTrajectory
+        The path; a `JointTrajectory` for a motion given joint by joint (`pipeline.joint_motion`).
+    redundancy : Redundancy or None
+        None along a joint trajectory.
     options : Options
         The options as resolved for the robot (`counted` explicit).
     motion : Motion
@@ -285,8 +289,8 @@ class Result:
 
     name: str
     robot: Robot
-    task: Task
-    redundancy: Redundancy
+    task: Task | JointTrajectory
+    redundancy: Redundancy | None
     options: Options
     motion: Motion
     torques: Torques
@@ -306,15 +310,21 @@ class Result:
 
 
 def positions_of(result: Result) -> Positions:
-    """`Result.positions`, computed."""
-    model = get_model(structure_of(result.robot, result.task, result.redundancy))
-    q, t, task = result.motion.q, result.motion.t, result.task
+    """`Result.positions`, computed (along a joint trajectory the commanded tip is the tip itself)."""
+    task = result.task
+    given_motion = isinstance(task, JointTrajectory)
+    model = get_model(motion_structure(result.robot) if given_motion else
+                      structure_of(result.robot, task, result.redundancy))
+    q, t = result.motion.q, result.motion.t
     m = q.shape[0]
     kin = model.kinematics.map(m)(q=q.T, p=result.robot.parameter_vector())
-    given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
-    if task.correction is not None:
-        given["coefficients"] = np.array(task.coefficients)
-    x = model.reference.map(t.size)(t=t[None, :], **given)["x"]
+    if given_motion:
+        x = kin["tip"]
+    else:
+        given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
+        if task.correction is not None:
+            given["coefficients"] = np.array(task.coefficients)
+        x = model.reference.map(t.size)(t=t[None, :], **given)["x"]
     raw = np.asarray(kin["joints"], dtype=float)  # (dim, m·count): each point's joints side by side
     dim = raw.shape[0]
     joints = raw.reshape(dim, m, raw.shape[1] // max(m, 1)).transpose(1, 2, 0)
@@ -359,6 +369,24 @@ def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
     n, support, arm_kind, motor_model = robot_structure(robot)
     segments, time_law, correction = task_structure(task)
     return Structure(n, redundancy, segments, time_law, correction, support, arm_kind, motor_model)
+
+
+def motion_redundancy(robot: Robot) -> Redundancy:
+    """A redundancy that squares J_a for `robot` (the first arm joint angles), so that a joint trajectory's model
+    exists; along a given motion J_a is never inverted and none of it is read."""
+    r = robot.n + 2 - robot.tool_coordinates
+    if r < 1:
+        raise ParameterError(f"a joint trajectory needs an arm of at least {robot.tool_coordinates - 1} joints")
+    if r <= robot.n:
+        return Redundancy(JointAngles(tuple(range(1, r + 1))))
+    return Redundancy(BasePosition(), *([JointAngles(tuple(range(1, r - 1)))] if r > 2 else []))
+
+
+def motion_structure(robot: Robot) -> Structure:
+    """The model structure a joint trajectory of `robot` is evaluated with: the robot's own (`robot_structure`),
+    one segment of the cubic law (unused: the motion is given) and `motion_redundancy`."""
+    n, support, arm_kind, motor_model = robot_structure(robot)
+    return Structure(n, motion_redundancy(robot), 1, "cubic", None, support, arm_kind, motor_model)
 
 
 def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:

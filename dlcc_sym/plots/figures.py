@@ -476,8 +476,9 @@ def _assumptions(result: Result) -> list[str]:
     end = "incl. t = T" if task.include_end else "t_k = (k−1)T/m"
     arm = f"links {lengths} m, {links} kg" if robot.urdf is None else \
         f"URDF {Path(robot.urdf.path).name} ({robot.n} joints, {robot.urdf.inertia.total_mass:.3g} kg moving)"
-    return [f"redundancy: {result.redundancy.name}; {task.time_law} time law, T = {task.duration:g} s, "
-            f"m = {task.grid} points ({end}); counted limits: {opts.counted}",
+    motion = (f"redundancy: {result.redundancy.name}; {task.time_law} time law" if result.redundancy is not None
+              else f"joint trajectory {Path(task.source).name}")
+    return [f"{motion}, T = {task.duration:g} s, m = {task.grid} points ({end}); counted limits: {opts.counted}",
             f"{arm}; l0 = {robot.base.l0:g} m; end-effector mass {robot.ee_mass:g} kg; "
             f"arm motors {_arm_motors(robot)}"]
 
@@ -706,8 +707,10 @@ def motion_figure(result: Result) -> Figure:
                     fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
 
     # the desired straight task path through the waypoints, then the realised paths
-    wp = np.asarray(result.task.waypoints, dtype=float)
-    ax.plot(wp[:, 0], wp[:, 1], color="0.55", lw=1.0, ls=(0, (4, 3)), zorder=3, label="commanded end-effector path")
+    if result.redundancy is not None:  # a joint trajectory commands no end-effector path
+        wp = np.asarray(result.task.waypoints, dtype=float)
+        ax.plot(wp[:, 0], wp[:, 1], color="0.55", lw=1.0, ls=(0, (4, 3)), zorder=3,
+                label="commanded end-effector path")
     f = np.where(drawable[:, None], pos.mount, np.nan)
     g = np.where(drawable[:, None], pos.centre, np.nan)
     e = np.where(drawable[:, None], tip, np.nan)

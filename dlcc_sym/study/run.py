@@ -32,8 +32,8 @@ from typing import Any
 from ..compiled.build import cores
 from ..errors import StudyError
 from ..io import config
-from ..pipeline.batch import evaluate_many
-from ..pipeline.evaluate import evaluate, structure_of
+from ..pipeline.batch import evaluate_many, evaluate_one
+from ..pipeline.evaluate import motion_structure, structure_of
 from . import keys
 from .designs import Design, Vary
 
@@ -146,7 +146,7 @@ def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design
             result = run_optimizer(case.robot, case.task, case.redundancy, case.options,
                                    OptimSettings(coefficients=coefficients)).optimised
         else:
-            result = evaluate(case.robot, case.task, case.redundancy, case.options, name=case.name)
+            result = evaluate_one(case.robot, case.task, case.redundancy, case.options, name=case.name)
     except Exception as exc:  # noqa: BLE001
         return _failed(design, exc)
     return _row(design, result)
@@ -170,7 +170,8 @@ def run_batch(data: dict[str, Any], names: tuple[str, ...], designs: list[Design
         if isinstance(case, Row):
             rows[d.number] = case
             continue
-        key = (structure_of(case.robot, case.task, case.redundancy), case.task.grid, case.options)
+        key = (motion_structure(case.robot) if case.redundancy is None else
+               structure_of(case.robot, case.task, case.redundancy), case.task.grid, case.options)
         groups.setdefault(key, []).append((d, case))
     for group in groups.values():
         cases = [c for _, c in group]
@@ -184,8 +185,8 @@ def run_batch(data: dict[str, Any], names: tuple[str, ...], designs: list[Design
                 rows[d.number] = _row(d, results[i])
                 continue
             try:
-                rows[d.number] = _row(d, evaluate(case.robot, case.task, case.redundancy, case.options,
-                                                  name=case.name))
+                rows[d.number] = _row(d, evaluate_one(case.robot, case.task, case.redundancy, case.options,
+                                                      name=case.name))
             except Exception as exc:  # noqa: BLE001
                 rows[d.number] = _failed(d, exc)
     return [rows[d.number] for d in designs]
@@ -506,7 +507,11 @@ def read_config(path: Path) -> dict[str, Any]:
     import tomllib
 
     config.load(path)  # one clear line for a missing file, bad TOML or a schema error
-    return tomllib.loads(path.read_bytes().decode("utf-8"))
+    data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    traj = data.get("trajectory")
+    if isinstance(traj, dict) and isinstance(traj.get("file"), str):  # the designs read it from any folder
+        traj["file"] = str((path.parent / Path(traj["file"]).expanduser()).resolve())
+    return data
 
 
 def make_study(path: Path, vary: list[str], *, samples: int | None = None, seed: int = 0, optimize: bool = False,
