@@ -2,7 +2,7 @@
 nothing imports it).
 
 This module builds the parser and runs the `paper` command; one module per command family beside it: `run` (`run`,
-`check`), `codegen` (`codegen`, `bench`), `bench`, `study` (`sweep`, `fastest`, `solve`), `optimize`; `options`
+`check`), `codegen` (`codegen`, `bench`), `bench`, `study` (`sweep`, `fastest`, `solve`), `optimize`, `map`; `options`
 holds the options every command shares, defined once. `python -m dlcc_sym.cli` runs `main` (`__main__`).
 """
 
@@ -23,6 +23,7 @@ from ..io.presets import PAPER_VALUES, paper_cases, tipover_cases
 from ..io.report import result_dict
 from ..pipeline.evaluate import Result
 from .codegen import register as register_codegen
+from .map import register as register_map
 from .optimize import register as register_optimize
 from .options import add_debug, add_json, add_no_plots, add_out, check_out_dir
 from .run import register as register_run
@@ -55,7 +56,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study]
+_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map]
 
 
 def build_parser() -> argparse.ArgumentParser:
