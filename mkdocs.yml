@@ -15,6 +15,9 @@ nav:
       - Config files: config.md
       - Tip-over and traction: support.md
       - URDF arms: urdf.md
+      - Robots by name: robots.md
+      - Joint trajectories: trajectories.md
+      - Payload maps: maps.md
       - Optimising the resolution: optimize.md
       - Design studies: studies.md
       - Generated C: codegen.md
