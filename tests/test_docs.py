@@ -182,3 +182,38 @@ def test_the_docs_speak_of_the_code_not_of_how_it_was_made():
             for m in (*WORK_WORDS.finditer(line), *COMMIT.finditer(line)):
                 found.append(f"{page.relative_to(ROOT)}:{n}: {m.group(0)!r}")
     assert not found, "\n".join(found)
+
+
+NAMED_BY_USER = {"locked"}
+"""Tables whose keys are the user's names (joints), not schema keys."""
+
+
+def json_keys(value: object) -> set[str]:
+    """Every key of a JSON document, nested ones too."""
+    keys: set[str] = set()
+    if isinstance(value, dict):
+        for k, v in value.items():
+            keys |= {k} | (set() if k in NAMED_BY_USER else json_keys(v))
+    elif isinstance(value, list):
+        for v in value:
+            keys |= json_keys(v)
+    return keys
+
+
+def test_results_page_documents_every_key_results_json_has():
+    """docs/results.md names every key that results.json writes: for a planar arm on a footprint with traction
+    (balance, support) and for a URDF arm (its assumptions), evaluated on a short grid."""
+    import dataclasses
+
+    from dlcc_sym.io import config
+    from dlcc_sym.io.report import result_dict
+
+    page = (ROOT / "docs" / "results.md").read_text()
+    documented = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", page))
+    missing = set()
+    for example in ("footprint.toml", "panda_on_base.toml"):
+        case = config.load(ROOT / "examples" / example)
+        short = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=4))
+        missing |= json_keys(result_dict(config.run(short))) - documented
+    missing -= {"right", "left"}  # the wheel motors' two tables, named in words
+    assert not missing, "docs/results.md does not document: " + ", ".join(sorted(missing))
