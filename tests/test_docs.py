@@ -202,11 +202,14 @@ def json_keys(value: object) -> set[str]:
 
 def test_results_page_documents_every_key_results_json_has():
     """docs/results.md names every key that results.json writes: for a planar arm on a footprint with traction
-    (balance, support) and for a URDF arm (its assumptions), evaluated on a short grid."""
+    (balance, support), for a URDF arm (its assumptions), each on a short grid, and along a given joint trajectory
+    (paper Case 1's own motion)."""
     import dataclasses
 
+    from dlcc_sym import evaluate_motion
     from dlcc_sym.io import config
     from dlcc_sym.io.report import result_dict
+    from dlcc_sym.model.joint_trajectory import from_arrays
 
     page = (ROOT / "docs" / "results.md").read_text()
     documented = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", page))
@@ -215,5 +218,8 @@ def test_results_page_documents_every_key_results_json_has():
         case = config.load(ROOT / "examples" / example)
         short = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=4))
         missing |= json_keys(result_dict(config.run(short))) - documented
+    path = config.run(config.load(ROOT / "examples" / "paper_case1.toml"))
+    motion = from_arrays(path.robot, path.motion.t, path.motion.q)
+    missing |= json_keys(result_dict(evaluate_motion(path.robot, motion, path.options))) - documented
     missing -= {"right", "left"}  # the wheel motors' two tables, named in words
     assert not missing, "docs/results.md does not document: " + ", ".join(sorted(missing))
