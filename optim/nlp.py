@@ -26,7 +26,8 @@ from dlcc_sym.model.task import Task, path_duration
 from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
-from optim.nlp_build import PARAM_ORDER, NlpStructure, coefficient_windows, nlp_functions, point_instants
+from optim.nlp_build import nlp_functions
+from optim.nlp_layout import PARAM_ORDER, NlpStructure, coefficient_windows, point_instants
 
 SHOOTING_ITERATIONS = 80
 """IPOPT iterations the shooting NLP gets before `LoadNLP.solve_with_fallback` hands over to the lifted one (the
@@ -174,12 +175,12 @@ class LoadNLP:
 
     q, qdot and qddot at every constraint point are decision variables tied by J_a(q) qdot − [Xdot; 0] = 0 and
     J_a qddot + Jdot_a qdot − [Xddot; 0] = 0; each interval is `substeps` RK4 steps from (q_i, qdot_i) whose stage
-    derivatives are solved inside the block (`nlp_build.small_solve`: block triangular form and adjugates, cheap
+    derivatives are solved inside the block (`nlp_blocks.small_solve`: block triangular form and adjugates, cheap
     to differentiate twice, where a symbolic QR was not), and must meet q_{i+1}: the discretisation of
     `Model.step`. With `stages`, every stage derivative is a variable too (the lifted NLP: a KKT system ~3x as
     costly per IPOPT iteration, but iterates that may leave the dynamics: `solve_with_fallback`; docs/design.md).
 
-    The NLP's functions depend on the structure only (`nlp_build.NlpStructure`); this object holds the numbers:
+    The NLP's functions depend on the structure only (`nlp_layout.NlpStructure`); this object holds the numbers:
     the parameter vector `p` (robot, motors, support, waypoints, durations, grid times, start pose, B-spline
     values) and the bounds (boxes, margins).
     """
@@ -241,7 +242,7 @@ class LoadNLP:
         return lifted._replace(seconds=run.seconds + lifted.seconds, iterations=run.iterations + lifted.iterations)
 
     def _parameters(self, limits: list[np.ndarray]) -> np.ndarray:
-        """The NLP's parameter vector (`nlp_build.PARAM_ORDER`); the B-spline values at the instants the NLP
+        """The NLP's parameter vector (`nlp_layout.PARAM_ORDER`); the B-spline values at the instants the NLP
         evaluates the reference, computed as the evaluator computes them (tau = t/T clipped to [0, 1])."""
         st, lay = self.structure, self.functions.layout
         times = self.times
@@ -264,7 +265,7 @@ class LoadNLP:
             used[cols, n + i * ni: n + (i + 1) * ni] = True
         if any(np.any(s[~used] != 0) for s in (s0, s1, s2)):
             raise OptimError("internal: a B-spline is nonzero outside its interval's coefficient window "
-                             "(nlp_build.coefficient_windows)")
+                             "(nlp_layout.coefficient_windows)")
         parts = {"p": self.robot.parameter_vector(), "limits": np.concatenate(limits),
                  "waypoints": self.task.waypoint_matrix().ravel(order="F"), "durations": np.array(self.task.durations),
                  "times": times, "q0": self.q0, "basis_point": table_pt.ravel(order="F"),

@@ -9,6 +9,8 @@ import time
 import numpy as np
 import pytest
 
+import optim.nlp_assembly as na
+import optim.nlp_blocks as nbl
 import optim.nlp_build as nb
 from dlcc_sym import Options
 from dlcc_sym.model.robot import Motor
@@ -137,7 +139,7 @@ def test_small_solve_equals_a_dense_solve_on_both_jacobian_patterns(cases):
         c = cases[name]
         model = get_model(structure_of(c.robot, c.task, c.redundancy))
         b = ca.SX.sym("b", model.nq, 2)
-        solve = ca.Function("s", [model.q, model.params.p, b], [nb.small_solve(model.ja, b)])
+        solve = ca.Function("s", [model.q, model.params.p, b], [nbl.small_solve(model.ja, b)])
         ja = ca.Function("ja", [model.q, model.params.p], [model.ja])
         p = c.robot.parameter_vector()
         for _ in range(3):
@@ -147,7 +149,7 @@ def test_small_solve_equals_a_dense_solve_on_both_jacobian_patterns(cases):
 
 
 def test_summed_nonzeros_add_their_sources_in_the_order_of_the_zero_one_product():
-    """The NLP's Jacobian and Hessian entries are sums of the mapped blocks' nonzeros. `_summed` adds them without
+    """The NLP's Jacobian and Hessian entries are sums of the mapped blocks' nonzeros. `summed` adds them without
     the sparse product by a constant 0/1 matrix they were assembled with before; IPOPT's iterates stay the same only
     if every sum is the same bit for bit, i.e. its sources are added in the product's order (increasing source
     index). Sources of mixed magnitude make the order visible: (1e16 + 1) - 1e16 = 0, but (1e16 - 1e16) + 1 = 1."""
@@ -159,10 +161,10 @@ def test_summed_nonzeros_add_their_sources_in_the_order_of_the_zero_one_product(
     src_rows[:60], src_cols[:60] = 3, 7  # one entry with 60 sources, many with a few
     triplets = [(src_rows[:250], src_cols[:250], np.arange(250)),
                 (src_rows[250:], src_cols[250:], np.arange(250, n_src))]
-    sp, levels, where = nb._assembly(triplets, shape)
+    sp, levels, where = na.assembly(triplets, shape)
     values = rng.choice([1e16, -1e16, 1.0, -1.0, 0.1, 3e-17, 0.0], n_src) * rng.uniform(0.5, 2.0, n_src)
     x = ca.MX.sym("x", n_src)
-    summed = np.asarray(ca.Function("s", [x], [nb._summed(x, levels, where)])(values)).ravel()
+    summed = np.asarray(ca.Function("s", [x], [na.summed(x, levels, where)])(values)).ravel()
     # the product the NLP was assembled with: row k of the 0/1 matrix picks the sources of nonzero k
     rr, cc = (np.array(v) for v in sp.get_triplet())
     nz = {(r, c): k for k, (r, c) in enumerate(zip(rr, cc, strict=True))}

@@ -258,7 +258,7 @@ def test_start_bound_caps_every_resolution(cases):
 
 def test_warm_start_solves_the_nlp_equations(cases):
     """The warm start (explicit RK4 by `Model.step`, its linear solves by QR) must satisfy the NLP's own equations
-    (RK4 inside each interval block with the stage derivatives solved by `nlp_build.small_solve`): the state and
+    (RK4 inside each interval block with the stage derivatives solved by `nlp_blocks.small_solve`): the state and
     rate variables are those of one discretisation."""
     from optim.nlp import LoadNLP
 

@@ -1,0 +1,165 @@
+"""The SX blocks of the load NLP (one per grid point, one per grid interval, the free start) and their Jacobian
+and Hessian blocks, with the stage solve `small_solve` (J_a's block triangular form, small blocks by their
+adjugates: cheap to differentiate twice).
+
+Each block is a small Function of its own variables, its data (grid times, B-spline values) and the robot's and
+task's numbers; `optim.nlp_assembly` maps them over the points and intervals and sums their nonzeros into the
+NLP's sparse Jacobian and Hessian.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from dlcc_sym.chain.model import Model
+from dlcc_sym.limits.limits import constraint_rows
+from optim.nlp_layout import NlpStructure
+
+NO_LOAD_MARGIN = 1e-7
+"""The rows without the load are kept this far inside their band (in units of the band's norm, e.g. the stall
+torque). Outside it the evaluator calls a point unrealizable (m_load 0, a cliff), and an optimum that rests on it —
+within IPOPT's tolerance and the NLP's own discretisation, ~1e-9 — was rejected: the free-base bound of
+examples/three_link.toml (-K 6 --fixed-end) fell back to the straight line that way. The rows with the load need no
+margin: there a violation only lowers m_load."""
+
+
+def small_solve(a: ca.SX, b: ca.SX) -> ca.SX:
+    """x with a·x = b for a small J_a, cheap to differentiate twice: forward substitution over the block triangular
+    form of a's sparsity (`compiled.kernels.block_solve`), each irreducible diagonal block up to 4x4 by its adjugate
+    (Cramer's rule: polynomials and one division, where a symbolic QR's square roots and divisions make the NLP's
+    Hessian blocks ~10x larger), larger ones by `ca.solve`. Singular exactly when a diagonal block is."""
+    nb, rowperm, colperm, rowblock, colblock, _, _ = a.sparsity().btf()
+    ap, bp = a[rowperm, colperm], b[rowperm, :]
+    parts: list[ca.SX] = []
+    for k in range(nb):
+        r0, r1, c0, c1 = rowblock[k], rowblock[k + 1], colblock[k], colblock[k + 1]
+        rhs = bp[r0:r1, :]
+        if c0 > 0:  # casadi's BTF is block lower triangular: subtract the known columns
+            rhs = rhs - ca.mtimes(ap[r0:r1, 0:c0], ca.vertcat(*parts))
+        blk = ap[r0:r1, c0:c1]
+        if blk.shape[0] == 1:
+            parts.append(rhs / blk)
+        elif blk.shape[0] <= 4:
+            parts.append(ca.mtimes(_adjugate(blk), rhs) / ca.det(blk))
+        else:
+            parts.append(ca.solve(blk, rhs))
+    xp = ca.vertcat(*parts)
+    x = ca.SX(xp.shape[0], xp.shape[1])
+    x[colperm, :] = xp
+    return x
+
+
+def _adjugate(a: ca.SX) -> ca.SX:
+    """The adjugate of a small square matrix: cofactors by `ca.det` of the minors (Laplace expansion)."""
+    n = a.shape[0]
+    adj = ca.SX(n, n)
+    for i in range(n):
+        for j in range(n):
+            rows = [r for r in range(n) if r != j]
+            cols = [c for c in range(n) if c != i]
+            adj[i, j] = (-1) ** (i + j) * ca.det(a[rows, cols])
+    return adj
+
+
+class Blocks:
+    """The SX blocks of one structure (point, interval, free start) and their derivative blocks."""
+
+    def __init__(self, model: Model, st: NlpStructure):
+        self.model, self.st = model, st
+        nq, nx, sub, width = model.nq, model.nx, st.substeps, st.width
+        self.r = r = model.nr
+        corr = st.correction
+        w = ca.SX.sym("waypoints", nx, st.model.segments + 1)
+        d = ca.SX.sym("durations", st.model.segments)
+        self.glob = [model.params.p, *model.limit_symbols(), w, d]
+        total = model.segment_edges(d)[-1][-1]
+        none = ca.SX(r, corr.count)  # a structural zero: the straight line's reference alone
+        t = ca.SX.sym("t")
+        x_s, xd_s, xdd_s = model.reference_expr(t, w, d, none)
+        ref = ca.Function("ref", [t, w, d], [x_s, xd_s, xdd_s])
+        ja = ca.Function("ja", [model.q, model.params.p], [model.ja])
+        p = model.params.p
+        zero = ca.SX.zeros(model.task_dim)
+
+        # --- a grid point: q, v, a, the coefficient window, the load; data: t and the window's s0, s1, s2 there
+        cw = ca.SX.sym("cw", r, width)
+        v, a, m = ca.SX.sym("v", nq), ca.SX.sym("a", nq), ca.SX.sym("m")
+        tab = ca.SX.sym("tab", width, 3)
+        _, xd, xdd = ref(t, w, d)
+        xd = xd + ca.vertcat(zero, ca.mtimes(cw, tab[:, 1]) / total)
+        xdd = xdd + ca.vertcat(zero, ca.mtimes(cw, tab[:, 2]) / total ** 2)
+        jdot_v = ca.substitute(ca.jtimes(ca.mtimes(model.ja, model.qd), model.q, model.qd), model.qd, v)
+        vel = ca.mtimes(model.ja, v) - ca.vertcat(xd, 0)
+        acc = ca.mtimes(model.ja, a) + jdot_v - ca.vertcat(xdd, 0)
+        margin = ca.SX.sym("speed_margin")
+        rows = constraint_rows(model.limits, model.state_expr(v, a, ca.SX(1.0)), list(st.counted), m,
+                               {"speed": margin}, no_load_margin=NO_LOAD_MARGIN)
+        self.n_load, self.n_gate, self.load_ub = len(rows.load), len(rows.gate), [float(u) for u in rows.load_ub]
+        self.bounds = ca.Function("gate_bounds", [*self.glob[:-2], margin],
+                                  [ca.vertcat(*rows.gate_lb), ca.vertcat(*rows.gate_ub)])
+        u = ca.vertcat(model.q, v, a, ca.vec(cw), m)
+        y = ca.vertcat(vel, acc, *rows.load, *rows.gate, model.det_ratio)
+        self.point = (u, ca.vertcat(t, ca.vec(tab)), y)
+
+        # --- an interval: q_i, v_i, q_{i+1}, the window; data: t_i, t_{i+1}, s1 at the stages; the stage
+        # derivatives solved inside (J_a(z) k = [Xdot; 0]), as in `Model.step`
+        qi, qn = ca.SX.sym("qi", nq), ca.SX.sym("qn", nq)
+        t1, t2 = ca.SX.sym("t1"), ca.SX.sym("t2")
+        tab_i = ca.SX.sym("tab", width, 3 * sub - 1)
+        cwi = ca.SX.sym("cw", r, width)
+        col = iter(range(3 * sub - 1))
+
+        def rate(tk: ca.SX) -> ca.SX:
+            xdk = ref(tk, w, d)[1] + ca.vertcat(zero, ca.mtimes(cwi, tab_i[:, next(col)]) / total)
+            return ca.vertcat(xdk, 0)
+
+        h = (t2 - t1) / sub
+        vi = ca.SX.sym("vi", nq)
+
+        stage_vars = ca.SX.sym("k", nq, 4 * sub - 1)
+        lifted = iter([stage_vars[:, j] for j in range(4 * sub - 1)])
+        eq = []
+
+        def stage(zk: ca.SX, rhs: ca.SX) -> ca.SX:
+            """The stage derivative at zk: solved, or (lifted) the next variable with its residual."""
+            if not st.stages:
+                return small_solve(ja(zk, p), rhs)
+            k = next(lifted)
+            eq.append(ca.mtimes(ja(zk, p), k) - rhs)
+            return k
+
+        z = qi
+        for j in range(sub):
+            t0 = t1 + j * h
+            k1 = vi if j == 0 else stage(z, rate(t0))  # the point's own qdot is a variable
+            r_half = rate(t0 + h / 2)
+            k2 = stage(z + h / 2 * k1, r_half)
+            k3 = stage(z + h / 2 * k2, r_half)
+            k4 = stage(z + h * k3, rate(t0 + h))
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        u_i = ca.vertcat(qi, vi, *([ca.vec(stage_vars)] if st.stages else []), qn, ca.vec(cwi))
+        self.interval = (u_i, ca.vertcat(t1, t2, ca.vec(tab_i)), ca.vertcat(*eq, z - qn))
+
+        # --- a free start: h(q0) meets the shifted start task vector, the heading is the task's
+        self.start = None
+        if corr.free_start:
+            q0, head = ca.SX.sym("q0", nq), ca.SX.sym("heading0")
+            cws, tab_s = ca.SX.sym("cw", r, width), ca.SX.sym("tab", width)
+            x0 = ref(t, w, d)[0] + ca.vertcat(zero, ca.mtimes(cws, tab_s))
+            h_fn = ca.Function("h", [model.q, p], [model.h])
+            self.start = (ca.vertcat(q0, ca.vec(cws)), ca.vertcat(t, tab_s, head),
+                          ca.vertcat(h_fn(q0, p) - x0, q0[2] - head))
+
+    def functions(self, name: str, block: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.Function, ...]:
+        """(value, Jacobian nonzeros, triu Hessian nonzeros of lamᵀy) of one block, and their sparsities."""
+        u, data, y = block
+        lam = ca.SX.sym("lam", y.numel())
+        jac = ca.jacobian(y, u)
+        hess = ca.triu(ca.hessian(ca.dot(lam, y), u)[0])
+        nz_j = ca.sparsity_cast(jac, ca.Sparsity.dense(jac.nnz(), 1))
+        nz_h = ca.sparsity_cast(hess, ca.Sparsity.dense(hess.nnz(), 1))
+        f = ca.Function(f"{name}_y", [u, data, *self.glob], [y])
+        fj = ca.Function(f"{name}_jac", [u, data, *self.glob], [nz_j])
+        fh = ca.Function(f"{name}_hess", [u, lam, data, *self.glob], [nz_h])
+        return f, fj, fh, jac.sparsity(), hess.sparsity()
+
