@@ -38,8 +38,9 @@ def reduced_model(pin: Any, path: Any, arm: Any, folded: dict[str, float], root:
     return pin.buildReducedModel(full, lock, q_lock)
 
 
-def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
-    """The Pinocchio model of a URDF `robot` with `tip_mass` kg at the tool point."""
+def build_model(robot: Robot, load: float = 0.0) -> Any:
+    """The Pinocchio model of a URDF `robot`: its end effector (`ee_mass`, a point mass) and `load` kg (a body of
+    the robot's `load_gyration`, or a point mass) at the tool point."""
     import pinocchio as pin
 
     arm = robot.urdf
@@ -54,21 +55,25 @@ def build_model(robot: Robot, tip_mass: float = 0.0) -> Any:
                             pin.SE3.Identity())
     frame = model.addFrame(pin.Frame("mount", root, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     model = pin.appendModel(model, arm_model, frame, pin.SE3(np.array(robot.mount)))
-    if tip_mass:
-        last = model.getJointId(arm.chain.names[-1])
-        tool = np.array(arm.chain.tool)  # the tool frame in the last joint's frame
+    last = model.getJointId(arm.chain.names[-1])
+    tool = np.array(arm.chain.tool)  # the tool frame in the last joint's frame
+    if robot.ee_mass:
+        model.appendBodyToJoint(last, pin.Inertia(robot.ee_mass, tool[:3, 3], np.zeros((3, 3))), pin.SE3.Identity())
+    if load:
         inertia = np.zeros((3, 3))
         if robot.load_gyration is not None:  # the load's inertia per kg (tool frame) in the last joint's frame
-            inertia = tip_mass * tool[:3, :3] @ inertia_matrix(robot.load_gyration) @ tool[:3, :3].T
-        model.appendBodyToJoint(last, pin.Inertia(tip_mass, tool[:3, 3], inertia), pin.SE3.Identity())
+            inertia = load * tool[:3, :3] @ inertia_matrix(robot.load_gyration) @ tool[:3, :3].T
+        model.appendBodyToJoint(last, pin.Inertia(load, tool[:3, 3], inertia), pin.SE3.Identity())
     model.gravity = pin.Motion(np.array([0.0, 0.0, -robot.gravity, 0.0, 0.0, 0.0]))
     return model
 
 
-def state(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
+def state(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, model: Any = None) -> tuple[np.ndarray, ...]:
     """Pinocchio's (q, v, a) of the free-flyer at the ground frame under G from dlcc's (x_f, y_f, theta0, arm) and
     their rates, plus G and the base rotation: G = F − l0·e, its rates by differentiation; the free flyer's velocity
-    in its own frame and its spatial acceleration (the local velocity's derivative)."""
+    in its own frame and its spatial acceleration (the local velocity's derivative). With `model` (`build_model`'s),
+    the arm's joints are placed by name, a continuous joint's configuration as (cos q, sin q); without it the arm's
+    coordinates follow the free flyer's as they are (no continuous joint)."""
     import pinocchio as pin
 
     l0 = robot.base.l0
@@ -83,8 +88,15 @@ def state(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple
     omega = np.array([0.0, 0.0, w])
     a = rot.T @ np.array([*gdd, 0.0]) - np.cross(omega, v)
     quat = pin.Quaternion(rot).coeffs()
-    return (np.concatenate([[g[0], g[1], 0.0], quat, q[3:]]), np.concatenate([v, omega, qd[3:]]),
-            np.concatenate([a, [0.0, 0.0, al], qdd[3:]]), g, rot)
+    qp = np.concatenate([[g[0], g[1], 0.0], quat, q[3:]])
+    vp, ap = np.concatenate([v, omega, qd[3:]]), np.concatenate([a, [0.0, 0.0, al], qdd[3:]])
+    if model is not None:
+        qp, vp, ap = np.concatenate([qp[:7], np.zeros(model.nq - 7)]), vp.copy(), ap.copy()
+        for name, value, rate, accel in zip(robot.urdf.chain.names, q[3:], qd[3:], qdd[3:], strict=True):
+            joint = model.joints[model.getJointId(name)]
+            qp[joint.idx_q:joint.idx_q + joint.nq] = [np.cos(value), np.sin(value)] if joint.nq == 2 else [value]
+            vp[joint.idx_v], ap[joint.idx_v] = rate, accel
+    return qp, vp, ap, g, rot
 
 
 def point(robot: Robot, model: Any, data: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
@@ -92,13 +104,14 @@ def point(robot: Robot, model: Any, data: Any, q: np.ndarray, qd: np.ndarray, qd
     """(arm torques, wheel torques (right, left), no-slip force, ZMP (world)) at one point of the motion."""
     import pinocchio as pin
 
-    qp, vp, ap, g, rot = state(robot, q, qd, qdd)
+    qp, vp, ap, g, rot = state(robot, q, qd, qdd, model)
     tau = pin.rnea(model, data, qp, vp, ap)
     f, m = tau[:3], tau[3:6]
+    arm = np.array([tau[model.joints[model.getJointId(name)].idx_v] for name in robot.urdf.chain.names])
     b, r = robot.base.half_track, robot.base.wheel_radius
     right, left = (f[0] + m[2] / b) / 2, (f[0] - m[2] / b) / 2
     zmp = g + (rot[:2, :2] @ np.array([-m[1], m[0]])) / f[2]
-    return tau[6:], r * np.array([right, left]), float(f[1]), zmp
+    return arm, r * np.array([right, left]), float(f[1]), zmp
 
 
 def joint_torques(robot: Robot, models: tuple[Any, Any], q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray

@@ -163,10 +163,14 @@ class SpatialArm:
         return SpatialGeometry(q, params, theta, mount, centre, root_r, root_p, joints, kin.tool_rotation, self.axes)
 
     def root_motion(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX) -> RootMotion:
-        """The base_link frame's world motion from the base's rates (chain rule on the root's position)."""
+        """The base_link frame's world motion from the base's rates (chain rule on the root's position):
+        a = J(q)·q̈ + (∂(J(q)·v)/∂q)·v at v = q̇, with v a symbol of its own while differentiating. qd is often an
+        expression of q itself (q̇ = J_a⁻¹[Ẋ; 0] in the point kernels): differentiating J(q)·qd through it would add
+        J·(∂q̇/∂q)·q̇, a term no rigid-body motion has."""
         q, pos = geo.q, geo.root_position
-        vel = ca.jtimes(pos, q, qd)
-        acc = ca.jtimes(pos, q, qdd) + ca.jtimes(vel, q, qd)
+        v = ca.SX.sym("v", q.numel())
+        curvature = ca.jtimes(ca.jtimes(pos, q, v), q, v)
+        acc = ca.jtimes(pos, q, qdd) + ca.substitute(curvature, v, qd)
         return RootMotion(geo.root_rotation, pos, ca.vertcat(0, 0, qd[2]), ca.vertcat(0, 0, qdd[2]), acc)
 
     def wrench(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> SpatialWrench:
