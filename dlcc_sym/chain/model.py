@@ -200,7 +200,7 @@ class Model:
         m_ee = self.params.m_ee
         arm0 = self.arm.wrench(self.geo, qd, qdd, m_ee)
         base0 = base_newton_euler(self.geo, qd, qdd, arm0)
-        arm1 = self.arm.wrench(self.geo, qd, qdd, m_ee + trial)
+        arm1 = self.arm.wrench(self.geo, qd, qdd, m_ee, trial)
         base1 = base_newton_euler(self.geo, qd, qdd, arm1)
         tau_nl = ca.vertcat(arm0.tau, base0.wheel_torques)
         tau_all = ca.vertcat(arm1.tau, base1.wheel_torques)

@@ -58,8 +58,10 @@ class PlanarArm:
     def geometry(self, q: ca.SX, params: ParamSymbols) -> Geometry:
         return Geometry.create(q, params)
 
-    def wrench(self, geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> ArmWrench:
-        return arm_newton_euler(geo, qd, qdd, tip_mass)
+    def wrench(self, geo: Geometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX, load: ca.SX | float = 0.0
+               ) -> ArmWrench:
+        """The end effector `tip_mass` and the `load`: both point masses at the tip."""
+        return arm_newton_euler(geo, qd, qdd, tip_mass + load)
 
     def balance(self, geo: Geometry, sup: SupportSymbols, base: BaseForces, arm: ArmWrench) -> Balance:
         """Q = Σ m_i (g (r_i − G) − z_i a_i) over the base (at G, height h_base), the links' mass centres, the

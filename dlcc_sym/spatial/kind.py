@@ -173,12 +173,15 @@ class SpatialArm:
         acc = ca.jtimes(pos, q, qdd) + ca.substitute(curvature, v, qd)
         return RootMotion(geo.root_rotation, pos, ca.vertcat(0, 0, qd[2]), ca.vertcat(0, 0, qdd[2]), acc)
 
-    def wrench(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX) -> SpatialWrench:
-        """Newton–Euler of the chain (`rnea`, gravity −g·z) plus the fixed body riding on the root."""
+    def wrench(self, geo: SpatialGeometry, qd: ca.SX, qdd: ca.SX, tip_mass: ca.SX, load: ca.SX | float = 0.0
+               ) -> SpatialWrench:
+        """Newton–Euler of the chain (`rnea`, gravity −g·z) plus the fixed body riding on the root; the end effector
+        `tip_mass` is a point mass at the tool, the `load` there a body of `load_gyration` (or a point mass)."""
         par = geo.params
         gravity = ca.vertcat(0, 0, -par.gravity)
         root = self.root_motion(geo, qd, qdd)
-        dyn = rnea(self.chain, par.inertia, geo.q[3:], qd[3:], qdd[3:], root, gravity, tip_mass, self.gyration())
+        dyn = rnea(self.chain, par.inertia, geo.q[3:], qd[3:], qdd[3:], root, gravity, tip_mass, self.gyration(),
+                   load)
         # the fixed body: a rigid body of the root frame
         rot, omega, alpha = root.rotation, root.angular_velocity, root.angular_acceleration
         mass, com, local = body_inertial(par.fixed, 0)

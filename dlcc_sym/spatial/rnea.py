@@ -10,7 +10,8 @@ Forward, body i from its parent p (E = R_{p,i}ᵀ, r = joint i's origin in p, s 
     a_i = E (a_p + α_p × r + ω_p × (ω_p × r)) [+ 2 ω_i × s q̇_i + s q̈_i]                 ([prismatic])
 with the root's a_0 = R_0ᵀ(a_root − g): gravity enters as an upward acceleration of the root (g is the free-fall
 acceleration, world frame, e.g. (0, 0, −9.81)). Mass centre c_i: a_ci = a_i + α_i × c_i + ω_i × (ω_i × c_i).
-Backward, from the load (a point mass at the tool frame's origin t: f = m_t a_t, n = t × f):
+Backward, from the tool: the end effector (a point mass m_t at the tool frame's origin t: f = m_t a_t, n = t × f)
+and the load (a point mass too, or a rigid body about t that adds m_L (J α + ω × J ω) to n):
     f_i = m_i a_ci + R_{i,i+1} f_{i+1},
     n_i = I_i α_i + ω_i × I_i ω_i + c_i × m_i a_ci + R_{i,i+1} n_{i+1} + r_{i+1} × R_{i,i+1} f_{i+1},
     τ_i = s·n_i (revolute) or s·f_i (prismatic).
@@ -146,14 +147,15 @@ def _transport(omega: ca.SX, alpha: ca.SX, acc: ca.SX, r: ca.SX) -> ca.SX:
 
 
 def rnea(chain: Chain, inertia: ca.SX, q: ca.SX, qd: ca.SX, qdd: ca.SX, root: RootMotion, gravity: ca.SX,
-         tip_mass: ca.SX, tip_gyration: np.ndarray | None = None) -> ArmDynamics:
-    """Inverse dynamics of the arm on the moving root with gravity and a load `tip_mass` at the tool.
+         tip_mass: ca.SX, tip_gyration: np.ndarray | None = None, load: ca.SX | float = 0.0) -> ArmDynamics:
+    """Inverse dynamics of the arm on the moving root with gravity, a point mass `tip_mass` (the end effector) and
+    a load `load` at the tool.
 
     inertia : (10 n) the bodies' inertials in the layout of `ArmInertia.vector()`.
     q, qd, qdd : (n) joint positions, rates, accelerations. gravity : (3) world free-fall acceleration.
     tip_gyration : (3x3) m², the load's inertia tensor per kg about its mass centre (the tool point), in the tool
-        frame: the load is a rigid body of inertia tip_mass·tip_gyration, not a point (None: a point mass). Every
-        quantity stays affine in tip_mass.
+        frame: the load is a rigid body of inertia load·tip_gyration, not a point (None: a point mass). The end
+        effector stays a point mass. Every quantity stays affine in tip_mass and load.
     """
     n = chain.n
     R0 = root.rotation
@@ -187,12 +189,12 @@ def rnea(chain: Chain, inertia: ca.SX, q: ca.SX, qd: ca.SX, qdd: ca.SX, root: Ro
     tool = chain.tool_matrix()
     tool_r = ca.DM(tool[:3, 3])
     a_tool = _transport(omega, alpha, acc, tool_r)
-    f = tip_mass * a_tool
+    f = (tip_mass + load) * a_tool
     m = ca.cross(tool_r, f)
     if tip_gyration is not None:  # the load's own rotation: I α + ω × I ω about its centre, in the last body's frame
         rt = tool[:3, :3]
         per_kg = ca.DM(rt @ np.asarray(tip_gyration, dtype=float) @ rt.T)
-        m = m + tip_mass * (ca.mtimes(per_kg, alpha) + ca.cross(omega, ca.mtimes(per_kg, omega)))
+        m = m + load * (ca.mtimes(per_kg, alpha) + ca.cross(omega, ca.mtimes(per_kg, omega)))
     tool_omega, tool_alpha = ca.mtimes(rot, omega), ca.mtimes(rot, alpha)
     taus = [None] * n
     for i in reversed(range(n)):

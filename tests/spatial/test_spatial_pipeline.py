@@ -223,19 +223,25 @@ def test_tool_orientation_is_held_along_the_path(panda, monkeypatch):
 def test_a_load_with_inertia_matches_pinocchio(panda, monkeypatch):
     """arm.load_inertia: the load as a rigid body (inertia per kg about the tool point, tool frame). Its torques per
     kg and the ZMP with it on board equal Pinocchio's with that body at the tool; they differ from the point mass's
-    where the tool turns."""
+    where the tool turns. The end effector (`ee_mass`) stays a point mass (docs/config.md): the torques, the no-slip
+    force and the ZMP without the load equal Pinocchio's with a point mass there, not a body of the load's
+    gyration."""
     case, point = panda
     gyration = (0.02, 0.003, -0.001, 0.015, 0.002, 0.01)  # m², per kg: a box of a few decimetres, tilted
-    robot = dataclasses.replace(case.robot, load_gyration=gyration)
+    robot = dataclasses.replace(case.robot, load_gyration=gyration, ee_mass=1.3)
     monkeypatch.setenv("DLCC_BACKEND", "vm")  # the same kernels, uncompiled: one structure fewer to compile in CI
     res = evaluate(robot, case.task, case.redundancy, case.options)
     load = 2.0
     bare, loaded = _whole_robot(robot), _whole_robot(robot, load)
-    mot = res.motion
+    mot, n = res.motion, robot.n
     for k in (3, 17, 29):
         args = (mot.q[k], mot.qdot[k], mot.qddot[k])
-        arm0, wheels0, _, _ = _reference(robot, bare, *args)
+        arm0, wheels0, lateral0, zmp0 = _reference(robot, bare, *args)
         arm1, wheels1, _, zmp1 = _reference(robot, loaded, *args)
+        assert _rel(res.torques.tau_nl[k], np.concatenate([arm0, wheels0])) < 1e-10
+        assert abs(res.torques.lateral_nl[k] - lateral0) < 1e-10 * max(abs(lateral0), 1.0)
+        assert np.max(np.abs(res.balance.zmp_nl[k] - zmp0)) < 1e-10
         assert _rel(res.torques.tau_l[k], np.concatenate([arm1 - arm0, wheels1 - wheels0]) / load) < 1e-10
         assert np.max(np.abs(res.balance.zmp(load)[k] - zmp1)) < 1e-10
     assert _rel(res.torques.tau_l, point.torques.tau_l) > 1e-4  # the inertia matters here
+    assert np.max(np.abs(res.torques.tau_nl[:, :n] - point.torques.tau_nl[:, :n])) > 1.0  # so does ee_mass
