@@ -98,7 +98,7 @@ class Structure:
         if self.motor_model not in MOTOR_MODELS:
             raise ParameterError(f"motor_model must be one of {', '.join(MOTOR_MODELS)}, got {self.motor_model!r}")
         check_time_law(self.time_law)
-        self.redundancy.check_size(self.n, self.kind.task_dim)
+        self.redundancy.check_size(self.n, self.kind.task_dim, spatial=self.kind.kind == "spatial")
 
     @property
     def kind(self):  # noqa: ANN201 (an arm kind: PlanarArm or spatial.SpatialArm)

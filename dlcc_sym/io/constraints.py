@@ -154,5 +154,5 @@ def read_redundancy(value: Any, n: int, tool: tuple[str, ...] = ("x_e", "y_e"), 
         constraints.append(c)
     with errors_at("redundancy"):
         redundancy = Redundancy(*constraints)
-        redundancy.check_size(n, len(tool))
+        redundancy.check_size(n, len(tool), spatial=spatial)
     return redundancy

@@ -260,14 +260,17 @@ class Redundancy:
     def angular(self, n: int) -> tuple[bool, ...]:
         return tuple(a for c in self.constraints for a in c.angular(n))
 
-    def check_size(self, n: int, task_dim: int = 2) -> None:
-        """The constraints must square J_a: 3 + n joints − task_dim tool coordinates − 1 no-slip row."""
-        if task_dim != 2:
+    def check_size(self, n: int, task_dim: int, *, spatial: bool) -> None:
+        """The constraints fit the arm and square J_a: 3 + n joints − task_dim tool coordinates − 1 no-slip row.
+
+        spatial : a URDF arm (whatever its tool axes: one whose task is the tool's x, y still has no planar link
+            angles), else the planar arm."""
+        if spatial:
             for c in self.constraints:
                 if c.planar_only:
-                    raise ParameterError(f"redundancy '{c.name}' reads the planar arm's link angles; a spatial arm "
-                                         "takes base_position, joint_angles, tool_orientation or a custom "
-                                         "expression")
+                    raise ParameterError(f"redundancy '{c.name}' reads the planar arm's link angles; a URDF arm "
+                                         "takes base_position, joint_angles, tool_orientation (angles = [\"yaw\"] "
+                                         "for the tool's heading) or a custom expression")
         else:
             for c in self.constraints:
                 if c.spatial_only:
@@ -275,7 +278,7 @@ class Redundancy:
                                          "takes tool_angle for its tool's orientation")
         r, need = len(self.labels(n)), n + 2 - task_dim
         if r != need:
-            arm = f"a {n}-link arm" if task_dim == 2 else f"a {n}-joint spatial arm"
+            arm = f"a {n}-joint spatial arm" if spatial else f"a {n}-link arm"
             raise ParameterError(
                 f"redundancy '{self.name}' gives {r} task variables but {arm} on a differential base needs"
                 f" exactly {need} (3 + {n} joints − {task_dim} tool coordinates − 1 no-slip constraint)"

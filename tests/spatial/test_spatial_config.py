@@ -79,6 +79,28 @@ def test_bad_urdf_keys_are_one_clear_line(path, value, message):
     assert message in text and "\n" not in text, text
 
 
+@pytest.mark.parametrize("family", ["tool_angle", "elbow_and_tool_angle", "tool_orientation"])
+def test_a_urdf_arm_with_planar_tool_axes_is_still_spatial(family):
+    """tool_axes = ["x", "y"] leaves a URDF arm spatial: the planar families (the planar arm's link angles) are one
+    clear line, tool_orientation is accepted (before: an AttributeError traceback, and "a planar arm takes
+    tool_angle")."""
+    data = _data("panda_on_base.toml")
+    data["arm"]["tool_axes"] = ["x", "y"]
+    extra = {"family": "tool_orientation", "angles": ["yaw"]} if family == "tool_orientation" else family
+    data["redundancy"] = ["base_position", {"family": "joint_angles", "joints": [3, 5, 6, 7]}, extra]
+    for row in data["trajectory"]["waypoints"]:
+        del row["z_e"]
+        row["alpha" if family != "tool_orientation" else "yaw_e"] = 0.0
+    if family != "tool_orientation":
+        with pytest.raises(ConfigError) as err:
+            config.from_dict(data, name="bad", base_dir=EXAMPLES)
+        text = str(err.value)
+        assert "redundancy" in text and "planar arm's link angles" in text and "\n" not in text, text
+        return
+    case = config.from_dict(data, name="planar_axes", base_dir=EXAMPLES)
+    assert case.robot.tool_labels == ("x_e", "y_e") and case.redundancy.labels(7)[-1] == "yaw_e"
+
+
 def test_motors_from_the_urdf_need_a_urdf_arm():
     data = _data("paper_case1.toml")
     data["motors"]["arm"] = "urdf"

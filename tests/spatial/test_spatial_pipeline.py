@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dlcc_sym.errors import ParameterError
 from dlcc_sym.io import config, presets
 from dlcc_sym.pipeline.evaluate import evaluate, hold
 from dlcc_sym.reference import pinocchio_spatial
@@ -144,6 +145,35 @@ def test_the_paper_arm_as_a_urdf_gives_the_paper_preset(name, tmp_path):
     assert b.capacity.m_load == pytest.approx(a.capacity.m_load, rel=1e-12)
     assert b.capacity.limiting.joint_name == a.capacity.limiting.joint_name
     assert b.capacity.limiting.k == a.capacity.limiting.k
+
+
+def test_a_urdf_arm_with_planar_tool_axes_takes_the_tool_orientation(tmp_path, monkeypatch):
+    """A URDF arm is spatial whatever its tool axes. The paper's arm written as a URDF with `tool_axes` x, y: Case 2
+    (the tool angle alpha and the elbow beta = π − theta2) as tool_orientation's yaw (the tool frame's yaw is
+    theta0 + theta1 + theta2 with vertical joint axes) and joint_angles [2] gives the preset's motion, torques and
+    load; tool_angle and elbow_and_tool_angle, which read the planar arm's link angles, are refused in one line
+    (before: an AttributeError, and tool_orientation refused as "a planar arm's")."""
+    from dlcc_sym.model.redundancy import ElbowAndToolAngle, JointAngles, Redundancy, ToolAngle, ToolOrientation
+
+    case = {c.name: c for c in presets.paper_cases()}["case2"]
+    robot = case.robot
+    arm = load_arm(_paper_urdf(robot, tmp_path / "paper.urdf"), "mount", "tool")
+    mount = np.eye(4)
+    mount[:3, 3] = [robot.base.l0, 0.0, 0.3]
+    spatial = dataclasses.replace(robot, links=(), urdf=arm, mount=tuple(map(tuple, mount)), tool_axes=(0, 1))
+    red = Redundancy(ToolOrientation(angles=("yaw",)), JointAngles((2,)))
+    rows = tuple((x, y, alpha, np.pi - beta) for x, y, alpha, beta in case.task.waypoints)
+    monkeypatch.setenv("DLCC_BACKEND", "vm")  # the same kernels, uncompiled: one structure fewer to compile in CI
+    a = evaluate(robot, case.task, case.redundancy, case.options)
+    b = evaluate(spatial, dataclasses.replace(case.task, waypoints=rows), red, case.options)
+    assert np.max(np.abs(a.motion.q - b.motion.q)) < 1e-12
+    assert _rel(b.torques.tau_nl, a.torques.tau_nl) < 1e-12
+    assert _rel(b.torques.tau_l, a.torques.tau_l) < 1e-12
+    assert b.capacity.m_load == pytest.approx(a.capacity.m_load, rel=1e-12)
+    for planar in (Redundancy(ElbowAndToolAngle()), Redundancy(ToolAngle(), JointAngles((2,)))):
+        with pytest.raises(ParameterError, match="planar arm's link angles") as err:
+            evaluate(spatial, case.task, planar, case.options)
+        assert "\n" not in str(err.value)
 
 
 def test_box_motor_model_bounds_the_torque_by_the_effort_alone(panda, monkeypatch):
