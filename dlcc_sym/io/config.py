@@ -291,6 +291,9 @@ def _support(value: Any, spatial: bool = False) -> Support:
         points.append((number(row[0], f"{at}[0]", "m", "any"), number(row[1], f"{at}[1]", "m", "any")))
     mu = t.number("mu", "the drive wheels' friction coefficient", sign="positive", default=None) \
         if "mu" in t else None
+    if spatial and "h_arm" in t:
+        raise ConfigError("base.support.h_arm: a URDF arm's bodies sit where the URDF and arm.mount put them; h_arm "
+                          "(the planar arm's height) is unused: drop it")
     with _support_errors():
         return Support(tuple(points), h_base=t.number("h_base", "m, height of G", sign="nonnegative",
                                                       **({"default": 0.0} if spatial else {})),
@@ -316,17 +319,22 @@ def _motor_model(value: Any) -> str:
 def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Motor]]:
     """Each joint's motor: its own key (joint1.., wheel_right, wheel_left), else its group (arm, wheels), else
     `default`. A URDF arm's group `arm` defaults to "urdf": each joint's URDF effort as the stall torque and its
-    velocity limit as the no-load speed."""
+    velocity limit as the no-load speed; a joint without <limit> needs its own key or `default`."""
     joints = [f"joint{i + 1}" for i in range(n)]
     wheels = ["wheel_right", "wheel_left"]
     t = Table(value, "motors", ["default", "arm", "wheels", "model", *joints, *wheels])
     default = _motor(t.data["default"], t.at("default")) if "default" in t else None
     group: dict[str, Motor | None] = {j: None for j in joints + wheels}
     arm = t.data.get("arm", "urdf" if urdf is not None else None)
+    unlimited: dict[str, str] = {}  # joint key -> its URDF name, for the joints whose URDF gives no <limit>
     if arm == "urdf":
         if urdf is None:
             raise ConfigError("motors.arm: \"urdf\" takes the motors from a URDF arm's limits; this arm has no urdf")
-        group.update({j: Motor(lim.effort, lim.velocity) for j, lim in zip(joints, urdf.limits, strict=True)})
+        for j, lim in zip(joints, urdf.limits, strict=True):
+            if lim.given:
+                group[j] = Motor(lim.effort, lim.velocity)
+            else:
+                unlimited[j] = lim.name
     elif arm is not None:
         if isinstance(arm, list):
             if len(arm) != n:
@@ -346,6 +354,10 @@ def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Mot
             chosen.append(group[j])
         elif default is not None:
             chosen.append(default)
+        elif j in unlimited:
+            raise ConfigError(f"motors.{j}: missing, and the URDF's joint {j[5:]} ({unlimited[j]!r}) has no <limit> "
+                              f"to take it from; give motors.{j} = {{stall_torque = ..., no_load_speed = ...}} or "
+                              "motors.default")
         else:
             where = "motors.arm" if j.startswith("joint") else "motors.wheels"
             raise ConfigError(f"motors.{j}: missing; give motors.{j}, {where} or motors.default")

@@ -184,13 +184,19 @@ def assumptions(result: Result) -> dict[str, Any]:
 
 def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
     sup = robot.support
+    if robot.urdf is None:
+        bodies = ("weights and d'Alembert forces of the base at G (height h_base) and of the links, the end-effector "
+                  "mass and the load at h_arm; no moments about horizontal axes")
+    else:  # a URDF arm: h_arm is unused (config.py refuses it), the bodies sit where the URDF puts them
+        bodies = ("the whole robot's ground reaction in 3-D: weight, d'Alembert force and rate of angular momentum of "
+                  "every URDF body, the end effector and the load where the URDF and the mount put them, and of the "
+                  "base's own mass at G (height h_base)")
     return {
-        "points": [list(p) for p in sup.points], "h_base": sup.h_base, "h_arm": sup.h_arm, "margin": sup.margin,
-        "g": sup.g, "mu": sup.mu,
+        "points": [list(p) for p in sup.points], "h_base": sup.h_base,
+        **({"h_arm": sup.h_arm} if robot.urdf is None else {}), "margin": sup.margin, "g": sup.g, "mu": sup.mu,
         "edges": [{"a": list(e.a), "b": list(e.b), "normal": list(e.normal), "offset": e.offset} for e in sup.edges],
-        "model": "ground z = 0; weights and d'Alembert forces of the base at G (height h_base) and of the links, the "
-                 "end-effector mass and the load at h_arm; no moments about horizontal axes; edge e holds when "
-                 "W·(offset − margin) − normal·Q_b >= 0 (Q_b the gravito-inertial moment about G, base frame)"
+        "model": f"ground z = 0; {bodies}; edge e holds when W·(offset − margin) − normal·Q_b >= 0 (Q_b the "
+                 "gravito-inertial moment about G, base frame)"
                  + ("; traction: casters lumped at their centroid, friction pyramid |F| <= mu·N/sqrt(2) per "
                     "direction" if sup.mu is not None else ""),
     }
@@ -241,7 +247,8 @@ def from_result(entry: dict[str, Any]) -> Case:
     base = dict(robot["base"])
     if robot.get("support") is not None:
         sup = robot["support"]
-        base["support"] = {k: sup[k] for k in SUPPORT_KEYS if sup.get(k) is not None}
+        unused = ("h_arm",) if robot.get("urdf") is not None else ()  # older files record a URDF arm's 0
+        base["support"] = {k: sup[k] for k in SUPPORT_KEYS if sup.get(k) is not None and k not in unused}
     arm: dict[str, Any] = {"links": robot["links"], "ee_mass": robot["ee_mass"]}
     if robot.get("urdf") is not None:
         u = robot["urdf"]

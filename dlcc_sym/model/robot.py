@@ -250,6 +250,9 @@ class Robot:
             amount, why = inertia_violation(tensor)
             if amount > 1e-12 * max(float(np.max(np.abs(np.linalg.eigvalsh(tensor)))), 1e-300):
                 raise ParameterError(f"load_gyration: not a rigid body's inertia: the tensor {why} (per kg)")
+        if self.support is not None and self.support.h_arm != 0:
+            raise ParameterError(f"support.h_arm = {self.support.h_arm}: a URDF arm's bodies sit where the URDF and "
+                                 "the mount put them; h_arm (the planar arm's height) is unused: give 0")
         if self.support is not None and self.support.g != self.gravity:
             raise ParameterError(f"support.g = {self.support.g} differs from the robot's gravity {self.gravity}: "
                                  "a URDF arm's weight and the tip-over limit must use the same g")

@@ -162,13 +162,19 @@ class ArmInertia:
 @dataclass(frozen=True)
 class JointLimit:
     """A moving joint's URDF limits. effort : N·m (N for prismatic). velocity : rad/s (m/s). lower, upper : rad (m),
-    ±inf for a continuous joint."""
+    ±inf for a continuous joint. A joint without <limit> has effort and velocity None (its motor must come from
+    elsewhere: the config's motors) and the range ±inf."""
 
     name: str
-    effort: float
-    velocity: float
+    effort: float | None
+    velocity: float | None
     lower: float
     upper: float
+
+    @property
+    def given(self) -> bool:
+        """Whether the URDF gives the joint's effort and velocity."""
+        return self.effort is not None and self.velocity is not None
 
 
 @dataclass(frozen=True)
@@ -197,10 +203,12 @@ class UrdfArm:
         return self.chain.n
 
     def effort(self) -> np.ndarray:
-        return np.array([lim.effort for lim in self.limits])
+        """The URDF's effort limits, NaN where a joint has no <limit>."""
+        return np.array([math.nan if lim.effort is None else lim.effort for lim in self.limits])
 
     def velocity(self) -> np.ndarray:
-        return np.array([lim.velocity for lim in self.limits])
+        """The URDF's velocity limits, NaN where a joint has no <limit>."""
+        return np.array([math.nan if lim.velocity is None else lim.velocity for lim in self.limits])
 
 
 # --- transforms ---------------------------------------------------------------------------------------------------
@@ -426,11 +434,11 @@ def _composite(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> BodyInertia
 
 
 def _limit(joint: Any, k: int, where: str) -> JointLimit:
+    """Joint k's limits; without <limit>, none (the motor must come from the config: `config._motors` says so)."""
     unit, speed = ("N", "m/s") if joint.type == "prismatic" else ("N·m", "rad/s")
     lim = joint.limit
     if lim is None:
-        raise UrdfError(f"{where}: joint {k} ({joint.name!r}) has no <limit>: dlcc needs its effort ({unit}) and "
-                        f"velocity ({speed}); add <limit effort=\"...\" velocity=\"...\"/> to the URDF")
+        return JointLimit(joint.name, None, None, -math.inf, math.inf)
     for key, value, what in (("effort", lim.effort, unit), ("velocity", lim.velocity, speed)):
         if value is None or not math.isfinite(value) or value <= 0:
             raise UrdfError(f"{where}: joint {k} ({joint.name!r}) has <limit {key}=\"{value}\"/>; dlcc needs a "

@@ -70,6 +70,7 @@ def _with(data: dict, path: str, value) -> dict:
     ("motors.model", "cube", "motors.model"),
     ("redundancy", ["base_position", "tool_angle"], "planar arm's link angles"),
     ("redundancy", ["base_position"], "needs exactly 6"),
+    ("base.support.h_arm", 0.6, "base.support.h_arm"),  # unused by a URDF arm: refused, not silently ignored
 ])
 def test_bad_urdf_keys_are_one_clear_line(path, value, message):
     data = _with(_data("panda_on_base.toml"), path, value)
@@ -99,6 +100,47 @@ def test_a_urdf_arm_with_planar_tool_axes_is_still_spatial(family):
         return
     case = config.from_dict(data, name="planar_axes", base_dir=EXAMPLES)
     assert case.robot.tool_labels == ("x_e", "y_e") and case.redundancy.labels(7)[-1] == "yaw_e"
+
+
+def test_a_chain_joint_without_limit_takes_its_motor_from_the_config(tmp_path):
+    """A chain joint whose URDF has no <limit> (allowed for a continuous joint) is accepted when the config gives its
+    motor; without one, one clear line names the joint and the key to give (before: refused by the URDF loader
+    whatever the config said)."""
+    link = '<link name="{0}"><inertial><mass value="1"/><origin xyz="0.1 0 0"/><inertia ixx="0.01" ixy="0" ' \
+           'ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+    (tmp_path / "arm.urdf").write_text(
+        '<robot name="two">' + '<link name="base"/>' + link.format("l1") + link.format("l2") + '<link name="tool"/>'
+        '<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>'
+        '<limit effort="10" velocity="2" lower="-3" upper="3"/></joint>'
+        '<joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/>'
+        '<axis xyz="0 0 1"/></joint>'
+        '<joint name="t" type="fixed"><parent link="l2"/><child link="tool"/><origin xyz="0.2 0 0"/></joint></robot>')
+    data = {"arm": {"urdf": "arm.urdf", "base_link": "base", "tool_link": "tool", "tool_axes": ["x", "y"],
+                    "mount": {"xyz": [0.3, 0.0, 0.5]}},
+            "base": {"l0": 0.3, "mass": 20.0, "inertia": 1.0, "wheel_radius": 0.1, "half_track": 0.25},
+            "motors": {"wheels": {"stall_torque": 30.0, "no_load_speed": 20.0}}, "redundancy": "base_position",
+            "trajectory": {"duration": 2.0, "waypoints": [{"x_e": 0.8, "y_e": 0.0, "x_f": 0.0, "y_f": 0.0},
+                                                          {"x_e": 1.0, "y_e": 0.2, "x_f": 0.2, "y_f": 0.1}]}}
+    with pytest.raises(ConfigError) as err:
+        config.from_dict(data, name="limitless", base_dir=tmp_path)
+    text = str(err.value)
+    assert "motors.joint2" in text and "'j2'" in text and "<limit>" in text and "\n" not in text, text
+    data["motors"]["joint2"] = {"stall_torque": 5.0, "no_load_speed": 3.0}
+    case = config.from_dict(data, name="limitless", base_dir=tmp_path)
+    motors = [(m.stall_torque, m.no_load_speed) for m in case.robot.arm_motors]
+    assert motors == [(10.0, 2.0), (5.0, 3.0)]  # joint 1 from its URDF limits, joint 2 from the config
+
+
+def test_h_arm_with_a_urdf_arm_is_refused_in_the_python_api_too():
+    """Robot(urdf=..., support=Support(h_arm != 0)): h_arm places the planar arm's bodies, a URDF arm's sit where
+    its URDF puts them; a value there would be ignored, so it is refused naming the field."""
+    import dataclasses
+
+    from dlcc_sym.errors import ParameterError
+
+    robot = config.load(EXAMPLES / "panda_on_base.toml").robot
+    with pytest.raises(ParameterError, match="support.h_arm"):
+        dataclasses.replace(robot, support=dataclasses.replace(robot.support, h_arm=0.6))
 
 
 def test_motors_from_the_urdf_need_a_urdf_arm():

@@ -37,17 +37,17 @@ URDF = """<robot name="ypp">
 </robot>"""
 
 
-@pytest.fixture(scope="module")
-def case(tmp_path_factory):
-    path = Path(tmp_path_factory.mktemp("urdf")) / "ypp.urdf"
-    path.write_text(URDF)
+def _case(path: Path, offset: tuple[float, float] = (0.0, 0.0)):
+    """The arm on the paper's base, its base_link 0.3 m up at F moved by `offset` (m, base frame), F and the tool
+    moving so that the heading turns."""
     arm = load_arm(path, "mount", "tool")
     base = paper_robot()
     mount = np.eye(4)
-    mount[:3, 3] = [base.base.l0, 0.0, 0.3]
+    mount[:3, 3] = [base.base.l0 + offset[0], offset[1], 0.3]
+    support = dataclasses.replace(PAPER_SUPPORT, h_arm=0.0)  # the URDF gives the bodies' heights
     robot = dataclasses.replace(base, links=(), urdf=arm, mount=tuple(map(tuple, mount)),
                                 arm_motors=tuple(Motor(lim.effort, lim.velocity) for lim in arm.limits),
-                                support=PAPER_SUPPORT)
+                                support=support)
     red = Redundancy(BasePosition())
     q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.6, 1.2])
     probe = Task(((0.0,) * 5,) * 2, (1.0,), tool_coordinates=3)
@@ -56,6 +56,18 @@ def case(tmp_path_factory):
     x1 = x0 + np.array([0.5, 0.25, 0.1, 0.5, 0.25])
     task = Task((tuple(x0), tuple(x1)), (2.0,), grid=16, q0=tuple(q0), tool_coordinates=3)
     return robot, task, red
+
+
+@pytest.fixture(scope="module")
+def urdf_path(tmp_path_factory):
+    path = Path(tmp_path_factory.mktemp("urdf")) / "ypp.urdf"
+    path.write_text(URDF)
+    return path
+
+
+@pytest.fixture(scope="module")
+def case(urdf_path):
+    return _case(urdf_path)
 
 
 def test_the_optimiser_works_on_a_spatial_arm(case):
@@ -69,3 +81,4 @@ def test_the_optimiser_works_on_a_spatial_arm(case):
     assert res.agreement < 1e-4 * max(res.m_load, 1.0)  # the NLP's RK4 and the evaluator's scheme agree
     assert res.fine_drop < 0.05
     assert np.max(np.abs(res.coefficients)) > 1e-3  # it did move the base off the straight line
+

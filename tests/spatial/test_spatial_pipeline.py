@@ -136,7 +136,9 @@ def test_the_paper_arm_as_a_urdf_gives_the_paper_preset(name, tmp_path):
     height = robot.support.h_arm if robot.support is not None else 0.3
     mount = np.eye(4)
     mount[:3, 3] = [robot.base.l0, 0.0, height]
-    spatial = dataclasses.replace(robot, links=(), urdf=arm, mount=tuple(map(tuple, mount)), tool_axes=(0, 1))
+    support = None if robot.support is None else dataclasses.replace(robot.support, h_arm=0.0)  # the URDF's heights
+    spatial = dataclasses.replace(robot, links=(), urdf=arm, mount=tuple(map(tuple, mount)), tool_axes=(0, 1),
+                                  support=support)
     a = evaluate(robot, case.task, case.redundancy, case.options)
     b = evaluate(spatial, case.task, case.redundancy, case.options)
     assert np.max(np.abs(a.motion.q - b.motion.q)) < 1e-12

@@ -142,9 +142,14 @@ def test_error_inertia_violates_the_triangle_inequality(tmp_path):
         load_arm(path, "base", "tool")
 
 
-def test_error_joint_without_limit(tmp_path):
-    with pytest.raises(UrdfError, match=r"joint 2 \('j2'\) has no <limit>: dlcc needs its effort \(N·m\)"):
-        load_arm(urdf(tmp_path, j2_type="continuous", j2_limit=""), "base", "tool")
+def test_a_joint_without_limit_has_no_motor_from_the_urdf(tmp_path):
+    """A joint without <limit> (URDF allows it for a continuous joint) loads with no effort and velocity: its motor
+    must come from the config (tests/spatial/test_spatial_config.py)."""
+    arm = load_arm(urdf(tmp_path, j2_type="continuous", j2_limit=""), "base", "tool")
+    lim = arm.limits[1]
+    assert (lim.effort, lim.velocity, lim.given) == (None, None, False)
+    assert (lim.lower, lim.upper) == (-math.inf, math.inf) and arm.limits[0].given
+    assert math.isnan(arm.effort()[1]) and arm.effort()[0] == 10.0
 
 
 def test_error_zero_velocity_limit(tmp_path):
