@@ -10,6 +10,7 @@ IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the strai
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -28,6 +29,13 @@ from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
 from optim.nlp_build import nlp_functions
 from optim.nlp_layout import PARAM_ORDER, NlpStructure, coefficient_windows, point_instants
+
+log = logging.getLogger("dlcc")
+
+AGREEMENT_TOL = 1e-6
+"""Relative: the NLP's optimal load and the ordinary evaluator's on the same grid and coefficients. Both evaluate the
+same limits on the same motion, integrated by RK4 inside the NLP and by the evaluator's two-step scheme, each far
+below this; a larger gap means the two compute different models (a defect, never noise), so `optimize` warns."""
 
 SHOOTING_ITERATIONS = 80
 """IPOPT iterations the shooting NLP gets before `LoadNLP.solve_with_fallback` hands over to the lifted one (the
@@ -119,6 +127,17 @@ class OptimResult:
     def agreement(self) -> float:
         """|NLP optimum − ordinary evaluator on the same grid| in kg."""
         return abs(self.m_load_nlp - self.optimised.m_load)
+
+    @property
+    def disagreement(self) -> float:
+        """`agreement` relative to the evaluator's m_load (to the NLP's where that is 0)."""
+        scale = max(abs(self.optimised.m_load), abs(self.m_load_nlp))
+        return self.agreement / scale if scale > 0 else 0.0
+
+    @property
+    def agrees(self) -> bool:
+        """The NLP and the evaluator agree within AGREEMENT_TOL (relative)."""
+        return self.disagreement <= AGREEMENT_TOL
 
     @property
     def fine_drop(self) -> float:
@@ -347,6 +366,8 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
             result.refinements = refinements
             result.solve_seconds = spent + result.solve_seconds  # every IPOPT run that led here
             result.iterations = iterations + result.iterations
+            if not result.agrees:
+                log.warning(disagreement_warning(result))
             return result
         spent, iterations = spent + result.solve_seconds, iterations + result.iterations
         warm = result.coefficients
@@ -405,6 +426,14 @@ def _optimize_once(robot: Robot, task: Task, redundancy: Redundancy, options: Op
     optimised = dataclasses.replace(optimised, name="optimised")
     fine = evaluate_with(robot, fine_task(grid_task), redundancy, options, c, name="optimised_fine")
     return OptimResult(settings, c, load, fixed, optimised, fine, seconds, statuses, iters, history)
+
+
+def disagreement_warning(result: OptimResult) -> str:
+    """The one line `optimize` warns with when the NLP's optimum and the evaluator's differ beyond AGREEMENT_TOL."""
+    return (f"dlcc optimize: warning: K = {result.settings.coefficients}: the NLP's optimum {result.m_load_nlp:.6g} kg "
+            f"and the evaluator's {result.optimised.m_load:.6g} kg on the same grid and coefficients differ by "
+            f"{result.disagreement:.1e} relative (tolerance {AGREEMENT_TOL:g}): the NLP's model is not the "
+            "evaluator's; the evaluator's value is the one quoted")
 
 
 def _outcome(run: Solve, evaluated: Result | None) -> str:

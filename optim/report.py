@@ -18,7 +18,7 @@ from dlcc_sym.errors import DlccError
 from dlcc_sym.io.report import result_dict
 from dlcc_sym.pipeline.evaluate import Case, Options, Result, evaluate
 from optim.bound import bound_settings, free_base_bound, start_bound
-from optim.nlp import OptimError, OptimResult, OptimSettings, fine_task, nlp_structure, optimize
+from optim.nlp import AGREEMENT_TOL, OptimError, OptimResult, OptimSettings, fine_task, nlp_structure, optimize
 from optim.nlp_build import compile_ahead
 from optim.search import SearchResult, random_search
 from optim.stability import StabilityRow
@@ -135,6 +135,11 @@ def _first_reason(result: Result) -> str:
     return f"{reason.split(' (')[0]} at t = {result.motion.t[k - 1]:.3f} s"
 
 
+def _agreement(r: OptimResult) -> str:
+    """The table's NLP − evaluator cell: kg, flagged where it exceeds AGREEMENT_TOL."""
+    return f"{r.agreement:.1e}" + ("" if r.agrees else f" (**{r.disagreement:.1e} relative: above the tolerance**)")
+
+
 def _ipopt_line(r: OptimResult) -> str:
     return f"{sum(r.solve_seconds):.2f} s, {sum(r.iterations)} iterations"
 
@@ -189,7 +194,7 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
         ]
         for r in s.families:
             lines.append(f"| optimised, K = {r.settings.coefficients} (between = {r.settings.between}) |"
-                         f" {r.m_load:.3f} | {r.fine.m_load:.3f} | {100 * r.fine_drop:.2f} % | {r.agreement:.1e} |"
+                         f" {r.m_load:.3f} | {r.fine.m_load:.3f} | {100 * r.fine_drop:.2f} % | {_agreement(r)} |"
                          f" {_ipopt_line(r)} |")
         for k, why in s.failed:
             lines.append(f"| optimised, K = {k} | no optimum: {why} | | | | |")
@@ -197,7 +202,7 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = "the p
             b = s.bound
             lines.append(f"| **free base** (finest family), K = {b.settings.coefficients}"
                          f" (between = {b.settings.between}) |"
-                         f" {b.m_load:.3f} | {b.fine.m_load:.3f} | {100 * b.fine_drop:.2f} % | {b.agreement:.1e} |"
+                         f" {b.m_load:.3f} | {b.fine.m_load:.3f} | {100 * b.fine_drop:.2f} % | {_agreement(b)} |"
                          f" {_ipopt_line(b)} |")
         lines.append(f"| **start bound** (t = 0, any resolution keeping the start pose) | {_kg(s.start_bound)} |"
                      " | | | |")
@@ -272,11 +277,16 @@ def _targets(studies: list[CaseStudy]) -> list[str]:
     else:
         lines.append(f"- The start bound {_kg(top.start_bound)} kg does not rule out 2x.")
     worst_drop = max(r.fine_drop for s in studies for r in s.families)
-    worst_agree = max(r.agreement / max(r.m_load, 1e-300) for s in studies for r in s.families)
+    members = [r for s in studies for r in [*s.families, *([s.bound] if s.bound is not None else [])]]
+    worst_agree = max(r.disagreement for r in members)
+    missed = [f"{s.case.name} K = {r.settings.coefficients}" for s in studies
+              for r in [*s.families, *([s.bound] if s.bound is not None else [])] if not r.agrees]
     slow = max(sum(r.solve_seconds) for s in studies for r in s.families)
     lines += [f"- Largest 10x-grid drop of an accepted optimum: {100 * worst_drop:.2f} % (target 1 %).",
               f"- Largest NLP vs evaluator disagreement on the optimiser's grid: {worst_agree:.1e} relative"
-              " (target 1e-6).",
+              f" (target {AGREEMENT_TOL:g}: " + ("met)." if not missed else
+                                                 f"**NOT met** at {', '.join(missed)}: the NLP's model is not the "
+                                                 "evaluator's there; the evaluator's value is quoted)."),
               f"- Slowest optimum: {slow:.2f} s in IPOPT, all its runs (refinements) added (target 1 s per run).", ""]
     return lines
 

@@ -5,6 +5,7 @@ the same grid) and on the 10x grid; never below the straight line."""
 from __future__ import annotations
 
 import dataclasses
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from dlcc_sym.model.robot import Motor
 from dlcc_sym.model.task import Task
 from dlcc_sym.pipeline.evaluate import Options, evaluate, get_model, structure_of
 from dlcc_sym.spatial.urdf import load_arm
+from optim import nlp
 from optim.nlp import OptimSettings, optimize
 
 URDF = """<robot name="ypp">
@@ -82,3 +84,30 @@ def test_the_optimiser_works_on_a_spatial_arm(case):
     assert res.fine_drop < 0.05
     assert np.max(np.abs(res.coefficients)) > 1e-3  # it did move the base off the straight line
 
+
+def test_a_disagreement_beyond_the_tolerance_is_a_warning_and_flagged_in_the_report(case, monkeypatch, caplog):
+    """An evaluator that quotes 2 % more than the NLP's model (injected): `optimize` warns in one line naming both
+    loads, and optim.md's table and targets say the tolerance is missed (before: a number in a table column)."""
+    from dlcc_sym.pipeline.evaluate import Case
+    from optim.report import CaseStudy, markdown
+
+    robot, task, red = case
+    real = nlp.evaluate_with
+
+    def skewed(*args, name="optimised", **kwargs):
+        res = real(*args, name=name, **kwargs)
+        if not name.startswith("optimised"):  # the optimum on its grid and on the 10x grid alike
+            return res
+        return dataclasses.replace(res, capacity=dataclasses.replace(res.capacity, m_load=1.02 * res.m_load))
+
+    monkeypatch.setattr(nlp, "evaluate_with", skewed)
+    options = Options(counted="arm+wheels")
+    with caplog.at_level(logging.WARNING, logger="dlcc"):
+        res = optimize(robot, task, red, options, OptimSettings(coefficients=2, starts=1))
+    assert not res.agrees and res.disagreement == pytest.approx(0.02 / 1.02, rel=1e-3)
+    warned = [r.getMessage() for r in caplog.records if "differ by" in r.getMessage()]
+    assert len(warned) == 1 and "\n" not in warned[0], warned
+    assert f"{res.m_load_nlp:.6g} kg" in warned[0] and f"{res.m_load:.6g} kg" in warned[0]
+    study = CaseStudy(Case("ypp", "", robot, task, red, options), options, res.fixed, [res], fixed_fine_grid=res.fixed)
+    text = markdown([study], res.settings)
+    assert "above the tolerance" in text and "**NOT met** at ypp K = 2" in text
