@@ -428,7 +428,7 @@ def check_task(model: Model, task: Task, where: str = "") -> None:
         raise ParameterError(f"{where}waypoints: each task vector needs {model.nx} values {model.task_labels}, "
                              f"got {len(task.waypoints[0])}")
     if task.tool_coordinates != model.task_dim:
-        kind = "a planar" if model.task_dim == 2 else "a spatial"
+        kind = "a spatial" if model.arm.kind == "spatial" else "a planar"
         raise ParameterError(f"{where}task.tool_coordinates = {task.tool_coordinates}, but {kind} arm's tool point has "
                              f"{model.task_dim} coordinates")
 

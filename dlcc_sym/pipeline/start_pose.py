@@ -171,7 +171,7 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
         miss, q = best
         res = task_miss(q)
         i = int(np.argmax(np.abs(res)))
-        reach = f" (arm reach {_reach(p, n):.4g} m)" if planar else ""
+        reach = f" (arm reach {_reach(p, n):.4g} m)" if model.arm.kind == "planar" else ""  # p holds the links
         raise TaskError(f"the start task vector is unreachable: the closest configuration misses "
                         f"{model.task_labels[i]} by {abs(res[i]):.4g}{reach}")
     preferred = [q for q in found if on_branch(q)]

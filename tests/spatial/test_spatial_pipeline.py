@@ -172,6 +172,8 @@ def test_a_urdf_arm_with_planar_tool_axes_takes_the_tool_orientation(tmp_path, m
     assert _rel(b.torques.tau_nl, a.torques.tau_nl) < 1e-12
     assert _rel(b.torques.tau_l, a.torques.tau_l) < 1e-12
     assert b.capacity.m_load == pytest.approx(a.capacity.m_load, rel=1e-12)
+    with pytest.raises(ParameterError, match="but a spatial arm's tool point has 2 coordinates"):
+        evaluate(spatial, dataclasses.replace(case.task, waypoints=rows, tool_coordinates=3), red, case.options)
     for planar in (Redundancy(ElbowAndToolAngle()), Redundancy(ToolAngle(), JointAngles((2,)))):
         with pytest.raises(ParameterError, match="planar arm's link angles") as err:
             evaluate(spatial, case.task, planar, case.options)
