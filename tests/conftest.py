@@ -51,7 +51,13 @@ def private_cache(tmp_path_factory):
 def _run_cache(tmp_path_factory) -> Path:
     """This run's cache: under pytest-xdist one for all its workers (their base directories share a parent made for
     this run), so a structure several workers need is compiled once (`build.build_library` locks it) instead of once
-    per worker; without xdist the run's own base directory."""
+    per worker; without xdist the run's own base directory. `DLCC_TEST_CACHE=DIR` keeps one across runs instead
+    (repeated runs while developing skip the compiles; the tests of the cache itself use caches of their own)."""
+    kept = os.environ.get("DLCC_TEST_CACHE")
+    if kept:  # a developer's cache kept across runs (keyed by the generated source, like any cache); CI sets none
+        path = Path(kept)
+        path.mkdir(parents=True, exist_ok=True)
+        return path
     base = tmp_path_factory.getbasetemp()
     root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     path = root / "dlcc-cache"
