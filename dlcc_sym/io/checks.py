@@ -14,6 +14,7 @@ from ..chain.model import Model
 from ..errors import ConfigError, DlccError
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import BasePosition, Custom
+from ..model.support import Support
 from ..pipeline.evaluate import Case, get_model, motion_structure, singular_start, structure_of
 from ..pipeline.start_pose import gauss_newton, kinematics_at, seed_configuration, start_pose
 from .constraints import ParsedExpression
@@ -178,4 +179,20 @@ def describe(case: Case, checked: Checked) -> str:
     q0 = [_denoise(v, robot.reach if i < 2 else 1.0) for i, v in enumerate(checked.q0)]
     start = ", ".join(f"{k} = {v:.4g} m" if i < 2 else f"{k} = {math.degrees(v):.4g} deg"
                       for i, (k, v) in enumerate(zip(names, q0, strict=True)))
-    return f"{head}\n  start configuration: {start}\n  |det J_a| / row norms at the start: {checked.det_ratio:.3g}"
+    lines = [head, f"  start configuration: {start}", f"  |det J_a| / row norms at the start: {checked.det_ratio:.3g}"]
+    if robot.support is not None:
+        lines.append(_describe_support(robot.support))
+    return "\n".join(lines)
+
+
+def _describe_support(support: Support) -> str:
+    """The support polygon in one line, and what a contact point that is not one of its corners does."""
+    text = (f"  support: {len(support.points)} contact points, a polygon of {len(support.edges)} edges, margin "
+            f"{support.margin:g} m" + ("" if support.mu is None else f", mu {support.mu:g}"))
+    inner = support.interior
+    if inner:
+        which = ", ".join(f"base.support.points[{i}]" for i in inner)
+        text += (f"; {which} {'is' if len(inner) == 1 else 'are'} not a corner of the polygon: no effect on "
+                 "tip-over" + ("" if support.mu is None else ", a caster of the traction model (the casters are "
+                               "lumped at their centroid)"))
+    return text

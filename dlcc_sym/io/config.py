@@ -14,6 +14,7 @@ This module holds the schema (the tables and keys, read by `tables.Table`); the 
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 import tomllib
@@ -135,7 +136,7 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
         task, redundancy = from_table(trajectory, robot, base_dir), None
     else:
         redundancy = read_redundancy(root.raw("redundancy", "the redundancy constraints, e.g. redundancy = "
-                                              "\"base_position\""), n, tool, spatial)
+                                              "\"base_position\""), n, tool, spatial, extra.get("urdf"))
         labels = tool + redundancy.labels(n)
         angular = (False,) * len(tool) + redundancy.angular(n)
         task = _trajectory(trajectory, n, labels, angular, len(tool))
@@ -159,6 +160,25 @@ def urdf_path(text: str, base_dir: str | Path | None) -> Path:
     path = Path(text).expanduser()
     return path if path.is_absolute() or base_dir is None else Path(base_dir) / path
 
+
+def _urdf_file(text: str, base_dir: str | Path | None) -> Path:
+    """The file `arm.urdf` names, or a ConfigError that says where it was looked for and lists the shipped ones."""
+    from ..spatial.urdf import VENDORED
+
+    path = urdf_path(text, base_dir)
+    if path.is_file():
+        return path
+    shipped = sorted(URDF_PREFIX + p.name for p in VENDORED.glob("*.urdf"))
+    listed = f"shipped: {', '.join(shipped)}"
+    if text.startswith(URDF_PREFIX):
+        close = difflib.get_close_matches(text, shipped, n=1, cutoff=0.6)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        raise ConfigError(f"arm.urdf: '{text}' does not ship with dlcc; {hint}{listed}")
+    relative = "" if Path(text).expanduser().is_absolute() else \
+        " (relative to the config's folder)" if base_dir is not None else " (relative to the working directory)"
+    hint = f"; did you mean '{URDF_PREFIX}{Path(text).name}'?" if URDF_PREFIX + Path(text).name in shipped else ""
+    raise ConfigError(f"arm.urdf: no such file '{text}'{relative}; give the path of a .urdf file (xacro must be "
+                      f"expanded) or a shipped one ({listed}){hint}")
 
 
 def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
@@ -187,7 +207,7 @@ def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
 
 def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str, Any]]:
     """A URDF arm's table: (ee_mass, the Robot fields urdf, mount, tool_axes, gravity)."""
-    from ..spatial.urdf import load_arm
+    from ..spatial.urdf import load_arm, source
 
     t = Table(value, "arm", URDF_KEYS)
     text = t.string("urdf", "the URDF file: a path relative to this file, dlcc:<file> for a shipped one, or "
@@ -219,9 +239,12 @@ def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str,
             raise ConfigError(f"arm.load_inertia: give six numbers (ixx, ixy, ixz, iyy, iyz, izz in m², per kg), "
                               f"got {len(values)}")
         gyration = tuple(number(v, indexed("arm.load_inertia", i), "m²", "any") for i, v in enumerate(values))
-    path = urdf_path(text, base_dir)
-    with errors_at("arm.urdf"):
+    path = _urdf_file(text, base_dir)
+    try:
         arm = load_arm(path, base_link, tool_link, locked, offset)
+    except DlccError as exc:  # every message starts with the key at fault: arm.urdf, arm.base_link, arm.locked.<j>
+        text = str(exc).removeprefix(f"{source(path)}: ")
+        raise ConfigError(f"arm.{getattr(exc, 'key', 'urdf')}: {text}") from exc
     return ee_mass, {"urdf": arm, "mount": mount, "tool_axes": tuple(sorted(axes)), "gravity": gravity,
                      "load_gyration": gyration}
 
@@ -385,9 +408,10 @@ def _trajectory(value: Any, n: int, labels: tuple[str, ...], angular: tuple[bool
     time_law = t.string("time_law", "the time law along each segment", "cubic", tuple(TIME_LAWS))
     grid = t.integer("grid", "the number of grid points", 40)
     include_end = t.boolean("include_end", "put the last grid point at the end time", False)
-    if grid < (2 if include_end else 1):
-        raise ConfigError(f"trajectory.grid: must be at least {2 if include_end else 1} point"
-                          f"{'s with include_end' if include_end else ''}, got {grid}")
+    if grid < 2:  # one point is t = 0 alone: the rest of the trajectory would go unchecked
+        raise ConfigError(f"trajectory.grid: must be at least 2 points, got {grid}"
+                          + (": one point checks t = 0 only, not the trajectory (the paper's grid has 40)"
+                             if grid == 1 else ""))
     if grid > MAX_GRID:
         raise ConfigError(f"trajectory.grid: at most {MAX_GRID} points, got {grid}")
     elbow = t.integer("elbow", "+1 or -1, the sign of the distal joint angles at the start", 1)

@@ -62,7 +62,23 @@ class ParsedExpression:
 _LABEL = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
-def _constraint(value: Any, path: str, n: int, spatial: bool = False) -> Constraint:
+def _no_joint(at: str, j: int, n: int, urdf: Any) -> str:
+    """The message for a joint number beyond the arm: how joints count (from 1) beside array keys (from 0), and for
+    a URDF arm its chain's joints by number, and the locked ones that are not among them."""
+    text = (f"{at}: joint {j} does not exist on {'this' if urdf else 'a'} {n}-{'joint' if urdf else 'link'} arm "
+            f"(use 1..{n}): joint numbers count from 1 (joint 1 is motors.joint1), array keys from 0 "
+            f"({'redundancy[0]' if urdf else 'arm.links[0]'} is the first)")
+    if urdf is not None:
+        text += "; the chain's joints: " + ", ".join(f"{i} {name}" for i, name in enumerate(urdf.chain.names, 1))
+        held = urdf.locked_on_chain
+        if held:
+            text += (f"; {', '.join(f'arm.locked.{name}' for name in held)} hold{'s' if len(held) == 1 else ''} "
+                     f"{'that joint' if len(held) == 1 else 'those joints'} of the chain still, so "
+                     f"{'it is' if len(held) == 1 else 'they are'} not counted")
+    return text
+
+
+def _constraint(value: Any, path: str, n: int, spatial: bool = False, urdf: Any = None) -> Constraint:
     families = (*FAMILIES, CUSTOM)
     if isinstance(value, str):
         if value in ("joint_angles", CUSTOM):
@@ -88,7 +104,7 @@ def _constraint(value: Any, path: str, n: int, spatial: bool = False) -> Constra
             if isinstance(j, bool) or not isinstance(j, int):
                 raise ConfigError(f"{at}: must be a joint number (integer 1..{n}), got {kind(j)} {j!r}")
             if not 1 <= j <= n:
-                raise ConfigError(f"{at}: joint {j} does not exist on a {n}-link arm (use 1..{n})")
+                raise ConfigError(_no_joint(at, j, n, urdf))
             if j in seen:
                 raise ConfigError(f"{at}: joint {j} is listed twice")
             seen.add(j)
@@ -130,9 +146,11 @@ def _constraint(value: Any, path: str, n: int, spatial: bool = False) -> Constra
     return FAMILIES[family]()
 
 
-def read_redundancy(value: Any, n: int, tool: tuple[str, ...] = ("x_e", "y_e"), spatial: bool = False) -> Redundancy:
+def read_redundancy(value: Any, n: int, tool: tuple[str, ...] = ("x_e", "y_e"), spatial: bool = False,
+                    urdf: Any = None) -> Redundancy:
     """`redundancy`: one constraint (a family name or a table) or an array of them, for an n-joint arm whose tool
-    coordinates are `tool`; no task variable given twice, as many task variables as the arm has joints."""
+    coordinates are `tool` (a URDF arm's `urdf`: its chain names the joints in errors); no task variable given
+    twice, as many task variables as the arm has joints."""
     if isinstance(value, list):
         items = [(indexed("redundancy", i), v) for i, v in enumerate(value)]
         if not items:
@@ -144,7 +162,7 @@ def read_redundancy(value: Any, n: int, tool: tuple[str, ...] = ("x_e", "y_e"), 
     for path, item in items:
         if not isinstance(item, str | dict):
             raise ConfigError(f"{path}: must be a family name or a table, got {kind(item)}")
-        c = _constraint(item, path, n, spatial)
+        c = _constraint(item, path, n, spatial, urdf)
         with errors_at(path):
             labels = c.labels(n)
         for label in labels:

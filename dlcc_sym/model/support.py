@@ -14,6 +14,7 @@ z_i a_i) the gravito-inertial moment vector about G in the base frame (ZMP − G
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -23,7 +24,8 @@ import numpy as np
 from ..errors import ParameterError
 
 TIPOVER_AXIS_TOL = 1e-9
-"""m: a drive wheel is recognised among the support points within this distance of (0, ±half_track)."""
+"""m: a drive wheel is recognised among the support points within this distance of (0, ±half_track); two contact
+points this close are the same point (refused)."""
 
 
 def _finite(name: str, value: float, *, minimum: float | None = None, strict: bool = False) -> float:
@@ -59,6 +61,24 @@ def convex_hull(points: np.ndarray) -> list[int]:
     return lower[:-1] + upper[:-1]
 
 
+def inradius(edges: tuple[Edge, ...]) -> float:
+    """m, the radius of the largest circle inside the convex polygon with these edges (its Chebyshev radius): the
+    largest margin for which some point lies at least that far inside every edge.
+
+    The linear programme max r s.t. n_e·p + r <= c_e has its optimum at a vertex where three of its constraints are
+    active; a polygon has a handful of edges, so every triple is tried."""
+    best = 0.0
+    for trio in itertools.combinations(edges, 3):
+        a = np.array([[e.normal[0], e.normal[1], 1.0] for e in trio])
+        if abs(np.linalg.det(a)) < 1e-12:
+            continue
+        x, y, r = np.linalg.solve(a, np.array([e.offset for e in trio]))
+        scale = max(abs(e.offset) for e in edges) + abs(r)
+        if all(e.normal[0] * x + e.normal[1] * y + r <= e.offset + 1e-12 * scale for e in edges):
+            best = max(best, float(r))
+    return best
+
+
 @dataclass(frozen=True)
 class Edge:
     """One edge of the support polygon, from point `a` to point `b` (base frame, counter-clockwise).
@@ -86,13 +106,17 @@ class Support:
     ----------
     points : tuple of (float, float)
         Contact points (x, y) in m, base frame (origin G, x forward, y left), e.g. the drive wheels at
-        (0, ±half_track) and the casters. At least 3, not all on one line, G inside the hull or on an edge.
+        (0, ±half_track) and the casters. At least 3, not all on one line, each listed once, G inside the hull or
+        on an edge. The tip-over limit uses their convex hull only: a point inside it (or on an edge between two
+        corners) changes nothing there. With traction (`mu`) every point that is not a drive wheel is a caster of
+        the normal-load model, an interior one too: the casters are lumped at their centroid.
     h_base : float
         m, height of the base's mass centre G above the ground.
     h_arm : float
         m, height of the arm's plane (every link's mass centre, the end-effector mass and the load).
     margin : float
-        m, the ZMP must stay at least this far inside every edge (0: on the edge is still stable).
+        m, the ZMP must stay at least this far inside every edge (0: on the edge is still stable); below the
+        polygon's `inradius`, or no point is that far inside every edge.
     g : float
         m/s², gravity.
     mu : float or None
@@ -117,6 +141,10 @@ class Support:
             _finite(f"support.points[{i}][0]", p[0])
             _finite(f"support.points[{i}][1]", p[1])
         object.__setattr__(self, "points", pts)
+        for (i, p), (j, r) in itertools.combinations(enumerate(pts), 2):
+            if math.hypot(p[0] - r[0], p[1] - r[1]) <= TIPOVER_AXIS_TOL:
+                raise ParameterError(f"support.points[{j}]: ({r[0]:g}, {r[1]:g}) m repeats points[{i}]; list each "
+                                     "contact point once (a repeated point would count twice as a caster)")
         _finite("support.h_base", self.h_base, minimum=0.0)
         _finite("support.h_arm", self.h_arm, minimum=0.0)
         _finite("support.margin", self.margin, minimum=0.0)
@@ -135,6 +163,12 @@ class Support:
             worst = min(edges, key=lambda e: e.offset)
             raise ParameterError(f"support.points: the base's mass centre G (the origin) lies outside the support "
                                  f"polygon, {-worst.offset:.4g} m beyond the edge {worst.name}")
+        if self.margin > 0:
+            fits = inradius(edges)
+            if self.margin >= fits:
+                raise ParameterError(f"support.margin: {self.margin:g} m leaves no point that far inside every edge "
+                                     f"of the support polygon (the robot would always tip over); the largest margin "
+                                     f"that fits is below {fits:.4g} m, the radius of the largest circle inside it")
 
     @property
     def edges(self) -> tuple[Edge, ...]:
@@ -149,6 +183,13 @@ class Support:
             out.append(Edge((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), (float(n[0]), float(n[1])),
                             float(n @ a)))
         return tuple(out)
+
+    @property
+    def interior(self) -> tuple[int, ...]:
+        """Indices of the contact points that are not corners of the support polygon (inside it, or on an edge
+        between two corners): they do not change the tip-over limit; with traction they are casters."""
+        corners = set(convex_hull(np.asarray(self.points)))
+        return tuple(i for i in range(len(self.points)) if i not in corners)
 
     def drive_wheels(self, half_track: float) -> tuple[int, int]:
         """Indices of the right and left drive wheels, (0, −half_track) and (0, +half_track), among the points."""

@@ -44,7 +44,20 @@ def vendored(name: str) -> Path:
 
 
 class UrdfError(ConfigError):
-    """A URDF cannot give the requested arm: missing file or link, no chain, a joint the model cannot take."""
+    """A URDF cannot give the requested arm: missing file or link, no chain, a joint the model cannot take.
+
+    key : the key of the config's [arm] table at fault ("urdf", "base_link", "tool_link", "locked.<joint>",
+        "tool_offset"); the config names it as arm.<key>.
+    """
+
+    def __init__(self, message: str, key: str = "urdf") -> None:
+        super().__init__(message)
+        self.key = key
+
+
+def source(path: str | Path) -> str:
+    """How a URDF file is named at the start of load_arm's messages ("urdf 'panda.urdf'")."""
+    return f"urdf {Path(path).name!r}"
 
 
 def _snap(values: np.ndarray) -> np.ndarray:
@@ -182,6 +195,7 @@ class UrdfArm:
     """A serial arm from a URDF: `chain` (structure), `inertia` and `fixed_inertia` (numbers), `limits`.
 
     notes : what was tolerated while loading (a negligible non-physical link inertia), for the user to see.
+    locked_on_chain : the locked joints between base_link and tool_link (they are not among the chain's joints).
     fixed_inertia : base_link and every link rigidly attached to it before the first moving joint (with TIAGo's
         torso locked: the mobile base, wheels, torso, head), in the base_link frame; it rides on the mobile base.
     """
@@ -197,6 +211,7 @@ class UrdfArm:
     notes: tuple[str, ...] = field(default=(), compare=False)
     name: str = field(default="urdf", compare=False)
     path: str = field(default="", compare=False)
+    locked_on_chain: tuple[str, ...] = field(default=(), compare=False)
 
     @property
     def n(self) -> int:
@@ -275,7 +290,8 @@ def _quiet_parser() -> Iterator[None]:
 
 def _parse(path: Path) -> Any:
     if not path.is_file():
-        raise UrdfError(f"urdf: no such file {str(path)!r}; give the path of a .urdf file (xacro must be expanded)")
+        raise UrdfError(f"{source(path)}: no such file ({path}); give the path of a .urdf file (xacro must be "
+                        "expanded)")
     from urdf_parser_py.urdf import URDF
 
     try:
@@ -283,7 +299,7 @@ def _parse(path: Path) -> Any:
             return URDF.from_xml_string(path.read_bytes())
     except Exception as exc:  # the parser raises its own ParseError, lxml's, AssertionError ...
         detail = " ".join(str(exc).split())
-        raise UrdfError(f"urdf {str(path)!r} cannot be parsed: {detail}") from exc
+        raise UrdfError(f"{source(path)}: cannot be parsed: {detail}") from exc
 
 
 def _link_names(robot: Any) -> str:
@@ -296,13 +312,14 @@ def _path_joints(robot: Any, base_link: str, tool_link: str, where: str) -> list
     links = {link.name for link in robot.links}
     for key, name in (("base_link", base_link), ("tool_link", tool_link)):
         if name not in links:
-            raise UrdfError(f"{where}: {key} {name!r} is not a link of the URDF; its links: {_link_names(robot)}")
+            raise UrdfError(f"{where}: {key} {name!r} is not a link of the URDF; its links: {_link_names(robot)}",
+                            key)
     parent_joint = {j.child: j for j in robot.joints}
     path, link = [], tool_link
     while link != base_link:
         if link not in parent_joint:
             raise UrdfError(f"{where}: tool_link {tool_link!r} is not a descendant of base_link {base_link!r}; "
-                            f"the tool link's ancestors: {_ancestors(parent_joint, tool_link)}")
+                            f"the tool link's ancestors: {_ancestors(parent_joint, tool_link)}", "tool_link")
         joint = parent_joint[link]
         path.append(joint)
         link = joint.parent
@@ -335,16 +352,17 @@ def _check_locked(locked: Mapping[str, float], subtree: list[Any], where: str) -
         if name not in by_name:
             known = ", ".join(j.name for j in subtree if j.type != "fixed")
             raise UrdfError(f"{where}: locked joint {name!r} is not a joint after base_link; "
-                            f"its moving joints: {known}")
+                            f"its moving joints: {known}", f"locked.{name}")
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise UrdfError(f"{where}: locked joint {name!r} needs a finite number (rad or m), got {value!r}")
+            raise UrdfError(f"{where}: locked joint {name!r} needs a finite number (rad or m), got {value!r}",
+                            f"locked.{name}")
         joint = by_name[name]
         lim = joint.limit
         if joint.type in ("revolute", "prismatic") and lim is not None and lim.lower < lim.upper and not (
             lim.lower <= value <= lim.upper
         ):
             raise UrdfError(f"{where}: locked joint {name!r} = {value} lies outside its URDF range "
-                            f"[{lim.lower}, {lim.upper}]")
+                            f"[{lim.lower}, {lim.upper}]", f"locked.{name}")
         values[name] = float(value)
     return values
 
@@ -458,13 +476,13 @@ def load_arm(path: str | Path, base_link: str, tool_link: str, locked: Mapping[s
     ParameterError for non-physical inertials.
     """
     path = Path(path)
-    where = f"urdf {path.name!r}"
+    where = source(path)
     robot = _parse(path)
     locked = dict(locked or {})
     offset = np.array([float(v) for v in tool_offset])
     if offset.shape != (3,) or not np.all(np.isfinite(offset)):
         raise UrdfError(f"{where}: tool_offset needs three finite numbers (m, in the tool link's frame), "
-                        f"got {list(tool_offset)}")
+                        f"got {list(tool_offset)}", "tool_offset")
     path_joints = _path_joints(robot, base_link, tool_link, where)
     subtree = _subtree_joints(robot, base_link)
     locked = _check_locked(locked, subtree, where)
@@ -520,4 +538,4 @@ def load_arm(path: str | Path, base_link: str, tool_link: str, locked: Mapping[s
     return UrdfArm(chain=chain, inertia=ArmInertia(bodies[1:]), fixed_inertia=bodies[0], limits=limits,
                    base_link=base_link, tool_link=tool_link, locked=tuple(sorted(locked.items())),
                    tool_offset=tuple(float(v) for v in offset), notes=tuple(notes), name=robot.name or path.stem,
-                   path=str(path))
+                   path=str(path), locked_on_chain=tuple(j.name for j in path_joints if j.name in locked))

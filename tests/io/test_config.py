@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 CASE1 = (EXAMPLES / "paper_case1.toml").read_text()
 CASE2 = (EXAMPLES / "paper_case2.toml").read_text()
+FOOTPRINT = (EXAMPLES / "footprint.toml").read_text()
 
 def readme_values() -> dict[str, float]:
     """m_load per example as examples/README.md states it (the docs must say what the code computes)."""
@@ -196,7 +197,9 @@ BAD = [
      "trajectory.durations: 2 values for 1 segment"),
     ("non-monotone times", CASE1.replace("duration = 2.0 ", ""), "{ x_e = 0.5,", "{ t = 0.0, x_e = 0.5,",
      "check", "trajectory.waypoints[1].t: missing"),
-    ("grid of 0 points", CASE1, "grid = 40", "grid = 0", "check", "trajectory.grid: must be at least 1 point, got 0"),
+    ("grid of 0 points", CASE1, "grid = 40", "grid = 0", "check", "trajectory.grid: must be at least 2 points, got 0"),
+    ("grid of 1 point", CASE1, "grid = 40", "grid = 1", "run",
+     "trajectory.grid: must be at least 2 points, got 1: one point checks t = 0 only"),
     ("grid not an integer", CASE1, "grid = 40", "grid = 40.5", "check", "trajectory.grid: must be an integer"),
     ("bad time law", CASE1, 'time_law = "cubic"', 'time_law = "cubc"', "check",
      "trajectory.time_law: 'cubc' is not one of linear, cubic, quintic, trapezoid; did you mean 'cubic'?"),
@@ -256,6 +259,13 @@ BAD = [
     ("support traction", CASE1, "half_track = 0.25", "half_track = 0.25\n[base.support]\npoints = [[0, -0.3], "
      "[0, 0.3], [0.5, 0]]\nh_base = 0.2\nh_arm = 0.5\nmu = 0.6", "check",
      "base.support.points: traction (mu) needs the drive wheels among the contact points, at (0, -0.25) m"),
+    ("support point twice", FOOTPRINT, "[0.0, 0.22], [0.45", "[0.0, 0.22], [0.0, 0.22], [0.45", "run",
+     "base.support.points[2]: (0, 0.22) m repeats points[1]; list each contact point once"),
+    ("support point twice, apart by rounding", FOOTPRINT, "[0.45, -0.18]]", "[0.45, -0.18], [0.4500000000001, -0.18]]",
+     "run", "base.support.points[4]: (0.45, -0.18) m repeats points[3]"),
+    ("margin beyond the polygon", FOOTPRINT, "margin = 0.02 ", "margin = 0.3 ", "run",
+     "base.support.margin: 0.3 m leaves no point that far inside every edge of the support polygon (the robot would "
+     "always tip over); the largest margin that fits is below 0.2013 m"),
     ("trial load", CASE1, 'counted = "arm"', "trial_load = 0", "check",
      "options.trial_load: must be positive (kg), got 0"),
     ("expression typo", CASE1, R1, CUSTOM_G.format(x="x_f - l0*cos(thta0)"), "check",

@@ -188,3 +188,56 @@ def test_dlcc_robots_writes_the_comparison_and_refuses_a_planar_arm(tmp_path, ca
     assert main(["robots", str(EXAMPLES / "paper_case1.toml"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "not a URDF arm" in err and err.count("\n") == 1
+
+
+def _urdf_error(tmp_path: Path, **arm) -> str:
+    data = _data("panda_on_base.toml")
+    data["arm"].update(arm)
+    with pytest.raises(ConfigError) as err:
+        config.from_dict(data, name="bad", base_dir=tmp_path)
+    return str(err.value)
+
+
+def test_urdf_errors_start_with_the_key_and_show_the_path_as_written(tmp_path):
+    """The URDF's messages began three ways ("urdf: no such file", "urdf 'panda.urdf': ...", "arm.urdf: urdf
+    'arm.urdf': ..."), printed absolute paths for relative ones, and a mistyped shipped name did not list the
+    shipped files. Each starts with the config key at fault now."""
+    (tmp_path / "garbage.urdf").write_text("garbage")
+    (tmp_path / "other.urdf").write_text('<robot name="x"><link name="a"/></robot>')
+    cases = [
+        ({"urdf": "dlcc:pand.urdf"}, "arm.urdf: 'dlcc:pand.urdf' does not ship with dlcc; did you mean "
+                                     "'dlcc:panda.urdf'? shipped: dlcc:panda.urdf, dlcc:tiago.urdf"),
+        ({"urdf": "panda.urdf"}, "arm.urdf: no such file 'panda.urdf' (relative to the config's folder)"),
+        ({"urdf": "garbage.urdf"}, "arm.urdf: cannot be parsed: "),
+        ({"urdf": "other.urdf"}, "arm.base_link: base_link 'panda_link0' is not a link of the URDF; its links: a"),
+        ({"tool_link": "panda_handx"}, "arm.tool_link: tool_link 'panda_handx' is not a link"),
+        ({"locked": {"panda_fingerjoint1": 0.0}}, "arm.locked.panda_fingerjoint1: locked joint 'panda_fingerjoint1'"),
+        ({"locked": {"panda_joint1": 9.0}}, "arm.locked.panda_joint1: locked joint 'panda_joint1' = 9.0 lies outside"),
+    ]
+    for arm, start in cases:
+        text = _urdf_error(tmp_path, **arm)
+        assert text.startswith(start), text
+        assert str(tmp_path) not in text and "urdf '" not in text, text
+    assert "dlcc:panda.urdf" in _urdf_error(tmp_path, urdf="panda.urdf")  # the shipped one it may have meant
+
+
+def test_a_locked_chain_joint_is_named_when_the_redundancy_counts_past_it(tmp_path):
+    """Locking panda_joint7 leaves a 6-joint chain; the redundancy's joint 7 was reported as "joint 7 does not
+    exist on a 6-link arm", naming neither the locked entry nor how joints and array keys count."""
+    text = _urdf_error(tmp_path, locked={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0,
+                                         "panda_joint7": 0.5}, urdf="dlcc:panda.urdf")
+    assert text.startswith("redundancy[1].joints[3]: joint 7 does not exist on this 6-joint arm (use 1..6)"), text
+    assert "joint numbers count from 1" in text and "array keys from 0" in text
+    assert "the chain's joints: 1 panda_joint1" in text and "6 panda_joint6;" in text
+    assert "arm.locked.panda_joint7 holds that joint of the chain still" in text
+    assert "finger" not in text  # locked, but off the chain
+
+
+def test_a_planar_joint_number_says_how_joints_and_array_keys_count(tmp_path):
+    data = _data("three_link.toml")
+    data["redundancy"] = ["base_position", {"family": "joint_angles", "joints": [4]}]
+    with pytest.raises(ConfigError) as err:
+        config.from_dict(data, name="bad", base_dir=EXAMPLES)
+    assert str(err.value).startswith("redundancy[1].joints[0]: joint 4 does not exist on a 3-link arm (use 1..3): "
+                                     "joint numbers count from 1 (joint 1 is motors.joint1), array keys from 0 "
+                                     "(arm.links[0] is the first)")
