@@ -161,6 +161,21 @@ def fine_task(task: Task) -> Task:
     return dataclasses.replace(task, grid=task.grid * FINE_FACTOR)
 
 
+def check_coefficients(k: int, task: Task, between: int = 1, option: str = "-K") -> None:
+    """Refuse K (coefficients per redundancy variable) outside 1 .. the optimiser grid's intervals before anything
+    is built: the NLP constrains the load at the optimiser's points only (`optimiser_task`), so more shapes than
+    intervals between them add nothing it can see, while its size grows with K (K = 1000 on the paper's 40 points
+    built for minutes)."""
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ParameterError(f"{option} {k}: must be a whole number >= 1 (coefficients per redundancy variable)")
+    most = (task.grid - 1) * (between + 1)
+    if k > most:
+        raise ParameterError(f"{option} {k}: more coefficients than the optimiser's grid has intervals ({most}: the "
+                             f"task's {task.grid} points with {between} constraint point(s) inside each interval); "
+                             f"give K <= {most} (the free-base bound has {task.grid - 1}, one per grid interval) "
+                             "or a finer grid")
+
+
 def det_margin(settings: OptimSettings, start_ratio: float) -> float:
     """The NLP's lower bound on J_a's Hadamard ratio: the settings', or half the start pose's if that is lower
     (the start pose is fixed: a margin above its own ratio would make every resolution infeasible)."""
@@ -356,6 +371,7 @@ def optimize(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     """
     options = options or Options(counted="arm+wheels")
     settings = settings or OptimSettings()
+    check_coefficients(settings.coefficients, task, settings.between, "coefficients")
     current, refinements = settings, []
     spent: list[float] = []
     iterations: list[int] = []
@@ -444,6 +460,19 @@ def _outcome(run: Solve, evaluated: Result | None) -> str:
                 f"{run.violation:.1e}, not evaluated")
     why = "" if evaluated.m_load > 0 else f": {evaluated.capacity.status}"
     return f"m_load {run.load:.4f} kg (evaluator {evaluated.m_load:.4f} kg{why})"
+
+
+def check_end_pose(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: OptimSettings,
+                   progress=None) -> None:
+    """With a fixed end (`free_end=False`), raise OptimError if no end pose the NLP may reach meets its singularity
+    margin: the check every `optimize` makes first, here without building anything (a study makes it before it
+    compiles its NLPs, so the answer does not wait for them). It does not depend on K."""
+    if settings.free_end:
+        return
+    grid_task = optimiser_task(task, settings)
+    zero = np.zeros((task.redundancy_size, grid_task.correction.count))
+    fixed = evaluate_with(robot, grid_task, redundancy, options, zero, name="fixed")
+    _check_fixed_end(robot, grid_task, redundancy, settings, fixed, progress)
 
 
 def _check_fixed_end(robot: Robot, grid_task: Task, redundancy: Redundancy, settings: OptimSettings, fixed: Result,

@@ -25,7 +25,8 @@ from ..pipeline.evaluate import Result
 from .codegen import register as register_codegen
 from .map import register as register_map
 from .optimize import register as register_optimize
-from .options import add_debug, add_json, add_no_plots, add_out, check_out_dir
+from .options import USER_OUT, add_debug, add_json, add_no_plots, add_out, check_figures, check_out_dir
+from .reports import register as register_reports
 from .run import register as register_run
 from .run import write_outputs
 from .study import register as register_study
@@ -37,6 +38,7 @@ def _paper(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.json != "-":
         check_out_dir(out)
+        check_figures(not args.no_plots)
     start = time.perf_counter()
     cases = paper_cases()
     results: list[Result] = [config.run(c) for c in cases + tipover_cases(cases)]
@@ -56,7 +58,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map]
+_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map, register_reports]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Evaluate the paper's two case studies (the shipped configs "
                        "dlcc_sym/io/data/paper_case1.toml and paper_case2.toml): the table with the paper's column, "
                        "<out>/paper/results.json, the figures and <out>/paper.md.")
-    add_out(p, "report directory (default: reports)", default="reports")
+    add_out(p, f"report directory (default: {USER_OUT}; `dlcc reports` writes the checkout's reports/)",
+            default=USER_OUT)
     add_no_plots(p, "skip the figures and paper.md")
     add_json(p)
     p.set_defaults(func=_paper)

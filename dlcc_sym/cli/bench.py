@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .options import add_out
+from .options import USER_OUT, add_out
 
 GRIDS = (40, 1_000, 10_000, 100_000)
 LARGE = 1_000_000
@@ -568,7 +568,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_out(parser, "report directory (default: reports)", default="reports")
+    add_out(parser, f"report directory (default: {USER_OUT})", default=USER_OUT)
     parser.add_argument("--large", action="store_true", help="also m = 1e6")
     parser.add_argument("--case", choices=("case1", "case2"), default="case1", help="paper case (default case1)")
     parser.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")

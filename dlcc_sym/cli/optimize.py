@@ -9,11 +9,14 @@ from typing import Any
 
 from ..errors import ParameterError
 from ..pipeline.evaluate import Options, counted_parts, support_parts
-from .options import add_no_plots, add_out, add_quiet, check_out_dir
+from .options import USER_OUT, add_no_plots, add_out, add_quiet, check_out_dir
+
+BOX = 1.0
+"""m or rad, --box's default: every correction coefficient within ±1."""
 
 
 def _optimize(args: argparse.Namespace) -> int:
-    from optim.nlp import OptimSettings
+    from optim.nlp import OptimSettings, check_coefficients
     from optim.report import compare_job, optimised_jobs, study, table, write
 
     from ..io import config
@@ -28,11 +31,18 @@ def _optimize(args: argparse.Namespace) -> int:
         source = f"`{args.config}`"
     else:
         cases = [c for c in paper_cases() if (args.case or "all") in ("all", c.name)]
-        out = Path(args.out or "reports")
+        out = Path(args.out or USER_OUT)
         source = "the paper preset"
     check_out_dir(out)
-    base = OptimSettings(free_end=not args.fixed_end, free_start=args.free_start, bound=args.bound,
+    if args.grid is not None:
+        import dataclasses
+
+        cases = [dataclasses.replace(c, task=dataclasses.replace(c.task, grid=args.grid)) for c in cases]
+    base = OptimSettings(free_end=not args.fixed_end, free_start=args.free_start, bound=_box(args),
                          between=args.between, starts=args.starts)
+    for case in cases:  # before any work: a K the grid cannot hold would build for minutes
+        for k in args.coefficients:
+            check_coefficients(k, case.task, args.between)
     progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
     studies = []
     if args.stability is not None and args.config:
@@ -58,10 +68,6 @@ def _optimize(args: argparse.Namespace) -> int:
                       " --counted chooses", file=sys.stderr)
             options = Options(counted=counted, trial_load=case.options.trial_load,
                               singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-            if args.grid is not None:
-                import dataclasses
-
-                case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=args.grid))
             s = study(case, options, args.coefficients, base, bound=not args.no_bound,
                       search_evaluations=args.search, progress=progress, optimised=start)
             studies.append(s)
@@ -82,6 +88,17 @@ def _optimize(args: argparse.Namespace) -> int:
             workers.close()
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+def _box(args: argparse.Namespace) -> float:
+    """--box, or the old spelling --bound (which read as the opposite of --no-bound, an unrelated option)."""
+    if args.old_box is None:
+        return args.box
+    if args.box != BOX:
+        raise ParameterError("--bound: the old spelling of --box, given beside --box; keep --box")
+    if not args.quiet:
+        print("  note: --bound (the coefficients' box) is now --box; --bound still works for now", file=sys.stderr)
+    return args.old_box
 
 
 def default_counted(robot) -> str:  # noqa: ANN001
@@ -126,12 +143,15 @@ def register(subparsers: Any) -> None:
                         "without tip-over, start kept and free (a section of optim.md; several minutes)")
     p.add_argument("--grid", type=int, help="grid points (default: the task's)")
     p.add_argument("--between", type=int, default=1, help="constraint points inside every interval (default 1)")
-    p.add_argument("--bound", type=float, default=1.0, help="box on the coefficients, m or rad (default 1)")
+    p.add_argument("--box", type=float, default=BOX, metavar="M",
+                   help="box on every coefficient, |c| <= M in m or rad (default 1)")
+    p.add_argument("--bound", dest="old_box", type=float, default=None, help=argparse.SUPPRESS)  # the old --box
     p.add_argument("--starts", type=int, default=1, help="IPOPT runs: the straight line, then random starts")
-    p.add_argument("--no-bound", action="store_true", help="skip the free-base bound and the start bound")
+    p.add_argument("--no-bound", action="store_true", help="skip the free-base bound and the start bound (the "
+                                                            "two upper bounds of the table)")
     p.add_argument("--search", type=_non_negative, default=0, metavar="N",
                    help="also run a derivative-free search with N evaluations (first K)")
-    add_out(p, "report directory (default: reports, or <config>_optim next to a config)")
+    add_out(p, f"report directory (default: {USER_OUT}, or <config>_optim next to a config)")
     add_no_plots(p)
     add_quiet(p, "no progress lines and no notes")
     p.set_defaults(func=_optimize)

@@ -1,5 +1,6 @@
 """The options every `dlcc` command shares, defined once: --debug, --out, --json, --no-plots, --quiet; and the
-check that an output directory can be written, made before any work is done."""
+checks made before any work is done: that an output directory can be written, that the figures can be drawn as the
+environment asks (`check_figures`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..io.report import USER_OUT  # noqa: F401  (re-exported: the commands' default output folder)
 
 
 def add_debug(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
@@ -57,3 +59,11 @@ def check_out_dir(out: str | Path, option: str = "--out") -> Path:
             with contextlib.suppress(OSError):
                 d.rmdir()
     return out
+
+
+def check_figures(plots: bool) -> None:
+    """With figures to draw, refuse a bad $DLCC_FIGURE_WORKERS now, not after the evaluation (ParameterError)."""
+    if plots:
+        from ..plots.figures import figure_workers
+
+        figure_workers(1)

@@ -12,7 +12,7 @@ from ..errors import ConfigError
 from ..io import checks, config
 from ..io.report import result_dict, table, write_json
 from ..pipeline.evaluate import Result
-from .options import add_json, add_no_plots, add_out, check_out_dir
+from .options import USER_OUT, add_json, add_no_plots, add_out, check_figures, check_out_dir
 
 
 def default_out(path: Path) -> Path:
@@ -59,6 +59,7 @@ def _run(args: argparse.Namespace) -> int:
                   "redundancy are not used")
     if args.json != "-":
         check_out_dir(out)
+        check_figures(not args.no_plots)
     result = config.run(case)
     elapsed = time.perf_counter() - start
     extra = {"config": str(path.resolve())}
@@ -132,5 +133,5 @@ def register(subparsers: Any) -> None:
     r.add_argument("configs", nargs="*", help="TOML config files of URDF arms, e.g. examples/tiago.toml")
     r.add_argument("--list", action="store_true", help="list the robots arm.urdf = \"erd:NAME\" names (the "
                    "example-robot-data package: pip install 'dlcc[robots]')")
-    add_out(r, "report directory (default: reports)", default="reports")
+    add_out(r, f"report directory (default: {USER_OUT})", default=USER_OUT)
     r.set_defaults(func=_robots)

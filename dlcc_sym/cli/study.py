@@ -10,7 +10,7 @@ from typing import Any
 
 from ..errors import StudyError
 from ..study import keys
-from .options import add_json, add_no_plots, add_out, add_quiet, check_out_dir
+from .options import USER_OUT, add_json, add_no_plots, add_out, add_quiet, check_out_dir
 
 
 def _out(args: argparse.Namespace, suffix: str) -> Path:
@@ -41,8 +41,10 @@ def _sweep(args: argparse.Namespace) -> int:
     for r in outcome.rows:
         counts[r.status] = counts.get(r.status, 0) + 1
     resumed = f", {outcome.resumed} resumed from an earlier run" if outcome.resumed else ""
+    lost = (f", {len(outcome.lost)} of them lost during the run ({', '.join(outcome.lost)}; their tasks ran again "
+            "on the others)" if outcome.lost else "")
     print(f"{len(outcome.rows)} designs ({outcome.evaluated} evaluated in {outcome.seconds:.2f} s on "
-          f"{outcome.backend} x{outcome.workers}{resumed}): " + ", ".join(f"{n} {k}" for k, n in counts.items()))
+          f"{outcome.backend} x{outcome.workers}{lost}{resumed}): " + ", ".join(f"{n} {k}" for k, n in counts.items()))
     best = max((r for r in outcome.rows if r.status != "failed"), key=lambda r: r.m_load, default=None)
     if best is not None:
         values = ", ".join(f"{k} = {v:.6g}" for k, v in zip(study.keys, best.values, strict=True))
@@ -68,7 +70,8 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
     unit = " s" if result.key == keys.DURATION else ""
     what = "shortest duration" if result.key == keys.DURATION else result.key
     which = "smallest" if result.direction > 0 else "largest"
-    print(f"{what}: {result.value:.6g}{unit}, within {result.tol:.3g}{unit} (the {which} value that carries "
+    found = "" if result.monotone and result.monotone_overall else " found (m_load is not monotone: see the notes)"
+    print(f"{what}: {result.value:.6g}{unit}, within {result.tol:.3g}{unit} (the {which} value{found} that carries "
           f"{args.load:g} kg: m_load {r.m_load:.6g} kg; the config has {result.start:.6g}{unit})")
     if r.limit:
         print(f"binding: {r.limit} at k = {r.k}, t = {r.t:.4g} s")
@@ -131,18 +134,19 @@ def register(subparsers: Any) -> None:
     s.add_argument("--samples", type=_positive_int, metavar="N", help="N Latin-hypercube designs over the ranges")
     s.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube (default 0)")
     s.add_argument("--optimize", action="store_true", help="run the optimiser per design (slow: seconds each)")
-    s.add_argument("--coefficients", "-K", type=int, default=4, help="with --optimize: coefficients per variable")
+    s.add_argument("--coefficients", "-K", type=int, default=4, metavar="K",
+                   help="with --optimize: coefficients per redundancy variable (default 4)")
     s.add_argument("--jobs", "-j", type=_positive_int, help="worker processes (default: the cores; 1 for a small "
                                                             "sweep)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:8786); needs the "
                                                           "[cluster] extra")
     s.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
                    help="seconds to wait for the Dask scheduler (default 5)")
-    add_out(s, "output directory (default: <config dir>/<config stem>_sweep; with --bench: reports)")
+    add_out(s, f"output directory (default: <config dir>/<config stem>_sweep; with --bench: {USER_OUT})")
     add_no_plots(s, "skip the figure")
     add_quiet(s, "no progress bar")
     s.add_argument("--bench", action="store_true", help="measure designs per second (serial, 2 processes, a "
-                                                        "2-worker LocalCluster) into reports/study_bench.json")
+                                                        "2-worker LocalCluster) into <out>/study_bench.json")
     s.set_defaults(func=_sweep)
     f = subparsers.add_parser(
         "fastest", help="the shortest duration at which the robot carries a load",

@@ -18,6 +18,13 @@ from ..pipeline.evaluate import Case, Result
 from .config import SUPPORT_KEYS, from_dict
 from .constraints import CUSTOM
 
+USER_OUT = "dlcc_out"
+"""Where the commands without a config file write by default (in the working directory): `dlcc paper`,
+`dlcc optimize` on the paper preset, `dlcc robots`, `dlcc bench`, `dlcc sweep --bench`. Its layout is that of the
+repository's reports/ (paper.md, paper/, optim.md, optim/, ...), which only `dlcc reports` writes: a user's run
+never rewrites the checkout's committed reports (.gitignore lists this folder and the <config>_out/, _optim/,
+_sweep/, _fastest/, _solve/ folders of the config commands)."""
+
 
 def _num(x: float) -> float | str:
     """JSON has no inf/NaN: write them as strings."""
@@ -71,7 +78,8 @@ def result_dict(result: Result) -> dict[str, Any]:
         "speeds": _arr(tor.speeds),
         "lateral_force_nl": _arr(tor.lateral_nl),
         "lateral_force_l": _arr(tor.lateral_l),
-        "ee_xy": _arr(mot.tip),
+        "ee_xy": _arr(mot.tip[:, :2]),
+        "ee": _arr(mot.tip),
         "allowable_load_kg": _arr(cap.allowable_min),
         "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
         **({} if result.balance is None else _balance_dict(result)),
@@ -281,21 +289,22 @@ def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = N
 
 
 def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
-    """A plain-text table, one line per case."""
+    """A plain-text table, one line per case; the end-effector column is as wide as its widest entry (a URDF arm's
+    tool point has three coordinates)."""
     w = max([8] + [len(r.name) for r in cases])
     lw = max([12] + [len(r.capacity.limiting.joint_name) for r in cases if r.capacity.limiting is not None])
-    head = f"{'case':<{w}} {'m_load [kg]':>12} {'limiting':>{lw}} {'k':>4} {'t [s]':>7} {'end effector [m]':>18}"
+    where = {id(r): _where(r) for r in cases}
+    ew = max([18] + [len(text) + 1 for text in where.values()])
+    head = f"{'case':<{w}} {'m_load [kg]':>12} {'limiting':>{lw}} {'k':>4} {'t [s]':>7} {'end effector [m]':>{ew}}"
     if paper:
         head += f" {'paper [kg]':>11}"
     lines = [head, "-" * len(head)]
     for r in cases:
         cap = r.capacity
         lim = cap.limiting
-        where = "-" if lim is None else "({})".format(", ".join(f"{v if abs(v) >= 5e-4 else 0.0:.3f}"
-                                                               for v in (lim.ee if len(lim.ee) == 3 else lim.ee_xy)))
         t = "-" if lim is None else f"{lim.t:.3f}"
         row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>{lw}} "
-               f"{lim.k if lim else '-':>4} {t:>7} {where:>18}")
+               f"{lim.k if lim else '-':>4} {t:>7} {where[id(r)]:>{ew}}")
         if paper:
             row += f" {paper[r.name]:>11.3f}" if r.name in paper else f" {'-':>11}"
         lines.append(row)
@@ -304,3 +313,12 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
         if cap.status != "ok":
             lines.append(f"{'':<{w}} {cap.status}")
     return "\n".join(lines)
+
+
+def _where(result: Result) -> str:
+    """The limiting point's end effector for the table: (x, y), or (x, y, z) for a 3-D tool point; "-" if none."""
+    lim = result.capacity.limiting
+    if lim is None:
+        return "-"
+    return "({})".format(", ".join(f"{v if abs(v) >= 5e-4 else 0.0:.3f}"
+                                   for v in (lim.ee if len(lim.ee) == 3 else lim.ee_xy)))

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..io.config import DATA_DIR
+from ..io.report import USER_OUT
 from .run import BATCH_NOTE, cores, make_study, sweep
 
 DESIGNS = 400
@@ -90,7 +91,7 @@ def markdown(rep: dict[str, Any]) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    out = Path(args.out or "reports")
+    out = Path(args.out or USER_OUT)
     rep = run()
     out.mkdir(parents=True, exist_ok=True)
     path = out / "study_bench.json"

@@ -262,36 +262,103 @@ def processes(study: Study, jobs: int) -> Runner:
     return run
 
 
-def dask(study: Study, client: Any) -> Runner:
-    """A Dask cluster through a connected `client` (see `connect`); the client is closed when the run ends."""
+def dask(study: Study, client: Any, watch: WorkerWatch | None = None) -> Runner:
+    """A Dask cluster through a connected `client` (see `connect`); the client is closed when the run ends. While
+    it waits, `watch` (default: one on `client`) follows the scheduler's workers: it says when there are none and
+    records the ones lost (Dask runs their tasks again elsewhere)."""
+    watch = watch if watch is not None else WorkerWatch(client)
+
     def run(batches: list[Batch]) -> Iterator[list[Row]]:
-        from distributed import as_completed
+        from distributed import wait as dask_wait
 
         try:
-            futures = [client.submit(run_batch, study.data, study.keys, b, study.optimize, study.coefficients,
-                                     pure=False) for b in batches]
-            for f in as_completed(futures, loop=client.loop):
+            pending = {client.submit(run_batch, study.data, study.keys, b, study.optimize, study.coefficients,
+                                     pure=False) for b in batches}
+            while pending:
                 try:
-                    rows = f.result()
-                except Exception as exc:  # noqa: BLE001  (a design's own errors are rows: this is the cluster's)
-                    text = " ".join(str(exc).split())[:200] or type(exc).__name__
-                    raise StudyError(f"--scheduler: a Dask task failed ({type(exc).__name__}: {text}); is dlcc "
-                                     "installed on every worker? The rows so far are in the CSV: run again to "
-                                     "resume") from None
-                yield rows
+                    with client.as_current():  # wait() asks for the current client; ours is not the default
+                        done, pending = dask_wait(pending, timeout=watch.poll, return_when="FIRST_COMPLETED")
+                except TimeoutError:  # nothing finished in this poll: look at the workers
+                    done = set()
+                watch.check()
+                for f in done:
+                    yield _dask_rows(f)
         finally:
             client.close()
     return run
 
 
+def _dask_rows(future: Any) -> list[Row]:
+    try:
+        return future.result()
+    except Exception as exc:  # noqa: BLE001  (a design's own errors are rows: this is the cluster's)
+        text = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise StudyError(f"--scheduler: a Dask task failed ({type(exc).__name__}: {text}); is dlcc installed on "
+                         "every worker? The rows so far are in the CSV: run again to resume") from None
+
+
+NO_WORKERS_NOTICE = 10.0
+"""s: a Dask scheduler without workers for this long is said so (the sweep goes on waiting for them)."""
+WATCH_POLL = 1.0
+"""s between two looks at the scheduler's workers while a Dask sweep waits for results."""
+
+
+class WorkerWatch:
+    """The workers of a Dask scheduler during a sweep: every one seen, the ones lost, and a line on stderr (`say`)
+    when there have been none for `notice` seconds, and again when they come."""
+
+    def __init__(self, client: Any, *, notice: float = NO_WORKERS_NOTICE, poll: float = WATCH_POLL,
+                 say: Callable[[str], None] | None = None) -> None:
+        self.client, self.notice, self.poll = client, notice, poll
+        self.say = say if say is not None else (lambda line: print(f"  {line}", file=sys.stderr, flush=True))
+        self.seen: set[str] = set()
+        self.lost: list[str] = []
+        self.current: set[str] = set()
+        self.empty_since: float | None = None
+        self.told = False
+        self.check()
+
+    @property
+    def workers(self) -> int:
+        """The workers that took part: every one seen during the run."""
+        return len(self.seen)
+
+    def check(self) -> None:
+        now = set(self.client.scheduler_info().get("workers", {}))
+        gone = sorted((self.current - now) - set(self.lost))
+        for address in gone:
+            self.say(f"--scheduler: worker {address} was lost; Dask runs its tasks again on the others")
+        self.lost += gone
+        self.current = now
+        self.seen |= now
+        if now:
+            if self.told:
+                self.say(f"--scheduler: {len(now)} worker{'s' if len(now) > 1 else ''} now; going on")
+            self.empty_since, self.told = None, False
+            return
+        if self.empty_since is None:
+            self.empty_since = time.monotonic()
+        if not self.told and time.monotonic() - self.empty_since >= self.notice:
+            self.told = True
+            self.say(f"--scheduler: the scheduler has had no workers for {self.notice:g} s"
+                     + (f" ({len(self.lost)} lost)" if self.lost else "")
+                     + "; waiting for them: start some with `dask worker <scheduler address>`, or stop with Ctrl-C "
+                       "(the rows so far are in the CSV; the same command resumes)")
+
+
 def connect(scheduler: Any, timeout: float = CONNECT_TIMEOUT) -> Any:
-    """A dask.distributed Client for `scheduler`; StudyError (one line) when dask is missing or the scheduler
-    cannot be reached within `timeout` seconds."""
+    """A dask.distributed Client for `scheduler`; StudyError (one line) when dask is missing, the address is
+    malformed, or no Dask scheduler answers there within `timeout` seconds (`probe`)."""
+    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not (math.isfinite(timeout)
+                                                                                  and timeout > 0):
+        raise StudyError(f"--connect-timeout {timeout:g}: must be a positive number of seconds")
     try:
         from distributed import Client
     except ImportError:
         raise StudyError("--scheduler: needs dask.distributed; install it with pip install 'dlcc[cluster]'") from None
     where = scheduler if isinstance(scheduler, str) else type(scheduler).__name__
+    if isinstance(scheduler, str):
+        probe(scheduler, timeout)  # the Client would wait for a handshake forever (by Dask's design)
     try:
         return Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -300,6 +367,52 @@ def connect(scheduler: Any, timeout: float = CONNECT_TIMEOUT) -> Any:
             reason = reason[:157] + "..."
         raise StudyError(f"--scheduler {where}: cannot reach a Dask scheduler there within {timeout:g} s "
                          f"({reason}); start one with `dask scheduler` or check the address") from None
+
+
+HANDSHAKE_MAX = 1 << 20
+"""bytes: a Dask handshake's first message is a few hundred bytes; a larger announced length is not Dask."""
+
+
+def probe(address: str, timeout: float) -> None:
+    """Check that a Dask scheduler answers at `address` (tcp://HOST:PORT) within `timeout` s, before a Client waits
+    on it: a Dask server sends its handshake as soon as a connection is accepted (8 bytes of length, then the
+    message), while an HTTP server, say, waits for a request. Other protocols (tls://, ucx://) are left to Dask.
+    Raises StudyError naming the address and what answered."""
+    import socket
+    import struct
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        host, port = parse_host_port(location) if scheme == "tcp" else (None, None)
+    except (ValueError, TypeError) as exc:
+        raise StudyError(f"--scheduler {address}: not a scheduler address ({exc}); write tcp://HOST:PORT, e.g. "
+                         "tcp://10.0.0.5:8786") from None
+    if scheme != "tcp":
+        return
+    deadline = time.monotonic() + timeout
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as exc:
+        raise StudyError(f"--scheduler {address}: cannot reach a Dask scheduler there within {timeout:g} s "
+                         f"({exc.strerror or exc}); start one with `dask scheduler` or check the address") from None
+    head = b""
+    with sock:
+        try:
+            while len(head) < 8:
+                sock.settimeout(max(deadline - time.monotonic(), 1e-3))
+                chunk = sock.recv(8 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+        except OSError:  # the deadline passed: it listens, but says nothing
+            pass
+    if len(head) == 8 and 0 < struct.unpack("Q", head)[0] <= HANDSHAKE_MAX:
+        return
+    what = (f"it answers {head!r}..." if head else f"it says nothing within {timeout:g} s")
+    raise StudyError(f"--scheduler {address}: something listens there but it is not a Dask scheduler ({what}); "
+                     "check the address and port (a scheduler's default is 8786)")
 
 
 # ---------------------------------------------------------------- the results file
@@ -434,6 +547,8 @@ class Outcome:
     failed: list[Row] = field(default_factory=list)
     first: tuple[float, int] = (math.nan, 0)
     """(s, designs): when the first batch came back, and its size (the workers' start-up is in that time)."""
+    lost: list[str] = field(default_factory=list)
+    """On a Dask cluster, the workers lost during the run (their tasks ran again on the others)."""
 
     @property
     def rate(self) -> float:
@@ -448,12 +563,13 @@ class Outcome:
 
 
 def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = None, progress: bool | None = None,
-          limit: int | None = None, connect_timeout: float = CONNECT_TIMEOUT) -> Outcome:
+          limit: int | None = None, connect_timeout: float = CONNECT_TIMEOUT,
+          watch: Callable[[Any], WorkerWatch] | None = None) -> Outcome:
     """Evaluate every design of `study` not yet in out/results.csv, appending rows as they come.
 
     jobs : worker processes on this machine (default `default_jobs`); scheduler : a Dask scheduler address or
     cluster (then jobs is ignored; connect_timeout s to reach it). limit : stop after this many new designs
-    (for tests and partial runs).
+    (for tests and partial runs). watch : makes the `WorkerWatch` of a Dask client (default `WorkerWatch(client)`).
     """
     # an unreachable scheduler fails before anything is written
     client = connect(scheduler, connect_timeout) if scheduler is not None else None
@@ -464,9 +580,11 @@ def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = 
     bar = Progress(len(study.designs), len(study.designs) - len(todo), progress)
     if limit is not None:
         todo = todo[:limit]
+    watcher = None
     if client is not None:
-        runner, backend = dask(study, client), "dask"
-        workers = len(client.scheduler_info().get("workers", {}))
+        watcher = watch(client) if watch is not None else WorkerWatch(client)
+        runner, backend = dask(study, client, watcher), "dask"
+        workers = watcher.workers
     else:
         workers = jobs if jobs is not None else default_jobs(len(todo), study.optimize)
         if workers < 1:
@@ -490,12 +608,14 @@ def sweep(study: Study, out: Path, *, jobs: int | None = None, scheduler: Any = 
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
+    if watcher is not None:
+        workers = watcher.workers
     rows = done_rows + new
     if len(rows) >= len(study.designs):
         results.finish(rows)
     rows.sort(key=lambda r: r.number)
     return Outcome(rows, len(new), len(done_rows), backend, workers, seconds,
-                   [r for r in rows if r.status == "failed"], first)
+                   [r for r in rows if r.status == "failed"], first, [] if watcher is None else list(watcher.lost))
 
 
 def config_hash(path: Path) -> str:
@@ -527,7 +647,8 @@ def make_study(path: Path, vary: list[str], *, samples: int | None = None, seed:
     varies = [parse_vary(s, data, sample=samples is not None) for s in vary]
     designs = latin_hypercube(varies, samples, seed) if samples is not None else grid(varies)
     if optimize and coefficients < 1:
-        raise StudyError(f"--coefficients: must be at least 1, got {coefficients}")
+        raise StudyError(f"-K (--coefficients) {coefficients}: must be at least 1 (coefficients per redundancy "
+                         "variable)")
     return Study(str(path), data, tuple(varies), tuple(designs), samples, seed, optimize, coefficients,
                  config_hash(path))
 
@@ -560,7 +681,8 @@ def summary(study: Study, outcome: Outcome) -> dict[str, Any]:
         "worst": design(min(finite, key=lambda r: r.m_load, default=None)),
         "failed": [{"design": r.number, "values": dict(zip(study.keys, r.values, strict=True)), "error": r.detail}
                    for r in outcome.failed[:20]],
-        "run": {"backend": outcome.backend, "workers": outcome.workers, "evaluated": outcome.evaluated,
+        "run": {"backend": outcome.backend, "workers": outcome.workers, "lost_workers": outcome.lost,
+                "evaluated": outcome.evaluated,
                 "resumed": outcome.resumed, "seconds": outcome.seconds, "designs_per_second": outcome.rate,
                 "designs_per_second_after_start_up": outcome.steady_rate,
                 "note": BATCH_NOTE},

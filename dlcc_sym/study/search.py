@@ -40,6 +40,9 @@ class Search:
 
     value : the key's value found (it carries `load`); row : its evaluation (m_load, limit, k, t).
     direction : +1 if m_load grows with the key, −1 if it falls. monotone : whether the bracket samples were.
+    monotone_overall : whether every value evaluated was (the probes and the expansion too); if not, `value` is
+        a crossing that carries the load, not a threshold beyond which every value does (the notes say which
+        values contradict it).
     bracket : the final (failing, passing) ends. curve : every (x, m_load) evaluated, sorted by x.
     """
 
@@ -55,12 +58,14 @@ class Search:
     notes: list[str] = field(default_factory=list)
     curve: list[tuple[float, float]] = field(default_factory=list)
     evaluations: int = 0
+    monotone_overall: bool = True
 
     def as_dict(self) -> dict[str, Any]:
         return {"key": self.key, "load_kg": self.load, "config_value": self.start, "value": self.value,
                 "m_load_kg": self.row.m_load, "limit": self.row.limit, "k": self.row.k, "t_s": self.row.t,
                 "status": self.row.status, "direction": "increasing" if self.direction > 0 else "decreasing",
-                "monotone_on_bracket": self.monotone, "bracket": list(self.bracket), "tol": self.tol,
+                "monotone_on_bracket": self.monotone, "monotone": self.monotone_overall,
+                "bracket": list(self.bracket), "tol": self.tol,
                 "evaluations": self.evaluations, "notes": self.notes,
                 "curve": [{"value": x, "m_load_kg": m} for x, m in self.curve]}
 
@@ -116,29 +121,34 @@ def solve(data: dict[str, Any], key: str, load: float, *, tol: float | None = No
         if not a < b:
             raise StudyError(f"--range {a:g}:{b:g}: LO must be below HI")
         direction = 1 if key == keys.DURATION else _direction(f, a, b, key)
-        fail, ok = _ends(f, a, b, direction, load, key)
-        if fail == ok:
-            notes.append(f"all of --range {a:g}:{b:g} carries {load:g} kg; the answer is its end")
+        fail = ok = a
+        span = (a, b)  # sampled whole: both ends may carry with a dip between them, or neither with a hump
     else:
         if not start > 0:
             raise StudyError(f"--for {key}: the search halves and doubles the config value, and {key} = {start:g} "
                              "is not positive; give the bracket with --range LO:HI")
         direction = 1 if key == keys.DURATION else _direction(f, start / 2, start * 2, key)
         fail, ok = _expand(f, start, direction, load, key, lo_lim, hi_lim, notes)
+        span = (min(fail, ok), max(fail, ok))
     monotone = True
-    if fail != ok:
-        fail, ok, monotone = _check_monotone(f, fail, ok, direction, load, key, samples, notes)
-        while abs(ok - fail) > tol:
-            mid = 0.5 * (ok + fail)
-            if mid in (ok, fail):
-                break
-            if f.m(mid) >= load:
-                ok = mid
-            else:
-                fail = mid
+    if span[0] != span[1]:
+        fail, ok, monotone = _check_monotone(f, span, direction, load, key, samples, notes)
+    if fail == ok and bracket is not None and monotone:
+        notes.append(f"every sampled value of --range {bracket[0]:g}:{bracket[1]:g} carries {load:g} kg; the answer "
+                     "is its end")
+    while abs(ok - fail) > tol:
+        mid = 0.5 * (ok + fail)
+        if mid in (ok, fail):
+            break
+        if f.m(mid) >= load:
+            ok = mid
+        else:
+            fail = mid
+    overall = _assess(f, ok, direction, load, key, notes)
     notes += f.failures[:3]
     curve = sorted((x, f.m(x)) for x in f.rows)
-    return Search(key, load, start, ok, f.row(ok), direction, monotone, (fail, ok), tol, notes, curve, len(f.rows))
+    return Search(key, load, start, ok, f.row(ok), direction, monotone, (fail, ok), tol, notes, curve, len(f.rows),
+                  overall)
 
 
 def _close(a: float, b: float) -> bool:
@@ -154,17 +164,6 @@ def _direction(f: _Objective, a: float, b: float, key: str) -> int:
     if _close(ma, mb):
         return 1 if mm > ma else -1
     return 1 if mb > ma else -1
-
-
-def _ends(f: _Objective, a: float, b: float, direction: int, load: float, key: str) -> tuple[float, float]:
-    """(failing end, passing end) of a user bracket."""
-    fail, ok = (a, b) if direction > 0 else (b, a)
-    if f.m(ok) < load:
-        raise StudyError(f"--range: {key} = {ok:.6g} carries {f.m(ok):.6g} kg, less than {load:g} kg; widen the "
-                         "range")
-    if f.m(fail) >= load:  # the whole range carries the load: the answer is its end
-        return fail, fail
-    return fail, ok
 
 
 def _expand(f: _Objective, start: float, direction: int, load: float, key: str, lo: float, hi: float,
@@ -189,24 +188,57 @@ def _expand(f: _Objective, start: float, direction: int, load: float, key: str, 
                      f"most found is {f.m(best):.6g} kg at {key} = {best:.6g}")
 
 
-def _check_monotone(f: _Objective, fail: float, ok: float, direction: int, load: float, key: str, samples: int,
+def _check_monotone(f: _Objective, span: tuple[float, float], direction: int, load: float, key: str, samples: int,
                     notes: list[str]) -> tuple[float, float, bool]:
-    """Sample m_load on the bracket; if it is not monotone, say so and keep the first crossing among the samples
-    (the smallest passing value if m_load grows, the largest if it falls)."""
-    a, b = sorted((fail, ok))
+    """Sample m_load on the span; if it is not monotone, say so. Returns the bracket of the first crossing among
+    the samples (the smallest passing value if m_load grows, the largest if it falls) and whether they were
+    monotone; (end, end) when every sample carries the load."""
+    a, b = span
     xs = [a] + [a + (b - a) * i / (samples - 1) for i in range(1, samples - 1)] + [b]  # the ends exactly
     ms = [f.m(x) for x in xs]
-    scale = max(max(ms), 1e-300)
-    drops = [i for i in range(samples - 1) if direction * (ms[i + 1] - ms[i]) < -1e-9 * scale]
-    if not drops:
-        return fail, ok, True
-    i = drops[0]
-    notes.append(f"m_load is not monotone in {key} on [{a:.6g}, {b:.6g}]: it goes from {ms[i]:.6g} kg at "
-                 f"{xs[i]:.6g} to {ms[i + 1]:.6g} kg at {xs[i + 1]:.6g}; the answer is the "
-                 f"{'smallest' if direction > 0 else 'largest'} sampled crossing, there may be others")
+    drops = _drops(ms, direction)
+    if drops:
+        i = drops[0]
+        notes.append(f"m_load is not monotone in {key} on [{a:.6g}, {b:.6g}]: it goes from {ms[i]:.6g} kg at "
+                     f"{xs[i]:.6g} to {ms[i + 1]:.6g} kg at {xs[i + 1]:.6g}; the answer is the "
+                     f"{'smallest' if direction > 0 else 'largest'} sampled crossing, there may be others")
     passing = [j for j in range(samples) if ms[j] >= load]
+    if not passing:  # a user's range (an expanded bracket has a passing end)
+        best = max(range(samples), key=lambda j: ms[j])
+        raise StudyError(f"--range {a:g}:{b:g}: no sampled {key} carries {load:g} kg; the most is {ms[best]:.6g} kg "
+                         f"at {key} = {xs[best]:.6g}: widen the range")
     if direction > 0:
         j = passing[0]
-        return (xs[j - 1], xs[j], False) if j > 0 else (xs[0], xs[0], False)
+        return (xs[j - 1], xs[j], not drops) if j > 0 else (xs[0], xs[0], not drops)
     j = passing[-1]
-    return (xs[j + 1], xs[j], False) if j < samples - 1 else (xs[-1], xs[-1], False)
+    return (xs[j + 1], xs[j], not drops) if j < samples - 1 else (xs[-1], xs[-1], not drops)
+
+
+def _drops(ms: list[float], direction: int) -> list[int]:
+    """Indices i where m_load goes against `direction` from sample i to i + 1 (beyond rounding)."""
+    scale = max(max(ms), 1e-300)
+    return [i for i in range(len(ms) - 1) if direction * (ms[i + 1] - ms[i]) < -1e-9 * scale]
+
+
+def _assess(f: _Objective, answer: float, direction: int, load: float, key: str, notes: list[str]) -> bool:
+    """Whether m_load is monotone over every value evaluated (the direction probes, the expansion, the samples,
+    the bisection); if not, what the answer then means: it carries the load, but values beyond it on its carrying
+    side that were found not to, and values on the other side found to carry it, are named."""
+    xs = sorted(f.rows)
+    ms = [f.m(x) for x in xs]
+    if not _drops(ms, direction):
+        return True
+    side = "larger" if direction > 0 else "smaller"
+    beyond = [(x, m) for x, m in zip(xs, ms, strict=True) if direction * (x - answer) > 0 and m < load]
+    before = [(x, m) for x, m in zip(xs, ms, strict=True) if direction * (x - answer) < 0 and m >= load]
+    text = (f"m_load is not monotone in {key} over the values evaluated ({xs[0]:.6g} to {xs[-1]:.6g}): the answer "
+            f"{answer:.6g} carries {load:g} kg, but it is a crossing, not a threshold")
+    if beyond:
+        x, m = beyond[0]
+        text += f"; not every {side} value carries it ({key} = {x:.6g}: {m:.6g} kg)"
+    if before:
+        x, m = before[-1] if direction > 0 else before[0]
+        other = "smaller" if direction > 0 else "larger"
+        text += f"; a {other} value carries it too ({key} = {x:.6g}: {m:.6g} kg)"
+    notes.append(text + "; --range LO:HI searches one stretch of the curve")
+    return False

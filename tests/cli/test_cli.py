@@ -331,3 +331,53 @@ def test_the_first_unreachable_waypoint_is_named_with_misses_in_task_order(tmp_p
     named = re.findall(r"(\w+) by ", err)
     order = ["x_e", "y_e", "x_f", "y_f", *(f"theta{i}" for i in range(3, 13))]
     assert len(named) >= 2 and named == [v for v in order if v in named]
+
+
+# ---------------------------------------------------------------- options checked before any work
+def test_a_bad_figure_workers_value_is_refused_before_the_evaluation(tmp_path, capsys, monkeypatch):
+    """DLCC_FIGURE_WORKERS=abc was refused only after the evaluation and results.json."""
+    import dlcc_sym.io.config as cfg
+
+    monkeypatch.setenv("DLCC_FIGURE_WORKERS", "abc")
+    monkeypatch.setattr(cfg, "run", lambda case: pytest.fail("evaluated before the environment was checked"))
+    for argv in (["run", EXAMPLES / "three_link.toml"], ["paper"]):
+        rc, _, err = dlcc(*argv, "--out", tmp_path / "o", capsys=capsys)
+        assert rc == 2 and err.startswith("dlcc: error: DLCC_FIGURE_WORKERS='abc': not a whole number"), err
+        assert not (tmp_path / "o").exists()
+
+    def stop(case):  # noqa: ANN001, ANN202
+        raise DlccError("evaluated")
+
+    monkeypatch.setattr(cfg, "run", stop)
+    rc, _, err = dlcc("run", EXAMPLES / "three_link.toml", "--no-plots", "--out", tmp_path / "o", capsys=capsys)
+    assert err == "dlcc: error: evaluated\n"  # no figures: the variable does not matter
+
+
+def test_optimize_box_is_its_own_option_and_the_old_spelling_still_works(capsys):
+    """--bound (the coefficients' box) read as the pair of --no-bound (skip the two upper bounds): it is --box now;
+    --bound still sets the box, with a note."""
+    from dlcc_sym.cli.optimize import _box
+
+    parser = cli.build_parser()
+    assert _box(parser.parse_args(["optimize", "--box", "0.7"])) == 0.7
+    assert capsys.readouterr().err == ""
+    assert _box(parser.parse_args(["optimize", "--bound", "0.6"])) == 0.6
+    assert "--bound (the coefficients' box) is now --box" in capsys.readouterr().err
+    assert _box(parser.parse_args(["optimize"])) == 1.0
+    helptext = parser._subparsers._group_actions[0].choices["optimize"].format_help()
+    assert "--box M" in helptext and "--bound" not in helptext.replace("--no-bound", "")
+
+
+def test_a_singular_fixed_end_is_reported_once_and_before_any_nlp_is_compiled(monkeypatch, capsys, tmp_path):
+    """The --fixed-end error came twice (first as "going on with the other K" with no other K) and, with an empty
+    cache, after the NLPs' compile (42 s): the end pose is checked first now."""
+    import optim.report
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("the NLPs were compiled before the end pose was checked")
+
+    monkeypatch.setattr(optim.report, "compile_ahead", no_compile)
+    rc, out, err = dlcc("optimize", EXAMPLES / "paper_case1.toml", "-K", "4", "--fixed-end", "--no-plots", "--out",
+                        tmp_path, capsys=capsys)
+    assert rc == 2 and err.count("makes J_a singular at t = T") == 1, err
+    assert err.strip().splitlines()[-1].startswith("dlcc: error: --fixed-end:")

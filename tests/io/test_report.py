@@ -67,3 +67,25 @@ def test_results_json_recomputes_every_tipover_number(tmp_path):
     allowed = np.array([np.inf if v == "inf" else v for v in bal["allowable_load_tipover_kg"]], dtype=float)
     np.testing.assert_allclose(allowed, roots.min(axis=1), rtol=1e-10)
     assert d["limiting"]["limit"] == "tipover" and len(d["limiting"]["edge"]) == 2
+
+
+def test_a_3d_tool_point_keeps_the_table_aligned_and_the_json_consistent(tmp_path):
+    """TIAGo's tool point has three coordinates: the table's end-effector column overflowed its 18 characters, and
+    results.json's per-point ee_xy was 3-D while limiting.ee_xy was 2-D. Per point, ee_xy is (x, y) now and ee
+    every coordinate, as in limiting."""
+    import json
+    from pathlib import Path
+
+    from dlcc_sym.io import config
+    from dlcc_sym.io.report import table, write_json
+
+    result = config.run(config.load(Path(__file__).resolve().parents[2] / "examples" / "tiago.toml"))
+    head, rule, row = table([result]).splitlines()[:3]
+    assert len(head) == len(rule) == len(row) and row.endswith(")")
+    assert row[head.index("t [s]") + len("t [s]")] == " "  # the t column's right edge is not run over
+    write_json(tmp_path / "results.json", [result])
+    (case,) = json.loads((tmp_path / "results.json").read_text())["cases"]
+    k = case["limiting"]["k"] - 1
+    assert np.shape(case["ee_xy"]) == (len(case["t"]), 2) and np.shape(case["ee"]) == (len(case["t"]), 3)
+    assert case["ee_xy"][k] == case["limiting"]["ee_xy"] and case["ee"][k] == case["limiting"]["ee"]
+    np.testing.assert_array_equal(np.asarray(case["ee"])[:, :2], case["ee_xy"])

@@ -224,7 +224,11 @@ def test_optimize_command_writes_its_report(tmp_path, capsys, monkeypatch):
 
 @pytest.mark.parametrize(("argv", "message"), [
     (["optimize", "--grid", "0"], "grid must be a whole number"),
-    (["optimize", "-K", "0"], "coefficients must be a whole number"),
+    (["optimize", "-K", "0"], "-K 0: must be a whole number >= 1"),
+    (["optimize", "--case", "case1", "-K", "4", "1000", "--no-bound"], "-K 1000: more coefficients than the "
+     "optimiser's grid has intervals (78: the task's 40 points with 1 constraint point(s) inside each interval)"),
+    (["optimize", "--grid", "6", "-K", "11"], "-K 11: more coefficients than the optimiser's grid has intervals (10"),
+    (["optimize", "--bound", "0.5", "--box", "0.5"], "--bound: the old spelling of --box, given beside --box"),
     (["codegen", "--out", "/proc/dlcc-cannot-write-here"], "No such file or directory"),
 ])
 def test_bad_command_lines_end_with_one_clear_line(argv, message, capsys, tmp_path):

@@ -191,6 +191,118 @@ def test_a_script_without_a_main_guard_is_told_to_add_one(case1_file, tmp_path):
     assert 'if __name__ == "__main__":' in last and "--jobs" not in last
 
 
+def _listener(reply: bytes | None):  # noqa: ANN202
+    """A TCP server on a free port that is not Dask: it accepts, sends `reply` (or nothing) and holds the line."""
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    held = []
+
+    def serve() -> None:
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            held.append(conn)
+            if reply:
+                conn.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server, f"tcp://127.0.0.1:{server.getsockname()[1]}"
+
+
+@pytest.mark.parametrize(("reply", "what"), [(None, "it says nothing within 0.5 s"),
+                                             (b"HTTP/1.0 400 Bad request\r\n", "it answers b'HTTP/1.0'...")])
+def test_a_port_where_something_else_listens_is_one_line_within_the_timeout(reply, what):
+    """`python -m http.server 8123` and `--scheduler tcp://127.0.0.1:8123`: Dask's Client waited for a handshake
+    past 120 s (by its design the handshake has no timeout), or died allocating 3.07 EiB from "HTTP/1.0" read as a
+    length; the address is probed first now."""
+    pytest.importorskip("distributed", reason="dask.distributed not installed")
+    import time
+
+    server, address = _listener(reply)
+    start = time.monotonic()
+    try:
+        with pytest.raises(StudyError) as err:
+            run.connect(address, timeout=0.5)
+    finally:
+        server.close()
+    assert time.monotonic() - start < 10
+    assert str(err.value) == (f"--scheduler {address}: something listens there but it is not a Dask scheduler "
+                              f"({what}); check the address and port (a scheduler's default is 8786)")
+
+
+def test_a_malformed_address_and_a_negative_timeout_are_one_line_at_once():
+    pytest.importorskip("distributed", reason="dask.distributed not installed")
+    with pytest.raises(StudyError, match=r"^--scheduler nonsense: not a scheduler address \(missing port number"):
+        run.connect("nonsense")
+    with pytest.raises(StudyError, match=r"^--connect-timeout -1: must be a positive number of seconds$"):
+        run.connect("tcp://127.0.0.1:9", timeout=-1)
+
+
+class _Scheduler:
+    """A Dask client's scheduler_info() that replays a list of worker sets (the last one from then on)."""
+
+    def __init__(self, *states: set[str]) -> None:
+        self.states = list(states)
+
+    def scheduler_info(self) -> dict:
+        state = self.states.pop(0) if len(self.states) > 1 else self.states[0]
+        return {"workers": {a: {} for a in state}}
+
+
+def test_the_worker_watch_reports_lost_workers_and_an_empty_cluster():
+    """A lost worker was not reported (the output still said "dask x2"), and a scheduler without workers made the
+    sweep wait in silence."""
+    lines: list[str] = []
+    watch = run.WorkerWatch(_Scheduler({"tcp://a:1", "tcp://b:2"}, {"tcp://a:1"}, set(), set(), {"tcp://c:3"}),
+                            notice=0.0, say=lines.append)
+    for _ in range(4):
+        watch.check()
+    assert watch.lost == ["tcp://a:1", "tcp://b:2"][1:] + ["tcp://a:1"] and watch.workers == 3
+    assert lines == ["--scheduler: worker tcp://b:2 was lost; Dask runs its tasks again on the others",
+                     "--scheduler: worker tcp://a:1 was lost; Dask runs its tasks again on the others",
+                     lines[2], "--scheduler: 1 worker now; going on"]
+    assert lines[2].startswith("--scheduler: the scheduler has had no workers for 0 s (2 lost); waiting for them: "
+                               "start some with `dask worker <scheduler address>`")
+
+
+def test_the_sweep_line_names_the_lost_workers(case1_file, tmp_path, capsys, monkeypatch):
+    outcome = run.Outcome([run.Row(1, (2.0,), 10.0, "ok", "joint1", 3, 0.1)], 1, 0, "dask", 2, 1.0,
+                          lost=["tcp://10.0.0.7:40000"])
+    monkeypatch.setattr(run, "sweep", lambda *args, **kwargs: outcome)
+    assert cli.main(["sweep", str(case1_file), "--vary", "trajectory.duration=2.0", "--no-plots", "--out",
+                     str(tmp_path)]) == 0
+    assert ("on dask x2, 1 of them lost during the run (tcp://10.0.0.7:40000; their tasks ran again on the others)"
+            in capsys.readouterr().out)
+    assert json.loads((tmp_path / "summary.json").read_text())["run"]["lost_workers"] == ["tcp://10.0.0.7:40000"]
+
+
+def test_a_scheduler_without_workers_is_said_and_the_sweep_goes_on_when_one_comes(case1_file, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="dask.distributed not installed")
+    import threading
+    import time
+
+    lines: list[str] = []
+    study = _study(case1_file, "trajectory.duration=1.5,2.5")
+    with distributed.LocalCluster(n_workers=0, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        def add_a_worker_when_told() -> None:
+            deadline = time.monotonic() + 60
+            while not any("no workers" in line for line in lines) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            cluster.scale(1)
+
+        threading.Thread(target=add_a_worker_when_told, daemon=True).start()
+        outcome = run.sweep(study, tmp_path, scheduler=cluster.scheduler_address, progress=False,
+                            watch=lambda c: run.WorkerWatch(c, notice=0.3, poll=0.1, say=lines.append))
+    assert lines[0].startswith("--scheduler: the scheduler has had no workers for 0.3 s; waiting for them")
+    assert lines[1] == "--scheduler: 1 worker now; going on"
+    assert [r.status for r in outcome.rows] == ["ok", "ok"] and outcome.workers == 1 and outcome.lost == []
+
+
 def test_optimize_per_design_on_one_tiny_design(case1_file, tmp_path):
     pytest.importorskip("optim.nlp")
     study = run.make_study(case1_file, ["trajectory.duration=2.0"], optimize=True, coefficients=2)
@@ -244,6 +356,76 @@ def test_solve_finds_the_stall_torque_for_a_load_and_a_falling_key(case1_file):
     assert m_mass(heavy.value) >= 40.0 > m_mass(heavy.value + 2 * heavy.tol)
 
 
+def _curve(monkeypatch, m) -> None:  # noqa: ANN001
+    """m_load(x) = m(x) in place of the evaluator: the search's logic against a curve known exactly."""
+    def design(data, names, d, **kwargs):  # noqa: ANN001, ANN202
+        (x,) = d.values
+        return run.Row(d.number, d.values, float(m(x)), "ok", "joint1", 1, 0.0)
+
+    monkeypatch.setattr(search, "evaluate_design", design)
+
+
+def test_a_dip_inside_a_range_whose_ends_carry_is_not_called_monotone(case1_file, monkeypatch):
+    """Case 1's m_load(l2) on 0.5:0.6 falls from 62.1 kg, dips to 52.66 near 0.51 and rises to 52.85: for 52.82 kg
+    the search said "all of --range carries" and monotone_on_bracket true, from its three evaluations."""
+    def m(x: float) -> float:
+        return 62.0 - 9.34 * (x - 0.5) / 0.0125 if x < 0.5125 else 52.66 + 0.19 * (x - 0.5125) / 0.0875
+
+    _curve(monkeypatch, m)
+    found = search.solve(_data(case1_file), "arm.links[1].length", 52.82, bracket=(0.5, 0.6))
+    assert found.direction == -1 and found.value == 0.6 and m(found.value) >= 52.82
+    assert not found.monotone and not found.monotone_overall
+    assert not any("carries 52.82 kg; the answer is its end" in n for n in found.notes)
+    (note,) = [n for n in found.notes if "over the values evaluated" in n]
+    x = float(re.search(r"not every smaller value carries it \(arm.links\[1\].length = ([0-9.]+)", note).group(1))
+    assert x < found.value and m(x) < 52.82
+    doc = found.as_dict()
+    assert doc["monotone_on_bracket"] is False and doc["monotone"] is False
+
+
+def test_a_hump_between_the_probes_is_not_called_increasing_without_a_note(case1_file, monkeypatch):
+    """m_load 0 at both probes (x/2, 2x) and 62 kg between: the answer is the rising side's crossing, and the
+    search must say that larger values do not all carry the load."""
+    def m(x: float) -> float:
+        return max(0.0, 62.0 * (1 - ((x - 0.5) / 0.2) ** 2))
+
+    _curve(monkeypatch, m)
+    found = search.solve(_data(case1_file), "arm.links[1].length", 55.0)
+    assert found.value == pytest.approx(0.5 - 0.2 * math.sqrt(1 - 55 / 62), abs=2 * found.tol)
+    assert m(found.value) >= 55.0 and found.monotone and not found.monotone_overall
+    (note,) = [n for n in found.notes if "over the values evaluated" in n]
+    x = float(re.search(r"not every larger value carries it \(arm.links\[1\].length = ([0-9.]+)", note).group(1))
+    assert x > found.value and m(x) < 55.0
+
+
+def test_a_monotone_curve_gets_no_note(case1_file, monkeypatch):
+    _curve(monkeypatch, lambda x: 100.0 * x)
+    found = search.solve(_data(case1_file), "arm.links[1].length", 55.0, bracket=(0.3, 0.9))
+    assert found.monotone and found.monotone_overall and found.notes == []
+    assert found.value == pytest.approx(0.55, abs=2 * found.tol)
+    every = search.solve(_data(case1_file), "arm.links[1].length", 20.0, bracket=(0.3, 0.9))
+    assert every.value == 0.3 and every.notes == ["every sampled value of --range 0.3:0.9 carries 20 kg; the answer "
+                                                  "is its end"]
+    with pytest.raises(StudyError, match="--range 0.3:0.9: no sampled arm.links.1..length carries 95 kg; the most "
+                                         "is 90 kg at arm.links.1..length = 0.9: widen the range"):
+        search.solve(_data(case1_file), "arm.links[1].length", 95.0, bracket=(0.3, 0.9))
+
+
+def test_the_issues_solve_on_case1_says_it_is_not_monotone(capsys, tmp_path):
+    """`dlcc solve examples/paper_case1.toml --for 'arm.links[1].length' --load 52.82 --range 0.5:0.6`: its own
+    0.55 does not carry 52.82 kg (config.run says so here), so the output must not claim the range does."""
+    path = EXAMPLES / "paper_case1.toml"
+    data = _data(path)
+    at = config.run(config.from_dict(keys.replace(data, {"arm.links[1].length": 0.55}), name="x")).m_load
+    assert at < 52.82
+    assert cli.main(["solve", str(path), "--for", "arm.links[1].length", "--load", "52.82", "--range", "0.5:0.6",
+                     "--out", str(tmp_path), "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "all of --range" not in out and "every sampled value" not in out
+    assert "note: m_load is not monotone in arm.links[1].length" in out
+    assert json.loads((tmp_path / "solve.json").read_text())["monotone_on_bracket"] is False
+
+
 def test_a_key_the_load_does_not_depend_on_is_one_line(case1_file):
     with pytest.raises(StudyError, match="base.mass: m_load does not change"):
         search.solve(_data(case1_file), "base.mass", 10.0)  # only the arm is counted
@@ -256,6 +438,8 @@ def test_a_key_the_load_does_not_depend_on_is_one_line(case1_file):
     (["solve", "{cfg}", "--for", "trajectory.time_law", "--load", "5"], "trajectory.time_law: holds str"),
     (["sweep", "{cfg}", "--vary", "base.mass=1:2:3", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout",
       "1", "--out", "{out}"], "--scheduler tcp://127.0.0.1:9: cannot reach a Dask scheduler there within 1 s"),
+    (["sweep", "{cfg}", "--vary", "base.mass=1:2:3", "--optimize", "-K", "0"], "-K (--coefficients) 0: must be at "
+                                                                                "least 1"),
 ])
 def test_cli_errors_are_one_line_and_exit_2(case1_file, tmp_path, capsys, argv, message):
     if "--scheduler" in argv:
@@ -361,3 +545,11 @@ def test_a_batch_is_one_evaluate_many_call_per_structure(case1_file, tmp_path, m
     assert [r.status for r in rows][-1] == "failed"
     single = [run.evaluate_design(study.data, study.keys, d) for d in study.designs]
     assert [(r.m_load, r.limit, r.k) for r in rows[:-1]] == [(r.m_load, r.limit, r.k) for r in single[:-1]]
+
+
+def test_sweep_help_gives_every_default(capsys):
+    """`dlcc sweep --help` showed no default for --coefficients."""
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--coefficients K, -K K with --optimize: coefficients per redundancy variable (default 4)" in text
