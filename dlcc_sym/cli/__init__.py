@@ -22,11 +22,11 @@ from ..io import config
 from ..io.presets import PAPER_VALUES, paper_cases, tipover_cases
 from ..io.report import result_dict
 from ..pipeline.evaluate import Result
+from . import reports
 from .codegen import register as register_codegen
 from .map import register as register_map
 from .optimize import register as register_optimize
 from .options import USER_OUT, add_debug, add_json, add_no_plots, add_out, check_figures, check_out_dir
-from .reports import register as register_reports
 from .run import register as register_run
 from .run import write_outputs
 from .study import register as register_study
@@ -58,7 +58,8 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map, register_reports]
+_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map,
+                   lambda sub: reports.register(sub, lambda args: reports.run(args, main))]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,8 +5,9 @@ Measures, for the paper's Case 1 (or Case 2) at m = 40, 1e3, 1e4, 1e5 (and 1e6 w
 evaluation time of each path (median of repeated runs), the first-run cost (build the SX kernels, generate C,
 compile) apart from the cached start-up (kernels + hash + load the library from the disk cache) and from the
 evaluation, and the cached `dlcc paper` run against the bare Python imports. Runs pinned to one CPU with one BLAS
-thread (in a child process, so the BLAS setting takes effect before numpy loads). Writes reports/bench.json, its
-tables as reports/bench.md, and reports/bench.png (time per grid point against m, log-log) and prints the ratios.
+thread (in a child process, so the BLAS setting takes effect before numpy loads). Writes <out>/bench.json (default
+./dlcc_out; `dlcc reports bench` writes the checkout's reports/), its tables as bench.md, and bench.png (time per
+grid point against m, log-log) and prints the ratios.
 """
 
 from __future__ import annotations

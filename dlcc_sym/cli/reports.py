@@ -11,11 +11,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
+from .options import add_out
 
 ROOT = Path(__file__).resolve().parents[2]
 """The source checkout holding dlcc_sym/ (an editable install): its reports/ and examples/."""
@@ -45,9 +47,9 @@ def command(name: str, out: Path) -> list[str]:
     return [str(ROOT / a) if a.endswith(".toml") else a for a in r.argv] + ["--out", str(out)]
 
 
-def _reports(args: argparse.Namespace) -> int:
-    from . import main
-
+def run(args: argparse.Namespace, main: Callable[[list[str]], int]) -> int:
+    """`dlcc reports`: each report's command through `main` (the `dlcc` entry point, handed in by the parser's
+    module, which imports this one)."""
     names = args.names or list(REPORTS)
     for name in names:
         if name not in REPORTS:
@@ -70,7 +72,8 @@ def _reports(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(subparsers: Any) -> None:
+def register(subparsers: Any, func: Callable[[argparse.Namespace], int]) -> None:
+    """The `reports` subcommand; `func(args)` runs it (`run` with the entry point)."""
     p = subparsers.add_parser(
         "reports", help="regenerate the checkout's committed reports/ (paper, optim, robots, bench, study-bench)",
         description="Regenerate the committed reports of a source checkout, each by its dlcc command with --out "
@@ -79,6 +82,6 @@ def register(subparsers: Any) -> None:
         "./dlcc_out or next to the config.")
     p.add_argument("names", nargs="*", metavar="NAME",
                    help=f"the reports to regenerate (default: all): {', '.join(REPORTS)}")
-    p.add_argument("--out", help="where to write them (default: the checkout's reports/)")
+    add_out(p, "where to write them (default: the checkout's reports/)")
     p.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
-    p.set_defaults(func=_reports)
+    p.set_defaults(func=func)

@@ -47,7 +47,8 @@ def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
     support = ""
     if "support" in k.inputs:
         support = f"\n  static const double support[DLCC_NSUPPORT] = {_c_doubles(ex['support'])};"
-    return f"""/* Example: evaluate {case_name} of the paper with the generated library and print m_load. */
+    names = ", ".join(f'"{c}"' for c in k.model.limits.columns)
+    return f"""/* Example: evaluate {case_name} with the generated library and print m_load and where it binds. */
 #include <stdio.h>
 #include <stdlib.h>
 #include "{HEADER}"
@@ -62,6 +63,7 @@ int main(void) {{
   static const double stall[DLCC_NJ] = {_c_doubles(ex["stall"])};
   static const double no_load[DLCC_NJ] = {_c_doubles(ex["no_load"])};
   static const int counted[DLCC_NC] = {_c_array(counted)};{support}
+  static const char *const column[DLCC_NC] = {{{names}}};  /* the capacity columns' names */
   const double total = {total!r}, trial_load = {float(ex["trial_load"])!r};
   double t[M], *out[DLCC_N_OUT];
   dlcc_capacity_t cap;
@@ -76,7 +78,9 @@ int main(void) {{
   if (dlcc_capacity(M, out, counted, {float(ex["singular_tol"])!r}, {float(ex["residual_tol"])!r}, trial_load, &cap))
     return 1;
   printf("m_load_kg %.17g\\n", cap.m_load);
-  printf("limiting_joint %d\\nlimiting_k %lld\\n", cap.joint + 1, cap.k + 1);
+  /* the binding column by name (a motor, a tip-over edge, a wheel's traction) and its 1-based number, as the CLI */
+  printf("limiting %s\\nlimiting_column %d\\nlimiting_k %lld\\n", cap.joint >= 0 ? column[cap.joint] : "none",
+         cap.joint + 1, cap.k + 1);
   printf("end_effector");
   for (i = 0; i < {k.model.task_dim}; ++i) printf(" %.6f", out[DLCC_OUT_TIP][{k.model.task_dim} * cap.k + i]);
   printf("\\n");

@@ -1,6 +1,6 @@
 """`dlcc sweep --bench`: designs per second of a sweep at m = 40 (the paper's Case 1, a duration grid) in one
-process, with 2 worker processes and on a 2-worker Dask LocalCluster; writes reports/study_bench.json and its
-table, reports/study_bench.md.
+process, with 2 worker processes and on a 2-worker Dask LocalCluster; writes <out>/study_bench.json and its
+table, study_bench.md (default ./dlcc_out; `dlcc reports study-bench` writes the checkout's reports/).
 
 Each rate is end to end — the pool's or the cluster's start-up included, as a user sees it — over DESIGNS designs,
 and again after the first batch came back (start-up excluded); the serial rate is the per-design cost of the

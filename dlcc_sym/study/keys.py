@@ -169,3 +169,33 @@ def segment_durations(data: dict[str, Any]) -> list[float]:
     if kind == "durations":
         return [float(v) for v in value]
     return [float(b) - float(a) for a, b in zip(value, value[1:], strict=False)]
+
+
+_UNITS = {
+    "length": "m", "com": "m", "l0": "m", "wheel_radius": "m", "half_track": "m", "h_base": "m", "h_arm": "m",
+    "margin": "m", "x_e": "m", "y_e": "m", "z_e": "m", "x_f": "m", "y_f": "m", "xyz": "m", "tool_offset": "m",
+    "points": "m", "mass": "kg", "ee_mass": "kg", "trial_load": "kg", "inertia": "kg·m²", "stall_torque": "N·m",
+    "no_load_speed": "rad/s", "duration": "s", "durations": "s", "t": "s", "g": "m/s²", "gravity": "m/s²",
+    "grid": "points", "heading0": "rad", "residual_tol": "m or rad",
+}
+
+
+def unit(key: str) -> str:
+    """The unit of a key's number, for axis labels: from its last name (`arm.links[0].length` -> "m"; an `_deg` key
+    -> "deg", a waypoint's or q0's angle -> "rad"); "" for a key without one (mu, singular_tol) or not known."""
+    names = [p for p in parse(key) if isinstance(p, str)]
+    last = names[-1]
+    if last.endswith("_deg"):
+        return "deg"
+    if last in _UNITS:
+        return _UNITS[last]
+    if len(names) >= 2 and names[-2] in ("waypoints", "q0") and re.fullmatch(r"theta\d+|alpha|beta|roll|pitch|yaw",
+                                                                            last):
+        return "rad"  # a custom task variable's unit is not known here
+    return ""
+
+
+def label(key: str) -> str:
+    """`key [unit]`, or the key alone when it has no unit."""
+    u = unit(key)
+    return f"{key} [{u}]" if u else key

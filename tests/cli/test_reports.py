@@ -75,11 +75,10 @@ def test_dlcc_reports_runs_each_command_into_the_checkouts_reports(capsys, monke
     assert rc == 2 and err == "dlcc: error: reports: no report 'optimise'; the reports: paper, optim, robots, bench, " \
                               "study-bench\n"
     ran: list[list[str]] = []
-    monkeypatch.setattr(cli, "main", lambda argv: ran.append(list(argv)) or 0)
-    from dlcc_sym.cli.reports import _reports
+    from dlcc_sym.cli.reports import run
 
     args = cli.build_parser().parse_args(["reports", "optim", "robots"])
-    assert _reports(args) == 0
+    assert run(args, lambda argv: ran.append(list(argv)) or 0) == 0
     out = str(ROOT / "reports")
     assert ran == [["optimize", "--stability", "8", "--out", out],
                    ["robots", str(ROOT / "examples" / "tiago.toml"), str(ROOT / "examples" / "panda_on_base.toml"),

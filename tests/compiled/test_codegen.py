@@ -337,7 +337,8 @@ def test_exported_example_builds_and_prints_m_load(cases, name, tmp_path):
     result = evaluate(c.robot, c.task, c.redundancy, c.options)
     assert float(values["m_load_kg"]) == pytest.approx(result.m_load, rel=1e-12)
     assert int(values["limiting_k"]) == result.capacity.limiting.k
-    assert int(values["limiting_joint"]) == result.capacity.limiting.joint
+    assert int(values["limiting_column"]) == result.capacity.limiting.joint
+    assert values["limiting"] == result.capacity.limiting.joint_name
 
 
 @needs_cc
@@ -422,6 +423,30 @@ def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
     capsys.readouterr()
     expected = config.run(config.load(path)).m_load
     assert printed == pytest.approx(expected, rel=1e-12)
+
+
+@needs_cc
+def test_the_exported_example_names_a_support_column(tmp_path, capsys):
+    """footprint.toml binds at traction_left, capacity column 11 of its 3-link arm: the example printed
+    "limiting_joint 11", a joint the arm does not have. It prints the column's name, as `dlcc run` does."""
+    from pathlib import Path
+
+    from dlcc_sym.io import config
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "footprint.toml"
+    assert cli_main(["codegen", str(path), "--out", str(tmp_path / "c")]) == 0
+    cc = build.find_compiler()
+    c = tmp_path / "c"
+    made = subprocess.run([cc, "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(c / "example"), str(c / "main.c"),
+                           str(c / "dlcc_model.c"), "-lm"], capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    out = subprocess.run([str(c / "example")], check=True, capture_output=True, text=True).stdout
+    values = dict(line.split(" ", 1) for line in out.splitlines())
+    capsys.readouterr()
+    lim = config.run(config.load(path)).capacity.limiting
+    assert lim.joint_name.startswith("traction") and lim.joint > 5
+    assert values["limiting"] == lim.joint_name and int(values["limiting_column"]) == lim.joint
+    assert "limiting_joint" not in values
 
 
 @needs_cc

@@ -346,3 +346,21 @@ def test_linear_corner_checks_both_sides(cases):
     assert at["code"][5, 1] == OVERSPEED and at["before"][5, 1] == 1
 
 
+
+
+def test_a_path_ending_at_a_singular_pose_is_cut_off_by_the_grid(cases):
+    """docs/method.md, "A path that ends at a singular pose": Case 1 ends with the arm straight, so J_a's measure
+    falls linearly to 0 at T and the paper's grid, which stops at T − T/m, meets the cut-off singular_tol once m is
+    large enough: m_load is then 0 with the reason and the point, not a number. The page's 54.662 kg at m = 1000 is
+    a regression pin."""
+    c = cases["case1"]
+    (x_e, y_e, x_f, y_f) = c.task.waypoints[-1]
+    assert np.hypot(x_e - x_f, y_e - y_f) == pytest.approx(sum(link.length for link in c.robot.links))  # straight
+    fine, finer = (evaluate(c.robot, dataclasses.replace(c.task, grid=m), c.redundancy, c.options)
+                   for m in (1000, 2000))
+    assert fine.m_load == pytest.approx(54.662, abs=5e-4)
+    last = fine.motion.det_ratio[-1], finer.motion.det_ratio[-1]
+    assert last[1] == pytest.approx(last[0] / 2, rel=1e-3)  # linear in the distance T − t to the end
+    assert last[1] < c.options.singular_tol < last[0]
+    assert finer.m_load == 0 and {k for k, _, _ in finer.capacity.unrealizable} == {2000}
+    assert "singular" in finer.capacity.status and "k=2000" in finer.capacity.status
