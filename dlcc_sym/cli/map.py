@@ -14,7 +14,7 @@ from ..io import config
 from ..io.map_report import summary, write_csv, write_summary
 from ..pipeline.evaluate import Case
 from ..pipeline.map import PLANES, MapSpec, payload_map
-from .options import add_json, add_no_plots, add_out, check_out_dir
+from .options import USER_OUT, add_json, add_no_plots, add_out, check_out_dir
 
 PAPER = "paper"
 """`dlcc map paper`: the paper's robot on the assumed footprint, arm motors and tip-over counted (Case 1's)."""
@@ -24,7 +24,7 @@ def _case(text: str) -> tuple[Case, Path]:
     if text == PAPER:
         from ..io.presets import tipover_cases
 
-        return tipover_cases()[0], Path("paper_map")
+        return tipover_cases()[0], Path(USER_OUT) / "paper_map"
     path = Path(text)
     return config.load(path), path.parent / f"{path.stem}_map"
 
@@ -87,7 +87,7 @@ def register(subparsers: Any) -> None:
                    "base frame (a dynamic map; the config's redundancy resolves the joints)")
     p.add_argument("--counted", default=None, help="what limits the load (default: the config's options.counted)")
     p.add_argument("--seed", type=int, default=0, help="the samples' random seed")
-    add_out(p, "output directory (default: <config dir>/<config stem>_map; 'paper': ./paper_map)")
+    add_out(p, f"output directory (default: <config dir>/<config stem>_map; 'paper': ./{USER_OUT}/paper_map)")
     add_no_plots(p, "skip the heat map")
     add_json(p)
     p.set_defaults(func=_map)

@@ -46,7 +46,8 @@ def test_what_the_commands_write_by_default_is_ignored_by_git():
     ignored."""
     paths = ["dlcc_out/paper/results.json", "examples/three_link_out/results.json", "examples/tiago_optim/optim.md",
              "examples/footprint_sweep/results.csv", "examples/tiago_fastest/fastest.json",
-             "examples/paper_case1_solve/solve.json"]
+             "examples/paper_case1_solve/solve.json", "examples/tiago_map/tiago_map.csv",
+             "dlcc_out/paper_map/case1_tipover_map.csv"]
     ignored = _git("check-ignore", *paths).stdout.split()
     assert ignored == paths
 
