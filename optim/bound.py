@@ -41,13 +41,14 @@ def free_base_bound(robot: Robot, task: Task, redundancy: Redundancy, options: O
 def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Options) -> tuple[float, list[str]]:
     """An upper bound on m_load for every resolution that keeps the start configuration, from t = 0 alone.
 
-    At t = 0 the robot is at rest (every correction has zero rate there) in the given start pose, and the end
+    At t = 0⁺ the robot has zero speed (every correction has zero rate there) in the given start pose, and the end
     effector's acceleration is the path's. The only freedom left is the redundancy variables' acceleration z, and
     qddot = J_a⁻¹ [Xddot_e(0); z; 0] is affine in z, so every limit's bands are too (at zero speed the motor band
-    is T− = −T_s, T+ = T_s). The largest load coefficient C with every counted limit's rows (`limits.
-    constraint_rows`: with the load C and without it) is a small programme in (z, C). Returns (bound in kg, the
-    capacity columns at their limit in the solution); the bound is inf (and no column is named) where nothing
-    counted limits the load at t = 0.
+    is T− = −T_s, T+ = T_s). Before t = 0 the robot stands still in that pose (zero acceleration too): every
+    resolution shares that rest state, whose rows do not depend on z. The largest load coefficient C with every
+    counted limit's rows at both (`limits.constraint_rows`: with the load C and without it) is a small programme in
+    (z, C). Returns (bound in kg, the capacity columns at their limit in the solution); the bound is inf (and no
+    column is named) where nothing counted limits the load at t = 0.
     """
     import casadi as ca
     import numpy as np
@@ -68,10 +69,12 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     ja = ca.Function("ja", [model.q, model.params.p], [model.ja])(q0, p)
     qdd = ca.solve(ja, ca.vertcat(ca.DM(xdd[:model.task_dim]), z, 0))
     counted = list(options.counted_mask(robot.n, model.limits.kinds))
-    state = model.state_expr(ca.SX.zeros(model.nq), qdd, ca.SX(options.trial_load))
-    rows = constraint_rows(model.limits, state, counted, c)
+    zero = ca.SX.zeros(model.nq)
+    moving = constraint_rows(model.limits, model.state_expr(zero, qdd, ca.SX(options.trial_load)), counted, c)
+    rest = constraint_rows(model.limits, model.state_expr(zero, zero, ca.SX(options.trial_load)), counted, c)
+    columns = moving.columns + rest.columns
     symbols, values = limit_values(model, robot)
-    g = ca.substitute(ca.substitute(ca.vertcat(*rows.load), symbols, values), model.q, ca.DM(q0))
+    g = ca.substitute(ca.substitute(ca.vertcat(*moving.load, *rest.load), symbols, values), model.q, ca.DM(q0))
     solver = ca.nlpsol("start_bound", "ipopt", {"x": ca.vertcat(z, c), "f": -c, "g": g},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
     cap = 1e6 / options.trial_load
@@ -81,5 +84,5 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
         return math.inf, []  # the cap binds, not a limit: t = 0 bounds nothing (e.g. a path that starts unaccelerated)
     gv = np.asarray(sol["g"]).ravel()
     names = model.limits.columns
-    active = sorted({rows.columns[i] for i, v in enumerate(gv) if abs(v) < 1e-6}, key=int)
+    active = sorted({columns[i] for i, v in enumerate(gv) if abs(v) < 1e-6}, key=int)
     return value * options.trial_load, [names[j] for j in active]

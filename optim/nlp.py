@@ -3,8 +3,10 @@
 Decision variables: the correction coefficients c (r x K), the load m (kg), and the joint states and rates at the
 grid points (multiple shooting: each grid interval is integrated by RK4 and must meet the next state). Constraints at
 every grid point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg) and the same
-with no load (so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin.
-IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the straight-line resolution (c = 0).
+with no load (so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin;
+and every counted limit's load rows with the robot at rest in the start pose (before t = 0) and the end pose (after
+T, the last point). IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the straight-line
+resolution (c = 0).
 """
 
 from __future__ import annotations
@@ -243,9 +245,9 @@ class LoadNLP:
         gate_lb, gate_ub = (np.asarray(v).ravel() for v in fns.bounds(pv, *limits, settings.speed_margin))
         npts, n_eq = len(times), lay.g_tau
         self.lbg = np.concatenate([np.zeros(n_eq), -np.inf * np.ones(lay.n_load * npts), np.tile(gate_lb, npts),
-                                   self.det_margin * np.ones(npts)])
+                                   self.det_margin * np.ones(npts), -np.inf * np.ones(2 * lay.n_load)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(lay.load_ub, npts), np.tile(gate_ub, npts),
-                                   np.inf * np.ones(npts)])
+                                   np.inf * np.ones(npts), np.tile(lay.load_ub, 2)])  # the rests at both ends
         self.varied = np.array([label in vary for label in labels])
         box = settings.bound * np.repeat(self.varied[:, None], self.k, axis=1).ravel(order="F")  # c is vec'd
         rest = lay.nvar - self.r * self.k - 1

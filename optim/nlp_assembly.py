@@ -98,6 +98,9 @@ def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], 
     data_int = ca.vertcat(times[:, 0:n - 1], times[:, 1:n],
                           ca.reshape(parts["basis_interval"], (3 * sub - 1) * width, n - 1))
     pieces.append((b.functions("interval", b.interval), idx_int, rows_int, data_int))
+    idx_r = np.stack([np.concatenate([lay.q_index(i), [lay.i_load]]) for i in (0, n - 1)], 1)
+    rows_r = np.stack([lay.g_rest + lay.n_load * j + np.arange(lay.n_load) for j in range(2)], 1)
+    pieces.append((b.functions("rest", b.rest), idx_r, rows_r, ca.MX(0, 2)))
     if b.start is not None:
         idx_s = np.concatenate([lay.q_index(0), lay.window_index(st.windows[0])])[:, None]
         rows_s = np.arange(lay.n_start)[:, None]

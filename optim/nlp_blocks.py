@@ -1,4 +1,5 @@
-"""The SX blocks of the load NLP (one per grid point, one per grid interval, the free start) and their Jacobian
+"""The SX blocks of the load NLP (one per grid point, one per grid interval, the rest before the start and after the
+end, the free start) and their Jacobian
 and Hessian blocks, with the stage solve `small_solve` (J_a's block triangular form, small blocks by their
 adjugates: cheap to differentiate twice).
 
@@ -100,6 +101,14 @@ class Blocks:
         u = ca.vertcat(model.q, v, a, ca.vec(cw), m)
         y = ca.vertcat(vel, acc, *rows.load, *rows.gate, model.det_ratio)
         self.point = (u, ca.vertcat(t, ca.vec(tab)), y)
+
+        # --- the robot at rest in a pose (before t = 0, after T): the load rows at zero speed and acceleration,
+        # in the point's order and bounds (the gates hold at zero speed)
+        zero_nq = ca.SX.zeros(nq)
+        rest = constraint_rows(model.limits, model.state_expr(zero_nq, zero_nq, ca.SX(1.0)), list(st.counted), m,
+                               no_load_margin=NO_LOAD_MARGIN)
+        assert rest.columns == rows.columns and rest.load_ub == rows.load_ub
+        self.rest = (ca.vertcat(model.q, m), ca.SX(0, 1), ca.vertcat(*rest.load))
 
         # --- an interval: q_i, v_i, q_{i+1}, the window; data: t_i, t_{i+1}, s1 at the stages; the stage
         # derivatives solved inside (J_a(z) k = [Xdot; 0]), as in `Model.step`

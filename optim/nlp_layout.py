@@ -14,7 +14,7 @@ import numpy as np
 from dlcc_sym.chain.model import Structure
 from dlcc_sym.model.correction import DEGREE, PathCorrection
 
-NLP_VERSION = "1"
+NLP_VERSION = "2"
 """Bump when the generated NLP changes in a way neither the structure nor the code hash sees."""
 
 
@@ -117,7 +117,8 @@ class Layout:
     @property
     def ncon(self) -> int:
         n = self.points
-        return self.n_start + 2 * self.nq * n + self.n_int * (n - 1) + (self.n_load + self.n_gate + 1) * n
+        return self.n_start + 2 * self.nq * n + self.n_int * (n - 1) + (self.n_load + self.n_gate + 1) * n \
+            + 2 * self.n_load
 
     @property
     def nparam(self) -> int:
@@ -172,6 +173,11 @@ class Layout:
     @property
     def g_det(self) -> int:
         return self.g_speed + self.n_gate * self.points
+
+    @property
+    def g_rest(self) -> int:
+        """The rest rows: the load rows at rest in the start pose, then in the end pose (the last point, T)."""
+        return self.g_det + self.points
 
     def to_json(self) -> dict[str, object]:
         return dict(self.__dict__)

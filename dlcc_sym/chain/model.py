@@ -14,7 +14,21 @@ from functools import cached_property
 import casadi as ca
 
 from ..errors import ParameterError
-from ..limits.limits import LimitSet, PointState, jump_select_function, limit_set, normal_loads
+from ..limits.limits import (
+    AFTER,
+    AT_END,
+    AT_START,
+    BEFORE,
+    NO_SIDE,
+    ON_JUMP,
+    REST_AFTER,
+    REST_BEFORE,
+    LimitSet,
+    PointState,
+    jump_select_function,
+    limit_set,
+    normal_loads,
+)
 from ..model.arm import PlanarArm
 from ..model.correction import PathCorrection
 from ..model.dynamics import base_newton_euler
@@ -308,18 +322,24 @@ class Model:
 
     def jumps_expr(self, d: ca.SX) -> list[ca.SX]:
         """The interior instants where the reference's acceleration (linear law: velocity) may jump: interior
-        waypoints and the time law's knees. Not t = 0 and T: outside [0, T] the robot rests, which every motor
-        holds (zero speed, zero torque), so the side outside the path adds no limit."""
+        waypoints and the time law's knees. Not t = 0 and T: there the other side is the robot at rest
+        (`sides_expr`)."""
         edges = self.segment_edges(d)
         return [b for seg in edges for b in seg[1:-1]] + [seg[0] for seg in edges[1:]]
 
-    def jump_expr(self, t: ca.SX, d: ca.SX) -> ca.SX:
-        """1 where t lies on an interior jump (`jumps_expr`) up to JUMP_TOL·T: there both sides must be checked."""
-        tol = JUMP_TOL * self.segment_edges(d)[-1][-1]
+    def sides_expr(self, t: ca.SX, d: ca.SX) -> ca.SX:
+        """The second side of the point at t, each up to JUMP_TOL·T (`limits.NO_SIDE`...): ON_JUMP on an interior
+        jump (`jumps_expr`, the side before it), AT_START at t = 0 (the robot at rest before the start), AT_END at T
+        (at rest after the end), NO_SIDE elsewhere. Outside [0, T] the robot stands still at the start or end pose,
+        holding its weight and the load's (gravity, the lever rule for tip-over), so those rest states are limits of
+        their own: where the path starts or ends with an acceleration they differ from its 0⁺ and T⁻."""
+        total = self.segment_edges(d)[-1][-1]
+        tol = JUMP_TOL * total
         on = ca.SX(0)
         for b in self.jumps_expr(d):
             on = ca.logic_or(on, ca.fabs(t - b) <= tol)
-        return on
+        return ca.if_else(ca.fabs(t) <= tol, AT_START, ca.if_else(ca.fabs(t - total) <= tol, AT_END,
+                                                                    ca.if_else(on, ON_JUMP, NO_SIDE)))
 
     @cached_property
     def task_rate(self) -> ca.Function:
@@ -478,39 +498,61 @@ class Model:
         return self._cache[key]
 
     # ---------------------------------------------------------------- per grid point
-    def _point(self, side: str, name: str, jump: bool) -> ca.Function:
-        """Everything at one grid point from q and t, with the reference's rates from `side` of an acceleration
-        jump: rates, det J_a, residual, both Newton–Euler passes, speeds, the limits' load intervals per column
-        (`limits.LimitSet.intervals`), with a support the balance, and with `jump` the flag `jump_expr`."""
+    def _point(self, other: bool, name: str) -> ca.Function:
+        """Everything at one grid point from q and t: rates, det J_a, residual, both Newton–Euler passes, speeds,
+        the limits' load intervals per column (`limits.LimitSet.intervals`), with a support the balance, and
+        `side`, per column the side code (`limits.SIDE_CODES`) the intervals would report.
+
+        The point itself (`other` False) takes the reference's side "after" and outputs its flag `jump`
+        (`sides_expr`) and side AFTER where that is ON_JUMP (else 0: the point itself). Its other side (`other`)
+        takes the side "before" at an interior jump (side BEFORE), and at t = 0 and T the robot at rest in the
+        same pose: X itself, every rate zero (side REST_BEFORE, REST_AFTER)."""
         t = ca.SX.sym("t")
         task, names = self.task_symbols()
         trial = ca.SX.sym("trial_load")
-        x, xd, xdd = self.reference_expr(t, *task, side=side)
+        x, xd, xdd = self.reference_expr(t, *task, side="before" if other else "after")
         qdot, qddot = self.rates_expr(xd, xdd)
+        flag = self.sides_expr(t, task[1])
+        ncol = len(self.limits.columns)
+        if other:  # at rest: zero rates whatever J_a is (a singular end pose gives 0/0 through J_a⁻¹)
+            rest = flag >= AT_START
+            qdot, qddot = (ca.if_else(rest, ca.SX.zeros(self.nq), v) for v in (qdot, qddot))
+            side = ca.if_else(flag == AT_START, REST_BEFORE, ca.if_else(flag == AT_END, REST_AFTER, BEFORE))
+        else:
+            side = ca.if_else(flag == ON_JUMP, AFTER, 0)
         residual = ca.norm_inf(self.h - x)
         state = self.state_expr(qdot, qddot, trial)
         c_lo, c_hi, code = self.limits.intervals(state)
         outs = dict(qdot=qdot, qddot=qddot, det=self.det, det_ratio=self.det_ratio, residual=residual,
                     tau_nl=state.tau_nl, tau_l=state.tau_l, lateral_nl=state.lateral_nl, lateral_l=state.lateral_l,
                     speeds=state.speeds, tip=self.geo.tip, c_lo=c_lo, c_hi=c_hi, code=code,
-                    **self.balance_outputs(state))
-        if jump:
-            outs["jump"] = self.jump_expr(t, task[1])
+                    **self.balance_outputs(state), jump=flag, side=ca.repmat(side, ncol, 1))
+        if other:
+            del outs["jump"]
         return ca.Function(name, [self.q, t, self.params.p, *task, trial, *self.limit_symbols()],
                            list(outs.values()), ["q", "t", "p", *names, "trial_load", *self.limit_names],
                            list(outs.keys()))
 
     @cached_property
     def point(self) -> ca.Function:
-        """`_point` on the reference's side "after" (the evaluator's own convention), with `jump`, 1 where t lies
-        on an interior acceleration jump (`jump_expr`)."""
-        return self._point("after", "point", True)
+        """`_point` on the reference's side "after" (the evaluator's own convention), with `jump`, the point's
+        second side (`sides_expr`), and `side`."""
+        return self._point(False, "point")
 
     @cached_property
-    def point_before(self) -> ca.Function:
-        """`point` from the reference's limits from the left (side "before"), without `jump`: evaluated only where
-        `point` flags a jump, and its load intervals intersected with `point`'s (`limits.intersect_function`)."""
-        return self._point("before", "point_before", False)
+    def point_other(self) -> ca.Function:
+        """`point`'s other side: the limits from the left at an interior jump, the robot at rest at t = 0 and T;
+        evaluated only where `point` flags one (and at the rest after the end when T is not on the grid), its load
+        intervals intersected with `point`'s (`limits.intersect_function`)."""
+        return self._point(True, "point_other")
+
+    def tail_expr(self, t_last: ca.SX | ca.MX, d: ca.SX | ca.MX) -> tuple[ca.SX | ca.MX, ca.SX | ca.MX]:
+        """(T, 1 where the grid's last instant t_last lies before T beyond JUMP_TOL·T): there the rest after the end
+        is in the end pose q(T), integrated from the last point by one more interval of that grid's steps (on a
+        task's grid t_k = (k − 1)·T/m, one interval like every other). On T itself the point has the rest as its
+        other side (`sides_expr`); past T it stands still itself."""
+        total = self.segment_edges(d)[-1][-1]
+        return total, t_last < total - JUMP_TOL * total
 
     @property
     def trajectory_inputs(self) -> list[str]:
@@ -537,25 +579,34 @@ class Model:
         ins = {k: ca.MX.sym(k, *sizes[k]) for k in self.trajectory_inputs}
         q0, tg, p = ins["q0"], ins["t"], ins["p"]
         ref = [ins[k] for k in task_names]
+        zero = ca.MX.zeros(self.nq)
+        carry: list[ca.MX] = [q0, zero, zero, ca.MX(0), ca.MX(0)]  # C's state before the first step
         if m > 1:
             step = self.advance(self.substeps(m)).mapaccum("integrate", m - 1, 5)
-            zero = ca.MX.zeros(self.nq)
             dt0 = (tg[0, 1] - tg[0, 0]) / self.substeps(m)  # any finite value: history 0 forces an RK4 start
-            qs = step(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, *ref)[0]
-            qgrid = ca.horzcat(q0, qs)
+            acc = step(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, *ref)
+            qgrid = ca.horzcat(q0, acc[0])
+            carry = [a[:, -1] for a in acc]
         else:
             qgrid = q0
         args = [ins["trial_load"], *[ins[k] for k in self.limit_names]]
         pt = dict(zip(self.point.name_out(), self.point.map(m)(qgrid, tg, p, *ref, *args), strict=True))
         # the reference model evaluates the other side everywhere and keeps it where `jump` says (the kernels
         # evaluate it only there: the same values)
-        pb = dict(zip(self.point_before.name_out(), self.point_before.map(m)(qgrid, tg, p, *ref, *args),
+        po = dict(zip(self.point_other.name_out(), self.point_other.map(m)(qgrid, tg, p, *ref, *args),
                       strict=True))
-        select = jump_select_function(len(self.limits.columns), self.limits.empty_codes).map(m)
-        c_lo, c_hi, code, before = select(pt["jump"], pt["c_lo"], pt["c_hi"], pt["code"], pb["c_lo"], pb["c_hi"],
-                                          pb["code"])
-        pt.update(c_lo=c_lo, c_hi=c_hi, code=code)
-        outs = {"q": qgrid, **pt, "before": before}
+        nc = len(self.limits.columns)
+        select = jump_select_function(nc, self.limits.empty_codes)
+        lims = ("c_lo", "c_hi", "code", "side")
+        pt.update(zip(lims, select.map(m)(pt["jump"], *[pt[k] for k in lims], *[po[k] for k in lims]), strict=True))
+        # the rest after the end where the grid stops short of T: the end pose q(T) by one more interval of the
+        # same steps from the last point (`tail_expr`), its rest intersected into the last point's limits
+        total, tail = self.tail_expr(tg[0, m - 1], ins["durations"])
+        q_end = self.advance(self.substeps(m))(*carry, tg[0, m - 1], total, p, *ref)[0]
+        end = dict(zip(self.point_other.name_out(), self.point_other(q_end, total, p, *ref, *args), strict=True))
+        last = select(tail, *[pt[k][:, m - 1] for k in lims], *[end[k] for k in lims])
+        pt.update({k: ca.horzcat(pt[k][:, :m - 1], v) for k, v in zip(lims, last, strict=True)})
+        outs = {"q": qgrid, **pt}
         fn = ca.Function(f"trajectory_{m}", list(ins.values()), list(outs.values()), list(ins.keys()),
                          list(outs.keys()))
         self._cache[key] = fn

@@ -17,9 +17,10 @@ serves every grid size m (map/mapaccum would fix m at generation time):
 * ``fused``   the same plus the integrator step from that point (`model.hermite_step`: dt, the previous step and
   the previous point's rates as inputs) and whether that step must be an RK4 step instead (`Model.restart_expr`);
 * ``substep`` the step alone, for the remaining substeps of a coarse grid; ``rk4`` one classical RK4 step.
-* ``before``  (q, t, ..., the point's c_lo, c_hi, code, c) -> the load intervals from the reference's side before
-  an acceleration jump, intersected with the point's (`limits.intersect_function`), and which side decided: called
-  only at the points that ``point``/``fused`` flag as lying on a jump (output ``jump``).
+* ``other``   (q, t, ..., the point's c_lo, c_hi, code, side, c) -> the load intervals of the point's other side
+  (`Model.point_other`: the reference's side before an acceleration jump; at t = 0 and T the robot at rest),
+  intersected with the point's (`limits.intersect_function`), and which side decided: called only at the points
+  that ``point``/``fused`` flag (output ``jump``), and at T for the rest after the end when T is not on the grid.
 
 The driver ``dlcc_trajectory(m, ...)`` walks the grid: at point k it calls ``fused`` with
 dt = (t[k+1] − t[k]) / S (and ``rk4`` where a restart is due), then ``substep`` S − 1 times at ti = t[k] + i·dt,

@@ -10,7 +10,7 @@ import re
 
 import casadi as ca
 
-from ..chain.model import min_total_steps
+from ..chain.model import JUMP_TOL, min_total_steps
 from ..errors import CodegenError
 from ..limits.limits import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, TIPOVER, TRACTION
 from . import lanes
@@ -141,6 +141,7 @@ extern "C" {{
 #define DLCC_NP {sizes["p"]}        /* robot parameters, order of Robot.parameter_vector() */
 #define DLCC_SEGMENTS {k.structure.segments}
 #define DLCC_MIN_TOTAL_STEPS {min_total_steps(k.structure.segments)}
+#define DLCC_JUMP_TOL {JUMP_TOL!r}  /* chain.model.JUMP_TOL: a time within this fraction of T of an instant is on it */
 #define DLCC_N_OUT {len(k.outputs)}
 
 /* Output index: out[DLCC_OUT_X] points to dlcc_out_rows[DLCC_OUT_X] x m doubles. */
@@ -166,7 +167,8 @@ typedef struct {{
   double c_min;    /* smallest admissible load coefficient */
   long long k;     /* 0-based grid index of the limit (-1 with no counted column) */
   int joint;       /* 0-based capacity column of the limit (a motor, then the support's columns) */
-  int side;        /* at a point on an acceleration jump: -1 the side before it decided, +1 the side after; else 0 */
+  int side;        /* which side decided (limits.SIDE_CODES): -1 before, +1 after an acceleration jump, -2 at rest
+                      before the start, +2 at rest after the end; 0 the point itself */
   long long n_unrealizable;  /* counted (point, column) pairs that are unrealizable */
 }} dlcc_capacity_t;
 
@@ -248,8 +250,30 @@ static long long dlcc_substeps(long long m) {{
   return s > 1 ? s : 1;
 }}
 """ + lanes.lanes_source(k) + f"""
+/* Point k's limits intersected with another side's (the other kernel at pose q, time tq): the side before an
+ * acceleration jump, or the robot at rest at t = 0 or T (the rest after the end also in the end pose q(T) where the
+ * grid stops short of T). */
+static void dlcc_other_at(long long k, const double* q, const double* tq, const double* p, const double* waypoints,
+                          const double* durations, const double* trial_load, const double* stall,
+                          const double* no_load{extra_params}, const double* c, double* const* out) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  casadi_real w[{sz_w}];
+  casadi_real other[4][DLCC_NC];  /* the other kernel's outputs, copied into out afterwards */
+  casadi_real* lim[4];
+  int r;
+  lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NC; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NC;
+  lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NC; lim[3] = out[DLCC_OUT_SIDE] + k * DLCC_NC;
+  {_assign(["q", "tq", "p", *task, "trial_load", *limits, "lim[0]", "lim[1]", "lim[2]", "lim[3]", "c"])}
+  for (r = 0; r < 4; ++r) res[r] = other[r];
+  dlcc_other(arg, res, iw, w, 0);
+  for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = other[r / DLCC_NC][r % DLCC_NC];
+}}
+
 /* Point k's outputs from det on by the scalar kernels: with `whole`, the point kernel (all of them, from q and t);
- * then, on an acceleration jump, the limits intersected with the side before it (the before kernel). */
+ * then, where the point has a second side (an acceleration jump, the rest at t = 0 or T), the limits intersected
+ * with that side's. */
 static void dlcc_point_at(long long k, int whole, const double* t, const double* p, const double* waypoints,
                           const double* durations, const double* trial_load, const double* stall,
                           const double* no_load{extra_params}, const double* c, double* const* out) {{
@@ -257,7 +281,6 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
   casadi_real* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
-  casadi_real side[4][DLCC_NC];  /* the before kernel's outputs, copied into out afterwards */
   const double* qk = out[0] + k * DLCC_NQ;
   int r;
   if (whole) {{
@@ -265,15 +288,8 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
     for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
     dlcc_point(arg, res, iw, w, 0);
   }}
-  if (out[DLCC_OUT_JUMP][k] != 0.0) {{  /* on an acceleration jump: intersect with the side before it */
-    casadi_real* lim[4];
-    lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NC; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NC;
-    lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NC; lim[3] = out[DLCC_OUT_BEFORE] + k * DLCC_NC;
-    {_assign(["qk", "t + k", "p", *task, "trial_load", *limits, "lim[0]", "lim[1]", "lim[2]", "c"])}
-    for (r = 0; r < 4; ++r) res[r] = side[r];
-    dlcc_before(arg, res, iw, w, 0);
-    for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = side[r / DLCC_NC][r % DLCC_NC];
-  }}
+  if (out[DLCC_OUT_JUMP][k] != 0.0)
+    dlcc_other_at(k, qk, t + k, p, waypoints, durations, trial_load, stall, no_load{extra_args}, c, out);
 }}
 
 /* The trajectory: the integration point by point (the step kernel, RK4 restarts, substeps); with lanes
@@ -286,7 +302,7 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
   casadi_real qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
-  casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, c[{n_inv}];
+  casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, tend, c[{n_inv}];
   long long k, i, s;
   int r;
 #ifdef DLCC_POINT_LANES
@@ -361,6 +377,27 @@ static void dlcc_point_at(long long k, int whole, const double* t, const double*
         dlcc_point_at(done, 1, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
 #endif
       dlcc_point_at(k, 1, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
+      for (r = 0, tend = 0.0; r < DLCC_SEGMENTS; ++r) tend += durations[r];  /* T, as Model.segment_edges */
+      if (t[k] < tend - DLCC_JUMP_TOL * tend) {{  /* Model.tail_expr: the rest after the end in the pose q(T), by
+                                                     one more interval of s steps as every other (Model.advance) */
+        for (r = 0; r < DLCC_NQ; ++r) qa[r] = qk[r];
+        dt = (tend - t[k]) / (casadi_real)s;
+        for (i = 0; i < s; ++i) {{
+          ti = t[k] + (casadi_real)i * dt;
+          {_assign(["qa", "&ti", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "c"])}
+          res[0] = qb; res[1] = &restart; res[2] = fa; res[3] = ga;
+          dlcc_substep(arg, res, iw, w, 0);
+          if (restart != 0.0) {{
+            {_assign(["qa", "&ti", "&dt", "p", *task, "c"])}
+            res[0] = qb;
+            dlcc_rk4(arg, res, iw, w, 0);
+          }}
+          for (r = 0; r < DLCC_NQ; ++r) {{ qa[r] = qb[r]; fp[r] = fa[r]; gp[r] = ga[r]; }}
+          dtp = dt;
+          history = 1.0;
+        }}
+        dlcc_other_at(k, qa, &tend, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
+      }}
     }}
   }}
   return 0;
@@ -387,7 +424,7 @@ int dlcc_reduce(long long m, double* const* out, const int* counted, double sing
                 double trial_load, dlcc_capacity_t* cap, long long* motion_code) {{
   /* the running minimum in locals (cap and motion_code could alias them for the compiler), written at the end */
   const double *c_lo = out[DLCC_OUT_C_LO], *c_hi = out[DLCC_OUT_C_HI], *codes = out[DLCC_OUT_CODE];
-  const double *jump = out[DLCC_OUT_JUMP], *before = out[DLCC_OUT_BEFORE];
+  const double *sides = out[DLCC_OUT_SIDE];
   const double *residual = out[DLCC_OUT_RESIDUAL], *det_ratio = out[DLCC_OUT_DET_RATIO];
   long long k, best_k = -1, n_unrealizable = 0;
   int j, any = 0, broken = 0, all_bad = 1, joint = -1, side = 0;
@@ -416,7 +453,7 @@ int dlcc_reduce(long long m, double* const* out, const int* counted, double sing
       else {{ all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }}
       if (best_k < 0 || hi < c_max) {{
         c_max = hi; best_k = k; joint = j;
-        side = jump[k] == 0.0 ? 0 : before[at] != 0.0 ? -1 : 1;
+        side = (int)sides[at];
       }}
     }}
   }}

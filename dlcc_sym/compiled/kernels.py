@@ -1,4 +1,4 @@
-"""The SX kernels of one model structure (setup, point, fused, substep, rk4, before), the symbolic block solve
+"""The SX kernels of one model structure (setup, point, fused, substep, rk4, other), the symbolic block solve
 of J_a, and the same kernels looped on CasADi's virtual machine (the fallback without a C compiler).
 
 See the package docstring for what each kernel computes; `csource` turns them into C.
@@ -138,7 +138,7 @@ class Kernels:
         """The outputs of `Model.trajectory(m)`, in its order; the C driver writes them in the same order."""
         if "outputs" in self.known:
             return tuple(self.known["outputs"])
-        return ("q", *self.model.point.name_out(), "before")
+        return ("q", *self.model.point.name_out())
 
     @cached_property
     def _symbols(self) -> dict[str, ca.SX]:
@@ -150,7 +150,7 @@ class Kernels:
                     qddot_prev=ca.SX.sym("qddot_prev", nq), p=m.params.p, **dict(zip(names, task, strict=True)),
                     trial_load=ca.SX.sym("trial_load"),
                     **dict(zip(m.limit_names, m.limit_symbols(), strict=True)),
-                    **{f"{k}_after": ca.SX.sym(f"{k}_after", self.nc) for k in ("c_lo", "c_hi", "code")})
+                    **{f"{k}_point": ca.SX.sym(f"{k}_point", self.nc) for k in ("c_lo", "c_hi", "code", "side")})
 
     @cached_property
     def task_names(self) -> list[str]:
@@ -171,17 +171,18 @@ class Kernels:
         s = self._symbols
         o = dict(zip(self.model.point.name_out(), self.model.point(*[s[k] for k in self.model.point.name_in()]),
                      strict=True))
-        o["before"] = ca.SX.zeros(self.nc)
         return [o[k] for k in self.outputs[1:]]
 
-    def _before_outputs(self) -> list[ca.SX]:
-        """The load intervals from the side before a jump, intersected with the side after's (inputs c_lo_after,
-        c_hi_after, code_after): c_lo, c_hi, code, before."""
+    def _other_outputs(self) -> list[ca.SX]:
+        """The load intervals of a point's other side (`Model.point_other`: before a jump, or at rest at the path's
+        ends), intersected with the point's (inputs c_lo_point, c_hi_point, code_point, side_point): c_lo, c_hi,
+        code, side."""
         s = self._symbols
-        fb = self.model.point_before
-        o = dict(zip(fb.name_out(), fb(*[s[k] for k in fb.name_in()]), strict=True))
-        return intersect_function(self.nc, self.model.limits.empty_codes)(
-            s["c_lo_after"], s["c_hi_after"], s["code_after"], o["c_lo"], o["c_hi"], o["code"])
+        fo = self.model.point_other
+        o = dict(zip(fo.name_out(), fo(*[s[k] for k in fo.name_in()]), strict=True))
+        lims = ("c_lo", "c_hi", "code", "side")
+        return intersect_function(self.nc, self.model.limits.empty_codes)(*[s[f"{k}_point"] for k in lims],
+                                                                          *[o[k] for k in lims])
 
     def _next(self, qdot: ca.SX, qddot: ca.SX) -> list[ca.SX]:
         """The two-step Hermite step from (q, t) given the rates there, and whether an RK4 step must replace it."""
@@ -211,8 +212,8 @@ class Kernels:
             "substep": ([*steps, "p", *self.task_names], [*self._next(qdot, qddot), qdot, qddot],
                         ["q_next", "restart", "qdot", "qddot"]),
             "rk4": (["q", "t", "dt", "p", *self.task_names], [rk4], ["q_next"]),
-            "before": (["q", "t", "p", *self.task_names, "trial_load", *self.limit_inputs, "c_lo_after", "c_hi_after",
-                        "code_after"], self._before_outputs(), ["c_lo", "c_hi", "code", "before"]),
+            "other": (["q", "t", "p", *self.task_names, "trial_load", *self.limit_inputs, "c_lo_point", "c_hi_point",
+                       "code_point", "side_point"], self._other_outputs(), ["c_lo", "c_hi", "code", "side"]),
         }
 
     @cached_property
@@ -297,8 +298,8 @@ class Kernels:
         return self._hoisted[0]["rk4"]
 
     @property
-    def before(self) -> ca.Function:
-        return self._hoisted[0]["before"]
+    def other(self) -> ca.Function:
+        return self._hoisted[0]["other"]
 
     @property
     def step(self) -> ca.Function:
@@ -313,7 +314,7 @@ class Kernels:
     @property
     def functions(self) -> tuple[ca.Function, ...]:
         """The scalar kernels of the C source (`post` is emitted as lanes only)."""
-        return self.setup, self.point, self.fused, self.substep, self.rk4, self.before, self.step
+        return self.setup, self.point, self.fused, self.substep, self.rk4, self.other, self.step
 
     def rows(self) -> list[int]:
         """Rows of each output in `outputs` order (one column per grid point)."""
@@ -373,35 +374,72 @@ class Kernels:
             acc = interval.mapaccum("integrate", m - 1, 5)(q0, zero, zero, dt0, 0, tg[:, :-1], tg[:, 1:], p, *rest,
                                                             c)
             qm, tm = acc[0][:, -1], tg[:, -1]
+            carry = [acc[k][:, -1] for k in range(1, 5)]
             last = self._both_sides(list(self.point(qm, tm, p, *rest, c)), qm, tm, p, rest, c)
             outs = [ca.horzcat(q0, acc[0])] + [ca.horzcat(a, b) for a, b in zip(acc[5:], last, strict=True)]
         else:
-            outs = [q0, *self._both_sides(list(self.point(q0, tg, p, *rest, c)), q0, tg, p, rest, c)]
+            qm, tm = q0, tg
+            zero = ca.MX.zeros(self.nq)
+            carry = [zero, zero, ca.MX(0), ca.MX(0)]  # the C driver's state before any step
+            last = self._both_sides(list(self.point(q0, tg, p, *rest, c)), q0, tg, p, rest, c)
+            outs = [q0, *last]
+        at = {k: i for i, k in enumerate(self.outputs)}
+        lims = ("c_lo", "c_hi", "code", "side")
+        total, tail = self.model.tail_expr(tm, sym["durations"])
+        new = self._tail_switch(S)(tail, qm, *carry, tm, total, p, *rest, c, *[last[at[k] - 1] for k in lims])
+        for k, v in zip(lims, new, strict=True):
+            outs[at[k]] = ca.horzcat(outs[at[k]][:, :m - 1], v) if m > 1 else v
         ins = {"q0": q0, "t": tg, **sym}
         return ca.Function(f"dlcc_vm_{m}", [ins[k] for k in self.inputs], outs, list(self.inputs), list(self.outputs))
 
     def _both_sides(self, outs: list[ca.MX], q: ca.MX, t: ca.MX, p: ca.MX, rest: list[ca.MX], c: ca.MX
                     ) -> list[ca.MX]:
-        """A point's outputs (`outputs`[1:]) with c_lo, c_hi, code, before replaced by the `before` kernel's where
-        the point flags a jump: a switch that evaluates that kernel only there, as the C driver does."""
+        """A point's outputs (`outputs`[1:]) with c_lo, c_hi, code, side replaced by the `other` kernel's where the
+        point flags a second side: a switch that evaluates that kernel only there, as the C driver does."""
         at = {k: i for i, k in enumerate(self.outputs[1:])}
-        limits = [outs[at[k]] for k in ("c_lo", "c_hi", "code", "before")]
-        new = self._jump_switch()(outs[at["jump"]], q, t, p, *rest, *limits[:3], c, limits[3])
-        for k, v in zip(("c_lo", "c_hi", "code", "before"), new, strict=True):
+        lims = ("c_lo", "c_hi", "code", "side")
+        new = self._jump_switch()(outs[at["jump"]], q, t, p, *rest, *[outs[at[k]] for k in lims], c)
+        for k, v in zip(lims, new, strict=True):
             outs[at[k]] = v
         return outs
 
     def _jump_switch(self) -> ca.Function:
-        """(jump, the before kernel's inputs..., before) -> the before kernel's outputs if jump, else its c_lo,
-        c_hi, code inputs and before unchanged."""
-        f = self.before
+        """(jump, the other kernel's inputs...) -> the other kernel's outputs if jump is nonzero, else its
+        c_lo_point, c_hi_point, code_point, side_point inputs unchanged."""
+        f = self.other
         ins = [ca.SX.sym(k, f.sparsity_in(i)) for i, k in enumerate(f.name_in())]
-        before = ca.SX.sym("before", self.nc)
-        other = ca.Function("other_side", [*ins, before], f(*ins))
+        other = ca.Function("other_side", ins, f(*ins))
         named = dict(zip(f.name_in(), ins, strict=True))
-        keep = ca.Function("keep", [*ins, before], [named["c_lo_after"], named["c_hi_after"], named["code_after"],
-                                                    before])
+        keep = ca.Function("keep", ins, [named[f"{k}_point"] for k in ("c_lo", "c_hi", "code", "side")])
         return ca.Function.if_else("jump", other, keep)
+
+    def _tail_switch(self, substeps: int) -> ca.Function:
+        """(tail, q, qdot_prev, qddot_prev, dt_prev, history, t, T, p, task..., trial_load, limits..., c, the last
+        point's c_lo, c_hi, code, side) -> those limits, where `tail` (`Model.tail_expr`) intersected with the rest
+        after the end in the pose q(T): one more interval of `substeps` steps from the last point (t, its q and the
+        state the integration carries), then the other kernel at T; the C driver's tail, op for op, evaluated only
+        where it is due."""
+        sx = self._symbols
+        ins = {k: ca.MX.sym(k, sx[k].sparsity()) for k in ("q", "qdot_prev", "qddot_prev", "dt_prev", "history", "t")}
+        ins["total"] = ca.MX.sym("total")
+        ins.update({k: ca.MX.sym(k, sx[k].sparsity()) for k in self.invariant_inputs})
+        ins["c"] = ca.MX.sym("c", self.n_invariant)
+        ins.update({f"{k}_point": ca.MX.sym(f"{k}_point", self.nc) for k in ("c_lo", "c_hi", "code", "side")})
+        task = [ins[k] for k in self.task_names]
+        p, cs, t0 = ins["p"], ins["c"], ins["t"]
+        dt = (ins["total"] - t0) / substeps
+        q, f, g, dtp, hist = (ins[k] for k in ("q", "qdot_prev", "qddot_prev", "dt_prev", "history"))
+        choose = self._restart_switch()
+        for i in range(substeps):
+            ti = t0 + i * dt
+            q_h, restart, f, g = self.substep(q, ti, dt, dtp, hist, f, g, p, *task, cs)
+            q = choose(restart, q, ti, dt, p, *task, cs, q_h)
+            dtp, hist = dt, 1
+        lims = [ins[f"{k}_point"] for k in ("c_lo", "c_hi", "code", "side")]
+        rest = [ins[k] for k in self.invariant_inputs[1:]]
+        with_rest = ca.Function("end_rest", list(ins.values()), self.other(q, ins["total"], p, *rest, *lims, cs))
+        keep = ca.Function("keep", list(ins.values()), lims)
+        return ca.Function.if_else("tail", with_rest, keep)
 
     def _restart_switch(self) -> ca.Function:
         """(restart, q, t, dt, p, task..., c, q_hermite) -> the RK4 step if restart else q_hermite, evaluating

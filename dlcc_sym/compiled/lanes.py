@@ -26,7 +26,7 @@ LANE_KERNELS = ("step", "substep", "post")
 """The kernels written in lanes (`dlcc_lane_kernel`'s numbering): step and substep, the integration of
 `dlcc_many`'s designs in lockstep, and post, the point outputs (`Kernels._split`: step and post are fused cut in
 two), of DLCC_L designs at one grid point there and of DLCC_L grid points of one trajectory in `dlcc_trajectory`.
-The rare ones (setup once per trajectory, an RK4 restart, the last point, the side before a jump) run as the
+The rare ones (setup once per trajectory, an RK4 restart, the last point, a point's other side) run as the
 scalar kernels, lane by lane where that lane's own flag asks: exact by construction, and less vector code to
 compile."""
 
@@ -432,6 +432,23 @@ def _driver(k: Kernels) -> str:
     def assign(values: list[str]) -> str:
         return " ".join(f"arg[{i}] = {v};" for i, v in enumerate(values))
 
+    # lane l's limits intersected with another side's at pose ql, time tis (the other kernel, as dlcc_other_at)
+    other_side = f"""        for (r = 0; r < DLCC_NC; ++r) {{
+          lim[0][r] = tile[DLCC_T_C_LO + r][l]; lim[1][r] = tile[DLCC_T_C_HI + r][l];
+          lim[2][r] = tile[DLCC_T_CODE + r][l]; lim[3][r] = tile[DLCC_T_SIDE + r][l];
+        }}
+        {assign(["ql", "&tis", *inv_own, "lim[0]", "lim[1]", "lim[2]", "lim[3]", "cs[l]"])}
+        for (r = 0; r < 4; ++r) res[r] = other[r];
+        dlcc_other(arg, res, iw, w, 0);
+        for (r = 0; r < DLCC_NC; ++r) {{
+          tile[DLCC_T_C_LO + r][l] = other[0][r]; tile[DLCC_T_C_HI + r][l] = other[1][r];
+          tile[DLCC_T_CODE + r][l] = other[2][r]; tile[DLCC_T_SIDE + r][l] = other[3][r];
+          if (out) {{
+            o[l][DLCC_OUT_C_LO][kk * DLCC_NC + r] = other[0][r]; o[l][DLCC_OUT_C_HI][kk * DLCC_NC + r] = other[1][r];
+            o[l][DLCC_OUT_CODE][kk * DLCC_NC + r] = other[2][r]; o[l][DLCC_OUT_SIDE][kk * DLCC_NC + r] = other[3][r];
+          }}
+        }}"""
+
     return f"""
 static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n, const long long* idx) {{
   int e;
@@ -444,7 +461,7 @@ static void dlcc_gather(dlcc_v* to, const double* from, long long stride, int n,
 {_lane_reduce(k)}
 /* dlcc_trajectory then dlcc_reduce for the DLCC_L designs idx[0..DLCC_L-1] (as dlcc_many lays them out) in
  * lockstep: the step, post and substep kernels in lanes, each lane the bits of the scalar kernel; the rare steps
- * (the setup, an RK4 restart, the last point, the side before a jump) by the scalar kernels themselves, for the
+ * (the setup, an RK4 restart, the last point, a point's other side) by the scalar kernels themselves, for the
  * lanes whose own flags ask for them. Each point's outputs go to a tile of lane vectors, which the capacity
  * reduction reads in lanes (dlcc_lane_reduce_point: dlcc_reduce's decisions, lane by lane), and, unless out is
  * NULL, lane by lane into the designs' outputs as the kernels compute them (out NULL: only cap is written;
@@ -459,13 +476,14 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
   casadi_real* res[{sz_res}];
   casadi_int iw[{sz_iw}];
   casadi_real w[{sz_w}];
-  double cs[DLCC_L][{n_inv}], qs[DLCC_NQ], ql[DLCC_NQ], rk[DLCC_NQ], side[4][DLCC_NC], lim[3][DLCC_NC], dts, tis;
+  double cs[DLCC_L][{n_inv}], qs[DLCC_NQ], ql[DLCC_NQ], rk[DLCC_NQ], other[4][DLCC_NC], lim[4][DLCC_NC], dts, tis;
   double pt[2 * DLCC_NQ + DLCC_NTILE];  /* the scalar point kernel's outputs (qdot, qddot, the tile's) */
   dlcc_v c[{n_inv}], q[DLCC_NQ], qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
   dlcc_v qd[DLCC_NQ], qdd[DLCC_NQ];  /* the rates at the point */
   dlcc_v cv[DLCC_NCUT];  /* the step's cut values, read by post */
   dlcc_v tile[DLCC_NTILE];  /* the point's outputs from det on */
-  dlcc_v tk = DLCC_ZERO, tn = DLCC_ZERO, dt, dtp = DLCC_ZERO, history = DLCC_ZERO, restart, ti, sv;
+  dlcc_v tk = DLCC_ZERO, tn = DLCC_ZERO, dt, dtp = DLCC_ZERO, history = DLCC_ZERO, restart, ti, sv, tend;
+  int tail[DLCC_L];  /* the lanes whose grid stops short of T */
   dlcc_lane_cap state;
   dlcc_m motion;
   double* dst[{nout - 1} * DLCC_L];  /* lane l's output r+1: dst[r*DLCC_L + l] */
@@ -566,25 +584,49 @@ static void dlcc_lane_group(long long m, const long long* idx, const double* q0,
     }}
     for (l = 0, jumps = 0; l < DLCC_L; ++l) jumps |= tile[DLCC_T_JUMP][l] != 0.0;
     if (jumps)
-      for (l = 0; l < DLCC_L; ++l) {{  /* on an acceleration jump: that lane's side before it, as dlcc_trajectory */
+      for (l = 0; l < DLCC_L; ++l) {{  /* a second side (a jump, a rest): that lane's, as dlcc_trajectory */
         if (tile[DLCC_T_JUMP][l] == 0.0) continue;
         for (r = 0; r < DLCC_NQ; ++r) ql[r] = q[r][l];
-        for (r = 0; r < DLCC_NC; ++r) {{
-          lim[0][r] = tile[DLCC_T_C_LO + r][l]; lim[1][r] = tile[DLCC_T_C_HI + r][l];
-          lim[2][r] = tile[DLCC_T_CODE + r][l];
-        }}
-        {assign(["ql", "tl[l] + kk", *inv_own, "lim[0]", "lim[1]", "lim[2]", "cs[l]"])}
-        for (r = 0; r < 4; ++r) res[r] = side[r];
-        dlcc_before(arg, res, iw, w, 0);
-        for (r = 0; r < DLCC_NC; ++r) {{
-          tile[DLCC_T_C_LO + r][l] = side[0][r]; tile[DLCC_T_C_HI + r][l] = side[1][r];
-          tile[DLCC_T_CODE + r][l] = side[2][r]; tile[DLCC_T_BEFORE + r][l] = side[3][r];
-          if (out) {{
-            o[l][DLCC_OUT_C_LO][kk * DLCC_NC + r] = side[0][r]; o[l][DLCC_OUT_C_HI][kk * DLCC_NC + r] = side[1][r];
-            o[l][DLCC_OUT_CODE][kk * DLCC_NC + r] = side[2][r]; o[l][DLCC_OUT_BEFORE][kk * DLCC_NC + r] = side[3][r];
+        tis = tk[l];
+{other_side}
+      }}
+    if (kk + 1 == m) {{  /* Model.tail_expr: where the grid stops short of T, the rest after the end in q(T) */
+      for (e = 0, tend = DLCC_ZERO; e < DLCC_SEGMENTS; ++e) tend = tend + in_durations[e];
+      for (l = 0, jumps = 0; l < DLCC_L; ++l) {{
+        tail[l] = tk[l] < tend[l] - DLCC_JUMP_TOL * tend[l];
+        jumps |= tail[l];
+      }}
+      if (jumps) {{  /* one more interval of s steps from the last point, in lanes (dlcc_trajectory's tail) */
+        for (r = 0; r < DLCC_NQ; ++r) qa[r] = q[r];
+        dt = (tend - tk) / sv;
+        for (i = 0; i < s; ++i) {{
+          ti = tk + (double)i * dt;
+          {{
+            const dlcc_v* varg[] = {_list(substep_args)};
+            dlcc_v* vres[] = {{qb, &restart, fa, ga}};
+            dlcc_v_substep(varg, vres, 0, 0);
           }}
+          for (l = 0; l < DLCC_L; ++l)
+            if (tail[l] && restart[l] != 0.0) {{
+              dts = dt[l]; tis = ti[l];
+              for (r = 0; r < DLCC_NQ; ++r) qs[r] = qa[r][l];
+              {assign(["qs", "&tis", "&dts", own["p"], *[own[n] for n in task], "cs[l]"])}
+              res[0] = rk;
+              dlcc_rk4(arg, res, iw, w, 0);
+              for (r = 0; r < DLCC_NQ; ++r) qb[r][l] = rk[r];
+            }}
+          for (r = 0; r < DLCC_NQ; ++r) {{ qa[r] = qb[r]; fp[r] = fa[r]; gp[r] = ga[r]; }}
+          dtp = dt;
+          history = DLCC_SPLAT(1.0);
+        }}
+        for (l = 0; l < DLCC_L; ++l) {{
+          if (!tail[l]) continue;
+          for (r = 0; r < DLCC_NQ; ++r) ql[r] = qa[r][l];
+          tis = tend[l];
+{other_side}
         }}
       }}
+    }}
     motion = dlcc_lane_reduce_point(&state, kk, q, qd, qdd, tile, counted, singular_tol, residual_tol);
     if (motion_code)
       for (l = 0; l < DLCC_L; ++l) motion_code[idx[l] * m + kk] = motion[l];
@@ -657,7 +699,7 @@ static void dlcc_lane_reduce_start(dlcc_lane_cap* s) {{
 static inline dlcc_m dlcc_lane_reduce_point(dlcc_lane_cap* s, long long k, const dlcc_v* q, const dlcc_v* qd,
                                             const dlcc_v* qdd, const dlcc_v* tile, const int* counted,
                                             double singular_tol, double residual_tol) {{
-  dlcc_m bad = dlcc_msplat(0), motion, ok, upd, at_jump, side;
+  dlcc_m bad = dlcc_msplat(0), motion, ok, upd, side;
   const dlcc_m okc = dlcc_msplat(DLCC_OK), one = dlcc_msplat(1), kv = dlcc_msplat(k);
   dlcc_v resid = tile[DLCC_T_RESIDUAL], ratio = tile[DLCC_T_DET_RATIO], hi, lo, code;
   int r, j;
@@ -669,7 +711,6 @@ static inline dlcc_m dlcc_lane_reduce_point(dlcc_lane_cap* s, long long k, const
   motion = dlcc_msel(bad, dlcc_msplat(DLCC_NONFINITE), motion);
   motion = dlcc_msel((motion == okc) & ~(dlcc_m)(ratio >= DLCC_SPLAT(singular_tol)), dlcc_msplat(DLCC_SINGULAR),
                      motion);
-  at_jump = ~(dlcc_m)(tile[DLCC_T_JUMP] == DLCC_ZERO);
   for (j = 0; j < DLCC_NC; ++j) {{
     if (!counted[j]) continue;
     /* (int)code == DLCC_OK (0): -1 < code < 1; NaN is not (x86 converts it to INT_MIN) */
@@ -682,8 +723,7 @@ static inline dlcc_m dlcc_lane_reduce_point(dlcc_lane_cap* s, long long k, const
     upd = ok & (dlcc_m)(lo > s->lo_ok_max);
     s->lo_ok_max = dlcc_vsel(upd, lo, s->lo_ok_max);
     upd = (s->k < dlcc_msplat(0)) | (dlcc_m)(hi < s->c_max);
-    side = dlcc_msel(at_jump, dlcc_msel(~(dlcc_m)(tile[DLCC_T_BEFORE + j] == DLCC_ZERO), dlcc_msplat(-1), one),
-                     dlcc_msplat(0));
+    side = __builtin_convertvector(tile[DLCC_T_SIDE + j], dlcc_m);  /* a small whole number: (int) per lane */
     s->c_max = dlcc_vsel(upd, hi, s->c_max);
     s->k = dlcc_msel(upd, kv, s->k);
     s->joint = dlcc_msel(upd, dlcc_msplat(j), s->joint);

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..limits.limits import REST_AFTER, REST_BEFORE
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..pipeline.evaluate import Case, Result
@@ -68,6 +69,7 @@ def result_dict(result: Result) -> dict[str, Any]:
         "unrealizable": [{"k": k, "joint": j, "reason": r} for k, j, r in cap.unrealizable],
         "jump_points": [] if cap.jump is None else [int(k) + 1 for k in np.flatnonzero(cap.jump)],
         "decided_before_jump": None if cap.before is None else _arr(cap.before),
+        "decided_at_rest": _at_rest(cap),
         "t": _arr(mot.t),
         "q": _arr(mot.q),
         "qdot": _arr(mot.qdot),
@@ -85,6 +87,16 @@ def result_dict(result: Result) -> dict[str, Any]:
         **({} if result.balance is None else _balance_dict(result)),
         "assumptions": assumptions(result),
     }
+
+
+def _at_rest(cap: Any) -> list[dict[str, Any]]:
+    """Where the robot at rest before the start or after the end decided a column's allowable load: k (1 or the
+    last point), the column, and the side ("rest_before", "rest_after")."""
+    if cap.sides is None:
+        return []
+    ks, js = np.nonzero(np.isin(cap.sides, (REST_BEFORE, REST_AFTER)))
+    return [{"k": int(k) + 1, "column": cap.columns[j], "side": cap.side_at(int(k), int(j))}
+            for k, j in zip(ks, js, strict=True)]
 
 
 def _edge_of(result: Result, column: str) -> list[list[float]]:
@@ -310,6 +322,8 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
         lines.append(row)
         if lim is not None and lim.detail:
             lines.append(f"{'':<{w}} {lim.limit}: {lim.detail}")
+        if lim is not None and lim.at_rest:
+            lines.append(f"{'':<{w}} decided {lim.at_rest} (standing still: every speed and acceleration zero)")
         if cap.status != "ok":
             lines.append(f"{'':<{w}} {cap.status}")
     return "\n".join(lines)

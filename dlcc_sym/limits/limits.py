@@ -361,40 +361,54 @@ def _band_interval(b: Band) -> tuple[ca.SX, ca.SX]:
     return lo, hi
 
 
+SIDE_CODES = {0: None, -1: "before", 1: "after", -2: "rest_before", 2: "rest_after"}
+"""Which side of a point decided a column (`side` outputs, the C reduction's `side`) -> `Limiting.side`: 0 the point
+itself (no second side there); at an interior acceleration jump -1 the side before it, 1 the side after; at the
+path's ends -2 the robot at rest before the start (t = 0⁻), 2 at rest after the end (T⁺). At the ends the point's
+own evaluation (0⁺, T⁻) is the moving robot: 0."""
+BEFORE, AFTER, REST_BEFORE, REST_AFTER = -1, 1, -2, 2
+NO_SIDE, ON_JUMP, AT_START, AT_END = range(4)
+"""The per-point flag (`jump` output, `Model.sides_expr`): the second side a point has, none, the side before an
+interior jump, the rest before the start (t = 0), the rest after the end (t = T)."""
+
+
 @cache
 def intersect_function(rows: int, empty_codes: tuple[int, ...] | None = None) -> ca.Function:
-    """(c_lo, c_hi, code) of the two sides of an acceleration jump -> their intersection c_lo, c_hi, code and
-    `before`, elementwise over `rows` columns.
+    """(c_lo, c_hi, code, side) of a point and of its other side (the side before an acceleration jump, or the
+    robot at rest at the path's ends) -> their intersection c_lo, c_hi, code and side, elementwise over `rows`
+    columns.
 
-    A column is bad (code != OK) if it is bad on either side (the code of the side "after" first), and its limit's
-    empty code (`empty_codes`, default NO_FIT) if both sides are fine but their intervals do not overlap. `before`
-    is 1 where the side before the jump decided the allowable load: its code is bad and the other's is not, or its
-    c_hi is strictly smaller.
+    A column is bad (code != OK) if it is bad on either side (the point's own code first), and its limit's empty
+    code (`empty_codes`, default NO_FIT) if both sides are fine but their intervals do not overlap. `side` is the
+    other side's code (`SIDE_CODES`) where it decided the allowable load (its code is bad and the point's is not,
+    or its c_hi is strictly smaller), the point's own `side` elsewhere: so a point with two other sides (a jump on
+    the last point, and the rest after the end) is intersected twice.
     """
-    lo_a, hi_a, code_a, lo_b, hi_b, code_b = (ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "lo_b", "hi_b",
-                                                                           "code_b"))
+    lo_a, hi_a, code_a, side_a, lo_b, hi_b, code_b, side_b = (
+        ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "side_a", "lo_b", "hi_b", "code_b", "side_b"))
     empty = ca.DM(list(empty_codes) if empty_codes is not None else [NO_FIT] * rows)
     bad_a, bad_b = code_a != OK, code_b != OK
     lo, hi = ca.fmax(lo_a, lo_b), ca.fmin(hi_a, hi_b)
     code = ca.if_else(bad_a, code_a, ca.if_else(bad_b, code_b, ca.if_else(lo > hi, empty, OK)))
     bad = code != OK
-    before = ca.if_else(bad_a, 0, ca.if_else(bad_b, 1, hi_b < hi_a))
-    return ca.Function("intersect", [lo_a, hi_a, code_a, lo_b, hi_b, code_b],
-                       [ca.if_else(bad, ca.inf, lo), ca.if_else(bad, 0, hi), code, before],
-                       ["c_lo_after", "c_hi_after", "code_after", "c_lo_before", "c_hi_before", "code_before"],
-                       ["c_lo", "c_hi", "code", "before"])
+    other = ca.if_else(bad_a, 0, ca.if_else(bad_b, 1, hi_b < hi_a))
+    return ca.Function("intersect", [lo_a, hi_a, code_a, side_a, lo_b, hi_b, code_b, side_b],
+                       [ca.if_else(bad, ca.inf, lo), ca.if_else(bad, 0, hi), code, ca.if_else(other, side_b, side_a)],
+                       ["c_lo_point", "c_hi_point", "code_point", "side_point", "c_lo_other", "c_hi_other",
+                        "code_other", "side_other"],
+                       ["c_lo", "c_hi", "code", "side"])
 
 
 @cache
 def jump_select_function(rows: int, empty_codes: tuple[int, ...] | None = None) -> ca.Function:
-    """(jump, the side after's c_lo, c_hi, code, the side before's) -> c_lo, c_hi, code, before: the intersection
-    (`intersect_function`) where jump is 1, the side after's limits (and before = 0) elsewhere."""
+    """(jump, the point's c_lo, c_hi, code, side, the other side's) -> c_lo, c_hi, code, side: the intersection
+    (`intersect_function`) where jump (the point's flag, `NO_SIDE`...) is nonzero, the point's own elsewhere."""
     jump = ca.SX.sym("jump")
-    sides = [ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "lo_b", "hi_b", "code_b")]
+    sides = [ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "side_a", "lo_b", "hi_b", "code_b", "side_b")]
     inter = intersect_function(rows, empty_codes)
     both = inter(*sides)
-    keep = [*sides[:3], ca.SX.zeros(rows)]
-    return ca.Function("jump_select", [jump, *sides], [ca.if_else(jump, x, y) for x, y in zip(both, keep, strict=True)],
+    return ca.Function("jump_select", [jump, *sides], [ca.if_else(jump != 0, x, y) for x, y in
+                                                       zip(both, sides[:4], strict=True)],
                        ["jump", *inter.name_in()], list(inter.name_out()))
 
 

@@ -21,6 +21,7 @@ from ..chain.model import Model, Structure
 from ..compiled.backend import trajectory_function
 from ..compiled.runtime import CompiledTrajectory, OutputViews
 from ..errors import DlccError, ParameterError, TaskError
+from ..limits.limits import REST_AFTER
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
@@ -55,7 +56,7 @@ class Summary:
 
     m_load : kg. c_max, c_min : the load coefficients (`Capacity.c_max`, `.c_min`).
     limit : the limiting column's name (`Limiting.joint_name`), k its 1-based grid point, t (s) its time, side
-        "before"/"after" at an acceleration jump; all None where `Capacity.limiting` is None.
+        which side of the point decided (`Limiting.side`); all None where `Capacity.limiting` is None.
     unrealizable : the number of counted (point, column) pairs that are unrealizable (`len(Capacity.unrealizable)`).
     """
 
@@ -233,9 +234,12 @@ def _summaries(caps: object, call: Stacked) -> Callable[[int], Summary]:
         cap = caps[i]  # type: ignore[index]
         k, j = int(cap.k), int(cap.joint)
         limiting = j >= 0 and not math.isinf(cap.c_max)
+        side = SIDES[int(cap.side)] if limiting else None
+        t = float(call.times[i, k]) if limiting else None
+        if side == SIDES[REST_AFTER]:  # the end pose at T, as `Limiting.t` (the grid may stop short of T)
+            t = call.designs.task(i).duration
         return Summary(float(cap.m_load), float(cap.c_max), float(cap.c_min), columns[j] if limiting else None,
-                       k + 1 if limiting else None, float(call.times[i, k]) if limiting else None,
-                       SIDES[int(cap.side)] if limiting else None, int(cap.n_unrealizable))
+                       k + 1 if limiting else None, t, side, int(cap.n_unrealizable))
 
     return summary
 

@@ -19,13 +19,18 @@ from typing import Any
 import numpy as np
 
 from ..limits.limits import (  # noqa: F401  (the reason codes live with the limits; re-exported for the capacity's users)
+    BEFORE,
     LOAD_TORQUE_EPS,
     NO_FIT,
     NONFINITE,
     NOT_FOLLOWED,
     OK,
+    ON_JUMP,
     OVERSPEED,
     REASONS,
+    REST_AFTER,
+    REST_BEFORE,
+    SIDE_CODES,
     SINGULAR,
     TIPOVER,
     TRACTION,
@@ -33,6 +38,9 @@ from ..limits.limits import (  # noqa: F401  (the reason codes live with the lim
     jump_select_function,
 )
 from .lazy import Lazy, build
+
+REST_NOTES = {SIDE_CODES[REST_BEFORE]: "at rest before the start", SIDE_CODES[REST_AFTER]: "at rest after the end"}
+"""`Limiting.side` of the rest states -> what the reports say."""
 
 
 @dataclass(frozen=True)
@@ -58,7 +66,10 @@ class Limiting:
     detail : str
         For a tip-over edge its two points (base frame, m); else empty.
     side : str or None
-        At a point on an acceleration jump, which side of it decided ("before" or "after"); None elsewhere.
+        Which side of the point decided (`limits.SIDE_CODES`): at an acceleration jump "before" or "after"; at the
+        path's ends "rest_before" (the robot at rest in the start pose before t = 0, k = 1) or "rest_after" (at rest
+        in the end pose after T: k is the last grid point, t = T and ee the task's end even where the grid stops
+        short of T); None where the point itself (the moving robot) decided.
     ee : tuple of float
         m, every tool coordinate the task prescribes there (a URDF arm: x, y, z).
     """
@@ -72,6 +83,11 @@ class Limiting:
     detail: str = ""
     side: str | None = None
     ee: tuple[float, ...] = ()
+
+    @property
+    def at_rest(self) -> str:
+        """"at rest before the start" or "at rest after the end" where a rest state decided; else empty."""
+        return REST_NOTES.get(self.side or "", "")
 
     @property
     def row(self) -> int:
@@ -119,8 +135,10 @@ class Capacity(Lazy):
         Per column, its limit ("motor", "tipover", "traction").
     jump : ndarray or None
         (m,) bool, the points on an interior acceleration jump, where both one-sided limits were checked.
-    before : ndarray or None
-        (m, C) bool, where the side before the jump decided the allowable load (and code).
+    sides : ndarray or None
+        (m, C) int8, which side decided each allowable load (and code), a code of `limits.SIDE_CODES`: 0 the point
+        itself; −1/+1 the side before/after an acceleration jump; −2 the robot at rest before the start (first
+        point), +2 at rest after the end (last point: in the end pose q(T), also where the grid stops short of T).
     """
 
     m_load: float
@@ -135,19 +153,27 @@ class Capacity(Lazy):
     columns: tuple[str, ...] = ()
     kinds: tuple[str, ...] = ()
     jump: np.ndarray | None = None
-    before: np.ndarray | None = None
+    sides: np.ndarray | None = None
+
+    @property
+    def before(self) -> np.ndarray | None:
+        """(m, C) bool, where the side before an acceleration jump decided the allowable load (and code)."""
+        return None if self.sides is None else self.sides == BEFORE
 
     def side_at(self, row: int, column: int) -> str | None:
-        """"before" or "after" where grid row `row` (0-based, k − 1) lies on an acceleration jump: which side decided
-        the column `column` (0-based, joint − 1); None where the point is on no jump."""
-        if self.jump is None or self.before is None or not self.jump[row]:
+        """Which side decided the column `column` (0-based, joint − 1) at grid row `row` (0-based, k − 1):
+        `Limiting.side`'s values, None where the point itself did."""
+        if self.sides is None:
             return None
-        return "before" if self.before[row, column] else "after"
+        return SIDE_CODES[int(self.sides[row, column])]
 
     def _jump_note(self, row: int, column: str) -> str:
-        if self.jump is None or not self.jump[row] or column not in self.columns:
+        if column not in self.columns:
             return ""
-        return f", on the side {self.side_at(row, self.columns.index(column))} an acceleration jump"
+        side = self.side_at(row, self.columns.index(column))
+        if side in REST_NOTES:
+            return f", {REST_NOTES[side]}"
+        return "" if side is None else f", on the side {side} an acceleration jump"
 
     def allowable_of(self, kind: str) -> np.ndarray:
         """(m,) kg, per point the smallest allowable load over the columns of one limit (e.g. "tipover"), counted
@@ -209,27 +235,41 @@ def unrealizable_pairs(code: np.ndarray, counted: np.ndarray, joint_names: list[
     return [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])]) for k, j in zip(ks, js, strict=True)]
 
 
-def jump_flags(m: int, shape: tuple[int, ...], jump: np.ndarray | None, before: np.ndarray | None
+def jump_flags(m: int, shape: tuple[int, ...], jump: np.ndarray | None, side: np.ndarray | None
                ) -> tuple[np.ndarray, np.ndarray]:
-    """(m,) bool points on a jump and (m, C) bool where the side before decided, from the raw outputs."""
-    jump = np.zeros(m, bool) if jump is None else np.asarray(jump, dtype=float).ravel() != 0
-    before = np.zeros(shape, bool) if before is None else (np.asarray(before, dtype=float) != 0) & jump[:, None]
-    return jump, before
+    """(m,) bool points on an interior jump and (m, C) int8 side codes (`limits.SIDE_CODES`), from the raw
+    outputs `jump` (the points' flags) and `side`."""
+    jump = np.zeros(m, bool) if jump is None else np.asarray(jump, dtype=float).ravel() == ON_JUMP
+    sides = np.zeros(shape, np.int8) if side is None else np.asarray(side, dtype=float).astype(np.int8)
+    return jump, sides
+
+
+End = tuple[float, tuple[float, ...]]
+"""The path's end: T (s) and the task's end tool point (m), where `Limiting` puts the rest after the end."""
+
+
+def _limiting(j: int, k: int, t: float, tip: tuple[float, ...], side: str | None, columns: tuple[str, ...],
+              kinds: tuple[str, ...], details: tuple[str, ...], end: End | None) -> Limiting:
+    if side == SIDE_CODES[REST_AFTER] and end is not None:  # the end pose, also where the grid stops short of T
+        t, tip = end
+    return Limiting(j + 1, columns[j], k + 1, float(t), (float(tip[0]), float(tip[1])), kinds[j], details[j], side,
+                    tuple(float(v) for v in tip))
 
 
 def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray, counted: np.ndarray,
              trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
              kinds: tuple[str, ...] | None = None, details: tuple[str, ...] | None = None, *,
-             jump: np.ndarray | None = None, before: np.ndarray | None = None) -> Capacity:
+             jump: np.ndarray | None = None, side: np.ndarray | None = None, end: End | None = None) -> Capacity:
     """Reduce the per-(point, column) intervals to m_load (eqs 23–25). Arrays are (m, C); tip is (m, 2).
 
     joint_names : the column names; kinds : each column's limit (default: all "motor"); details : a description
-    of each column for the `Limiting` (e.g. a support edge's two points). At the points flagged by `jump` (m,) the
-    intervals are already both sides' intersection; `before` (m, C) says where the side before the jump decided.
-    The compiled path's `dlcc_reduce` gives the same m_load, c_max, c_min, limiting point, column and side
-    (`reduced_capacity`; tested)."""
+    of each column for the `Limiting` (e.g. a support edge's two points). At the points flagged by `jump` (m,)
+    the intervals are already both sides' intersection (an acceleration jump, the rests at the ends); `side`
+    (m, C) says which side decided (`limits.SIDE_CODES`); `end` where the rest after the end is (T, the end
+    tool point). The compiled path's `dlcc_reduce` gives the same m_load, c_max, c_min, limiting point, column
+    and side (`reduced_capacity`; tested)."""
     m = code.shape[0]
-    jump, before = jump_flags(m, code.shape, jump, before)
+    jump, sides = jump_flags(m, code.shape, jump, side)
     columns = tuple(joint_names)
     kinds = tuple(kinds) if kinds is not None else ("motor",) * len(columns)
     details = tuple(details) if details is not None else ("",) * len(columns)
@@ -242,7 +282,7 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     unrealizable = unrealizable_pairs(code, counted, joint_names)
     if cols.size == 0:
         return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable, columns, kinds,
-                        jump, before)
+                        jump, sides)
     sub = hi[:, cols]
     k, jj = np.unravel_index(np.argmin(sub), sub.shape)
     c_max = float(sub[k, jj])
@@ -251,32 +291,31 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     m_load = c_max * trial_load if c_min <= c_max else 0.0
     j = int(cols[jj])
     cap = Capacity(m_load, c_max, c_min, trial_load, allowable, code, counted, None, unrealizable, columns, kinds,
-                   jump, before)
+                   jump, sides)
     if math.isinf(c_max):
         return cap
-    lim = Limiting(j + 1, columns[j], int(k) + 1, float(t[k]), (float(tip[k, 0]), float(tip[k, 1])), kinds[j],
-                   details[j], cap.side_at(int(k), j), tuple(float(v) for v in tip[k]))
+    lim = _limiting(j, int(k), float(t[k]), tuple(float(v) for v in tip[k]), cap.side_at(int(k), j), columns, kinds,
+                    details, end)
     return dataclasses.replace(cap, limiting=lim)
 
 
-SIDES = {0: None, -1: "before", 1: "after"}
+SIDES = SIDE_CODES
 """The C reduction's side code -> `Limiting.side`."""
 
 
 def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: np.ndarray, counted: np.ndarray,
                      trial_load: float, t: np.ndarray, joint_names: Sequence[str], kinds: tuple[str, ...],
-                     details: tuple[str, ...]) -> Capacity:
+                     details: tuple[str, ...], end: End | None = None) -> Capacity:
     """The `Capacity` of the compiled reduction `summary` (`CapacityStruct`: m_load, c_max, c_min, k, joint, side,
-    n_unrealizable); `outs` the kernel's outputs by name, one row per point (c_lo, c_hi, code, tip, jump, before:
+    n_unrealizable); `outs` the kernel's outputs by name, one row per point (c_lo, c_hi, code, tip, jump, side:
     views, read when needed), the other arguments as `capacity`'s. The tables (allowable, code, unrealizable, jump,
-    before) are computed when first read."""
+    sides) are computed when first read."""
     columns = tuple(joint_names)
     k, j = int(summary.k), int(summary.joint)
     limiting = None
     if j >= 0 and not math.isinf(summary.c_max):
-        tip = tuple(outs["tip"][k].tolist())
-        limiting = Limiting(j + 1, columns[j], k + 1, float(t[k]), tip[:2], kinds[j], details[j],
-                            SIDES[int(summary.side)], tip)
+        limiting = _limiting(j, k, float(t[k]), tuple(outs["tip"][k].tolist()), SIDES[int(summary.side)], columns,
+                             tuple(kinds), details, end)
     cache: dict[str, Any] = {}
 
     def codes() -> np.ndarray:
@@ -287,7 +326,7 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
     def flags() -> tuple[np.ndarray, np.ndarray]:
         if "flags" not in cache:
             code = outs["code"]
-            cache["flags"] = jump_flags(code.shape[0], code.shape, outs["jump"], outs["before"])
+            cache["flags"] = jump_flags(code.shape[0], code.shape, outs["jump"], outs["side"])
         return cache["flags"]
 
     later: dict[str, Callable[[], Any]] = {
@@ -295,7 +334,7 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
         "code": codes,
         "unrealizable": lambda: unrealizable_pairs(codes(), counted, columns) if summary.n_unrealizable else [],
         "jump": lambda: flags()[0],
-        "before": lambda: flags()[1],
+        "sides": lambda: flags()[1],
     }
     ready = dict(m_load=float(summary.m_load), c_max=float(summary.c_max), c_min=float(summary.c_min),
                  trial_load=trial_load, counted=counted, limiting=limiting, columns=columns, kinds=tuple(kinds))

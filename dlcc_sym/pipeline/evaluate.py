@@ -598,7 +598,7 @@ def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy
         lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[0],
         upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[1]))
     cap = reduced_capacity(summary, a, motion_code, counted, m_l, t, limits.columns, limits.kinds,
-                           _column_details(robot, limits.kinds))
+                           _column_details(robot, limits.kinds), path_end(task))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
 
@@ -621,8 +621,14 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     limits = model.limits
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
                    options.counted_mask(robot.n, limits.kinds), m_l, t, a["tip"], list(limits.columns),
-                   limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), before=a["before"])
+                   limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), side=a["side"],
+                   end=path_end(task))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))
+
+
+def path_end(task: Task) -> tuple[float, tuple[float, ...]]:
+    """T (s) and the task's end tool point (m): where the robot rests after the end (`Limiting` of that rest)."""
+    return task.duration, task.waypoints[-1][:task.tool_coordinates]
 
 
 def column_details(robot: Robot, kinds: tuple[str, ...]) -> tuple[str, ...]:

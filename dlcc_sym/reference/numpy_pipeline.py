@@ -20,6 +20,7 @@ import numpy as np
 
 from ..chain.model import JUMP_TOL, RESTART_RATIO, WINDOW_MARGIN, Structure, substeps
 from ..errors import ParameterError
+from ..limits.limits import AFTER, AT_END, AT_START, BEFORE, NO_SIDE, ON_JUMP, REST_AFTER, REST_BEFORE
 from ..model.correction import PathCorrection
 from ..model.redundancy import BasePosition, ElbowAndToolAngle, JointAngles, ToolAngle
 from ..model.timelaw import TRAPEZOID_ACCEL_FRACTION
@@ -86,11 +87,20 @@ def owners(law: str, t: np.ndarray, d: np.ndarray, side: str = "after") -> list[
 
 
 def on_jump(law: str, t: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Where t lies on an interior waypoint or knee, up to JUMP_TOL·T (the model's `jump_expr`)."""
+    """Where t lies on an interior waypoint or knee, up to JUMP_TOL·T (the model's `jumps_expr`)."""
     e = edges(law, d)
     inner = [b for seg in e for b in seg[1:-1]] + [seg[0] for seg in e[1:]]
     tol = JUMP_TOL * e[-1][-1]
     return np.any([np.abs(t - b) <= tol for b in inner], axis=0) if inner else np.zeros(t.shape, bool)
+
+
+def sides(law: str, t: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Each point's second side (the model's `sides_expr`): AT_START at t = 0, AT_END at T (the robot at rest
+    outside the path), ON_JUMP on an interior jump, NO_SIDE elsewhere; each up to JUMP_TOL·T."""
+    total = edges(law, d)[-1][-1]
+    tol = JUMP_TOL * total
+    return np.where(np.abs(t) <= tol, AT_START, np.where(np.abs(t - total) <= tol, AT_END,
+                                                         np.where(on_jump(law, t, d), ON_JUMP, NO_SIDE)))
 
 
 def _rates(law: str, tau: float, piece: int | None) -> tuple[float, float]:
@@ -359,21 +369,23 @@ def intervals(tau_nl: np.ndarray, tau_l: np.ndarray, speed: np.ndarray, stall: n
     return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code.astype(float)
 
 
-def intersect(lo_a: np.ndarray, hi_a: np.ndarray, code_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray,
-              code_b: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Both sides' intervals intersected: c_lo, c_hi, code, before (as `capacity.intersect_function`)."""
+def intersect(lo_a: np.ndarray, hi_a: np.ndarray, code_a: np.ndarray, side_a: np.ndarray, lo_b: np.ndarray,
+              hi_b: np.ndarray, code_b: np.ndarray, side_b: float) -> tuple[np.ndarray, ...]:
+    """A point's intervals and its other side's intersected: c_lo, c_hi, code, side (as `limits.intersect_function`:
+    side_b where the other side decided)."""
     bad_a, bad_b = code_a != OK, code_b != OK
     lo, hi = np.fmax(lo_a, lo_b), np.fmin(hi_a, hi_b)
     code = np.where(bad_a, code_a, np.where(bad_b, code_b, np.where(lo > hi, NO_FIT, OK)))
     bad = code != OK
-    before = np.where(bad_a, 0.0, np.where(bad_b, 1.0, (hi_b < hi_a).astype(float)))
-    return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code.astype(float), before
+    other = np.where(bad_a, False, np.where(bad_b, True, hi_b < hi_a))
+    return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code.astype(float), np.where(other, side_b, side_a)
 
 
 # ------------------------------------------------------------------------------------------ the pipeline
 def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
               correction: PathCorrection | None = None, c: np.ndarray | None = None) -> np.ndarray:
-    """q on the grid (m, nq) from qdot = J_a⁻¹ [Xdot; 0] (eq 8), `substeps(m, segments)` steps per interval.
+    """q on the grid (m, nq) from qdot = J_a⁻¹ [Xdot; 0] (eq 8), `substeps(m, segments)` steps per interval; where
+    the grid stops short of T, also q(T) (m + 1 rows), by one more interval of as many steps.
 
     Each step is the two-step Hermite step: the cubic through (qdot, qddot) at the previous and the current step
     point, integrated over the next step, with qddot from eq 9. Where there is no previous point, the step size
@@ -447,13 +459,15 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
         k4 = f(q + h * k3, ti + h, "before")
         return q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
-    qs = np.empty((m, kin.nq))
+    qs = np.empty((m + 1, kin.nq))
     q = np.asarray(q0, dtype=float).copy()
     qs[0] = q
     fp = gp = np.zeros(kin.nq)
     dtp, history = 0.0, False
-    for k in range(m - 1):
-        t0, t1 = float(t[k]), float(t[k + 1])
+    # the grid's intervals, then (where the grid stops short of T) one more to T: the end pose of the rest after it
+    tail = bool(t[-1] < total - tol)
+    for k in range(m - 1 + tail):
+        t0, t1 = float(t[k]), float(t[k + 1]) if k + 1 < m else total
         dt = (t1 - t0) / S
         for i in range(S):
             ti = t0 + i * dt
@@ -476,7 +490,7 @@ def integrate(kin: Kinematics, law: str, q0: np.ndarray, t: np.ndarray, w: np.nd
                     q = rk4(q, ti, dt, qd)
             fp, gp, dtp, history = qd, qdd, dt, True
         qs[k + 1] = q
-    return qs
+    return qs if tail else qs[:m]
 
 
 def points(kin: Kinematics, law: str, q: np.ndarray, t: np.ndarray, w: np.ndarray, d: np.ndarray,
@@ -497,22 +511,34 @@ def points(kin: Kinematics, law: str, q: np.ndarray, t: np.ndarray, w: np.ndarra
     tau_l = tau_all - tau_nl
     speeds = np.hstack([qdot[:, 3:], wheel])
     c_lo, c_hi, code = intervals(tau_nl, tau_l, speeds, stall, no_load)
-    jump = on_jump(law, np.asarray(t, dtype=float).ravel(), d)
-    before = np.zeros_like(c_lo)
-    if jump.any():  # the points on an acceleration jump: the limits from the other side too, intersected
-        k = np.flatnonzero(jump)
+    flag = sides(law, np.asarray(t, dtype=float).ravel(), d)
+    side = np.where(flag == ON_JUMP, float(AFTER), 0.0)[:, None] * np.ones_like(c_lo)
+    k = np.flatnonzero(flag == ON_JUMP)
+    if k.size:  # the points on an acceleration jump: the limits from the other side too, intersected
         _, xd_b, xdd_b = reference(law, np.asarray(t, dtype=float).ravel()[k], w, d, correction, c, side="before")
-        qk = q[k]
         qdot_b = _solve(ja[k], np.hstack([xd_b, zero[k]]))
-        qddot_b = _solve(ja[k], np.hstack([xdd_b, zero[k]]) - kin.jdot_qdot(qk, qdot_b))
-        nl_b, _, wheel_b = newton_euler(kin, qk, qdot_b, qddot_b, kin.m_ee)
-        all_b, _, _ = newton_euler(kin, qk, qdot_b, qddot_b, kin.m_ee + trial_load)
-        lo_b, hi_b, code_b = intervals(nl_b, all_b - nl_b, np.hstack([qdot_b[:, 3:], wheel_b]), stall, no_load)
-        c_lo[k], c_hi[k], code[k], before[k] = intersect(c_lo[k], c_hi[k], code[k], lo_b, hi_b, code_b)
+        qddot_b = _solve(ja[k], np.hstack([xdd_b, zero[k]]) - kin.jdot_qdot(q[k], qdot_b))
+        lo_b, hi_b, code_b = _limits_at(kin, q[k], qdot_b, qddot_b, trial_load, stall, no_load)
+        c_lo[k], c_hi[k], code[k], side[k] = intersect(c_lo[k], c_hi[k], code[k], side[k], lo_b, hi_b, code_b, BEFORE)
+    for end, code_b_side in ((AT_START, REST_BEFORE), (AT_END, REST_AFTER)):
+        k = np.flatnonzero(flag == end)
+        if k.size:  # the robot at rest in this pose before the start or after the end: every rate zero
+            rest = np.zeros((k.size, kin.nq))
+            lo_b, hi_b, code_b = _limits_at(kin, q[k], rest, rest, trial_load, stall, no_load)
+            c_lo[k], c_hi[k], code[k], side[k] = intersect(c_lo[k], c_hi[k], code[k], side[k], lo_b, hi_b, code_b,
+                                                           code_b_side)
     return dict(q=q, qdot=qdot, qddot=qddot, det=det[:, None], det_ratio=ratio[:, None],
                 residual=residual[:, None], tau_nl=tau_nl, tau_l=tau_l, lateral_nl=lat_nl[:, None],
                 lateral_l=(lat_all - lat_nl)[:, None], speeds=speeds, tip=kin.tip(q), c_lo=c_lo, c_hi=c_hi,
-                code=code, jump=jump[:, None].astype(float), before=before)
+                code=code, jump=flag[:, None].astype(float), side=side)
+
+
+def _limits_at(kin: Kinematics, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray, trial_load: float,
+               stall: np.ndarray, no_load: np.ndarray) -> tuple[np.ndarray, ...]:
+    """c_lo, c_hi, code at the poses q with the rates qdot, qddot (another side of the points)."""
+    nl, _, wheel = newton_euler(kin, q, qdot, qddot, kin.m_ee)
+    loaded, _, _ = newton_euler(kin, q, qdot, qddot, kin.m_ee + trial_load)
+    return intervals(nl, loaded - nl, np.hstack([qdot[:, 3:], wheel]), stall, no_load)
 
 
 def trajectory(structure: Structure, q0: np.ndarray, t: np.ndarray, p: np.ndarray, waypoints: np.ndarray,
@@ -533,5 +559,11 @@ def trajectory(structure: Structure, q0: np.ndarray, t: np.ndarray, p: np.ndarra
             raise ParameterError("this structure has a path correction: give its coefficients")
         c = np.asarray(coefficients, dtype=float).reshape(kin.n, corr.count, order="F")
     q = integrate(kin, structure.time_law, np.asarray(q0, dtype=float).ravel(), t, w, d, corr, c)
-    out = points(kin, structure.time_law, q, t, w, d, float(trial_load), stall, no_load, corr, c)
+    out = points(kin, structure.time_law, q[:t.size], t, w, d, float(trial_load), stall, no_load, corr, c)
+    if q.shape[0] > t.size:  # the rest after the end, in q(T): intersected into the last point
+        rest = np.zeros((1, kin.nq))
+        lo_b, hi_b, code_b = _limits_at(kin, q[-1:], rest, rest, float(trial_load), stall, no_load)
+        k = slice(t.size - 1, t.size)
+        out["c_lo"][k], out["c_hi"][k], out["code"][k], out["side"][k] = intersect(
+            out["c_lo"][k], out["c_hi"][k], out["code"][k], out["side"][k], lo_b, hi_b, code_b, REST_AFTER)
     return {k: np.ascontiguousarray(v.T) for k, v in out.items()}

@@ -19,6 +19,7 @@ from dlcc_sym.compiled import build, csource, runtime
 from dlcc_sym.compiled.backend import trajectory_function
 from dlcc_sym.compiled.kernels import Kernels, block_solve
 from dlcc_sym.errors import CodegenError
+from dlcc_sym.limits.limits import ON_JUMP
 from dlcc_sym.model.support import SupportLayout
 from dlcc_sym.pipeline.evaluate import assemble, evaluate, get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
@@ -471,7 +472,8 @@ def test_jumps_agree(law, grid):
     out_n = numpy_pipeline.trajectory(structure, **args)
     assert_agree(out_c, out_n)
     assert np.array_equal(out_c["jump"], out_n["jump"])
-    assert out_c["jump"].sum() == {("trapezoid", 72): 8, ("cubic", 72): 2, ("trapezoid", 77): 0}[law, grid]
+    on_jump = (out_c["jump"] == ON_JUMP).sum()
+    assert on_jump == {("trapezoid", 72): 8, ("cubic", 72): 2, ("trapezoid", 77): 0}[law, grid]
 
 
 @needs_cc

@@ -13,7 +13,7 @@ import pytest
 
 from dlcc_sym.compiled import build, csource, lanes, runtime
 from dlcc_sym.io import config
-from dlcc_sym.limits.limits import NONFINITE, OVERSPEED
+from dlcc_sym.limits.limits import AT_END, AT_START, BEFORE, NONFINITE, ON_JUMP, OVERSPEED
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 
@@ -77,10 +77,11 @@ def test_jumps_in_lane_blocks(law, grid):
     c = config.load(Path(__file__).resolve().parents[2] / "examples" / "multi_waypoint.toml")
     task = dataclasses.replace(c.task, time_law=law, grid=grid)
     out = _check(*_args(c, task))
-    assert out["jump"].sum() == {72: 8, 77: 0, 41: 0}[grid]
+    assert (out["jump"] == ON_JUMP).sum() == {72: 8, 77: 0, 41: 0}[grid]
+    assert out["jump"][0, 0] == AT_START and out["jump"][0, -1] == (AT_END if task.include_end else 0)
     if grid == 72:
-        jumps = np.flatnonzero(out["jump"][0])
-        assert {k % 4 for k in jumps} > {0} and (out["before"][:, jumps] != 0).any()
+        jumps = np.flatnonzero(out["jump"][0] == ON_JUMP)
+        assert {k % 4 for k in jumps} > {0} and (out["side"][:, jumps] == BEFORE).any()
 
 
 def test_restarts_on_an_irregular_grid(cases):

@@ -61,11 +61,18 @@ def test_results_json_recomputes_every_tipover_number(tmp_path):
     np.testing.assert_allclose(bal["edge_distance_at_m_load"],
                                inside((mass * zmp_nl + m_load * zmp_load) / (mass + m_load)), atol=1e-12)
     # the tip-over allowable load: per edge, the load that puts the ZMP `margin` inside it
-    d0, d1 = inside(zmp_nl) - sup["margin"], inside(zmp_load) - sup["margin"]
-    with np.errstate(divide="ignore"):
-        roots = np.where(d1 < 0, mass * d0 / -d1, np.inf)
+    def roots(zmp_nl, zmp_load):
+        d0, d1 = inside(zmp_nl) - sup["margin"], inside(zmp_load) - sup["margin"]
+        with np.errstate(divide="ignore"):
+            return np.where(d1 < 0, mass * d0 / -d1, np.inf)
+
+    moving = roots(zmp_nl, zmp_load)
+    # before the start the robot stands in the first pose: every acceleration zero, the ZMPs the mass centres'
+    static = roots(sum(m * r for m, r, _, _ in bodies) / mass, pos)
+    moving[0] = np.minimum(moving[0], static[0])
+    assert [r["k"] for r in d["decided_at_rest"]] == [1]  # (the rest after the end would need q(T): not here)
     allowed = np.array([np.inf if v == "inf" else v for v in bal["allowable_load_tipover_kg"]], dtype=float)
-    np.testing.assert_allclose(allowed, roots.min(axis=1), rtol=1e-10)
+    np.testing.assert_allclose(allowed, moving.min(axis=1), rtol=1e-10)
     assert d["limiting"]["limit"] == "tipover" and len(d["limiting"]["edge"]) == 2
 
 

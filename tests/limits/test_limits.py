@@ -34,19 +34,22 @@ def test_interval_by_hand(tau_nl, tau_l, speed, expect):
 
 
 def test_sides_intersect_by_hand():
-    """The intersection of two sides' intervals: the tighter end of each, a bad code from either side (the side
-    after's first), an empty overlap is NO_FIT; `before` says which side decided."""
-    from dlcc_sym.limits.limits import intersect_function
+    """The intersection of a point's intervals with its other side's: the tighter end of each, a bad code from
+    either side (the point's first), an empty overlap is NO_FIT; `side` is the other side's code where it decided,
+    the point's own elsewhere (so a second intersection keeps the first one's verdict)."""
+    from dlcc_sym.limits.limits import AFTER, BEFORE, REST_AFTER, intersect_function
 
     f = intersect_function(1)
-    cases = [  # (after: lo, hi, code), (before: lo, hi, code) -> lo, hi, code, before
-        ((0.0, 5.0, OK), (1.0, 3.0, OK), (1.0, 3.0, OK, 1)),
-        ((0.0, 3.0, OK), (0.0, 5.0, OK), (0.0, 3.0, OK, 0)),
-        ((0.0, 3.0, OK), (math.inf, 0.0, NO_FIT), (math.inf, 0.0, NO_FIT, 1)),
-        ((math.inf, 0.0, OVERSPEED), (math.inf, 0.0, NO_FIT), (math.inf, 0.0, OVERSPEED, 0)),
-        ((4.0, 6.0, OK), (0.0, 3.0, OK), (math.inf, 0.0, NO_FIT, 1)),  # each fine, no common load
-        ((0.0, math.inf, OK), (0.0, math.inf, OK), (0.0, math.inf, OK, 0)),
+    cases = [  # (point: lo, hi, code, side), (other: lo, hi, code, side) -> lo, hi, code, side
+        ((0.0, 5.0, OK, AFTER), (1.0, 3.0, OK, BEFORE), (1.0, 3.0, OK, BEFORE)),
+        ((0.0, 3.0, OK, AFTER), (0.0, 5.0, OK, BEFORE), (0.0, 3.0, OK, AFTER)),
+        ((0.0, 3.0, OK, 0), (math.inf, 0.0, NO_FIT, REST_AFTER), (math.inf, 0.0, NO_FIT, REST_AFTER)),
+        ((math.inf, 0.0, OVERSPEED, AFTER), (math.inf, 0.0, NO_FIT, BEFORE), (math.inf, 0.0, OVERSPEED, AFTER)),
+        ((4.0, 6.0, OK, AFTER), (0.0, 3.0, OK, BEFORE), (math.inf, 0.0, NO_FIT, BEFORE)),  # no common load
+        ((0.0, math.inf, OK, 0), (0.0, math.inf, OK, REST_AFTER), (0.0, math.inf, OK, 0)),
+        ((0.0, 3.0, OK, BEFORE), (0.0, 2.0, OK, REST_AFTER), (0.0, 2.0, OK, REST_AFTER)),  # a second other side
+        ((0.0, 3.0, OK, BEFORE), (0.0, 4.0, OK, REST_AFTER), (0.0, 3.0, OK, BEFORE)),
     ]
-    for after, before, want in cases:
-        got = [float(v) for v in f(*after, *before)]
-        assert got == list(want), (after, before)
+    for point, other, want in cases:
+        got = [float(v) for v in f(*point, *other)]
+        assert got == list(want), (point, other)

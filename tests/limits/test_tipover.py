@@ -87,6 +87,10 @@ def test_translating_robot_adds_dalembert_forces_at_their_heights(margin):
     col = res.capacity.columns.index("tipover_e2")
     got = res.capacity.allowable[:, col]
     expected = np.where(per_kg < 0, hold / -per_kg, np.inf)
+    # at t = 0 and T (on this grid) the robot also stands still in that pose: a = 0 there, the lever rule
+    at_rest = sum(m * G * (front - p[0]) for m, p, _ in bodies) / (G * (tip[0] - front))
+    expected[[0, -1]] = np.minimum(expected[[0, -1]], at_rest)
+    assert at_rest < expected[1]  # the cubic law starts accelerating forward: the rest before it binds harder
     bounded = per_kg < 0
     assert bounded.sum() > 5
     np.testing.assert_allclose(got[bounded], expected[bounded], rtol=1e-9)

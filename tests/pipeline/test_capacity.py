@@ -9,6 +9,7 @@ import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, TaskError, evaluate
+from dlcc_sym.limits.limits import AT_START, BEFORE, ON_JUMP
 from dlcc_sym.pipeline.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR
 
 
@@ -281,19 +282,19 @@ def _check_both_sides(case, task, k, eps=1e-9):
     at, at_np = _grid_outputs(case, task, t[:k + 1])
     left, _ = _grid_outputs(case, task, np.r_[t[:k], t[k] - eps])
     right, _ = _grid_outputs(case, task, np.r_[t[:k], t[k] + eps])
-    assert at["jump"][k, 0] == 1 and at["jump"][:k].sum() == 0
+    assert at["jump"][k, 0] == ON_JUMP and at["jump"][1:k].sum() == 0 and at["jump"][0, 0] == AT_START
     assert left["jump"][k, 0] == 0 and right["jump"][k, 0] == 0
     bad = (left["code"][k] != OK) | (right["code"][k] != OK)
     assert np.array_equal(at["code"][k] != OK, bad)
     hi = np.minimum(left["c_hi"][k], right["c_hi"][k])
     assert np.allclose(at["c_hi"][k][~bad], hi[~bad], rtol=1e-6)
     # the independent numpy pipeline flags the same point and intersects the same way
-    assert at_np["jump"][k, 0] == 1
+    assert at_np["jump"][k, 0] == ON_JUMP
     assert np.array_equal(at_np["code"][k], at["code"][k])
     felt = np.isfinite(at["c_hi"][k])  # (numpy has no threshold for a rounding-level load torque)
     assert np.allclose(at_np["c_hi"][k][felt], at["c_hi"][k][felt], rtol=1e-9)
     decided = felt | (at["code"][k] != OK)
-    assert np.array_equal(at_np["before"][k][decided], at["before"][k][decided])
+    assert np.array_equal(at_np["side"][k][decided], at["side"][k][decided])
     return at, left, right
 
 
@@ -305,7 +306,7 @@ def test_trapezoid_knee_checks_both_sides(cases):
     task = dataclasses.replace(c.task, time_law="trapezoid", durations=(1.5,), grid=15)
     at, left, right = _check_both_sides(c, task, 5)
     assert left["code"][5, 0] == NO_FIT and right["code"][5, 0] == OK  # the two sides really differ
-    assert at["before"][5, 0] == 1
+    assert at["side"][5, 0] == BEFORE
     res = evaluate(c.robot, task, c.redundancy, c.options)
     assert np.flatnonzero(res.capacity.jump).tolist() == [5, 10]  # the knees t = 0.5 and 1.0, not t = 0
     assert res.m_load == 0 and not res.capacity.realizable
@@ -326,7 +327,7 @@ def test_interior_waypoint_checks_both_sides(cases):
     at, left, right = _check_both_sides(c, task, 8)
     arm = slice(0, 2)
     assert np.all(left["c_hi"][8, arm] < 0.9 * right["c_hi"][8, arm])  # the side before binds both arm joints
-    assert np.all(at["before"][8, arm] == 1)
+    assert np.all(at["side"][8, arm] == BEFORE)
     res = evaluate(c.robot, task, c.redundancy, c.options)
     assert np.flatnonzero(res.capacity.jump).tolist() == [8]
     assert np.allclose(res.capacity.allowable[8, arm], left["c_hi"][8, arm], rtol=1e-6)
@@ -343,7 +344,7 @@ def test_linear_corner_checks_both_sides(cases):
                                time_law="linear", grid=25)
     at, left, right = _check_both_sides(c, task, 5)
     assert left["code"][5, 1] == OVERSPEED and right["code"][5, 1] == OK
-    assert at["code"][5, 1] == OVERSPEED and at["before"][5, 1] == 1
+    assert at["code"][5, 1] == OVERSPEED and at["side"][5, 1] == BEFORE
 
 
 

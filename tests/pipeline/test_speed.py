@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Link, Redundancy, evaluate, get_model
+from dlcc_sym.limits.limits import AFTER, AT_END, AT_START, BEFORE, ON_JUMP, REST_AFTER, REST_BEFORE
 from dlcc_sym.model.redundancy import BasePosition, JointAngles
 from dlcc_sym.pipeline import start_pose as start_pose_module
 from dlcc_sym.pipeline.evaluate import structure_of
@@ -131,7 +132,7 @@ def _synthetic(fn, m, rng, *, codes, counted):
     o["c_lo"][:] = rng.uniform(-2, 0.5, (nc, m))
     o["c_hi"][:] = rng.uniform(0.5, 30, (nc, m))
     o["jump"][:] = 0.0
-    o["before"][:] = rng.integers(0, 2, (nc, m))  # must be ignored off the jumps
+    o["side"][:] = 0.0  # the kernels' side off the points with a second side
     return o, outs
 
 
@@ -143,7 +144,7 @@ def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e
     motion = point_flags(a["det_ratio"].ravel(), a["residual"].ravel(), finite, singular_tol=singular_tol,
                          residual_tol=residual_tol)
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion, counted, trial_load, t, a["tip"],
-                   list(model.limits.columns), model.limits.kinds, jump=a["jump"].ravel(), before=a["before"])
+                   list(model.limits.columns), model.limits.kinds, jump=a["jump"].ravel(), side=a["side"])
     return cap, motion
 
 
@@ -225,8 +226,12 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
             o["tau_l"][rng.integers(0, nj), rng.integers(0, m)] = np.nan  # a non-finite point
         if trial % 4 == 0:
             o["residual"][0, rng.integers(m // 2, m)] = 1e-3  # leaves the task: sticky from there
-        jumps = rng.choice(m, 6, replace=False)
-        o["jump"][0, jumps] = 1.0
+        jumps = rng.choice(np.arange(1, m - 1), 6, replace=False)
+        o["jump"][0, jumps] = ON_JUMP
+        o["side"][:, jumps] = rng.choice([BEFORE, AFTER], (nc, 6))
+        o["jump"][0, [0, -1]] = AT_START, AT_END  # the rests at the ends, deciding some columns
+        o["side"][:, 0] = rng.choice([0, REST_BEFORE], nc)
+        o["side"][:, -1] = rng.choice([0, REST_AFTER], nc)
         if trial % 2 == 0:  # the first unrealizable point on a jump, decided by either side in turn
             k = jumps[0]
             o["code"][:, :k] = OK
@@ -234,14 +239,14 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
             o["det_ratio"][0, : k + 1] = 0.5
             o["residual"][0, : k + 1] = 1e-9
             o["tau_l"][:, : k + 1] = 0.5
-            o["before"][:, k] = float(trial % 4 == 0)
+            o["side"][:, k] = BEFORE if trial % 4 == 0 else AFTER
         py = _same_answer(fn, o, outs, model, counted, others=earlier[-7:])
         earlier.append(outs)
         seen_reasons |= {r for _, _, r in py.unrealizable}
         if py.limiting is not None:
             seen_sides.add(py.limiting.side)
     assert seen_reasons == set(REASONS.values()) - {REASONS[OK]}
-    assert seen_sides == {None, "before", "after"}
+    assert seen_sides >= {None, "before", "after"}
 
 
 def test_c_reduction_equals_capacity_in_the_corner_cases():

@@ -193,7 +193,9 @@ def test_box_motor_model_bounds_the_torque_by_the_effort_alone(panda, monkeypatc
     stall = np.array([m.stall_torque for m in robot.arm_motors])
     felt = np.abs(per_kg) > 1e-9
     expected = np.where(felt, (stall - np.sign(per_kg) * tau) / np.where(felt, np.abs(per_kg), 1.0), np.inf)
-    assert _rel(box.capacity.allowable[:, :n][felt], expected[felt]) < 1e-12
+    own = box.capacity.sides[:, :n] == 0  # elsewhere the robot at rest before the start or after the end decided
+    assert _rel(box.capacity.allowable[:, :n][felt & own], expected[felt & own]) < 1e-12
+    assert np.all(box.capacity.allowable[:, :n][~own] <= expected[~own] * (1 + 1e-12))
     np.testing.assert_array_equal(box.torques.upper[:, :n], np.broadcast_to(stall, (case.task.grid, n)))
     assert not np.allclose(box.capacity.allowable[:, :n], line.capacity.allowable[:, :n])
 
