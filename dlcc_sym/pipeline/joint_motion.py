@@ -5,7 +5,9 @@ per-point stage remains: at every point the state (`Model.state_expr`: both Newt
 balance), the limits' load intervals (`LimitSet.intervals`) and the balance outputs, the very expressions the
 compiled `point`/`post` kernels are made of (no second dynamics), as one CasADi Function mapped over every point of
 every design in one call. The reduction is the task path's (`capacity.capacity`). Nothing is inverted, so no point
-is singular; det J_a is reported as 1 and results.json writes it as null.
+is singular; det J_a is reported as 1 and results.json writes it as null. Before its first sample and after its last
+the robot stands still in those poses: the two rest states (zero rates) are evaluated in the same call and
+intersected into the first and last point's limits, as a task path's (`limits.intersect_function`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from ..chain.model import Model
 from ..compiled.vectorized import evaluate_columns
 from ..errors import ParameterError
+from ..limits.limits import AT_END, AT_START, REST_AFTER, REST_BEFORE, intersect_function
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from .capacity import capacity, point_flags
@@ -99,12 +102,14 @@ def evaluate_motions(robots: Robot | Sequence[Robot], motions: JointTrajectory |
     resolved = [pick(option_list, i).resolved(pick(robot_list, i)) for i in range(designs)]
     sizes = [pick(motion_list, i).grid for i in range(designs)]
     cols: list[list[np.ndarray]] = []
-    for i in range(designs):  # every input as columns, one per point of every design
+    for i in range(designs):  # every input as columns, one per point of every design, then its two rests
         mot, m = pick(motion_list, i), sizes[i]
-        per = [mot.q.T, mot.qdot.T, mot.qddot.T] + [np.repeat(np.atleast_1d(v)[:, None], m, axis=1)
-                                                     for v in _inputs(pick(robot_list, i), resolved[i], model)]
+        rest = np.zeros((model.nq, 2))
+        per = [np.hstack([mot.q.T, mot.q[[0, -1]].T]), np.hstack([mot.qdot.T, rest]),
+               np.hstack([mot.qddot.T, rest])] + [np.repeat(np.atleast_1d(v)[:, None], m + 2, axis=1)
+                                                  for v in _inputs(pick(robot_list, i), resolved[i], model)]
         cols.append(per)
-    total = sum(sizes)
+    total = sum(sizes) + 2 * designs
     f = state_function(model)
     stacked = [np.hstack([c[k] for c in cols]) for k in range(len(cols[0]))]
     if total >= VECTORIZE_FROM:  # many points: numpy over every point at once, else CasADi's VM per point
@@ -116,8 +121,9 @@ def evaluate_motions(robots: Robot | Sequence[Robot], motions: JointTrajectory |
     for i in range(designs):
         m = sizes[i]
         a = {k: v[at:at + m] for k, v in raw.items()}
-        at += m
-        results.append(_result(label[i], pick(robot_list, i), pick(motion_list, i), resolved[i], model, a))
+        rests = {k: v[at + m:at + m + 2] for k, v in raw.items()}
+        at += m + 2
+        results.append(_result(label[i], pick(robot_list, i), pick(motion_list, i), resolved[i], model, a, rests))
     return results
 
 
@@ -128,8 +134,26 @@ def evaluate_motion(robot: Robot, motion: JointTrajectory, options: Options | No
     return evaluate_motions(robot, motion, options, names=[name])[0]
 
 
+def _with_rests(model: Model, a: dict[str, np.ndarray], rests: dict[str, np.ndarray]
+                ) -> tuple[np.ndarray, ...]:
+    """c_lo, c_hi, code, jump, side of the motion's points with the rest before the first sample intersected into
+    the first point's limits and the rest after the last into the last point's (`limits.intersect_function`)."""
+    lims = [a["c_lo"].copy(), a["c_hi"].copy(), a["code"].copy()]
+    m, nc = lims[0].shape
+    side = np.zeros((m, nc))
+    jump = np.zeros(m)
+    inter = intersect_function(nc, model.limits.empty_codes)
+    for r, (row, flag, code) in enumerate(((0, AT_START, REST_BEFORE), (m - 1, AT_END, REST_AFTER))):
+        mine = [v[row] for v in lims] + [side[row]]
+        other = [rests[k][r] for k in ("c_lo", "c_hi", "code")] + [np.full(nc, float(code))]
+        for v, new in zip([*lims, side], inter(*mine, *other), strict=True):
+            v[row] = np.asarray(new, dtype=float).ravel()
+        jump[row] = flag
+    return (*lims, jump, side)
+
+
 def _result(name: str, robot: Robot, motion: JointTrajectory, options: Options, model: Model,
-            a: dict[str, np.ndarray]) -> Result:
+            a: dict[str, np.ndarray], rests: dict[str, np.ndarray]) -> Result:
     m = motion.grid
     m_l = options.trial_load
     ones, zeros = np.ones(m), np.zeros(m)
@@ -140,6 +164,8 @@ def _result(name: str, robot: Robot, motion: JointTrajectory, options: Options, 
     limits = model.limits
     tor = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l, a["speeds"],
                   *limits.motor_bounds(ts, wnl, a["speeds"]))
-    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), code, options.counted_mask(robot.n, limits.kinds),
-                   m_l, motion.t, a["tip"], list(limits.columns), limits.kinds, column_details(robot, limits.kinds))
+    c_lo, c_hi, c_code, jump, side = _with_rests(model, a, rests)
+    cap = capacity(c_lo, c_hi, c_code.astype(int), code, options.counted_mask(robot.n, limits.kinds), m_l, motion.t,
+                   a["tip"], list(limits.columns), limits.kinds, column_details(robot, limits.kinds), jump=jump,
+                   side=side)
     return Result(name, robot, motion, None, options, mot, tor, cap, _balance(robot, a, m_l))  # type: ignore[arg-type]

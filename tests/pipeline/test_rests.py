@@ -214,3 +214,21 @@ def test_the_optimiser_and_the_start_bound_count_the_rests():
     assert res.m_load_nlp <= at_rest * (1 + 1e-7)
     assert res.optimised.m_load <= at_rest * (1 + 1e-12)
     assert res.m_load_nlp == pytest.approx(res.optimised.m_load, rel=1e-6)
+
+
+def test_a_joint_trajectory_rests_before_its_first_and_after_its_last_sample():
+    """The lever case's motion given joint by joint (the evaluator's q, q̇, q̈ on its grid, t = T included): the
+    robot stands still in the first and the last pose too, so the capacity along it is the lever rule at the start,
+    as the task path's, and the result says so."""
+    from dlcc_sym.model.joint_trajectory import from_arrays
+    from dlcc_sym.pipeline.joint_motion import evaluate_motion
+
+    robot = _robot()
+    path = evaluate(robot, _task(OUT, IN, grid=21, include_end=True), Redundancy(BasePosition()),
+                    Options(counted="tipover"))
+    mot = path.motion
+    res = evaluate_motion(robot, from_arrays(robot, mot.t, mot.q, mot.qdot, mot.qddot), Options(counted="tipover"))
+    at_rest = _lever_rule(robot, _ik(robot, OUT[2:], OUT[:2], 1))
+    assert res.m_load == pytest.approx(at_rest, rel=1e-12) == path.m_load
+    assert (res.capacity.limiting.side, res.capacity.limiting.k) == ("rest_before", 1)
+    assert res.capacity.allowable[0, res.capacity.limiting.column] < _moving_allowable(res, 0, "tipover_e2")
