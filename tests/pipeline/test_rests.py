@@ -232,3 +232,36 @@ def test_a_joint_trajectory_rests_before_its_first_and_after_its_last_sample():
     assert res.m_load == pytest.approx(at_rest, rel=1e-12) == path.m_load
     assert (res.capacity.limiting.side, res.capacity.limiting.k) == ("rest_before", 1)
     assert res.capacity.allowable[0, res.capacity.limiting.column] < _moving_allowable(res, 0, "tipover_e2")
+
+
+@pytest.mark.parametrize("include_end", [False, True])
+def test_compiled_lanes_vm_and_model_agree_on_the_rests(monkeypatch, include_end):
+    """Four designs whose capacity a rest decides or not (the start's, the end's, neither), in one evaluate_many
+    call (the lanes, and the loads-only reduction) and one by one (the scalar C): the same bits, sides and limiting
+    points; the VM the same bits again; the reference model (libm's sin/cos, a dense solve) to rounding."""
+    from dlcc_sym import evaluate_many
+
+    robot, red, options = _robot(), Redundancy(BasePosition()), Options(counted="tipover")
+    grid = 20 + include_end
+    ends = ((OUT, IN), (IN, OUT), (OUT, (1.2, 0.3, 1.0, 0.0)), ((1.1, 0.1, 1.0, 0.0), (1.3, 0.2, 0.0, 0.0)))
+    tasks = [_task(a, b, grid=grid, include_end=include_end) for a, b in ends]
+    batch = evaluate_many(robot, tasks, red, options)
+    loads = evaluate_many(robot, tasks, red, options, outputs="loads")
+    sides = set()
+    for i, task in enumerate(tasks):
+        one = evaluate(robot, task, red, options)
+        assert batch[i].m_load == one.m_load and batch[i].capacity.limiting == one.capacity.limiting
+        np.testing.assert_array_equal(batch[i].capacity.sides, one.capacity.sides)
+        np.testing.assert_array_equal(batch[i].capacity.allowable, one.capacity.allowable)
+        s, lim = loads.summary(i), one.capacity.limiting
+        assert (s.m_load, s.limit, s.k, s.t, s.side) == (one.m_load, lim.joint_name, lim.k, lim.t, lim.side)
+        sides.add(lim.side)
+        monkeypatch.setenv("DLCC_BACKEND", "vm")
+        vm = evaluate(robot, task, red, options)
+        assert vm.m_load == one.m_load and vm.capacity.limiting == lim
+        np.testing.assert_array_equal(vm.capacity.sides, one.capacity.sides)
+        monkeypatch.setenv("DLCC_BACKEND", "model")
+        ref = evaluate(robot, task, red, options)
+        assert ref.m_load == pytest.approx(one.m_load, rel=1e-10) and ref.capacity.limiting.side == lim.side
+        monkeypatch.delenv("DLCC_BACKEND")
+    assert sides == {"rest_before", "rest_after", None}
