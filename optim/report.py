@@ -34,7 +34,7 @@ from optim.stability import StabilityRow
 from optim.stability import markdown as stability_markdown
 
 if TYPE_CHECKING:
-    from dlcc_sym.plots.figures import Drawing, FigureJob
+    from dlcc_sym.plots.workers import Drawing, FigureJob
 
 
 @dataclass
@@ -322,7 +322,7 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     (the straight line on the best member's). The legend gives each load with its grid's size, and the straight
     line's load on the task's grid where it differs (Case 1's optimiser grid holds the singular t = T: 0 kg there,
     62.097 kg in the table)."""
-    from dlcc_sym.plots.figures import _figure
+    from dlcc_sym.plots.style import new_figure
 
     best = s.best
     curves = [(best.fixed, "--", "#7f7f7f", "straight line"),
@@ -330,7 +330,7 @@ def compare_figure(s: CaseStudy):  # noqa: ANN201 (a matplotlib Figure; matplotl
     if s.bound is not None:
         curves.append((s.bound.optimised, ":", "#2ca02c", f"free base, K = {s.bound.settings.coefficients}"))
     cut = COMPARE_CUT * max(max(res.m_load for res, *_ in curves), 1.0)
-    fig = _figure(12, 5)
+    fig = new_figure(12, 5)
     ax1, ax2 = fig.subplots(1, 2)
     for res, style, _, label in curves[:2]:
         pos = res.positions
@@ -377,9 +377,9 @@ def optimised_jobs(s: CaseStudy, out: Path) -> list[FigureJob]:
 
 def compare_job(s: CaseStudy, out: Path) -> FigureJob:
     """The straight line against the optimised resolution and the bounds (needs the finished study)."""
-    from dlcc_sym.plots.figures import FigureJob
+    from dlcc_sym.plots.workers import FigureJob
 
-    for res in (s.best.fixed, s.best.optimised):  # computed here, not in a worker (`figures._Pool`)
+    for res in (s.best.fixed, s.best.optimised):  # computed here, not in a worker (`workers._Pool`)
         res.positions  # noqa: B018
     return FigureJob(compare_figure, (s,), out / "optim" / f"{s.case.name}_compare.png")
 
@@ -392,7 +392,7 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
           source: str = "the paper preset", stability: list[StabilityRow] | None = None,
           stability_k: int = 0, drawings: Sequence[Drawing] | None = None) -> list[Path]:
     """results.json, the figures and optim.md. `drawings`: the figures already being drawn (`figure_jobs` through
-    `figures.draw_later`), waited for here; otherwise, with `plots`, every study's figures are drawn here."""
+    `workers.draw_later`), waited for here; otherwise, with `plots`, every study's figures are drawn here."""
     folder = out / "optim"
     folder.mkdir(parents=True, exist_ok=True)
     doc: dict[str, Any] = {"settings": asdict(base), "cases": []}
@@ -428,7 +428,7 @@ def write(studies: list[CaseStudy], base: OptimSettings, out: Path, *, plots: bo
         for drawing in drawings:
             written += drawing.wait()
     elif plots:  # every case's figures at once, in worker processes where there are cores
-        from dlcc_sym.plots.figures import draw
+        from dlcc_sym.plots.workers import draw
 
         written += draw([job for s in studies for job in figure_jobs(s, out)])
     md = out / "optim.md"

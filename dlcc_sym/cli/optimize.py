@@ -50,7 +50,7 @@ def _optimize(args: argparse.Namespace) -> int:
     drawings: list = []  # figures drawn in worker processes while the next study computes
     start = workers = None
     if not args.no_plots:
-        from ..plots.figures import draw_later, import_soon, start_workers
+        from ..plots.workers import draw_later, import_soon, start_workers
 
         workers = start_workers(background=True)  # forked now, before the study starts any thread
         if workers is None:

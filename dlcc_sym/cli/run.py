@@ -37,7 +37,8 @@ def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[
     write_json(out / "results.json", results, extra)
     written = [out / "results.json"]
     if plots and case_figures_or_none() is not None:
-        from ..plots.figures import case_jobs, draw
+        from ..plots.figures import case_jobs
+        from ..plots.workers import draw
 
         written += draw([job for r in results for job in case_jobs(r, out)])
     return written

@@ -101,7 +101,7 @@ def _run_compiler(cc: str, args: list[str]) -> None:
     """One compiler invocation (tests watch this function to check the cache).
 
     Its output goes to a temporary file, not a pipe: a process forked while the compiler runs (a figure worker,
-    `plots.figures`) would inherit the pipe's write end, and reading the pipe to its end would wait for that
+    `plots.workers`) would inherit the pipe's write end, and reading the pipe to its end would wait for that
     process too (`optim.nlp_build.compile_ahead` compiles in a thread while figures are forked)."""
     with tempfile.TemporaryFile(mode="w+") as log:
         proc = subprocess.run([cc, *args], stdout=log, stderr=subprocess.STDOUT, text=True)

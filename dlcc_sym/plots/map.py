@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from ..pipeline.map import PayloadMap
-from .figures import _base_outline, _figure, _save, joint_colors
+from .motion import base_outline
+from .style import joint_colors, new_figure, save_png
 
 
 class _Outline:
-    """What `figures._base_outline` reads of a result: the robot."""
+    """What `motion.base_outline` reads of a result: the robot."""
 
     def __init__(self, robot: object) -> None:
         self.robot = robot
@@ -21,7 +22,7 @@ class _Outline:
 def _draw_base(ax: object, pm: PayloadMap) -> None:
     """The base at G = origin, heading 0: seen from above (body, wheels, support polygon), or from the side (the
     ground line and the body's length) on a vertical map."""
-    outline = _base_outline(_Outline(pm.robot))  # type: ignore[arg-type]
+    outline = base_outline(_Outline(pm.robot))  # type: ignore[arg-type]
     if pm.axes[1] == "z":
         body = outline["body"]
         ax.axhline(0.0, color="0.3", lw=1.0)
@@ -42,7 +43,7 @@ def _draw_base(ax: object, pm: PayloadMap) -> None:
 def map_figure(pm: PayloadMap) -> object:
     import matplotlib as mpl
 
-    fig = _figure(13.0, 6.4)
+    fig = new_figure(13.0, 6.4)
     left, right = fig.subplots(1, 2)
     du, dv = (pm.u[1] - pm.u[0]) if pm.u.size > 1 else pm.spec.cell, (pm.v[1] - pm.v[0]) if pm.v.size > 1 \
         else pm.spec.cell
@@ -97,5 +98,5 @@ def map_figure(pm: PayloadMap) -> object:
 
 
 def write_map_figure(pm: PayloadMap, path: Path) -> Path:
-    _save(map_figure(pm), path)
+    save_png(map_figure(pm), path)
     return path

@@ -145,9 +145,9 @@ def test_task_rejects_bad_coefficients(cases):
 
 
 def _tiny(label: str):  # noqa: ANN202 (a stand-in figure: the command's orchestration is tested, not the plots)
-    from dlcc_sym.plots.figures import _figure
+    from dlcc_sym.plots.style import new_figure
 
-    fig = _figure(1.0, 1.0)
+    fig = new_figure(1.0, 1.0)
     fig.add_subplot().set_title(label)
     return fig
 
@@ -162,13 +162,14 @@ def test_optimize_draws_the_optimised_figures_while_the_bound_is_computed(tmp_pa
     import time
 
     import dlcc_sym.plots.figures as figures
+    import dlcc_sym.plots.workers as workers
     import optim.report
     from dlcc_sym.cli import main
 
     monkeypatch.setattr(figures, "case_jobs", lambda res, folder: [
-        figures.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
+        workers.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
     monkeypatch.setattr(optim.report, "compare_figure", _tiny_compare)
-    monkeypatch.setenv(figures.WORKERS_ENV, "2")
+    monkeypatch.setenv(workers.WORKERS_ENV, "2")
     figure = tmp_path / "optim" / "case2_optimised_motion.png"
 
     def bound(robot, task, redundancy, options, warm, progress=None):  # noqa: ANN001, ANN202
@@ -191,13 +192,14 @@ def test_optimize_command_writes_its_report(tmp_path, capsys, monkeypatch):
     import json
 
     import dlcc_sym.plots.figures as figures
+    import dlcc_sym.plots.workers as workers
     import optim.report
     from dlcc_sym.cli import main
 
     monkeypatch.setattr(figures, "case_jobs", lambda res, folder: [
-        figures.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
+        workers.FigureJob(_tiny, (res.name,), Path(folder) / f"{res.name}_motion.png")])
     monkeypatch.setattr(optim.report, "compare_figure", _tiny_compare)
-    monkeypatch.setenv(figures.WORKERS_ENV, "2")
+    monkeypatch.setenv(workers.WORKERS_ENV, "2")
     rc = main(["optimize", "--case", "case2", "-K", "2", "--no-bound", "--quiet", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 0 and "case2" in out

@@ -20,14 +20,8 @@ matplotlib.use("Agg")
 from dlcc_sym import BasePosition, Options, Redundancy, Support, Task, evaluate  # noqa: E402
 from dlcc_sym.errors import ParameterError, PlotError  # noqa: E402
 from dlcc_sym.io.presets import paper_cases  # noqa: E402
-from dlcc_sym.plots.figures import (  # noqa: E402
-    WORKERS_ENV,
-    FigureJob,
-    case_figures,
-    draw,
-    draw_later,
-    figure_workers,
-)
+from dlcc_sym.plots.figures import case_figures  # noqa: E402
+from dlcc_sym.plots.workers import WORKERS_ENV, FigureJob, draw, draw_later, figure_workers  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -160,7 +154,8 @@ def test_figures_show_the_support_the_zmp_and_each_limit(cases):
     import matplotlib
 
     matplotlib.use("Agg")
-    from dlcc_sym.plots.figures import allowable_load_figure, motion_figure
+    from dlcc_sym.plots.figures import allowable_load_figure
+    from dlcc_sym.plots.motion import motion_figure
 
     c = cases["case1"]
     footprint = ((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2))
@@ -181,9 +176,9 @@ def test_figures_show_the_support_the_zmp_and_each_limit(cases):
 
 # ---------------------------------------------------------------------------------------------------- workers
 def _dot(color: str):  # noqa: ANN202 (a small figure, drawn in a worker process)
-    from dlcc_sym.plots.figures import _figure
+    from dlcc_sym.plots.style import new_figure
 
-    fig = _figure(1.0, 1.0)
+    fig = new_figure(1.0, 1.0)
     fig.add_subplot().plot([0, 1], [0, 1], color=color)
     return fig
 
@@ -272,7 +267,7 @@ def test_closing_a_drawing_lets_its_running_figure_finish(tmp_path, monkeypatch)
 
     from PIL import Image
 
-    import dlcc_sym.plots.figures as figures
+    import dlcc_sym.plots.workers as workers
 
     monkeypatch.setenv(WORKERS_ENV, "2")
     go = tmp_path / "go"
@@ -285,7 +280,7 @@ def test_closing_a_drawing_lets_its_running_figure_finish(tmp_path, monkeypatch)
     go.write_text("")
     closer.join(30)
     assert not closer.is_alive() and Image.open(tmp_path / "a.png").size == (120, 120)
-    monkeypatch.setattr(figures, "CLOSE_SECONDS", 0.5)
+    monkeypatch.setattr(workers, "CLOSE_SECONDS", 0.5)
     never = tmp_path / "never"
     with draw_later([FigureJob(_after, (never, "k"), tmp_path / "b.png")], background=True):
         pid = _wait_for("never.*.pid", tmp_path)
@@ -304,7 +299,7 @@ def _niceness(record: Path):  # noqa: ANN202 (writes its process's niceness, the
 def test_background_workers_yield_the_cores_to_the_caller(tmp_path, monkeypatch):
     """A background drawing's workers run niced (the optimiser's next solve keeps its core: on 2 cores the figures
     had delayed `dlcc optimize`'s result table); a drawing that is waited for at once is not niced."""
-    from dlcc_sym.plots.figures import BACKGROUND_NICE
+    from dlcc_sym.plots.workers import BACKGROUND_NICE
 
     monkeypatch.setenv(WORKERS_ENV, "2")
     mine = os.nice(0)
@@ -325,7 +320,7 @@ def test_a_commands_workers_draw_every_drawing_it_hands_them(tmp_path, monkeypat
     them pickled (a job made after the fork is drawn, by one of the same processes, not by this one), the paths
     come back in order, a failing figure is raised by its own drawing's `wait()` with its note, and the next
     drawing is still drawn; with one worker there are none (the figures are drawn here)."""
-    from dlcc_sym.plots.figures import BACKGROUND_NICE, start_workers
+    from dlcc_sym.plots.workers import BACKGROUND_NICE, start_workers
 
     monkeypatch.setenv(WORKERS_ENV, "2")
     with start_workers(background=True) as workers:
@@ -369,7 +364,7 @@ def test_a_commands_workers_get_each_job_pickled_at_the_call(tmp_path, monkeypat
     failed with "'Capacity' object has no attribute 'allowable'")."""
     import threading
 
-    from dlcc_sym.plots.figures import start_workers
+    from dlcc_sym.plots.workers import start_workers
 
     monkeypatch.setenv(WORKERS_ENV, "2")
     _PickledWhere.threads.clear()
@@ -381,7 +376,7 @@ def test_a_commands_workers_get_each_job_pickled_at_the_call(tmp_path, monkeypat
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers")
 def test_a_dead_command_worker_is_one_clear_error_then_and_later(tmp_path, monkeypatch):
-    from dlcc_sym.plots.figures import start_workers
+    from dlcc_sym.plots.workers import start_workers
 
     monkeypatch.setenv(WORKERS_ENV, "2")
     with start_workers() as workers:
@@ -412,7 +407,7 @@ def test_worker_count_from_the_environment(monkeypatch):
 KILLED_PARENT = """
 import os, sys, time
 from pathlib import Path
-from dlcc_sym.plots.figures import FigureJob, draw
+from dlcc_sym.plots.workers import FigureJob, draw
 
 def slow(folder):
     (folder / f"{os.getpid()}.pid").write_text("")
