@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 STAGES = (
     ("errors",),
-    ("model", "spatial"),  # what the robot is and how it may move (spatial: the spatial arm's model)
+    ("model",),  # what the robot is and how it may move
+    ("spatial",),  # a URDF arm's model: the chain, its Newton–Euler, its arm kind (a Robot asks its urdf for it)
     ("limits",),  # every limit as an object, from the model's per-point quantities
     ("chain",),  # Structure/Model: the model and the limits as named CasADi Functions
     ("compiled",),  # the chain generated to C, built, cached, called
@@ -133,13 +134,14 @@ def test_no_import_circle():
 
 
 def test_the_checker_sees_a_late_import_and_a_circle(tmp_path):
-    """The checks above can fail: a model module importing the pipeline inside a function is seen, and so is a
-    circle of three modules."""
+    """The checks above can fail: a model module importing the pipeline inside a function is seen, so is a model
+    module importing the spatial arm's, and so is a circle of three modules."""
     path = tmp_path / "kinematics.py"
     path.write_text("def f():\n    from ..pipeline.evaluate import evaluate\n")
     known = {"dlcc_sym.pipeline.evaluate": path}
     assert imported("dlcc_sym.model.kinematics", path, known) == {"dlcc_sym.pipeline.evaluate"}
     assert RANK[stage("dlcc_sym.pipeline.evaluate")] > RANK[stage("dlcc_sym.model.kinematics")]
+    assert RANK[stage("dlcc_sym.spatial.kind")] > RANK[stage("dlcc_sym.model.robot")]  # the model never imports spatial
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
     assert find_circle({"a": {"b"}, "b": {"c"}, "d": {"a", "c"}}) is None
 

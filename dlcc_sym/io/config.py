@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import ConfigError, DlccError
 from ..model.joint_trajectory import JointTrajectory
+from ..model.rigid import rpy_matrix
 from ..model.robot import L0_ZERO, Base, Link, Motor, Robot
 from ..model.support import Support
 from ..model.task import Task
@@ -182,8 +183,6 @@ def _urdf_file(text: str, base_dir: str | Path | None) -> Path:
 
 
 def _mount(value: Any) -> tuple[tuple[float, ...], ...]:
-    from ..spatial.urdf import rpy_matrix
-
     t = Table(value, "arm.mount", MOUNT_KEYS)
     if "matrix" in t:  # the 4x4 transform itself (results.json records it so)
         if len(t.data) > 1:

@@ -16,6 +16,7 @@ import casadi as ca
 
 from ..errors import ParameterError
 from .kinematics import Geometry
+from .rigid import rpy_matrix
 
 
 class Constraint:
@@ -206,8 +207,6 @@ class ToolOrientation(Constraint):
         return tuple(True for _ in self.angles)
 
     def expression(self, geo: Geometry) -> ca.SX:
-        from ..spatial.urdf import rpy_matrix
-
         e = ca.mtimes(ca.DM(rpy_matrix(self.reference)).T, geo.tool_rotation)
         value = {"yaw": ca.atan2(e[1, 0], e[0, 0]), "pitch": ca.atan2(-e[2, 0], ca.hypot(e[0, 0], e[1, 0])),
                  "roll": ca.atan2(e[2, 1], e[2, 2])}

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .arm import PlanarArm
+from .rigid import inertia_matrix, inertia_violation
 from .support import Support
 
 if TYPE_CHECKING:
@@ -241,8 +242,6 @@ class Robot:
             raise ParameterError("mount: its rotation part must be a proper rotation and its last row 0 0 0 1")
         _check("gravity", self.gravity, allow_zero=True)
         if self.load_gyration is not None:
-            from ..spatial.urdf import inertia_matrix, inertia_violation
-
             g = np.asarray(self.load_gyration, dtype=float)
             if g.shape != (6,) or not np.all(np.isfinite(g)):
                 raise ParameterError("load_gyration: give six finite numbers (ixx, ixy, ixz, iyy, iyz, izz, m²)")
@@ -260,12 +259,7 @@ class Robot:
     @property
     def arm_kind(self):  # noqa: ANN201 (None or a spatial.SpatialArm)
         """The model's arm kind (`Structure.arm`): None for the planar arm, a `SpatialArm` for a URDF arm."""
-        if self.urdf is None:
-            return None
-        from ..spatial.kind import SpatialArm
-
-        return SpatialArm(self.urdf.chain, tuple(tuple(float(v) for v in row) for row in self.mount),
-                          tuple(self.tool_axes), self.load_gyration)
+        return None if self.urdf is None else self.urdf.arm_kind(self)
 
     @property
     def tool_labels(self) -> tuple[str, ...]:

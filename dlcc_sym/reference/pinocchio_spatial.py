@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ..model.rigid import inertia_matrix
 from ..model.robot import Robot
-from ..spatial.urdf import inertia_matrix
 from .pinocchio_ref import motor_capacity
 
 

@@ -15,6 +15,7 @@ mass and inertia about G *besides* the fixed body (zero when the URDF holds the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -23,9 +24,12 @@ from ..errors import ParameterError
 from ..model.arm import Balance, base_frame
 from ..model.dynamics import BaseForces
 from ..model.kinematics import BASE_FIELDS, BaseParams, normal, unit
+from ..model.rigid import inertia_matrix
 from ..model.support import SupportSymbols
 from .rnea import RootMotion, body_inertial, forward, rnea
-from .urdf import Chain, inertia_matrix
+
+if TYPE_CHECKING:
+    from .urdf import Chain
 
 IDENTITY = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i in range(4))
 BASE_PARAMS = BASE_FIELDS + 1

@@ -21,11 +21,13 @@ Only products with the numeric structure are formed; CasADi differentiates nothi
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from .urdf import Chain, ChainJoint
+if TYPE_CHECKING:
+    from .urdf import Chain, ChainJoint
 
 
 @dataclass(frozen=True)

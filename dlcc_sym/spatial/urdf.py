@@ -19,11 +19,16 @@ import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import ConfigError, ParameterError
+from ..model.rigid import inertia_matrix, inertia_violation, rpy_matrix
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
+    from .kind import SpatialArm
 
 Mat4 = tuple[tuple[float, float, float, float], ...]
 MOVING = ("revolute", "continuous", "prismatic")
@@ -143,11 +148,6 @@ class BodyInertia:
         return inertia_matrix(self.inertia)
 
 
-def inertia_matrix(i6: Sequence[float]) -> np.ndarray:
-    ixx, ixy, ixz, iyy, iyz, izz = (float(x) for x in i6)
-    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-
-
 @dataclass(frozen=True)
 class ArmInertia:
     """The composite inertial of each moving body (joint order): every link rigidly attached after that joint.
@@ -225,19 +225,16 @@ class UrdfArm:
         """The URDF's velocity limits, NaN where a joint has no <limit>."""
         return np.array([math.nan if lim.velocity is None else lim.velocity for lim in self.limits])
 
+    def arm_kind(self, robot: Robot) -> SpatialArm:
+        """The model's arm kind for `robot`, which carries this arm (`Robot.arm_kind`): the chain at the robot's
+        mount, with its tool axes and load inertia."""
+        from .kind import SpatialArm
+
+        return SpatialArm(self.chain, tuple(tuple(float(v) for v in row) for row in robot.mount),
+                          tuple(robot.tool_axes), robot.load_gyration)
+
 
 # --- transforms ---------------------------------------------------------------------------------------------------
-
-
-def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
-    """URDF's fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
 
 
 def _pose(origin: Any) -> np.ndarray:
@@ -400,17 +397,6 @@ def _link_inertial(link: Any, where: str) -> tuple[float, np.ndarray, np.ndarray
     if not np.all(np.isfinite(tensor)):
         raise ParameterError(f"{where}: link {link.name!r} has a non-finite inertia tensor")
     return mass, pose[:3, 3], pose[:3, :3] @ tensor @ pose[:3, :3].T
-
-
-def inertia_violation(tensor: np.ndarray) -> tuple[float, str]:
-    """How far (kg·m²) a tensor is from a physical one (positive semidefinite, I1 + I2 >= I3), and why."""
-    moments = np.linalg.eigvalsh(tensor)
-    listed = ", ".join(f"{m:.6g}" for m in moments)
-    if moments[0] < 0:
-        return -float(moments[0]), f"is not positive semidefinite (principal moments {listed} kg·m²)"
-    deficit = float(moments[2] - moments[0] - moments[1])
-    return max(deficit, 0.0), (f"has principal moments {listed} kg·m² that violate the triangle inequality "
-                               "I1 + I2 >= I3: no mass distribution has them")
 
 
 PHYSICAL_TOL = 1e-9  # relative: rounding in the URDF's printed digits
