@@ -1,6 +1,7 @@
 """The layout shows the architecture: each module of `dlcc_sym` and `optim` belongs to a stage, imports only from its
 own stage or earlier ones, and no modules import each other in a circle (imports inside functions count too; imports
-under ``if TYPE_CHECKING:`` do not, they never run)."""
+under ``if TYPE_CHECKING:`` do not, they never run). No module is longer than MAX_MODULE_LINES and no function longer
+than MAX_FUNCTION_LINES, but for those the allowlist names."""
 
 from __future__ import annotations
 
@@ -174,3 +175,60 @@ def test_tests_mirror_the_package():
         if folder not in packages:
             misplaced.append(path.relative_to(ROOT).as_posix())
     assert not misplaced, "tests outside tests/<sub-package>/: " + ", ".join(sorted(misplaced))
+
+
+MAX_MODULE_LINES = 600
+MAX_FUNCTION_LINES = 120
+TOO_LONG_FOR_NOW = {
+    # hand-written C in Python f-strings, moving to .c/.h files beside them (the lane driver's module with it)
+    "dlcc_sym/compiled/csource.py:_driver",
+    "dlcc_sym/compiled/lanes.py:_driver",
+    "dlcc_sym/compiled/lanes.py",
+    # the Robot-only helpers (robot_structure, robot_arrays, limit_values, ...) move to the model side
+    "dlcc_sym/pipeline/evaluate.py",
+}
+"""Modules (path) and functions (path:qualified name) still over the limits: this set only shrinks (an entry that no
+longer offends fails the test below, so that it is taken out)."""
+
+
+def too_long(path: Path) -> list[tuple[str, int]]:
+    """(what, lines) for `path` itself if over MAX_MODULE_LINES and for each function (methods and nested functions
+    too, by qualified name, e.g. ``Table.number``) over MAX_FUNCTION_LINES; a function's lines run from its `def` to
+    its last line, docstring included."""
+    text = path.read_text()
+    rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else path.name
+    out = [(rel, len(text.splitlines()))] if len(text.splitlines()) > MAX_MODULE_LINES else []
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                name = f"{prefix}{child.name}"
+                if not isinstance(child, ast.ClassDef):
+                    length = child.end_lineno - child.lineno + 1
+                    if length > MAX_FUNCTION_LINES:
+                        out.append((f"{rel}:{name}", length))
+                visit(child, name + ".")
+            else:
+                visit(child, prefix)
+
+    visit(ast.parse(text), "")
+    return out
+
+
+def test_no_module_or_function_is_too_long():
+    found = {what: lines for path in modules().values() for what, lines in too_long(path)}
+    new = sorted(f"{what} ({lines} lines)" for what, lines in found.items() if what not in TOO_LONG_FOR_NOW)
+    assert not new, (f"over {MAX_MODULE_LINES} lines a module or {MAX_FUNCTION_LINES} a function (split it by "
+                     "concern):\n" + "\n".join(new))
+    gone = sorted(TOO_LONG_FOR_NOW - set(found))
+    assert not gone, "no longer too long: take out of TOO_LONG_FOR_NOW in tests/test_layout.py: " + ", ".join(gone)
+
+
+def test_the_size_check_sees_a_long_method_and_a_long_module(tmp_path):
+    path = tmp_path / "long.py"
+    body = "".join(f"        x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))
+    path.write_text("class A:\n    def f(self):\n" + body + "\n" * MAX_MODULE_LINES)
+    assert too_long(path) == [("long.py", MAX_FUNCTION_LINES + 2 + MAX_MODULE_LINES), ("long.py:A.f",
+                                                                                        MAX_FUNCTION_LINES + 1)]
+    path.write_text("def g():\n" + "    pass\n" * (MAX_FUNCTION_LINES - 1))
+    assert too_long(path) == []
