@@ -120,10 +120,9 @@ def test_readme_paper_table_is_the_generated_report():
 def test_generated_reports_are_what_their_json_renders_to():
     """reports/bench.md and reports/study_bench.md are written by their commands from the JSON beside them, never
     by hand: rendering that JSON again gives the same bytes."""
-    from dlcc_sym.cli import bench
-    from dlcc_sym.study import bench as study_bench
+    from benchmarks import evaluator, sweep
 
-    for render, name in ((bench.markdown, "bench"), (study_bench.markdown, "study_bench")):
+    for render, name in ((evaluator.markdown, "bench"), (sweep.markdown, "study_bench")):
         rep = json.loads((ROOT / "reports" / f"{name}.json").read_text())
         assert (ROOT / "reports" / f"{name}.md").read_text() == render(rep), f"reports/{name}.md"
 

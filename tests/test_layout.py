@@ -1,7 +1,7 @@
-"""The layout shows the architecture: each module of `dlcc_sym` and `optim` belongs to a stage, imports only from its
-own stage or earlier ones, and no modules import each other in a circle (imports inside functions count too; imports
-under ``if TYPE_CHECKING:`` do not, they never run). No module is longer than MAX_MODULE_LINES and no function longer
-than MAX_FUNCTION_LINES, but for those the allowlist names."""
+"""The layout shows the architecture: each module of `dlcc_sym`, `optim` and `benchmarks` belongs to a stage,
+imports only from its own stage or earlier ones, and no modules import each other in a circle (imports inside
+functions count too; imports under ``if TYPE_CHECKING:`` do not, they never run). No module is longer than
+MAX_MODULE_LINES and no function longer than MAX_FUNCTION_LINES, but for those the allowlist names."""
 
 from __future__ import annotations
 
@@ -26,9 +26,12 @@ STAGES = (
     ("optim",),  # the optimiser, a layer above dlcc_sym's stages
     ("study",),  # design studies (a sweep may run the optimiser)
     ("api",),  # dlcc_sym/__init__.py, the public API
+    ("benchmarks",),  # the measurements of `dlcc bench` and `dlcc sweep --bench`, a layer above the package
     ("cli",),  # the top floor
 )
 RANK = {name: i for i, names in enumerate(STAGES) for name in names}
+TOP = ("dlcc_sym", "optim", "benchmarks")
+"""The packages whose modules the checks below read."""
 KNOWN_LATE: set[tuple[str, str]] = set()
 """To be removed: the task (path_duration) moves out of the pipeline stage."""
 
@@ -39,14 +42,14 @@ def module_name(path: Path) -> str:
 
 
 def modules() -> dict[str, Path]:
-    files = [*(ROOT / "dlcc_sym").rglob("*.py"), *(ROOT / "optim").rglob("*.py")]
+    files = [p for top in TOP for p in (ROOT / top).rglob("*.py")]
     return {module_name(p): p for p in files}
 
 
 def stage(module: str) -> str:
     parts = module.split(".")
-    if parts[0] == "optim":
-        return "optim"
+    if parts[0] in ("optim", "benchmarks"):
+        return parts[0]
     if module == "dlcc_sym":
         return "api"
     name = parts[1]
@@ -62,7 +65,7 @@ def _type_checking(node: ast.If) -> bool:
 
 
 def imported(module: str, path: Path, known: dict[str, Path]) -> set[str]:
-    """The modules of dlcc_sym and optim that `module` imports."""
+    """The modules of dlcc_sym, optim and benchmarks that `module` imports."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     out: set[str] = set()
 
@@ -72,14 +75,14 @@ def imported(module: str, path: Path, known: dict[str, Path]) -> set[str]:
                 visit(child)
             return
         if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names if a.name.split(".")[0] in ("dlcc_sym", "optim"))
+            out.update(a.name for a in node.names if a.name.split(".")[0] in TOP)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")[: len(package.split(".")) - node.level + 1]
                 source = ".".join(base + ([node.module] if node.module else []))
             else:
                 source = node.module or ""
-            if source.split(".")[0] in ("dlcc_sym", "optim"):
+            if source.split(".")[0] in TOP:
                 for a in node.names:  # `from pkg import submodule` imports the submodule
                     out.add(f"{source}.{a.name}" if f"{source}.{a.name}" in known else source)
         for field in ("body", "orelse", "handlers", "finalbody", "cases"):  # statements only: imports are statements
@@ -164,9 +167,9 @@ def test_design_notes_layout_names_every_module():
 
 
 def test_tests_mirror_the_package():
-    """Each test file sits in tests/<sub-package>/ (a sub-package of dlcc_sym, or optim); only the checks of the
-    whole (this file, the regression pin, the documentation) sit at the top."""
-    packages = {p.parent.name for p in (ROOT / "dlcc_sym").glob("*/__init__.py")} | {"optim"}
+    """Each test file sits in tests/<sub-package>/ (a sub-package of dlcc_sym, optim or benchmarks); only the checks
+    of the whole (this file, the regression pin, the documentation) sit at the top."""
+    packages = {p.parent.name for p in (ROOT / "dlcc_sym").glob("*/__init__.py")} | {"optim", "benchmarks"}
     misplaced = []
     for path in (ROOT / "tests").rglob("test_*.py"):
         folder = path.parent.relative_to(ROOT / "tests").as_posix()

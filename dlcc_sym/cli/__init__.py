@@ -1,9 +1,10 @@
-"""Command-line interface: a thin layer over the Python API, on the top floor (it imports every stage and `optim`;
-nothing imports it).
+"""Command-line interface: a thin layer over the Python API, on the top floor (it imports every stage, `optim` and
+`benchmarks`; nothing imports it).
 
 This module builds the parser and runs the `paper` command; one module per command family beside it: `run` (`run`,
-`check`), `codegen` (`codegen`, `bench`), `bench`, `study` (`sweep`, `fastest`, `solve`), `optimize`, `map`; `options`
-holds the options every command shares, defined once. `python -m dlcc_sym.cli` runs `main` (`__main__`).
+`check`), `codegen` (`codegen`, and `bench`, whose measurements are the top-level `benchmarks` package), `study`
+(`sweep`, `fastest`, `solve`), `optimize`, `map`; `options` holds the options every command shares, defined once.
+`python -m dlcc_sym.cli` runs `main` (`__main__`).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ParameterError
-from .options import add_out, check_out_dir
+from .options import USER_OUT, add_out, check_out_dir
 
 
 def _show_warnings() -> None:
@@ -57,10 +57,16 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import run_in_child
+    from benchmarks import evaluator
 
     check_out_dir(args.out)
-    return run_in_child(args)
+    if not evaluator.single_threaded():  # numpy is loaded: the benchmark runs in a fresh interpreter
+        return evaluator.run_in_child(args)
+    rep = evaluator.run(Path(args.out), large=args.large, case=args.case, repeat=args.repeat,
+                        optimiser=not args.no_optimiser)
+    print(evaluator.summary(rep))
+    print("wrote " + ", ".join(str(Path(args.out) / f) for f in ("bench.json", "bench.md", "bench.png")))
+    return 0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,11 +82,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="without CONFIG: the paper case whose model structure (and inputs, in main.c) to export "
                         "(default case1)")
     p.set_defaults(func=_codegen)
-    b = subparsers.add_parser("bench", help="time the compiled path, CasADi's VM and numpy (reports/bench.*)",
+    b = subparsers.add_parser("bench", help="time the compiled path, CasADi's VM and numpy (<out>/bench.*)",
                               description="Time one trajectory evaluation of a paper case on the compiled path, "
                               "CasADi's virtual machine and the plain-numpy implementation, for growing grids, in "
                               "a fresh interpreter with one BLAS thread; writes <out>/bench.json and bench.png.")
-    from .bench import add_arguments
-
-    add_arguments(b)
+    add_out(b, f"report directory (default: {USER_OUT}; `dlcc reports bench` writes reports/)", default=USER_OUT)
+    b.add_argument("--large", action="store_true", help="also m = 1e6")
+    b.add_argument("--case", choices=("case1", "case2"), default="case1", help="paper case (default case1)")
+    b.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")
+    b.add_argument("--no-optimiser", action="store_true",
+                   help="skip the optimiser's timings (NLP build, IPOPT per run, `dlcc optimize`; minutes)")
     b.set_defaults(func=_bench)

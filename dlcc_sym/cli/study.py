@@ -22,7 +22,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from ..study.run import make_study, sweep, write_summary
 
     if args.bench:
-        from ..study.bench import main as bench
+        from benchmarks.sweep import main as bench
 
         return bench(args)
     if args.config is None:

@@ -87,7 +87,8 @@ def test_bad_output_paths_are_refused_before_the_work_naming_out(command, where,
 
     monkeypatch.setattr(config, "run", no_work)
     monkeypatch.setattr(optim.report, "study", no_work)
-    monkeypatch.setattr("dlcc_sym.cli.bench.run_in_child", no_work)
+    monkeypatch.setattr("benchmarks.evaluator.run_in_child", no_work)
+    monkeypatch.setattr("benchmarks.evaluator.run", no_work)
     rc, stdout, err = dlcc(*command, "--out", out, capsys=capsys)
     assert rc == 2, err
     assert err.startswith("dlcc: error: --out:") and len(err.strip().splitlines()) == 1
@@ -147,7 +148,7 @@ def test_optimize_quiet_silences_the_note(quiet, tmp_path, capsys, monkeypatch):
 # ---------------------------------------------------------------- issue 9: the shared options, once
 def test_shared_options_are_defined_only_in_cli_options():
     modules = [p for p in (ROOT / "dlcc_sym" / "cli").glob("*.py") if p.name != "options.py"]
-    assert len(modules) >= 7  # main, run, codegen, bench, study, optimize, __main__ (...)
+    assert len(modules) >= 6  # main, run, codegen, study, optimize, __main__ (...)
     for path in modules:
         text = path.read_text()
         for option in ("--out", "--json", "--no-plots", "--quiet", "--debug"):

@@ -21,11 +21,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-from .options import USER_OUT, add_out
 
 GRIDS = (40, 1_000, 10_000, 100_000)
 LARGE = 1_000_000
@@ -104,12 +102,12 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
     import casadi as ca
     import numpy as np
 
-    from ..compiled import build, csource, runtime
-    from ..compiled import kernels as kernels_module
-    from ..io.presets import paper_cases
-    from ..pipeline.evaluate import get_model, structure_of
-    from ..pipeline.start_pose import start_configuration
-    from ..reference import numpy_pipeline
+    from dlcc_sym.compiled import build, csource, runtime
+    from dlcc_sym.compiled import kernels as kernels_module
+    from dlcc_sym.io.presets import paper_cases
+    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+    from dlcc_sym.pipeline.start_pose import start_configuration
+    from dlcc_sym.reference import numpy_pipeline
 
     cpus = _cpus()
     cpu = _pin_one_cpu()
@@ -190,13 +188,13 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
     report["grids"] = rows
     report["analysis"] = _analysis(rows)
     report["paper_cli"] = _paper_cli()
-    if optimiser:  # the NLP's build cold and warm, IPOPT per run, `dlcc optimize` (optim/bench.py)
-        from optim import bench as optim_bench
+    if optimiser:  # the NLP's build cold and warm, IPOPT per run, `dlcc optimize` (benchmarks/optimiser.py)
+        from . import optimiser as optim_bench
 
         report["optimiser"] = optim_bench.run(cpus=cpus)
     report["casadi"] = ca.__version__
     report["targets"] = _targets(report)
-    from .bench_spatial import run as spatial_run
+    from .spatial import run as spatial_run
 
     spatial = spatial_run(_median_time)
     if spatial is not None:  # a 7-joint URDF arm on the base (examples/panda_on_base.toml)
@@ -221,9 +219,9 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Call
 
     import numpy as np
 
-    from ..pipeline.batch import evaluate_many, stack_designs
-    from ..pipeline.evaluate import evaluate
-    from ..reference import pinocchio_ref
+    from dlcc_sym.pipeline.batch import evaluate_many, stack_designs
+    from dlcc_sym.pipeline.evaluate import evaluate
+    from dlcc_sym.reference import pinocchio_ref
 
     task = dataclasses.replace(c.task, grid=m)
     rows: dict[str, Any] = {}
@@ -391,7 +389,7 @@ def _machine(cpu: int | None) -> dict[str, Any]:
         pass
     import numpy as np
 
-    from ..compiled.build import find_compiler
+    from dlcc_sym.compiled.build import find_compiler
 
     cc = find_compiler()
     version = ""
@@ -454,7 +452,7 @@ def summary(rep: dict[str, Any]) -> str:
     for k, v in rep["analysis"].items():
         lines.append(f"{k}: {v:.3f}")
     if "optimiser" in rep:
-        from optim import bench as optim_bench
+        from . import optimiser as optim_bench
 
         lines.extend(optim_bench.summary(rep["optimiser"]))
     for k, v in rep["targets"].items():
@@ -509,7 +507,7 @@ def markdown(rep: dict[str, Any]) -> str:
               f"- From the disk cache: {cs['startup_s']:.3f} s after {cs['imports_s']:.2f} s of imports; a cached "
               f"`dlcc paper --no-plots` takes {pc['paper_s']:.2f} s, {pc['added_s']:.2f} s beyond the imports."]
     if "optimiser" in rep:
-        from optim import bench as optim_bench
+        from . import optimiser as optim_bench
 
         lines += ["", "## The optimiser", "", *(f"- {line}." for line in optim_bench.summary(rep["optimiser"]))]
     if "spatial" in rep:
@@ -558,31 +556,13 @@ def _many_cell(many: dict[str, Any]) -> str:
     return cell if kernel is None else f"{cell} ({_time(kernel * 1e-6)})"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dlcc_sym.cli.bench")
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    rep = run(Path(args.out), large=args.large, case=args.case, repeat=args.repeat, optimiser=not args.no_optimiser)
-    print(summary(rep))
-    print("wrote " + ", ".join(str(Path(args.out) / f) for f in ("bench.json", "bench.md", "bench.png")))
-    return 0
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_out(parser, f"report directory (default: {USER_OUT})", default=USER_OUT)
-    parser.add_argument("--large", action="store_true", help="also m = 1e6")
-    parser.add_argument("--case", choices=("case1", "case2"), default="case1", help="paper case (default case1)")
-    parser.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")
-    parser.add_argument("--no-optimiser", action="store_true",
-                        help="skip the optimiser's timings (NLP build, IPOPT per run, `dlcc optimize`; minutes)")
+def single_threaded() -> bool:
+    """Whether this process started with one BLAS thread (SINGLE_THREAD_ENV set before numpy loaded)."""
+    return all(os.environ.get(k) == v for k, v in SINGLE_THREAD_ENV.items())
 
 
 def run_in_child(args: argparse.Namespace) -> int:
-    """Run the benchmark in a fresh interpreter with one BLAS thread (set before numpy loads)."""
-    cmd = [sys.executable, "-m", "dlcc_sym.cli.bench", "--out", args.out, "--case", args.case, "--repeat",
+    """`dlcc bench` again in a fresh interpreter with one BLAS thread (set before numpy loads)."""
+    cmd = [sys.executable, "-m", "dlcc_sym.cli", "bench", "--out", args.out, "--case", args.case, "--repeat",
            str(args.repeat)] + (["--large"] if args.large else []) + (["--no-optimiser"] if args.no_optimiser else [])
     return subprocess.run(cmd, env=dict(os.environ, **SINGLE_THREAD_ENV)).returncode
-
-
-if __name__ == "__main__":
-    sys.exit(main())

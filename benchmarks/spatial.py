@@ -23,7 +23,7 @@ CONFIG = "panda_on_base.toml"
 
 
 def _config_path() -> Path | None:
-    here = Path(__file__).resolve().parents[2] / "examples" / CONFIG
+    here = Path(__file__).resolve().parents[1] / "examples" / CONFIG
     return here if here.is_file() else None
 
 
@@ -39,12 +39,12 @@ def _first_run(path: Path, cache: str) -> float:
 def run(median_time: Callable[[Callable[[], Any], int, float], tuple[float, list[float]]], repeat: int = 5
         ) -> dict[str, Any] | None:
     """The spatial rows of bench.json, or None where the example config is not at hand (an installed package).
-    `median_time(fn, repeat, budget)` is the benchmark's own timer (`bench._median_time`)."""
+    `median_time(fn, repeat, budget)` is the benchmark's own timer (`evaluator._median_time`)."""
     import numpy as np
 
-    from ..io import config
-    from ..pipeline.evaluate import evaluate
-    from ..reference import pinocchio_ref, pinocchio_spatial
+    from dlcc_sym.io import config
+    from dlcc_sym.pipeline.evaluate import evaluate
+    from dlcc_sym.reference import pinocchio_ref, pinocchio_spatial
 
     path = _config_path()
     if path is None:

@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..io.config import DATA_DIR
-from ..io.report import USER_OUT
-from .run import BATCH_NOTE, cores, make_study, sweep
+from dlcc_sym.io.config import DATA_DIR
+from dlcc_sym.io.report import USER_OUT
+from dlcc_sym.study.run import BATCH_NOTE, cores, make_study, sweep
 
 DESIGNS = 400
 
