@@ -4,6 +4,7 @@ tests/test_docs.py)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import re
@@ -146,13 +147,33 @@ def test_optimize_quiet_silences_the_note(quiet, tmp_path, capsys, monkeypatch):
 
 
 # ---------------------------------------------------------------- issue 9: the shared options, once
-def test_shared_options_are_defined_only_in_cli_options():
-    modules = [p for p in (ROOT / "dlcc_sym" / "cli").glob("*.py") if p.name != "options.py"]
-    assert len(modules) >= 6  # main, run, codegen, study, optimize, __main__ (...)
-    for path in modules:
-        text = path.read_text()
-        for option in ("--out", "--json", "--no-plots", "--quiet", "--debug"):
-            assert f'add_argument("{option}"' not in text, f"{path.name} defines {option} again"
+def _shape(action: argparse.Action) -> tuple:
+    """What an option's definition fixes but its help and default: how it parses."""
+    return (type(action), tuple(action.option_strings), action.nargs, action.const, action.choices, action.metavar,
+            action.type)
+
+
+def test_shared_options_parse_as_cli_options_defines_them_on_every_command():
+    """--out, --json, --no-plots, --quiet and --debug are, on every command that takes them, the options
+    `cli.options` defines (same action, arguments, choices and type; the help and the default are the command's):
+    a command that defined one of them itself, differently, fails here."""
+    from dlcc_sym.cli import options
+
+    made = {}
+    for add in (lambda p: options.add_out(p, "h"), options.add_json, options.add_no_plots, options.add_quiet,
+                options.add_debug):
+        reference = argparse.ArgumentParser(add_help=False)
+        add(reference)
+        made.update({a.option_strings[0]: _shape(a) for a in reference._actions})
+    parser = cli.build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    seen = set()
+    for name, command in commands.items():
+        for action in command._actions:
+            for option in set(action.option_strings) & set(made):
+                seen.add(option)
+                assert _shape(action) == made[option], f"dlcc {name} {option}"
+    assert seen == set(made)  # every shared option is used somewhere (the check looks at something)
 
 
 def test_shared_options_behave_alike_on_every_command():
