@@ -109,6 +109,55 @@ def test_every_module_imports_only_its_own_stage_or_earlier():
     assert not wrong, "imports from a later stage:\n" + "\n".join(sorted(wrong))
 
 
+@cache
+def bound_names(path: Path) -> set[str]:
+    """The names a module binds at its top level (definitions, assignments, imports), under TYPE_CHECKING too."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            out.add(node.name)
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            out |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            out.add(node.id)
+    return out
+
+
+def missing_imports(module: str, path: Path, known: dict[str, Path]) -> list[str]:
+    """`from X import y` statements of `module` (inside functions too) where X is ours and y is neither a module
+    of ours nor a name X binds: an import that fails when it runs (a function-level one only when it is reached)."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                source = ".".join(base + ([node.module] if node.module else []))
+            else:
+                source = node.module or ""
+            if source.split(".")[0] not in TOP:
+                continue
+            if source not in known:
+                out.append(f"{module}: from {source} import ...")
+                continue
+            names = bound_names(known[source])
+            out += [f"{module}: from {source} import {a.name}" for a in node.names
+                    if f"{source}.{a.name}" not in known and a.name not in names and not a.name.startswith("__")
+                    and a.name != "*"]
+        elif isinstance(node, ast.Import):
+            out += [f"{module}: import {a.name}" for a in node.names
+                    if a.name.split(".")[0] in TOP and a.name not in known]
+    return out
+
+
+def test_every_import_of_ours_finds_what_it_names():
+    """In the packages and in the tests."""
+    known = modules()
+    tests = {p.relative_to(ROOT).as_posix(): p for p in (ROOT / "tests").rglob("*.py")}
+    missing = [m for name, path in (known | tests).items() for m in missing_imports(name, path, known)]
+    assert not missing, "imports of modules or names that do not exist:\n" + "\n".join(sorted(missing))
+
+
 def find_circle(edges: dict[str, set[str]]) -> list[str] | None:
     """A circle of imports (its modules, the first repeated at the end), or None."""
     state: dict[str, int] = {}  # 1 on the path, 2 done
@@ -139,7 +188,8 @@ def test_no_import_circle():
 
 def test_the_checker_sees_a_late_import_and_a_circle(tmp_path):
     """The checks above can fail: a model module importing the pipeline inside a function is seen, so is a model
-    module importing the spatial arm's, and so is a circle of three modules."""
+    module importing the spatial arm's, a circle of three modules, and function-level imports of a module or a name
+    that is not there."""
     path = tmp_path / "kinematics.py"
     path.write_text("def f():\n    from ..pipeline.evaluate import evaluate\n")
     known = {"dlcc_sym.pipeline.evaluate": path}
@@ -148,6 +198,11 @@ def test_the_checker_sees_a_late_import_and_a_circle(tmp_path):
     assert RANK[stage("dlcc_sym.spatial.kind")] > RANK[stage("dlcc_sym.model.robot")]  # the model never imports spatial
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
     assert find_circle({"a": {"b"}, "b": {"c"}, "d": {"a", "c"}}) is None
+    path.write_text("def f():\n    from optim import bench\n    from ..io.config import load, _gone\n")
+    known = {"optim": ROOT / "optim" / "__init__.py", "dlcc_sym.io.config": ROOT / "dlcc_sym" / "io" / "config.py"}
+    assert missing_imports("dlcc_sym.model.kinematics", path, known) == [
+        "dlcc_sym.model.kinematics: from optim import bench",
+        "dlcc_sym.model.kinematics: from dlcc_sym.io.config import _gone"]
 
 
 def test_design_notes_layout_names_every_module():
