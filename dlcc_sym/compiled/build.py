@@ -3,7 +3,7 @@ model structure, the source, the flags, the compiler and CasADi.
 
 A warm process finds a library without building the SX kernels: `<cache>/index/<lookup key>.json` maps a hash of
 the structure and of the Python code that generates the kernels (`code_hash`) to the library's key and the sizes
-the runtime needs (issue 12: ~0.7 s of kernels per structure and process before).
+the runtime needs (building them took ~0.7 s per structure and process).
 """
 
 from __future__ import annotations
