@@ -5,8 +5,10 @@ compiler and kept in the disk cache (`build`: DLCC_CACHE_DIR, else $XDG_CACHE_HO
 library per model structure serving every grid size. Without a C compiler, or if compiling fails, the same kernels
 run on CasADi's virtual machine (same numbers, bit for bit) and the package logger says so once.
 
-DLCC_BACKEND selects the path: "auto" (default: compiled if possible), "compiled" (fail if it cannot compile), "vm"
-(the same kernels on CasADi's virtual machine) or "model" (`Model.trajectory(m)` itself, the dense-QR reference).
+DLCC_BACKEND selects the path: "auto" (default: compiled if the library is in the cache, else the virtual machine
+while it compiles in the background, `runtime.ready`), "compiled" (wait for the compiler; fail if it cannot
+compile), "vm" (the same kernels on CasADi's virtual machine) or "model" (`Model.trajectory(m)` itself, the
+dense-QR reference).
 """
 
 from __future__ import annotations
@@ -35,7 +37,9 @@ def trajectory_function(model: Model, m: int, backend: str | None = None) -> Any
         return model.trajectory(m)
     if name in ("auto", "compiled"):
         try:
-            return runtime.compiled(model.structure)
+            fn = runtime.compiled(model.structure) if name == "compiled" else runtime.ready(model.structure)
+            if fn is not None:
+                return fn
         except CodegenError as exc:
             if name == "compiled":
                 raise

@@ -26,9 +26,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..chain.model import STEPS_PER_SEGMENT, Model
+from ..chain.model import STEPS_PER_SEGMENT, Model, Structure
 from ..errors import CodegenError
-from . import csource
+from . import activity, csource
 from .csource import SOURCE
 from .kernels import Kernels
 
@@ -103,11 +103,33 @@ def _run_compiler(cc: str, args: list[str]) -> None:
     Its output goes to a temporary file, not a pipe: a process forked while the compiler runs (a figure worker,
     `plots.workers`) would inherit the pipe's write end, and reading the pipe to its end would wait for that
     process too (`optim.nlp_build.compile_ahead` compiles in a thread while figures are forked)."""
-    with tempfile.TemporaryFile(mode="w+") as log:
-        proc = subprocess.run([cc, *args], stdout=log, stderr=subprocess.STDOUT, text=True)
+    with tempfile.TemporaryFile(mode="w+") as out:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([cc, *args], stdout=out, stderr=subprocess.STDOUT, text=True)
+        if hasattr(os, "wait4"):  # the compiler's own CPU time and peak memory (cc1's: the driver waits for it)
+            _, status, usage = os.wait4(proc.pid, 0)
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            COMPILES.append(Compile(args, time.perf_counter() - t0, usage.ru_utime + usage.ru_stime,
+                                    usage.ru_maxrss / 1024))
+        else:
+            proc.wait()
         if proc.returncode != 0:
-            log.seek(0)
-            raise CodegenError(f"the C compiler failed ({cc} {' '.join(args)}):\n{log.read().strip()[:4000]}")
+            out.seek(0)
+            raise CodegenError(f"the C compiler failed ({cc} {' '.join(args)}):\n{out.read().strip()[:4000]}")
+
+
+@dataclass(frozen=True)
+class Compile:
+    """One compiler run of this process: its arguments, wall and CPU seconds, peak memory (MB)."""
+
+    args: list[str]
+    seconds: float
+    cpu_s: float
+    memory_mb: float
+
+
+COMPILES: list[Compile] = []
+"""Every compiler run of this process (`dlcc bench --cold` and the background runner report them)."""
 
 
 @dataclass
@@ -189,6 +211,27 @@ def _write_atomic(path: Path, text: str) -> None:
             os.unlink(tmp)
 
 
+def index_path(kernels: Kernels, cc: str, flags: tuple[str, ...] = CACHE_FLAGS, directory: Path | None = None
+               ) -> Path:
+    """The index entry that names `kernels`' library in the cache (it exists once the library does)."""
+    return (directory or cache_dir()) / "index" / f"{lookup_key(kernels, cc, flags)}.json"
+
+
+def cached_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, ...] = CACHE_FLAGS,
+                   directory: Path | None = None) -> BuildInfo | None:
+    """The cached library of `kernels` if the cache has it (an index lookup: no kernels built), else None."""
+    cc = cc or find_compiler()
+    if cc is None:
+        raise CodegenError("no C compiler found (set CC, or install gcc)")
+    root = directory or cache_dir()
+    return _from_index(index_path(kernels, cc, flags, root), root, kernels)
+
+
+def build_structure(structure: Structure) -> None:
+    """Compile the library of `structure`'s kernels into the cache (a background job, `background.submit`)."""
+    build_library(Kernels(structure))
+
+
 def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, ...] = CACHE_FLAGS,
                   directory: Path | None = None) -> BuildInfo:
     """The compiled library of `kernels` in the cache, compiling it only if it is not there yet."""
@@ -196,7 +239,7 @@ def build_library(kernels: Kernels, *, cc: str | None = None, flags: tuple[str, 
     if cc is None:
         raise CodegenError("no C compiler found (set CC, or install gcc)")
     root = directory or cache_dir()
-    index = root / "index" / f"{lookup_key(kernels, cc, flags)}.json"
+    index = index_path(kernels, cc, flags, root)
     hit = _from_index(index, root, kernels)
     if hit is not None:
         return hit
@@ -244,7 +287,8 @@ def _build(kernels: Kernels, cc: str, flags: tuple[str, ...], root: Path, index:
     if info.cached:
         _write_index(index, key, kernels)
         return info
-    with _build_lock:
+    with _build_lock, activity.compiling(f"the evaluator ({kernels.structure.n} links, "
+                                           f"{kernels.structure.redundancy.name})"):
         folder.mkdir(parents=True, exist_ok=True)
         # each file replaced whole: another process compiling the same key (a study's workers) reads the old copy
         # or the new one, which are the same text, never a half-written one

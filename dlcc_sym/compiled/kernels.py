@@ -108,6 +108,7 @@ class Kernels:
     (Model.trajectory's bits, for tests of the loop)."""
     model: Model = field(init=False, repr=False)
     _vm: dict = field(default_factory=dict, init=False, repr=False)
+    _fused_graph: tuple = field(default=(), init=False, repr=False, compare=False)
     known: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     """`rows` and `outputs` read from the disk cache's index (`build.build_library`): a cached library is called
     without building the SX kernels."""
@@ -245,11 +246,18 @@ class Kernels:
                 syms, dense = trig.rewritten(f)
                 f = ca.Function(f.name(), syms, dense, f.name_in(), f.name_out())
             kernels[name] = f
-            if name == "fused":  # cut on the (rewritten) fused's own nodes
-                kernels.update(self._split(syms, [*inputs, "c"], dense, out_names))
+            if name == "fused":  # cut later (`_cut`), on the (rewritten) fused's own nodes
+                self._fused_graph = (syms, [*inputs, "c"], dense, out_names)
         setup = ca.Function("dlcc_setup", invariant, [ca.vertcat(*values) if values else ca.SX(0, 1)],
                             self.invariant_inputs, ["c"])
         return kernels, trig.rewrite(setup) if self.trig == "poly" else setup
+
+    @cached_property
+    def _cut(self) -> dict[str, ca.Function]:
+        """`step` and `post` (`_split`), made when first needed: only the C source uses them, not the virtual
+        machine (a cold run evaluates there while the library compiles)."""
+        self._hoisted  # noqa: B018  (keeps fused's graph)
+        return self._split(*self._fused_graph)
 
     @staticmethod
     def _split(syms: list[ca.SX], names: list[str], outs: list[ca.SX], out_names: list[str]
@@ -304,12 +312,12 @@ class Kernels:
     @property
     def step(self) -> ca.Function:
         """fused's step alone, with the values the point outputs share with it (`_split`)."""
-        return self._hoisted[0]["step"]
+        return self._cut["step"]
 
     @property
     def post(self) -> ca.Function:
         """fused's point outputs from det on, given the `cut` values (`_split`): only emitted as lanes."""
-        return self._hoisted[0]["post"]
+        return self._cut["post"]
 
     @property
     def functions(self) -> tuple[ca.Function, ...]:

@@ -14,7 +14,8 @@ import numpy as np
 
 from ..chain.model import Structure
 from ..errors import CodegenError, ParameterError
-from .build import BuildInfo, build_library
+from . import background
+from .build import BuildInfo, build_library, cache_dir, cached_library, find_compiler, index_path
 from .kernels import INPUTS, Kernels
 
 log = logging.getLogger("dlcc")
@@ -338,27 +339,74 @@ def kernels_for(structure: Structure) -> Kernels:
 
 
 def compiled(structure: Structure) -> CompiledTrajectory:
-    """The compiled trajectory of `structure` (built or taken from the disk cache once per process)."""
+    """The compiled trajectory of `structure` (built or taken from the disk cache once per process): waits for
+    the compiler if the cache has no library yet (`ready` does not)."""
     if structure not in _compiled:
         k = kernels_for(structure)
         _compiled[structure] = CompiledTrajectory(k, build_library(k))
     return _compiled[structure]
 
 
+def ready(structure: Structure) -> CompiledTrajectory | None:
+    """The compiled trajectory of `structure` if its library is in the disk cache; else None, with the library
+    compiling in the background (`background.submit`; once per process and structure), so the caller goes on on
+    the virtual machine and finds it here once it arrived (`memo_generation` changes then). In the "wait" mode
+    (`background.MODE_ENV`), or where jobs cannot run, this is `compiled`; "off" never compiles. Raises
+    CodegenError without a compiler."""
+    hit = _compiled.get(structure)
+    if hit is not None:
+        return hit
+    k = kernels_for(structure)
+    info = cached_library(k)
+    if info is not None:
+        _compiled[structure] = hit = CompiledTrajectory(k, info)
+        return hit
+    how = background.mode()
+    if how == "wait":
+        return compiled(structure)
+    cc = find_compiler()
+    assert cc is not None  # cached_library raised otherwise
+    index = index_path(k, cc)
+    if how == "off" or structure in _submitted:
+        why = background.failure(index)
+        if why is not None:
+            raise CodegenError(f"compiling in the background failed: {why}")
+        return None
+    if not background.submit(cache_dir(), index.stem, "dlcc_sym.compiled.build:build_structure", (structure,),
+                             index=index, label=_label(structure), priority=3, on_ready=_arrived):
+        return compiled(structure)
+    _submitted.add(structure)
+    return None
+
+
+def _label(structure: Structure) -> str:
+    corr = "" if structure.correction is None else f", K = {structure.correction.count}"
+    return f"the evaluator ({structure.n} links, {structure.redundancy.name}{corr})"
+
+
+def _arrived() -> None:
+    _generation[0] += 1
+
+
 _generation = [0]
+_submitted: set[Structure] = set()
 
 
 def memo_generation() -> int:
-    """A number that changes whenever the loaded libraries are forgotten (`clear_memo`): a caller that keeps a
-    trajectory function of its own (`evaluate`'s prepared arguments) fetches it again then."""
+    """A number that changes whenever the loaded libraries are forgotten (`clear_memo`) or one compiling in the
+    background arrived (`ready`): a caller that keeps a trajectory function of its own (`evaluate`'s prepared
+    arguments) fetches it again then."""
+    background.poll()
     return _generation[0]
 
 
 def clear_memo() -> None:
-    """Forget the libraries loaded in this process (the disk cache stays)."""
+    """Forget the libraries loaded in this process (the disk cache stays; compiles in the background go on)."""
     global _warned
     _kernels.clear()
     _compiled.clear()
+    _submitted.clear()
+    background.forget()
     _warned = False
     _generation[0] += 1
 
