@@ -95,6 +95,7 @@ def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None)
     they draw their figures in worker processes beside the solves, as users run them)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     env.pop("DLCC_NLP_COMPILE", None)
+    env["DLCC_COMPILE"] = "wait"  # the NLP's build phases and the compiled IPOPT runs (`dlcc bench --cold`: no wait)
     rep: dict[str, Any] = {"load_before": os.getloadavg()}
     problems = [[name, k] for name in ("case1", "case2") for k in (4, 8, 12)]
     with tempfile.TemporaryDirectory() as tmp:

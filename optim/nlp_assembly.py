@@ -10,7 +10,7 @@ import numpy as np
 
 from dlcc_sym.chain.model import Model
 from dlcc_sym.model.correction import PathCorrection
-from optim.nlp_blocks import Blocks
+from optim.nlp_blocks import BlockSet, block_set
 from optim.nlp_layout import PARAM_ORDER, Layout, NlpStructure
 
 
@@ -63,9 +63,11 @@ def summed(src: ca.MX, levels: list[np.ndarray], where: np.ndarray) -> ca.MX:
     return ca.vertcat(*done)[where.tolist()]
 
 
-def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], Layout]:
-    """Every function the solver and `LoadNLP` need, as CasADi Functions, and the layout."""
-    b = Blocks(model, st)
+def build_functions(model: Model, st: NlpStructure, blocks: BlockSet | None = None
+                    ) -> tuple[list[ca.Function], Layout]:
+    """Every function the solver and `LoadNLP` need, as CasADi Functions, and the layout; from `blocks` (e.g.
+    with a compiled library's derivatives, `BlockSet.with_library`) or blocks built here."""
+    b = blocks if blocks is not None else block_set(model, st)
     corr = st.correction
     n, sub, nq, width = st.points, st.substeps, model.nq, st.width
     sizes = {"p": model.params.p.numel(), "limits": sum(s.numel() for s in model.limit_symbols()),
@@ -90,22 +92,22 @@ def build_functions(model: Model, st: NlpStructure) -> tuple[list[ca.Function], 
                                         np.arange(lay.n_load), lay.g_speed + lay.n_gate * i + np.arange(lay.n_gate),
                                         [lay.g_det + i]]) for i in range(n)], 1)
     data_pt = ca.vertcat(times, ca.reshape(parts["basis_point"], 3 * width, n))
-    pieces.append((b.functions("point", b.point), idx_pt, rows_pt, data_pt))
+    pieces.append((b.pieces["point"], idx_pt, rows_pt, data_pt))
     idx_int = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq),
                                         lay.i_stage + lay.n_stage * i + np.arange(lay.n_stage), lay.q_index(i + 1),
                                         lay.window_index(st.windows[i])]) for i in range(n - 1)], 1)
     rows_int = np.stack([lay.eq_offset(i) + 2 * nq + np.arange(lay.n_int) for i in range(n - 1)], 1)
     data_int = ca.vertcat(times[:, 0:n - 1], times[:, 1:n],
                           ca.reshape(parts["basis_interval"], (3 * sub - 1) * width, n - 1))
-    pieces.append((b.functions("interval", b.interval), idx_int, rows_int, data_int))
+    pieces.append((b.pieces["interval"], idx_int, rows_int, data_int))
     idx_r = np.stack([np.concatenate([lay.q_index(i), [lay.i_load]]) for i in (0, n - 1)], 1)
     rows_r = np.stack([lay.g_rest + lay.n_load * j + np.arange(lay.n_load) for j in range(2)], 1)
-    pieces.append((b.functions("rest", b.rest), idx_r, rows_r, ca.MX(0, 2)))
-    if b.start is not None:
+    pieces.append((b.pieces["rest"], idx_r, rows_r, ca.MX(0, 2)))
+    if "start" in b.pieces:
         idx_s = np.concatenate([lay.q_index(0), lay.window_index(st.windows[0])])[:, None]
         rows_s = np.arange(lay.n_start)[:, None]
         data_s = ca.vertcat(times[:, 0], parts["basis_point"][:width], parts["q0"][2])  # s0 at t_0, heading
-        pieces.append((b.functions("start", b.start), idx_s, rows_s, data_s))
+        pieces.append((b.pieces["start"], idx_s, rows_s, data_s))
 
     g_src, jac_src, hess_src = [], [], []
     g_trip, jac_trip, hess_trip = [], [], []

@@ -10,6 +10,10 @@ NLP's sparse Jacobian and Hessian.
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+from typing import NamedTuple
+
 import casadi as ca
 
 from dlcc_sym.chain.model import Model
@@ -60,6 +64,14 @@ def _adjugate(a: ca.SX) -> ca.SX:
             cols = [c for c in range(n) if c != i]
             adj[i, j] = (-1) ** (i + j) * ca.det(a[rows, cols])
     return adj
+
+
+CALL_STAGES_ABOVE = 600
+"""SX instructions of one stage solve J_a(z)⁻¹·rhs above which the interval block calls it as a function (a call
+node: its derivatives are calls of its own derivative functions, generated once) instead of inlining its seven
+copies into one graph whose Hessian grows with the square of the chain. TIAGo's (1368 instructions, 10 joints): the
+interval Hessian's C 19 MB → 1.1 MB, its SX 1.1 s → 0.2 s to build, at ~2x its evaluation's time; the paper's
+cases (Case 1: 69) stay inline, their numbers unchanged."""
 
 
 class Blocks:
@@ -129,8 +141,14 @@ class Blocks:
         lifted = iter([stage_vars[:, j] for j in range(4 * sub - 1)])
         eq = []
 
+        solve = _stage_solve(model)
+        self.called = solve.n_instructions() > CALL_STAGES_ABOVE and not st.stages
+
         def stage(zk: ca.SX, rhs: ca.SX) -> ca.SX:
-            """The stage derivative at zk: solved, or (lifted) the next variable with its residual."""
+            """The stage derivative at zk: solved (inline, or a call of `solve` on a long chain), or (lifted) the
+            next variable with its residual."""
+            if self.called:
+                return solve.call([zk, rhs, p], False, True)[0]
             if not st.stages:
                 return small_solve(ja(zk, p), rhs)
             k = next(lifted)
@@ -159,16 +177,66 @@ class Blocks:
             self.start = (ca.vertcat(q0, ca.vec(cws)), ca.vertcat(t, tab_s, head),
                           ca.vertcat(h_fn(q0, p) - x0, q0[2] - head))
 
-    def functions(self, name: str, block: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.Function, ...]:
-        """(value, Jacobian nonzeros, triu Hessian nonzeros of lamᵀy) of one block, and their sparsities."""
+    def functions(self, name: str, block: tuple[ca.SX, ca.SX, ca.SX], prefix: str = "") -> Piece:
+        """(value, Jacobian nonzeros, triu Hessian nonzeros of lamᵀy) of one block, and their sparsities; the
+        Functions are named `<prefix><name>_y` etc. (a blocks library's names are its own: `nlp_cache`)."""
         u, data, y = block
         lam = ca.SX.sym("lam", y.numel())
         jac = ca.jacobian(y, u)
         hess = ca.triu(ca.hessian(ca.dot(lam, y), u)[0])
         nz_j = ca.sparsity_cast(jac, ca.Sparsity.dense(jac.nnz(), 1))
         nz_h = ca.sparsity_cast(hess, ca.Sparsity.dense(hess.nnz(), 1))
-        f = ca.Function(f"{name}_y", [u, data, *self.glob], [y])
-        fj = ca.Function(f"{name}_jac", [u, data, *self.glob], [nz_j])
-        fh = ca.Function(f"{name}_hess", [u, lam, data, *self.glob], [nz_h])
-        return f, fj, fh, jac.sparsity(), hess.sparsity()
+        f = ca.Function(f"{prefix}{name}_y", [u, data, *self.glob], [y])
+        fj = ca.Function(f"{prefix}{name}_jac", [u, data, *self.glob], [nz_j])
+        fh = ca.Function(f"{prefix}{name}_hess", [u, lam, data, *self.glob], [nz_h])
+        return Piece(f, fj, fh, jac.sparsity(), hess.sparsity())
+
+
+def _stage_solve(model: Model) -> ca.Function:
+    """(z, rhs, p) -> J_a(z)⁻¹·rhs by `small_solve`, p not differentiated (the robot's numbers are data)."""
+    z, rhs = ca.SX.sym("z", model.nq), ca.SX.sym("rhs", model.nq)
+    return ca.Function("stage_solve", [z, rhs, model.params.p],
+                       [small_solve(ca.substitute(model.ja, model.q, z), rhs)], {"is_diff_in": [True, True, False]})
+
+
+class Piece(NamedTuple):
+    """One block's functions: its value y, the nonzeros of its Jacobian and of the triangle of its Hessian of
+    lamᵀy, and those two sparsities."""
+
+    y: ca.Function
+    jac: ca.Function
+    hess: ca.Function
+    sp_jac: ca.Sparsity
+    sp_hess: ca.Sparsity
+
+
+@dataclass
+class BlockSet:
+    """The blocks' functions of one block structure (`nlp_cache.block_identity`: the same for every K of one
+    window width, every number of constraint points and every refinement) and what the layout needs of them."""
+
+    pieces: dict[str, Piece]
+    """"point", "interval", "rest" and, with a free start, "start"."""
+    r: int
+    n_load: int
+    n_gate: int
+    load_ub: list[float]
+    bounds: ca.Function
+    """The gate rows' bounds from the robot's numbers and the speed margin."""
+
+    def with_library(self, library: str) -> BlockSet:
+        """The same blocks with their Jacobians and Hessians taken from a compiled blocks library (the values y
+        stay CasADi's: `nlpsol` differentiates them for its own `nlp_grad`). Same numbers, bit for bit."""
+        pieces = {name: p._replace(jac=ca.external(p.jac.name(), library), hess=ca.external(p.hess.name(), library))
+                  for name, p in self.pieces.items()}
+        return dataclasses.replace(self, pieces=pieces)
+
+
+def block_set(model: Model, st: NlpStructure, prefix: str = "") -> BlockSet:
+    """Every block of `st` with its derivative functions, named with `prefix`."""
+    b = Blocks(model, st)
+    pieces = {name: b.functions(name, blk, prefix) for name, blk in (("point", b.point), ("interval", b.interval),
+                                                                      ("rest", b.rest), ("start", b.start))
+              if blk is not None}
+    return BlockSet(pieces, b.r, b.n_load, b.n_gate, b.load_ub, b.bounds)
 

@@ -1,54 +1,49 @@
-"""The load NLP's functions for one structure, every number an input (issue 12): built once, compiled, cached.
+"""The load NLP's functions for one structure, every number an input: built once, compiled, cached.
 
 One set of functions serves every robot and task of an `NlpStructure` (`optim.nlp_layout`): the blocks
-(`optim.nlp_blocks`) mapped and assembled (`optim.nlp_assembly`) are generated as C once, compiled (gcc -O1,
-`CFLAGS`) and kept in the disk cache. A warm process finds the library by a lookup key (the structure and the hash
-of the Python code that generates it) without building any graph; this module holds that cache, the process's
-memo, and the builds started ahead of need (`compile_ahead`).
+(`optim.nlp_blocks`) mapped and assembled (`optim.nlp_assembly`), compiled into the disk cache in two pieces
+(`optim.nlp_cache`: the blocks, shared by every K of one window width, and the NLP linked with them). A warm
+process loads the NLP's library by a lookup key without building any graph. A cold one never waits for the
+compiler: it solves at once on CasADi's virtual machine while both pieces compile in the background
+(`dlcc_sym.compiled.background`), takes the compiled blocks' derivatives as soon as they arrive and the whole
+library once it is there (`NlpFunctions.refresh`, before each IPOPT run); every stage gives the same numbers, bit
+for bit (tested). This module holds the process's memo and that switching.
 """
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import hashlib
-import json
 import logging
 import os
-import tempfile
 import threading
 import time
 from collections.abc import Iterable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
 
 from dlcc_sym.chain.model import Model
+from optim import nlp_cache
 from optim.nlp_assembly import build_functions
+from optim.nlp_blocks import BlockSet, block_set
 from optim.nlp_layout import Layout, NlpStructure
 
 log = logging.getLogger("dlcc")
 
-CFLAGS = ("-O1", "-fira-region=one", "-fira-algorithm=priority", "-fPIC", "-shared", "-fno-math-errno")
-"""-O1, not the evaluator's -O3: the NLP's source is 2–6 MB (Hessian blocks), -O3 takes twice as long to compile and
-the function evaluations are a few per cent of IPOPT's time. Register allocation is most of -O1's time on these
-long straight-line functions: one region and the priority colouring compile paper Case 1's K = 4 NLP (2.4 MB) in
-10.7 s instead of 14.1 s with IPOPT's time per run unchanged (0.39–0.49 s against 0.40–0.41 s, measured
-alternating); -O0 compiles in 4 s but makes a run 50 % slower."""
-OPTIONAL_CFLAGS = ("-fira-region=one", "-fira-algorithm=priority")
-"""Flags a compiler may not know (GCC's): compiled again without them if the first build fails."""
 COMPILE_ENV = "DLCC_NLP_COMPILE"
 """Set to 0 to run the NLP uncompiled (CasADi's virtual machine) and leave the cache alone (the tests do)."""
-LIBRARY = "libdlcc_nlp.so"
-SOURCE = "dlcc_nlp.c"
-META = "meta.json"
+CFLAGS = nlp_cache.CFLAGS
+UNCOMPILED_TIME_FACTOR = 4.0
+"""IPOPT's wall-time limit is this much longer for an NLP not (yet) compiled: a cold run on the virtual machine
+takes ~2.3x the compiled run's time (paper Case 1, K = 4), and a limit that stops a run the compiled library would
+have finished gives another answer (seen: Case 2's K = 8 refinement stopped at 120 s on a loaded machine)."""
 
 
 @dataclass
 class NlpBuild:
-    """Where an NLP's functions came from and what it cost (s)."""
+    """Where an NLP's functions came from and what it cost (s). `stage`: "library" (compiled and loaded),
+    "blocks" (the compiled blocks' derivatives, the assembly on the virtual machine) or "vm"."""
 
     key: str
     path: Path | None
@@ -58,12 +53,14 @@ class NlpBuild:
     compile_s: float = 0.0
     load_s: float = 0.0
     compiled: bool = True
+    stage: str = "library"
 
 
 @dataclass
 class NlpFunctions:
     """The functions of one structure's NLP: a solver per IPOPT option set, the gate bounds, the B-spline values
-    and the warm-start integration. `library` is the compiled library (None: uncompiled, `functions` instead)."""
+    and the warm-start integration. `library` is the compiled library (None: uncompiled, `functions` instead);
+    `refresh` moves to a compiled piece that arrived from the background."""
 
     structure: NlpStructure
     layout: Layout
@@ -74,13 +71,16 @@ class NlpFunctions:
     library: Path | None = None
     functions: dict[str, ca.Function] = field(default_factory=dict)
     _solvers: dict[tuple, ca.Function] = field(default_factory=dict)
+    _upgrade: _Upgrade | None = None
 
     def solver(self, max_iter: int, max_seconds: float, verbose: bool = False) -> ca.Function:
         """IPOPT on this NLP (made once per option set: from the library, a load; uncompiled, a small MX graph)."""
+        self.refresh()
         key = (max_iter, max_seconds, verbose)
         if key not in self._solvers:
+            wall = max_seconds if self.library is not None else UNCOMPILED_TIME_FACTOR * max_seconds
             opts = {**IPOPT_OPTIONS, "ipopt.print_level": 5 if verbose else 0, "ipopt.max_iter": max_iter,
-                    "ipopt.max_wall_time": max_seconds}
+                    "ipopt.max_wall_time": wall}
             if self.library is not None:
                 self._solvers[key] = ca.nlpsol("dlcc_load", "ipopt", str(self.library), opts)
             else:
@@ -91,34 +91,45 @@ class NlpFunctions:
                 self._solvers[key] = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
         return self._solvers[key]
 
+    def refresh(self) -> None:
+        """Take the compiled pieces that arrived from the background since the last call: the whole library, or
+        the blocks' derivatives (the same numbers, bit for bit: only the time per IPOPT run changes)."""
+        up = self._upgrade
+        if up is None:
+            return
+        from dlcc_sym.compiled import background
 
-def lookup_key(model: Model, st: NlpStructure, cc: str | None) -> str:
-    """The index entry's name: the structure (the task expression itself, `build.structure_identity`), the
-    generating code (`dlcc_sym` and `optim`), compiler, flags and CasADi: no graph needed."""
-    from dlcc_sym.compiled.build import code_hash, structure_identity
+        background.poll()
+        hit = nlp_cache.cached_library(up.library_index) if up.library_ready else None
+        if hit is not None:
+            lay, lib, key = hit
+            loaded = _load(self.structure, lay, lib, NlpBuild(key, lib, True))
+            self.bounds, self.basis, self.guess = loaded.bounds, loaded.basis, loaded.guess
+            self.library, self.functions, self._upgrade = lib, {}, None
+            self.build.stage, self.build.path, self.build.key = "library", lib, key
+            self._solvers.clear()
+            return
+        if up.blocks_ready and self.build.stage == "vm":
+            folder = nlp_cache.cached_blocks(up.model, self.structure, up.cc)
+            if folder is not None:
+                fns, _ = build_functions(up.model, self.structure,
+                                         up.blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)))
+                self.functions = {f.name(): f for f in fns}
+                self.build.stage = "blocks"
+                self._solvers.clear()
 
-    doc = {"structure": st.description(), "identity": structure_identity(model), "casadi": ca.__version__,
-           "code": code_hash("optim"), "compiler": cc,
-           "flags": list(CFLAGS)}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
 
+@dataclass
+class _Upgrade:
+    """What an uncompiled NLP waits for from the background, and what it needs to take it."""
 
-def cache_key(st: NlpStructure, source: str, cc: str) -> str:
-    """Hash of the generated source, the structure, compiler, flags and CasADi (the library's folder name)."""
-    doc = {"structure": st.description(), "casadi": ca.__version__, "compiler": cc, "flags": list(CFLAGS),
-           "source": hashlib.sha256(source.encode()).hexdigest()}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
-
-
-def _write_atomic(path: Path, data: str | bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    model: Model
+    cc: str
+    blocks: BlockSet
+    blocks_index: Path
+    library_index: Path
+    blocks_ready: bool = False
+    library_ready: bool = False
 
 
 IPOPT_OPTIONS = {"print_time": False, "calc_lam_p": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
@@ -129,6 +140,8 @@ IPOPT_OPTIONS = {"print_time": False, "calc_lam_p": False, "ipopt.sb": "yes", "i
 _memo: dict[NlpStructure, NlpFunctions] = {}
 _building: dict[NlpStructure, Future] = {}
 """Structures being built now, by the thread that resolves the future (`nlp_functions`)."""
+_blocks: dict[str, BlockSet] = {}
+"""The blocks built in this process, by `nlp_cache.block_prefix`: the NLPs of one window width share them."""
 _lock = threading.Lock()
 _warned: list[str] = []
 
@@ -143,11 +156,20 @@ def warn_once(message: str) -> None:
 def clear_memo() -> None:
     """Forget the NLPs built or loaded in this process (the disk cache stays)."""
     _memo.clear()
+    _blocks.clear()
+
+
+def compile_mode() -> str:
+    """"off" with `COMPILE_ENV` = 0, else `background.mode()` (background, wait or off)."""
+    from dlcc_sym.compiled import background
+
+    return "off" if os.environ.get(COMPILE_ENV, "1") == "0" else background.mode()
 
 
 def nlp_functions(model: Model, st: NlpStructure) -> NlpFunctions:
-    """The NLP of `st`: from this process's memo, the disk cache, or built (and compiled into the cache); one build
-    per structure at a time (another thread's, e.g. `compile_ahead`'s, is waited for)."""
+    """The NLP of `st`: from this process's memo, the disk cache, or built (compiled into the cache in the
+    background, or in the foreground in the "wait" mode); one build per structure at a time (another thread's is
+    waited for)."""
     with _lock:
         if st in _memo:
             return _memo[st]
@@ -171,128 +193,91 @@ def nlp_functions(model: Model, st: NlpStructure) -> NlpFunctions:
 
 
 def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> list[Future]:
-    """Build and compile, in background threads, the NLPs of `items` that are neither in this process nor in the
-    disk cache, so that their compilers run side by side, one per core (a cold Case 2 NLP is ~40 s of gcc, a
-    study needs four); `nlp_functions` then waits for its structure's. Returns the started builds' futures: a
-    caller that stops early cancels them (the queued ones do not run; an exiting interpreter would wait for them
-    all). Nothing is started uncompiled (`DLCC_NLP_COMPILE=0`) or without a compiler: a build there is a few
-    tenths of a second of CasADi, which runs under its own global lock anyway. A failed build is the caller's own
-    `nlp_functions` error again."""
+    """Queue the background compiles of the NLPs of `items` that are neither in this process nor in the disk
+    cache (their blocks first, then the NLPs), so they compile while the caller solves the first one on the
+    virtual machine. Nothing is queued uncompiled, in the "wait" mode (each compiles when needed) or without a
+    compiler. Returns no futures (the jobs run in a detached process, `dlcc_sym.compiled.background`)."""
     from dlcc_sym.compiled.build import find_compiler
 
-    cc = find_compiler() if os.environ.get(COMPILE_ENV, "1") != "0" else None
+    cc = find_compiler() if compile_mode() == "background" else None
     if cc is None:
         return []
-    started = []
     for model, st in items:
         with _lock:
             known = st in _memo or st in _building
-        if known or _index_path(model, st, cc).exists():
-            continue
-        started.append(_ahead().submit(_quietly, model, st))
-    return started
+        if not known and not nlp_cache.library_index(model, st, cc).exists():
+            _submit(model, st, cc)
+    return []
 
 
-def _quietly(model: Model, st: NlpStructure) -> None:
-    with contextlib.suppress(Exception):  # raised again where the structure is needed
-        nlp_functions(model, st)
-
-
-@functools.cache
-def _ahead() -> ThreadPoolExecutor:
-    from dlcc_sym.compiled.build import cores
-
-    return ThreadPoolExecutor(cores(), thread_name_prefix="dlcc-nlp-build")
-
-
-def _index_path(model: Model, st: NlpStructure, cc: str | None) -> Path:
-    """The disk cache's index entry of `st` (`lookup_key`), which names its library."""
+def _submit(model: Model, st: NlpStructure, cc: str, up: _Upgrade | None = None) -> bool:
+    """Queue `st`'s blocks (if missing) and NLP library as background jobs; `up` is told when each arrives."""
+    from dlcc_sym.compiled import background
     from dlcc_sym.compiled.build import cache_dir
 
-    return cache_dir() / "nlp" / "index" / f"{lookup_key(model, st, cc)}.json"
+    blocks_index, index = nlp_cache.blocks_index(model, st, cc), nlp_cache.library_index(model, st, cc)
+    what = nlp_cache.describe(st)
+    ok = True
+    if not blocks_index.exists():
+        ok = background.submit(cache_dir(), f"blocks-{blocks_index.stem}", "optim.nlp_cache:blocks_job", (st,),
+                               index=blocks_index, label=f"the NLP's blocks ({what}, width {st.width})", priority=1,
+                               on_ready=None if up is None else lambda: setattr(up, "blocks_ready", True))
+    elif up is not None:
+        up.blocks_ready = True
+    return ok and background.submit(
+        cache_dir(), f"nlp-{index.stem}", "optim.nlp_cache:library_job", (st,), index=index,
+        label=f"the NLP ({what}, K = {st.correction.count}, {st.points} points)", priority=2,
+        on_ready=None if up is None else lambda: setattr(up, "library_ready", True))
 
 
 def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
-    from dlcc_sym.compiled.build import _locked, cache_dir, find_compiler
-
-    compile_ = os.environ.get(COMPILE_ENV, "1") != "0"
-    cc = find_compiler() if compile_ else None
-    root = cache_dir() / "nlp"
-    index = _index_path(model, st, cc)
-    if cc is None:
-        return _build(model, st, compile_, cc, root, index)
-    hit = _cached(st, root, index)
-    if hit is not None:
-        return hit
-    with _locked(index):  # another process building the same NLP: wait for it, then take its library
-        hit = _cached(st, root, index)
-        return hit if hit is not None else _build(model, st, compile_, cc, root, index)
-
-
-def _cached(st: NlpStructure, root: Path, index: Path) -> NlpFunctions | None:
-    """The library the index entry names, loaded; None if there is none (or it is unusable)."""
-    if not index.exists():
-        return None
-    try:
-        meta = json.loads(index.read_text())
-        lib = root / meta["key"] / LIBRARY
-        if lib.exists():
-            return _load(st, Layout(**meta["layout"]), lib, NlpBuild(meta["key"], lib, True))
-    except (OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
-        log.info("NLP cache entry %s unusable (%s): building", index, exc)
-    return None
-
-
-def _build(model: Model, st: NlpStructure, compile_: bool, cc: str | None, root: Path, index: Path
-           ) -> NlpFunctions:
-    from dlcc_sym.compiled.build import _run_compiler
+    from dlcc_sym.compiled.build import find_compiler
     from dlcc_sym.errors import CodegenError
 
-    t0 = time.perf_counter()
-    fns, lay = build_functions(model, st)
-    info = NlpBuild("", None, False, build_s=time.perf_counter() - t0)
-    if not compile_:
-        return _uncompiled(st, lay, fns, info)
-    if cc is None:
+    how = compile_mode()
+    cc = find_compiler() if how != "off" else None
+    if how != "off" and cc is None:
         warn_once("no C compiler found (set CC, or install gcc): the optimiser's NLP runs uncompiled (slower)")
-        return _uncompiled(st, lay, fns, info)
-    try:
-        t1 = time.perf_counter()
-        cg = ca.CodeGenerator(SOURCE, {"with_header": False, "verbose": False})
-        for f in fns:
-            cg.add(f)
-        source = cg.dump()
-        key = cache_key(st, source, cc)
-        info.key = key
-        info.generate_s = time.perf_counter() - t1
-        folder = root / key
-        lib = folder / LIBRARY
-        if not lib.exists():
-            folder.mkdir(parents=True, exist_ok=True)
-            # each file replaced whole: parallel workers compiling the same key see an old copy or a new one
-            _write_atomic(folder / SOURCE, source)
-            fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
-            os.close(fd)
-            try:
-                try:
-                    _run_compiler(cc, [*CFLAGS, str(folder / SOURCE), "-o", tmp, "-lm"])
-                except CodegenError:  # e.g. clang, which has no -fira-*: the plain -O1 build
-                    _run_compiler(cc, [*[f for f in CFLAGS if f not in OPTIONAL_CFLAGS], str(folder / SOURCE),
-                                       "-o", tmp, "-lm"])
-                os.replace(tmp, lib)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-            info.compile_s = time.perf_counter() - t1 - info.generate_s
-        info.path = lib
-        meta = {"key": key, "structure": st.description(), "layout": lay.to_json()}
-        _write_atomic(folder / META, json.dumps(meta, indent=1) + "\n")
-        index.parent.mkdir(parents=True, exist_ok=True)
-        _write_atomic(index, json.dumps(meta) + "\n")
-        return _load(st, lay, lib, info)
-    except (CodegenError, OSError, RuntimeError) as exc:
-        warn_once(f"compiling the optimiser's NLP failed ({str(exc).splitlines()[0]}): it runs uncompiled (slower)")
-        return _uncompiled(st, lay, fns, info)
+    if cc is not None:
+        hit = nlp_cache.cached_library(nlp_cache.library_index(model, st, cc))
+        if hit is not None:
+            lay, lib, key = hit
+            return _load(st, lay, lib, NlpBuild(key, lib, True))
+    t0 = time.perf_counter()
+    blocks = _block_set(model, st)
+    if how == "wait" and cc is not None:
+        try:
+            lay, lib, key, seconds = nlp_cache.build_library(model, st, blocks)
+            info = NlpBuild(key, lib, False, build_s=time.perf_counter() - t0 - sum(seconds.values()),
+                            generate_s=seconds.get("generate_s", 0.0),
+                            compile_s=seconds.get("compile_s", 0.0) + seconds.get("blocks_s", 0.0))
+            return _load(st, lay, lib, info)
+        except (CodegenError, OSError, RuntimeError) as exc:
+            warn_once(f"compiling the optimiser's NLP failed ({str(exc).splitlines()[0]}): it runs uncompiled "
+                      "(slower)")
+    folder = nlp_cache.cached_blocks(model, st, cc) if cc is not None else None
+    with_blocks = blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)) if folder is not None else blocks
+    fns, lay = build_functions(model, st, with_blocks)
+    info = NlpBuild("", None, False, build_s=time.perf_counter() - t0, compiled=False,
+                    stage="blocks" if folder is not None else "vm")
+    out = _uncompiled(st, lay, fns, info)
+    if how == "background" and cc is not None:
+        up = _Upgrade(model, cc, blocks, nlp_cache.blocks_index(model, st, cc), nlp_cache.library_index(model, st, cc))
+        if _submit(model, st, cc, up):
+            out._upgrade = up
+    return out
+
+
+def _block_set(model: Model, st: NlpStructure) -> BlockSet:
+    """The blocks of `st`, built once per process and block structure (`nlp_cache.block_prefix`)."""
+    prefix = nlp_cache.block_prefix(model, st)
+    with _lock:
+        hit = _blocks.get(prefix)
+    if hit is None:
+        hit = block_set(model, st, prefix)
+        with _lock:
+            _blocks.setdefault(prefix, hit)
+    return hit
 
 
 def _load(st: NlpStructure, lay: Layout, lib: Path, info: NlpBuild) -> NlpFunctions:

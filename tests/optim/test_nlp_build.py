@@ -63,21 +63,29 @@ def test_one_nlp_serves_every_robot_and_task_of_a_structure(cases, fresh_memo):
     assert res.m_load != pytest.approx(optimize(c.robot, task, c.redundancy, WHEELS, settings).m_load, rel=1e-3)
 
 
-def test_compiled_nlp_equals_uncompiled_and_is_found_in_the_cache(cases, fresh_memo, monkeypatch, tmp_path):
-    """The compiled library computes the same constraints, Jacobian and Hessian as the uncompiled functions, and a
-    fresh process (memo cleared) loads it from the disk cache without building a graph or compiling. (Slow: one
-    compile of the NLP's C, ~15 s: Case 1's, whose J_a blocks are at most 2x2, compiles in half Case 2's time.)"""
+def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fresh_memo, monkeypatch, tmp_path):
+    """A cold NLP solves on the virtual machine, then with the compiled blocks' derivatives (the assembly still on
+    the VM), then from the whole library (`NlpFunctions.refresh` takes each piece as it arrives): every stage gives
+    the same iterates to the bit, so when a compile finishes does not change an optimum. A fresh process (memo
+    cleared) then loads the library from the disk cache without building a graph or compiling. GCC's -fira-*
+    rejected (clang) gives the plain -O1 build. (Slow: Case 1's blocks and NLP compiled, ~15 s.)"""
+    from dlcc_sym.compiled import build
+    from dlcc_sym.errors import CodegenError
+    from optim import nlp_cache
+
     c = cases["case1"]
     task = dataclasses.replace(c.task, grid=4)
     settings = OptimSettings(coefficients=1, between=0)
     monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path))
-    plain = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
-    assert not plain.functions.build.compiled
-    nb.clear_memo()
     monkeypatch.setenv(nb.COMPILE_ENV, "1")
-    from dlcc_sym.compiled import build
-    from dlcc_sym.errors import CodegenError
-
+    monkeypatch.setenv("DLCC_COMPILE", "background")
+    submitted = []
+    monkeypatch.setattr("dlcc_sym.compiled.background.submit", lambda *a, **k: submitted.append(k["label"]) or True)
+    nlp = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
+    fns = nlp.functions
+    assert fns.build.stage == "vm" and fns._upgrade is not None and len(submitted) == 2  # blocks, then the NLP
+    zero = np.zeros((nlp.r, nlp.k))
+    runs = {"vm": nlp.solve(zero, 1.0)}
     calls, real = [], build._run_compiler
 
     def without_ira(cc, args):  # a compiler without GCC's -fira-* (clang): the plain -O1 build instead
@@ -87,29 +95,57 @@ def test_compiled_nlp_equals_uncompiled_and_is_found_in_the_cache(cases, fresh_m
         real(cc, args)
 
     monkeypatch.setattr(build, "_run_compiler", without_ira)
-    built = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
-    assert built.functions.build.compiled and not built.functions.build.cached
-    assert len(calls) == 2 and "-O1" in calls[1] and not any(f.startswith("-fira") for f in calls[1])
-    rng = np.random.default_rng(3)
-    x = built.initial_guess(0.1 * rng.standard_normal((built.r, built.k)), 2.0)
-    lam = rng.standard_normal(built.lbg.size)
-    for name, args in (("nlp_g", (x, built.p)), ("nlp_jac_g", (x, built.p)), ("nlp_hess_l", (x, built.p, 1.0, lam))):
-        want = plain.solver.get_function(name)(*args)
-        got = built.solver.get_function(name)(*args)
-        want, got = (w[-1] if isinstance(w, tuple) else w for w in (want, got))
-        assert want.sparsity() == got.sparsity(), name
-        np.testing.assert_allclose(np.asarray(got.nonzeros()), np.asarray(want.nonzeros()), rtol=1e-13, atol=1e-13)
+    nlp_cache.build_blocks(nlp.model, nlp.structure)  # what the background job does
+    fns._upgrade.blocks_ready = True
+    runs["blocks"] = nlp.solve(zero, 1.0)
+    assert fns.build.stage == "blocks"
+    nlp_cache.build_library(nlp.model, nlp.structure)
+    fns._upgrade.library_ready = True
+    runs["library"] = nlp.solve(zero, 1.0)
+    assert fns.build.stage == "library" and fns.library is not None and fns._upgrade is None
+    assert [("-O1" in a, any(f.startswith("-fira") for f in a)) for a in calls if "-c" in a] == \
+        [(True, True), (True, False)] * 2  # blocks, NLP: each tried with -fira-*, built without
+    for stage, run in runs.items():
+        assert run.iterations == runs["vm"].iterations and run.load == runs["vm"].load, stage
+        assert np.array_equal(run.c, runs["vm"].c), stage
     nb.clear_memo()
 
     def no_build(*args, **kwargs):
         raise AssertionError("the NLP was built again: the disk cache was not used")
 
     monkeypatch.setattr(nb, "build_functions", no_build)
+    monkeypatch.setattr(nb, "block_set", no_build)
     monkeypatch.setattr("dlcc_sym.compiled.build._run_compiler", no_build)
     again = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
-    assert again.functions.build.cached
-    assert again.solve(np.zeros((again.r, again.k)), 1.0).load == pytest.approx(
-        plain.solve(np.zeros((plain.r, plain.k)), 1.0).load, rel=1e-9)
+    assert again.functions.build.cached and again.functions.build.stage == "library"
+    run = again.solve(zero, 1.0)
+    assert run.load == runs["vm"].load and np.array_equal(run.c, runs["vm"].c)
+
+
+def test_the_blocks_are_the_same_for_every_k_of_one_window_width(cases):
+    """The blocks library serves every K of one coefficient window width (and every number of constraint
+    points): its source is the same for K = 8 and K = 12 on different grids (the width is 5 for both), and its
+    names are its block structure's, different for another width. No compile."""
+    import casadi as ca
+
+    from optim import nlp_cache
+    from optim.nlp import nlp_structure
+    from optim.nlp_blocks import block_set
+
+    c = cases["case1"]
+    sources, prefixes = [], []
+    for k, grid in ((8, 12), (12, 20), (4, 12)):
+        model, st = nlp_structure(c.robot, dataclasses.replace(c.task, grid=grid), c.redundancy, WHEELS,
+                                  OptimSettings(coefficients=k, between=0))
+        prefix = nlp_cache.block_prefix(model, st)
+        cg = ca.CodeGenerator("b.c", {"with_header": False})
+        for p in block_set(model, st, prefix).pieces.values():
+            for f in (p.y, p.jac, p.hess):
+                cg.add(f)
+        sources.append(cg.dump())
+        prefixes.append(prefix)
+    assert sources[0] == sources[1] and prefixes[0] == prefixes[1]
+    assert prefixes[2] != prefixes[0] and sources[2] != sources[0]
 
 
 def test_a_failing_compiler_falls_back_to_the_uncompiled_nlp(cases, fresh_memo, monkeypatch, tmp_path, caplog):
@@ -117,6 +153,7 @@ def test_a_failing_compiler_falls_back_to_the_uncompiled_nlp(cases, fresh_memo, 
     c = cases["case2"]
     monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv(nb.COMPILE_ENV, "1")
+    monkeypatch.setenv("DLCC_COMPILE", "wait")
     monkeypatch.setenv("CC", "false")
     monkeypatch.setattr(nb, "_warned", [])
     nlp = LoadNLP(c.robot, dataclasses.replace(c.task, grid=4), c.redundancy, WHEELS,
@@ -259,31 +296,56 @@ def test_one_build_per_structure_when_threads_ask_at_once(monkeypatch, fresh_mem
     assert failing.calls["c"] == before + 1 and "c" not in nb._building  # a failure is not remembered
 
 
-def test_compile_ahead_starts_only_what_is_neither_built_nor_cached(monkeypatch, tmp_path, fresh_memo):
-    """`compile_ahead` builds the missing structures in the background (`nlp_functions` then takes that build),
-    skips the ones in the disk cache's index or already built, and starts nothing uncompiled."""
+def test_compile_ahead_queues_only_what_is_neither_built_nor_cached(monkeypatch, tmp_path, fresh_memo):
+    """`compile_ahead` queues the background compiles (blocks, then NLP) of the structures that are neither built
+    in this process nor in the disk cache's index, without building any (it returns at once), and queues nothing
+    uncompiled or in the "wait" mode."""
     import dlcc_sym.compiled.build as build
+    from optim import nlp_cache
 
-    slow = _SlowBuild(seconds=0.0)
-    returned = threading.Event()
-
-    def after_return(model, st):  # noqa: ANN001, ANN202 (only once compile_ahead has returned: it must not wait)
-        if not returned.wait(5.0):
-            raise TimeoutError("compile_ahead waited for its builds")
-        return slow(model, st)
-
-    monkeypatch.setattr(nb, "_load_or_build", after_return)
-    monkeypatch.setattr(nb, "lookup_key", lambda model, st, cc: f"key-{st}")
+    queued = []
+    monkeypatch.setattr(nb, "_submit", lambda model, st, cc, up=None: queued.append(st) or True)
+    monkeypatch.setattr(nlp_cache, "library_index", lambda model, st, cc: tmp_path / f"key-{st}.json")
     monkeypatch.setattr(build, "find_compiler", lambda: "gcc")
-    monkeypatch.setattr(build, "cache_dir", lambda: tmp_path)
-    (tmp_path / "nlp" / "index").mkdir(parents=True)
-    (tmp_path / "nlp" / "index" / "key-cached.json").write_text("{}")
+    (tmp_path / "key-cached.json").write_text("{}")
     monkeypatch.setenv(nb.COMPILE_ENV, "1")
-    assert len(nb.compile_ahead([(None, "k4"), (None, "k8"), (None, "cached")])) == 2
-    returned.set()
-    assert nb.nlp_functions(None, "k8") == ("functions of", "k8")
-    assert nb.nlp_functions(None, "k4") == ("functions of", "k4")
-    assert slow.calls == {"k4": 1, "k8": 1}
-    assert nb.compile_ahead([(None, "k4")]) == []  # built
+    monkeypatch.setenv("DLCC_COMPILE", "background")
+    nb._memo["built"] = "functions of built"
+    assert nb.compile_ahead([(None, "k4"), (None, "k8"), (None, "cached"), (None, "built")]) == []
+    assert queued == ["k4", "k8"]
+    monkeypatch.setenv("DLCC_COMPILE", "wait")
+    nb.compile_ahead([(None, "k12")])
+    monkeypatch.setenv("DLCC_COMPILE", "background")
     monkeypatch.setenv(nb.COMPILE_ENV, "0")
-    assert nb.compile_ahead([(None, "k12")]) == [] and "k12" not in slow.calls
+    nb.compile_ahead([(None, "k12")])
+    assert queued == ["k4", "k8"]
+
+
+def test_the_called_stage_solve_gives_the_inline_blocks_values(cases, monkeypatch):
+    """On a long chain the interval block calls the stage solve as a function (a call node) instead of inlining its
+    copies; forced here on Case 2 (whose stages are inlined), its value, Jacobian and Hessian agree with the
+    inlined block's to rounding at random inputs, and its graph is smaller. No compile."""
+    from optim.nlp import nlp_structure
+    from optim.nlp_blocks import Blocks
+
+    c = cases["case2"]
+    model, st = nlp_structure(c.robot, dataclasses.replace(c.task, grid=6), c.redundancy, WHEELS,
+                              OptimSettings(coefficients=4, between=0))
+    inline = Blocks(model, st)
+    assert not inline.called
+    monkeypatch.setattr(nbl, "CALL_STAGES_ABOVE", 0)
+    called = Blocks(model, st)
+    assert called.called
+    a, b = inline.functions("interval", inline.interval), called.functions("interval", called.interval)
+    assert a.sp_jac == b.sp_jac and a.sp_hess == b.sp_hess
+    assert b.hess.n_instructions() < a.hess.n_instructions() / 2
+    rng = np.random.default_rng(11)
+    robot = c.robot
+    glob = [robot.parameter_vector(), *robot.motor_vectors(), c.task.waypoint_matrix(), np.array(c.task.durations)]
+    for _ in range(3):
+        u = rng.uniform(-0.4, 0.4, a.y.size1_in(0)) + np.r_[np.zeros(2), 0.3, np.zeros(a.y.size1_in(0) - 3)]
+        data = np.r_[0.2, 0.25, rng.uniform(-0.2, 0.2, a.y.size1_in(1) - 2)]
+        lam = rng.standard_normal(a.y.size1_out(0))
+        for fa, fb, args in ((a.y, b.y, (u, data)), (a.jac, b.jac, (u, data)), (a.hess, b.hess, (u, lam, data))):
+            want, got = (np.asarray(f(*args, *glob)).ravel() for f in (fa, fb))
+            np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11 * np.max(np.abs(want)))

@@ -1,0 +1,261 @@
+"""The load NLP's compiled libraries in the disk cache, in two pieces:
+
+* a **blocks library** per block structure (`block_identity`): the point, interval and start blocks with their
+  Jacobians and Hessians, nearly all of the NLP's generated code. It does not depend on K beyond the coefficient
+  window's width, nor on the number of constraint points, so the K = 8, K = 12 and free-base-bound NLPs of a case
+  and every refinement of theirs share one (paper Case 1: two libraries, width 4 and 5, instead of six NLPs each
+  compiling its own copy); `<cache>/nlp/blocks/<key>/`, an object file to link and a library to load;
+* an **NLP library** per `NlpStructure`: the blocks mapped over the points and intervals, their nonzeros summed
+  into the NLP's Jacobian and Hessian, and `LoadNLP`'s other functions, compiled and linked with its blocks'
+  object into `<cache>/nlp/<key>/libdlcc_nlp.so` (what `nlpsol` loads; a warm process finds it by
+  `library_index` without building a graph).
+
+Each is found through an index entry named by a lookup key (the structure, the hash of the generating Python code,
+compiler, flags, CasADi: no graph needed) and kept in a folder named by the hash of its source; files are replaced
+whole and each build runs under the entry's lock (`build._locked`), so concurrent processes compile it once. The
+builds here are the foreground ones; a background job (`blocks_job`, `library_job`) runs the same.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+
+from dlcc_sym.chain.model import Model
+from dlcc_sym.compiled import activity
+from optim.nlp_assembly import build_functions
+from optim.nlp_blocks import BlockSet, block_set
+from optim.nlp_layout import NLP_VERSION, Layout, NlpStructure
+
+CFLAGS = ("-O1", "-fira-region=one", "-fira-algorithm=priority", "-fPIC", "-fno-math-errno")
+"""-O1, not the evaluator's -O3: the blocks' source is 0.7–6 MB of Jacobian and Hessian blocks, -O3 takes twice as
+long to compile and the function evaluations are a few per cent of IPOPT's time. Register allocation is most of
+-O1's time on these long straight-line functions: one region and the priority colouring compile paper Case 1's
+K = 4 NLP (2.4 MB) in 10.7 s instead of 14.1 s with IPOPT's time per run unchanged (0.39–0.49 s against
+0.40–0.41 s, measured alternating); -O0 compiles in 4 s but makes a run 50 % slower."""
+OPTIONAL_CFLAGS = ("-fira-region=one", "-fira-algorithm=priority")
+"""Flags a compiler may not know (GCC's): compiled again without them if the first build fails."""
+LIBRARY, SOURCE, OBJECT = "libdlcc_nlp.so", "dlcc_nlp.c", "dlcc_nlp.o"
+BLOCKS_LIBRARY, BLOCKS_SOURCE, BLOCKS_OBJECT = "libdlcc_blocks.so", "dlcc_blocks.c", "dlcc_blocks.o"
+META = "meta.json"
+
+
+def _digest(doc: object) -> str:
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def _nlp_root() -> Path:
+    from dlcc_sym.compiled.build import cache_dir
+
+    return cache_dir() / "nlp"
+
+
+# ---------------------------------------------------------------------------------------------- blocks
+def block_identity(model: Model, st: NlpStructure) -> dict[str, object]:
+    """What the blocks depend on: the model structure without its correction's K (only whether the start is
+    free: the start block), the window width, RK4 substeps, the counted columns, lifted stages. Not the number of
+    constraint points, the windows' positions or K itself: those are the mapping's (`build_functions`)."""
+    from dlcc_sym.compiled.build import structure_identity
+
+    ident = structure_identity(model)
+    ident.pop("correction", None)
+    return {"identity": ident, "free_start": st.correction.free_start, "width": st.width, "substeps": st.substeps,
+            "counted": list(st.counted), "stages": st.stages, "version": NLP_VERSION}
+
+
+def block_prefix(model: Model, st: NlpStructure) -> str:
+    """The blocks' C names' prefix: the block structure itself (not the code version, so an unchanged source
+    keeps its name and its library), unique among the blocks one process may load."""
+    return f"b{_digest(block_identity(model, st))[:12]}_"
+
+
+def blocks_index(model: Model, st: NlpStructure, cc: str) -> Path:
+    """The index entry naming the blocks library of `st` (exists once the library does)."""
+    from dlcc_sym.compiled.build import code_hash
+
+    doc = {**block_identity(model, st), "casadi": ca.__version__, "code": code_hash("optim"), "compiler": cc,
+           "flags": list(CFLAGS)}
+    return _nlp_root() / "blocks" / "index" / f"{_digest(doc)}.json"
+
+
+def cached_blocks(model: Model, st: NlpStructure, cc: str) -> Path | None:
+    """The folder of `st`'s compiled blocks (library and object), or None."""
+    try:
+        meta = json.loads(blocks_index(model, st, cc).read_text())
+        folder = _nlp_root() / "blocks" / meta["key"]
+        return folder if (folder / BLOCKS_LIBRARY).exists() and (folder / BLOCKS_OBJECT).exists() else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None) -> Path:
+    """The folder of `st`'s compiled blocks, compiling them if the cache lacks them (under the entry's lock)."""
+    from dlcc_sym.compiled.build import _locked, find_compiler
+
+    cc = find_compiler()
+    assert cc is not None, "build_blocks needs a compiler"
+    index = blocks_index(model, st, cc)
+    hit = cached_blocks(model, st, cc)
+    if hit is not None:
+        return hit
+    with _locked(index):
+        hit = cached_blocks(model, st, cc)
+        if hit is not None:
+            return hit
+        blocks = blocks or block_set(model, st, block_prefix(model, st))
+        cg = ca.CodeGenerator(BLOCKS_SOURCE, {"with_header": False, "verbose": False})
+        for p in blocks.pieces.values():
+            for f in (p.y, p.jac, p.hess):
+                cg.add(f)
+        source = cg.dump()
+        key = _digest({**block_identity(model, st), "casadi": ca.__version__, "compiler": cc, "flags": list(CFLAGS),
+                       "source": hashlib.sha256(source.encode()).hexdigest()})
+        folder = _nlp_root() / "blocks" / key
+        if not ((folder / BLOCKS_LIBRARY).exists() and (folder / BLOCKS_OBJECT).exists()):
+            folder.mkdir(parents=True, exist_ok=True)
+            write_atomic(folder / BLOCKS_SOURCE, source)
+            with activity.compiling(f"the NLP's blocks ({describe(st)}, width {st.width})"):
+                _compile(cc, ["-c", str(folder / BLOCKS_SOURCE)], folder / BLOCKS_OBJECT)
+                _link(cc, [folder / BLOCKS_OBJECT], folder / BLOCKS_LIBRARY)
+        meta = {"key": key, "blocks": block_identity(model, st)}
+        write_atomic(folder / META, json.dumps(meta, indent=1) + "\n")
+        index.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(index, json.dumps(meta) + "\n")
+        return folder
+
+
+def blocks_job(structure: NlpStructure) -> None:
+    """A background job (`dlcc_sym.compiled.background`): `build_blocks` of `structure`."""
+    from dlcc_sym.pipeline.evaluate import get_model
+
+    build_blocks(get_model(structure.model), structure)
+
+
+# ---------------------------------------------------------------------------------------------- NLP libraries
+def library_index(model: Model, st: NlpStructure, cc: str | None) -> Path:
+    """The index entry naming the NLP library of `st`: the structure (the task expression itself,
+    `build.structure_identity`), the generating code (`dlcc_sym` and `optim`), compiler, flags and CasADi."""
+    from dlcc_sym.compiled.build import code_hash, structure_identity
+
+    doc = {"structure": st.description(), "identity": structure_identity(model), "casadi": ca.__version__,
+           "code": code_hash("optim"), "compiler": cc, "flags": list(CFLAGS)}
+    return _nlp_root() / "index" / f"{_digest(doc)}.json"
+
+
+def cached_library(index: Path) -> tuple[Layout, Path, str] | None:
+    """(layout, library, key) that the index entry names, or None if there is none or it is unusable."""
+    try:
+        meta = json.loads(index.read_text())
+        lib = _nlp_root() / meta["key"] / LIBRARY
+        return (Layout(**meta["layout"]), lib, meta["key"]) if lib.exists() else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def build_library(model: Model, st: NlpStructure, blocks: BlockSet | None = None) -> tuple[Layout, Path, str, dict]:
+    """(layout, library, key, seconds by phase) of `st`'s NLP library, compiling its blocks and then the NLP
+    itself if the cache lacks them (under the entries' locks)."""
+    from dlcc_sym.compiled.build import _locked, find_compiler
+
+    cc = find_compiler()
+    assert cc is not None, "build_library needs a compiler"
+    index = library_index(model, st, cc)
+    hit = cached_library(index)
+    if hit is not None:
+        return (*hit, {})
+    blocks = blocks or block_set(model, st, block_prefix(model, st))
+    t0 = time.perf_counter()
+    folder = build_blocks(model, st, blocks)
+    seconds = {"blocks_s": time.perf_counter() - t0}
+    with _locked(index):
+        hit = cached_library(index)
+        if hit is not None:
+            return (*hit, seconds)
+        t1 = time.perf_counter()
+        fns, lay = build_functions(model, st, blocks.with_library(str(folder / BLOCKS_LIBRARY)))
+        cg = ca.CodeGenerator(SOURCE, {"with_header": False, "verbose": False})
+        for f in fns:
+            cg.add(f)
+        source = cg.dump()
+        key = _digest({"structure": st.description(), "casadi": ca.__version__, "compiler": cc,
+                       "flags": list(CFLAGS), "blocks": folder.name,
+                       "source": hashlib.sha256(source.encode()).hexdigest()})
+        t2 = time.perf_counter()
+        seconds["generate_s"] = t2 - t1
+        out = _nlp_root() / key
+        lib = out / LIBRARY
+        if not lib.exists():
+            out.mkdir(parents=True, exist_ok=True)
+            write_atomic(out / SOURCE, source)
+            with activity.compiling(f"the NLP ({describe(st)}, K = {st.correction.count}, {st.points} points)"):
+                _compile(cc, ["-c", str(out / SOURCE)], out / OBJECT)
+                _link(cc, [out / OBJECT, folder / BLOCKS_OBJECT], lib)
+            (out / OBJECT).unlink(missing_ok=True)  # the library holds it; the blocks' object stays for others
+            seconds["compile_s"] = time.perf_counter() - t2
+        meta = {"key": key, "structure": st.description(), "blocks": folder.name, "layout": lay.to_json()}
+        write_atomic(out / META, json.dumps(meta, indent=1) + "\n")
+        index.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(index, json.dumps(meta) + "\n")
+        return lay, lib, key, seconds
+
+
+def library_job(structure: NlpStructure) -> None:
+    """A background job: `build_library` of `structure` (its blocks first, if another job has not built them)."""
+    from dlcc_sym.pipeline.evaluate import get_model
+
+    build_library(get_model(structure.model), structure)
+
+
+# ---------------------------------------------------------------------------------------------- compiling
+def describe(st: NlpStructure) -> str:
+    """n links and the redundancy family: how the progress line names a structure's pieces."""
+    return f"{st.model.n} links, {st.model.redundancy.name}"
+
+
+def _compile(cc: str, args: list[str], target: Path) -> None:
+    """`cc CFLAGS args -o target`, written whole (a temporary file renamed); without the optional flags if the
+    compiler rejects them (e.g. clang, which has no -fira-*)."""
+    from dlcc_sym.compiled.build import _run_compiler
+    from dlcc_sym.errors import CodegenError
+
+    fd, tmp = tempfile.mkstemp(suffix=target.suffix, dir=target.parent)
+    os.close(fd)
+    try:
+        try:
+            _run_compiler(cc, [*CFLAGS, *args, "-o", tmp])
+        except CodegenError:
+            _run_compiler(cc, [*[f for f in CFLAGS if f not in OPTIONAL_CFLAGS], *args, "-o", tmp])
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _link(cc: str, objects: list[Path], target: Path) -> None:
+    from dlcc_sym.compiled.build import _run_compiler
+
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    os.close(fd)
+    try:
+        _run_compiler(cc, ["-shared", *map(str, objects), "-o", tmp, "-lm"])
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
