@@ -30,6 +30,8 @@ from .optimize import register as register_optimize
 from .options import USER_OUT, add_debug, add_json, add_no_plots, add_out, check_figures, check_out_dir
 from .run import register as register_run
 from .run import write_outputs
+from .status import compile_status
+from .status import enabled as status_enabled
 from .study import register as register_study
 
 
@@ -87,7 +89,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with compile_status(status_enabled(bool(getattr(args, "quiet", False)))):
+            return int(args.func(args) or 0)
     except BrokenPipeError:  # output piped into head & co.
         sys.stderr.close()
         return 0
