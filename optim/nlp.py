@@ -285,8 +285,9 @@ class LoadNLP:
         points, stages = point_instants(times, st.substeps)
         total = path_duration(self.task.durations)
         tau = np.minimum(np.maximum(np.concatenate([points, stages.ravel()]) / total, 0.0), 1.0)
-        s0, s1, s2 = (np.asarray(v) for v in self.functions.basis(tau[None, :]))
         n, w, ni = len(times), st.width, stages.shape[1]
+        # a padded window's slots past the last coefficient read zeros (`nlp_layout.PAD_WIDTH`)
+        s0, s1, s2 = (np.vstack([np.asarray(v), np.zeros((w, tau.size))]) for v in self.functions.basis(tau[None, :]))
         win = [st.windows[min(i, n - 2)] for i in range(n)]
         used = np.zeros(s0.shape, dtype=bool)
         table_pt = np.empty((3 * w, n))

@@ -82,7 +82,7 @@ def build_functions(model: Model, st: NlpStructure, blocks: BlockSet | None = No
     limit_parts = ca.vertsplit(parts["limits"], np.cumsum([0, *[s.numel() for s in model.limit_symbols()]]).tolist())
     glob = [parts["p"], *limit_parts, ca.reshape(parts["waypoints"], model.nx, st.model.segments + 1),
             parts["durations"]]
-    xe = ca.vertcat(x, parts["q0"])
+    xe = ca.vertcat(x, parts["q0"], 0)  # what the blocks read: x, the kept start pose, a zero (`Layout.i_zero`)
     times = parts["times"].T
     pieces = []  # (functions, sparsities, U index (nu x calls), rows (ny x calls), data MX)
     win = [st.windows[min(i, n - 2)] for i in range(n)]

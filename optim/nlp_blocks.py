@@ -212,8 +212,8 @@ class Piece(NamedTuple):
 
 @dataclass
 class BlockSet:
-    """The blocks' functions of one block structure (`nlp_cache.block_identity`: the same for every K of one
-    window width, every number of constraint points and every refinement) and what the layout needs of them."""
+    """The blocks' functions of one block structure (`nlp_cache.block_identity`: the same for every K, every
+    number of constraint points and every refinement) and what the layout needs of them."""
 
     pieces: dict[str, Piece]
     """"point", "interval", "rest" and, with a free start, "start"."""

@@ -2,7 +2,7 @@
 
 One set of functions serves every robot and task of an `NlpStructure` (`optim.nlp_layout`): the blocks
 (`optim.nlp_blocks`) mapped and assembled (`optim.nlp_assembly`), compiled into the disk cache in two pieces
-(`optim.nlp_cache`: the blocks, shared by every K of one window width, and the NLP linked with them). A warm
+(`optim.nlp_cache`: the blocks, shared by every K of a structure, and the NLP linked with them). A warm
 process loads the NLP's library by a lookup key without building any graph. A cold one never waits for the
 compiler: it solves at once on CasADi's virtual machine while both pieces compile in the background
 (`dlcc_sym.compiled.background`), takes the compiled blocks' derivatives as soon as they arrive and the whole
@@ -141,7 +141,7 @@ _memo: dict[NlpStructure, NlpFunctions] = {}
 _building: dict[NlpStructure, Future] = {}
 """Structures being built now, by the thread that resolves the future (`nlp_functions`)."""
 _blocks: dict[str, BlockSet] = {}
-"""The blocks built in this process, by `nlp_cache.block_prefix`: the NLPs of one window width share them."""
+"""The blocks built in this process, by `nlp_cache.block_prefix`: every NLP of a structure shares them."""
 _lock = threading.Lock()
 _warned: list[str] = []
 

@@ -1,9 +1,9 @@
 """The load NLP's compiled libraries in the disk cache, in two pieces:
 
 * a **blocks library** per block structure (`block_identity`): the point, interval and start blocks with their
-  Jacobians and Hessians, nearly all of the NLP's generated code. It does not depend on K beyond the coefficient
-  window's width, nor on the number of constraint points, so the K = 8, K = 12 and free-base-bound NLPs of a case
-  and every refinement of theirs share one (paper Case 1: two libraries, width 4 and 5, instead of six NLPs each
+  Jacobians and Hessians, nearly all of the NLP's generated code. It depends neither on K (the coefficient
+  windows are padded to one width, `nlp_layout.PAD_WIDTH`) nor on the number of constraint points, so every K of
+  a case, its free-base bound and every refinement share one (paper Case 1: one library instead of six NLPs each
   compiling its own copy); `<cache>/nlp/blocks/<key>/`, an object file to link and a library to load;
 * an **NLP library** per `NlpStructure`: the blocks mapped over the points and intervals, their nonzeros summed
   into the NLP's Jacobian and Hessian, and `LoadNLP`'s other functions, compiled and linked with its blocks'
@@ -29,6 +29,7 @@ import casadi as ca
 
 from dlcc_sym.chain.model import Model
 from dlcc_sym.compiled import activity
+from dlcc_sym.compiled import build as cbuild
 from optim.nlp_assembly import build_functions
 from optim.nlp_blocks import BlockSet, block_set
 from optim.nlp_layout import NLP_VERSION, Layout, NlpStructure
@@ -43,6 +44,12 @@ OPTIONAL_CFLAGS = ("-fira-region=one", "-fira-algorithm=priority")
 """Flags a compiler may not know (GCC's): compiled again without them if the first build fails."""
 LIBRARY, SOURCE, OBJECT = "libdlcc_nlp.so", "dlcc_nlp.c", "dlcc_nlp.o"
 BLOCKS_LIBRARY, BLOCKS_SOURCE, BLOCKS_OBJECT = "libdlcc_blocks.so", "dlcc_blocks.c", "dlcc_blocks.o"
+BLOCKS_BIG_SOURCE = "dlcc_blocks_big.c"
+O0_ABOVE = 100_000
+"""SX instructions of a block function above which it is compiled at -O0 (`BIG_CFLAGS`): GCC's -O1 time grows
+faster than the function (TIAGo's point Hessian, 200 k instructions, 4.6 MB of C: 44 s of -O1, 13 s of -O0, ~0.9 GB
+either way); the paper's largest (Case 2's interval Hessian, 61 k) stay at -O1."""
+BIG_CFLAGS = ("-O0", "-fPIC", "-fno-math-errno")
 META = "meta.json"
 
 
@@ -59,7 +66,7 @@ def _nlp_root() -> Path:
 # ---------------------------------------------------------------------------------------------- blocks
 def block_identity(model: Model, st: NlpStructure) -> dict[str, object]:
     """What the blocks depend on: the model structure without its correction's K (only whether the start is
-    free: the start block), the window width, RK4 substeps, the counted columns, lifted stages. Not the number of
+    free: the start block), the (padded) window width, RK4 substeps, the counted columns, lifted stages. Not the number of
     constraint points, the windows' positions or K itself: those are the mapping's (`build_functions`)."""
     from dlcc_sym.compiled.build import structure_identity
 
@@ -109,19 +116,30 @@ def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None)
         if hit is not None:
             return hit
         blocks = blocks or block_set(model, st, block_prefix(model, st))
-        cg = ca.CodeGenerator(BLOCKS_SOURCE, {"with_header": False, "verbose": False})
-        for p in blocks.pieces.values():
-            for f in (p.y, p.jac, p.hess):
-                cg.add(f)
-        source = cg.dump()
+        functions = [f for p in blocks.pieces.values() for f in (p.y, p.jac, p.hess)]
+        sources = {}  # file -> source; the functions past O0_ABOVE in a file of their own, compiled at -O0
+        for name, part in ((BLOCKS_SOURCE, [f for f in functions if f.n_instructions() <= O0_ABOVE]),
+                           (BLOCKS_BIG_SOURCE, [f for f in functions if f.n_instructions() > O0_ABOVE])):
+            if part:
+                cg = ca.CodeGenerator(name, {"with_header": False, "verbose": False})
+                for f in part:
+                    cg.add(f)
+                sources[name] = cg.dump()
         key = _digest({**block_identity(model, st), "casadi": ca.__version__, "compiler": cc, "flags": list(CFLAGS),
-                       "source": hashlib.sha256(source.encode()).hexdigest()})
+                       "big_flags": list(BIG_CFLAGS),
+                       "sources": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sources.items()}})
         folder = _nlp_root() / "blocks" / key
         if not ((folder / BLOCKS_LIBRARY).exists() and (folder / BLOCKS_OBJECT).exists()):
             folder.mkdir(parents=True, exist_ok=True)
-            write_atomic(folder / BLOCKS_SOURCE, source)
+            objects = []
             with activity.compiling(f"the NLP's blocks ({describe(st)}, width {st.width})"):
-                _compile(cc, ["-c", str(folder / BLOCKS_SOURCE)], folder / BLOCKS_OBJECT)
+                for name, source in sources.items():
+                    write_atomic(folder / name, source)
+                    objects.append(folder / name.replace(".c", ".o" if len(sources) == 1 else "_part.o"))
+                    _compile(cc, ["-c", str(folder / name)], objects[-1], BIG_CFLAGS if name == BLOCKS_BIG_SOURCE
+                             else CFLAGS)
+                if len(objects) > 1:  # one object to link into every NLP of these blocks
+                    cbuild._run_compiler(cc, ["-r", "-nostdlib", *map(str, objects), "-o", str(folder / BLOCKS_OBJECT)])
                 _link(cc, [folder / BLOCKS_OBJECT], folder / BLOCKS_LIBRARY)
         meta = {"key": key, "blocks": block_identity(model, st)}
         write_atomic(folder / META, json.dumps(meta, indent=1) + "\n")
@@ -218,19 +236,20 @@ def describe(st: NlpStructure) -> str:
     return f"{st.model.n} links, {st.model.redundancy.name}"
 
 
-def _compile(cc: str, args: list[str], target: Path) -> None:
-    """`cc CFLAGS args -o target`, written whole (a temporary file renamed); without the optional flags if the
+def _compile(cc: str, args: list[str], target: Path, flags: tuple[str, ...] = CFLAGS) -> None:
+    """`cc flags args -o target`, written whole (a temporary file renamed); without the optional flags if the
     compiler rejects them (e.g. clang, which has no -fira-*)."""
-    from dlcc_sym.compiled.build import _run_compiler
     from dlcc_sym.errors import CodegenError
 
     fd, tmp = tempfile.mkstemp(suffix=target.suffix, dir=target.parent)
     os.close(fd)
     try:
         try:
-            _run_compiler(cc, [*CFLAGS, *args, "-o", tmp])
+            cbuild._run_compiler(cc, [*flags, *args, "-o", tmp])
         except CodegenError:
-            _run_compiler(cc, [*[f for f in CFLAGS if f not in OPTIONAL_CFLAGS], *args, "-o", tmp])
+            if not set(flags) & set(OPTIONAL_CFLAGS):
+                raise
+            cbuild._run_compiler(cc, [*[f for f in flags if f not in OPTIONAL_CFLAGS], *args, "-o", tmp])
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):
@@ -238,12 +257,10 @@ def _compile(cc: str, args: list[str], target: Path) -> None:
 
 
 def _link(cc: str, objects: list[Path], target: Path) -> None:
-    from dlcc_sym.compiled.build import _run_compiler
-
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
     try:
-        _run_compiler(cc, ["-shared", *map(str, objects), "-o", tmp, "-lm"])
+        cbuild._run_compiler(cc, ["-shared", *map(str, objects), "-o", tmp, "-lm"])
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):

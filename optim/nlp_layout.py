@@ -65,8 +65,15 @@ def coefficient_windows(corr: PathCorrection, points: int) -> tuple[tuple[int, .
         live = {j for j in range(nb) if knots[j] < hi and knots[j + DEGREE + 1] > lo}
         active = [s for s, parts in enumerate(shapes) if parts & live] or [0]
         spans.append((min(active), max(active)))
-    width = min(max(b - a + 1 for a, b in spans), corr.count)
-    return tuple(min(a, corr.count - width) for a, _ in spans), width
+    width = max(min(max(b - a + 1 for a, b in spans), corr.count), PAD_WIDTH)
+    return tuple(min(a, max(0, corr.count - width)) for a, _ in spans), width
+
+
+PAD_WIDTH = DEGREE + 2
+"""Windows narrower than this (K < 5) are padded to it with slots that read a zero (`Layout.window_index`) and
+zero B-spline values: the width is then the same for every K of a structure, and so are the NLP's blocks (one
+blocks library for the family, its free-base bound and their refinements). A padded slot adds 0·0 to the
+correction's sums and its derivatives are dropped, so the values do not change (tested bit for bit)."""
 
 
 # ---------------------------------------------------------------------------------------------- layout
@@ -156,8 +163,15 @@ class Layout:
         return self.i_q + self.nq * (i - 1) + np.arange(self.nq)
 
     def window_index(self, start: int) -> np.ndarray:
-        """x indices of vec(c[:, start:start + width]) (c is vec'd column by column)."""
-        return np.array([(start + w) * self.r + rho for w in range(self.width) for rho in range(self.r)])
+        """x indices of vec(c[:, start:start + width]) (c is vec'd column by column); a slot past the last
+        coefficient (a padded window, `PAD_WIDTH`) reads the zero past x and the kept start pose (`i_zero`)."""
+        return np.array([(start + w) * self.r + rho if start + w < self.k else self.i_zero
+                         for w in range(self.width) for rho in range(self.r)])
+
+    @property
+    def i_zero(self) -> int:
+        """The index of a zero in the vector the blocks read (x, then the kept start pose, then this zero)."""
+        return self.nvar + self.nq
 
     def eq_offset(self, i: int) -> int:
         return self.n_start + i * (2 * self.nq + self.n_int)

@@ -68,7 +68,8 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
     the VM), then from the whole library (`NlpFunctions.refresh` takes each piece as it arrives): every stage gives
     the same iterates to the bit, so when a compile finishes does not change an optimum. A fresh process (memo
     cleared) then loads the library from the disk cache without building a graph or compiling. GCC's -fira-*
-    rejected (clang) gives the plain -O1 build. (Slow: Case 1's blocks and NLP compiled, ~15 s.)"""
+    rejected (clang) gives the plain -O1 build; a block past `O0_ABOVE` is compiled at -O0 in a file of its own,
+    with the same bits. (Slow: Case 1's blocks and NLP compiled, ~15 s.)"""
     from dlcc_sym.compiled import build
     from dlcc_sym.errors import CodegenError
     from optim import nlp_cache
@@ -95,6 +96,7 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
         real(cc, args)
 
     monkeypatch.setattr(build, "_run_compiler", without_ira)
+    monkeypatch.setattr(nlp_cache, "O0_ABOVE", 3000)  # the interval Hessian (~2e4 instructions) in its -O0 file
     nlp_cache.build_blocks(nlp.model, nlp.structure)  # what the background job does
     fns._upgrade.blocks_ready = True
     runs["blocks"] = nlp.solve(zero, 1.0)
@@ -103,8 +105,10 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
     fns._upgrade.library_ready = True
     runs["library"] = nlp.solve(zero, 1.0)
     assert fns.build.stage == "library" and fns.library is not None and fns._upgrade is None
-    assert [("-O1" in a, any(f.startswith("-fira") for f in a)) for a in calls if "-c" in a] == \
-        [(True, True), (True, False)] * 2  # blocks, NLP: each tried with -fira-*, built without
+    compiled = [(a[0], any(f.startswith("-fira") for f in a), next(f for f in a if f.endswith(".c")).split("/")[-1])
+                for a in calls if "-c" in a]
+    assert compiled == [("-O1", True, "dlcc_blocks.c"), ("-O1", False, "dlcc_blocks.c"), ("-O0", False,
+                        "dlcc_blocks_big.c"), ("-O1", True, "dlcc_nlp.c"), ("-O1", False, "dlcc_nlp.c")]
     for stage, run in runs.items():
         assert run.iterations == runs["vm"].iterations and run.load == runs["vm"].load, stage
         assert np.array_equal(run.c, runs["vm"].c), stage
@@ -122,10 +126,10 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
     assert run.load == runs["vm"].load and np.array_equal(run.c, runs["vm"].c)
 
 
-def test_the_blocks_are_the_same_for_every_k_of_one_window_width(cases):
-    """The blocks library serves every K of one coefficient window width (and every number of constraint
-    points): its source is the same for K = 8 and K = 12 on different grids (the width is 5 for both), and its
-    names are its block structure's, different for another width. No compile."""
+def test_the_blocks_are_the_same_for_every_k(cases):
+    """One blocks library serves every K of a structure (windows narrower than `PAD_WIDTH` padded) and every
+    number of constraint points: its source is the same for K = 2, 4, 8 and 12 on different grids, and its names
+    are its block structure's, different with a free start (which has a start block). No compile."""
     import casadi as ca
 
     from optim import nlp_cache
@@ -134,9 +138,10 @@ def test_the_blocks_are_the_same_for_every_k_of_one_window_width(cases):
 
     c = cases["case1"]
     sources, prefixes = [], []
-    for k, grid in ((8, 12), (12, 20), (4, 12)):
+    for k, grid, free_start in ((8, 12, False), (12, 20, False), (2, 12, False), (4, 7, False), (4, 12, True)):
         model, st = nlp_structure(c.robot, dataclasses.replace(c.task, grid=grid), c.redundancy, WHEELS,
-                                  OptimSettings(coefficients=k, between=0))
+                                  OptimSettings(coefficients=k, between=0, free_start=free_start))
+        assert st.width == 5
         prefix = nlp_cache.block_prefix(model, st)
         cg = ca.CodeGenerator("b.c", {"with_header": False})
         for p in block_set(model, st, prefix).pieces.values():
@@ -144,8 +149,37 @@ def test_the_blocks_are_the_same_for_every_k_of_one_window_width(cases):
                 cg.add(f)
         sources.append(cg.dump())
         prefixes.append(prefix)
-    assert sources[0] == sources[1] and prefixes[0] == prefixes[1]
-    assert prefixes[2] != prefixes[0] and sources[2] != sources[0]
+    assert len(set(sources[:4])) == 1 and len(set(prefixes[:4])) == 1
+    assert prefixes[4] != prefixes[0] and sources[4] != sources[0]
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_a_padded_window_changes_no_bit(cases, fresh_memo, monkeypatch, name):
+    """K = 2's windows padded from width 2 to 5 (slots that read a zero, zero B-spline values): the constraints,
+    the Jacobian and the Hessian at a random point and the whole IPOPT run are the same to the bit as unpadded."""
+    from optim import nlp_layout
+
+    c = cases[name]
+    task = dataclasses.replace(c.task, grid=10)
+    out = {}
+    for pad in (0, nlp_layout.PAD_WIDTH):
+        monkeypatch.setattr(nlp_layout, "PAD_WIDTH", pad)
+        nb.clear_memo()
+        nlp = LoadNLP(c.robot, task, c.redundancy, WHEELS, OptimSettings(coefficients=2, between=0))
+        rng = np.random.default_rng(1)
+        x = nlp.initial_guess(0.05 * rng.standard_normal((nlp.r, nlp.k)), 1.0)
+        lam = rng.standard_normal(nlp.lbg.size)
+        s = nlp.solver
+        out[pad] = (nlp.structure.width, np.asarray(s.get_function("nlp_g")(x, nlp.p)).ravel(),
+                    np.asarray(s.get_function("nlp_jac_g")(x, nlp.p)[1].nonzeros()),
+                    np.asarray(s.get_function("nlp_hess_l")(x, nlp.p, 1.0, lam).nonzeros()),
+                    nlp.solve(np.zeros((nlp.r, nlp.k)), 1.0))
+    plain, padded = out[0], out[nlp_layout.PAD_WIDTH]
+    assert (plain[0], padded[0]) == (2, 5)
+    for a, b in zip(plain[1:4], padded[1:4], strict=True):
+        assert np.array_equal(a, b)
+    assert plain[4].iterations == padded[4].iterations and plain[4].load == padded[4].load
+    assert np.array_equal(plain[4].c, padded[4].c)
 
 
 def test_a_failing_compiler_falls_back_to_the_uncompiled_nlp(cases, fresh_memo, monkeypatch, tmp_path, caplog):
