@@ -72,11 +72,13 @@ class NlpFunctions:
     functions: dict[str, ca.Function] = field(default_factory=dict)
     _solvers: dict[tuple, ca.Function] = field(default_factory=dict)
     _upgrade: _Upgrade | None = None
+    _switch: dict[str, _Switch] = field(default_factory=dict)
+    _externals: dict[str, ca.Function] = field(default_factory=dict)
 
     def solver(self, max_iter: int, max_seconds: float, verbose: bool = False) -> ca.Function:
         """IPOPT on this NLP (made once per option set: from the library, a load; uncompiled, a small MX graph)."""
         self.refresh()
-        key = (max_iter, max_seconds, verbose)
+        key = (max_iter, max_seconds, verbose, self.build.stage)
         if key not in self._solvers:
             wall = max_seconds if self.library is not None else UNCOMPILED_TIME_FACTOR * max_seconds
             opts = {**IPOPT_OPTIONS, "ipopt.print_level": 5 if verbose else 0, "ipopt.max_iter": max_iter,
@@ -87,19 +89,36 @@ class NlpFunctions:
                 by = self.functions
                 x, par = ca.MX.sym("x", self.layout.nvar), ca.MX.sym("p", self.layout.nparam)
                 f, g = by["nlp"](x, par)
-                opts.update(grad_f=by["nlp_grad_f"], jac_g=by["nlp_jac_g"], hess_lag=by["nlp_hess_l"])
+                jac, hess = by["nlp_jac_g"], by["nlp_hess_l"]
+                if self._upgrade is not None:  # a compiled piece may arrive during the run: take it then
+                    jac, hess = (self._switch.setdefault(n, _Switch(self, n)) for n in ("nlp_jac_g", "nlp_hess_l"))
+                opts.update(grad_f=by["nlp_grad_f"], jac_g=jac, hess_lag=hess)
                 self._solvers[key] = ca.nlpsol("dlcc_load", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
         return self._solvers[key]
 
-    def refresh(self) -> None:
+    def current(self, name: str) -> ca.Function:
+        """The function `name` (nlp_jac_g, nlp_hess_l) of the most compiled stage there is now (`refresh`): what
+        the switching callbacks of a running uncompiled solve call (`_Switch`)."""
+        self.refresh(clear=False)
+        if self.library is not None:
+            if name not in self._externals:
+                self._externals[name] = ca.external(name, str(self.library))
+            return self._externals[name]
+        return self.functions[name]
+
+    def refresh(self, clear: bool = True) -> None:
         """Take the compiled pieces that arrived from the background since the last call: the whole library, or
-        the blocks' derivatives (the same numbers, bit for bit: only the time per IPOPT run changes)."""
+        the blocks' derivatives (the same numbers, bit for bit: only the time per IPOPT run changes). The solvers
+        made before are dropped (`clear`), so the next run is made from the new stage; a running one keeps its
+        own and switches by its callbacks (`current`)."""
         up = self._upgrade
         if up is None:
             return
         from dlcc_sym.compiled import background
 
-        background.poll()
+        background.poll()  # runs the callbacks that set up.*_ready (or another thread's poll did)
+        if not (up.library_ready or (up.blocks_ready and self.build.stage == "vm")):
+            return
         hit = nlp_cache.cached_library(up.library_index) if up.library_ready else None
         if hit is not None:
             lay, lib, key = hit
@@ -107,7 +126,8 @@ class NlpFunctions:
             self.bounds, self.basis, self.guess = loaded.bounds, loaded.basis, loaded.guess
             self.library, self.functions, self._upgrade = lib, {}, None
             self.build.stage, self.build.path, self.build.key = "library", lib, key
-            self._solvers.clear()
+            if clear:
+                self._solvers.clear()
             return
         if up.blocks_ready and self.build.stage == "vm":
             folder = nlp_cache.cached_blocks(up.model, self.structure, up.cc)
@@ -116,7 +136,41 @@ class NlpFunctions:
                                          up.blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)))
                 self.functions = {f.name(): f for f in fns}
                 self.build.stage = "blocks"
-                self._solvers.clear()
+                if clear:
+                    self._solvers.clear()
+
+
+class _Switch(ca.Callback):
+    """One of an uncompiled NLP's derivative functions as IPOPT calls it: each call goes to the most compiled stage
+    there is (`NlpFunctions.current`), so a compile that finishes during a long run (TIAGo's: tens of seconds on
+    the virtual machine) speeds up the rest of it. The stages give the same numbers, so the iterates are those
+    of a run on any one of them."""
+
+    def __init__(self, owner: NlpFunctions, name: str):
+        ca.Callback.__init__(self)
+        self.owner, self.fname, self.template = owner, name, owner.functions[name]
+        self.construct(f"switch_{name}", {"enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return self.template.n_in()
+
+    def get_n_out(self) -> int:
+        return self.template.n_out()
+
+    def get_name_in(self, i: int) -> str:
+        return self.template.name_in(i)
+
+    def get_name_out(self, i: int) -> str:
+        return self.template.name_out(i)
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return self.template.sparsity_in(i)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self.template.sparsity_out(i)
+
+    def eval(self, arg: list) -> list:
+        return self.owner.current(self.fname).call(arg)
 
 
 @dataclass

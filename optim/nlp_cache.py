@@ -66,8 +66,8 @@ def _nlp_root() -> Path:
 # ---------------------------------------------------------------------------------------------- blocks
 def block_identity(model: Model, st: NlpStructure) -> dict[str, object]:
     """What the blocks depend on: the model structure without its correction's K (only whether the start is
-    free: the start block), the (padded) window width, RK4 substeps, the counted columns, lifted stages. Not the number of
-    constraint points, the windows' positions or K itself: those are the mapping's (`build_functions`)."""
+    free: the start block), the (padded) window width, RK4 substeps, the counted columns, lifted stages. Not the
+    number of constraint points, the windows' positions or K itself: those are the mapping's (`build_functions`)."""
     from dlcc_sym.compiled.build import structure_identity
 
     ident = structure_identity(model)

@@ -383,3 +383,45 @@ def test_the_called_stage_solve_gives_the_inline_blocks_values(cases, monkeypatc
         for fa, fb, args in ((a.y, b.y, (u, data)), (a.jac, b.jac, (u, data)), (a.hess, b.hess, (u, lam, data))):
             want, got = (np.asarray(f(*args, *glob)).ravel() for f in (fa, fb))
             np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11 * np.max(np.abs(want)))
+
+
+def test_a_compile_that_arrives_during_a_run_is_taken_with_the_same_iterates(cases, fresh_memo, monkeypatch):
+    """An uncompiled run waiting for the background gives IPOPT switching callbacks: when the blocks' library
+    arrives during the run (here: made to arrive at the 5th Hessian evaluation), the remaining evaluations use it,
+    and the run's iterates are those of a run on the virtual machine alone. (Case 1's blocks compiled once per
+    test run, in the run's cache.)"""
+    from optim import nlp_cache
+
+    c = cases["case1"]
+    task = dataclasses.replace(c.task, grid=4)
+    settings = OptimSettings(coefficients=1, between=0)
+    monkeypatch.setenv(nb.COMPILE_ENV, "1")
+    monkeypatch.setenv("DLCC_COMPILE", "background")
+    monkeypatch.setattr("dlcc_sym.compiled.background.submit", lambda *a, **k: True)
+    monkeypatch.setattr(nb.nlp_cache, "cached_blocks", lambda *a: None)  # cold, even if the run's cache has them
+    nlp = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
+    monkeypatch.undo()
+    monkeypatch.setenv(nb.COMPILE_ENV, "1")
+    monkeypatch.setenv("DLCC_COMPILE", "background")
+    fns = nlp.functions
+    assert fns.build.stage == "vm"
+    zero = np.zeros((nlp.r, nlp.k))
+    up, fns._upgrade = fns._upgrade, None  # first a run on the VM alone
+    alone = nlp.solve(zero, 1.0)
+    fns._upgrade = up
+    fns._solvers.clear()
+    nlp_cache.build_blocks(nlp.model, nlp.structure)
+    calls, real = [], nb.NlpFunctions.current
+
+    def current(self, name):
+        calls.append((name, self.build.stage))
+        if name == "nlp_hess_l" and sum(n == name for n, _ in calls) == 5:
+            self._upgrade.blocks_ready = True
+        return real(self, name)
+
+    monkeypatch.setattr(nb.NlpFunctions, "current", current)
+    switched = nlp.solve(zero, 1.0)
+    stages = [stage for name, stage in calls if name == "nlp_hess_l"]
+    assert stages[:5] == ["vm"] * 5 and set(stages[5:]) == {"blocks"} and len(stages) > 6
+    assert switched.iterations == alone.iterations and switched.load == alone.load
+    assert np.array_equal(switched.c, alone.c)
