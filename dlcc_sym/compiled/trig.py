@@ -25,6 +25,7 @@ import math
 import struct
 
 import casadi as ca
+from casadi import _casadi as _cx
 
 
 def _d(bits: str) -> float:
@@ -129,23 +130,28 @@ def rewritten(f: ca.Function) -> tuple[list[ca.SX], list[ca.SX]]:
     outs: list[list[ca.SX]] = [[ca.SX(0)] * f.nnz_out(i) for i in range(f.n_out())]
     work: dict[int, ca.SX] = {}
     pairs: dict[int, tuple[ca.SX, ca.SX]] = {}  # work slot of an argument -> (sin, cos), until that slot is written
+    # CasADi's own entry points, not their Python wrappers: the loop runs once per instruction (~40 % of a cold
+    # run's kernel building went to the wrappers); the same calls, so the same graph
+    op_of, ins_of, out_of = _cx.Function_instruction_id, _cx.Function_instruction_input, _cx.Function_instruction_output
+    unary, binary = _cx.SX_unary, _cx.SX_binary
+    op_output, op_input, op_const, trig_ops = ca.OP_OUTPUT, ca.OP_INPUT, ca.OP_CONST, (ca.OP_SIN, ca.OP_COS)
     for k in range(f.n_instructions()):
-        op, ins, out = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
-        if op == ca.OP_OUTPUT:
+        op, ins, out = op_of(f, k), ins_of(f, k), out_of(f, k)
+        if op == op_output:
             outs[out[0]][out[1]] = work[ins[0]]
             continue
-        if op == ca.OP_INPUT:
+        if op == op_input:
             value = syms[ins[0]].nz[ins[1]]
-        elif op == ca.OP_CONST:
+        elif op == op_const:
             value = ca.SX(f.instruction_constant(k))
-        elif op in (ca.OP_SIN, ca.OP_COS):
+        elif op in trig_ops:
             if ins[0] not in pairs:  # `sincos` on this argument (an SX Function called on SX: its graph, inlined)
                 pairs[ins[0]] = tuple(_sincos_function().call([work[ins[0]]]))
             value = pairs[ins[0]][op == ca.OP_COS]
         elif len(ins) == 1:
-            value = ca.SX.unary(op, work[ins[0]])
+            value = unary(op, work[ins[0]])
         else:
-            value = ca.SX.binary(op, work[ins[0]], work[ins[1]])
+            value = binary(op, work[ins[0]], work[ins[1]])
         pairs.pop(out[0], None)
         work[out[0]] = value
     results = [ca.SX(f.sparsity_out(i), ca.vertcat(*nz)) if nz else ca.SX(f.sparsity_out(i))

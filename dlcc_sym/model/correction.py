@@ -11,6 +11,7 @@ The optimiser (`optim/`) searches over the coefficients; the ordinary evaluator 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -103,13 +104,19 @@ class PathCorrection:
 
     def offset(self, t: ca.SX, total: ca.SX, c: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Correction of X_z and its first two time derivatives at time t; c is (r, K)."""
-        tau = ca.SX.sym("tau")
-        shape = self.functions(tau)
-        d1 = ca.jacobian(shape, tau)
-        d2 = ca.jacobian(d1, tau)
-        f = ca.Function("shape", [tau], [shape, d1, d2])
-        s0, s1, s2 = f(ca.fmin(ca.fmax(t / total, 0), 1))
+        s0, s1, s2 = _shape_function(self)(ca.fmin(ca.fmax(t / total, 0), 1))
         return ca.mtimes(c, s0), ca.mtimes(c, s1) / total, ca.mtimes(c, s2) / total**2
+
+
+@functools.cache
+def _shape_function(corr: PathCorrection) -> ca.Function:
+    """tau -> the shapes and their first two tau-derivatives, built once per correction (Cox–de Boor on SX is
+    ~0.1 s at K = 39 and every kernel's reference calls it; the call inlines the same instructions each time)."""
+    tau = ca.SX.sym("tau")
+    shape = corr.functions(tau)
+    d1 = ca.jacobian(shape, tau)
+    d2 = ca.jacobian(d1, tau)
+    return ca.Function("shape", [tau], [shape, d1, d2])
 
 
 def refit(source: PathCorrection, coefficients: np.ndarray, target: PathCorrection, samples: int = 400) -> np.ndarray:
