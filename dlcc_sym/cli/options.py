@@ -64,6 +64,6 @@ def check_out_dir(out: str | Path, option: str = "--out") -> Path:
 def check_figures(plots: bool) -> None:
     """With figures to draw, refuse a bad $DLCC_FIGURE_WORKERS now, not after the evaluation (ParameterError)."""
     if plots:
-        from ..plots.figures import figure_workers
+        from ..plots.workers import figure_workers
 
         figure_workers(1)

@@ -14,7 +14,7 @@ serves every grid size m (map/mapaccum would fix m at generation time):
 * ``point``   (q, t, p, ..., c) -> everything at one grid point: rates (eqs 8–9), det J_a, the residual, both
   Newton–Euler passes (eqs 10–15), wheel torques, speeds, and the load interval [c_lo, c_hi] with its reason code
   (eqs 16–22);
-* ``fused``   the same plus the integrator step from that point (`model.hermite_step`: dt, the previous step and
+* ``fused``   the same plus the integrator step from that point (`chain.steps.hermite_step`: dt, the previous step and
   the previous point's rates as inputs) and whether that step must be an RK4 step instead (`Model.restart_expr`);
 * ``substep`` the step alone, for the remaining substeps of a coarse grid; ``rk4`` one classical RK4 step.
 * ``other``   (q, t, ..., the point's c_lo, c_hi, code, side, c) -> the load intervals of the point's other side

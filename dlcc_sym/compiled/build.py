@@ -26,7 +26,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..chain.model import STEPS_PER_SEGMENT, Model, Structure
+from ..chain.model import Model, Structure
+from ..chain.steps import STEPS_PER_SEGMENT
 from ..errors import CodegenError
 from . import activity, csource
 from .csource import SOURCE

@@ -10,7 +10,7 @@ import re
 
 import casadi as ca
 
-from ..chain.model import JUMP_TOL, min_total_steps
+from ..chain.steps import JUMP_TOL, min_total_steps
 from ..errors import CodegenError
 from ..limits.limits import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, TIPOVER, TRACTION
 from . import lanes

@@ -11,7 +11,8 @@ from functools import cached_property
 
 import casadi as ca
 
-from ..chain.model import Model, Structure, hermite_step, min_total_steps
+from ..chain.model import Model, Structure
+from ..chain.steps import hermite_step, min_total_steps
 from ..errors import ParameterError
 from ..limits.limits import intersect_function
 from . import trig

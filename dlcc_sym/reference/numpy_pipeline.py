@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from ..chain.model import JUMP_TOL, RESTART_RATIO, WINDOW_MARGIN, Structure, substeps
+from ..chain.model import Structure
+from ..chain.steps import JUMP_TOL, RESTART_RATIO, WINDOW_MARGIN, substeps
 from ..errors import ParameterError
 from ..limits.limits import AFTER, AT_END, AT_START, BEFORE, NO_SIDE, ON_JUMP, REST_AFTER, REST_BEFORE
 from ..model.correction import PathCorrection

@@ -131,7 +131,7 @@ def test_accuracy_at_the_largest_step_the_step_rule_allows(cases, monkeypatch, w
     steps (the VM rebuilt with the finer rule)."""
     import dataclasses
 
-    from dlcc_sym.chain import model as chain_model
+    from dlcc_sym.chain import steps as chain_model
     from dlcc_sym.compiled import runtime
 
     c = cases[which]

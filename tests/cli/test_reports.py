@@ -31,13 +31,13 @@ def test_dlcc_paper_writes_into_an_untracked_folder_by_default(tmp_path, capsys,
 @pytest.mark.parametrize("argv", [["optimize"], ["robots", "x.toml"], ["bench"]], ids=lambda a: a[0])
 def test_the_other_commands_default_to_the_same_untracked_folder(argv):
     """`dlcc optimize` rewrote reports/optim.md without its committed tip-over section, `dlcc bench` reports/bench.*
-    (and `dlcc sweep --bench` reports/study_bench.json: study.bench.main)."""
+    (and `dlcc sweep --bench` reports/study_bench.json: benchmarks.sweep.main)."""
     from dlcc_sym import cli
 
     args = cli.build_parser().parse_args(argv)
     assert (args.out or "dlcc_out") == "dlcc_out"
-    source = (ROOT / "dlcc_sym" / "cli" / "optimize.py").read_text() + (ROOT / "dlcc_sym" / "study" /
-                                                                       "bench.py").read_text()
+    source = "".join((ROOT / p).read_text() for p in ("dlcc_sym/cli/optimize.py", "dlcc_sym/cli/codegen.py",
+                                                      "benchmarks/sweep.py"))
     assert '"reports"' not in source
 
 

@@ -211,6 +211,9 @@ def test_traction_matches_the_ground_wrench_pinocchio_needs(erd):
             expected = _friction_allowable(k_mu, (n0, (n1 - n0) / LOAD), (f0, (f1 - f0) / LOAD))
             assert cap.code[k, col] == OK
             got = cap.allowable[k, col]
+            if cap.side_at(k, col) in ("rest_before", "rest_after"):  # the robot at rest decided (its own test)
+                assert got <= expected * (1 + 1e-12), (k, col)  # the moving state is one of the two it checks
+                continue
             assert got == expected if math.isinf(expected) else got == pytest.approx(expected, rel=1e-9), (k, col)
             checked += math.isfinite(expected)
     assert checked > 0  # some friction row binds: the comparison is not of infinities

@@ -20,6 +20,7 @@ from dlcc_sym import cli, evaluate
 from dlcc_sym.errors import ConfigError, StudyError
 from dlcc_sym.io import config
 from dlcc_sym.model.robot import Link, Motor
+from dlcc_sym.study import cluster as dask_cluster
 from dlcc_sym.study import designs, keys, run, search
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -186,7 +187,9 @@ def test_a_script_without_a_main_guard_is_told_to_add_one(case1_file, tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(EXAMPLES.parent), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, script.name], cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=300)
-    last = done.stderr.strip().splitlines()[-1]
+    # the traceback's last line (the interpreter may print resource_tracker warnings after it)
+    errors = [line for line in done.stderr.splitlines() if line.startswith("dlcc_sym.errors.")]
+    last = errors[-1] if errors else ""
     assert done.returncode != 0 and last.startswith("dlcc_sym.errors.StudyError: jobs=2: a worker process died")
     assert 'if __name__ == "__main__":' in last and "--jobs" not in last
 
@@ -226,7 +229,7 @@ def test_a_port_where_something_else_listens_is_one_line_within_the_timeout(repl
     start = time.monotonic()
     try:
         with pytest.raises(StudyError) as err:
-            run.connect(address, timeout=0.5)
+            dask_cluster.connect(address, timeout=0.5)
     finally:
         server.close()
     assert time.monotonic() - start < 10
@@ -237,9 +240,9 @@ def test_a_port_where_something_else_listens_is_one_line_within_the_timeout(repl
 def test_a_malformed_address_and_a_negative_timeout_are_one_line_at_once():
     pytest.importorskip("distributed", reason="dask.distributed not installed")
     with pytest.raises(StudyError, match=r"^--scheduler nonsense: not a scheduler address \(missing port number"):
-        run.connect("nonsense")
+        dask_cluster.connect("nonsense")
     with pytest.raises(StudyError, match=r"^--connect-timeout -1: must be a positive number of seconds$"):
-        run.connect("tcp://127.0.0.1:9", timeout=-1)
+        dask_cluster.connect("tcp://127.0.0.1:9", timeout=-1)
 
 
 class _Scheduler:
@@ -257,7 +260,7 @@ def test_the_worker_watch_reports_lost_workers_and_an_empty_cluster():
     """A lost worker was not reported (the output still said "dask x2"), and a scheduler without workers made the
     sweep wait in silence."""
     lines: list[str] = []
-    watch = run.WorkerWatch(_Scheduler({"tcp://a:1", "tcp://b:2"}, {"tcp://a:1"}, set(), set(), {"tcp://c:3"}),
+    watch = dask_cluster.WorkerWatch(_Scheduler({"tcp://a:1", "tcp://b:2"}, {"tcp://a:1"}, set(), set(), {"tcp://c:3"}),
                             notice=0.0, say=lines.append)
     for _ in range(4):
         watch.check()
@@ -297,7 +300,7 @@ def test_a_scheduler_without_workers_is_said_and_the_sweep_goes_on_when_one_come
 
         threading.Thread(target=add_a_worker_when_told, daemon=True).start()
         outcome = run.sweep(study, tmp_path, scheduler=cluster.scheduler_address, progress=False,
-                            watch=lambda c: run.WorkerWatch(c, notice=0.3, poll=0.1, say=lines.append))
+                            watch=lambda c: dask_cluster.WorkerWatch(c, notice=0.3, poll=0.1, say=lines.append))
     assert lines[0].startswith("--scheduler: the scheduler has had no workers for 0.3 s; waiting for them")
     assert lines[1] == "--scheduler: 1 worker now; going on"
     assert [r.status for r in outcome.rows] == ["ok", "ok"] and outcome.workers == 1 and outcome.lost == []
