@@ -90,14 +90,13 @@ def fenced(text: str, lang: str) -> list[str]:
 
 
 def test_readme_quick_start_is_what_ci_runs():
-    """Two commands: the first installs and runs the paper's cases, the last runs the tests; .ci/run installs the
-    test extra as the README's line between them says and runs exactly the README's test command."""
+    """Two commands: the first installs and runs the paper's cases, the second installs the test extra and runs the
+    tests; .ci/run runs exactly that second command."""
     quick = fenced((ROOT / "README.md").read_text(), "bash")[0].strip().splitlines()
-    assert quick[0] == "pip install . && dlcc paper"
+    assert quick == ["pip install . && dlcc paper", "pip install '.[test]' && python -m pytest -q -n 2"]
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
           if line.strip() and not line.lstrip().startswith("#")]
     assert ci[-1] == quick[-1], "the README's test command is not the one .ci/run runs"
-    assert any(line.replace("python -m pip install --quiet", "pip install") == quick[1] for line in ci)
 
 
 def test_readme_paper_table_is_the_generated_report():
