@@ -199,6 +199,9 @@ def nlp_structure(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
                   *, stages: bool = False) -> tuple[Model, NlpStructure]:
     """The model and the NLP structure of `LoadNLP(robot, task, ...)`, without building anything (`compile_ahead`
     compiles a study's NLPs side by side from these)."""
+    if task.law is not None:
+        raise ParameterError("trajectory.time_law: the resolution optimiser takes a named time law (linear, cubic, "
+                             "quintic, trapezoid), not a spline law's coefficients; set time_law to one of those")
     grid = optimiser_task(task, settings)
     model = get_model(structure_of(robot, grid, redundancy))
     counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))

@@ -35,7 +35,7 @@ from ..model.dynamics import base_newton_euler
 from ..model.kinematics import normal, unit
 from ..model.redundancy import Redundancy
 from ..model.support import SupportLayout, SupportSymbols
-from ..model.timelaw import breakpoint_fractions, check_time_law, profile
+from ..model.timelaw import SPLINE, SplineLaw, breakpoint_fractions, check_time_law, knot_fractions, profile
 from .steps import JUMP_TOL, RESTART_RATIO, WINDOW_MARGIN, hermite_step, substeps
 
 MOTOR_MODELS = ("line", "box")
@@ -55,7 +55,8 @@ class Structure:
     n: int
     redundancy: Redundancy
     segments: int = 1
-    time_law: str = "cubic"
+    time_law: str | SplineLaw = "cubic"
+    """A fixed law's name, or a spline law's shape (`SplineLaw`: its coefficients are the input "law")."""
     correction: PathCorrection | None = None
     support: SupportLayout | None = None
     arm: object | None = None
@@ -71,6 +72,8 @@ class Structure:
         if self.motor_model not in MOTOR_MODELS:
             raise ParameterError(f"motor_model must be one of {', '.join(MOTOR_MODELS)}, got {self.motor_model!r}")
         check_time_law(self.time_law)
+        if self.time_law == SPLINE:
+            raise ParameterError("time_law: a structure's spline law is its shape, SplineLaw(count)")
         self.redundancy.check_size(self.n, self.kind.task_dim, spatial=self.kind.kind == "spatial")
 
     @property
@@ -213,7 +216,8 @@ class Model:
 
     # ---------------------------------------------------------------- task reference
     def task_symbols(self) -> tuple[list[ca.SX], list[str]]:
-        """Fresh symbols of the task inputs: waypoints, durations and, with a path correction, its coefficients."""
+        """Fresh symbols of the task inputs: waypoints, durations, with a path correction its coefficients, with a
+        spline time law its coefficients ("law")."""
         syms = [ca.SX.sym("waypoints", self.nx, self.structure.segments + 1),
                 ca.SX.sym("durations", self.structure.segments)]
         names = ["waypoints", "durations"]
@@ -221,7 +225,22 @@ class Model:
         if corr is not None:
             syms.append(ca.SX.sym("coefficients", self.nr, corr.count))
             names.append("coefficients")
+        law = self.structure.time_law
+        if isinstance(law, SplineLaw):
+            syms.append(ca.SX.sym("law", law.count))
+            names.append("law")
         return syms, names
+
+    def _task_extras(self, extra: tuple[ca.SX, ...]) -> tuple[ca.SX | None, ca.SX | None]:
+        """The optional task inputs after waypoints and durations, in `task_symbols`' order: (coefficients or
+        None, law or None)."""
+        rest = list(extra)
+        c = rest.pop(0) if self.structure.correction is not None and rest else None
+        law = rest.pop(0) if isinstance(self.structure.time_law, SplineLaw) and rest else None
+        if rest:
+            raise ParameterError(f"the reference got {len(extra)} optional task inputs; this structure has "
+                                 f"{len(self.task_symbols()[1]) - 2}")
+        return c, law
 
     def segment_edges(self, d: ca.SX) -> list[list[ca.SX]]:
         """Per segment, the instants that bound its time law's pieces: its start, the law's knees, its end (the
@@ -234,10 +253,11 @@ class Model:
             start = end
         return out
 
-    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX, c: ca.SX | None = None, *, side: str = "after"
+    def reference_expr(self, t: ca.SX, w: ca.SX, d: ca.SX, *extra: ca.SX, side: str = "after"
                        ) -> tuple[ca.SX, ca.SX, ca.SX]:
         """X, Xdot, Xddot at time t on straight segments between the waypoints (columns of w), durations d, plus
-        the path correction of the redundancy variables with coefficients c (if the structure has one).
+        the path correction of the redundancy variables (if the structure has one); `extra`: the optional task
+        inputs in `task_symbols`' order (the correction's coefficients, a spline law's coefficients).
 
         Where the acceleration jumps (a waypoint, a trapezoid knee) the rates are one-sided limits: `side`
         "after" (the evaluator's own convention) gives each piece [start, end) and the path's last piece
@@ -248,6 +268,9 @@ class Model:
         """
         if side not in ("after", "before"):
             raise ParameterError(f"side must be 'after' or 'before', got {side!r}")
+        c, law = self._task_extras(extra)
+        if isinstance(self.structure.time_law, SplineLaw) and law is None:
+            raise ParameterError("this model has a spline time law: give its coefficients (law)")
         edges = self.segment_edges(d)
         tol = JUMP_TOL * edges[-1][-1]
         x = w[:, 0]
@@ -262,7 +285,7 @@ class Model:
                     active.append(ca.logic_and(t >= lo - tol, end_ok))
                 else:
                     active.append(ca.logic_and(t > lo + tol, t <= hi + tol))
-            s, ds, dds = profile(self.structure.time_law, (t - seg[0]) / d[i], active=active)
+            s, ds, dds = profile(self.structure.time_law, (t - seg[0]) / d[i], active=active, coefficients=law)
             delta = w[:, i + 1] - w[:, i]
             x = x + s * delta
             xd = xd + ds / d[i] * delta
@@ -329,10 +352,11 @@ class Model:
         return substeps(m, self.structure.segments)
 
     def breakpoints_expr(self, d: ca.SX) -> list[ca.SX]:
-        """Instants where the reference's acceleration jumps: segment starts, the time law's knees, the path's end
-        and a path correction's knots (the correction's third derivative jumps there)."""
+        """Instants where the reference's acceleration jumps: segment starts, the time law's knees, the path's end;
+        and a spline law's and a path correction's knots (their third derivative jumps there)."""
         edges = self.segment_edges(d)
         out: list[ca.SX] = [b for seg in edges for b in seg[:-1]]
+        out += [seg[0] + fr * d[i] for i, seg in enumerate(edges) for fr in knot_fractions(self.structure.time_law)]
         start = edges[-1][-1]
         out.append(start)
         if self.structure.correction is not None:

@@ -117,6 +117,8 @@ def _header(k: Kernels) -> str:
     signature = _signature(k)
     coef_doc = (", coefficients (path correction, DLCC_NX-2 x K column-major)" if "coefficients" in k.task_names
                 else "")
+    if "law" in k.task_names:
+        coef_doc += ", law (the spline time law's coefficients, timelaw.SplineLaw)"
     if "support" in k.inputs:
         coef_doc += ", support (DLCC_NSUPPORT values, the order of support.Support.vector())"
     rows = k.rows()
@@ -184,7 +186,7 @@ int dlcc_reduce(long long m, double* const* out, const int* counted, double sing
 
 /* dlcc_trajectory then dlcc_reduce for `designs` parameter sets of this structure on grids of m points: the inputs
  * of design d follow those of design d-1 (q0 + d*DLCC_NQ, t + d*m, p + d*DLCC_NP, ..., trial_load[d]); extra[i] the
- * inputs after no_load (coefficients, support) likewise; out + d*DLCC_N_OUT its outputs, cap[d] its capacity,
+ * inputs after no_load (coefficients, law, support) likewise; out + d*DLCC_N_OUT its outputs, cap[d] its capacity,
  * motion_code + d*m its motion codes. out NULL: no per-point output is written, only cap (motion_code may be NULL
  * then, or always); a design left alone outside a lane group then borrows a block of its own (malloc). Returns 0,
  * 2 if that allocation fails, or the first non-zero return code. */

@@ -42,8 +42,8 @@ def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
     t = np.asarray(ex["t"], dtype=float).ravel()
     counted = [int(bool(c)) for c in np.asarray(ex["counted"]).ravel()]
     total = path_duration(np.asarray(ex["durations"], dtype=float).ravel())
-    if "coefficients" in k.task_names:
-        raise CodegenError("the example main.c covers models without a path correction")
+    if "coefficients" in k.task_names or "law" in k.task_names:
+        raise CodegenError("the example main.c covers models without a path correction or a spline time law")
     support = ""
     if "support" in k.inputs:
         support = f"\n  static const double support[DLCC_NSUPPORT] = {_c_doubles(ex['support'])};"

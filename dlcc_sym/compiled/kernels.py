@@ -464,7 +464,8 @@ class Kernels:
     def description(self) -> dict[str, object]:
         s = self.structure
         return {"n": s.n, "redundancy": s.redundancy.name, "task_labels": list(self.model.task_labels),
-                "segments": s.segments, "time_law": s.time_law, "solve": self.solve,
+                "segments": s.segments, "time_law": s.time_law if isinstance(s.time_law, str) else repr(s.time_law),
+                "solve": self.solve,
                 "correction": None if s.correction is None else repr(s.correction),
                 "min_total_steps": min_total_steps(s.segments)}
 

@@ -25,13 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, DlccError
+from ..errors import ConfigError, DlccError, ParameterError
 from ..model.joint_trajectory import JointTrajectory
 from ..model.rigid import rpy_matrix
 from ..model.robot import L0_ZERO, Base, Link, Motor, Robot
 from ..model.support import Support
 from ..model.task import Task
-from ..model.timelaw import TIME_LAWS
+from ..model.timelaw import LAW_NAMES, SAMPLES, SPLINE, check_spline, samples_to_spline
 from ..pipeline.evaluate import COUNTED_PARTS, Case, Options, Result, counted_parts, evaluate
 from ..pipeline.joint_motion import evaluate_motion
 from .checks import validate
@@ -58,7 +58,7 @@ LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
 BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
 SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu")
 MOTOR_KEYS = ("stall_torque", "no_load_speed")
-TRAJECTORY_KEYS = ("waypoints", "duration", "durations", "time_law", "grid", "include_end", "heading0",
+TRAJECTORY_KEYS = ("waypoints", "duration", "durations", "time_law", "law", "grid", "include_end", "heading0",
                    "heading0" + DEG, "elbow", "q0")
 OPTION_KEYS = ("counted", "trial_load", "singular_tol", "residual_tol")
 
@@ -404,7 +404,7 @@ def _trajectory(value: Any, n: int, labels: tuple[str, ...], angular: tuple[bool
                                                                                         strict=True)))
         stamps.append(w.number("t", "s", sign="nonnegative") if "t" in w else None)
     durations = _durations(t, stamps, len(rows) - 1)
-    time_law = t.string("time_law", "the time law along each segment", "cubic", tuple(TIME_LAWS))
+    time_law, law = _time_law(t)
     grid = t.integer("grid", "the number of grid points", 40)
     include_end = t.boolean("include_end", "put the last grid point at the end time", False)
     if grid < 2:  # one point is t = 0 alone: the rest of the trajectory would go unchecked
@@ -427,7 +427,26 @@ def _trajectory(value: Any, n: int, labels: tuple[str, ...], angular: tuple[bool
         heading0 = q0[2]
     with errors_at("trajectory"):
         return Task(tuple(waypoints), durations, time_law=time_law, grid=grid, heading0=heading0, elbow=elbow,
-                    q0=q0, include_end=include_end, tool_coordinates=tool_coordinates)
+                    q0=q0, include_end=include_end, tool_coordinates=tool_coordinates, law=law)
+
+
+def _time_law(t: Table) -> tuple[str, tuple[float, ...] | None]:
+    """trajectory.time_law and, for a spline law (given by its coefficients or by samples of s), its
+    coefficients (`timelaw.check_spline`, `timelaw.samples_to_spline`)."""
+    time_law = t.string("time_law", "the time law along each segment", "cubic", (*LAW_NAMES, SAMPLES))
+    if time_law not in (SPLINE, SAMPLES):
+        if "law" in t:
+            raise ConfigError(f"{t.at('law')}: only with time_law = \"{SPLINE}\" (B-spline coefficients) or "
+                              f"\"{SAMPLES}\" (samples of s); drop it for the {time_law} law")
+        return time_law, None
+    what = ("the B-spline coefficients of s(t/T), from 0 to 1" if time_law == SPLINE else
+            "s at equally spaced t/T from 0 to 1, e.g. [0, 0.1, 0.5, 0.9, 1]")
+    values = [number(v, indexed(t.at("law"), i), "", "any") for i, v in enumerate(t.array("law", what))]
+    try:
+        law = check_spline(values, t.at("law")) if time_law == SPLINE else samples_to_spline(values, t.at("law"))
+    except ParameterError as exc:  # already at the key
+        raise ConfigError(str(exc)) from None
+    return SPLINE, law
 
 
 def _durations(t: Table, stamps: list[float | None], segments: int) -> tuple[float, ...]:

@@ -186,6 +186,7 @@ def assumptions(result: Result) -> dict[str, Any]:
             "task_labels": _labels(result),
             "durations": list(task.durations),
             "time_law": task.time_law,
+            "law": None if task.law is None else list(task.law),
             "grid": task.grid,
             "include_end": task.include_end,
             "heading0": task.heading0,
@@ -259,6 +260,8 @@ def from_result(entry: dict[str, Any]) -> Case:
         "waypoints": [dict(zip(labels, w, strict=True)) for w in task["waypoints"]],
         "durations": task["durations"], "time_law": task["time_law"], "grid": task["grid"],
         "include_end": task["include_end"], "elbow": task["elbow"]}
+    if motion is None and task.get("law") is not None:
+        trajectory["law"] = task["law"]
     if motion is None and task.get("q0") is None:
         trajectory["heading0"] = task["heading0"]
     elif motion is None:

@@ -107,6 +107,7 @@ class JointTrajectory:
 
     include_end = True
     time_law = "joint trajectory"
+    law = None
 
     def times(self) -> np.ndarray:
         return self.t

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .correction import PathCorrection
-from .timelaw import check_time_law
+from .timelaw import SPLINE, check_spline, check_time_law
 
 MIN_DURATION, MAX_DURATION = 1e-6, 1e6
 """s: a segment shorter than a microsecond overflows the accelerations (1/T²) into inf and NaN."""
@@ -30,7 +30,7 @@ class Task:
     durations : tuple of float
         s, one per segment.
     time_law : str
-        "linear", "cubic", "quintic" or "trapezoid", applied on every segment.
+        "linear", "cubic", "quintic", "trapezoid" or "spline" (with `law`), applied on every segment.
     grid : int
         Number of grid points m: t_k = (k−1)·T/m, k = 1..m (the paper's A-7 grid, without t = T), or
         (k−1)·T/(m−1) with `include_end`.
@@ -52,6 +52,9 @@ class Task:
     tool_coordinates : int
         How many entries at the front of each task vector are the tool point's (2: a planar arm's x_e, y_e; 3: a
         spatial arm's x_e, y_e, z_e); the rest are the redundancy variables.
+    law : tuple of float or None
+        With time_law "spline": the coefficients a_1..a_N (N >= 4) of s(t/T) = Σ a_j B_j(t/T) over the clamped
+        uniform cubic B-splines on every segment (`timelaw.SplineLaw`); a_1 = 0, a_N = 1, s never decreasing.
     """
 
     waypoints: tuple[tuple[float, ...], ...]
@@ -65,6 +68,7 @@ class Task:
     correction: PathCorrection | None = None
     coefficients: tuple[tuple[float, ...], ...] | None = None
     tool_coordinates: int = 2
+    law: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         wp = tuple(tuple(float(v) for v in row) for row in self.waypoints)
@@ -83,6 +87,13 @@ class Task:
                 raise ParameterError(f"durations[{i}] must be a time between {MIN_DURATION:g} and {MAX_DURATION:g} s,"
                                      f" got {d}")
         check_time_law(self.time_law)
+        if self.time_law == SPLINE:
+            if self.law is None:
+                raise ParameterError("law: a spline time law needs its coefficients (law = [0, ..., 1])")
+            object.__setattr__(self, "law", check_spline(self.law))
+        elif self.law is not None:
+            raise ParameterError(f"law: coefficients given for the {self.time_law} time law; set time_law = "
+                                 f"\"{SPLINE}\" or drop law")
         if isinstance(self.grid, bool) or not isinstance(self.grid, int) or self.grid < 1:
             raise ParameterError(f"grid must be a whole number of points >= 1, got {self.grid!r}")
         if self.include_end and self.grid < 2:

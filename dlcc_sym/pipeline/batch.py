@@ -420,7 +420,7 @@ def _rows(values: list, designs: int) -> np.ndarray:
 
 
 def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
-    """The task inputs (t, waypoints, durations, coefficients) of every design, as `trajectory_inputs` makes them
+    """The task inputs (t, waypoints, durations, coefficients, law) of every design, as `trajectory_inputs` makes them
     for one (the waypoint and coefficient matrices in column-major order), computed for all designs at once."""
     first = tasks[0]
     times = grid_times(np.array([t.duration for t in tasks]), first.grid, np.array([t.include_end for t in tasks]))
@@ -431,6 +431,8 @@ def _task_inputs(tasks: list[Task], designs: int) -> dict[str, np.ndarray]:
     if first.correction is not None:  # (r, K) in column-major order
         out["coefficients"] = np.array([t.coefficients for t in tasks], dtype=float).transpose(0, 2, 1).reshape(
             len(tasks), -1)
+    if first.law is not None:
+        out["law"] = np.array([t.law for t in tasks], dtype=float)
     return {k: np.ascontiguousarray(v) if len(tasks) == designs else
             np.ascontiguousarray(np.broadcast_to(v, (designs, v.shape[1]))) for k, v in out.items()}
 

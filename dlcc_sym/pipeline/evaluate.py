@@ -24,6 +24,7 @@ from ..model.redundancy import BasePosition, JointAngles, Redundancy
 from ..model.robot import Robot
 from ..model.support import Edge
 from ..model.task import Task
+from ..model.timelaw import SplineLaw
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
 from .start_pose import start_cache_generation, start_pose
@@ -324,6 +325,8 @@ def positions_of(result: Result) -> Positions:
         given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
         if task.correction is not None:
             given["coefficients"] = np.array(task.coefficients)
+        if task.law is not None:
+            given["law"] = np.array(task.law)
         x = model.reference.map(t.size)(t=t[None, :], **given)["x"]
     raw = np.asarray(kin["joints"], dtype=float)  # (dim, m·count): each point's joints side by side
     dim = raw.shape[0]
@@ -359,8 +362,10 @@ def robot_structure(robot: Robot) -> tuple:
 
 
 def task_structure(task: Task) -> tuple:
-    """The task's share of its model `Structure`: (segments, time law, correction)."""
-    return (task.segments, task.time_law, task.correction)
+    """The task's share of its model `Structure`: (segments, time law, correction); a spline law is its shape
+    (`SplineLaw`: the number of coefficients), its coefficients an input."""
+    law = SplineLaw(len(task.law)) if task.law is not None else task.time_law
+    return (task.segments, law, task.correction)
 
 
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
@@ -417,6 +422,8 @@ def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray
                durations=np.array(task.durations), trial_load=options.trial_load, stall=ts, no_load=wnl)
     if task.correction is not None:
         ins["coefficients"] = np.array(task.coefficients)
+    if task.law is not None:
+        ins["law"] = np.array(task.law)
     if support is not None:
         ins["support"] = support
     return ins

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import casadi as ca
@@ -202,7 +203,18 @@ BAD = [
      "trajectory.grid: must be at least 2 points, got 1: one point checks t = 0 only"),
     ("grid not an integer", CASE1, "grid = 40", "grid = 40.5", "check", "trajectory.grid: must be an integer"),
     ("bad time law", CASE1, 'time_law = "cubic"', 'time_law = "cubc"', "check",
-     "trajectory.time_law: 'cubc' is not one of linear, cubic, quintic, trapezoid; did you mean 'cubic'?"),
+     "trajectory.time_law: 'cubc' is not one of linear, cubic, quintic, trapezoid, spline, samples; did you mean "
+     "'cubic'?"),
+    ("law without a spline", CASE1, 'time_law = "cubic"', 'time_law = "cubic"\nlaw = [0, 0.5, 1]', "check",
+     'trajectory.law: only with time_law = "spline" (B-spline coefficients) or "samples"'),
+    ("spline without its law", CASE1, 'time_law = "cubic"', 'time_law = "spline"', "check",
+     "trajectory.law: missing; give the B-spline coefficients of s(t/T)"),
+    ("spline going back", CASE1, 'time_law = "cubic"', 'time_law = "spline"\nlaw = [0, 0, 0.7, 0.1, 1, 1]', "check",
+     "trajectory.law: the time law must not go back along the path (ds/dt >= 0), but it falls at t/T = "),
+    ("spline ends", CASE1, 'time_law = "cubic"', 'time_law = "spline"\nlaw = [0, 0.2, 0.7, 0.9]', "check",
+     "trajectory.law: a time law goes from s = 0 to s = 1"),
+    ("law of words", CASE1, 'time_law = "cubic"', 'time_law = "samples"\nlaw = [0, "half", 1]', "check",
+     "trajectory.law[1]: must be a number"),
     ("bad family", CASE1, 'family = "base_position"', 'family = "base_postion"', "check",
      "redundancy.family: 'base_postion' is not one of"),
     ("too few redundancy variables", CASE1, 'family = "base_position"', 'family = "tool_angle"', "check",
@@ -453,3 +465,27 @@ def test_interior_waypoints_rest_except_with_linear():
                 assert np.allclose(xd, (w[:, seg + 1] - w[:, seg]) / d[seg], atol=1e-12)
             else:
                 assert np.max(np.abs(xd)) < 1e-6
+
+
+def test_a_spline_law_runs_and_comes_back_from_results_json(tmp_path, capsys, monkeypatch):
+    """samples of the cubic law at 5 instants: the spline through them from rest to rest is the cubic itself (a
+    cubic interpolates a cubic exactly), so the capacity is the cubic law's; results.json records the spline,
+    and from_result rebuilds it."""
+    from dlcc_sym.io.report import from_result
+
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    tau = np.linspace(0, 1, 5)
+    samples = ", ".join(repr(float(v)) for v in 3 * tau**2 - 2 * tau**3)
+    text = CASE1.replace('time_law = "cubic"', f'time_law = "samples"\nlaw = [{samples}]').replace("grid = 40",
+                                                                                                  "grid = 8")
+    rc, _, err = dlcc("run", str(write(tmp_path, text)), "--out", str(tmp_path / "out"), "--no-plots",
+                      capsys=capsys)
+    assert rc == 0, err
+    (entry,) = json.loads((tmp_path / "out" / "results.json").read_text())["cases"]
+    task = entry["assumptions"]["task"]
+    assert task["time_law"] == "spline" and len(task["law"]) == 7
+    cubic = config.run(config.from_dict(tomllib.loads(CASE1.replace("grid = 40", "grid = 8"))))
+    assert entry["m_load_kg"] == pytest.approx(cubic.m_load, rel=1e-8)
+    again = from_result(entry)
+    assert again.task.law == tuple(task["law"])
+    assert config.run(again).m_load == pytest.approx(entry["m_load_kg"], rel=1e-12)

@@ -127,6 +127,15 @@ def test_unknown_varied_variable(cases):
         optimize(c.robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=1, vary=("x_f",)))
 
 
+def test_a_spline_time_law_is_refused_by_name(cases):
+    """The resolution optimiser's NLP reads a named law's reference; a spline law's coefficients are no input of
+    it: one line naming the key, before anything is built."""
+    c = cases["case2"]
+    task = dataclasses.replace(c.task, time_law="spline", law=(0.0, 0.0, 0.5, 1.0, 1.0))
+    with pytest.raises(ParameterError, match=r"^trajectory.time_law: the resolution optimiser takes a named"):
+        optimize(c.robot, task, c.redundancy, WHEELS, OptimSettings(coefficients=2))
+
+
 def test_refit_reproduces_a_coarse_correction():
     coarse, fine = PathCorrection(3), PathCorrection(20)
     c = np.array([[0.1, -0.2, 0.3], [0.0, 0.05, -0.1]])
