@@ -10,7 +10,7 @@ import numpy as np
 
 from ..pipeline.capacity import NONFINITE, NOT_FOLLOWED
 from ..pipeline.evaluate import Positions, Result
-from .style import LIMIT_COLOR, UNREALIZABLE_COLOR, ZMP_COLOR, bad_points, fmt_kg, joint_label, new_figure, suptitle
+from .style import LIMIT_COLOR, UNREALIZABLE_COLOR, ZMP_COLOR, bad_points, joint_label, keep_apart, new_figure, suptitle
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -118,11 +118,16 @@ def motion_figure(result: Result) -> Figure:
 
     lim = result.capacity.limiting
     show_limit = lim is not None and math.isfinite(result.capacity.m_load) and bool(drawable[lim.row])
+    labels = []
     for k in _snapshot_indices(pos, drawable, lim.row if show_limit and lim is not None else None):
         _draw_robot(ax, outline, pos.joints[k], pos.centre[k], pos.theta0[k], cmap(norm(t[k]) * 0.9),
                     alpha=0.85, zorder=2)
-        ax.annotate(f"t = {t[k]:.3g} s", pos.joints[k, -1], xytext=(5, -12), textcoords="offset points",
-                    fontsize=7.5, color=cmap(norm(t[k]) * 0.9))
+        labels.append(ax.annotate(f"t = {t[k]:.3g} s", pos.joints[k, -1], xytext=(5, -12),
+                                  textcoords="offset points", fontsize=7.5, color=cmap(norm(t[k]) * 0.9), zorder=6,
+                                  bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.7}))
+    # the snapshots' colours are their times (the colour bar); the legend says what is drawn in them
+    snapshots = [mpl.patches.Patch(fc=cmap(0.45), ec=cmap(0.45), alpha=0.85,
+                                   label="snapshots: base, wheels (bars), arm")]
 
     # the desired straight task path through the waypoints, then the realised paths
     if result.redundancy is not None:  # a joint trajectory commands no end-effector path
@@ -143,7 +148,7 @@ def motion_figure(result: Result) -> Figure:
         if math.isfinite(load) and load > 0:
             z = np.where(drawable[:, None], bal.zmp(load), np.nan)
             ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.6, zorder=4,
-                    label=f"ZMP with m_load = {fmt_kg(load)} (support polygon dotted)")
+                    label="ZMP with m_load (support polygon dotted)")  # m_load: the title's
     if bad.any():
         shown = bad & drawable
         pts = tip[shown]
@@ -171,10 +176,14 @@ def motion_figure(result: Result) -> Figure:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3, framealpha=0.9)
+    handles, names = ax.get_legend_handles_labels()
+    if labels:
+        handles, names = handles + snapshots, names + [h.get_label() for h in snapshots]
+    fig.legend(handles, names, loc="outside lower center", ncols=3, framealpha=0.9)
     sm = mpl.cm.ScalarMappable(norm=norm, cmap=mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256))))
     fig.colorbar(sm, ax=ax, label="snapshot time t [s]", shrink=0.7, pad=0.02)
     suptitle(fig, result, "motion along the trajectory")
+    keep_apart(fig, labels)  # close snapshots' time labels ran into each other; the colour bar gives every time
     return fig
 
 
@@ -197,12 +206,14 @@ def side_figure(result: Result) -> Figure:
     norm = mpl.colors.Normalize(vmin=float(t[0]), vmax=float(t[-1]) if m > 1 else float(t[0]) + result.task.duration)
     x = joints[..., :2] @ along  # (m, count): distance along the start heading
     z = joints[..., 2]
+    labels = []
     for k in _snapshot_indices(pos, drawable, None):
         color = cmap(norm(t[k]) * 0.9)
         ax.plot(x[k], z[k], color=color, lw=2.4, alpha=0.85, solid_capstyle="round", zorder=2)
         ax.plot(x[k, :-1], z[k, :-1], "o", ms=4, mfc="white", mec=color, mew=1.1, zorder=3)
-        ax.annotate(f"t = {t[k]:.3g} s", (x[k, -1], z[k, -1]), xytext=(5, 6), textcoords="offset points",
-                    fontsize=7.5, color=color)
+        labels.append(ax.annotate(f"t = {t[k]:.3g} s", (x[k, -1], z[k, -1]), xytext=(5, 6),
+                                  textcoords="offset points", fontsize=7.5, color=color, zorder=6,
+                                  bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.7}))
     tool = np.where(drawable, x[:, -1], np.nan), np.where(drawable, z[:, -1], np.nan)
     ax.plot(*tool, color="black", lw=1.6, marker=".", ms=4, zorder=4, label="tool path")
     lim = result.capacity.limiting
@@ -215,5 +226,8 @@ def side_figure(result: Result) -> Figure:
     ax.set_xlabel("distance along the start heading [m]")
     ax.set_ylabel("height z [m]")
     ax.legend(loc="upper left", framealpha=0.9)
+    sm = mpl.cm.ScalarMappable(norm=norm, cmap=mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256))))
+    fig.colorbar(sm, ax=ax, label="snapshot time t [s]", shrink=0.8, pad=0.02)
     suptitle(fig, result, "side view")
+    keep_apart(fig, labels)
     return fig

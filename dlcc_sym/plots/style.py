@@ -17,6 +17,7 @@ from ..pipeline.evaluate import Result
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+    from matplotlib.text import Text
 
 DPI = 120
 PNG_COMPRESSION = 1
@@ -72,6 +73,28 @@ def save_png(fig: Figure, path: Path) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def keep_apart(fig: Figure, labels: list[Text], *, pad: float = 2.0) -> list[Text]:
+    """Remove each label that would overlap one kept before it (the first and the last are tried first, then the
+    others in order), where the figure draws them: its layout and the axes' aspect done first, and again after a
+    removal until none overlap. Returns the labels kept, in their order."""
+    labels = list(labels)
+    order = [0, len(labels) - 1, *range(1, len(labels) - 1)] if len(labels) > 1 else []
+    while True:
+        fig.draw_without_rendering()
+        kept: list[int] = []
+        boxes: list[Any] = []
+        for i in order:
+            box = labels[i].get_window_extent().padded(pad)
+            if not any(box.overlaps(b) for b in boxes):
+                kept.append(i)
+                boxes.append(box)
+        if len(kept) == len(order):
+            return [labels[i] for i in sorted(kept)]
+        for i in set(order) - set(kept):
+            labels[i].remove()
+        order = [i for i in order if i in kept]
 
 
 def fmt_kg(x: float) -> str:
