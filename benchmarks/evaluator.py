@@ -401,12 +401,18 @@ def _machine(cpu: int | None) -> dict[str, Any]:
 
 
 def _plot(rows: list[dict[str, Any]], path: Path, case: str) -> None:
-    import matplotlib
+    from dlcc_sym.plots.style import save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    save_png(plot(rows, case), path)
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+
+def plot(rows: list[dict[str, Any]], case: str):  # noqa: ANN201 (a matplotlib Figure, imported lazily)
+    """Time per grid point against m, log-log, one line per path timed; the legend beside the axes, not over the
+    lines (at m = 1e4 it hid the VM's and Pinocchio's points)."""
+    from dlcc_sym.plots.style import new_figure
+
+    fig = new_figure(9.6, 4.4)
+    ax = fig.add_subplot()
     ms = [r["m"] for r in rows]
     for key, label, style in (("compiled", "compiled C", "o-"),
                               ("compiled_reused_outputs", "compiled C, outputs preallocated", "o:"),
@@ -426,10 +432,8 @@ def _plot(rows: list[dict[str, Any]], path: Path, case: str) -> None:
     ax.set_xticks(ms, [f"{m:g}" for m in ms])
     ax.minorticks_off()
     ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    return fig
 
 
 def summary(rep: dict[str, Any]) -> str:
