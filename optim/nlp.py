@@ -495,5 +495,5 @@ def _check_fixed_end(robot: Robot, grid_task: Task, redundancy: Redundancy, sett
 
 def _infeasible_message(fixed: Result, statuses: list[str]) -> str:
     why = fixed.capacity.status
-    return (f"IPOPT found no resolution in this family that keeps every counted motor within its limits ("
+    return (f"IPOPT found no resolution in this family that keeps every counted limit ("
             f"{', '.join(sorted(set(statuses)))}); the straight-line resolution is {why}")

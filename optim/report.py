@@ -161,11 +161,17 @@ PAPER_SOURCE = "the paper preset"
 """`markdown`'s source for the paper's cases: the report then links paper.md, which `dlcc paper` writes beside it."""
 
 
+_SUPPORT_ROWS = {"tipover": "the zero-moment point inside every support edge by the margin (tip-over)",
+                 "traction": "each drive wheel's ground force within friction (traction)"}
+"""What the NLP's rows of each counted support limit ask, as optim.md says it."""
+
+
 def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_SOURCE) -> str:
     paper = source == PAPER_SOURCE
     counted = sorted({s.options.counted for s in studies})
     grids = sorted({s.case.task.grid for s in studies})
     wheels = all("wheels" in counted_parts(c) for c in counted)
+    parts = {p for c in counted for p in counted_parts(c)}
     lines = [
         "# Optimising the redundancy resolution",
         "",
@@ -180,8 +186,9 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
            if wheels else " — the wheel motors are not counted, so the base's effort is free: read these numbers"
            " with care."),
         "",
-        "The NLP (epigraph form, IPOPT through `nlpsol`, exact CasADi derivatives) constrains every counted joint's",
-        "torque with the load and without it (so every load up to m fits) to its motor band, every speed to",
+        "The NLP (epigraph form, IPOPT through `nlpsol`, exact CasADi derivatives) constrains every counted limit,",
+        "with the load and without it (so every load up to m fits): each counted joint's torque to its motor band"
+        + "".join(f", {_SUPPORT_ROWS[p]}" for p in _SUPPORT_ROWS if p in parts) + ", every speed to",
         f"{1 - base.speed_margin:g}·w_nl, and the Hadamard ratio of J_a to ≥ {base.det_margin:g} (or half the start's"
         " if that is lower), at the points of the optimiser's grid: the task's grid"
         f" ({', '.join(map(str, grids))} points) spread over [0, T] with the end point t = T included and"
@@ -245,8 +252,8 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
         ref = s.bound if s.bound is not None else best
         which = ("the free-base optimum" if s.bound is not None else
                  f"the best family member (K = {ref.settings.coefficients})")
-        lines += ["", f"Where {which} is limited (smallest allowable load per counted motor on its 10x grid):", "",
-                  "| motor | smallest allowable load [kg] | at t [s] |", "|---|---:|---:|"]
+        lines += ["", f"Where {which} is limited (smallest allowable load per counted limit on its 10x grid):", "",
+                  "| limit | smallest allowable load [kg] | at t [s] |", "|---|---:|---:|"]
         for name, kg, t in _limits(ref.fine):
             lines.append(f"| {name} | {kg:.3f} | {t:.3f} |")
         lines += ["", f"![before/after](optim/{c.name}_compare.png)",

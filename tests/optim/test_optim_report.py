@@ -52,6 +52,20 @@ def test_wheels_are_said_to_be_counted_whenever_they_are(cases, vm):
     assert "the wheel motors are not counted" in arm
 
 
+def test_a_study_counting_tipover_names_it_among_the_nlps_limits(cases, vm):
+    """With tip-over counted, optim.md said the NLP constrains "every counted joint's torque" and listed the
+    support's edges in a table of "smallest allowable load per counted motor"; the NLP has their rows too."""
+    c = cases["case1"]
+    tip = _study(dataclasses.replace(c, robot=dataclasses.replace(c.robot, support=PAPER_SUPPORT)),
+                 Options(counted="arm+wheels+tipover"))
+    text = " ".join(markdown([tip], OptimSettings()).split())
+    assert "constrains every counted limit" in text and "inside every support edge by the margin (tip-over)" in text
+    assert "per counted limit on its 10x grid" in text and "| limit | smallest allowable load [kg] |" in text
+    assert "per counted motor" not in text and "| tipover_e1 |" in text
+    motors = " ".join(markdown([_study(c, Options(counted="arm+wheels"))], OptimSettings()).split())
+    assert "constrains every counted limit" in motors and "tip-over" not in motors
+
+
 def test_a_configs_report_does_not_speak_of_the_paper(cases, vm):
     """A config's optim.md linked a paper.md that `dlcc optimize CONFIG` does not write, and said "Case 1's arm is
     straight at t = T" of any robot."""
