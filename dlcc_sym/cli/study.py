@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,9 @@ def _sweep(args: argparse.Namespace) -> int:
         return bench(args)
     if args.config is None:
         raise StudyError("sweep: give a CONFIG file (or --bench)")
+    if args.optimize and args.coefficients < 1:
+        raise StudyError(f"-K (--coefficients) {args.coefficients}: must be at least 1 (coefficients per redundancy "
+                         "variable)")
     study = make_study(Path(args.config), args.vary or [], samples=args.samples, seed=args.seed,
                        optimize=args.optimize, coefficients=args.coefficients)
     out = check_out_dir(_out(args, "sweep"))
@@ -59,8 +63,12 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
     from ..study.run import json_safe, read_config
     from ..study.search import solve
 
+    if not (math.isfinite(args.load) and args.load > 0):  # the flags named here; the API names its arguments
+        raise StudyError(f"--load {args.load:g}: must be a positive mass in kg")
+    if args.tol is not None and not (math.isfinite(args.tol) and args.tol > 0):
+        raise StudyError(f"--tol {args.tol:g}: must be positive (in the key's unit)")
+    bracket = _range(args.range) if args.range else None
     data = read_config(Path(args.config))
-    bracket = _range(args.range) if getattr(args, "range", None) else None
     out = None if args.json == "-" else check_out_dir(_out(args, name))
     result = solve(data, key, args.load, tol=args.tol, bracket=bracket)
     if out is None:
@@ -93,6 +101,8 @@ def _range(text: str) -> tuple[float, float]:
         lo, hi = (float(v) for v in text.split(":"))
     except ValueError:
         raise StudyError(f"--range {text}: write LO:HI, e.g. 20:200") from None
+    if not lo < hi:
+        raise StudyError(f"--range {text}: LO must be below HI")
     return lo, hi
 
 
@@ -115,7 +125,8 @@ def _search_options(p: Any) -> None:
     p.add_argument("config", help="the TOML config file")
     p.add_argument("--load", type=float, required=True, metavar="KG", help="the load to carry, kg")
     p.add_argument("--tol", type=float, help="tolerance on the value (default: 1 ms for the duration, else "
-                                             "1e-6 of the config value)")
+                                             "1e-6 of the config value, or of --range's larger end if it is 0)")
+    p.add_argument("--range", metavar="LO:HI", help="the bracket to search (default: from the config value)")
     add_out(p, "output directory (default: <config dir>/<config stem>_<command>)")
     add_no_plots(p, "skip the figure")
     add_json(p)
@@ -162,5 +173,4 @@ def register(subparsers: Any) -> None:
         "direction is detected). Brackets by halving/doubling the config value, or takes --range.")
     _search_options(v)
     v.add_argument("--for", dest="key", required=True, metavar="KEY", help="the config key to solve for")
-    v.add_argument("--range", metavar="LO:HI", help="the bracket to search (default: from the config value)")
     v.set_defaults(func=_solve)

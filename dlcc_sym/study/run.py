@@ -528,7 +528,7 @@ def make_study(path: Path, vary: list[str], *, samples: int | None = None, seed:
     varies = [parse_vary(s, data, sample=samples is not None) for s in vary]
     designs = latin_hypercube(varies, samples, seed) if samples is not None else grid(varies)
     if optimize and coefficients < 1:
-        raise StudyError(f"-K (--coefficients) {coefficients}: must be at least 1 (coefficients per redundancy "
+        raise StudyError(f"coefficients = {coefficients}: must be at least 1 (coefficients per redundancy "
                          "variable)")
     return Study(str(path), data, tuple(varies), tuple(designs), samples, seed, optimize, coefficients,
                  config_hash(path))

@@ -31,7 +31,9 @@ MAX_STEPS = 40
 DURATION_TOL = 1e-3
 """s, the tolerance of `fastest` (1 ms)."""
 RELATIVE_TOL = 1e-6
-"""The default tolerance of `solve`, relative to the key's config value."""
+"""The default tolerance of `solve`, relative to the key's config value (to the range's larger end where it is 0)."""
+RANGE_HINT = "bracket=(LO, HI) in Python, --range LO:HI on the command line"
+"""How the messages name the range to search, for both callers of `solve`."""
 
 
 @dataclass
@@ -108,33 +110,33 @@ def solve(data: dict[str, Any], key: str, load: float, *, tol: float | None = No
     key = keys.text(keys.parse(key))
     start = keys.get(data, key)
     if not (math.isfinite(load) and load > 0):
-        raise StudyError(f"--load: must be a positive mass in kg, got {load:g}")
+        raise StudyError(f"load = {load:g}: must be a positive mass in kg")
     lo_lim, hi_lim = limits(data, key)
-    if tol is None:
-        tol = DURATION_TOL if key == keys.DURATION else RELATIVE_TOL * abs(start)
-    if not tol > 0:
-        raise StudyError(f"--tol: must be positive, got {tol:g}")
+    if tol is not None and not tol > 0:
+        raise StudyError(f"tol = {tol:g}: must be positive (in the key's unit)")
     f = _Objective(data, key)
     notes: list[str] = []
     if bracket is not None:
         a, b = bracket
         if not a < b:
-            raise StudyError(f"--range {a:g}:{b:g}: LO must be below HI")
+            raise StudyError(f"bracket = ({a:g}, {b:g}): its low end must be below its high end")
         direction = 1 if key == keys.DURATION else _direction(f, a, b, key)
         fail = ok = a
         span = (a, b)  # sampled whole: both ends may carry with a dip between them, or neither with a hump
     else:
         if not start > 0:
-            raise StudyError(f"--for {key}: the search halves and doubles the config value, and {key} = {start:g} "
-                             "is not positive; give the bracket with --range LO:HI")
+            raise StudyError(f"{key}: the search halves and doubles the config value, and {key} = {start:g} is "
+                             f"not positive; give the range to search ({RANGE_HINT})")
         direction = 1 if key == keys.DURATION else _direction(f, start / 2, start * 2, key)
         fail, ok = _expand(f, start, direction, load, key, lo_lim, hi_lim, notes)
         span = (min(fail, ok), max(fail, ok))
+    if tol is None:  # relative to the config value, or to the range's ends where that value is 0
+        tol = DURATION_TOL if key == keys.DURATION else RELATIVE_TOL * (abs(start) or max(map(abs, span)))
     monotone = True
     if span[0] != span[1]:
         fail, ok, monotone = _check_monotone(f, span, direction, load, key, samples, notes)
     if fail == ok and bracket is not None and monotone:
-        notes.append(f"every sampled value of --range {bracket[0]:g}:{bracket[1]:g} carries {load:g} kg; the answer "
+        notes.append(f"every sampled value of the range {bracket[0]:g}:{bracket[1]:g} carries {load:g} kg; the answer "
                      "is its end")
     while abs(ok - fail) > tol:
         mid = 0.5 * (ok + fail)
@@ -159,7 +161,7 @@ def _direction(f: _Objective, a: float, b: float, key: str) -> int:
     mid = 0.5 * (a + b)
     ma, mm, mb = f.m(a), f.m(mid), f.m(b)
     if _close(ma, mb) and _close(ma, mm):
-        raise StudyError(f"--for {key}: m_load does not change between {key} = {a:.6g} and {b:.6g} "
+        raise StudyError(f"{key}: m_load does not change between {key} = {a:.6g} and {b:.6g} "
                          f"({ma:.6g} kg): {key} cannot decide the load here")
     if _close(ma, mb):
         return 1 if mm > ma else -1
@@ -184,7 +186,7 @@ def _expand(f: _Objective, start: float, direction: int, load: float, key: str, 
         notes.append(f"{key} = {x:.6g} is the end of the allowed range and still carries {load:g} kg")
         return x, x
     best = max(f.rows, key=f.m)
-    raise StudyError(f"--load {load:g}: no {key} between {min(f.rows):.6g} and {max(f.rows):.6g} carries it; the "
+    raise StudyError(f"load {load:g} kg: no {key} between {min(f.rows):.6g} and {max(f.rows):.6g} carries it; the "
                      f"most found is {f.m(best):.6g} kg at {key} = {best:.6g}")
 
 
@@ -205,7 +207,7 @@ def _check_monotone(f: _Objective, span: tuple[float, float], direction: int, lo
     passing = [j for j in range(samples) if ms[j] >= load]
     if not passing:  # a user's range (an expanded bracket has a passing end)
         best = max(range(samples), key=lambda j: ms[j])
-        raise StudyError(f"--range {a:g}:{b:g}: no sampled {key} carries {load:g} kg; the most is {ms[best]:.6g} kg "
+        raise StudyError(f"range {a:g}:{b:g}: no sampled {key} carries {load:g} kg; the most is {ms[best]:.6g} kg "
                          f"at {key} = {xs[best]:.6g}: widen the range")
     if direction > 0:
         j = passing[0]
@@ -240,5 +242,5 @@ def _assess(f: _Objective, answer: float, direction: int, load: float, key: str,
         x, m = before[-1] if direction > 0 else before[0]
         other = "smaller" if direction > 0 else "larger"
         text += f"; a {other} value carries it too ({key} = {x:.6g}: {m:.6g} kg)"
-    notes.append(text + "; --range LO:HI searches one stretch of the curve")
+    notes.append(text + f"; a range ({RANGE_HINT}) searches one stretch of the curve")
     return False

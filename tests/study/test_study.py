@@ -407,14 +407,14 @@ def test_a_monotone_curve_gets_no_note(case1_file, monkeypatch):
     assert found.monotone and found.monotone_overall and found.notes == []
     assert found.value == pytest.approx(0.55, abs=2 * found.tol)
     every = search.solve(_data(case1_file), "arm.links[1].length", 20.0, bracket=(0.3, 0.9))
-    assert every.value == 0.3 and every.notes == ["every sampled value of --range 0.3:0.9 carries 20 kg; the answer "
-                                                  "is its end"]
-    with pytest.raises(StudyError, match="--range 0.3:0.9: no sampled arm.links.1..length carries 95 kg; the most "
+    assert every.value == 0.3 and every.notes == ["every sampled value of the range 0.3:0.9 carries 20 kg; the "
+                                                  "answer is its end"]
+    with pytest.raises(StudyError, match="^range 0.3:0.9: no sampled arm.links.1..length carries 95 kg; the most "
                                          "is 90 kg at arm.links.1..length = 0.9: widen the range"):
         search.solve(_data(case1_file), "arm.links[1].length", 95.0, bracket=(0.3, 0.9))
 
 
-def test_the_issues_solve_on_case1_says_it_is_not_monotone(capsys, tmp_path):
+def test_solving_case1s_link_length_over_a_range_says_it_is_not_monotone(capsys, tmp_path):
     """`dlcc solve examples/paper_case1.toml --for 'arm.links[1].length' --load 52.82 --range 0.5:0.6`: its own
     0.55 does not carry 52.82 kg (config.run says so here), so the output must not claim the range does."""
     path = EXAMPLES / "paper_case1.toml"
@@ -430,8 +430,37 @@ def test_the_issues_solve_on_case1_says_it_is_not_monotone(capsys, tmp_path):
 
 
 def test_a_key_the_load_does_not_depend_on_is_one_line(case1_file):
-    with pytest.raises(StudyError, match="base.mass: m_load does not change"):
+    with pytest.raises(StudyError, match="^base.mass: m_load does not change"):
         search.solve(_data(case1_file), "base.mass", 10.0)  # only the arm is counted
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"load": 0.0}, "load = 0: must be a positive mass in kg"),
+    ({"load": 5.0, "tol": -1.0}, "tol = -1: must be positive (in the key's unit)"),
+    ({"load": 5.0, "bracket": (0.9, 0.3)}, "bracket = (0.9, 0.3): its low end must be below its high end"),
+    ({"load": 5.0, "key": "arm.ee_mass"}, "arm.ee_mass: the search halves and doubles the config value, and "
+                                          "arm.ee_mass = 0 is not positive; give the range to search (bracket=(LO, HI) "
+                                          "in Python, --range LO:HI on the command line)"),
+])
+def test_the_search_apis_errors_name_its_arguments(case1_file, kwargs, message):
+    """solve(data, key, load=0) said "--load: must be ...", an option the Python caller never gave."""
+    key = kwargs.pop("key", "arm.links[1].length")
+    with pytest.raises(StudyError) as err:
+        search.solve(_data(case1_file), key, **kwargs)
+    assert str(err.value) == message
+
+
+def test_a_key_whose_config_value_is_0_searches_a_range_to_a_tolerance_of_its_own(case1_file, monkeypatch):
+    """The default tolerance was 1e-6 of the config value: for a key at 0 (arm.ee_mass) with a range to search
+    that was 0, refused as "--tol: must be positive, got 0" though no tolerance had been given."""
+    _curve(monkeypatch, lambda x: 40.0 - 10.0 * x)
+    found = search.solve(_data(case1_file), "arm.ee_mass", 25.0, bracket=(0.0, 2.0))
+    assert found.tol == pytest.approx(2e-6) and found.value == pytest.approx(1.5, abs=2e-6)
+
+
+def test_the_sweep_apis_coefficients_error_names_its_argument(case1_file):
+    with pytest.raises(StudyError, match=r"^coefficients = 0: must be at least 1 \(coefficients per redundancy"):
+        run.make_study(case1_file, ["base.mass=1:2:3"], optimize=True, coefficients=0)
 
 
 # ---------------------------------------------------------------- the CLI
@@ -443,6 +472,9 @@ def test_a_key_the_load_does_not_depend_on_is_one_line(case1_file):
       "1", "--out", "{out}"], "--scheduler tcp://127.0.0.1:9: cannot reach a Dask scheduler there within 1 s"),
     (["sweep", "{cfg}", "--vary", "base.mass=1:2:3", "--optimize", "-K", "0"], "-K (--coefficients) 0: must be at "
                                                                                 "least 1"),
+    (["solve", "{cfg}", "--for", "base.mass", "--load", "-1"], "--load -1: must be a positive mass in kg"),
+    (["fastest", "{cfg}", "--load", "5", "--tol", "0"], "--tol 0: must be positive"),
+    (["fastest", "{cfg}", "--load", "5", "--range", "3:1"], "--range 3:1: LO must be below HI"),
 ])
 def test_cli_errors_are_one_line_and_exit_2(case1_file, tmp_path, capsys, argv, message):
     if "--scheduler" in argv:
