@@ -182,6 +182,23 @@ def test_the_docs_speak_of_the_code_not_of_how_it_was_made():
     assert not found, "\n".join(found)
 
 
+CODE_WORK_WORDS = re.compile(r"\b((issue|item|goal)s? #?\d+|a review)\b", re.I)
+"""In source and tests "session" is pytest's scope and a process group's, so only these."""
+
+
+def test_the_code_and_the_tests_speak_of_the_code_not_of_how_it_was_made():
+    """Docstrings, comments and test names in the packages, the tests and the examples name no issue, item or goal
+    numbers and no reviews (a test's section headers said "item 6: --debug")."""
+    found = []
+    for top in ("dlcc_sym", "optim", "benchmarks", "tests", "examples"):
+        for path in sorted((ROOT / top).rglob("*")):
+            if path.suffix not in (".py", ".c", ".h", ".toml") or path == Path(__file__).resolve():
+                continue
+            for n, line in enumerate(path.read_text().splitlines(), 1):
+                found += [f"{path.relative_to(ROOT)}:{n}: {m.group(0)!r}" for m in CODE_WORK_WORDS.finditer(line)]
+    assert not found, "\n".join(found)
+
+
 NAMED_BY_USER = {"locked"}
 """Tables whose keys are the user's names (joints), not schema keys."""
 

@@ -22,7 +22,7 @@ def _array(x) -> np.ndarray:  # noqa: ANN001
     return np.array([[np.inf if v == "inf" else v for v in row] for row in x], dtype=float)
 
 
-# The pin was made at 1000 integration steps per path; since issue 12 the evaluator takes 300 per segment
+# The pin was made at 1000 integration steps per path; the evaluator now takes 300 per segment
 # (STEPS_PER_SEGMENT), so the outputs moved by that integration error, measured on these examples: m_load by at most
 # 2.2e-8 relative (paper_case1), q by at most 5.1e-9 (rad or m, three_link), the per-joint allowable loads by at most
 # 2.6e-8 relative except where the load hardly loads a motor (three_link: 6.3e-6 of an 8.5e5 kg entry). The

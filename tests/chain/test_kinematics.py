@@ -196,8 +196,8 @@ def test_restarts_keep_accuracy_across_acceleration_jumps(cases, law):
     ((1.26, 0.66, 0.84), "cubic", 45, True),  # (t − start)/d rounds below 1 at a waypoint instant
 ])
 def test_breakpoints_on_step_points_despite_rounding(cases, durations, law, grid, include_end):
-    """Grids whose step points fall on a breakpoint only up to rounding (found by a review: the path then left
-    the task and the load was 0): the restart must still happen, and the waypoint instant belongs to one segment."""
+    """Grids whose step points fall on a breakpoint only up to rounding (the path then left the task and the load
+    was 0): the restart must still happen, and the waypoint instant belongs to one segment."""
     import dataclasses
 
     c = cases["case2"]
@@ -369,7 +369,7 @@ def test_elbow_branch_is_kept_or_refused(cases):
     ("quintic", 90, 6e-9),  # the largest higher derivatives of the four laws
 ])
 def test_multi_waypoint_resolution_bound(law, grid, bound):
-    """Issue 10 item 13: the documented bound on the examples' three-segment path against CVODES. The error is the
+    """The documented bound on the examples' three-segment path against CVODES. The error is the
     scheme's fourth-order truncation (measured: 16x smaller on a 2x finer step), largest in the base heading at the
     end of the first accelerating phase; where a jump fell inside a step, that step was only first-order accurate
     (1.2e-6 rad on 77 points) until the restart step was split at the jump."""

@@ -35,7 +35,7 @@ def replaced(text: str, *pairs: tuple[str, str]) -> str:
     return text
 
 
-# ---------------------------------------------------------------- item 6: --debug
+# ---------------------------------------------------------------- --debug
 @pytest.mark.parametrize("argv", [("--debug", "run", "{}"), ("run", "--debug", "{}"), ("--debug", "check", "{}"),
                                   ("check", "{}", "--debug")], ids=" ".join)
 def test_debug_before_or_after_the_command_shows_the_traceback_and_exits_2(argv, tmp_path, capsys):
@@ -52,7 +52,7 @@ def test_without_debug_a_bad_file_is_one_line(tmp_path, capsys):
     assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
-# ---------------------------------------------------------------- item 7: codegen --case with a config
+# ---------------------------------------------------------------- codegen --case with a config
 def test_codegen_case_with_a_config_is_an_error(tmp_path, capsys):
     out = tmp_path / "c"
     rc, _, err = dlcc("codegen", "--out", out, "--case", "case2", EXAMPLES / "three_link.toml", capsys=capsys)
@@ -66,7 +66,7 @@ def test_optimize_case_with_a_config_is_an_error(tmp_path, capsys):
     assert rc == 2 and err.startswith("dlcc: error: --case:")
 
 
-# ---------------------------------------------------------------- item 8: output paths checked first
+# ---------------------------------------------------------------- output paths checked first
 def _bad_outputs(tmp_path: Path) -> dict[str, Path]:
     a_file = tmp_path / "README.md"
     a_file.write_text("not a directory\n")
@@ -109,7 +109,7 @@ def test_the_output_check_leaves_no_trace(tmp_path):
         check_out_dir("  ")
 
 
-# ---------------------------------------------------------------- item 9: rounding noise in `dlcc check`
+# ---------------------------------------------------------------- rounding noise in `dlcc check`
 def test_check_prints_an_exact_zero_start_as_zero(capsys):
     rc, out, _ = dlcc("check", EXAMPLES / "paper_case1.toml", capsys=capsys)
     assert rc == 0
@@ -119,7 +119,7 @@ def test_check_prints_an_exact_zero_start_as_zero(capsys):
     assert "theta1 = -60 deg, theta2 = 120 deg" in start  # the real values are kept
 
 
-# ---------------------------------------------------------------- item 10: help and quiet
+# ---------------------------------------------------------------- help and quiet
 @pytest.mark.parametrize("command", ["paper", "run", "check", "codegen", "bench", "optimize"])
 def test_every_command_help_has_a_description(command, capsys):
     rc, out, _ = dlcc(command, "--help", capsys=capsys)
@@ -146,7 +146,7 @@ def test_optimize_quiet_silences_the_note(quiet, tmp_path, capsys, monkeypatch):
     assert ("note:" in err) is not quiet
 
 
-# ---------------------------------------------------------------- issue 9: the shared options, once
+# ---------------------------------------------------------------- the shared options, once
 def _shape(action: argparse.Action) -> tuple:
     """What an option's definition fixes but its help and default: how it parses."""
     return (type(action), tuple(action.option_strings), action.nargs, action.const, action.choices, action.metavar,
@@ -187,7 +187,7 @@ def test_shared_options_behave_alike_on_every_command():
         assert plots.default is False and plots.nargs == 0
 
 
-# ---------------------------------------------------------------- item 4: custom constraints
+# ---------------------------------------------------------------- custom constraints
 def test_docs_custom_constraint_equals_the_toml_expression():
     """The Python lambda (CasADi) and the config's parsed expression text are two implementations of the same
     constraint: the same m_load, limit and motion."""
@@ -224,7 +224,7 @@ def test_prescribing_g_is_singular_everywhere_and_says_why(tmp_path, capsys):
     assert rc == 2 and "trajectory.waypoints[0]" in err and "dependent" in err and "Prescribing G" in err
 
 
-# ---------------------------------------------------------------- item 14: results.json is self-contained
+# ---------------------------------------------------------------- results.json is self-contained
 JOINTS = replaced(CUSTOM, ('label = "reach"                                  # a new task variable, in m\n'
                            'expression = "hypot(x_e - x_f, y_e - y_f)"', 'family = "joint_angles"\njoints = [2]'),
                   ("reach = 0.8, alpha_deg = 0", "theta2 = 1.9, alpha_deg = 0"),
@@ -268,7 +268,7 @@ def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt(
         report.from_result(entry)
 
 
-# ---------------------------------------------------------------- item 15: docs and messages
+# ---------------------------------------------------------------- docs and messages
 def test_elbow_sets_the_sign_of_theta2_only():
     """docs/config.md: `elbow` fixes θ2's sign; θ3 follows the task (here β3 = 200 deg: θ3 = −20 deg, elbow +1)."""
     from dlcc_sym import ElbowAndToolAngle

@@ -315,23 +315,27 @@ def test_tipover_rows_reach_the_nlp_and_the_start_bound(cases):
 # ---------------------------------------------------------------------------------------------------- fixed end
 def test_singular_fixed_end_is_one_line_before_any_ipopt_run(monkeypatch, capsys, tmp_path):
     """Case 1 ends with the arm straight (|E − F| = l1 + l2 at t = T). With --fixed-end that pose is fixed but for
-    the heading, which cannot help: the command must say so at once, not after IPOPT's 120 s time limit."""
-    import time
-
+    the heading, which cannot help: the command must say so before any NLP is built, compiled or solved (it came
+    after IPOPT's 120 s time limit)."""
     import optim.nlp
+    import optim.report
     from dlcc_sym.cli import main
 
-    def no_nlp(*args, **kwargs):
-        raise AssertionError("the NLP was built: the singular end was not detected first")
+    def refuse(what: str):  # noqa: ANN202
+        def call(*args, **kwargs):  # noqa: ANN202
+            raise AssertionError(f"{what} before the singular end was detected")
+        return call
 
-    monkeypatch.setattr(optim.nlp, "LoadNLP", no_nlp)
-    start = time.perf_counter()
+    monkeypatch.setattr(optim.nlp, "LoadNLP", refuse("an NLP was built"))
+    monkeypatch.setattr(optim.nlp, "nlp_functions", refuse("the NLP's functions were built"))
+    monkeypatch.setattr(optim.report, "compile_ahead", refuse("the NLPs were queued to compile"))
+    monkeypatch.setattr(optim.report, "start_bound", refuse("the start bound ran"))
     rc = main(["optimize", str(EXAMPLES / "paper_case1.toml"), "-K", "4", "--fixed-end", "--no-plots", "--out",
                str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and time.perf_counter() - start < 30
+    assert rc == 2
     assert err[-1].startswith("dlcc: error: --fixed-end:") and "heading" in err[-1] and "straight" in err[-1]
-    assert "Traceback" not in "\n".join(err)
+    assert "Traceback" not in "\n".join(err) and "AssertionError" not in "\n".join(err)
 
 
 def test_fixed_end_singularity_is_judged_over_the_free_heading(cases):

@@ -235,8 +235,8 @@ def test_zero_acceleration_point_is_unbounded_not_huge(cases):
 
 
 def test_points_and_joints_count_from_one_everywhere(cases):
-    """Limiting, unrealizable, the status text and results.json all count joints and grid points from 1 (issue:
-    the API gave joint=1, k=39 for joint 2 at k = 40 while the CLI and JSON counted from 1)."""
+    """Limiting, unrealizable, the status text and results.json all count joints and grid points from 1 (the API
+    gave joint=1, k=39 for joint 2 at k = 40 while the CLI and JSON counted from 1)."""
     from dlcc_sym.io.report import result_dict
 
     c = cases["case1"]
@@ -299,7 +299,7 @@ def _check_both_sides(case, task, k, eps=1e-9):
 
 
 def test_trapezoid_knee_checks_both_sides(cases):
-    """Issue 10 item 12: Case 2's constraints, trapezoid law, T = 1.5 s, 15 points. At the knee t = 0.5 s the end
+    """Case 2's constraints, trapezoid law, T = 1.5 s, 15 points. At the knee t = 0.5 s the end
     of the accelerating phase (full acceleration at full speed) admits no load; only the cruise side was checked
     (3.974 kg, "ok"). Now both sides: the knee is unrealizable, decided by the side before it."""
     c = cases["case2"]

@@ -626,7 +626,7 @@ def test_evaluate_many_names_the_first_design_that_differs_among_shared_objects(
 def test_evaluate_many_names_the_design_whatever_check_fails_first():
     """In design order: a later design's options that cannot resolve (tip-over counted on a robot without a
     support) do not hide an earlier design's other structure, and a design whose robot has no structure with this
-    redundancy, or whose options fail, is named (a review found these unnamed)."""
+    redundancy, or whose options fail, is named (they went unnamed)."""
     from pathlib import Path
 
     from dlcc_sym import ParameterError, evaluate_many
