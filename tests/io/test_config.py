@@ -24,12 +24,17 @@ CASE1 = (EXAMPLES / "paper_case1.toml").read_text()
 CASE2 = (EXAMPLES / "paper_case2.toml").read_text()
 FOOTPRINT = (EXAMPLES / "footprint.toml").read_text()
 
-def readme_values() -> dict[str, float]:
-    """m_load per example as examples/README.md states it (the docs must say what the code computes)."""
+def readme_rows() -> dict[str, list[str]]:
+    """Per example, its examples/README.md row after the description: m_load, limiting, k, t, end effector."""
     import re
 
-    rows = re.findall(r"^\| `(\w+)\.toml` \|[^|]*\| ([0-9.]+) \|", (EXAMPLES / "README.md").read_text(), re.M)
-    return {stem: float(value) for stem, value in rows}
+    rows = re.findall(r"^\| `(\w+)\.toml` \|[^|]*\|(.*)\|$", (EXAMPLES / "README.md").read_text(), re.M)
+    return {stem: [cell.strip() for cell in rest.split("|")] for stem, rest in rows}
+
+
+def readme_values() -> dict[str, float]:
+    """m_load per example as examples/README.md states it (the docs must say what the code computes)."""
+    return {stem: float(row[0]) for stem, row in readme_rows().items()}
 
 
 # ---------------------------------------------------------------- the examples and the paper files
@@ -44,6 +49,10 @@ def test_example_runs(path, tmp_path, capsys):
     assert case["status"] == "ok"
     assert 0 < case["m_load_kg"] < 1e6
     assert case["m_load_kg"] == pytest.approx(readme_values()[path.stem], abs=5e-4)  # README states this run
+    lim = case["limiting"]  # and where it is decided, as its other columns say
+    shown = [lim["joint_name"], str(lim["k"]), f"{lim['t']:.3f}",
+             "(" + ", ".join(f"{v + 0.0:.3f}".replace("-0.000", "0.000") for v in lim["ee"]) + ")"]
+    assert shown == readme_rows()[path.stem][1:]
 
 
 def test_every_example_listed_in_readme():
