@@ -25,9 +25,9 @@ from ..limits.limits import (
     REST_BEFORE,
     LimitSet,
     PointState,
+    Traction,
     jump_select_function,
     limit_set,
-    normal_loads,
 )
 from ..model.arm import PlanarArm
 from ..model.correction import PathCorrection
@@ -188,8 +188,9 @@ class Model:
 
     def balance_outputs(self, state: PointState) -> dict[str, ca.SX]:
         """With a support: the ZMP without load and the load's own ZMP (G + Q1/w1: for a planar arm
-        tip − h_arm·a_tip/g), world frame, and with traction the normal loads (right, left, casters) and
-        longitudinal wheel forces, without load and per trial load; the ground's normal force without load (W0,
+        tip − h_arm·a_tip/g), world frame, and with traction the normal loads without load (per contact in
+        `Support.contact_order`; piecewise affine in the load, so no per-load part) and the longitudinal wheel
+        forces without load and per trial load; the ground's normal force without load (W0,
         `weight_nl`) and per kg of load (w1, `weight_l`). ZMP at load m: (W0·zmp_nl + m·w1·zmp_load) / (W0 + m·w1).
         """
         if self.support is None:
@@ -202,8 +203,9 @@ class Model:
         out = {"zmp_nl": self.geo.centre + (e * q0[0] + nu * q0[1]) / w0,
                "zmp_load": self.geo.centre + (e * q1[0] + nu * q1[1]) / w1, "weight_nl": w0, "weight_l": w1}
         if self.structure.support.traction:
-            out.update(normal_nl=normal_loads(state, w0, q0), normal_l=normal_loads(state, w1, q1) * state.trial_load,
-                       wheel_force_nl=state.wheel_force_nl, wheel_force_l=state.wheel_force_l)
+            traction = next(lim for lim in self.limits.limits if isinstance(lim, Traction))
+            out.update(normal_nl=traction.normal_loads(state), wheel_force_nl=state.wheel_force_nl,
+                       wheel_force_l=state.wheel_force_l)
         return out
 
     @cached_property

@@ -193,6 +193,6 @@ def _describe_support(support: Support) -> str:
     if inner:
         which = ", ".join(f"base.support.points[{i}]" for i in inner)
         text += (f"; {which} {'is' if len(inner) == 1 else 'are'} not a corner of the polygon: no effect on "
-                 "tip-over" + ("" if support.mu is None else ", a caster of the traction model (the casters are "
-                               "lumped at their centroid)"))
+                 "tip-over" + ("" if support.mu is None else ", a caster of the traction model (a contact on "
+                               "its own spring)"))
     return text

@@ -56,7 +56,7 @@ URDF_PREFIX = "dlcc:"
 """`arm.urdf = "dlcc:<file>"` names a URDF shipped with dlcc (dlcc_sym/data/urdf/)."""
 LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
 BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
-SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu")
+SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu", "stiffness")
 MOTOR_KEYS = ("stall_torque", "no_load_speed")
 TRAJECTORY_KEYS = ("waypoints", "duration", "durations", "time_law", "law", "grid", "include_end", "heading0",
                    "heading0" + DEG, "elbow", "q0")
@@ -313,6 +313,15 @@ def _support(value: Any, spatial: bool = False) -> Support:
         points.append((number(row[0], f"{at}[0]", "m", "any"), number(row[1], f"{at}[1]", "m", "any")))
     mu = t.number("mu", "the drive wheels' friction coefficient", sign="positive", default=None) \
         if "mu" in t else None
+    stiffness = None
+    if "stiffness" in t and mu is None:
+        raise ConfigError("base.support.stiffness: only the traction limit's normal loads use it; give "
+                          "base.support.mu too, or drop stiffness")
+    if "stiffness" in t:
+        values = t.array("stiffness", "one vertical stiffness per contact point, in the order of points (N/m; only "
+                                      "their ratios matter)")
+        stiffness = tuple(number(v, indexed("base.support.stiffness", i), "N/m", "positive")
+                          for i, v in enumerate(values))
     if spatial and "h_arm" in t:
         raise ConfigError("base.support.h_arm: a URDF arm's bodies sit where the URDF and arm.mount put them; h_arm "
                           "(the planar arm's height) is unused: drop it")
@@ -322,7 +331,7 @@ def _support(value: Any, spatial: bool = False) -> Support:
                        h_arm=t.number("h_arm", "m, height of the arm's plane", sign="nonnegative",
                                       **({"default": 0.0} if spatial else {})),
                        margin=t.number("margin", "m", sign="nonnegative", default=0.0),
-                       g=t.number("g", "m/s²", sign="positive", default=9.81), mu=mu)
+                       g=t.number("g", "m/s²", sign="positive", default=9.81), mu=mu, stiffness=stiffness)
 
 
 def _motor(value: Any, path: str) -> Motor:

@@ -122,7 +122,7 @@ def _balance_dict(result: Result) -> dict[str, Any]:
     }
     if bal.normal_nl is not None:
         out.update(allowable_load_traction_kg=_arr(cap.allowable_of("traction")), normal_load_nl=_arr(bal.normal_nl),
-                   normal_load_l=_arr(bal.normal_l), wheel_force_nl=_arr(bal.wheel_force_nl),
+                   wheel_force_nl=_arr(bal.wheel_force_nl),
                    wheel_force_l=_arr(bal.wheel_force_l))
     return {"balance": out}
 
@@ -215,12 +215,21 @@ def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
     return {
         "points": [list(p) for p in sup.points], "h_base": sup.h_base,
         **({"h_arm": sup.h_arm} if robot.urdf is None else {}), "margin": sup.margin, "g": sup.g, "mu": sup.mu,
+        **({} if sup.stiffness is None else {"stiffness": list(sup.stiffness)}),
+        **({} if sup.mu is None else {"contact_order": [i + 1 for i in sup.contact_order(robot.base.half_track)]}),
         "edges": [{"a": list(e.a), "b": list(e.b), "normal": list(e.normal), "offset": e.offset} for e in sup.edges],
         "model": f"ground z = 0; {bodies}; edge e holds when W·(offset − margin) − normal·Q_b >= 0 (Q_b the "
                  "gravito-inertial moment about G, base frame)"
-                 + ("; traction: casters lumped at their centroid, friction pyramid |F| <= mu·N/sqrt(2) per "
-                    "direction" if sup.mu is not None else ""),
+                 + (TRACTION_MODEL if sup.mu is not None else ""),
     }
+
+
+TRACTION_MODEL = ("; traction: the normal loads of a rigid base on vertical springs under the points (stiffness, "
+                  "equal if not given), no contact pulls: N minimises sum N_i^2/(2 k_i) with sum N_i = W, "
+                  "sum N_i r_i = Q_b, N >= 0; friction pyramid |F| <= mu·N/sqrt(2) per direction, each wheel's "
+                  "longitudinal force on its own load, the no-slip force on either wheel alone; both drive wheels on "
+                  "the ground; per column the first run of admissible loads from the lightest (normal_load_nl per "
+                  "contact in contact_order, points counted from 1)")
 
 
 def from_result(entry: dict[str, Any]) -> Case:

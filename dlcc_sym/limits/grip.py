@@ -11,74 +11,40 @@ set's loads form an interval. Every set here holds both drive wheels (a drive wh
 and at least one caster; a set whose contacts lie on one line is never the solution (a set with one more contact
 at zero load is, docs/design.md) and is given rows that never hold.
 
-Per set, `piece_rows` gives one row per contact (in the order right wheel, left wheel, the casters) of the matrix
-that maps (W, Q_x, Q_y) to the loads of the set's contacts and to minus the extension loads of the others, so the set
-holds where every row is >= 0. Those rows are numbers of the robot (its contact points and stiffnesses): a model
-input, `contacts`.
+Per set, `model.support.piece_rows` gives one row per contact (in the order right wheel, left wheel, the casters)
+of the matrix that maps (W, Q_x, Q_y) to the loads of the set's contacts and to minus the extension loads of the
+others, so the set holds where every row is >= 0. Those rows are numbers of the robot (its contact points and
+stiffnesses): the tail of the model input `support` (`SupportSymbols.rows`).
 
 Within a set the friction rows are affine in the load too (the friction pyramid, k = mu/√2): |F_R| <= k·N_R,
 |F_L| <= k·N_L, and the no-slip force carried by either wheel alone, |F_lat| <= k·min(N_R, N_L). So each traction
-column's admissible loads are a union of intervals, one per set; `grip_intervals` reports, per column, the first of
+column's admissible loads are a union of intervals, one per set; `Grip.intervals` reports, per column, the first of
 its runs: from its smallest admissible load c_lo up to the first load beyond which it fails (the union's component
 that holds c_lo, followed from set to set), which is certain to hold throughout.
 """
 
 from __future__ import annotations
 
-from itertools import combinations
+from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
-from .limits import LOAD_TORQUE_EPS
+from ..model.support import caster_sets
 
-COLLINEAR_TOL = 1e-9
-"""A contact set whose every triangle has an area below this fraction of the support's squared size lies on one line
-(its equilibrium does not fix the loads): it is never taken as the solution."""
+HOLD_TOL = 1e-12
+"""A contact set holds while each of its rows is above −HOLD_TOL·W0 (W0 the weight without load): where a contact's
+load passes zero two sets give the same loads, and rounding must not leave neither holding."""
 JOIN_TOL = 1e-9
 """Two sets' intervals that meet within this fraction of the load (plus as much in absolute units of the trial load)
 are one run: their common end is computed by two formulas, equal but for rounding."""
 
 
-def caster_sets(contacts: int) -> tuple[tuple[int, ...], ...]:
-    """The contact sets, each the two drive wheels (0, 1) and a nonempty set of the casters 2..contacts−1, in the
-    order of their bit masks."""
-    casters = range(2, contacts)
-    return tuple((0, 1, *(c for c in casters if mask >> (c - 2) & 1)) for mask in range(1, 2 ** (contacts - 2)))
-
-
-def contacts_size(contacts: int) -> int:
-    """The length of the model input `contacts` for a support of `contacts` points (`piece_rows`)."""
-    return len(caster_sets(contacts)) * contacts * 3
-
-
-def piece_rows(points: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
-    """(sets, contacts, 3) rows per contact set (`caster_sets`), points (contacts, 2) in the order right wheel, left
-    wheel, casters (m, base frame), stiffness (contacts,) any common unit (only ratios matter): row i maps (W, Q_x,
-    Q_y) to contact i's load where it is in the set, and to minus its extension load k_i a_i·λ where it is not."""
-    pts = np.asarray(points, float)
-    k = np.asarray(stiffness, float)
-    p = len(pts)
-    a = np.column_stack([np.ones(p), pts])
-    size = max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]))
-    out = []
-    for s in caster_sets(p):
-        idx = list(s)
-        area = max(abs(np.linalg.det(a[list(t)])) for t in combinations(idx, 3))
-        if area <= COLLINEAR_TOL * size**2:
-            out.append(np.tile([-1.0, 0.0, 0.0], (p, 1)))  # −W >= 0: never
-            continue
-        m = a[idx].T @ (k[idx, None] * a[idx])
-        rows = k[:, None] * (a @ np.linalg.inv(m))  # k_i a_iᵀ M⁻¹: the load or the extension load
-        sign = np.where(np.isin(np.arange(p), idx), 1.0, -1.0)
-        out.append(sign[:, None] * rows)
-    return np.asarray(out)
-
-
-def _interval(value: ca.SX, per_load: ca.SX, scale: ca.SX) -> tuple[ca.SX, ca.SX]:
+def _interval(value: ca.SX, per_load: ca.SX, scale: ca.SX, eps: float) -> tuple[ca.SX, ca.SX]:
     """[lo, hi] of C >= 0 with value + C·per_load >= 0 (lo > hi: none); a per_load within rounding of zero
-    (LOAD_TORQUE_EPS·scale) does not feel the load."""
-    loaded = ca.fabs(per_load) > LOAD_TORQUE_EPS * scale
+    (eps·scale, `limits.LOAD_TORQUE_EPS`) does not feel the load."""
+    loaded = ca.fabs(per_load) > eps * scale
     end = -value / per_load
     hi = ca.if_else(loaded, ca.if_else(per_load < 0, end, ca.inf), ca.if_else(value >= 0, ca.inf, -ca.inf))
     lo = ca.if_else(loaded, ca.if_else(per_load > 0, ca.fmax(end, 0), 0), 0)
@@ -108,34 +74,83 @@ def first_run(pieces: list[tuple[ca.SX, ca.SX]]) -> tuple[ca.SX, ca.SX]:
     return lo, ca.if_else(lo == ca.inf, -ca.inf, end)
 
 
-def grip_intervals(rows: ca.SX, contacts: int, mu: ca.SX, w0: ca.SX, q0: ca.SX, w1: ca.SX, q1: ca.SX,
-                   trial_load: ca.SX, forces: list[tuple[ca.SX, ca.SX]]) -> tuple[list[ca.SX], list[ca.SX]]:
-    """Per traction column (right, left, lateral) its (c_lo, c_hi) in units of the trial load (lo > hi: none).
+@dataclass(frozen=True)
+class Grip:
+    """One point's traction columns (right wheel, left wheel, no-slip force) on the compliant support, from the
+    contact sets' rows (`piece_rows`, flattened row by row: `SupportSymbols.rows`).
 
-    rows : the input `contacts` (`piece_rows`, flattened row by row). w0, q0 : the weight (N) and moment (2, N·m,
-    base frame, about G) without load; w1, q1 : per kg of load. forces : per column (value, per trial load) of the
-    right and left wheels' longitudinal forces and the no-slip force, N."""
-    k = mu / np.sqrt(2)
-    b0 = [w0, q0[0], q0[1]]
-    b1 = [w1 * trial_load, q1[0] * trial_load, q1[1] * trial_load]
-    (fr0, fr1), (fl0, fl1), (ft0, ft1) = forces
-    per_column: list[list[tuple[ca.SX, ca.SX]]] = [[], [], []]
-    width = contacts * 3
-    for s in range(len(caster_sets(contacts))):
-        coef = [[rows[s * width + 3 * i + c] for c in range(3)] for i in range(contacts)]
-        v0 = [sum(c * b for c, b in zip(row, b0, strict=True)) for row in coef]
-        v1 = [sum(c * b for c, b in zip(row, b1, strict=True)) for row in coef]
-        sc = [sum(ca.fabs(c * b) for c, b in zip(row, b1, strict=True)) for row in coef]
-        held = [_interval(v0[i], v1[i], sc[i]) for i in range(contacts)]  # the set is the solution
+    w0, q0 : the weight (N) and moment (2, N·m, base frame, about G) without load; w1, q1 : per kg of load.
+    forces : per column (value, per trial load) of the right and left wheels' longitudinal forces and the no-slip
+    force, N. trial_load : kg, the unit of the load coefficient C. eps : a row's load coefficient below eps times
+    its scale does not feel the load (`limits.LOAD_TORQUE_EPS`).
+    """
 
-        def friction(i: int, f0: ca.SX, f1: ca.SX, v0=v0, v1=v1, sc=sc) -> list[tuple[ca.SX, ca.SX]]:  # noqa: ANN001
-            # k·N_i − F >= 0 and k·N_i + F >= 0
-            return [_interval(k * v0[i] - sign * f0, k * v1[i] - sign * f1, k * sc[i] + ca.fabs(f1))
-                    for sign in (1, -1)]
+    rows: ca.SX
+    contacts: int
+    mu: ca.SX
+    w0: ca.SX
+    q0: ca.SX
+    w1: ca.SX
+    q1: ca.SX
+    trial_load: ca.SX
+    forces: tuple[tuple[ca.SX, ca.SX], ...]
+    eps: float
 
-        per_column[0].append(_meet(held + friction(0, fr0, fr1)))
-        per_column[1].append(_meet(held + friction(1, fl0, fl1)))
-        per_column[2].append(_meet(held + friction(0, ft0, ft1) + friction(1, ft0, ft1)))
-    lo, hi = zip(*(first_run(p) for p in per_column), strict=True)
-    return list(lo), list(hi)
+    @cached_property
+    def _pieces(self) -> list[tuple[list[ca.SX], list[ca.SX], list[ca.SX]]]:
+        """Per contact set, its rows' values without load, per trial load, and their scales."""
+        b0 = [self.w0, self.q0[0], self.q0[1]]
+        b1 = [self.w1 * self.trial_load, self.q1[0] * self.trial_load, self.q1[1] * self.trial_load]
+        width = self.contacts * 3
+        out = []
+        for s in range(len(caster_sets(self.contacts))):
+            coef = [[self.rows[s * width + 3 * i + c] for c in range(3)] for i in range(self.contacts)]
+            out.append(([sum(c * b for c, b in zip(row, b0, strict=True)) for row in coef],
+                        [sum(c * b for c, b in zip(row, b1, strict=True)) for row in coef],
+                        [sum(ca.fabs(c * b) for c, b in zip(row, b1, strict=True)) for row in coef]))
+        return out
 
+    def _friction(self, column: int) -> list[tuple[int, int, ca.SX, ca.SX]]:
+        """The column's friction rows: (wheel, sign, F, F per trial load) for k·N_wheel − sign·F >= 0."""
+        f0, f1 = self.forces[column]
+        wheels = (column,) if column < 2 else (0, 1)  # the no-slip force on either wheel alone
+        return [(w, sign, f0, f1) for w in wheels for sign in (1, -1)]
+
+    def intervals(self) -> list[tuple[ca.SX, ca.SX]]:
+        """Per column its certain loads (c_lo, c_hi) in units of the trial load (lo > hi: none): the first run of
+        the union over the contact sets of where the set holds and the column's friction rows hold."""
+        k = self.mu / np.sqrt(2)
+        tol = HOLD_TOL * self.w0  # a contact at zero load on the boundary of two sets: held by both despite rounding
+        per_column: list[list[tuple[ca.SX, ca.SX]]] = [[], [], []]
+        for v0, v1, sc in self._pieces:
+            # the set is the solution: its loads and the others' extensions >= 0
+            held = [_interval(v0[i] + tol, v1[i], sc[i], self.eps) for i in range(self.contacts)]
+            for col in range(3):
+                rows = [_interval(k * v0[w] - sign * f0, k * v1[w] - sign * f1, k * sc[w] + ca.fabs(f1), self.eps)
+                        for w, sign, f0, f1 in self._friction(col)]
+                per_column[col].append(_meet(held + rows))
+        return [first_run(p) for p in per_column]
+
+    def at_rest_of_load(self) -> tuple[list[ca.SX], ca.SX]:
+        """Without load: per column the smallest friction slack min(k·N − |F|) over its rows, in units of W (−1
+        where no contact set holds: the ZMP outside the polygon or a drive wheel off the ground), and the normal
+        loads (contacts, N; 0 where no set holds)."""
+        k = self.mu / np.sqrt(2)
+        tol = HOLD_TOL * self.w0
+        found = ca.SX(0)
+        slack = [ca.SX(-1.0)] * 3
+        loads = ca.SX.zeros(self.contacts)
+        for s, (v0, _, _) in zip(caster_sets(self.contacts), self._pieces, strict=True):
+            held = found == 0
+            for v in v0:
+                held = ca.logic_and(held, v >= -tol)
+            for col in range(3):
+                rows = [(k * v0[w] - sign * f0) / self.w0 for w, sign, f0, _ in self._friction(col)]
+                worst = rows[0]
+                for r in rows[1:]:
+                    worst = ca.fmin(worst, r)
+                slack[col] = ca.if_else(held, worst, slack[col])
+            members = ca.vertcat(*[v0[i] if i in s else ca.SX(0) for i in range(self.contacts)])
+            loads = ca.if_else(held, members, loads)
+            found = ca.logic_or(found, held)
+        return slack, loads

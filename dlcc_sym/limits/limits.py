@@ -15,6 +15,9 @@ consumer:
 * the NLP constrains every band at C = 0 and at C = m/m_l (both ends suffice: the bands are affine in C);
 * the start bound's programme takes the same bands at t = 0.
 
+A limit whose admissible loads are not the meet of affine bands (the traction's normal loads are piecewise affine in
+the load: `grip`) gives its columns' intervals itself (`Limit.intervals`) and its optimiser rows (`Limit.rows`).
+
 The motor band T− <= tau_nl + C·tau_l <= T+ with T± = ±T_s − (T_s/w_nl)·speed (eq 16) is one band; eq 16 is written
 only in `MotorBand.bands`. A band whose per_load is rounding noise (|per_load| <= LOAD_TORQUE_EPS·scale) does not
 feel the load. To add a limit: a subclass of `Limit` here (its columns, its bands), a reason code, and its test.
@@ -23,7 +26,6 @@ feel the load. To add a limit: a subclass of `Limit` here (its columns, its band
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from functools import cache
 
@@ -32,6 +34,7 @@ import casadi as ca
 from ..model.arm import Balance
 from ..model.kinematics import Geometry
 from ..model.support import SupportSymbols
+from .grip import Grip
 
 # reason codes, per column and point (1-2 and 6-7 from the rows, 3-5 from the motion)
 OK, OVERSPEED, NO_FIT, SINGULAR, NOT_FOLLOWED, NONFINITE, TIPOVER, TRACTION = range(8)
@@ -43,7 +46,8 @@ REASONS = {
     NOT_FOLLOWED: "the joint trajectory does not follow the task (unreachable, or past a singular point)",
     NONFINITE: "non-finite value in the motion or torques",
     TIPOVER: "no load C >= 0 keeps the zero-moment point inside the support polygon (the robot tips over)",
-    TRACTION: "no load C >= 0 keeps the drive wheel's ground force within friction (the wheel slips)",
+    TRACTION: "no load C >= 0 keeps both drive wheels on the ground with their ground forces within friction (a "
+              "wheel slips or lifts)",
 }
 
 LOAD_TORQUE_EPS = 1e-12
@@ -115,6 +119,18 @@ class Limit:
 
     def bands(self, s: PointState) -> list[Band]:
         raise NotImplementedError
+
+    def intervals(self, s: PointState) -> list[tuple[ca.SX, ca.SX]] | None:
+        """Per own column its admissible loads (c_lo, c_hi) in units of the trial load (lo > hi: none), for a limit
+        whose admissible loads are not the meet of bands affine in the load; None (the default): `bands` give
+        them. They are intersected with the column's bands, if it has any."""
+        return None
+
+    def rows(self, s: PointState, load: ca.SX) -> list[tuple[int, ca.SX, ca.SX]]:
+        """With `intervals`, the optimisers' rows: per own column (column, a row <= 0 exactly when every load in
+        [0, load] is admissible given that no load is, a row <= 0 exactly when no load is), each finite; the second
+        is kept `no_load_margin` inside like the bands' rows without the load."""
+        return []
 
 
 def joint_names(n: int) -> tuple[str, ...]:
@@ -197,24 +213,20 @@ class TipOver(Limit):
         return out
 
 
-def normal_loads(s: PointState, w: ca.SX, q: ca.SX) -> ca.SX:
-    """(N_right, N_left, N_casters), N: the normal loads for weight w and moment vector q (base frame, about G),
-    with the drive wheels at (0, ∓half_track) and the casters lumped at their centroid (x_c, y_c), x_c != 0:
-    N_c x_c = q_x, b (N_L − N_R) + y_c N_c = q_y, N_R + N_L + N_c = w. Linear in (w, q)."""
-    sup, b = s.support, s.geo.params.half_track
-    assert sup is not None
-    n_c = q[0] / sup.caster[0]
-    rest = w - n_c
-    diff = (q[1] - sup.caster[1] * n_c) / b
-    return ca.vertcat((rest - diff) / 2, (rest + diff) / 2, n_c)
+ROW_CAP = 1e6
+"""The traction row with the load, C − c_hi (units of the trial load), is clipped to [−1, ROW_CAP]: finite where
+c_hi is infinite (nothing binds)."""
 
 
 @dataclass(frozen=True)
 class Traction(Limit):
     """Each drive wheel's ground force within friction, by the inner pyramid of the cone (|F_x|, |F_y| <=
     mu·N/√2, inscribed in |F| <= mu·N): |F_R| <= k·N_R and |F_L| <= k·N_L for the longitudinal forces, and
-    |F_lat| <= k·(N_R + N_L) for the no-slip force, k = mu/√2. The lateral force is statically indeterminate between
-    the wheels (both lie on the axle through G); that row says some split keeps both within their pyramids."""
+    |F_lat| <= k·min(N_R, N_L) for the no-slip force (k = mu/√2), which either wheel may carry alone (the split
+    between the wheels, both on the axle through G, is statically indeterminate: the worse one is taken). The normal
+    loads are those of a rigid base on compliant vertical supports with lift-off (`grip`): piecewise affine in the
+    load, so a column's admissible loads are a union of intervals, of which the limit reports the first run
+    (`Grip.intervals`), certain to hold throughout."""
 
     name = "traction"
     empty_code = TRACTION
@@ -223,21 +235,36 @@ class Traction(Limit):
         return ("traction_right", "traction_left", "traction_lateral")
 
     def bands(self, s: PointState) -> list[Band]:
+        return []
+
+    def grip(self, s: PointState) -> Grip:
         sup, bal = s.support, s.balance
         assert sup is not None and bal is not None
-        w0, q0, w1, q1 = bal.w0, bal.q0, bal.w1, bal.q1
-        k = sup.mu / math.sqrt(2)
-        n0 = normal_loads(s, w0, q0)
-        n1 = normal_loads(s, w1, q1) * s.trial_load
-        forces = [(s.wheel_force_nl[0], s.wheel_force_l[0], n0[0], n1[0]),
-                  (s.wheel_force_nl[1], s.wheel_force_l[1], n0[1], n1[1]),
-                  (s.lateral_nl, s.lateral_l, n0[0] + n0[1], n1[0] + n1[1])]
+        forces = ((s.wheel_force_nl[0], s.wheel_force_l[0]), (s.wheel_force_nl[1], s.wheel_force_l[1]),
+                  (s.lateral_nl, s.lateral_l))
+        return Grip(sup.rows, sup.contacts, sup.mu, bal.w0, bal.q0, bal.w1, bal.q1, s.trial_load, forces,
+                    LOAD_TORQUE_EPS)
+
+    def intervals(self, s: PointState) -> list[tuple[ca.SX, ca.SX]]:
+        return self.grip(s).intervals()
+
+    def rows(self, s: PointState, load: ca.SX) -> list[tuple[int, ca.SX, ca.SX]]:
+        """Per column: with the load, C − c_hi clipped to [−1, ROW_CAP] (c_hi the end of the run that starts at 0;
+        C itself where no load is admissible); without it, minus the smallest friction slack at no load (units of
+        W, 1 where no contact set holds)."""
+        grip = self.grip(s)
+        slack, _ = grip.at_rest_of_load()
         out = []
-        for col, (f0, f1, m0, m1) in enumerate(forces):
-            for sign in (1, -1):  # k·N − F >= 0 and k·N + F >= 0
-                out.append(Band(col, k * m0 - sign * f0, k * m1 - sign * f1, ca.SX(0), None,
-                                ca.fabs(k * m1) + ca.fabs(f1), w0, TRACTION))
+        for col, (lo, hi) in enumerate(grip.intervals()):
+            # where no load is admissible the row without it says so (with its gradient); this one is then C <= 0
+            reach = ca.if_else(lo <= 0, hi, 0)
+            out.append((col, ca.fmin(ca.fmax(load - reach, -1.0), ROW_CAP), -slack[col]))
         return out
+
+    def normal_loads(self, s: PointState) -> ca.SX:
+        """The normal loads without load (N, per contact: right wheel, left wheel, then the casters in the order of
+        the support's points, `Support.contact_order`; 0 where no contact set holds)."""
+        return self.grip(s).at_rest_of_load()[1]
 
 
 @dataclass(frozen=True)
@@ -308,6 +335,12 @@ class LimitSet:
         hi: list[ca.SX | None] = [None] * ncol
         gate: list[tuple[ca.SX, int] | None] = [None] * ncol
         empty_code = [NO_FIT] * ncol
+        for lim, at in zip(self.limits, self.offsets, strict=True):
+            for i, (own_lo, own_hi) in enumerate(lim.intervals(s) or ()):
+                j = at + i
+                empty_code[j] = lim.empty_code
+                lo[j] = own_lo if lo[j] is None else ca.fmax(lo[j], own_lo)
+                hi[j] = own_hi if hi[j] is None else ca.fmin(hi[j], own_hi)
         for lim, b in self.bands(s):
             j = b.column
             if lim.shares is None:
@@ -453,10 +486,11 @@ class ConstraintRows:
 def constraint_rows(limits: LimitSet, s: PointState, counted: list[bool], load: ca.SX,
                     margins: dict[str, float] | None = None, no_load_margin: float = 0.0) -> ConstraintRows:
     """The NLP's and the start bound's rows of every counted column at one point (normalised by the bands' norms):
-    (value + C·per_load − upper)/norm <= 0 and (lower − value − C·per_load)/norm <= 0, then the same at C = 0;
-    gates value/norm within [lower/norm + margin, upper/norm − margin], margin the limit's `nlp_margin` unless
-    `margins` gives one by limit name. The rows without the load can be kept `no_load_margin` (per norm) inside:
-    there the evaluator's cliff is (no load fits), while with the load a violation only lowers m_load."""
+    (value + C·per_load − upper)/norm <= 0 and (lower − value − C·per_load)/norm <= 0, then the same at C = 0 (a
+    limit with its own `intervals`: its `rows`); gates value/norm within [lower/norm + margin, upper/norm −
+    margin], margin the limit's `nlp_margin` unless `margins` gives one by limit name. The rows without the load
+    can be kept `no_load_margin` (per norm) inside: there the evaluator's cliff is (no load fits), while with the
+    load a violation only lowers m_load."""
     margins = margins or {}
     rows = ConstraintRows([], [], [], [], [], [])
     loaded: dict[int, list[ca.SX]] = {}
@@ -473,6 +507,11 @@ def constraint_rows(limits: LimitSet, s: PointState, counted: list[bool], load: 
         for value, out in ((b.value + load * b.per_load, loaded), (b.value, unloaded)):
             side = [] if b.upper is None else [(value - b.upper) / b.norm]
             out.setdefault(b.column, []).extend(side + [(b.lower - value) / b.norm])
+    for lim, at in zip(limits.limits, limits.offsets, strict=True):
+        for i, with_load, without in lim.rows(s, load):
+            if counted[at + i]:
+                loaded.setdefault(at + i, []).append(with_load)
+                unloaded.setdefault(at + i, []).append(without)
     for j in loaded:  # per column: with the load, then without (the order the NLP always had)
         rows.load.extend(loaded[j] + unloaded[j])
         rows.load_ub.extend([0.0] * len(loaded[j]) + [-no_load_margin] * len(unloaded[j]))

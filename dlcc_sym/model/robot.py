@@ -228,7 +228,7 @@ class Robot:
         if self.support is not None and not isinstance(self.support, Support):
             raise ParameterError(f"support must be a dlcc Support, got {type(self.support).__name__}")
         if self.support is not None and self.support.mu is not None:
-            self.support.caster_centroid(self.base.half_track)  # traction needs the wheels and a caster: check now
+            self.support.contact_order(self.base.half_track)  # traction needs the wheels and a caster: check now
 
     def _check_urdf(self) -> None:
         if self.links:

@@ -23,6 +23,12 @@ import numpy as np
 
 from ..errors import ParameterError
 
+COLLINEAR_TOL = 1e-9
+"""A contact set whose every triangle has an area below this fraction of the support's squared size lies on one line
+(its equilibrium does not fix the loads): it is never taken as the solution."""
+MAX_CONTACTS = 8
+"""With traction, at most this many contact points: the normal-load model has one piece per set of bearing casters,
+2^(points − 2) − 1 of them (127 at 9 points), each in every traction column's expression at every grid point."""
 TIPOVER_AXIS_TOL = 1e-9
 """m: a drive wheel is recognised among the support points within this distance of (0, ±half_track); two contact
 points this close are the same point (refused)."""
@@ -109,7 +115,7 @@ class Support:
         (0, ±half_track) and the casters. At least 3, not all on one line, each listed once, G inside the hull or
         on an edge. The tip-over limit uses their convex hull only: a point inside it (or on an edge between two
         corners) changes nothing there. With traction (`mu`) every point that is not a drive wheel is a caster of
-        the normal-load model, an interior one too: the casters are lumped at their centroid.
+        the normal-load model, an interior one too (at most `MAX_CONTACTS` points).
     h_base : float
         m, height of the base's mass centre G above the ground.
     h_arm : float
@@ -121,6 +127,10 @@ class Support:
         m/s², gravity.
     mu : float or None
         Friction coefficient of the drive wheels; None: no traction limit.
+    stiffness : tuple of float or None
+        The vertical stiffness of each contact point's support, in the order of `points` (N/m or any common unit:
+        only their ratios matter), for the traction limit's normal loads (a rigid base on compliant supports with
+        lift-off, docs/design.md); None: equal stiffnesses.
     """
 
     points: tuple[tuple[float, float], ...]
@@ -129,6 +139,7 @@ class Support:
     margin: float = 0.0
     g: float = 9.81
     mu: float | None = None
+    stiffness: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -153,6 +164,11 @@ class Support:
             _finite("support.mu", self.mu, minimum=0.0, strict=True)
         if len(pts) < 3:
             raise ParameterError(f"support.points: the support polygon needs at least 3 contact points, got {len(pts)}")
+        self._check_stiffness(len(pts))
+        if self.mu is not None and len(pts) > MAX_CONTACTS:
+            raise ParameterError(f"support.points: traction (mu) takes at most {MAX_CONTACTS} contact points, got "
+                                 f"{len(pts)}; list the ones that bear (the normal-load model has a piece per set of "
+                                 "bearing casters)")
         hull = convex_hull(np.asarray(pts))
         if len(hull) < 3:
             raise ParameterError("support.points: all contact points lie on one line; the support polygon has no area")
@@ -169,6 +185,21 @@ class Support:
                 raise ParameterError(f"support.margin: {self.margin:g} m leaves no point that far inside every edge "
                                      f"of the support polygon (the robot would always tip over); the largest margin "
                                      f"that fits is below {fits:.4g} m, the radius of the largest circle inside it")
+
+    def _check_stiffness(self, points: int) -> None:
+        if self.stiffness is None:
+            return
+        try:
+            k = tuple(self.stiffness)
+        except TypeError:
+            raise ParameterError("support.stiffness: give one number per contact point, in the order of "
+                                 "support.points") from None
+        if len(k) != points:
+            raise ParameterError(f"support.stiffness: {len(k)} values for {points} contact points; give one per "
+                                 "point, in the order of support.points")
+        for i, v in enumerate(k):
+            _finite(f"support.stiffness[{i}]", v, minimum=0.0, strict=True)
+        object.__setattr__(self, "stiffness", tuple(float(v) for v in k))
 
     @property
     def edges(self) -> tuple[Edge, ...]:
@@ -202,44 +233,48 @@ class Support:
             found.append(at[0])
         return found[0], found[1]
 
-    def casters(self, half_track: float) -> np.ndarray:
-        """(x, y) of the contact points that are not drive wheels, m, base frame."""
-        wheels = set(self.drive_wheels(half_track))
-        return np.array([p for i, p in enumerate(self.points) if i not in wheels], dtype=float).reshape(-1, 2)
-
-    def caster_centroid(self, half_track: float) -> tuple[float, float]:
-        """The casters lumped at their centroid (the statically determinate normal-load model)."""
-        c = self.casters(half_track)
-        if len(c) == 0:
+    def contact_order(self, half_track: float) -> list[int]:
+        """The points' indices in the traction limit's contact order: the right and left drive wheels, then the
+        casters in their order among the points; an error without a caster."""
+        right, left = self.drive_wheels(half_track)
+        casters = [i for i in range(len(self.points)) if i not in (right, left)]
+        if not casters:
             raise ParameterError("support.points: traction needs at least one caster besides the two drive wheels")
-        cx, cy = c.mean(axis=0)
-        if abs(cx) <= TIPOVER_AXIS_TOL:
-            raise ParameterError("support.points: the casters' centroid lies on the wheel axle (x = 0): the normal "
-                                 "loads of wheels and casters are then not determined")
-        return float(cx), float(cy)
+        return [right, left, *casters]
+
+    def contact_rows(self, half_track: float) -> np.ndarray:
+        """(sets, contacts, 3) the traction limit's contact sets' rows (`piece_rows`) in `contact_order`, from the
+        points and their stiffnesses."""
+        order = self.contact_order(half_track)
+        k = np.ones(len(self.points)) if self.stiffness is None else np.asarray(self.stiffness)
+        return piece_rows(np.asarray(self.points)[order], k[order])
 
     def vector(self, half_track: float) -> np.ndarray:
-        """The numeric model input `support`, in the order of `SupportSymbols.create`."""
-        cx, cy = self.caster_centroid(half_track) if self.mu is not None else (1.0, 0.0)
-        values = [self.g, self.h_base, self.h_arm, self.margin, 0.0 if self.mu is None else self.mu, cx, cy]
+        """The numeric model input `support`, in the order of `SupportSymbols.create`: g, h_base, h_arm, margin,
+        mu, per edge its normal and offset, and with traction the contact sets' rows (`contact_rows`)."""
+        values = [self.g, self.h_base, self.h_arm, self.margin, 0.0 if self.mu is None else self.mu]
         for e in self.edges:
             values += [e.normal[0], e.normal[1], e.offset]
+        if self.mu is not None:
+            values += self.contact_rows(half_track).ravel().tolist()
         return np.asarray(values, dtype=float)
 
     def layout(self) -> SupportLayout:
-        return SupportLayout(len(self.edges), self.mu is not None)
+        return SupportLayout(len(self.edges), self.mu is not None, len(self.points) if self.mu is not None else 0)
 
 
 @dataclass(frozen=True)
 class SupportLayout:
-    """What of the support fixes the symbolic model: the number of polygon edges and whether traction is modelled."""
+    """What of the support fixes the symbolic model: the number of polygon edges, whether traction is modelled and,
+    with traction, the number of contact points."""
 
     edges: int
     traction: bool
+    contacts: int = 0
 
     @property
     def size(self) -> int:
-        return 7 + 3 * self.edges
+        return 5 + 3 * self.edges + (contacts_size(self.contacts) if self.traction else 0)
 
 
 @dataclass(frozen=True)
@@ -252,12 +287,52 @@ class SupportSymbols:
     h_arm: ca.SX
     margin: ca.SX
     mu: ca.SX
-    caster: ca.SX
     normals: tuple[ca.SX, ...]
     offsets: tuple[ca.SX, ...]
+    rows: ca.SX
+    """With traction the contact sets' rows (`piece_rows`, flattened row by row); empty without."""
+    contacts: int = 0
 
     @classmethod
     def create(cls, layout: SupportLayout) -> SupportSymbols:
         v = ca.SX.sym("support", layout.size)
-        e = [v[7 + 3 * i: 10 + 3 * i] for i in range(layout.edges)]
-        return cls(v, v[0], v[1], v[2], v[3], v[4], v[5:7], tuple(x[0:2] for x in e), tuple(x[2] for x in e))
+        e = [v[5 + 3 * i: 8 + 3 * i] for i in range(layout.edges)]
+        at = 5 + 3 * layout.edges
+        return cls(v, v[0], v[1], v[2], v[3], v[4], tuple(x[0:2] for x in e), tuple(x[2] for x in e),
+                   v[at:layout.size], layout.contacts if layout.traction else 0)
+
+
+def caster_sets(contacts: int) -> tuple[tuple[int, ...], ...]:
+    """The contact sets of the traction limit's normal-load model, each the two drive wheels (0, 1) and a nonempty
+    set of the casters 2..contacts−1, in the order of their bit masks."""
+    casters = range(2, contacts)
+    return tuple((0, 1, *(c for c in casters if mask >> (c - 2) & 1)) for mask in range(1, 2 ** (contacts - 2)))
+
+
+def contacts_size(contacts: int) -> int:
+    """The number of values `piece_rows` gives for a support of `contacts` points."""
+    return len(caster_sets(contacts)) * contacts * 3
+
+
+def piece_rows(points: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """(sets, contacts, 3) rows per contact set (`caster_sets`), points (contacts, 2) in the order right wheel, left
+    wheel, casters (m, base frame), stiffness (contacts,) any common unit (only ratios matter): row i maps (W, Q_x,
+    Q_y) to contact i's load where it is in the set, and to minus its extension load k_i a_i·λ where it is not
+    (`limits.grip`). A set whose contacts lie on one line gets rows that never hold (−W >= 0)."""
+    pts = np.asarray(points, float)
+    k = np.asarray(stiffness, float)
+    p = len(pts)
+    a = np.column_stack([np.ones(p), pts])
+    size = max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]))
+    out = []
+    for s in caster_sets(p):
+        idx = list(s)
+        area = max(abs(np.linalg.det(a[list(t)])) for t in itertools.combinations(idx, 3))
+        if area <= COLLINEAR_TOL * size**2:
+            out.append(np.tile([-1.0, 0.0, 0.0], (p, 1)))  # −W >= 0: never
+            continue
+        m = a[idx].T @ (k[idx, None] * a[idx])
+        rows = k[:, None] * (a @ np.linalg.inv(m))  # k_i a_iᵀ M⁻¹: the load or the extension load
+        sign = np.where(np.isin(np.arange(p), idx), 1.0, -1.0)
+        out.append(sign[:, None] * rows)
+    return np.asarray(out)

@@ -199,8 +199,11 @@ class Balance(Lazy):
         m, G to F (to place G from q).
     edges : tuple of Edge
         The support polygon's edges (base frame).
-    normal_nl, normal_l : ndarray or None
-        With traction: (m, 3) N, the normal loads (right wheel, left wheel, casters) without load and per kg of load.
+    normal_nl : ndarray or None
+        With traction: (m, contacts) N, the normal loads without load of a rigid base on compliant supports (right
+        wheel, left wheel, then the casters in the order of the support's points: `Support.contact_order`); 0 where
+        no contact set holds (the ZMP outside the polygon or a drive wheel off the ground). With a load they are
+        piecewise affine in it (docs/design.md, "Tip-over and traction"): no per-kg part.
     wheel_force_nl, wheel_force_l : ndarray or None
         With traction: (m, 2) N, the right and left wheels' longitudinal ground forces, without load and per kg.
     """
@@ -213,7 +216,6 @@ class Balance(Lazy):
     l0: float
     edges: tuple[Edge, ...]
     normal_nl: np.ndarray | None = None
-    normal_l: np.ndarray | None = None
     wheel_force_nl: np.ndarray | None = None
     wheel_force_l: np.ndarray | None = None
 
@@ -655,9 +657,9 @@ def _balance(robot: Robot, a: dict[str, np.ndarray], m_l: float, *, lazy: bool =
     mass = robot.base.mass + robot.ee_mass + robot.arm_mass
     ready = dict(zmp_nl=a["zmp_nl"], zmp_load=a["zmp_load"], weight_nl=a["weight_nl"].ravel(),
                  weight_l=a["weight_l"].ravel(), robot_mass=mass, l0=robot.base.l0, edges=sup.edges)
-    later = dict.fromkeys(("normal_nl", "normal_l", "wheel_force_nl", "wheel_force_l"), lambda: None)
+    later = dict.fromkeys(("normal_nl", "wheel_force_nl", "wheel_force_l"), lambda: None)
     if "normal_nl" in a:
-        later = dict(normal_nl=lambda: a["normal_nl"], normal_l=lambda: a["normal_l"] / m_l,
+        later = dict(normal_nl=lambda: a["normal_nl"],
                      wheel_force_nl=lambda: a["wheel_force_nl"], wheel_force_l=lambda: a["wheel_force_l"] / m_l)
     if lazy:
         return build(Balance, ready, later)

@@ -80,7 +80,8 @@ def contact_loads(points, stiffness, w: float, q) -> Loads:  # noqa: ANN001
         hess = a[on].T @ (k[on, None] * a[on]) + 1e-13 * k.sum() * np.diag(unit**2)
         step = -np.linalg.solve(hess, grad)
         t, f0, slope = 1.0, phi(lam), float(grad @ step)
-        while phi(lam + t * step) > f0 + 1e-4 * t * slope and t > 1e-12:
+        noise = 1e-14 * (abs(f0) + float(np.abs(b * lam).sum()))  # φ's rounding: below it, no decrease is seen
+        while phi(lam + t * step) > f0 + 1e-4 * t * slope + noise and t > 1e-12:
             t *= 0.5
         lam = lam + t * step
         if t == 1.0 and np.array_equal(a @ lam > 0, on):  # the quadratic piece was the right one: exact

@@ -284,6 +284,12 @@ BAD = [
      "base.support.points[2]: (0, 0.22) m repeats points[1]; list each contact point once"),
     ("support point twice, apart by rounding", FOOTPRINT, "[0.45, -0.18]]", "[0.45, -0.18], [0.4500000000001, -0.18]]",
      "run", "base.support.points[4]: (0.45, -0.18) m repeats points[3]"),
+    ("stiffness per point", FOOTPRINT, "mu = 0.8 ", "mu = 0.8\nstiffness = [1.0, 2.0, 1.0] ", "run",
+     "base.support.stiffness: 3 values for 4 contact points; give one per point, in the order of support.points"),
+    ("stiffness positive", FOOTPRINT, "mu = 0.8 ", "mu = 0.8\nstiffness = [1.0, 2.0, 0.0, 1.0] ", "run",
+     "base.support.stiffness[2]: must be positive (N/m), got 0"),
+    ("stiffness without mu", FOOTPRINT, "mu = 0.8 ", "stiffness = [1.0, 2.0, 1.0, 1.0] ", "run",
+     "base.support.stiffness: only the traction limit's normal loads use it; give base.support.mu too"),
     ("margin beyond the polygon", FOOTPRINT, "margin = 0.02 ", "margin = 0.3 ", "run",
      "base.support.margin: 0.3 m leaves no point that far inside every edge of the support polygon (the robot would "
      "always tip over); the largest margin that fits is below 0.2013 m"),

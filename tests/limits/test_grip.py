@@ -13,7 +13,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dlcc_sym.limits.grip import caster_sets, contacts_size, grip_intervals, piece_rows
+from dlcc_sym.limits.grip import Grip
+from dlcc_sym.limits.limits import LOAD_TORQUE_EPS
+from dlcc_sym.model.support import caster_sets, contacts_size, piece_rows
 from dlcc_sym.reference.support_statics import PointLines, best_pair, contact_loads, grips, wheel_bounds
 
 # right wheel, left wheel, casters (m, base frame)
@@ -110,7 +112,9 @@ def _grip_function(contacts: int) -> ca.Function:
     rows = ca.SX.sym("rows", contacts_size(contacts))
     mu, w0, w1 = ca.SX.sym("mu"), ca.SX.sym("w0"), ca.SX.sym("w1")
     q0, q1, f = ca.SX.sym("q0", 2), ca.SX.sym("q1", 2), ca.SX.sym("f", 6)
-    lo, hi = grip_intervals(rows, contacts, mu, w0, q0, w1, q1, ca.SX(1.0), [(f[0], f[1]), (f[2], f[3]), (f[4], f[5])])
+    grip = Grip(rows, contacts, mu, w0, q0, w1, q1, ca.SX(1.0), ((f[0], f[1]), (f[2], f[3]), (f[4], f[5])),
+                LOAD_TORQUE_EPS)
+    lo, hi = zip(*grip.intervals(), strict=True)
     return ca.Function("grip", [rows, mu, w0, q0, w1, q1, f], [ca.vertcat(*lo), ca.vertcat(*hi)])
 
 

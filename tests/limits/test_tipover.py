@@ -101,8 +101,10 @@ def test_translating_robot_adds_dalembert_forces_at_their_heights(margin):
 
 
 def test_traction_matches_hand_statics():
-    """Uniform translation, casters lumped at (0.5, 0): the wheels push (M + m_L)·a between them; the normal loads
-    follow from the ZMP; the longitudinal friction rows are |F_i| <= mu N_i / √2."""
+    """Uniform translation on the footprint on equal springs: the wheels push (M + m_L)·a between them; while all
+    four contacts bear, the normal loads are the least-norm solution of the equilibrium (W, the moments about G
+    from the bodies by hand, numpy's pseudo-inverse), and the longitudinal friction rows |F_i| <= mu N_i / √2 give
+    each wheel's allowable load as a root in m_L."""
     mu = 0.6
     robot = dataclasses.replace(paper_robot(), support=_support(mu=mu))
     task, red = _translating_case(robot)
@@ -114,33 +116,35 @@ def test_traction_matches_hand_statics():
     # the sum of the wheels' longitudinal forces drives the whole robot (no turning: equal shares are not assumed)
     np.testing.assert_allclose(bal.wheel_force_nl.sum(axis=1), mass * a, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(bal.wheel_force_l.sum(axis=1), a, rtol=1e-10, atol=1e-12)
-    # normal loads: vertical balance and moments about G (casters lumped at their centroid (0.5, 0))
+    # normal loads: vertical balance and moments about G, the springs' least-norm split (contact order: right
+    # wheel, left wheel, then the casters as listed)
+    pts = np.array(FOOTPRINT)[[0, 1, 2, 3]]
+    split = np.linalg.pinv(np.vstack([np.ones(4), pts.T]))
     w = G * mass
     qx = sum(m * (G * p[0] - z * a) for m, p, z in bodies)
     qy = sum(m * (G * p[1]) for m, p, z in bodies)
-    n_c = qx / 0.5
-    n_r = (w - n_c - qy / 0.25) / 2
-    n_l = (w - n_c + qy / 0.25) / 2
-    np.testing.assert_allclose(bal.normal_nl, np.stack([n_r, n_l, n_c], axis=1), rtol=1e-10)
-    np.testing.assert_allclose(bal.normal_nl.sum(axis=1), w, rtol=1e-12)
-    # each wheel's allowable load from its two friction rows, solved here by hand in m_L
+    n0 = (split @ np.vstack([np.full_like(a, w), qx, np.full_like(a, qy)])).T
+    assert n0.min() > 0.05 * w  # every contact bears: the least-norm split is the springs' loads
+    np.testing.assert_allclose(bal.normal_nl, n0, rtol=1e-10)
+    # per kg of load at the tip (height h_arm, the whole robot's acceleration a)
+    n1 = (split @ np.vstack([np.full_like(a, G), G * tip[0] - robot.support.h_arm * a, np.full_like(a, G * tip[1])])).T
     k = mu / math.sqrt(2)
-    per_kg_n = np.stack([(G - G * tip[0] / 0.5 + robot.support.h_arm * a / 0.5 - G * tip[1] / 0.25) / 2,
-                         (G - G * tip[0] / 0.5 + robot.support.h_arm * a / 0.5 + G * tip[1] / 0.25) / 2], axis=1)
-    np.testing.assert_allclose(bal.normal_l[:, :2], per_kg_n, rtol=1e-9, atol=1e-9)
     for j, name in enumerate(("traction_right", "traction_left")):
         f0, f1 = bal.wheel_force_nl[:, j], bal.wheel_force_l[:, j]
-        n0, n1 = bal.normal_nl[:, j], bal.normal_l[:, j]
         hi = np.full(len(a), np.inf)
         for sign in (1, -1):
-            b = k * n1 - sign * f1
+            b = k * n1[:, j] - sign * f1
             with np.errstate(divide="ignore"):
-                root = -(k * n0 - sign * f0) / b
+                root = -(k * n0[:, j] - sign * f0) / b
             hi = np.where(b < -1e-12, np.minimum(hi, root), hi)
-        got = res.capacity.allowable[:, res.capacity.columns.index(name)]
         fin = np.isfinite(hi)
-        assert fin.sum() > 3
-        np.testing.assert_allclose(got[fin], hi[fin], rtol=1e-9)
+        still = ((n0 + hi[:, None] * n1) > 0).all(axis=1) & fin  # every contact still bears at that load
+        col = res.capacity.columns.index(name)
+        moving = np.array([res.capacity.side_at(i, col) not in ("rest_before", "rest_after") for i in range(len(a))])
+        assert (still & moving).sum() > 3  # where the robot at rest decides, it is checked on its own
+        got = res.capacity.allowable[:, col]
+        np.testing.assert_allclose(got[still & moving], hi[still & moving], rtol=1e-9)
+        assert np.all(got[still] <= hi[still] * (1 + 1e-12))
 
 
 def test_tipover_binds_on_a_small_footprint_and_a_motor_on_a_large_one(cases):

@@ -312,6 +312,33 @@ def test_tipover_rows_reach_the_nlp_and_the_start_bound(cases):
     assert np.all(tipover >= best.m_load * (1 - 1e-9))
 
 
+def test_traction_rows_reach_the_nlp_and_the_start_bound(cases, monkeypatch):
+    """The NLP and the start bound read the traction limit's rows (the compliant support's certain loads, not affine
+    in the load) from the same objects as the evaluator: with traction counted the NLP's optimum is what the
+    evaluator gives on its grid, the traction columns at their limit there, never above the start bound with
+    traction, which is below the bound without it. With the casters lumped the NLP quoted 39.857 kg here, where the
+    compliant support allows 36.05 kg."""
+    from dlcc_sym.io.presets import PAPER_SUPPORT
+    from optim.bound import start_bound
+
+    monkeypatch.setenv("DLCC_BACKEND", "vm")  # no compile for this support
+    c = cases["case1"]
+    robot = dataclasses.replace(c.robot, support=dataclasses.replace(PAPER_SUPPORT, mu=1.0))
+    task = dataclasses.replace(c.task, grid=15)
+    traction = Options(counted="arm+wheels+traction")
+    bound_traction, active = start_bound(robot, task, c.redundancy, traction)
+    bound, _ = start_bound(robot, task, c.redundancy, WHEELS)
+    assert bound_traction < bound * (1 - 1e-3)
+    assert any(a.startswith("traction") for a in active)
+    best = optimize(robot, task, c.redundancy, traction, OptimSettings(coefficients=4))
+    assert best.agreement < 1e-6 * best.m_load
+    assert best.m_load > best.fixed.m_load
+    assert best.m_load <= bound_traction * (1 + 1e-6)
+    assert best.optimised.capacity.limiting.limit == "traction"
+    allowed = best.optimised.capacity.allowable_of("traction")
+    assert np.all(allowed >= best.m_load * (1 - 1e-9))
+
+
 # ---------------------------------------------------------------------------------------------------- fixed end
 def test_singular_fixed_end_is_one_line_before_any_ipopt_run(monkeypatch, capsys, tmp_path):
     """Case 1 ends with the arm straight (|E − F| = l1 + l2 at t = T). With --fixed-end that pose is fixed but for

@@ -8,7 +8,7 @@ the root's acceleration needs the whole chain rule: with the root above F or a h
 root acceleration goes unseen. Compared at every grid point of the motion dlcc resolved: the arm torques, the
 wheel torques, the no-slip force, the ZMP, with and without a load, the tool orientation (Pinocchio's forward
 kinematics), and with traction the three friction columns' allowable loads, from the normal loads that the ground
-wrench gives by the statics of three supports (the drive wheels and the casters' centroid, docs/design.md).
+wrench gives on the compliant support (docs/design.md, "Tip-over and traction").
 
 The kernels run as `Model.trajectory` (DLCC_BACKEND=model): no compile, and for these one-off structures faster
 than building the VM's kernels (3-5 s per arm against 8-12 s); the compiled kernels and the VM are checked
@@ -29,6 +29,7 @@ from dlcc_sym.model.redundancy import ToolOrientation
 from dlcc_sym.pipeline.capacity import OK
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 from dlcc_sym.reference import pinocchio_spatial
+from dlcc_sym.reference.support_statics import PointLines, contact_loads, grips
 from dlcc_sym.spatial.robots import robots_dir
 from dlcc_sym.spatial.urdf import load_arm, rpy_matrix
 
@@ -57,7 +58,7 @@ MOUNT_XYZ, MOUNT_RPY = (0.12, -0.07, 0.35), (0.05, -0.08, 0.4)  # m and rad: 0.1
 L0, MU, YAW = 0.3, 0.6, 0.2
 GRID = 10
 LOAD = 2.0  # kg, Pinocchio's load: the per-kg quantities are its differences divided by it
-# drive wheels, then three casters: their centroid (0.233, 0.083) is off the axis, so every normal load moves
+# drive wheels, then three casters (one behind the axle): every normal load moves
 POINTS = ((0.0, -0.25), (0.0, 0.25), (0.45, 0.2), (0.45, -0.2), (-0.2, 0.25))
 
 
@@ -171,50 +172,40 @@ def test_the_tool_orientation_follows_its_prescription(erd):
         assert yaw == pytest.approx(YAW * (3 * tau**2 - 2 * tau**3), abs=1e-9)
 
 
-def _friction_allowable(k_mu: float, normal: tuple[float, float], force: tuple[float, float]) -> float:
-    """The largest m >= 0 with |F0 + m F1| <= k (N0 + m N1) on all of [0, m] (0 if m = 0 fails): both rows
-    k N − F >= 0 and k N + F >= 0 are affine in m."""
-    top = math.inf
-    for sign in (1.0, -1.0):
-        value, slope = k_mu * normal[0] - sign * force[0], k_mu * normal[1] - sign * force[1]
-        if value < 0:
-            return 0.0
-        if slope < 0:
-            top = min(top, value / -slope)
-    return top
-
-
 def test_traction_matches_the_ground_wrench_pinocchio_needs(erd):
-    """The friction pyramid |F| <= mu/√2·N per drive wheel (longitudinal) and for the no-slip force (both wheels'
-    normal loads), with the normal loads from the statics of three supports under Pinocchio's ground wrench
-    (vertical force and the two tilting moments about the ground point under G), the longitudinal forces from its
-    horizontal force and vertical moment: each traction column's allowable load equals dlcc's."""
+    """The friction pyramid |F| <= mu/√2·N per drive wheel (longitudinal) and for the no-slip force (on either wheel
+    alone), with the normal loads of the compliant support (equal springs, lift-off: `reference.support_statics`,
+    solved by Newton's method on the programme's dual) under Pinocchio's ground wrench (vertical force and the two
+    tilting moments about the ground point under G), the longitudinal forces from its horizontal force and vertical
+    moment: dlcc's normal loads are the programme's, and each traction column's allowable load holds by the
+    reference's rule throughout and fails just beyond."""
     robot, _, res, *_ = erd
     cap = res.capacity
     b = robot.base.half_track
-    casters = np.array(POINTS[2:])
-    xc, yc = casters.mean(axis=0)
-    # N_R, N_L, N_c at (0, -b), (0, b), (xc, yc): sum = f_z, moment about x = Σ y N = m_x, about y = −Σ x N = m_y
-    statics = np.array([[1.0, 1.0, 1.0], [-b, b, yc], [0.0, 0.0, -xc]])
-    k_mu = MU / math.sqrt(2)
+    pts, springs = np.array(POINTS), np.ones(len(POINTS))  # already in contact order: right, left, the casters
+    assert robot.support.contact_order(b) == list(range(len(POINTS)))
     columns = [cap.columns.index(c) for c in ("traction_right", "traction_left", "traction_lateral")]
     checked = 0
     bare, loaded = _reference(robot, res)
     for k, (row0, row1) in enumerate(zip(bare, loaded, strict=True)):
-        rows = []
+        parts = []
         for *_, wrench in (row0, row1):
             f, m = wrench[:3], wrench[3:]
-            normal = np.linalg.solve(statics, [f[2], m[0], m[1]])
-            right, left = (f[0] + m[2] / b) / 2, (f[0] - m[2] / b) / 2
-            rows.append(((normal[0], right), (normal[1], left), (normal[0] + normal[1], f[1])))
-        for col, ((n0, f0), (n1, f1)) in zip(columns, zip(*rows, strict=True), strict=True):
-            expected = _friction_allowable(k_mu, (n0, (n1 - n0) / LOAD), (f0, (f1 - f0) / LOAD))
+            # Σ N = f_z, Σ y N = m_x, −Σ x N = m_y: Q_b = Σ N r = (−m_y, m_x)
+            parts.append((f[2], (-m[1], m[0]), (f[0] + m[2] / b) / 2, (f[0] - m[2] / b) / 2, f[1]))
+        (w0, q0, r0, l0, t0), (w1, q1, r1, l1, t1) = parts
+        per_kg = lambda a, c: (a, (c - a) / LOAD)  # noqa: E731
+        line = PointLines(per_kg(w0, w1), tuple(q0), tuple((np.array(q1) - q0) / LOAD), per_kg(r0, r1),
+                          per_kg(l0, l1), per_kg(t0, t1))
+        ref = contact_loads(pts, springs, w0, q0)
+        np.testing.assert_allclose(res.balance.normal_nl[k], ref.normal, atol=1e-9 * w0)
+        for col, name in zip(columns, ("right", "left", "lateral"), strict=True):
             assert cap.code[k, col] == OK
             got = cap.allowable[k, col]
-            if cap.side_at(k, col) in ("rest_before", "rest_after"):  # the robot at rest decided (its own test)
-                assert got <= expected * (1 + 1e-12), (k, col)  # the moving state is one of the two it checks
-                continue
-            assert got == expected if math.isinf(expected) else got == pytest.approx(expected, rel=1e-9), (k, col)
-            checked += math.isfinite(expected)
+            holds = lambda m, name=name, line=line: grips(pts, springs, MU, 0, 1, line, m)[name]  # noqa: E731
+            top = got if math.isfinite(got) else 200.0
+            assert all(holds(float(m)) for m in np.linspace(0.0, top * (1 - 1e-9), 8)), (k, col)
+            if math.isfinite(got) and cap.side_at(k, col) not in ("rest_before", "rest_after"):
+                assert not holds(got * (1 + 1e-7) + 1e-9), (k, col)  # the moving state decided: its end
+                checked += 1
     assert checked > 0  # some friction row binds: the comparison is not of infinities
-    np.testing.assert_allclose(res.balance.normal_nl.sum(axis=1), res.balance.weight_nl, rtol=1e-12)
