@@ -122,7 +122,7 @@ def _balance_dict(result: Result) -> dict[str, Any]:
     }
     if bal.normal_nl is not None:
         out.update(allowable_load_traction_kg=_arr(cap.allowable_of("traction")), normal_load_nl=_arr(bal.normal_nl),
-                   wheel_force_nl=_arr(bal.wheel_force_nl),
+                   weight_nl=_arr(bal.weight_nl), weight_l=_arr(bal.weight_l), wheel_force_nl=_arr(bal.wheel_force_nl),
                    wheel_force_l=_arr(bal.wheel_force_l))
     return {"balance": out}
 

@@ -135,6 +135,26 @@ class PointLines:
     f_lat: tuple[float, float]
 
 
+def point_lines(result) -> list[PointLines]:  # noqa: ANN001 (a pipeline Result with traction)
+    """Per grid point of a Result, W, Q_b (base frame, about G) and the three forces as lines in the load (kg), read
+    from what the Result reports (the ZMPs and weights without load and per kg, the wheels' longitudinal forces, the
+    no-slip force), not from its normal loads."""
+    bal, q = result.balance, result.motion.q
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    centre = q[:, :2] - result.robot.base.l0 * np.stack([c, s], axis=1)
+
+    def base(v: np.ndarray) -> np.ndarray:
+        return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+
+    q0 = base(bal.weight_nl[:, None] * (bal.zmp_nl - centre))
+    q1 = base(bal.weight_l[:, None] * (bal.zmp_load - centre))
+    tq = result.torques
+    return [PointLines((bal.weight_nl[k], bal.weight_l[k]), tuple(q0[k]), tuple(q1[k]),
+                       (bal.wheel_force_nl[k, 0], bal.wheel_force_l[k, 0]),
+                       (bal.wheel_force_nl[k, 1], bal.wheel_force_l[k, 1]), (tq.lateral_nl[k], tq.lateral_l[k]))
+            for k in range(len(q))]
+
+
 def grips(points, stiffness, mu: float, right: int, left: int, line: PointLines, m: float) -> dict[str, bool]:  # noqa: ANN001
     """Whether each traction column holds at load m: right, left (longitudinal), lateral (either wheel alone)."""
     w = line.w[0] + m * line.w[1]

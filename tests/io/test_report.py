@@ -96,3 +96,50 @@ def test_a_3d_tool_point_keeps_the_table_aligned_and_the_json_consistent(tmp_pat
     assert np.shape(case["ee_xy"]) == (len(case["t"]), 2) and np.shape(case["ee"]) == (len(case["t"]), 3)
     assert case["ee_xy"][k] == case["limiting"]["ee_xy"] and case["ee"][k] == case["limiting"]["ee"]
     np.testing.assert_array_equal(np.asarray(case["ee"])[:, :2], case["ee_xy"])
+
+
+def test_results_json_recomputes_the_traction_numbers(tmp_path, monkeypatch):
+    """From results.json alone (the support's points, stiffness order and mu, q, the weights, ZMPs and forces per
+    point), the compliant support's reference (`reference.support_statics`) gives the reported normal loads, and at
+    every point the reported traction allowable load grips on all three columns and one of them slips just beyond
+    (where the moving robot decided it)."""
+    import dataclasses
+    import json
+    import math
+    from pathlib import Path
+
+    from dlcc_sym.io.config import load, run
+    from dlcc_sym.io.report import write_json
+    from dlcc_sym.reference.support_statics import PointLines, contact_loads, grips
+
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    case = load(Path(__file__).parents[2] / "examples" / "footprint.toml")
+    case = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=8))
+    write_json(tmp_path / "results.json", [run(case)])
+    d = json.loads((tmp_path / "results.json").read_text())["cases"][0]
+    rob, bal = d["assumptions"]["robot"], d["balance"]
+    sup = rob["support"]
+    order = [i - 1 for i in sup["contact_order"]]
+    pts = np.array(sup["points"], dtype=float)[order]
+    springs = np.array(sup.get("stiffness", [1.0] * len(pts)), dtype=float)[order]
+    q = np.array(d["q"], dtype=float)
+    centre = q[:, :2] - rob["base"]["l0"] * _unit(q[:, 2])
+    rest = {item["k"] - 1 for item in d["decided_at_rest"] if item["column"].startswith("traction")}
+    checked = 0
+    for k in range(len(q)):
+        e, n = _unit(q[k, 2]), _normal(q[k, 2])
+        w0, w1 = bal["weight_nl"][k], bal["weight_l"][k]
+        q0 = w0 * (np.array(bal["zmp_nl"][k]) - centre[k])
+        q1 = w1 * (np.array(bal["zmp_load"][k]) - centre[k])
+        line = PointLines((w0, w1), (q0 @ e, q0 @ n), (q1 @ e, q1 @ n),
+                          (bal["wheel_force_nl"][k][0], bal["wheel_force_l"][k][0]),
+                          (bal["wheel_force_nl"][k][1], bal["wheel_force_l"][k][1]),
+                          (d["lateral_force_nl"][k], d["lateral_force_l"][k]))
+        ref = contact_loads(pts, springs, w0, line.q0)
+        np.testing.assert_allclose(bal["normal_load_nl"][k], ref.normal, atol=1e-9 * w0)
+        top = bal["allowable_load_traction_kg"][k]
+        assert all(grips(pts, springs, sup["mu"], 0, 1, line, top * (1 - 1e-9)).values()), k
+        if math.isfinite(top) and k not in rest:
+            assert not all(grips(pts, springs, sup["mu"], 0, 1, line, top * (1 + 1e-7) + 1e-9).values()), k
+            checked += 1
+    assert checked > 3

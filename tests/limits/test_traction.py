@@ -17,7 +17,7 @@ import pytest
 from dlcc_sym import BasePosition, Options, Redundancy, Task, evaluate
 from dlcc_sym.io.presets import paper_robot
 from dlcc_sym.model.support import Support
-from dlcc_sym.reference.support_statics import PointLines, contact_loads, first_interval, grips
+from dlcc_sym.reference.support_statics import PointLines, contact_loads, first_interval, grips, point_lines
 
 PENTAGON = ((0.0, -0.25), (0.0, 0.25), (0.45, 0.2), (0.45, -0.2), (-0.35, 0.0))  # casters in front and behind
 RECTANGLE = ((0.0, -0.25), (0.0, 0.25), (0.5, 0.25), (0.5, -0.25))
@@ -36,25 +36,6 @@ def _translating(tip: tuple[float, float], support: Support, mount: float = 0.0,
     task = Task(waypoints=((tip[0], tip[1], mount, 0.0), (tip[0] + 1.0, tip[1], mount + 1.0, 0.0)), durations=(2.0,),
                 time_law="cubic", grid=grid, include_end=True)
     return robot, task, Redundancy(BasePosition())
-
-
-def _lines(res) -> list[PointLines]:  # noqa: ANN001
-    """Per point, W, Q_b (base frame, about G) and the three forces as lines in the load (kg), from the Result's
-    ZMPs, weights and forces."""
-    bal, q = res.balance, res.motion.q
-    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-    centre = q[:, :2] - res.robot.base.l0 * np.stack([c, s], axis=1)
-
-    def base(v: np.ndarray) -> np.ndarray:
-        return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
-
-    q0 = base(bal.weight_nl[:, None] * (bal.zmp_nl - centre))
-    q1 = base(bal.weight_l[:, None] * (bal.zmp_load - centre))
-    tq = res.torques
-    return [PointLines((bal.weight_nl[k], bal.weight_l[k]), tuple(q0[k]), tuple(q1[k]),
-                       (bal.wheel_force_nl[k, 0], bal.wheel_force_l[k, 0]),
-                       (bal.wheel_force_nl[k, 1], bal.wheel_force_l[k, 1]), (tq.lateral_nl[k], tq.lateral_l[k]))
-            for k in range(len(q))]
 
 
 def _any_distribution(points, mu: float, line: PointLines, wheel: int) -> float:  # noqa: ANN001
@@ -88,7 +69,7 @@ def test_casters_behind_never_give_more_grip_than_any_distribution_allows():
     allows (the front casters lift, the wheels and the rear caster carry the base: statically determinate)."""
     robot, task, red = _translating((-0.9, 0.1), Support(PENTAGON, h_base=0.25, h_arm=0.6, mu=0.9))
     res = evaluate(robot, task, red, Options(counted="tipover+traction"))
-    lines = _lines(res)
+    lines = point_lines(res)
     cap = res.capacity
     best = [min(_any_distribution(PENTAGON, 0.9, line, w) for w in (0, 1)) for line in lines]
     assert min(best) < 0.7 * evaluate(robot, task, red, Options(counted="tipover")).m_load
@@ -114,7 +95,7 @@ def test_normal_loads_and_allowable_loads_against_the_programme(support, tip, mo
     pts = np.asarray(support.points)[order]
     k_springs = np.ones(len(pts)) if support.stiffness is None else np.asarray(support.stiffness)[order]
     checked = 0
-    for k, line in enumerate(_lines(res)):
+    for k, line in enumerate(point_lines(res)):
         ref = contact_loads(pts, k_springs, line.w[0], line.q0)
         np.testing.assert_allclose(res.balance.normal_nl[k], ref.normal, atol=1e-9 * line.w[0])
         for j, name in enumerate(("right", "left", "lateral")):
@@ -145,7 +126,7 @@ def test_mu_matters_until_a_drive_wheel_lifts():
     big = dataclasses.replace(robot, support=dataclasses.replace(support, mu=1e6))
     res = evaluate(big, task, red, Options(counted="traction"))
     lim = res.capacity.limiting
-    line = _lines(res)[lim.row]
+    line = point_lines(res)[lim.row]
     pts = np.asarray(RECTANGLE)
 
     def right_down(m: float) -> bool:

@@ -319,6 +319,7 @@ def test_traction_rows_reach_the_nlp_and_the_start_bound(cases, monkeypatch):
     traction, which is below the bound without it. With the casters lumped the NLP quoted 39.857 kg here, where the
     compliant support allows 36.05 kg."""
     from dlcc_sym.io.presets import PAPER_SUPPORT
+    from dlcc_sym.reference.support_statics import grips, point_lines
     from optim.bound import start_bound
 
     monkeypatch.setenv("DLCC_BACKEND", "vm")  # no compile for this support
@@ -337,6 +338,11 @@ def test_traction_rows_reach_the_nlp_and_the_start_bound(cases, monkeypatch):
     assert best.optimised.capacity.limiting.limit == "traction"
     allowed = best.optimised.capacity.allowable_of("traction")
     assert np.all(allowed >= best.m_load * (1 - 1e-9))
+    # the optimised path's load grips at every point by the reference's compliant support (scipy, load by load)
+    res, sup = best.optimised, robot.support
+    pts = np.asarray(sup.points)[sup.contact_order(robot.base.half_track)]
+    for line in point_lines(res):
+        assert all(grips(pts, np.ones(len(pts)), 1.0, 0, 1, line, best.m_load * (1 - 1e-9)).values())
 
 
 # ---------------------------------------------------------------------------------------------------- fixed end
