@@ -31,6 +31,7 @@ nav:
       - The optimiser: reports/optim.md
       - URDF robots: reports/robots.md
       - Speed: reports/bench.md
+      - The first run: reports/cold.md
       - A design study's speed: reports/study_bench.md
   - Design notes: design.md
 

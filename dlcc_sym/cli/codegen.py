@@ -1,4 +1,5 @@
-"""CLI commands of the code generator: `dlcc codegen [CONFIG] --out DIR [--case case1|case2]` and `dlcc bench`."""
+"""CLI commands of the code generator: `dlcc codegen [CONFIG] --out DIR [--case case1|case2]` and `dlcc bench`
+(`--cold`: the first run against the tenth)."""
 
 from __future__ import annotations
 
@@ -60,6 +61,13 @@ def _bench(args: argparse.Namespace) -> int:
     from benchmarks import evaluator
 
     check_out_dir(args.out)
+    if args.cold:
+        from benchmarks import cold
+
+        rep = cold.run(Path(args.out), only=args.goal, warm_runs=args.warm_runs)
+        print(cold.markdown(rep), end="")
+        print("wrote " + ", ".join(str(Path(args.out) / f) for f in ("cold.json", "cold.md")))
+        return 0  # a goal missed is the report's finding, not a failure of the command
     if not evaluator.single_threaded():  # numpy is loaded: the benchmark runs in a fresh interpreter
         return evaluator.run_in_child(args)
     rep = evaluator.run(Path(args.out), large=args.large, case=args.case, repeat=args.repeat,
@@ -92,4 +100,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--repeat", type=int, default=7, help="runs per timing of the compiled path (median)")
     b.add_argument("--no-optimiser", action="store_true",
                    help="skip the optimiser's timings (NLP build, IPOPT per run, `dlcc optimize`; minutes)")
+    from benchmarks.cold import GOALS, WARM_RUNS
+
+    b.add_argument("--cold", action="store_true",
+                   help="instead: the first run on an empty cache against warm runs, for the commands a new user "
+                        "meets, each held to its goal (<out>/cold.*; up to an hour)")
+    b.add_argument("--goal", action="append", choices=[g.name for g in GOALS],
+                   help="with --cold: only this command (repeatable; default all)")
+    b.add_argument("--warm-runs", type=int, default=WARM_RUNS,
+                   help=f"with --cold: warm runs per command (median; default {WARM_RUNS})")
     b.set_defaults(func=_bench)

@@ -37,6 +37,7 @@ REPORTS: dict[str, Report] = {
     "optim": Report(("optimize", "--stability", "8"), ("optim.md", "optim/*")),
     "robots": Report(("robots", "examples/tiago.toml", "examples/panda_on_base.toml"), ("robots.md", "robots.json")),
     "bench": Report(("bench",), ("bench.md", "bench.json", "bench.png")),
+    "cold": Report(("bench", "--cold"), ("cold.md", "cold.json")),
     "study-bench": Report(("sweep", "--bench"), ("study_bench.md", "study_bench.json")),
 }
 
@@ -75,11 +76,11 @@ def run(args: argparse.Namespace, main: Callable[[list[str]], int]) -> int:
 def register(subparsers: Any, func: Callable[[argparse.Namespace], int]) -> None:
     """The `reports` subcommand; `func(args)` runs it (`run` with the entry point)."""
     p = subparsers.add_parser(
-        "reports", help="regenerate the checkout's committed reports/ (paper, optim, robots, bench, study-bench)",
+        "reports", help="regenerate the checkout's committed reports/ (" + ", ".join(REPORTS) + ")",
         description="Regenerate the committed reports of a source checkout, each by its dlcc command with --out "
         "reports: " + "; ".join(f"{n}: dlcc {' '.join(r.argv)}" for n, r in REPORTS.items())
-        + " (optim and bench take minutes). The other commands never write there: by default they write into "
-        "./dlcc_out or next to the config.")
+        + " (optim and bench take minutes, cold up to an hour). The other commands never write there: by default "
+        "they write into ./dlcc_out or next to the config.")
     p.add_argument("names", nargs="*", metavar="NAME",
                    help=f"the reports to regenerate (default: all): {', '.join(REPORTS)}")
     add_out(p, "where to write them (default: the checkout's reports/)")
