@@ -43,7 +43,8 @@ have finished gives another answer (seen: Case 2's K = 8 refinement stopped at 1
 @dataclass
 class NlpBuild:
     """Where an NLP's functions came from and what it cost (s). `stage`: "library" (compiled and loaded),
-    "blocks" (the compiled blocks' derivatives, the assembly on the virtual machine) or "vm"."""
+    "blocks" (the compiled blocks' derivatives, the assembly on the virtual machine), "quick" (the same with the
+    quick blocks, `nlp_cache.QUICK_CFLAGS`) or "vm"."""
 
     key: str
     path: Path | None
@@ -117,7 +118,9 @@ class NlpFunctions:
         from dlcc_sym.compiled import background
 
         background.poll()  # runs the callbacks that set up.*_ready (or another thread's poll did)
-        if not (up.library_ready or (up.blocks_ready and self.build.stage == "vm")):
+        stage = self.build.stage
+        if not (up.library_ready or (up.blocks_ready and stage in ("vm", "quick"))
+                or (up.quick_ready and stage == "vm")):
             return
         hit = nlp_cache.cached_library(up.library_index) if up.library_ready else None
         if hit is not None:
@@ -129,15 +132,17 @@ class NlpFunctions:
             if clear:
                 self._solvers.clear()
             return
-        if up.blocks_ready and self.build.stage == "vm":
-            folder = nlp_cache.cached_blocks(up.model, self.structure, up.cc)
+        for quick, ready, below in ((False, up.blocks_ready, ("vm", "quick")), (True, up.quick_ready, ("vm",))):
+            folder = nlp_cache.cached_blocks(up.model, self.structure, up.cc, quick) if ready and stage in below \
+                else None
             if folder is not None:
                 fns, _ = build_functions(up.model, self.structure,
                                          up.blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)))
                 self.functions = {f.name(): f for f in fns}
-                self.build.stage = "blocks"
+                self.build.stage = "quick" if quick else "blocks"
                 if clear:
                     self._solvers.clear()
+                return
 
 
 class _Switch(ca.Callback):
@@ -184,6 +189,7 @@ class _Upgrade:
     library_index: Path
     blocks_ready: bool = False
     library_ready: bool = False
+    quick_ready: bool = False
 
 
 IPOPT_OPTIONS = {"print_time": False, "calc_lam_p": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
@@ -265,17 +271,26 @@ def compile_ahead(items: Iterable[tuple[Model, NlpStructure]]) -> list[Future]:
 
 
 def _submit(model: Model, st: NlpStructure, cc: str, up: _Upgrade | None = None) -> bool:
-    """Queue `st`'s blocks (if missing) and NLP library as background jobs; `up` is told when each arrives."""
+    """Queue `st`'s quick blocks and blocks (if missing) and NLP library as background jobs, in that order; `up` is
+    told when each arrives."""
     from dlcc_sym.compiled import background
     from dlcc_sym.compiled.build import cache_dir
 
     blocks_index, index = nlp_cache.blocks_index(model, st, cc), nlp_cache.library_index(model, st, cc)
+    quick_index = nlp_cache.blocks_index(model, st, cc, quick=True)
     what = nlp_cache.describe(st)
     ok = True
+    if not blocks_index.exists() and not quick_index.exists():
+        ok = background.submit(cache_dir(), f"quick-{quick_index.stem}", "optim.nlp_cache:quick_blocks_job", (st,),
+                               index=quick_index, label=f"the NLP's quick blocks ({what}, width {st.width})",
+                               priority=0, on_ready=None if up is None else lambda: setattr(up, "quick_ready", True))
+    elif up is not None and quick_index.exists():
+        up.quick_ready = True
     if not blocks_index.exists():
-        ok = background.submit(cache_dir(), f"blocks-{blocks_index.stem}", "optim.nlp_cache:blocks_job", (st,),
-                               index=blocks_index, label=f"the NLP's blocks ({what}, width {st.width})", priority=1,
-                               on_ready=None if up is None else lambda: setattr(up, "blocks_ready", True))
+        ok = ok and background.submit(
+            cache_dir(), f"blocks-{blocks_index.stem}", "optim.nlp_cache:blocks_job", (st,), index=blocks_index,
+            label=f"the NLP's blocks ({what}, width {st.width})", priority=1,
+            on_ready=None if up is None else lambda: setattr(up, "blocks_ready", True))
     elif up is not None:
         up.blocks_ready = True
     return ok and background.submit(
@@ -309,11 +324,15 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
         except (CodegenError, OSError, RuntimeError) as exc:
             warn_once(f"compiling the optimiser's NLP failed ({str(exc).splitlines()[0]}): it runs uncompiled "
                       "(slower)")
-    folder = nlp_cache.cached_blocks(model, st, cc) if cc is not None else None
+    folder, stage = None, "vm"
+    for quick in (False, True) if cc is not None else ():
+        folder = nlp_cache.cached_blocks(model, st, cc, quick)
+        if folder is not None:
+            stage = "quick" if quick else "blocks"
+            break
     with_blocks = blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)) if folder is not None else blocks
     fns, lay = build_functions(model, st, with_blocks)
-    info = NlpBuild("", None, False, build_s=time.perf_counter() - t0, compiled=False,
-                    stage="blocks" if folder is not None else "vm")
+    info = NlpBuild("", None, False, build_s=time.perf_counter() - t0, compiled=False, stage=stage)
     out = _uncompiled(st, lay, fns, info)
     if how == "background" and cc is not None:
         up = _Upgrade(model, cc, blocks, nlp_cache.blocks_index(model, st, cc), nlp_cache.library_index(model, st, cc))

@@ -4,7 +4,8 @@
   Jacobians and Hessians, nearly all of the NLP's generated code. It depends neither on K (the coefficient
   windows are padded to one width, `nlp_layout.PAD_WIDTH`) nor on the number of constraint points, so every K of
   a case, its free-base bound and every refinement share one (paper Case 1: one library instead of six NLPs each
-  compiling its own copy); `<cache>/nlp/blocks/<key>/`, an object file to link and a library to load;
+  compiling its own copy); `<cache>/nlp/blocks/<key>/`, an object file to link and a library to load; its
+  quick blocks (the same functions at -O0, `QUICK_CFLAGS`) compile first, for a cold run's uncompiled NLP;
 * an **NLP library** per `NlpStructure`: the blocks mapped over the points and intervals, their nonzeros summed
   into the NLP's Jacobian and Hessian, and `LoadNLP`'s other functions, compiled and linked with its blocks'
   object into `<cache>/nlp/<key>/libdlcc_nlp.so` (what `nlpsol` loads; a warm process finds it by
@@ -21,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -50,6 +52,12 @@ O0_ABOVE = 100_000
 faster than the function (TIAGo's point Hessian, 200 k instructions, 4.6 MB of C: 44 s of -O1, 13 s of -O0, ~0.9 GB
 either way); the paper's largest (Case 2's interval Hessian, 61 k) stay at -O1."""
 BIG_CFLAGS = ("-O0", "-fPIC", "-fno-math-errno")
+QUICK_CFLAGS = BIG_CFLAGS
+"""The quick blocks (`build_blocks(quick=True)`): every block function at -O0, compiled before the -O1 blocks so a
+cold run leaves the virtual machine within seconds (GCC: paper Case 1's 0.8 MB of blocks in 2.7 s of CPU against
+11.5 s at -O1, Case 2's 1.5 MB in 4.1 s against 28 s; IPOPT per run at Case 1 K = 4: 1.37 s on the virtual machine,
+0.98 s with the quick blocks, 0.69 s with the -O1 ones, the same iterates). A warm run never uses them: the NLP's
+library links the -O1 blocks."""
 META = "meta.json"
 
 
@@ -82,37 +90,42 @@ def block_prefix(model: Model, st: NlpStructure) -> str:
     return f"b{_digest(block_identity(model, st))[:12]}_"
 
 
-def blocks_index(model: Model, st: NlpStructure, cc: str) -> Path:
-    """The index entry naming the blocks library of `st` (exists once the library does)."""
+def blocks_index(model: Model, st: NlpStructure, cc: str, quick: bool = False) -> Path:
+    """The index entry naming the blocks library of `st` (exists once the library does); `quick`: the quick
+    blocks' (`QUICK_CFLAGS`)."""
     from dlcc_sym.compiled.build import code_hash
 
     doc = {**block_identity(model, st), "casadi": ca.__version__, "code": code_hash("optim"), "compiler": cc,
-           "flags": list(CFLAGS)}
+           "flags": list(QUICK_CFLAGS if quick else CFLAGS)}
+    if quick:
+        doc["quick"] = True
     return _nlp_root() / "blocks" / "index" / f"{_digest(doc)}.json"
 
 
-def cached_blocks(model: Model, st: NlpStructure, cc: str) -> Path | None:
-    """The folder of `st`'s compiled blocks (library and object), or None."""
+def cached_blocks(model: Model, st: NlpStructure, cc: str, quick: bool = False) -> Path | None:
+    """The folder of `st`'s compiled blocks (library and object), or None; `quick`: the quick blocks'."""
     try:
-        meta = json.loads(blocks_index(model, st, cc).read_text())
+        meta = json.loads(blocks_index(model, st, cc, quick).read_text())
         folder = _nlp_root() / "blocks" / meta["key"]
         return folder if (folder / BLOCKS_LIBRARY).exists() and (folder / BLOCKS_OBJECT).exists() else None
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None) -> Path:
-    """The folder of `st`'s compiled blocks, compiling them if the cache lacks them (under the entry's lock)."""
+def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None, quick: bool = False) -> Path:
+    """The folder of `st`'s compiled blocks, compiling them if the cache lacks them (under the entry's lock);
+    `quick`: the quick blocks, both files at `QUICK_CFLAGS` (two files still: one compiler's memory stays that of
+    the larger, ~0.9 GB for TIAGo's point Hessian)."""
     from dlcc_sym.compiled.build import _locked, find_compiler
 
     cc = find_compiler()
     assert cc is not None, "build_blocks needs a compiler"
-    index = blocks_index(model, st, cc)
-    hit = cached_blocks(model, st, cc)
+    index = blocks_index(model, st, cc, quick)
+    hit = cached_blocks(model, st, cc, quick)
     if hit is not None:
         return hit
     with _locked(index):
-        hit = cached_blocks(model, st, cc)
+        hit = cached_blocks(model, st, cc, quick)
         if hit is not None:
             return hit
         blocks = blocks or block_set(model, st, block_prefix(model, st))
@@ -127,17 +140,25 @@ def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None)
                 sources[name] = cg.dump()
         key = _digest({**block_identity(model, st), "casadi": ca.__version__, "compiler": cc, "flags": list(CFLAGS),
                        "big_flags": list(BIG_CFLAGS),
-                       "sources": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sources.items()}})
+                       "sources": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sources.items()},
+                       **({"quick": True} if quick else {})})
         folder = _nlp_root() / "blocks" / key
         if not ((folder / BLOCKS_LIBRARY).exists() and (folder / BLOCKS_OBJECT).exists()):
             folder.mkdir(parents=True, exist_ok=True)
             objects = []
-            with activity.compiling(f"the NLP's blocks ({describe(st)}, width {st.width})"):
+            what = "quick blocks" if quick else "blocks"
+            # the quick blocks' -O0 file is this build's -O0 file: its object is taken, not compiled again
+            done = None if quick or QUICK_CFLAGS != BIG_CFLAGS else cached_blocks(model, st, cc, quick=True)
+            with activity.compiling(f"the NLP's {what} ({describe(st)}, width {st.width})"):
                 for name, source in sources.items():
                     write_atomic(folder / name, source)
                     objects.append(folder / name.replace(".c", ".o" if len(sources) == 1 else "_part.o"))
-                    _compile(cc, ["-c", str(folder / name)], objects[-1], BIG_CFLAGS if name == BLOCKS_BIG_SOURCE
-                             else CFLAGS)
+                    same = done / objects[-1].name if done is not None and name == BLOCKS_BIG_SOURCE else None
+                    if same is not None and same.exists() and (done / name).read_text() == source:
+                        shutil.copyfile(same, objects[-1])
+                        continue
+                    _compile(cc, ["-c", str(folder / name)], objects[-1], QUICK_CFLAGS if quick else
+                             BIG_CFLAGS if name == BLOCKS_BIG_SOURCE else CFLAGS)
                 if len(objects) > 1:  # one object to link into every NLP of these blocks
                     cbuild._run_compiler(cc, ["-r", "-nostdlib", *map(str, objects), "-o", str(folder / BLOCKS_OBJECT)])
                 _link(cc, [folder / BLOCKS_OBJECT], folder / BLOCKS_LIBRARY)
@@ -153,6 +174,13 @@ def blocks_job(structure: NlpStructure) -> None:
     from dlcc_sym.pipeline.evaluate import get_model
 
     build_blocks(get_model(structure.model), structure)
+
+
+def quick_blocks_job(structure: NlpStructure) -> None:
+    """A background job: the quick blocks of `structure` (`build_blocks(quick=True)`)."""
+    from dlcc_sym.pipeline.evaluate import get_model
+
+    build_blocks(get_model(structure.model), structure, quick=True)
 
 
 # ---------------------------------------------------------------------------------------------- NLP libraries

@@ -64,12 +64,13 @@ def test_one_nlp_serves_every_robot_and_task_of_a_structure(cases, fresh_memo):
 
 
 def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fresh_memo, monkeypatch, tmp_path):
-    """A cold NLP solves on the virtual machine, then with the compiled blocks' derivatives (the assembly still on
-    the VM), then from the whole library (`NlpFunctions.refresh` takes each piece as it arrives): every stage gives
-    the same iterates to the bit, so when a compile finishes does not change an optimum. A fresh process (memo
-    cleared) then loads the library from the disk cache without building a graph or compiling. GCC's -fira-*
-    rejected (clang) gives the plain -O1 build; a block past `O0_ABOVE` is compiled at -O0 in a file of its own,
-    with the same bits. (Slow: Case 1's blocks and NLP compiled, ~15 s.)"""
+    """A cold NLP solves on the virtual machine, then with the quick blocks' derivatives (all at -O0), then with
+    the compiled blocks' (the assembly still on the VM), then from the whole library (`NlpFunctions.refresh` takes
+    each piece as it arrives): every stage gives the same iterates to the bit, so when a compile finishes does not
+    change an optimum. A fresh process (memo cleared) then loads the library from the disk cache without building a
+    graph or compiling. GCC's -fira-* rejected (clang) gives the plain -O1 build; a block past `O0_ABOVE` is
+    compiled at -O0 in a file of its own, with the same bits, once: the -O1 blocks take the quick blocks' object.
+    (Slow: Case 1's blocks twice and NLP compiled, ~20 s.)"""
     from dlcc_sym.compiled import build
     from dlcc_sym.errors import CodegenError
     from optim import nlp_cache
@@ -84,7 +85,8 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
     monkeypatch.setattr("dlcc_sym.compiled.background.submit", lambda *a, **k: submitted.append(k["label"]) or True)
     nlp = LoadNLP(c.robot, task, c.redundancy, WHEELS, settings)
     fns = nlp.functions
-    assert fns.build.stage == "vm" and fns._upgrade is not None and len(submitted) == 2  # blocks, then the NLP
+    assert fns.build.stage == "vm" and fns._upgrade is not None
+    assert [label.split(" (")[0] for label in submitted] == ["the NLP's quick blocks", "the NLP's blocks", "the NLP"]
     zero = np.zeros((nlp.r, nlp.k))
     runs = {"vm": nlp.solve(zero, 1.0)}
     calls, real = [], build._run_compiler
@@ -97,6 +99,11 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
 
     monkeypatch.setattr(build, "_run_compiler", without_ira)
     monkeypatch.setattr(nlp_cache, "O0_ABOVE", 3000)  # the interval Hessian (~2e4 instructions) in its -O0 file
+    fns._upgrade.quick_ready = True  # told before the quick blocks are there: the stage stays
+    assert nlp.solve(zero, 1.0).load == runs["vm"].load and fns.build.stage == "vm"
+    nlp_cache.build_blocks(nlp.model, nlp.structure, quick=True)  # what the first background job does
+    runs["quick"] = nlp.solve(zero, 1.0)
+    assert fns.build.stage == "quick"
     nlp_cache.build_blocks(nlp.model, nlp.structure)  # what the background job does
     fns._upgrade.blocks_ready = True
     runs["blocks"] = nlp.solve(zero, 1.0)
@@ -107,8 +114,10 @@ def test_each_compiled_stage_solves_bit_for_bit_as_the_uncompiled_nlp(cases, fre
     assert fns.build.stage == "library" and fns.library is not None and fns._upgrade is None
     compiled = [(a[0], any(f.startswith("-fira") for f in a), next(f for f in a if f.endswith(".c")).split("/")[-1])
                 for a in calls if "-c" in a]
-    assert compiled == [("-O1", True, "dlcc_blocks.c"), ("-O1", False, "dlcc_blocks.c"), ("-O0", False,
-                        "dlcc_blocks_big.c"), ("-O1", True, "dlcc_nlp.c"), ("-O1", False, "dlcc_nlp.c")]
+    # the quick blocks' two files at -O0, then the -O1 file (its -O0 file the quick one's object)
+    assert compiled == [("-O0", False, "dlcc_blocks.c"), ("-O0", False, "dlcc_blocks_big.c"),
+                        ("-O1", True, "dlcc_blocks.c"), ("-O1", False, "dlcc_blocks.c"),
+                        ("-O1", True, "dlcc_nlp.c"), ("-O1", False, "dlcc_nlp.c")]
     for stage, run in runs.items():
         assert run.iterations == runs["vm"].iterations and run.load == runs["vm"].load, stage
         assert np.array_equal(run.c, runs["vm"].c), stage
