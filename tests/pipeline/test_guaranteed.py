@@ -1,0 +1,224 @@
+"""The guaranteed load over parameter tolerances, checked from outside: the ordinary evaluator on the binding robot
+(tightness), on random robots of the box (none carries less), and hand statics of a one-link arm."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dlcc_sym import Base, BasePosition, Custom, Motor, Options, ParameterError, Redundancy, Robot, Task, evaluate
+from dlcc_sym.io.config import load
+from dlcc_sym.io.presets import PAPER_SUPPORT, paper_cases, paper_robot
+from dlcc_sym.model.uncertainty import LinkTolerance, Tolerance, Uncertainty
+from dlcc_sym.pipeline.batch import evaluate_many
+from dlcc_sym.pipeline.evaluate import get_model, hold, structure_of
+from dlcc_sym.pipeline.guaranteed import box, functions, guaranteed, layout, robot_at
+from dlcc_sym.spatial.urdf import load_arm
+
+WIDE = Uncertainty(links=LinkTolerance(mass=Tolerance(0.1), com=Tolerance(0, 0.01), inertia=Tolerance(0.1)),
+                   per_link=((2, LinkTolerance(mass=Tolerance(0.2))),), ee_mass=Tolerance(0.1),
+                   base_mass=Tolerance(0.1), base_inertia=Tolerance(0.1), stall_torque=Tolerance(0.05),
+                   no_load_speed=Tolerance(0.05))
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+ONE_LINK = """<robot name="one">
+<link name="mount"/>
+<joint name="shoulder" type="revolute"><parent link="mount"/><child link="l1"/><origin xyz="0 0 0"/>
+ <axis xyz="0 1 0"/><limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l1"><inertial><origin xyz="0.2 0.01 0.05"/><mass value="2"/>
+ <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
+<joint name="tool_joint" type="fixed"><parent link="l1"/><child link="tool"/><origin xyz="0.5 0 0"/></joint>
+<link name="tool"/>
+</robot>"""
+
+YPP = """<robot name="ypp">
+<link name="mount"/>
+<joint name="yaw" type="revolute"><parent link="mount"/><child link="l1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
+ <limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="2"/>
+ <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.004"/></inertial></link>
+<joint name="shoulder" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/>
+ <axis xyz="0 1 0"/><limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l2"><inertial><origin xyz="0.2 0 0"/><mass value="2"/>
+ <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
+<joint name="elbow" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.4 0 0"/>
+ <axis xyz="0 1 0"/><limit effort="25" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l3"><inertial><origin xyz="0.15 0 0"/><mass value="1"/>
+ <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.008" iyz="0" izz="0.008"/></inertial></link>
+<joint name="tool_joint" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
+<link name="tool"/>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def urdf_dir(tmp_path_factory) -> Path:
+    path = Path(tmp_path_factory.mktemp("urdf"))
+    (path / "one.urdf").write_text(ONE_LINK)
+    (path / "ypp.urdf").write_text(YPP)
+    return path
+
+
+def _ypp_case(urdf_dir: Path):
+    """A three-joint URDF arm under gravity on the paper's base, F and the tool moving (the rests at both ends)."""
+    arm = load_arm(urdf_dir / "ypp.urdf", "mount", "tool")
+    base = paper_robot()
+    mount = np.eye(4)
+    mount[:3, 3] = [base.base.l0, 0.0, 0.3]
+    robot = dataclasses.replace(base, links=(), urdf=arm, mount=tuple(map(tuple, mount)), ee_mass=0.3,
+                                arm_motors=tuple(Motor(lim.effort, lim.velocity) for lim in arm.limits))
+    red = Redundancy(BasePosition())
+    q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.6, 1.2])
+    probe = Task(((0.0,) * 5,) * 2, (1.0,), tool_coordinates=3)
+    x0 = np.asarray(get_model(structure_of(robot, probe, red)).kinematics(q0, robot.parameter_vector())[0]).ravel()
+    x1 = x0 + np.array([0.5, 0.25, 0.1, 0.5, 0.25])
+    task = Task((tuple(x0), tuple(x1)), (2.0,), grid=16, q0=tuple(q0), tool_coordinates=3)
+    return robot, task, red
+
+
+def _same_limiting(a, b) -> None:
+    assert (a.k, a.joint, a.side) == (b.k, b.joint, b.side)
+
+
+@pytest.mark.parametrize("counted", ["arm", "arm+wheels"])
+def test_no_tolerance_gives_the_nominal_load(counted):
+    for case in paper_cases():
+        res = evaluate(case.robot, case.task, case.redundancy, Options(counted=counted))
+        g = guaranteed(res, Uncertainty())
+        assert g.m_load == pytest.approx(res.m_load, rel=1e-12) and g.nominal == res.m_load
+        _same_limiting(g.limiting, res.capacity.limiting)
+        assert np.allclose(g.capacity.allowable[:, g.capacity.counted], res.capacity.allowable[:, res.capacity.counted],
+                           rtol=1e-10, atol=1e-9)
+
+
+def test_no_tolerance_gives_the_nominal_load_decided_before_a_jump(monkeypatch):
+    """The three-segment example under the trapezoid law is decided on the side before a knee (the VM)."""
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    case = load(EXAMPLES / "multi_waypoint.toml")
+    task = dataclasses.replace(case.task, time_law="trapezoid")
+    res = evaluate(case.robot, task, case.redundancy, Options(counted="arm+wheels"))
+    assert res.capacity.limiting.side == "before"
+    g = guaranteed(res, Uncertainty())
+    assert g.m_load == pytest.approx(res.m_load, rel=1e-12)
+    _same_limiting(g.limiting, res.capacity.limiting)
+
+
+def test_no_tolerance_gives_the_nominal_load_of_a_urdf_arm_decided_at_rest(urdf_dir):
+    """Under gravity the rests at the ends and the points' own states all count; the end pose q(T) is integrated
+    again where the grid stops short of T."""
+    robot, task, red = _ypp_case(urdf_dir)
+    res = evaluate(robot, task, red, Options(counted="arm+wheels"))
+    g = guaranteed(res, Uncertainty())
+    assert g.m_load == pytest.approx(res.m_load, rel=1e-10)
+    _same_limiting(g.limiting, res.capacity.limiting)
+    assert np.allclose(g.capacity.allowable, res.capacity.allowable[:, :robot.n + 2], rtol=1e-9)
+
+
+@pytest.mark.parametrize("counted", ["arm", "arm+wheels"])
+def test_the_binding_robot_carries_exactly_the_guaranteed_load(counted):
+    for case in paper_cases():
+        options = Options(counted=counted)
+        g = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
+        assert 0 < g.m_load < g.nominal
+        again = evaluate(g.vertex.robot, case.task, case.redundancy, options)
+        assert again.m_load == pytest.approx(g.m_load, rel=1e-9)
+        _same_limiting(again.capacity.limiting, g.limiting)
+        names = [name for name, _, _ in g.vertex.moved]
+        assert any(name.endswith(".stall_torque") for name in names)
+
+
+def test_the_binding_urdf_robot_carries_exactly_the_guaranteed_load(urdf_dir):
+    """A URDF body's mass centre moves in 3-D: the quadratic's extreme over its box by enumeration."""
+    robot, task, red = _ypp_case(urdf_dir)
+    options = Options(counted="arm")
+    u = dataclasses.replace(WIDE, links=LinkTolerance(mass=Tolerance(0.1), com=Tolerance(0, 0.02),
+                                                       inertia=Tolerance(0.2)))
+    g = guaranteed(evaluate(robot, task, red, options), u)
+    assert 0 < g.m_load < g.nominal
+    assert any(".com_" in name for name, _, _ in g.vertex.moved)
+    again = evaluate(g.vertex.robot, task, red, options)
+    assert again.m_load == pytest.approx(g.m_load, rel=1e-9)
+
+
+def _draw(robot: Robot, u: Uncertainty, rng: np.random.Generator, corner: bool) -> Robot:
+    """A robot of the box: every uncertain parameter uniform in its interval, or (corner) at one of its ends."""
+    lay = layout(structure_of(robot, paper_cases()[0].task, paper_cases()[0].redundancy))
+    bx = box(robot, u, lay)
+
+    def pick(nominal, radius):
+        unit = rng.choice([-1.0, 1.0], size=np.shape(nominal)) if corner else rng.uniform(-1, 1, np.shape(nominal))
+        return nominal + unit * radius
+
+    p = pick(bx.p, bx.radius)
+    stall = pick(bx.stall[0], bx.stall[0] - bx.stall[1])
+    no_load = pick(bx.no_load[0], bx.no_load[0] - bx.no_load[1])
+    return robot_at(robot, p, stall, no_load)
+
+
+def test_no_random_robot_of_the_box_carries_less():
+    """300 robots of the box (150 per paper case), half uniform inside, half on its corners, each evaluated by the
+    ordinary evaluator with the arm and wheel motors counted."""
+    rng = np.random.default_rng(7)
+    options = Options(counted="arm+wheels")
+    for case in paper_cases():
+        g = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
+        robots = [_draw(case.robot, WIDE, rng, corner=i % 2 == 1) for i in range(150)]
+        loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, options).m_load)
+        assert loads.min() >= g.m_load * (1 - 1e-12)
+        assert loads.min() < g.m_load * 1.2  # the box's corners come near it: the bound is not loose
+
+
+def test_hand_statics_of_a_one_link_arm(urdf_dir, monkeypatch):
+    """A link rotating about a horizontal axis, held still at θ: |m·g·x_c + M·g·x_L| <= T_s with x_c = c_x cos θ +
+    c_z sin θ (the mass centre's reach), x_L = L cos θ (the load's). Over the box the worst robot has the largest
+    mass, the mass centre furthest out (c_x + r, c_z + r) and the smallest stall torque:
+    M = ((1 − r_s)·T_s/g − (1 + r_m)·m·(x_c + r(|cos θ| + |sin θ|)))/x_L."""
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    arm = load_arm(urdf_dir / "one.urdf", "mount", "tool")
+    mount = np.eye(4)
+    mount[:3, 3] = [0.4, 0.0, 0.3]
+    robot = Robot((), Base(0.4, 30.0, 1.5, 0.1, 0.25), [Motor(40.0, 3.0)], (Motor(30.0, 25.0),) * 2, urdf=arm,
+                  mount=tuple(map(tuple, mount)), tool_axes=(0, 2))
+    theta, grav, ts, m, c_x, c_z, length = 0.3, 9.81, 40.0, 2.0, 0.2, 0.05, 0.5
+    res = hold(robot, np.array([0.0, 0.0, 0.0, theta]), Redundancy(Custom(lambda g: g.theta[0], ("heading",))),
+               Options(counted="arm"))
+    x_l = length * math.cos(theta)
+    assert res.m_load == pytest.approx((ts / grav - m * (c_x * math.cos(theta) + c_z * math.sin(theta))) / x_l,
+                                       rel=1e-12)
+    r_m, r_c, r_s = 0.1, 0.02, 0.05
+    u = Uncertainty(links=LinkTolerance(mass=Tolerance(r_m), com=Tolerance(0, r_c), inertia=Tolerance(0.2)),
+                    stall_torque=Tolerance(r_s))
+    x_c = (c_x + r_c) * math.cos(theta) + (c_z + r_c) * math.sin(theta)
+    hand = ((1 - r_s) * ts / grav - (1 + r_m) * m * x_c) / x_l
+    g = guaranteed(res, u)
+    assert g.m_load == pytest.approx(hand, rel=1e-12)
+    assert {name for name, _, _ in g.vertex.moved} == {"body1.mass", "body1.com_x", "body1.com_z",
+                                                       "joint1.stall_torque"}
+
+
+def test_what_is_not_covered_is_refused():
+    case = paper_cases()[0]
+    res = evaluate(case.robot, case.task, case.redundancy, Options(counted="arm"))
+    with pytest.raises(ParameterError, match="mass centre .* leaves the link"):
+        guaranteed(res, Uncertainty(links=LinkTolerance(com=Tolerance(0, 0.3))))
+    with pytest.raises(ParameterError, match="link2.mass's interval .* below 0"):
+        guaranteed(res, Uncertainty(per_link=((2, LinkTolerance(mass=Tolerance(1.5))),)))
+    with pytest.raises(ParameterError, match="stall_torque: joint1's interval"):
+        guaranteed(res, Uncertainty(stall_torque=Tolerance(0, 100.0)))
+    with pytest.raises(ParameterError, match="uncertainty.link5: the arm has bodies 1..2"):
+        guaranteed(res, Uncertainty(per_link=((5, LinkTolerance(mass=Tolerance(0.1))),)))
+    robot = dataclasses.replace(case.robot, support=PAPER_SUPPORT)
+    tipping = evaluate(robot, case.task, case.redundancy, Options(counted="arm+tipover"))
+    with pytest.raises(ParameterError, match="not yet tipover"):
+        guaranteed(tipping, WIDE)
+
+
+def test_a_motion_that_reads_a_mass_is_refused():
+    case = paper_cases()[0]
+    reads = Redundancy(Custom(lambda g: ca.vertcat(g.mount[0] + 1e-9 * g.params.mass[0], g.mount[1]), ("x_f", "y_f")))
+    with pytest.raises(ParameterError, match="the motion reads link1.mass"):
+        functions(structure_of(case.robot, case.task, reads))
