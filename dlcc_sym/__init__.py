@@ -7,15 +7,17 @@ from .model.redundancy import BasePosition, Constraint, Custom, ElbowAndToolAngl
 from .model.robot import Base, Link, Motor, Robot
 from .model.support import Support
 from .model.task import Task
+from .model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from .pipeline.batch import Batch, evaluate_many
 from .pipeline.capacity import Capacity, Limiting
 from .pipeline.evaluate import Balance, Case, Motion, Options, Result, Torques, evaluate, get_model
+from .pipeline.guaranteed import Guaranteed, guaranteed
 from .pipeline.joint_motion import evaluate_motion
 
 __all__ = [
     "Balance", "Base", "BasePosition", "Batch", "Capacity", "Case", "ConfigError", "Constraint", "Custom", "DlccError",
-    "ElbowAndToolAngle", "evaluate", "evaluate_many", "evaluate_motion", "get_model", "JointAngles",
-    "JointTrajectory", "Limiting", "Link", "Model",
+    "ElbowAndToolAngle", "evaluate", "evaluate_many", "evaluate_motion", "get_model", "Guaranteed", "guaranteed",
+    "JointAngles", "JointTrajectory", "Limiting", "Link", "LinkTolerance", "Model",
     "Motion", "Motor", "Options", "ParameterError", "Redundancy", "Result", "Robot", "Structure", "Support", "Task",
-    "TaskError", "ToolAngle", "Torques",
+    "TaskError", "Tolerance", "ToolAngle", "Torques", "Uncertainty",
 ]

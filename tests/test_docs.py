@@ -217,11 +217,11 @@ def json_keys(value: object) -> set[str]:
 
 def test_results_page_documents_every_key_results_json_has():
     """docs/results.md names every key that results.json writes: for a planar arm on a footprint with traction
-    (balance, support), for a URDF arm (its assumptions), each on a short grid, and along a given joint trajectory
-    (paper Case 1's own motion)."""
+    (balance, support), for a URDF arm (its assumptions), each on a short grid, paper Case 1 with its guaranteed
+    load over tolerances, and along a given joint trajectory (paper Case 1's own motion)."""
     import dataclasses
 
-    from dlcc_sym import evaluate_motion
+    from dlcc_sym import LinkTolerance, Tolerance, Uncertainty, evaluate_motion, guaranteed
     from dlcc_sym.io import config
     from dlcc_sym.io.report import result_dict
     from dlcc_sym.model.joint_trajectory import from_arrays
@@ -234,6 +234,11 @@ def test_results_page_documents_every_key_results_json_has():
         short = dataclasses.replace(case, task=dataclasses.replace(case.task, grid=4))
         missing |= json_keys(result_dict(config.run(short))) - documented
     path = config.run(config.load(ROOT / "examples" / "paper_case1.toml"))
+    box = Uncertainty(links=LinkTolerance(mass=Tolerance(0.1), com=Tolerance(0, 0.01)),
+                      per_link=((2, LinkTolerance(inertia=Tolerance(0.1))),), ee_mass=Tolerance(0.1),
+                      base_mass=Tolerance(0.1), base_inertia=Tolerance(0.1), stall_torque=Tolerance(0.05),
+                      no_load_speed=Tolerance(0.05))
+    missing |= json_keys(result_dict(path, guaranteed(path, box))) - documented
     motion = from_arrays(path.robot, path.motion.t, path.motion.q)
     missing |= json_keys(result_dict(evaluate_motion(path.robot, motion, path.options))) - documented
     missing -= {"right", "left"}  # the wheel motors' two tables, named in words

@@ -36,8 +36,9 @@ def _codegen(args: argparse.Namespace) -> int:
     check_out_dir(args.out)
     if args.config:
         from ..io import config
+        from ..io.uncertainty import nominal_only
 
-        case = config.load(Path(args.config))
+        case = nominal_only(config.load(Path(args.config)), "codegen")
     else:
         case = {c.name: c for c in paper_cases()}[args.case or "case1"]
     structure = structure_of(case.robot, case.task, case.redundancy)

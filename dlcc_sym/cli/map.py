@@ -12,6 +12,7 @@ from typing import Any
 from ..errors import ParameterError
 from ..io import config
 from ..io.map_report import summary, write_csv, write_summary
+from ..io.uncertainty import nominal_only
 from ..pipeline.evaluate import Case
 from ..pipeline.map import PLANES, MapSpec, payload_map
 from .options import USER_OUT, add_json, add_no_plots, add_out, check_out_dir
@@ -26,7 +27,7 @@ def _case(text: str) -> tuple[Case, Path]:
 
         return tipover_cases()[0], Path(USER_OUT) / "paper_map"
     path = Path(text)
-    return config.load(path), path.parent / f"{path.stem}_map"
+    return nominal_only(config.load(path), "map"), path.parent / f"{path.stem}_map"
 
 
 def _accel(text: str | None) -> tuple[float, ...] | None:

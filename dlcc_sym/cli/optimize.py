@@ -21,12 +21,13 @@ def _optimize(args: argparse.Namespace) -> int:
 
     from ..io import config
     from ..io.presets import paper_cases
+    from ..io.uncertainty import nominal_only
 
     if args.config and args.case is not None:
         raise ParameterError(f"--case: chooses a paper case, but the config {args.config} gives the case; drop "
                              "--case or the config")
     if args.config:
-        cases = [config.load(Path(args.config))]
+        cases = [nominal_only(config.load(Path(args.config)), "optimize")]
         out = Path(args.out) if args.out else Path(args.config).parent / f"{Path(args.config).stem}_optim"
         source = f"`{args.config}`"
     else:

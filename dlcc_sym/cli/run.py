@@ -11,7 +11,9 @@ from typing import Any
 from ..errors import ConfigError
 from ..io import checks, config
 from ..io.report import result_dict, table, write_json
+from ..io.uncertainty import nominal_only
 from ..pipeline.evaluate import Result
+from ..pipeline.guaranteed import Guaranteed, guaranteed
 from .options import USER_OUT, add_json, add_no_plots, add_out, check_figures, check_out_dir
 
 
@@ -30,11 +32,13 @@ def case_figures_or_none() -> Any:
 
 
 def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[str, Any] | None = None,
-                  paper: dict[str, float] | None = None) -> list[Path]:
+                  paper: dict[str, float] | None = None, guaranteed: dict[str, Guaranteed] | None = None
+                  ) -> list[Path]:
     """Print the table; write out/results.json and, if `plots`, each case's figures into out (all cases' at once,
-    in worker processes where there are cores). Returns the files."""
-    print(table(results, paper))
-    write_json(out / "results.json", results, extra)
+    in worker processes where there are cores). Returns the files. `guaranteed`: the cases' guaranteed loads by
+    name, a column of the table and an entry of results.json."""
+    print(table(results, paper, guaranteed))
+    write_json(out / "results.json", results, extra, guaranteed)
     written = [out / "results.json"]
     if plots and case_figures_or_none() is not None:
         from ..plots.figures import case_jobs
@@ -62,12 +66,14 @@ def _run(args: argparse.Namespace) -> int:
         check_out_dir(out)
         check_figures(not args.no_plots)
     result = config.run(case)
+    robust = None if case.uncertainty is None else guaranteed(result, case.uncertainty)
     elapsed = time.perf_counter() - start
     extra = {"config": str(path.resolve())}
     if args.json == "-":
-        print(json.dumps({"cases": [result_dict(result)], **extra}))
+        print(json.dumps({"cases": [result_dict(result, robust)], **extra}))
         return 0
-    written = write_outputs([result], out, plots=not args.no_plots, extra=extra)
+    written = write_outputs([result], out, plots=not args.no_plots, extra=extra,
+                            guaranteed=None if robust is None else {result.name: robust})
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 
@@ -94,7 +100,7 @@ def _robots(args: argparse.Namespace) -> int:
         raise ConfigError("robots: give URDF configs (e.g. examples/tiago.toml), or --list for the robots of "
                           "example-robot-data")
 
-    cases = [config.load(Path(c)) for c in args.configs]
+    cases = [nominal_only(config.load(Path(c)), "robots") for c in args.configs]
     for path, case in zip(args.configs, cases, strict=True):
         if case.robot.urdf is None:
             raise ConfigError(f"{path}: arm: not a URDF arm (dlcc robots compares URDF robots with their makers)")

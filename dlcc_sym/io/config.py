@@ -33,10 +33,12 @@ from ..model.support import Support
 from ..model.task import Task
 from ..model.timelaw import LAW_NAMES, SAMPLES, SPLINE, check_spline, samples_to_spline
 from ..pipeline.evaluate import COUNTED_PARTS, Case, Options, Result, counted_parts, evaluate
+from ..pipeline.guaranteed import check as check_uncertainty
 from ..pipeline.joint_motion import evaluate_motion
 from .checks import validate
 from .constraints import read_redundancy
 from .tables import DEG, ROOT_KEYS, Table, errors_at, indexed, kind, number, vector3
+from .uncertainty import read_uncertainty
 
 __all__ = ["DATA_DIR", "MAX_GRID", "from_dict", "load", "run", "urdf_path", "validate"]
 
@@ -144,7 +146,14 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
     options = _options(root.raw("options", "", {}))
     with errors_at("options.counted"):
         options.resolved(robot)  # tip-over and traction need a support (and mu)
-    return Case(case_name, title, robot, task, redundancy, options)
+    uncertainty = None
+    if "uncertainty" in root:
+        uncertainty = read_uncertainty(root.raw("uncertainty", "the tolerances"), n)
+        try:
+            check_uncertainty(robot, task, options, uncertainty)
+        except DlccError as exc:
+            raise ConfigError(str(exc)) from exc
+    return Case(case_name, title, robot, task, redundancy, options, uncertainty)
 
 
 def urdf_path(text: str, base_dir: str | Path | None) -> Path:

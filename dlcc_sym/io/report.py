@@ -16,8 +16,10 @@ from ..limits.limits import REST_AFTER, REST_BEFORE
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..pipeline.evaluate import Case, Result
+from ..pipeline.guaranteed import Guaranteed
 from .config import SUPPORT_KEYS, from_dict
 from .constraints import CUSTOM
+from .uncertainty import guaranteed_dict, guaranteed_line
 
 USER_OUT = "dlcc_out"
 """Where the commands without a config file write by default (in the working directory): `dlcc paper`,
@@ -41,8 +43,8 @@ def _arr(a: np.ndarray) -> Any:
     return [_arr(r) for r in a] if a.ndim > 1 else [_num(v) for v in a]
 
 
-def result_dict(result: Result) -> dict[str, Any]:
-    """The machine-readable result of one case (schema: docs/results.md)."""
+def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[str, Any]:
+    """The machine-readable result of one case (schema: docs/results.md); with its guaranteed load, if given."""
     cap, mot, tor = result.capacity, result.motion, result.torques
     lim = cap.limiting
     robot = result.robot
@@ -85,6 +87,7 @@ def result_dict(result: Result) -> dict[str, Any]:
         "allowable_load_kg": _arr(cap.allowable_min),
         "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
         **({} if result.balance is None else _balance_dict(result)),
+        **({} if guaranteed is None else {"guaranteed": guaranteed_dict(guaranteed)}),
         "assumptions": assumptions(result),
     }
 
@@ -305,16 +308,21 @@ def from_result(entry: dict[str, Any]) -> Case:
     return case
 
 
-def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = None) -> None:
+def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = None,
+               guaranteed: dict[str, Guaranteed] | None = None) -> None:
+    """results.json of the cases; `guaranteed`: their guaranteed loads by case name (where computed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    doc: dict[str, Any] = {"cases": [result_dict(r) for r in cases]}
+    got = guaranteed or {}
+    doc: dict[str, Any] = {"cases": [result_dict(r, got.get(r.name)) for r in cases]}
     doc.update(extra or {})
     path.write_text(json.dumps(doc, indent=1) + "\n")
 
 
-def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
+def table(cases: list[Result], paper: dict[str, float] | None = None,
+          guaranteed: dict[str, Guaranteed] | None = None) -> str:
     """A plain-text table, one line per case; the end-effector column is as wide as its widest entry (a URDF arm's
-    tool point has three coordinates)."""
+    tool point has three coordinates). `guaranteed` (by case name): a column of the guaranteed loads beside the
+    nominal ones and a line per case saying where and by which robot of the box it is decided."""
     w = max([8] + [len(r.name) for r in cases])
     lw = max([12] + [len(r.capacity.limiting.joint_name) for r in cases if r.capacity.limiting is not None])
     where = {id(r): _where(r) for r in cases}
@@ -322,6 +330,9 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
     head = f"{'case':<{w}} {'m_load [kg]':>12} {'limiting':>{lw}} {'k':>4} {'t [s]':>7} {'end effector [m]':>{ew}}"
     if paper:
         head += f" {'paper [kg]':>11}"
+    got = guaranteed or {}
+    if got:
+        head += f" {'guaranteed [kg]':>15}"
     lines = [head, "-" * len(head)]
     for r in cases:
         cap = r.capacity
@@ -331,7 +342,11 @@ def table(cases: list[Result], paper: dict[str, float] | None = None) -> str:
                f"{lim.k if lim else '-':>4} {t:>7} {where[id(r)]:>{ew}}")
         if paper:
             row += f" {paper[r.name]:>11.3f}" if r.name in paper else f" {'-':>11}"
+        if got:
+            row += f" {got[r.name].m_load:>15.3f}" if r.name in got else f" {'-':>15}"
         lines.append(row)
+        if r.name in got:
+            lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
         if lim is not None and lim.detail:
             lines.append(f"{'':<{w}} {lim.limit}: {lim.detail}")
         if lim is not None and lim.at_rest:

@@ -14,7 +14,7 @@ from typing import Any
 
 from ..errors import ConfigError, DlccError
 
-ROOT_KEYS = ("name", "title", "arm", "base", "motors", "redundancy", "trajectory", "options")
+ROOT_KEYS = ("name", "title", "arm", "base", "motors", "redundancy", "trajectory", "options", "uncertainty")
 """The config's top-level keys; one found inside a table was written below a [table] header (TOML puts it there),
 which the unknown-key message points out."""
 

@@ -134,17 +134,16 @@ class Uncertainty:
             not (self.ee_mass.zero and self.base_mass.zero and self.base_inertia.zero)
 
     def describe(self) -> dict[str, object]:
-        """The tolerances as plain numbers (results.json's `guaranteed.tolerances`): each {rel, abs}."""
-        def tol(t: Tolerance | None) -> dict[str, float] | None:
-            return None if t is None else {"rel": t.rel, "abs": t.abs}
+        """The tolerances as plain numbers (results.json's `guaranteed.tolerances`): each given one as {rel, abs}."""
+        def tol(t: Tolerance) -> dict[str, float]:
+            return {"rel": t.rel, "abs": t.abs}
 
         def link(lt: LinkTolerance) -> dict[str, object]:
             return {k: tol(getattr(lt, k)) for k in ("mass", "com", "inertia") if getattr(lt, k) is not None}
 
-        out: dict[str, object] = {"links": link(self.links)}
-        out.update({f"link{k}": link(v) for k, v in self.per_link})
+        out: dict[str, object] = {"links": link(self.links),
+                                  "per_link": [{"link": k, **link(v)} for k, v in self.per_link]}
         for k in ("ee_mass", "base_mass", "base_inertia", "stall_torque", "no_load_speed"):
-            t = getattr(self, k)
-            if not t.zero:
-                out[k] = tol(t)
+            if not getattr(self, k).zero:
+                out[k] = tol(getattr(self, k))
         return out

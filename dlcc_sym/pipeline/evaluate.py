@@ -25,6 +25,7 @@ from ..model.robot import Robot
 from ..model.support import Edge
 from ..model.task import Task
 from ..model.timelaw import SplineLaw
+from ..model.uncertainty import Uncertainty
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
 from .start_pose import start_cache_generation, start_pose
@@ -237,7 +238,8 @@ class Balance(Lazy):
 @dataclass(frozen=True)
 class Case:
     """A named problem: a robot, a task, its redundancy constraints and the options (what a config file holds). A
-    joint trajectory (`JointTrajectory`) gives the motion itself: its redundancy is None."""
+    joint trajectory (`JointTrajectory`) gives the motion itself: its redundancy is None. `uncertainty`: the
+    tolerances of a guaranteed load (`pipeline.guaranteed`), or None."""
 
     name: str
     title: str
@@ -245,6 +247,7 @@ class Case:
     task: Task | JointTrajectory
     redundancy: Redundancy | None
     options: Options
+    uncertainty: Uncertainty | None = None
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ from ..model.uncertainty import Uncertainty
 from ..spatial.kind import BASE_PARAMS
 from ..spatial.urdf import ArmInertia
 from .capacity import Capacity, Limiting, capacity
-from .evaluate import Result, counted_parts, get_model, path_end, structure_of, trajectory_inputs
+from .evaluate import Options, Result, counted_parts, get_model, path_end, structure_of, trajectory_inputs
 
 EE, BASE_MASS, BASE_INERTIA = 5, 1, 2
 """p's entries of the end-effector mass and the base's mass and inertia (every arm kind's first six)."""
@@ -82,9 +82,14 @@ class Layout:
 
 def layout(structure: Structure) -> Layout:
     """The uncertain entries of p for a structure's arm kind (`Robot.parameter_vector`'s order)."""
-    n = structure.n
+    return arm_layout(structure.n, structure.kind.kind == "planar")
+
+
+@lru_cache(maxsize=64)
+def arm_layout(n: int, planar: bool) -> Layout:
+    """`layout` of an arm of n bodies, planar or a URDF chain."""
     names = {EE: "ee_mass", BASE_MASS: "base.mass", BASE_INERTIA: "base.inertia"}
-    if structure.kind.kind == "planar":
+    if planar:
         at = [BASE_FIELDS + 4 * i for i in range(n)]
         for i, a in enumerate(at):
             names.update({a + 1: f"link{i + 1}.mass", a + 2: f"link{i + 1}.com", a + 3: f"link{i + 1}.inertia"})
@@ -441,6 +446,19 @@ class Guaranteed:
         return self.capacity.limiting
 
 
+def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty) -> None:
+    """What `guaranteed` refuses before any evaluation (a config checks it when read): a joint trajectory, a counted
+    limit it does not cover, a box outside the physical range."""
+    if isinstance(task, JointTrajectory):
+        raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
+                             "path as a task")
+    other = [p for p in counted_parts(options.resolved(robot).counted) if p not in ("arm", "wheels")]
+    if other:
+        raise ParameterError("uncertainty: the guaranteed load covers the motor limits only, not yet "
+                             f"{' and '.join(other)}; count only the motors (counted = 'arm' or 'arm+wheels')")
+    box(robot, uncertainty, arm_layout(robot.n, robot.urdf is None))
+
+
 def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     """The guaranteed load of `result`'s robot and motion over `uncertainty`: the motor limits (the counted arm
     joints and wheels) for every robot in the box, exactly (the module docstring).
@@ -451,15 +469,8 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
         A box outside the physical range, a counted limit the guaranteed load does not cover yet (tip-over,
         traction), a joint trajectory, or a motion that reads an inertial parameter.
     """
-    if isinstance(result.task, JointTrajectory):
-        raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
-                             "path as a task")
-    options = result.options
-    other = [p for p in counted_parts(options.counted) if p not in ("arm", "wheels")]
-    if other:
-        raise ParameterError("uncertainty: the guaranteed load covers the motor limits only, not yet "
-                             f"{' and '.join(other)}; count only the motors (counted = 'arm' or 'arm+wheels')")
-    robot = result.robot
+    options, robot = result.options, result.robot
+    check(robot, result.task, options, uncertainty)
     structure = structure_of(robot, result.task, result.redundancy)
     model, fns, lay = get_model(structure), functions(structure), layout(structure)
     bx = box(robot, uncertainty, lay)

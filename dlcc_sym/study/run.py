@@ -32,6 +32,7 @@ from typing import Any
 from ..compiled.build import cores
 from ..errors import StudyError
 from ..io import config
+from ..io.uncertainty import nominal_only
 from ..pipeline.batch import evaluate_many, evaluate_one
 from ..pipeline.evaluate import motion_structure, structure_of
 from . import keys
@@ -507,7 +508,8 @@ def read_config(path: Path) -> dict[str, Any]:
     """The parsed TOML of a config file, checked against the schema (the same errors as `dlcc check`)."""
     import tomllib
 
-    config.load(path)  # one clear line for a missing file, bad TOML or a schema error
+    nominal_only(config.load(path), "sweep/solve/fastest")  # one clear line for a missing file, bad TOML, a schema
+    # error or a table the study would not read
     data = tomllib.loads(path.read_bytes().decode("utf-8"))
     traj = data.get("trajectory")
     if isinstance(traj, dict) and isinstance(traj.get("file"), str):  # the designs read it from any folder

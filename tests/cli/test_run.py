@@ -1,0 +1,64 @@
+"""`dlcc run` with an [uncertainty] table: the guaranteed load beside the nominal, in the table and results.json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import dlcc, write
+
+from dlcc_sym import Options, evaluate, guaranteed
+from dlcc_sym.io import config
+
+ROOT = Path(__file__).resolve().parents[2]
+TABLE = """
+[uncertainty]
+mass_rel = 0.10
+inertia_rel = 0.10
+com_abs = 0.01
+stall_torque_rel = 0.05
+no_load_speed_rel = 0.05
+
+[uncertainty.link2]
+mass_rel = 0.2
+"""
+
+
+def test_run_shows_and_writes_the_guaranteed_load(tmp_path, capsys):
+    path = write(tmp_path, (ROOT / "examples" / "paper_case1.toml").read_text() + TABLE)
+    rc, out, err = dlcc("run", path, "--no-plots", "--out", tmp_path / "out", capsys=capsys)
+    assert rc == 0, err
+    case = config.load(path)
+    res = evaluate(case.robot, case.task, case.redundancy, Options(counted="arm"))
+    g = guaranteed(res, case.uncertainty)
+    head, rule, row, line = out.splitlines()[:4]
+    assert head.split()[-2:] == ["guaranteed", "[kg]"] and row.split()[-1] == f"{g.m_load:.3f}"
+    assert row.split()[1] == f"{res.m_load:.3f}" and g.m_load < res.m_load
+    assert f"joint2 at k = {g.limiting.k}" in line and "link2.mass 6 (5)" in line
+    entry = json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]["guaranteed"]
+    assert entry["m_load_kg"] == pytest.approx(g.m_load, rel=1e-15) and entry["nominal_kg"] == res.m_load
+    assert entry["vertex"]["sense"] in ("upper", "lower")
+    moved = {p["name"]: p["value"] for p in entry["vertex"]["parameters"]}
+    assert moved == {name: value for name, _, value in g.vertex.moved}
+    assert entry["tolerances"]["per_link"] == [{"link": 2, "mass": {"rel": 0.2, "abs": 0.0}}]
+    assert len(entry["allowable_load_kg"]) == case.task.grid
+    rc, out, _ = dlcc("run", path, "--json", "-", capsys=capsys)
+    assert rc == 0 and json.loads(out)["cases"][0]["guaranteed"]["m_load_kg"] == entry["m_load_kg"]
+
+
+def test_run_without_the_table_has_no_guaranteed_column(tmp_path, capsys):
+    path = write(tmp_path, (ROOT / "examples" / "paper_case1.toml").read_text())
+    rc, out, _ = dlcc("run", path, "--no-plots", "--out", tmp_path / "out", capsys=capsys)
+    assert rc == 0 and "guaranteed" not in out
+    assert "guaranteed" not in json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]
+
+
+@pytest.mark.parametrize("command", [("optimize",), ("map",), ("codegen",), ("robots",),
+                                     ("sweep", "--vary", "link1.mass=1:2:2")])
+def test_commands_that_compute_no_guaranteed_load_refuse_the_table(command, tmp_path, capsys):
+    """The [uncertainty] table is never ignored: the commands that do not read it say so and stop."""
+    path = write(tmp_path, (ROOT / "examples" / "paper_case1.toml").read_text() + TABLE)
+    out = [] if command[0] == "robots" else ["--out", tmp_path / "out"]
+    rc, _, err = dlcc(command[0], path, *command[1:], *out, capsys=capsys)
+    assert rc == 2 and f"uncertainty: dlcc {command[0]}" in err and "does not compute the guaranteed load" in err
