@@ -22,7 +22,7 @@ OTHER_QUANTITIES = {"ee_mass": "kg", "base_mass": "kg", "base_inertia": "kg·m²
                     "no_load_speed": "rad/s"}
 NOT_YET = {"h_base": "the base's mass-centre height", "h_arm": "the arm's height", "mu": "the friction coefficient",
            "margin": "the support margin"}
-"""Tolerances the guaranteed load does not handle yet (it covers the motor limits only): refused by name."""
+"""Tolerances the guaranteed load does not handle yet (the support's numbers): refused by name."""
 
 
 def _keys(quantities: dict[str, str]) -> list[str]:
@@ -48,7 +48,7 @@ def read_uncertainty(value: Any, n: int) -> Uncertainty:
             base = re.sub(r"_(rel|abs)$", "", key)
             if base in NOT_YET:
                 raise ConfigError(f"uncertainty.{key}: a tolerance on {NOT_YET[base]} is not handled yet (the "
-                                  "guaranteed load covers the motor limits only); remove it")
+                                  "support's numbers are exact in the guaranteed load); remove it")
     links = [f"link{k}" for k in range(1, n + 1)]
     t = Table(value, "uncertainty", _keys(LINK_QUANTITIES) + _keys(OTHER_QUANTITIES) + links)
     per_link = tuple((k, _link(Table(t.raw(f"link{k}", ""), f"uncertainty.link{k}", _keys(LINK_QUANTITIES))))
@@ -68,7 +68,7 @@ def guaranteed_dict(g: Guaranteed) -> dict[str, Any]:
         "nominal_kg": _num(g.nominal),
         "status": cap.status,
         "min_load_kg": _num(cap.c_min * cap.trial_load),
-        "covers": "motor",
+        "covers": [name for name, on in zip(cap.columns, cap.counted, strict=True) if on],
         "limiting": None if lim is None else {"joint": lim.joint, "joint_name": lim.joint_name, "k": lim.k,
                                               "t": lim.t, "side": lim.side},
         "vertex": None if v is None else {

@@ -11,7 +11,6 @@ from dlcc_sym.io import config
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE1 = (ROOT / "examples" / "paper_case1.toml").read_text()
-FOOTPRINT = (ROOT / "examples" / "footprint.toml").read_text()
 
 
 def _load(tmp_path: Path, table: str, text: str = CASE1):
@@ -57,8 +56,3 @@ def test_what_it_refuses(tmp_path, table, message):
     with pytest.raises(ConfigError) as err:
         _load(tmp_path, table)
     assert str(err.value).startswith(message)
-
-
-def test_a_counted_tipover_is_refused_when_read(tmp_path):
-    with pytest.raises(ConfigError, match="not yet tipover"):
-        _load(tmp_path, "[uncertainty]\nmass_rel = 0.1", FOOTPRINT)

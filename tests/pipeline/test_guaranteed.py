@@ -13,11 +13,12 @@ import pytest
 
 from dlcc_sym import Base, BasePosition, Custom, Motor, Options, ParameterError, Redundancy, Robot, Task, evaluate
 from dlcc_sym.io.config import load
-from dlcc_sym.io.presets import PAPER_SUPPORT, paper_cases, paper_robot
+from dlcc_sym.io.presets import paper_cases, paper_robot
 from dlcc_sym.model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from dlcc_sym.pipeline.batch import evaluate_many
 from dlcc_sym.pipeline.evaluate import get_model, hold, structure_of
-from dlcc_sym.pipeline.guaranteed import box, functions, guaranteed, layout, robot_at
+from dlcc_sym.pipeline.guaranteed import functions, guaranteed
+from dlcc_sym.pipeline.parameter_box import arm_layout, box, robot_at
 from dlcc_sym.spatial.urdf import load_arm
 
 WIDE = Uncertainty(links=LinkTolerance(mass=Tolerance(0.1), com=Tolerance(0, 0.01), inertia=Tolerance(0.1)),
@@ -146,7 +147,7 @@ def test_the_binding_urdf_robot_carries_exactly_the_guaranteed_load(urdf_dir):
 
 def _draw(robot: Robot, u: Uncertainty, rng: np.random.Generator, corner: bool) -> Robot:
     """A robot of the box: every uncertain parameter uniform in its interval, or (corner) at one of its ends."""
-    lay = layout(structure_of(robot, paper_cases()[0].task, paper_cases()[0].redundancy))
+    lay = arm_layout(robot.n, robot.urdf is None)
     bx = box(robot, u, lay)
 
     def pick(nominal, radius):
@@ -211,10 +212,40 @@ def test_what_is_not_covered_is_refused():
         guaranteed(res, Uncertainty(stall_torque=Tolerance(0, 100.0)))
     with pytest.raises(ParameterError, match="uncertainty.link5: the arm has bodies 1..2"):
         guaranteed(res, Uncertainty(per_link=((5, LinkTolerance(mass=Tolerance(0.1))),)))
-    robot = dataclasses.replace(case.robot, support=PAPER_SUPPORT)
-    tipping = evaluate(robot, case.task, case.redundancy, Options(counted="arm+tipover"))
-    with pytest.raises(ParameterError, match="not yet tipover"):
-        guaranteed(tipping, WIDE)
+
+
+def test_no_tolerance_gives_the_nominal_load_on_a_support():
+    case = load(EXAMPLES / "footprint.toml")
+    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    g = guaranteed(res, Uncertainty())
+    assert g.m_load == pytest.approx(res.m_load, rel=1e-12) and g.capacity.columns == res.capacity.columns
+    _same_limiting(g.limiting, res.capacity.limiting)
+    finite = np.isfinite(res.capacity.allowable)
+    assert np.allclose(g.capacity.allowable[finite], res.capacity.allowable[finite], rtol=1e-9)
+
+
+@pytest.mark.parametrize("counted", ["tipover", "traction", "arm+wheels+tipover+traction"])
+def test_the_binding_robot_of_the_support_limits_carries_exactly_the_guaranteed_load(counted):
+    """The footprint example's tip-over edges and wheels' friction: their bands are affine in the masses and first
+    moments (W, Q about G, the normal loads and wheel forces), so the bound is exact there too."""
+    case = load(EXAMPLES / "footprint.toml")
+    options = Options(counted=counted)
+    g = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
+    assert 0 < g.m_load < g.nominal and g.limiting.limit == counted.split("+")[-1]
+    again = evaluate(g.vertex.robot, case.task, case.redundancy, options)
+    assert again.m_load == pytest.approx(g.m_load, rel=1e-9)
+    _same_limiting(again.capacity.limiting, g.limiting)
+
+
+def test_no_random_robot_carries_less_on_its_support():
+    """100 robots of the box on the footprint example (half on corners), every limit counted."""
+    rng = np.random.default_rng(11)
+    case = load(EXAMPLES / "footprint.toml")
+    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    g = guaranteed(res, WIDE)
+    robots = [_draw(case.robot, WIDE, rng, corner=i % 2 == 1) for i in range(100)]
+    loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, case.options).m_load)
+    assert loads.min() >= g.m_load * (1 - 1e-12) and loads.min() < g.m_load * 1.2
 
 
 def test_a_motion_that_reads_a_mass_is_refused():
