@@ -14,6 +14,7 @@ nav:
       - The Python API: python.md
       - Config files: config.md
       - Tip-over and traction: support.md
+      - Guaranteed over tolerances: guaranteed.md
       - URDF arms: urdf.md
       - Robots by name: robots.md
       - Joint trajectories: trajectories.md

@@ -133,6 +133,8 @@ def quadratic_extremes(g0: np.ndarray, g1: np.ndarray, g2: np.ndarray, r: np.nda
     smaller face too) and clipped into the box (a clipped point is feasible, so it never exceeds the maximum)."""
     d = g1.shape[-1]
     r = np.broadcast_to(r, g1.shape)
+    if not r.any():  # no mass-centre tolerance: g(0) is all there is
+        return g0, np.zeros(g1.shape), g0, np.zeros(g1.shape)
     best_hi, best_lo = np.full(g0.shape, -np.inf), np.full(g0.shape, np.inf)
     arg_hi, arg_lo = np.zeros(g1.shape), np.zeros(g1.shape)
     for pattern in itertools.product((0, -1, 1), repeat=d):  # free first: ties keep the nominal
