@@ -20,9 +20,10 @@ from pathlib import Path
 from .. import __doc__ as package_doc
 from ..errors import DlccError
 from ..io import config
-from ..io.presets import PAPER_VALUES, paper_cases, tipover_cases
+from ..io.presets import PAPER_TOLERANCES, PAPER_VALUES, paper_cases, tipover_cases
 from ..io.report import result_dict
 from ..pipeline.evaluate import Result
+from ..pipeline.guaranteed import guaranteed
 from . import reports
 from .codegen import register as register_codegen
 from .map import register as register_map
@@ -45,16 +46,17 @@ def _paper(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     cases = paper_cases()
     results: list[Result] = [config.run(c) for c in cases + tipover_cases(cases)]
+    robust = {r.name: guaranteed(r, PAPER_TOLERANCES) for r in results}
     elapsed = time.perf_counter() - start
     if args.json == "-":
-        print(json.dumps({"cases": [result_dict(r) for r in results]}))
+        print(json.dumps({"cases": [result_dict(r, robust[r.name]) for r in results]}))
         return 0
     written = write_outputs(results, out / "paper", plots=not args.no_plots, extra={"paper_values_kg": PAPER_VALUES},
-                            paper=PAPER_VALUES)
+                            paper=PAPER_VALUES, guaranteed=robust)
     if not args.no_plots:
         from ..io.paper_report import write_paper_report
 
-        written.append(write_paper_report(out / "paper.md", results[:len(cases)], results[len(cases):]))
+        written.append(write_paper_report(out / "paper.md", results[:len(cases)], results[len(cases):], robust))
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..model.robot import Link, Motor
 from ..pipeline.evaluate import Result, evaluate
+from ..pipeline.guaranteed import Guaranteed
 from .presets import PAPER_LIMITING_POINT, PAPER_SUPPORT, PAPER_VALUES, paper_cases
 
 
@@ -84,7 +85,34 @@ def _tipover_section(results: list[Result], tipover: list[Result]) -> list[str]:
     return lines
 
 
-def write_paper_report(path: Path, results: list[Result], tipover: list[Result] | None = None) -> Path:
+def _guaranteed_section(results: list[Result], robust: dict[str, Guaranteed]) -> list[str]:
+    """Each case's guaranteed load under PAPER_TOLERANCES beside its nominal load (our assumption)."""
+    if not robust:
+        return []
+    lines = [
+        "",
+        "## Guaranteed over tolerances (our assumption, not the paper's)",
+        "",
+        "No robot is built to its nominal numbers. The load every robot within ±10 % on each link's mass and inertia",
+        "and ±5 % on each motor's stall torque and no-load speed carries (the mass centres, the base and the end",
+        "effector exact), exactly: the binding robot of that box carries it (docs/guaranteed.md).",
+        "",
+        "| case | m_load, nominal [kg] | guaranteed [kg] | share | limiting | k | t [s] | binding robot |",
+        "|---|---:|---:|---:|---|---:|---:|---|",
+    ]
+    for r in results:
+        g = robust.get(r.name)
+        if g is None:
+            continue
+        lim = g.limiting
+        moved = "-" if g.vertex is None else ", ".join(f"{name} {value:.4g}" for name, _, value in g.vertex.moved)
+        where = "- | - | -" if lim is None else f"{lim.joint_name} | {lim.k} | {lim.t:.3f}"
+        lines.append(f"| {r.name} | {r.m_load:.3f} | {g.m_load:.3f} | {g.m_load / r.m_load:.1%} | {where} | {moved} |")
+    return lines
+
+
+def write_paper_report(path: Path, results: list[Result], tipover: list[Result] | None = None,
+                       robust: dict[str, Guaranteed] | None = None) -> Path:
     by_name = {r.name: r for r in results}
     lines = [
         "# The paper's two case studies, reproduced",
@@ -181,6 +209,7 @@ def write_paper_report(path: Path, results: list[Result], tipover: list[Result] 
             "",
         ]
     lines += _tipover_section(results, tipover or [])
+    lines += _guaranteed_section(results + list(tipover or []), robust or {})
     lines += ["", "Machine-readable results: [paper/results.json](paper/results.json).", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))

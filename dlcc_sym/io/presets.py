@@ -13,6 +13,7 @@ import dataclasses
 
 from ..model.robot import Robot
 from ..model.support import Support
+from ..model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from ..pipeline.evaluate import Case
 
 PAPER_VALUES = {"case1": 37.147, "case2": 20.188}
@@ -24,6 +25,11 @@ PAPER_SUPPORT = Support(points=((0.0, -0.25), (0.0, 0.25), (0.5, 0.20), (0.5, -0
                         margin=0.0, g=9.81, mu=None)
 """Our assumption, not the paper's (the paper ignores stability): the drive wheels at (0, ±0.25) m and two casters at
 (0.5, ±0.20) m from G, G 0.25 m and the arm's plane 0.60 m above the ground, no ZMP margin, no traction limit."""
+
+PAPER_TOLERANCES = Uncertainty(links=LinkTolerance(mass=Tolerance(rel=0.10), inertia=Tolerance(rel=0.10)),
+                               stall_torque=Tolerance(rel=0.05), no_load_speed=Tolerance(rel=0.05))
+"""Our assumption for `dlcc paper`'s guaranteed loads: ±10 % on every link's mass and inertia, ±5 % on every motor's
+stall torque and no-load speed (the mass centres, the base and the end effector exact)."""
 
 
 def paper_robot() -> Robot:

@@ -345,14 +345,14 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
         if got:
             row += f" {got[r.name].m_load:>15.3f}" if r.name in got else f" {'-':>15}"
         lines.append(row)
-        if r.name in got:
-            lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
         if lim is not None and lim.detail:
             lines.append(f"{'':<{w}} {lim.limit}: {lim.detail}")
         if lim is not None and lim.at_rest:
             lines.append(f"{'':<{w}} decided {lim.at_rest} (standing still: every speed and acceleration zero)")
         if cap.status != "ok":
             lines.append(f"{'':<{w}} {cap.status}")
+        if r.name in got:
+            lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
     return "\n".join(lines)
 
 
