@@ -18,7 +18,7 @@ from dlcc_sym.model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from dlcc_sym.pipeline.batch import evaluate_many
 from dlcc_sym.pipeline.evaluate import get_model, hold, structure_of
 from dlcc_sym.pipeline.guaranteed import functions, guaranteed
-from dlcc_sym.pipeline.parameter_box import arm_layout, box, robot_at
+from dlcc_sym.pipeline.parameter_box import arm_layout, box, quadratic_extremes, robot_at
 from dlcc_sym.spatial.urdf import load_arm
 
 WIDE = Uncertainty(links=LinkTolerance(mass=Tolerance(0.1), com=Tolerance(0, 0.01), inertia=Tolerance(0.1)),
@@ -253,3 +253,42 @@ def test_a_motion_that_reads_a_mass_is_refused():
     reads = Redundancy(Custom(lambda g: ca.vertcat(g.mount[0] + 1e-9 * g.params.mass[0], g.mount[1]), ("x_f", "y_f")))
     with pytest.raises(ParameterError, match="the motion reads link1.mass"):
         functions(structure_of(case.robot, case.task, reads))
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_a_quadratics_extremes_over_a_box_against_a_dense_grid(d):
+    """Indefinite, definite and degenerate quadratics: the enumeration's max and min lie in the box, are attained
+    (g at the returned point), and no point of a dense grid of the box beats them."""
+    rng = np.random.default_rng(d)
+    count = 40
+    g0, g1 = rng.normal(size=count), rng.normal(size=(count, d))
+    a = rng.normal(size=(count, d, d))
+    g2 = a + np.swapaxes(a, 1, 2)
+    g2[:5] = 0.0  # linear ones
+    g2[5:10, 0, :] = g2[5:10, :, 0] = 0.0  # singular ones
+    r = rng.uniform(0.1, 2.0, size=(count, d))
+    hi, arg_hi, lo, arg_lo = quadratic_extremes(g0, g1, g2, r)
+    axes = np.meshgrid(*[np.linspace(-1, 1, {1: 2001, 2: 201, 3: 41}[d])] * d, indexing="ij")
+    unit = np.stack([x.ravel() for x in axes], axis=1)
+
+    def g(i, delta):
+        return g0[i] + delta @ g1[i] + 0.5 * np.einsum("...i,ij,...j->...", delta, g2[i], delta)
+
+    for i in range(count):
+        grid = g(i, unit * r[i])
+        assert np.all(np.abs(arg_hi[i]) <= r[i] + 1e-15) and np.all(np.abs(arg_lo[i]) <= r[i] + 1e-15)
+        assert g(i, arg_hi[i]) == pytest.approx(hi[i], abs=1e-12) and g(i, arg_lo[i]) == pytest.approx(lo[i], abs=1e-12)
+        assert hi[i] >= grid.max() - 1e-12 and lo[i] <= grid.min() + 1e-12
+
+
+def test_no_random_urdf_robot_of_the_box_carries_less(urdf_dir):
+    """60 robots of a URDF arm's box (3-D mass-centre, mass and inertia-entry tolerances), half on its corners."""
+    rng = np.random.default_rng(5)
+    robot, task, red = _ypp_case(urdf_dir)
+    options = Options(counted="arm+wheels")
+    u = dataclasses.replace(WIDE, links=LinkTolerance(mass=Tolerance(0.1), com=Tolerance(0, 0.02),
+                                                       inertia=Tolerance(0.2)), per_link=())
+    g = guaranteed(evaluate(robot, task, red, options), u)
+    robots = [_draw(robot, u, rng, corner=i % 2 == 1) for i in range(60)]
+    loads = np.asarray(evaluate_many(robots, task, red, options).m_load)
+    assert loads.min() >= g.m_load * (1 - 1e-12) and loads.min() < g.m_load * 1.2
