@@ -19,7 +19,7 @@ from ..pipeline.evaluate import Case, Result
 from ..pipeline.guaranteed import Guaranteed
 from .config import SUPPORT_KEYS, from_dict
 from .constraints import CUSTOM
-from .uncertainty import guaranteed_dict, guaranteed_line
+from .uncertainty import guaranteed_dict, guaranteed_line, uncertainty_table
 
 USER_OUT = "dlcc_out"
 """Where the commands without a config file write by default (in the working directory): `dlcc paper`,
@@ -293,6 +293,8 @@ def from_result(entry: dict[str, Any]) -> Case:
                **({} if u.get("load_inertia") is None else {"load_inertia": u["load_inertia"]})}
     data = {"name": entry["name"], "arm": arm, "base": base, "motors": motors, "options": a["options"],
             **({} if motion is not None else {"redundancy": a["redundancy"], "trajectory": trajectory})}
+    if entry.get("guaranteed") is not None:  # the tolerances of its guaranteed load
+        data["uncertainty"] = uncertainty_table(entry["guaranteed"]["tolerances"])
     case = from_dict(data, name=entry["name"], motion=motion)
     correction = task.get("correction")
     if correction is not None:

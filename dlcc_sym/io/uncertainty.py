@@ -106,3 +106,14 @@ def nominal_only(case: Case, command: str) -> Case:
         raise ConfigError(f"uncertainty: dlcc {command} does not compute the guaranteed load yet (dlcc run does); "
                           "remove the [uncertainty] table for it")
     return case
+
+
+def uncertainty_table(tolerances: dict[str, Any]) -> dict[str, Any]:
+    """results.json's `guaranteed.tolerances` as the [uncertainty] table it came from (`report.from_result`)."""
+    def keys(entry: dict[str, Any]) -> dict[str, float]:
+        return {f"{q}_{s}": entry[q][s] for q in entry if q != "link" for s in ("rel", "abs")}
+
+    table: dict[str, Any] = keys(tolerances.get("links", {}))
+    table.update({f"link{e['link']}": keys(e) for e in tolerances.get("per_link", [])})
+    table.update(keys({q: tolerances[q] for q in OTHER_QUANTITIES if q in tolerances}))
+    return table

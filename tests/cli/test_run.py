@@ -10,6 +10,7 @@ from conftest import dlcc, write
 
 from dlcc_sym import Options, evaluate, guaranteed
 from dlcc_sym.io import config
+from dlcc_sym.io.report import from_result
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLE = """
@@ -45,6 +46,8 @@ def test_run_shows_and_writes_the_guaranteed_load(tmp_path, capsys):
     assert len(entry["allowable_load_kg"]) == case.task.grid
     rc, out, _ = dlcc("run", path, "--json", "-", capsys=capsys)
     assert rc == 0 and json.loads(out)["cases"][0]["guaranteed"]["m_load_kg"] == entry["m_load_kg"]
+    full = json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]
+    assert from_result(full).uncertainty == case.uncertainty  # results.json rebuilds the case with its tolerances
 
 
 def test_run_without_the_table_has_no_guaranteed_column(tmp_path, capsys):
