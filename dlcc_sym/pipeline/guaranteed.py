@@ -1,5 +1,6 @@
 """The guaranteed load: the largest load every robot within the tolerances (`model.uncertainty`) carries along
-the motion, for every counted limit (the arm and wheel motors, the tip-over edges, the wheels' friction), exactly.
+the motion, for the counted motors (arm joints and wheels) and tip-over edges, exactly (the traction limit is
+refused: the compliant support's normal loads are not affine in the masses).
 
 The motion is kinematic: q, q̇, q̈ do not depend on a mass, a mass centre or an inertia (checked per structure), so
 the nominal evaluation's motion is every robot's, and so are the load's own torques and forces (checked in numbers).
@@ -54,7 +55,16 @@ from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
 from .capacity import Capacity, Limiting, capacity
-from .evaluate import Options, Result, column_details, get_model, path_end, structure_of, trajectory_inputs
+from .evaluate import (
+    Options,
+    Result,
+    column_details,
+    counted_parts,
+    get_model,
+    path_end,
+    structure_of,
+    trajectory_inputs,
+)
 from .parameter_box import (
     BASE_INERTIA,
     BASE_MASS,
@@ -373,13 +383,16 @@ def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty
     if isinstance(task, JointTrajectory):
         raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
                              "path as a task")
-    options.resolved(robot)
+    if "traction" in counted_parts(options.resolved(robot).counted):
+        raise ParameterError("uncertainty: the guaranteed load does not cover the traction limit yet (its normal "
+                             "loads come from the compliant support's contact sets, not affine in the masses); count "
+                             "the motors and tipover only (e.g. counted = 'arm+wheels+tipover')")
     box(robot, uncertainty, arm_layout(robot.n, robot.urdf is None))
 
 
 def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     """The guaranteed load of `result`'s robot and motion over `uncertainty`: every counted limit (the motors, the
-    tip-over edges, the wheels' friction) for every robot in the box, exactly (the module docstring).
+    tip-over edges) for every robot in the box, exactly (the module docstring).
 
     Raises
     ------
@@ -391,14 +404,20 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     structure = structure_of(robot, result.task, result.redundancy)
     model, fns, lay = get_model(structure), functions(structure), layout(structure)
     limits = model.limits
+    counted = options.counted_mask(robot.n, limits.kinds)
+    nj = robot.n + 2
+    uncovered = [limits.columns[j] for j in np.flatnonzero(counted) if j >= nj and j not in fns.band_columns]
+    if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)
+        raise ParameterError(f"uncertainty: the guaranteed load does not cover {', '.join(uncovered)} yet; leave "
+                             "its limit out of counted")
     bx = box(robot, uncertainty, lay)
     st = states(model, fns, result)
     b = bands(fns, st, bx, lay, options.trial_load, robot.motor_model == "box",
               None if robot.support is None else robot.support_vector())
     c_lo, c_hi, code, side = _point_intervals(st, *intervals(b, fns, bx, limits.empty_codes), limits.empty_codes)
-    cap = capacity(c_lo, c_hi, code, result.motion.code, options.counted_mask(robot.n, limits.kinds),
-                   options.trial_load, result.motion.t, result.motion.tip, list(limits.columns), limits.kinds,
-                   column_details(robot, limits.kinds), jump=st.flag, side=side, end=path_end(result.task))
+    cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
+                   result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),
+                   jump=st.flag, side=side, end=path_end(result.task))
     vertex = None
     lim = cap.limiting
     if lim is not None and 0 < cap.m_load < np.inf and cap.code[lim.row, lim.column] == OK:

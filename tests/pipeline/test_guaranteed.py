@@ -216,18 +216,18 @@ def test_what_is_not_covered_is_refused():
 
 def test_no_tolerance_gives_the_nominal_load_on_a_support():
     case = load(EXAMPLES / "footprint.toml")
-    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    res = evaluate(case.robot, case.task, case.redundancy, Options(counted="arm+wheels+tipover"))
     g = guaranteed(res, Uncertainty())
     assert g.m_load == pytest.approx(res.m_load, rel=1e-12) and g.capacity.columns == res.capacity.columns
     _same_limiting(g.limiting, res.capacity.limiting)
-    finite = np.isfinite(res.capacity.allowable)
+    finite = np.isfinite(res.capacity.allowable) & (np.array(res.capacity.kinds) != "traction")
     assert np.allclose(g.capacity.allowable[finite], res.capacity.allowable[finite], rtol=1e-9)
 
 
-@pytest.mark.parametrize("counted", ["tipover", "traction", "arm+wheels+tipover+traction"])
+@pytest.mark.parametrize("counted", ["tipover", "arm+wheels+tipover"])
 def test_the_binding_robot_of_the_support_limits_carries_exactly_the_guaranteed_load(counted):
-    """The footprint example's tip-over edges and wheels' friction: their bands are affine in the masses and first
-    moments (W, Q about G, the normal loads and wheel forces), so the bound is exact there too."""
+    """The footprint example's tip-over edges: their bands are affine in the masses and first moments (W, Q about
+    G), so the bound is exact there too."""
     case = load(EXAMPLES / "footprint.toml")
     options = Options(counted=counted)
     g = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
@@ -238,14 +238,24 @@ def test_the_binding_robot_of_the_support_limits_carries_exactly_the_guaranteed_
 
 
 def test_no_random_robot_carries_less_on_its_support():
-    """100 robots of the box on the footprint example (half on corners), every limit counted."""
+    """100 robots of the box on the footprint example (half on corners), the motors and tip-over counted."""
     rng = np.random.default_rng(11)
     case = load(EXAMPLES / "footprint.toml")
-    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    options = Options(counted="arm+wheels+tipover")
+    res = evaluate(case.robot, case.task, case.redundancy, options)
     g = guaranteed(res, WIDE)
     robots = [_draw(case.robot, WIDE, rng, corner=i % 2 == 1) for i in range(100)]
-    loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, case.options).m_load)
+    loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, options).m_load)
     assert loads.min() >= g.m_load * (1 - 1e-12) and loads.min() < g.m_load * 1.2
+
+
+def test_traction_is_refused_not_ignored():
+    """The compliant support's traction columns have no affine bands: refused, never left admitting every load."""
+    case = load(EXAMPLES / "footprint.toml")
+    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    assert "traction" in res.options.counted
+    with pytest.raises(ParameterError, match="does not cover the traction limit yet"):
+        guaranteed(res, WIDE)
 
 
 def test_a_motion_that_reads_a_mass_is_refused():
