@@ -77,24 +77,27 @@ def save_png(fig: Figure, path: Path) -> None:
 
 def keep_apart(fig: Figure, labels: list[Text], *, pad: float = 2.0) -> list[Text]:
     """Remove each label that would overlap one kept before it (the first and the last are tried first, then the
-    others in order), where the figure draws them: its layout and the axes' aspect done first, and again after a
-    removal until none overlap. Returns the labels kept, in their order."""
-    labels = list(labels)
-    order = [0, len(labels) - 1, *range(1, len(labels) - 1)] if len(labels) > 1 else []
-    while True:
-        fig.draw_without_rendering()
-        kept: list[int] = []
-        boxes: list[Any] = []
-        for i in order:
-            box = labels[i].get_window_extent().padded(pad)
-            if not any(box.overlaps(b) for b in boxes):
-                kept.append(i)
-                boxes.append(box)
-        if len(kept) == len(order):
-            return [labels[i] for i in sorted(kept)]
-        for i in set(order) - set(kept):
+    others in order), where the figure draws them: its layout done here once, for good (`save_png` then draws
+    without redoing it, so removing a label moves nothing), and the axes' aspect applied (no draw: that doubled a
+    motion figure's time). Returns the labels kept, in their order."""
+    if len(labels) < 2:
+        return list(labels)
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine("none")
+    for ax in {text.axes for text in labels}:  # the data limits as drawn: an equal aspect moves them
+        ax.apply_aspect()
+    kept: list[int] = []
+    boxes: list[Any] = []
+    for i in [0, len(labels) - 1, *range(1, len(labels) - 1)]:
+        box = labels[i].get_window_extent().padded(pad)
+        if any(box.overlaps(b) for b in boxes):
             labels[i].remove()
-        order = [i for i in order if i in kept]
+        else:
+            kept.append(i)
+            boxes.append(box)
+    return [labels[i] for i in sorted(kept)]
 
 
 def fmt_kg(x: float) -> str:
