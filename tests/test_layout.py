@@ -238,10 +238,6 @@ def test_tests_mirror_the_package():
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 120
 TOO_LONG_FOR_NOW = {
-    # hand-written C in Python f-strings, moving to .c/.h files beside them (the lane driver's module with it)
-    "dlcc_sym/compiled/csource.py:_driver",
-    "dlcc_sym/compiled/lanes.py:_driver",
-    "dlcc_sym/compiled/lanes.py",
     # the Robot-only helpers (robot_structure, robot_arrays, limit_values, ...) move to the model side
     "dlcc_sym/pipeline/evaluate.py",
 }

@@ -146,14 +146,19 @@ class BuildInfo:
     load_s: float = 0.0
 
 
+GENERATING = ("*.py", "*.c", "*.h")
+"""The files of the code that generates the libraries: the Python and the hand-written C it copies in (compiled/c)."""
+
+
 @functools.cache
 def code_hash(*folders: str) -> str:
-    """Hash of the Python sources of `dlcc_sym` (and of the given sibling folders, e.g. "optim"): the code that
-    generates the kernels; any change of it gives new lookup keys (the libraries' own keys hash their sources)."""
+    """Hash of the sources of `dlcc_sym` (`GENERATING`: its Python and hand-written C; and of the given sibling
+    folders, e.g. "optim"): the code that generates the kernels; any change of it gives new lookup keys (the
+    libraries' own keys hash their sources)."""
     pkg = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     for folder in (pkg, *(pkg.parent / f for f in folders)):
-        for path in sorted(folder.rglob("*.py")):
+        for path in sorted(p for pattern in GENERATING for p in folder.rglob(pattern)):
             h.update(str(path.relative_to(pkg.parent)).encode())
             h.update(path.read_bytes())
     return h.hexdigest()

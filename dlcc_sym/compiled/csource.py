@@ -1,12 +1,19 @@
 """The C source of the compiled path: CasADi's generated kernels, post-processed (unused-argument casts, pointer
-tests removed), then the header and the hand-written driver loop (`dlcc_trajectory`,
-`dlcc_reduce`, `dlcc_capacity`, `dlcc_many`) from templates.
+tests removed), this model's sizes and inputs as #defines, then the hand-written drivers (`dlcc_trajectory`,
+`dlcc_reduce`, `dlcc_capacity`, `dlcc_many`: c/dlcc_driver.h, c/dlcc_driver.c, package data) after the lanes
+(`lanes`); the header is this model's #defines, outputs and codes, then c/dlcc_api.h.
+
+What a person writes is C in c/ (read, linted and diffed as C); what is generated here is only what differs
+between models: sizes, the lists of inputs as X-macros (`DLCC_INVARIANT(F)`: ``F(p, 14) F(waypoints, 8) ...``),
+the output enum and rows, the reason codes. Both files are one text each (dlcc_model.c is one translation unit):
+the hand-written files are copied into them, so an exported library needs nothing but them.
 """
 
 from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import casadi as ca
 
@@ -18,6 +25,15 @@ from .kernels import INPUTS, Kernels
 
 SOURCE = "dlcc_model.c"
 HEADER = "dlcc_model.h"
+
+C_DIR = Path(__file__).resolve().parent / "c"
+"""The hand-written C (package data): dlcc_api.h (the header's functions and types), dlcc_driver.h and
+dlcc_driver.c (the scalar driver), dlcc_lanes.h and dlcc_lanes.c (the lanes' types and drivers, `lanes`)."""
+
+
+def hand_written(name: str) -> str:
+    """The text of the hand-written C file `name` (in `C_DIR`)."""
+    return (C_DIR / name).read_text()
 
 
 def sources(k: Kernels) -> dict[str, str]:
@@ -33,9 +49,9 @@ def sources(k: Kernels) -> dict[str, str]:
 
 
 _LANES_IF = "#if (defined(__GNUC__) || defined(__clang__)) && !defined(DLCC_NO_LANES)"
-"""The compilers that build the lanes (`lanes.PRELUDE`'s test)."""
+"""The compilers that build the lanes (c/dlcc_lanes.h's test)."""
 _CUT_STRIDE = "#if defined(__AVX__)\n#define DLCC_CUT_STRIDE 4\n#else\n#define DLCC_CUT_STRIDE 2\n#endif\n"
-"""DLCC_L, known before the kernels (`lanes.PRELUDE` defines it after them; the point lanes check they agree)."""
+"""DLCC_L, known before the kernels (c/dlcc_lanes.h defines it after them; c/dlcc_lanes.c checks they agree)."""
 
 
 def _interleaved_cut(code: str) -> str:
@@ -101,27 +117,34 @@ def _c_array(values: list[int]) -> str:
     return "{" + ", ".join(str(v) for v in values) + "}"
 
 
-def _signature(k: Kernels) -> str:
-    extra = "".join(f", const double* {name}" for name in k.inputs[len(INPUTS):])
-    return ("int dlcc_trajectory(long long m, const double* q0, const double* t, const double* p, "
-            "const double* waypoints,\n                    const double* durations, double trial_load, "
-            f"const double* stall, const double* no_load{extra},\n                    double* const* out)")
+def x_macro(name: str, entries: list[tuple[str, int]]) -> str:
+    """``#define name(F) F(a, 3) F(b, 1)``: a list of (input, size) for the hand-written C to expand."""
+    return f"#define {name}(F)" + "".join(f" F({n}, {size})" for n, size in entries) + "\n"
 
 
-def _assign(values: list[str]) -> str:
-    return " ".join(f"arg[{i}] = {v};" for i, v in enumerate(values))
+def extra_inputs(k: Kernels) -> list[str]:
+    """The inputs after no_load (`Model.trajectory_inputs`): a path correction's coefficients, a spline time law's,
+    the support's."""
+    return list(k.inputs[len(INPUTS):])
+
+
+_EXTRA_DOCS = {"coefficients": "the path correction's coefficients (DLCC_NX-2 x K column-major)",
+               "law": "the spline time law's coefficients (timelaw.SplineLaw)",
+               "support": "the support (DLCC_NSUPPORT values, the order of support.Support.vector())"}
+
+
+def _codes() -> str:
+    codes = {"OK": OK, "OVERSPEED": OVERSPEED, "NO_FIT": NO_FIT, "SINGULAR": SINGULAR, "NOT_FOLLOWED": NOT_FOLLOWED,
+             "NONFINITE": NONFINITE, "TIPOVER": TIPOVER, "TRACTION": TRACTION}
+    items = [f"DLCC_{name} = {code}" for name, code in codes.items()]
+    return ",\n                 ".join(", ".join(items[i:i + 4]) for i in range(0, len(items), 4))
 
 
 def _header(k: Kernels) -> str:
+    """dlcc_model.h: this model's sizes, outputs, reason codes and inputs after no_load, then c/dlcc_api.h."""
     sizes = k.input_sizes()
-    signature = _signature(k)
-    coef_doc = (", coefficients (path correction, DLCC_NX-2 x K column-major)" if "coefficients" in k.task_names
-                else "")
-    if "law" in k.task_names:
-        coef_doc += ", law (the spline time law's coefficients, timelaw.SplineLaw)"
-    if "support" in k.inputs:
-        coef_doc += ", support (DLCC_NSUPPORT values, the order of support.Support.vector())"
-    rows = k.rows()
+    extra = extra_inputs(k)
+    doc = "".join(f"\n *   {n}: {_EXTRA_DOCS.get(n, f'{sizes[n]} values')}" for n in extra) or " none"
     enum = ",\n".join(f"  DLCC_OUT_{name.upper()} = {i}" for i, name in enumerate(k.outputs))
     columns = ", ".join(k.model.limits.columns)
     return f"""/* dlcc: whole-trajectory load capacity of a wheeled mobile manipulator (generated; do not edit).
@@ -150,384 +173,80 @@ extern "C" {{
 enum dlcc_output {{
 {enum}
 }};
-static const int dlcc_out_rows[DLCC_N_OUT] = {_c_array(rows)};
-
-/* Evaluate the whole trajectory on the grid t[0..m-1] (s) from the start configuration q0 (DLCC_NQ):
- * p (DLCC_NP), waypoints (DLCC_NX x (DLCC_SEGMENTS+1), column-major), durations (DLCC_SEGMENTS, s),
- * trial_load (kg), stall torques and no-load speeds (DLCC_NJ each){coef_doc}. Writes out[0..DLCC_N_OUT-1]
- * (see enum dlcc_output). Returns 0, or 1 if m < 1. */
-{signature};
+static const int dlcc_out_rows[DLCC_N_OUT] = {_c_array(k.rows())};
 
 /* Reason codes (limits.py) */
-enum dlcc_code {{ DLCC_OK = {OK}, DLCC_OVERSPEED = {OVERSPEED}, DLCC_NO_FIT = {NO_FIT}, DLCC_SINGULAR = {SINGULAR},
-                 DLCC_NOT_FOLLOWED = {NOT_FOLLOWED}, DLCC_NONFINITE = {NONFINITE}, DLCC_TIPOVER = {TIPOVER},
-                 DLCC_TRACTION = {TRACTION} }};
+enum dlcc_code {{ {_codes()} }};
 
-typedef struct {{
-  double m_load;   /* kg, the maximum allowable load (0 if unrealizable, HUGE_VAL with no counted joint) */
-  double c_max;    /* m_load / trial_load */
-  double c_min;    /* smallest admissible load coefficient */
-  long long k;     /* 0-based grid index of the limit (-1 with no counted column) */
-  int joint;       /* 0-based capacity column of the limit (a motor, then the support's columns) */
-  int side;        /* which side decided (limits.SIDE_CODES): -1 before, +1 after an acceleration jump, -2 at rest
-                      before the start, +2 at rest after the end; 0 the point itself */
-  long long n_unrealizable;  /* counted (point, column) pairs that are unrealizable */
-}} dlcc_capacity_t;
-
-/* Reduce dlcc_trajectory's outputs to m_load (eqs 23-25), as capacity.capacity(): counted[j] != 0 (DLCC_NC) for
- * the columns that limit the load (the paper: the arm joints), the singular and residual tolerances of Options. */
-int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
-                  double trial_load, dlcc_capacity_t* cap);
-
-/* The same, also writing each point's motion code (DLCC_OK, DLCC_SINGULAR, DLCC_NOT_FOLLOWED, DLCC_NONFINITE) into
- * motion_code[0..m-1] unless it is NULL. */
-int dlcc_reduce(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
-                double trial_load, dlcc_capacity_t* cap, long long* motion_code);
-
-/* dlcc_trajectory then dlcc_reduce for `designs` parameter sets of this structure on grids of m points: the inputs
- * of design d follow those of design d-1 (q0 + d*DLCC_NQ, t + d*m, p + d*DLCC_NP, ..., trial_load[d]); extra[i] the
- * inputs after no_load (coefficients, law, support) likewise; out + d*DLCC_N_OUT its outputs, cap[d] its capacity,
- * motion_code + d*m its motion codes. out NULL: no per-point output is written, only cap (motion_code may be NULL
- * then, or always); a design left alone outside a lane group then borrows a block of its own (malloc). Returns 0,
- * 2 if that allocation fails, or the first non-zero return code. */
-int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
-              const double* waypoints, const double* durations, const double* trial_load, const double* stall,
-              const double* no_load, const double* const* extra, double* const* out, const int* counted,
-              double singular_tol, double residual_tol, dlcc_capacity_t* cap, long long* motion_code);
-
+/* dlcc_trajectory's inputs after no_load, F(name, size) each, in this order:{doc} */
+{x_macro("DLCC_EXTRA", [(n, sizes[n]) for n in extra])}
+""" + hand_written("dlcc_api.h") + """
 #ifdef __cplusplus
-}}
+}
 #endif
 #endif
 """
+
+
+KERNEL_INPUTS = {
+    "setup": ("INV",),
+    "point": ("q", "t", "INV", "c"),
+    "fused": ("q", "t", "dt", "dt_prev", "history", "qdot_prev", "qddot_prev", "INV", "c"),
+    "step": ("q", "t", "dt", "dt_prev", "history", "qdot_prev", "qddot_prev", "INV", "c"),
+    "post": ("q", "t", "dt", "dt_prev", "history", "qdot_prev", "qddot_prev", "INV", "c"),
+    "substep": ("q", "t", "dt", "dt_prev", "history", "qdot_prev", "qddot_prev", "REF", "c"),
+    "rk4": ("q", "t", "dt", "REF", "c"),
+    "other": ("q", "t", "INV", "c_lo_point", "c_hi_point", "code_point", "side_point", "c"),
+}
+"""Each kernel's inputs as the hand-written drivers (c/dlcc_driver.c, c/dlcc_lanes.c) pass them: INV the
+trajectory-invariant inputs (`DLCC_INVARIANT`: p, the task's, trial_load, the limits'), REF the reference's
+(`DLCC_REFERENCE`: p, the task's)."""
+
+DRIVER_OUTPUTS = ("q", "qdot", "qddot", "det_ratio", "residual", "tau_nl", "tau_l", "c_lo", "c_hi", "code", "jump",
+                  "side")
+"""The outputs the hand-written drivers read by name (DLCC_OUT_<NAME>)."""
+
+
+def check_inputs(k: Kernels) -> None:
+    """A CodegenError unless every kernel takes its inputs in the order the drivers pass them (`KERNEL_INPUTS`),
+    the inputs after no_load are invariant ones, and the outputs the drivers read are there, with their rows."""
+    inv = list(k.invariant_inputs)
+    groups = {"INV": inv, "REF": ["p", *k.task_names]}
+    fns = {f.name().removeprefix("dlcc_"): f for f in (*k.functions, k.post)}
+    for name, layout in KERNEL_INPUTS.items():
+        want = [x for part in layout for x in groups.get(part, [part])]
+        got = list(fns[name].name_in())
+        if got != want:
+            raise CodegenError(f"the {name} kernel takes {got}; the C driver passes {want}")
+    if inv[-len(k.limit_inputs):] != list(k.limit_inputs) or not set(extra_inputs(k)) <= set(inv):
+        raise CodegenError(f"the invariant inputs {inv} do not end with the limits' {k.limit_inputs} or miss some "
+                           f"of {extra_inputs(k)}")
+    rows = dict(zip(k.outputs, k.rows(), strict=True))
+    want_rows = {"q": k.nq, "qdot": k.nq, "qddot": k.nq, "tau_nl": k.nj, "tau_l": k.nj}
+    missing = [n for n in DRIVER_OUTPUTS if n not in rows]
+    if missing or list(k.outputs[:3]) != ["q", "qdot", "qddot"] or any(rows[n] != r for n, r in want_rows.items()):
+        raise CodegenError(f"the trajectory's outputs {list(k.outputs)} are not those the C driver reads "
+                           f"({', '.join(DRIVER_OUTPUTS)}; q, qdot, qddot first)")
 
 
 def _driver(k: Kernels) -> str:
+    """The tail of dlcc_model.c: this model's sizes and inputs for the hand-written drivers, the lanes
+    (`lanes.lanes_source`), then the scalar driver (c/dlcc_driver.c)."""
+    check_inputs(k)
     fns = k.functions
-    sz_arg = max(f.sz_arg() for f in fns)
-    sz_res = max(f.sz_res() for f in fns)
-    sz_iw = max(f.sz_iw() for f in fns) + 1
-    sz_w = max(f.sz_w() for f in fns) + 1
-    nout = len(k.outputs)
-    limits = k.limit_inputs  # stall, no_load[, support]: the C parameters of the same names
-    task = list(k.task_names)
-    sizes = k.input_sizes()
-    rows_of = dict(zip(k.outputs, k.rows(), strict=True))
-    finite_checks = "\n".join(f"  bad |= dlcc_nonfinite(out[DLCC_OUT_{n.upper()}] + k * {rows_of[n]}, {rows_of[n]});"
-                              for n in ("q", "qdot", "qddot", "tau_nl", "tau_l"))
-    many_extra = "".join(f", extra[{i}] + d * {sizes[name]}" for i, name in enumerate(k.inputs[len(INPUTS):]))
-    extra_names = list(k.inputs[len(INPUTS):])
-    extra_params = "".join(f", const double* {name}" for name in extra_names)
-    extra_args = "".join(f", {name}" for name in extra_names)
-    n_inv = max(1, k.n_invariant)
-    # the point lanes' invariant inputs as lane vectors (post's inputs from p on: p, task, trial load, limits, c)
-    lane_inputs = [*k.invariant_inputs, "c"]
-    lane_sizes = {**sizes, "trial_load": 1, "c": n_inv}
-    lane_from = {n: n for n in lane_inputs} | {"trial_load": "&trial_load"}
-    lane_decl = "\n".join(f"  dlcc_v lv_{n}[{lane_sizes[n]}];" for n in lane_inputs)
-    lane_list = ", ".join(f"lv_{n}" for n in lane_inputs)
-    lane_splat = "\n".join(f"  for (r = 0; r < {lane_sizes[n] if n != 'c' else max(0, k.n_invariant)}; ++r) "
-                            f"lv_{n}[r] = DLCC_SPLAT(({lane_from[n]})[r]);" for n in lane_inputs)
-    return f"""
-/* ---------------------------------------------------------------- dlcc driver (generated) */
-#include <math.h>
-#include <stdlib.h>
-#include <string.h>
+    sizes = {**k.input_sizes(), "trial_load": 1}
+    inv = list(k.invariant_inputs)
+    ref = ["p", *k.task_names]
+    defines = {
+        "DLCC_SZ_ARG": max(f.sz_arg() for f in fns), "DLCC_SZ_RES": max(f.sz_res() for f in fns),
+        "DLCC_SZ_IW": max(f.sz_iw() for f in fns) + 1, "DLCC_SZ_W": max(f.sz_w() for f in fns) + 1,
+        "DLCC_NHOIST": f"{max(1, k.n_invariant)}  /* the array of the hoisted invariant values c (at least 1) */",
+        "DLCC_NHOISTED": k.n_invariant,
+    }
+    config = "".join(f"#define {name} {value}\n" for name, value in defines.items())
+    return (f"""
+/* ---------------------------------------------------------------- dlcc driver: this model's sizes (generated) */
 #include "{HEADER}"
-
-#ifndef DLCC_LANE_MIN
-#define DLCC_LANE_MIN 2  /* the fewest designs run in lanes: a single one takes the scalar kernels */
-#endif
-#ifndef DLCC_PAD_MAX_M
-/* a group that is not full is padded to DLCC_L lanes only on grids of at most this many points: there the
- * integration steps dominate and a lane costs ~0.45 of a scalar design (two designs padded to four: ~0.9 of two
- * scalar runs); on longer grids the lanes save less (~0.65 at m = 1e3, ~0.9 at 1e5, where the outputs' memory
- * traffic dominates) and two padded designs took 1.7x the scalar time at m = 1e5 (dlcc bench) */
-#define DLCC_PAD_MAX_M 100
-#endif
-
-static long long dlcc_substeps(long long m) {{
-  long long points = m > 1 ? m : 1;
-  long long s = (DLCC_MIN_TOTAL_STEPS + points - 1) / points;
-  return s > 1 ? s : 1;
-}}
-""" + lanes.lanes_source(k) + f"""
-/* Point k's limits intersected with another side's (the other kernel at pose q, time tq): the side before an
- * acceleration jump, or the robot at rest at t = 0 or T (the rest after the end also in the end pose q(T) where the
- * grid stops short of T). */
-static void dlcc_other_at(long long k, const double* q, const double* tq, const double* p, const double* waypoints,
-                          const double* durations, const double* trial_load, const double* stall,
-                          const double* no_load{extra_params}, const double* c, double* const* out) {{
-  const casadi_real* arg[{sz_arg}];
-  casadi_real* res[{sz_res}];
-  casadi_int iw[{sz_iw}];
-  casadi_real w[{sz_w}];
-  casadi_real other[4][DLCC_NC];  /* the other kernel's outputs, copied into out afterwards */
-  casadi_real* lim[4];
-  int r;
-  lim[0] = out[DLCC_OUT_C_LO] + k * DLCC_NC; lim[1] = out[DLCC_OUT_C_HI] + k * DLCC_NC;
-  lim[2] = out[DLCC_OUT_CODE] + k * DLCC_NC; lim[3] = out[DLCC_OUT_SIDE] + k * DLCC_NC;
-  {_assign(["q", "tq", "p", *task, "trial_load", *limits, "lim[0]", "lim[1]", "lim[2]", "lim[3]", "c"])}
-  for (r = 0; r < 4; ++r) res[r] = other[r];
-  dlcc_other(arg, res, iw, w, 0);
-  for (r = 0; r < 4 * DLCC_NC; ++r) lim[r / DLCC_NC][r % DLCC_NC] = other[r / DLCC_NC][r % DLCC_NC];
-}}
-
-/* Point k's outputs from det on by the scalar kernels: with `whole`, the point kernel (all of them, from q and t);
- * then, where the point has a second side (an acceleration jump, the rest at t = 0 or T), the limits intersected
- * with that side's. */
-static void dlcc_point_at(long long k, int whole, const double* t, const double* p, const double* waypoints,
-                          const double* durations, const double* trial_load, const double* stall,
-                          const double* no_load{extra_params}, const double* c, double* const* out) {{
-  const casadi_real* arg[{sz_arg}];
-  casadi_real* res[{sz_res}];
-  casadi_int iw[{sz_iw}];
-  casadi_real w[{sz_w}];
-  const double* qk = out[0] + k * DLCC_NQ;
-  int r;
-  if (whole) {{
-    {_assign(["qk", "t + k", "p", *task, "trial_load", *limits, "c"])}
-    for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
-    dlcc_point(arg, res, iw, w, 0);
-  }}
-  if (out[DLCC_OUT_JUMP][k] != 0.0)
-    dlcc_other_at(k, qk, t + k, p, waypoints, durations, trial_load, stall, no_load{extra_args}, c, out);
-}}
-
-/* The trajectory: the integration point by point (the step kernel, RK4 restarts, substeps); with lanes
- * (DLCC_POINT_LANES) the point outputs of each DLCC_L points by the post kernel in lanes once their q is known,
- * the fewer than DLCC_L left and the last point by the scalar point kernel; without, the fused kernel does both at
- * each point. The same bits either way. */
-{_signature(k)} {{
-  const casadi_real* arg[{sz_arg}];
-  casadi_real* res[{sz_res}];
-  casadi_int iw[{sz_iw}];
-  casadi_real w[{sz_w}];
-  casadi_real qa[DLCC_NQ], qb[DLCC_NQ], fp[DLCC_NQ], gp[DLCC_NQ], fa[DLCC_NQ], ga[DLCC_NQ];
-  casadi_real dt, dtp = 0.0, ti, history = 0.0, restart, tend, c[{n_inv}];
-  long long k, i, s;
-  int r;
-#ifdef DLCC_POINT_LANES
-  dlcc_v cuts[DLCC_NCUT];  /* the step kernel's cut values of the points done.., point done + l in lane l */
-{lane_decl}
-  const dlcc_v* inv[] = {{{lane_list}}};
-  long long done = 0;  /* the points before `done` have their outputs */
-#endif
-  if (m < 1) return 1;
-  s = dlcc_substeps(m);
-  {_assign(["p", *task, "&trial_load", *limits])}
-  res[0] = c;
-  dlcc_setup(arg, res, iw, w, 0);  /* the trajectory-invariant values, once */
-#ifdef DLCC_POINT_LANES
-{lane_splat}
-#endif
-  for (r = 0; r < DLCC_NQ; ++r) {{ out[0][r] = q0[r]; fp[r] = 0.0; gp[r] = 0.0; }}
-  for (k = 0; k < m; ++k) {{
-    double* qk = out[0] + k * DLCC_NQ;
-    if (k + 1 < m) {{
-      dt = (t[k + 1] - t[k]) / (casadi_real)s;
-      if (k == 0) dtp = dt;  /* any finite value: history 0 makes the first step an RK4 step */
-      {_assign(["qk", "t + k", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "&trial_load", *limits,
-                "c"])}
-#ifdef DLCC_POINT_LANES
-      res[0] = out[DLCC_OUT_QDOT] + k * DLCC_NQ; res[1] = out[DLCC_OUT_QDDOT] + k * DLCC_NQ;
-      res[2] = qa; res[3] = &restart; res[4] = (double*)cuts + (k - done);
-      dlcc_step(arg, res, iw, w, 0);
-#else
-      for (r = 1; r < {nout}; ++r) res[r - 1] = out[r] + k * dlcc_out_rows[r];
-      res[{nout - 1}] = qa;
-      res[{nout}] = &restart;
-      dlcc_fused(arg, res, iw, w, 0);
-#endif
-      if (restart != 0.0) {{
-        {_assign(["qk", "t + k", "&dt", "p", *task, "c"])}
-        res[0] = qa;
-        dlcc_rk4(arg, res, iw, w, 0);
-      }}
-      for (r = 0; r < DLCC_NQ; ++r) {{
-        fp[r] = out[DLCC_OUT_QDOT][k * DLCC_NQ + r];
-        gp[r] = out[DLCC_OUT_QDDOT][k * DLCC_NQ + r];
-      }}
-      dtp = dt;
-      history = 1.0;
-      for (i = 1; i < s; ++i) {{
-        ti = t[k] + (casadi_real)i * dt;
-        {_assign(["qa", "&ti", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "c"])}
-        res[0] = qb; res[1] = &restart; res[2] = fa; res[3] = ga;
-        dlcc_substep(arg, res, iw, w, 0);
-        if (restart != 0.0) {{
-          {_assign(["qa", "&ti", "&dt", "p", *task, "c"])}
-          res[0] = qb;
-          dlcc_rk4(arg, res, iw, w, 0);
-        }}
-        for (r = 0; r < DLCC_NQ; ++r) {{ qa[r] = qb[r]; fp[r] = fa[r]; gp[r] = ga[r]; }}
-      }}
-      for (r = 0; r < DLCC_NQ; ++r) qk[DLCC_NQ + r] = qa[r];
-#ifdef DLCC_POINT_LANES
-      if (k + 1 - done == DLCC_L) {{  /* DLCC_L points with their q and cut values: their outputs in lanes */
-        dlcc_point_lanes(done, t, cuts, inv, out);
-        for (; done <= k; ++done)
-          if (out[DLCC_OUT_JUMP][done] != 0.0)
-            dlcc_point_at(done, 0, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
-      }}
-#else
-      dlcc_point_at(k, 0, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
-#endif
-    }} else {{
-#ifdef DLCC_POINT_LANES
-      for (; done < k; ++done)  /* fewer than DLCC_L points left: the scalar point kernel */
-        dlcc_point_at(done, 1, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
-#endif
-      dlcc_point_at(k, 1, t, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
-      for (r = 0, tend = 0.0; r < DLCC_SEGMENTS; ++r) tend += durations[r];  /* T, as Model.segment_edges */
-      if (t[k] < tend - DLCC_JUMP_TOL * tend) {{  /* Model.tail_expr: the rest after the end in the pose q(T), by
-                                                     one more interval of s steps as every other (Model.advance) */
-        for (r = 0; r < DLCC_NQ; ++r) qa[r] = qk[r];
-        dt = (tend - t[k]) / (casadi_real)s;
-        for (i = 0; i < s; ++i) {{
-          ti = t[k] + (casadi_real)i * dt;
-          {_assign(["qa", "&ti", "&dt", "&dtp", "&history", "fp", "gp", "p", *task, "c"])}
-          res[0] = qb; res[1] = &restart; res[2] = fa; res[3] = ga;
-          dlcc_substep(arg, res, iw, w, 0);
-          if (restart != 0.0) {{
-            {_assign(["qa", "&ti", "&dt", "p", *task, "c"])}
-            res[0] = qb;
-            dlcc_rk4(arg, res, iw, w, 0);
-          }}
-          for (r = 0; r < DLCC_NQ; ++r) {{ qa[r] = qb[r]; fp[r] = fa[r]; gp[r] = ga[r]; }}
-          dtp = dt;
-          history = 1.0;
-        }}
-        dlcc_other_at(k, qa, &tend, p, waypoints, durations, &trial_load, stall, no_load{extra_args}, c, out);
-      }}
-    }}
-  }}
-  return 0;
-}}
-
-/* 1 if one of v[0..n-1] is infinite or NaN (all exponent bits set): a branch-free test the compiler vectorises */
-static unsigned long long dlcc_nonfinite(const double* v, int n) {{
-  unsigned long long bad = 0, b;
-  int r;
-  for (r = 0; r < n; ++r) {{
-    memcpy(&b, v + r, sizeof b);
-    bad |= (b & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL;
-  }}
-  return bad;
-}}
-
-static int dlcc_all_finite(double* const* out, long long k) {{
-  unsigned long long bad = 0;
-{finite_checks}
-  return !bad;
-}}
-
-int dlcc_reduce(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
-                double trial_load, dlcc_capacity_t* cap, long long* motion_code) {{
-  /* the running minimum in locals (cap and motion_code could alias them for the compiler), written at the end */
-  const double *c_lo = out[DLCC_OUT_C_LO], *c_hi = out[DLCC_OUT_C_HI], *codes = out[DLCC_OUT_CODE];
-  const double *sides = out[DLCC_OUT_SIDE];
-  const double *residual = out[DLCC_OUT_RESIDUAL], *det_ratio = out[DLCC_OUT_DET_RATIO];
-  long long k, best_k = -1, n_unrealizable = 0;
-  int j, any = 0, broken = 0, all_bad = 1, joint = -1, side = 0;
-  double lo_ok_max = -HUGE_VAL, c_max = HUGE_VAL, c_min;
-  cap->m_load = HUGE_VAL; cap->c_max = HUGE_VAL; cap->c_min = 0.0; cap->k = -1; cap->joint = -1;
-  cap->side = 0; cap->n_unrealizable = 0;
-  for (j = 0; j < DLCC_NC; ++j) any |= counted[j] != 0;
-  if (m < 1) return 1;
-  for (k = 0; k < m; ++k) {{
-    int finite = dlcc_all_finite(out, k), motion = DLCC_OK;
-    double resid = residual[k], ratio = det_ratio[k];
-    if (!finite || !isfinite(resid) || resid > residual_tol) broken = 1;  /* sticky: never back on the task */
-    if (broken) motion = DLCC_NOT_FOLLOWED;
-    if (!finite) motion = DLCC_NONFINITE;
-    if (motion == DLCC_OK && !(ratio >= singular_tol)) motion = DLCC_SINGULAR;
-    if (motion_code) motion_code[k] = motion;
-    for (j = 0; j < DLCC_NC; ++j) {{
-      long long at = k * DLCC_NC + j;
-      int code;
-      double hi, lo;
-      if (!counted[j]) continue;
-      code = motion != DLCC_OK ? motion : (int)codes[at];
-      hi = code != DLCC_OK ? 0.0 : c_hi[at];
-      lo = code != DLCC_OK ? HUGE_VAL : c_lo[at];
-      if (code != DLCC_OK) n_unrealizable++;
-      else {{ all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }}
-      if (best_k < 0 || hi < c_max) {{
-        c_max = hi; best_k = k; joint = j;
-        side = (int)sides[at];
-      }}
-    }}
-  }}
-  cap->n_unrealizable = n_unrealizable;
-  if (!any) return 0;  /* k, joint, side, c_max as set above: no counted column */
-  cap->c_max = c_max; cap->k = best_k; cap->joint = joint; cap->side = side;
-  c_min = all_bad ? 0.0 : lo_ok_max;  /* no admissible point: no lower bound, as capacity.capacity() */
-  cap->c_min = c_min;
-  cap->m_load = c_min <= c_max ? c_max * trial_load : 0.0;
-  return 0;
-}}
-
-int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
-                  double trial_load, dlcc_capacity_t* cap) {{
-  return dlcc_reduce(m, out, counted, singular_tol, residual_tol, trial_load, cap, 0);
-}}
-
-/* dlcc_trajectory for design d of dlcc_many's stacked inputs, into o (its DLCC_N_OUT outputs) */
-static int dlcc_one(long long d, long long m, const double* q0, const double* t, const double* p,
-                    const double* waypoints, const double* durations, const double* trial_load, const double* stall,
-                    const double* no_load, const double* const* extra, double* const* o) {{
-  (void)extra;
-  return dlcc_trajectory(m, q0 + d * DLCC_NQ, t + d * m, p + d * DLCC_NP,
-                         waypoints + d * DLCC_NX * (DLCC_SEGMENTS + 1), durations + d * DLCC_SEGMENTS, trial_load[d],
-                         stall + d * DLCC_NJ, no_load + d * DLCC_NJ{many_extra}, o);
-}}
-
-int dlcc_many(long long designs, long long m, const double* q0, const double* t, const double* p,
-              const double* waypoints, const double* durations, const double* trial_load, const double* stall,
-              const double* no_load, const double* const* extra, double* const* out, const int* counted,
-              double singular_tol, double residual_tol, dlcc_capacity_t* cap, long long* motion_code) {{
-  long long d = 0, e, end;
-  int rc;
-  if (m < 1) return 1;
-  while (d < designs) {{  /* DLCC_L designs at a time in lanes, each lane's capacity reduced as it goes; a remainder
-                            on the scalar kernels (padded on short grids, DLCC_PAD_MAX_M, and always without
-                            outputs: then the padding costs no memory traffic) */
-#ifdef DLCC_LANES
-    end = d + DLCC_L < designs ? d + DLCC_L : designs;
-    if (end - d == DLCC_L || (end - d >= DLCC_LANE_MIN && (m <= DLCC_PAD_MAX_M || !out))) {{
-      long long idx[DLCC_L];
-      int l;
-      for (l = 0; l < DLCC_L; ++l) idx[l] = d + l < end ? d + l : end - 1;  /* padding repeats the last design */
-      dlcc_lane_group(m, idx, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, out, counted,
-                      singular_tol, residual_tol, cap, motion_code);
-      d = end;
-      continue;
-    }}
-#else
-    end = designs;
-#endif
-    for (e = d; e < end; ++e) {{  /* one design on the scalar kernels, then its capacity (outputs in cache) */
-      double* scratch = 0;
-      double* own[DLCC_N_OUT];
-      double* const* o = out ? out + e * DLCC_N_OUT : own;
-      if (!out) {{  /* no outputs wanted: this design's in a block of its own, freed after its reduction */
-        long long at = 0;
-        int r;
-        for (r = 0; r < DLCC_N_OUT; ++r) at += dlcc_out_rows[r];
-        scratch = (double*)malloc(sizeof(double) * (size_t)(at * m));
-        if (!scratch) return 2;
-        for (r = 0, at = 0; r < DLCC_N_OUT; at += dlcc_out_rows[r] * m, ++r) own[r] = scratch + at;
-      }}
-      rc = dlcc_one(e, m, q0, t, p, waypoints, durations, trial_load, stall, no_load, extra, o);
-      if (!rc)
-        rc = dlcc_reduce(m, o, counted, singular_tol, residual_tol, trial_load[e], cap + e,
-                         motion_code ? motion_code + e * m : 0);
-      free(scratch);
-      if (rc) return rc;
-    }}
-    d = end;
-  }}
-  return 0;
-}}
-"""
+{config}/* the trajectory-invariant inputs (p, the task's, trial_load, the limits'), the reference's (p, the task's) */
+{x_macro("DLCC_INVARIANT", [(n, sizes[n]) for n in inv])}{x_macro("DLCC_REFERENCE", [(n, sizes[n]) for n in ref])}
+""" + hand_written("dlcc_driver.h") + lanes.lanes_source(k) + "\n" + hand_written("dlcc_driver.c"))
