@@ -20,6 +20,7 @@ nav:
       - Joint trajectories: trajectories.md
       - Payload maps: maps.md
       - Optimising the resolution: optimize.md
+      - Optimising the time law: timelaw.md
       - Design studies: studies.md
       - Generated C: codegen.md
       - Commands: commands.md

@@ -3,8 +3,9 @@
 
 This module builds the parser and runs the `paper` command; one module per command family beside it: `run` (`run`,
 `check`), `codegen` (`codegen`, and `bench`, whose measurements are the top-level `benchmarks` package), `study`
-(`sweep`, `fastest`, `solve`), `optimize`, `map`; `options` holds the options every command shares, defined once.
-`python -m dlcc_sym.cli` runs `main` (`__main__`).
+(`sweep`, `fastest`, `solve`), `optimize`, `map`, `timelaw` (the free time law of `optimize` and
+`fastest`); `options` holds the options every command shares, defined once. `python -m dlcc_sym.cli` runs `main`
+(`__main__`).
 """
 
 from __future__ import annotations

@@ -10,6 +10,7 @@ from typing import Any
 from ..errors import ParameterError
 from ..pipeline.evaluate import Options, counted_parts, support_parts
 from .options import USER_OUT, add_no_plots, add_out, add_quiet, check_out_dir
+from .timelaw import add_law_options
 
 BOX = 1.0
 """m or rad, --box's default: every correction coefficient within ±1."""
@@ -23,6 +24,12 @@ def _optimize(args: argparse.Namespace) -> int:
     from ..io.presets import paper_cases
     from ..io.uncertainty import nominal_only
 
+    if args.time_law == "free":
+        from .timelaw import optimize_free
+
+        return optimize_free(args, default_counted)
+    if args.duration is not None:
+        raise ParameterError("--duration: with --time-law free (the fixed law keeps the config's duration)")
     if args.config and args.case is not None:
         raise ParameterError(f"--case: chooses a paper case, but the config {args.config} gives the case; drop "
                              "--case or the config")
@@ -41,8 +48,9 @@ def _optimize(args: argparse.Namespace) -> int:
         cases = [dataclasses.replace(c, task=dataclasses.replace(c.task, grid=args.grid)) for c in cases]
     base = OptimSettings(free_end=not args.fixed_end, free_start=args.free_start, bound=_box(args),
                          between=args.between, starts=args.starts)
+    coefficients = args.coefficients or [4, 8, 12]
     for case in cases:  # before any work: a K the grid cannot hold would build for minutes
-        for k in args.coefficients:
+        for k in coefficients:
             check_coefficients(k, case.task, args.between)
     progress = None if args.quiet else (lambda line: print(f"  {line}", file=sys.stderr))
     studies = []
@@ -69,7 +77,7 @@ def _optimize(args: argparse.Namespace) -> int:
                       " --counted chooses", file=sys.stderr)
             options = Options(counted=counted, trial_load=case.options.trial_load,
                               singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-            s = study(case, options, args.coefficients, base, bound=not args.no_bound,
+            s = study(case, options, coefficients, base, bound=not args.no_bound,
                       search_evaluations=args.search, progress=progress, optimised=start)
             studies.append(s)
             if start is not None:
@@ -130,8 +138,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("config", nargs="?", help="a config file (docs/config.md); default: the paper preset")
     p.add_argument("--case", default=None, choices=("all", "case1", "case2"),
                    help="without CONFIG: the paper case (default: all)")
-    p.add_argument("--coefficients", "-K", type=int, nargs="+", default=[4, 8, 12],
-                   help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12)")
+    p.add_argument("--coefficients", "-K", type=int, nargs="+", default=None,
+                   help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12; with "
+                        "--time-law free: 4, after the straight line)")
     p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
     p.add_argument("--counted", default=None, type=_counted,
                    help="what limits the load: arm, wheels, tipover, traction joined by '+' (default: arm+wheels, "
@@ -152,6 +161,9 @@ def register(subparsers: Any) -> None:
                                                             "two upper bounds of the table)")
     p.add_argument("--search", type=_non_negative, default=0, metavar="N",
                    help="also run a derivative-free search with N evaluations (first K)")
+    add_law_options(p, resolution="; with the straight-line resolution and each -K's correction")
+    p.add_argument("--duration", type=float, metavar="S", help="with --time-law free: the duration T, s (default: "
+                                                               "the config's)")
     add_out(p, f"report directory (default: {USER_OUT}, or <config>_optim next to a config)")
     add_no_plots(p)
     add_quiet(p, "no progress lines and no notes")

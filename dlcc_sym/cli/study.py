@@ -12,6 +12,7 @@ from typing import Any
 from ..errors import StudyError
 from ..study import keys
 from .options import USER_OUT, add_json, add_no_plots, add_out, add_quiet, check_out_dir
+from .timelaw import add_law_options
 
 
 def _out(args: argparse.Namespace, suffix: str) -> Path:
@@ -107,6 +108,12 @@ def _range(text: str) -> tuple[float, float]:
 
 
 def _fastest(args: argparse.Namespace) -> int:
+    if args.time_law == "free":
+        from .timelaw import fastest_free
+
+        return fastest_free(args)
+    if args.coefficients:
+        raise StudyError("--coefficients: with --time-law free (the fixed law keeps the config's resolution)")
     return _search(args, keys.DURATION, "fastest")
 
 
@@ -163,8 +170,14 @@ def register(subparsers: Any) -> None:
         "fastest", help="the shortest duration at which the robot carries a load",
         description="The shortest duration of the config's path (time law and path kept; all segment durations "
         "scaled together) for which m_load >= KG: bracketing, a monotonicity check on the bracket, bisection to "
-        "1 ms. Prints the duration and the binding limit; writes fastest.json and the m_load(duration) curve.")
+        "1 ms. Prints the duration and the binding limit; writes fastest.json and the m_load(duration) curve. With "
+        "--time-law free the time law is optimised too (the duration a variable of the NLP, not a bisection).")
     _search_options(f)
+    add_law_options(f, resolution="; -K optimises the resolution with it")
+    f.add_argument("--coefficients", "-K", type=int, default=0,
+                   help="with --time-law free: the resolution's B-spline coefficients per redundancy variable "
+                        "(default 0: the straight line)")
+    add_quiet(f, "no progress lines")
     f.set_defaults(func=_fastest)
     v = subparsers.add_parser(
         "solve", help="the value of a config key at which the robot carries a load",
