@@ -1,5 +1,7 @@
-"""The free time law (`optim.law_nlp`, `optim.free_law`): optima re-checked by the ordinary evaluator with the
-optimised law as a spline time law, never below the configured law, and the refusals."""
+"""The free time law (`optim.law_nlp`, `optim.free_law`): the minimum time against toppra's time-optimal
+parameterisation of the same joint path (a second implementation, with its own dynamics written by hand here),
+optima re-checked by the ordinary evaluator with the optimised law as a spline time law, never below the
+configured law, and the refusals."""
 
 from __future__ import annotations
 
@@ -8,16 +10,90 @@ import dataclasses
 import numpy as np
 import pytest
 
+from dlcc_sym import Base, BasePosition, Link, Motor, Redundancy, Robot, Task
 from dlcc_sym.model.timelaw import spline_fit
-from dlcc_sym.pipeline.evaluate import evaluate
+from dlcc_sym.pipeline.evaluate import Options, evaluate
 from optim.free_law import max_load, min_time, shortest
 from optim.law_nlp import LawSettings, law_task
 from optim.nlp import OptimError, fine_task
+
+L1, L2, M1, M2 = 0.5, 0.5, 5.0, 4.0
+EFFORT, VELOCITY = np.array([40.0, 20.0]), np.array([6.0, 8.0])
+X0, X1 = np.array([0.35, -0.35]), np.array([0.25, 0.6])
 
 
 @pytest.fixture(autouse=True)
 def _vm(monkeypatch):
     monkeypatch.setenv("DLCC_BACKEND", "vm")  # every structure here is new: the VM, not a compile per test
+
+
+def _arm_on_still_base() -> tuple[Robot, Task, Redundancy]:
+    """The paper's planar arm with box motors, its base held still (F prescribed constant: the no-slip row keeps
+    the heading), the tool on a straight line: a fixed joint path."""
+    robot = Robot(links=(Link.uniform(L1, M1), Link.uniform(L2, M2)), base=Base(0.4, 50.0, 2.0, 0.1, 0.25),
+                  arm_motors=tuple(Motor(e, v) for e, v in zip(EFFORT, VELOCITY, strict=True)),
+                  wheel_motors=(Motor(30, 25),) * 2, motor_model="box")
+    task = Task(((*X0, 0.0, 0.0), (*X1, 0.0, 0.0)), (2.0,), grid=20)
+    return robot, task, Redundancy(BasePosition())
+
+
+def _inverse_dynamics(tip_mass: float):
+    """The two-link planar arm on a fixed base (Lagrange, uniform links), a point mass at the tip."""
+    r1, r2, i1, i2 = L1 / 2, L2 / 2, M1 * L1**2 / 12, M2 * L2**2 / 12
+
+    def tau(q, qd, qdd):  # noqa: ANN001, ANN202
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        m11 = i1 + M1 * r1**2 + i2 + M2 * (L1**2 + r2**2 + 2 * L1 * r2 * c2) + tip_mass * (L1**2 + L2**2 +
+                                                                                         2 * L1 * L2 * c2)
+        m12 = i2 + M2 * (r2**2 + L1 * r2 * c2) + tip_mass * (L2**2 + L1 * L2 * c2)
+        m22 = i2 + M2 * r2**2 + tip_mass * L2**2
+        h = (M2 * L1 * r2 + tip_mass * L1 * L2) * s2
+        return np.array([m11 * qdd[0] + m12 * qdd[1] - h * (2 * qd[0] * qd[1] + qd[1] ** 2),
+                         m12 * qdd[0] + m22 * qdd[1] + h * qd[0] ** 2])
+
+    return tau
+
+
+def _ik(x: np.ndarray) -> np.ndarray:
+    q2 = np.arccos(np.clip((x @ x - L1**2 - L2**2) / (2 * L1 * L2), -1, 1))  # the elbow branch theta2 > 0
+    return np.array([np.arctan2(x[1], x[0]) - np.arctan2(L2 * np.sin(q2), L1 + L2 * np.cos(q2)), q2])
+
+
+def _toppra_duration(load: float) -> float:
+    """TOPP-RA's time-optimal rest-to-rest duration of the same joint path under |q̇| <= velocity and
+    |τ| <= effort with the load on board and without it (dlcc's capacity holds for every load in [0, m])."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    ss = np.linspace(0, 1, 401)
+    path = ta.SplineInterpolator(ss, np.array([_ik(X0 + s * (X1 - X0)) for s in ss]))
+    limits = [constraint.JointVelocityConstraint(np.column_stack([-VELOCITY, VELOCITY]))]
+    for mass in (0.0, load):
+        limits.append(constraint.JointTorqueConstraint(
+            _inverse_dynamics(mass), np.column_stack([-EFFORT, EFFORT]), np.zeros(2),
+            discretization_scheme=constraint.DiscretizationType.Interpolation))
+    instance = algo.TOPPRA(limits, path, gridpoints=np.linspace(0, 1, 1001), solver_wrapper="seidel")
+    trajectory = instance.compute_trajectory(0, 0)
+    assert trajectory is not None
+    return float(trajectory.path_interval[1])
+
+
+def test_the_minimum_time_is_toppras_within_two_percent_and_never_below():
+    robot, task, red = _arm_on_still_base()
+    options, load = Options(counted="arm"), 3.0
+    # the same robot: dlcc's joint torques along its motion are the hand-written dynamics'
+    motion = evaluate(robot, task, red, options)
+    for k in (3, 11):
+        q, qd, qdd = (v[k, 3:] for v in (motion.motion.q, motion.motion.qdot, motion.motion.qddot))
+        assert np.allclose(motion.torques.tau_nl[k, :2], _inverse_dynamics(0.0)(q, qd, qdd), rtol=1e-10)
+        assert np.allclose(motion.motion.q[k, :3], 0.0, atol=1e-12)  # the base does not move
+    reference = _toppra_duration(load)
+    result = min_time(robot, task, red, options, LawSettings(law_coefficients=16), load)
+    assert reference <= result.quoted <= 1.02 * reference, (result.quoted, reference)
+    assert result.duration <= result.quoted <= result.duration * (1 + 1e-3)  # the 10x grid's check costs < 0.1 %
+    fine = evaluate(robot, fine_task(law_task(task, result.settings, result.law, result.quoted)), red, options)
+    assert fine.m_load >= load
 
 
 def test_an_optimum_is_what_the_evaluator_gives_for_its_law(cases):
@@ -67,8 +143,6 @@ def test_the_rests_at_both_ends_bound_the_free_law():
     law would accelerate the base forward at 0⁺, leaning it back, to carry more there."""
     import importlib.util
     from pathlib import Path
-
-    from dlcc_sym import BasePosition, Options, Redundancy
 
     spec = importlib.util.spec_from_file_location("rests", Path(__file__).parents[1] / "pipeline" / "test_rests.py")
     rests = importlib.util.module_from_spec(spec)
