@@ -33,7 +33,7 @@ from dlcc_sym.limits.limits import constraint_rows
 from dlcc_sym.model.correction import DEGREE, PathCorrection
 from dlcc_sym.model.timelaw import SplineLaw
 from optim.nlp_assembly import assembly, summed
-from optim.nlp_blocks import NO_LOAD_MARGIN, small_solve
+from optim.nlp_blocks import CALL_STAGES_ABOVE, NO_LOAD_MARGIN, small_solve, stage_solve
 from optim.nlp_build import IPOPT_OPTIONS
 
 PARAMS = ("p", "limits", "delta", "q0", "weights", "steps", "law_point", "law_interval", "corr_point",
@@ -237,8 +237,12 @@ class _Blocks:
         awi, cwi, step = ca.SX.sym("aw", wl), ca.SX.sym("cw", r, wc), ca.SX.sym("h")
         tl, tc = ca.SX.sym("tl", wl, 3 * sub - 1), ca.SX.sym("tc", wc, 3 * sub - 1)
 
+        solve = stage_solve(model)
+        called = solve.n_instructions() > CALL_STAGES_ABOVE  # a long chain: a call node, as the load NLP's
+
         def solved(z: ca.SX, j: int) -> ca.SX:
-            return small_solve(ja(z, p), ca.vertcat(rate(awi, tl[:, j], cwi, tc[:, j]), 0))
+            rhs = ca.vertcat(rate(awi, tl[:, j], cwi, tc[:, j]), 0)
+            return solve.call([z, rhs, p], False, True)[0] if called else small_solve(ja(z, p), rhs)
 
         h, z, col = step / sub, qi, 0
         for j in range(sub):  # the columns in `stage_instants`' order: (start,) half, end

@@ -141,7 +141,7 @@ class Blocks:
         lifted = iter([stage_vars[:, j] for j in range(4 * sub - 1)])
         eq = []
 
-        solve = _stage_solve(model)
+        solve = stage_solve(model)
         self.called = solve.n_instructions() > CALL_STAGES_ABOVE and not st.stages
 
         def stage(zk: ca.SX, rhs: ca.SX) -> ca.SX:
@@ -192,7 +192,7 @@ class Blocks:
         return Piece(f, fj, fh, jac.sparsity(), hess.sparsity())
 
 
-def _stage_solve(model: Model) -> ca.Function:
+def stage_solve(model: Model) -> ca.Function:
     """(z, rhs, p) -> J_a(z)⁻¹·rhs by `small_solve`, p not differentiated (the robot's numbers are data)."""
     z, rhs = ca.SX.sym("z", model.nq), ca.SX.sym("rhs", model.nq)
     return ca.Function("stage_solve", [z, rhs, model.params.p],
