@@ -35,6 +35,7 @@ nav:
       - Speed: reports/bench.md
       - The first run: reports/cold.md
       - A design study's speed: reports/study_bench.md
+      - The time law: reports/pareto.md
   - Design notes: design.md
 
 theme:

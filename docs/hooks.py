@@ -13,7 +13,7 @@ from pathlib import Path
 from mkdocs.structure.files import File, Files
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = {"reports": ("*.md", "*.png", "*.json"), "examples": ("*.md", "*.toml")}
+SHARED = {"reports": ("*.md", "*.png", "*.json", "*.csv"), "examples": ("*.md", "*.toml")}
 """Repository folders whose files join the site, and which of their files."""
 
 

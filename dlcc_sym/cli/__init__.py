@@ -3,7 +3,7 @@
 
 This module builds the parser and runs the `paper` command; one module per command family beside it: `run` (`run`,
 `check`), `codegen` (`codegen`, and `bench`, whose measurements are the top-level `benchmarks` package), `study`
-(`sweep`, `fastest`, `solve`), `optimize`, `map`, `timelaw` (the free time law of `optimize` and
+(`sweep`, `fastest`, `solve`), `optimize`, `map`, `timelaw` (`pareto`, and the free time law of `optimize` and
 `fastest`); `options` holds the options every command shares, defined once. `python -m dlcc_sym.cli` runs `main`
 (`__main__`).
 """
@@ -35,6 +35,7 @@ from .run import write_outputs
 from .status import compile_status
 from .status import enabled as status_enabled
 from .study import register as register_study
+from .timelaw import register as register_timelaw
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -64,7 +65,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 # Other modules add their subcommands here: each entry is register(subparsers), which adds a parser whose
 # `func(args) -> int` runs the command. Keep this file a thin layer over the Python API.
-_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map,
+_COMMANDS: list = [register_run, register_codegen, register_optimize, register_study, register_map, register_timelaw,
                    lambda sub: reports.register(sub, lambda args: reports.run(args, main))]
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
-from ..pipeline.evaluate import Options, counted_parts, support_parts
-from .options import USER_OUT, add_no_plots, add_out, add_quiet, check_out_dir
+from ..pipeline.evaluate import Options
+from .options import USER_OUT, add_no_plots, add_out, add_quiet, check_out_dir, counted_type, default_counted
 from .timelaw import add_law_options
 
 BOX = 1.0
@@ -110,19 +110,6 @@ def _box(args: argparse.Namespace) -> float:
     return args.old_box
 
 
-def default_counted(robot) -> str:  # noqa: ANN001
-    """The optimiser's default: the arm and wheel motors (otherwise the base pushes the load for free) and, with a
-    support polygon, its limits (tip-over, and traction with a friction coefficient)."""
-    return "+".join(("arm", "wheels", *support_parts(robot)))
-
-
-def _counted(text: str) -> str:
-    try:
-        return "+".join(counted_parts(text))
-    except ParameterError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
 def _non_negative(text: str) -> int:
     value = int(text)
     if value < 0:
@@ -142,7 +129,7 @@ def register(subparsers: Any) -> None:
                    help="B-spline coefficients per redundancy variable, one study each (default: 4 8 12; with "
                         "--time-law free: 4, after the straight line)")
     p.add_argument("--fixed-end", action="store_true", help="keep the redundancy variables' end values")
-    p.add_argument("--counted", default=None, type=_counted,
+    p.add_argument("--counted", default=None, type=counted_type,
                    help="what limits the load: arm, wheels, tipover, traction joined by '+' (default: arm+wheels, "
                         "plus the support's limits if the robot has one; with 'arm' alone the base pushes for free)")
     p.add_argument("--free-start", action="store_true",

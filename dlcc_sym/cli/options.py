@@ -1,6 +1,6 @@
-"""The options every `dlcc` command shares, defined once: --debug, --out, --json, --no-plots, --quiet; and the
-checks made before any work is done: that an output directory can be written, that the figures can be drawn as the
-environment asks (`check_figures`)."""
+"""The options every `dlcc` command shares, defined once: --debug, --out, --json, --no-plots, --quiet (and --counted's
+type and default, shared by the optimisers); and the checks made before any work is done: that an output directory
+can be written, that the figures can be drawn as the environment asks (`check_figures`)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ..io.report import USER_OUT  # noqa: F401  (re-exported: the commands' default output folder)
+from ..pipeline.evaluate import counted_parts, support_parts
 
 
 def add_debug(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
@@ -67,3 +68,18 @@ def check_figures(plots: bool) -> None:
         from ..plots.workers import figure_workers
 
         figure_workers(1)
+
+
+def default_counted(robot) -> str:  # noqa: ANN001
+    """The optimisers' default --counted (`optimize`, `pareto`): the arm and wheel motors (otherwise the base pushes
+    the load for free) and, with a support polygon, its limits (tip-over, and traction with a friction
+    coefficient)."""
+    return "+".join(("arm", "wheels", *support_parts(robot)))
+
+
+def counted_type(text: str) -> str:
+    """--counted's argparse type: the parts joined by '+', or the parser's one-line error."""
+    try:
+        return "+".join(counted_parts(text))
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -39,6 +39,8 @@ REPORTS: dict[str, Report] = {
     "bench": Report(("bench",), ("bench.md", "bench.json", "bench.png")),
     "cold": Report(("bench", "--cold"), ("cold.md", "cold.json")),
     "study-bench": Report(("sweep", "--bench"), ("study_bench.md", "study_bench.json")),
+    "pareto": Report(("pareto", "examples/paper_case1.toml", "examples/paper_case2.toml", "--durations", "1:3:5",
+                      "--load", "30"), ("pareto.md", "pareto/*")),
 }
 
 

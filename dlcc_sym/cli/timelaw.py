@@ -1,18 +1,21 @@
-"""The free time law on the command line: `dlcc optimize --time-law free` and `dlcc fastest --time-law free` (thin
-commands over `optim.free_law`)."""
+"""The free time law on the command line: `dlcc optimize --time-law free`, `dlcc fastest --time-law free` and
+`dlcc pareto` (thin commands over `optim.free_law` and `optim.pareto`)."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import ParameterError
 from ..pipeline.evaluate import Options
-from .options import check_out_dir
+from .options import add_no_plots, add_out, add_quiet, check_out_dir, counted_type, default_counted
 
 DEFAULT_LAW_COEFFICIENTS = 16
 
@@ -153,3 +156,76 @@ def fastest_free(args: argparse.Namespace) -> int:
     (out / "law.toml").write_text(law_toml(dataclasses.replace(r, duration=quoted)))
     print(f"wrote {out / 'fastest.json'}, {out / 'law.toml'}")
     return 0
+
+
+# ---------------------------------------------------------------------------------------------- pareto
+def _pareto(args: argparse.Namespace) -> int:
+    from optim.pareto import default_durations, front, markdown, write
+
+    first = Path(args.config[0])
+    out = check_out_dir(Path(args.out) if args.out else first.parent / f"{first.stem}_pareto")
+    fronts, written = [], []
+    for path in args.config:
+        case = _case(path)
+        counted = args.counted or default_counted(case.robot)
+        if args.counted is None and case.options.resolved(case.robot).counted != counted and not args.quiet:
+            print(f"  note: {case.name} with {counted} counted (the config counts "
+                  f"{case.options.resolved(case.robot).counted}); --counted chooses", file=sys.stderr)
+        options = Options(counted=counted, trial_load=case.options.trial_load,
+                          singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+        durations = _durations(args.durations) if args.durations else default_durations(case.task.duration)
+        f = front(case, options, _settings(args, args.coefficients), args.coefficients, durations, args.load,
+                  _progress(args))
+        fronts.append(f)
+        written += write(f, out / "pareto", plots=not args.no_plots)
+        for c, v in ((c, f.at_config(c)) for c in f.loads):
+            print(f"{f.name}: {c}: {'-' if math.isnan(v) else f'{v:.3f}'} kg at {f.config_duration:g} s"
+                  + (f", shortest for {args.load:g} kg: {f.fastest[c]:.4f} s" if c in f.fastest else ""))
+    md = out / "pareto.md"
+    md.write_text(markdown(fronts, " ".join(f"`{_shown(p)}`" for p in args.config), "pareto/") + "\n")
+    print("wrote " + ", ".join(str(p) for p in [*written, md]))
+    return 0
+
+
+def _shown(path: str) -> str:
+    """A config's path as the summary names it: relative to the working directory where it lies below it (the
+    committed report names examples/..., not the checkout's absolute path)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return path
+
+
+def _durations(text: str) -> list[float]:
+    try:
+        lo, hi, n = text.split(":")
+        lo_f, hi_f, count = float(lo), float(hi), int(n)
+    except ValueError:
+        raise ParameterError(f"--durations {text}: write LO:HI:N, e.g. 1:3:9") from None
+    if not (0 < lo_f < hi_f and count >= 2):
+        raise ParameterError(f"--durations {text}: need 0 < LO < HI and N >= 2")
+    return [float(v) for v in np.linspace(lo_f, hi_f, count)]
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("pareto", help="the largest load against the duration: fixed law, free law, free "
+                                             "law with the resolution optimised",
+                              description="The payload-cycle-time front of one-segment paths: per duration the "
+                              "largest load with the config's time law, with a free time law (a cubic B-spline of "
+                              "s over t/T) on the straight-line resolution, and with the resolution optimised too "
+                              "(-K); with --load, each one's shortest duration for that load. Writes "
+                              "pareto.md and pareto/: <name>_front.csv, .json, .png, <name>_law.toml.")
+    p.add_argument("config", nargs="+", help="config files (docs/config.md), one path segment each")
+    p.add_argument("--durations", metavar="LO:HI:N", help="durations to evaluate, s (default: 9 from 0.5 T to "
+                                                          "1.5 T); the configured T is always one")
+    p.add_argument("--load", type=float, metavar="KG", help="also each curve's shortest duration for this load")
+    p.add_argument("--coefficients", "-K", type=int, default=4, help="the resolution's B-spline coefficients per "
+                                                                     "redundancy variable (default 4)")
+    p.add_argument("--law-coefficients", type=int, default=DEFAULT_LAW_COEFFICIENTS, metavar="N",
+                   help=f"the spline law's coefficients (default {DEFAULT_LAW_COEFFICIENTS})")
+    p.add_argument("--counted", default=None, type=counted_type,
+                   help="what limits the load (default: arm+wheels, plus the support's limits, as dlcc optimize)")
+    add_out(p, "output directory (default: <stem>_pareto next to the first config)")
+    add_no_plots(p, "skip the figures")
+    add_quiet(p, "no progress lines")
+    p.set_defaults(func=_pareto)

@@ -74,7 +74,7 @@ def test_dlcc_reports_runs_each_command_into_the_checkouts_reports(capsys, monke
 
     rc, _, err = dlcc("reports", "optimise", capsys=capsys)
     assert rc == 2 and err == "dlcc: error: reports: no report 'optimise'; the reports: paper, optim, robots, bench, " \
-                              "cold, study-bench\n"
+                              "cold, study-bench, pareto\n"
     ran: list[list[str]] = []
     from dlcc_sym.cli.reports import run
 
