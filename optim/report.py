@@ -66,15 +66,15 @@ def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, b
     the start bound. `optimised(study)` is called once the family members are in (`CaseStudy.best` known), before
     the bounds: `dlcc optimize` starts drawing the best member's figures there."""
     start = time.perf_counter()
-    fixed = evaluate(case.robot, case.task, case.redundancy, options, name=f"{case.name}_fixed")
-    s = CaseStudy(case, options, fixed)
-    s.fixed_fine_grid = evaluate(case.robot, fine_task(case.task), case.redundancy, options,
-                                 name=f"{case.name}_fixed_fine")
     if ks:  # a singular fixed end fails every K alike: say so before compiling any NLP
         check_end_pose(case.robot, case.task, case.redundancy, options,
                        OptimSettings(**{**asdict(base), "coefficients": ks[0]}), progress)
-    ahead = _compile_ahead(case, options, ks, base, bound)
+    ahead = _compile_ahead(case, options, ks, base, bound)  # queued before the fixed evaluation's own compile
     try:
+        fixed = evaluate(case.robot, case.task, case.redundancy, options, name=f"{case.name}_fixed")
+        s = CaseStudy(case, options, fixed)
+        s.fixed_fine_grid = evaluate(case.robot, fine_task(case.task), case.redundancy, options,
+                                     name=f"{case.name}_fixed_fine")
         if bound:
             s.start_bound, s.start_active = start_bound(case.robot, case.task, case.redundancy, options)
         first_error: OptimError | None = None
