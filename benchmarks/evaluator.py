@@ -102,10 +102,10 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
     import casadi as ca
     import numpy as np
 
+    from dlcc_sym.chain.structure import get_model, structure_of
     from dlcc_sym.compiled import build, csource, runtime
     from dlcc_sym.compiled import kernels as kernels_module
     from dlcc_sym.io.presets import paper_cases
-    from dlcc_sym.pipeline.evaluate import get_model, structure_of
     from dlcc_sym.pipeline.start_pose import start_configuration
     from dlcc_sym.reference import numpy_pipeline
 

@@ -53,8 +53,8 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     import casadi as ca
     import numpy as np
 
+    from dlcc_sym.chain.structure import get_model, limit_values, structure_of
     from dlcc_sym.limits.limits import constraint_rows
-    from dlcc_sym.pipeline.evaluate import get_model, limit_values, structure_of
     from dlcc_sym.pipeline.start_pose import start_configuration
 
     options = options.resolved(robot)

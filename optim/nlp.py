@@ -21,12 +21,13 @@ import casadi as ca
 import numpy as np
 
 from dlcc_sym.chain.model import Model
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.errors import DlccError, ParameterError
 from dlcc_sym.model.correction import PathCorrection
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
 from dlcc_sym.model.task import Task, path_duration
-from dlcc_sym.pipeline.evaluate import Options, Result, evaluate, get_model, structure_of
+from dlcc_sym.pipeline.evaluate import Options, Result, evaluate
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
 from optim.nlp_build import nlp_functions

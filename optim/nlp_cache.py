@@ -171,7 +171,7 @@ def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None,
 
 def blocks_job(structure: NlpStructure) -> None:
     """A background job (`dlcc_sym.compiled.background`): `build_blocks` of `structure`."""
-    from dlcc_sym.pipeline.evaluate import get_model
+    from dlcc_sym.chain.structure import get_model
 
     build_blocks(get_model(structure.model), structure)
 
@@ -253,7 +253,7 @@ def build_library(model: Model, st: NlpStructure, blocks: BlockSet | None = None
 
 def library_job(structure: NlpStructure) -> None:
     """A background job: `build_library` of `structure` (its blocks first, if another job has not built them)."""
-    from dlcc_sym.pipeline.evaluate import get_model
+    from dlcc_sym.chain.structure import get_model
 
     build_library(get_model(structure.model), structure)
 

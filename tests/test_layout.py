@@ -237,10 +237,7 @@ def test_tests_mirror_the_package():
 
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 120
-TOO_LONG_FOR_NOW = {
-    # the Robot-only helpers (robot_structure, robot_arrays, limit_values, ...) move to the model side
-    "dlcc_sym/pipeline/evaluate.py",
-}
+TOO_LONG_FOR_NOW: set[str] = set()
 """Modules (path) and functions (path:qualified name) still over the limits: this set only shrinks (an entry that no
 longer offends fails the test below, so that it is taken out)."""
 

@@ -24,10 +24,10 @@ def _show_warnings() -> None:
 
 
 def _codegen(args: argparse.Namespace) -> int:
+    from ..chain.structure import get_model, structure_of
     from ..compiled.export import export
     from ..compiled.runtime import kernels_for
     from ..io.presets import paper_cases
-    from ..pipeline.evaluate import get_model, structure_of
     from ..pipeline.start_pose import start_configuration
 
     if args.config and args.case is not None:

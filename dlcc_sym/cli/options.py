@@ -11,7 +11,8 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ..io.report import USER_OUT  # noqa: F401  (re-exported: the commands' default output folder)
-from ..pipeline.evaluate import counted_parts, support_parts
+from ..model.robot import support_parts
+from ..pipeline.evaluate import counted_parts
 
 
 def add_debug(parser: argparse.ArgumentParser, *, top: bool = False) -> None:

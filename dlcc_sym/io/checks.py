@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from ..chain.model import Model
+from ..chain.structure import get_model, motion_structure, structure_of
 from ..errors import ConfigError, DlccError
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import BasePosition, Custom
 from ..model.support import Support
-from ..pipeline.evaluate import Case, get_model, motion_structure, singular_start, structure_of
+from ..pipeline.evaluate import Case, singular_start
 from ..pipeline.start_pose import gauss_newton, kinematics_at, seed_configuration, start_pose
 from .constraints import ParsedExpression
 from .tables import errors_at

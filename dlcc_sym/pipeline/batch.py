@@ -18,6 +18,7 @@ from typing import overload
 import numpy as np
 
 from ..chain.model import Model, Structure
+from ..chain.structure import RobotArrays, get_model, robot_arrays, robot_structure, structure_of, task_structure
 from ..compiled.backend import trajectory_function
 from ..compiled.runtime import CompiledTrajectory, OutputViews
 from ..errors import DlccError, ParameterError, TaskError
@@ -27,21 +28,7 @@ from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.task import Task, grid_times
 from .capacity import SIDES
-from .evaluate import (
-    Options,
-    Result,
-    RobotArrays,
-    assemble_reduced,
-    check_task,
-    counted_columns,
-    evaluate,
-    get_model,
-    robot_arrays,
-    robot_structure,
-    singular_start,
-    structure_of,
-    task_structure,
-)
+from .evaluate import Options, Result, assemble_reduced, check_task, counted_columns, evaluate, singular_start
 from .joint_motion import evaluate_motion, evaluate_motions
 from .start_pose import StartPose, start_pose
 

@@ -11,20 +11,19 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
-import casadi as ca
 import numpy as np
 
-from ..chain.model import Model, Structure
+from ..chain.model import Model
+from ..chain.structure import RobotArrays, get_model, motion_structure, robot_arrays, structure_of
 from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
 from ..errors import ParameterError, TaskError
 from ..model.joint_trajectory import JointTrajectory
-from ..model.redundancy import BasePosition, JointAngles, Redundancy
-from ..model.robot import Robot
+from ..model.redundancy import Redundancy
+from ..model.robot import Robot, support_parts
 from ..model.support import Edge
 from ..model.task import Task
-from ..model.timelaw import SplineLaw
 from ..model.uncertainty import Uncertainty
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
@@ -44,14 +43,6 @@ def counted_parts(counted: str) -> tuple[str, ...]:
         raise ParameterError(f"counted must join some of {', '.join(COUNTED_PARTS)} with '+' (e.g. 'arm+tipover'), "
                              f"each once, got {counted!r}")
     return tuple(p for p in COUNTED_PARTS if p in parts)
-
-
-def support_parts(robot: Robot) -> tuple[str, ...]:
-    """The limits a robot's support brings, counted by default: "tipover" with a support polygon, and "traction"
-    with its friction coefficient."""
-    if robot.support is None:
-        return ()
-    return ("tipover",) if robot.support.mu is None else ("tipover", "traction")
 
 
 @dataclass(frozen=True)
@@ -353,69 +344,6 @@ def singular_start(ratio: float, tol: float, tol_name: str = "Options.singular_t
            "the constraints do not fix the motion there (e.g. a stretched or folded arm with F prescribed)")
     return (f"the start configuration is singular: |det J_a| / (product of its row norms) = {ratio:.3g}, below "
             f"{tol_name} = {tol:g}; {why}")
-
-
-@lru_cache(maxsize=32)
-def get_model(structure: Structure) -> Model:
-    """The symbolic model for a structure, built once per process."""
-    return Model(structure)
-
-
-def robot_structure(robot: Robot) -> tuple:
-    """The robot's share of its model `Structure`: (n, support layout, arm kind, motor model)."""
-    return (robot.n, None if robot.support is None else robot.support.layout(), robot.arm_kind, robot.motor_model)
-
-
-def task_structure(task: Task) -> tuple:
-    """The task's share of its model `Structure`: (segments, time law, correction); a spline law is its shape
-    (`SplineLaw`: the number of coefficients), its coefficients an input."""
-    law = SplineLaw(len(task.law)) if task.law is not None else task.time_law
-    return (task.segments, law, task.correction)
-
-
-def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
-    """The model structure of a robot, task and redundancy: `robot_structure` and `task_structure` (a batch compares
-    those parts per distinct robot and task) with the redundancy."""
-    n, support, arm_kind, motor_model = robot_structure(robot)
-    segments, time_law, correction = task_structure(task)
-    return Structure(n, redundancy, segments, time_law, correction, support, arm_kind, motor_model)
-
-
-def motion_redundancy(robot: Robot) -> Redundancy:
-    """A redundancy that squares J_a for `robot` (the first arm joint angles), so that a joint trajectory's model
-    exists; along a given motion J_a is never inverted and none of it is read."""
-    r = robot.n + 2 - robot.tool_coordinates
-    if r < 1:
-        raise ParameterError(f"a joint trajectory needs an arm of at least {robot.tool_coordinates - 1} joints")
-    if r <= robot.n:
-        return Redundancy(JointAngles(tuple(range(1, r + 1))))
-    return Redundancy(BasePosition(), *([JointAngles(tuple(range(1, r - 1)))] if r > 2 else []))
-
-
-def motion_structure(robot: Robot) -> Structure:
-    """The model structure a joint trajectory of `robot` is evaluated with: the robot's own (`robot_structure`),
-    one segment of the cubic law (unused: the motion is given) and `motion_redundancy`."""
-    n, support, arm_kind, motor_model = robot_structure(robot)
-    return Structure(n, motion_redundancy(robot), 1, "cubic", None, support, arm_kind, motor_model)
-
-
-def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
-    """The model's parameter and limit symbols (p, stall, no_load[, support]) stacked, and `robot`'s numbers for
-    them: substitute them to build a Function of the motion alone (the optimiser's NLP, the start bound)."""
-    values = [robot.parameter_vector(), *robot.motor_vectors()]
-    if model.support is not None:
-        values.append(robot.support_vector())
-    return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
-
-
-RobotArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
-
-
-def robot_arrays(robot: Robot) -> RobotArrays:
-    """A robot's numeric inputs: p (`parameter_vector`), stall torques, no-load speeds, the support vector (None
-    without a support)."""
-    ts, wnl = robot.motor_vectors()
-    return robot.parameter_vector(), ts, wnl, None if robot.support is None else robot.support_vector()
 
 
 def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray, arrays: RobotArrays | None = None

@@ -18,13 +18,14 @@ import casadi as ca
 import numpy as np
 
 from ..chain.model import Model
+from ..chain.structure import get_model, motion_structure
 from ..compiled.vectorized import evaluate_columns
 from ..errors import ParameterError
 from ..limits.limits import AT_END, AT_START, REST_AFTER, REST_BEFORE, intersect_function
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from .capacity import capacity, point_flags
-from .evaluate import Motion, Options, Result, Torques, _balance, column_details, get_model, motion_structure
+from .evaluate import Motion, Options, Result, Torques, _balance, column_details
 
 VECTORIZE_FROM = 512
 """Points (of every design together) from which the state Function is evaluated by numpy over all of them at once

@@ -28,13 +28,14 @@ import casadi as ca
 import numpy as np
 
 from ..chain.model import Model
+from ..chain.structure import get_model, motion_structure, structure_of
 from ..compiled.vectorized import evaluate_columns
 from ..errors import ParameterError
 from ..limits.limits import OK, REASONS
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.task import Task
-from .evaluate import Options, get_model, motion_structure, structure_of
+from .evaluate import Options
 from .joint_motion import state_function
 
 PLANES = ("horizontal", "vertical")

@@ -29,12 +29,12 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from ..chain.structure import motion_structure, structure_of
 from ..compiled.build import cores
 from ..errors import StudyError
 from ..io import config
 from ..io.uncertainty import nominal_only
 from ..pipeline.batch import evaluate_many, evaluate_one
-from ..pipeline.evaluate import motion_structure, structure_of
 from . import keys
 from .cluster import CONNECT_TIMEOUT, WorkerWatch, connect
 from .designs import Design, Vary
@@ -202,8 +202,8 @@ def warm(data: dict[str, Any]) -> None:
     if token in _warmed:
         return
     _warmed.add(token)
+    from ..chain.structure import get_model, structure_of
     from ..compiled.backend import trajectory_function
-    from ..pipeline.evaluate import get_model, structure_of
 
     try:
         case = config.from_dict(data, name=str(data.get("name", "case")))

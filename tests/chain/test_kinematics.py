@@ -8,7 +8,7 @@ import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import evaluate, get_model
-from dlcc_sym.pipeline.evaluate import structure_of
+from dlcc_sym.chain.structure import structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 
 

@@ -16,11 +16,11 @@ import pytest
 from conftest import dlcc, elbow_tool_case_n3, write
 
 from dlcc_sym import Custom, Redundancy, Task, TaskError, ToolAngle, cli, evaluate
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.cli.options import check_out_dir
 from dlcc_sym.errors import DlccError, ParameterError
 from dlcc_sym.io import config, report
 from dlcc_sym.io.presets import paper_cases
-from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"

@@ -11,11 +11,12 @@ import time
 import numpy as np
 import pytest
 
+from dlcc_sym.chain.structure import structure_of
 from dlcc_sym.compiled import background, build, runtime
 from dlcc_sym.compiled.runtime import CompiledTrajectory
 from dlcc_sym.errors import CodegenError
 from dlcc_sym.io.report import result_dict
-from dlcc_sym.pipeline.evaluate import evaluate, prepare, structure_of
+from dlcc_sym.pipeline.evaluate import evaluate, prepare
 
 needs_cc = pytest.mark.skipif(build.find_compiler() is None, reason="no C compiler")
 

@@ -14,6 +14,7 @@ from conftest import elbow_tool_case_n3, random_robot, three_link_case
 
 from dlcc_sym import BasePosition, Redundancy, Task
 from dlcc_sym.chain.model import Structure
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.cli import main as cli_main
 from dlcc_sym.compiled import build, csource, runtime
 from dlcc_sym.compiled.backend import trajectory_function
@@ -21,7 +22,7 @@ from dlcc_sym.compiled.kernels import Kernels, block_solve
 from dlcc_sym.errors import CodegenError
 from dlcc_sym.limits.limits import ON_JUMP
 from dlcc_sym.model.support import SupportLayout
-from dlcc_sym.pipeline.evaluate import assemble, evaluate, get_model, structure_of
+from dlcc_sym.pipeline.evaluate import assemble, evaluate
 from dlcc_sym.pipeline.start_pose import start_configuration
 from dlcc_sym.reference import numpy_pipeline
 

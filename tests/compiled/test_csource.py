@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from dlcc_sym.chain.structure import structure_of
 from dlcc_sym.compiled import build, csource, lanes, runtime
 from dlcc_sym.errors import CodegenError
-from dlcc_sym.pipeline.evaluate import structure_of
 
 needs_cc = pytest.mark.skipif(build.find_compiler() is None, reason="no C compiler")
 C_FILES = sorted(p.name for p in csource.C_DIR.iterdir() if p.suffix in (".c", ".h"))

@@ -10,9 +10,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from dlcc_sym.chain.structure import structure_of
 from dlcc_sym.compiled import build, lanes, runtime, trig
 from dlcc_sym.errors import CodegenError
-from dlcc_sym.pipeline.evaluate import prepare, structure_of
+from dlcc_sym.pipeline.evaluate import prepare
 
 EDGES = np.array([0.0, -0.0, 1.0, -1.0, 0.5, np.inf, -np.inf, np.nan, 1e-300, -3.25, 2.0, 1e300])
 

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.compiled import build, csource, lanes, runtime
 from dlcc_sym.io import config
 from dlcc_sym.limits.limits import AT_END, AT_START, BEFORE, NONFINITE, ON_JUMP, OVERSPEED
-from dlcc_sym.pipeline.evaluate import get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 
 pytestmark = pytest.mark.skipif(build.find_compiler() is None, reason="no C compiler")

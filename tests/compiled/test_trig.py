@@ -11,9 +11,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from dlcc_sym.chain.structure import structure_of
 from dlcc_sym.compiled import build, csource, lanes, runtime, trig
 from dlcc_sym.compiled.kernels import Kernels
-from dlcc_sym.pipeline.evaluate import prepare, structure_of
+from dlcc_sym.pipeline.evaluate import prepare
 
 N = 20_000  # per range
 EXACT_ENOUGH = np.finfo(np.longdouble).nmant >= 63  # x86's 80-bit long double: 11 bits beyond a double

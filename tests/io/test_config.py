@@ -13,10 +13,11 @@ import pytest
 from conftest import dlcc, write
 
 from dlcc_sym import BasePosition, ElbowAndToolAngle, ParameterError, Redundancy, Task
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.io import config, constraints
 from dlcc_sym.io.expression import parse
 from dlcc_sym.io.presets import paper_cases, paper_robot
-from dlcc_sym.pipeline.evaluate import evaluate, get_model, structure_of
+from dlcc_sym.pipeline.evaluate import evaluate
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"

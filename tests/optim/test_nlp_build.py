@@ -212,7 +212,7 @@ def test_small_solve_equals_a_dense_solve_on_both_jacobian_patterns(cases):
     LU does, on Case 1's J_a (blocks 1+1+1+2) and Case 2's (1+4), at random poses."""
     import casadi as ca
 
-    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+    from dlcc_sym.chain.structure import get_model, structure_of
 
     rng = np.random.default_rng(5)
     for name in ("case1", "case2"):

@@ -378,7 +378,7 @@ def test_fixed_end_singularity_is_judged_over_the_free_heading(cases):
     task vector does see it (θ1 measured from the base), the ratio moves with the heading: a straight line that
     ends singular is then not reported as hopeless."""
     from dlcc_sym import BasePosition, JointAngles, Redundancy
-    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+    from dlcc_sym.chain.structure import get_model, structure_of
     from optim.end_pose import singular_end, turn_direction, turn_invariant
 
     for name in ("case1", "case2"):
@@ -514,7 +514,7 @@ def test_free_start_moves_the_start_pose_only_through_its_offset(cases):
     """With a free start the NLP's start pose is a variable: the optimum is checked by the ordinary evaluator,
     which solves the start configuration for the shifted start task vector; the end effector's start and the rest
     start are kept, and the kept straight line is a feasible member (so the optimum is never below it)."""
-    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+    from dlcc_sym.chain.structure import get_model, structure_of
 
     c = cases["case2"]
     task = dataclasses.replace(c.task, grid=15)

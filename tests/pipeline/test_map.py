@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 from conftest import dlcc
 
+from dlcc_sym.chain.structure import get_model, motion_structure
 from dlcc_sym.compiled.vectorized import Vectorized, supports
 from dlcc_sym.io import config
 from dlcc_sym.io.presets import PAPER_SUPPORT, tipover_cases
-from dlcc_sym.pipeline.evaluate import Options, get_model, hold, motion_structure
+from dlcc_sym.pipeline.evaluate import Options, hold
 from dlcc_sym.pipeline.joint_motion import state_function
 from dlcc_sym.pipeline.map import MapSpec, payload_map
 

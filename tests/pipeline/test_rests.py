@@ -138,7 +138,8 @@ def test_the_result_reports_the_rest_side():
 def test_a_horizontal_planar_arm_holds_the_rests_with_zero_torque(cases):
     """The paper's motors-only cases: at rest every torque of a horizontal planar arm and its wheels is zero, so
     the rests admit any load and the paper's numbers stay as they are (the rest sides never decide)."""
-    from dlcc_sym.pipeline.evaluate import get_model, prepare
+    from dlcc_sym.chain.structure import get_model
+    from dlcc_sym.pipeline.evaluate import prepare
 
     for name in ("case1", "case2"):
         c = cases[name]

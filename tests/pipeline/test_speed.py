@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Link, Redundancy, evaluate, get_model
+from dlcc_sym.chain.structure import structure_of
 from dlcc_sym.limits.limits import AFTER, AT_END, AT_START, BEFORE, ON_JUMP, REST_AFTER, REST_BEFORE
 from dlcc_sym.model.redundancy import BasePosition, JointAngles
 from dlcc_sym.pipeline import start_pose as start_pose_module
-from dlcc_sym.pipeline.evaluate import structure_of
 from dlcc_sym.pipeline.start_pose import clear_start_cache, start_configuration, start_pose
 
 

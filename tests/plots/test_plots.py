@@ -57,7 +57,7 @@ def _ten_link_result():
     from conftest import random_robot
 
     from dlcc_sym import JointAngles
-    from dlcc_sym.pipeline.evaluate import get_model, structure_of
+    from dlcc_sym.chain.structure import get_model, structure_of
 
     n = 10
     robot = random_robot(n, np.random.default_rng(3))

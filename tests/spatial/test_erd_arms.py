@@ -25,9 +25,9 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Base, BasePosition, JointAngles, Motor, Options, Redundancy, Robot, Support, Task, evaluate
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.model.redundancy import ToolOrientation
 from dlcc_sym.pipeline.capacity import OK
-from dlcc_sym.pipeline.evaluate import get_model, structure_of
 from dlcc_sym.reference import pinocchio_spatial
 from dlcc_sym.reference.support_statics import PointLines, contact_loads, grips
 from dlcc_sym.spatial.robots import robots_dir

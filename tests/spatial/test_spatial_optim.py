@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.io.presets import PAPER_SUPPORT, paper_robot
 from dlcc_sym.model.redundancy import BasePosition, Redundancy
 from dlcc_sym.model.robot import Motor
 from dlcc_sym.model.task import Task
-from dlcc_sym.pipeline.evaluate import Options, evaluate, get_model, structure_of
+from dlcc_sym.pipeline.evaluate import Options, evaluate
 from dlcc_sym.spatial.urdf import load_arm
 from optim import nlp
 from optim.nlp import OptimSettings, optimize

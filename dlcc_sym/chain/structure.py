@@ -1,0 +1,80 @@
+"""A robot's and a task's share of their model `Structure`, the model of a structure (built once per process), and
+a robot's numbers for the model's inputs: what a Robot and a Task give the chain, on the chain's side (the pipeline
+and the optimiser both read it)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ParameterError
+from ..model.redundancy import BasePosition, JointAngles, Redundancy
+from ..model.robot import Robot
+from ..model.task import Task
+from ..model.timelaw import SplineLaw
+from .model import Model, Structure
+
+
+@lru_cache(maxsize=32)
+def get_model(structure: Structure) -> Model:
+    """The symbolic model for a structure, built once per process."""
+    return Model(structure)
+
+
+def robot_structure(robot: Robot) -> tuple:
+    """The robot's share of its model `Structure`: (n, support layout, arm kind, motor model)."""
+    return (robot.n, None if robot.support is None else robot.support.layout(), robot.arm_kind, robot.motor_model)
+
+
+def task_structure(task: Task) -> tuple:
+    """The task's share of its model `Structure`: (segments, time law, correction); a spline law is its shape
+    (`SplineLaw`: the number of coefficients), its coefficients an input."""
+    law = SplineLaw(len(task.law)) if task.law is not None else task.time_law
+    return (task.segments, law, task.correction)
+
+
+def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
+    """The model structure of a robot, task and redundancy: `robot_structure` and `task_structure` (a batch compares
+    those parts per distinct robot and task) with the redundancy."""
+    n, support, arm_kind, motor_model = robot_structure(robot)
+    segments, time_law, correction = task_structure(task)
+    return Structure(n, redundancy, segments, time_law, correction, support, arm_kind, motor_model)
+
+
+def motion_redundancy(robot: Robot) -> Redundancy:
+    """A redundancy that squares J_a for `robot` (the first arm joint angles), so that a joint trajectory's model
+    exists; along a given motion J_a is never inverted and none of it is read."""
+    r = robot.n + 2 - robot.tool_coordinates
+    if r < 1:
+        raise ParameterError(f"a joint trajectory needs an arm of at least {robot.tool_coordinates - 1} joints")
+    if r <= robot.n:
+        return Redundancy(JointAngles(tuple(range(1, r + 1))))
+    return Redundancy(BasePosition(), *([JointAngles(tuple(range(1, r - 1)))] if r > 2 else []))
+
+
+def motion_structure(robot: Robot) -> Structure:
+    """The model structure a joint trajectory of `robot` is evaluated with: the robot's own (`robot_structure`),
+    one segment of the cubic law (unused: the motion is given) and `motion_redundancy`."""
+    n, support, arm_kind, motor_model = robot_structure(robot)
+    return Structure(n, motion_redundancy(robot), 1, "cubic", None, support, arm_kind, motor_model)
+
+
+def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
+    """The model's parameter and limit symbols (p, stall, no_load[, support]) stacked, and `robot`'s numbers for
+    them: substitute them to build a Function of the motion alone (the optimiser's NLP, the start bound)."""
+    values = [robot.parameter_vector(), *robot.motor_vectors()]
+    if model.support is not None:
+        values.append(robot.support_vector())
+    return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
+
+
+RobotArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+def robot_arrays(robot: Robot) -> RobotArrays:
+    """A robot's numeric inputs: p (`parameter_vector`), stall torques, no-load speeds, the support vector (None
+    without a support)."""
+    ts, wnl = robot.motor_vectors()
+    return robot.parameter_vector(), ts, wnl, None if robot.support is None else robot.support_vector()
