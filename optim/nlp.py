@@ -244,7 +244,7 @@ class LoadNLP:
             raise ParameterError(f"vary: {unknown} are not redundancy variables of this family ({labels})")
         self.functions = fns = nlp_functions(model, st)
         lay = fns.layout
-        limits = [*robot.motor_vectors(), *([] if model.support is None else [robot.support_vector()])]
+        limits = list(model.limits.values(robot).values())  # in Model.limit_names' order
         self.p = self._parameters(limits)
         gate_lb, gate_ub = (np.asarray(v).ravel() for v in fns.bounds(pv, *limits, settings.speed_margin))
         npts, n_eq = len(times), lay.g_tau

@@ -128,11 +128,15 @@ class Model:
 
     @property
     def limit_names(self) -> list[str]:
-        """The limits' inputs besides the trial load: the motors' constants and, with a support, its vector."""
-        return ["stall", "no_load"] + ([] if self.support is None else ["support"])
+        """The limits' inputs besides the trial load (`LimitSet.input_names`): the motors' constants and, with a
+        support, its vector."""
+        return list(self.limits.input_names)
 
     def limit_symbols(self) -> list[ca.SX]:
-        return [self.stall, self.no_load] + ([] if self.support is None else [self.support.vector])
+        symbols = {"stall": self.stall, "no_load": self.no_load}
+        if self.support is not None:
+            symbols["support"] = self.support.vector
+        return [symbols[name] for name in self.limit_names]
 
     # ---------------------------------------------------------------- kinematics
     @cached_property
@@ -544,8 +548,8 @@ class Model:
         """The whole-trajectory inputs in order: q0, t, p, waypoints, durations, trial_load, stall, no_load, then
         the optional ones: coefficients (a path correction), support (a support polygon)."""
         names = self.task_symbols()[1]
-        return ["q0", "t", "p", *names[:2], "trial_load", "stall", "no_load", *names[2:]] + \
-            ([] if self.support is None else ["support"])
+        limits = self.limit_names
+        return ["q0", "t", "p", *names[:2], "trial_load", *limits[:2], *names[2:], *limits[2:]]
 
     def trajectory(self, m: int) -> ca.Function:
         """The whole per-trajectory evaluation on an m-point grid, one call.

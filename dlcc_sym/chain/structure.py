@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
+from ..limits.limits import LimitSet, limit_set
 from ..model.redundancy import BasePosition, JointAngles, Redundancy
 from ..model.robot import Robot
 from ..model.task import Task
@@ -62,19 +63,26 @@ def motion_structure(robot: Robot) -> Structure:
 
 
 def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
-    """The model's parameter and limit symbols (p, stall, no_load[, support]) stacked, and `robot`'s numbers for
-    them: substitute them to build a Function of the motion alone (the optimiser's NLP, the start bound)."""
-    values = [robot.parameter_vector(), *robot.motor_vectors()]
-    if model.support is not None:
-        values.append(robot.support_vector())
-    return ca.vertcat(model.params.p, *model.limit_symbols()), ca.DM(np.concatenate(values))
+    """The model's parameter and limit symbols (p, then `Model.limit_names`: stall, no_load[, support]) stacked, and
+    `robot`'s numbers for them: substitute them to build a Function of the motion alone (the optimiser's NLP, the
+    start bound)."""
+    values = model.limits.values(robot)
+    return (ca.vertcat(model.params.p, *model.limit_symbols()),
+            ca.DM(np.concatenate([robot.parameter_vector(), *(values[n] for n in model.limit_names)])))
 
 
-RobotArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+RobotArrays = tuple[np.ndarray, dict[str, np.ndarray]]
+"""A robot's numeric inputs: p and the limits' (`LimitSet.values`: stall, no_load[, support]) by name."""
 
 
-def robot_arrays(robot: Robot) -> RobotArrays:
-    """A robot's numeric inputs: p (`parameter_vector`), stall torques, no-load speeds, the support vector (None
-    without a support)."""
-    ts, wnl = robot.motor_vectors()
-    return robot.parameter_vector(), ts, wnl, None if robot.support is None else robot.support_vector()
+def robot_arrays(robot: Robot, model: Model | None = None) -> RobotArrays:
+    """A robot's numeric inputs: p (`parameter_vector`) and the numbers of its model's limits' inputs
+    (`LimitSet.values`; `model`: the robot's model, if at hand, else the limits of its own structure)."""
+    return robot.parameter_vector(), (model.limits if model is not None else robot_limits(robot)).values(robot)
+
+
+def robot_limits(robot: Robot) -> LimitSet:
+    """The limits of `robot`'s models (`Model.limits`: its share of the structure decides them), without a model."""
+    n, layout, _, motor_model = robot_structure(robot)
+    return limit_set(n, 0 if layout is None else layout.edges, layout is not None and layout.traction,
+                     motor_model == "box")

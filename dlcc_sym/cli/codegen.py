@@ -42,15 +42,12 @@ def _codegen(args: argparse.Namespace) -> int:
     else:
         case = {c.name: c for c in paper_cases()}[args.case or "case1"]
     structure = structure_of(case.robot, case.task, case.redundancy)
-    p = case.robot.parameter_vector()
-    stall, no_load = case.robot.motor_vectors()
-    example = dict(q0=start_configuration(get_model(structure), p, case.task), t=case.task.times(), p=p,
+    p, model = case.robot.parameter_vector(), get_model(structure)
+    example = dict(q0=start_configuration(model, p, case.task), t=case.task.times(), p=p,
                    waypoints=case.task.waypoint_matrix(), durations=case.task.durations,
-                   trial_load=case.options.trial_load, stall=stall, no_load=no_load,
-                   counted=case.options.counted_mask(case.robot.n, get_model(structure).limits.kinds),
+                   trial_load=case.options.trial_load, **model.limits.values(case.robot),
+                   counted=case.options.counted_mask(case.robot.n, model.limits.kinds),
                    singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-    if case.robot.support is not None:
-        example["support"] = case.robot.support_vector()
     label = f"config {args.config}" if args.config else f"paper {case.name}"
     written = export(Path(args.out), kernels_for(structure), example, case_name=label)
     print("wrote " + ", ".join(str(w) for w in written))

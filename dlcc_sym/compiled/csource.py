@@ -19,7 +19,7 @@ import casadi as ca
 
 from ..chain.steps import JUMP_TOL, min_total_steps
 from ..errors import CodegenError
-from ..limits.limits import NO_FIT, NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR, TIPOVER, TRACTION
+from ..limits.limits import CODE_NAMES
 from . import lanes
 from .kernels import INPUTS, Kernels
 
@@ -134,9 +134,8 @@ _EXTRA_DOCS = {"coefficients": "the path correction's coefficients (DLCC_NX-2 x 
 
 
 def _codes() -> str:
-    codes = {"OK": OK, "OVERSPEED": OVERSPEED, "NO_FIT": NO_FIT, "SINGULAR": SINGULAR, "NOT_FOLLOWED": NOT_FOLLOWED,
-             "NONFINITE": NONFINITE, "TIPOVER": TIPOVER, "TRACTION": TRACTION}
-    items = [f"DLCC_{name} = {code}" for name, code in codes.items()]
+    """The reason codes' enumerators (`limits.CODE_NAMES`), four to a line."""
+    items = [f"DLCC_{name} = {code}" for code, name in sorted(CODE_NAMES.items())]
     return ",\n                 ".join(", ".join(items[i:i + 4]) for i in range(0, len(items), 4))
 
 

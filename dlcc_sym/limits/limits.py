@@ -28,13 +28,18 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from functools import cache
+from typing import TYPE_CHECKING
 
 import casadi as ca
+import numpy as np
 
 from ..model.arm import Balance
 from ..model.kinematics import Geometry
 from ..model.support import SupportSymbols
 from .grip import Grip
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
 
 # reason codes, per column and point (1-2 and 6-7 from the rows, 3-5 from the motion)
 OK, OVERSPEED, NO_FIT, SINGULAR, NOT_FOLLOWED, NONFINITE, TIPOVER, TRACTION = range(8)
@@ -49,6 +54,10 @@ REASONS = {
     TRACTION: "no load C >= 0 keeps both drive wheels on the ground with their ground forces within friction (a "
               "wheel slips or lifts)",
 }
+
+CODE_NAMES = {OK: "OK", OVERSPEED: "OVERSPEED", NO_FIT: "NO_FIT", SINGULAR: "SINGULAR", NOT_FOLLOWED: "NOT_FOLLOWED",
+              NONFINITE: "NONFINITE", TIPOVER: "TIPOVER", TRACTION: "TRACTION"}
+"""Each code's name in the C header (`enum dlcc_code`: DLCC_<NAME>)."""
 
 LOAD_TORQUE_EPS = 1e-12
 """A row's load coefficient |b| below this fraction of its scale counts as zero (rounding noise, e.g. where the
@@ -103,9 +112,14 @@ class Band:
 
 
 class Limit:
-    """One kind of bound on the load: its columns (names) and its bands at a point."""
+    """One kind of bound on the load: its columns (names), the inputs it reads with their numbers on a robot, and
+    its bands at a point."""
 
     name = "limit"
+    inputs: tuple[str, ...] = ()
+    """The kernels' inputs this limit reads besides the trial load (`PointState`'s fields of the same names), in
+    the order they follow no_load's predecessors: every list of the limits' inputs loops over the limit set
+    (`LimitSet.input_names`, `LimitSet.values`)."""
     empty_code = NO_FIT
     """The reason when the column's bands admit no common C >= 0."""
     nlp_margin = 0.0
@@ -132,6 +146,10 @@ class Limit:
         is kept `no_load_margin` inside like the bands' rows without the load."""
         return []
 
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        """The numbers of `inputs` for `robot`, by name."""
+        return {}
+
 
 def joint_names(n: int) -> tuple[str, ...]:
     """The motors in joint order: arm joints 1..n, then wheel_right, wheel_left."""
@@ -155,6 +173,7 @@ class MotorBand(Limit):
 
     box: bool = False
     name = "motor"
+    inputs = ("stall", "no_load")
 
     def columns(self, n: int) -> tuple[str, ...]:
         return joint_names(n)
@@ -167,6 +186,9 @@ class MotorBand(Limit):
             out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
         return out
 
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return dict(zip(self.inputs, robot.motor_vectors(), strict=True))
+
 
 @dataclass(frozen=True)
 class NoLoadSpeed(Limit):
@@ -175,6 +197,7 @@ class NoLoadSpeed(Limit):
     name = "speed"
     nlp_margin = 1e-2
     shares = "motor"
+    inputs = ("no_load",)
 
     def columns(self, n: int) -> tuple[str, ...]:
         return joint_names(n)
@@ -186,6 +209,9 @@ class NoLoadSpeed(Limit):
             out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, OVERSPEED))
         return out
 
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return {"no_load": robot.motor_vectors()[1]}
+
 
 @dataclass(frozen=True)
 class TipOver(Limit):
@@ -195,6 +221,7 @@ class TipOver(Limit):
     edges: int = 0
     name = "tipover"
     empty_code = TIPOVER
+    inputs = ("support",)
 
     def columns(self, n: int) -> tuple[str, ...]:
         return tuple(f"tipover_e{i + 1}" for i in range(self.edges))
@@ -211,6 +238,9 @@ class TipOver(Limit):
             scale = s.trial_load * (w1 * ca.fabs(inner) + ca.fabs(n_e[0] * q1[0]) + ca.fabs(n_e[1] * q1[1]))
             out.append(Band(i, value, per_load, ca.SX(0), None, scale, w0, TIPOVER))
         return out
+
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return {"support": robot.support_vector()}
 
 
 ROW_CAP = 1e6
@@ -230,6 +260,7 @@ class Traction(Limit):
 
     name = "traction"
     empty_code = TRACTION
+    inputs = ("support",)
 
     def columns(self, n: int) -> tuple[str, ...]:
         return ("traction_right", "traction_left", "traction_lateral")
@@ -266,6 +297,9 @@ class Traction(Limit):
         the support's points, `Support.contact_order`; 0 where no contact set holds)."""
         return self.grip(s).at_rest_of_load()[1]
 
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return {"support": robot.support_vector()}
+
 
 @dataclass(frozen=True)
 class LimitSet:
@@ -295,6 +329,20 @@ class LimitSet:
         object.__setattr__(self, "offsets", tuple(offsets))
         object.__setattr__(self, "columns", tuple(columns))
         object.__setattr__(self, "kinds", tuple(kinds))
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The limits' inputs besides the trial load, each once, in the order the limits declare them (`Limit.inputs`):
+        stall, no_load and, with a support, support."""
+        return tuple(dict.fromkeys(name for lim in self.limits for name in lim.inputs))
+
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        """`robot`'s numbers for `input_names`, by name in that order (each from the first limit that reads it)."""
+        out: dict[str, np.ndarray] = {}
+        for lim in self.limits:
+            for name, value in lim.values(robot).items():
+                out.setdefault(name, value)
+        return {name: out[name] for name in self.input_names}
 
     @property
     def box(self) -> bool:

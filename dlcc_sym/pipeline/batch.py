@@ -368,7 +368,7 @@ class _Designs:
         arrays: dict[int, RobotArrays] = {}
         for robot in robots:
             if id(robot) not in arrays:
-                arrays[id(robot)] = robot_arrays(robot)
+                arrays[id(robot)] = robot_arrays(robot, model)
         checked: set[int] = set()
         starts: dict[tuple, StartPose] = {}
         q0 = np.empty((d, model.nq))
@@ -392,11 +392,11 @@ class _Designs:
             q0[i] = start.q0
         per_robot = [arrays[id(r)] for r in robots]
         stacked = {"q0": q0, "trial_load": _rows([[o.trial_load] for o in resolved], d)}
-        for j, name in enumerate(("p", "stall", "no_load", "support")):
-            if name in fn.name_in():
-                stacked[name] = _rows([a[j] for a in per_robot], d)
+        stacked["p"] = _rows([a[0] for a in per_robot], d)
+        for name in model.limit_names:
+            stacked[name] = _rows([a[1][name] for a in per_robot], d)
         stacked.update(_task_inputs(tasks, d))
-        motors = [(a[1], a[2]) for a in per_robot]
+        motors = [(a[1]["stall"], a[1]["no_load"]) for a in per_robot]
         return stacked, stacked["t"], motors if len(motors) > 1 else motors * d
 
 

@@ -350,15 +350,13 @@ def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray
                       ) -> dict[str, np.ndarray]:
     """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name; `arrays`: the robot's
     (`robot_arrays`), if already at hand."""
-    p, ts, wnl, support = robot_arrays(robot) if arrays is None else arrays
+    p, limits = robot_arrays(robot) if arrays is None else arrays
     ins = dict(q0=q0, t=task.times()[None, :], p=p, waypoints=task.waypoint_matrix(),
-               durations=np.array(task.durations), trial_load=options.trial_load, stall=ts, no_load=wnl)
+               durations=np.array(task.durations), trial_load=options.trial_load, **limits)
     if task.correction is not None:
         ins["coefficients"] = np.array(task.coefficients)
     if task.law is not None:
         ins["law"] = np.array(task.law)
-    if support is not None:
-        ins["support"] = support
     return ins
 
 
@@ -443,7 +441,7 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
     model = model or get_model(structure_of(robot, task, redundancy))
     resolved = options if resolved else options.resolved(robot)
     check_task(model, task)
-    arrays = robot_arrays(robot) if arrays is None else arrays
+    arrays = robot_arrays(robot, model) if arrays is None else arrays
     start = start_pose(model, arrays[0], task)
     if not start.det_ratio >= resolved.singular_tol:
         raise TaskError(singular_start(start.det_ratio, resolved.singular_tol))

@@ -57,11 +57,7 @@ def motion_model(robot: Robot) -> Model:
 
 
 def _inputs(robot: Robot, options: Options, model: Model) -> list[np.ndarray]:
-    ts, wnl = robot.motor_vectors()
-    values = [robot.parameter_vector(), np.array([options.trial_load]), ts, wnl]
-    if model.support is not None:
-        values.append(robot.support_vector())
-    return values
+    return [robot.parameter_vector(), np.array([options.trial_load]), *model.limits.values(robot).values()]
 
 
 def _check(robot: Robot, motion: JointTrajectory, model: Model, where: str = "") -> None:

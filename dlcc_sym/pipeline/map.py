@@ -174,10 +174,7 @@ def pose_capacity(robot: Robot, q: np.ndarray, qddot: np.ndarray, options: Optio
     model = get_model(motion_structure(robot))
     fn = state_function(model)
     m = q.shape[0]
-    ts, wnl = robot.motor_vectors()
-    inputs = [robot.parameter_vector(), np.array([options.trial_load]), ts, wnl]
-    if model.support is not None:
-        inputs.append(robot.support_vector())
+    inputs = [robot.parameter_vector(), np.array([options.trial_load]), *model.limits.values(robot).values()]
     values = evaluate_columns(fn, [q.T, np.zeros_like(q).T, qddot.T, *inputs], m, model._cache)
     out = {k: v[:, 0, :].T for k, v in zip(fn.name_out(), values, strict=True)}
     c_lo, c_hi, code = out["c_lo"], out["c_hi"], out["code"].astype(int)

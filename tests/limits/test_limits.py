@@ -1,12 +1,31 @@
-"""The motor band and the intersection of two sides' intervals, against hand values."""
+"""The motor band and the intersection of two sides' intervals, against hand values; the inputs the limits declare
+and a robot's numbers for them (`Limit.inputs`, `Limit.values`: every consumer's limit inputs come from
+`LimitSet.values`), against the robot's own vectors."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from dlcc_sym.limits.limits import NO_FIT, OK, OVERSPEED, motor_intervals
+from dlcc_sym.chain.structure import get_model, robot_arrays, robot_limits, structure_of
+from dlcc_sym.compiled import csource
+from dlcc_sym.io import config
+from dlcc_sym.limits.limits import (
+    CODE_NAMES,
+    NO_FIT,
+    OK,
+    OVERSPEED,
+    REASONS,
+    Limit,
+    LimitSet,
+    MotorBand,
+    NoLoadSpeed,
+    motor_intervals,
+)
 
 
 def _interval(tau_nl, tau_l, speed=0.0, stall=50.0, no_load=5.0):
@@ -53,3 +72,72 @@ def test_sides_intersect_by_hand():
     for point, other, want in cases:
         got = [float(v) for v in f(*point, *other)]
         assert got == list(want), (point, other)
+
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _case(name):
+    return config.load(EXAMPLES / f"{name}.toml")
+
+
+@pytest.mark.parametrize(("name", "inputs"), [("paper_case1", ("stall", "no_load")),
+                                              ("footprint", ("stall", "no_load", "support")),
+                                              ("panda_on_base", ("stall", "no_load", "support"))])
+def test_a_robots_limit_inputs_are_its_motors_and_support(name, inputs):
+    """Per example robot: the limit set's inputs are the model's (`Model.limit_names`, in its order), their numbers
+    are the robot's motor vectors and support vector, and the limits read without a model (`robot_limits`, what
+    `robot_arrays` takes when no model is at hand) are the model's own."""
+    case = _case(name)
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    assert model.limits.input_names == inputs and model.limit_names == list(inputs)
+    assert robot_limits(case.robot) == model.limits
+    values = model.limits.values(case.robot)
+    stall, no_load = case.robot.motor_vectors()
+    want = {"stall": stall, "no_load": no_load}
+    if case.robot.support is not None:
+        want["support"] = case.robot.support_vector()
+    assert list(values) == list(inputs)
+    for key, value in want.items():
+        np.testing.assert_array_equal(values[key], value)
+    p, arrays = robot_arrays(case.robot)
+    np.testing.assert_array_equal(p, case.robot.parameter_vector())
+    assert list(arrays) == list(inputs)
+    assert [s.numel() for s in model.limit_symbols()] == [v.size for v in values.values()]
+
+
+@dataclass(frozen=True)
+class _Reach(Limit):
+    """A limit with an input of its own (for the interface only: no bands)."""
+
+    name = "reach"
+    inputs = ("reach", "no_load")
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return ("reach",)
+
+    def values(self, robot) -> dict[str, np.ndarray]:  # noqa: ANN001
+        return {"reach": np.array([robot.n * 1.0]), "no_load": np.zeros(robot.n + 2)}
+
+
+def test_a_new_limits_input_follows_the_others_once():
+    """A limit declaring an input of its own and one the motors already read: the set lists the new one after
+    the motors' and the shared one once, with the first reader's numbers (the motors')."""
+    robot = _case("paper_case1").robot
+    limits = LimitSet((MotorBand(), NoLoadSpeed(), _Reach()), robot.n)
+    assert limits.input_names == ("stall", "no_load", "reach")
+    values = limits.values(robot)
+    np.testing.assert_array_equal(values["no_load"], robot.motor_vectors()[1])
+    np.testing.assert_array_equal(values["reach"], [robot.n])
+
+
+def test_every_reason_code_has_a_text_and_a_c_name(cases):
+    """REASONS (what the reports say) and CODE_NAMES (the C header's enum dlcc_code) cover the same codes, and the
+    header defines each as its number."""
+    assert sorted(REASONS) == sorted(CODE_NAMES)
+    c = cases["case1"]
+    from dlcc_sym.compiled import runtime
+
+    header = csource.sources(runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy)))[csource.HEADER]
+    for code, name in CODE_NAMES.items():
+        assert f"DLCC_{name} = {code}" in header
