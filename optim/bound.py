@@ -68,7 +68,7 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     c = ca.SX.sym("C")
     ja = ca.Function("ja", [model.q, model.params.p], [model.ja])(q0, p)
     qdd = ca.solve(ja, ca.vertcat(ca.DM(xdd[:model.task_dim]), z, 0))
-    counted = list(options.counted_mask(robot.n, model.limits.kinds))
+    counted = list(options.counted_mask(model.limits))
     zero = ca.SX.zeros(model.nq)
     moving = constraint_rows(model.limits, model.state_expr(zero, qdd, ca.SX(options.trial_load)), counted, c)
     rest = constraint_rows(model.limits, model.state_expr(zero, zero, ca.SX(options.trial_load)), counted, c)

@@ -205,7 +205,7 @@ def nlp_structure(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
                              "quintic, trapezoid), not a spline law's coefficients; set time_law to one of those")
     grid = optimiser_task(task, settings)
     model = get_model(structure_of(robot, grid, redundancy))
-    counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))
+    counted = tuple(bool(c) for c in options.counted_mask(model.limits))
     windows, width = coefficient_windows(grid.correction, grid.grid)
     return model, NlpStructure(model.structure, grid.grid, settings.substeps, counted, windows, width, stages)
 

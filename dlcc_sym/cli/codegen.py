@@ -46,7 +46,7 @@ def _codegen(args: argparse.Namespace) -> int:
     example = dict(q0=start_configuration(model, p, case.task), t=case.task.times(), p=p,
                    waypoints=case.task.waypoint_matrix(), durations=case.task.durations,
                    trial_load=case.options.trial_load, **model.limits.values(case.robot),
-                   counted=case.options.counted_mask(case.robot.n, model.limits.kinds),
+                   counted=case.options.counted_mask(model.limits),
                    singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
     label = f"config {args.config}" if args.config else f"paper {case.name}"
     written = export(Path(args.out), kernels_for(structure), example, case_name=label)

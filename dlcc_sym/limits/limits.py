@@ -150,6 +150,15 @@ class Limit:
         """The numbers of `inputs` for `robot`, by name."""
         return {}
 
+    def parts(self, n: int) -> tuple[str, ...]:
+        """Per column, the part of `Options.counted` that counts it (default: the limit's name)."""
+        return (self.name,) * len(self.columns(n))
+
+    @property
+    def default_parts(self) -> tuple[str, ...]:
+        """The parts counted when `Options.counted` is None (default: all of the limit's)."""
+        return (self.name,)
+
 
 def joint_names(n: int) -> tuple[str, ...]:
     """The motors in joint order: arm joints 1..n, then wheel_right, wheel_left."""
@@ -188,6 +197,14 @@ class MotorBand(Limit):
 
     def values(self, robot: Robot) -> dict[str, np.ndarray]:
         return dict(zip(self.inputs, robot.motor_vectors(), strict=True))
+
+    def parts(self, n: int) -> tuple[str, ...]:
+        """The arm's motors count as "arm", the drive wheels' as "wheels"."""
+        return ("arm",) * n + ("wheels",) * 2
+
+    @property
+    def default_parts(self) -> tuple[str, ...]:
+        return ("arm",)  # the paper's: the wheels' motors only when asked for
 
 
 @dataclass(frozen=True)
@@ -314,9 +331,11 @@ class LimitSet:
     columns: tuple[str, ...] = field(init=False)
     kinds: tuple[str, ...] = field(init=False)
     """Per column, the name of the limit that owns it ("motor", "tipover", "traction")."""
+    parts: tuple[str, ...] = field(init=False)
+    """Per column, the part of `Options.counted` that counts it ("arm", "wheels", "tipover", "traction")."""
 
     def __post_init__(self) -> None:
-        offsets, columns, kinds, owner = [], [], [], {}
+        offsets, columns, kinds, parts, owner = [], [], [], [], {}
         for lim in self.limits:
             if lim.shares is not None:
                 offsets.append(owner[lim.shares])
@@ -326,9 +345,18 @@ class LimitSet:
             names = lim.columns(self.n)
             columns += names
             kinds += [lim.name] * len(names)
+            parts += lim.parts(self.n)
         object.__setattr__(self, "offsets", tuple(offsets))
         object.__setattr__(self, "columns", tuple(columns))
         object.__setattr__(self, "kinds", tuple(kinds))
+        object.__setattr__(self, "parts", tuple(parts))
+
+    def counted(self, parts: tuple[str, ...] | None = None) -> np.ndarray:
+        """Which columns count: those of `parts` (`Options.counted`'s), or with None those of the limits'
+        `default_parts` (the arm's motors, and a support's tip-over and traction where the model has them)."""
+        chosen = parts if parts is not None else tuple(p for lim in self.limits if lim.shares is None
+                                                        for p in lim.default_parts)
+        return np.array([p in chosen for p in self.parts], dtype=bool)
 
     @property
     def input_names(self) -> tuple[str, ...]:

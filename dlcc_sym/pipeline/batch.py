@@ -283,7 +283,7 @@ def stack_designs(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     stacked, times, motors = designs_of.stack(model, fn)
     times.setflags(write=False)
     first = designs_of.resolved(0)
-    counted = counted_columns(first, robot_list[0].n, model.limits.kinds)
+    counted = counted_columns(first, model.limits)
     return Stacked(designs_of, label, model, fn, stacked, times, motors, counted, first)
 
 

@@ -19,6 +19,7 @@ from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
 from ..errors import ParameterError, TaskError
+from ..limits.limits import LimitSet
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot, support_parts
@@ -93,19 +94,10 @@ class Options:
                                  "base.support.mu in a config)")
         return self
 
-    def counted_mask(self, n: int, kinds: tuple[str, ...] | None = None) -> np.ndarray:
-        """Which capacity columns count: the first n motors are the arm's, the next two the wheels'; the other
-        columns are counted by their limit's name (`kinds`, from `Model.limits.kinds`)."""
-        kinds = kinds if kinds is not None else ("motor",) * (n + 2)
-        # the default (None) as `resolved` makes it: the arm, and the support's limits wherever the model has them
-        parts = counted_parts(self.counted) if self.counted is not None else ("arm", *sorted(set(kinds) - {"motor"}))
-        mask = np.zeros(len(kinds), dtype=bool)
-        for j, kind in enumerate(kinds):
-            if kind == "motor":
-                mask[j] = ("arm" if j < n else "wheels") in parts
-            else:
-                mask[j] = kind in parts
-        return mask
+    def counted_mask(self, limits: LimitSet) -> np.ndarray:
+        """Which of `limits`' capacity columns count (`LimitSet.counted`: each limit names its columns' parts; the
+        default (None) as `resolved` makes it: the arm, and the support's limits wherever the model has them)."""
+        return limits.counted(None if self.counted is None else counted_parts(self.counted))
 
 
 @dataclass(frozen=True)
@@ -449,7 +441,7 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
     if remember:  # shared by later calls: nobody may change them
         inputs = {k: v if k == "trial_load" else _read_only(v) for k, v in inputs.items()}
     prep = Prepared((robot, task, redundancy, options, model), model, resolved, inputs,
-                    counted_columns(resolved, robot.n, model.limits.kinds), (inputs["stall"], inputs["no_load"]),
+                    counted_columns(resolved, model.limits), (inputs["stall"], inputs["no_load"]),
                     generation)
     if remember:
         _prepared[key] = prep
@@ -510,9 +502,9 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
 
 
 @lru_cache(maxsize=256)
-def counted_columns(options: Options, n: int, kinds: tuple[str, ...]) -> np.ndarray:
-    """`Options.counted_mask`, made once per (options, n, kinds) and read-only."""
-    mask = options.counted_mask(n, kinds)
+def counted_columns(options: Options, limits: LimitSet) -> np.ndarray:
+    """`Options.counted_mask`, made once per (options, limits) and read-only."""
+    mask = options.counted_mask(limits)
     mask.setflags(write=False)
     return mask
 
@@ -558,7 +550,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
                       speeds, *model.limits.motor_bounds(ts, wnl, speeds))
     limits = model.limits
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
-                   options.counted_mask(robot.n, limits.kinds), m_l, t, a["tip"], list(limits.columns),
+                   options.counted_mask(limits), m_l, t, a["tip"], list(limits.columns),
                    limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), side=a["side"],
                    end=path_end(task))
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))

@@ -178,7 +178,7 @@ def pose_capacity(robot: Robot, q: np.ndarray, qddot: np.ndarray, options: Optio
     values = evaluate_columns(fn, [q.T, np.zeros_like(q).T, qddot.T, *inputs], m, model._cache)
     out = {k: v[:, 0, :].T for k, v in zip(fn.name_out(), values, strict=True)}
     c_lo, c_hi, code = out["c_lo"], out["c_hi"], out["code"].astype(int)
-    counted = options.counted_mask(robot.n, model.limits.kinds)
+    counted = options.counted_mask(model.limits)
     lo, hi, cd = c_lo[:, counted], c_hi[:, counted], code[:, counted]
     bad = cd != OK
     hi_ok = np.where(bad, 0.0, hi)

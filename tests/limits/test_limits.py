@@ -141,3 +141,33 @@ def test_every_reason_code_has_a_text_and_a_c_name(cases):
     header = csource.sources(runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy)))[csource.HEADER]
     for code, name in CODE_NAMES.items():
         assert f"DLCC_{name} = {code}" in header
+
+
+def _counted_by_kind(counted: str | None, n: int, kinds: tuple[str, ...]) -> list[bool]:
+    """The counted columns by the capacity table's kinds: the first n motors the arm's, the next two the wheels',
+    every other column by its limit's name; None: the arm and every support limit present."""
+    parts = counted.split("+") if counted is not None else ["arm", *sorted(set(kinds) - {"motor"})]
+    return [("arm" if j < n else "wheels") in parts if kind == "motor" else kind in parts
+            for j, kind in enumerate(kinds)]
+
+
+@pytest.mark.parametrize("name", ["paper_case1", "footprint", "panda_on_base", "three_link"])
+def test_each_limit_names_the_part_that_counts_its_columns(name):
+    """`LimitSet.counted` (each limit's `parts` and `default_parts`) against the rule by column kind, for every
+    counted choice the robot allows, the default included."""
+    from dlcc_sym.errors import ParameterError
+    from dlcc_sym.pipeline.evaluate import Options
+
+    case = _case(name)
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    choices = [None, "arm", "wheels", "arm+wheels", "arm+tipover", "tipover+traction", "arm+wheels+tipover+traction"]
+    tried = 0
+    for counted in choices:
+        try:
+            options = Options(counted=counted).resolved(case.robot) if counted else Options()
+        except ParameterError:
+            continue
+        tried += 1
+        got = options.counted_mask(model.limits)
+        assert got.tolist() == _counted_by_kind(counted, case.robot.n, model.limits.kinds), counted
+    assert tried >= 4
