@@ -9,10 +9,10 @@ import contextlib
 import tempfile
 from pathlib import Path
 
+from ..chain.structure import robot_limits
 from ..errors import ParameterError
 from ..io.report import USER_OUT  # noqa: F401  (re-exported: the commands' default output folder)
-from ..model.robot import support_parts
-from ..pipeline.evaluate import counted_parts
+from ..pipeline.evaluate import COUNTED_PARTS, counted_parts
 
 
 def add_debug(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
@@ -75,7 +75,8 @@ def default_counted(robot) -> str:  # noqa: ANN001
     """The optimisers' default --counted (`optimize`, `pareto`): the arm and wheel motors (otherwise the base pushes
     the load for free) and, with a support polygon, its limits (tip-over, and traction with a friction
     coefficient)."""
-    return "+".join(("arm", "wheels", *support_parts(robot)))
+    parts = {"wheels", *robot_limits(robot).default_parts}
+    return "+".join(p for p in COUNTED_PARTS if p in parts)
 
 
 def counted_type(text: str) -> str:

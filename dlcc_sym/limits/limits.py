@@ -351,11 +351,15 @@ class LimitSet:
         object.__setattr__(self, "kinds", tuple(kinds))
         object.__setattr__(self, "parts", tuple(parts))
 
+    @property
+    def default_parts(self) -> tuple[str, ...]:
+        """The parts counted by default (`Limit.default_parts` of each limit with columns of its own): the arm's
+        motors, and a support's tip-over and traction where the structure has them."""
+        return tuple(p for lim in self.limits if lim.shares is None for p in lim.default_parts)
+
     def counted(self, parts: tuple[str, ...] | None = None) -> np.ndarray:
-        """Which columns count: those of `parts` (`Options.counted`'s), or with None those of the limits'
-        `default_parts` (the arm's motors, and a support's tip-over and traction where the model has them)."""
-        chosen = parts if parts is not None else tuple(p for lim in self.limits if lim.shares is None
-                                                        for p in lim.default_parts)
+        """Which columns count: those of `parts` (`Options.counted`'s), or with None the `default_parts`."""
+        chosen = parts if parts is not None else self.default_parts
         return np.array([p in chosen for p in self.parts], dtype=bool)
 
     @property

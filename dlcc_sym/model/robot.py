@@ -324,11 +324,3 @@ class Robot:
         ts = np.array([m.stall_torque for m in self.motors], dtype=float)
         wnl = np.array([m.no_load_speed for m in self.motors], dtype=float)
         return ts, wnl
-
-
-def support_parts(robot: Robot) -> tuple[str, ...]:
-    """The limits a robot's support brings, counted by default: "tipover" with a support polygon, and "traction"
-    with its friction coefficient."""
-    if robot.support is None:
-        return ()
-    return ("tipover",) if robot.support.mu is None else ("tipover", "traction")

@@ -14,7 +14,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from ..chain.model import Model
-from ..chain.structure import RobotArrays, get_model, motion_structure, robot_arrays, structure_of
+from ..chain.structure import RobotArrays, get_model, motion_structure, robot_arrays, robot_limits, structure_of
 from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
@@ -22,7 +22,7 @@ from ..errors import ParameterError, TaskError
 from ..limits.limits import LimitSet
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
-from ..model.robot import Robot, support_parts
+from ..model.robot import Robot
 from ..model.support import Edge
 from ..model.task import Task
 from ..model.uncertainty import Uncertainty
@@ -84,7 +84,7 @@ class Options:
     def resolved(self, robot: Robot) -> Options:
         """These options with `counted` made explicit for `robot` and checked against it."""
         if self.counted is None:
-            return dataclasses.replace(self, counted="+".join(("arm", *support_parts(robot))))
+            return dataclasses.replace(self, counted="+".join(robot_limits(robot).default_parts))
         parts = counted_parts(self.counted)
         if "tipover" in parts and robot.support is None:
             raise ParameterError("counted: 'tipover' needs the base's support polygon (Robot.support; [base.support] "

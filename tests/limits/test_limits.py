@@ -171,3 +171,17 @@ def test_each_limit_names_the_part_that_counts_its_columns(name):
         got = options.counted_mask(model.limits)
         assert got.tolist() == _counted_by_kind(counted, case.robot.n, model.limits.kinds), counted
     assert tried >= 4
+
+
+@pytest.mark.parametrize("name", ["paper_case1", "footprint", "panda_on_base", "tiago"])
+def test_the_default_counted_parts_are_the_limits_a_robot_has(name):
+    """With counted unset, the evaluator counts the arm and its support's limits, the optimiser the wheels too
+    (`LimitSet.default_parts` of the robot's limits): against the robot's support by hand (tip-over with a
+    support polygon, traction with its friction coefficient)."""
+    from dlcc_sym.cli.options import default_counted
+    from dlcc_sym.pipeline.evaluate import Options
+
+    robot = _case(name).robot
+    support = [] if robot.support is None else ["tipover"] + ([] if robot.support.mu is None else ["traction"])
+    assert Options().resolved(robot).counted == "+".join(["arm", *support])
+    assert default_counted(robot) == "+".join(["arm", "wheels", *support])
