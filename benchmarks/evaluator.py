@@ -275,7 +275,7 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Call
 def _cached_startup(cache: str, case: str) -> dict[str, float]:
     """In a fresh interpreter with the library in the cache: imports, then kernels + hash + load (no compiler)."""
     code = ("import time; t0 = time.perf_counter(); import dlcc_sym; from dlcc_sym.compiled import build, runtime; "
-            "from dlcc_sym.pipeline.evaluate import structure_of; from dlcc_sym.io.presets import paper_cases; "
+            "from dlcc_sym.chain.structure import structure_of; from dlcc_sym.io.presets import paper_cases; "
             "t1 = time.perf_counter(); c = {x.name: x for x in paper_cases()}[CASE]; "
             "build._run_compiler = None; "  # any compiler call would fail: the cache must serve
             "f = runtime.compiled(structure_of(c.robot, c.task, c.redundancy)); t2 = time.perf_counter(); "

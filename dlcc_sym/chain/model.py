@@ -546,7 +546,8 @@ class Model:
     @property
     def trajectory_inputs(self) -> list[str]:
         """The whole-trajectory inputs in order: q0, t, p, waypoints, durations, trial_load, stall, no_load, then
-        the optional ones: coefficients (a path correction), support (a support polygon)."""
+        the optional ones: coefficients (a path correction), law (a spline time law), then the limits' other
+        inputs (`limit_names` after the motors': support, with a support polygon)."""
         names = self.task_symbols()[1]
         limits = self.limit_names
         return ["q0", "t", "p", *names[:2], "trial_load", *limits[:2], *names[2:], *limits[2:]]
