@@ -128,14 +128,11 @@ class Model:
 
     @property
     def limit_names(self) -> list[str]:
-        """The limits' inputs besides the trial load (`LimitSet.input_names`): the motors' constants and, with a
-        support, its vector."""
+        """The limits' inputs besides the trial load (`LimitSet.input_names`): stall, no_load[, support]."""
         return list(self.limits.input_names)
 
     def limit_symbols(self) -> list[ca.SX]:
-        symbols = {"stall": self.stall, "no_load": self.no_load}
-        if self.support is not None:
-            symbols["support"] = self.support.vector
+        symbols = {"stall": self.stall, "no_load": self.no_load, "support": getattr(self.support, "vector", None)}
         return [symbols[name] for name in self.limit_names]
 
     # ---------------------------------------------------------------- kinematics
@@ -546,8 +543,7 @@ class Model:
     @property
     def trajectory_inputs(self) -> list[str]:
         """The whole-trajectory inputs in order: q0, t, p, waypoints, durations, trial_load, stall, no_load, then
-        the optional ones: coefficients (a path correction), law (a spline time law), then the limits' other
-        inputs (`limit_names` after the motors': support, with a support polygon)."""
+        the optional ones: coefficients (a path correction), law (a spline time law), support (`limit_names`)."""
         names = self.task_symbols()[1]
         limits = self.limit_names
         return ["q0", "t", "p", *names[:2], "trial_load", *limits[:2], *names[2:], *limits[2:]]
