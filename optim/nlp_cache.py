@@ -178,7 +178,7 @@ def blocks_job(structure: NlpStructure) -> None:
 
 def quick_blocks_job(structure: NlpStructure) -> None:
     """A background job: the quick blocks of `structure` (`build_blocks(quick=True)`)."""
-    from dlcc_sym.pipeline.evaluate import get_model
+    from dlcc_sym.chain.structure import get_model
 
     build_blocks(get_model(structure.model), structure, quick=True)
 
