@@ -35,6 +35,7 @@ import casadi as ca
 import numpy as np
 
 from ..chain.model import Model, Structure
+from ..chain.structure import get_model, structure_of
 from ..errors import ParameterError
 from ..limits.limits import (
     AFTER,
@@ -55,16 +56,7 @@ from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
 from .capacity import Capacity, Limiting, capacity
-from .evaluate import (
-    Options,
-    Result,
-    column_details,
-    counted_parts,
-    get_model,
-    path_end,
-    structure_of,
-    trajectory_inputs,
-)
+from .evaluate import Options, Result, column_details, counted_parts, path_end, trajectory_inputs
 from .parameter_box import (
     BASE_INERTIA,
     BASE_MASS,
@@ -404,7 +396,7 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     structure = structure_of(robot, result.task, result.redundancy)
     model, fns, lay = get_model(structure), functions(structure), layout(structure)
     limits = model.limits
-    counted = options.counted_mask(robot.n, limits.kinds)
+    counted = options.counted_mask(limits)
     nj = robot.n + 2
     uncovered = [limits.columns[j] for j in np.flatnonzero(counted) if j >= nj and j not in fns.band_columns]
     if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)

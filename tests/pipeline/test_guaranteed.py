@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Base, BasePosition, Custom, Motor, Options, ParameterError, Redundancy, Robot, Task, evaluate
+from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.io.config import load
 from dlcc_sym.io.presets import paper_cases, paper_robot
 from dlcc_sym.model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from dlcc_sym.pipeline.batch import evaluate_many
-from dlcc_sym.pipeline.evaluate import get_model, hold, structure_of
+from dlcc_sym.pipeline.evaluate import hold
 from dlcc_sym.pipeline.guaranteed import functions, guaranteed
 from dlcc_sym.pipeline.parameter_box import arm_layout, box, quadratic_extremes, robot_at
 from dlcc_sym.spatial.urdf import load_arm
