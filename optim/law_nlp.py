@@ -20,13 +20,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from dlcc_sym.chain.structure import get_model, limit_values, structure_of
 from dlcc_sym.errors import ParameterError
 from dlcc_sym.model.correction import PathCorrection, bspline_basis
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
 from dlcc_sym.model.task import MAX_DURATION, MIN_DURATION, Task
 from dlcc_sym.model.timelaw import SPLINE, SplineLaw, spline_fit, spline_values
-from dlcc_sym.pipeline.evaluate import Options, Result, get_model, limit_values, structure_of
+from dlcc_sym.pipeline.evaluate import Options, Result
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.law_blocks import PARAMS, LawStructure, law_functions, law_windows, stage_instants
 from optim.nlp import OptimError, det_margin
@@ -168,7 +169,7 @@ class LawNLP:
         grid = law_task(task, settings, spline_fit("linear", n_law), task.duration)
         self.points = n = grid.grid
         self.model = model = get_model(structure_of(robot, grid, redundancy))
-        counted = tuple(bool(c) for c in options.counted_mask(robot.n, model.limits.kinds))
+        counted = tuple(bool(c) for c in options.counted_mask(model.limits))
         lw, wl = law_windows(SplineLaw(n_law), n)
         corr = settings.correction
         cw, wc = coefficient_windows(corr, n) if corr is not None else ((), 0)
