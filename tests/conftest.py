@@ -1,9 +1,12 @@
-"""Shared test problems (the paper robot and cases, random robots of n links) and helpers (`dlcc`, `write`)."""
+"""Shared test problems (the paper robot and cases, random robots of n links, the paper's Case 1 as a config file
+on a short grid) and the functions tests share: `dlcc` (the command line in-process), `write` (a config file),
+`replaced` (a config text with some of its lines changed)."""
 
 from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -113,3 +116,27 @@ def elbow_tool_case_n3():
     task = Task(waypoints=((0.7, 0.0, 0.0, a, b), (1.3, 0.6, 0.8, math.radians(170), math.radians(160))),
                 durations=(2.0,), grid=50)
     return robot, task, red
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+GRID = 20
+
+
+@pytest.fixture()
+def case1_file(tmp_path: Path) -> Path:
+    """The paper's Case 1 on a 20-point grid, as a config file."""
+    text = (EXAMPLES / "paper_case1.toml").read_text()
+    text, n = re.subn(r"(?m)^grid = 40", f"grid = {GRID}", text)
+    assert n == 1
+    path = tmp_path / "case1.toml"
+    path.write_text(text)
+    return path
+
+
+def replaced(text: str, *pairs: tuple[str, str]) -> str:
+    """`text` with each (old, new) of `pairs` replaced; every old must be there (a test edits what it means to)."""
+    for old, new in pairs:
+        assert old in text, old
+        text = text.replace(old, new)
+    return text

@@ -243,3 +243,12 @@ def test_results_page_documents_every_key_results_json_has():
     missing |= json_keys(result_dict(evaluate_motion(path.robot, motion, path.options))) - documented
     missing -= {"right", "left"}  # the wheel motors' two tables, named in words
     assert not missing, "docs/results.md does not document: " + ", ".join(sorted(missing))
+
+
+def test_load_torque_threshold_is_documented_with_its_value():
+    from dlcc_sym.limits.limits import LOAD_TORQUE_EPS
+
+    for doc in ("docs/method.md", "docs/design.md"):
+        text = (ROOT / doc).read_text()
+        assert f"LOAD_TORQUE_EPS` = {LOAD_TORQUE_EPS:g}" in text or f"LOAD_TORQUE_EPS`·T_s = {LOAD_TORQUE_EPS:g}" \
+            in text, doc

@@ -221,18 +221,54 @@ def test_design_notes_layout_names_every_module():
     assert not missing, "docs/design.md's Layout section does not name: " + ", ".join(sorted(missing)) + " (add them)"
 
 
-def test_tests_mirror_the_package():
-    """Each test file sits in tests/<sub-package>/ (a sub-package of dlcc_sym, optim or benchmarks); only the checks
-    of the whole (this file, the regression pin, the documentation) sit at the top."""
-    packages = {p.parent.name for p in (ROOT / "dlcc_sym").glob("*/__init__.py")} | {"optim", "benchmarks"}
-    misplaced = []
-    for path in (ROOT / "tests").rglob("test_*.py"):
+def mirrors(stem: str, folder: str, names: set[str]) -> bool:
+    """Whether test file `stem` in tests/`folder` is named for one of `names` (the modules of its sub-package, and
+    in tests/cli the commands): test_<name>, test_<name>_<aspect>, or with the sub-package's name in front
+    (test_<folder>_<name>...) where two packages have a module of that name (pytest imports test files by their bare
+    names, so tests/study/test_study_run.py sits beside tests/cli/test_run.py)."""
+    x = stem.removeprefix("test_")
+    return any(x == m or x.startswith(f"{m}_") or x == f"{folder}_{m}" or x.startswith(f"{folder}_{m}_")
+               for m in names)
+
+
+def test_tests_mirror_the_modules_and_the_commands():
+    """Each test file is tests/<sub-package>/test_<module>.py for a module of that sub-package of dlcc_sym (or of
+    optim, or benchmarks), or tests/cli/test_<command>.py for a dlcc command (`mirrors`). Only the checks of the
+    whole (this file, the regression pin, the documentation) sit at the top."""
+    from dlcc_sym.cli import build_parser
+
+    parser = build_parser()
+    commands = set(next(a for a in parser._actions if a.dest == "command").choices)
+    folders = {p.parent.name: p.parent for p in (ROOT / "dlcc_sym").glob("*/__init__.py")}
+    folders |= {"optim": ROOT / "optim", "benchmarks": ROOT / "benchmarks"}
+    wrong = []
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
         folder = path.parent.relative_to(ROOT / "tests").as_posix()
         if folder == "." and path.name in ("test_layout.py", "test_regression.py", "test_docs.py"):
             continue
-        if folder not in packages:
-            misplaced.append(path.relative_to(ROOT).as_posix())
-    assert not misplaced, "tests outside tests/<sub-package>/: " + ", ".join(sorted(misplaced))
+        names = {m.stem for m in folders[folder].glob("*.py") if m.stem != "__init__"} if folder in folders else set()
+        if not mirrors(path.stem, folder, names | (commands if folder == "cli" else set())):
+            wrong.append(path.relative_to(ROOT).as_posix())
+    assert not wrong, ("test files named for no module of their sub-package (nor, in tests/cli/, a command): "
+                       + ", ".join(wrong) + "; name each for what it tests (tests/<sub-package>/test_<module>.py)")
+
+
+def test_test_files_have_names_of_their_own():
+    """pytest imports a test file by its bare name (the folders are not packages): two of one name cannot both be
+    collected."""
+    seen: dict[str, list[str]] = {}
+    for path in (ROOT / "tests").rglob("*.py"):
+        if path.name != "conftest.py":
+            seen.setdefault(path.name, []).append(path.relative_to(ROOT).as_posix())
+    twice = sorted(" and ".join(sorted(v)) for v in seen.values() if len(v) > 1)
+    assert not twice, "test files of one name: " + "; ".join(twice) + " (name one test_<package>_<module>.py)"
+
+
+def test_the_mirror_rule_refuses_a_name_of_no_module():
+    names = {"run", "report", "config"}
+    assert mirrors("test_run", "cli", names) and mirrors("test_config_urdf", "io", names)
+    assert mirrors("test_study_run", "study", names) and not mirrors("test_study_run", "cli", names)
+    assert not mirrors("test_speed", "pipeline", names) and not mirrors("test_runner", "cli", names)
 
 
 MAX_MODULE_LINES = 600

@@ -1,18 +1,71 @@
-"""`dlcc run` with an [uncertainty] table: the guaranteed load beside the nominal, in the table and results.json."""
+"""`dlcc run`: its table for an unbounded result, its results.json as a record that rebuilds its case, and with
+an [uncertainty] table the guaranteed load beside the nominal, in the table and results.json."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
-from conftest import dlcc, write
+from conftest import dlcc, replaced, write
 
 from dlcc_sym import Options, evaluate, guaranteed
-from dlcc_sym.io import config
+from dlcc_sym.io import config, report
 from dlcc_sym.io.report import from_result
 
 ROOT = Path(__file__).resolve().parents[2]
+
+EXAMPLES = ROOT / "examples"
+
+CUSTOM = (EXAMPLES / "custom_constraint.toml").read_text()
+
+CASE1 = (EXAMPLES / "paper_case1.toml").read_text()
+
+JOINTS = replaced(CUSTOM, ('label = "reach"                                  # a new task variable, in m\n'
+                           'expression = "hypot(x_e - x_f, y_e - y_f)"', 'family = "joint_angles"\njoints = [2]'),
+                  ("reach = 0.8, alpha_deg = 0", "theta2 = 1.9, alpha_deg = 0"),
+                  ("reach = 0.8, alpha_deg = 60", "theta2 = 1.5, alpha_deg = 60"))
+
+
+@pytest.mark.parametrize("text", [CUSTOM, JOINTS], ids=["custom+tool_angle", "joint_angles+tool_angle"])
+def test_results_json_rebuilds_the_case(text, tmp_path, capsys, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    write(work, text.replace("grid = 40", "grid = 20"), "mine.toml")
+    monkeypatch.chdir(work)
+    rc, _, err = dlcc("run", "mine.toml", "--no-plots", "--out", "res", capsys=capsys)  # a relative path
+    assert rc == 0, err
+    doc = json.loads((work / "res" / "results.json").read_text())
+    assert doc["config"] == str(work / "mine.toml") and Path(doc["config"]).is_absolute()
+    entry = doc["cases"][0]
+    redundancy = entry["assumptions"]["redundancy"]
+    assert redundancy[1] == {"family": "tool_angle"}
+    if text is CUSTOM:
+        assert redundancy[0] == {"family": "custom", "label": "reach", "expression": "hypot(x_e - x_f, y_e - y_f)",
+                                 "angle": False}
+    else:
+        assert redundancy[0] == {"family": "joint_angles", "joints": [2]}
+    (work / "mine.toml").unlink()  # the JSON alone
+    again = config.run(report.from_result(entry))
+    assert again.m_load == pytest.approx(entry["m_load_kg"], rel=1e-12)
+    np.testing.assert_allclose(again.motion.q, np.array(entry["q"]), rtol=0, atol=1e-12)
+    assert again.capacity.limiting.joint_name == entry["limiting"]["joint_name"]
+
+
+def test_an_unbounded_result_prints_dashes_not_nan(tmp_path, capsys):
+    # a single linear segment: the tip does not accelerate, the load needs no torque anywhere
+    path = write(tmp_path, CASE1.replace('time_law = "cubic"', 'time_law = "linear"').replace("grid = 40",
+                                                                                             "grid = 10"))
+    rc, out, err = dlcc("run", path, "--no-plots", "--out", tmp_path / "o", capsys=capsys)
+    assert rc == 0, err
+    row = next(line for line in out.splitlines() if line.startswith("case1"))
+    assert "nan" not in out
+    assert row.split() == ["case1", "inf", "-", "-", "-", "-"]
+    doc = json.loads((tmp_path / "o" / "results.json").read_text())["cases"][0]
+    assert doc["m_load_kg"] == "inf" and doc["limiting"] is None
+
+
 TABLE = """
 [uncertainty]
 mass_rel = 0.10

@@ -1,6 +1,6 @@
 """The lane emitter (`compiled/lanes.py`): each lane of a vector kernel gives the bits of the CasADi Function it
 was written from, on random inputs and on the edge values of every operation, independently of the lane driver
-(whose batch results tests/pipeline/test_speed.py compares with single `evaluate()` calls)."""
+(whose batch results tests/pipeline/test_batch.py compares with single `evaluate()` calls)."""
 
 from __future__ import annotations
 

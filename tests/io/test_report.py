@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import math
+
+import casadi as ca
 import numpy as np
+import pytest
+
+from dlcc_sym import Custom, Redundancy, Task, ToolAngle, evaluate
+from dlcc_sym.io import config, report
+from dlcc_sym.io.presets import paper_cases
 
 
 def _unit(a):
@@ -143,3 +152,15 @@ def test_results_json_recomputes_the_traction_numbers(tmp_path, monkeypatch):
             assert not all(grips(pts, springs, sup["mu"], 0, 1, line, top * (1 + 1e-7) + 1e-9).values()), k
             checked += 1
     assert checked > 3
+
+
+def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt():
+    from dlcc_sym.io.report import result_dict
+
+    case1 = paper_cases()[0]
+    reach = Custom(lambda g: ca.norm_2(g.tip - g.mount), ("reach",))
+    task = Task(waypoints=((0.5, 0.0, 0.8, 0.0), (1.5, 0.75, 0.8, math.radians(60))), durations=(2.0,), grid=10)
+    entry = json.loads(json.dumps(result_dict(evaluate(case1.robot, task, Redundancy(reach, ToolAngle())))))
+    assert entry["assumptions"]["redundancy"][0]["labels"] == ["reach"]
+    with pytest.raises(config.ConfigError, match=r"assumptions.redundancy\[0\].*Python function"):
+        report.from_result(entry)

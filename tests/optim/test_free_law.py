@@ -139,12 +139,13 @@ def test_a_singular_end_the_law_cannot_move_is_refused_at_once(cases):
 
 def test_the_rests_at_both_ends_bound_the_free_law():
     """The start pose is fixed whatever the law, so the robot standing in it before t = 0 bounds every law: the
-    lever rule at rest about the front edge (`tests/pipeline/test_rests.py`, written from the geometry). The free
-    law would accelerate the base forward at 0⁺, leaning it back, to carry more there."""
+    lever rule at rest about the front edge (`tests/pipeline/test_capacity_rests.py`, written from the geometry). The
+    free law would accelerate the base forward at 0⁺, leaning it back, to carry more there."""
     import importlib.util
     from pathlib import Path
 
-    spec = importlib.util.spec_from_file_location("rests", Path(__file__).parents[1] / "pipeline" / "test_rests.py")
+    spec = importlib.util.spec_from_file_location("rests", Path(__file__).parents[1] / "pipeline" /
+                                                  "test_capacity_rests.py")
     rests = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rests)
     robot, red, options = rests._robot(), Redundancy(BasePosition()), Options(counted="tipover")

@@ -1,4 +1,6 @@
-"""The optimiser's report (optim.md, the compare figure), on studies built from evaluations alone (no IPOPT)."""
+"""The optimiser's report (`optim.report`: optim.md and the compare figure), on studies built from
+evaluations alone (no IPOPT): each curve labelled with its own result and grid, the wheels said to be counted
+whenever they are, and a config's report that does not speak of the paper."""
 
 from __future__ import annotations
 
@@ -12,6 +14,49 @@ from dlcc_sym.io.presets import PAPER_SUPPORT
 from dlcc_sym.model.correction import PathCorrection
 from optim.nlp import OptimResult, OptimSettings, optimiser_task
 from optim.report import CaseStudy, compare_figure, markdown
+
+WHEELS = Options(counted="arm+wheels")
+
+
+def test_compare_figure_labels_each_curve_with_its_own_result(cases, monkeypatch):
+    """reports/optim/case2_compare.png called the free-base bound "optimised" (44.61 kg, while the table's optimised
+    is the best family member, 44.367 kg) and cut the load curves at 4x m_load without saying so. Built here from
+    three evaluated resolutions with different loads (no IPOPT): each curve must carry its own result's data and
+    label, and the figure must state the cut."""
+    from optim.nlp import OptimResult, optimiser_task
+    from optim.report import CaseStudy, compare_figure
+
+    monkeypatch.setenv("DLCC_BACKEND", "vm")
+    c = cases["case2"]
+    grid = optimiser_task(dataclasses.replace(c.task, grid=8), OptimSettings(coefficients=1))
+
+    def member(k: int, shift: float) -> OptimResult:
+        settings = OptimSettings(coefficients=k)
+        coef = np.zeros((2, k))
+        coef[1, :] = shift
+
+        def on_grid(cf: np.ndarray):
+            task = dataclasses.replace(grid, correction=PathCorrection(k), coefficients=tuple(map(tuple, cf)))
+            return evaluate(c.robot, task, c.redundancy, WHEELS)
+
+        run, fixed = on_grid(coef), on_grid(np.zeros((2, k)))
+        return OptimResult(settings, coef, run.m_load, fixed, run, run, [0.0], ["Solve_Succeeded"], [0])
+
+    family, bound = member(1, 0.1), member(3, 0.2)
+    assert len({family.fixed.m_load, family.m_load, bound.m_load}) == 3
+    study = CaseStudy(c, WHEELS, family.fixed, families=[family], bound=bound)
+    ax = compare_figure(study).axes[1]
+    curves = {line.get_label().split(":")[0]: line for line in ax.get_lines() if "m_load" in line.get_label()}
+    assert set(curves) == {"straight line", "optimised, K = 1", "free base, K = 3"}
+    top = ax.get_ylim()[1]
+    for key, res in (("straight line", family.fixed), ("optimised, K = 1", family.optimised),
+                     ("free base, K = 3", bound.optimised)):
+        assert f"{res.m_load:.3f} kg" in curves[key].get_label()
+        shown, true = np.asarray(curves[key].get_ydata()), res.capacity.allowable_min
+        below = true < top
+        assert np.allclose(shown[below], true[below]) and np.all(shown[~below] >= top)  # cut only above the top
+    assert top == pytest.approx(4 * max(family.m_load, bound.m_load, family.fixed.m_load))
+    assert any(f"cut at {top:.4g} kg" in text.get_text() for text in ax.texts)
 
 
 def _study(case, options: Options, grid: int = 8, k: int = 1, shift: float = 0.05) -> CaseStudy:

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
-from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, TaskError, evaluate
-from dlcc_sym.limits.limits import AT_START, BEFORE, ON_JUMP
+from dlcc_sym import BasePosition, Options, ParameterError, Redundancy, Task, TaskError, evaluate, get_model
+from dlcc_sym.limits.limits import AFTER, AT_END, AT_START, BEFORE, ON_JUMP, REST_AFTER, REST_BEFORE
 from dlcc_sym.pipeline.capacity import NO_FIT, NOT_FOLLOWED, OK, OVERSPEED, SINGULAR
+from dlcc_sym.pipeline.evaluate import structure_of
 
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
@@ -365,3 +366,179 @@ def test_a_path_ending_at_a_singular_pose_is_cut_off_by_the_grid(cases):
     assert last[1] < c.options.singular_tol < last[0]
     assert finer.m_load == 0 and {k for k, _, _ in finer.capacity.unrealizable} == {2000}
     assert "singular" in finer.capacity.status and "k=2000" in finer.capacity.status
+
+
+def _footprint():
+    from pathlib import Path
+
+    from dlcc_sym.io import config
+
+    return config.load(Path(__file__).resolve().parents[2] / "examples" / "footprint.toml")
+
+
+def _synthetic(fn, m, rng, *, codes, counted):
+    """Outputs of the footprint structure's kernel filled with chosen values: every reason code, a singular point,
+    a non-finite torque, the path leaving the task, points on a jump with either side deciding."""
+    k = fn.kernels
+    outs = fn.new_outputs(m)
+    o = dict(zip(k.outputs, outs, strict=True))
+    for v in outs:
+        v[:] = rng.uniform(-1, 1, v.shape)
+    nc = k.nc
+    o["det_ratio"][:] = rng.uniform(0.01, 1, m)
+    o["residual"][:] = 1e-9
+    o["code"][:] = codes(rng, (nc, m))
+    o["c_lo"][:] = rng.uniform(-2, 0.5, (nc, m))
+    o["c_hi"][:] = rng.uniform(0.5, 30, (nc, m))
+    o["jump"][:] = 0.0
+    o["side"][:] = 0.0  # the kernels' side off the points with a second side
+    return o, outs
+
+
+def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e-6):
+    from dlcc_sym.pipeline.capacity import capacity, point_flags
+
+    a = {key: v.T for key, v in o.items()}
+    finite = np.all(np.isfinite(np.hstack([a["q"], a["qdot"], a["qddot"], a["tau_nl"], a["tau_l"]])), axis=1)
+    motion = point_flags(a["det_ratio"].ravel(), a["residual"].ravel(), finite, singular_tol=singular_tol,
+                         residual_tol=residual_tol)
+    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion, counted, trial_load, t, a["tip"],
+                   list(model.limits.columns), model.limits.kinds, jump=a["jump"].ravel(), side=a["side"])
+    return cap, motion
+
+
+def _same_answer(fn, o, outs, model, counted, trial_load=1.7, others=()):
+    """The C reduction (`dlcc_reduce`) against `capacity.capacity`; and the reduction in lanes (`dlcc_reduce_lanes`,
+    what `evaluate_many`'s lane pass runs) on these outputs beside `others` (outputs of the same m) in the other
+    lanes, each lane against `dlcc_reduce` of its own outputs."""
+    from dlcc_sym.pipeline.capacity import SIDES
+
+    m = outs[0].shape[1]
+    t = np.arange(m) * 0.01
+    py, motion_py = _python(o, model, counted, trial_load, t)
+    c, motion_c = fn.reduce(outs, counted, 1e-4, 1e-6, trial_load)
+    assert np.array_equal(motion_c, motion_py)
+    assert (c.m_load, c.c_max, c.c_min) == (py.m_load, py.c_max, py.c_min)
+    assert c.n_unrealizable == len(py.unrealizable)
+    if py.limiting is None:
+        assert c.k == -1 or np.isinf(c.c_max)
+    else:
+        assert (c.k + 1, c.joint + 1, SIDES[c.side]) == (py.limiting.k, py.limiting.joint, py.limiting.side)
+    width = fn._lib.dlcc_lane_width()
+    if width:
+        designs = ([outs, *others] + [outs] * width)[:width]
+        loads = [trial_load, 0.9, 2.3, 1.1, 0.7, 1.3, 3.1, 0.4][:width]
+        caps, motion = _lanes_reduce(fn, designs, counted, loads)
+        for lane, (got, design) in enumerate(zip(caps, designs, strict=True)):
+            want, want_motion = fn.reduce(design, counted, 1e-4, 1e-6, loads[lane])
+            assert bytes(got) == bytes(want), lane  # every field, to the bit
+            assert np.array_equal(motion[lane], want_motion), lane
+    return py
+
+
+def _lanes_reduce(fn, designs, counted, trial_loads, singular_tol=1e-4, residual_tol=1e-6):
+    """`dlcc_reduce_lanes` on dlcc_lane_width() designs' outputs at once: their capacities and (width, m) motion
+    codes."""
+    import ctypes
+
+    from dlcc_sym.compiled.runtime import CapacityStruct, _counted_vector
+
+    f = fn._lib.dlcc_reduce_lanes
+    vp = ctypes.c_void_p
+    f.argtypes = [ctypes.c_longlong, vp, vp, ctypes.c_double, ctypes.c_double, vp, vp, vp]
+    m = designs[0][0].shape[1]
+    ptrs = (vp * sum(len(d) for d in designs))(*[o.ctypes.data for d in designs for o in d])
+    caps = (CapacityStruct * len(designs))()
+    motion = np.empty((len(designs), m), dtype=np.int64)
+    loads = np.array(trial_loads, dtype=float)
+    mask = _counted_vector(counted, fn.kernels.nc)
+    assert f(m, ptrs, mask.ctypes.data, singular_tol, residual_tol, loads.ctypes.data, ctypes.addressof(caps),
+             motion.ctypes.data) == 0
+    return caps, motion
+
+
+def test_c_reduction_equals_capacity_on_every_reason_code():
+    from dlcc_sym.compiled.runtime import compiled
+    from dlcc_sym.pipeline.capacity import NO_FIT, OK, REASONS
+
+    case = _footprint()
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    fn = compiled(model.structure)
+    nc, nj = fn.kernels.nc, case.robot.n + 2
+    assert nc > nj  # tip-over edges and traction columns beyond the motors
+    rng = np.random.default_rng(12)
+    m = 60
+
+    def mixed(rng, shape):  # mostly OK, every reason somewhere
+        c = np.where(rng.uniform(size=shape) < 0.7, OK, rng.choice(sorted(REASONS), size=shape))
+        return c.astype(float)
+
+    seen_reasons: set[str] = set()
+    seen_sides: set[str | None] = set()
+    earlier: list = []  # the trials before, in the other lanes
+    for trial in range(40):
+        counted = rng.uniform(size=nc) < 0.6
+        counted[nj + rng.integers(0, nc - nj)] = True  # always a column beyond the motors
+        o, outs = _synthetic(fn, m, rng, codes=mixed, counted=counted)
+        o["det_ratio"][0, rng.integers(0, m)] = 1e-6  # a singular point
+        if trial % 3 == 0:
+            o["tau_l"][rng.integers(0, nj), rng.integers(0, m)] = np.nan  # a non-finite point
+        if trial % 4 == 0:
+            o["residual"][0, rng.integers(m // 2, m)] = 1e-3  # leaves the task: sticky from there
+        jumps = rng.choice(np.arange(1, m - 1), 6, replace=False)
+        o["jump"][0, jumps] = ON_JUMP
+        o["side"][:, jumps] = rng.choice([BEFORE, AFTER], (nc, 6))
+        o["jump"][0, [0, -1]] = AT_START, AT_END  # the rests at the ends, deciding some columns
+        o["side"][:, 0] = rng.choice([0, REST_BEFORE], nc)
+        o["side"][:, -1] = rng.choice([0, REST_AFTER], nc)
+        if trial % 2 == 0:  # the first unrealizable point on a jump, decided by either side in turn
+            k = jumps[0]
+            o["code"][:, :k] = OK
+            o["code"][:, k] = NO_FIT
+            o["det_ratio"][0, : k + 1] = 0.5
+            o["residual"][0, : k + 1] = 1e-9
+            o["tau_l"][:, : k + 1] = 0.5
+            o["side"][:, k] = BEFORE if trial % 4 == 0 else AFTER
+        py = _same_answer(fn, o, outs, model, counted, others=earlier[-7:])
+        earlier.append(outs)
+        seen_reasons |= {r for _, _, r in py.unrealizable}
+        if py.limiting is not None:
+            seen_sides.add(py.limiting.side)
+    assert seen_reasons == set(REASONS.values()) - {REASONS[OK]}
+    assert seen_sides >= {None, "before", "after"}
+
+
+def test_c_reduction_equals_capacity_in_the_corner_cases():
+    from dlcc_sym.compiled.runtime import compiled
+    from dlcc_sym.pipeline.capacity import NO_FIT, OK, TIPOVER
+
+    case = _footprint()
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    fn = compiled(model.structure)
+    nc = fn.kernels.nc
+    rng = np.random.default_rng(5)
+    every = np.ones(nc, bool)
+    others = [_synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.8, OK, NO_FIT),
+                         counted=every)[1] for _ in range(7)]
+
+    # every counted point unrealizable: m_load 0, the limit at the first point
+    o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.5, NO_FIT, TIPOVER),
+                         counted=every)
+    py = _same_answer(fn, o, outs, model, every, others=others)
+    assert py.m_load == 0.0 and len(py.unrealizable) == 20 * nc
+
+    # only uncounted columns bad; no column counted at all
+    o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.full(s, OK), counted=every)
+    py = _same_answer(fn, o, outs, model, np.zeros(nc, bool), others=others)
+    assert py.limiting is None and np.isinf(py.m_load)
+
+    # a lower bound above the upper one: unrealizable by c_min > c_max
+    o["c_lo"][0, 3] = 1e3
+    py = _same_answer(fn, o, outs, model, every, others=others)
+    assert py.c_min > py.c_max and py.m_load == 0.0
+
+    # nothing feels the load (every c_hi inf): unbounded, no limiting point
+    o["c_lo"][:] = -1.0
+    o["c_hi"][:] = np.inf
+    py = _same_answer(fn, o, outs, model, every, others=others)
+    assert np.isinf(py.m_load) and py.limiting is None

@@ -1,4 +1,4 @@
-"""The numpy pipeline's own checks (its agreement with the compiled path is in tests/compiled/test_codegen.py)."""
+"""The numpy pipeline's own checks (its agreement with the compiled path is in tests/compiled/test_runtime.py)."""
 
 from __future__ import annotations
 

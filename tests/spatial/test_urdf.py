@@ -144,7 +144,7 @@ def test_error_inertia_violates_the_triangle_inequality(tmp_path):
 
 def test_a_joint_without_limit_has_no_motor_from_the_urdf(tmp_path):
     """A joint without <limit> (URDF allows it for a continuous joint) loads with no effort and velocity: its motor
-    must come from the config (tests/spatial/test_spatial_config.py)."""
+    must come from the config (tests/io/test_config_urdf.py)."""
     arm = load_arm(urdf(tmp_path, j2_type="continuous", j2_limit=""), "base", "tool")
     lim = arm.limits[1]
     assert (lim.effort, lim.velocity, lim.given) == (None, None, False)

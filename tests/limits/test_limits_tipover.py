@@ -197,5 +197,3 @@ def test_g_on_an_edge_is_allowed_and_bad_heights_are_refused():
     robot = paper_robot()
     with pytest.raises(ParameterError, match="drive wheels"):
         dataclasses.replace(robot, support=Support(((0, -0.3), (0, 0.3), (0.5, 0)), h_base=0.2, h_arm=0.5, mu=0.5))
-
-

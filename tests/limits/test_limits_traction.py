@@ -3,8 +3,8 @@ numbers (`reference.support_statics`: the compliant support's loads by Newton's 
 linear programmes for what any nonnegative distribution allows, the friction rule load by load).
 
 The per-point lines in the load are read from what the Result reports (the ZMP and weight without load and per kg,
-already checked against hand statics in test_tipover.py, the wheels' longitudinal forces and the no-slip force), not
-from the kernel's normal loads."""
+already checked against hand statics in test_limits_tipover.py, the wheels' longitudinal forces and the no-slip force),
+not from the kernel's normal loads."""
 
 from __future__ import annotations
 

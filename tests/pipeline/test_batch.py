@@ -1,4 +1,5 @@
-"""The fast paths: the start-configuration cache, the compiled capacity reduction, the batch API."""
+"""`evaluate_many` and its `Batch` (`pipeline.batch`): every design equal to its single evaluation (all outputs
+and loads only, in lanes or not), results made once, shared objects, and refusals that name the design."""
 
 from __future__ import annotations
 
@@ -7,105 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dlcc_sym import Link, Redundancy, evaluate, get_model
-from dlcc_sym.chain.structure import structure_of
-from dlcc_sym.limits.limits import AFTER, AT_END, AT_START, BEFORE, ON_JUMP, REST_AFTER, REST_BEFORE
-from dlcc_sym.model.redundancy import BasePosition, JointAngles
-from dlcc_sym.pipeline import start_pose as start_pose_module
-from dlcc_sym.pipeline.start_pose import clear_start_cache, start_configuration, start_pose
-
-
-@pytest.fixture
-def solves(monkeypatch):
-    """Counts the real start-configuration solves behind `start_pose`."""
-    calls = []
-    real = start_pose_module.start_configuration
-
-    def counted(*args, **kwargs):
-        calls.append(1)
-        return real(*args, **kwargs)
-
-    clear_start_cache()
-    monkeypatch.setattr(start_pose_module, "start_configuration", counted)
-    yield calls
-    clear_start_cache()
-
-
-def _pose(robot, task, red):
-    return start_pose(get_model(structure_of(robot, task, red)), robot.parameter_vector(), task)
-
-
-def test_start_pose_is_solved_once_and_equals_a_fresh_solve(cases, solves):
-    c = cases["case2"]
-    first = _pose(c.robot, c.task, c.redundancy)
-    again = _pose(c.robot, dataclasses.replace(c.task, durations=(4.0,), grid=77), c.redundancy)
-    assert len(solves) == 1  # durations and grid do not move the start
-    assert again is first
-    fresh = start_configuration(get_model(structure_of(c.robot, c.task, c.redundancy)), c.robot.parameter_vector(),
-                                c.task)
-    assert np.array_equal(first.q0, fresh)
-    assert not first.q0.flags.writeable  # a caller cannot corrupt the cached answer
-
-
-def test_start_pose_recomputes_when_what_it_depends_on_changes(cases, solves):
-    c = cases["case1"]
-    base = _pose(c.robot, c.task, c.redundancy)
-    longer = dataclasses.replace(c.robot, links=(Link(0.55, *dataclasses.astuple(c.robot.links[0])[1:]),
-                                                 *c.robot.links[1:]))
-    x0 = c.task.waypoints[0]
-    variants = [
-        (longer, c.task, c.redundancy),
-        (c.robot, dataclasses.replace(c.task, waypoints=((x0[0] + 0.05, *x0[1:]), *c.task.waypoints[1:])),
-         c.redundancy),
-        (c.robot, dataclasses.replace(c.task, heading0=0.3), c.redundancy),
-        (c.robot, dataclasses.replace(c.task, elbow=-c.task.elbow), c.redundancy),
-        (c.robot, dataclasses.replace(c.task, q0=tuple(base.q0)), c.redundancy),
-    ]
-    poses = [_pose(*v) for v in variants]
-    assert len(solves) == 1 + len(variants)
-    for (robot, task, red), pose in zip(variants, poses, strict=True):
-        fresh = start_configuration(get_model(structure_of(robot, task, red)), robot.parameter_vector(), task)
-        assert np.array_equal(pose.q0, fresh)
-    assert not np.array_equal(poses[0].q0, base.q0) and not np.array_equal(poses[2].q0, base.q0)
-    assert np.sign(poses[3].q0[4]) == -np.sign(base.q0[4])
-
-
-def test_start_pose_recomputes_when_a_free_start_correction_moves_the_start(cases, solves):
-    from dlcc_sym.model.correction import PathCorrection
-
-    c = cases["case2"]
-    shape = PathCorrection(3, True, True)  # the first coefficient shifts the redundancy variables' start
-    rows = np.zeros((2, shape.count))
-    tasks = [dataclasses.replace(c.task, correction=shape, coefficients=tuple(map(tuple, rows + [[a], [0.0]] * (
-             np.arange(shape.count) == 0)))) for a in (0.0, 0.05)]
-    poses = [_pose(c.robot, t, c.redundancy) for t in tasks]
-    assert len(solves) == 2
-    assert not np.array_equal(poses[0].q0, poses[1].q0)
-    for task, pose in zip(tasks, poses, strict=True):
-        fresh = start_configuration(get_model(structure_of(c.robot, task, c.redundancy)),
-                                    c.robot.parameter_vector(), task)
-        assert np.array_equal(pose.q0, fresh)
-
-
-def test_start_pose_recomputes_for_another_redundancy_structure(solves):
-    from conftest import three_link_case
-
-    robot, task, red = three_link_case()  # F and theta3 prescribed
-    a = _pose(robot, task, red)
-    # the same task vector, read as F and theta2 prescribed
-    other = Redundancy(BasePosition(), JointAngles((2,)))
-    b = _pose(robot, task, other)
-    assert len(solves) == 2
-    assert not np.array_equal(a.q0, b.q0)
-
-
-def test_evaluate_uses_the_cached_start_and_gives_the_same_result(cases, solves):
-    c = cases["case1"]
-    first = evaluate(c.robot, c.task, c.redundancy, c.options)
-    second = evaluate(c.robot, c.task, c.redundancy, c.options)
-    assert len(solves) == 1
-    assert first.m_load == second.m_load
-    assert np.array_equal(first.motion.q, second.motion.q)
+from dlcc_sym import evaluate, get_model
+from dlcc_sym.pipeline.evaluate import structure_of
 
 
 # ---------------------------------------------------------------- the compiled reduction against capacity.capacity
@@ -115,174 +19,6 @@ def _footprint():
     from dlcc_sym.io import config
 
     return config.load(Path(__file__).resolve().parents[2] / "examples" / "footprint.toml")
-
-
-def _synthetic(fn, m, rng, *, codes, counted):
-    """Outputs of the footprint structure's kernel filled with chosen values: every reason code, a singular point,
-    a non-finite torque, the path leaving the task, points on a jump with either side deciding."""
-    k = fn.kernels
-    outs = fn.new_outputs(m)
-    o = dict(zip(k.outputs, outs, strict=True))
-    for v in outs:
-        v[:] = rng.uniform(-1, 1, v.shape)
-    nc = k.nc
-    o["det_ratio"][:] = rng.uniform(0.01, 1, m)
-    o["residual"][:] = 1e-9
-    o["code"][:] = codes(rng, (nc, m))
-    o["c_lo"][:] = rng.uniform(-2, 0.5, (nc, m))
-    o["c_hi"][:] = rng.uniform(0.5, 30, (nc, m))
-    o["jump"][:] = 0.0
-    o["side"][:] = 0.0  # the kernels' side off the points with a second side
-    return o, outs
-
-
-def _python(o, model, counted, trial_load, t, singular_tol=1e-4, residual_tol=1e-6):
-    from dlcc_sym.pipeline.capacity import capacity, point_flags
-
-    a = {key: v.T for key, v in o.items()}
-    finite = np.all(np.isfinite(np.hstack([a["q"], a["qdot"], a["qddot"], a["tau_nl"], a["tau_l"]])), axis=1)
-    motion = point_flags(a["det_ratio"].ravel(), a["residual"].ravel(), finite, singular_tol=singular_tol,
-                         residual_tol=residual_tol)
-    cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion, counted, trial_load, t, a["tip"],
-                   list(model.limits.columns), model.limits.kinds, jump=a["jump"].ravel(), side=a["side"])
-    return cap, motion
-
-
-def _same_answer(fn, o, outs, model, counted, trial_load=1.7, others=()):
-    """The C reduction (`dlcc_reduce`) against `capacity.capacity`; and the reduction in lanes (`dlcc_reduce_lanes`,
-    what `evaluate_many`'s lane pass runs) on these outputs beside `others` (outputs of the same m) in the other
-    lanes, each lane against `dlcc_reduce` of its own outputs."""
-    from dlcc_sym.pipeline.capacity import SIDES
-
-    m = outs[0].shape[1]
-    t = np.arange(m) * 0.01
-    py, motion_py = _python(o, model, counted, trial_load, t)
-    c, motion_c = fn.reduce(outs, counted, 1e-4, 1e-6, trial_load)
-    assert np.array_equal(motion_c, motion_py)
-    assert (c.m_load, c.c_max, c.c_min) == (py.m_load, py.c_max, py.c_min)
-    assert c.n_unrealizable == len(py.unrealizable)
-    if py.limiting is None:
-        assert c.k == -1 or np.isinf(c.c_max)
-    else:
-        assert (c.k + 1, c.joint + 1, SIDES[c.side]) == (py.limiting.k, py.limiting.joint, py.limiting.side)
-    width = fn._lib.dlcc_lane_width()
-    if width:
-        designs = ([outs, *others] + [outs] * width)[:width]
-        loads = [trial_load, 0.9, 2.3, 1.1, 0.7, 1.3, 3.1, 0.4][:width]
-        caps, motion = _lanes_reduce(fn, designs, counted, loads)
-        for lane, (got, design) in enumerate(zip(caps, designs, strict=True)):
-            want, want_motion = fn.reduce(design, counted, 1e-4, 1e-6, loads[lane])
-            assert bytes(got) == bytes(want), lane  # every field, to the bit
-            assert np.array_equal(motion[lane], want_motion), lane
-    return py
-
-
-def _lanes_reduce(fn, designs, counted, trial_loads, singular_tol=1e-4, residual_tol=1e-6):
-    """`dlcc_reduce_lanes` on dlcc_lane_width() designs' outputs at once: their capacities and (width, m) motion
-    codes."""
-    import ctypes
-
-    from dlcc_sym.compiled.runtime import CapacityStruct, _counted_vector
-
-    f = fn._lib.dlcc_reduce_lanes
-    vp = ctypes.c_void_p
-    f.argtypes = [ctypes.c_longlong, vp, vp, ctypes.c_double, ctypes.c_double, vp, vp, vp]
-    m = designs[0][0].shape[1]
-    ptrs = (vp * sum(len(d) for d in designs))(*[o.ctypes.data for d in designs for o in d])
-    caps = (CapacityStruct * len(designs))()
-    motion = np.empty((len(designs), m), dtype=np.int64)
-    loads = np.array(trial_loads, dtype=float)
-    mask = _counted_vector(counted, fn.kernels.nc)
-    assert f(m, ptrs, mask.ctypes.data, singular_tol, residual_tol, loads.ctypes.data, ctypes.addressof(caps),
-             motion.ctypes.data) == 0
-    return caps, motion
-
-
-def test_c_reduction_equals_capacity_on_every_reason_code():
-    from dlcc_sym.compiled.runtime import compiled
-    from dlcc_sym.pipeline.capacity import NO_FIT, OK, REASONS
-
-    case = _footprint()
-    model = get_model(structure_of(case.robot, case.task, case.redundancy))
-    fn = compiled(model.structure)
-    nc, nj = fn.kernels.nc, case.robot.n + 2
-    assert nc > nj  # tip-over edges and traction columns beyond the motors
-    rng = np.random.default_rng(12)
-    m = 60
-
-    def mixed(rng, shape):  # mostly OK, every reason somewhere
-        c = np.where(rng.uniform(size=shape) < 0.7, OK, rng.choice(sorted(REASONS), size=shape))
-        return c.astype(float)
-
-    seen_reasons: set[str] = set()
-    seen_sides: set[str | None] = set()
-    earlier: list = []  # the trials before, in the other lanes
-    for trial in range(40):
-        counted = rng.uniform(size=nc) < 0.6
-        counted[nj + rng.integers(0, nc - nj)] = True  # always a column beyond the motors
-        o, outs = _synthetic(fn, m, rng, codes=mixed, counted=counted)
-        o["det_ratio"][0, rng.integers(0, m)] = 1e-6  # a singular point
-        if trial % 3 == 0:
-            o["tau_l"][rng.integers(0, nj), rng.integers(0, m)] = np.nan  # a non-finite point
-        if trial % 4 == 0:
-            o["residual"][0, rng.integers(m // 2, m)] = 1e-3  # leaves the task: sticky from there
-        jumps = rng.choice(np.arange(1, m - 1), 6, replace=False)
-        o["jump"][0, jumps] = ON_JUMP
-        o["side"][:, jumps] = rng.choice([BEFORE, AFTER], (nc, 6))
-        o["jump"][0, [0, -1]] = AT_START, AT_END  # the rests at the ends, deciding some columns
-        o["side"][:, 0] = rng.choice([0, REST_BEFORE], nc)
-        o["side"][:, -1] = rng.choice([0, REST_AFTER], nc)
-        if trial % 2 == 0:  # the first unrealizable point on a jump, decided by either side in turn
-            k = jumps[0]
-            o["code"][:, :k] = OK
-            o["code"][:, k] = NO_FIT
-            o["det_ratio"][0, : k + 1] = 0.5
-            o["residual"][0, : k + 1] = 1e-9
-            o["tau_l"][:, : k + 1] = 0.5
-            o["side"][:, k] = BEFORE if trial % 4 == 0 else AFTER
-        py = _same_answer(fn, o, outs, model, counted, others=earlier[-7:])
-        earlier.append(outs)
-        seen_reasons |= {r for _, _, r in py.unrealizable}
-        if py.limiting is not None:
-            seen_sides.add(py.limiting.side)
-    assert seen_reasons == set(REASONS.values()) - {REASONS[OK]}
-    assert seen_sides >= {None, "before", "after"}
-
-
-def test_c_reduction_equals_capacity_in_the_corner_cases():
-    from dlcc_sym.compiled.runtime import compiled
-    from dlcc_sym.pipeline.capacity import NO_FIT, OK, TIPOVER
-
-    case = _footprint()
-    model = get_model(structure_of(case.robot, case.task, case.redundancy))
-    fn = compiled(model.structure)
-    nc = fn.kernels.nc
-    rng = np.random.default_rng(5)
-    every = np.ones(nc, bool)
-    others = [_synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.8, OK, NO_FIT),
-                         counted=every)[1] for _ in range(7)]
-
-    # every counted point unrealizable: m_load 0, the limit at the first point
-    o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.where(r.uniform(size=s) < 0.5, NO_FIT, TIPOVER),
-                         counted=every)
-    py = _same_answer(fn, o, outs, model, every, others=others)
-    assert py.m_load == 0.0 and len(py.unrealizable) == 20 * nc
-
-    # only uncounted columns bad; no column counted at all
-    o, outs = _synthetic(fn, 20, rng, codes=lambda r, s: np.full(s, OK), counted=every)
-    py = _same_answer(fn, o, outs, model, np.zeros(nc, bool), others=others)
-    assert py.limiting is None and np.isinf(py.m_load)
-
-    # a lower bound above the upper one: unrealizable by c_min > c_max
-    o["c_lo"][0, 3] = 1e3
-    py = _same_answer(fn, o, outs, model, every, others=others)
-    assert py.c_min > py.c_max and py.m_load == 0.0
-
-    # nothing feels the load (every c_hi inf): unbounded, no limiting point
-    o["c_lo"][:] = -1.0
-    o["c_hi"][:] = np.inf
-    py = _same_answer(fn, o, outs, model, every, others=others)
-    assert np.isinf(py.m_load) and py.limiting is None
 
 
 def _fields_equal(x, y, path="result"):
@@ -301,28 +37,6 @@ def _fields_equal(x, y, path="result"):
         assert np.isnan(y), path
     else:
         assert x == y, path
-
-
-@pytest.mark.parametrize("which", ["case1", "footprint", "multi_waypoint"])
-def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
-    """The compiled path (C reduction, lazy tables) gives the Result the VM path assembles in Python, field by
-    field and bit for bit: with a support (columns beyond the motors) and with acceleration jumps on the grid."""
-    from pathlib import Path
-
-    from dlcc_sym.io import config
-
-    if which in cases:
-        c = cases[which]
-    else:
-        c = config.load(Path(__file__).resolve().parents[2] / "examples" / f"{which}.toml")
-    if which == "multi_waypoint":  # t_k = k * 0.05 s: grid points on the interior waypoints 1.5 s and 3 s
-        c = dataclasses.replace(c, task=dataclasses.replace(c.task, grid=80))
-    fast = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
-    monkeypatch.setenv("DLCC_BACKEND", "vm")
-    slow = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
-    _fields_equal(fast, slow)
-    if which == "multi_waypoint":
-        assert slow.capacity.jump.any()
 
 
 # ---------------------------------------------------------------- evaluate_many
@@ -486,22 +200,6 @@ def test_evaluate_many_refuses_designs_of_different_structure(cases):
         evaluate_many(c.robot, cubic, c.redundancy, [Options(counted="arm"), Options(counted="arm+wheels")])
     with pytest.raises(ParameterError, match=r"gives 2 values for 3 designs"):
         evaluate_many([c.robot] * 3, [cubic, cubic], c.redundancy)
-
-
-# ---------------------------------------------------------------- evaluate()'s prepared arguments
-def test_prepared_arguments_follow_their_objects(cases, solves):
-    """`evaluate` remembers its checked inputs per argument objects: a fresh task of each duration (the previous
-    one garbage, its id free for reuse) must give its own result, and forgetting the start configurations must
-    solve the start again."""
-    c = cases["case1"]
-    loads = [evaluate(c.robot, dataclasses.replace(c.task, durations=(d,)), c.redundancy, c.options).m_load
-             for d in (1.5, 2.0, 3.0, 2.0)]
-    assert loads[0] < loads[1] < loads[2] and loads[3] == loads[1]  # slower is lighter on the motors
-    assert len(solves) == 1  # durations do not move the start
-    evaluate(c.robot, c.task, c.redundancy, c.options)
-    clear_start_cache()
-    evaluate(c.robot, c.task, c.redundancy, c.options)
-    assert len(solves) == 2
 
 
 def _summary_of(result):

@@ -12,7 +12,7 @@ wrench gives on the compliant support (docs/design.md, "Tip-over and traction").
 
 The kernels run as `Model.trajectory` (DLCC_BACKEND=model): no compile, and for these one-off structures faster
 than building the VM's kernels (3-5 s per arm against 8-12 s); the compiled kernels and the VM are checked
-against it elsewhere (test_spatial_pipeline.py).
+against it elsewhere (test_kind.py).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Kinematics and trajectory resolution: closed forms, finite differences, an independent integrator."""
+"""The chain's `Model` (`chain.model`): its kinematics and trajectory resolution against closed forms, finite
+differences and an independent integrator."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 from conftest import elbow_tool_case_n3, three_link_case
 
 from dlcc_sym import evaluate, get_model
-from dlcc_sym.chain.structure import structure_of
+from dlcc_sym.pipeline.evaluate import structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 
 
@@ -66,20 +67,6 @@ def test_no_slip_row_is_paper_a4(cases):
         row = np.asarray(jc(q, p)).ravel()
         a4 = np.array([np.sin(q[2]), -np.cos(q[2]), 0.40, 0, 0])
         assert np.allclose(row, -a4, atol=1e-14)
-
-
-def test_case1_start_configuration_is_the_papers(cases):
-    case = cases["case1"]
-    model = _model(case)
-    q0 = start_configuration(model, case.robot.parameter_vector(), case.task)
-    assert np.allclose(q0, [0, 0, 0, np.radians(-60), np.radians(120)], atol=1e-12)
-
-
-def test_case2_start_base_point(cases):
-    """NOTES.md: with theta0 = 0 at the start of Case 2, F starts at (−0.25, 0.433) m."""
-    case = cases["case2"]
-    q0 = start_configuration(_model(case), case.robot.parameter_vector(), case.task)
-    assert np.allclose(q0[:2], [-0.25, 0.5 * np.sqrt(3) / 2], atol=1e-12)
 
 
 def test_case1_heading_matches_closed_form(cases):
@@ -318,18 +305,6 @@ def test_rates_match_finite_differences(cases, which):
         assert np.allclose((qp - 2 * q + qm) / h**2, res.motion.qddot[k], atol=2e-5, rtol=1e-6)
 
 
-def test_start_configuration_keeps_summed_angles():
-    """Wrapping the arm angles into (−pi, pi] must not move a task variable that sums them (the tool angle)."""
-    import dataclasses
-
-    robot, task, red = elbow_tool_case_n3()
-    task = dataclasses.replace(task, waypoints=((0.5, 0.0, 0.0, 2.0, 2.0), task.waypoints[1]))
-    model = _model_for(robot, task, red)
-    p = robot.parameter_vector()
-    q0 = start_configuration(model, p, task)
-    assert np.allclose(np.asarray(model.kinematics(q0, p)[0]).ravel(), task.waypoints[0], atol=1e-10)
-
-
 def test_waypoint_instant_counted_once(cases):
     """A straight line split into two collinear halves under the linear law is the same motion as the unsplit
     line: at the shared waypoint instant only one segment's velocity may count (it was once counted twice)."""
@@ -343,23 +318,6 @@ def test_waypoint_instant_counted_once(cases):
     assert np.allclose(a.motion.qdot, b.motion.qdot, atol=1e-9)
     assert np.allclose(a.motion.q, b.motion.q, atol=1e-9)
     assert b.motion.residual.max() < 1e-10
-
-
-def test_elbow_branch_is_kept_or_refused(cases):
-    """Case 1 turned around (heading 180 deg) is the mirror-free same problem: it must find theta2 = +120 deg again
-    and carry the same load; asking Case 2 for the other elbow branch, which its beta rules out, is an error."""
-    import dataclasses
-
-    from dlcc_sym import TaskError
-
-    c = cases["case1"]
-    turned = dataclasses.replace(c.task, heading0=np.pi)
-    res = evaluate(c.robot, turned, c.redundancy)
-    assert res.motion.q[0, 4] == pytest.approx(np.radians(120), abs=1e-12)
-    assert res.m_load == pytest.approx(evaluate(c.robot, c.task, c.redundancy).m_load, rel=1e-9)
-    c2 = cases["case2"]
-    with pytest.raises(TaskError, match="elbow = -1 branch"):
-        evaluate(c2.robot, dataclasses.replace(c2.task, elbow=-1), c2.redundancy)
 
 
 @pytest.mark.parametrize(("law", "grid", "bound"), [

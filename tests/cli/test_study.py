@@ -1,0 +1,95 @@
+"""`dlcc sweep`, `dlcc fastest`, `dlcc solve` (`cli.study`): their files, one clear line for a bad command line,
+and a killed sweep that resumes where it stopped."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dlcc_sym import cli
+from dlcc_sym.study import run
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["sweep", "{cfg}", "--vary", "base.mas=1:2:3"], "base.mas: base has no key 'mas' in this config; did you mean"),
+    (["sweep", "{cfg}", "--vary", "base.mass=1:2"], "--vary base.mass=1:2: a grid is KEY=START:STOP:N"),
+    (["solve", "{cfg}", "--for", "trajectory.time_law", "--load", "5"], "trajectory.time_law: holds str"),
+    (["sweep", "{cfg}", "--vary", "base.mass=1:2:3", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout",
+      "1", "--out", "{out}"], "--scheduler tcp://127.0.0.1:9: cannot reach a Dask scheduler there within 1 s"),
+    (["sweep", "{cfg}", "--vary", "base.mass=1:2:3", "--optimize", "-K", "0"], "-K (--coefficients) 0: must be at "
+                                                                                "least 1"),
+    (["solve", "{cfg}", "--for", "base.mass", "--load", "-1"], "--load -1: must be a positive mass in kg"),
+    (["fastest", "{cfg}", "--load", "5", "--tol", "0"], "--tol 0: must be positive"),
+    (["fastest", "{cfg}", "--load", "5", "--range", "3:1"], "--range 3:1: LO must be below HI"),
+])
+def test_cli_errors_are_one_line_and_exit_2(case1_file, tmp_path, capsys, argv, message):
+    if "--scheduler" in argv:
+        pytest.importorskip("distributed", reason="dask.distributed not installed")
+    argv = [a.format(cfg=case1_file, out=tmp_path / "o") for a in argv]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("dlcc: error: ") and message in err and "\n" not in err
+
+
+def test_cli_sweep_fastest_solve_write_their_files(case1_file, tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", str(case1_file), "--vary", "trajectory.duration=1:3:4", "--vary",
+                     "base.mass=40,60", "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} >= {"results.csv", "summary.json", "m_load.png", "study.json"}
+    assert capsys.readouterr().err == ""  # no progress bar when stderr is not a terminal
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and summary["done"] == 8 and summary["best"]["values"]["trajectory.duration"] == 3
+    assert cli.main(["fastest", str(case1_file), "--load", "30", "--out", str(tmp_path / "f")]) == 0
+    text = capsys.readouterr().out
+    assert "shortest duration:" in text and "binding: joint" in text and (tmp_path / "f" / "fastest.png").exists()
+    assert cli.main(["solve", str(case1_file), "--for", "motors.arm.stall_torque", "--load", "80", "--json", "-"]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["m_load_kg"] >= 80 and answer["direction"] == "increasing"
+    assert np.isfinite(answer["value"])
+
+
+def test_a_killed_sweep_resumes_where_it_stopped(case1_file, tmp_path, monkeypatch):
+    """A real kill (SIGKILL of `dlcc sweep` once its first rows are in the CSV), then the same sweep again."""
+    import time
+
+    out, n = tmp_path / "killed", 160
+    argv = ["sweep", str(case1_file), "--vary", f"trajectory.duration=1:3:{n}", "--jobs", "1", "--out", str(out),
+            "--no-plots", "--quiet"]
+    proc = subprocess.Popen([sys.executable, "-m", "dlcc_sym.cli", *argv], cwd=Path(__file__).resolve().parents[2],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    csv_path = out / run.RESULTS
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_path.exists() and len(csv_path.read_text().splitlines()) > 1:
+            break
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait()
+    before = {r.number for r in run.read_rows(csv_path, ("trajectory.duration",))}  # drops a cut-off line
+    if len(before) >= n:
+        pytest.skip("the sweep finished before it could be killed")
+    seen: list[int] = []
+    original = run.check_design
+
+    def counting(data, names, design):
+        seen.append(design.number)
+        return original(data, names, design)
+
+    monkeypatch.setattr(run, "check_design", counting)
+    rows = run.sweep(run.make_study(case1_file, [f"trajectory.duration=1:3:{n}"]), out, jobs=1, progress=False).rows
+    assert [r.number for r in rows] == list(range(1, n + 1))
+    assert len(seen) == len(set(seen)) and set(seen).isdisjoint(before)  # no design evaluated twice
+    assert set(seen) | before == set(range(1, n + 1))
+
+
+def test_sweep_help_gives_every_default(capsys):
+    """`dlcc sweep --help` showed no default for --coefficients."""
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--coefficients K, -K K with --optimize: coefficients per redundancy variable (default 4)" in text
