@@ -4,6 +4,7 @@ on a short grid) and the functions tests share: `dlcc` (the command line in-proc
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -132,6 +133,26 @@ def case1_file(tmp_path: Path) -> Path:
     path = tmp_path / "case1.toml"
     path.write_text(text)
     return path
+
+
+def fields_equal(x, y, path: str = "result") -> None:  # noqa: ANN001
+    """Assert two results (dataclasses, arrays, lists of them) equal field by field, NaN equal to NaN, naming the
+    first field that differs."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        assert type(x) is type(y), path
+        for f in dataclasses.fields(x):
+            fields_equal(getattr(x, f.name), getattr(y, f.name), f"{path}.{f.name}")
+    elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        x, y = np.asarray(x), np.asarray(y)
+        assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), path
+    elif isinstance(x, tuple | list) and x and dataclasses.is_dataclass(x[0]):
+        assert len(x) == len(y), path
+        for i, (u, v) in enumerate(zip(x, y, strict=True)):
+            fields_equal(u, v, f"{path}[{i}]")
+    elif isinstance(x, float) and np.isnan(x):
+        assert np.isnan(y), path
+    else:
+        assert x == y, path
 
 
 def replaced(text: str, *pairs: tuple[str, str]) -> str:

@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import fields_equal
 
 from dlcc_sym import evaluate, get_model
 from dlcc_sym.pipeline.evaluate import structure_of
@@ -19,24 +20,6 @@ def _footprint():
     from dlcc_sym.io import config
 
     return config.load(Path(__file__).resolve().parents[2] / "examples" / "footprint.toml")
-
-
-def _fields_equal(x, y, path="result"):
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        assert type(x) is type(y), path
-        for f in dataclasses.fields(x):
-            _fields_equal(getattr(x, f.name), getattr(y, f.name), f"{path}.{f.name}")
-    elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        x, y = np.asarray(x), np.asarray(y)
-        assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), path
-    elif isinstance(x, tuple | list) and x and dataclasses.is_dataclass(x[0]):
-        assert len(x) == len(y), path
-        for i, (u, v) in enumerate(zip(x, y, strict=True)):
-            _fields_equal(u, v, f"{path}[{i}]")
-    elif isinstance(x, float) and np.isnan(x):
-        assert np.isnan(y), path
-    else:
-        assert x == y, path
 
 
 # ---------------------------------------------------------------- evaluate_many
@@ -80,7 +63,7 @@ def test_evaluate_many_equals_the_loop_of_single_evaluations(cases, which):
     loads = set()
     for i, got in enumerate(many):
         one = evaluate(robots[i], tasks[i], c.redundancy, options[i], name=f"d{i}")
-        _fields_equal(got, one)
+        fields_equal(got, one)
         assert many.m_load[i] == one.m_load  # the batch's loads, read without making a Result
         loads.add(got.m_load)
     assert len(loads) == 5  # the designs really differ
@@ -143,7 +126,7 @@ def test_evaluate_many_in_lanes_equals_single_evaluations(cases, which):
     singles = [evaluate(r, t, c.redundancy, o, name=f"design{i + 1}")
                for i, (r, t, o) in enumerate(zip(robots, tasks, options, strict=True))]
     for got, one in zip(many, singles, strict=True):
-        _fields_equal(got, one)
+        fields_equal(got, one)
         for part, names in (("motion", ("q", "qdot", "qddot", "det", "residual")), ("torques", ("tau_nl", "tau_l"))):
             for name in names:
                 assert _bits_equal(getattr(getattr(got, part), name), getattr(getattr(one, part), name)), name
@@ -172,7 +155,7 @@ def test_a_batch_is_a_sequence_of_results_made_once(cases):
     assert not many.m_load.flags.writeable
     back = pickle.loads(pickle.dumps(many))
     assert back.names == many.names and np.array_equal(back.m_load, many.m_load)
-    _fields_equal(back[2], many[2])  # made once, then kept (above); a pickle holds the results themselves
+    fields_equal(back[2], many[2])  # made once, then kept (above); a pickle holds the results themselves
 
 
 def test_evaluate_many_shares_a_single_robot_or_task(cases):
@@ -183,7 +166,7 @@ def test_evaluate_many_shares_a_single_robot_or_task(cases):
     many = evaluate_many(c.robot, tasks, c.redundancy, c.options)
     assert [r.name for r in many] == ["design1", "design2", "design3"]
     for got, task in zip(many, tasks, strict=True):
-        _fields_equal(got, evaluate(c.robot, task, c.redundancy, c.options, name=got.name))
+        fields_equal(got, evaluate(c.robot, task, c.redundancy, c.options, name=got.name))
     assert many[0].m_load < many[1].m_load < many[2].m_load  # slower is lighter on the motors
 
 
@@ -237,7 +220,7 @@ def test_evaluate_many_loads_only_equals_single_evaluations(cases, which):
             want = _summary_of(one)
             assert _bits(loads.summary(i)) == _bits(want) == _bits(full.summary(i)), i
             assert loads.m_load[i].tobytes() == np.float64(one.m_load).tobytes()
-        _fields_equal(loads[2], singles[2])  # the design's own evaluate(), made when read
+        fields_equal(loads[2], singles[2])  # the design's own evaluate(), made when read
     statuses = {r.capacity.status.split(" ")[0] for r in singles}
     assert {"ok", "unrealizable"} <= statuses and any(_summary_of(r).unrealizable for r in singles)
     with pytest.raises(Exception, match="outputs must be 'all' or 'loads'"):

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import fields_equal
 
 from dlcc_sym import evaluate
 
@@ -37,24 +38,6 @@ def test_positions_agree_with_the_evaluated_motion_and_are_computed_once(cases):
     assert dataclasses.replace(r).positions is not pos  # a new Result computes its own
 
 
-def _fields_equal(x, y, path="result"):
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        assert type(x) is type(y), path
-        for f in dataclasses.fields(x):
-            _fields_equal(getattr(x, f.name), getattr(y, f.name), f"{path}.{f.name}")
-    elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-        x, y = np.asarray(x), np.asarray(y)
-        assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), path
-    elif isinstance(x, tuple | list) and x and dataclasses.is_dataclass(x[0]):
-        assert len(x) == len(y), path
-        for i, (u, v) in enumerate(zip(x, y, strict=True)):
-            _fields_equal(u, v, f"{path}[{i}]")
-    elif isinstance(x, float) and np.isnan(x):
-        assert np.isnan(y), path
-    else:
-        assert x == y, path
-
-
 @pytest.mark.parametrize("which", ["case1", "footprint", "multi_waypoint"])
 def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
     """The compiled path (C reduction, lazy tables) gives the Result the VM path assembles in Python, field by
@@ -72,6 +55,6 @@ def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
     fast = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
     monkeypatch.setenv("DLCC_BACKEND", "vm")
     slow = evaluate(c.robot, c.task, c.redundancy, c.options, name=c.name)
-    _fields_equal(fast, slow)
+    fields_equal(fast, slow)
     if which == "multi_waypoint":
         assert slow.capacity.jump.any()
