@@ -1,5 +1,5 @@
 """The free-time-law NLP's functions for one structure, every number an input: its SX blocks, their derivative
-blocks, and the NLP's sparse Jacobian and Hessian summed from them (`nlp_assembly.assembly`, `summed`).
+blocks, and the NLP's sparse Jacobian and Hessian summed from them (`nlp_assembly.assemble`, as the load NLP's).
 
 The NLP is posed in normalised time tau = t/T on a fixed grid tau_i = (i − 1)/(n − 1): the path parameter is the
 spline law s(tau) = Σ a_j B_j(tau) (`timelaw.SplineLaw`), the redundancy variables' correction Σ c_k C_k(tau) is
@@ -32,9 +32,10 @@ from dlcc_sym.chain.model import Model, Structure
 from dlcc_sym.limits.limits import constraint_rows
 from dlcc_sym.model.correction import DEGREE, PathCorrection
 from dlcc_sym.model.timelaw import SplineLaw
-from optim.nlp_assembly import assembly, summed
+from optim.nlp_assembly import assemble
 from optim.nlp_blocks import CALL_STAGES_ABOVE, NO_LOAD_MARGIN, small_solve, stage_solve
 from optim.nlp_build import IPOPT_OPTIONS
+from optim.nlp_layout import JointStates, point_instants
 
 PARAMS = ("p", "limits", "delta", "q0", "weights", "steps", "law_point", "law_interval", "corr_point",
           "corr_interval")
@@ -86,7 +87,7 @@ def law_windows(law: SplineLaw, points: int) -> tuple[tuple[int, ...], int]:
 
 
 @dataclass
-class LawLayout:
+class LawLayout(JointStates):
     """Offsets of the variables x = (c, a, T, m, q_2..q_n, v_1..v_n, w_1..w_n) and of the rows g = per point
     (velocity, acceleration residuals, then the interval's continuity), the limits' load rows per point, the
     gates per point, the det ratio per point, the rests (first pose, last pose), the law's differences."""
@@ -119,22 +120,13 @@ class LawLayout:
         return self.i_load + 1
 
     @property
-    def i_v(self) -> int:
-        return self.i_q + self.nq * (self.points - 1)
-
-    @property
-    def i_a(self) -> int:
-        return self.i_v + self.nq * self.points
-
-    @property
     def nvar(self) -> int:
         return self.i_a + self.nq * self.points
 
-    def q_index(self, i: int) -> np.ndarray:
-        """x indices of point i's joint state; the start pose (a parameter) is indexed past x."""
-        if i == 0:
-            return self.nvar + np.arange(self.nq)
-        return self.i_q + self.nq * (i - 1) + np.arange(self.nq)
+    @property
+    def start_index(self) -> int:
+        """The start pose is a parameter, indexed past x."""
+        return self.nvar
 
     def eq_offset(self, i: int) -> int:
         return 3 * self.nq * i
@@ -174,15 +166,9 @@ class LawLayout:
 
 
 def stage_instants(taus: np.ndarray, substeps: int) -> np.ndarray:
-    """(n − 1, 3·substeps − 1): per interval its RK4 stage instants in the order the interval block uses them (as
-    `nlp_layout.point_instants`)."""
-    out = []
-    for i in range(len(taus) - 1):
-        h = (taus[i + 1] - taus[i]) / substeps
-        for j in range(substeps):
-            t0 = taus[i] + j * h
-            out += ([t0] if j > 0 else []) + [t0 + h / 2, t0 + h]
-    return np.array(out, dtype=float).reshape(len(taus) - 1, 3 * substeps - 1)
+    """(n − 1, 3·substeps − 1): per interval its RK4 stage instants in the order the interval block uses them
+    (`nlp_layout.point_instants`, as the load NLP's)."""
+    return point_instants(taus, substeps)[1]
 
 
 def _functions(name: str, block: tuple[ca.SX, ca.SX, ca.SX], glob: list[ca.SX]) -> tuple:
@@ -348,7 +334,7 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
               (_functions("interval", b.interval, b.glob), idx_int, rows_int, data_int),
               (_functions("rest", b.rest, b.glob), idx_r, rows_r, ca.MX(0, 2)),
               (_functions("law", b.law, b.glob), idx_l, rows_l, ca.MX(0, 1))]
-    g, jac, hess = _assemble(pieces, lay, xe, lam_g, glob)
+    g, jac, hess = assemble(pieces, lay.nvar, lay.ncon, xe, lam_g, glob)
     w = parts["weights"]
     f = w[0] * x[lay.i_time] - w[1] * x[lay.i_load]
     grad_f = ca.MX.zeros(lay.nvar, 1)
@@ -363,40 +349,3 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
                     ["triu_hess_gamma_x_x"]))}  # f is linear: no lam_f term
     return LawFunctions(st, lay, b.bounds, by, b.columns)
 
-
-def _assemble(pieces: list, lay: LawLayout, xe: ca.MX, lam_g: ca.MX, glob: list[ca.MX]
-              ) -> tuple[ca.MX, ca.MX, ca.MX]:
-    """g, its Jacobian and the triangle of the Hessian of lamᵀg: each block mapped over its calls (the robot's
-    numbers shared by every call), the nonzeros summed into place (`nlp_assembly.assembly`, `summed`)."""
-    g_src, jac_src, hess_src, g_trip, jac_trip, hess_trip = [], [], [], [], [], []
-    off = {"g": 0, "j": 0, "h": 0}
-    for (f, fj, fh, sp_j, sp_h), idx, rows, data in pieces:
-        calls = idx.shape[1]
-        u = ca.reshape(xe[idx.ravel(order="F").tolist()], idx.shape[0], calls)
-        lam = ca.reshape(lam_g[rows.ravel(order="F").tolist()], rows.shape[0], calls)
-        shared = [True] * len(glob)
-        g_src.append(ca.vec(f.map(calls, [False, False, *shared], [False])(u, data, *glob)))
-        jac_src.append(ca.vec(fj.map(calls, [False, False, *shared], [False])(u, data, *glob)))
-        hess_src.append(ca.vec(fh.map(calls, [False, False, False, *shared], [False])(u, lam, data, *glob)))
-        g_trip.append((rows.ravel(order="F"), np.zeros(rows.size, dtype=int), off["g"] + np.arange(rows.size)))
-        off["g"] += rows.size
-        jr, jc = (np.array(v, dtype=int) for v in sp_j.get_triplet())
-        hr, hc = (np.array(v, dtype=int) for v in sp_h.get_triplet())
-        for c in range(calls):
-            gr, gc = rows[jr, c], idx[jc, c]
-            keep = gc < lay.nvar
-            jac_trip.append((gr[keep], gc[keep], off["j"] + c * jr.size + np.flatnonzero(keep)))
-            a, bb = idx[hr, c], idx[hc, c]
-            keep = (a < lay.nvar) & (bb < lay.nvar)
-            hess_trip.append((np.minimum(a, bb)[keep], np.maximum(a, bb)[keep],
-                              off["h"] + c * hr.size + np.flatnonzero(keep)))
-        off["j"] += calls * jr.size
-        off["h"] += calls * hr.size
-    sp_g, *sum_g = assembly(g_trip, (lay.ncon, 1))
-    assert sp_g.nnz() == lay.ncon and len(sum_g[0]) == 1, "every constraint row from exactly one block"
-    g = summed(ca.vertcat(*g_src), *sum_g)
-    sp_jac, *sum_jac = assembly(jac_trip, (lay.ncon, lay.nvar))
-    jac = ca.sparsity_cast(summed(ca.vertcat(*jac_src), *sum_jac), sp_jac)
-    sp_hess, *sum_hess = assembly(hess_trip, (lay.nvar, lay.nvar))
-    hess = ca.sparsity_cast(summed(ca.vertcat(*hess_src), *sum_hess), sp_hess)
-    return g, jac, hess

@@ -63,6 +63,49 @@ def summed(src: ca.MX, levels: list[np.ndarray], where: np.ndarray) -> ca.MX:
     return ca.vertcat(*done)[where.tolist()]
 
 
+def assemble(pieces: list, nvar: int, ncon: int, xe: ca.MX, lam_g: ca.MX, glob: list[ca.MX]
+             ) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """g, its Jacobian and the triangle of the Hessian of lamᵀg of an NLP of `nvar` variables and `ncon` rows made
+    of blocks: `pieces` are (the block's value, Jacobian and Hessian functions and their sparsities, its variables'
+    indices into `xe` (nu x calls; an index >= nvar reads a parameter), its rows (ny x calls), its data (MX, one
+    column per call)). Each block is mapped over its calls, the robot's and task's numbers `glob` one copy for
+    every call, and the nonzeros are summed into place (`assembly`, `summed`). Both NLPs (the load NLP's and the
+    free time law's) are assembled here."""
+    g_src, jac_src, hess_src = [], [], []
+    g_trip, jac_trip, hess_trip = [], [], []
+    off = {"g": 0, "j": 0, "h": 0}
+    for (f, fj, fh, sp_j, sp_h), idx, rows, data in pieces:
+        calls = idx.shape[1]
+        u = ca.reshape(xe[idx.ravel(order="F").tolist()], idx.shape[0], calls)
+        lam = ca.reshape(lam_g[rows.ravel(order="F").tolist()], rows.shape[0], calls)
+        shared = [True] * len(glob)  # the robot's and task's numbers: one copy for every call, not one per call
+        g_src.append(ca.vec(f.map(calls, [False, False, *shared], [False])(u, data, *glob)))
+        jac_src.append(ca.vec(fj.map(calls, [False, False, *shared], [False])(u, data, *glob)))
+        hess_src.append(ca.vec(fh.map(calls, [False, False, False, *shared], [False])(u, lam, data, *glob)))
+        g_trip.append((rows.ravel(order="F"), np.zeros(rows.size, dtype=int), off["g"] + np.arange(rows.size)))
+        off["g"] += rows.size
+        jr, jc = (np.array(v, dtype=int) for v in sp_j.get_triplet())
+        hr, hc = (np.array(v, dtype=int) for v in sp_h.get_triplet())
+        for c in range(calls):
+            gr, gc = rows[jr, c], idx[jc, c]
+            keep = gc < nvar
+            jac_trip.append((gr[keep], gc[keep], off["j"] + c * jr.size + np.flatnonzero(keep)))
+            a, bb = idx[hr, c], idx[hc, c]
+            keep = (a < nvar) & (bb < nvar)
+            hess_trip.append((np.minimum(a, bb)[keep], np.maximum(a, bb)[keep],
+                              off["h"] + c * hr.size + np.flatnonzero(keep)))
+        off["j"] += calls * jr.size
+        off["h"] += calls * hr.size
+    sp_g, *sum_g = assembly(g_trip, (ncon, 1))
+    assert sp_g.nnz() == ncon and len(sum_g[0]) == 1, "every constraint row from exactly one block"
+    g = summed(ca.vertcat(*g_src), *sum_g)
+    sp_jac, *sum_jac = assembly(jac_trip, (ncon, nvar))
+    jac = ca.sparsity_cast(summed(ca.vertcat(*jac_src), *sum_jac), sp_jac)
+    sp_hess, *sum_hess = assembly(hess_trip, (nvar, nvar))
+    hess = ca.sparsity_cast(summed(ca.vertcat(*hess_src), *sum_hess), sp_hess)  # f is linear: no lam_f term
+    return g, jac, hess
+
+
 def build_functions(model: Model, st: NlpStructure, blocks: BlockSet | None = None
                     ) -> tuple[list[ca.Function], Layout]:
     """Every function the solver and `LoadNLP` need, as CasADi Functions, and the layout; from `blocks` (e.g.
@@ -109,38 +152,7 @@ def build_functions(model: Model, st: NlpStructure, blocks: BlockSet | None = No
         data_s = ca.vertcat(times[:, 0], parts["basis_point"][:width], parts["q0"][2])  # s0 at t_0, heading
         pieces.append((b.pieces["start"], idx_s, rows_s, data_s))
 
-    g_src, jac_src, hess_src = [], [], []
-    g_trip, jac_trip, hess_trip = [], [], []
-    off = {"g": 0, "j": 0, "h": 0}
-    for (f, fj, fh, sp_j, sp_h), idx, rows, data in pieces:
-        calls = idx.shape[1]
-        u = ca.reshape(xe[idx.ravel(order="F").tolist()], idx.shape[0], calls)
-        lam = ca.reshape(lam_g[rows.ravel(order="F").tolist()], rows.shape[0], calls)
-        shared = [True] * len(glob)  # the robot's and task's numbers: one copy for every call, not one per call
-        g_src.append(ca.vec(f.map(calls, [False, False, *shared], [False])(u, data, *glob)))
-        jac_src.append(ca.vec(fj.map(calls, [False, False, *shared], [False])(u, data, *glob)))
-        hess_src.append(ca.vec(fh.map(calls, [False, False, False, *shared], [False])(u, lam, data, *glob)))
-        g_trip.append((rows.ravel(order="F"), np.zeros(rows.size, dtype=int), off["g"] + np.arange(rows.size)))
-        off["g"] += rows.size
-        jr, jc = (np.array(v, dtype=int) for v in sp_j.get_triplet())
-        hr, hc = (np.array(v, dtype=int) for v in sp_h.get_triplet())
-        for c in range(calls):
-            gr, gc = rows[jr, c], idx[jc, c]
-            keep = gc < lay.nvar
-            jac_trip.append((gr[keep], gc[keep], off["j"] + c * jr.size + np.flatnonzero(keep)))
-            a, bb = idx[hr, c], idx[hc, c]
-            keep = (a < lay.nvar) & (bb < lay.nvar)
-            hess_trip.append((np.minimum(a, bb)[keep], np.maximum(a, bb)[keep],
-                              off["h"] + c * hr.size + np.flatnonzero(keep)))
-        off["j"] += calls * jr.size
-        off["h"] += calls * hr.size
-    sp_g, *sum_g = assembly(g_trip, (lay.ncon, 1))
-    assert sp_g.nnz() == lay.ncon and len(sum_g[0]) == 1, "every constraint row from exactly one block"
-    g = summed(ca.vertcat(*g_src), *sum_g)
-    sp_jac, *sum_jac = assembly(jac_trip, (lay.ncon, lay.nvar))
-    jac = ca.sparsity_cast(summed(ca.vertcat(*jac_src), *sum_jac), sp_jac)
-    sp_hess, *sum_hess = assembly(hess_trip, (lay.nvar, lay.nvar))
-    hess = ca.sparsity_cast(summed(ca.vertcat(*hess_src), *sum_hess), sp_hess)  # f is linear: no lam_f term
+    g, jac, hess = assemble(pieces, lay.nvar, lay.ncon, xe, lam_g, glob)
     f = -x[lay.i_load]
     grad_f = ca.DM.zeros(lay.nvar)
     grad_f[lay.i_load] = -1.0

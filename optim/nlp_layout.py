@@ -77,8 +77,38 @@ correction's sums and its derivatives are dropped, so the values do not change (
 
 
 # ---------------------------------------------------------------------------------------------- layout
+class JointStates:
+    """The offsets both NLPs share: the joint states q_2..q_n from `i_q`, then the rates v_1..v_n and the
+    accelerations w_1..w_n, nq each, and point 1's state at `start_index` (a variable or, past x, a parameter)."""
+
+    nq: int
+    points: int
+
+    @property
+    def i_q(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def start_index(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def i_v(self) -> int:
+        return self.i_q + self.nq * (self.points - 1)
+
+    @property
+    def i_a(self) -> int:
+        return self.i_v + self.nq * self.points
+
+    def q_index(self, i: int) -> np.ndarray:
+        """x indices of point i's joint state (0-based i)."""
+        if i == 0:
+            return self.start_index + np.arange(self.nq)
+        return self.i_q + self.nq * (i - 1) + np.arange(self.nq)
+
+
 @dataclass
-class Layout:
+class Layout(JointStates):
     """Sizes and offsets of the NLP's variables x, constraints g and parameters p (all plain ints and lists, kept
     in the cache's meta.json so that a warm process needs no graph)."""
 
@@ -145,22 +175,13 @@ class Layout:
         return self.i_start + (self.nq if self.free_start else 0)
 
     @property
-    def i_v(self) -> int:
-        return self.i_q + self.nq * (self.points - 1)
-
-    @property
-    def i_a(self) -> int:
-        return self.i_v + self.nq * self.points
+    def start_index(self) -> int:
+        """Point 1's state: a variable with a free start, else the kept start pose, a parameter indexed past x."""
+        return self.i_start if self.free_start else self.nvar
 
     @property
     def i_stage(self) -> int:
         return self.i_a + self.nq * self.points
-
-    def q_index(self, i: int) -> np.ndarray:
-        """x indices of point i's joint state; the kept start pose (a parameter) is indexed past x."""
-        if i == 0:
-            return np.arange(self.nq) + (self.i_start if self.free_start else self.nvar)
-        return self.i_q + self.nq * (i - 1) + np.arange(self.nq)
 
     def window_index(self, start: int) -> np.ndarray:
         """x indices of vec(c[:, start:start + width]) (c is vec'd column by column); a slot past the last
