@@ -185,31 +185,21 @@ def first_interval(holds: Callable[[float], bool], top: float, steps: int = 400,
     if not any(vals):
         return math.inf, 0.0
     i = vals.index(True)
-    lo = 0.0 if i == 0 else _first_true(holds, grid[i - 1], grid[i], tol * top)
+    lo = 0.0 if i == 0 else _edge(holds, grid[i - 1], grid[i], tol * top)
     rest = vals[i:]
     if all(rest):
         return lo, math.inf
     j = i + rest.index(False)
-    return lo, _last_true(holds, grid[j - 1], grid[j], tol * top)
+    return lo, _edge(holds, grid[j - 1], grid[j], tol * top)
 
 
-def _first_true(holds: Callable[[float], bool], a: float, b: float, tol: float) -> float:
-    """The start of the run: holds(a) false, holds(b) true."""
+def _edge(holds: Callable[[float], bool], a: float, b: float, tol: float) -> float:
+    """Where `holds` changes between a and b (holds(a) != holds(b)), bisected to `tol`: the end on the true side."""
+    side_a = holds(a)
     while b - a > tol:
         mid = 0.5 * (a + b)
-        if holds(mid):
-            b = mid
-        else:
-            a = mid
-    return b
-
-
-def _last_true(holds: Callable[[float], bool], a: float, b: float, tol: float) -> float:
-    """The end of the run: holds(a) true, holds(b) false."""
-    while b - a > tol:
-        mid = 0.5 * (a + b)
-        if holds(mid):
+        if holds(mid) == side_a:
             a = mid
         else:
             b = mid
-    return a
+    return a if side_a else b
