@@ -59,7 +59,7 @@ URDF_PREFIX = "dlcc:"
 LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
 BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
 SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu", "stiffness")
-MOTOR_KEYS = ("stall_torque", "no_load_speed")
+MOTOR_KEYS = ("stall_torque", "no_load_speed", "continuous_torque")
 TRAJECTORY_KEYS = ("waypoints", "duration", "durations", "time_law", "law", "grid", "include_end", "heading0",
                    "heading0" + DEG, "elbow", "q0")
 OPTION_KEYS = ("counted", "trial_load", "singular_tol", "residual_tol")
@@ -118,8 +118,10 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
         n = len(links)
     base, support = _base(root.raw("base", "the [base] table"), spatial)
     motors = root.raw("motors", "the [motors] table")
-    arm_motors, wheel_motors = _motors(motors, n, extra.get("urdf"))
+    arm_motors, wheel_motors, continuous = _motors(motors, n, extra.get("urdf"))
     extra["motor_model"] = _motor_model(motors)
+    if continuous is not None:  # only then: a robot without one is the robot it always was
+        extra["continuous_torque"], extra["dwell"] = continuous
     with errors_at("arm"):  # a safety net: the values are checked above, key by key
         robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, **extra)
     if support is not None:
@@ -356,16 +358,40 @@ def _motor_model(value: Any) -> str:
         "model", "the arm motors' torque bounds: \"line\" (eq 16) or \"box\"", "line", ("line", "box"))
 
 
-def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Motor]]:
+def _continuous(value: Any, path: str, count: int) -> list[float] | None:
+    """A motor table's `continuous_torque` (N·m > 0): one number, or (a group's) an array of `count`."""
+    if not isinstance(value, dict) or "continuous_torque" not in value:
+        return None
+    at, v = f"{path}.continuous_torque", value["continuous_torque"]
+    if isinstance(v, list):
+        if len(v) != count:
+            raise ConfigError(f"{at}: {len(v)} values for {count} motors; give one per motor, or one number")
+        return [number(x, indexed(at, i), "N·m", "positive") for i, x in enumerate(v)]
+    return [number(v, at, "N·m", "positive")] * count
+
+
+def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Motor], tuple | None]:
     """Each joint's motor: its own key (joint1.., wheel_right, wheel_left), else its group (arm, wheels), else
     `default`. A URDF arm's group `arm` defaults to "urdf": each joint's URDF effort as the stall torque and its
-    velocity limit as the no-load speed; a joint without <limit> needs its own key or `default`."""
+    velocity limit as the no-load speed; a joint without <limit> needs its own key or `default`. Each motor's
+    continuous torque comes from the most specific of those tables that gives one (an `arm` table with only
+    `continuous_torque` keeps a URDF arm's peaks); with any, the third value is (continuous torques, dwell)."""
     joints = [f"joint{i + 1}" for i in range(n)]
     wheels = ["wheel_right", "wheel_left"]
-    t = Table(value, "motors", ["default", "arm", "wheels", "model", *joints, *wheels])
+    t = Table(value, "motors", ["default", "arm", "wheels", "model", "dwell", *joints, *wheels])
     default = _motor(t.data["default"], t.at("default")) if "default" in t else None
     group: dict[str, Motor | None] = {j: None for j in joints + wheels}
     arm = t.data.get("arm", "urdf" if urdf is not None else None)
+    cont: dict[str, float | None] = {j: None for j in joints + wheels}
+    arm_items = [(f"arm[{i}]", [j]) for i, j in enumerate(joints)] if isinstance(arm, list) and len(arm) == n else []
+    for key, names in (("default", joints + wheels), ("arm", joints), *arm_items, ("wheels", wheels),
+                       *((j, [j]) for j in joints + wheels)):  # the most specific last
+        table = arm[int(key[4:-1])] if key.startswith("arm[") else t.data.get(key)
+        given = _continuous(table, f"motors.{key}", len(names))
+        if given is not None:
+            cont.update(zip(names, given, strict=True))
+    if isinstance(arm, dict) and urdf is not None and set(arm) == {"continuous_torque"}:
+        arm = "urdf"  # the peaks from the URDF, the continuous torques from here
     unlimited: dict[str, str] = {}  # joint key -> its URDF name, for the joints whose URDF gives no <limit>
     if arm == "urdf":
         if urdf is None:
@@ -401,7 +427,16 @@ def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Mot
         else:
             where = "motors.arm" if j.startswith("joint") else "motors.wheels"
             raise ConfigError(f"motors.{j}: missing; give motors.{j}, {where} or motors.default")
-    return chosen[:n], chosen[n:]
+    if "dwell" in t and not any(v is not None for v in cont.values()):
+        raise ConfigError("motors.dwell: counts only in the RMS of a continuous torque; give some motor a "
+                          "continuous_torque (e.g. motors.arm.continuous_torque) or remove it")
+    if not any(v is not None for v in cont.values()):
+        return chosen[:n], chosen[n:], None
+    dwell = t.array("dwell", "[before, after] in s", [0.0, 0.0])
+    if len(dwell) != 2:
+        raise ConfigError(f"motors.dwell: give [before, after] in s, got {len(dwell)} values")
+    rest = tuple(number(v, indexed("motors.dwell", i), "s", "nonnegative") for i, v in enumerate(dwell))
+    return chosen[:n], chosen[n:], (tuple(cont[j] for j in joints + wheels), rest)
 
 
 # ---------------------------------------------------------------- trajectory

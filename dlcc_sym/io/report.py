@@ -88,8 +88,34 @@ def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[st
         "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
         **({} if result.balance is None else _balance_dict(result)),
         **({} if guaranteed is None else {"guaranteed": guaranteed_dict(guaranteed)}),
+        **({} if cap.continuous is None else {"continuous_torque": continuous_dict(result)}),
         "assumptions": assumptions(result),
     }
+
+
+CONTINUOUS_RULE = ("per motor, mean(tau^2) = (sum_k weights_s[k]·tau_k^2 + dwell_s[0]·hold_start^2 + dwell_s[1]·"
+                   "hold_end^2) / cycle_s with tau = tau_nl + m·tau_l (this entry's per-point tau_nl and tau_l, the "
+                   "holding torques hold_tau_nl + m·hold_tau_l at rest in the start and end pose); a load m is "
+                   "admissible where mean(tau^2) <= continuous_Nm^2; weights: the trapezoidal rule on the grid over "
+                   "[0, T], the last point held over [t_m, T] where the grid stops short of T")
+
+
+def continuous_dict(result: Result) -> dict[str, Any]:
+    """The continuous-torque limit (a whole path's: a binding motor, no point) with everything to recompute it."""
+    cap = result.capacity
+    cont = cap.continuous
+    assert cont is not None
+    load = cap.m_load if math.isfinite(cap.m_load) else 0.0
+    at_load = cont.rms(load)
+    names = result.robot.joint_names()
+    motors = [{"joint": name, "continuous_Nm": _num(cont.continuous[j]) if np.isfinite(cont.continuous[j]) else None,
+               "counted": bool(cont.counted[j]), "rms_nl_Nm": float(cont.rms_nl[j]), "rms_at_m_load_Nm":
+               float(at_load[j]), "min_load_kg": _num(cont.lo[j]), "max_load_kg": _num(cont.hi[j])}
+              for j, name in enumerate(names)]
+    return {"rule": CONTINUOUS_RULE, "weights_s": _arr(cont.weights), "dwell_s": list(cont.dwell),
+            "cycle_s": cont.cycle, "hold_tau_nl": _arr(cont.hold_nl), "hold_tau_l": _arr(cont.hold_l),
+            "motors": motors, "binding": None if cont.binding is None else names[cont.binding],
+            "decides_m_load": cap.limiting is None and cont.binding is not None}
 
 
 def _at_rest(cap: Any) -> list[dict[str, Any]]:
@@ -178,8 +204,9 @@ def assumptions(result: Result) -> dict[str, Any]:
             "links": [asdict(link) for link in robot.links],
             **({} if robot.urdf is None else {"urdf": _urdf_dict(robot)}),
             "base": asdict(robot.base),
-            "arm_motors": [asdict(m) for m in robot.arm_motors],
-            "wheel_motors": {"right": asdict(robot.wheel_motors[0]), "left": asdict(robot.wheel_motors[1])},
+            "arm_motors": [_motor_dict(robot, j) for j in range(robot.n)],
+            "wheel_motors": {"right": _motor_dict(robot, robot.n), "left": _motor_dict(robot, robot.n + 1)},
+            **({} if robot.continuous_torque is None else {"dwell": list(robot.dwell)}),
             "ee_mass": robot.ee_mass,
             "motor_model": robot.motor_model,
             **({} if robot.support is None else {"support": _support_dict(robot)}),
@@ -204,6 +231,13 @@ def assumptions(result: Result) -> dict[str, Any]:
         "options": asdict(result.options),
         "units": "SI: m, kg, s, rad, N, N·m; tau_l and lateral_force_l per kg of load",
     }
+
+
+def _motor_dict(robot: Robot, j: int) -> dict[str, Any]:
+    """Motor j (0-based, joint order) as a config's motor table, with its continuous torque where it has one."""
+    out = asdict(robot.motors[j])
+    cont = robot.continuous_torque
+    return out if cont is None or cont[j] is None else {**out, "continuous_torque": cont[j]}
 
 
 def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
@@ -260,7 +294,8 @@ def from_result(entry: dict[str, Any]) -> Case:
             raise ConfigError(f"assumptions.redundancy[{i}]: a constraint given as a Python function cannot be "
                               "rebuilt from results.json; give it as a config expression")
     motors = {"arm": robot["arm_motors"], "wheel_right": robot["wheel_motors"]["right"],
-              "wheel_left": robot["wheel_motors"]["left"], "model": robot.get("motor_model", "line")}
+              "wheel_left": robot["wheel_motors"]["left"], "model": robot.get("motor_model", "line"),
+              **({} if robot.get("dwell") is None else {"dwell": robot["dwell"]})}
     motion = None
     if task.get("kind") == "joint_trajectory":  # the motion is the entry's own t, q, qdot, qddot
         motion = JointTrajectory(np.asarray(entry["t"], dtype=float), np.asarray(entry["q"], dtype=float),
@@ -326,7 +361,7 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
     tool point has three coordinates). `guaranteed` (by case name): a column of the guaranteed loads beside the
     nominal ones and a line per case saying where and by which robot of the box it is decided."""
     w = max([8] + [len(r.name) for r in cases])
-    lw = max([12] + [len(r.capacity.limiting.joint_name) for r in cases if r.capacity.limiting is not None])
+    lw = max([12] + [len(_limiting_name(r)) for r in cases])
     where = {id(r): _where(r) for r in cases}
     ew = max([18] + [len(text) + 1 for text in where.values()])
     head = f"{'case':<{w}} {'m_load [kg]':>12} {'limiting':>{lw}} {'k':>4} {'t [s]':>7} {'end effector [m]':>{ew}}"
@@ -340,7 +375,7 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
         cap = r.capacity
         lim = cap.limiting
         t = "-" if lim is None else f"{lim.t:.3f}"
-        row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {lim.joint_name if lim else '-':>{lw}} "
+        row = (f"{r.name:<{w}} {cap.m_load:>12.3f} {_limiting_name(r):>{lw}} "
                f"{lim.k if lim else '-':>4} {t:>7} {where[id(r)]:>{ew}}")
         if paper:
             row += f" {paper[r.name]:>11.3f}" if r.name in paper else f" {'-':>11}"
@@ -353,9 +388,41 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
             lines.append(f"{'':<{w}} decided {lim.at_rest} (standing still: every speed and acceleration zero)")
         if cap.status != "ok":
             lines.append(f"{'':<{w}} {cap.status}")
+        if cap.continuous is not None:
+            lines.append(f"{'':<{w}} {continuous_line(r)}")
         if r.name in got:
             lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
     return "\n".join(lines)
+
+
+def _limiting_name(result: Result) -> str:
+    """The table's limiting column: the limiting point's column, "<motor> RMS" where the continuous torque (a
+    whole-path limit, no point) decides, else "-"."""
+    cap = result.capacity
+    if cap.limiting is not None:
+        return cap.limiting.joint_name
+    cont = cap.continuous
+    if cont is not None and cont.binding is not None and math.isfinite(cap.m_load):
+        return f"{cap.columns[cont.binding]} RMS"
+    return "-"
+
+
+def continuous_line(result: Result) -> str:
+    """The continuous torques in one line: the cycle, and per motor with one its RMS without load and at m_load
+    against it, and the loads it admits."""
+    cap = result.capacity
+    cont = cap.continuous
+    assert cont is not None
+    load = cap.m_load if math.isfinite(cap.m_load) else 0.0
+    rms = cont.rms(load)
+    before, after = cont.dwell
+    parts = []
+    for j in np.flatnonzero(np.isfinite(cont.continuous)):
+        upto = "none" if cont.lo[j] > cont.hi[j] else f"{cont.lo[j]:.3f}..{cont.hi[j]:.3f} kg"
+        parts.append(f"{cap.columns[j]} {cont.rms_nl[j]:.3f} (no load) / {rms[j]:.3f} (at m_load) of "
+                     f"{cont.continuous[j]:.3f} N·m, admits {upto}{'' if cont.counted[j] else ' (not counted)'}")
+    return (f"continuous torque, RMS over the {cont.cycle:.3g} s cycle ({before:g} s at rest, "
+            f"{cont.cycle - before - after:.3g} s moving, {after:g} s at rest): " + "; ".join(parts))
 
 
 def _where(result: Result) -> str:

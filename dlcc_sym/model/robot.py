@@ -182,6 +182,13 @@ class Robot:
     load_gyration : tuple of float or None
         A URDF arm's load as a rigid body: its inertia per kg about the tool point, tool frame (ixx, ixy, ixz, iyy,
         iyz, izz in m², the squared radii of gyration); None: a point mass.
+    continuous_torque : tuple of (float or None) or None
+        N·m, per motor in joint order (arm joints, wheel_right, wheel_left) the torque it may give continuously: the
+        RMS of its torque over the motion (and the dwells) must not exceed it (`limits.continuous`); None for a motor
+        without one (a URDF's effort is a peak torque), None for the whole tuple where no motor has one.
+    dwell : tuple of float
+        s, (before, after): the robot rests in the start pose before the motion and in the end pose after it, holding
+        its load, in the repeated cycle whose RMS torque counts (only with a continuous torque).
     """
 
     links: tuple[Link, ...]
@@ -197,6 +204,8 @@ class Robot:
     tool_axes: tuple[int, ...] = (0, 1, 2)
     motor_model: str = "line"
     load_gyration: tuple[float, ...] | None = None
+    continuous_torque: tuple[float | None, ...] | None = None
+    dwell: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -225,10 +234,36 @@ class Robot:
         for side, motor in zip(("right", "left"), self.wheel_motors, strict=True):
             motor.validate(f"wheel_motors.{side}")
         _check("ee_mass", self.ee_mass, allow_zero=True)
+        self._check_continuous()
         if self.support is not None and not isinstance(self.support, Support):
             raise ParameterError(f"support must be a dlcc Support, got {type(self.support).__name__}")
         if self.support is not None and self.support.mu is not None:
             self.support.contact_order(self.base.half_track)  # traction needs the wheels and a caster: check now
+
+    def _check_continuous(self) -> None:
+        dwell = tuple(self.dwell)
+        if len(dwell) != 2:
+            raise ParameterError(f"dwell: give (before, after) in s, got {len(dwell)} values")
+        for side, v in zip(("before", "after"), dwell, strict=True):
+            _check(f"dwell.{side}", v, allow_zero=True)
+        object.__setattr__(self, "dwell", tuple(float(v) for v in dwell))
+        if self.continuous_torque is None:
+            return
+        values = tuple(self.continuous_torque)
+        if len(values) != self.n + 2:
+            raise ParameterError(f"continuous_torque: give one value (or None) per motor, {self.n + 2} in joint order "
+                                 f"(arm joints, wheel_right, wheel_left), got {len(values)}")
+        for name, v in zip(self.joint_names(), values, strict=True):
+            if v is not None:
+                _check(f"continuous_torque.{name}", v)
+        values = tuple(None if v is None else float(v) for v in values)
+        object.__setattr__(self, "continuous_torque", values if any(v is not None for v in values) else None)
+
+    def continuous_vector(self) -> np.ndarray | None:
+        """N·m, the continuous torques in joint order (NaN for a motor without one); None where no motor has one."""
+        if self.continuous_torque is None:
+            return None
+        return np.array([np.nan if v is None else v for v in self.continuous_torque], dtype=float)
 
     def _check_urdf(self) -> None:
         if self.links:

@@ -172,7 +172,8 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
         (less than half the time on long grids, where the outputs' memory traffic dominates); `Batch.m_load` and
         `Batch.summary` come from it, and a Result, when first read, is that design's own `evaluate()` call (its
         full cost, once). Choose "loads" when most designs are read by their loads only (a sweep, a search), "all"
-        when most Results are read.
+        when most Results are read. A design with a continuous torque (a whole-path limit, reduced from its
+        torques: `pipeline.path_limits`) makes every design's Result at once, whichever is chosen.
 
     Returns
     -------
@@ -198,7 +199,9 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
 
     if not isinstance(call.fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
         return Batch.of([single(i) for i in range(d.designs)])
-    block, lay, caps = call.run(outputs=outputs == "all")
+    # a whole-path limit (the continuous torque) reduces each design's torques: every output, every Result made
+    path_limits = any(r.continuous_torque is not None for r in d.robots)
+    block, lay, caps = call.run(outputs=outputs == "all" or path_limits)
     summaries = _summaries(caps, call)
     if block is None:  # loads only: a Result is the design's own evaluate(), made when first read
         return Batch(call.names, np.ctypeslib.as_array(caps)["m_load"], single, summaries=summaries)
@@ -209,6 +212,8 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
         return assemble_reduced(call.names[i], d.robot(i), d.task(i), redundancy, d.resolved(i), model, times[i],
                                 motors[i], counted, OutputViews(block, i * lay.per_design, lay), caps[i], motion[i])
 
+    if path_limits:
+        return Batch.of([make(i) for i in range(d.designs)])
     return Batch(call.names, np.ctypeslib.as_array(caps)["m_load"], make, summaries=summaries)
 
 

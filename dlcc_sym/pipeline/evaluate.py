@@ -28,6 +28,7 @@ from ..model.task import Task
 from ..model.uncertainty import Uncertainty
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
+from .path_limits import path_capacity
 from .start_pose import start_cache_generation, start_pose
 
 COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
@@ -529,6 +530,7 @@ def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy
         upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[1]))
     cap = reduced_capacity(summary, a, motion_code, counted, m_l, t, limits.columns, limits.kinds,
                            _column_details(robot, limits.kinds), path_end(task))
+    cap = path_capacity(cap, model, robot, task, t, a["q"], a["tau_nl"], a["tau_l"] / m_l)
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
 
@@ -553,6 +555,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
                    options.counted_mask(limits), m_l, t, a["tip"], list(limits.columns),
                    limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), side=a["side"],
                    end=path_end(task))
+    cap = path_capacity(cap, model, robot, task, t, a["q"], torques.tau_nl, torques.tau_l)
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))
 
 

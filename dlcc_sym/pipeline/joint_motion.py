@@ -26,6 +26,7 @@ from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from .capacity import capacity, point_flags
 from .evaluate import Motion, Options, Result, Torques, _balance, column_details
+from .path_limits import path_capacity
 
 VECTORIZE_FROM = 512
 """Points (of every design together) from which the state Function is evaluated by numpy over all of them at once
@@ -165,4 +166,5 @@ def _result(name: str, robot: Robot, motion: JointTrajectory, options: Options, 
     cap = capacity(c_lo, c_hi, c_code.astype(int), code, options.counted_mask(limits), m_l, motion.t,
                    a["tip"], list(limits.columns), limits.kinds, column_details(robot, limits.kinds), jump=jump,
                    side=side)
+    cap = path_capacity(cap, model, robot, motion, motion.t, motion.q, tor.tau_nl, tor.tau_l)
     return Result(name, robot, motion, None, options, mot, tor, cap, _balance(robot, a, m_l))  # type: ignore[arg-type]

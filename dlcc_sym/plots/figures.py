@@ -46,6 +46,7 @@ from .style import (
 from .workers import FigureJob, draw
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 ALLOWABLE_CLIP = 5.0
@@ -86,6 +87,22 @@ def _allowable_top(result: Result) -> float:
         return 1.5 * float(np.percentile(fin, 50))
     pos = vals[np.isfinite(vals) & (vals > 0)]
     return 1.5 * float(np.percentile(pos, 50)) if pos.size else 1.0
+
+
+def _continuous_lines(ax: Axes, axl: Axes, result: Result, colors: list) -> None:
+    """Each continuous torque's largest load, a whole-path limit: one horizontal line over the whole motion per
+    motor that has one (no point decides it), in its joint's colour, dash-dotted."""
+    cont = result.capacity.continuous
+    if cont is None:
+        return
+    names = result.robot.joint_names()
+    for j in np.flatnonzero(np.isfinite(cont.continuous) & np.isfinite(cont.hi)):
+        label = f"{joint_label(names[j])}: continuous torque (RMS over the cycle) ≤ {cont.hi[j]:.4g} kg"
+        style = {"lw": 1.6, "ls": "-."} if cont.counted[j] else {"lw": 1.0, "ls": ":", "alpha": 0.7}
+        ax.axhline(cont.hi[j], color=colors[j], zorder=2, label=label if cont.counted[j] else
+                   f"{label} (not counted)", **style)
+        if cont.hi[j] > 0:
+            axl.axhline(cont.hi[j], color=colors[j], zorder=2, **style)
 
 
 def allowable_load_figure(result: Result) -> Figure:
@@ -138,6 +155,7 @@ def allowable_load_figure(result: Result) -> Figure:
         ax.plot(t, y, color=color, zorder=3, **style)
         style.pop("label")
         axl.plot(t, np.where(y > 0, y, np.nan), color=color, zorder=3, **style)
+    _continuous_lines(ax, axl, result, colors)
     cols = cap.counted if any_counted else np.ones_like(cap.counted)
     motors = cols & (np.asarray(cap.kinds or ("motor",) * cols.size) == "motor")  # the support's drawn above
     off = np.any(cap.allowable[:, motors] > log_hi, axis=1)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -505,3 +506,32 @@ def test_a_spline_law_runs_and_comes_back_from_results_json(tmp_path, capsys, mo
     again = from_result(entry)
     assert again.task.law == tuple(task["law"])
     assert config.run(again).m_load == pytest.approx(entry["m_load_kg"], rel=1e-12)
+
+
+def test_continuous_torque_keys(tmp_path):
+    """motors.arm / wheels / jointK continuous_torque (the most specific wins) and motors.dwell reach the robot; a
+    URDF arm's `arm` table with only continuous_torque keeps the URDF's peaks; bad values name their key."""
+    motors = ("[motors]\narm = { stall_torque = 63.22, no_load_speed = 3.5 }",
+              "[motors]\narm = { stall_torque = 63.22, no_load_speed = 3.5, continuous_torque = [20.0, 25.0] }\n"
+              "joint2 = { stall_torque = 63.22, no_load_speed = 3.5, continuous_torque = 30.0 }\n"
+              "dwell = [0.5, 1.5]")
+    case = config.load(write(tmp_path, CASE1.replace(*motors)))
+    assert case.robot.continuous_torque == (20.0, 30.0, None, None) and case.robot.dwell == (0.5, 1.5)
+    assert case.robot.arm_motors == paper_robot().arm_motors
+    assert config.load(write(tmp_path, CASE1)).robot.continuous_torque is None
+    wheels = ("wheels = { stall_torque = 30.0, no_load_speed = 25.0 }",
+              "wheels = { stall_torque = 30.0, no_load_speed = 25.0, continuous_torque = 12.0 }")
+    assert config.load(write(tmp_path, CASE1.replace(*wheels))).robot.continuous_torque == (None, None, 12.0, 12.0)
+    tiago = (EXAMPLES / "tiago.toml").read_text()
+    peaks = config.load(EXAMPLES / "tiago.toml").robot
+    text = tiago.replace('arm = "urdf"', "arm = { continuous_torque = 10.0 }")
+    robot = config.load(write(tmp_path, text)).robot
+    assert robot.arm_motors == peaks.arm_motors and robot.continuous_torque == (10.0,) * 7 + (None, None)
+    for bad, key in ((motors[1].replace("[20.0, 25.0]", "[20.0]"), "motors.arm.continuous_torque"),
+                     (motors[1].replace("30.0 }", "-1.0 }"), "motors.joint2.continuous_torque"),
+                     (motors[1].replace("[0.5, 1.5]", "[0.5]"), "motors.dwell"),
+                     (motors[1].replace("[0.5, 1.5]", "[0.5, -1.0]"), "motors.dwell[1]"),
+                     ("[motors]\narm = { stall_torque = 63.22, no_load_speed = 3.5 }\ndwell = [1.0, 1.0]",
+                      "motors.dwell")):
+        with pytest.raises(config.ConfigError, match="^" + re.escape(key)):
+            config.load(write(tmp_path, CASE1.replace(motors[0], bad)))

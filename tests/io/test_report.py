@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -164,3 +165,39 @@ def test_results_json_of_a_python_function_constraint_says_it_cannot_be_rebuilt(
     assert entry["assumptions"]["redundancy"][0]["labels"] == ["reach"]
     with pytest.raises(config.ConfigError, match=r"assumptions.redundancy\[0\].*Python function"):
         report.from_result(entry)
+
+
+def test_results_json_recomputes_the_continuous_torque(tmp_path):
+    """From results.json alone (its weights, dwells, per-point tau_nl and tau_l, holding torques): each motor's RMS
+    at m_load and its largest load (the quadratic's root by numpy), the binding motor at its continuous torque; the
+    table names it without a point; `from_result` rebuilds the continuous torques and dwell."""
+    case = paper_cases()[0]
+    robot = dataclasses.replace(case.robot, continuous_torque=(20.0, 30.0, 5.0, None), dwell=(0.5, 1.0))
+    res = evaluate(robot, case.task, case.redundancy, case.options, name="case1")
+    path = tmp_path / "results.json"
+    report.write_json(path, [res])
+    entry = json.loads(path.read_text())["cases"][0]
+    c = entry["continuous_torque"]
+    w, tau_nl, tau_l = (
+        np.array(c["weights_s"]), np.array(entry["tau_nl"]), np.array(entry["tau_l"]))
+    hn, hl, dwell = np.array(c["hold_tau_nl"]), np.array(c["hold_tau_l"]), np.array(c["dwell_s"])
+    m = entry["m_load_kg"]
+    for j, motor in enumerate(c["motors"]):
+        def mean_sq(load, j=j):  # noqa: ANN001, ANN202
+            tau, hold = tau_nl[:, j] + load * tau_l[:, j], hn[:, j] + load * hl[:, j]
+            return (w @ tau**2 + dwell @ hold**2) / c["cycle_s"]
+
+        assert math.sqrt(mean_sq(m)) == pytest.approx(motor["rms_at_m_load_Nm"], rel=1e-12)
+        if motor["continuous_Nm"] is None:
+            continue
+        a = mean_sq(1.0) / 2 + mean_sq(-1.0) / 2 - mean_sq(0.0)
+        b = (mean_sq(1.0) - mean_sq(-1.0)) / 2
+        roots = np.roots([a, b, mean_sq(0.0) - motor["continuous_Nm"] ** 2])
+        assert motor["max_load_kg"] == pytest.approx(float(roots.real.max()), rel=1e-9)
+    binding = c["motors"][0]
+    assert c["binding"] == "joint1" and c["decides_m_load"] and entry["limiting"] is None
+    assert binding["rms_at_m_load_Nm"] == pytest.approx(20.0, rel=1e-12)
+    assert c["motors"][2]["counted"] is False  # a wheel's, under counted = "arm"
+    assert "joint1 RMS" in report.table([res]).splitlines()[2]
+    rebuilt = report.from_result(entry)
+    assert rebuilt.robot.continuous_torque == robot.continuous_torque and rebuilt.robot.dwell == robot.dwell

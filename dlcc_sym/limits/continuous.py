@@ -1,0 +1,157 @@
+"""The continuous torque: the RMS of each motor's torque over the cycle, a whole-path limit.
+
+A motor's peak torque (the stall torque of eq 16, a URDF's effort) bounds its torque at every instant; its
+continuous torque bounds the root-mean-square over the motion, which is what heats it. The time average is stated
+exactly: over the cycle of length T_c = dwell_before + T + dwell_after,
+
+    mean(τ²) = (Σ_k w_k τ_k² + dwell_before·τ_rest(0)² + dwell_after·τ_rest(T)²) / T_c,
+
+with w_k the trapezoidal rule's weights on the grid instants t_1..t_m over [0, T] (`weights`: (t_2 − t_1)/2 at the
+first point, (t_{k+1} − t_{k−1})/2 inside, (t_m − t_{m−1})/2 at the last; where the grid stops short of T, the
+paper's t_k = (k − 1)·T/m, the last interval [t_m, T] is closed by the last point's torque held over it, so the
+weights always sum to T) and τ_rest the holding torque at rest in the start and the end pose (zero rates: gravity
+alone, which a planar arm's joints and the wheels on flat ground do not feel).
+
+With the load m, τ = τ_nl + m·τ_l at every instant (eq 15, τ_l per kg), so mean(τ²) = a·m² + b·m + c is a quadratic
+in m and the loads with mean(τ²) <= τ_c² are one interval, computed exactly (`quadratic_interval`, no search). Its
+lower end is positive where the robot alone overheats the motor and the load's torque opposes its own. It is not a
+per-point limit: it has no binding point, only a binding motor (`ContinuousCapacity.binding`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .limits import LOAD_TORQUE_EPS
+
+REASON = "the RMS of its torque over the cycle exceeds its continuous torque for every load"
+
+
+def weights(t: np.ndarray, duration: float) -> np.ndarray:
+    """(m,) s, the trapezoidal rule's weights on the grid instants `t` over [0, duration] (module docstring): they
+    sum to `duration` (to rounding). One point: the whole duration on it."""
+    t = np.asarray(t, dtype=float)
+    w = np.zeros(t.size)
+    if t.size == 1:
+        w[0] = duration
+        return w
+    dt = np.diff(t)
+    w[:-1] += dt / 2
+    w[1:] += dt / 2
+    w[-1] += max(duration - t[-1], 0.0)  # the grid stops short of T: the last torque held over [t_m, T]
+    return w
+
+
+def quadratic_interval(a: float, b: float, c: float, limit: float) -> tuple[float, float]:
+    """[lo, hi] of the loads m >= 0 with a·m² + b·m + c <= limit² (lo > hi: none). `a` counts as zero where
+    sqrt(a) <= LOAD_TORQUE_EPS·limit (the load's RMS torque per kg is rounding noise), as the per-point bands'
+    load torques do; the roots by the cancellation-free pair q/a, d/q."""
+    d = c - limit * limit
+    if not math.sqrt(max(a, 0.0)) > LOAD_TORQUE_EPS * limit:
+        return (0.0, math.inf) if d <= 0 else (math.inf, 0.0)
+    disc = b * b - 4 * a * d
+    if disc < 0:
+        return math.inf, 0.0
+    q = -(b + math.copysign(math.sqrt(disc), b)) / 2
+    r1 = q / a
+    r2 = d / q if q != 0 else 0.0
+    lo, hi = min(r1, r2), max(r1, r2)
+    if hi < 0:
+        return math.inf, 0.0
+    return max(lo, 0.0), hi
+
+
+@dataclass(frozen=True)
+class ContinuousCapacity:
+    """The continuous-torque limit of one motion, per motor in joint order (arm joints, wheel_right, wheel_left).
+
+    Attributes
+    ----------
+    continuous : ndarray
+        (n+2,) N·m, the continuous torques (NaN: none).
+    weights : ndarray
+        (m,) s, the grid points' weights (`weights`).
+    dwell : tuple of float
+        s, (before, after) at rest.
+    hold_nl, hold_l : ndarray
+        (2, n+2) N·m and N·m per kg, the holding torques at rest in the start pose (row 0) and the end pose (row 1),
+        without load and the load's share.
+    cycle : float
+        s, T_c = dwell before + T + dwell after.
+    coefficients : ndarray
+        (n+2, 3): per motor mean(τ²) = a·m² + b·m + c (N·m², m in kg).
+    rms_nl : ndarray
+        (n+2,) N·m, the RMS torque without load (sqrt c).
+    lo, hi : ndarray
+        (n+2,) kg, the admissible loads per motor (lo > hi: none; [0, inf] for a motor without a continuous torque).
+    counted : ndarray
+        (n+2,) bool, the motors whose continuous torque counts (one given, and its column counted).
+    binding : int or None
+        0-based motor of the smallest counted hi (None: none counted, or every counted hi infinite).
+    """
+
+    continuous: np.ndarray
+    weights: np.ndarray
+    dwell: tuple[float, float]
+    hold_nl: np.ndarray
+    hold_l: np.ndarray
+    cycle: float
+    coefficients: np.ndarray
+    rms_nl: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    counted: np.ndarray
+    binding: int | None
+
+    @property
+    def m_hi(self) -> float:
+        """kg, the heaviest load every counted motor's continuous torque admits (inf where none bounds it)."""
+        return float(self.hi[self.counted].min()) if self.counted.any() else math.inf
+
+    @property
+    def m_lo(self) -> float:
+        """kg, the lightest load every counted motor's continuous torque admits (0 unless the robot alone overheats
+        a motor; inf where one admits none)."""
+        return float(self.lo[self.counted].max()) if self.counted.any() else 0.0
+
+    @property
+    def empty(self) -> list[int]:
+        """0-based counted motors that admit no load at all."""
+        return [int(j) for j in np.flatnonzero(self.counted & (self.lo > self.hi))]
+
+    def rms(self, load: float) -> np.ndarray:
+        """(n+2,) N·m, the RMS torque of every motor with `load` kg on board."""
+        a, b, c = self.coefficients.T
+        return np.sqrt(np.maximum(a * load * load + b * load + c, 0.0))
+
+
+def continuous_capacity(tau_nl: np.ndarray, tau_l: np.ndarray, hold_nl: np.ndarray, hold_l: np.ndarray,
+                        t: np.ndarray, duration: float, continuous: np.ndarray, dwell: tuple[float, float],
+                        counted: np.ndarray) -> ContinuousCapacity:
+    """The continuous-torque limit from the per-point torques (m, n+2) without load and per kg of load, the holding
+    torques at rest (2, n+2) in the start and end pose, the grid `t` over [0, duration], the continuous torques
+    (n+2, NaN: none), the dwells and which motors' columns count."""
+    w = weights(t, duration)
+    before, after = dwell
+    cycle = before + duration + after
+    rest = np.array([before, after])
+    nl, ld = np.asarray(tau_nl, dtype=float), np.asarray(tau_l, dtype=float)
+    hn, hl = np.asarray(hold_nl, dtype=float), np.asarray(hold_l, dtype=float)
+    a = (w @ (ld * ld) + rest @ (hl * hl)) / cycle
+    b = 2 * (w @ (nl * ld) + rest @ (hn * hl)) / cycle
+    c = (w @ (nl * nl) + rest @ (hn * hn)) / cycle
+    cont = np.asarray(continuous, dtype=float)
+    lo, hi = np.zeros(cont.size), np.full(cont.size, math.inf)
+    for j, limit in enumerate(cont):
+        if np.isfinite(limit):
+            lo[j], hi[j] = quadratic_interval(float(a[j]), float(b[j]), float(c[j]), float(limit))
+    use = np.asarray(counted, dtype=bool) & np.isfinite(cont)
+    binding = None
+    if use.any():
+        j = int(np.flatnonzero(use)[np.argmin(hi[use])])
+        binding = j if math.isfinite(hi[j]) or lo[j] > hi[j] else None
+    return ContinuousCapacity(cont, w, (float(before), float(after)), hn, hl, float(cycle),
+                              np.stack([a, b, c], axis=1), np.sqrt(np.maximum(c, 0.0)), lo, hi, use, binding)

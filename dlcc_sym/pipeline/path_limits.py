@@ -1,0 +1,76 @@
+"""The continuous-torque limit of an evaluated motion (`limits.continuous`): its holding torques at rest and its
+reduction into the capacity, from the per-point torques that every evaluation path gives (the compiled kernels,
+the VM, a joint trajectory's state Function), so every path counts it from the same numbers.
+
+The holding torques are the model's own Newton–Euler (`Model.dynamics`) at zero rates in the start pose q(0) and the
+end pose q(T): without load at the end-effector mass, and the load's share per kg (the load at the tool point; at
+rest only its weight acts, so a load's inertia does not enter). Where the grid stops short of T, q(T) is the last
+point integrated over [t_m, T] by one RK4 interval of the grid's steps (`Model.step`); the kernels' own rest after
+the end takes the two-step scheme there, so the two end poses agree to the integrator's error, not to the bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..chain.model import Model
+from ..chain.steps import JUMP_TOL
+from ..limits.continuous import continuous_capacity
+from ..model.joint_trajectory import JointTrajectory
+from ..model.robot import Robot
+from ..model.task import Task
+from .capacity import Capacity, with_continuous
+
+
+def end_pose(model: Model, robot: Robot, task: Task | JointTrajectory, t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """q(T): the last grid point's q where the grid reaches T (a joint trajectory's last sample always does), else
+    that point integrated to T by one interval of the grid's steps."""
+    if isinstance(task, JointTrajectory):
+        return np.asarray(q[-1], dtype=float)
+    total = task.duration
+    if not t[-1] < total - JUMP_TOL * total:
+        return np.asarray(q[-1], dtype=float)
+    given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
+    if task.correction is not None:
+        given["coefficients"] = np.array(task.coefficients)
+    if task.law is not None:
+        given["law"] = np.array(task.law)
+    step = model.step(model.substeps(t.size))
+    names = step.name_in()[4:]
+    out = step(q=q[-1], t0=t[-1], t1=total, p=robot.parameter_vector(), **{k: given[k] for k in names})
+    return np.asarray(out["q_next"], dtype=float).ravel()
+
+
+def holding_torques(model: Model, robot: Robot, poses: np.ndarray, trial_load: float) -> tuple[np.ndarray, np.ndarray]:
+    """(len(poses), n+2) N·m without load and N·m per kg of load: every motor's torque holding `poses` at rest."""
+    poses = np.atleast_2d(np.asarray(poses, dtype=float))
+    zero = np.zeros_like(poses.T)
+    p = robot.parameter_vector()
+    dyn = model.dynamics.map(poses.shape[0])
+    nl = np.asarray(dyn(poses.T, zero, zero, p, robot.ee_mass)[0], dtype=float).T
+    full = np.asarray(dyn(poses.T, zero, zero, p, robot.ee_mass + trial_load)[0], dtype=float).T
+    return nl, (full - nl) / trial_load
+
+
+def path_capacity(cap: Capacity, model: Model, robot: Robot, task: Task | JointTrajectory, t: np.ndarray,
+                  q: np.ndarray, tau_nl: np.ndarray, tau_l: np.ndarray) -> Capacity:
+    """`cap` with the robot's continuous torques counted (unchanged for a robot without any): the per-point torques
+    (m, n+2) without load and per kg of load on the grid `t`, q the motion's (m, nq)."""
+    cont = robot.continuous_vector()
+    if cont is None:
+        return cap
+    if isinstance(task, JointTrajectory):  # its samples span the motion: [t_1, t_m] is the cycle's [0, T]
+        t = np.asarray(t, dtype=float) - float(t[0])
+        duration = float(t[-1])
+    else:
+        duration = task.duration
+    before, after = robot.dwell
+    if before or after:
+        hold_nl, hold_l = holding_torques(model, robot, np.stack([q[0], end_pose(model, robot, task, t, q)]),
+                                          cap.trial_load)
+    else:  # no dwell: the rests weigh nothing
+        hold_nl = hold_l = np.zeros((2, cont.size))
+    nm = cont.size
+    result = continuous_capacity(tau_nl[:, :nm], tau_l[:, :nm], hold_nl, hold_l, t, duration, cont, robot.dwell,
+                                 np.asarray(cap.counted[:nm], dtype=bool))
+    return with_continuous(cap, result)
