@@ -3,7 +3,11 @@
 For each config: the load it carries along its path (the dynamic capacity), the static capacity along the same
 path (held still at every grid pose: gravity alone), the static capacity with the arm stretched out horizontally,
 and the maker's published arm payload. The differences say how much of the capacity the motion takes and how the
-maker's single number relates to a pose-by-pose torque budget.
+maker's single number relates to a pose-by-pose torque budget. Per joint: its range (the URDF's), where the path
+takes it, its peak torque (the URDF's effort) and a continuous torque beside it, each with where it comes from: the
+config's `continuous_torque`, else an assumption stated as one (`ASSUMED_CONTINUOUS_SHARE` of the peak: a URDF
+gives peaks only, and neither maker publishes per-joint continuous torques in the sources named), and the load
+along the path with those continuous torques counted (the RMS over the motion, `limits.continuous`).
 """
 
 from __future__ import annotations
@@ -41,6 +45,28 @@ MAKERS = {
 }
 
 
+ASSUMED_CONTINUOUS_SHARE = 0.5
+"""An assumption, not a maker's figure: where a config gives a joint no continuous torque, the report takes this
+share of the URDF's peak (effort) as its continuous torque, labelled "assumed" wherever it is shown."""
+
+
+@dataclass(frozen=True)
+class JointRow:
+    """One arm joint: its URDF range (rad; ±inf for a continuous joint), the range the path takes (rad), its peak
+    torque (N·m, the URDF's effort; None without <limit>), its continuous torque (N·m) and where that comes from,
+    and the RMS of its torque along the path at the load with the continuous torques counted (N·m)."""
+
+    name: str
+    lower: float
+    upper: float
+    path_min: float
+    path_max: float
+    peak: float | None
+    continuous: float | None
+    continuous_from: str
+    rms: float
+
+
 @dataclass(frozen=True)
 class Row:
     name: str
@@ -52,6 +78,43 @@ class Row:
     stretched_kg: float | None
     stretched_joint: str | None
     maker: Maker | None
+    joints: tuple[JointRow, ...] = ()
+    continuous: Result | None = None
+    """The path evaluated with the joints' continuous torques counted."""
+
+
+def continuous_torques(case: Case) -> tuple[tuple[float | None, ...], tuple[str, ...]]:
+    """Per arm joint the continuous torque (N·m) the report counts and where it comes from: the config's, else
+    `ASSUMED_CONTINUOUS_SHARE` of the URDF's peak (None where the URDF gives no effort either)."""
+    robot = case.robot
+    assert robot.urdf is not None
+    given = robot.continuous_torque or (None,) * (robot.n + 2)
+    values, sources = [], []
+    for j, lim in enumerate(robot.urdf.limits):
+        if given[j] is not None:
+            values.append(given[j])
+            sources.append("config")
+        elif lim.effort is not None:
+            values.append(ASSUMED_CONTINUOUS_SHARE * lim.effort)
+            sources.append(f"assumed: {ASSUMED_CONTINUOUS_SHARE:g} × peak (none in the URDF)")
+        else:
+            values.append(None)
+            sources.append("none (the URDF gives no effort)")
+    return tuple(values), tuple(sources)
+
+
+def joint_rows(case: Case, result: Result) -> tuple[tuple[JointRow, ...], Result]:
+    """The joints' ranges and torques (`JointRow`), and the path evaluated with their continuous torques."""
+    robot = case.robot
+    assert robot.urdf is not None
+    values, sources = continuous_torques(case)
+    wheels = (robot.continuous_torque or (None,) * (robot.n + 2))[robot.n:]
+    cont = run(replace(case, robot=replace(robot, continuous_torque=(*values, *wheels))))
+    rms = cont.capacity.continuous.rms(cont.m_load if math.isfinite(cont.m_load) else 0.0)  # type: ignore[union-attr]
+    q = result.motion.q[:, 3:]
+    rows = tuple(JointRow(lim.name, lim.lower, lim.upper, float(q[:, j].min()), float(q[:, j].max()), lim.effort,
+                          values[j], sources[j], float(rms[j])) for j, lim in enumerate(robot.urdf.limits))
+    return rows, cont
 
 
 def static_along(case: Case, result: Result) -> tuple[float, int, str]:
@@ -77,7 +140,8 @@ def robot_row(case: Case) -> Row:
                             maker.stretched])
         held = hold(case.robot, q, case.redundancy, replace(case.options, counted="arm")).capacity
         stretched, joint_s = held.m_load, held.limiting.joint_name if held.limiting else "-"
-    return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker)
+    joints, cont = joint_rows(case, result)
+    return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker, joints, cont)
 
 
 def _kg(v: float | None) -> str:
@@ -110,6 +174,7 @@ def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
     for r in rows:
         if r.maker is not None:
             lines.append(f"- {r.urdf}: {r.maker.source}; stretched pose: {r.maker.stretched_note}.")
+    lines += _joint_lines(rows)
     lines += ["", "## Why they differ", "",
               "- A maker's payload is one number for the whole workspace, at speed, usually with the arm stretched",
               "  out; a path's capacity is the torque budget at the poses and accelerations that path takes. Along",
@@ -127,5 +192,46 @@ def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
         "name": r.name, "urdf": r.urdf, "along_path_kg": r.dynamic.capacity.m_load, "held_still_kg": r.static_min_kg,
         "held_still_k": r.static_k, "held_still_joint": r.static_joint, "stretched_kg": r.stretched_kg,
         "stretched_joint": r.stretched_joint, "maker_payload_kg": r.maker.payload_kg if r.maker else None,
-        "maker_source": r.maker.source if r.maker else None} for r in rows]}, indent=1) + "\n")
+        "maker_source": r.maker.source if r.maker else None,
+        "with_continuous_kg": r.continuous.m_load if r.continuous else None,
+        "assumed_continuous_share": ASSUMED_CONTINUOUS_SHARE,
+        "joints": [{"name": j.name, "lower_rad": _finite(j.lower), "upper_rad": _finite(j.upper), "range_from": "urdf",
+                    "path_min_rad": j.path_min, "path_max_rad": j.path_max, "peak_Nm": j.peak,
+                    "peak_from": "urdf effort", "continuous_Nm": j.continuous, "continuous_from": j.continuous_from,
+                    "rms_Nm": j.rms} for j in r.joints]} for r in rows]}, indent=1) + "\n")
     return [md, js]
+
+
+def _finite(v: float) -> float | str:
+    return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+
+
+def _range(lo: float, hi: float) -> str:
+    return "continuous" if not (math.isfinite(lo) or math.isfinite(hi)) else f"{lo:.3f} .. {hi:.3f}"
+
+
+def _joint_lines(rows: list[Row]) -> list[str]:
+    """Per robot, its joints: range, where the path takes them, peak and continuous torque, and the load with the
+    continuous torques counted."""
+    out = ["", "## Joint ranges, peak and continuous torques", "",
+           "Range: the URDF's <limit lower upper> (rad). Peak: the URDF's effort (dlcc's stall torque).",
+           "Continuous: the config's `continuous_torque` where it gives one; a URDF states none, and the makers'",
+           f"sources above give none per joint, so elsewhere it is an assumption, {ASSUMED_CONTINUOUS_SHARE:g} × peak,",
+           "labelled as such. RMS: the joint's torque over the motion at the load along the path with those",
+           "continuous torques counted (`motors.arm.continuous_torque`, no dwell)."]
+    for r in rows:
+        lim = r.continuous.capacity.continuous if r.continuous else None
+        binding = "-" if lim is None or lim.binding is None else r.joints[lim.binding].name
+        load = r.continuous.m_load if r.continuous else math.nan
+        status = r.continuous.capacity.status if r.continuous else "ok"
+        out += ["", f"**{r.name}** ({r.urdf}): along the path {_kg(r.dynamic.capacity.m_load)} kg with the peaks "
+                f"alone, {_kg(load)} kg with the continuous torques counted (binding RMS: {binding})"
+                + ("." if status == "ok" else f": {status}."), "",
+                "| joint | range [rad] | along the path [rad] | peak [N·m] | continuous [N·m] | continuous from | "
+                "RMS [N·m] |", "| --- | --- | --- | ---: | ---: | --- | ---: |"]
+        for j in r.joints:
+            outside = not (j.lower <= j.path_min and j.path_max <= j.upper)
+            out.append(f"| {j.name} | {_range(j.lower, j.upper)} | {j.path_min:.3f} .. {j.path_max:.3f}"
+                       f"{' (outside)' if outside else ''} | {_kg(j.peak)} | {_kg(j.continuous)} | {j.continuous_from} "
+                       f"| {j.rms:.3f} |")
+    return out

@@ -43,3 +43,38 @@ def test_dlcc_robots_writes_the_comparison_and_refuses_a_planar_arm(tmp_path, ca
     assert main(["robots", str(EXAMPLES / "paper_case1.toml"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "not a URDF arm" in err and err.count("\n") == 1
+
+
+def test_robots_report_gives_each_joint_its_range_and_a_stated_continuous_torque(tmp_path):
+    """Per joint of TIAGo and the Panda: the range is the URDF's <limit lower upper> (read here with ElementTree),
+    the peak its effort, the continuous torque labelled where it comes from (assumed ASSUMED_CONTINUOUS_SHARE ×
+    peak, or the config's), and each joint's RMS the one recomputed by numpy from the continuous evaluation's own
+    torques at its load (trapezoid over [0, T], no dwell)."""
+    import dataclasses
+    import xml.etree.ElementTree as ET
+
+    import numpy as np
+
+    from dlcc_sym.io.robots_report import ASSUMED_CONTINUOUS_SHARE, robot_row
+
+    for example in ("tiago.toml", "panda_on_base.toml"):
+        case = config.load(EXAMPLES / example)
+        if example == "tiago.toml":  # one joint's continuous torque from the config
+            given = (None, 30.0, *(None,) * 7)
+            case = dataclasses.replace(case, robot=dataclasses.replace(case.robot, continuous_torque=given))
+        row = robot_row(case)
+        urdf = {j.get("name"): j.find("limit") for j in ET.parse(case.robot.urdf.path).getroot().findall("joint")}
+        for i, j in enumerate(row.joints):
+            lim = urdf[j.name]
+            assert (j.lower, j.upper, j.peak) == (float(lim.get("lower")), float(lim.get("upper")),
+                                                  float(lim.get("effort")))
+            if example == "tiago.toml" and i == 1:
+                assert (j.continuous, j.continuous_from) == (30.0, "config")
+            else:
+                assert j.continuous == ASSUMED_CONTINUOUS_SHARE * j.peak and j.continuous_from.startswith("assumed")
+        res = row.continuous
+        t, tau = res.motion.t, res.torques.tau_nl + res.m_load * res.torques.tau_l
+        ts = np.append(t, case.task.duration)
+        sq = np.vstack([tau, tau[-1:]]) ** 2
+        rms = np.sqrt(np.trapezoid(sq, ts, axis=0) / case.task.duration)
+        assert [j.rms for j in row.joints] == pytest.approx(list(rms[:case.robot.n]), rel=1e-9, abs=1e-12)
