@@ -5,8 +5,10 @@ grid points (multiple shooting: each grid interval is integrated by RK4 and must
 every grid point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg) and the same
 with no load (so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin;
 and every counted limit's load rows with the robot at rest in the start pose (before t = 0) and the end pose (after
-T, the last point). IPOPT through `nlpsol`, exact derivatives by CasADi, warm-started from the straight-line
-resolution (c = 0).
+T, the last point); with continuous torques, each counted motor's mean square torque over the cycle (the
+trapezoid on the constraint points and the two dwells at rest) within its continuous torque squared, with and
+without the load (one row each, summed over the points: `nlp_blocks.Blocks.rms`). IPOPT through `nlpsol`, exact
+derivatives by CasADi, warm-started from the straight-line resolution (c = 0).
 """
 
 from __future__ import annotations
@@ -207,7 +209,11 @@ def nlp_structure(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
     model = get_model(structure_of(robot, grid, redundancy))
     counted = tuple(bool(c) for c in options.counted_mask(model.limits))
     windows, width = coefficient_windows(grid.correction, grid.grid)
-    return model, NlpStructure(model.structure, grid.grid, settings.substeps, counted, windows, width, stages)
+    limit = robot.continuous_vector()
+    continuous = () if limit is None else tuple(bool(c and np.isfinite(v)) for c, v in zip(counted, limit,
+                                                                                           strict=False))
+    return model, NlpStructure(model.structure, grid.grid, settings.substeps, counted, windows, width, stages,
+                               continuous if any(continuous) else ())
 
 
 class LoadNLP:
@@ -249,9 +255,11 @@ class LoadNLP:
         gate_lb, gate_ub = (np.asarray(v).ravel() for v in fns.bounds(pv, *limits, settings.speed_margin))
         npts, n_eq = len(times), lay.g_tau
         self.lbg = np.concatenate([np.zeros(n_eq), -np.inf * np.ones(lay.n_load * npts), np.tile(gate_lb, npts),
-                                   self.det_margin * np.ones(npts), -np.inf * np.ones(2 * lay.n_load)])
+                                   self.det_margin * np.ones(npts), -np.inf * np.ones(2 * lay.n_load),
+                                   -np.inf * np.ones(lay.n_rms)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(lay.load_ub, npts), np.tile(gate_ub, npts),
-                                   np.inf * np.ones(npts), np.tile(lay.load_ub, 2)])  # the rests at both ends
+                                   np.inf * np.ones(npts), np.tile(lay.load_ub, 2),  # the rests at both ends
+                                   np.ones(lay.n_rms)])  # each mean square torque within its continuous torque²
         self.varied = np.array([label in vary for label in labels])
         box = settings.bound * np.repeat(self.varied[:, None], self.k, axis=1).ravel(order="F")  # c is vec'd
         rest = lay.nvar - self.r * self.k - 1
@@ -308,12 +316,25 @@ class LoadNLP:
             raise OptimError("internal: a B-spline is nonzero outside its interval's coefficient window "
                              "(nlp_layout.coefficient_windows)")
         parts = {"p": self.robot.parameter_vector(), "limits": np.concatenate(limits),
+                 "continuous": self._continuous(),
                  "waypoints": self.task.waypoint_matrix().ravel(order="F"), "durations": np.array(self.task.durations),
                  "times": times, "q0": self.q0, "basis_point": table_pt.ravel(order="F"),
                  "basis_interval": table_int.ravel(order="F")}
         for name, size in lay.param_sizes.items():
             assert parts[name].size == size, name
         return np.concatenate([np.asarray(parts[name], dtype=float).ravel() for name in PARAM_ORDER])
+
+    def _continuous(self) -> np.ndarray:
+        """The continuous torque's parameters: per counted motor with one 1/(T_c·τ_c²), T_c = dwell before + T +
+        dwell after, then the two dwells (s); empty where none counts."""
+        motors = [j for j, c in enumerate(self.structure.continuous) if c]
+        if not motors:
+            return np.zeros(0)
+        before, after = self.robot.dwell
+        cycle = before + path_duration(self.task.durations) + after
+        limit = self.robot.continuous_vector()
+        assert limit is not None
+        return np.concatenate([1.0 / (cycle * limit[motors] ** 2), [before, after]])
 
     def start_pose(self, c0: np.ndarray) -> np.ndarray:
         """The start configuration for coefficients c0: the kept one, or with a free start the one that meets the

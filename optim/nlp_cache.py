@@ -81,7 +81,8 @@ def block_identity(model: Model, st: NlpStructure) -> dict[str, object]:
     ident = structure_identity(model)
     ident.pop("correction", None)
     return {"identity": ident, "free_start": st.correction.free_start, "width": st.width, "substeps": st.substeps,
-            "counted": list(st.counted), "stages": st.stages, "version": NLP_VERSION}
+            "counted": list(st.counted), "stages": st.stages, "version": NLP_VERSION,
+            **({"continuous": list(st.continuous)} if any(st.continuous) else {})}
 
 
 def block_prefix(model: Model, st: NlpStructure) -> str:

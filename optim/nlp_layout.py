@@ -31,6 +31,10 @@ class NlpStructure:
     width: int
     stages: bool = False
     """Every RK4 stage derivative a variable (the lifted fallback, `optim.nlp.optimize`); else solved inside."""
+    continuous: tuple[bool, ...] = ()
+    """Per motor (joint order), whether its continuous torque counts (a counted motor that has one): its mean
+    square torque over the cycle is one row summed over every constraint point and the rests, with and without the
+    load (`nlp_blocks.Blocks`); () where none does (the NLP as without continuous torques)."""
 
     @property
     def correction(self) -> PathCorrection:
@@ -42,7 +46,8 @@ class NlpStructure:
         return {"n": s.n, "redundancy": s.redundancy.name, "segments": s.segments, "time_law": s.time_law,
                 "correction": repr(s.correction), "support": repr(s.support), "points": self.points,
                 "substeps": self.substeps, "counted": list(self.counted), "windows": list(self.windows),
-                "width": self.width, "stages": self.stages, "version": NLP_VERSION}
+                "width": self.width, "stages": self.stages, "version": NLP_VERSION,
+                **({"continuous": list(self.continuous)} if any(self.continuous) else {})}
 
 
 def coefficient_windows(corr: PathCorrection, points: int) -> tuple[tuple[int, ...], int]:
@@ -126,6 +131,8 @@ class Layout(JointStates):
     param_sizes: dict[str, int]
     n_inst: int = 0
     stages: bool = False
+    n_rms: int = 0
+    """The continuous torque's rows (`g_rms`): per counted motor with one, with the load and without it."""
 
     @property
     def n_stage(self) -> int:
@@ -155,7 +162,7 @@ class Layout(JointStates):
     def ncon(self) -> int:
         n = self.points
         return self.n_start + 2 * self.nq * n + self.n_int * (n - 1) + (self.n_load + self.n_gate + 1) * n \
-            + 2 * self.n_load
+            + 2 * self.n_load + self.n_rms
 
     @property
     def nparam(self) -> int:
@@ -214,11 +221,18 @@ class Layout(JointStates):
         """The rest rows: the load rows at rest in the start pose, then in the end pose (the last point, T)."""
         return self.g_det + self.points
 
+    @property
+    def g_rms(self) -> int:
+        """The continuous torque's rows, after the rests': each a sum over the points and the rests (<= 1)."""
+        return self.g_rest + 2 * self.n_load
+
     def to_json(self) -> dict[str, object]:
         return dict(self.__dict__)
 
 
-PARAM_ORDER = ("p", "limits", "waypoints", "durations", "times", "q0", "basis_point", "basis_interval")
+PARAM_ORDER = ("p", "limits", "waypoints", "durations", "times", "q0", "basis_point", "basis_interval", "continuous")
+"""The parameter vector's parts in order; "continuous" (the continuous torque's scales 1/(T_c·τ_c²) per row's
+motor, then the two dwells in s) is empty where no continuous torque counts."""
 
 
 def point_instants(times: np.ndarray, substeps: int) -> tuple[np.ndarray, np.ndarray]:

@@ -172,3 +172,21 @@ def test_free_start_moves_the_start_pose_only_through_its_offset(cases):
     np.testing.assert_allclose(start[:2], task.waypoints[0][:2], atol=1e-10)
     np.testing.assert_allclose(start[2:], np.asarray(task.waypoints[0][2:]) + best.coefficients[:, 0], atol=1e-10)
     assert np.abs(res.motion.qdot[0]).max() < 1e-12
+
+
+def test_the_nlp_counts_the_continuous_torque(cases):
+    """Case 2 with a continuous torque of 6 N·m on joint 2 and 0.5 s dwells: the NLP's optimum is the evaluator's
+    (which counts the RMS over the cycle) on the same grid, the RMS decides it (no limiting point), and the RMS at
+    that load recomputed by numpy from the evaluator's torques (trapezoid on the optimiser's grid, which ends on T)
+    is the continuous torque; the optimum beats the straight line."""
+    c = cases["case2"]
+    robot = dataclasses.replace(c.robot, continuous_torque=(25.0, 6.0, None, None), dwell=(0.5, 0.5))
+    res = optimize(robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=2))
+    assert res.agrees, (res.m_load_nlp, res.m_load)
+    opt = res.optimised
+    assert opt.capacity.limiting is None and opt.capacity.continuous.binding == 1
+    assert res.m_load > 1.2 * res.fixed.m_load
+    t, tau = opt.motion.t, opt.torques.tau_nl[:, 1] + opt.m_load * opt.torques.tau_l[:, 1]
+    assert t[-1] == c.task.duration
+    rms = math.sqrt(np.trapezoid(tau * tau, t) / (c.task.duration + 1.0))  # the planar arm holds nothing at rest
+    assert rms == pytest.approx(6.0, rel=1e-9)
