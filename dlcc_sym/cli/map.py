@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,9 @@ def _map(args: argparse.Namespace) -> int:
     options = case.options if args.counted is None else dataclasses.replace(case.options, counted=args.counted)
     spec = MapSpec(plane=args.plane, height=args.height, cell=args.cell, samples=args.samples,
                    candidates=args.candidates, accel=_accel(args.accel), seed=args.seed)
+    if case.robot.continuous_torque is not None:
+        print("note: the map does not count motors.*.continuous_torque: the RMS over a cycle is a whole path's limit, "
+              "and a map's poses have no path (dlcc run counts it)", file=sys.stderr)
     start = time.perf_counter()
     pm = payload_map(case.robot, case.redundancy, options, spec, name=case.name)
     seconds = time.perf_counter() - start

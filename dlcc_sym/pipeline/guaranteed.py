@@ -402,6 +402,9 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)
         raise ParameterError(f"uncertainty: the guaranteed load does not cover {', '.join(uncovered)} yet; leave "
                              "its limit out of counted")
+    if result.capacity.continuous is not None and result.capacity.continuous.counted.any():
+        raise ParameterError("uncertainty: the guaranteed load does not cover the continuous torque (a whole-path "
+                             "limit) yet; remove motors.*.continuous_torque or the [uncertainty] table")
     bx = box(robot, uncertainty, lay)
     st = states(model, fns, result)
     b = bands(fns, st, bx, lay, options.trial_load, robot.motor_model == "box",

@@ -303,3 +303,13 @@ def test_no_random_urdf_robot_of_the_box_carries_less(urdf_dir):
     robots = [_draw(robot, u, rng, corner=i % 2 == 1) for i in range(60)]
     loads = np.asarray(evaluate_many(robots, task, red, options).m_load)
     assert loads.min() >= g.m_load * (1 - 1e-12) and loads.min() < g.m_load * 1.2
+
+
+def test_a_counted_continuous_torque_is_refused_by_name(cases):
+    """The guaranteed load covers the per-point limits only: with a counted continuous torque (a whole-path limit)
+    it is one clear refusal, never a load that ignores it."""
+    c = cases["case1"]
+    robot = dataclasses.replace(c.robot, continuous_torque=(20.0, None, None, None))
+    res = evaluate(robot, c.task, c.redundancy, c.options)
+    with pytest.raises(ParameterError, match=r"^uncertainty: the guaranteed load does not cover the continuous"):
+        guaranteed(res, WIDE)
