@@ -143,3 +143,19 @@ def test_evaluate_many_counts_it(cases, outputs):
         if want is not None:
             assert np.array_equal(got.hi, want.hi) and got.binding == want.binding
     assert batch.m_load[1] < batch.m_load[0]
+
+
+def test_a_joint_trajectory_counts_it_over_its_samples(cases):
+    """Along a given joint trajectory (Case 1's own motion) the cycle is the samples' span: the binding motor's RMS
+    at m_load, by numpy's trapezoid over the samples and the dwell, is its continuous torque."""
+    from dlcc_sym import evaluate_motion
+    from dlcc_sym.model.joint_trajectory import from_arrays
+
+    case = cases["case1"]
+    path = evaluate(case.robot, case.task, case.redundancy, case.options)
+    robot = dataclasses.replace(case.robot, continuous_torque=(15.0, None, None, None), dwell=(0.0, 1.0))
+    res = evaluate_motion(robot, from_arrays(robot, path.motion.t, path.motion.q), case.options)
+    t = res.motion.t
+    tau = res.torques.tau_nl[:, 0] + res.m_load * res.torques.tau_l[:, 0]
+    rms = math.sqrt(np.trapezoid(tau * tau, t) / (t[-1] - t[0] + 1.0))
+    assert res.capacity.limiting is None and rms == pytest.approx(15.0, rel=1e-9)
