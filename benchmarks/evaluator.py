@@ -193,6 +193,9 @@ def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7,
 
         report["optimiser"] = optim_bench.run(cpus=cpus)
     report["casadi"] = ca.__version__
+    from . import guaranteed as guaranteed_bench
+
+    report["guaranteed"] = guaranteed_bench.run()  # the guaranteed load beside evaluate(), both compiled
     report["targets"] = _targets(report)
     from .spatial import run as spatial_run
 
@@ -371,6 +374,12 @@ def _targets(rep: dict[str, Any]) -> dict[str, Any]:
     if slope is not None:
         t["slope_1e3_1e5"] = {"value": slope, "target": [0.9, 1.1], "met": 0.9 <= slope <= 1.1,
                               "with_reused_outputs": rep["analysis"]["slope_time_vs_m_1e3_1e5_reused"]}
+    if "guaranteed" in rep:
+        g = max(rep["guaranteed"]["rows"], key=lambda r: r["ratio"])
+        goal = rep["guaranteed"]["target_ratio"]
+        t["guaranteed_over_nominal"] = {"value": g["ratio"], "target": goal, "met": g["ratio"] <= goal,
+                                        "at": f"{g['case']}, m = {g['m']}",
+                                        "smallest": min(r["ratio"] for r in rep["guaranteed"]["rows"])}
     fr = rep["first_run"]["total_s"]
     t["first_run_s"] = {"value": fr, "target": 5.0, "met": fr <= 5.0}
     added = rep["paper_cli"]["added_s"]
@@ -476,6 +485,7 @@ _TARGETS = {
     "evaluate_over_pinocchio_at_40": "`evaluate()` / the Pinocchio loop at m = 40",
     "evaluate_many_ns_per_point_at_1e3": "`evaluate_many(outputs=\"loads\")` per point and design at m = 1e3 (ns)",
     "slope_1e3_1e5": "log-log slope of the kernel's time in m, 1e3 to 1e5",
+    "guaranteed_over_nominal": "`guaranteed()` / `evaluate()`, the largest ratio of the section above",
     "first_run_s": "first run: kernels, C, compile, load (s)",
     "cached_paper_added_s": "a cached `dlcc paper --no-plots` beyond the imports (s)",
 }
@@ -526,6 +536,14 @@ def markdown(rep: dict[str, Any]) -> str:
             lines.append(f"| {r['m']:g} | {_time(r['evaluate_ns_per_point'] * 1e-9)} | "
                          + (f"{_time(pin['ns_per_point'] * 1e-9)} | {pin['torque_agreement_relative']:.0e} |"
                             if pin else "– | – |"))
+    if "guaranteed" in rep:
+        from . import guaranteed as guaranteed_bench
+
+        lines += ["", "## The guaranteed load", "",
+                  "`guaranteed(result, PAPER_TOLERANCES)` (±10 % on the link masses and inertias, ±5 % on the motor "
+                  "constants) against `evaluate()` of the same case and grid, timed alternately, both compiled "
+                  "(pipeline/guaranteed_library.py). Medians.", "",
+                  *guaranteed_bench.markdown(rep["guaranteed"], _time)]
     lines += ["", "## Targets", "", "| what | measured | target | met |", "|---|---:|---:|---|"]
     for key, t in rep["targets"].items():
         target = t["target"]

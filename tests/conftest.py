@@ -40,12 +40,16 @@ def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
 def private_cache(tmp_path_factory):
     """Compiled libraries go to a per-run cache, not the user's ~/.cache/dlcc. The optimiser's NLPs run uncompiled
     (`optim.nlp_build.COMPILE_ENV`): each test's structure is new to a fresh cache, and compiling one takes longer
-    than its solves; tests/optim/test_nlp_build.py checks the compiled path against the uncompiled one. The
-    evaluator's libraries compile in the foreground (`background.MODE_ENV` = wait): a test sees the compiled path
-    it asks for, and leaves no compiler running (tests/compiled/test_background.py checks the background)."""
-    old = {k: os.environ.get(k) for k in ("DLCC_CACHE_DIR", "DLCC_NLP_COMPILE", "DLCC_COMPILE")}
+    than its solves; tests/optim/test_nlp_build.py checks the compiled path against the uncompiled one. So do the
+    guaranteed load's Functions (`pipeline.guaranteed_library.COMPILE_ENV`; their compiled path is checked in
+    tests/pipeline/test_guaranteed_library.py). The evaluator's libraries compile in the foreground
+    (`background.MODE_ENV` = wait): a test sees the compiled path it asks for, and leaves no compiler running
+    (tests/compiled/test_background.py checks the background)."""
+    old = {k: os.environ.get(k) for k in ("DLCC_CACHE_DIR", "DLCC_NLP_COMPILE", "DLCC_COMPILE",
+                                          "DLCC_GUARANTEED_COMPILE")}
     os.environ["DLCC_CACHE_DIR"] = str(_run_cache(tmp_path_factory))
     os.environ["DLCC_NLP_COMPILE"] = "0"
+    os.environ["DLCC_GUARANTEED_COMPILE"] = "0"
     os.environ["DLCC_COMPILE"] = "wait"
     yield
     for k, v in old.items():

@@ -28,6 +28,7 @@ nominal), whose ordinary evaluation gives the guaranteed load (to rounding).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -55,6 +56,7 @@ from ..limits.limits import (
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
+from . import guaranteed_library
 from .capacity import Capacity, Limiting, capacity
 from .evaluate import Options, Result, column_details, counted_parts, path_end, trajectory_inputs
 from .parameter_box import (
@@ -90,6 +92,11 @@ class Functions:
     """(q, t, p, task...) -> qdot, qddot from the left (an acceleration jump's side before)."""
     sides: ca.Function
     """(t, durations) -> the point's second side (`limits.NO_SIDE`...) and (T, 1 where t lies before T)."""
+    substep: ca.Function
+    """One step of the evaluator's integrator (`guaranteed_library.substep_function`), for the end pose."""
+
+    def by_name(self) -> dict[str, ca.Function]:
+        return {k: getattr(self, k) for k in guaranteed_library.NAMES}
 
 
 @lru_cache(maxsize=16)
@@ -108,7 +115,21 @@ def functions(structure: Structure) -> Functions:
         raise ParameterError(f"uncertainty: the motion reads {which} (a redundancy constraint does): the "
                              "guaranteed load needs a motion that does not depend on the inertial parameters")
     sensitivity, columns = _sensitivity(model, lay, moved)
-    return Functions(sensitivity, columns, tuple(moved), _rates_before(model), _sides(model))
+    return Functions(sensitivity, columns, tuple(moved), _rates_before(model), _sides(model),
+                     guaranteed_library.substep_function(model))
+
+
+def runnable(structure: Structure) -> Functions:
+    """`functions(structure)` with its Functions compiled where the library is in the cache (else the virtual
+    machine's, the library compiling meanwhile: `guaranteed_library.compiled`)."""
+    fns = functions(structure)
+    ext = guaranteed_library.compiled(structure, get_model(structure), fns.by_name())
+    return fns if ext is None else dataclasses.replace(fns, **ext)
+
+
+def compile_job(structure: Structure) -> None:
+    """A background job (`compiled.background`): the compiled library of `structure`'s Functions."""
+    guaranteed_library.compile_now(structure, get_model(structure), functions(structure).by_name())
 
 
 def _sensitivity(model: Model, lay: Layout, moved: list[int]) -> tuple[ca.Function, tuple[int, ...]]:
@@ -140,7 +161,7 @@ def _sensitivity(model: Model, lay: Layout, moved: list[int]) -> tuple[ca.Functi
     if model.support is not None:
         ins.append(model.support.vector)
         names.append("support")
-    return (ca.Function("sensitivity", ins, list(outs.values()), names, list(outs)),
+    return (ca.Function("sensitivity", ins, [ca.densify(v) for v in outs.values()], names, list(outs)),
             tuple(b.column for b in support))
 
 
@@ -182,8 +203,7 @@ def states(model: Model, fns: Functions, result: Result) -> States:
     ins = trajectory_inputs(robot, task, result.options, motion.q[0])
     ref = [ins[k] for k in model.task_symbols()[1]]
     p = ins["p"]
-    flag, total, tail = (np.asarray(v, dtype=float).ravel() for v in
-                         fns.sides.map(m)(motion.t[None, :], ins["durations"]))
+    flag, total, tail = (v.ravel() for v in guaranteed_library.call(fns.sides, m, [motion.t], [ins["durations"]]))
     q, qd, qdd = [motion.q.T], [motion.qdot.T], [motion.qddot.T]
     other = np.full(m, -1)
     at = m
@@ -200,16 +220,8 @@ def states(model: Model, fns: Functions, result: Result) -> States:
         at += 1
     end = -1
     if tail[-1]:  # the end pose q(T): the evaluator's integration again, one more interval (`Model.trajectory`)
-        steps = model.advance(model.substeps(m))
-        zero = np.zeros(nq)
-        carry = [motion.q[0], zero, zero, 0.0, 0.0]
-        if m > 1:
-            dt0 = (motion.t[1] - motion.t[0]) / model.substeps(m)
-            acc = steps.mapaccum("integrate", m - 1, 5)(motion.q[0], zero, zero, dt0, 0, motion.t[None, :-1],
-                                                        motion.t[None, 1:], p, *ref)
-            carry = [np.asarray(a, dtype=float)[:, -1] for a in acc]
-        q_end = np.asarray(steps(*carry, motion.t[-1], total[-1], p, *ref)[0], dtype=float)
-        q.append(q_end)
+        q.append(guaranteed_library.end_pose(fns.substep, model.substeps(m), motion.q[0], motion.t, total[-1], p,
+                                             ref))
         qd.append(np.zeros((nq, 1)))
         qdd.append(np.zeros((nq, 1)))
         end = at
@@ -235,10 +247,10 @@ def bands(fns: Functions, st: States, bx: Box, lay: Layout, trial_load: float, b
           support: np.ndarray | None) -> Bands:
     """The torques', the support bands' and the motor lines' extremes over the box in every state."""
     count = st.q.shape[1]
-    args = [st.q, st.qd, st.qdd, bx.p, trial_load] + ([] if support is None else [support])
+    same = [bx.p, trial_load] + ([] if support is None else [support])
     raw = {}
-    for name, v in zip(fns.sensitivity.name_out(), fns.sensitivity.map(count)(*args), strict=True):
-        a = np.asarray(v, dtype=float)
+    for name, a in zip(fns.sensitivity.name_out(),
+                       guaranteed_library.call(fns.sensitivity, count, [st.q, st.qd, st.qdd], same), strict=True):
         raw[name] = a.reshape(a.shape[0], count, a.shape[1] // count).transpose(1, 0, 2)  # (state, row, k)
     rows = np.concatenate([raw["tau_nl"][..., 0], raw["band_value"][..., 0]], axis=1)
     per_load = np.concatenate([raw["tau_l"][..., 0], raw["band_per_load"][..., 0]], axis=1)
@@ -312,13 +324,18 @@ def _point_intervals(st: States, lo: np.ndarray, hi: np.ndarray, code: np.ndarra
     c_lo, c_hi, c_code = lo[:m].copy(), hi[:m].copy(), code[:m].copy()
     side = np.where(st.flag[:, None] == ON_JUMP, AFTER, 0) * np.ones((1, nj))
     inter = intersect_function(nj, empty_codes)
-    for k, o in enumerate(st.other):
-        for s, which in ((o, {ON_JUMP: BEFORE, AT_START: REST_BEFORE, AT_END: REST_AFTER}.get(int(st.flag[k]))),
-                         (st.tail if k == m - 1 else -1, REST_AFTER)):
-            if s < 0:
-                continue
-            out = inter(c_lo[k], c_hi[k], c_code[k], side[k], lo[s], hi[s], code[s], np.full(nj, which))
-            c_lo[k], c_hi[k], c_code[k], side[k] = (np.asarray(v, dtype=float).ravel() for v in out)
+    which = {ON_JUMP: BEFORE, AT_START: REST_BEFORE, AT_END: REST_AFTER}
+    ks = np.flatnonzero(st.other >= 0)
+    passes = [(ks, st.other[ks], [which.get(int(st.flag[k])) for k in ks])]
+    if st.tail >= 0:
+        passes.append((np.array([m - 1]), np.array([st.tail]), [REST_AFTER]))
+    for rows, others, codes in passes:  # a point's second side first, then the last point's rest in q(T)
+        if rows.size == 0:
+            continue
+        out = guaranteed_library.call(inter, rows.size, [
+            c_lo[rows].T, c_hi[rows].T, c_code[rows].T, side[rows].T, lo[others].T, hi[others].T, code[others].T,
+            np.repeat(np.array(codes, dtype=float)[None, :], nj, axis=0)], [])
+        c_lo[rows], c_hi[rows], c_code[rows], side[rows] = (v.T for v in out)
     return c_lo, c_hi, c_code.astype(int), side
 
 
@@ -394,7 +411,7 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     options, robot = result.options, result.robot
     check(robot, result.task, options, uncertainty)
     structure = structure_of(robot, result.task, result.redundancy)
-    model, fns, lay = get_model(structure), functions(structure), layout(structure)
+    model, fns, lay = get_model(structure), runnable(structure), layout(structure)
     limits = model.limits
     counted = options.counted_mask(limits)
     nj = robot.n + 2
