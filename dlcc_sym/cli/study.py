@@ -29,11 +29,14 @@ def _sweep(args: argparse.Namespace) -> int:
         return bench(args)
     if args.config is None:
         raise StudyError("sweep: give a CONFIG file (or --bench)")
+    if args.optimize and args.guaranteed:
+        raise StudyError("--guaranteed with --optimize: the optimiser does not maximise the guaranteed load yet; "
+                         "drop one of them")
     if args.optimize and args.coefficients < 1:
         raise StudyError(f"-K (--coefficients) {args.coefficients}: must be at least 1 (coefficients per redundancy "
                          "variable)")
     study = make_study(Path(args.config), args.vary or [], samples=args.samples, seed=args.seed,
-                       optimize=args.optimize, coefficients=args.coefficients)
+                       optimize=args.optimize, coefficients=args.coefficients, guaranteed=args.guaranteed)
     out = check_out_dir(_out(args, "sweep"))
     outcome = sweep(study, out, jobs=args.jobs, scheduler=args.scheduler, connect_timeout=args.connect_timeout,
                     progress=None if not args.quiet else False)
@@ -53,7 +56,8 @@ def _sweep(args: argparse.Namespace) -> int:
     best = max((r for r in outcome.rows if r.status != "failed"), key=lambda r: r.m_load, default=None)
     if best is not None:
         values = ", ".join(f"{k} = {v:.6g}" for k, v in zip(study.keys, best.values, strict=True))
-        print(f"most: {best.m_load:.6g} kg at {values} (binding {best.limit or 'none'}, k = {best.k})")
+        what = "guaranteed load" if args.guaranteed else "most"
+        print(f"{what}: {best.m_load:.6g} kg at {values} (binding {best.limit or 'none'}, k = {best.k})")
     for r in outcome.failed[:3]:
         print(f"failed design {r.number}: {r.detail}", file=sys.stderr)
     print("wrote " + ", ".join(str(p) for p in written))
@@ -69,7 +73,7 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
     if args.tol is not None and not (math.isfinite(args.tol) and args.tol > 0):
         raise StudyError(f"--tol {args.tol:g}: must be positive (in the key's unit)")
     bracket = _range(args.range) if args.range else None
-    data = read_config(Path(args.config))
+    data = read_config(Path(args.config), args.guaranteed)
     out = None if args.json == "-" else check_out_dir(_out(args, name))
     result = solve(data, key, args.load, tol=args.tol, bracket=bracket)
     if out is None:
@@ -80,8 +84,10 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
     what = "shortest duration" if result.key == keys.DURATION else result.key
     which = "smallest" if result.direction > 0 else "largest"
     found = "" if result.monotone and result.monotone_overall else " found (m_load is not monotone: see the notes)"
-    print(f"{what}: {result.value:.6g}{unit}, within {result.tol:.3g}{unit} (the {which} value{found} that carries "
-          f"{args.load:g} kg: m_load {r.m_load:.6g} kg; the config has {result.start:.6g}{unit})")
+    carries = "every robot within the tolerances carries" if args.guaranteed else "carries"
+    load = "guaranteed load" if args.guaranteed else "m_load"
+    print(f"{what}: {result.value:.6g}{unit}, within {result.tol:.3g}{unit} (the {which} value{found} that "
+          f"{carries} {args.load:g} kg: {load} {r.m_load:.6g} kg; the config has {result.start:.6g}{unit})")
     if r.limit:
         print(f"binding: {r.limit} at k = {r.k}, t = {r.t:.4g} s")
     for note in result.notes:
@@ -108,6 +114,9 @@ def _range(text: str) -> tuple[float, float]:
 
 
 def _fastest(args: argparse.Namespace) -> int:
+    if args.time_law == "free" and args.guaranteed:
+        raise StudyError("--guaranteed with --time-law free: the free time law's NLP does not maximise the "
+                         "guaranteed load yet; drop one of them")
     if args.time_law == "free":
         from .timelaw import fastest_free
 
@@ -128,12 +137,19 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _guaranteed_option(p: Any) -> None:
+    p.add_argument("--guaranteed", action="store_true",
+                   help="the guaranteed load (every robot within the config's [uncertainty] tolerances carries it) "
+                        "instead of the nominal one")
+
+
 def _search_options(p: Any) -> None:
     p.add_argument("config", help="the TOML config file")
     p.add_argument("--load", type=float, required=True, metavar="KG", help="the load to carry, kg")
     p.add_argument("--tol", type=float, help="tolerance on the value (default: 1 ms for the duration, else "
                                              "1e-6 of the config value, or of --range's larger end if it is 0)")
     p.add_argument("--range", metavar="LO:HI", help="the bracket to search (default: from the config value)")
+    _guaranteed_option(p)
     add_out(p, "output directory (default: <config dir>/<config stem>_<command>)")
     add_no_plots(p, "skip the figure")
     add_json(p)
@@ -154,6 +170,7 @@ def register(subparsers: Any) -> None:
     s.add_argument("--optimize", action="store_true", help="run the optimiser per design (slow: seconds each)")
     s.add_argument("--coefficients", "-K", type=int, default=4, metavar="K",
                    help="with --optimize: coefficients per redundancy variable (default 4)")
+    _guaranteed_option(s)
     s.add_argument("--jobs", "-j", type=_positive_int, help="worker processes (default: the cores; 1 for a small "
                                                             "sweep)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:8786); needs the "

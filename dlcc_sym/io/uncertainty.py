@@ -108,6 +108,18 @@ def nominal_only(case: Case, command: str) -> Case:
     return case
 
 
+def tolerances_with_flag(case: Case, guaranteed: bool, command: str) -> Case:
+    """`case`, refused in one line where its [uncertainty] table and `command`'s --guaranteed do not come together
+    (a table the command would not read is not ignored silently; the flag needs the tolerances)."""
+    if case.uncertainty is not None and not guaranteed:
+        raise ConfigError(f"uncertainty: dlcc {command} computes the nominal load unless given --guaranteed; give "
+                          "--guaranteed for the load every robot within the tolerances carries, or remove the "
+                          "[uncertainty] table")
+    if guaranteed and case.uncertainty is None:
+        raise ConfigError("--guaranteed: the config has no [uncertainty] table (the tolerances, docs/config.md)")
+    return case
+
+
 def uncertainty_table(tolerances: dict[str, Any]) -> dict[str, Any]:
     """results.json's `guaranteed.tolerances` as the [uncertainty] table it came from (`report.from_result`)."""
     def keys(entry: dict[str, Any]) -> dict[str, float]:

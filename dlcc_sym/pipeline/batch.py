@@ -27,8 +27,10 @@ from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
 from ..model.task import Task, grid_times
+from ..model.uncertainty import Uncertainty
 from .capacity import SIDES
 from .evaluate import Options, Result, assemble_reduced, check_task, counted_columns, evaluate, singular_start
+from .guaranteed import Guaranteed, guaranteed
 from .joint_motion import evaluate_motion, evaluate_motions
 from .start_pose import StartPose, start_pose
 
@@ -67,6 +69,8 @@ class Batch(Sequence[Result]):
         The designs' names.
     m_load : ndarray
         (designs,) kg, their loads, read without making any `Result` (read-only).
+    guaranteed : tuple of Guaranteed, or None
+        Each design's guaranteed load over its tolerances (`evaluate_many(uncertainty=...)`), else None.
     """
 
     def __init__(self, names: Sequence[str], m_load: np.ndarray, make: Callable[[int], Result] | None = None,
@@ -78,6 +82,15 @@ class Batch(Sequence[Result]):
         self._make = make
         self._results: list[Result | None] = list(results) if results is not None else [None] * len(self.names)
         self._summaries = summaries
+        self.guaranteed: tuple[Guaranteed, ...] | None = None
+
+    @property
+    def guaranteed_load(self) -> np.ndarray:
+        """(designs,) kg, each design's guaranteed load (`Guaranteed.m_load`); a `ParameterError` without
+        tolerances."""
+        if self.guaranteed is None:
+            raise ParameterError("evaluate_many: no guaranteed load without tolerances (give uncertainty=...)")
+        return np.array([g.m_load for g in self.guaranteed], dtype=float)
 
     @classmethod
     def of(cls, results: Sequence[Result]) -> Batch:
@@ -118,10 +131,16 @@ class Batch(Sequence[Result]):
         return (self[j] for j in range(len(self)))
 
     def __reduce__(self) -> tuple:
-        return (Batch.of, (list(self),))
+        return (_restored, (list(self), self.guaranteed))
 
     def __repr__(self) -> str:
         return f"Batch({len(self)} designs, m_load {self.m_load.min():.6g}..{self.m_load.max():.6g} kg)"
+
+
+def _restored(results: list[Result], guaranteed: tuple[Guaranteed, ...] | None) -> Batch:
+    batch = Batch.of(results)
+    batch.guaranteed = guaranteed
+    return batch
 
 
 def _per_design(name: str, value: object, kind: type, designs: int | None) -> list:
@@ -145,7 +164,8 @@ def evaluate_one(robot: Robot, task: Task | JointTrajectory, redundancy: Redunda
 
 def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task], redundancy: Redundancy,
                   options: Options | Sequence[Options] | None = None, *,
-                  names: Sequence[str] | None = None, outputs: str = "all") -> Batch:
+                  names: Sequence[str] | None = None, outputs: str = "all",
+                  uncertainty: Uncertainty | Sequence[Uncertainty] | None = None) -> Batch:
     """`evaluate` for many parameter sets of one model structure in one compiled call (the C library's
     `dlcc_many`, four designs at a time in SIMD lanes).
 
@@ -174,6 +194,10 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
         full cost, once). Choose "loads" when most designs are read by their loads only (a sweep, a search), "all"
         when most Results are read. A design with a continuous torque (a whole-path limit, reduced from its
         torques: `pipeline.path_limits`) makes every design's Result at once, whichever is chosen.
+    uncertainty : Uncertainty, sequence of Uncertainty, or None
+        Tolerances (one for every design, or one per design): each design's guaranteed load too
+        (`Batch.guaranteed`, `Batch.guaranteed_load`), `guaranteed.guaranteed` of its Result, one design after
+        the other (the nominal loads stay one compiled call).
 
     Returns
     -------
@@ -188,6 +212,12 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     """
     if outputs not in OUTPUTS:
         raise ParameterError(f"evaluate_many: outputs must be 'all' or 'loads', got {outputs!r}")
+    if uncertainty is not None:
+        batch = evaluate_many(robots, tasks, redundancy, options, names=names, outputs=outputs)
+        tolerances = _per_design("uncertainty", uncertainty, Uncertainty, len(batch))
+        batch.guaranteed = tuple(guaranteed(r, tolerances[0 if len(tolerances) == 1 else i])
+                                 for i, r in enumerate(batch))
+        return batch
     if isinstance(tasks, JointTrajectory) or (isinstance(tasks, Sequence) and tasks
                                               and isinstance(tasks[0], JointTrajectory)):
         return Batch.of(evaluate_motions(robots, tasks, options, names=names))  # type: ignore[arg-type]

@@ -33,8 +33,9 @@ from ..chain.structure import motion_structure, structure_of
 from ..compiled.build import cores
 from ..errors import StudyError
 from ..io import config
-from ..io.uncertainty import nominal_only
+from ..io.uncertainty import tolerances_with_flag
 from ..pipeline.batch import evaluate_many, evaluate_one
+from ..pipeline.guaranteed import Guaranteed, guaranteed
 from . import keys
 from .cluster import CONNECT_TIMEOUT, WorkerWatch, connect
 from .designs import Design, Vary
@@ -115,10 +116,17 @@ def _failed(design: Design, exc: Exception) -> Row:
     return Row(design.number, design.values, math.nan, "failed", detail=" ".join(text.split()))
 
 
-def _row(design: Design, result: Any) -> Row:
-    limit, k, t = limiting_columns(result)
-    status = result.capacity.status
-    return Row(design.number, design.values, float(result.m_load), _status(status), limit, k, t, status)
+def _row(design: Design, result: Any, robust: Guaranteed | None = None) -> Row:
+    """A design's row from its Result, or its guaranteed load's (`robust`), the nominal load in the detail."""
+    of = result if robust is None else robust
+    limit, k, t = limiting_columns(of)
+    status = of.capacity.status
+    detail = status if robust is None else f"{status}; nominal {result.m_load:.6g} kg"
+    return Row(design.number, design.values, float(of.m_load), _status(status), limit, k, t, detail)
+
+
+def _robust(case: Any, result: Any) -> Guaranteed | None:  # tolerances: only with --guaranteed (`read_config`)
+    return None if case.uncertainty is None else guaranteed(result, case.uncertainty)
 
 
 def check_design(data: dict[str, Any], names: tuple[str, ...], design: Design) -> Any:
@@ -139,7 +147,7 @@ def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design
     if isinstance(case, Row):
         return case
     try:
-        if optimize:
+        if optimize:  # never with tolerances (`make_study`)
             from optim.nlp import OptimSettings
             from optim.nlp import optimize as run_optimizer
 
@@ -147,9 +155,10 @@ def evaluate_design(data: dict[str, Any], names: tuple[str, ...], design: Design
                                    OptimSettings(coefficients=coefficients)).optimised
         else:
             result = evaluate_one(case.robot, case.task, case.redundancy, case.options, name=case.name)
+        robust = _robust(case, result)
     except Exception as exc:  # noqa: BLE001
         return _failed(design, exc)
-    return _row(design, result)
+    return _row(design, result, robust)
 
 
 def run_batch(data: dict[str, Any], names: tuple[str, ...], designs: list[Design], optimize: bool = False,
@@ -175,18 +184,20 @@ def run_batch(data: dict[str, Any], names: tuple[str, ...], designs: list[Design
         groups.setdefault(key, []).append((d, case))
     for group in groups.values():
         cases = [c for _, c in group]
+        tolerances = None if cases[0].uncertainty is None else [c.uncertainty for c in cases]
         try:
             results = evaluate_many([c.robot for c in cases], [c.task for c in cases], cases[0].redundancy,
-                                    [c.options for c in cases], names=[c.name for c in cases])
+                                    [c.options for c in cases], names=[c.name for c in cases],
+                                    uncertainty=tolerances)
         except Exception:  # noqa: BLE001  (one design breaks the batch: evaluate them one by one)
             results = None
         for i, (d, case) in enumerate(group):
             if results is not None:
-                rows[d.number] = _row(d, results[i])
+                rows[d.number] = _row(d, results[i], None if results.guaranteed is None else results.guaranteed[i])
                 continue
             try:
-                rows[d.number] = _row(d, evaluate_one(case.robot, case.task, case.redundancy, case.options,
-                                                      name=case.name))
+                result = evaluate_one(case.robot, case.task, case.redundancy, case.options, name=case.name)
+                rows[d.number] = _row(d, result, _robust(case, result))
             except Exception as exc:  # noqa: BLE001
                 rows[d.number] = _failed(d, exc)
     return [rows[d.number] for d in designs]
@@ -504,12 +515,12 @@ def config_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def read_config(path: Path) -> dict[str, Any]:
-    """The parsed TOML of a config file, checked against the schema (the same errors as `dlcc check`)."""
+def read_config(path: Path, guaranteed: bool = False) -> dict[str, Any]:
+    """The parsed TOML of a config file, checked against the schema (the same errors as `dlcc check`); its
+    [uncertainty] table only with `guaranteed` (--guaranteed), and `guaranteed` only with the table."""
     import tomllib
 
-    nominal_only(config.load(path), "sweep/solve/fastest")  # one clear line for a missing file, bad TOML, a schema
-    # error or a table the study would not read
+    tolerances_with_flag(config.load(path), guaranteed, "sweep/solve/fastest")
     data = tomllib.loads(path.read_bytes().decode("utf-8"))
     traj = data.get("trajectory")
     if isinstance(traj, dict) and isinstance(traj.get("file"), str):  # the designs read it from any folder
@@ -518,12 +529,12 @@ def read_config(path: Path) -> dict[str, Any]:
 
 
 def make_study(path: Path, vary: list[str], *, samples: int | None = None, seed: int = 0, optimize: bool = False,
-               coefficients: int = 4) -> Study:
+               coefficients: int = 4, guaranteed: bool = False) -> Study:
     """The study of `dlcc sweep`: the config at `path`, the --vary specs, a grid or (with samples) a Latin
-    hypercube."""
+    hypercube; `guaranteed`: every design's guaranteed load over the config's [uncertainty] tolerances."""
     from .designs import grid, latin_hypercube, parse_vary
 
-    data = read_config(path)
+    data = read_config(path, guaranteed)
     if not vary:
         raise StudyError("--vary: give at least one KEY=START:STOP:N or KEY=a,b,c (e.g. "
                          "--vary trajectory.duration=1.5:3:7)")

@@ -110,8 +110,7 @@ def test_run_without_the_table_has_no_guaranteed_column(tmp_path, capsys):
     assert "guaranteed" not in json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]
 
 
-@pytest.mark.parametrize("command", [("optimize",), ("map",), ("codegen",), ("robots",),
-                                     ("sweep", "--vary", "link1.mass=1:2:2")])
+@pytest.mark.parametrize("command", [("optimize",), ("map",), ("codegen",), ("robots",)])
 def test_commands_that_compute_no_guaranteed_load_refuse_the_table(command, tmp_path, capsys):
     """The [uncertainty] table is never ignored: the commands that do not read it say so and stop."""
     path = write(tmp_path, (ROOT / "examples" / "paper_case1.toml").read_text() + TABLE)

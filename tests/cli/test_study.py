@@ -93,3 +93,71 @@ def test_sweep_help_gives_every_default(capsys):
         cli.main(["sweep", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "--coefficients K, -K K with --optimize: coefficients per redundancy variable (default 4)" in text
+
+
+TOLERANCES = """
+[uncertainty]
+mass_rel = 0.10
+inertia_rel = 0.10
+stall_torque_rel = 0.05
+no_load_speed_rel = 0.05
+"""
+
+
+def test_sweep_fastest_solve_with_guaranteed_carry_the_load_every_robot_of_the_box_carries(case1_file, tmp_path,
+                                                                                           capsys):
+    import csv
+    import dataclasses
+
+    from dlcc_sym import evaluate
+    from dlcc_sym.io import config
+    from dlcc_sym.pipeline.guaranteed import guaranteed
+
+    path = tmp_path / "robust.toml"
+    path.write_text(case1_file.read_text() + TOLERANCES)
+    case = config.load(path)
+
+    def robust(duration: float) -> tuple[float, float]:
+        task = dataclasses.replace(case.task, durations=(duration,))
+        res = evaluate(case.robot, task, case.redundancy, case.options)
+        return guaranteed(res, case.uncertainty).m_load, res.m_load
+
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", str(path), "--vary", "trajectory.duration=1.5,2.5", "--guaranteed", "--out",
+                     str(out)]) == 0
+    assert "guaranteed load:" in capsys.readouterr().out
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        g, nominal = robust(float(row["trajectory.duration"]))
+        assert float(row["m_load_kg"]) == g and g < nominal and f"nominal {nominal:.6g} kg" in row["detail"]
+    # the shortest duration every robot of the box carries 20 kg in: longer than the nominal robot's
+    assert cli.main(["fastest", str(path), "--guaranteed", "--load", "20", "--json", "-"]) == 0
+    slow = json.loads(capsys.readouterr().out)
+    nominal_path = tmp_path / "nominal.toml"
+    nominal_path.write_text(case1_file.read_text())
+    assert cli.main(["fastest", str(nominal_path), "--load", "20", "--json", "-"]) == 0
+    fast = json.loads(capsys.readouterr().out)
+    assert slow["value"] > fast["value"]
+    assert robust(slow["value"])[0] >= 20 > robust(slow["value"] - slow["tol"])[0]
+    assert cli.main(["solve", str(path), "--guaranteed", "--for", "trajectory.duration", "--load", "20", "--json",
+                     "-"]) == 0
+    assert json.loads(capsys.readouterr().out)["m_load_kg"] >= 20
+
+
+@pytest.mark.parametrize(("argv", "table", "message"), [
+    (["sweep", "{cfg}", "--vary", "base.mass=40,60"], True, "uncertainty: dlcc sweep/solve/fastest computes the "
+                                                            "nominal load unless given --guaranteed"),
+    (["fastest", "{cfg}", "--load", "5", "--guaranteed"], False, "--guaranteed: the config has no [uncertainty]"),
+    (["sweep", "{cfg}", "--vary", "base.mass=40,60", "--guaranteed", "--optimize"], True,
+     "--guaranteed with --optimize: the optimiser does not maximise the guaranteed load yet"),
+    (["fastest", "{cfg}", "--load", "5", "--guaranteed", "--time-law", "free"], True,
+     "--guaranteed with --time-law free"),
+])
+def test_the_tolerances_and_guaranteed_come_together_or_are_refused(case1_file, tmp_path, capsys, argv, table,
+                                                                    message):
+    path = tmp_path / "c.toml"
+    path.write_text(case1_file.read_text() + (TOLERANCES if table else ""))
+    assert cli.main([a.format(cfg=path) for a in argv] + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("dlcc: error: ") and message in err and "\n" not in err

@@ -158,6 +158,33 @@ def test_a_batch_is_a_sequence_of_results_made_once(cases):
     fields_equal(back[2], many[2])  # made once, then kept (above); a pickle holds the results themselves
 
 
+def test_evaluate_many_gives_each_designs_guaranteed_load(cases):
+    import pickle
+
+    from dlcc_sym import ParameterError, evaluate_many
+    from dlcc_sym.io.presets import PAPER_TOLERANCES
+    from dlcc_sym.model.uncertainty import Tolerance, Uncertainty
+    from dlcc_sym.pipeline.guaranteed import guaranteed
+
+    c = cases["case1"]
+    tasks = [dataclasses.replace(c.task, durations=(d,)) for d in (1.5, 2.0, 3.0)]
+    motors_only = Uncertainty(stall_torque=Tolerance(0.05))
+    for tolerances in (PAPER_TOLERANCES, [PAPER_TOLERANCES, motors_only, PAPER_TOLERANCES]):
+        many = evaluate_many(c.robot, tasks, c.redundancy, c.options, uncertainty=tolerances)
+        each = tolerances if isinstance(tolerances, list) else [tolerances] * 3
+        alone = [guaranteed(evaluate(c.robot, t, c.redundancy, c.options), u) for t, u in zip(tasks, each,
+                                                                                             strict=True)]
+        assert np.array_equal(many.guaranteed_load, [g.m_load for g in alone])
+        assert [g.vertex.moved for g in many.guaranteed] == [g.vertex.moved for g in alone]
+        assert np.all(many.guaranteed_load < many.m_load)
+    back = pickle.loads(pickle.dumps(many))
+    assert np.array_equal(back.guaranteed_load, many.guaranteed_load)
+    with pytest.raises(ParameterError, match="uncertainty: give one, or one per design|gives 2 values for 3"):
+        evaluate_many(c.robot, tasks, c.redundancy, c.options, uncertainty=[motors_only] * 2)
+    with pytest.raises(ParameterError, match="no guaranteed load without tolerances"):
+        evaluate_many(c.robot, tasks, c.redundancy, c.options).guaranteed_load  # noqa: B018
+
+
 def test_evaluate_many_shares_a_single_robot_or_task(cases):
     from dlcc_sym import evaluate_many
 
