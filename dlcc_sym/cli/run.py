@@ -44,7 +44,8 @@ def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[
         from ..plots.figures import case_jobs
         from ..plots.workers import draw
 
-        written += draw([job for r in results for job in case_jobs(r, out)])
+        written += draw([job for r in results
+                         for job in case_jobs(r, out, None if guaranteed is None else guaranteed.get(r.name))])
     return written
 
 

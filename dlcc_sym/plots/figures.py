@@ -17,6 +17,7 @@ API with the Agg canvas, so no global backend is switched and no pyplot state is
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,6 +27,7 @@ from ..pipeline.capacity import NONFINITE, NOT_FOLLOWED, OK, OVERSPEED, REASONS
 from ..pipeline.evaluate import Result
 from .motion import motion_figure, side_figure
 from .style import (
+    GUARANTEED_COLOR,
     LIMIT_COLOR,
     UNREALIZABLE_COLOR,
     ZMP_COLOR,
@@ -49,25 +51,28 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from ..pipeline.guaranteed import Guaranteed
+
 ALLOWABLE_CLIP = 5.0
 """The allowable-load plot's y-axis ends at this multiple of m_load (the load is unbounded where tau_l ≈ 0)."""
 
 
-def case_jobs(result: Result, outdir: Path) -> list[FigureJob]:
-    """The figures of `result` in `outdir`: motion (the top view), a URDF arm's side view, allowable load, joints,
-    torques."""
+def case_jobs(result: Result, outdir: Path, robust: Guaranteed | None = None) -> list[FigureJob]:
+    """The figures of `result` in `outdir`: motion (the top view), a URDF arm's side view, allowable load (with
+    `robust`, its guaranteed band), joints, torques."""
     makers = (("motion", motion_figure), ("allowable_load", allowable_load_figure), ("joints", joints_figure),
               ("torques", torques_figure))
     if result.robot.urdf is not None:  # a spatial arm: the top view above, and the side view
         makers = (*makers[:1], ("side", side_figure), *makers[1:])
     result.positions  # noqa: B018 (computed here, in the caller: a worker must not build CasADi Functions)
-    return [FigureJob(make, (result,), Path(outdir) / f"{result.name}_{suffix}.png") for suffix, make in makers]
+    return [FigureJob(make, (result, robust) if suffix == "allowable_load" and robust is not None else (result,),
+                      Path(outdir) / f"{result.name}_{suffix}.png") for suffix, make in makers]
 
 
-def case_figures(result: Result, outdir: Path) -> list[Path]:
+def case_figures(result: Result, outdir: Path, robust: Guaranteed | None = None) -> list[Path]:
     """Write the figures of `result` into `outdir` (created if missing) and return their paths: motion (the top
-    view), allowable load, joints, torques; a URDF arm's side view too."""
-    return draw(case_jobs(result, outdir))
+    view), allowable load (with `robust`, its guaranteed band), joints, torques; a URDF arm's side view too."""
+    return draw(case_jobs(result, outdir, robust))
 
 
 # ---------------------------------------------------------------------------------------------------- 2. allowable
@@ -105,8 +110,10 @@ def _continuous_lines(ax: Axes, axl: Axes, result: Result, colors: list) -> None
             axl.axhline(cont.hi[j], color=colors[j], zorder=2, **style)
 
 
-def allowable_load_figure(result: Result) -> Figure:
-    """Allowable load per joint along the trajectory, its per-point minimum and m_load (paper Figs 4/7).
+def allowable_load_figure(result: Result, robust: Guaranteed | None = None) -> Figure:
+    """Allowable load per joint along the trajectory, its per-point minimum and m_load (paper Figs 4/7); with
+    `robust` (the guaranteed load over tolerances), the guaranteed band: between the nominal minimum and the
+    per-point minimum every robot of the box admits, and the guaranteed load with its deciding point.
 
     Top panel: linear, clipped a few times above m_load. Bottom panel: log scale over the whole range; points where
     a joint's load torque vanishes (allowable load unbounded) are marked by triangles at the top edge.
@@ -185,6 +192,8 @@ def allowable_load_figure(result: Result) -> Figure:
         if cap.m_load > 0:
             axl.plot(lim.t, cap.m_load, "*", ms=12, color=LIMIT_COLOR, mec="black", mew=0.5, zorder=6,
                      clip_on=False)
+    if robust is not None:
+        _guaranteed_band(ax, axl, result, robust, series)
     if cap.c_min > 0 and math.isfinite(cap.c_min):
         m_min = cap.c_min * cap.trial_load
         ax.axhline(m_min, color="0.3", ls="-.", lw=1.0, label=f"least load needed = {m_min:.3g} kg")
@@ -217,6 +226,27 @@ def allowable_load_figure(result: Result) -> Figure:
     mark_limit_time(axl, result)
     suptitle(fig, result, "allowable load along the trajectory")
     return fig
+
+
+def _guaranteed_band(ax: Axes, axl: Axes, result: Result, robust: Guaranteed, series: Callable) -> None:
+    """The guaranteed band on both panels: from the nominal per-point minimum down to the guaranteed one, and the
+    guaranteed load's line and star."""
+    t, low = result.motion.t, series(result.capacity.allowable_min)
+    g_low = series(robust.capacity.allowable_min)
+    for axis in (ax, axl):
+        axis.fill_between(t, np.minimum(g_low, low), low, color=GUARANTEED_COLOR, alpha=0.28, lw=0, zorder=2,
+                          step=None, label="guaranteed band (nominal to every robot of the box)" if axis is ax
+                          else None)
+        axis.plot(t, np.where(g_low > 0, g_low, np.nan), color=GUARANTEED_COLOR, lw=1.3, zorder=4)
+    m = robust.m_load
+    if math.isfinite(m):
+        ax.axhline(m, color=GUARANTEED_COLOR, ls=":", lw=1.3, zorder=2)
+        if m > 0:
+            axl.axhline(m, color=GUARANTEED_COLOR, ls=":", lw=1.2, zorder=2)
+        lim = robust.limiting
+        if lim is not None:
+            ax.plot(lim.t, m, "*", ms=13, color=GUARANTEED_COLOR, mec="black", mew=0.6, zorder=6, clip_on=False,
+                    label=f"guaranteed = {fmt_kg(m)} ({joint_label(lim.joint_name)}, k = {lim.k})")
 
 
 # ---------------------------------------------------------------------------------------------------- 3. joints

@@ -41,6 +41,8 @@ UNREALIZABLE_COLOR = "#d62728"
 LIMIT_COLOR = "#d62728"
 ZMP_COLOR = "#6a3d9a"
 """The zero-moment point and the tip-over limit."""
+GUARANTEED_COLOR = "#8c564b"
+"""The guaranteed load over tolerances: its band, line and star on the allowable-load figure."""
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#bcbd22", "#e377c2", "#7f7f7f")
 """Joint colours, without the red kept for the limit and unrealizable points."""
 WIDE_PALETTE = ("#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#9467bd", "#c5b0d5", "#8c564b",

@@ -165,3 +165,30 @@ def test_figures_show_the_support_the_zmp_and_each_limit(cases):
     tip = lines["tip-over (min over the support edges)"]
     np.testing.assert_allclose(tip.get_ydata(), res.capacity.allowable_of("tipover"))
     assert "traction (min over the drive wheels) (not counted)" in lines
+
+
+def test_the_allowable_load_figure_shows_the_guaranteed_band(case1, tmp_path):
+    """With tolerances the allowable-load figure fills the band from the nominal per-point minimum down to the
+    guaranteed one (read back from the artists) and marks the guaranteed load where it is decided."""
+    from matplotlib.collections import PolyCollection
+
+    from dlcc_sym.io.presets import PAPER_TOLERANCES
+    from dlcc_sym.pipeline.guaranteed import guaranteed
+    from dlcc_sym.plots.figures import allowable_load_figure
+
+    g = guaranteed(case1, PAPER_TOLERANCES)
+    ax = allowable_load_figure(case1, g).axes[0]
+    band = next(c for c in ax.collections if isinstance(c, PolyCollection)
+                and c.get_label().startswith("guaranteed band"))
+    vertices = band.get_paths()[0].vertices
+    t, nominal, robust = case1.motion.t, case1.capacity.allowable_min, g.capacity.allowable_min
+    finite = np.flatnonzero(np.isfinite(nominal) & np.isfinite(robust))
+    for k in finite[[0, finite.size // 2, -1]]:  # the band spans [guaranteed, nominal] at each point
+        ys = vertices[np.isclose(vertices[:, 0], t[k]), 1]
+        assert ys.min() == pytest.approx(robust[k]) and ys.max() == pytest.approx(nominal[k])
+    assert np.all(robust <= nominal + 1e-12) and np.any(robust < nominal)
+    star = next(ln for ln in ax.get_lines() if ln.get_label().startswith("guaranteed = "))
+    assert (star.get_xdata()[0], star.get_ydata()[0]) == (g.limiting.t, g.m_load)
+    assert not any(c.get_label().startswith("guaranteed") for c in allowable_load_figure(case1).axes[0].collections)
+    paths = case_figures(case1, tmp_path, g)
+    assert paths[1].name == "case1_allowable_load.png" and paths[1].read_bytes().startswith(PNG_SIGNATURE)
