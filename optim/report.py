@@ -188,7 +188,9 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
         "",
         "The NLP (epigraph form, IPOPT through `nlpsol`, exact CasADi derivatives) constrains every counted limit,",
         "with the load and without it (so every load up to m fits): each counted joint's torque to its motor band"
-        + "".join(f", {_SUPPORT_ROWS[p]}" for p in _SUPPORT_ROWS if p in parts) + ", every speed to",
+        + "".join(f", {_SUPPORT_ROWS[p]}" for p in _SUPPORT_ROWS if p in parts)
+        + (", each counted motor's RMS over the cycle to its continuous torque (the trapezoid on the constraint points,"
+           " one row summed over them)" if _continuous(studies) else "") + ", every speed to",
         f"{1 - base.speed_margin:g}·w_nl, and the Hadamard ratio of J_a to ≥ {base.det_margin:g} (or half the start's"
         " if that is lower), at the points of the optimiser's grid: the task's grid"
         f" ({', '.join(map(str, grids))} points) spread over [0, T] with the end point t = T included and"
@@ -256,11 +258,20 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
                   "| limit | smallest allowable load [kg] | at t [s] |", "|---|---:|---:|"]
         for name, kg, t in _limits(ref.fine):
             lines.append(f"| {name} | {kg:.3f} | {t:.3f} |")
+        cont = ref.fine.capacity.continuous
+        for j in [] if cont is None else map(int, cont.counted.nonzero()[0]):  # a whole-path limit: no time
+            lines.append(f"| {ref.fine.capacity.columns[j]} RMS (continuous torque) | {cont.hi[j]:.3f} | whole path |")
         lines += ["", f"![before/after](optim/{c.name}_compare.png)",
                   f"![optimised motion](optim/{c.name}_optimised_motion.png)",
                   f"![optimised torques](optim/{c.name}_optimised_torques.png)", ""]
     lines += _targets(studies, paper)
     return "\n".join(lines) + "\n"
+
+
+def _continuous(studies: list[CaseStudy]) -> bool:
+    """Some case counts a continuous torque (the NLP's RMS rows)."""
+    return any(s.case.robot.continuous_torque is not None and s.best.optimised.capacity.continuous is not None
+               and s.best.optimised.capacity.continuous.counted.any() for s in studies)
 
 
 def _kg(bound: float | None) -> str:
@@ -277,9 +288,13 @@ def _start_bound_sentence(s: CaseStudy) -> str:
         return ("The start bound is inf: no counted motor limits the load at t = 0 (the path starts without"
                 " acceleration), so it bounds nothing.")
     reached = s.best.m_load >= s.start_bound * (1 - 1e-6)
+    cont = s.best.optimised.capacity.continuous
+    whole = ("" if cont is None or not cont.counted.any() else
+             " It leaves out the continuous torque (the RMS over the cycle, a whole-path limit t = 0 alone cannot "
+             "see): a limit left out can only raise it, so it stays a bound.")
     return (f"The start bound is {s.start_bound:.3f} kg with {', '.join(s.start_active) or 'no motor'} at the limit"
             + (": the optimum reaches it, so no resolution that keeps the start pose carries more." if reached else
-               "; the optimum is limited later in the motion."))
+               "; the optimum is limited later in the motion.") + whole)
 
 
 def _targets(studies: list[CaseStudy], paper: bool = True) -> list[str]:
