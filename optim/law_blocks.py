@@ -38,8 +38,9 @@ from optim.nlp_build import IPOPT_OPTIONS
 from optim.nlp_layout import JointStates, point_instants
 
 PARAMS = ("p", "limits", "delta", "q0", "weights", "steps", "law_point", "law_interval", "corr_point",
-          "corr_interval")
-"""The parameter vector's parts, in order."""
+          "corr_interval", "continuous")
+"""The parameter vector's parts, in order ("continuous": the continuous torque's 1/τ_c² per row's motor, then the
+two dwells in s; empty where none counts)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,8 @@ class LawStructure:
     """The law's coefficients held at each end: 1 (s(0) = 0, s(1) = 1 only), 2 (at rest), 3 (still)."""
     corr_windows: tuple[int, ...] = ()
     corr_width: int = 0
+    continuous: tuple[bool, ...] = ()
+    """Per motor, whether its continuous torque counts (the load NLP's `NlpStructure.continuous`)."""
 
     @property
     def law(self) -> SplineLaw:
@@ -102,6 +105,8 @@ class LawLayout(JointStates):
     load_ub: list[float]
     sizes: dict[str, int]
     held: int = 2
+    n_rms: int = 0
+    """The continuous torque's rows (`g_rms`): per counted motor with one, with the load and without it."""
 
     @property
     def i_law(self) -> int:
@@ -157,8 +162,12 @@ class LawLayout(JointStates):
         return self.n_law - 2 * self.held + 1
 
     @property
-    def ncon(self) -> int:
+    def g_rms(self) -> int:
         return self.g_law + self.n_diff
+
+    @property
+    def ncon(self) -> int:
+        return self.g_rms + self.n_rms
 
     @property
     def nparam(self) -> int:
@@ -249,6 +258,25 @@ class _Blocks:
         assert rest.load_ub == rows.load_ub
         self.rest = (ca.vertcat(model.q, m), ca.SX(0, 1), ca.vertcat(*rest.load))
 
+        # --- the continuous torque (`nlp_blocks.Blocks` has the load NLP's): per counted motor with one, a point's
+        # share T·ŵ_i·(τ²/τ_c² − 1) of T_c·(mean τ²/τ_c² − 1), with the load and without it (data: ŵ_i/τ_c² per
+        # motor, then ŵ_i, the trapezoid's weight on the tau grid), and a rest's d·(τ²/τ_c² − 1) (data: d/τ_c²,
+        # d); each row summed over its calls, <= 0
+        self.rms = self.rms_rest = None
+        motors = [j for j, c in enumerate(st.continuous) if c]
+        self.n_rms = 2 * len(motors)
+        if motors:
+            data = ca.SX.sym("share", len(motors) + 1)
+            scale, weight = data[:len(motors)], data[len(motors)]
+            for name, (vv, aa, u_r, factor) in (
+                    ("rms", (v / big_t, acc / big_t**2, ca.vertcat(model.q, v, acc, big_t, m), big_t)),
+                    ("rms_rest", (zero_nq, zero_nq, ca.vertcat(model.q, m), ca.SX(1.0)))):
+                st_r = model.state_expr(vv, aa, ca.SX(1.0))
+                loaded = ca.vertcat(*[st_r.tau_nl[j] + m * st_r.tau_l[j] for j in motors])
+                bare = ca.vertcat(*[st_r.tau_nl[j] for j in motors])
+                y_r = factor * ca.vertcat(scale * loaded * loaded - weight, scale * bare * bare - weight)
+                setattr(self, name, (u_r, data, y_r))
+
         # --- the law's coefficients non-decreasing (the differences that involve a free one)
         a, held = ca.SX.sym("a", st.law.count), st.held
         self.law = (a, ca.SX(0, 1), a[held:st.law.count - held + 1] - a[held - 1:st.law.count - held])
@@ -298,8 +326,8 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
     sizes = {"p": model.params.p.numel(), "limits": sum(s.numel() for s in model.limit_symbols()),
              "delta": model.nx, "q0": nq, "weights": 2, "steps": n - 1, "law_point": 2 * wl * n,
              "law_interval": (3 * sub - 1) * wl * (n - 1), "corr_point": 2 * wc * n,
-             "corr_interval": (3 * sub - 1) * wc * (n - 1)}
-    lay = LawLayout(nq, r, k, st.law.count, n, b.n_load, b.n_gate, b.load_ub, sizes, st.held)
+             "corr_interval": (3 * sub - 1) * wc * (n - 1), "continuous": b.n_rms // 2 + 2 if b.n_rms else 0}
+    lay = LawLayout(nq, r, k, st.law.count, n, b.n_load, b.n_gate, b.load_ub, sizes, st.held, b.n_rms)
     x, par = ca.MX.sym("x", lay.nvar), ca.MX.sym("p", lay.nparam)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", lay.ncon)
     parts = dict(zip(PARAMS, ca.vertsplit(par, np.cumsum([0, *[sizes[q] for q in PARAMS]]).tolist()), strict=True))
@@ -334,6 +362,19 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
               (_functions("interval", b.interval, b.glob), idx_int, rows_int, data_int),
               (_functions("rest", b.rest, b.glob), idx_r, rows_r, ca.MX(0, 2)),
               (_functions("law", b.law, b.glob), idx_l, rows_l, ca.MX(0, 1))]
+    if b.rms is not None:  # one row per motor and side, summed over the points and the two rests
+        nc = lay.n_rms // 2
+        scale, dwell = parts["continuous"][:nc], parts["continuous"][nc:]
+        share = np.full((1, n), 1.0 / (n - 1))
+        share[0, [0, -1]] /= 2  # the trapezoid on the uniform tau grid: the weights sum to 1
+        rows = (lay.g_rms + np.arange(lay.n_rms))[:, None]
+        idx_rms = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq), lay.i_a + nq * i +
+                                            np.arange(nq), [lay.i_time, lay.i_load]]) for i in range(n)], 1)
+        pieces.append((_functions("rms", b.rms, b.glob), idx_rms, np.repeat(rows, n, axis=1),
+                       ca.vertcat(ca.mtimes(scale, ca.DM(share)), ca.DM(share))))
+        idx_rr = np.stack([np.concatenate([lay.q_index(i), [lay.i_load]]) for i in (0, n - 1)], 1)
+        pieces.append((_functions("rms_rest", b.rms_rest, b.glob), idx_rr, np.repeat(rows, 2, axis=1),
+                       ca.vertcat(ca.mtimes(scale, dwell.T), dwell.T)))
     g, jac, hess = assemble(pieces, lay.nvar, lay.ncon, xe, lam_g, glob)
     w = parts["weights"]
     f = w[0] * x[lay.i_time] - w[1] * x[lay.i_load]

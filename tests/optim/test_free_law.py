@@ -6,6 +6,7 @@ configured law, and the refusals."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -154,3 +155,25 @@ def test_the_rests_at_both_ends_bound_the_free_law():
     r = max_load(robot, task, red, options, LawSettings(law_coefficients=8, max_drop=1.0))
     assert r.load_nlp <= at_rest * (1 + 1e-7)
     assert r.load_nlp == pytest.approx(r.optimised.m_load, rel=1e-6)
+
+
+def test_the_free_law_counts_the_continuous_torque(cases):
+    """Case 2 with 12 N·m continuous on both arm joints and 0.5 s dwells: the free law's largest load is the
+    evaluator's on its grid (which counts the RMS over the cycle), decided by joint 1's RMS (no point), whose RMS
+    at that load recomputed by numpy from the evaluator's torques is 12 N·m; the shortest duration for 20 kg carries
+    20 kg within it."""
+    case = cases["case2"]
+    task = dataclasses.replace(case.task, grid=8)
+    settings = LawSettings(law_coefficients=8)
+    robot = dataclasses.replace(case.robot, continuous_torque=(12.0, 12.0, None, None), dwell=(0.5, 0.5))
+    r = max_load(robot, task, case.redundancy, case.options, settings)
+    assert r.optimised.m_load == pytest.approx(r.load_nlp, rel=1e-6)
+    opt = r.optimised
+    assert opt.capacity.limiting is None and opt.capacity.continuous.binding == 0
+    t = opt.motion.t
+    ts = t if t[-1] == r.duration else np.append(t, r.duration)
+    tau = opt.torques.tau_nl[:, 0] + opt.m_load * opt.torques.tau_l[:, 0]
+    tau = tau if ts.size == t.size else np.append(tau, tau[-1])
+    assert math.sqrt(np.trapezoid(tau * tau, ts) / (r.duration + 1.0)) == pytest.approx(12.0, rel=1e-9)
+    fast = min_time(robot, task, case.redundancy, case.options, settings, 20.0)
+    assert fast.optimised.m_load >= 20.0 * (1 - 1e-9) and fast.duration > task.duration
