@@ -39,6 +39,10 @@ def _codegen(args: argparse.Namespace) -> int:
         from ..io.uncertainty import nominal_only
 
         case = nominal_only(config.load(Path(args.config)), "codegen")
+        if case.robot.continuous_torque is not None:
+            print("note: the exported library's dlcc_reduce does not count motors.*.continuous_torque (a "
+                  "whole-path limit, reduced from the torques it outputs: docs/design.md); dlcc run counts it",
+                  file=sys.stderr)
     else:
         case = {c.name: c for c in paper_cases()}[args.case or "case1"]
     structure = structure_of(case.robot, case.task, case.redundancy)
