@@ -11,7 +11,6 @@ from typing import Any
 from ..errors import ConfigError
 from ..io import checks, config
 from ..io.report import result_dict, table, write_json
-from ..io.uncertainty import nominal_only
 from ..pipeline.evaluate import Result
 from ..pipeline.guaranteed import Guaranteed, guaranteed
 from .options import USER_OUT, add_json, add_no_plots, add_out, check_figures, check_out_dir
@@ -101,8 +100,12 @@ def _robots(args: argparse.Namespace) -> int:
         raise ConfigError("robots: give URDF configs (e.g. examples/tiago.toml), or --list for the robots of "
                           "example-robot-data")
 
-    cases = [nominal_only(config.load(Path(c)), "robots") for c in args.configs]
+    cases = [config.load(Path(c)) for c in args.configs]
     for path, case in zip(args.configs, cases, strict=True):
+        if case.uncertainty is not None:  # not ignored: the report states one box for every robot
+            raise ConfigError(f"{path}: uncertainty: dlcc robots gives every robot's guaranteed load under its own "
+                              "stated tolerances (±10 % masses and inertias, ±5 % motor constants); remove the "
+                              "[uncertainty] table")
         if case.robot.urdf is None:
             raise ConfigError(f"{path}: arm: not a URDF arm (dlcc robots compares URDF robots with their makers)")
     out = check_out_dir(Path(args.out))

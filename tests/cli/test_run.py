@@ -110,10 +110,16 @@ def test_run_without_the_table_has_no_guaranteed_column(tmp_path, capsys):
     assert "guaranteed" not in json.loads((tmp_path / "out" / "results.json").read_text())["cases"][0]
 
 
-@pytest.mark.parametrize("command", [("optimize",), ("map",), ("codegen",), ("robots",)])
+@pytest.mark.parametrize("command", [("optimize",), ("map",), ("codegen",)])
 def test_commands_that_compute_no_guaranteed_load_refuse_the_table(command, tmp_path, capsys):
     """The [uncertainty] table is never ignored: the commands that do not read it say so and stop."""
     path = write(tmp_path, (ROOT / "examples" / "paper_case1.toml").read_text() + TABLE)
     out = [] if command[0] == "robots" else ["--out", tmp_path / "out"]
     rc, _, err = dlcc(command[0], path, *command[1:], *out, capsys=capsys)
     assert rc == 2 and f"uncertainty: dlcc {command[0]}" in err and "does not compute the guaranteed load" in err
+
+
+def test_dlcc_robots_refuses_the_table_it_would_not_read(tmp_path, capsys):
+    path = write(tmp_path, (ROOT / "examples" / "tiago.toml").read_text() + TABLE)
+    rc, _, err = dlcc("robots", path, capsys=capsys)
+    assert rc == 2 and "uncertainty: dlcc robots gives every robot's guaranteed load under its own stated" in err

@@ -39,6 +39,16 @@ def test_dlcc_robots_writes_the_comparison_and_refuses_a_planar_arm(tmp_path, ca
     expected = np.min((stall[felt] - np.sign(g1[felt]) * g0[felt]) / np.abs(g1[felt]))
     assert row["stretched_kg"] == pytest.approx(expected, rel=1e-9)
     assert row["maker_payload_kg"] == 3.0
+    # the guaranteed column: below the nominal, and carried exactly by the binding robot of the stated box
+    from dlcc_sym import evaluate
+    from dlcc_sym.io.robots_report import TOLERANCES
+    from dlcc_sym.pipeline.guaranteed import guaranteed
+
+    g = guaranteed(evaluate(robot, case.task, case.redundancy, case.options), TOLERANCES)
+    assert row["guaranteed_kg"] == g.m_load and 0 < g.m_load < row["along_path_kg"]
+    assert evaluate(g.vertex.robot, case.task, case.redundancy, case.options).m_load == pytest.approx(g.m_load,
+                                                                                                     rel=1e-9)
+    assert row["guaranteed_tolerances"]["links"]["mass"] == {"rel": 0.1, "abs": 0.0}
     capsys.readouterr()
     assert main(["robots", str(EXAMPLES / "paper_case1.toml"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
