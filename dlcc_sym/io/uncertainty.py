@@ -19,10 +19,10 @@ from .tables import Table
 
 LINK_QUANTITIES = {"mass": "kg", "com": "m", "inertia": "kg·m²"}
 OTHER_QUANTITIES = {"ee_mass": "kg", "base_mass": "kg", "base_inertia": "kg·m²", "stall_torque": "N·m",
-                    "no_load_speed": "rad/s"}
-NOT_YET = {"h_base": "the base's mass-centre height", "h_arm": "the arm's height", "mu": "the friction coefficient",
-           "margin": "the support margin"}
-"""Tolerances the guaranteed load does not handle yet (the support's numbers): refused by name."""
+                    "no_load_speed": "rad/s", "h_base": "m", "h_arm": "m", "margin": "m"}
+NOT_YET = {"mu": "the friction coefficient"}
+"""Tolerances the guaranteed load does not handle yet: refused by name (mu is read only by the traction limit,
+which the guaranteed load does not cover)."""
 
 
 def _keys(quantities: dict[str, str]) -> list[str]:
@@ -47,8 +47,9 @@ def read_uncertainty(value: Any, n: int) -> Uncertainty:
         for key in value:
             base = re.sub(r"_(rel|abs)$", "", key)
             if base in NOT_YET:
-                raise ConfigError(f"uncertainty.{key}: a tolerance on {NOT_YET[base]} is not handled yet (the "
-                                  "support's numbers are exact in the guaranteed load); remove it")
+                raise ConfigError(f"uncertainty.{key}: a tolerance on {NOT_YET[base]} is not handled yet (only the "
+                                  "traction limit reads it, and the guaranteed load does not cover traction); remove "
+                                  "it")
     links = [f"link{k}" for k in range(1, n + 1)]
     t = Table(value, "uncertainty", _keys(LINK_QUANTITIES) + _keys(OTHER_QUANTITIES) + links)
     per_link = tuple((k, _link(Table(t.raw(f"link{k}", ""), f"uncertainty.link{k}", _keys(LINK_QUANTITIES))))

@@ -1,13 +1,15 @@
 """Parameter tolerances: the box of robots a guaranteed load holds for (`pipeline.guaranteed`).
 
 Each uncertain parameter lies in nominal ± (rel·|nominal| + abs). The motion (task, resolution, q, q̇, q̈) is
-kinematic and does not depend on any of them, so the box changes the torques and the motor lines only.
+kinematic and does not depend on any of them, so the box changes the torques, the support bands and the motor
+lines only.
 
 Which parameters: per arm body its mass, its mass centre (each coordinate: the planar link's distance along the
 link, a URDF body's x, y, z in its joint frame) and its inertia about the mass centre (each entry of a URDF body's
 tensor independently: a box that holds every tensor scaled by [1 − rel, 1 + rel]); the end-effector mass; the base's
-mass and inertia about G; every motor's stall torque and no-load speed. A URDF arm's bodies are the model's: each
-moving joint's composite (`spatial.urdf.ArmInertia`); its fixed body (base_link and what rides with it) is nominal.
+mass and inertia about G; every motor's stall torque and no-load speed; the support's h_base, h_arm and margin. A
+URDF arm's bodies are the model's: each moving joint's composite (`spatial.urdf.ArmInertia`); its fixed body
+(base_link and what rides with it) is nominal.
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ class Tolerance:
 
 
 NONE = Tolerance()
+SUPPORT_FIELDS = ("h_base", "h_arm", "margin")
+"""The support's numbers a tolerance may move (`Support`'s fields of the same names)."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,9 @@ class Uncertainty:
         kg and kg·m² about G, the base's (p's m_base, i_base; a URDF arm's fixed body is nominal).
     stall_torque, no_load_speed : Tolerance
         N·m and rad/s, every motor's (arm joints and wheels).
+    h_base, h_arm, margin : Tolerance
+        m, the support's heights of the base's and the arm's mass centres and its stability margin (the tip-over
+        limit's numbers; `Support`).
     """
 
     links: LinkTolerance = LinkTolerance()
@@ -107,6 +114,9 @@ class Uncertainty:
     base_inertia: Tolerance = NONE
     stall_torque: Tolerance = NONE
     no_load_speed: Tolerance = NONE
+    h_base: Tolerance = NONE
+    h_arm: Tolerance = NONE
+    margin: Tolerance = NONE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "per_link", tuple((int(k), v) for k, v in self.per_link))
@@ -143,7 +153,7 @@ class Uncertainty:
 
         out: dict[str, object] = {"links": link(self.links),
                                   "per_link": [{"link": k, **link(v)} for k, v in self.per_link]}
-        for k in ("ee_mass", "base_mass", "base_inertia", "stall_torque", "no_load_speed"):
+        for k in ("ee_mass", "base_mass", "base_inertia", "stall_torque", "no_load_speed", *SUPPORT_FIELDS):
             if not getattr(self, k).zero:
                 out[k] = tol(getattr(self, k))
         return out

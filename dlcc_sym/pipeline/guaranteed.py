@@ -71,6 +71,7 @@ from .parameter_box import (
     linear_entries,
     quadratic_extremes,
     robot_at,
+    support_corners,
 )
 
 
@@ -397,6 +398,7 @@ def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty
                              "loads come from the compliant support's contact sets, not affine in the masses); count "
                              "the motors and tipover only (e.g. counted = 'arm+wheels+tipover')")
     box(robot, uncertainty, arm_layout(robot.n, robot.urdf is None))
+    support_corners(robot, uncertainty)
 
 
 def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
@@ -424,17 +426,37 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
                              "limit) yet; remove motors.*.continuous_torque or the [uncertainty] table")
     bx = box(robot, uncertainty, lay)
     st = states(model, fns, result)
-    b = bands(fns, st, bx, lay, options.trial_load, robot.motor_model == "box",
-              None if robot.support is None else robot.support_vector())
-    c_lo, c_hi, code, side = _point_intervals(st, *intervals(b, fns, bx, limits.empty_codes), limits.empty_codes)
+    corners = support_corners(robot, uncertainty)
+    per = []  # per corner of the support's numbers: its bands and intervals
+    for vec, _ in corners:
+        b = bands(fns, st, bx, lay, options.trial_load, robot.motor_model == "box",
+                  None if robot.support is None else vec)
+        per.append((b, *intervals(b, fns, bx, limits.empty_codes)))
+    c_lo, c_hi, code, side = _point_intervals(st, *_across(per, limits.empty_codes), limits.empty_codes)
     cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
                    result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),
                    jump=st.flag, side=side, end=path_end(result.task))
     vertex = None
     lim = cap.limiting
     if lim is not None and 0 < cap.m_load < np.inf and cap.code[lim.row, lim.column] == OK:
-        vertex = _vertex(robot, st, b, fns, bx, lay, lim)
+        s = _state_of(st, lim)
+        at = min(range(len(per)), key=lambda i: per[i][2][s, lim.column] if per[i][3][s, lim.column] == OK else np.inf)
+        vertex = _vertex(robot, st, per[at][0], fns, bx, lay, lim, corners[at][1])
     return Guaranteed(cap.m_load, result.m_load, cap, vertex, uncertainty)
+
+
+def _across(per: list[tuple[Bands, np.ndarray, np.ndarray, np.ndarray]], empty_codes: tuple[int, ...]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The loads every corner of the support's numbers admits: the intersection of their intervals (each corner's
+    first bad code where one is bad, the column's empty code where they do not overlap)."""
+    lo = np.max([p[1] for p in per], axis=0)
+    hi = np.min([p[2] for p in per], axis=0)
+    code = np.full(lo.shape, OK)
+    for p in reversed(per):  # the first corner's bad code last: it wins
+        code = np.where(p[3] != OK, p[3], code)
+    code = np.where((code == OK) & ~(lo <= hi), np.array(empty_codes), code)
+    bad = code != OK
+    return np.where(bad, np.inf, lo), np.where(bad, 0.0, hi), code
 
 
 def _state_of(st: States, lim: Limiting) -> int:
@@ -447,7 +469,8 @@ def _state_of(st: States, lim: Limiting) -> int:
     return int(st.other[k])
 
 
-def _vertex(robot: Robot, st: States, b: Bands, fns: Functions, bx: Box, lay: Layout, lim: Limiting) -> Vertex:
+def _vertex(robot: Robot, st: States, b: Bands, fns: Functions, bx: Box, lay: Layout, lim: Limiting,
+            support: dict[str, float]) -> Vertex:
     """The binding robot. At the limiting state and column: a motor's torque (row j) at its largest against T+
     where τ_l > 0 (sense +1), else at its smallest against T−, the motor's constants on that worst line; a support
     column's binding band (the one of the smallest hi) at its smallest value (sense −1). Each body's mass and mass
@@ -483,4 +506,6 @@ def _vertex(robot: Robot, st: States, b: Bands, fns: Functions, bx: Box, lay: La
                                     ("no_load_speed", bx.no_load[0][jj], no_load[jj])):
             if value != nominal:
                 moved.append((f"{names[jj]}.{key}", float(nominal), float(value)))
-    return Vertex(robot_at(robot, p, stall, no_load), sense, tuple(moved))
+    for key, value in support.items():  # the corner of the support's numbers that binds
+        moved.append((f"support.{key}", float(getattr(robot.support, key)), float(value)))
+    return Vertex(robot_at(robot, p, stall, no_load, support), sense, tuple(moved))

@@ -124,6 +124,43 @@ def box(robot: Robot, uncertainty: Uncertainty, lay: Layout) -> Box:
     return Box(p, r, (ts, ts - rs, ts + rs), (wnl, wnl - rw, wnl + rw))
 
 
+SUPPORT_AT = {"h_base": 1, "h_arm": 2, "margin": 3}
+"""Where h_base, h_arm and the margin sit in the model input `support` (`Support.vector`)."""
+
+
+def support_corners(robot: Robot, uncertainty: Uncertainty) -> list[tuple[np.ndarray, dict[str, float]]]:
+    """The model input `support` at every corner of the box of the support's numbers (h_base, h_arm, margin; one
+    corner, the nominal, without tolerances on them), each with the numbers it moves; a `ParameterError` naming the
+    key where the box leaves the support's range or the robot has no support.
+
+    Every support band is affine in these three for a fixed robot (the d'Alembert moments about G are the heights
+    times forces, the margin multiplies the weight), so its extreme over the whole box is at one of these corners
+    (a maximum over the other parameters of affine functions of them is convex in them)."""
+    moved = {k: getattr(uncertainty, k) for k in SUPPORT_AT if not getattr(uncertainty, k).zero}
+    if robot.support is None:
+        if moved:
+            raise ParameterError(f"uncertainty.{next(iter(moved))}: this robot has no support polygon (base.support);"
+                                 " remove the tolerance")
+        return [(np.zeros(0), {})]
+    nominal = robot.support.vector(robot.base.half_track)
+    ends = {}
+    for key, tol in moved.items():
+        v = float(nominal[SUPPORT_AT[key]])
+        r = float(tol.radius(v))
+        if v - r < 0:
+            raise ParameterError(f"uncertainty.{key}: the support's {key} {v:g} ± {r:g} m reaches below 0; give a "
+                                 "smaller tolerance")
+        ends[key] = (v - r, v + r)
+    corners = []
+    for values in itertools.product(*ends.values()):
+        vec = nominal.copy()
+        at = dict(zip(ends, values, strict=True))
+        for key, value in at.items():
+            vec[SUPPORT_AT[key]] = value
+        corners.append((vec, at))
+    return corners
+
+
 def quadratic_extremes(g0: np.ndarray, g1: np.ndarray, g2: np.ndarray, r: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """max and min of g(δ) = g0 + g1·δ + ½ δᵀ g2 δ over the box |δ_k| <= r_k, and where: g0 (...), g1 (..., d),
@@ -160,9 +197,10 @@ def quadratic_extremes(g0: np.ndarray, g1: np.ndarray, g2: np.ndarray, r: np.nda
     return best_hi, arg_hi, best_lo, arg_lo
 
 
-def robot_at(robot: Robot, p: np.ndarray, stall: np.ndarray, no_load: np.ndarray) -> Robot:
-    """`robot` with the inertial entries of p (`Robot.parameter_vector`'s order; its geometry entries unchanged)
-    and the motor constants given."""
+def robot_at(robot: Robot, p: np.ndarray, stall: np.ndarray, no_load: np.ndarray,
+             support: dict[str, float] | None = None) -> Robot:
+    """`robot` with the inertial entries of p (`Robot.parameter_vector`'s order; its geometry entries unchanged),
+    the motor constants given and the support's numbers `support` moves (h_base, h_arm, margin)."""
     base = dataclasses.replace(robot.base, mass=float(p[BASE_MASS]), inertia=float(p[BASE_INERTIA]))
     motors = tuple(Motor(float(a), float(w)) for a, w in zip(stall, no_load, strict=True))
     n = robot.n
@@ -174,4 +212,6 @@ def robot_at(robot: Robot, p: np.ndarray, stall: np.ndarray, no_load: np.ndarray
                                  for link, a in zip(robot.links, at, strict=True))
     else:
         changes["urdf"] = dataclasses.replace(robot.urdf, inertia=ArmInertia.from_vector(p[BASE_PARAMS + 10:]))
+    if support:
+        changes["support"] = dataclasses.replace(robot.support, **support)
     return dataclasses.replace(robot, **changes)

@@ -43,8 +43,7 @@ com_rel = 0.05
 
 @pytest.mark.parametrize("table, message", [
     ("[uncertainty]\nmu_rel = 0.1", "uncertainty.mu_rel: a tolerance on the friction coefficient is not handled yet"),
-    ("[uncertainty]\nh_base_abs = 0.01", "uncertainty.h_base_abs: a tolerance on the base's mass-centre height is "
-     "not handled yet"),
+    ("[uncertainty]\nh_base_abs = 0.01", "uncertainty.h_base: this robot has no support polygon"),
     ("[uncertainty]\nmass = 0.1", "uncertainty.mass: unknown key; did you mean 'mass_rel'?"),
     ("[uncertainty.link3]\nmass_rel = 0.1", "uncertainty.link3: unknown key; did you mean 'link2'?"),
     ("[uncertainty]\nmass_rel = -0.1", "uncertainty.mass_rel: must be zero or positive"),

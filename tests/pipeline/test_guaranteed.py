@@ -158,7 +158,13 @@ def _draw(robot: Robot, u: Uncertainty, rng: np.random.Generator, corner: bool) 
     p = pick(bx.p, bx.radius)
     stall = pick(bx.stall[0], bx.stall[0] - bx.stall[1])
     no_load = pick(bx.no_load[0], bx.no_load[0] - bx.no_load[1])
-    return robot_at(robot, p, stall, no_load)
+    support = {}
+    for key in ("h_base", "h_arm", "margin"):  # the support's numbers, where a tolerance moves them
+        tol = getattr(u, key)
+        if not tol.zero:
+            value = getattr(robot.support, key)
+            support[key] = float(pick(value, tol.radius(value)))
+    return robot_at(robot, p, stall, no_load, support)
 
 
 def test_no_random_robot_of_the_box_carries_less():
@@ -248,6 +254,49 @@ def test_no_random_robot_carries_less_on_its_support():
     robots = [_draw(case.robot, WIDE, rng, corner=i % 2 == 1) for i in range(100)]
     loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, options).m_load)
     assert loads.min() >= g.m_load * (1 - 1e-12) and loads.min() < g.m_load * 1.2
+
+
+ON_SUPPORT = dataclasses.replace(WIDE, h_base=Tolerance(0, 0.05), h_arm=Tolerance(0.1), margin=Tolerance(0.5))
+"""WIDE and the footprint's support numbers: h_base 0.20 ± 0.05 m, h_arm 0.55 ± 0.055 m, margin 0.02 ± 0.01 m."""
+
+
+@pytest.mark.parametrize("counted", ["tipover", "arm+wheels+tipover"])
+def test_the_binding_robot_with_a_box_on_the_support_carries_exactly_the_guaranteed_load(counted):
+    """Tolerances on the support's heights and margin: each band is affine in them for a fixed robot, so the
+    extremes lie at the corners of their box, and the binding robot's corner carries exactly the guaranteed load."""
+    case = load(EXAMPLES / "footprint.toml")
+    options = Options(counted=counted)
+    res = evaluate(case.robot, case.task, case.redundancy, options)
+    g, masses_only = guaranteed(res, ON_SUPPORT), guaranteed(res, WIDE)
+    assert 0 < g.m_load < masses_only.m_load and g.limiting.limit == "tipover"
+    moved = {name: value for name, _, value in g.vertex.moved}
+    assert {"support.h_base", "support.h_arm", "support.margin"} <= set(moved)
+    assert moved["support.margin"] == pytest.approx(0.03)  # a wider margin is worse for every edge
+    again = evaluate(g.vertex.robot, case.task, case.redundancy, options)
+    assert again.m_load == pytest.approx(g.m_load, rel=1e-9)
+    _same_limiting(again.capacity.limiting, g.limiting)
+
+
+def test_no_random_robot_carries_less_with_a_box_on_the_support():
+    """100 robots of the box with the support's heights and margin drawn too (half on corners)."""
+    rng = np.random.default_rng(13)
+    case = load(EXAMPLES / "footprint.toml")
+    options = Options(counted="arm+wheels+tipover")
+    g = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), ON_SUPPORT)
+    robots = [_draw(case.robot, ON_SUPPORT, rng, corner=i % 2 == 1) for i in range(100)]
+    loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, options).m_load)
+    assert loads.min() >= g.m_load * (1 - 1e-12) and loads.min() < g.m_load * 1.2
+
+
+def test_a_box_on_the_support_is_refused_where_it_leaves_its_range_or_there_is_none():
+    case = load(EXAMPLES / "footprint.toml")
+    res = evaluate(case.robot, case.task, case.redundancy, Options(counted="tipover"))
+    with pytest.raises(ParameterError, match="uncertainty.margin: the support's margin 0.02 ± 0.04 m reaches below"):
+        guaranteed(res, Uncertainty(margin=Tolerance(2.0)))
+    paper = paper_cases()[0]
+    with pytest.raises(ParameterError, match="uncertainty.h_arm: this robot has no support polygon"):
+        guaranteed(evaluate(paper.robot, paper.task, paper.redundancy, paper.options),
+                   Uncertainty(h_arm=Tolerance(0.1)))
 
 
 def test_traction_is_refused_not_ignored():
