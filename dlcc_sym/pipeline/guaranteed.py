@@ -202,23 +202,21 @@ def states(model: Model, fns: Functions, result: Result) -> States:
     robot, task, motion = result.robot, result.task, result.motion
     m, nq = motion.q.shape
     ins = trajectory_inputs(robot, task, result.options, motion.q[0])
-    ref = [ins[k] for k in model.task_symbols()[1]]
+    ref = [ins[k] for k in fns.rates_before.name_in()[3:]]  # the task's inputs (q, t, p first)
     p = ins["p"]
     flag, total, tail = (v.ravel() for v in guaranteed_library.call(fns.sides, m, [motion.t], [ins["durations"]]))
-    q, qd, qdd = [motion.q.T], [motion.qdot.T], [motion.qddot.T]
+    flagged = np.flatnonzero(flag != 0)
+    jump = flag[flagged] == ON_JUMP
+    # the second sides: the rates before a jump (one mapped call), the robot at rest at t = 0 and T
+    qd2, qdd2 = np.zeros((nq, flagged.size)), np.zeros((nq, flagged.size))
+    if jump.any():
+        ks = flagged[jump]
+        qd2[:, jump], qdd2[:, jump] = guaranteed_library.call(fns.rates_before, ks.size, [motion.q[ks].T, motion.t[ks]],
+                                                              [p, *ref])
+    q, qd, qdd = [motion.q.T, motion.q[flagged].T], [motion.qdot.T, qd2], [motion.qddot.T, qdd2]
     other = np.full(m, -1)
-    at = m
-    for k in np.flatnonzero(flag != 0):
-        q.append(motion.q[k][:, None])
-        if flag[k] == ON_JUMP:
-            f, g = fns.rates_before(motion.q[k], motion.t[k], p, *ref)
-            qd.append(np.asarray(f, dtype=float))
-            qdd.append(np.asarray(g, dtype=float))
-        else:
-            qd.append(np.zeros((nq, 1)))
-            qdd.append(np.zeros((nq, 1)))
-        other[k] = at
-        at += 1
+    other[flagged] = m + np.arange(flagged.size)
+    at = m + flagged.size
     end = -1
     if tail[-1]:  # the end pose q(T): the evaluator's integration again, one more interval (`Model.trajectory`)
         q.append(guaranteed_library.end_pose(fns.substep, model.substeps(m), motion.q[0], motion.t, total[-1], p,

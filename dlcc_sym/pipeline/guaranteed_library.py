@@ -107,12 +107,17 @@ class _Prepared:
     f: ca.Function
     sizes: tuple[int, ...]
     outputs: tuple[ca.Sparsity, ...]
+    out_nnz: tuple[int, ...]
+    out_dense: tuple[bool, ...]
+    out_shape: tuple[tuple[int, int], ...]
 
     @classmethod
     def of(cls, f: ca.Function) -> _Prepared:
         for i in range(f.n_in()):
             assert f.sparsity_in(i).is_dense(), f.name_in(i)
-        return cls(f, tuple(f.nnz_in(i) for i in range(f.n_in())), tuple(f.sparsity_out(j) for j in range(f.n_out())))
+        out = tuple(f.sparsity_out(j) for j in range(f.n_out()))
+        return cls(f, tuple(f.nnz_in(i) for i in range(f.n_in())), out, tuple(sp.nnz() for sp in out),
+                   tuple(sp.is_dense() for sp in out), tuple(sp.shape for sp in out))
 
 
 @lru_cache(maxsize=64)
@@ -136,18 +141,15 @@ def _run(g: _Prepared, args: list[np.ndarray | float]) -> list[np.ndarray]:
         keep.append(v)
         buf.set_arg(i, memoryview(v))
     outs = []
-    for j, sp in enumerate(g.outputs):
-        o = np.zeros(max(sp.nnz(), 1))
+    for j, nnz in enumerate(g.out_nnz):
+        o = np.zeros(max(nnz, 1))
         outs.append(o)
         buf.set_res(j, memoryview(o))
     run()
     if buf.ret() != 0:
         raise RuntimeError(f"{g.f.name()} failed (return code {buf.ret()})")
-    shaped = []
-    for o, sp in zip(outs, g.outputs, strict=True):
-        full = o[:sp.nnz()] if sp.is_dense() else np.asarray(ca.DM(sp, o[:sp.nnz()]))
-        shaped.append(full.reshape(sp.shape, order="F"))
-    return shaped
+    return [(o[:nnz] if dense else np.asarray(ca.DM(sp, o[:nnz]))).reshape(shape, order="F")
+            for o, sp, nnz, dense, shape in zip(outs, g.outputs, g.out_nnz, g.out_dense, g.out_shape, strict=True)]
 
 
 def call(f: ca.Function, count: int, mapped: list[np.ndarray | float], same: list[np.ndarray | float]
