@@ -102,10 +102,11 @@ def guaranteed_line(g: Guaranteed) -> str:
 
 def nominal_only(case: Case, command: str) -> Case:
     """`case`, refused in one line if it has an [uncertainty] table: `command` computes nominal loads only (the
-    guaranteed load is `dlcc run`'s so far), and a table it would not read is not ignored silently."""
+    guaranteed load is `dlcc run`'s, `dlcc paper`'s and `dlcc sweep/solve/fastest --guaranteed`'s so far), and a
+    table it would not read is not ignored silently."""
     if case.uncertainty is not None:
-        raise ConfigError(f"uncertainty: dlcc {command} does not compute the guaranteed load yet (dlcc run does); "
-                          "remove the [uncertainty] table for it")
+        raise ConfigError(f"uncertainty: dlcc {command} does not compute the guaranteed load yet (dlcc run and dlcc "
+                          "sweep/solve/fastest --guaranteed do); remove the [uncertainty] table for it")
     return case
 
 
