@@ -42,15 +42,18 @@ def private_cache(tmp_path_factory):
     (`optim.nlp_build.COMPILE_ENV`): each test's structure is new to a fresh cache, and compiling one takes longer
     than its solves; tests/optim/test_nlp_build.py checks the compiled path against the uncompiled one. So do the
     guaranteed load's Functions (`pipeline.guaranteed_library.COMPILE_ENV`; their compiled path is checked in
-    tests/pipeline/test_guaranteed_library.py). The evaluator's libraries compile in the foreground
-    (`background.MODE_ENV` = wait): a test sees the compiled path it asks for, and leaves no compiler running
-    (tests/compiled/test_background.py checks the background)."""
+    tests/pipeline/test_guaranteed_library.py). The evaluator never compiles unasked (`background.MODE_ENV` =
+    off): a structure the run's cache lacks runs on CasADi's virtual machine, whose bits are the library's
+    (tests/compiled/ checks that, structure by structure), so a test of a pipeline, a limit or a command costs no
+    compile (one was 5-25 s of gcc per structure, most of the suite's time). A test of the compiled path itself
+    asks for it (`compiled_path`: the foreground, as before); tests/compiled/test_background.py checks the
+    background."""
     old = {k: os.environ.get(k) for k in ("DLCC_CACHE_DIR", "DLCC_NLP_COMPILE", "DLCC_COMPILE",
                                           "DLCC_GUARANTEED_COMPILE")}
     os.environ["DLCC_CACHE_DIR"] = str(_run_cache(tmp_path_factory))
     os.environ["DLCC_NLP_COMPILE"] = "0"
     os.environ["DLCC_GUARANTEED_COMPILE"] = "0"
-    os.environ["DLCC_COMPILE"] = "wait"
+    os.environ["DLCC_COMPILE"] = "off"
     yield
     for k, v in old.items():
         if v is None:
@@ -74,6 +77,14 @@ def _run_cache(tmp_path_factory) -> Path:
     path = root / "dlcc-cache"
     path.mkdir(exist_ok=True)
     return path
+
+
+@pytest.fixture()
+def compiled_path(monkeypatch):
+    """The evaluator's compiled library for this test's structures (compiled in the foreground if the run's cache
+    lacks it), instead of the virtual machine the suite runs on otherwise (`private_cache`)."""
+    monkeypatch.setenv("DLCC_COMPILE", "wait")
+    monkeypatch.delenv("DLCC_BACKEND", raising=False)
 
 
 @pytest.fixture(scope="session")

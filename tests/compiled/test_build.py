@@ -5,6 +5,7 @@ for, a compiler without an optional flag, and the VM when there is no compiler."
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 
 import numpy as np
@@ -26,6 +27,8 @@ from dlcc_sym.errors import CodegenError
 from dlcc_sym.model.support import SupportLayout
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
+pytestmark = pytest.mark.usefixtures("compiled_path")  # the library, compiled if the cache lacks it
+
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
@@ -34,9 +37,22 @@ def cache(tmp_path, monkeypatch):
     return tmp_path / "cache"
 
 
+QUICK_FLAGS = tuple("-O0" if f == "-O3" else f for f in build.CACHE_FLAGS)
+"""The cache's flags at -O0: for the tests of the cache and of the compiler's handling, which compile into private
+caches and check what is compiled when, not the optimised code (the flags are part of the key like any other):
+case 1's library in ~2 s of gcc instead of ~10 s at -O3."""
+
+
 @pytest.fixture
-def compiler_calls(monkeypatch):
-    """The argument lists of every compiler invocation during the test (the compiler still runs)."""
+def quick_build(monkeypatch):
+    """The evaluator's libraries built with `QUICK_FLAGS` during the test."""
+    monkeypatch.setattr(runtime, "build_library", functools.partial(build.build_library, flags=QUICK_FLAGS))
+
+
+@pytest.fixture
+def compiler_calls(monkeypatch, quick_build):
+    """The argument lists of every compiler invocation during the test (the compiler still runs, with
+    `QUICK_FLAGS`)."""
     calls = []
     real = build._run_compiler
     monkeypatch.setattr(build, "_run_compiler", lambda cc, a: (calls.append(a), real(cc, a)))
@@ -58,6 +74,8 @@ def test_one_library_serves_every_grid(cases, cache, compiler_calls):
 
 @needs_cc
 def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch):
+    """What is compiled again and what is taken from the cache, by structure and by source (five libraries, at
+    -O0: `quick_build`)."""
     c = cases["case1"]
     calls = compiler_calls
     structure = structure_of(c.robot, c.task, c.redundancy)
@@ -147,7 +165,7 @@ def test_compiler_without_an_optional_flag(cases, tmp_path, monkeypatch):
 
     monkeypatch.setattr(build, "_run_compiler", old_compiler)
     kernels = runtime.kernels_for(structure_of(c.robot, c.task, c.redundancy))
-    info = build.build_library(kernels, directory=tmp_path)
+    info = build.build_library(kernels, directory=tmp_path, flags=QUICK_FLAGS)
     assert info.path.exists() and len(calls) == 2 and "-fno-semantic-interposition" not in calls[1]
     _, args = inputs(c.robot, c.task, c.redundancy)
     assert_bitwise(runtime.CompiledTrajectory(kernels, info)(**args),
@@ -165,7 +183,7 @@ def test_cache_dir_respects_xdg(monkeypatch, tmp_path):
     assert build.cache_dir() == tmp_path / "own"
 
 
-def test_no_compiler_falls_back_to_vm_once(cases, cache, monkeypatch, caplog):
+def test_no_compiler_falls_back_to_vm_once(cases, cache, quick_build, monkeypatch, caplog):
     c = cases["case1"]
     monkeypatch.setenv("CC", "/nonexistent/cc")
     structure, args = inputs(c.robot, c.task, c.redundancy)

@@ -51,14 +51,15 @@ def test_exported_makefile(cases, tmp_path):
 
 @needs_cc
 def test_export_from_a_config_builds_and_agrees(tmp_path, capsys):
-    """`dlcc codegen CONFIG` exports that config's model; its example prints the m_load that `dlcc run` computes."""
+    """`dlcc codegen CONFIG` exports that config's model; its example (make's `example` target: the whole Makefile
+    is test_exported_makefile's) prints the m_load that `dlcc run` computes."""
     from pathlib import Path
 
     from dlcc_sym.io import config
 
     path = Path(__file__).resolve().parents[2] / "examples" / "three_link.toml"
     assert cli_main(["codegen", str(path), "--out", str(tmp_path / "c")]) == 0
-    subprocess.run(["make", "-s", "-C", str(tmp_path / "c")], check=True, capture_output=True)
+    subprocess.run(["make", "-s", "-C", str(tmp_path / "c"), "example"], check=True, capture_output=True)
     out = subprocess.run([str(tmp_path / "c" / "example")], check=True, capture_output=True, text=True).stdout
     printed = float(out.split()[1])
     capsys.readouterr()

@@ -28,6 +28,8 @@ from dlcc_sym.pipeline.evaluate import evaluate, get_model, structure_of
 from dlcc_sym.pipeline.start_pose import start_configuration
 from dlcc_sym.reference import numpy_pipeline
 
+pytestmark = pytest.mark.usefixtures("compiled_path")  # the library, compiled if the cache lacks it
+
 
 def two_link_random(rng):
     robot = random_robot(2, rng)

@@ -12,6 +12,8 @@ from conftest import fields_equal
 from dlcc_sym import evaluate, get_model
 from dlcc_sym.pipeline.evaluate import structure_of
 
+pytestmark = pytest.mark.usefixtures("compiled_path")  # the C batch (lanes, loads only) against the C single call
+
 
 # ---------------------------------------------------------------- the compiled reduction against capacity.capacity
 def _footprint():

@@ -257,7 +257,8 @@ def test_points_and_joints_count_from_one_everywhere(cases):
 
 # ---------------------------------------------------------------------------------------------- acceleration jumps
 def _grid_outputs(case, task, t):
-    """The whole-trajectory outputs (compiled path) and the numpy pipeline's on an arbitrary grid t, by point."""
+    """The whole-trajectory outputs (the kernels: compiled, or on the VM with the same bits) and the numpy
+    pipeline's on an arbitrary grid t, by point."""
     from dlcc_sym.chain.structure import get_model, structure_of
     from dlcc_sym.compiled.backend import trajectory_function
     from dlcc_sym.pipeline.start_pose import start_configuration

@@ -236,7 +236,7 @@ def test_a_joint_trajectory_rests_before_its_first_and_after_its_last_sample():
 
 
 @pytest.mark.parametrize("include_end", [False, True])
-def test_compiled_lanes_vm_and_model_agree_on_the_rests(monkeypatch, include_end):
+def test_compiled_lanes_vm_and_model_agree_on_the_rests(monkeypatch, compiled_path, include_end):
     """Four designs whose capacity a rest decides or not (the start's, the end's, neither), in one evaluate_many
     call (the lanes, and the loads-only reduction) and one by one (the scalar C): the same bits, sides and limiting
     points; the VM the same bits again; the reference model (libm's sin/cos, a dense solve) to rounding."""

@@ -39,7 +39,7 @@ def test_positions_agree_with_the_evaluated_motion_and_are_computed_once(cases):
 
 
 @pytest.mark.parametrize("which", ["case1", "footprint", "multi_waypoint"])
-def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch):
+def test_compiled_result_equals_the_python_assembly(cases, which, monkeypatch, compiled_path):
     """The compiled path (C reduction, lazy tables) gives the Result the VM path assembles in Python, field by
     field and bit for bit: with a support (columns beyond the motors) and with acceleration jumps on the grid."""
     from pathlib import Path

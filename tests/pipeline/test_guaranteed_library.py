@@ -46,14 +46,14 @@ def test_the_end_pose_is_the_evaluators_integration_to_the_bit(grid):
     assert np.array_equal(q_end, _advance_end_pose(model, res))
 
 
-def test_compiled_functions_give_the_virtual_machines_bits_and_are_compiled_once(monkeypatch):
+def test_compiled_functions_give_the_virtual_machines_bits_and_are_compiled_once(monkeypatch, compiled_path):
     case = paper_cases()[0]
     res = evaluate(case.robot, case.task, case.redundancy, Options(counted="arm+wheels"))
     on_vm = guaranteed(res, PAPER_TOLERANCES)
     monkeypatch.setenv(guaranteed_library.COMPILE_ENV, "1")
     structure = structure_of(case.robot, case.task, case.redundancy)
     monkeypatch.setattr(guaranteed_library, "_ready", {})
-    compiled = guaranteed(res, PAPER_TOLERANCES)  # DLCC_COMPILE=wait (conftest): compiled in the foreground
+    compiled = guaranteed(res, PAPER_TOLERANCES)  # DLCC_COMPILE=wait (compiled_path): compiled in the foreground
     assert structure in guaranteed_library._ready
     assert all(f.is_a("External") for f in guaranteed_library._ready[structure].values())
     assert compiled.m_load == on_vm.m_load

@@ -128,9 +128,9 @@ def test_end_pose_on_the_papers_grid():
 
 
 @pytest.mark.parametrize("outputs", ["all", "loads"])
-def test_evaluate_many_counts_it(cases, outputs):
+def test_evaluate_many_counts_it(cases, outputs, compiled_path):
     """evaluate_many of designs with and without continuous torques: each design's load and continuous limit
-    those of its own evaluate."""
+    those of its own evaluate (the compiled batch and single call)."""
     case = cases["case1"]
     robots = [case.robot, dataclasses.replace(case.robot, continuous_torque=(20.0, 30.0, None, None)),
               dataclasses.replace(case.robot, continuous_torque=(25.0, None, None, None), dwell=(1.0, 0.0))]

@@ -31,8 +31,13 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 @pytest.fixture(scope="module")
 def panda():
+    """The Panda example run on its compiled library (the one spatial arm whose C the suite compiles: the test of
+    the generated C against the symbolic functions reads it)."""
     case = config.load(EXAMPLES / "panda_on_base.toml")
-    return case, config.run(case)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DLCC_COMPILE", "wait")
+        mp.delenv("DLCC_BACKEND", raising=False)
+        return case, config.run(case)
 
 
 def _whole_robot(robot, load: float = 0.0):
