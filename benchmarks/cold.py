@@ -52,7 +52,7 @@ GOALS = (
     Goal("optimize", ("optimize",), ratio=4.0),
     Goal("optimize-tiago", ("optimize", "examples/tiago.toml", "-K", "2"), cold_s=60.0, memory_mb=2048.0),
 )
-WARM_RUNS = 2
+WARM_RUNS = 3
 SETTLE_TIMEOUT_S = 3600.0
 """How long to wait for a cold run's background compiles before the warm runs (then: an error)."""
 
