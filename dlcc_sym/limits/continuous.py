@@ -128,6 +128,14 @@ class ContinuousCapacity:
         return np.sqrt(np.maximum(a * load * load + b * load + c, 0.0))
 
 
+def weighted_sum(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Per column Σ_k w_k·x_k·y_k, the terms in row-major order and summed down the columns: the same bits
+    whatever the operands' memory order (a matrix product's BLAS kernel sums in an order that depends on the
+    operands' layout, and the evaluator's compiled path and CasADi's virtual machine hand back the same torques in
+    different layouts)."""
+    return np.ascontiguousarray(w[:, None] * x * y).sum(axis=0)
+
+
 def continuous_capacity(tau_nl: np.ndarray, tau_l: np.ndarray, hold_nl: np.ndarray, hold_l: np.ndarray,
                         t: np.ndarray, duration: float, continuous: np.ndarray, dwell: tuple[float, float],
                         counted: np.ndarray) -> ContinuousCapacity:
@@ -138,11 +146,11 @@ def continuous_capacity(tau_nl: np.ndarray, tau_l: np.ndarray, hold_nl: np.ndarr
     before, after = dwell
     cycle = before + duration + after
     rest = np.array([before, after])
-    nl, ld = np.asarray(tau_nl, dtype=float), np.asarray(tau_l, dtype=float)
-    hn, hl = np.asarray(hold_nl, dtype=float), np.asarray(hold_l, dtype=float)
-    a = (w @ (ld * ld) + rest @ (hl * hl)) / cycle
-    b = 2 * (w @ (nl * ld) + rest @ (hn * hl)) / cycle
-    c = (w @ (nl * nl) + rest @ (hn * hn)) / cycle
+    nl, ld = np.ascontiguousarray(tau_nl, dtype=float), np.ascontiguousarray(tau_l, dtype=float)
+    hn, hl = np.ascontiguousarray(hold_nl, dtype=float), np.ascontiguousarray(hold_l, dtype=float)
+    a = (weighted_sum(w, ld, ld) + weighted_sum(rest, hl, hl)) / cycle
+    b = 2 * (weighted_sum(w, nl, ld) + weighted_sum(rest, hn, hl)) / cycle
+    c = (weighted_sum(w, nl, nl) + weighted_sum(rest, hn, hn)) / cycle
     cont = np.asarray(continuous, dtype=float)
     lo, hi = np.zeros(cont.size), np.full(cont.size, math.inf)
     for j, limit in enumerate(cont):

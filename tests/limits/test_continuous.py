@@ -95,3 +95,20 @@ def test_quadratic_interval_edges():
     assert lo > hi
     lo, hi = quadratic_interval(1.0, 6.0, 9.0, 2.0)  # (m + 3)² <= 4 only for m in [−5, −1]
     assert lo > hi
+
+
+def test_the_same_bits_whatever_the_torques_memory_order():
+    """The evaluator's compiled path and CasADi's virtual machine hand back the same torques in different memory
+    layouts: the coefficients (and so the RMS and the loads) must not depend on it (a matrix product's BLAS kernel
+    sums in a layout-dependent order and differed in the last bits)."""
+    rng = np.random.default_rng(7)
+    m, k = 237, 9
+    nl, ld = 30 * rng.standard_normal((m, k)), rng.standard_normal((m, k))
+    hold_nl, hold_l = rng.standard_normal((2, k)), rng.standard_normal((2, k))
+    t = np.sort(rng.random(m)) * 2.0
+    args = (t, 2.0, np.full(k, 25.0), (0.5, 0.25), np.ones(k, dtype=bool))
+    ref = continuous_capacity(nl, ld, hold_nl, hold_l, *args)
+    for layout in (np.asfortranarray, lambda a: np.ascontiguousarray(a.T).T, lambda a: np.repeat(a, 2, axis=1)[:, ::2]):
+        got = continuous_capacity(layout(nl), layout(ld), layout(hold_nl), layout(hold_l), *args)
+        assert np.array_equal(got.coefficients, ref.coefficients)
+        assert np.array_equal(got.lo, ref.lo) and np.array_equal(got.hi, ref.hi)
