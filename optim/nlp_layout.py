@@ -44,7 +44,7 @@ class NlpStructure:
     def description(self) -> dict[str, object]:
         s = self.model
         return {"n": s.n, "redundancy": s.redundancy.name, "segments": s.segments, "time_law": s.time_law,
-                "correction": repr(s.correction), "support": repr(s.support), "points": self.points,
+                "correction": repr(s.correction), "limits": repr(s.limits), "points": self.points,
                 "substeps": self.substeps, "counted": list(self.counted), "windows": list(self.windows),
                 "width": self.width, "stages": self.stages, "version": NLP_VERSION,
                 **({"continuous": list(self.continuous)} if any(self.continuous) else {})}

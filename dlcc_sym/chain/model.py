@@ -25,31 +25,30 @@ from ..limits.limits import (
     REST_BEFORE,
     LimitSet,
     PointState,
-    Traction,
     jump_select_function,
-    limit_set,
 )
+from ..limits.motors import MotorBand, NoLoadSpeed
+from ..limits.traction import Traction
 from ..model.arm import PlanarArm
 from ..model.correction import PathCorrection
 from ..model.dynamics import base_newton_euler
 from ..model.kinematics import normal, unit
 from ..model.redundancy import Redundancy
-from ..model.support import SupportLayout, SupportSymbols
+from ..model.support import SupportSymbols
 from ..model.timelaw import SPLINE, SplineLaw, breakpoint_fractions, check_time_law, knot_fractions, profile
 from .steps import JUMP_TOL, RESTART_RATIO, WINDOW_MARGIN, hermite_step, substeps
 
-MOTOR_MODELS = ("line", "box")
-"""The arm motors' torque bounds: eq 16's torque–speed lines, or the box |tau| <= T_s."""
+LEADING_INPUTS = ("stall", "no_load")
+"""The limits' inputs every structure has (its motors'), which the whole-trajectory inputs take before the task's
+optional ones (`Model.trajectory_inputs`); the others follow those."""
 
 @dataclass(frozen=True)
 class Structure:
     """What fixes the symbolic model; two equal structures give identical Functions.
 
-    support : the support polygon's number of edges and whether traction is modelled (None: no support given,
-        no tip-over or traction limit).
+    limits : the limit set (`limits.LimitSet`: each limit with its shape, e.g. the support's layout, the motors'
+        model; `registry.limits_for(robot)`); None: the motors of eq 16 and their no-load speed alone.
     arm : the arm kind (`arm.PlanarArm`, `spatial.SpatialArm`); None: the planar arm of n links.
-    motor_model : "line" (eq 16, the default) or "box" (the arm joints' |tau| <= T_s, e.g. a URDF's effort limits;
-        the speed gate |qdot| <= w_nl stays).
     """
 
     n: int
@@ -58,9 +57,8 @@ class Structure:
     time_law: str | SplineLaw = "cubic"
     """A fixed law's name, or a spline law's shape (`SplineLaw`: its coefficients are the input "law")."""
     correction: PathCorrection | None = None
-    support: SupportLayout | None = None
+    limits: LimitSet | None = None
     arm: object | None = None
-    motor_model: str = "line"
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -69,8 +67,12 @@ class Structure:
             raise ParameterError(f"n = {self.n} but the arm has {self.arm.n} joints")
         if self.segments < 1:
             raise ParameterError("segments: a path needs at least one segment")
-        if self.motor_model not in MOTOR_MODELS:
-            raise ParameterError(f"motor_model must be one of {', '.join(MOTOR_MODELS)}, got {self.motor_model!r}")
+        if self.limits is None:
+            object.__setattr__(self, "limits", LimitSet((MotorBand(), NoLoadSpeed()), self.n))
+        if self.limits.n != self.n:
+            raise ParameterError(f"n = {self.n} but the limit set is for {self.limits.n} joints")
+        if self.limits.input_names[:len(LEADING_INPUTS)] != LEADING_INPUTS:
+            raise ParameterError(f"limits: the set must read {', '.join(LEADING_INPUTS)} first (the motors' limits)")
         check_time_law(self.time_law)
         if self.time_law == SPLINE:
             raise ParameterError("time_law: a structure's spline law is its shape, SplineLaw(count)")
@@ -119,12 +121,11 @@ class Model:
         rows = [ca.sumsqr(self.ja[i, :]) for i in range(self.nq)]
         # |det| / product of row norms (Hadamard ratio) is scale-free in [0, 1]: 0 singular, 1 orthogonal rows
         self.det_ratio = ca.fabs(self.det) / ca.sqrt(math.prod(rows))
-        lay = s.support
-        self.support = None if lay is None else SupportSymbols.create(lay)
-        self.limits: LimitSet = limit_set(n, 0 if lay is None else lay.edges, lay is not None and lay.traction,
-                                          s.motor_model == "box")
-        self.stall = ca.SX.sym("stall", n + 2)
-        self.no_load = ca.SX.sym("no_load", n + 2)
+        assert s.limits is not None
+        self.limits: LimitSet = s.limits
+        self.limit_inputs = self.limits.symbols()  # by name, made once: `PointState.inputs`
+        lay = self.limits.support_layout  # with a support's limit, the model builds the base's balance for it
+        self.support = None if lay is None else SupportSymbols.of(lay, self.limit_inputs["support"])
 
     @property
     def limit_names(self) -> list[str]:
@@ -132,8 +133,8 @@ class Model:
         return list(self.limits.input_names)
 
     def limit_symbols(self) -> list[ca.SX]:
-        symbols = {"stall": self.stall, "no_load": self.no_load, "support": getattr(self.support, "vector", None)}
-        return [symbols[name] for name in self.limit_names]
+        """The symbols of `limit_names`, in order."""
+        return [self.limit_inputs[name] for name in self.limit_names]
 
     # ---------------------------------------------------------------- kinematics
     @cached_property
@@ -185,7 +186,7 @@ class Model:
         bal = None if self.support is None else self.arm.balance(self.geo, self.support, base0, arm0)
         return PointState(self.geo, tau_nl, tau_all - tau_nl, ca.vertcat(qd[3:], base0.wheel_speeds), force_nl,
                           ca.vertcat(base1.right, base1.left) - force_nl, base0.lateral, base1.lateral - base0.lateral,
-                          trial, self.stall, self.no_load, self.support, bal)
+                          trial, self.limit_inputs, bal)
 
     def balance_outputs(self, state: PointState) -> dict[str, ca.SX]:
         """With a support: the ZMP without load and the load's own ZMP (G + Q1/w1: for a planar arm
@@ -203,8 +204,8 @@ class Model:
         e, nu = unit(heading), normal(heading)  # base-frame moments back in the world frame
         out = {"zmp_nl": self.geo.centre + (e * q0[0] + nu * q0[1]) / w0,
                "zmp_load": self.geo.centre + (e * q1[0] + nu * q1[1]) / w1, "weight_nl": w0, "weight_l": w1}
-        if self.structure.support.traction:
-            traction = next(lim for lim in self.limits.limits if isinstance(lim, Traction))
+        traction = self.limits.find(Traction)
+        if traction is not None:
             out.update(normal_nl=traction.normal_loads(state), wheel_force_nl=state.wheel_force_nl,
                        wheel_force_l=state.wheel_force_l)
         return out
@@ -545,8 +546,8 @@ class Model:
         """The whole-trajectory inputs in order: q0, t, p, waypoints, durations, trial_load, stall, no_load, then
         the optional ones: coefficients (a path correction), law (a spline time law), support (`limit_names`)."""
         names = self.task_symbols()[1]
-        limits = self.limit_names
-        return ["q0", "t", "p", *names[:2], "trial_load", *limits[:2], *names[2:], *limits[2:]]
+        limits, lead = self.limit_names, len(LEADING_INPUTS)
+        return ["q0", "t", "p", *names[:2], "trial_load", *limits[:lead], *names[2:], *limits[lead:]]
 
     def trajectory(self, m: int) -> ca.Function:
         """The whole per-trajectory evaluation on an m-point grid, one call.

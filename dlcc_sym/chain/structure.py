@@ -10,7 +10,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
-from ..limits.limits import LimitSet, limit_set
+from ..limits.limits import LimitSet
+from ..limits.registry import limits_for
 from ..model.redundancy import BasePosition, JointAngles, Redundancy
 from ..model.robot import Robot
 from ..model.task import Task
@@ -25,8 +26,8 @@ def get_model(structure: Structure) -> Model:
 
 
 def robot_structure(robot: Robot) -> tuple:
-    """The robot's share of its model `Structure`: (n, support layout, arm kind, motor model)."""
-    return (robot.n, None if robot.support is None else robot.support.layout(), robot.arm_kind, robot.motor_model)
+    """The robot's share of its model `Structure`: (n, limit set (`registry.limits_for`), arm kind)."""
+    return (robot.n, limits_for(robot), robot.arm_kind)
 
 
 def task_structure(task: Task) -> tuple:
@@ -39,9 +40,9 @@ def task_structure(task: Task) -> tuple:
 def structure_of(robot: Robot, task: Task, redundancy: Redundancy) -> Structure:
     """The model structure of a robot, task and redundancy: `robot_structure` and `task_structure` (a batch compares
     those parts per distinct robot and task) with the redundancy."""
-    n, support, arm_kind, motor_model = robot_structure(robot)
+    n, limits, arm_kind = robot_structure(robot)
     segments, time_law, correction = task_structure(task)
-    return Structure(n, redundancy, segments, time_law, correction, support, arm_kind, motor_model)
+    return Structure(n, redundancy, segments, time_law, correction, limits, arm_kind)
 
 
 def motion_redundancy(robot: Robot) -> Redundancy:
@@ -58,8 +59,8 @@ def motion_redundancy(robot: Robot) -> Redundancy:
 def motion_structure(robot: Robot) -> Structure:
     """The model structure a joint trajectory of `robot` is evaluated with: the robot's own (`robot_structure`),
     one segment of the cubic law (unused: the motion is given) and `motion_redundancy`."""
-    n, support, arm_kind, motor_model = robot_structure(robot)
-    return Structure(n, motion_redundancy(robot), 1, "cubic", None, support, arm_kind, motor_model)
+    n, limits, arm_kind = robot_structure(robot)
+    return Structure(n, motion_redundancy(robot), 1, "cubic", None, limits, arm_kind)
 
 
 def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
@@ -78,11 +79,5 @@ RobotArrays = tuple[np.ndarray, dict[str, np.ndarray]]
 def robot_arrays(robot: Robot, model: Model | None = None) -> RobotArrays:
     """A robot's numeric inputs: p (`parameter_vector`) and the numbers of its model's limits' inputs
     (`LimitSet.values`; `model`: the robot's model, if at hand, else the limits of its own structure)."""
-    return robot.parameter_vector(), (model.limits if model is not None else robot_limits(robot)).values(robot)
-
-
-def robot_limits(robot: Robot) -> LimitSet:
-    """The limits of `robot`'s models (`Model.limits`: its share of the structure decides them), without a model."""
-    n, layout, _, motor_model = robot_structure(robot)
-    return limit_set(n, 0 if layout is None else layout.edges, layout is not None and layout.traction,
-                     motor_model == "box")
+    limits: LimitSet = model.limits if model is not None else limits_for(robot)
+    return robot.parameter_vector(), limits.values(robot)

@@ -9,10 +9,10 @@ import contextlib
 import tempfile
 from pathlib import Path
 
-from ..chain.structure import robot_limits
 from ..errors import ParameterError
 from ..io.report import USER_OUT  # noqa: F401  (re-exported: the commands' default output folder)
-from ..pipeline.evaluate import COUNTED_PARTS, counted_parts
+from ..limits.registry import COUNTED_PARTS, limits_for
+from ..pipeline.evaluate import counted_parts
 
 
 def add_debug(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
@@ -75,7 +75,7 @@ def default_counted(robot) -> str:  # noqa: ANN001
     """The optimisers' default --counted (`optimize`, `pareto`): the arm and wheel motors (otherwise the base pushes
     the load for free) and, with a support polygon, its limits (tip-over, and traction with a friction
     coefficient)."""
-    parts = {"wheels", *robot_limits(robot).default_parts}
+    parts = {"wheels", *limits_for(robot).default_parts}
     return "+".join(p for p in COUNTED_PARTS if p in parts)
 
 

@@ -133,6 +133,13 @@ _EXTRA_DOCS = {"coefficients": "the path correction's coefficients (DLCC_NX-2 x 
                "support": "the support (DLCC_NSUPPORT values, the order of support.Support.vector())"}
 
 
+def _limit_sizes(k: Kernels) -> str:
+    """``#define DLCC_N<NAME> size`` for each limit input after no_load besides the support (always defined)."""
+    sizes = k.input_sizes()
+    return "".join(f"\n#define DLCC_N{name.upper()} {sizes[name]}" for name in extra_inputs(k)
+                   if name in k.limit_inputs and name != "support")
+
+
 def _codes() -> str:
     """The reason codes' enumerators (`limits.CODE_NAMES`), four to a line."""
     items = [f"DLCC_{name} = {code}" for code, name in sorted(CODE_NAMES.items())]
@@ -160,7 +167,7 @@ extern "C" {{
 #define DLCC_NQ {k.nq}         /* joint vector: x_f, y_f, theta0, theta1..theta_n */
 #define DLCC_NJ {k.nj}         /* motors: arm joints 1..n, wheel_right, wheel_left */
 #define DLCC_NC {k.nc}         /* capacity columns: {columns} */
-#define DLCC_NSUPPORT {sizes.get("support", 0)}
+#define DLCC_NSUPPORT {sizes.get("support", 0)}{_limit_sizes(k)}
 #define DLCC_NX {k.model.nx}         /* task vector (x_e, y_e, X_z) */
 #define DLCC_NP {sizes["p"]}        /* robot parameters, order of Robot.parameter_vector() */
 #define DLCC_SEGMENTS {k.structure.segments}

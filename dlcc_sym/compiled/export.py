@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import CodegenError
 from ..model.task import path_duration
-from .csource import HEADER, _c_array, sources
+from .csource import HEADER, _c_array, extra_inputs, sources
 from .kernels import Kernels
 
 EXPORT_CFLAGS = "-O3 -Wall -Wextra"
@@ -44,9 +44,11 @@ def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
     total = path_duration(np.asarray(ex["durations"], dtype=float).ravel())
     if "coefficients" in k.task_names or "law" in k.task_names:
         raise CodegenError("the example main.c covers models without a path correction or a spline time law")
-    support = ""
-    if "support" in k.inputs:
-        support = f"\n  static const double support[DLCC_NSUPPORT] = {_c_doubles(ex['support'])};"
+    # the limits' inputs after no_load (the support's...), each an array of its DLCC_N<NAME> values
+    extra = [name for name in extra_inputs(k) if name in k.limit_inputs]
+    arrays = "".join(f"\n  static const double {name}[DLCC_N{name.upper()}] = {_c_doubles(ex[name])};"
+                     for name in extra)
+    passed = "".join(", " + name for name in extra)
     names = ", ".join(f'"{c}"' for c in k.model.limits.columns)
     return f"""/* Example: evaluate {case_name} with the generated library and print m_load and where it binds. */
 #include <stdio.h>
@@ -62,7 +64,7 @@ int main(void) {{
   static const double durations[DLCC_SEGMENTS] = {_c_doubles(ex["durations"])};
   static const double stall[DLCC_NJ] = {_c_doubles(ex["stall"])};
   static const double no_load[DLCC_NJ] = {_c_doubles(ex["no_load"])};
-  static const int counted[DLCC_NC] = {_c_array(counted)};{support}
+  static const int counted[DLCC_NC] = {_c_array(counted)};{arrays}
   static const char *const column[DLCC_NC] = {{{names}}};  /* the capacity columns' names */
   const double total = {total!r}, trial_load = {float(ex["trial_load"])!r};
   double t[M], *out[DLCC_N_OUT];
@@ -73,7 +75,7 @@ int main(void) {{
     out[i] = malloc(sizeof(double) * dlcc_out_rows[i] * M);
     if (!out[i]) return 1;
   }}
-  if (dlcc_trajectory(M, q0, t, p, waypoints, durations, trial_load, stall, no_load{", support" if support else ""},
+  if (dlcc_trajectory(M, q0, t, p, waypoints, durations, trial_load, stall, no_load{passed},
                       out)) return 1;
   if (dlcc_capacity(M, out, counted, {float(ex["singular_tol"])!r}, {float(ex["residual_tol"])!r}, trial_load, &cap))
     return 1;

@@ -26,13 +26,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DlccError, ParameterError
+from ..limits.registry import COUNTED_PARTS
 from ..model.joint_trajectory import JointTrajectory
 from ..model.rigid import rpy_matrix
 from ..model.robot import L0_ZERO, Base, Link, Motor, Robot
 from ..model.support import Support
 from ..model.task import Task
 from ..model.timelaw import LAW_NAMES, SAMPLES, SPLINE, check_spline, samples_to_spline
-from ..pipeline.evaluate import COUNTED_PARTS, Case, Options, Result, counted_parts, evaluate
+from ..pipeline.evaluate import Case, Options, Result, counted_parts, evaluate
 from ..pipeline.guaranteed import check as check_uncertainty
 from ..pipeline.joint_motion import evaluate_motion
 from .checks import validate

@@ -20,7 +20,9 @@ the load: `grip`) gives its columns' intervals itself (`Limit.intervals`) and it
 
 The motor band T− <= tau_nl + C·tau_l <= T+ with T± = ±T_s − (T_s/w_nl)·speed (eq 16) is one band; eq 16 is written
 only in `MotorBand.bands`. A band whose per_load is rounding noise (|per_load| <= LOAD_TORQUE_EPS·scale) does not
-feel the load. To add a limit: a subclass of `Limit` here (its columns, its bands), a reason code, and its test.
+feel the load. To add a limit: a subclass of `Limit` in a module of its own
+(`motors`, `tipover`, `traction`: its shape, inputs, columns, bands), a reason code here, a line in `registry`, and
+its test.
 """
 
 from __future__ import annotations
@@ -35,8 +37,7 @@ import numpy as np
 
 from ..model.arm import Balance
 from ..model.kinematics import Geometry
-from ..model.support import SupportSymbols
-from .grip import Grip
+from ..model.support import SupportLayout, SupportSymbols
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -69,11 +70,12 @@ For a motor the scale is the stall torque (|tau_l| for the trial load <= 1e-12·
 class PointState:
     """The symbolic quantities at one grid point that the limits read. World frame, SI units.
 
-    tau_nl, tau_l : (n+2) joint torques (arm joints, wheel_right, wheel_left) without load, and the trial load's
-        share (eq 15). speeds : (n+2) motor speeds. wheel_force_nl/_l : (2) longitudinal wheel forces (right, left),
-        N. lateral_nl/_l : the no-slip force, N. stall, no_load : (n+2) motor constants. support : the support's
-        symbols (or None). balance : with a support, the weight and the gravito-inertial moment about G (the arm
-        kind's `balance`, `arm.Balance`).
+    geo : the mechanism at q (`Geometry`: q itself, the bodies' positions). tau_nl, tau_l : (n+2) joint torques
+    (arm joints, wheel_right, wheel_left) without load, and the trial load's share (eq 15). speeds : (n+2) motor
+    speeds. wheel_force_nl/_l : (2) longitudinal wheel forces (right, left), N. lateral_nl/_l : the no-slip force,
+    N. inputs : the limits' own inputs by name (`LimitSet.input_sizes`: the symbols the model made for them, e.g.
+    "stall", "no_load", "support"). balance : with a support, the weight and the gravito-inertial moment about G
+    (the arm kind's `balance`, `arm.Balance`).
     """
 
     geo: Geometry
@@ -85,9 +87,7 @@ class PointState:
     lateral_nl: ca.SX
     lateral_l: ca.SX
     trial_load: ca.SX
-    stall: ca.SX
-    no_load: ca.SX
-    support: SupportSymbols | None = None
+    inputs: dict[str, ca.SX] = field(default_factory=dict)
     balance: Balance | None = None
 
 
@@ -112,14 +112,17 @@ class Band:
 
 
 class Limit:
-    """One kind of bound on the load: its columns (names), the inputs it reads with their numbers on a robot, and
-    its bands at a point."""
+    """One kind of bound on the load: whether and how it applies to a robot (`for_robot`), the inputs it reads with
+    their sizes and their numbers on a robot, its columns (names, counted parts) and its bands at a point.
+
+    A limit is a small frozen dataclass whose fields are its shape (a support's layout, the motors' model): equal
+    limits give identical Functions, and a model `Structure` holds the `LimitSet` of its robot."""
 
     name = "limit"
-    inputs: tuple[str, ...] = ()
-    """The kernels' inputs this limit reads besides the trial load (`PointState`'s fields of the same names), in
-    the order they follow no_load's predecessors: every list of the limits' inputs loops over the limit set
-    (`LimitSet.input_names`, `LimitSet.values`)."""
+    all_parts: tuple[str, ...] = ()
+    """Every part of `Options.counted` its columns may count as, whatever the robot (`registry.COUNTED_PARTS`)."""
+    needs = ""
+    """What a robot needs for this limit to apply: the error when a part of it is counted on a robot without it."""
     empty_code = NO_FIT
     """The reason when the column's bands admit no common C >= 0."""
     nlp_margin = 0.0
@@ -127,6 +130,17 @@ class Limit:
     no-load speed, is then not grazed between constraint points)."""
     shares: str | None = None
     """The name of an earlier limit whose columns this one's bands go into (None: columns of its own)."""
+
+    @classmethod
+    def for_robot(cls, robot: Robot) -> Limit | None:
+        """This limit with its shape for `robot`, or None where it does not apply to it."""
+        raise NotImplementedError
+
+    def inputs(self, n: int) -> dict[str, int]:
+        """The kernels' inputs this limit reads besides the trial load, name -> size, for an arm of n joints (in
+        `PointState.inputs` under those names): every list of the limits' inputs loops over the limit set
+        (`LimitSet.input_names`, `LimitSet.values`)."""
+        return {}
 
     def columns(self, n: int) -> tuple[str, ...]:
         raise NotImplementedError
@@ -160,9 +174,22 @@ class Limit:
         return (self.name,)
 
 
-def joint_names(n: int) -> tuple[str, ...]:
-    """The motors in joint order: arm joints 1..n, then wheel_right, wheel_left."""
-    return tuple(f"joint{i + 1}" for i in range(n)) + ("wheel_right", "wheel_left")
+@dataclass(frozen=True)
+class SupportLimit(Limit):
+    """A limit of the base's support (tip-over, traction): its shape is the support's `layout`, its input the
+    support's numbers (`Support.vector`, read as `SupportSymbols`)."""
+
+    layout: SupportLayout
+
+    def inputs(self, n: int) -> dict[str, int]:
+        return {"support": self.layout.size}
+
+    def support(self, s: PointState) -> SupportSymbols:
+        """The support's symbols at `s` (views of its input "support")."""
+        return SupportSymbols.of(self.layout, s.inputs["support"])
+
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return {"support": robot.support_vector()}
 
 
 def motor_lines(stall, no_load, speed, box: bool = False):  # noqa: ANN001, ANN201  (SX or numpy alike)
@@ -173,149 +200,6 @@ def motor_lines(stall, no_load, speed, box: bool = False):  # noqa: ANN001, ANN2
         return -stall + 0 * speed, stall + 0 * speed
     v = stall / no_load * speed
     return -stall - v, stall - v
-
-
-@dataclass(frozen=True)
-class MotorBand(Limit):
-    """The motor's torque–speed band (eq 16) for every motor: T− <= tau_nl + C·tau_l <= T+; with `box`, the box
-    model |tau_nl + C·tau_l| <= T_s (a URDF's effort limit) for the arm joints, the wheels keeping eq 16."""
-
-    box: bool = False
-    name = "motor"
-    inputs = ("stall", "no_load")
-
-    def columns(self, n: int) -> tuple[str, ...]:
-        return joint_names(n)
-
-    def bands(self, s: PointState) -> list[Band]:
-        out = []
-        for j in range(s.tau_nl.numel()):
-            ts = s.stall[j]
-            lower, upper = motor_lines(ts, s.no_load[j], s.speeds[j], self.box and j < s.tau_nl.numel() - 2)
-            out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
-        return out
-
-    def values(self, robot: Robot) -> dict[str, np.ndarray]:
-        return dict(zip(self.inputs, robot.motor_vectors(), strict=True))
-
-    def parts(self, n: int) -> tuple[str, ...]:
-        """The arm's motors count as "arm", the drive wheels' as "wheels"."""
-        return ("arm",) * n + ("wheels",) * 2
-
-    @property
-    def default_parts(self) -> tuple[str, ...]:
-        return ("arm",)  # the paper's: the wheels' motors only when asked for
-
-
-@dataclass(frozen=True)
-class NoLoadSpeed(Limit):
-    """|speed| <= w_nl for every motor: beyond its no-load speed a motor gives no torque in the load's favour."""
-
-    name = "speed"
-    nlp_margin = 1e-2
-    shares = "motor"
-    inputs = ("no_load",)
-
-    def columns(self, n: int) -> tuple[str, ...]:
-        return joint_names(n)
-
-    def bands(self, s: PointState) -> list[Band]:
-        out = []
-        for j in range(s.speeds.numel()):
-            wnl = s.no_load[j]
-            out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, OVERSPEED))
-        return out
-
-    def values(self, robot: Robot) -> dict[str, np.ndarray]:
-        return {"no_load": robot.motor_vectors()[1]}
-
-
-@dataclass(frozen=True)
-class TipOver(Limit):
-    """The ZMP stays at least `margin` inside every edge of the support polygon: S_e = W·(c_e − margin) − n_e·Q_b
-    >= 0 per edge (support.py), affine in the load through W and Q_b."""
-
-    edges: int = 0
-    name = "tipover"
-    empty_code = TIPOVER
-    inputs = ("support",)
-
-    def columns(self, n: int) -> tuple[str, ...]:
-        return tuple(f"tipover_e{i + 1}" for i in range(self.edges))
-
-    def bands(self, s: PointState) -> list[Band]:
-        sup, bal = s.support, s.balance
-        assert sup is not None and bal is not None
-        w0, q0, w1, q1 = bal.w0, bal.q0, bal.w1, bal.q1
-        out = []
-        for i, (n_e, c_e) in enumerate(zip(sup.normals, sup.offsets, strict=True)):
-            inner = c_e - sup.margin
-            value = w0 * inner - ca.dot(n_e, q0)
-            per_load = s.trial_load * (w1 * inner - ca.dot(n_e, q1))
-            scale = s.trial_load * (w1 * ca.fabs(inner) + ca.fabs(n_e[0] * q1[0]) + ca.fabs(n_e[1] * q1[1]))
-            out.append(Band(i, value, per_load, ca.SX(0), None, scale, w0, TIPOVER))
-        return out
-
-    def values(self, robot: Robot) -> dict[str, np.ndarray]:
-        return {"support": robot.support_vector()}
-
-
-ROW_CAP = 1e6
-"""The traction row with the load, C − c_hi (units of the trial load), is clipped to [−1, ROW_CAP]: finite where
-c_hi is infinite (nothing binds)."""
-
-
-@dataclass(frozen=True)
-class Traction(Limit):
-    """Each drive wheel's ground force within friction, by the inner pyramid of the cone (|F_x|, |F_y| <=
-    mu·N/√2, inscribed in |F| <= mu·N): |F_R| <= k·N_R and |F_L| <= k·N_L for the longitudinal forces, and
-    |F_lat| <= k·min(N_R, N_L) for the no-slip force (k = mu/√2), which either wheel may carry alone (the split
-    between the wheels, both on the axle through G, is statically indeterminate: the worse one is taken). The normal
-    loads are those of a rigid base on compliant vertical supports with lift-off (`grip`): piecewise affine in the
-    load, so a column's admissible loads are a union of intervals, of which the limit reports the first run
-    (`Grip.intervals`), certain to hold throughout."""
-
-    name = "traction"
-    empty_code = TRACTION
-    inputs = ("support",)
-
-    def columns(self, n: int) -> tuple[str, ...]:
-        return ("traction_right", "traction_left", "traction_lateral")
-
-    def bands(self, s: PointState) -> list[Band]:
-        return []
-
-    def grip(self, s: PointState) -> Grip:
-        sup, bal = s.support, s.balance
-        assert sup is not None and bal is not None
-        forces = ((s.wheel_force_nl[0], s.wheel_force_l[0]), (s.wheel_force_nl[1], s.wheel_force_l[1]),
-                  (s.lateral_nl, s.lateral_l))
-        return Grip(sup.rows, sup.contacts, sup.mu, bal.w0, bal.q0, bal.w1, bal.q1, s.trial_load, forces,
-                    LOAD_TORQUE_EPS)
-
-    def intervals(self, s: PointState) -> list[tuple[ca.SX, ca.SX]]:
-        return self.grip(s).intervals()
-
-    def rows(self, s: PointState, load: ca.SX) -> list[tuple[int, ca.SX, ca.SX]]:
-        """Per column: with the load, C − c_hi clipped to [−1, ROW_CAP] (c_hi the end of the run that starts at 0;
-        C itself where no load is admissible); without it, minus the smallest friction slack at no load (units of
-        W, 1 where no contact set holds)."""
-        grip = self.grip(s)
-        slack, _ = grip.at_rest_of_load()
-        out = []
-        for col, (lo, hi) in enumerate(grip.intervals()):
-            # where no load is admissible the row without it says so (with its gradient); this one is then C <= 0
-            reach = ca.if_else(lo <= 0, hi, 0)
-            out.append((col, ca.fmin(ca.fmax(load - reach, -1.0), ROW_CAP), -slack[col]))
-        return out
-
-    def normal_loads(self, s: PointState) -> ca.SX:
-        """The normal loads without load (N, per contact: right wheel, left wheel, then the casters in the order of
-        the support's points, `Support.contact_order`; 0 where no contact set holds)."""
-        return self.grip(s).at_rest_of_load()[1]
-
-    def values(self, robot: Robot) -> dict[str, np.ndarray]:
-        return {"support": robot.support_vector()}
 
 
 @dataclass(frozen=True)
@@ -363,10 +247,24 @@ class LimitSet:
         return np.array([p in chosen for p in self.parts], dtype=bool)
 
     @property
+    def input_sizes(self) -> dict[str, int]:
+        """The limits' inputs besides the trial load, name -> size, each once, in the order the limits declare them
+        (`Limit.inputs`): stall, no_load and, with a support, support."""
+        out: dict[str, int] = {}
+        for lim in self.limits:
+            for name, size in lim.inputs(self.n).items():
+                if out.setdefault(name, size) != size:
+                    raise ValueError(f"limit {lim.name} reads input {name} of size {size}, another of {out[name]}")
+        return out
+
+    @property
     def input_names(self) -> tuple[str, ...]:
-        """The limits' inputs besides the trial load, each once, in the order the limits declare them (`Limit.inputs`):
-        stall, no_load and, with a support, support."""
-        return tuple(dict.fromkeys(name for lim in self.limits for name in lim.inputs))
+        """`input_sizes`' names, in order."""
+        return tuple(self.input_sizes)
+
+    def symbols(self) -> dict[str, ca.SX]:
+        """Fresh symbols of `input_sizes`, by name (a model makes them once: `PointState.inputs`)."""
+        return {name: ca.SX.sym(name, size) for name, size in self.input_sizes.items()}
 
     def values(self, robot: Robot) -> dict[str, np.ndarray]:
         """`robot`'s numbers for `input_names`, by name in that order (each from the first limit that reads it)."""
@@ -376,10 +274,21 @@ class LimitSet:
                 out.setdefault(name, value)
         return {name: out[name] for name in self.input_names}
 
+    def find(self, kind: type[Limit]) -> Limit | None:
+        """The set's limit of class `kind`, or None."""
+        return next((lim for lim in self.limits if isinstance(lim, kind)), None)
+
+    @property
+    def support_layout(self) -> SupportLayout | None:
+        """The support's layout where a limit reads the support (`SupportLimit`): the model then builds the base's
+        balance (its weight and moment about G) for them; None without."""
+        lim = self.find(SupportLimit)
+        return None if lim is None else lim.layout
+
     @property
     def box(self) -> bool:
         """The arm joints' motors follow the box model (`MotorBand.box`)."""
-        return any(isinstance(lim, MotorBand) and lim.box for lim in self.limits)
+        return any(getattr(lim, "box", False) for lim in self.limits)
 
     def motor_bounds(self, stall, no_load, speed):  # noqa: ANN001, ANN201 (numpy, one row per point)
         """(lower, upper) torque bounds of every motor at its speed (`motor_lines`; the box model's arm joints)."""
@@ -523,29 +432,6 @@ def jump_select_function(rows: int, empty_codes: tuple[int, ...] | None = None) 
     return ca.Function("jump_select", [jump, *sides], [ca.if_else(jump != 0, x, y) for x, y in
                                                        zip(both, sides[:4], strict=True)],
                        ["jump", *inter.name_in()], list(inter.name_out()))
-
-
-def limit_set(n: int, support_edges: int = 0, traction: bool = False, box: bool = False) -> LimitSet:
-    """The limits of a structure: the motors (band and no-load speed; `box`: the arm joints' box model), then the
-    support's, if it has one."""
-    limits: list[Limit] = [MotorBand(box), NoLoadSpeed()]
-    if support_edges:
-        limits.append(TipOver(support_edges))
-    if traction:
-        limits.append(Traction())
-    return LimitSet(tuple(limits), n)
-
-
-def motor_intervals(nj: int) -> ca.Function:
-    """(tau_nl, tau_l, speed, stall, no_load) -> c_lo, c_hi, code over nj motors: the motor band and the no-load
-    speed alone, as `LimitSet.intervals` computes them in the model (for tests and direct use)."""
-    sym = {k: ca.SX.sym(k, nj) for k in ("tau_nl", "tau_l", "speed", "stall", "no_load")}
-    none = ca.SX(0)
-    s = PointState(None, sym["tau_nl"], sym["tau_l"], sym["speed"], none, none, none, none,  # type: ignore[arg-type]
-                   ca.SX(1), sym["stall"], sym["no_load"])
-    limits = LimitSet((MotorBand(), NoLoadSpeed()), max(nj - 2, 0))  # columns named as an arm of nj − 2 joints
-    outs = [v[:nj] for v in limits.intervals(s)]
-    return ca.Function("interval", list(sym.values()), outs, list(sym), ["c_lo", "c_hi", "code"])
 
 
 @dataclass(frozen=True)

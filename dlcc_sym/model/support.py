@@ -295,7 +295,11 @@ class SupportSymbols:
 
     @classmethod
     def create(cls, layout: SupportLayout) -> SupportSymbols:
-        v = ca.SX.sym("support", layout.size)
+        return cls.of(layout, ca.SX.sym("support", layout.size))
+
+    @classmethod
+    def of(cls, layout: SupportLayout, v: ca.SX) -> SupportSymbols:
+        """The support's quantities as views of the input vector v (`layout.size` values)."""
         e = [v[5 + 3 * i: 8 + 3 * i] for i in range(layout.edges)]
         at = 5 + 3 * layout.edges
         return cls(v, v[0], v[1], v[2], v[3], v[4], tuple(x[0:2] for x in e), tuple(x[2] for x in e),

@@ -14,12 +14,13 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from ..chain.model import Model
-from ..chain.structure import RobotArrays, get_model, motion_structure, robot_arrays, robot_limits, structure_of
+from ..chain.structure import RobotArrays, get_model, motion_structure, robot_arrays, structure_of
 from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
 from ..errors import ParameterError, TaskError
 from ..limits.limits import LimitSet
+from ..limits.registry import COUNTED_PARTS, limits_for, part_owner
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
@@ -31,8 +32,6 @@ from .lazy import Lazy, build
 from .path_limits import path_capacity
 from .start_pose import start_cache_generation, start_pose
 
-COUNTED_PARTS = ("arm", "wheels", "tipover", "traction")
-"""What can limit the load: the arm motors, the wheel motors, the ZMP in the support polygon, the wheels' friction."""
 COUNTED = ("arm", "arm+wheels")
 """The motor choices of the paper's model (no support)."""
 
@@ -84,15 +83,12 @@ class Options:
 
     def resolved(self, robot: Robot) -> Options:
         """These options with `counted` made explicit for `robot` and checked against it."""
+        limits = limits_for(robot)
         if self.counted is None:
-            return dataclasses.replace(self, counted="+".join(robot_limits(robot).default_parts))
-        parts = counted_parts(self.counted)
-        if "tipover" in parts and robot.support is None:
-            raise ParameterError("counted: 'tipover' needs the base's support polygon (Robot.support; [base.support] "
-                                 "in a config)")
-        if "traction" in parts and (robot.support is None or robot.support.mu is None):
-            raise ParameterError("counted: 'traction' needs the drive wheels' friction coefficient (Support.mu; "
-                                 "base.support.mu in a config)")
+            return dataclasses.replace(self, counted="+".join(limits.default_parts))
+        for part in counted_parts(self.counted):
+            if part not in limits.parts:  # a limit that does not apply to this robot
+                raise ParameterError(f"counted: '{part}' needs {part_owner(part).needs}")
         return self
 
     def counted_mask(self, limits: LimitSet) -> np.ndarray:

@@ -50,9 +50,9 @@ from ..limits.limits import (
     REST_AFTER,
     REST_BEFORE,
     intersect_function,
-    joint_names,
     motor_lines,
 )
+from ..limits.motors import joint_names
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
@@ -158,10 +158,11 @@ def _sensitivity(model: Model, lay: Layout, moved: list[int]) -> tuple[ca.Functi
                 band_scale=ca.vertcat(*[b.scale for b in support]),
                 d_mass=jac[:, list(lay.mass)], d_com=ca.horzcat(*d_com), d2_com=ca.horzcat(*d2_com),
                 d_linear=jac[:, linear], d_per_load=ca.jacobian(per_load, ca.vertcat(*[p[i] for i in moved])))
-    ins, names = [model.q, model.qd, model.qdd, p, trial], ["q", "qd", "qdd", "p", "trial_load"]
-    if model.support is not None:
-        ins.append(model.support.vector)
-        names.append("support")
+    # the inputs of the limits besides the motors' (theirs are the box's own), as the limit set declares them
+    extra = list(dict.fromkeys(name for lim in model.limits.limits if lim.name not in ("motor", "speed")
+                               for name in lim.inputs(model.n)))
+    ins = [model.q, model.qd, model.qdd, p, trial, *(model.limit_inputs[k] for k in extra)]
+    names = ["q", "qd", "qdd", "p", "trial_load", *extra]
     return (ca.Function("sensitivity", ins, [ca.densify(v) for v in outs.values()], names, list(outs)),
             tuple(b.column for b in support))
 
@@ -243,10 +244,11 @@ class Bands:
 
 
 def bands(fns: Functions, st: States, bx: Box, lay: Layout, trial_load: float, box_model: bool,
-          support: np.ndarray | None) -> Bands:
-    """The torques', the support bands' and the motor lines' extremes over the box in every state."""
+          extra: list[np.ndarray]) -> Bands:
+    """The torques', the support bands' and the motor lines' extremes over the box in every state; `extra` the
+    numbers of the sensitivity's inputs after the trial load (the other limits' inputs)."""
     count = st.q.shape[1]
-    same = [bx.p, trial_load] + ([] if support is None else [support])
+    same = [bx.p, trial_load, *extra]
     raw = {}
     for name, a in zip(fns.sensitivity.name_out(),
                        guaranteed_library.call(fns.sensitivity, count, [st.q, st.qd, st.qdd], same), strict=True):
@@ -425,10 +427,11 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     bx = box(robot, uncertainty, lay)
     st = states(model, fns, result)
     corners = support_corners(robot, uncertainty)
+    values = limits.values(robot)
     per = []  # per corner of the support's numbers: its bands and intervals
-    for vec, _ in corners:
-        b = bands(fns, st, bx, lay, options.trial_load, robot.motor_model == "box",
-                  None if robot.support is None else vec)
+    for vec, _ in corners:  # the sensitivity's inputs after the trial load: the other limits', the corner's support
+        extra = [vec if name == "support" else values[name] for name in fns.sensitivity.name_in()[5:]]
+        b = bands(fns, st, bx, lay, options.trial_load, limits.box, extra)
         per.append((b, *intervals(b, fns, bx, limits.empty_codes)))
     c_lo, c_hi, code, side = _point_intervals(st, *_across(per, limits.empty_codes), limits.empty_codes)
     cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..chain.model import Structure
 from ..errors import ParameterError
-from ..limits.limits import joint_names
+from ..limits.motors import joint_names
 from ..model.kinematics import BASE_FIELDS
 from ..model.robot import Link, Motor, Robot
 from ..model.uncertainty import Uncertainty

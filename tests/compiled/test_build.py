@@ -24,6 +24,9 @@ from dlcc_sym.compiled import build, csource, runtime
 from dlcc_sym.compiled.backend import trajectory_function
 from dlcc_sym.compiled.kernels import Kernels
 from dlcc_sym.errors import CodegenError
+from dlcc_sym.limits.limits import LimitSet
+from dlcc_sym.limits.motors import MotorBand, NoLoadSpeed
+from dlcc_sym.limits.tipover import TipOver
 from dlcc_sym.model.support import SupportLayout
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
@@ -97,7 +100,9 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     assert len(calls) == 2
 
     runtime.clear_memo()  # differing only in the support layout (the index once mixed these up: a segfault)
-    with_support = Structure(structure.n, structure.redundancy, structure.segments, support=SupportLayout(4, False))
+    with_support = Structure(structure.n, structure.redundancy, structure.segments,
+                             limits=LimitSet((MotorBand(), NoLoadSpeed(), TipOver(SupportLayout(4, False))),
+                                             structure.n))
     supported = runtime.compiled(with_support)
     assert len(calls) == 3 and supported.info.key != first.info.key
     assert supported.name_out() != first.name_out()
@@ -105,7 +110,7 @@ def test_cache_reused_and_invalidated(cases, cache, compiler_calls, monkeypatch)
     # differing only in the motor model, which h(q) does not show (the index once mixed these up: the box model's
     # structure loaded the line model's library and gave its numbers)
     runtime.clear_memo()
-    box = dataclasses.replace(structure, motor_model="box")
+    box = dataclasses.replace(structure, limits=LimitSet((MotorBand(True), NoLoadSpeed()), structure.n))
     boxed = runtime.compiled(box)
     assert len(calls) == 4 and boxed.info.key != first.info.key
     out_box = boxed(**args)

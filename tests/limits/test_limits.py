@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dlcc_sym.chain.structure import get_model, robot_arrays, robot_limits, structure_of
+from dlcc_sym.chain.structure import get_model, robot_arrays, structure_of
 from dlcc_sym.compiled import csource
 from dlcc_sym.io import config
 from dlcc_sym.limits.limits import (
@@ -22,10 +22,9 @@ from dlcc_sym.limits.limits import (
     REASONS,
     Limit,
     LimitSet,
-    MotorBand,
-    NoLoadSpeed,
-    motor_intervals,
 )
+from dlcc_sym.limits.motors import MotorBand, NoLoadSpeed, motor_intervals
+from dlcc_sym.limits.registry import limits_for
 
 
 def _interval(tau_nl, tau_l, speed=0.0, stall=50.0, no_load=5.0):
@@ -86,12 +85,12 @@ def _case(name):
                                               ("panda_on_base", ("stall", "no_load", "support"))])
 def test_a_robots_limit_inputs_are_its_motors_and_support(name, inputs):
     """Per example robot: the limit set's inputs are the model's (`Model.limit_names`, in its order), their numbers
-    are the robot's motor vectors and support vector, and the limits read without a model (`robot_limits`, what
+    are the robot's motor vectors and support vector, and the limits read without a model (`limits_for`, what
     `robot_arrays` takes when no model is at hand) are the model's own."""
     case = _case(name)
     model = get_model(structure_of(case.robot, case.task, case.redundancy))
     assert model.limits.input_names == inputs and model.limit_names == list(inputs)
-    assert robot_limits(case.robot) == model.limits
+    assert limits_for(case.robot) == model.limits
     values = model.limits.values(case.robot)
     stall, no_load = case.robot.motor_vectors()
     want = {"stall": stall, "no_load": no_load}
@@ -111,7 +110,9 @@ class _Reach(Limit):
     """A limit with an input of its own (for the interface only: no bands)."""
 
     name = "reach"
-    inputs = ("reach", "no_load")
+
+    def inputs(self, n: int) -> dict[str, int]:
+        return {"reach": 1, "no_load": n + 2}
 
     def columns(self, n: int) -> tuple[str, ...]:
         return ("reach",)

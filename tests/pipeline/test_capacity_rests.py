@@ -17,7 +17,8 @@ import pytest
 from dlcc_sym import BasePosition, Options, Redundancy, Task, evaluate
 from dlcc_sym.io.presets import paper_robot
 from dlcc_sym.io.report import result_dict, table
-from dlcc_sym.limits.limits import REASONS, TIPOVER, limit_set
+from dlcc_sym.limits.limits import REASONS, TIPOVER, LimitSet
+from dlcc_sym.limits.motors import MotorBand, NoLoadSpeed
 from dlcc_sym.model.support import Support
 
 FOOTPRINT = ((0.0, -0.25), (0.0, 0.25), (0.5, 0.2), (0.5, -0.2))
@@ -186,7 +187,7 @@ def test_rest_after_the_end_holds_gravity_as_pinocchio_says(include_end):
     robot = case.robot
     models = (pinocchio_spatial.build_model(robot), pinocchio_spatial.build_model(robot, 1.0))
     zero = np.zeros((1, q_end.size))
-    counted = options.counted_mask(limit_set(robot.n))
+    counted = options.counted_mask(LimitSet((MotorBand(), NoLoadSpeed()), robot.n))
     at_rest = pinocchio_spatial.loop(robot, models, q_end[None, :], zero, zero, np.zeros((1, robot.n + 2)),
                                      counted, 1.0)
     res = fine if include_end else evaluate(robot, task, case.redundancy, options)

@@ -16,7 +16,8 @@ from conftest import dlcc
 from dlcc_sym import evaluate_many
 from dlcc_sym.io import config
 from dlcc_sym.io.report import from_result
-from dlcc_sym.limits.limits import limit_set
+from dlcc_sym.limits.limits import LimitSet
+from dlcc_sym.limits.motors import MotorBand, NoLoadSpeed
 from dlcc_sym.model.joint_trajectory import from_arrays
 from dlcc_sym.pipeline.evaluate import Options
 from dlcc_sym.pipeline.joint_motion import evaluate_motion
@@ -86,7 +87,7 @@ def test_torques_and_m_load_match_pinocchio_on_a_motion_no_task_produced():
     tau_nl, tau_l = pinocchio_spatial.joint_torques(robot, models, motion.q, motion.qdot, motion.qddot)
     assert np.allclose(result.torques.tau_nl, tau_nl, rtol=0, atol=1e-9)
     assert np.allclose(result.torques.tau_l * options.trial_load, tau_l, rtol=0, atol=1e-9)
-    counted = options.counted_mask(limit_set(robot.n))
+    counted = options.counted_mask(LimitSet((MotorBand(), NoLoadSpeed()), robot.n))
     ref = pinocchio_spatial.loop(robot, models, motion.q, motion.qdot, motion.qddot, result.torques.speeds,
                                  counted, options.trial_load)
     assert math.isclose(result.m_load, ref, rel_tol=1e-9)

@@ -1,0 +1,103 @@
+"""The motors' limits: the torque–speed band (eq 16) and the no-load speed, in the columns of the motors (arm joints
+1..n, then wheel_right, wheel_left)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from .limits import NO_FIT, OVERSPEED, Band, Limit, LimitSet, PointState, motor_lines
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
+
+
+def joint_names(n: int) -> tuple[str, ...]:
+    """The motors in joint order: arm joints 1..n, then wheel_right, wheel_left."""
+    return tuple(f"joint{i + 1}" for i in range(n)) + ("wheel_right", "wheel_left")
+
+
+@dataclass(frozen=True)
+class MotorBand(Limit):
+    """The motor's torque–speed band (eq 16) for every motor: T− <= tau_nl + C·tau_l <= T+; with `box`, the box
+    model |tau_nl + C·tau_l| <= T_s (a URDF's effort limit) for the arm joints, the wheels keeping eq 16."""
+
+    box: bool = False
+    name = "motor"
+    all_parts = ("arm", "wheels")
+
+    @classmethod
+    def for_robot(cls, robot: Robot) -> MotorBand:
+        """Every robot has motors; a robot's `motor_model` "box" gives the box model."""
+        return cls(robot.motor_model == "box")
+
+    def inputs(self, n: int) -> dict[str, int]:
+        return {"stall": n + 2, "no_load": n + 2}
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return joint_names(n)
+
+    def bands(self, s: PointState) -> list[Band]:
+        out = []
+        stall, no_load = s.inputs["stall"], s.inputs["no_load"]
+        for j in range(s.tau_nl.numel()):
+            ts = stall[j]
+            lower, upper = motor_lines(ts, no_load[j], s.speeds[j], self.box and j < s.tau_nl.numel() - 2)
+            out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
+        return out
+
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return dict(zip(("stall", "no_load"), robot.motor_vectors(), strict=True))
+
+    def parts(self, n: int) -> tuple[str, ...]:
+        """The arm's motors count as "arm", the drive wheels' as "wheels"."""
+        return ("arm",) * n + ("wheels",) * 2
+
+    @property
+    def default_parts(self) -> tuple[str, ...]:
+        return ("arm",)  # the paper's: the wheels' motors only when asked for
+
+
+@dataclass(frozen=True)
+class NoLoadSpeed(Limit):
+    """|speed| <= w_nl for every motor: beyond its no-load speed a motor gives no torque in the load's favour."""
+
+    name = "speed"
+    nlp_margin = 1e-2
+    shares = "motor"
+
+    @classmethod
+    def for_robot(cls, robot: Robot) -> NoLoadSpeed:
+        return cls()
+
+    def inputs(self, n: int) -> dict[str, int]:
+        return {"no_load": n + 2}
+
+    def columns(self, n: int) -> tuple[str, ...]:
+        return joint_names(n)
+
+    def bands(self, s: PointState) -> list[Band]:
+        out = []
+        no_load = s.inputs["no_load"]
+        for j in range(s.speeds.numel()):
+            wnl = no_load[j]
+            out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, OVERSPEED))
+        return out
+
+    def values(self, robot: Robot) -> dict[str, np.ndarray]:
+        return {"no_load": robot.motor_vectors()[1]}
+
+
+def motor_intervals(nj: int) -> ca.Function:
+    """(tau_nl, tau_l, speed, stall, no_load) -> c_lo, c_hi, code over nj motors: the motor band and the no-load
+    speed alone, as `LimitSet.intervals` computes them in the model (for tests and direct use)."""
+    sym = {k: ca.SX.sym(k, nj) for k in ("tau_nl", "tau_l", "speed", "stall", "no_load")}
+    none = ca.SX(0)
+    s = PointState(None, sym["tau_nl"], sym["tau_l"], sym["speed"], none, none, none, none,  # type: ignore[arg-type]
+                   ca.SX(1), {"stall": sym["stall"], "no_load": sym["no_load"]})
+    limits = LimitSet((MotorBand(), NoLoadSpeed()), max(nj - 2, 0))  # columns named as an arm of nj − 2 joints
+    outs = [v[:nj] for v in limits.intervals(s)]
+    return ca.Function("interval", list(sym.values()), outs, list(sym), ["c_lo", "c_hi", "code"])

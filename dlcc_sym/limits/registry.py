@@ -1,0 +1,32 @@
+"""The limits dlcc knows, in the order of a model's capacity columns, and a robot's limit set: each limit decides
+whether it applies to a robot and with what shape (`Limit.for_robot`). A new limit is added to `LIMIT_TYPES`."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .limits import Limit, LimitSet
+from .motors import MotorBand, NoLoadSpeed
+from .tipover import TipOver
+from .traction import Traction
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
+
+LIMIT_TYPES: tuple[type[Limit], ...] = (MotorBand, NoLoadSpeed, TipOver, Traction)
+"""Every kind of limit, in column order."""
+
+COUNTED_PARTS: tuple[str, ...] = tuple(dict.fromkeys(p for kind in LIMIT_TYPES for p in kind.all_parts))
+"""What can limit the load (`Options.counted`'s parts): the arm motors, the wheel motors, the ZMP in the support
+polygon, the wheels' friction..."""
+
+
+def limits_for(robot: Robot) -> LimitSet:
+    """The limits that apply to `robot`, each with its shape (`Limit.for_robot`): a model `Structure`'s limit set."""
+    found = (kind.for_robot(robot) for kind in LIMIT_TYPES)
+    return LimitSet(tuple(lim for lim in found if lim is not None), robot.n)
+
+
+def part_owner(part: str) -> type[Limit]:
+    """The kind of limit whose columns count as `part` (one of `COUNTED_PARTS`)."""
+    return next(kind for kind in LIMIT_TYPES if part in kind.all_parts)
