@@ -53,14 +53,14 @@ def start_bound(robot: Robot, task: Task, redundancy: Redundancy, options: Optio
     import casadi as ca
     import numpy as np
 
-    from dlcc_sym.chain.structure import get_model, limit_values, structure_of
+    from dlcc_sym.chain.structure import get_model, limit_values, range_bounds, structure_of
     from dlcc_sym.limits.limits import constraint_rows
     from dlcc_sym.pipeline.start_pose import start_configuration
 
     options = options.resolved(robot)
     model = get_model(structure_of(robot, task, redundancy))
     p = robot.parameter_vector()
-    q0 = start_configuration(model, p, task)
+    q0 = start_configuration(model, p, task, ranges=range_bounds(model, robot))
     _, _, xdd = (np.asarray(v).ravel() for v in model.reference(0.0, task.waypoint_matrix(),
                                                                   np.array(task.durations)))
     r = model.nr

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from dlcc_sym.chain.structure import get_model, limit_values, structure_of
+from dlcc_sym.chain.structure import get_model, limit_values, range_bounds, structure_of
 from dlcc_sym.errors import ParameterError
 from dlcc_sym.model.correction import PathCorrection, bspline_basis
 from dlcc_sym.model.redundancy import Redundancy
@@ -183,7 +183,7 @@ class LawNLP:
         self.functions = fns = law_functions(model, st)
         lay = fns.layout
         pv = robot.parameter_vector()
-        self.q0 = start_configuration(model, pv, grid)
+        self.q0 = start_configuration(model, pv, grid, ranges=range_bounds(model, robot))
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))  # type: ignore[arg-type]
         self.taus = np.linspace(0.0, 1.0, n)
         limits = np.asarray(limit_values(model, robot)[1]).ravel()[pv.size:]

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from dlcc_sym.chain.model import Model
-from dlcc_sym.chain.structure import get_model, structure_of
+from dlcc_sym.chain.structure import get_model, range_bounds, structure_of
 from dlcc_sym.errors import DlccError, ParameterError
 from dlcc_sym.model.correction import PathCorrection
 from dlcc_sym.model.redundancy import Redundancy
@@ -240,7 +240,7 @@ class LoadNLP:
                                                                stages=stages)
         self.r, self.k = model.nr, self.task.correction.count
         pv = robot.parameter_vector()
-        self.q0 = start_configuration(model, pv, self.task)
+        self.q0 = start_configuration(model, pv, self.task, ranges=range_bounds(model, robot))
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))
         self.times = times = self.task.times()
         labels = model.task_labels[model.task_dim:]
@@ -342,7 +342,8 @@ class LoadNLP:
         if not self.settings.free_start:
             return self.q0
         task = dataclasses.replace(self.task, coefficients=tuple(map(tuple, np.asarray(c0, dtype=float))))
-        return start_configuration(self.model, self.robot.parameter_vector(), task)
+        return start_configuration(self.model, self.robot.parameter_vector(), task,
+                                   ranges=range_bounds(self.model, self.robot))
 
     def initial_guess(self, c0: np.ndarray, load0: float) -> np.ndarray:
         rest = np.asarray(self.functions.guess(c0, self.start_pose(c0), self.p)).ravel()
@@ -508,7 +509,7 @@ def _check_fixed_end(robot: Robot, grid_task: Task, redundancy: Redundancy, sett
     """Raise OptimError before any IPOPT run if no fixed end pose can meet the NLP's singularity margin."""
     model = get_model(structure_of(robot, grid_task, redundancy))
     p = robot.parameter_vector()
-    q0 = start_configuration(model, p, grid_task)
+    q0 = start_configuration(model, p, grid_task, ranges=range_bounds(model, robot))
     margin = det_margin(settings, float(model.kinematics(q0, p)[7]))
     why = singular_end(model, p, np.asarray(grid_task.waypoints[-1]), fixed.motion.q[-1], margin, progress)
     if why is not None:

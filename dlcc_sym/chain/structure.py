@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..limits.limits import LimitSet
+from ..limits.ranges import JointRange
 from ..limits.registry import limits_for
 from ..model.redundancy import BasePosition, JointAngles, Redundancy
 from ..model.robot import Robot
@@ -70,6 +71,12 @@ def limit_values(model: Model, robot: Robot) -> tuple[ca.SX, ca.DM]:
     values = model.limits.values(robot)
     return (ca.vertcat(model.params.p, *model.limit_symbols()),
             ca.DM(np.concatenate([robot.parameter_vector(), *(values[n] for n in model.limit_names)])))
+
+
+def range_bounds(model: Model, robot: Robot) -> np.ndarray | None:
+    """(n, 2) the arm joints' position ranges (`Robot.ranges`) where the model has the joint-range limit (the start
+    pose then prefers a start inside them), else None."""
+    return robot.ranges() if model.limits.find(JointRange) is not None else None
 
 
 RobotArrays = tuple[np.ndarray, dict[str, np.ndarray]]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..chain.model import Model
-from ..chain.structure import get_model, motion_structure, structure_of
+from ..chain.structure import get_model, motion_structure, range_bounds, structure_of
 from ..errors import ConfigError, DlccError
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import BasePosition, Custom
@@ -129,7 +129,7 @@ def validate(case: Case) -> Checked:
                               + ", ".join(parts))
     where = "trajectory.q0" if case.task.q0 is not None else "trajectory.waypoints[0]"
     try:
-        start = start_pose(model, p, case.task)
+        start = start_pose(model, p, case.task, ranges=range_bounds(model, case.robot))
     except DlccError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     except np.linalg.LinAlgError as exc:

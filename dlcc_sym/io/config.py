@@ -38,6 +38,7 @@ from ..pipeline.guaranteed import check as check_uncertainty
 from ..pipeline.joint_motion import evaluate_motion
 from .checks import validate
 from .constraints import read_redundancy
+from .joint_ranges import joint_range, urdf_ranges
 from .tables import DEG, ROOT_KEYS, Table, errors_at, indexed, kind, number, vector3
 from .uncertainty import read_uncertainty
 
@@ -53,11 +54,11 @@ MAX_GRID = 100_000
 # ---------------------------------------------------------------- the schema
 ARM_KEYS = ("links", "uniform", "ee_mass")
 URDF_KEYS = ("urdf", "base_link", "tool_link", "locked", "tool_offset", "mount", "tool_axes", "gravity", "ee_mass",
-             "load_inertia")
+             "load_inertia", "ranges")
 MOUNT_KEYS = ("xyz", "rpy", "rpy_deg", "matrix")
 URDF_PREFIX = "dlcc:"
 """`arm.urdf = "dlcc:<file>"` names a URDF shipped with dlcc (dlcc_sym/data/urdf/)."""
-LINK_KEYS = ("length", "mass", "com", "inertia", "uniform")
+LINK_KEYS = ("length", "mass", "com", "inertia", "uniform", "range", "range" + DEG)
 BASE_KEYS = ("l0", "mass", "inertia", "wheel_radius", "half_track", "support")
 SUPPORT_KEYS = ("points", "h_base", "h_arm", "margin", "g", "mu", "stiffness")
 MOTOR_KEYS = ("stall_torque", "no_load_speed", "continuous_torque")
@@ -115,7 +116,8 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
         links, (ee_mass, extra) = [], _urdf_arm(arm_value, base_dir)
         n = extra["urdf"].n
     else:
-        (links, ee_mass), extra = _arm(arm_value), {}
+        links, ee_mass, ranges = _arm(arm_value)
+        extra = {} if ranges is None else {"joint_ranges": ranges}
         n = len(links)
     base, support = _base(root.raw("base", "the [base] table"), spatial)
     motors = root.raw("motors", "the [motors] table")
@@ -256,20 +258,31 @@ def _urdf_arm(value: Any, base_dir: str | Path | None) -> tuple[float, dict[str,
     except DlccError as exc:  # every message starts with the key at fault: arm.urdf, arm.base_link, arm.locked.<j>
         text = str(exc).removeprefix(f"{source(path)}: ")
         raise ConfigError(f"arm.{getattr(exc, 'key', 'urdf')}: {text}") from exc
-    return ee_mass, {"urdf": arm, "mount": mount, "tool_axes": tuple(sorted(axes)), "gravity": gravity,
-                     "load_gyration": gyration}
+    extra = {"urdf": arm, "mount": mount, "tool_axes": tuple(sorted(axes)), "gravity": gravity,
+             "load_gyration": gyration}
+    if "ranges" in t:
+        extra["joint_ranges"] = urdf_ranges(t.raw("ranges", ""), arm)
+    return ee_mass, extra
 
 
-def _arm(value: Any) -> tuple[list[Link], float]:
+def _arm(value: Any) -> tuple[list[Link], float, tuple[tuple[float, float], ...] | None]:
     arm = Table(value, "arm", ARM_KEYS)
     uniform = arm.boolean("uniform", "uniform rods for every link", False)
     ee_mass = arm.number("ee_mass", "kg", sign="nonnegative", default=0.0)
     rows = arm.array("links", "one table per link, base to tip")
     if not rows:
         raise ConfigError("arm.links: the arm needs at least one link")
-    links = []
+    links, ranges = [], []
     for i, row in enumerate(rows):
         t = Table(row, indexed("arm.links", i), LINK_KEYS)
+        if "range" in t and "range" + DEG in t:
+            raise ConfigError(f"{t.at('range')}: give range (rad) or range{DEG} (degrees), not both")
+        if "range" in t or "range" + DEG in t:
+            key = "range" if "range" in t else "range" + DEG
+            ranges.append(joint_range(t.raw(key, ""), t.at(key), "rad" if key == "range" else "deg",
+                                       1.0 if key == "range" else math.pi / 180))
+        else:
+            ranges.append((-math.inf, math.inf))
         length = t.number("length", "m", sign="positive")
         mass = t.number("mass", "kg", sign="nonnegative")
         if t.boolean("uniform", "a uniform rod: com = length/2, inertia = mass·length²/12", uniform):
@@ -285,7 +298,7 @@ def _arm(value: Any) -> tuple[list[Link], float]:
                 raise ConfigError(f"{t.at('com')}: {com:g} m lies beyond the link (length {length:g} m)")
             link = Link(length, mass, com, inertia)
         links.append(link)
-    return links, ee_mass
+    return links, ee_mass, tuple(ranges) if any(math.isfinite(lo) or math.isfinite(hi) for lo, hi in ranges) else None
 
 
 def _base(value: Any, spatial: bool = False) -> tuple[Base, Support | None]:

@@ -210,6 +210,7 @@ def assumptions(result: Result) -> dict[str, Any]:
             "ee_mass": robot.ee_mass,
             "motor_model": robot.motor_model,
             **({} if robot.support is None else {"support": _support_dict(robot)}),
+            **_ranges_dict(robot),
         },
         "task": _motion_dict(task) if isinstance(task, JointTrajectory) else {
             "waypoints": [list(w) for w in task.waypoints],
@@ -238,6 +239,15 @@ def _motor_dict(robot: Robot, j: int) -> dict[str, Any]:
     out = asdict(robot.motors[j])
     cont = robot.continuous_torque
     return out if cont is None or cont[j] is None else {**out, "continuous_torque": cont[j]}
+
+
+def _ranges_dict(robot) -> dict[str, Any]:  # noqa: ANN001
+    """With a range on some arm joint, `joint_ranges`: per joint [lo, hi] (rad, m for a prismatic joint), null
+    for an end without a bound (`Robot.ranges`)."""
+    ranges = robot.ranges()
+    if not np.isfinite(ranges).any():
+        return {}
+    return {"joint_ranges": [[float(v) if math.isfinite(v) else None for v in row] for row in ranges]}
 
 
 def _support_dict(robot) -> dict[str, Any]:  # noqa: ANN001
@@ -319,13 +329,20 @@ def from_result(entry: dict[str, Any]) -> Case:
         sup = robot["support"]
         unused = ("h_arm",) if robot.get("urdf") is not None else ()  # older files record a URDF arm's 0
         base["support"] = {k: sup[k] for k in SUPPORT_KEYS if sup.get(k) is not None and k not in unused}
-    arm: dict[str, Any] = {"links": robot["links"], "ee_mass": robot["ee_mass"]}
+    ranges = [r if r is not None and None not in r else None
+              for r in robot.get("joint_ranges") or [None] * len(robot["arm_motors"])]
+    arm: dict[str, Any] = {"links": [{**link, **({} if r is None else {"range": r})}
+                                     for link, r in zip(robot["links"], ranges, strict=False)],
+                           "ee_mass": robot["ee_mass"]}
     if robot.get("urdf") is not None:
         u = robot["urdf"]
         arm = {"urdf": u["urdf"], "base_link": u["base_link"], "tool_link": u["tool_link"], "locked": u["locked"],
                "tool_offset": u["tool_offset"], "mount": {"matrix": u["mount"]}, "tool_axes": u["tool_axes"],
                "gravity": u["gravity"], "ee_mass": robot["ee_mass"],
                **({} if u.get("load_inertia") is None else {"load_inertia": u["load_inertia"]})}
+        names = list(u["joints"])
+        if any(r is not None for r in ranges):
+            arm["ranges"] = {name: r for name, r in zip(names, ranges, strict=True) if r is not None}
     data = {"name": entry["name"], "arm": arm, "base": base, "motors": motors, "options": a["options"],
             **({} if motion is not None else {"redundancy": a["redundancy"], "trajectory": trajectory})}
     if entry.get("guaranteed") is not None:  # the tolerances of its guaranteed load

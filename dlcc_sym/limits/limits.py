@@ -28,6 +28,7 @@ its test.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from typing import TYPE_CHECKING
@@ -42,8 +43,8 @@ from ..model.support import SupportLayout, SupportSymbols
 if TYPE_CHECKING:
     from ..model.robot import Robot
 
-# reason codes, per column and point (1-2 and 6-7 from the rows, 3-5 from the motion)
-OK, OVERSPEED, NO_FIT, SINGULAR, NOT_FOLLOWED, NONFINITE, TIPOVER, TRACTION = range(8)
+# reason codes, per column and point (1-2 and 6-8 from the rows, 3-5 from the motion)
+OK, OVERSPEED, NO_FIT, SINGULAR, NOT_FOLLOWED, NONFINITE, TIPOVER, TRACTION, RANGE = range(9)
 REASONS = {
     OK: "ok",
     OVERSPEED: "joint speed beyond the motor's no-load speed",
@@ -54,10 +55,12 @@ REASONS = {
     TIPOVER: "no load C >= 0 keeps the zero-moment point inside the support polygon (the robot tips over)",
     TRACTION: "no load C >= 0 keeps both drive wheels on the ground with their ground forces within friction (a "
               "wheel slips or lifts)",
+    RANGE: "a joint outside its range",
 }
 
 CODE_NAMES = {OK: "OK", OVERSPEED: "OVERSPEED", NO_FIT: "NO_FIT", SINGULAR: "SINGULAR", NOT_FOLLOWED: "NOT_FOLLOWED",
-              NONFINITE: "NONFINITE", TIPOVER: "TIPOVER", TRACTION: "TRACTION"}
+              NONFINITE: "NONFINITE", TIPOVER: "TIPOVER", TRACTION: "TRACTION",
+              RANGE: "RANGE"}
 """Each code's name in the C header (`enum dlcc_code`: DLCC_<NAME>)."""
 
 LOAD_TORQUE_EPS = 1e-12
@@ -130,6 +133,9 @@ class Limit:
     no-load speed, is then not grazed between constraint points)."""
     shares: str | None = None
     """The name of an earlier limit whose columns this one's bands go into (None: columns of its own)."""
+    always = False
+    """Its columns count whatever `Options.counted` says (a property of the motion, as J_a's singularity: the
+    joints' ranges); it then has no part of its own in `COUNTED_PARTS`."""
 
     @classmethod
     def for_robot(cls, robot: Robot) -> Limit | None:
@@ -244,7 +250,13 @@ class LimitSet:
     def counted(self, parts: tuple[str, ...] | None = None) -> np.ndarray:
         """Which columns count: those of `parts` (`Options.counted`'s), or with None the `default_parts`."""
         chosen = parts if parts is not None else self.default_parts
-        return np.array([p in chosen for p in self.parts], dtype=bool)
+        return np.array([p in chosen for p in self.parts], dtype=bool) | self.always
+
+    @property
+    def always(self) -> np.ndarray:
+        """Per column, whether it counts whatever `Options.counted` says (`Limit.always`)."""
+        owner = {lim.name: lim for lim in self.limits}
+        return np.array([owner[kind].always for kind in self.kinds], dtype=bool)
 
     @property
     def input_sizes(self) -> dict[str, int]:
@@ -277,6 +289,24 @@ class LimitSet:
     def find(self, kind: type[Limit]) -> Limit | None:
         """The set's limit of class `kind`, or None."""
         return next((lim for lim in self.limits if isinstance(lim, kind)), None)
+
+    def describer(self, robot: Robot, q: np.ndarray) -> Callable[[int, int], str]:
+        """(column, reason code) -> the reason's text: `REASONS`, or where a limit words its own code with the
+        numbers of the motion (`describe(robot, q)`, e.g. the joint ranges: which range, by how much) its text."""
+        own: dict[int, Callable[[int], str]] = {}
+        for lim, at in zip(self.limits, self.offsets, strict=True):
+            describe = getattr(lim, "describe", None)
+            if describe is not None and lim.shares is None:
+                text = describe(robot, q)
+                own.update({at + i: (lambda i=i, text=text: text(i)) for i in range(len(lim.columns(self.n)))})
+        empty = self.empty_codes
+
+        def reason(column: int, code: int) -> str:
+            if column in own and code == empty[column]:
+                return own[column]()
+            return REASONS[code]
+
+        return reason
 
     @property
     def support_layout(self) -> SupportLayout | None:

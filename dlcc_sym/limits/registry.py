@@ -7,18 +7,19 @@ from typing import TYPE_CHECKING
 
 from .limits import Limit, LimitSet
 from .motors import MotorBand, NoLoadSpeed
+from .ranges import JointRange
 from .tipover import TipOver
 from .traction import Traction
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
 
-LIMIT_TYPES: tuple[type[Limit], ...] = (MotorBand, NoLoadSpeed, TipOver, Traction)
+LIMIT_TYPES: tuple[type[Limit], ...] = (MotorBand, NoLoadSpeed, TipOver, Traction, JointRange)
 """Every kind of limit, in column order."""
 
 COUNTED_PARTS: tuple[str, ...] = tuple(dict.fromkeys(p for kind in LIMIT_TYPES for p in kind.all_parts))
 """What can limit the load (`Options.counted`'s parts): the arm motors, the wheel motors, the ZMP in the support
-polygon, the wheels' friction..."""
+polygon, the wheels' friction, the joints' ranges."""
 
 
 def limits_for(robot: Robot) -> LimitSet:

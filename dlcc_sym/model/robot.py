@@ -189,6 +189,10 @@ class Robot:
     dwell : tuple of float
         s, (before, after): the robot rests in the start pose before the motion and in the end pose after it, holding
         its load, in the repeated cycle whose RMS torque counts (only with a continuous torque).
+    joint_ranges : tuple of (float, float) or None
+        rad (m for a prismatic joint), per arm joint its position range (lo, hi), ±inf where it has none; None:
+        a URDF arm's own (`<limit lower upper>` of its revolute and prismatic joints), none on a planar arm
+        (`ranges`). The joint-range limit keeps every joint inside (`limits.ranges`).
     """
 
     links: tuple[Link, ...]
@@ -206,6 +210,7 @@ class Robot:
     load_gyration: tuple[float, ...] | None = None
     continuous_torque: tuple[float | None, ...] | None = None
     dwell: tuple[float, float] = (0.0, 0.0)
+    joint_ranges: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -239,6 +244,18 @@ class Robot:
             raise ParameterError(f"support must be a dlcc Support, got {type(self.support).__name__}")
         if self.support is not None and self.support.mu is not None:
             self.support.contact_order(self.base.half_track)  # traction needs the wheels and a caster: check now
+        if self.joint_ranges is not None:
+            self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        ranges = tuple((float(lo), float(hi)) for lo, hi in self.joint_ranges)  # type: ignore[union-attr]
+        object.__setattr__(self, "joint_ranges", ranges)
+        if len(ranges) != self.n:
+            raise ParameterError(f"joint_ranges: {len(ranges)} ranges given for {self.n} arm joints; give one per "
+                                 "joint (-inf, inf where a joint has none)")
+        for k, (lo, hi) in enumerate(ranges, start=1):
+            if math.isnan(lo) or math.isnan(hi) or not lo < hi or lo == math.inf or hi == -math.inf:
+                raise ParameterError(f"joint_ranges: joint {k}'s range ({lo:g}, {hi:g}) must have lo < hi")
 
     def _check_continuous(self) -> None:
         dwell = tuple(self.dwell)
@@ -353,6 +370,16 @@ class Robot:
         for link in self.links:
             values += [link.length, link.mass, link.com, link.inertia]
         return np.asarray(values, dtype=float)
+
+    def ranges(self) -> np.ndarray:
+        """(n, 2) each arm joint's position range (lo, hi), rad (m for a prismatic joint), ±inf where it has none:
+        `joint_ranges`, else a URDF arm's <limit lower upper> (revolute and prismatic joints; continuous: none)."""
+        if self.joint_ranges is not None:
+            return np.array(self.joint_ranges, dtype=float).reshape(self.n, 2)
+        if self.urdf is not None:
+            return np.array([(lim.lower, lim.upper) if lim.lower < lim.upper else (-math.inf, math.inf)
+                             for lim in self.urdf.limits], dtype=float).reshape(self.n, 2)
+        return np.tile([-math.inf, math.inf], (self.n, 1))
 
     def motor_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """(stall torques, no-load speeds) in joint order (arm joints, wheel_right, wheel_left)."""

@@ -18,7 +18,15 @@ from typing import overload
 import numpy as np
 
 from ..chain.model import Model, Structure
-from ..chain.structure import RobotArrays, get_model, robot_arrays, robot_structure, structure_of, task_structure
+from ..chain.structure import (
+    RobotArrays,
+    get_model,
+    range_bounds,
+    robot_arrays,
+    robot_structure,
+    structure_of,
+    task_structure,
+)
 from ..compiled.backend import trajectory_function
 from ..compiled.runtime import CompiledTrajectory, OutputViews
 from ..errors import DlccError, ParameterError, TaskError
@@ -419,7 +427,8 @@ class _Designs:
                        task.coefficients if task.correction is not None and task.correction.free_start else None)
                 start = starts.get(key)
                 if start is None:
-                    start = starts[key] = start_pose(model, arrays[id(robot)][0], task)
+                    start = starts[key] = start_pose(model, arrays[id(robot)][0], task,
+                                                      ranges=range_bounds(model, robot))
                 if not start.det_ratio >= opts.singular_tol:
                     raise TaskError(singular_start(start.det_ratio, opts.singular_tol))
             except DlccError as exc:

@@ -260,12 +260,21 @@ def effective_codes(code: np.ndarray, motion_code: np.ndarray) -> np.ndarray:
     return np.where(motion_code[:, None] != OK, motion_code[:, None], code)
 
 
-def unrealizable_pairs(code: np.ndarray, counted: np.ndarray, joint_names: list[str] | tuple[str, ...]
-                       ) -> list[tuple[int, str, str]]:
-    """(k from 1, column name, reason) for every counted (point, column) whose effective code is not OK."""
+Reason = Callable[[int, int], str]
+"""(column, reason code) -> the reason's text (`LimitSet.describer`; default `REASONS[code]`)."""
+
+
+def unrealizable_pairs(code: np.ndarray, counted: np.ndarray, joint_names: list[str] | tuple[str, ...],
+                       reason: Reason | None = None) -> list[tuple[int, str, str]]:
+    """(k from 1, column name, reason) for every counted (point, column) whose effective code is not OK; `reason`
+    words a (column, code) (default `REASONS`)."""
     cols = np.flatnonzero(counted)
     ks, js = np.nonzero(code[:, cols] != OK)
-    return [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])]) for k, j in zip(ks, js, strict=True)]
+    if reason is None:
+        return [(int(k) + 1, joint_names[cols[j]], REASONS[int(code[k, cols[j]])])
+                for k, j in zip(ks, js, strict=True)]
+    return [(int(k) + 1, joint_names[cols[j]], reason(int(cols[j]), int(code[k, cols[j]])))
+            for k, j in zip(ks, js, strict=True)]
 
 
 def jump_flags(m: int, shape: tuple[int, ...], jump: np.ndarray | None, side: np.ndarray | None
@@ -292,7 +301,8 @@ def _limiting(j: int, k: int, t: float, tip: tuple[float, ...], side: str | None
 def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: np.ndarray, counted: np.ndarray,
              trial_load: float, t: np.ndarray, tip: np.ndarray, joint_names: list[str],
              kinds: tuple[str, ...] | None = None, details: tuple[str, ...] | None = None, *,
-             jump: np.ndarray | None = None, side: np.ndarray | None = None, end: End | None = None) -> Capacity:
+             jump: np.ndarray | None = None, side: np.ndarray | None = None, end: End | None = None,
+             reason: Reason | None = None) -> Capacity:
     """Reduce the per-(point, column) intervals to m_load (eqs 23–25). Arrays are (m, C); tip is (m, 2).
 
     joint_names : the column names; kinds : each column's limit (default: all "motor"); details : a description
@@ -312,7 +322,7 @@ def capacity(c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray, motion_code: 
     lo = np.where(bad, np.inf, c_lo)
     allowable = hi * trial_load
     cols = np.flatnonzero(counted)
-    unrealizable = unrealizable_pairs(code, counted, joint_names)
+    unrealizable = unrealizable_pairs(code, counted, joint_names, reason)
     if cols.size == 0:
         return Capacity(np.inf, np.inf, 0.0, trial_load, allowable, code, counted, None, unrealizable, columns, kinds,
                         jump, sides)
@@ -338,7 +348,7 @@ SIDES = SIDE_CODES
 
 def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: np.ndarray, counted: np.ndarray,
                      trial_load: float, t: np.ndarray, joint_names: Sequence[str], kinds: tuple[str, ...],
-                     details: tuple[str, ...], end: End | None = None) -> Capacity:
+                     details: tuple[str, ...], end: End | None = None, reason: Reason | None = None) -> Capacity:
     """The `Capacity` of the compiled reduction `summary` (`CapacityStruct`: m_load, c_max, c_min, k, joint, side,
     n_unrealizable); `outs` the kernel's outputs by name, one row per point (c_lo, c_hi, code, tip, jump, side:
     views, read when needed), the other arguments as `capacity`'s. The tables (allowable, code, unrealizable, jump,
@@ -365,7 +375,7 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
     later: dict[str, Callable[[], Any]] = {
         "allowable": lambda: np.where(codes() != OK, 0.0, outs["c_hi"]) * trial_load,
         "code": codes,
-        "unrealizable": lambda: unrealizable_pairs(codes(), counted, columns) if summary.n_unrealizable else [],
+        "unrealizable": lambda: unrealizable_pairs(codes(), counted, columns, reason) if summary.n_unrealizable else [],
         "jump": lambda: flags()[0],
         "sides": lambda: flags()[1],
     }

@@ -14,7 +14,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from ..chain.model import Model
-from ..chain.structure import RobotArrays, get_model, motion_structure, robot_arrays, structure_of
+from ..chain.structure import RobotArrays, get_model, motion_structure, range_bounds, robot_arrays, structure_of
 from ..compiled import runtime
 from ..compiled.backend import backend_name, trajectory_function
 from ..compiled.runtime import CompiledTrajectory
@@ -431,7 +431,7 @@ def prepare(robot: Robot, task: Task, redundancy: Redundancy, options: Options, 
     resolved = options if resolved else options.resolved(robot)
     check_task(model, task)
     arrays = robot_arrays(robot, model) if arrays is None else arrays
-    start = start_pose(model, arrays[0], task)
+    start = start_pose(model, arrays[0], task, ranges=range_bounds(model, robot))
     if not start.det_ratio >= resolved.singular_tol:
         raise TaskError(singular_start(start.det_ratio, resolved.singular_tol))
     inputs = trajectory_inputs(robot, task, resolved, start.q0, arrays)
@@ -525,7 +525,7 @@ def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy
         lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[0],
         upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[1]))
     cap = reduced_capacity(summary, a, motion_code, counted, m_l, t, limits.columns, limits.kinds,
-                           _column_details(robot, limits.kinds), path_end(task))
+                           _column_details(robot, limits.kinds), path_end(task), limits.describer(robot, a["q"]))
     cap = path_capacity(cap, model, robot, task, t, a["q"], a["tau_nl"], a["tau_l"] / m_l)
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
@@ -550,7 +550,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
                    options.counted_mask(limits), m_l, t, a["tip"], list(limits.columns),
                    limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), side=a["side"],
-                   end=path_end(task))
+                   end=path_end(task), reason=limits.describer(robot, a["q"]))
     cap = path_capacity(cap, model, robot, task, t, a["q"], torques.tau_nl, torques.tau_l)
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))
 

@@ -137,7 +137,9 @@ def _sensitivity(model: Model, lay: Layout, moved: list[int]) -> tuple[ca.Functi
     trial = ca.SX.sym("trial_load")
     state = model.state_expr(model.qd, model.qdd, trial)
     p = model.params.p
-    support = [b for lim, b in model.limits.bands(state) if lim.name not in ("motor", "speed")]
+    # the load bands of the limits besides the motors' (a gate, such as a joint's range, reads the motion alone)
+    support = [b for lim, b in model.limits.bands(state)
+               if lim.name not in ("motor", "speed") and b.per_load is not None]
     for b in support:
         assert b.upper is None and b.lower.is_zero(), "a support band is value + C·per_load >= 0"
     # the load's own torques and forces are kinematic (the load at the tool; tau_l = tau(m_ee + m_l) − tau(m_ee)
@@ -417,7 +419,11 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     limits = model.limits
     counted = options.counted_mask(limits)
     nj = robot.n + 2
-    uncovered = [limits.columns[j] for j in np.flatnonzero(counted) if j >= nj and j not in fns.band_columns]
+    # the joints' ranges read the motion alone, the same for every robot of the box (the masses do not move it):
+    # their columns are the nominal result's
+    kinematic = limits.always
+    uncovered = [limits.columns[j] for j in np.flatnonzero(counted)
+                 if j >= nj and j not in fns.band_columns and not kinematic[j]]
     if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)
         raise ParameterError(f"uncertainty: the guaranteed load does not cover {', '.join(uncovered)} yet; leave "
                              "its limit out of counted")
@@ -434,6 +440,9 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
         b = bands(fns, st, bx, lay, options.trial_load, limits.box, extra)
         per.append((b, *intervals(b, fns, bx, limits.empty_codes)))
     c_lo, c_hi, code, side = _point_intervals(st, *_across(per, limits.empty_codes), limits.empty_codes)
+    own = result.capacity.code[:, kinematic]
+    code[:, kinematic] = own
+    c_lo[:, kinematic], c_hi[:, kinematic] = np.where(own == OK, 0.0, np.inf), np.where(own == OK, np.inf, 0.0)
     cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
                    result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),
                    jump=st.flag, side=side, end=path_end(result.task))

@@ -165,6 +165,6 @@ def _result(name: str, robot: Robot, motion: JointTrajectory, options: Options, 
     c_lo, c_hi, c_code, jump, side = _with_rests(model, a, rests)
     cap = capacity(c_lo, c_hi, c_code.astype(int), code, options.counted_mask(limits), m_l, motion.t,
                    a["tip"], list(limits.columns), limits.kinds, column_details(robot, limits.kinds), jump=jump,
-                   side=side)
+                   side=side, reason=limits.describer(robot, motion.q))
     cap = path_capacity(cap, model, robot, motion, motion.t, motion.q, tor.tau_nl, tor.tau_l)
     return Result(name, robot, motion, None, options, mot, tor, cap, _balance(robot, a, m_l))  # type: ignore[arg-type]

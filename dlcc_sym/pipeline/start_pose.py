@@ -31,14 +31,16 @@ def kinematics_at(model: Model, q: np.ndarray, p: np.ndarray) -> dict[str, np.nd
 
 
 def seed_configuration(model: Model, p: np.ndarray, x: np.ndarray, heading: float, spread: float,
-                       shoulder: float = 0.0) -> np.ndarray:
+                       shoulder: float = 0.0, arm: np.ndarray | None = None) -> np.ndarray:
     """A trial configuration with the tip on task vector x (a spatial arm: over it): base heading `heading`, the
     distal joints bent by `spread`, the shoulder at `shoulder` − spread/2 (a spatial arm: every joint at `spread`,
-    the first at `shoulder`), F placed so that the tip is on x."""
+    the first at `shoulder`), or the arm joints at `arm` if given, F placed so that the tip is on x."""
     q = np.zeros(model.nq)
     q[2] = heading
     q[4:] = spread
     q[3] = shoulder - spread / 2 if model.task_dim == 2 else shoulder
+    if arm is not None:
+        q[3:] = arm
     q[0:2] = x[0:2] - kinematics_at(model, q, p)["tip"].ravel()[:2]  # with F at the origin, put the tip on target
     return q
 
@@ -74,23 +76,24 @@ START_CACHE_SIZE = 256
 _start_cache: OrderedDict[tuple, StartPose] = OrderedDict()
 
 
-def start_key(model: Model, p: np.ndarray, task: Task, tol: float) -> tuple:
+def start_key(model: Model, p: np.ndarray, task: Task, tol: float, ranges: np.ndarray | None = None) -> tuple:
     """What the start configuration depends on: the redundancy structure (the model), the geometry parameters, the
     start task vector (`Task.start_vector`: with a free-start correction, its coefficients move it), heading0,
-    elbow, a given q0 and the tolerance."""
+    elbow, a given q0, the tolerance and the joints' ranges."""
     return (model.structure, np.asarray(p, dtype=float).tobytes(), task.start_vector().tobytes(), task.heading0,
-            task.elbow, task.q0, tol)
+            task.elbow, task.q0, tol, None if ranges is None else np.asarray(ranges, dtype=float).tobytes())
 
 
-def start_pose(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> StartPose:
+def start_pose(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12, ranges: np.ndarray | None = None
+               ) -> StartPose:
     """`start_configuration` and the det ratio there, remembered per `start_key` (the last START_CACHE_SIZE keys):
     a design study or a validated case evaluates the same start many times. A failure is not remembered."""
-    key = start_key(model, p, task, tol)
+    key = start_key(model, p, task, tol, ranges)
     hit = _start_cache.get(key)
     if hit is not None:
         _start_cache.move_to_end(key)
         return hit
-    q0 = start_configuration(model, p, task, tol=tol)
+    q0 = start_configuration(model, p, task, tol=tol, ranges=ranges)
     q0.setflags(write=False)
     pose = StartPose(q0, float(kinematics_at(model, q0, p)["det_ratio"].item()))
     _start_cache[key] = pose
@@ -114,12 +117,16 @@ def clear_start_cache() -> None:
     _generation[0] += 1
 
 
-def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12) -> np.ndarray:
+def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float = 1e-12,
+                        ranges: np.ndarray | None = None) -> np.ndarray:
     """The configuration q0 that meets the task vector at t = 0 with the given heading (or checks task.q0).
 
     Solved by damped Gauss–Newton on h(q) = X(0) over all joints but theta0 (`gauss_newton`), from several
     starting guesses on the requested elbow branch. Raises TaskError naming how far the closest configuration
     misses, or that only the other elbow branch meets the task. Always solves; `start_pose` remembers the answer.
+    With `ranges` ((n, 2) the arm joints' position ranges, `Robot.ranges`) a start with every joint inside them is
+    preferred: the seeds go on until one is found; where none is, the first start found is taken, and the
+    evaluation reports its joints outside their ranges at the first point (the joint-range limit).
     """
     x0 = task.start_vector()
     if task.q0 is not None:
@@ -145,10 +152,22 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
     def task_miss(q: np.ndarray) -> np.ndarray:
         return kinematics_at(model, q, p)["task"].ravel() - x0
 
+    def inside(q: np.ndarray) -> bool:
+        return ranges is None or bool(np.all((q[3:] >= ranges[:, 0]) & (q[3:] <= ranges[:, 1])))
+
     seeds = [(spread, shoulder) for shoulder in (0.0, np.pi / 2, -np.pi / 2, np.pi)
              for spread in ((1.0, 0.5, 1.5, 2.0, 2.5, 0.2, 2.9) if planar else (0.3, -0.3, 0.8, -0.8, 0.0))]
-    for spread, shoulder in seeds:
-        q = seed_configuration(model, p, x0, task.heading0, task.elbow * spread, shoulder)
+
+    def trials() -> Iterator[np.ndarray]:
+        for spread, shoulder in seeds:
+            yield seed_configuration(model, p, x0, task.heading0, task.elbow * spread, shoulder)
+        if ranges is not None:  # none inside the ranges yet: from the middle of each joint's range
+            bounded = np.isfinite(ranges).all(axis=1)
+            mid = np.zeros(len(ranges))
+            mid[bounded] = ranges[bounded].mean(axis=1)
+            yield seed_configuration(model, p, x0, task.heading0, 0.0, arm=mid)
+
+    for q in trials():
         converged = False
         for res, _ in gauss_newton(model, p, x0, q, free, iterations=100):
             if converged:  # the step after the residual fell below tol is taken, then the solve stops
@@ -164,7 +183,7 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
             best = (miss, q.copy())
         if miss < 1e-10:
             found.append(q.copy())
-            if on_branch(q):
+            if on_branch(q) and inside(q):
                 break
     if not found:
         assert best is not None
@@ -179,7 +198,7 @@ def start_configuration(model: Model, p: np.ndarray, task: Task, *, tol: float =
         raise TaskError(f"no start configuration on the elbow = {task.elbow:+d} branch (theta2 "
                         f"{'>=' if task.elbow > 0 else '<='} 0) meets the start task vector; one with theta2 = "
                         f"{np.degrees(found[0][4]):.1f} deg does: set elbow = {-task.elbow:+d}")
-    return preferred[0]
+    return next((q for q in preferred if inside(q)), preferred[0])
 
 
 def _reach(p: np.ndarray, n: int) -> float:

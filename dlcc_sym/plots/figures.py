@@ -206,7 +206,9 @@ def allowable_load_figure(result: Result, robust: Guaranteed | None = None) -> F
         ax.plot(t[kk], np.zeros(kk.size), "x", color=UNREALIZABLE_COLOR, ms=7, mew=1.5, zorder=6, clip_on=False,
                 label="unrealizable (allowable load 0)")
         reasons = sorted({int(c) for c in cap.code[:, cols][kk, jj]})
-        ax.text(0.01, 0.98, "unrealizable: " + ";\n".join(REASONS[c] for c in reasons), transform=ax.transAxes,
+        # the counted columns' reasons as the capacity words them (a joint's range: which, by how much)
+        texts = list(dict.fromkeys(r for _, _, r in cap.unrealizable)) if any_counted else [REASONS[c] for c in reasons]
+        ax.text(0.01, 0.98, "unrealizable: " + ";\n".join(texts), transform=ax.transAxes,
                 va="top", fontsize=8, color=UNREALIZABLE_COLOR, bbox={"fc": "white", "ec": "none", "alpha": 0.85},
                 zorder=8)
 

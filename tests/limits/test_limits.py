@@ -82,7 +82,7 @@ def _case(name):
 
 @pytest.mark.parametrize(("name", "inputs"), [("paper_case1", ("stall", "no_load")),
                                               ("footprint", ("stall", "no_load", "support")),
-                                              ("panda_on_base", ("stall", "no_load", "support"))])
+                                              ("panda_on_base", ("stall", "no_load", "support", "range"))])
 def test_a_robots_limit_inputs_are_its_motors_and_support(name, inputs):
     """Per example robot: the limit set's inputs are the model's (`Model.limit_names`, in its order), their numbers
     are the robot's motor vectors and support vector, and the limits read without a model (`limits_for`, what
@@ -96,6 +96,8 @@ def test_a_robots_limit_inputs_are_its_motors_and_support(name, inputs):
     want = {"stall": stall, "no_load": no_load}
     if case.robot.support is not None:
         want["support"] = case.robot.support_vector()
+    if "range" in inputs:  # the URDF's ranges, (lo, hi) per joint (`limits.ranges`)
+        want["range"] = case.robot.ranges().ravel()
     assert list(values) == list(inputs)
     for key, value in want.items():
         np.testing.assert_array_equal(values[key], value)
@@ -148,7 +150,7 @@ def _counted_by_kind(counted: str | None, n: int, kinds: tuple[str, ...]) -> lis
     """The counted columns by the capacity table's kinds: the first n motors the arm's, the next two the wheels',
     every other column by its limit's name; None: the arm and every support limit present."""
     parts = counted.split("+") if counted is not None else ["arm", *sorted(set(kinds) - {"motor"})]
-    return [("arm" if j < n else "wheels") in parts if kind == "motor" else kind in parts
+    return [("arm" if j < n else "wheels") in parts if kind == "motor" else kind == "range" or kind in parts
             for j, kind in enumerate(kinds)]
 
 

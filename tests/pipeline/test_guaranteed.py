@@ -117,7 +117,7 @@ def test_no_tolerance_gives_the_nominal_load_of_a_urdf_arm_decided_at_rest(urdf_
     g = guaranteed(res, Uncertainty())
     assert g.m_load == pytest.approx(res.m_load, rel=1e-10)
     _same_limiting(g.limiting, res.capacity.limiting)
-    assert np.allclose(g.capacity.allowable, res.capacity.allowable[:, :robot.n + 2], rtol=1e-9)
+    assert np.allclose(g.capacity.allowable, res.capacity.allowable, rtol=1e-9)  # the joints' ranges the nominal's
 
 
 @pytest.mark.parametrize("counted", ["arm", "arm+wheels"])

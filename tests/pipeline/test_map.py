@@ -153,8 +153,7 @@ def test_the_numpy_evaluation_equals_casadis_on_the_state_function():
     rng = np.random.default_rng(3)
     m = 7
     q, qd, qdd = (rng.normal(size=(model.nq, m)) for _ in range(3))
-    ts, wnl = case.robot.motor_vectors()
-    ins = [q, qd, qdd, case.robot.parameter_vector(), np.array([1.0]), ts, wnl, case.robot.support_vector()]
+    ins = [q, qd, qdd, case.robot.parameter_vector(), np.array([1.0]), *model.limits.values(case.robot).values()]
     ours = Vectorized(fn)(*ins)
     ref = fn.map(m)(q, qd, qdd, *[np.repeat(np.atleast_1d(v)[:, None], m, axis=1) for v in ins[3:]])
     for a, b in zip(ours, ref, strict=True):

@@ -191,3 +191,32 @@ def test_elbow_sets_the_sign_of_theta2_only():
     q0 = start_configuration(get_model(structure_of(robot, task, red)), robot.parameter_vector(), task)
     assert q0[4] > 0 and q0[5] == pytest.approx(math.pi - b3) and q0[5] < 0
     assert "θ2..θn" not in (ROOT / "docs" / "config.md").read_text()
+
+
+def test_the_start_pose_prefers_a_start_inside_the_joints_ranges():
+    """The Panda's example without its q0: the first start the seeds find bends joints 2 and 4 outside the URDF's
+    ranges (read here by Pinocchio); given the ranges, the solve goes on to one inside that meets the same start task
+    vector, the Panda's "ready" pose."""
+    pin = pytest.importorskip("pinocchio")
+    from conftest import EXAMPLES
+
+    from dlcc_sym.io import config
+    from dlcc_sym.pipeline.start_pose import kinematics_at
+
+    case = config.load(EXAMPLES / "panda_on_base.toml")
+    task = dataclasses.replace(case.task, q0=None)
+    model = get_model(structure_of(case.robot, task, case.redundancy))
+    p = case.robot.parameter_vector()
+    urdf = pin.buildModelFromUrdf(str(config.urdf_path("dlcc:panda.urdf", None)))
+    idx = [urdf.joints[urdf.getJointId(j.name)].idx_q for j in case.robot.urdf.chain.joints]
+    lo, hi = urdf.lowerPositionLimit[idx], urdf.upperPositionLimit[idx]
+
+    def inside(q: np.ndarray) -> bool:
+        return bool(np.all((q[3:] >= lo) & (q[3:] <= hi)))
+
+    first = start_configuration(model, p, task)
+    preferred = start_configuration(model, p, task, ranges=case.robot.ranges())
+    assert not inside(first) and inside(preferred)
+    miss = kinematics_at(model, preferred, p)["task"].ravel() - task.start_vector()
+    assert np.max(np.abs(miss)) < 1e-10
+    np.testing.assert_allclose(preferred, case.task.q0, atol=1e-8)
