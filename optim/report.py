@@ -258,7 +258,7 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
                   "| limit | smallest allowable load [kg] | at t [s] |", "|---|---:|---:|"]
         for name, kg, t in _limits(ref.fine):
             lines.append(f"| {name} | {kg:.3f} | {t:.3f} |")
-        cont = ref.fine.capacity.continuous
+        cont = ref.fine.capacity.path("continuous_torque")
         for j in [] if cont is None else map(int, cont.counted.nonzero()[0]):  # a whole-path limit: no time
             lines.append(f"| {ref.fine.capacity.columns[j]} RMS (continuous torque) | {cont.hi[j]:.3f} | whole path |")
         lines += ["", f"![before/after](optim/{c.name}_compare.png)",
@@ -270,8 +270,8 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
 
 def _continuous(studies: list[CaseStudy]) -> bool:
     """Some case counts a continuous torque (the NLP's RMS rows)."""
-    return any(s.case.robot.continuous_torque is not None and s.best.optimised.capacity.continuous is not None
-               and s.best.optimised.capacity.continuous.counted.any() for s in studies)
+    found = (s.best.optimised.capacity.path("continuous_torque") for s in studies)
+    return any(cont is not None and cont.counted.any() for cont in found)
 
 
 def _kg(bound: float | None) -> str:
@@ -288,7 +288,7 @@ def _start_bound_sentence(s: CaseStudy) -> str:
         return ("The start bound is inf: no counted motor limits the load at t = 0 (the path starts without"
                 " acceleration), so it bounds nothing.")
     reached = s.best.m_load >= s.start_bound * (1 - 1e-6)
-    cont = s.best.optimised.capacity.continuous
+    cont = s.best.optimised.capacity.path("continuous_torque")
     whole = ("" if cont is None or not cont.counted.any() else
              " It leaves out the continuous torque (the RMS over the cycle, a whole-path limit t = 0 alone cannot "
              "see): a limit left out can only raise it, so it stays a bound.")

@@ -88,34 +88,10 @@ def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[st
         "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
         **({} if result.balance is None else _balance_dict(result)),
         **({} if guaranteed is None else {"guaranteed": guaranteed_dict(guaranteed)}),
-        **({} if cap.continuous is None else {"continuous_torque": continuous_dict(result)}),
+        **{p.key: p.as_dict(cap.columns, cap.m_load, cap.limiting is None and p.binding is not None)
+           for p in cap.paths},
         "assumptions": assumptions(result),
     }
-
-
-CONTINUOUS_RULE = ("per motor, mean(tau^2) = (sum_k weights_s[k]·tau_k^2 + dwell_s[0]·hold_start^2 + dwell_s[1]·"
-                   "hold_end^2) / cycle_s with tau = tau_nl + m·tau_l (this entry's per-point tau_nl and tau_l, the "
-                   "holding torques hold_tau_nl + m·hold_tau_l at rest in the start and end pose); a load m is "
-                   "admissible where mean(tau^2) <= continuous_Nm^2; weights: the trapezoidal rule on the grid over "
-                   "[0, T], the last point held over [t_m, T] where the grid stops short of T")
-
-
-def continuous_dict(result: Result) -> dict[str, Any]:
-    """The continuous-torque limit (a whole path's: a binding motor, no point) with everything to recompute it."""
-    cap = result.capacity
-    cont = cap.continuous
-    assert cont is not None
-    load = cap.m_load if math.isfinite(cap.m_load) else 0.0
-    at_load = cont.rms(load)
-    names = result.robot.joint_names()
-    motors = [{"joint": name, "continuous_Nm": _num(cont.continuous[j]) if np.isfinite(cont.continuous[j]) else None,
-               "counted": bool(cont.counted[j]), "rms_nl_Nm": float(cont.rms_nl[j]), "rms_at_m_load_Nm":
-               float(at_load[j]), "min_load_kg": _num(cont.lo[j]), "max_load_kg": _num(cont.hi[j])}
-              for j, name in enumerate(names)]
-    return {"rule": CONTINUOUS_RULE, "weights_s": _arr(cont.weights), "dwell_s": list(cont.dwell),
-            "cycle_s": cont.cycle, "hold_tau_nl": _arr(cont.hold_nl), "hold_tau_l": _arr(cont.hold_l),
-            "motors": motors, "binding": None if cont.binding is None else names[cont.binding],
-            "decides_m_load": cap.limiting is None and cont.binding is not None}
 
 
 def _at_rest(cap: Any) -> list[dict[str, Any]]:
@@ -405,41 +381,23 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
             lines.append(f"{'':<{w}} decided {lim.at_rest} (standing still: every speed and acceleration zero)")
         if cap.status != "ok":
             lines.append(f"{'':<{w}} {cap.status}")
-        if cap.continuous is not None:
-            lines.append(f"{'':<{w}} {continuous_line(r)}")
+        for p in cap.paths:
+            lines.append(f"{'':<{w}} {p.line(cap.columns, cap.m_load)}")
         if r.name in got:
             lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
     return "\n".join(lines)
 
 
 def _limiting_name(result: Result) -> str:
-    """The table's limiting column: the limiting point's column, "<motor> RMS" where the continuous torque (a
-    whole-path limit, no point) decides, else "-"."""
+    """The table's limiting column: the limiting point's column, a whole-path limit's (no point; the continuous
+    torque's "<motor> RMS") where one decides, else "-"."""
     cap = result.capacity
     if cap.limiting is not None:
         return cap.limiting.joint_name
-    cont = cap.continuous
-    if cont is not None and cont.binding is not None and math.isfinite(cap.m_load):
-        return f"{cap.columns[cont.binding]} RMS"
+    for p in cap.paths:
+        if p.binding is not None and math.isfinite(cap.m_load):
+            return p.limiting_name(cap.columns)
     return "-"
-
-
-def continuous_line(result: Result) -> str:
-    """The continuous torques in one line: the cycle, and per motor with one its RMS without load and at m_load
-    against it, and the loads it admits."""
-    cap = result.capacity
-    cont = cap.continuous
-    assert cont is not None
-    load = cap.m_load if math.isfinite(cap.m_load) else 0.0
-    rms = cont.rms(load)
-    before, after = cont.dwell
-    parts = []
-    for j in np.flatnonzero(np.isfinite(cont.continuous)):
-        upto = "none" if cont.lo[j] > cont.hi[j] else f"{cont.lo[j]:.3f}..{cont.hi[j]:.3f} kg"
-        parts.append(f"{cap.columns[j]} {cont.rms_nl[j]:.3f} (no load) / {rms[j]:.3f} (at m_load) of "
-                     f"{cont.continuous[j]:.3f} N·m, admits {upto}{'' if cont.counted[j] else ' (not counted)'}")
-    return (f"continuous torque, RMS over the {cont.cycle:.3g} s cycle ({before:g} s at rest, "
-            f"{cont.cycle - before - after:.3g} s moving, {after:g} s at rest): " + "; ".join(parts))
 
 
 def _where(result: Result) -> str:

@@ -119,7 +119,8 @@ def joint_rows(case: Case, result: Result) -> tuple[tuple[JointRow, ...], Result
     values, sources = continuous_torques(case)
     wheels = (robot.continuous_torque or (None,) * (robot.n + 2))[robot.n:]
     cont = run(replace(case, robot=replace(robot, continuous_torque=(*values, *wheels))))
-    rms = cont.capacity.continuous.rms(cont.m_load if math.isfinite(cont.m_load) else 0.0)  # type: ignore[union-attr]
+    rms = cont.capacity.path("continuous_torque").rms(  # type: ignore[union-attr]
+        cont.m_load if math.isfinite(cont.m_load) else 0.0)
     q = result.motion.q[:, 3:]
     rows = tuple(JointRow(lim.name, lim.lower, lim.upper, float(q[:, j].min()), float(q[:, j].max()), lim.effort,
                           values[j], sources[j], float(rms[j])) for j, lim in enumerate(robot.urdf.limits))
@@ -150,7 +151,7 @@ def robot_row(case: Case) -> Row:
         held = hold(case.robot, q, case.redundancy, replace(case.options, counted="arm")).capacity
         stretched, joint_s = held.m_load, held.limiting.joint_name if held.limiting else "-"
     joints, cont = joint_rows(case, result)
-    covered = result.capacity.continuous is None or not result.capacity.continuous.counted.any()
+    covered = not any(p.counted.any() for p in result.capacity.paths)  # the guaranteed load refuses them
     robust = guaranteed(result, TOLERANCES) if covered else None
     return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker, joints, cont, robust)
 
@@ -240,7 +241,7 @@ def _joint_lines(rows: list[Row]) -> list[str]:
            "labelled as such. RMS: the joint's torque over the motion at the load along the path with those",
            "continuous torques counted (`motors.arm.continuous_torque`, no dwell)."]
     for r in rows:
-        lim = r.continuous.capacity.continuous if r.continuous else None
+        lim = r.continuous.capacity.path("continuous_torque") if r.continuous else None
         binding = "-" if lim is None or lim.binding is None else r.joints[lim.binding].name
         load = r.continuous.m_load if r.continuous else math.nan
         status = r.continuous.capacity.status if r.continuous else "ok"

@@ -15,19 +15,33 @@ alone, which a planar arm's joints and the wheels on flat ground do not feel).
 With the load m, τ = τ_nl + m·τ_l at every instant (eq 15, τ_l per kg), so mean(τ²) = a·m² + b·m + c is a quadratic
 in m and the loads with mean(τ²) <= τ_c² are one interval, computed exactly (`quadratic_interval`, no search). Its
 lower end is positive where the robot alone overheats the motor and the load's torque opposes its own. It is not a
-per-point limit: it has no binding point, only a binding motor (`ContinuousCapacity.binding`).
+per-point limit: it has no binding point, only a binding motor (`ContinuousCapacity.binding`): the one
+`PathLimit` (`ContinuousTorque`), whose `ContinuousCapacity` the capacity, the reports and the figure read as a
+`PathCapacity`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .limits import LOAD_TORQUE_EPS
+from .path import PathCapacity, PathLimit, PathMotion
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
 
 REASON = "the RMS of its torque over the cycle exceeds its continuous torque for every load"
+
+RULE = ("per motor, mean(tau^2) = (sum_k weights_s[k]·tau_k^2 + dwell_s[0]·hold_start^2 + dwell_s[1]·"
+        "hold_end^2) / cycle_s with tau = tau_nl + m·tau_l (this entry's per-point tau_nl and tau_l, the "
+        "holding torques hold_tau_nl + m·hold_tau_l at rest in the start and end pose); a load m is "
+        "admissible where mean(tau^2) <= continuous_Nm^2; weights: the trapezoidal rule on the grid over "
+        "[0, T], the last point held over [t_m, T] where the grid stops short of T")
+"""results.json's words for recomputing the entry (`ContinuousCapacity.as_dict`)."""
 
 
 def weights(t: np.ndarray, duration: float) -> np.ndarray:
@@ -64,8 +78,23 @@ def quadratic_interval(a: float, b: float, c: float, limit: float) -> tuple[floa
     return max(lo, 0.0), hi
 
 
+def _num(x: float) -> float | str:
+    """A JSON number, or "inf"/"-inf"/"nan" as results.json writes non-finite numbers."""
+    if math.isfinite(x):
+        return float(x)
+    return "inf" if x > 0 else ("-inf" if x < 0 else "nan")
+
+
+def _arr(a: np.ndarray) -> Any:
+    """A JSON array, non-finite entries as `_num` writes them."""
+    a = np.asarray(a, dtype=float)
+    if np.all(np.isfinite(a)):
+        return a.tolist()
+    return [_arr(r) for r in a] if a.ndim > 1 else [_num(v) for v in a]
+
+
 @dataclass(frozen=True)
-class ContinuousCapacity:
+class ContinuousCapacity(PathCapacity):
     """The continuous-torque limit of one motion, per motor in joint order (arm joints, wheel_right, wheel_left).
 
     Attributes
@@ -106,6 +135,8 @@ class ContinuousCapacity:
     counted: np.ndarray
     binding: int | None
 
+    key = "continuous_torque"
+
     @property
     def m_hi(self) -> float:
         """kg, the heaviest load every counted motor's continuous torque admits (inf where none bounds it)."""
@@ -126,6 +157,46 @@ class ContinuousCapacity:
         """(n+2,) N·m, the RMS torque of every motor with `load` kg on board."""
         a, b, c = self.coefficients.T
         return np.sqrt(np.maximum(a * load * load + b * load + c, 0.0))
+
+    def reason(self, columns: tuple[str, ...], j: int) -> str:
+        return (f"{columns[j]}: the RMS of its torque over the cycle ({self.rms_nl[j]:.6g} N·m without load) exceeds "
+                f"its continuous torque {self.continuous[j]:.6g} N·m for every load")
+
+    def conflict(self) -> str:
+        return "every counted motor's RMS torque within its continuous torque"
+
+    def limiting_name(self, columns: tuple[str, ...]) -> str:
+        return f"{columns[self.binding]} RMS"
+
+    def line(self, columns: tuple[str, ...], m_load: float) -> str:
+        """The cycle, and per motor with a continuous torque its RMS without load and at m_load against it, and
+        the loads it admits."""
+        rms = self.rms(m_load if math.isfinite(m_load) else 0.0)
+        before, after = self.dwell
+        parts = []
+        for j in np.flatnonzero(np.isfinite(self.continuous)):
+            upto = "none" if self.lo[j] > self.hi[j] else f"{self.lo[j]:.3f}..{self.hi[j]:.3f} kg"
+            parts.append(f"{columns[j]} {self.rms_nl[j]:.3f} (no load) / {rms[j]:.3f} (at m_load) of "
+                         f"{self.continuous[j]:.3f} N·m, admits {upto}{'' if self.counted[j] else ' (not counted)'}")
+        return (f"continuous torque, RMS over the {self.cycle:.3g} s cycle ({before:g} s at rest, "
+                f"{self.cycle - before - after:.3g} s moving, {after:g} s at rest): " + "; ".join(parts))
+
+    def as_dict(self, columns: tuple[str, ...], m_load: float, decides: bool) -> dict[str, Any]:
+        """Per motor its continuous torque, RMS and loads, with the weights, dwells and holding torques to
+        recompute them from the file's per-point torques (`RULE`)."""
+        at_load = self.rms(m_load if math.isfinite(m_load) else 0.0)
+        motors = [{"joint": columns[j], "continuous_Nm": _num(c) if np.isfinite(c) else None,
+                   "counted": bool(self.counted[j]), "rms_nl_Nm": float(self.rms_nl[j]),
+                   "rms_at_m_load_Nm": float(at_load[j]), "min_load_kg": _num(self.lo[j]),
+                   "max_load_kg": _num(self.hi[j])} for j, c in enumerate(self.continuous)]
+        return {"rule": RULE, "weights_s": _arr(self.weights), "dwell_s": list(self.dwell),
+                "cycle_s": self.cycle, "hold_tau_nl": _arr(self.hold_nl), "hold_tau_l": _arr(self.hold_l),
+                "motors": motors, "binding": None if self.binding is None else columns[self.binding],
+                "decides_m_load": decides}
+
+    def figure_lines(self) -> list[tuple[int, float, str, bool]]:
+        return [(int(j), float(self.hi[j]), f"continuous torque (RMS over the cycle) ≤ {self.hi[j]:.4g} kg",
+                 bool(self.counted[j])) for j in np.flatnonzero(np.isfinite(self.continuous) & np.isfinite(self.hi))]
 
 
 def weighted_sum(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -163,3 +234,31 @@ def continuous_capacity(tau_nl: np.ndarray, tau_l: np.ndarray, hold_nl: np.ndarr
         binding = j if math.isfinite(hi[j]) or lo[j] > hi[j] else None
     return ContinuousCapacity(cont, w, (float(before), float(after)), hn, hl, float(cycle),
                               np.stack([a, b, c], axis=1), np.sqrt(np.maximum(c, 0.0)), lo, hi, use, binding)
+
+
+@dataclass(frozen=True)
+class ContinuousTorque(PathLimit):
+    """The continuous torque as a whole-path limit: per motor in joint order its continuous torque (N·m, NaN: none)
+    and the dwells at rest (s, before and after), from `Robot.continuous_torque` and `Robot.dwell`."""
+
+    continuous: tuple[float, ...]
+    dwell: tuple[float, float]
+
+    name = "continuous_torque"
+
+    @classmethod
+    def for_robot(cls, robot: Robot) -> ContinuousTorque | None:
+        cont = robot.continuous_vector()
+        if cont is None:
+            return None
+        return cls(tuple(float(v) for v in cont), (float(robot.dwell[0]), float(robot.dwell[1])))
+
+    def reduce(self, motion: PathMotion) -> ContinuousCapacity:
+        nm = len(self.continuous)
+        if self.dwell[0] or self.dwell[1]:
+            hold_nl, hold_l = motion.rest_torques()
+        else:  # no dwell: the rests weigh nothing
+            hold_nl = hold_l = np.zeros((2, nm))
+        return continuous_capacity(motion.tau_nl[:, :nm], motion.tau_l[:, :nm], hold_nl[:, :nm], hold_l[:, :nm],
+                                   motion.t, motion.duration, np.array(self.continuous), self.dwell,
+                                   np.asarray(motion.counted[:nm], dtype=bool))

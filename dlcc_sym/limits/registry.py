@@ -1,12 +1,15 @@
 """The limits dlcc knows, in the order of a model's capacity columns, and a robot's limit set: each limit decides
-whether it applies to a robot and with what shape (`Limit.for_robot`). A new limit is added to `LIMIT_TYPES`."""
+whether it applies to a robot and with what shape (`Limit.for_robot`). A new limit is added to `LIMIT_TYPES`; a new
+whole-path limit (`limits.path`) to `PATH_LIMIT_TYPES`."""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from .continuous import ContinuousTorque
 from .limits import Limit, LimitSet
 from .motors import MotorBand, NoLoadSpeed
+from .path import PathLimit
 from .ranges import JointRange
 from .tipover import TipOver
 from .traction import Traction
@@ -17,6 +20,10 @@ if TYPE_CHECKING:
 LIMIT_TYPES: tuple[type[Limit], ...] = (MotorBand, NoLoadSpeed, TipOver, Traction, JointRange)
 """Every kind of limit, in column order."""
 
+PATH_LIMIT_TYPES: tuple[type[PathLimit], ...] = (ContinuousTorque,)
+"""Every kind of whole-path limit, in the order the capacity reduces them (`pipeline.path_limits`). Their columns
+are the motors', counted as those are: they add no part to `COUNTED_PARTS`."""
+
 COUNTED_PARTS: tuple[str, ...] = tuple(dict.fromkeys(p for kind in LIMIT_TYPES for p in kind.all_parts))
 """What can limit the load (`Options.counted`'s parts): the arm motors, the wheel motors, the ZMP in the support
 polygon, the wheels' friction, the joints' ranges."""
@@ -26,6 +33,12 @@ def limits_for(robot: Robot) -> LimitSet:
     """The limits that apply to `robot`, each with its shape (`Limit.for_robot`): a model `Structure`'s limit set."""
     found = (kind.for_robot(robot) for kind in LIMIT_TYPES)
     return LimitSet(tuple(lim for lim in found if lim is not None), robot.n)
+
+
+def path_limits_for(robot: Robot) -> tuple[PathLimit, ...]:
+    """The whole-path limits that apply to `robot`, each with its numbers (`PathLimit.for_robot`)."""
+    found = (kind.for_robot(robot) for kind in PATH_LIMIT_TYPES)
+    return tuple(lim for lim in found if lim is not None)
 
 
 def part_owner(part: str) -> type[Limit]:

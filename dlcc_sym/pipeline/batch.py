@@ -31,6 +31,7 @@ from ..compiled.backend import trajectory_function
 from ..compiled.runtime import CompiledTrajectory, OutputViews
 from ..errors import DlccError, ParameterError, TaskError
 from ..limits.limits import REST_AFTER
+from ..limits.registry import path_limits_for
 from ..model.joint_trajectory import JointTrajectory
 from ..model.redundancy import Redundancy
 from ..model.robot import Robot
@@ -238,7 +239,7 @@ def evaluate_many(robots: Robot | Sequence[Robot], tasks: Task | Sequence[Task],
     if not isinstance(call.fn, CompiledTrajectory):  # the VM or the model path: the loop of single evaluations
         return Batch.of([single(i) for i in range(d.designs)])
     # a whole-path limit (the continuous torque) reduces each design's torques: every output, every Result made
-    path_limits = any(r.continuous_torque is not None for r in d.robots)
+    path_limits = any(path_limits_for(r) for r in d.robots)
     block, lay, caps = call.run(outputs=outputs == "all" or path_limits)
     summaries = _summaries(caps, call)
     if block is None:  # loads only: a Result is the design's own evaluate(), made when first read

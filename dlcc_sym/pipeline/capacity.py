@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from ..limits.continuous import ContinuousCapacity
 from ..limits.limits import (  # noqa: F401  (the reason codes live with the limits; re-exported for the capacity's users)
     BEFORE,
     LOAD_TORQUE_EPS,
@@ -38,6 +37,7 @@ from ..limits.limits import (  # noqa: F401  (the reason codes live with the lim
     intersect_function,
     jump_select_function,
 )
+from ..limits.path import PathCapacity
 from .lazy import Lazy, build
 
 REST_NOTES = {SIDE_CODES[REST_BEFORE]: "at rest before the start", SIDE_CODES[REST_AFTER]: "at rest after the end"}
@@ -128,7 +128,7 @@ class Capacity(Lazy):
         (C,) bool, which columns count.
     limiting : Limiting or None
         The column and point that decide m_load; None if nothing counted feels the load, or where a whole-path limit
-        (the continuous torque: `continuous.binding`, a motor and no point) decides it.
+        (`paths`: the continuous torque, its `binding` a motor and no point) decides it.
     unrealizable : list of (int, str, str)
         (k, column name, reason) for every unrealizable counted (point, column); k counts from 1.
     columns : tuple of str
@@ -141,9 +141,10 @@ class Capacity(Lazy):
         (m, C) int8, which side decided each allowable load (and code), a code of `limits.SIDE_CODES`: 0 the point
         itself; −1/+1 the side before/after an acceleration jump; −2 the robot at rest before the start (first
         point), +2 at rest after the end (last point: in the end pose q(T), also where the grid stops short of T).
-    continuous : ContinuousCapacity or None
-        The continuous-torque limit over the whole path (`limits.continuous`), where the robot has continuous
-        torques; m_load, c_max, c_min and `limiting` include it.
+    paths : tuple of PathCapacity
+        The whole-path limits of the motion (`limits.path`; `registry.path_limits_for` the robot's, e.g. the
+        continuous torque's `ContinuousCapacity`), in reduction order; m_load, c_max, c_min and `limiting` include
+        them.
     """
 
     m_load: float
@@ -159,7 +160,12 @@ class Capacity(Lazy):
     kinds: tuple[str, ...] = ()
     jump: np.ndarray | None = None
     sides: np.ndarray | None = None
-    continuous: ContinuousCapacity | None = None
+    paths: tuple[PathCapacity, ...] = ()
+
+    def path(self, key: str) -> PathCapacity | None:
+        """The whole-path limit whose results.json entry is `key` (e.g. "continuous_torque"), None where the robot
+        has none."""
+        return next((p for p in self.paths if p.key == key), None)
 
     @property
     def before(self) -> np.ndarray | None:
@@ -201,14 +207,12 @@ class Capacity(Lazy):
             what = "; ".join(f"{reason} (first at k={k}, {joint}{self._jump_note(k - 1, joint)})"
                              for reason, (k, joint) in first.items())
             return f"unrealizable at {points} of {self.code.shape[0]} points: {what}"
-        cont = self.continuous
-        if cont is not None and cont.empty:
-            return "unrealizable: " + "; ".join(continuous_reason(self.columns[j], cont, j) for j in cont.empty)
+        empty = [p.reason(self.columns, j) for p in self.paths for j in p.empty]
+        if empty:
+            return "unrealizable: " + "; ".join(empty)
         if self.c_min > self.c_max:
-            if cont is not None and cont.counted.any():
-                return ("unrealizable: no single load keeps every joint within its motor band and every counted "
-                        "motor's RMS torque within its continuous torque")
-            return "unrealizable: no single load keeps every joint within its motor band"
+            within = "".join(f" and {p.conflict()}" for p in self.paths if p.counted.any())
+            return f"unrealizable: no single load keeps every joint within its motor band{within}"
         if math.isinf(self.m_load):
             return "unbounded: no counted joint feels the load (zero load torque, e.g. a constant-speed straight path)"
         if self.c_min > 0:
@@ -221,24 +225,19 @@ class Capacity(Lazy):
         return self.allowable[:, self.counted].min(axis=1)
 
 
-def continuous_reason(name: str, cont: ContinuousCapacity, j: int) -> str:
-    """Why motor j (0-based, named `name`) admits no load by its continuous torque."""
-    return (f"{name}: the RMS of its torque over the cycle ({cont.rms_nl[j]:.6g} N·m without load) exceeds its "
-            f"continuous torque {cont.continuous[j]:.6g} N·m for every load")
-
-
-def with_continuous(cap: Capacity, cont: ContinuousCapacity) -> Capacity:
-    """`cap` with the whole-path continuous-torque limit reduced into it: m_load the smaller of the two, c_min the
-    larger lightest load; `limiting` None where the continuous torque decides (a motor, no point: the binding
-    motor is `continuous.binding`)."""
+def with_path(cap: Capacity, cont: PathCapacity) -> Capacity:
+    """`cap` with a whole-path limit reduced into it (appended to `paths`): m_load the smaller of the two, c_min
+    the larger lightest load; `limiting` None where the whole-path limit decides (a column, no point: its
+    `binding`)."""
+    paths = (*cap.paths, cont)
     if not cont.counted.any():
-        return dataclasses.replace(cap, continuous=cont)
+        return dataclasses.replace(cap, paths=paths)
     m_l = cap.trial_load
     hi, lo = cont.m_hi, cont.m_lo
     c_max, c_min = min(cap.c_max, hi / m_l), max(cap.c_min, lo / m_l)
     binds = hi < cap.m_load or (cont.empty and cap.m_load > 0)
     m_load = 0.0 if c_min > c_max or cont.empty else min(cap.m_load, hi)
-    return dataclasses.replace(cap, m_load=m_load, c_max=c_max, c_min=c_min, continuous=cont,
+    return dataclasses.replace(cap, m_load=m_load, c_max=c_max, c_min=c_min, paths=paths,
                                limiting=None if binds else cap.limiting)
 
 
@@ -381,5 +380,5 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
     }
     ready = dict(m_load=float(summary.m_load), c_max=float(summary.c_max), c_min=float(summary.c_min),
                  trial_load=trial_load, counted=counted, limiting=limiting, columns=columns, kinds=tuple(kinds),
-                 continuous=None)
+                 paths=())
     return build(Capacity, ready, later)

@@ -427,7 +427,7 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)
         raise ParameterError(f"uncertainty: the guaranteed load does not cover {', '.join(uncovered)} yet; leave "
                              "its limit out of counted")
-    if result.capacity.continuous is not None and result.capacity.continuous.counted.any():
+    if any(p.counted.any() for p in result.capacity.paths):
         raise ParameterError("uncertainty: the guaranteed load does not cover the continuous torque (a whole-path "
                              "limit) yet; remove motors.*.continuous_torque or the [uncertainty] table")
     bx = box(robot, uncertainty, lay)

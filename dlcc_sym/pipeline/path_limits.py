@@ -1,6 +1,7 @@
-"""The continuous-torque limit of an evaluated motion (`limits.continuous`): its holding torques at rest and its
-reduction into the capacity, from the per-point torques that every evaluation path gives (the compiled kernels,
-the VM, a joint trajectory's state Function), so every path counts it from the same numbers.
+"""The whole-path limits of an evaluated motion (`limits.path`, the robot's from `registry.path_limits_for`: the
+continuous torque): the motion they read (`PathMotion`, with the holding torques at rest) and their reduction into
+the capacity, from the per-point torques that every evaluation path gives (the compiled kernels, the VM, a joint
+trajectory's state Function), so every path counts them from the same numbers.
 
 The holding torques are the model's own Newton–Euler (`Model.dynamics`) at zero rates in the start pose q(0) and the
 end pose q(T): without load at the end-effector mass, and the load's share per kg (the load at the tool point; at
@@ -15,11 +16,12 @@ import numpy as np
 
 from ..chain.model import Model
 from ..chain.steps import JUMP_TOL
-from ..limits.continuous import continuous_capacity
+from ..limits.path import PathMotion
+from ..limits.registry import path_limits_for
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.task import Task
-from .capacity import Capacity, with_continuous
+from .capacity import Capacity, with_path
 
 
 def end_pose(model: Model, robot: Robot, task: Task | JointTrajectory, t: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -54,23 +56,26 @@ def holding_torques(model: Model, robot: Robot, poses: np.ndarray, trial_load: f
 
 def path_capacity(cap: Capacity, model: Model, robot: Robot, task: Task | JointTrajectory, t: np.ndarray,
                   q: np.ndarray, tau_nl: np.ndarray, tau_l: np.ndarray) -> Capacity:
-    """`cap` with the robot's continuous torques counted (unchanged for a robot without any): the per-point torques
-    (m, n+2) without load and per kg of load on the grid `t`, q the motion's (m, nq)."""
-    cont = robot.continuous_vector()
-    if cont is None:
+    """`cap` with the robot's whole-path limits reduced into it (unchanged for a robot without any): the
+    per-point torques (m, n+2) without load and per kg of load on the grid `t`, q the motion's (m, nq)."""
+    limits = path_limits_for(robot)
+    if not limits:
         return cap
     if isinstance(task, JointTrajectory):  # its samples span the motion: [t_1, t_m] is the cycle's [0, T]
         t = np.asarray(t, dtype=float) - float(t[0])
         duration = float(t[-1])
     else:
         duration = task.duration
-    before, after = robot.dwell
-    if before or after:
-        hold_nl, hold_l = holding_torques(model, robot, np.stack([q[0], end_pose(model, robot, task, t, q)]),
-                                          cap.trial_load)
-    else:  # no dwell: the rests weigh nothing
-        hold_nl = hold_l = np.zeros((2, cont.size))
-    nm = cont.size
-    result = continuous_capacity(tau_nl[:, :nm], tau_l[:, :nm], hold_nl, hold_l, t, duration, cont, robot.dwell,
-                                 np.asarray(cap.counted[:nm], dtype=bool))
-    return with_continuous(cap, result)
+    rest: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def rest_torques() -> tuple[np.ndarray, np.ndarray]:
+        if not rest:
+            rest.append(holding_torques(model, robot, np.stack([q[0], end_pose(model, robot, task, t, q)]),
+                                        cap.trial_load))
+        return rest[0]
+
+    nm = robot.n + 2
+    motion = PathMotion(t, duration, tau_nl, tau_l, np.asarray(cap.counted[:nm], dtype=bool), rest_torques)
+    for limit in limits:
+        cap = with_path(cap, limit.reduce(motion))
+    return cap

@@ -94,20 +94,17 @@ def _allowable_top(result: Result) -> float:
     return 1.5 * float(np.percentile(pos, 50)) if pos.size else 1.0
 
 
-def _continuous_lines(ax: Axes, axl: Axes, result: Result, colors: list) -> None:
-    """Each continuous torque's largest load, a whole-path limit: one horizontal line over the whole motion per
-    motor that has one (no point decides it), in its joint's colour, dash-dotted."""
-    cont = result.capacity.continuous
-    if cont is None:
-        return
-    names = result.robot.joint_names()
-    for j in np.flatnonzero(np.isfinite(cont.continuous) & np.isfinite(cont.hi)):
-        label = f"{joint_label(names[j])}: continuous torque (RMS over the cycle) ≤ {cont.hi[j]:.4g} kg"
-        style = {"lw": 1.6, "ls": "-."} if cont.counted[j] else {"lw": 1.0, "ls": ":", "alpha": 0.7}
-        ax.axhline(cont.hi[j], color=colors[j], zorder=2, label=label if cont.counted[j] else
-                   f"{label} (not counted)", **style)
-        if cont.hi[j] > 0:
-            axl.axhline(cont.hi[j], color=colors[j], zorder=2, **style)
+def _path_lines(ax: Axes, axl: Axes, result: Result, colors: list) -> None:
+    """Each whole-path limit's largest load per column (the continuous torque's per motor): one horizontal line
+    over the whole motion (no point decides it), in its column's colour, dash-dotted."""
+    names = result.capacity.columns
+    for p in result.capacity.paths:
+        for j, hi, text, counted in p.figure_lines():
+            label = f"{joint_label(names[j])}: {text}"
+            style = {"lw": 1.6, "ls": "-."} if counted else {"lw": 1.0, "ls": ":", "alpha": 0.7}
+            ax.axhline(hi, color=colors[j], zorder=2, label=label if counted else f"{label} (not counted)", **style)
+            if hi > 0:
+                axl.axhline(hi, color=colors[j], zorder=2, **style)
 
 
 def allowable_load_figure(result: Result, robust: Guaranteed | None = None) -> Figure:
@@ -162,7 +159,7 @@ def allowable_load_figure(result: Result, robust: Guaranteed | None = None) -> F
         ax.plot(t, y, color=color, zorder=3, **style)
         style.pop("label")
         axl.plot(t, np.where(y > 0, y, np.nan), color=color, zorder=3, **style)
-    _continuous_lines(ax, axl, result, colors)
+    _path_lines(ax, axl, result, colors)
     cols = cap.counted if any_counted else np.ones_like(cap.counted)
     motors = cols & (np.asarray(cap.kinds or ("motor",) * cols.size) == "motor")  # the support's drawn above
     off = np.any(cap.allowable[:, motors] > log_hi, axis=1)

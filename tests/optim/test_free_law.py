@@ -169,7 +169,7 @@ def test_the_free_law_counts_the_continuous_torque(cases):
     r = max_load(robot, task, case.redundancy, case.options, settings)
     assert r.optimised.m_load == pytest.approx(r.load_nlp, rel=1e-6)
     opt = r.optimised
-    assert opt.capacity.limiting is None and opt.capacity.continuous.binding == 0
+    assert opt.capacity.limiting is None and opt.capacity.path("continuous_torque").binding == 0
     t = opt.motion.t
     ts = t if t[-1] == r.duration else np.append(t, r.duration)
     tau = opt.torques.tau_nl[:, 0] + opt.m_load * opt.torques.tau_l[:, 0]

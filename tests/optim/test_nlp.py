@@ -184,7 +184,7 @@ def test_the_nlp_counts_the_continuous_torque(cases):
     res = optimize(robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=2))
     assert res.agrees, (res.m_load_nlp, res.m_load)
     opt = res.optimised
-    assert opt.capacity.limiting is None and opt.capacity.continuous.binding == 1
+    assert opt.capacity.limiting is None and opt.capacity.path("continuous_torque").binding == 1
     assert res.m_load > 1.2 * res.fixed.m_load
     t, tau = opt.motion.t, opt.torques.tau_nl[:, 1] + opt.m_load * opt.torques.tau_l[:, 1]
     assert t[-1] == c.task.duration

@@ -51,14 +51,14 @@ def test_case1_load_is_the_rms_of_its_own_torques(cases):
              for j, limit in ((0, 20.0), (1, 30.0))]
     assert res.m_load == pytest.approx(min(loads), rel=1e-9)
     assert res.m_load < 0.9 * peak.m_load
-    cont = res.capacity.continuous
+    cont = res.capacity.path("continuous_torque")
     assert res.capacity.limiting is None and cont.binding == 0 and res.capacity.status == "ok"
     assert cont.rms(res.m_load)[0] == pytest.approx(20.0, rel=1e-9)
     assert np.all(cont.hold_nl == 0) and np.all(cont.hold_l == 0)
     # only the counted columns count: the wheels' continuous torque is reported, not counted under "arm"
     wheels = dataclasses.replace(case.robot, continuous_torque=(None, None, 0.5, 0.5))
     loose = evaluate(wheels, case.task, case.redundancy, case.options)
-    assert loose.m_load == peak.m_load and not loose.capacity.continuous.counted.any()
+    assert loose.m_load == peak.m_load and not loose.capacity.path("continuous_torque").counted.any()
 
 
 def test_over_at_no_load_is_unrealizable_with_its_reason(cases):
@@ -68,7 +68,7 @@ def test_over_at_no_load_is_unrealizable_with_its_reason(cases):
     robot = dataclasses.replace(case.robot, continuous_torque=(1.0, None, None, None))
     res = evaluate(robot, case.task, case.redundancy, case.options)
     assert res.m_load == 0.0 and not res.capacity.realizable
-    rms0 = res.capacity.continuous.rms_nl[0]
+    rms0 = res.capacity.path("continuous_torque").rms_nl[0]
     assert rms0 > 1.0
     assert res.capacity.status == (f"unrealizable: joint1: the RMS of its torque over the cycle ({rms0:.6g} N·m "
                                    "without load) exceeds its continuous torque 1 N·m for every load")
@@ -102,7 +102,7 @@ def test_urdf_arm_dwell_holds_what_pinocchio_says(include_end):
     models = (pinocchio_spatial.build_model(robot), pinocchio_spatial.build_model(robot, 1.0))
     zero = np.zeros_like(poses)
     hold_nl, hold_l = pinocchio_spatial.joint_torques(robot, models, poses, zero, zero)
-    cont = res.capacity.continuous
+    cont = res.capacity.path("continuous_torque")
     tol = 1e-9 if include_end else 1e-6
     assert cont.hold_nl[:, :n] == pytest.approx(hold_nl[:, :n], rel=tol, abs=1e-9)
     assert cont.hold_l[:, :n] == pytest.approx(hold_l[:, :n], rel=tol, abs=1e-9)
@@ -138,7 +138,7 @@ def test_evaluate_many_counts_it(cases, outputs, compiled_path):
     for i, robot in enumerate(robots):
         one = evaluate(robot, case.task, case.redundancy, case.options)
         assert batch.m_load[i] == one.m_load and batch.summary(i).m_load == one.m_load
-        got, want = batch[i].capacity.continuous, one.capacity.continuous
+        got, want = batch[i].capacity.path("continuous_torque"), one.capacity.path("continuous_torque")
         assert (got is None) == (want is None)
         if want is not None:
             assert np.array_equal(got.hi, want.hi) and got.binding == want.binding

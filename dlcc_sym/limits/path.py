@@ -1,0 +1,119 @@
+"""Whole-path limits: a bound on the load that only the whole motion decides (the RMS of a motor's torque over the
+cycle), beside the per-point limits of `limits.limits`.
+
+A per-point limit gives every grid point its admissible load interval, and the capacity is their meet. A whole-path
+limit instead reduces a motion's per-point outputs (`PathMotion`) to one admissible load interval per column it
+follows (`PathCapacity`): a binding column and no binding point. The capacity reduction, the reports and the figure
+read a `PathCapacity` through this interface only, so a new whole-path limit is a subclass of `PathLimit` in a
+module of its own, a line in `registry.PATH_LIMIT_TYPES`, its config keys and its test (docs/design.md, "Adding a
+limit", says what else it still touches: the optimisers' rows, the exported C).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
+
+
+@dataclass(frozen=True)
+class PathMotion:
+    """A motion's per-point outputs, as a whole-path limit reads them.
+
+    Attributes
+    ----------
+    t : ndarray
+        (m,) s, the grid instants, on the cycle's clock (a joint trajectory's shifted to start at 0).
+    duration : float
+        s, T: the motion spans [0, T].
+    tau_nl, tau_l : ndarray
+        (m, n+2) N·m and N·m per kg of load: every motor's torque without load and the load's share, joint order.
+    counted : ndarray
+        (n+2,) bool, which motors' columns count (`Options.counted`).
+    rest_torques : callable
+        () -> ((2, n+2) N·m, (2, n+2) N·m per kg): every motor's torque holding the start pose and the end pose at
+        rest, without load and per kg of load (computed when first asked: `pipeline.path_limits`).
+    """
+
+    t: np.ndarray
+    duration: float
+    tau_nl: np.ndarray
+    tau_l: np.ndarray
+    counted: np.ndarray
+    rest_torques: Callable[[], tuple[np.ndarray, np.ndarray]]
+
+
+class PathCapacity:
+    """What a whole-path limit admits on one motion, per column it follows (for the continuous torque: the motors
+    in joint order). The capacity reduction (`pipeline.capacity.with_path`) reads `counted`, `m_hi`, `m_lo`,
+    `empty`, `binding`; the reports and the figure the rest."""
+
+    key = "path_limit"
+    """Its entry in results.json."""
+    counted: np.ndarray
+    """(columns,) bool, the columns whose bound counts."""
+    binding: int | None
+    """0-based column of the smallest counted largest load (None: none counted, or none bounds the load)."""
+
+    @property
+    def m_hi(self) -> float:
+        """kg, the heaviest load every counted column admits (inf where none bounds it)."""
+        raise NotImplementedError
+
+    @property
+    def m_lo(self) -> float:
+        """kg, the lightest load every counted column admits (inf where one admits none)."""
+        raise NotImplementedError
+
+    @property
+    def empty(self) -> list[int]:
+        """0-based counted columns that admit no load at all."""
+        raise NotImplementedError
+
+    def reason(self, columns: tuple[str, ...], j: int) -> str:
+        """Why column j (0-based; `columns` the capacity's names) admits no load."""
+        raise NotImplementedError
+
+    def conflict(self) -> str:
+        """The status's words when its interval and the per-point limits' do not meet ("... and <this>")."""
+        raise NotImplementedError
+
+    def limiting_name(self, columns: tuple[str, ...]) -> str:
+        """The table's limiting column where this limit decides m_load."""
+        raise NotImplementedError
+
+    def line(self, columns: tuple[str, ...], m_load: float) -> str:
+        """The table's line under the case: this limit on the motion at the load m_load (kg)."""
+        raise NotImplementedError
+
+    def as_dict(self, columns: tuple[str, ...], m_load: float, decides: bool) -> dict[str, Any]:
+        """Its results.json entry, with everything a reader needs to recompute it from the file; `decides`: it
+        decides m_load."""
+        raise NotImplementedError
+
+    def figure_lines(self) -> list[tuple[int, float, str, bool]]:
+        """The allowable-load figure's horizontal lines over the whole motion: (column, kg, label after the
+        column's name, counted) per finite bound."""
+        raise NotImplementedError
+
+
+class PathLimit:
+    """One kind of whole-path limit: whether and with what numbers it applies to a robot (`for_robot`, from the
+    robot's config-derived values), and its reduction of a motion (`reduce`). Its columns are the capacity's first
+    columns (the motors) and count as those do (`Options.counted`'s parts of the motor columns)."""
+
+    name = "path_limit"
+
+    @classmethod
+    def for_robot(cls, robot: Robot) -> PathLimit | None:
+        """This limit with its numbers for `robot`, or None where it does not apply to it."""
+        raise NotImplementedError
+
+    def reduce(self, motion: PathMotion) -> PathCapacity:
+        """The admissible loads of `motion`, per column."""
+        raise NotImplementedError
