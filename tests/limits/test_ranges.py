@@ -88,19 +88,23 @@ def test_a_point_outside_a_range_is_unrealizable_and_says_which_and_by_how_much(
     assert {k for k, col, _ in res.capacity.unrealizable if col == "range_joint2"} == set(np.flatnonzero(outside) + 1)
 
 
-def test_the_compiled_kernels_and_evaluate_many_count_a_range(tmp_path):
-    """The compiled evaluator and evaluate_many (its C lanes) give the VM's range codes and loads: a tight range
-    makes the design unrealizable, a wide one leaves the paper's load."""
+def test_the_compiled_kernels_and_evaluate_many_count_a_range(tmp_path, monkeypatch, compiled_path):
+    """The compiled evaluator and evaluate_many (its C lanes) give the symbolic model's range codes and loads: a
+    tight range makes the design unrealizable, a wide one leaves the paper's load."""
     tight = _case1_with_range(tmp_path, "[-90, 30]")
     wide = _case1_with_range(tmp_path, "[-10, 170]")
     results = evaluate_many([tight.robot, wide.robot], tight.task, tight.redundancy, tight.options)
-    for case, got in zip((tight, wide), results, strict=True):
-        one = evaluate(case.robot, case.task, case.redundancy, case.options)
-        assert got.m_load == one.m_load
-        np.testing.assert_array_equal(got.capacity.code, one.capacity.code)
+    compiled = [evaluate(c.robot, c.task, c.redundancy, c.options) for c in (tight, wide)]
+    monkeypatch.setenv("DLCC_BACKEND", "model")
+    for case, got, one in zip((tight, wide), results, compiled, strict=True):
+        vm = evaluate(case.robot, case.task, case.redundancy, case.options)
+        assert got.m_load == one.m_load == pytest.approx(vm.m_load, rel=1e-12)  # the model's MX: its last digits
+        np.testing.assert_array_equal(got.capacity.code, vm.capacity.code)
+        np.testing.assert_array_equal(one.capacity.code, vm.capacity.code)
     assert results[0].m_load == 0 and results[1].m_load > 0
     plain = config.load(EXAMPLES / "paper_case1.toml")
-    assert results[1].m_load == evaluate(plain.robot, plain.task, plain.redundancy, plain.options).m_load
+    assert results[1].m_load == pytest.approx(evaluate(plain.robot, plain.task, plain.redundancy,
+                                                       plain.options).m_load, rel=1e-12)
 
 
 def test_a_config_may_tighten_or_widen_a_urdf_range(tmp_path, monkeypatch):
