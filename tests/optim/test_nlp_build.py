@@ -414,6 +414,8 @@ def test_a_compile_that_arrives_during_a_run_is_taken_with_the_same_iterates(cas
     monkeypatch.setenv("DLCC_COMPILE", "background")
     fns = nlp.functions
     assert fns.build.stage == "vm"
+    # nothing has arrived yet, even where the run's cache (a kept DLCC_TEST_CACHE) already holds the pieces
+    fns._upgrade.blocks_ready = fns._upgrade.quick_ready = fns._upgrade.library_ready = False
     zero = np.zeros((nlp.r, nlp.k))
     up, fns._upgrade = fns._upgrade, None  # first a run on the VM alone
     alone = nlp.solve(zero, 1.0)
