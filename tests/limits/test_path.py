@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import matplotlib
 import numpy as np
 import pytest
 
@@ -17,6 +18,9 @@ from dlcc_sym.io.report import result_dict, table
 from dlcc_sym.limits import registry
 from dlcc_sym.limits.continuous import ContinuousTorque
 from dlcc_sym.limits.path import PathCapacity, PathLimit, PathMotion
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,13 @@ def test_a_path_limit_from_the_registry_alone_is_counted_and_reported(cases, mon
     assert "joint1 worst case" in table([res]) and "worst case torque on joint1" in table([res])
     entry = result_dict(res)["worst_case_torque"]
     assert entry["decides_m_load"] and entry["max_load_kg"] == res.m_load
+    from dlcc_sym.plots.figures import allowable_load_figure
+
+    fig = allowable_load_figure(res)
+    drawn = [ln for ln in fig.axes[0].get_lines() if "worst case" in ln.get_label()]
+    assert len(drawn) == 1 and drawn[0].get_label() == f"joint 1: worst case ≤ {res.m_load:.4g} kg"
+    assert set(drawn[0].get_ydata()) == {res.m_load}
+    plt.close(fig)
     batch = evaluate_many([case.robot, case.robot], case.task, case.redundancy, case.options)
     assert [r.m_load for r in batch] == [res.m_load, res.m_load]
     # not counted: reported, not deciding (its column is joint 1's, counted as joint 1 is)
