@@ -38,6 +38,7 @@ from ..pipeline.guaranteed import check as check_uncertainty
 from ..pipeline.joint_motion import evaluate_motion
 from .checks import validate
 from .constraints import read_redundancy
+from .joint_friction import joint_friction
 from .joint_ranges import joint_range, urdf_ranges
 from .tables import DEG, ROOT_KEYS, Table, errors_at, indexed, kind, number, vector3
 from .uncertainty import read_uncertainty
@@ -125,6 +126,8 @@ def from_dict(data: dict[str, Any], *, name: str = "case", base_dir: str | Path 
     extra["motor_model"] = _motor_model(motors)
     if continuous is not None:  # only then: a robot without one is the robot it always was
         extra["continuous_torque"], extra["dwell"] = continuous
+    if (friction := joint_friction(motors, n, extra.get("urdf"), continuous is not None)) is not None:
+        extra["joint_friction"] = friction
     with errors_at("arm"):  # a safety net: the values are checked above, key by key
         robot = Robot(links, base, arm_motors, wheel_motors, ee_mass=ee_mass, name=case_name, **extra)
     if support is not None:
@@ -392,7 +395,7 @@ def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Mot
     `continuous_torque` keeps a URDF arm's peaks); with any, the third value is (continuous torques, dwell)."""
     joints = [f"joint{i + 1}" for i in range(n)]
     wheels = ["wheel_right", "wheel_left"]
-    t = Table(value, "motors", ["default", "arm", "wheels", "model", "dwell", *joints, *wheels])
+    t = Table(value, "motors", ["default", "arm", "wheels", "model", "dwell", "friction", *joints, *wheels])
     default = _motor(t.data["default"], t.at("default")) if "default" in t else None
     group: dict[str, Motor | None] = {j: None for j in joints + wheels}
     arm = t.data.get("arm", "urdf" if urdf is not None else None)

@@ -187,6 +187,7 @@ def assumptions(result: Result) -> dict[str, Any]:
             "motor_model": robot.motor_model,
             **({} if robot.support is None else {"support": _support_dict(robot)}),
             **_ranges_dict(robot),
+            **({} if robot.joint_friction is None else {"joint_friction": _friction_dict(robot)}),
         },
         "task": _motion_dict(task) if isinstance(task, JointTrajectory) else {
             "waypoints": [list(w) for w in task.waypoints],
@@ -215,6 +216,25 @@ def _motor_dict(robot: Robot, j: int) -> dict[str, Any]:
     out = asdict(robot.motors[j])
     cont = robot.continuous_torque
     return out if cont is None or cont[j] is None else {**out, "continuous_torque": cont[j]}
+
+
+def _friction_dict(robot: Robot) -> dict[str, Any]:
+    """The arm joints' friction counted in their motor bands (`Robot.joint_friction`), as `motors.friction`."""
+    d, f = robot.friction()  # type: ignore[misc]
+    return {"damping": d.tolist(), "coulomb": f.tolist(), "rule": FRICTION_RULE}
+
+
+FRICTION_RULE = ("the arm motor supplies tau + damping·qdot + coulomb·sign(qdot): its usable lines are T+ − "
+                 "damping·qdot − coulomb·s+ and T− − damping·qdot − coulomb·s−, s± = sign(qdot) where |qdot| > "
+                 "1e-12, s+ = +1 and s− = −1 where the joint stands still (the worse sign for each side)")
+
+
+def friction_line(robot: Robot) -> str:
+    """The joint friction counted in the arm motors' bands, in one line of the table."""
+    d, f = robot.friction()  # type: ignore[misc]
+    nums = lambda v: "[" + ", ".join(f"{x:.4g}" for x in v) + "]"  # noqa: E731
+    return (f"joint friction counted in the arm motors' bands: damping {nums(d)} N·m·s/rad, coulomb {nums(f)} N·m "
+            "(at rest the worse sign)")
 
 
 def _ranges_dict(robot) -> dict[str, Any]:  # noqa: ANN001
@@ -282,6 +302,8 @@ def from_result(entry: dict[str, Any]) -> Case:
     motors = {"arm": robot["arm_motors"], "wheel_right": robot["wheel_motors"]["right"],
               "wheel_left": robot["wheel_motors"]["left"], "model": robot.get("motor_model", "line"),
               **({} if robot.get("dwell") is None else {"dwell": robot["dwell"]})}
+    if robot.get("joint_friction") is not None:
+        motors["friction"] = {k: robot["joint_friction"][k] for k in ("damping", "coulomb")}
     motion = None
     if task.get("kind") == "joint_trajectory":  # the motion is the entry's own t, q, qdot, qddot
         motion = JointTrajectory(np.asarray(entry["t"], dtype=float), np.asarray(entry["q"], dtype=float),
@@ -383,6 +405,8 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
             lines.append(f"{'':<{w}} {cap.status}")
         for p in cap.paths:
             lines.append(f"{'':<{w}} {p.line(cap.columns, cap.m_load)}")
+        if r.robot.joint_friction is not None:
+            lines.append(f"{'':<{w}} {friction_line(r.robot)}")
         if r.name in got:
             lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
     return "\n".join(lines)

@@ -208,6 +208,25 @@ def motor_lines(stall, no_load, speed, box: bool = False):  # noqa: ANN001, ANN2
     return -stall - v, stall - v
 
 
+ZERO_SPEED = 1e-12
+"""rad/s (m/s): a joint rate within ±ZERO_SPEED counts as standing still for the sign of its Coulomb friction (a
+rate that is zero but for rounding takes the worse sign on both sides, as an exact zero does)."""
+
+
+def friction_shift(damping, coulomb, speed):  # noqa: ANN001, ANN201  (SX or numpy alike)
+    """(lower, upper) friction torques to subtract from the motor lines T−, T+ at the joint rate `speed`:
+    d·qdot + f·s− and d·qdot + f·s+, with s± = sign(qdot) where |qdot| > ZERO_SPEED, s+ = +1 and s− = −1 where
+    the joint stands still (the worse sign for each side)."""
+    if isinstance(speed, ca.SX | ca.MX):
+        s_up = ca.if_else(speed < -ZERO_SPEED, -1, 1)
+        s_lo = ca.if_else(speed > ZERO_SPEED, 1, -1)
+    else:
+        s_up = np.where(speed < -ZERO_SPEED, -1.0, 1.0)
+        s_lo = np.where(speed > ZERO_SPEED, 1.0, -1.0)
+    viscous = damping * speed
+    return viscous + coulomb * s_lo, viscous + coulomb * s_up
+
+
 @dataclass(frozen=True)
 class LimitSet:
     """The limits of one model structure, their columns side by side: the capacity table's columns.
@@ -320,12 +339,18 @@ class LimitSet:
         """The arm joints' motors follow the box model (`MotorBand.box`)."""
         return any(getattr(lim, "box", False) for lim in self.limits)
 
-    def motor_bounds(self, stall, no_load, speed):  # noqa: ANN001, ANN201 (numpy, one row per point)
-        """(lower, upper) torque bounds of every motor at its speed (`motor_lines`; the box model's arm joints)."""
+    def motor_bounds(self, stall, no_load, speed, friction=None):  # noqa: ANN001, ANN201 (numpy, a row per point)
+        """(lower, upper) torque bounds of every motor at its speed (`motor_lines`; the box model's arm joints), the
+        arm joints' less their friction torque where `friction` (damping, coulomb per arm joint, `Robot.friction`)
+        is given (`friction_shift`): the torque left for the motion and the load."""
         lower, upper = motor_lines(stall, no_load, speed)
+        n = self.n
         if self.box:
-            n = self.n
             lower[..., :n], upper[..., :n] = motor_lines(stall[:n], no_load[:n], speed[..., :n], True)
+        if friction is not None:
+            down, up = friction_shift(friction[0], friction[1], speed[..., :n])
+            lower[..., :n] -= down
+            upper[..., :n] -= up
         return lower, upper
 
     @property

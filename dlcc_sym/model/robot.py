@@ -193,6 +193,10 @@ class Robot:
         rad (m for a prismatic joint), per arm joint its position range (lo, hi), ±inf where it has none; None:
         a URDF arm's own (`<limit lower upper>` of its revolute and prismatic joints), none on a planar arm
         (`ranges`). The joint-range limit keeps every joint inside (`limits.ranges`).
+    joint_friction : tuple of (float, float) or None
+        Per arm joint (damping d, N·m·s/rad or N·s/m for a prismatic joint; Coulomb friction f, N·m or N), both
+        >= 0: the motor then supplies tau + d·qdot + f·sign(qdot), and its usable torque lines shift
+        (`limits.limits.friction_shift`). None: no friction (the paper's model).
     """
 
     links: tuple[Link, ...]
@@ -211,6 +215,7 @@ class Robot:
     continuous_torque: tuple[float | None, ...] | None = None
     dwell: tuple[float, float] = (0.0, 0.0)
     joint_ranges: tuple[tuple[float, float], ...] | None = None
+    joint_friction: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "links", tuple(self.links))
@@ -246,6 +251,29 @@ class Robot:
             self.support.contact_order(self.base.half_track)  # traction needs the wheels and a caster: check now
         if self.joint_ranges is not None:
             self._check_ranges()
+        if self.joint_friction is not None:
+            self._check_friction()
+
+    def _check_friction(self) -> None:
+        pairs = tuple((float(d), float(f)) for d, f in self.joint_friction)  # type: ignore[union-attr]
+        object.__setattr__(self, "joint_friction", pairs)
+        if len(pairs) != self.n:
+            raise ParameterError(f"joint_friction: {len(pairs)} (damping, friction) pairs given for {self.n} arm "
+                                 "joints; give one per joint")
+        for k, pair in enumerate(pairs, start=1):
+            for what, v in zip(("damping", "friction"), pair, strict=True):
+                if not math.isfinite(v) or v < 0:
+                    raise ParameterError(f"joint_friction: joint {k}'s {what} {v:g} must be finite and >= 0")
+        if self.continuous_torque is not None:
+            raise ParameterError("joint_friction: the continuous torque's RMS does not count joint friction yet; "
+                                 "give the motors' continuous_torque or the joints' friction, not both")
+
+    def friction(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(damping, Coulomb friction) per arm joint (`joint_friction`), or None without friction."""
+        if self.joint_friction is None:
+            return None
+        d, f = np.array(self.joint_friction, dtype=float).reshape(self.n, 2).T
+        return d.copy(), f.copy()
 
     def _check_ranges(self) -> None:
         ranges = tuple((float(lo), float(hi)) for lo, hi in self.joint_ranges)  # type: ignore[union-attr]

@@ -522,8 +522,8 @@ def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy
     torques = build(Torques, {}, dict(
         tau_nl=lambda: a["tau_nl"], speeds=lambda: a["speeds"], tau_l=lambda: a["tau_l"] / m_l,
         lateral_nl=lambda: a["lateral_nl"].ravel(), lateral_l=lambda: a["lateral_l"].ravel() / m_l,
-        lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[0],
-        upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"])[1]))
+        lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"], robot.friction())[0],
+        upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"], robot.friction())[1]))
     cap = reduced_capacity(summary, a, motion_code, counted, m_l, t, limits.columns, limits.kinds,
                            _column_details(robot, limits.kinds), path_end(task), limits.describer(robot, a["q"]))
     cap = path_capacity(cap, model, robot, task, t, a["q"], a["tau_nl"], a["tau_l"] / m_l)
@@ -545,7 +545,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     ts, wnl = robot.motor_vectors()
     speeds = a["speeds"]
     torques = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l,
-                      speeds, *model.limits.motor_bounds(ts, wnl, speeds))
+                      speeds, *model.limits.motor_bounds(ts, wnl, speeds, robot.friction()))
     limits = model.limits
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
                    options.counted_mask(limits), m_l, t, a["tip"], list(limits.columns),

@@ -390,11 +390,14 @@ class Guaranteed:
 
 
 def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty) -> None:
-    """What `guaranteed` refuses before any evaluation (a config checks it when read): a joint trajectory, a box
-    outside the physical range."""
+    """What `guaranteed` refuses before any evaluation (a config checks it when read): a joint trajectory, joint
+    friction, a box outside the physical range."""
     if isinstance(task, JointTrajectory):
         raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
                              "path as a task")
+    if robot.joint_friction is not None:
+        raise ParameterError("uncertainty: the guaranteed load does not count joint friction yet (its motor bands are "
+                             "the frictionless ones); remove motors.friction or the [uncertainty] table")
     if "traction" in counted_parts(options.resolved(robot).counted):
         raise ParameterError("uncertainty: the guaranteed load does not cover the traction limit yet (its normal "
                              "loads come from the compliant support's contact sets, not affine in the masses); count "

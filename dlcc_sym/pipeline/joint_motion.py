@@ -161,7 +161,7 @@ def _result(name: str, robot: Robot, motion: JointTrajectory, options: Options, 
     ts, wnl = robot.motor_vectors()
     limits = model.limits
     tor = Torques(a["tau_nl"], a["tau_l"] / m_l, a["lateral_nl"].ravel(), a["lateral_l"].ravel() / m_l, a["speeds"],
-                  *limits.motor_bounds(ts, wnl, a["speeds"]))
+                  *limits.motor_bounds(ts, wnl, a["speeds"], robot.friction()))
     c_lo, c_hi, c_code, jump, side = _with_rests(model, a, rests)
     cap = capacity(c_lo, c_hi, c_code.astype(int), code, options.counted_mask(limits), m_l, motion.t,
                    a["tip"], list(limits.columns), limits.kinds, column_details(robot, limits.kinds), jump=jump,

@@ -176,13 +176,16 @@ class ArmInertia:
 class JointLimit:
     """A moving joint's URDF limits. effort : N·m (N for prismatic). velocity : rad/s (m/s). lower, upper : rad (m),
     ±inf for a continuous joint. A joint without <limit> has effort and velocity None (its motor must come from
-    elsewhere: the config's motors) and the range ±inf."""
+    elsewhere: the config's motors) and the range ±inf. damping : N·m·s/rad (N·s/m), friction : N·m (N), its
+    <dynamics damping friction> (0 where absent; counted only where a config asks: `motors.friction`)."""
 
     name: str
     effort: float | None
     velocity: float | None
     lower: float
     upper: float
+    damping: float = 0.0
+    friction: float = 0.0
 
     @property
     def given(self) -> bool:
@@ -440,16 +443,26 @@ def _composite(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> BodyInertia
 def _limit(joint: Any, k: int, where: str) -> JointLimit:
     """Joint k's limits; without <limit>, none (the motor must come from the config: `config._motors` says so)."""
     unit, speed = ("N", "m/s") if joint.type == "prismatic" else ("N·m", "rad/s")
+    dyn = _dynamics(joint)
     lim = joint.limit
     if lim is None:
-        return JointLimit(joint.name, None, None, -math.inf, math.inf)
+        return JointLimit(joint.name, None, None, -math.inf, math.inf, *dyn)
     for key, value, what in (("effort", lim.effort, unit), ("velocity", lim.velocity, speed)):
         if value is None or not math.isfinite(value) or value <= 0:
             raise UrdfError(f"{where}: joint {k} ({joint.name!r}) has <limit {key}=\"{value}\"/>; dlcc needs a "
                             f"positive {key} ({what}) for the motor model: set it in the URDF")
     if joint.type == "continuous":
-        return JointLimit(joint.name, float(lim.effort), float(lim.velocity), -math.inf, math.inf)
-    return JointLimit(joint.name, float(lim.effort), float(lim.velocity), float(lim.lower), float(lim.upper))
+        return JointLimit(joint.name, float(lim.effort), float(lim.velocity), -math.inf, math.inf, *dyn)
+    return JointLimit(joint.name, float(lim.effort), float(lim.velocity), float(lim.lower), float(lim.upper), *dyn)
+
+
+def _dynamics(joint: Any) -> tuple[float, float]:
+    """The joint's <dynamics damping friction>, 0 where absent (checked where a config counts them:
+    `io.joint_friction`)."""
+    dyn = getattr(joint, "dynamics", None)
+    values = (None if dyn is None else getattr(dyn, key, None) for key in ("damping", "friction"))
+    damping, friction = (0.0 if v is None else float(v) for v in values)
+    return damping, friction
 
 
 def load_arm(path: str | Path, base_link: str, tool_link: str, locked: Mapping[str, float] | None = None,

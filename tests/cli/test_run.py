@@ -123,3 +123,30 @@ def test_dlcc_robots_refuses_the_table_it_would_not_read(tmp_path, capsys):
     path = write(tmp_path, (ROOT / "examples" / "tiago.toml").read_text() + TABLE)
     rc, _, err = dlcc("robots", path, capsys=capsys)
     assert rc == 2 and "uncertainty: dlcc robots gives every robot's guaranteed load under its own stated" in err
+
+
+FRICTION = "friction = { damping = [0.5, 1.5], coulomb = [3, 6] }"
+
+
+def test_run_says_friction_is_counted_and_results_json_rebuilds_it(tmp_path, capsys):
+    """With motors.friction the table says that friction is counted in the arm motors' bands and with which values,
+    results.json records them (with the rule) and rebuilds the same robot and load from the file alone; an
+    [uncertainty] table beside friction is refused in one line (the guaranteed load does not count it)."""
+    text = replaced(CASE1, ("\n[motors]\n", f"\n[motors]\n{FRICTION}\n"), ("grid = 40", "grid = 12"))
+    path = write(tmp_path, text)
+    rc, out, err = dlcc("run", path, "--no-plots", "--out", tmp_path / "o", capsys=capsys)
+    assert rc == 0, err
+    assert ("joint friction counted in the arm motors' bands: damping [0.5, 1.5] N·m·s/rad, coulomb [3, 6] N·m"
+            in out)
+    entry = json.loads((tmp_path / "o" / "results.json").read_text())["cases"][0]
+    got = entry["assumptions"]["robot"]["joint_friction"]
+    assert got["damping"] == [0.5, 1.5] and got["coulomb"] == [3.0, 6.0] and "worse sign" in got["rule"]
+    path.unlink()
+    again = from_result(entry)
+    assert again.robot.joint_friction == ((0.5, 3.0), (1.5, 6.0))
+    assert config.run(again).m_load == pytest.approx(entry["m_load_kg"], rel=1e-12)
+    plain = write(tmp_path, CASE1.replace("grid = 40", "grid = 12"), "plain.toml")
+    assert config.run(config.load(plain)).m_load > entry["m_load_kg"]
+    write(tmp_path, text + TABLE)
+    rc, _, err = dlcc("run", tmp_path / "case.toml", "--no-plots", "--out", tmp_path / "u", capsys=capsys)
+    assert rc == 2 and "the guaranteed load does not count joint friction yet" in err and len(err.splitlines()) == 1

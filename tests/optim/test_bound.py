@@ -90,3 +90,29 @@ def test_traction_rows_reach_the_nlp_and_the_start_bound(cases, monkeypatch):
     pts = np.asarray(sup.points)[sup.contact_order(robot.base.half_track)]
     for line in point_lines(res):
         assert all(grips(pts, np.ones(len(pts)), 1.0, 0, 1, line, best.m_load * (1 - 1e-9)).values())
+
+
+def test_friction_reaches_the_nlp_and_the_start_bound(cases):
+    """The NLP and the start bound read the arm motors' friction from the same limit objects as the evaluator. At
+    t = 0 every joint stands still, so with Coulomb friction f on joint 1 (and any damping) its band is ±(T_s − f)
+    on both sides (the worse sign): the start bound is the frictionless robot's with joint 1's stall torque T_s − f,
+    computed here, below the frictionless bound. The NLP's optimum with friction is what the evaluator gives on its
+    grid, within the bound."""
+    from dlcc_sym.model.robot import Motor
+    from optim.bound import start_bound
+
+    c = cases["case1"]
+    task = dataclasses.replace(c.task, grid=15)
+    f = 5.0
+    robot = dataclasses.replace(c.robot, joint_friction=((1.0, f), (0.0, 0.0)))
+    m1 = c.robot.arm_motors[0]
+    weaker = dataclasses.replace(c.robot, arm_motors=(Motor(m1.stall_torque - f, m1.no_load_speed),
+                                                      c.robot.arm_motors[1]))
+    bound, active = start_bound(robot, task, c.redundancy, WHEELS)
+    by_hand, _ = start_bound(weaker, task, c.redundancy, WHEELS)
+    plain, _ = start_bound(c.robot, task, c.redundancy, WHEELS)
+    assert bound == pytest.approx(by_hand, rel=1e-7) and bound < plain * (1 - 1e-3)
+    assert "joint1" in active
+    best = optimize(robot, task, c.redundancy, WHEELS, OptimSettings(coefficients=4))
+    assert best.agreement < 1e-6 * best.m_load
+    assert best.m_load <= bound * (1 + 1e-6)
