@@ -59,6 +59,17 @@ class CaseStudy:
         return max(self.families, key=lambda r: r.m_load)
 
 
+def _ratio(load: float, fixed: float) -> str:
+    """load / fixed ("1.23x"), or "unbounded" where the fixed load is 0."""
+    return f"{load / fixed:.2f}x" if fixed > 0 else "unbounded (the fixed carries 0 kg)"
+
+
+def _times(load: float, fixed: float, what: str) -> str:
+    """`load` as a multiple of `what`'s load `fixed` ("1.23x the fixed resolution"), or, where that carries nothing
+    (a joint out of its range, unrealizable), the two side by side ("against 0.000 kg for the fixed resolution")."""
+    return f"{load / fixed:.2f}x {what}" if fixed > 0 else f"against {fixed:.3f} kg for {what}"
+
+
 def study(case: Case, options: Options, ks: list[int], base: OptimSettings, *, bound: bool = True,
           search_evaluations: int = 0, progress=None,
           optimised: Callable[[CaseStudy], object] | None = None) -> CaseStudy:
@@ -237,10 +248,10 @@ def markdown(studies: list[CaseStudy], base: OptimSettings, source: str = PAPER_
                      " | | | |")
         best = s.best
         lines += ["", f"Best family member: K = {best.settings.coefficients}, {best.m_load:.3f} kg"
-                      f" ({best.m_load / s.fixed_paper_grid.m_load:.2f}x the fixed resolution on the task's grid,"
-                      f" {best.m_load / max(s.fixed_fine_grid.m_load, 1e-300):.2f}x the fixed one on the task's 10x"
+                      f" ({_times(best.m_load, s.fixed_paper_grid.m_load, 'the fixed resolution')} on the task's grid,"
+                      f" {_times(best.m_load, s.fixed_fine_grid.m_load, 'the fixed one')} on the task's 10x"
                       f" grid). {_start_bound_sentence(s)}"]
-        if s.bound is not None:
+        if s.bound is not None and s.bound.m_load > 0:
             gap = 1 - best.m_load / s.bound.m_load
             lines.append(f"It is within {100 * gap:.2f} % of the free-base bound {s.bound.m_load:.3f} kg"
                          f" (target 5 %: {'met' if gap <= 0.05 else 'NOT met'}).")
@@ -302,12 +313,12 @@ def _targets(studies: list[CaseStudy], paper: bool = True) -> list[str]:
     best = max(studies, key=lambda s: s.best.m_load)
     lines = ["## Targets", ""]
     lines.append(f"- Better fixed case: {better_fixed:.3f} kg; 2x would be {2 * better_fixed:.3f} kg. Best optimised:"
-                 f" {best.best.m_load:.3f} kg ({best.case.name}, {best.best.m_load / better_fixed:.2f}x).")
+                 f" {best.best.m_load:.3f} kg ({best.case.name}, {_ratio(best.best.m_load, better_fixed)}).")
     fine_fixed = max(s.fixed_fine_grid.m_load for s in studies)
     lines.append("- The fixed values depend on the grid where a path ends near a singular pose"
                  + (" (Case 1's arm is straight at t = T)" if paper else "")
                  + f": on the 10x grid the better fixed case carries {fine_fixed:.3f} kg, against"
-                 f" which the best optimum is {best.best.m_load / max(fine_fixed, 1e-300):.2f}x.")
+                 f" which the best optimum is {_ratio(best.best.m_load, fine_fixed)}.")
     top = max(studies, key=lambda s: s.best.m_load)
     if top.start_bound is None:
         lines.append("- The start bound was not computed (--no-bound).")

@@ -5,6 +5,7 @@ whenever they are, and a config's report that does not speak of the paper."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -137,3 +138,15 @@ def test_the_compare_legend_says_which_grid_each_load_is_on(cases, vm):
     assert labels["optimised, K = 1"].endswith(f"kg on {len(s.best.optimised.motion.t)} points")
     assert "optimiser grid" in ax.get_legend().get_title().get_text()
     assert ax.get_ylabel() == "allowable load, min over the counted limits [kg]"
+
+
+def test_a_fixed_resolution_that_carries_nothing_gives_a_report(cases, vm):
+    """optim.md divided the best member's load by the fixed resolution's on the task's grid: where that is 0 kg (a
+    joint leaves its range along the straight line) `dlcc optimize` stopped with a ZeroDivisionError and wrote no
+    optim.md."""
+    c = cases["case1"]
+    robot = dataclasses.replace(c.robot, joint_ranges=((-1.2, 0.0), (-math.pi, math.pi)))
+    s = _study(dataclasses.replace(c, robot=robot), WHEELS)
+    assert s.fixed_paper_grid.m_load == 0 and s.fixed_fine_grid.m_load == 0
+    text = " ".join(markdown([s], OptimSettings()).split())
+    assert "against 0.000 kg for the fixed resolution on the task's grid" in text
