@@ -17,13 +17,16 @@ the linear entries' |∂row/∂π|·r: m at an end of its interval (the sign of 
 planar link's one coordinate, 27 for a URDF body's three). The smallest value likewise.
 
 The motor lines T+ = T_s(1 − v/w_nl), T− = −T_s(1 + v/w_nl) are worst at the smallest stall torque and, for T+, the
-smallest no-load speed where v ≥ 0 (the largest where v < 0); for T−, the smallest where v ≤ 0 (the largest where
-v > 0); the no-load speed gate at the smallest no-load speed. The load C then has to satisfy τ_max + C·τ_l <= T+_min
-and τ_min + C·τ_l >= T−_max per motor, and a support band's smallest value + C·per_load >= 0: an interval per point
-and column as in the nominal evaluation, reduced the same way (`capacity.capacity`), at both sides of an
-acceleration jump and at the rests before the start and after the end. Every bound is attained by one robot of the
-box (the *vertex*: the binding row's extreme parameters, the binding motor's worst constants, everything else
-nominal), whose ordinary evaluation gives the guaranteed load (to rounding).
+smallest no-load speed where v ≥ 0 (the largest where v < 0); for T−, the smallest where v ≤ 0 (the largest where v
+> 0); the no-load speed gate at the smallest no-load speed. Joint friction (`Robot.joint_friction`, no tolerance)
+reads only the motion, so the arm joints' worst lines less its torque d·q̇ + f·s± (`limits.friction_shift`, s± the
+worse sign where a joint stands still, the rests included) are exact, as the evaluator's. The load C then has to
+satisfy τ_max + C·τ_l <= T+_min and τ_min + C·τ_l >= T−_max per motor, and a support band's smallest value +
+C·per_load >= 0: an interval per point and column as in the nominal evaluation, reduced the same way
+(`capacity.capacity`), at both sides of an acceleration jump and at the rests before the start and after the end.
+Every bound is attained by one robot of the box (the *vertex*: the binding row's extreme parameters, the binding
+motor's worst constants, everything else nominal), whose ordinary evaluation gives the guaranteed load (to
+rounding).
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ from ..limits.limits import (
     OVERSPEED,
     REST_AFTER,
     REST_BEFORE,
+    friction_shift,
     intersect_function,
     motor_lines,
 )
@@ -246,9 +250,11 @@ class Bands:
 
 
 def bands(fns: Functions, st: States, bx: Box, lay: Layout, trial_load: float, box_model: bool,
-          extra: list[np.ndarray]) -> Bands:
+          extra: list[np.ndarray], friction: tuple[np.ndarray, np.ndarray] | None = None) -> Bands:
     """The torques', the support bands' and the motor lines' extremes over the box in every state; `extra` the
-    numbers of the sensitivity's inputs after the trial load (the other limits' inputs)."""
+    numbers of the sensitivity's inputs after the trial load (the other limits' inputs); `friction` the arm
+    joints' (damping, Coulomb friction), `Robot.friction`: their lines less the friction torque at each state's
+    joint rate, as the evaluator's (`limits.friction_shift`, the worse sign at rest)."""
     count = st.q.shape[1]
     same = [bx.p, trial_load, *extra]
     raw = {}
@@ -282,6 +288,11 @@ def bands(fns: Functions, st: States, bx: Box, lay: Layout, trial_load: float, b
     if box_model:
         n = ts.size - 2
         lower[:, :n], upper[:, :n] = -ts[:n], ts[:n] + 0 * v[:, :n]
+    if friction is not None:  # kinematic: d, f have no tolerance and q̇ is every robot's, so the shift is exact
+        n = ts.size - 2
+        f_lo, f_up = friction_shift(friction[0], friction[1], v[:, :n])
+        lower[:, :n] -= f_lo
+        upper[:, :n] -= f_up
     return Bands(rows + up.sum(axis=-1) + lin, rows - down.sum(axis=-1) - lin, upper, lower, np.abs(v) > w_lo,
                  raw, extremes)
 
@@ -390,14 +401,11 @@ class Guaranteed:
 
 
 def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty) -> None:
-    """What `guaranteed` refuses before any evaluation (a config checks it when read): a joint trajectory, joint
-    friction, a box outside the physical range."""
+    """What `guaranteed` refuses before any evaluation (a config checks it when read): a joint trajectory, the
+    traction limit, a box outside the physical range."""
     if isinstance(task, JointTrajectory):
         raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
                              "path as a task")
-    if robot.joint_friction is not None:
-        raise ParameterError("uncertainty: the guaranteed load does not count joint friction yet (its motor bands are "
-                             "the frictionless ones); remove motors.friction or the [uncertainty] table")
     if "traction" in counted_parts(options.resolved(robot).counted):
         raise ParameterError("uncertainty: the guaranteed load does not cover the traction limit yet (its normal "
                              "loads come from the compliant support's contact sets, not affine in the masses); count "
@@ -440,7 +448,7 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     per = []  # per corner of the support's numbers: its bands and intervals
     for vec, _ in corners:  # the sensitivity's inputs after the trial load: the other limits', the corner's support
         extra = [vec if name == "support" else values[name] for name in fns.sensitivity.name_in()[5:]]
-        b = bands(fns, st, bx, lay, options.trial_load, limits.box, extra)
+        b = bands(fns, st, bx, lay, options.trial_load, limits.box, extra, robot.friction())
         per.append((b, *intervals(b, fns, bx, limits.empty_codes)))
     c_lo, c_hi, code, side = _point_intervals(st, *_across(per, limits.empty_codes), limits.empty_codes)
     own = result.capacity.code[:, kinematic]

@@ -130,8 +130,8 @@ FRICTION = "friction = { damping = [0.5, 1.5], coulomb = [3, 6] }"
 
 def test_run_says_friction_is_counted_and_results_json_rebuilds_it(tmp_path, capsys):
     """With motors.friction the table says that friction is counted in the arm motors' bands and with which values,
-    results.json records them (with the rule) and rebuilds the same robot and load from the file alone; an
-    [uncertainty] table beside friction is refused in one line (the guaranteed load does not count it)."""
+    results.json records them (with the rule) and rebuilds the same robot and load from the file alone; with an
+    [uncertainty] table beside friction the guaranteed load counts it too (below the nominal, frictional load)."""
     text = replaced(CASE1, ("\n[motors]\n", f"\n[motors]\n{FRICTION}\n"), ("grid = 40", "grid = 12"))
     path = write(tmp_path, text)
     rc, out, err = dlcc("run", path, "--no-plots", "--out", tmp_path / "o", capsys=capsys)
@@ -149,4 +149,7 @@ def test_run_says_friction_is_counted_and_results_json_rebuilds_it(tmp_path, cap
     assert config.run(config.load(plain)).m_load > entry["m_load_kg"]
     write(tmp_path, text + TABLE)
     rc, _, err = dlcc("run", tmp_path / "case.toml", "--no-plots", "--out", tmp_path / "u", capsys=capsys)
-    assert rc == 2 and "the guaranteed load does not count joint friction yet" in err and len(err.splitlines()) == 1
+    assert rc == 0, err
+    robust = json.loads((tmp_path / "u" / "results.json").read_text())["cases"][0]
+    assert robust["m_load_kg"] == pytest.approx(entry["m_load_kg"], rel=1e-12)
+    assert 0 < robust["guaranteed"]["m_load_kg"] < entry["m_load_kg"]

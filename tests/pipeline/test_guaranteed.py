@@ -362,3 +362,73 @@ def test_a_counted_continuous_torque_is_refused_by_name(cases):
     res = evaluate(robot, c.task, c.redundancy, c.options)
     with pytest.raises(ParameterError, match=r"^uncertainty: the guaranteed load does not cover the continuous"):
         guaranteed(res, WIDE)
+
+
+FRICTION = ((2.0, 3.0), (1.5, 6.0))
+"""(damping N·m·s/rad, Coulomb N·m) per arm joint of the paper's cases (stall 63.22 N·m, no-load 3.5 rad/s)."""
+
+
+def _with_friction(robot: Robot, friction=FRICTION) -> Robot:  # noqa: ANN001
+    return dataclasses.replace(robot, joint_friction=friction)
+
+
+def test_no_tolerance_with_friction_gives_the_evaluators_frictional_load(urdf_dir):
+    """With joint friction and no tolerance the guaranteed load's motor lines are the evaluator's shifted ones at
+    every point and at the rests (the first and last points' loads include the rests before and after the path,
+    where the joints stand still and the worse sign counts; the three-joint URDF arm stands under gravity there): the
+    per-point loads and the limiting point agree with the ordinary evaluation, which friction lowers."""
+    robot, task, red = _ypp_case(urdf_dir)
+    cases = [(_with_friction(c.robot), c.task, c.redundancy, "arm+wheels") for c in paper_cases()]
+    cases.append((_with_friction(robot, ((0.5, 1.0), (0.3, 2.0), (0.2, 1.5))), task, red, "arm"))
+    for rob, tsk, rd, counted in cases:
+        options = Options(counted=counted)
+        res = evaluate(rob, tsk, rd, options)
+        assert res.m_load < evaluate(dataclasses.replace(rob, joint_friction=None), tsk, rd, options).m_load
+        g = guaranteed(res, Uncertainty())
+        assert g.m_load == pytest.approx(res.m_load, rel=1e-10)
+        _same_limiting(g.limiting, res.capacity.limiting)
+        assert np.allclose(g.capacity.allowable[:, g.capacity.counted],
+                           res.capacity.allowable[:, res.capacity.counted], rtol=1e-9, atol=1e-9)
+
+
+def test_the_binding_robot_with_friction_carries_exactly_the_guaranteed_load():
+    """Friction is kinematic (no tolerance on d or f): the binding robot, with the same friction, gives the
+    guaranteed load in its ordinary evaluation, and that load lies below the frictionless one's."""
+    options = Options(counted="arm+wheels")
+    for case in paper_cases():
+        robot = _with_friction(case.robot)
+        g = guaranteed(evaluate(robot, case.task, case.redundancy, options), WIDE)
+        assert 0 < g.m_load < g.nominal
+        assert g.vertex.robot.joint_friction == robot.joint_friction
+        again = evaluate(g.vertex.robot, case.task, case.redundancy, options)
+        assert again.m_load == pytest.approx(g.m_load, rel=1e-9)
+        _same_limiting(again.capacity.limiting, g.limiting)
+        plain = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
+        assert g.m_load < plain.m_load
+
+
+def test_no_random_robot_of_the_box_with_friction_carries_less():
+    """48 robots of the box with friction (24 per paper case, half inside, half on its corners), each evaluated by
+    the ordinary evaluator with the same friction."""
+    rng = np.random.default_rng(11)
+    options = Options(counted="arm+wheels")
+    for case in paper_cases():
+        robot = _with_friction(case.robot)
+        g = guaranteed(evaluate(robot, case.task, case.redundancy, options), WIDE)
+        robots = [_draw(robot, WIDE, rng, corner=i % 2 == 1) for i in range(24)]
+        assert all(r.joint_friction == FRICTION for r in robots)
+        loads = np.asarray(evaluate_many(robots, case.task, case.redundancy, options).m_load)
+        assert loads.min() >= g.m_load * (1 - 1e-12)
+        assert loads.min() < g.m_load * 1.2
+
+
+def test_zero_friction_gives_the_frictionless_guaranteed_load():
+    """Friction given as zeros (its own structure, the shift computed and zero) gives exactly the frictionless
+    guaranteed load and the same binding robot's parameters."""
+    options = Options(counted="arm+wheels")
+    for case in paper_cases():
+        zero = _with_friction(case.robot, ((0.0, 0.0), (0.0, 0.0)))
+        g = guaranteed(evaluate(zero, case.task, case.redundancy, options), WIDE)
+        plain = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
+        assert g.m_load == plain.m_load
+        assert g.vertex.moved == plain.vertex.moved
