@@ -87,7 +87,7 @@ def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[st
         "allowable_load_kg": _arr(cap.allowable_min),
         "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
         **({} if result.balance is None else _balance_dict(result)),
-        **({} if guaranteed is None else {"guaranteed": guaranteed_dict(guaranteed)}),
+        **({} if guaranteed is None else {"guaranteed": guaranteed_dict(guaranteed, robot.n)}),
         **{p.key: p.as_dict(cap.columns, cap.m_load, cap.limiting is None and p.binding is not None)
            for p in cap.paths},
         "assumptions": assumptions(result),

@@ -61,8 +61,9 @@ def read_uncertainty(value: Any, n: int) -> Uncertainty:
         raise ConfigError(str(exc)) from exc
 
 
-def guaranteed_dict(g: Guaranteed) -> dict[str, Any]:
-    """results.json's `guaranteed` entry of a case (docs/results.md)."""
+def guaranteed_dict(g: Guaranteed, n: int) -> dict[str, Any]:
+    """results.json's `guaranteed` entry of a case (docs/results.md); `n` the arm's joints (`joint` is the 1-based
+    arm joint where one limits, else the column's name, as in the nominal `limiting`)."""
     cap, lim, v = g.capacity, g.limiting, g.vertex
     return {
         "m_load_kg": _num(g.m_load),
@@ -70,7 +71,8 @@ def guaranteed_dict(g: Guaranteed) -> dict[str, Any]:
         "status": cap.status,
         "min_load_kg": _num(cap.c_min * cap.trial_load),
         "covers": [name for name, on in zip(cap.columns, cap.counted, strict=True) if on],
-        "limiting": None if lim is None else {"joint": lim.joint, "joint_name": lim.joint_name, "k": lim.k,
+        "limiting": None if lim is None else {"joint": lim.joint if lim.joint <= n else lim.joint_name,
+                                              "joint_name": lim.joint_name, "k": lim.k,
                                               "t": lim.t, "side": lim.side},
         "vertex": None if v is None else {
             "sense": "upper" if v.sense > 0 else "lower",

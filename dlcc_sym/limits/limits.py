@@ -309,14 +309,17 @@ class LimitSet:
         """The set's limit of class `kind`, or None."""
         return next((lim for lim in self.limits if isinstance(lim, kind)), None)
 
-    def describer(self, robot: Robot, q: np.ndarray) -> Callable[[int, int], str]:
+    def describer(self, robot: Robot, q: np.ndarray, rests: Callable[[], np.ndarray] | None = None
+                  ) -> Callable[[int, int], str]:
         """(column, reason code) -> the reason's text: `REASONS`, or where a limit words its own code with the
-        numbers of the motion (`describe(robot, q)`, e.g. the joint ranges: which range, by how much) its text."""
+        numbers of the motion (`describe(robot, q, rests)`, e.g. the joint ranges: which range, by how much) its
+        text; `rests()`, if given, the poses the robot rests in that are not grid points (the end pose where the
+        grid stops short of T), asked for only when a text needs them."""
         own: dict[int, Callable[[int], str]] = {}
         for lim, at in zip(self.limits, self.offsets, strict=True):
             describe = getattr(lim, "describe", None)
             if describe is not None and lim.shares is None:
-                text = describe(robot, q)
+                text = describe(robot, q, rests)
                 own.update({at + i: (lambda i=i, text=text: text(i)) for i in range(len(lim.columns(self.n)))})
         empty = self.empty_codes
 

@@ -61,15 +61,18 @@ class JointRange(Limit):
         ranges = robot.ranges()
         return {"range": np.asarray([ranges[k - 1] for k in self.joints], dtype=float).ravel()}
 
-    def describe(self, robot: Robot, q: np.ndarray) -> Callable[[int], str]:
+    def describe(self, robot: Robot, q: np.ndarray, rests: Callable[[], np.ndarray] | None = None
+                 ) -> Callable[[int], str]:
         """Per own column i, the reason of its unrealizable points: "joint k outside its range [lo, hi] by X rad"
-        (X the largest excess over the grid, `q` (m, nq) the motion's joint positions)."""
+        (X the largest excess over the grid, `q` (m, nq) the motion's joint positions, and over the rest poses off
+        the grid, `rests()` (r, nq): the end pose where the grid stops short of T)."""
         ranges = robot.ranges()
 
         def text(i: int) -> str:
             k = self.joints[i]
             lo, hi = ranges[k - 1]
-            qk = q[:, 2 + k]
+            poses = q if rests is None else np.vstack([q, rests()])
+            qk = poses[:, 2 + k]
             excess = float(np.max(np.maximum(lo - qk, qk - hi), initial=0.0))
             unit = "m" if robot.urdf is not None and robot.urdf.chain.joints[k - 1].prismatic else "rad"
             return f"joint {k} outside its range [{lo:.6g}, {hi:.6g}] by {excess:.4g} {unit}"

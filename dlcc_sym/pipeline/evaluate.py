@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -29,7 +30,7 @@ from ..model.task import Task
 from ..model.uncertainty import Uncertainty
 from .capacity import Capacity, capacity, point_flags, reduced_capacity
 from .lazy import Lazy, build
-from .path_limits import path_capacity
+from .path_limits import end_pose, path_capacity
 from .start_pose import start_cache_generation, start_pose
 
 COUNTED = ("arm", "arm+wheels")
@@ -498,6 +499,13 @@ def evaluate(robot: Robot, task: Task, redundancy: Redundancy, options: Options 
     return assemble(name, robot, task, redundancy, prep.options, a, prep.model)
 
 
+def _reasons(limits: LimitSet, model: Model, robot: Robot, task: Task, t: np.ndarray, q: np.ndarray
+             ) -> Callable[[int, int], str]:
+    """The reasons' texts (`LimitSet.describer`), with the end pose as the rest pose off the grid (where the grid
+    stops short of T: `end_pose`, integrated only if a text asks for it)."""
+    return limits.describer(robot, q, lambda: end_pose(model, robot, task, t, q)[None, :])
+
+
 @lru_cache(maxsize=256)
 def counted_columns(options: Options, limits: LimitSet) -> np.ndarray:
     """`Options.counted_mask`, made once per (options, limits) and read-only."""
@@ -525,7 +533,8 @@ def assemble_reduced(name: str, robot: Robot, task: Task, redundancy: Redundancy
         lower=lambda: limits.motor_bounds(ts, wnl, a["speeds"], robot.friction())[0],
         upper=lambda: limits.motor_bounds(ts, wnl, a["speeds"], robot.friction())[1]))
     cap = reduced_capacity(summary, a, motion_code, counted, m_l, t, limits.columns, limits.kinds,
-                           _column_details(robot, limits.kinds), path_end(task), limits.describer(robot, a["q"]))
+                           _column_details(robot, limits.kinds), path_end(task), _reasons(limits, model, robot, task, t,
+                                                                                          a["q"]))
     cap = path_capacity(cap, model, robot, task, t, a["q"], a["tau_nl"], a["tau_l"] / m_l)
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l, lazy=True))
 
@@ -550,7 +559,7 @@ def assemble(name: str, robot: Robot, task: Task, redundancy: Redundancy, option
     cap = capacity(a["c_lo"], a["c_hi"], a["code"].astype(int), motion_code,
                    options.counted_mask(limits), m_l, t, a["tip"], list(limits.columns),
                    limits.kinds, column_details(robot, limits.kinds), jump=a["jump"].ravel(), side=a["side"],
-                   end=path_end(task), reason=limits.describer(robot, a["q"]))
+                   end=path_end(task), reason=_reasons(limits, model, robot, task, t, a["q"]))
     cap = path_capacity(cap, model, robot, task, t, a["q"], torques.tau_nl, torques.tau_l)
     return Result(name, robot, task, redundancy, options, motion, torques, cap, _balance(robot, a, m_l))
 

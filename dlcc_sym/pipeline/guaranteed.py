@@ -453,6 +453,8 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     c_lo, c_hi, code, side = _point_intervals(st, *_across(per, limits.empty_codes), limits.empty_codes)
     own = result.capacity.code[:, kinematic]
     code[:, kinematic] = own
+    if result.capacity.sides is not None:  # and where they were decided (a joint out of its range at rest after T)
+        side[:, kinematic] = result.capacity.sides[:, kinematic]
     c_lo[:, kinematic], c_hi[:, kinematic] = np.where(own == OK, 0.0, np.inf), np.where(own == OK, np.inf, 0.0)
     cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
                    result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),

@@ -4,7 +4,9 @@ against the result's own joint positions, in the evaluator, the C kernels and ev
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import tomllib
 
 import numpy as np
@@ -87,6 +89,29 @@ def test_a_point_outside_a_range_is_unrealizable_and_says_which_and_by_how_much(
     assert f"first at k={int(np.argmax(outside)) + 1}, range_joint2" in res.capacity.status
     assert {k for k, col, _ in res.capacity.unrealizable if col == "range_joint2"} == set(np.flatnonzero(outside) + 1)
 
+
+
+
+def test_a_range_left_only_at_rest_after_the_end_says_by_how_much(tmp_path, monkeypatch):
+    """The three-link example with joint 3 kept below −0.3044 rad: on its grid (t_k = (k − 1)·T/m, the last point
+    before T; joint 3 rises to −0.30446 there) every grid point is inside and only the end pose q(T), where the
+    robot rests after the path, is outside. The reason said "by 0 rad" (the excess was taken over the grid's points
+    alone); it is the end pose's excess, q(T) taken here from the same task on a grid that ends on T."""
+    monkeypatch.setenv("DLCC_BACKEND", "model")
+    text = replaced((EXAMPLES / "three_link.toml").read_text(),
+                    ("{ length = 0.20, mass = 1.5, uniform = true }",
+                     "{ length = 0.20, mass = 1.5, uniform = true, range = [-2.0, -0.3044] }"))
+    (tmp_path / "three.toml").write_text(text)
+    case = config.load(tmp_path / "three.toml")
+    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    assert np.all(res.motion.q[:, 5] < -0.3044) and res.m_load == 0
+    assert res.capacity.limiting.side == "rest_after"
+    ended = evaluate(case.robot, dataclasses.replace(case.task, include_end=True), case.redundancy, case.options)
+    excess = ended.motion.q[-1, 5] + 0.3044
+    assert excess > 1e-6
+    found = re.search(r"joint 3 outside its range \[-2, -0.3044\] by ([0-9.e-]+) rad", res.capacity.status)
+    assert found is not None, res.capacity.status
+    assert float(found.group(1)) == pytest.approx(excess, rel=1e-3)
 
 def test_the_compiled_kernels_and_evaluate_many_count_a_range(tmp_path, monkeypatch, compiled_path):
     """The compiled evaluator and evaluate_many (its C lanes) give the symbolic model's range codes and loads: a

@@ -432,3 +432,19 @@ def test_zero_friction_gives_the_frictionless_guaranteed_load():
         plain = guaranteed(evaluate(case.robot, case.task, case.redundancy, options), WIDE)
         assert g.m_load == plain.m_load
         assert g.vertex.moved == plain.vertex.moved
+def test_a_range_decided_at_rest_after_the_end_is_the_guaranteed_loads_too():
+    """A joint's range reads the motion alone, so the guaranteed capacity takes the nominal's verdict there: it
+    also took its side, but not where it was decided (the nominal said k = 40 at rest after the end, t = T; the
+    guaranteed k = 40, t = 1.95 s, the moving robot), and results.json wrote its column as a number (5) where the
+    nominal's `limiting.joint` names it."""
+    from dlcc_sym.io.uncertainty import guaranteed_dict
+
+    case = paper_cases()[0]
+    robot = dataclasses.replace(case.robot, joint_ranges=((-math.pi, math.pi), (0.05, 2.2)))
+    res = evaluate(robot, case.task, case.redundancy, Options())
+    g = guaranteed(res, WIDE)
+    lim = res.capacity.limiting
+    assert res.m_load == 0 and (lim.joint_name, lim.side, lim.t) == ("range_joint2", "rest_after", case.task.duration)
+    _same_limiting(g.limiting, lim)
+    assert g.limiting.t == lim.t
+    assert guaranteed_dict(g, robot.n)["limiting"]["joint"] == "range_joint2"
