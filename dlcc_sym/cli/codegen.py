@@ -7,9 +7,13 @@ import argparse
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ParameterError
 from .options import USER_OUT, add_out, check_out_dir
+
+if TYPE_CHECKING:
+    from ..pipeline.evaluate import Case
 
 
 def _show_warnings() -> None:
@@ -21,6 +25,20 @@ def _show_warnings() -> None:
         handler.setLevel(logging.WARNING)
         handler.setFormatter(logging.Formatter("%(message)s"))
         log.addHandler(handler)
+
+
+def _continuous_inputs(case: Case) -> dict[str, object]:
+    """main.c's inputs of `dlcc_continuous` for a case with continuous torques (none without): the continuous
+    torques and dwells, and the holding torques at rest in q(0) and q(T) as the evaluator computes them (the
+    library's kernels give the trajectory's torques, not the robot's at rest in a pose)."""
+    from ..limits.continuous import ContinuousCapacity, ContinuousTorque
+    from ..pipeline.evaluate import evaluate
+
+    limit = ContinuousTorque.for_robot(case.robot)
+    if limit is None:
+        return {}
+    cont = evaluate(case.robot, case.task, case.redundancy, case.options).capacity.path(ContinuousCapacity.key)
+    return {"continuous": cont.continuous, "dwell": cont.dwell, "hold_nl": cont.hold_nl, "hold_l": cont.hold_l}
 
 
 def _codegen(args: argparse.Namespace) -> int:
@@ -39,10 +57,6 @@ def _codegen(args: argparse.Namespace) -> int:
         from ..io.uncertainty import nominal_only
 
         case = nominal_only(config.load(Path(args.config)), "codegen")
-        if case.robot.continuous_torque is not None:
-            print("note: the exported library's dlcc_reduce does not count motors.*.continuous_torque (a "
-                  "whole-path limit, reduced from the torques it outputs: docs/design.md); dlcc run counts it",
-                  file=sys.stderr)
     else:
         case = {c.name: c for c in paper_cases()}[args.case or "case1"]
     structure = structure_of(case.robot, case.task, case.redundancy)
@@ -52,6 +66,7 @@ def _codegen(args: argparse.Namespace) -> int:
                    trial_load=case.options.trial_load, **model.limits.values(case.robot),
                    counted=case.options.counted_mask(model.limits),
                    singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
+    example.update(_continuous_inputs(case))
     label = f"config {args.config}" if args.config else f"paper {case.name}"
     written = export(Path(args.out), kernels_for(structure), example, case_name=label)
     print("wrote " + ", ".join(str(w) for w in written))

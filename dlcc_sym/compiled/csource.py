@@ -19,7 +19,7 @@ import casadi as ca
 
 from ..chain.steps import JUMP_TOL, min_total_steps
 from ..errors import CodegenError
-from ..limits.limits import CODE_NAMES
+from ..limits.limits import CODE_NAMES, LOAD_TORQUE_EPS
 from . import lanes
 from .kernels import INPUTS, Kernels
 
@@ -36,8 +36,10 @@ def hand_written(name: str) -> str:
     return (C_DIR / name).read_text()
 
 
-def sources(k: Kernels) -> dict[str, str]:
-    """The C source (CasADi's kernels + the driver) and the header, by file name."""
+def sources(k: Kernels, *, continuous: bool = False) -> dict[str, str]:
+    """The C source (CasADi's kernels + the driver) and the header, by file name; `continuous`: with the
+    continuous torque's reduction after the driver (c/dlcc_continuous.c and .h, `dlcc codegen` on a config with
+    continuous torques; without, the text is what the compiled path builds)."""
     cg = ca.CodeGenerator("dlcc_model", {"with_header": False, "verbose": False, "casadi_real": "double",
                                          "casadi_int": "long long int"})
     for f in k.functions:
@@ -45,7 +47,14 @@ def sources(k: Kernels) -> dict[str, str]:
     code, driver = _postprocess(cg.dump()), _driver(k)
     if "#define DLCC_POINT_LANES 1" in driver:
         code = _interleaved_cut(_fused_without_lanes(code))
-    return {SOURCE: code + driver, HEADER: _header(k)}
+    header = _header(k)
+    if continuous:
+        driver += (f"\n#define DLCC_LOAD_TORQUE_EPS {LOAD_TORQUE_EPS!r}  /* limits.LOAD_TORQUE_EPS */\n"
+                   + hand_written("dlcc_continuous.c"))
+        tail = "\n#ifdef __cplusplus\n}\n#endif\n#endif\n"
+        assert header.endswith(tail)
+        header = header.removesuffix(tail) + hand_written("dlcc_continuous.h") + tail
+    return {SOURCE: code + driver, HEADER: header}
 
 
 _LANES_IF = "#if (defined(__GNUC__) || defined(__clang__)) && !defined(DLCC_NO_LANES)"

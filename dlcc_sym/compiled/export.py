@@ -19,10 +19,12 @@ def export(out: Path, kernels: Kernels, example: dict[str, object], *, case_name
     """Write the C sources, header, Makefile, CMakeLists.txt and an example main.c into `out`.
 
     `example` holds the inputs of one evaluation (INPUTS, plus counted/singular_tol/residual_tol) that main.c
-    bakes in, and prints m_load for.
+    bakes in, and prints m_load for; with "continuous" (per motor, N·m, NaN: none), "dwell" (s, before and after)
+    and "hold_nl", "hold_l" ((2, n+2): the holding torques at rest in the start and end pose), the library has
+    `dlcc_continuous` (c/dlcc_continuous.c) and main.c counts the continuous torque with it.
     """
     out.mkdir(parents=True, exist_ok=True)
-    files = dict(sources(kernels))
+    files = dict(sources(kernels, continuous="continuous" in example))
     files["main.c"] = _example_main(kernels, example, case_name)
     files["Makefile"] = _MAKEFILE.format(cflags=EXPORT_CFLAGS)
     files["CMakeLists.txt"] = _CMAKE
@@ -38,6 +40,37 @@ def _c_doubles(values: object) -> str:
     return "{" + ", ".join(repr(float(v)) for v in flat) + "}"
 
 
+def _c_motor_values(values: object) -> str:
+    """A C initializer of doubles in row-major order, NaN (no value) as NAN."""
+    flat = np.asarray(values, dtype=float).ravel()
+    return "{" + ", ".join(repr(float(v)) if np.isfinite(v) else "NAN" for v in flat) + "}"
+
+
+_RMS_DECIDES = r"""
+  if (cap.k < 0 && cap.joint >= 0) {  /* the continuous torque decides: a motor, no point (as dlcc run's table) */
+    printf("limiting %s RMS\nlimiting_column %d\n", column[cap.joint], cap.joint + 1);
+    for (i = 0; i < DLCC_N_OUT; ++i) free(out[i]);
+    return 0;
+  }"""
+
+
+def _continuous_parts(ex: dict[str, object]) -> tuple[str, str, str, str]:
+    """main.c's pieces for the continuous torque (all empty without one): the include, its arrays, the call after
+    dlcc_capacity, and the lines where the continuous torque decides (a motor, no point: no end effector)."""
+    if "continuous" not in ex:
+        return "", "", "", ""
+    arrays = ("\n  /* per motor its continuous torque (N·m; NAN: none) */"
+              f"\n  static const double continuous[DLCC_NJ] = {_c_motor_values(ex['continuous'])};"
+              f"\n  static const double dwell[2] = {_c_motor_values(ex['dwell'])};  /* s at rest, before and after */"
+              "\n  /* the holding torques at rest in the start pose, then in the end pose (N·m; N·m per kg of load) */"
+              f"\n  static const double hold_nl[2 * DLCC_NJ] = {_c_motor_values(ex['hold_nl'])};"
+              f"\n  static const double hold_l[2 * DLCC_NJ] = {_c_motor_values(ex['hold_l'])};"
+              "\n  double lo[DLCC_NJ], hi[DLCC_NJ];  /* each motor's admissible loads, kg */")
+    call = ("\n  if (dlcc_continuous(M, t, total, out, continuous, dwell, hold_nl, hold_l, counted, trial_load, &cap,"
+            " lo, hi))\n    return 1;")
+    return "\n#include <math.h>", arrays, call, _RMS_DECIDES
+
+
 def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
     t = np.asarray(ex["t"], dtype=float).ravel()
     counted = [int(bool(c)) for c in np.asarray(ex["counted"]).ravel()]
@@ -50,9 +83,10 @@ def _example_main(k: Kernels, ex: dict[str, object], case_name: str) -> str:
                      for name in extra)
     passed = "".join(", " + name for name in extra)
     names = ", ".join(f'"{c}"' for c in k.model.limits.columns)
+    include, cont_arrays, cont_call, rms_decides = _continuous_parts(ex)
     return f"""/* Example: evaluate {case_name} with the generated library and print m_load and where it binds. */
 #include <stdio.h>
-#include <stdlib.h>
+#include <stdlib.h>{include}
 #include "{HEADER}"
 
 #define M {t.size}
@@ -64,7 +98,7 @@ int main(void) {{
   static const double durations[DLCC_SEGMENTS] = {_c_doubles(ex["durations"])};
   static const double stall[DLCC_NJ] = {_c_doubles(ex["stall"])};
   static const double no_load[DLCC_NJ] = {_c_doubles(ex["no_load"])};
-  static const int counted[DLCC_NC] = {_c_array(counted)};{arrays}
+  static const int counted[DLCC_NC] = {_c_array(counted)};{arrays}{cont_arrays}
   static const char *const column[DLCC_NC] = {{{names}}};  /* the capacity columns' names */
   const double total = {total!r}, trial_load = {float(ex["trial_load"])!r};
   double t[M], *out[DLCC_N_OUT];
@@ -78,8 +112,8 @@ int main(void) {{
   if (dlcc_trajectory(M, q0, t, p, waypoints, durations, trial_load, stall, no_load{passed},
                       out)) return 1;
   if (dlcc_capacity(M, out, counted, {float(ex["singular_tol"])!r}, {float(ex["residual_tol"])!r}, trial_load, &cap))
-    return 1;
-  printf("m_load_kg %.17g\\n", cap.m_load);
+    return 1;{cont_call}
+  printf("m_load_kg %.17g\\n", cap.m_load);{rms_decides}
   /* the binding column by name (a motor, a tip-over edge, a wheel's traction) and its 1-based number, as the CLI */
   printf("limiting %s\\nlimiting_column %d\\nlimiting_k %lld\\n", cap.joint >= 0 ? column[cap.joint] : "none",
          cap.joint + 1, cap.k + 1);

@@ -6,7 +6,7 @@ limit instead reduces a motion's per-point outputs (`PathMotion`) to one admissi
 follows (`PathCapacity`): a binding column and no binding point. The capacity reduction, the reports and the figure
 read a `PathCapacity` through this interface only, so a new whole-path limit is a subclass of `PathLimit` in a
 module of its own, a line in `registry.PATH_LIMIT_TYPES`, its config keys and its test (docs/design.md, "Adding a
-limit", says what else it still touches: the optimisers' rows, the exported C).
+limit", says what else it still touches: the optimisers' rows, the exported C's `dlcc_continuous`).
 """
 
 from __future__ import annotations

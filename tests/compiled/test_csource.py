@@ -32,11 +32,15 @@ def test_the_hand_written_files_are_in_the_sources_whole(cases):
     file), and the driver part that Python writes around them (`csource._driver` without the lanes and the files)
     is preprocessor lines only: sizes and lists of inputs, no C statement."""
     k = _kernels(cases["case1"])
-    src = csource.sources(k)
-    assert C_FILES == ["dlcc_api.h", "dlcc_driver.c", "dlcc_driver.h", "dlcc_lanes.c", "dlcc_lanes.h"]
+    src, with_rms = csource.sources(k), csource.sources(k, continuous=True)
+    assert C_FILES == ["dlcc_api.h", "dlcc_continuous.c", "dlcc_continuous.h", "dlcc_driver.c", "dlcc_driver.h",
+                       "dlcc_lanes.c", "dlcc_lanes.h"]
     for name in C_FILES:
         text = (csource.C_DIR / name).read_text()
-        assert text in src[csource.SOURCE] or text in src[csource.HEADER], name
+        assert text in with_rms[csource.SOURCE] or text in with_rms[csource.HEADER], name
+        # the continuous torque's only in an export that asks for it: the compiled path's text is as without it
+        assert (text in src[csource.SOURCE] or text in src[csource.HEADER]) == ("continuous" not in name), name
+    assert with_rms[csource.SOURCE].startswith(src[csource.SOURCE])
     generated = csource._driver(k)
     for part in (lanes.lanes_source(k), *((csource.C_DIR / n).read_text() for n in C_FILES)):
         generated = generated.replace(part, "")
