@@ -82,6 +82,7 @@ def _check(args: argparse.Namespace) -> int:
     path = Path(args.config)
     case = config.load(path)
     checked = checks.validate(case)
+    checks.start_in_ranges(case, checked)
     print(f"{path}: ok")
     print(checks.describe(case, checked))
     return 0

@@ -1,6 +1,8 @@
 """The checks of a config's Case that need the model (`validate`): every waypoint is reachable, the start
 configuration exists (or the given one meets the task) and is not singular; each problem a `ConfigError` naming the
-waypoint or key at fault. `describe` is `dlcc check`'s summary of a checked case."""
+waypoint or key at fault. `start_in_ranges` is `dlcc check`'s check that the start is inside the joints' ranges
+(`dlcc run` evaluates such a start and reports its points unrealizable). `describe` is `dlcc check`'s summary of a
+checked case."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import numpy as np
 from ..chain.model import Model
 from ..chain.structure import get_model, motion_structure, range_bounds, structure_of
 from ..errors import ConfigError, DlccError
-from ..model.joint_trajectory import JointTrajectory
+from ..model.joint_trajectory import JointTrajectory, arm_names
 from ..model.redundancy import BasePosition, Custom
 from ..model.support import Support
 from ..pipeline.evaluate import Case, singular_start
@@ -139,6 +141,33 @@ def validate(case: Case) -> Checked:
     if not ratio >= case.options.singular_tol:
         raise ConfigError(f"{where}: {singular_start(ratio, case.options.singular_tol, 'options.singular_tol')}")
     return Checked(model, start.q0, ratio)
+
+
+def start_in_ranges(case: Case, checked: Checked) -> None:
+    """Raise ConfigError, one line, at the first arm joint whose start position (`checked.q0`) is outside its range
+    (`Robot.ranges`), naming the joint, its range and the keys to change (the range, or the start)."""
+    robot = case.robot
+    ranges = robot.ranges()
+    names = arm_names(robot)
+    for k in range(1, robot.n + 1):  # q = (x_f, y_f, theta0, q_1..q_n): joint k is q[2 + k]
+        lo, hi = ranges[k - 1]
+        value = float(checked.q0[2 + k])
+        if lo <= value <= hi:
+            continue
+        if isinstance(case.task, JointTrajectory):
+            where, start = str(case.task.source), "its first sample"
+        else:
+            where = "trajectory.q0" if case.task.q0 is not None else "trajectory.waypoints[0]"
+            start = "trajectory.q0" if robot.urdf is not None else "trajectory.q0 or trajectory.elbow"
+        if robot.urdf is None:
+            at, span = f"{math.degrees(value):.4g} deg", f"[{math.degrees(lo):.4g}, {math.degrees(hi):.4g}] deg"
+            key = f"arm.links[{k - 1}].range_deg (or range, rad)"
+        else:
+            unit = "m" if robot.urdf.chain.joints[k - 1].prismatic else "rad"
+            at, span = f"{value:.4g} {unit}", f"[{lo:.4g}, {hi:.4g}] {unit}"
+            key = f"arm.ranges.{names[k - 1]} (or the URDF's <limit>)"
+        raise ConfigError(f"{where}: the start configuration has joint {k} ({names[k - 1]}) at {at}, outside its "
+                          f"range {span}: widen {key}, or change the start ({start})")
 
 
 NOISE = 1e-12

@@ -1,8 +1,10 @@
 """`dlcc check`: the start configuration as it prints it, and one clear line for what the checks that need the
-model refuse (G prescribed, l0 = 0, an overflowing expression, an unreachable waypoint)."""
+model refuse (G prescribed, l0 = 0, an overflowing expression, an unreachable waypoint, a start outside a joint's
+range)."""
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -11,6 +13,7 @@ import pytest
 from conftest import dlcc, replaced, write
 
 from dlcc_sym import Custom, Redundancy, Task, TaskError, evaluate
+from dlcc_sym.io import config
 from dlcc_sym.io.presets import paper_cases
 from dlcc_sym.pipeline.evaluate import get_model, structure_of
 
@@ -103,3 +106,37 @@ def test_the_first_unreachable_waypoint_is_named_with_misses_in_task_order(tmp_p
     named = re.findall(r"(\w+) by ", err)
     order = ["x_e", "y_e", "x_f", "y_f", *(f"theta{i}" for i in range(3, 13))]
     assert len(named) >= 2 and named == [v for v in order if v in named]
+
+
+def test_a_start_outside_a_joints_range_is_one_line_naming_the_joint_the_range_and_the_key(tmp_path, capsys):
+    # Case 1's start by hand: the tool 0.5 m ahead of F, two 0.5 m links, the elbow branch theta2 > 0:
+    # cos theta2 = (0.5² - 0.5² - 0.5²) / (2·0.5·0.5) = -1/2, theta2 = 120 deg, outside [-90, 30] deg
+    theta2 = math.degrees(math.acos((0.5**2 - 0.5**2 - 0.5**2) / (2 * 0.5 * 0.5)))
+    assert theta2 == pytest.approx(120.0)
+    link2 = "{ length = 0.5, mass = 5.0 },     # m, kg\n    { length = 0.5, mass = 5.0 }"
+    ranged = replaced(CASE1, (link2, link2[:-2] + ", range_deg = [-90, 30] }"))
+    rc, out, err = dlcc("check", write(tmp_path, ranged), capsys=capsys)
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith("dlcc: error: trajectory.waypoints[0]: ")
+    assert f"joint 2 (theta2) at {theta2:.4g} deg" in err and "[-90, 30] deg" in err
+    assert "arm.links[1].range_deg" in err and "trajectory.elbow" in err
+    # dlcc run evaluates that start and finds the first point outside the range: the two agree
+    result = config.run(config.load(write(tmp_path, ranged)))
+    assert result.motion.q[0, 4] == pytest.approx(math.radians(theta2))
+    assert any(k == 1 and col == "range_joint2" for k, col, _ in result.capacity.unrealizable)
+    # a range that holds the start (its bound at 120 deg included) passes
+    for hi in ("130", "120"):
+        wide = replaced(CASE1, (link2, link2[:-2] + f", range_deg = [-90, {hi}] }}"))
+        assert dlcc("check", write(tmp_path, wide), capsys=capsys)[0] == 0
+
+
+def test_a_urdf_start_outside_a_joints_range_names_the_joint_and_its_ranges_key(tmp_path, capsys):
+    panda = (EXAMPLES / "panda_on_base.toml").read_text()
+    rc, out, _ = dlcc("check", EXAMPLES / "panda_on_base.toml", capsys=capsys)
+    assert rc == 0 and "theta4 = -135 deg" in out  # inside the URDF's [-3.0718, -0.0698] rad
+    locked = "locked = { panda_finger_joint1 = 0.0, panda_finger_joint2 = 0.0 }"
+    tight = replaced(panda, (locked, locked + "\nranges = { panda_joint4 = [-2.0, -0.0698] }"))
+    rc, _, err = dlcc("check", write(tmp_path, tight), capsys=capsys)
+    assert rc == 2 and err.count("\n") == 1
+    assert f"joint 4 (panda_joint4) at {math.radians(-135):.4g} rad" in err and "[-2, -0.0698] rad" in err
+    assert "arm.ranges.panda_joint4" in err
