@@ -12,7 +12,7 @@ from typing import Any
 
 from ..errors import ParameterError
 from ..io import config
-from ..io.map_report import summary, write_csv, write_summary
+from ..io.map_report import largest_line, summary, write_csv, write_summary
 from ..io.uncertainty import nominal_only
 from ..pipeline.evaluate import Case
 from ..pipeline.map import PLANES, MapSpec, payload_map
@@ -65,9 +65,7 @@ def _map(args: argparse.Namespace) -> int:
 
         written.append(write_map_figure(pm, out / f"{case.name}_map.png"))
     s = summary(pm, seconds)
-    at = "" if s["largest_kg"] is None else ", ".join(f"{c:.3f}" for c in s["largest_at_m"])
-    best = "-" if s["largest_kg"] is None else f"{s['largest_kg']:.3f} kg at ({at}) m"
-    print(f"{case.name}: {s['reachable']} of {s['cells']} cells reachable ({spec.cell:g} m), largest {best}; "
+    print(f"{case.name}: {s['reachable']} of {s['cells']} cells reachable ({spec.cell:g} m), {largest_line(s)}; "
           f"binding: {', '.join(f'{k} {v}' for k, v in sorted(s['binding_cells'].items()))}")
     print(f"mapped in {seconds:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0

@@ -37,6 +37,8 @@ def write_csv(pm: PayloadMap, path: Path) -> Path:
 
 
 def summary(pm: PayloadMap, seconds: float) -> dict[str, Any]:
+    """The map in numbers: cells, reachable and unbounded cells (inf: no counted limit feels the load), the largest
+    finite cell and where (None where no cell is finite), the smallest, the binding columns' counts."""
     value = pm.m_load
     reach = ~np.isnan(value)
     finite = np.isfinite(value)
@@ -49,10 +51,20 @@ def summary(pm: PayloadMap, seconds: float) -> dict[str, Any]:
             "reachable": int(reach.sum()),
             "unbounded": int(np.isinf(value).sum()), "samples": s.samples, "candidates": s.candidates,
             "seed": s.seed, "accel_m_s2": None if s.accel is None else list(s.accel), "counted": pm.counted,
-            "largest_kg": None if best is None else float(value[best]),
-            "largest_at_m": None if best is None else pm.points[best].tolist(),
+            "largest_finite_kg": None if best is None else float(value[best]),
+            "largest_finite_at_m": None if best is None else pm.points[best].tolist(),
             "smallest_reachable_kg": float(np.min(value[finite])) if finite.any() else None,
             "binding_cells": counts, "seconds": seconds}
+
+
+def largest_line(s: dict[str, Any]) -> str:
+    """The summary's largest cell in words: how many cells are unbounded, then the largest finite one ("-" where
+    none is), so a 0 kg cell is never called the largest beside unbounded ones."""
+    best = "-" if s["largest_finite_kg"] is None else \
+        f"{s['largest_finite_kg']:.3f} kg at ({', '.join(f'{c:.3f}' for c in s['largest_finite_at_m'])}) m"
+    if not s["unbounded"]:
+        return f"largest {best}"
+    return f"{s['unbounded']} unbounded (no counted limit feels the load), largest finite {best}"
 
 
 def write_summary(pm: PayloadMap, path: Path, seconds: float) -> Path:

@@ -89,9 +89,11 @@ def map_figure(pm: PayloadMap) -> object:
     where = ("the arm's plane" if pm.robot.urdf is None else
              f"z = {pm.points[0, 0, 2]:.3g} m" if pm.axes[1] == "y" else "the vertical plane y = 0")
     held = "held still" if spec.accel is None else f"tool accelerating at {tuple(spec.accel)} m/s² from rest"
-    best = f"{np.nanmax(shown):.3f}" if finite.any() else "-"
+    best = f"{np.nanmax(shown):.3f} kg" if finite.any() else "-"
+    # never a finite cell called the largest beside unbounded ones
+    best = f"{int(unbounded.sum())} cells unbounded, largest finite {best}" if unbounded.any() else f"largest {best}"
     fig.suptitle(f"{pm.name}: payload map on {where}, {spec.cell:g} m cells, {held}; counted: {pm.counted}; "
-                 f"largest {best} kg\n"
+                 f"{best}\n"
                  f"each cell at the best of {spec.candidates} poses projected from {spec.samples} samples of the "
                  "arm's joint ranges (a lower bound of the best pose's capacity; no collision check)", fontsize=10)
     return fig
