@@ -104,12 +104,11 @@ def _fk(model: Model) -> ca.Function:
 
 
 def _ranges(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-    """The arm joints' ranges: a URDF's limits (a continuous joint ±π), the planar arm's ±π."""
-    if robot.urdf is None:
-        return np.full(robot.n, -math.pi), np.full(robot.n, math.pi)
-    lo = np.array([lim.lower if math.isfinite(lim.lower) else -math.pi for lim in robot.urdf.limits])
-    hi = np.array([lim.upper if math.isfinite(lim.upper) else math.pi for lim in robot.urdf.limits])
-    return lo, hi
+    """The arm joints' ranges the poses are sampled over and kept inside: `Robot.ranges` (the config's ranges, else
+    a URDF's limits), ±π for a joint without one (a continuous joint, the planar arm's joints without a range)."""
+    ranges = robot.ranges()
+    return np.where(np.isfinite(ranges[:, 0]), ranges[:, 0], -math.pi), \
+        np.where(np.isfinite(ranges[:, 1]), ranges[:, 1], math.pi)
 
 
 def _tool(fk: ca.Function, q: np.ndarray, p: np.ndarray, cache: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -177,3 +177,27 @@ def test_dlcc_map_writes_its_figure_csv_and_summary(tmp_path, capsys):
     assert (tmp_path / "tiago" / "tiago_map.png").stat().st_size > 0
     rows = (tmp_path / "tiago" / "tiago_map.csv").read_text().splitlines()
     assert rows[0].startswith("x,y,x,y,z,m_load_kg,binding,reason,x_f,y_f,theta0,arm_1_joint")
+
+
+def test_the_poses_stay_inside_the_configs_joint_ranges(tmp_path):
+    """Case 1 with link 2's range_deg = [-90, 30]: the tool reaches only the annulus around F where
+    |p - F| = 2·0.5·cos(theta2/2) for theta2 in the range, [√2/2, 1] m by hand; every reachable cell lies in it at a
+    pose inside the range, and no cell is 0 kg for a joint outside its range (the map sampled ±π before, and 26 of
+    its 50 cells were 0 kg, 'a joint outside its range')."""
+    link2 = "{ length = 0.5, mass = 5.0 },     # m, kg\n    { length = 0.5, mass = 5.0 }"
+    text = (EXAMPLES / "paper_case1.toml").read_text()
+    assert link2 in text
+    path = tmp_path / "case.toml"
+    path.write_text(text.replace(link2, link2[:-2] + ", range_deg = [-90, 30] }"))
+    case = config.load(path)
+    pm = payload_map(case.robot, case.redundancy, case.options, MapSpec(cell=0.25, samples=500), name=case.name)
+    lo, hi = math.radians(-90), math.radians(30)
+    reach = ~np.isnan(pm.m_load)
+    assert reach.sum() > 10
+    f = np.array([case.robot.base.l0, 0.0])
+    dist = np.linalg.norm(pm.points[reach][:, :2] - f, axis=1)
+    assert np.all(dist >= math.sqrt(2) / 2 - 1e-9) and np.all(dist <= 1 + 1e-9)
+    theta2 = pm.q[reach][:, 4]
+    assert np.all((theta2 >= lo) & (theta2 <= hi))
+    assert "range_joint2" not in set(pm.binding[reach].ravel())
+    assert np.all(np.isinf(pm.m_load[reach]))  # held still in its horizontal plane: nothing counted feels the load
