@@ -413,15 +413,8 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
 
 
 def _limiting_name(result: Result) -> str:
-    """The table's limiting column: the limiting point's column, a whole-path limit's (no point; the continuous
-    torque's "<motor> RMS") where one decides, else "-"."""
-    cap = result.capacity
-    if cap.limiting is not None:
-        return cap.limiting.joint_name
-    for p in cap.paths:
-        if p.binding is not None and math.isfinite(cap.m_load):
-            return p.limiting_name(cap.columns)
-    return "-"
+    """The table's limiting column (`Capacity.limiting_name`)."""
+    return result.capacity.limiting_name
 
 
 def _where(result: Result) -> str:

@@ -90,6 +90,9 @@ class Row:
     robust: Guaranteed | None = None
     """The guaranteed load along the path over `TOLERANCES` (None where the config counts a continuous torque,
     which the guaranteed load does not cover)."""
+    peaks: Result | None = None
+    """The path evaluated with the peaks alone: the robot without any continuous torque (`dynamic` where the config
+    gives none)."""
 
 
 def continuous_torques(case: Case) -> tuple[tuple[float | None, ...], tuple[str, ...]]:
@@ -133,7 +136,7 @@ def static_along(case: Case, result: Result) -> tuple[float, int, str]:
     for k, q in enumerate(result.motion.q):
         cap = hold(case.robot, q, case.redundancy, case.options).capacity
         if cap.m_load < best[0]:
-            best = (cap.m_load, k + 1, cap.limiting.joint_name if cap.limiting else "-")
+            best = (cap.m_load, k + 1, cap.limiting_name)
     return best
 
 
@@ -149,11 +152,13 @@ def robot_row(case: Case) -> Row:
         q = np.concatenate([case.task.q0[:3] if case.task.q0 is not None else result.motion.q[0, :3],
                             maker.stretched])
         held = hold(case.robot, q, case.redundancy, replace(case.options, counted="arm")).capacity
-        stretched, joint_s = held.m_load, held.limiting.joint_name if held.limiting else "-"
+        stretched, joint_s = held.m_load, held.limiting_name
     joints, cont = joint_rows(case, result)
     covered = not any(p.counted.any() for p in result.capacity.paths)  # the guaranteed load refuses them
     robust = guaranteed(result, TOLERANCES) if covered else None
-    return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker, joints, cont, robust)
+    peaks = result if case.robot.continuous_torque is None else run(
+        replace(case, robot=replace(case.robot, continuous_torque=None, dwell=(0.0, 0.0))))
+    return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker, joints, cont, robust, peaks)
 
 
 def _kg(v: float | None) -> str:
@@ -176,14 +181,16 @@ def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
     ]
     for r in rows:
         lim = r.dynamic.capacity.limiting
-        where = "-" if lim is None else f"{lim.joint_name}, k = {lim.k}, t = {lim.t:.3f} s"
+        # a whole-path limit (the continuous torque's "<motor> RMS") decides with no point: its name alone
+        where = r.dynamic.capacity.limiting_name if lim is None else f"{lim.joint_name}, k = {lim.k}, t = {lim.t:.3f} s"
         g = None if r.robust is None else r.robust.limiting
         robust = ("not covered: a continuous torque counted" if r.robust is None else
                   "-" if g is None else f"{g.joint_name}, k = {g.k}")
+        static = "-" if r.static_joint == "-" else f"{r.static_joint}, k = {r.static_k}"
         lines.append(f"| {r.name} | {r.urdf} | {_kg(r.dynamic.capacity.m_load)} | {where} | "
                      f"{_kg(None if r.robust is None else r.robust.m_load)} | "
                      f"{robust} | {_kg(r.static_min_kg)} "
-                     f"| {r.static_joint}, k = {r.static_k} | {_kg(r.stretched_kg)} | {r.stretched_joint or '-'} | "
+                     f"| {static} | {_kg(r.stretched_kg)} | {r.stretched_joint or '-'} | "
                      f"{_kg(r.maker.payload_kg if r.maker else None)} |")
     lines += ["", "Guaranteed: the load every robot within ±10 % on each body's mass and inertia entries and ±5 % on",
               "each motor's stall torque and no-load speed carries along the same path, exact",
@@ -209,7 +216,9 @@ def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
     md.write_text("\n".join(lines))
     js = out / "robots.json"
     js.write_text(json.dumps({"robots": [{
-        "name": r.name, "urdf": r.urdf, "along_path_kg": r.dynamic.capacity.m_load, "held_still_kg": r.static_min_kg,
+        "name": r.name, "urdf": r.urdf, "along_path_kg": r.dynamic.capacity.m_load,
+        "along_path_limiting": r.dynamic.capacity.limiting_name,
+        "peaks_alone_kg": (r.peaks or r.dynamic).capacity.m_load, "held_still_kg": r.static_min_kg,
         "guaranteed_kg": None if r.robust is None else r.robust.m_load, "guaranteed_tolerances": TOLERANCES.describe(),
         "held_still_k": r.static_k, "held_still_joint": r.static_joint, "stretched_kg": r.stretched_kg,
         "stretched_joint": r.stretched_joint, "maker_payload_kg": r.maker.payload_kg if r.maker else None,
@@ -245,7 +254,8 @@ def _joint_lines(rows: list[Row]) -> list[str]:
         binding = "-" if lim is None or lim.binding is None else r.joints[lim.binding].name
         load = r.continuous.m_load if r.continuous else math.nan
         status = r.continuous.capacity.status if r.continuous else "ok"
-        out += ["", f"**{r.name}** ({r.urdf}): along the path {_kg(r.dynamic.capacity.m_load)} kg with the peaks "
+        out += ["", f"**{r.name}** ({r.urdf}): along the path {_kg((r.peaks or r.dynamic).capacity.m_load)} kg with "
+                "the peaks "
                 f"alone, {_kg(load)} kg with the continuous torques counted (binding RMS: {binding})"
                 + ("." if status == "ok" else f": {status}."), "",
                 "| joint | range [rad] | along the path [rad] | peak [N·m] | continuous [N·m] | continuous from | "

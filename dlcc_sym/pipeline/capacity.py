@@ -168,6 +168,18 @@ class Capacity(Lazy):
         return next((p for p in self.paths if p.key == key), None)
 
     @property
+    def limiting_name(self) -> str:
+        """What decides m_load, as the tables name it: the limiting point's column; where a whole-path limit decides
+        (no point), its own name (the continuous torque's "<motor> RMS"); "-" where nothing counted bounds the load."""
+        if self.limiting is not None:
+            return self.limiting.joint_name
+        deciding = [p for p in self.paths if p.counted.any() and p.binding is not None]
+        if not deciding or math.isinf(self.m_load):
+            return "-"
+        p = next((p for p in deciding if p.empty), min(deciding, key=lambda p: p.m_hi))
+        return p.limiting_name(self.columns)
+
+    @property
     def before(self) -> np.ndarray | None:
         """(m, C) bool, where the side before an acceleration jump decided the allowable load (and code)."""
         return None if self.sides is None else self.sides == BEFORE

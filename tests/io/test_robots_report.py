@@ -88,3 +88,35 @@ def test_robots_report_gives_each_joint_its_range_and_a_stated_continuous_torque
         sq = np.vstack([tau, tau[-1:]]) ** 2
         rms = np.sqrt(np.trapezoid(sq, ts, axis=0) / case.task.duration)
         assert [j.rms for j in row.joints] == pytest.approx(list(rms[:case.robot.n]), rel=1e-9, abs=1e-12)
+
+
+def test_robots_report_with_a_config_continuous_torque_keeps_the_peaks_alone_and_names_each_limit(tmp_path):
+    """The Panda with the config's continuous torques (`motors.arm.continuous_torque`): the load "with the peaks
+    alone" is the shipped example's (the same robot without them, evaluated on its own), the one "with the
+    continuous torques counted" the config's, and the summary row's limiting columns name what limits: along the
+    path the motor whose RMS admits the least (read from the evaluation's own continuous capacity, no point),
+    held still and stretched out a column each, never "-" beside a finite load nor "-, k = ..."."""
+    import dataclasses
+
+    import numpy as np
+
+    from dlcc_sym.io.robots_report import write_robots_report
+
+    peaks = config.run(config.load(EXAMPLES / "panda_on_base.toml"))
+    case = config.load(EXAMPLES / "panda_on_base.toml")
+    case = dataclasses.replace(case, robot=dataclasses.replace(
+        case.robot, continuous_torque=(40.0, 40.0, 40.0, 40.0, 6.0, 6.0, 6.0, None, None)))
+    cont = config.run(case)
+    rms = cont.capacity.path("continuous_torque")
+    assert cont.capacity.limiting is None and cont.m_load == rms.m_hi < peaks.m_load  # the RMS decides
+    name = f"{cont.capacity.columns[int(np.argmin(np.where(rms.counted, rms.hi, np.inf)))]} RMS"
+    md = write_robots_report([case], tmp_path)[0].read_text()
+    assert (f"along the path {peaks.m_load:.3f} kg with the peaks alone, {cont.m_load:.3f} kg with the continuous "
+            "torques counted") in md
+    row = next(line for line in md.splitlines() if line.startswith(f"| {case.name} |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    along, held, stretched = cells[2:4], cells[6:8], cells[8:10]
+    assert along == [f"{cont.m_load:.3f}", name]
+    for kg, limiting in (held, stretched):
+        assert float(kg) < peaks.m_load and limiting not in ("", "-") and not limiting.startswith("-")
+    assert held[1].split(",")[0].endswith(" RMS")  # held still, the RMS of the holding torque decides
