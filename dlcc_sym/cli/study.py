@@ -57,7 +57,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if best is not None:
         values = ", ".join(f"{k} = {v:.6g}" for k, v in zip(study.keys, best.values, strict=True))
         what = "guaranteed load" if args.guaranteed else "most"
-        print(f"{what}: {best.m_load:.6g} kg at {values} (binding {best.limit or 'none'}, k = {best.k})")
+        print(f"{what}: {best.m_load:.6g} kg at {values} (binding {best.limit or 'none'}"
+              f"{'' if best.k is None else f', k = {best.k}'})")  # a whole-path limit ("joint1 RMS"): no k
     for r in outcome.failed[:3]:
         print(f"failed design {r.number}: {r.detail}", file=sys.stderr)
     print("wrote " + ", ".join(str(p) for p in written))
@@ -89,7 +90,7 @@ def _search(args: argparse.Namespace, key: str, name: str) -> int:
     print(f"{what}: {result.value:.6g}{unit}, within {result.tol:.3g}{unit} (the {which} value{found} that "
           f"{carries} {args.load:g} kg: {load} {r.m_load:.6g} kg; the config has {result.start:.6g}{unit})")
     if r.limit:
-        print(f"binding: {r.limit} at k = {r.k}, t = {r.t:.4g} s")
+        print(f"binding: {r.limit}" + ("" if r.k is None else f" at k = {r.k}, t = {r.t:.4g} s"))
     for note in result.notes:
         print(f"note: {note}")
     out.mkdir(parents=True, exist_ok=True)

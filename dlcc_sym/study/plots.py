@@ -121,7 +121,8 @@ def search_plot(search: Search):  # noqa: ANN201
     ax.axvline(search.value, color="C2", ls=":", label=f"{search.key} = {search.value:.6g}")
     ax.set_xlabel(label(search.key))
     ax.set_ylabel("m_load [kg]")
-    ax.set_title(f"binding: {search.row.limit or 'none'} at k = {search.row.k}"
+    at = "" if search.row.k is None else f" at k = {search.row.k}"  # a whole-path limit ("joint1 RMS"): no point
+    ax.set_title(f"binding: {search.row.limit or 'none'}{at}"
                  + ("" if search.monotone and search.monotone_overall else " (m_load not monotone)"))
     ax.grid(alpha=0.3)
     _outside(ax)

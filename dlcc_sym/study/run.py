@@ -96,8 +96,8 @@ def limiting_columns(result: Any) -> tuple[str, int | None, float | None]:
 
     The one place that reads `capacity.Limiting`."""
     lim = result.capacity.limiting
-    if lim is None:
-        return "", None, None
+    if lim is None:  # a whole-path limit binds with no point (its own name, "joint1 RMS"); "-": nothing binds
+        return ("" if (name := result.capacity.limiting_name) == "-" else name), None, None
     return lim.joint_name, lim.k, lim.t
 
 

@@ -161,3 +161,36 @@ def test_the_tolerances_and_guaranteed_come_together_or_are_refused(case1_file, 
     assert cli.main([a.format(cfg=path) for a in argv] + ["--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("dlcc: error: ") and message in err and "\n" not in err
+
+
+def test_sweep_and_solve_name_the_continuous_torque_where_its_rms_binds(case1_file, tmp_path, capsys):
+    """Where the continuous torque decides m_load (a whole-path limit: a motor, no point), results.csv's limit
+    names it ("joint1 RMS", the motor whose RMS admits the least, read from the evaluation's own continuous
+    capacity), k and t stay empty, and the summaries say "binding joint1 RMS" without a point."""
+    import csv
+
+    from dlcc_sym.io import config
+
+    path = tmp_path / "cont.toml"
+    path.write_text(case1_file.read_text().replace(
+        "arm = { stall_torque = 63.22, no_load_speed = 3.5 }",
+        "arm = { stall_torque = 63.22, no_load_speed = 3.5, continuous_torque = 10.0 }\ndwell = [1.0, 1.0]"))
+    case = config.load(path)
+    res = config.run(case)
+    cont = res.capacity.path("continuous_torque")
+    assert res.capacity.limiting is None and cont is not None and res.m_load == cont.m_hi  # the RMS decides
+    name = f"{res.capacity.columns[int(np.argmin(np.where(cont.counted, cont.hi, np.inf)))]} RMS"
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", str(path), "--vary", "base.mass=50,60", "-j", "1", "--no-plots", "--out",
+                     str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"(binding {name})" in text and "k = None" not in text
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2
+    for row in rows:
+        assert (row["status"], row["limit"], row["k"], row["t_s"]) == ("ok", name, "", "")
+    assert cli.main(["solve", str(path), "--for", "motors.arm.continuous_torque", "--load", "5", "--out",
+                     str(tmp_path / "so"), "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert f"binding: {name}\n" in text and "k = None" not in text
