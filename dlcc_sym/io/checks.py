@@ -155,7 +155,7 @@ def start_in_ranges(case: Case, checked: Checked) -> None:
         if lo <= value <= hi:
             continue
         if isinstance(case.task, JointTrajectory):
-            where, start = str(case.task.source), "its first sample"
+            where, start = f"trajectory.file ({case.task.source})", "the motion's first sample"
         else:
             where = "trajectory.q0" if case.task.q0 is not None else "trajectory.waypoints[0]"
             start = "trajectory.q0" if robot.urdf is not None else "trajectory.q0 or trajectory.elbow"

@@ -4,6 +4,7 @@ range)."""
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -140,3 +141,19 @@ def test_a_urdf_start_outside_a_joints_range_names_the_joint_and_its_ranges_key(
     assert rc == 2 and err.count("\n") == 1
     assert f"joint 4 (panda_joint4) at {math.radians(-135):.4g} rad" in err and "[-2, -0.0698] rad" in err
     assert "arm.ranges.panda_joint4" in err
+
+
+def test_a_joint_trajectory_that_starts_outside_a_joints_range_names_the_file(tmp_path, capsys):
+    motion = config.run(config.load(EXAMPLES / "paper_case1.toml")).motion  # theta2(0) = 120 deg
+    names = ["x_f", "y_f", "theta0", "theta1", "theta2"]
+    doc = {key: {n: rows[:, i].tolist() for i, n in enumerate(names)}
+           for key, rows in (("positions", motion.q), ("velocities", motion.qdot), ("accelerations", motion.qddot))}
+    (tmp_path / "motion.json").write_text(json.dumps({"t": motion.t.tolist(), **doc}))
+    link2 = "{ length = 0.5, mass = 5.0 },     # m, kg\n    { length = 0.5, mass = 5.0 }"
+    head = CASE1[:CASE1.index("[redundancy]")]
+    tail = '[trajectory]\nfile = "motion.json"\n\n[options]\ncounted = "arm"\n'
+    assert dlcc("check", write(tmp_path, head + tail), capsys=capsys)[0] == 0
+    ranged = replaced(head, (link2, link2[:-2] + ", range_deg = [-90, 30] }")) + tail
+    rc, _, err = dlcc("check", write(tmp_path, ranged), capsys=capsys)
+    assert rc == 2 and err.count("\n") == 1 and err.startswith("dlcc: error: trajectory.file (")
+    assert "joint 2 (theta2) at 120 deg" in err and "arm.links[1].range_deg" in err and "first sample" in err
