@@ -13,7 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 STAGES = (
-    ("errors",),
+    ("errors", "jsonable"),  # and the JSON numbers every report writes
     ("model",),  # what the robot is and how it may move
     ("spatial",),  # a URDF arm's model: the chain, its Newton–Euler, its arm kind (a Robot asks its urdf for it)
     ("limits",),  # every limit as an object, from the model's per-point quantities

@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..jsonable import array as _arr
+from ..jsonable import number as _num
 from ..limits.limits import REST_AFTER, REST_BEFORE
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
@@ -27,20 +29,6 @@ USER_OUT = "dlcc_out"
 repository's reports/ (paper.md, paper/, optim.md, optim/, ...), which only `dlcc reports` writes: a user's run
 never rewrites the checkout's committed reports (.gitignore lists this folder and the <config>_out/, _optim/,
 _sweep/, _fastest/, _solve/ folders of the config commands)."""
-
-
-def _num(x: float) -> float | str:
-    """JSON has no inf/NaN: write them as strings."""
-    if math.isfinite(x):
-        return float(x)
-    return "inf" if x > 0 else ("-inf" if x < 0 else "nan")
-
-
-def _arr(a: np.ndarray) -> Any:
-    a = np.asarray(a, dtype=float)
-    if np.all(np.isfinite(a)):
-        return a.tolist()
-    return [_arr(r) for r in a] if a.ndim > 1 else [_num(v) for v in a]
 
 
 def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[str, Any]:

@@ -12,6 +12,7 @@ import re
 from typing import Any
 
 from ..errors import ConfigError, ParameterError
+from ..jsonable import number as _num
 from ..model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from ..pipeline.evaluate import Case
 from ..pipeline.guaranteed import Guaranteed
@@ -80,11 +81,6 @@ def guaranteed_dict(g: Guaranteed, n: int) -> dict[str, Any]:
         "allowable_load_kg": [_num(x) for x in cap.allowable_min],
         "tolerances": g.uncertainty.describe(),
     }
-
-
-def _num(x: float) -> float | str:
-    x = float(x)
-    return x if math.isfinite(x) else str(x)
 
 
 def guaranteed_line(g: Guaranteed) -> str:

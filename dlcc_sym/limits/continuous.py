@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..jsonable import array as _arr
+from ..jsonable import number as _num
 from .limits import LOAD_TORQUE_EPS
 from .path import PathCapacity, PathLimit, PathMotion
 
@@ -78,19 +80,7 @@ def quadratic_interval(a: float, b: float, c: float, limit: float) -> tuple[floa
     return max(lo, 0.0), hi
 
 
-def _num(x: float) -> float | str:
-    """A JSON number, or "inf"/"-inf"/"nan" as results.json writes non-finite numbers."""
-    if math.isfinite(x):
-        return float(x)
-    return "inf" if x > 0 else ("-inf" if x < 0 else "nan")
 
-
-def _arr(a: np.ndarray) -> Any:
-    """A JSON array, non-finite entries as `_num` writes them."""
-    a = np.asarray(a, dtype=float)
-    if np.all(np.isfinite(a)):
-        return a.tolist()
-    return [_arr(r) for r in a] if a.ndim > 1 else [_num(v) for v in a]
 
 
 @dataclass(frozen=True)
