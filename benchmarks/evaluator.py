@@ -25,6 +25,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from benchmarks.timing import alternated
+
 GRIDS = (40, 1_000, 10_000, 100_000)
 LARGE = 1_000_000
 TARGET_NS = 100.0
@@ -43,19 +45,6 @@ def _median_time(fn: Callable[[], Any], repeat: int, budget: float) -> tuple[flo
         if time.perf_counter() - start > budget and len(runs) >= 1:
             break
     return statistics.median(runs), runs
-
-
-def _alternated(a: Callable[[], Any], b: Callable[[], Any], repeat: int) -> tuple[float, float]:
-    """Median wall times of a and b run alternately `repeat` times each (a ratio that the machine's drifts between
-    two separate timings do not bias)."""
-    ta: list[float] = []
-    tb: list[float] = []
-    for _ in range(repeat):
-        for fn, runs in ((a, ta), (b, tb)):
-            t0 = time.perf_counter()
-            fn()
-            runs.append(time.perf_counter() - t0)
-    return statistics.median(ta), statistics.median(tb)
 
 
 def _agreement(a: dict[str, Any], b: dict[str, Any]) -> float:
@@ -235,7 +224,7 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Call
     med, runs = _median_time(lambda: evaluate(c.robot, task, c.redundancy, c.options), runs_n, 20.0)
     rows["evaluate"] = {"median_s": med, "runs_s": runs, "ns_per_point": med / m * 1e9}
     if m >= 100_000:  # the target's grid; on smaller ones alternating two block sizes defeats malloc's reuse
-        ev, ke = _alternated(lambda: evaluate(c.robot, task, c.redundancy, c.options), kernel, repeat)
+        ev, ke = alternated(lambda: evaluate(c.robot, task, c.redundancy, c.options), kernel, repeat)
         rows["evaluate_vs_kernel"] = {"evaluate_median_s": ev, "kernel_median_s": ke, "ratio": ev / ke}
     designs = max(2, MANY_POINTS // m)
     scale = np.linspace(1.0, 1.5, designs)

@@ -6,25 +6,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import statistics
-import time
 from collections.abc import Callable
 from typing import Any
+
+from benchmarks.timing import alternated
 
 GRIDS = (40, 1_000, 10_000)
 TARGET_RATIO = 2.0
 """The guaranteed load's time over the nominal evaluation's it should stay within."""
-
-
-def _alternated(a: Callable[[], Any], b: Callable[[], Any], repeat: int) -> tuple[float, float]:
-    ta: list[float] = []
-    tb: list[float] = []
-    for _ in range(repeat):
-        for fn, runs in ((a, ta), (b, tb)):
-            t0 = time.perf_counter()
-            fn()
-            runs.append(time.perf_counter() - t0)
-    return statistics.median(ta), statistics.median(tb)
 
 
 def run(cases: tuple[str, ...] = ("case1", "case2"), grids: tuple[int, ...] = GRIDS, repeat: int = 15
@@ -48,7 +37,7 @@ def run(cases: tuple[str, ...] = ("case1", "case2"), grids: tuple[int, ...] = GR
                 if structure_of(c.robot, task, c.redundancy) not in guaranteed_library._ready:
                     raise AssertionError("the guaranteed load's library did not load: not timing the VM")
                 n = repeat if m <= 1_000 else max(3, repeat // 3)
-                nominal, guar = _alternated(lambda t=task, c=c: evaluate(c.robot, t, c.redundancy, c.options),
+                nominal, guar = alternated(lambda t=task, c=c: evaluate(c.robot, t, c.redundancy, c.options),
                                             lambda r=result: guaranteed(r, PAPER_TOLERANCES), n)
                 rows.append({"case": c.name, "m": m, "nominal_s": nominal, "guaranteed_s": guar,
                              "ratio": guar / nominal, "m_load": result.m_load, "guaranteed_load": g.m_load})
