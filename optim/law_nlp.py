@@ -30,7 +30,7 @@ from dlcc_sym.model.timelaw import SPLINE, SplineLaw, spline_fit, spline_values
 from dlcc_sym.pipeline.evaluate import Options, Result
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.law_blocks import PARAMS, LawStructure, law_functions, law_windows, stage_instants
-from optim.nlp import OptimError, det_margin
+from optim.nlp import CONVERGED, OptimError, det_margin
 from optim.nlp_layout import coefficient_windows
 
 ENDS = {"free": 1, "rest": 2, "still": 3}
@@ -149,7 +149,7 @@ class LawRun:
 
     @property
     def converged(self) -> bool:
-        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        return self.status in CONVERGED
 
 
 class LawNLP:

@@ -364,6 +364,10 @@ class LoadNLP:
                      violation)
 
 
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+"""The IPOPT statuses of a run that found an optimum (the free time law's runs read the same)."""
+
+
 class Solve(NamedTuple):
     """One IPOPT run: its last iterate (c, load in kg), status, iterations, wall time in s, and the iterate's
     largest constraint violation (scaled units: torques per stall torque, speeds per no-load speed)."""
@@ -377,7 +381,7 @@ class Solve(NamedTuple):
 
     @property
     def converged(self) -> bool:
-        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        return self.status in CONVERGED
 
 
 def evaluate_with(robot: Robot, task: Task, redundancy: Redundancy, options: Options, coefficients: np.ndarray,
