@@ -170,6 +170,27 @@ def fields_equal(x, y, path: str = "result") -> None:  # noqa: ANN001
         assert x == y, path
 
 
+YPP = """<robot name="ypp">
+<link name="mount"/>
+<joint name="yaw" type="revolute"><parent link="mount"/><child link="l1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
+ <limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="2"/>
+ <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.004"/></inertial></link>
+<joint name="shoulder" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/>
+ <axis xyz="0 1 0"/><limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l2"><inertial><origin xyz="0.2 0 0"/><mass value="2"/>
+ <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
+<joint name="elbow" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.4 0 0"/>
+ <axis xyz="0 1 0"/><limit effort="25" velocity="3" lower="-3" upper="3"/></joint>
+<link name="l3"><inertial><origin xyz="0.15 0 0"/><mass value="1"/>
+ <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.008" iyz="0" izz="0.008"/></inertial></link>
+<joint name="tool_joint" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
+<link name="tool"/>
+</robot>"""
+"""A three-joint yaw-pitch-pitch URDF arm (masses 2, 2, 1 kg; efforts 40, 40, 25 N·m), for tests of URDF arms
+that need no example-robot-data."""
+
+
 def replaced(text: str, *pairs: tuple[str, str]) -> str:
     """`text` with each (old, new) of `pairs` replaced; every old must be there (a test edits what it means to)."""
     for old, new in pairs:

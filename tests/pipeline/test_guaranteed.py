@@ -10,6 +10,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import YPP
 
 from dlcc_sym import Base, BasePosition, Custom, Motor, Options, ParameterError, Redundancy, Robot, Task, evaluate
 from dlcc_sym.chain.structure import get_model, structure_of
@@ -37,25 +38,6 @@ ONE_LINK = """<robot name="one">
 <joint name="tool_joint" type="fixed"><parent link="l1"/><child link="tool"/><origin xyz="0.5 0 0"/></joint>
 <link name="tool"/>
 </robot>"""
-
-YPP = """<robot name="ypp">
-<link name="mount"/>
-<joint name="yaw" type="revolute"><parent link="mount"/><child link="l1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
- <limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
-<link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="2"/>
- <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.004"/></inertial></link>
-<joint name="shoulder" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/>
- <axis xyz="0 1 0"/><limit effort="40" velocity="3" lower="-3" upper="3"/></joint>
-<link name="l2"><inertial><origin xyz="0.2 0 0"/><mass value="2"/>
- <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/></inertial></link>
-<joint name="elbow" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.4 0 0"/>
- <axis xyz="0 1 0"/><limit effort="25" velocity="3" lower="-3" upper="3"/></joint>
-<link name="l3"><inertial><origin xyz="0.15 0 0"/><mass value="1"/>
- <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.008" iyz="0" izz="0.008"/></inertial></link>
-<joint name="tool_joint" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
-<link name="tool"/>
-</robot>"""
-
 
 @pytest.fixture(scope="module")
 def urdf_dir(tmp_path_factory) -> Path:
