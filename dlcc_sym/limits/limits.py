@@ -21,8 +21,8 @@ the load: `grip`) gives its columns' intervals itself (`Limit.intervals`) and it
 The motor band T− <= tau_nl + C·tau_l <= T+ with T± = ±T_s − (T_s/w_nl)·speed (eq 16) is one band; eq 16 is written
 only in `MotorBand.bands`. A band whose per_load is rounding noise (|per_load| <= LOAD_TORQUE_EPS·scale) does not
 feel the load. To add a limit: a subclass of `Limit` in a module of its own
-(`motors`, `tipover`, `traction`: its shape, inputs, columns, bands), a reason code here, a line in `registry`, and
-its test.
+(`motors`, `tipover`, `traction`: its shape, inputs, columns, bands, reason codes), a line in `registry`, and its
+test.
 """
 
 from __future__ import annotations
@@ -43,25 +43,70 @@ from ..model.support import SupportLayout, SupportSymbols
 if TYPE_CHECKING:
     from ..model.robot import Robot
 
-# reason codes, per column and point (1-2 and 6-8 from the rows, 3-5 from the motion)
-OK, OVERSPEED, NO_FIT, SINGULAR, NOT_FOLLOWED, NONFINITE, TIPOVER, TRACTION, RANGE = range(9)
-REASONS = {
-    OK: "ok",
-    OVERSPEED: "joint speed beyond the motor's no-load speed",
-    NO_FIT: "no load C >= 0 keeps the torque within the motor band (the robot alone cannot follow the path)",
-    SINGULAR: "augmented Jacobian J_a singular (|det| / product of row norms below tolerance)",
-    NOT_FOLLOWED: "the joint trajectory does not follow the task (unreachable, or past a singular point)",
-    NONFINITE: "non-finite value in the motion or torques",
-    TIPOVER: "no load C >= 0 keeps the zero-moment point inside the support polygon (the robot tips over)",
-    TRACTION: "no load C >= 0 keeps both drive wheels on the ground with their ground forces within friction (a "
-              "wheel slips or lifts)",
-    RANGE: "a joint outside its range",
-}
+@dataclass(frozen=True)
+class Reason:
+    """A reason code: its name (the C header's enumerator DLCC_<name>, `enum dlcc_code`) and what the reports say."""
 
-CODE_NAMES = {OK: "OK", OVERSPEED: "OVERSPEED", NO_FIT: "NO_FIT", SINGULAR: "SINGULAR", NOT_FOLLOWED: "NOT_FOLLOWED",
-              NONFINITE: "NONFINITE", TIPOVER: "TIPOVER", TRACTION: "TRACTION",
-              RANGE: "RANGE"}
+    name: str
+    text: str
+
+
+OK, SINGULAR, NOT_FOLLOWED, NONFINITE = 0, 3, 4, 5
+"""The motion's reason codes (the trajectory's, not a limit's: J_a singular, the task not followed, a non-finite
+value), at the numbers they always had; the limits' codes (`Limit.reasons`) take the others (`number_reasons`)."""
+MOTION_REASONS = (
+    Reason("OK", "ok"),
+    Reason("SINGULAR", "augmented Jacobian J_a singular (|det| / product of row norms below tolerance)"),
+    Reason("NOT_FOLLOWED", "the joint trajectory does not follow the task (unreachable, or past a singular point)"),
+    Reason("NONFINITE", "non-finite value in the motion or torques"),
+)
+
+CORE_CODES: dict[str, int] = dict(zip((r.name for r in MOTION_REASONS), (OK, SINGULAR, NOT_FOLLOWED, NONFINITE),
+                                      strict=True))
+CODES: dict[str, int] = dict(CORE_CODES)
+"""Every reason code by name: the motion's, and the limits' as `registry` numbers them (`number_reasons`, on
+importing `dlcc_sym.limits`)."""
+REASONS: dict[int, str] = {CODES[r.name]: r.text for r in MOTION_REASONS}
+"""Each code's text, what the reports say (the motion's and the limits')."""
+CODE_NAMES: dict[int, str] = {CODES[r.name]: r.name for r in MOTION_REASONS}
 """Each code's name in the C header (`enum dlcc_code`: DLCC_<NAME>)."""
+
+
+def reason_code(name: str) -> int:
+    """The number of the reason code `name` (`CODES`)."""
+    try:
+        return CODES[name]
+    except KeyError:
+        raise KeyError(f"reason code {name!r} is not numbered: no limit of registry.LIMIT_TYPES declares it "
+                       f"(Limit.reasons)") from None
+
+
+def reason_numbers(types: tuple[type[Limit], ...]) -> dict[int, Reason]:
+    """The numbers of the reasons the limits `types` declare (`Limit.reasons`): column group by column group in the
+    order of `types`, the reasons of the limits that share an owner's columns (`Limit.shares`: gates, which decide
+    before the owner's empty columns do) before the owner's own, each the next number the motion's codes leave
+    free. So the codes keep the numbers they had when they were written by hand (OVERSPEED 1, NO_FIT 2, TIPOVER 6,
+    ...) and a new limit's code takes the next free one."""
+    order: list[Reason] = []
+    for owner in (t for t in types if t.shares is None):
+        for kind in [t for t in types if t.shares == owner.name] + [owner]:
+            order += [r for r in kind.reasons if r not in order]
+    names = [r.name for r in order]
+    twice = sorted({n for n in names if names.count(n) > 1} | {n for n in names if n in CORE_CODES})
+    if twice:
+        raise ValueError(f"reason code {twice[0]} declared twice (with different texts, or as a motion code)")
+    free = (c for c in range(len(CORE_CODES) + len(order)) if c not in CORE_CODES.values())
+    return {next(free): r for r in order}
+
+
+def number_reasons(types: tuple[type[Limit], ...]) -> None:
+    """Number the limits' reasons (`reason_numbers`) into `CODES`, `REASONS` and `CODE_NAMES` (the registry does,
+    with its `LIMIT_TYPES`)."""
+    for number, reason in reason_numbers(types).items():
+        CODES[reason.name] = number
+        REASONS[number] = reason.text
+        CODE_NAMES[number] = reason.name
+
 
 LOAD_TORQUE_EPS = 1e-12
 """A row's load coefficient |b| below this fraction of its scale counts as zero (rounding noise, e.g. where the
@@ -100,8 +145,8 @@ class Band:
 
     upper None: no upper bound. per_load None: a gate, independent of the load. scale: |per_load| <=
     LOAD_TORQUE_EPS·scale counts as 0. norm: a positive constant in the band's unit (the NLP divides by it).
-    code: the reason when the band is violated whatever the load (a gate's; for load bands the limit's
-    `empty_code` names an empty column).
+    code: the name of the reason when the band is violated whatever the load (a gate's; for load bands the
+    limit's `empty_code` names an empty column), one of its limit's `reasons`.
     """
 
     column: int
@@ -111,7 +156,7 @@ class Band:
     upper: ca.SX | None
     scale: ca.SX
     norm: ca.SX
-    code: int
+    code: str
 
 
 class Limit:
@@ -126,8 +171,11 @@ class Limit:
     """Every part of `Options.counted` its columns may count as, whatever the robot (`registry.COUNTED_PARTS`)."""
     needs = ""
     """What a robot needs for this limit to apply: the error when a part of it is counted on a robot without it."""
-    empty_code = NO_FIT
-    """The reason when the column's bands admit no common C >= 0."""
+    reasons: tuple[Reason, ...] = ()
+    """The reason codes this limit's columns may give (their names and texts; `registry` numbers them): its
+    gates' codes and its `empty_code`."""
+    empty_code = "NO_FIT"
+    """The name of the reason when the column's bands admit no common C >= 0 (the motor band's by default)."""
     nlp_margin = 0.0
     """The NLP keeps this limit's gates at least nlp_margin·norm inside their bounds (a cliff, such as the
     no-load speed, is then not grazed between constraint points)."""
@@ -360,7 +408,7 @@ class LimitSet:
     def empty_codes(self) -> tuple[int, ...]:
         """Per column, the reason code when its bands admit no load (its limit's `empty_code`)."""
         owner = {lim.name: lim for lim in self.limits}
-        return tuple(owner[kind].empty_code for kind in self.kinds)
+        return tuple(reason_code(owner[kind].empty_code) for kind in self.kinds)
 
     def bands(self, s: PointState) -> list[tuple[Limit, Band]]:
         """Every band with its column index in the whole table."""
@@ -381,21 +429,19 @@ class LimitSet:
         lo: list[ca.SX | None] = [None] * ncol
         hi: list[ca.SX | None] = [None] * ncol
         gate: list[tuple[ca.SX, int] | None] = [None] * ncol
-        empty_code = [NO_FIT] * ncol
+        empty_code = list(self.empty_codes)
         for lim, at in zip(self.limits, self.offsets, strict=True):
             for i, (own_lo, own_hi) in enumerate(lim.intervals(s) or ()):
                 j = at + i
-                empty_code[j] = lim.empty_code
                 lo[j] = own_lo if lo[j] is None else ca.fmax(lo[j], own_lo)
                 hi[j] = own_hi if hi[j] is None else ca.fmin(hi[j], own_hi)
-        for lim, b in self.bands(s):
+        for _, b in self.bands(s):
             j = b.column
-            if lim.shares is None:
-                empty_code[j] = lim.empty_code
             if b.per_load is None:
                 out = b.value < b.lower if b.upper is None else ca.fabs(b.value) > b.upper if _symmetric(b) else \
                     ca.logic_or(b.value < b.lower, b.value > b.upper)
-                gate[j] = (out, b.code) if gate[j] is None else (ca.logic_or(gate[j][0], out), b.code)
+                number = reason_code(b.code)
+                gate[j] = (out, number) if gate[j] is None else (ca.logic_or(gate[j][0], out), number)
                 continue
             band_lo, band_hi = _band_interval(b)
             lo[j] = band_lo if lo[j] is None else ca.fmax(lo[j], band_lo)
@@ -466,7 +512,7 @@ def intersect_function(rows: int, empty_codes: tuple[int, ...] | None = None) ->
     """
     lo_a, hi_a, code_a, side_a, lo_b, hi_b, code_b, side_b = (
         ca.SX.sym(s, rows) for s in ("lo_a", "hi_a", "code_a", "side_a", "lo_b", "hi_b", "code_b", "side_b"))
-    empty = ca.DM(list(empty_codes) if empty_codes is not None else [NO_FIT] * rows)
+    empty = ca.DM(list(empty_codes) if empty_codes is not None else [reason_code("NO_FIT")] * rows)
     bad_a, bad_b = code_a != OK, code_b != OK
     lo, hi = ca.fmax(lo_a, lo_b), ca.fmin(hi_a, hi_b)
     code = ca.if_else(bad_a, code_a, ca.if_else(bad_b, code_b, ca.if_else(lo > hi, empty, OK)))

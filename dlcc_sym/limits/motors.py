@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from .limits import NO_FIT, OVERSPEED, Band, Limit, LimitSet, PointState, friction_shift, motor_lines
+from .limits import Band, Limit, LimitSet, PointState, Reason, friction_shift, motor_lines
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -42,6 +42,9 @@ class MotorBand(Limit):
     friction: bool = False
     name = "motor"
     all_parts = ("arm", "wheels")
+    reasons = (Reason("NO_FIT", "no load C >= 0 keeps the torque within the motor band (the robot alone cannot "
+                                "follow the path)"),)
+    empty_code = "NO_FIT"
 
     @classmethod
     def for_robot(cls, robot: Robot) -> MotorBand:
@@ -66,7 +69,7 @@ class MotorBand(Limit):
             if self.friction and arm:
                 down, up = friction_shift(s.inputs["damping"][j], s.inputs["coulomb"][j], s.speeds[j])
                 lower, upper = lower - down, upper - up
-            out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, NO_FIT))
+            out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, "NO_FIT"))
         return out
 
     def values(self, robot: Robot) -> dict[str, np.ndarray]:
@@ -88,6 +91,7 @@ class NoLoadSpeed(Limit):
     """|speed| <= w_nl for every motor: beyond its no-load speed a motor gives no torque in the load's favour."""
 
     name = "speed"
+    reasons = (Reason("OVERSPEED", "joint speed beyond the motor's no-load speed"),)
     nlp_margin = 1e-2
     shares = "motor"
 
@@ -106,7 +110,7 @@ class NoLoadSpeed(Limit):
         no_load = s.inputs["no_load"]
         for j in range(s.speeds.numel()):
             wnl = no_load[j]
-            out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, OVERSPEED))
+            out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, "OVERSPEED"))
         return out
 
     def values(self, robot: Robot) -> dict[str, np.ndarray]:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .limits import RANGE, Band, Limit, PointState
+from .limits import Band, Limit, PointState, Reason
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -29,7 +29,8 @@ class JointRange(Limit):
 
     joints: tuple[int, ...] = ()
     name = "range"
-    empty_code = RANGE
+    reasons = (Reason("RANGE", "a joint outside its range"),)
+    empty_code = "RANGE"
     always = True  # a motion outside a joint's range cannot be run, whatever the load and what is counted
 
     @classmethod
@@ -50,7 +51,7 @@ class JointRange(Limit):
         q = s.geo.q
         out = []
         for i, k in enumerate(self.joints):  # q = (x_f, y_f, theta0, q_1..q_n): joint k is q[2 + k]
-            out.append(Band(i, q[2 + k], None, bounds[2 * i], bounds[2 * i + 1], 1.0, 1.0, RANGE))
+            out.append(Band(i, q[2 + k], None, bounds[2 * i], bounds[2 * i + 1], 1.0, 1.0, "RANGE"))
         return out
 
     @property

@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from .continuous import ContinuousTorque
-from .limits import Limit, LimitSet
+from .limits import Limit, LimitSet, number_reasons, reason_code
 from .motors import MotorBand, NoLoadSpeed
 from .path import PathLimit
 from .ranges import JointRange
@@ -23,6 +23,10 @@ LIMIT_TYPES: tuple[type[Limit], ...] = (MotorBand, NoLoadSpeed, TipOver, Tractio
 PATH_LIMIT_TYPES: tuple[type[PathLimit], ...] = (ContinuousTorque,)
 """Every kind of whole-path limit, in the order the capacity reduces them (`pipeline.path_limits`). Their columns
 are the motors', counted as those are: they add no part to `COUNTED_PARTS`."""
+
+number_reasons(LIMIT_TYPES)  # each limit's reason codes, numbered in this order (`limits.CODES`, the C enum)
+NO_FIT, OVERSPEED = reason_code("NO_FIT"), reason_code("OVERSPEED")
+"""The motors' codes, which the capacity's figures, the guaranteed load and the numpy reference read by name."""
 
 COUNTED_PARTS: tuple[str, ...] = tuple(dict.fromkeys(p for kind in LIMIT_TYPES for p in kind.all_parts))
 """What can limit the load (`Options.counted`'s parts): the arm motors, the wheel motors, the ZMP in the support

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
-from .limits import TIPOVER, Band, PointState, SupportLimit
+from .limits import Band, PointState, Reason, SupportLimit
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -21,7 +21,9 @@ class TipOver(SupportLimit):
     name = "tipover"
     all_parts = ("tipover",)
     needs = "the base's support polygon (Robot.support; [base.support] in a config)"
-    empty_code = TIPOVER
+    reasons = (Reason("TIPOVER", "no load C >= 0 keeps the zero-moment point inside the support polygon (the robot "
+                                 "tips over)"),)
+    empty_code = "TIPOVER"
 
     @classmethod
     def for_robot(cls, robot: Robot) -> TipOver | None:
@@ -41,5 +43,5 @@ class TipOver(SupportLimit):
             value = w0 * inner - ca.dot(n_e, q0)
             per_load = s.trial_load * (w1 * inner - ca.dot(n_e, q1))
             scale = s.trial_load * (w1 * ca.fabs(inner) + ca.fabs(n_e[0] * q1[0]) + ca.fabs(n_e[1] * q1[1]))
-            out.append(Band(i, value, per_load, ca.SX(0), None, scale, w0, TIPOVER))
+            out.append(Band(i, value, per_load, ca.SX(0), None, scale, w0, "TIPOVER"))
         return out

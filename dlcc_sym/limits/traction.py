@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 
 from .grip import Grip
-from .limits import LOAD_TORQUE_EPS, TRACTION, Band, PointState, SupportLimit
+from .limits import LOAD_TORQUE_EPS, Band, PointState, Reason, SupportLimit
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -33,7 +33,9 @@ class Traction(SupportLimit):
     name = "traction"
     all_parts = ("traction",)
     needs = "the drive wheels' friction coefficient (Support.mu; base.support.mu in a config)"
-    empty_code = TRACTION
+    reasons = (Reason("TRACTION", "no load C >= 0 keeps both drive wheels on the ground with their ground forces "
+                                  "within friction (a wheel slips or lifts)"),)
+    empty_code = "TRACTION"
 
     @classmethod
     def for_robot(cls, robot: Robot) -> Traction | None:

@@ -21,23 +21,20 @@ import numpy as np
 from ..limits.limits import (  # noqa: F401  (the reason codes live with the limits; re-exported for the capacity's users)
     BEFORE,
     LOAD_TORQUE_EPS,
-    NO_FIT,
     NONFINITE,
     NOT_FOLLOWED,
     OK,
     ON_JUMP,
-    OVERSPEED,
     REASONS,
     REST_AFTER,
     REST_BEFORE,
     SIDE_CODES,
     SINGULAR,
-    TIPOVER,
-    TRACTION,
     intersect_function,
     jump_select_function,
 )
 from ..limits.path import PathCapacity
+from ..limits.registry import NO_FIT, OVERSPEED  # noqa: F401  (re-exported, as the motion's codes)
 from .lazy import Lazy, build
 
 REST_NOTES = {SIDE_CODES[REST_BEFORE]: "at rest before the start", SIDE_CODES[REST_AFTER]: "at rest after the end"}

@@ -49,7 +49,6 @@ from ..limits.limits import (
     LOAD_TORQUE_EPS,
     OK,
     ON_JUMP,
-    OVERSPEED,
     REST_AFTER,
     REST_BEFORE,
     friction_shift,
@@ -57,6 +56,7 @@ from ..limits.limits import (
     motor_lines,
 )
 from ..limits.motors import joint_names
+from ..limits.registry import OVERSPEED
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty

@@ -14,7 +14,8 @@ import pytest
 from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.compiled import build, csource, lanes, runtime
 from dlcc_sym.io import config
-from dlcc_sym.limits.limits import AT_END, AT_START, BEFORE, NONFINITE, ON_JUMP, OVERSPEED
+from dlcc_sym.limits.limits import AT_END, AT_START, BEFORE, NONFINITE, ON_JUMP
+from dlcc_sym.limits.registry import OVERSPEED
 from dlcc_sym.pipeline.start_pose import start_configuration
 
 pytestmark = pytest.mark.skipif(build.find_compiler() is None, reason="no C compiler")

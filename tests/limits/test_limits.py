@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -16,15 +17,19 @@ from dlcc_sym.compiled import csource
 from dlcc_sym.io import config
 from dlcc_sym.limits.limits import (
     CODE_NAMES,
-    NO_FIT,
+    CODES,
+    CORE_CODES,
     OK,
-    OVERSPEED,
     REASONS,
+    Band,
     Limit,
     LimitSet,
+    PointState,
+    Reason,
+    reason_numbers,
 )
 from dlcc_sym.limits.motors import MotorBand, NoLoadSpeed, motor_intervals
-from dlcc_sym.limits.registry import limits_for
+from dlcc_sym.limits.registry import LIMIT_TYPES, NO_FIT, OVERSPEED, limits_for
 
 
 def _interval(tau_nl, tau_l, speed=0.0, stall=50.0, no_load=5.0):
@@ -109,9 +114,11 @@ def test_a_robots_limit_inputs_are_its_motors_and_support(name, inputs):
 
 @dataclass(frozen=True)
 class _Reach(Limit):
-    """A limit with an input of its own (for the interface only: no bands)."""
+    """A limit with an input of its own and a reason code of its own: a gate |reach| <= 1 in its column."""
 
     name = "reach"
+    reasons = (Reason("REACH", "the tool beyond its reach"),)
+    empty_code = "REACH"
 
     def inputs(self, n: int) -> dict[str, int]:
         return {"reach": 1, "no_load": n + 2}
@@ -121,6 +128,10 @@ class _Reach(Limit):
 
     def values(self, robot) -> dict[str, np.ndarray]:  # noqa: ANN001
         return {"reach": np.array([robot.n * 1.0]), "no_load": np.zeros(robot.n + 2)}
+
+    def bands(self, s: PointState) -> list[Band]:
+        one = ca.SX(1.0)
+        return [Band(0, s.inputs["reach"][0], None, -one, one, one, one, "REACH")]
 
 
 def test_a_new_limits_input_follows_the_others_once():
@@ -132,6 +143,41 @@ def test_a_new_limits_input_follows_the_others_once():
     values = limits.values(robot)
     np.testing.assert_array_equal(values["no_load"], robot.motor_vectors()[1])
     np.testing.assert_array_equal(values["reach"], [robot.n])
+
+
+def test_the_reason_codes_keep_their_numbers():
+    """The codes the limits declare, numbered by the registry, are the numbers results and the exported C's enum
+    always had (a regression pin: the numbers themselves are a convention)."""
+    assert CODE_NAMES == {0: "OK", 1: "OVERSPEED", 2: "NO_FIT", 3: "SINGULAR", 4: "NOT_FOLLOWED", 5: "NONFINITE",
+                          6: "TIPOVER", 7: "TRACTION", 8: "RANGE"}
+
+
+def test_a_new_limits_reason_code_is_numbered_by_the_registry(monkeypatch):
+    """A limit listed after the registry's, declaring a reason of its own: its code is the next free number and
+    every other code keeps its own; a set holding it gives that code, with its text, where its gate is violated,
+    and the motors' codes where theirs are. A name declared twice is refused."""
+    numbers = reason_numbers((*LIMIT_TYPES, _Reach))
+    assert {r.name: c for c, r in numbers.items()} == {
+        **{name: c for name, c in CODES.items() if name not in CORE_CODES}, "REACH": max(CODES.values()) + 1}
+    for c, r in numbers.items():
+        monkeypatch.setitem(CODES, r.name, c)
+        monkeypatch.setitem(REASONS, c, r.text)
+        monkeypatch.setitem(CODE_NAMES, c, r.name)
+    limits = LimitSet((MotorBand(), NoLoadSpeed(), _Reach()), 1)
+    sym = {k: ca.SX.sym(k, 3) for k in ("tau_nl", "tau_l", "speed", "stall", "no_load")} | {"reach": ca.SX.sym("r")}
+    none = ca.SX(0)
+    s = PointState(None, sym["tau_nl"], sym["tau_l"], sym["speed"], none, none, none, none,  # type: ignore[arg-type]
+                   ca.SX(1), {k: sym[k] for k in ("stall", "no_load", "reach")})
+    fn = ca.Function("f", list(sym.values()), [limits.intervals(s)[2]])
+    ones = np.ones(3)
+    codes = [np.asarray(fn(0.5 * ones, ones, speed, 10 * ones, ones, r)).ravel() for speed, r in
+             ((0.0, 0.5), (0.0, 2.0), (2.0, 2.0))]
+    assert codes[0].tolist() == [OK] * 4
+    assert codes[1].tolist() == [OK] * 3 + [CODES["REACH"]]
+    assert codes[2].tolist() == [OVERSPEED] * 3 + [CODES["REACH"]]
+    assert limits.describer(None, np.zeros((1, 4)))(3, CODES["REACH"]) == "the tool beyond its reach"  # type: ignore
+    with pytest.raises(ValueError, match="NO_FIT declared twice"):
+        reason_numbers((*LIMIT_TYPES, type("Clash", (_Reach,), {"reasons": (Reason("NO_FIT", "other"),)})))
 
 
 def test_every_reason_code_has_a_text_and_a_c_name(cases):

@@ -15,7 +15,7 @@ from conftest import EXAMPLES, replaced
 
 from dlcc_sym.errors import ConfigError
 from dlcc_sym.io import config
-from dlcc_sym.limits.limits import OK, RANGE
+from dlcc_sym.limits.limits import OK, reason_code
 from dlcc_sym.pipeline.batch import evaluate_many
 from dlcc_sym.pipeline.evaluate import evaluate
 
@@ -81,7 +81,7 @@ def test_a_point_outside_a_range_is_unrealizable_and_says_which_and_by_how_much(
     outside = (q2 < lo) | (q2 > hi)
     assert 0 < outside.sum() < q2.size
     j = res.capacity.columns.index("range_joint2")
-    np.testing.assert_array_equal(res.capacity.code[:, j] == RANGE, outside)
+    np.testing.assert_array_equal(res.capacity.code[:, j] == reason_code("RANGE"), outside)
     assert res.m_load == 0
     excess = max(np.max(lo - q2), np.max(q2 - hi))
     text = f"joint 2 outside its range [{lo:.6g}, {hi:.6g}] by {excess:.4g} rad"
@@ -153,7 +153,7 @@ def test_a_config_may_tighten_or_widen_a_urdf_range(tmp_path, monkeypatch):
     tight = load(f"{{ panda_joint4 = [{mid - 10:.17g}, {mid:.17g}] }}")
     got = evaluate(tight.robot, tight.task, tight.redundancy, tight.options)
     j = got.capacity.columns.index("range_joint4")
-    np.testing.assert_array_equal(got.capacity.code[:, j] == RANGE, got.motion.q[:, 6] > mid)
+    np.testing.assert_array_equal(got.capacity.code[:, j] == reason_code("RANGE"), got.motion.q[:, 6] > mid)
     assert got.m_load == 0
     with pytest.raises(ConfigError, match=r"arm.ranges.panda_joint9: not a moving joint"):
         load("{ panda_joint9 = [0, 1] }")

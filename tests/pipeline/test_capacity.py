@@ -511,7 +511,10 @@ def test_c_reduction_equals_capacity_on_every_reason_code():
 
 def test_c_reduction_equals_capacity_in_the_corner_cases():
     from dlcc_sym.compiled.runtime import compiled
-    from dlcc_sym.pipeline.capacity import NO_FIT, OK, TIPOVER
+    from dlcc_sym.limits.limits import reason_code
+    from dlcc_sym.pipeline.capacity import NO_FIT, OK
+
+    TIPOVER = reason_code("TIPOVER")
 
     case = _footprint()
     model = get_model(structure_of(case.robot, case.task, case.redundancy))

@@ -17,7 +17,7 @@ import pytest
 from dlcc_sym import BasePosition, Options, Redundancy, Task, evaluate
 from dlcc_sym.io.presets import paper_robot
 from dlcc_sym.io.report import result_dict, table
-from dlcc_sym.limits.limits import REASONS, TIPOVER, LimitSet
+from dlcc_sym.limits.limits import REASONS, LimitSet, reason_code
 from dlcc_sym.limits.motors import MotorBand, NoLoadSpeed
 from dlcc_sym.model.support import Support
 
@@ -133,7 +133,7 @@ def test_the_result_reports_the_rest_side():
     heavy = dataclasses.replace(robot, ee_mass=gripper)
     bad = evaluate(heavy, _task(OUT, IN), Redundancy(BasePosition()), Options(counted="tipover"))
     assert bad.m_load == 0 and "first at k=1, tipover_e2, at rest before the start" in bad.capacity.status
-    assert bad.capacity.unrealizable == [(1, "tipover_e2", REASONS[TIPOVER])]
+    assert bad.capacity.unrealizable == [(1, "tipover_e2", REASONS[reason_code("TIPOVER")])]
 
 
 def test_a_horizontal_planar_arm_holds_the_rests_with_zero_torque(cases):
