@@ -5,28 +5,41 @@ trajectory's state Function), so every path counts them from the same numbers.
 
 The holding torques are the model's own Newton–Euler (`Model.dynamics`) at zero rates in the start pose q(0) and the
 end pose q(T): without load at the end-effector mass, and the load's share per kg (the load at the tool point; at
-rest only its weight acts, so a load's inertia does not enter). Where the grid stops short of T, q(T) is the last
-point integrated over [t_m, T] by one RK4 interval of the grid's steps (`Model.step`); the kernels' own rest after
-the end takes the two-step scheme there, so the two end poses agree to the integrator's error, not to the bit.
+rest only its weight acts, so a load's inertia does not enter). Where the grid stops short of T, q(T) is the
+evaluator's own integration carried one interval past the last point (`Model.trajectory`'s end pose, which the
+kernels' rest after the end reads; `guaranteed_library.end_pose`). Not an RK4 step from the last point: its last
+stage, at T, reads the task's rate there, zero where the motion ends at rest, which at a singular end pose (Case 1's
+stretched arm, where the joint rates stay finite as the task rate vanishes) misses q2(T) = 0 by 1.8e-3 rad.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+
+import casadi as ca
 import numpy as np
 
-from ..chain.model import Model
+from ..chain.model import Model, Structure
 from ..chain.steps import JUMP_TOL
+from ..chain.structure import get_model
 from ..limits.path import PathMotion
 from ..limits.registry import path_limits_for
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.task import Task
+from . import guaranteed_library
 from .capacity import Capacity, with_path
+
+
+@lru_cache(maxsize=16)
+def _substep(structure: Structure) -> ca.Function:
+    return guaranteed_library.substep_function(get_model(structure))
 
 
 def end_pose(model: Model, robot: Robot, task: Task | JointTrajectory, t: np.ndarray, q: np.ndarray) -> np.ndarray:
     """q(T): the last grid point's q where the grid reaches T (a joint trajectory's last sample always does), else
-    that point integrated to T by one interval of the grid's steps."""
+    the evaluator's integration from q(0) over the grid `t` and one interval more, to T (`Model.trajectory`'s end
+    pose, the same steps and time arithmetic)."""
     if isinstance(task, JointTrajectory):
         return np.asarray(q[-1], dtype=float)
     total = task.duration
@@ -37,10 +50,10 @@ def end_pose(model: Model, robot: Robot, task: Task | JointTrajectory, t: np.nda
         given["coefficients"] = np.array(task.coefficients)
     if task.law is not None:
         given["law"] = np.array(task.law)
-    step = model.step(model.substeps(t.size))
-    names = step.name_in()[4:]
-    out = step(q=q[-1], t0=t[-1], t1=total, p=robot.parameter_vector(), **{k: given[k] for k in names})
-    return np.asarray(out["q_next"], dtype=float).ravel()
+    ref = [given[k] for k in model.task_symbols()[1]]
+    out = guaranteed_library.end_pose(_substep(model.structure), model.substeps(t.size), np.asarray(q[0], dtype=float),
+                                      np.asarray(t, dtype=float), total, robot.parameter_vector(), ref)
+    return np.asarray(out, dtype=float).ravel()
 
 
 def holding_torques(model: Model, robot: Robot, poses: np.ndarray, trial_load: float) -> tuple[np.ndarray, np.ndarray]:

@@ -113,6 +113,21 @@ def test_a_range_left_only_at_rest_after_the_end_says_by_how_much(tmp_path, monk
     assert found is not None, res.capacity.status
     assert float(found.group(1)) == pytest.approx(excess, rel=1e-3)
 
+def test_a_range_left_at_a_singular_end_pose_says_by_how_much(tmp_path, monkeypatch):
+    """Case 1 with joint 2 kept above 0.1°: every grid point is inside (θ2 >= 0.086 rad on the grid), and the arm
+    ends stretched out, θ2(T) = 0 (|E − F| = l1 + l2), so the rest after the end is outside by 0.1° = 1.745e-3 rad,
+    the excess from the closed form. The reason said "by 0 rad" beside the rest's verdict: its end pose was an RK4
+    step from the last point, θ2 = 1.8e-3 rad inside the range, where the verdict's is the evaluator's own."""
+    monkeypatch.setenv("DLCC_BACKEND", "model")
+    case = _case1_with_range(tmp_path, "[0.1, 180]")
+    res = evaluate(case.robot, case.task, case.redundancy, case.options)
+    assert np.all(res.motion.q[:, 4] > math.radians(0.1)) and res.m_load == 0
+    assert res.capacity.limiting.side == "rest_after"
+    found = re.search(r"joint 2 outside its range \[0.00174533, 3.14159\] by ([0-9.e-]+) rad", res.capacity.status)
+    assert found is not None, res.capacity.status
+    assert float(found.group(1)) == pytest.approx(math.radians(0.1), rel=1e-3)
+
+
 def test_the_compiled_kernels_and_evaluate_many_count_a_range(tmp_path, monkeypatch, compiled_path):
     """The compiled evaluator and evaluate_many (its C lanes) give the symbolic model's range codes and loads: a
     tight range makes the design unrealizable, a wide one leaves the paper's load."""

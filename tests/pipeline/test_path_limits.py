@@ -127,6 +127,26 @@ def test_end_pose_on_the_papers_grid():
     assert np.max(np.abs(res.motion.q[-1] - fine.motion.q[-1])) > 1e-4  # the last point is not the end
 
 
+def test_a_singular_end_pose_is_the_closed_form_stretched_arm(cases):
+    """Case 1 ends with its arm stretched out (|E − F| = l1 + l2 = 1 m, a singular J_a, where the joint rates stay
+    finite as the task's rate goes to zero): q(T) past the paper's grid (t_m = 1.95 s) is the planar arm's closed
+    form there, F the task's end, θ2 = 0 and the stretched arm pointing from F to E (θ0 + θ1 = atan2(E − F)), to
+    the evaluator's integration error (a grid that ends on T: −7e-8 rad). An RK4 step from the last point,
+    whose last stage reads the zero task rate at T, gave θ2 = 1.8e-3 rad."""
+    from dlcc_sym.chain.structure import get_model, structure_of
+
+    case = cases["case1"]
+    res = evaluate(case.robot, case.task, case.redundancy)
+    assert res.motion.t[-1] < case.task.duration
+    model = get_model(structure_of(case.robot, case.task, case.redundancy))
+    q_end = end_pose(model, case.robot, case.task, res.motion.t, res.motion.q)
+    (x_e, y_e, x_f, y_f) = case.task.waypoints[-1]
+    assert math.hypot(x_e - x_f, y_e - y_f) == pytest.approx(sum(link.length for link in case.robot.links))
+    assert q_end[:2] == pytest.approx([x_f, y_f], abs=1e-12)
+    assert abs(q_end[4]) < 1e-6
+    assert q_end[2] + q_end[3] == pytest.approx(math.atan2(y_e - y_f, x_e - x_f), abs=1e-6)
+
+
 @pytest.mark.parametrize("outputs", ["all", "loads"])
 def test_evaluate_many_counts_it(cases, outputs, compiled_path):
     """evaluate_many of designs with and without continuous torques: each design's load and continuous limit
