@@ -51,6 +51,7 @@ from ..limits.limits import (
     ON_JUMP,
     REST_AFTER,
     REST_BEFORE,
+    LimitSet,
     friction_shift,
     intersect_function,
     motor_lines,
@@ -61,7 +62,7 @@ from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
 from . import guaranteed_library
-from .capacity import Capacity, Limiting, capacity
+from .capacity import Capacity, Limiting, Reason, capacity
 from .evaluate import Options, Result, column_details, counted_parts, path_end, trajectory_inputs
 from .parameter_box import (
     BASE_INERTIA,
@@ -458,7 +459,7 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     c_lo[:, kinematic], c_hi[:, kinematic] = np.where(own == OK, 0.0, np.inf), np.where(own == OK, np.inf, 0.0)
     cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
                    result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),
-                   jump=st.flag, side=side, end=path_end(result.task))
+                   jump=st.flag, side=side, end=path_end(result.task), reason=_reasons(limits, robot, result, st))
     vertex = None
     lim = cap.limiting
     if lim is not None and 0 < cap.m_load < np.inf and cap.code[lim.row, lim.column] == OK:
@@ -466,6 +467,13 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
         at = min(range(len(per)), key=lambda i: per[i][2][s, lim.column] if per[i][3][s, lim.column] == OK else np.inf)
         vertex = _vertex(robot, st, per[at][0], fns, bx, lay, lim, corners[at][1])
     return Guaranteed(cap.m_load, result.m_load, cap, vertex, uncertainty)
+
+
+def _reasons(limits: LimitSet, robot: Robot, result: Result, st: States) -> Reason:
+    """The reasons' texts as the nominal result words them (`LimitSet.describer`: which joint's range, by how
+    much), the end pose q(T) the states' own where the grid stops short of T."""
+    rests = None if st.tail < 0 else (lambda: st.q[:, st.tail][None, :])
+    return limits.describer(robot, result.motion.q, rests)
 
 
 def _across(per: list[tuple[Bands, np.ndarray, np.ndarray, np.ndarray]], empty_codes: tuple[int, ...]

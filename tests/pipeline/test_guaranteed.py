@@ -430,3 +430,19 @@ def test_a_range_decided_at_rest_after_the_end_is_the_guaranteed_loads_too():
     _same_limiting(g.limiting, lim)
     assert g.limiting.t == lim.t
     assert guaranteed_dict(g, robot.n)["limiting"]["joint"] == "range_joint2"
+
+
+def test_a_range_is_worded_as_the_nominal_words_it():
+    """Where a joint leaves its range the guaranteed capacity gives the nominal's reason, which joint, its range
+    and by how much (it said the generic "a joint outside its range"): Case 1 with joint 2 kept within [0.05, 2.2]
+    rad, outside only at rest after the end, where the arm is stretched out (θ2(T) = 0: by 0.05 rad, the closed
+    form's excess)."""
+    case = paper_cases()[0]
+    robot = dataclasses.replace(case.robot, joint_ranges=((-math.pi, math.pi), (0.05, 2.2)))
+    res = evaluate(robot, case.task, case.redundancy, Options())
+    excess = max(np.max(res.motion.q[:, 4] - 2.2), 0.05)
+    text = f"joint 2 outside its range [0.05, 2.2] by {excess:.4g} rad"
+    g = guaranteed(res, WIDE)
+    ranges = [(k, col, why) for k, col, why in g.capacity.unrealizable if col == "range_joint2"]
+    assert ranges and all(why == text for _, _, why in ranges)
+    assert ranges == [(k, col, why) for k, col, why in res.capacity.unrealizable if col == "range_joint2"]
