@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..pipeline.capacity import Capacity
 from ..pipeline.evaluate import Case, Result, hold
 from ..pipeline.guaranteed import Guaranteed, guaranteed
 from .config import run
@@ -93,6 +94,10 @@ class Row:
     peaks: Result | None = None
     """The path evaluated with the peaks alone: the robot without any continuous torque (`dynamic` where the config
     gives none)."""
+    static_status: str = "ok"
+    """The held-still capacity's verdict at its smallest pose (`verdict`: "ok", or why it is unrealizable there)."""
+    stretched_status: str | None = None
+    """The stretched-out pose's verdict (None without a maker's pose)."""
 
 
 def continuous_torques(case: Case) -> tuple[tuple[float | None, ...], tuple[str, ...]]:
@@ -130,13 +135,22 @@ def joint_rows(case: Case, result: Result) -> tuple[tuple[JointRow, ...], Result
     return rows, cont
 
 
-def static_along(case: Case, result: Result) -> tuple[float, int, str]:
-    """The smallest static capacity over the path's grid poses (held still at each), its 1-based point and joint."""
-    best = (math.inf, 0, "-")
+def verdict(cap: Capacity) -> str:
+    """A held pose's status as `dlcc run` words it, without its count of points (a held pose is its own two rest
+    states): "ok", or "unrealizable: <reasons>", or the capacity's other status."""
+    if cap.unrealizable:
+        return "unrealizable: " + "; ".join(dict.fromkeys(reason for _, _, reason in cap.unrealizable))
+    return cap.status
+
+
+def static_along(case: Case, result: Result) -> tuple[float, int, str, str]:
+    """The smallest static capacity over the path's grid poses (held still at each), its 1-based point, joint and
+    verdict."""
+    best = (math.inf, 0, "-", "ok")
     for k, q in enumerate(result.motion.q):
         cap = hold(case.robot, q, case.redundancy, case.options).capacity
         if cap.m_load < best[0]:
-            best = (cap.m_load, k + 1, cap.limiting_name)
+            best = (cap.m_load, k + 1, cap.limiting_name, verdict(cap))
     return best
 
 
@@ -144,25 +158,31 @@ def robot_row(case: Case) -> Row:
     if case.robot.urdf is None:
         raise ValueError(f"{case.name}: not a URDF arm")
     result = run(case)
-    static, k, joint = static_along(case, result)
+    static, k, joint, static_status = static_along(case, result)
     urdf = Path(case.robot.urdf.path).name
     maker = MAKERS.get(urdf)
-    stretched = joint_s = None
+    stretched = joint_s = stretched_status = None
     if maker is not None:
         q = np.concatenate([case.task.q0[:3] if case.task.q0 is not None else result.motion.q[0, :3],
                             maker.stretched])
         held = hold(case.robot, q, case.redundancy, replace(case.options, counted="arm")).capacity
-        stretched, joint_s = held.m_load, held.limiting_name
+        stretched, joint_s, stretched_status = held.m_load, held.limiting_name, verdict(held)
     joints, cont = joint_rows(case, result)
     covered = not any(p.counted.any() for p in result.capacity.paths)  # the guaranteed load refuses them
     robust = guaranteed(result, TOLERANCES) if covered else None
     peaks = result if case.robot.continuous_torque is None else run(
         replace(case, robot=replace(case.robot, continuous_torque=None, dwell=(0.0, 0.0))))
-    return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker, joints, cont, robust, peaks)
+    return Row(case.name, urdf, result, static, k, joint, stretched, joint_s, maker, joints, cont, robust, peaks,
+               static_status, stretched_status)
 
 
 def _kg(v: float | None) -> str:
     return "-" if v is None else f"{v:.3f}"
+
+
+def _with(limiting: str, status: str | None) -> str:
+    """A limiting cell with its status where that is not "ok" (as `dlcc run` prints it under its row)."""
+    return limiting if status in (None, "ok") else f"{limiting}; {status}"
 
 
 def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
@@ -187,10 +207,12 @@ def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
         robust = ("not covered: a continuous torque counted" if r.robust is None else
                   "-" if g is None else f"{g.joint_name}, k = {g.k}")
         static = "-" if r.static_joint == "-" else f"{r.static_joint}, k = {r.static_k}"
-        lines.append(f"| {r.name} | {r.urdf} | {_kg(r.dynamic.capacity.m_load)} | {where} | "
+        lines.append(f"| {r.name} | {r.urdf} | {_kg(r.dynamic.capacity.m_load)} | "
+                     f"{_with(where, r.dynamic.capacity.status)} | "
                      f"{_kg(None if r.robust is None else r.robust.m_load)} | "
-                     f"{robust} | {_kg(r.static_min_kg)} "
-                     f"| {static} | {_kg(r.stretched_kg)} | {r.stretched_joint or '-'} | "
+                     f"{_with(robust, None if r.robust is None else r.robust.capacity.status)} | "
+                     f"{_kg(r.static_min_kg)} | {_with(static, r.static_status)} | {_kg(r.stretched_kg)} | "
+                     f"{_with(r.stretched_joint or '-', r.stretched_status)} | "
                      f"{_kg(r.maker.payload_kg if r.maker else None)} |")
     lines += ["", "Guaranteed: the load every robot within ±10 % on each body's mass and inertia entries and ±5 % on",
               "each motor's stall torque and no-load speed carries along the same path, exact",
@@ -217,7 +239,9 @@ def write_robots_report(cases: list[Case], out: Path) -> list[Path]:
     js = out / "robots.json"
     js.write_text(json.dumps({"robots": [{
         "name": r.name, "urdf": r.urdf, "along_path_kg": r.dynamic.capacity.m_load,
-        "along_path_limiting": r.dynamic.capacity.limiting_name,
+        "along_path_limiting": r.dynamic.capacity.limiting_name, "along_path_status": r.dynamic.capacity.status,
+        "guaranteed_status": None if r.robust is None else r.robust.capacity.status,
+        "held_still_status": r.static_status, "stretched_status": r.stretched_status,
         "peaks_alone_kg": (r.peaks or r.dynamic).capacity.m_load, "held_still_kg": r.static_min_kg,
         "guaranteed_kg": None if r.robust is None else r.robust.m_load, "guaranteed_tolerances": TOLERANCES.describe(),
         "held_still_k": r.static_k, "held_still_joint": r.static_joint, "stretched_kg": r.stretched_kg,

@@ -120,3 +120,26 @@ def test_robots_report_with_a_config_continuous_torque_keeps_the_peaks_alone_and
     for kg, limiting in (held, stretched):
         assert float(kg) < peaks.m_load and limiting not in ("", "-") and not limiting.startswith("-")
     assert held[1].split(",")[0].endswith(" RMS")  # held still, the RMS of the holding torque decides
+
+
+def test_robots_report_says_why_a_stretched_pose_carries_nothing(tmp_path):
+    """The Panda with joint 4 kept within [-3, -0.1] rad (`arm.ranges`): the path stays inside (joint 4 runs from
+    -2.47 to -2.36 rad), the maker's stretched pose puts joint 4 at -0.07 rad, 0.03 rad outside, so that pose carries
+    0 kg. robots.md's row said "0.000 | range_joint4" and nothing else; its limiting cell now gives the status as
+    `dlcc run` words it, with the excess of the maker's pose (computed here), and robots.json the same verdict."""
+    from conftest import write
+
+    from dlcc_sym.io.robots_report import MAKERS, write_robots_report
+
+    text = (EXAMPLES / "panda_on_base.toml").read_text().replace(
+        "locked = {", "ranges = { panda_joint4 = [-3.0, -0.1] }\nlocked = {")
+    case = config.load(write(tmp_path, text))
+    excess = MAKERS["panda.urdf"].stretched[3] - (-0.1)
+    md_path, js_path = write_robots_report([case], tmp_path / "out")
+    row = next(line for line in md_path.read_text().splitlines() if line.startswith(f"| {case.name} |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    why = f"unrealizable: joint 4 outside its range [-3, -0.1] by {excess:.4g} rad"
+    assert cells[8:10] == ["0.000", f"range_joint4; {why}"]
+    assert cells[2] != "0.000" and ";" not in cells[3]  # the path itself is inside: no status beside its load
+    robot = json.loads(js_path.read_text())["robots"][0]
+    assert robot["stretched_status"] == why and robot["along_path_status"] == "ok"
