@@ -27,18 +27,27 @@ def _show_warnings() -> None:
         log.addHandler(handler)
 
 
-def _continuous_inputs(case: Case) -> dict[str, object]:
+def _continuous_inputs(case: Case) -> tuple[dict[str, object], str]:
     """main.c's inputs of `dlcc_continuous` for a case with continuous torques (none without): the continuous
     torques and dwells, and the holding torques at rest in q(0) and q(T) as the evaluator computes them (the
-    library's kernels give the trajectory's torques, not the robot's at rest in a pose)."""
+    library's kernels give the trajectory's torques, not the robot's at rest in a pose); and the line that says
+    which entries of the library leave the continuous torque out, with the load they give here ("" without)."""
+    from dataclasses import replace
+
     from ..limits.continuous import ContinuousCapacity, ContinuousTorque
     from ..pipeline.evaluate import evaluate
 
     limit = ContinuousTorque.for_robot(case.robot)
     if limit is None:
-        return {}
-    cont = evaluate(case.robot, case.task, case.redundancy, case.options).capacity.path(ContinuousCapacity.key)
-    return {"continuous": cont.continuous, "dwell": cont.dwell, "hold_nl": cont.hold_nl, "hold_l": cont.hold_l}
+        return {}, ""
+    result = evaluate(case.robot, case.task, case.redundancy, case.options)
+    cont = result.capacity.path(ContinuousCapacity.key)
+    bare = replace(case.robot, continuous_torque=None, dwell=(0.0, 0.0))
+    alone = evaluate(bare, case.task, case.redundancy, case.options).m_load
+    note = (f"note: only dlcc_continuous counts the continuous torque (main.c calls it after dlcc_capacity: "
+            f"{result.m_load:.6g} kg); dlcc_capacity, dlcc_reduce, dlcc_many and dlcc_reduce_lanes leave it out "
+            f"({alone:.6g} kg here): call dlcc_continuous after them, as dlcc_model.h says")
+    return {"continuous": cont.continuous, "dwell": cont.dwell, "hold_nl": cont.hold_nl, "hold_l": cont.hold_l}, note
 
 
 def _codegen(args: argparse.Namespace) -> int:
@@ -66,11 +75,14 @@ def _codegen(args: argparse.Namespace) -> int:
                    trial_load=case.options.trial_load, **model.limits.values(case.robot),
                    counted=case.options.counted_mask(model.limits),
                    singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-    example.update(_continuous_inputs(case))
+    inputs, note = _continuous_inputs(case)
+    example.update(inputs)
     label = f"config {args.config}" if args.config else f"paper {case.name}"
     written = export(Path(args.out), kernels_for(structure), example, case_name=label)
     print("wrote " + ", ".join(str(w) for w in written))
     print(f"build and run: make -C {args.out} && {Path(args.out) / 'example'}")
+    if note:
+        print(note)
     return 0
 
 

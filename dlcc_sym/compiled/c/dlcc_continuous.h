@@ -1,6 +1,11 @@
 
 /* ---------------------------------------------------------------- dlcc_continuous.h (hand-written, dlcc_sym/compiled/c)
- * The continuous torque, in a model exported with continuous torques (dlcc codegen on such a config). */
+ * The continuous torque, in a model exported with continuous torques (dlcc codegen on such a config).
+ *
+ * Only dlcc_continuous counts it. dlcc_capacity, dlcc_reduce, dlcc_many and dlcc_reduce_lanes reduce the per-point
+ * limits alone: their m_load is the load without the continuous torque, larger where a motor's RMS decides. Call
+ * dlcc_continuous on each design's outputs and capacity after them (with dlcc_many, give it `out`: the RMS reads
+ * the per-point torques), as main.c does after dlcc_capacity. */
 
 /* The continuous-torque limit of dlcc_trajectory's outputs `out` on the grid t[0..m-1] over [0, duration] (s), met
  * with the per-point capacity `cap` (dlcc_capacity's, updated in place), as the evaluator does
