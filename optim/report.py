@@ -20,6 +20,7 @@ from dlcc_sym.pipeline.evaluate import Case, Options, Result, counted_parts, eva
 from optim.bound import bound_settings, free_base_bound, start_bound
 from optim.nlp import (
     AGREEMENT_TOL,
+    CONVERGED,
     OptimError,
     OptimResult,
     OptimSettings,
@@ -165,7 +166,14 @@ def _agreement(r: OptimResult) -> str:
 
 
 def _ipopt_line(r: OptimResult) -> str:
-    return f"{sum(r.solve_seconds):.2f} s, {sum(r.iterations)} iterations"
+    """Every IPOPT run's time and iterations added, and the starts that did not converge (their last iterates
+    were not evaluated: the load quoted is the evaluator's on a converged run's coefficients)."""
+    failed = [s for s in r.statuses if s not in CONVERGED]
+    line = f"{sum(r.solve_seconds):.2f} s, {sum(r.iterations)} iterations"
+    if failed:
+        line += (f"; {len(failed)} of {len(r.statuses)} starts not converged ({', '.join(sorted(set(failed)))}), "
+                 "not evaluated")
+    return line
 
 
 PAPER_SOURCE = "the paper preset"

@@ -150,3 +150,18 @@ def test_a_fixed_resolution_that_carries_nothing_gives_a_report(cases, vm):
     assert s.fixed_paper_grid.m_load == 0 and s.fixed_fine_grid.m_load == 0
     text = " ".join(markdown([s], OptimSettings()).split())
     assert "against 0.000 kg for the fixed resolution on the task's grid" in text
+
+
+def test_a_start_that_did_not_converge_is_said_in_the_table(cases, vm):
+    """A K whose second IPOPT start stopped short (Maximum_WallTime_Exceeded: Case 1 with Coulomb friction, whose
+    sign(q̇) is not smooth at q̇ = 0, ran 510 s from a random start): the table's IPOPT cell added its time and
+    iterations into the optimum's, '512.36 s, 234 iterations', and did not say that a start failed; it says so, and
+    that its iterate was not evaluated (the row's load is the evaluator's on the converged run's coefficients)."""
+    study = _study(cases["case1"], WHEELS)
+    member = dataclasses.replace(study.families[0], solve_seconds=[2.04, 510.32], iterations=[37, 197],
+                                 statuses=["Solve_Succeeded", "Maximum_WallTime_Exceeded"])
+    text = markdown([dataclasses.replace(study, families=[member])], OptimSettings())
+    row = next(line for line in text.splitlines() if line.startswith("| optimised, K = 1"))
+    assert row.endswith("| 512.36 s, 234 iterations; 1 of 2 starts not converged (Maximum_WallTime_Exceeded), "
+                        "not evaluated |")
+    assert f"| {member.optimised.m_load:.3f} |" in row
