@@ -35,9 +35,9 @@ Progress = Callable[[str], None] | None
 
 
 def _checked(robot: Robot, task: Task, redundancy: Redundancy, options: Options, settings: LawSettings,
-             law: np.ndarray, duration: float, c: np.ndarray | None) -> tuple[Result, Result]:
+             law: np.ndarray, duration: float, c: np.ndarray | None, open_end: bool = False) -> tuple[Result, Result]:
     """The evaluator on the optimiser's grid and on its 10x grid, with this law, duration and correction."""
-    grid_task = law_task(task, settings, law, duration, c)
+    grid_task = law_task(task, settings, law, duration, c, open_end=open_end)
     return (evaluate(robot, grid_task, redundancy, options, name="optimised"),
             evaluate(robot, fine_task(grid_task), redundancy, options, name="optimised_fine"))
 
@@ -81,14 +81,15 @@ def min_time(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
     for the load (a bisection on the evaluator, the law's shape kept)."""
     if not (math.isfinite(load) and load >= 0):
         raise OptimError(f"the load must be a finite number of kg >= 0, got {load}")
-    LawNLP(robot, task, redundancy, options, settings)  # its refusals (a singular end) before the bisection
+    open_end = LawNLP(robot, task, redundancy, options, settings).open_end  # its refusals before the bisection
     law0 = warm.law if warm is not None else start_law(task, settings.law_coefficients)
     c0 = _warm_correction(task, settings, warm)
     if warm is not None and warm.m_load >= load:
         t0 = warm.duration
     else:
         def carries(t: float) -> float:  # law0 and c0 as they are when called
-            return evaluate(robot, law_task(task, settings, law0, t, c0), redundancy, options).m_load
+            return evaluate(robot, law_task(task, settings, law0, t, c0, open_end=open_end),
+                            redundancy, options).m_load
 
         try:
             t0 = shortest(carries, load, task.duration)
@@ -130,7 +131,7 @@ def _refined(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
     best: LawResult | None = None
     while True:
         nlp = LawNLP(robot, task, redundancy, options, current)
-        start, _ = _checked(robot, task, redundancy, options, current, law0, duration0, c0) \
+        start, _ = _checked(robot, task, redundancy, options, current, law0, duration0, c0, nlp.open_end) \
             if target is None else (None, None)
         load0 = start.m_load if start is not None and 0 < start.m_load < math.inf else 0.0
         run = run_nlp(nlp, law0, c0, load0)
@@ -143,17 +144,19 @@ def _refined(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
                 break
             raise OptimError(f"IPOPT found no free law ({run.status}; the last iterate violates the constraints by "
                              f"{run.violation:.1e})")
-        optimised, fine = _checked(robot, task, redundancy, options, current, run.law, run.duration, run.coefficients)
+        optimised, fine = _checked(robot, task, redundancy, options, current, run.law, run.duration, run.coefficients,
+                                   nlp.open_end)
         result = LawResult(current, nlp.ends, run.law, run.duration, run.load, run.coefficients, optimised, fine,
-                           target)
+                           target, open_end=nlp.open_end)
         refinements.append((current.between, optimised.m_load, fine.m_load))
         if progress:
             progress(f"evaluator: {optimised.m_load:.4f} kg on the optimiser's grid, {fine.m_load:.4f} kg on its "
                      f"10x grid ({100 * result.fine_drop:.3f} % below the NLP's)")
         if target is None and start is not None and optimised.m_load < start.m_load:
             # never worse than the start: the start law is itself a member of the family
-            optimised, fine = _checked(robot, task, redundancy, options, current, law0, duration0, c0)
-            result = LawResult(current, nlp.ends, law0, duration0, start.m_load, c0, optimised, fine, target)
+            optimised, fine = _checked(robot, task, redundancy, options, current, law0, duration0, c0, nlp.open_end)
+            result = LawResult(current, nlp.ends, law0, duration0, start.m_load, c0, optimised, fine, target,
+                               open_end=nlp.open_end)
         if target is not None:
             result.quoted = verified(robot, task, redundancy, options, result)
             if progress:
@@ -179,7 +182,7 @@ def verified(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
         return result.duration
 
     def carries(t: float) -> bool:
-        grid = law_task(task, result.settings, result.law, t, result.coefficients)
+        grid = law_task(task, result.settings, result.law, t, result.coefficients, open_end=result.open_end)
         return evaluate(robot, fine_task(grid), redundancy, options).m_load >= result.target
 
     # the 10x grid falls short by little: bracket upwards from the NLP's T by growing steps, then bisect

@@ -63,6 +63,10 @@ class LawStructure:
     corr_width: int = 0
     continuous: tuple[bool, ...] = ()
     """Per motor, whether its continuous torque counts (the load NLP's `NlpStructure.continuous`)."""
+    open_end: bool = False
+    """A singular end (`LawNLP.open_end`): the rates at t = T are the limits from the left of the approach, each
+    the quadratic extrapolation of the last three points' (`END_WEIGHTS`, rows `g_end`), instead of J_a's rows
+    there."""
 
     @property
     def law(self) -> SplineLaw:
@@ -107,6 +111,8 @@ class LawLayout(JointStates):
     held: int = 2
     n_rms: int = 0
     """The continuous torque's rows (`g_rms`): per counted motor with one, with the load and without it."""
+    n_end: int = 0
+    """A singular end's extrapolation rows (`g_end`, `LawStructure.open_end`): v and w at t = T."""
 
     @property
     def i_law(self) -> int:
@@ -166,8 +172,12 @@ class LawLayout(JointStates):
         return self.g_law + self.n_diff
 
     @property
-    def ncon(self) -> int:
+    def g_end(self) -> int:
         return self.g_rms + self.n_rms
+
+    @property
+    def ncon(self) -> int:
+        return self.g_end + self.n_end
 
     @property
     def nparam(self) -> int:
@@ -319,6 +329,18 @@ def law_functions(model: Model, st: LawStructure) -> LawFunctions:
         return _memo[st]
 
 
+END_WEIGHTS = (1.0, -3.0, 3.0, -1.0)
+"""A rate at t = T from the three points before it: r_n − 3·r_{n−1} + 3·r_{n−2} − r_{n−3} = 0, the parabola through
+them (exact for a quadratic, error O(h³) for a smooth rate)."""
+
+
+def _extrapolation(nq: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The singular end's block: v and w of points n, n − 1, n − 2, n − 3 (nq each, in that order)."""
+    v, w = ca.SX.sym("v", nq, len(END_WEIGHTS)), ca.SX.sym("w", nq, len(END_WEIGHTS))
+    weights = ca.DM(END_WEIGHTS)
+    return ca.vertcat(ca.vec(v), ca.vec(w)), ca.SX(0, 1), ca.vertcat(ca.mtimes(v, weights), ca.mtimes(w, weights))
+
+
 def _build(model: Model, st: LawStructure) -> LawFunctions:
     b = _Blocks(model, st)
     n, sub, nq, wl, wc = st.points, st.substeps, model.nq, st.law_width, st.corr_width
@@ -327,7 +349,8 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
              "delta": model.nx, "q0": nq, "weights": 2, "steps": n - 1, "law_point": 2 * wl * n,
              "law_interval": (3 * sub - 1) * wl * (n - 1), "corr_point": 2 * wc * n,
              "corr_interval": (3 * sub - 1) * wc * (n - 1), "continuous": b.n_rms // 2 + 2 if b.n_rms else 0}
-    lay = LawLayout(nq, r, k, st.law.count, n, b.n_load, b.n_gate, b.load_ub, sizes, st.held, b.n_rms)
+    lay = LawLayout(nq, r, k, st.law.count, n, b.n_load, b.n_gate, b.load_ub, sizes, st.held, b.n_rms,
+                    2 * nq if st.open_end else 0)
     x, par = ca.MX.sym("x", lay.nvar), ca.MX.sym("p", lay.nparam)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", lay.ncon)
     parts = dict(zip(PARAMS, ca.vertsplit(par, np.cumsum([0, *[sizes[q] for q in PARAMS]]).tolist()), strict=True))
@@ -375,6 +398,12 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
         idx_rr = np.stack([np.concatenate([lay.q_index(i), [lay.i_load]]) for i in (0, n - 1)], 1)
         pieces.append((_functions("rms_rest", b.rms_rest, b.glob), idx_rr, np.repeat(rows, 2, axis=1),
                        ca.vertcat(ca.mtimes(scale, dwell.T), dwell.T)))
+    if st.open_end:  # v_n and w_n, each Σ_j END_WEIGHTS[j]·(point n − j's) = 0
+        last = [n - 1 - j for j in range(len(END_WEIGHTS))]
+        idx_e = np.concatenate([lay.i_v + nq * i + np.arange(nq) for i in last] +
+                               [lay.i_a + nq * i + np.arange(nq) for i in last])[:, None]
+        pieces.append((_functions("end", _extrapolation(nq), b.glob), idx_e,
+                       (lay.g_end + np.arange(lay.n_end))[:, None], ca.MX(0, 1)))
     g, jac, hess = assemble(pieces, lay.nvar, lay.ncon, xe, lam_g, glob)
     w = parts["weights"]
     f = w[0] * x[lay.i_time] - w[1] * x[lay.i_load]

@@ -29,9 +29,15 @@ from dlcc_sym.model.task import MAX_DURATION, MIN_DURATION, Task
 from dlcc_sym.model.timelaw import SPLINE, SplineLaw, spline_fit, spline_values
 from dlcc_sym.pipeline.evaluate import Options, Result
 from dlcc_sym.pipeline.start_pose import start_configuration
-from optim.law_blocks import PARAMS, LawStructure, law_functions, law_windows, stage_instants
+from optim.law_blocks import END_WEIGHTS, PARAMS, LawLayout, LawStructure, law_functions, law_windows, stage_instants
 from optim.nlp import CONVERGED, OptimError, det_margin
 from optim.nlp_layout import coefficient_windows
+
+OPEN_END_MARGIN = 20.0
+"""At a singular end on a grid short of T, the points before T keep J_a's Hadamard ratio above this multiple of
+the evaluator's `Options.singular_tol`: approaching a stretched arm at rest the ratio falls in proportion to the
+distance to T (the elbow angle goes as sqrt(1 − s), and 1 − s as (T − t)²), and the 10x grid's last point lies ten
+times nearer T than the optimiser's."""
 
 ENDS = {"free": 1, "rest": 2, "still": 3}
 """How the free law starts and ends, and how many of its coefficients each end holds: free (any speed >= 0, as the
@@ -122,10 +128,14 @@ def optimiser_points(grid: int, settings: LawSettings) -> int:
 
 
 def law_task(task: Task, settings: LawSettings, law: np.ndarray, duration: float,
-             coefficients: np.ndarray | None = None, *, grid: int | None = None) -> Task:
+             coefficients: np.ndarray | None = None, *, grid: int | None = None, open_end: bool = False) -> Task:
     """The task with the spline law `law` over `duration` on the optimiser's grid (`optimiser_points`, or `grid`
-    points) and the correction's coefficients: what the evaluator checks an optimum on."""
+    points, t = 0 .. T) and the correction's coefficients: what the evaluator checks an optimum on. With
+    `open_end` (a singular end, `LawNLP.open_end`) the same points without t = T, the robot at rest in q(T)."""
     points = grid if grid is not None else optimiser_points(task.grid, settings)
+    if open_end:
+        return dataclasses.replace(law_task(task, settings, law, duration, coefficients, grid=points),
+                                   grid=points - 1, include_end=False)
     corr = settings.correction
     c = None if corr is None else tuple(map(tuple, np.zeros((task.redundancy_size, corr.count))
                                             if coefficients is None else np.asarray(coefficients, dtype=float)))
@@ -180,12 +190,15 @@ class LawNLP:
                                                                                                strict=False))
         self.structure = st = LawStructure(model.structure, n, settings.substeps, counted, lw, wl, ENDS[self.ends],
                                            cw, wc, continuous if any(continuous) else ())
-        self.functions = fns = law_functions(model, st)
-        lay = fns.layout
         pv = robot.parameter_vector()
         self.q0 = start_configuration(model, pv, grid, ranges=range_bounds(model, robot))
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))  # type: ignore[arg-type]
         self.taus = np.linspace(0.0, 1.0, n)
+        self.open_end = corr is None and self._singular_end(pv)
+        if self.open_end:
+            self.structure = st = dataclasses.replace(st, open_end=True)
+        self.functions = fns = law_functions(model, st)
+        lay = fns.layout
         limits = np.asarray(limit_values(model, robot)[1]).ravel()[pv.size:]
         self.p = self._parameters(pv, limits, np.zeros(2))
         gate_lb, gate_ub = (np.asarray(v).ravel() for v in fns.bounds(pv, *np.split(limits, np.cumsum(
@@ -196,8 +209,9 @@ class LawNLP:
         self.ubg = np.concatenate([np.zeros(lay.g_load), np.tile(lay.load_ub, n), np.tile(gate_ub, n),
                                    np.inf * np.ones(n), np.tile(lay.load_ub, 2), np.inf * np.ones(lay.n_diff),
                                    np.zeros(lay.n_rms)])  # T_c·(mean τ²/τ_c² − 1) <= 0 per motor
-        if corr is None:
-            self._check_end(pv)
+        self.lbg, self.ubg = (np.concatenate([b, np.zeros(lay.n_end)]) for b in (self.lbg, self.ubg))
+        if self.open_end:
+            self._open_end(lay)
         labels = model.task_labels[model.task_dim:]
         vary = labels if settings.vary is None else settings.vary
         unknown = [v for v in vary if v not in labels]
@@ -205,16 +219,39 @@ class LawNLP:
             raise ParameterError(f"vary: {unknown} are not redundancy variables of this family ({labels})")
         self.varied = np.array([label in vary for label in labels])
 
-    def _check_end(self, pv: np.ndarray) -> None:
-        """With the straight-line resolution the joint path is the task's whatever the law: an end pose below the
-        NLP's singularity margin cannot be escaped (the load NLP's `--fixed-end` check, `optim.end_pose`)."""
+    def _singular_end(self, pv: np.ndarray) -> bool:
+        """Whether the straight-line resolution ends below the NLP's singularity margin. The joint path is then the
+        task's whatever the law, so the end pose cannot be escaped; a task whose grid stops short of T (t_k =
+        (k − 1)·T/m, the paper's) is evaluated as the evaluator does it (`_open_end`), one whose grid holds t = T is
+        refused, as the evaluator finds the end singular or its acceleration unbounded there (`--fixed-end`'s check
+        in the load NLP, `optim.end_pose`)."""
         q_end = self.motion(spline_fit("linear", self.structure.law.count), None)[0][-1]
         ratio = float(self.model.kinematics(q_end, pv)[7])  # type: ignore[arg-type]
-        if not ratio >= self.det_margin:
+        if ratio >= self.det_margin:
+            return False
+        if self.task.include_end:
             raise OptimError(f"the straight-line resolution ends at a singular pose (|det J_a| / product of row "
-                             f"norms {ratio:.2g} at t = T, below the NLP's margin {self.det_margin:g}): no time law "
-                             "changes the joint path; optimise the resolution with it (coefficients K > 0, a free "
-                             "end)")
+                             f"norms {ratio:.2g} at t = T, below the NLP's margin {self.det_margin:g}) and the "
+                             "task's grid holds t = T: no time law changes the joint path; optimise the resolution "
+                             "with it (coefficients K > 0, a free end) or let the grid stop short of T")
+        return True
+
+    def _open_end(self, lay: LawLayout) -> None:
+        """A singular end on a grid that stops short of T, handled as the evaluator handles it: the points before
+        T and the robot at rest in the end pose q(T). At the singular pose J_a's rows do not give the rates (with
+        the law at rest, J_a w = s''·ΔX has no solution), while the rates approaching it have limits: a stretched
+        arm's elbow angle goes as sqrt(1 − s), which is ∝ T − t, so its rate stays finite up to T and jumps to 0
+        at the rest, and the evaluator's 10x grid finds the load falling towards T (the cubic on Case 1: 62.10 kg
+        on the task's 40 points, 54.74 kg on the 10x grid of the optimiser's 78). So at t = T the load and gate
+        rows see the limits from the left, extrapolated from the three points before (`law_blocks.END_WEIGHTS`),
+        J_a's rows and the det row there are dropped, and the points before T keep the Hadamard ratio above the
+        evaluator's singularity tolerance with room for the 10x grid's points nearer T (`OPEN_END_MARGIN`). The
+        re-checks evaluate the law on the same points without t = T (`law_task`'s open_end), as `dlcc run` does."""
+        n, nq = self.points, lay.nq
+        point_rows = np.concatenate([lay.eq_offset(n - 1) + np.arange(2 * nq), [lay.g_det + n - 1]])
+        self.lbg[point_rows], self.ubg[point_rows] = -np.inf, np.inf
+        self.det_margin = min(self.det_margin, OPEN_END_MARGIN * self.options.singular_tol)
+        self.lbg[lay.g_det:lay.g_det + n - 1] = self.det_margin
 
     # ------------------------------------------------------------------ numbers
     def _parameters(self, pv: np.ndarray, limits: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -302,6 +339,9 @@ class LawNLP:
     def initial_guess(self, law: np.ndarray, c: np.ndarray | None, duration: float, load: float) -> np.ndarray:
         q, v, w = self.motion(law, c)
         cv = np.zeros(0) if c is None else np.asarray(c, dtype=float).ravel(order="F")
+        if self.open_end:  # J_a⁻¹ at the singular end pose is no rate: the limits from the left (`_open_end`)
+            k = len(END_WEIGHTS)
+            v[-1], w[-1] = (-np.asarray(END_WEIGHTS[1:]) @ r[-2:-k - 1:-1] for r in (v, w))
         return np.concatenate([cv, law, [duration, load], q[1:].ravel(), v.ravel(), w.ravel()])
 
     def bounds(self, duration: float | None, load: float | None) -> tuple[np.ndarray, np.ndarray]:
@@ -367,6 +407,8 @@ class LawResult:
     quoted: float | None = None
     runs: list[LawRun] = field(default_factory=list)
     refinements: list[tuple[int, float, float]] = field(default_factory=list)
+    open_end: bool = False
+    """Whether the end is singular and checked without t = T (`LawNLP.open_end`)."""
 
     @property
     def m_load(self) -> float:
@@ -399,5 +441,5 @@ class LawResult:
         """`task` (its own grid) with this law, this duration (or `duration`) and this correction: what a config's
         `time_law = "spline"` and `law` reproduce."""
         t = law_task(task, self.settings, self.law, self.duration if duration is None else duration,
-                     self.coefficients)
+                     self.coefficients, open_end=self.open_end)
         return dataclasses.replace(t, grid=task.grid, include_end=task.include_end)

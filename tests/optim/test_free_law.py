@@ -131,11 +131,33 @@ def test_the_shortest_time_carries_the_load_on_the_fine_grid(cases):
     assert quoted < 0.9 * shortest(cubic, 30.0, task.duration)
 
 
-def test_a_singular_end_the_law_cannot_move_is_refused_at_once(cases):
-    case = cases["case1"]  # the straight line ends with the arm stretched
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_the_free_law_carries_at_least_the_cubic_it_starts_from(cases, name):
+    """The cubic s = 3τ² − 2τ³ is a member of the free law's family and its first iterate, so IPOPT's optimum
+    carries at least the cubic: on the check's own grids (the 10x grid of the optimiser's points) and on the task's
+    grid (`dlcc run`). Case 1 ends with the arm stretched (J_a singular at t = T, a grid short of T): the free law
+    takes that end as the evaluator does, the points before T and the robot at rest in q(T), and its NLP's optimum
+    is the evaluator's on its points (the rates at T⁻ extrapolated) and on their 10x grid."""
+    case = cases[name]
+    task = dataclasses.replace(case.task, grid=8)
+    settings = LawSettings(law_coefficients=8)
+    r = max_load(case.robot, task, case.redundancy, case.options, settings)
+    assert r.runs[-1].converged and r.open_end == (name == "case1")
+    # the NLP's RK4 (2 substeps per interval) and the evaluator's integration differ most next to the singular end
+    assert r.optimised.m_load == pytest.approx(r.load_nlp, rel=1e-5)
+    assert r.fine_drop < 1e-3
+    cubic = law_task(task, r.settings, spline_fit("cubic", 8), task.duration, open_end=r.open_end)
+    on_grid, on_fine = (evaluate(case.robot, t, case.redundancy, case.options).m_load
+                        for t in (cubic, fine_task(cubic)))
+    assert 0 < on_fine <= on_grid and r.load_nlp > on_grid
+    assert r.m_load >= on_fine and r.m_load >= evaluate(case.robot, task, case.redundancy, case.options).m_load
+
+
+def test_a_singular_end_on_a_grid_that_holds_it_is_refused_at_once(cases):
+    case = cases["case1"]  # the straight line ends with the arm stretched, and the grid holds t = T
+    task = dataclasses.replace(case.task, grid=6, include_end=True)
     with pytest.raises(OptimError, match="straight-line resolution ends at a singular pose"):
-        max_load(case.robot, dataclasses.replace(case.task, grid=6), case.redundancy, case.options,
-                 LawSettings(law_coefficients=6))
+        max_load(case.robot, task, case.redundancy, case.options, LawSettings(law_coefficients=6))
 
 
 def test_the_rests_at_both_ends_bound_the_free_law():
