@@ -241,12 +241,15 @@ class BlockSet:
     """The gate rows' bounds from the robot's numbers and the speed margin."""
     n_rms: int = 0
     """The continuous torque's rows (`Layout.n_rms`)."""
+    called: bool = False
+    """The interval block calls its stage solve as a function (`CALL_STAGES_ABOVE`, a long chain)."""
 
-    def with_library(self, library: str) -> BlockSet:
-        """The same blocks with their Jacobians and Hessians taken from a compiled blocks library (the values y
-        stay CasADi's: `nlpsol` differentiates them for its own `nlp_grad`). Same numbers, bit for bit."""
+    def with_library(self, library: str, names: tuple[str, ...] | None = None) -> BlockSet:
+        """The same blocks with the Jacobians and Hessians of the pieces `names` (None: all) taken from a compiled
+        blocks library (the values y stay CasADi's: `nlpsol` differentiates them for its own `nlp_grad`). Same
+        numbers, bit for bit."""
         pieces = {name: p._replace(jac=ca.external(p.jac.name(), library), hess=ca.external(p.hess.name(), library))
-                  for name, p in self.pieces.items()}
+                  if names is None or name in names else p for name, p in self.pieces.items()}
         return dataclasses.replace(self, pieces=pieces)
 
 
@@ -257,5 +260,5 @@ def block_set(model: Model, st: NlpStructure, prefix: str = "") -> BlockSet:
                                                                       ("rest", b.rest), ("start", b.start),
                                                                       ("rms", b.rms), ("rms_rest", b.rms_rest))
               if blk is not None}
-    return BlockSet(pieces, b.r, b.n_load, b.n_gate, b.load_ub, b.bounds, b.n_rms)
+    return BlockSet(pieces, b.r, b.n_load, b.n_gate, b.load_ub, b.bounds, b.n_rms, b.called)
 

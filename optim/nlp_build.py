@@ -136,8 +136,9 @@ class NlpFunctions:
             folder = nlp_cache.cached_blocks(up.model, self.structure, up.cc, quick) if ready and stage in below \
                 else None
             if folder is not None:
-                fns, _ = build_functions(up.model, self.structure,
-                                         up.blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)))
+                library = str(folder / nlp_cache.BLOCKS_LIBRARY)
+                names = nlp_cache.quick_pieces(up.blocks) if quick else None
+                fns, _ = build_functions(up.model, self.structure, up.blocks.with_library(library, names))
                 self.functions = {f.name(): f for f in fns}
                 self.build.stage = "quick" if quick else "blocks"
                 if clear:
@@ -330,7 +331,8 @@ def _load_or_build(model: Model, st: NlpStructure) -> NlpFunctions:
         if folder is not None:
             stage = "quick" if quick else "blocks"
             break
-    with_blocks = blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY)) if folder is not None else blocks
+    names = nlp_cache.quick_pieces(blocks) if stage == "quick" else None
+    with_blocks = blocks.with_library(str(folder / nlp_cache.BLOCKS_LIBRARY), names) if folder is not None else blocks
     fns, lay = build_functions(model, st, with_blocks)
     info = NlpBuild("", None, False, build_s=time.perf_counter() - t0, compiled=False, stage=stage)
     out = _uncompiled(st, lay, fns, info)

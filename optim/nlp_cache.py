@@ -53,11 +53,21 @@ faster than the function (TIAGo's point Hessian, 200 k instructions, 4.6 MB of C
 either way); the paper's largest (Case 2's interval Hessian, 61 k) stay at -O1."""
 BIG_CFLAGS = ("-O0", "-fPIC", "-fno-math-errno")
 QUICK_CFLAGS = BIG_CFLAGS
-"""The quick blocks (`build_blocks(quick=True)`): every block function at -O0, compiled before the -O1 blocks so a
-cold run leaves the virtual machine within seconds (GCC: paper Case 1's 0.8 MB of blocks in 2.7 s of CPU against
-11.5 s at -O1, Case 2's 1.5 MB in 4.1 s against 28 s; IPOPT per run at Case 1 K = 4: 1.37 s on the virtual machine,
-0.98 s with the quick blocks, 0.69 s with the -O1 ones, the same iterates). A warm run never uses them: the NLP's
-library links the -O1 blocks."""
+"""The quick blocks (`build_blocks(quick=True)`, `quick_pieces`): block functions at -O0, compiled before the -O1
+blocks so a cold run leaves the virtual machine within seconds (GCC: paper Case 1's 0.8 MB of blocks in 2.7 s of CPU
+against 11.5 s at -O1, Case 2's 1.5 MB in 4.1 s against 28 s; IPOPT per run at Case 1 K = 4: 1.37 s on the virtual
+machine, 0.98 s with the quick blocks, 0.69 s with the -O1 ones, the same iterates). A warm run never uses them: the
+NLP's library links the -O1 blocks."""
+
+
+def quick_pieces(blocks: BlockSet) -> tuple[str, ...] | None:
+    """The pieces whose derivatives the quick blocks hold: every piece (None) where the interval block inlines its
+    stage solves, the interval's alone where it calls the solve (`nlp_blocks.CALL_STAGES_ABOVE`). There the
+    virtual machine spends nearly all of a Hessian's time in the interval's calls of the solve's derivative
+    functions (TIAGo: 27.7 ms per interval against 1.6 ms per point, 3.3 s of an evaluation's 3.4 s), and its
+    derivatives are 1.5 MB of the blocks' 8.8 MB of C: 4 s of -O0 instead of 18 s, so the quick stage arrives
+    seconds after the start rather than half a minute, and the -O1 blocks follow sooner."""
+    return ("interval",) if blocks.called else None
 META = "meta.json"
 
 
@@ -115,8 +125,8 @@ def cached_blocks(model: Model, st: NlpStructure, cc: str, quick: bool = False) 
 
 def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None, quick: bool = False) -> Path:
     """The folder of `st`'s compiled blocks, compiling them if the cache lacks them (under the entry's lock);
-    `quick`: the quick blocks, both files at `QUICK_CFLAGS` (two files still: one compiler's memory stays that of
-    the larger, ~0.9 GB for TIAGo's point Hessian)."""
+    `quick`: the quick blocks (`quick_pieces`), every file at `QUICK_CFLAGS` (two files still where both are there:
+    one compiler's memory stays that of the larger)."""
     from dlcc_sym.compiled.build import _locked, find_compiler
 
     cc = find_compiler()
@@ -130,7 +140,9 @@ def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None,
         if hit is not None:
             return hit
         blocks = blocks or block_set(model, st, block_prefix(model, st))
-        functions = [f for p in blocks.pieces.values() for f in (p.y, p.jac, p.hess)]
+        names = quick_pieces(blocks) if quick else None
+        functions = [f for name, p in blocks.pieces.items()
+                     for f in ((p.y, p.jac, p.hess) if names is None else (p.jac, p.hess) if name in names else ())]
         sources = {}  # file -> source; the functions past O0_ABOVE in a file of their own, compiled at -O0
         for name, part in ((BLOCKS_SOURCE, [f for f in functions if f.n_instructions() <= O0_ABOVE]),
                            (BLOCKS_BIG_SOURCE, [f for f in functions if f.n_instructions() > O0_ABOVE])):
