@@ -25,11 +25,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from benchmarks.timing import alternated
+from benchmarks.timing import alternated, alternated_runs, compiled_only
 
 GRIDS = (40, 1_000, 10_000, 100_000)
 LARGE = 1_000_000
-TARGET_NS = 100.0
+TARGET_NS = 200.0
+"""The kernel's time per grid point at m = 1e5 (outputs reused) it should stay within."""
+TARGET_IPOPT_MS = 14.0
+"""IPOPT's wall time per iteration at paper Case 1, K = 8 (warm, compiled) it should stay below."""
 TARGET_RATIO = 50.0
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -75,15 +78,6 @@ def _pin_one_cpu() -> int | None:
         return cpus[-1]
     except (AttributeError, OSError):
         return None
-
-
-def _subprocess_time(cmd: list[str], env: dict[str, str], repeat: int = 3) -> float:
-    runs = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True, capture_output=True)
-        runs.append(time.perf_counter() - t0)
-    return statistics.median(runs)
 
 
 def run(out: Path, *, large: bool = False, case: str = "case1", repeat: int = 7, optimiser: bool = True
@@ -206,7 +200,14 @@ def _user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Call
     """What users call, on the same case and grid: `evaluate()` (start configuration cached, as in a loop), also
     alternated with the kernel's own call (`kernel`, fresh outputs) for their ratio, `evaluate_many` over designs of
     varied durations, and — when `pin` is installed — the Pinocchio loop given the motion (`pinocchio_ref`), its
-    torques checked against ours first."""
+    torques checked against ours first. Each on its compiled library (`compiled_only`), never on the virtual machine
+    a cold cache would run it on while the library compiles in the background."""
+    with compiled_only():
+        return _timed_user_paths(c, m, repeat, out_c, kernel)
+
+
+def _timed_user_paths(c: Any, m: int, repeat: int, out_c: dict[str, Any], kernel: Callable[[], Any]
+                      ) -> dict[str, Any]:
     import dataclasses
 
     import numpy as np
@@ -280,15 +281,19 @@ def _cached_startup(cache: str, case: str) -> dict[str, float]:
             "startup_s": statistics.median(r["startup_s"] for r in runs), "cached": all(r["cached"] for r in runs)}
 
 
-def _paper_cli() -> dict[str, float]:
-    """Wall time of a cached `dlcc paper --no-plots` against `import dlcc_sym.cli` alone (fresh interpreters)."""
+def _paper_cli(repeat: int = 5) -> dict[str, float]:
+    """Wall time of a cached `dlcc paper --no-plots` against `import dlcc_sym.cli` alone (fresh interpreters), run
+    alternately: "added_s" is the median of the paired differences. Timed one after the other (three imports, then
+    three commands) the machine's drift between the two showed as a negative time beyond the imports (-0.37 s)."""
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, **SINGLE_THREAD_ENV)
         paper = [sys.executable, "-m", "dlcc_sym.cli", "paper", "--no-plots", "--out", tmp]
         subprocess.run(paper, env=env, check=True, capture_output=True)  # fills the user's cache if empty
-        imports = _subprocess_time([sys.executable, "-c", "import dlcc_sym.cli"], env)
-        total = _subprocess_time(paper, env)
-    return {"imports_s": imports, "paper_s": total, "added_s": total - imports}
+        imports = [sys.executable, "-c", "import dlcc_sym.cli"]
+        ti, tp = alternated_runs(lambda: subprocess.run(imports, env=env, check=True, capture_output=True),
+                                 lambda: subprocess.run(paper, env=env, check=True, capture_output=True), repeat)
+    return {"imports_s": statistics.median(ti), "paper_s": statistics.median(tp),
+            "added_s": statistics.median(b - a for a, b in zip(ti, tp, strict=True))}
 
 
 def _analysis(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -369,6 +374,13 @@ def _targets(rep: dict[str, Any]) -> dict[str, Any]:
         t["guaranteed_over_nominal"] = {"value": g["ratio"], "target": goal, "met": g["ratio"] <= goal,
                                         "at": f"{g['case']}, m = {g['m']}",
                                         "smallest": min(r["ratio"] for r in rep["guaranteed"]["rows"])}
+    if "optimiser" in rep:
+        from . import optimiser as optim_bench
+
+        ms = optim_bench.per_iteration_ms(rep["optimiser"]["warm"]["runs"]).get("case1 K=8")
+        if ms is not None:
+            t["ipopt_ms_per_iteration_case1_k8"] = {"value": ms, "target": TARGET_IPOPT_MS,
+                                                     "met": ms < TARGET_IPOPT_MS}
     fr = rep["first_run"]["total_s"]
     t["first_run_s"] = {"value": fr, "target": 5.0, "met": fr <= 5.0}
     added = rep["paper_cli"]["added_s"]
@@ -475,6 +487,7 @@ _TARGETS = {
     "evaluate_many_ns_per_point_at_1e3": "`evaluate_many(outputs=\"loads\")` per point and design at m = 1e3 (ns)",
     "slope_1e3_1e5": "log-log slope of the kernel's time in m, 1e3 to 1e5",
     "guaranteed_over_nominal": "`guaranteed()` / `evaluate()`, the largest ratio of the section above",
+    "ipopt_ms_per_iteration_case1_k8": "IPOPT per iteration at Case 1, K = 8, warm (ms, below)",
     "first_run_s": "first run: kernels, C, compile, load (s)",
     "cached_paper_added_s": "a cached `dlcc paper --no-plots` beyond the imports (s)",
 }

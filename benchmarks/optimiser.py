@@ -108,6 +108,7 @@ def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None)
                                   for r, runs in zip(warm["runs"], per_run, strict=True)}
     rep["ipopt_median_cpu_s"] = {f"{r['case']} K={r['K']}": statistics.median(x["cpu_s"] for x in runs)
                                  for r, runs in zip(warm["runs"], per_run, strict=True)}
+    rep["ipopt_median_ms_per_iteration"] = per_iteration_ms(warm["runs"])
     rep["before_first_iteration_s"] = {f"{r['case']} K={r['K']}": r["before_first_iteration_s"]
                                        for r in warm["runs"]}
     if commands:
@@ -122,6 +123,12 @@ def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None)
     return rep
 
 
+def per_iteration_ms(runs: list[dict[str, Any]]) -> dict[str, float]:
+    """Per problem ("case1 K=8"), the median over its IPOPT runs of wall time / iterations, in ms."""
+    return {f"{r['case']} K={r['K']}": statistics.median(1e3 * x["wall_s"] / max(x["iterations"], 1)
+                                                         for x in r["ipopt"]) for r in runs}
+
+
 def summary(rep: dict[str, Any]) -> list[str]:
     """Lines for `dlcc bench`'s printout and reports/bench.md."""
     cold = rep["cold"]["runs"][0]
@@ -130,7 +137,9 @@ def summary(rep: dict[str, Any]) -> list[str]:
              "before IPOPT's first iteration",
              "IPOPT per run (median wall / CPU s): " + ", ".join(
                  f"{k} {rep['ipopt_median_wall_s'][k]:.2f}/{rep['ipopt_median_cpu_s'][k]:.2f}"
-                 for k in rep["ipopt_median_wall_s"])]
+                 for k in rep["ipopt_median_wall_s"]),
+             "IPOPT per iteration (median wall ms): " + ", ".join(
+                 f"{k} {v:.1f}" for k, v in per_iteration_ms(rep["warm"]["runs"]).items())]
     for key, label in (("optimize_case1_k4", "dlcc optimize examples/paper_case1.toml -K 4"),
                        ("optimize_paper", "dlcc optimize")):
         if key in rep:
