@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 import time
@@ -58,6 +59,23 @@ blocks so a cold run leaves the virtual machine within seconds (GCC: paper Case 
 against 11.5 s at -O1, Case 2's 1.5 MB in 4.1 s against 28 s; IPOPT per run at Case 1 K = 4: 1.37 s on the virtual
 machine, 0.98 s with the quick blocks, 0.69 s with the -O1 ones, the same iterates). A warm run never uses them: the
 NLP's library links the -O1 blocks."""
+
+
+HOT = '__attribute__((optimize("O1")))'
+"""GCC's mark of a function compiled at -O1 in a -O0 file (`hot_callees`); other compilers ignore it (a warning)."""
+
+
+def hot_callees(source: str) -> str:
+    """`source` (generated C) with the functions that its functions call more than once marked `HOT`: the
+    interval block's calls of its stage solve and of the solve's derivative functions (`nlp_blocks.CALL_STAGES_ABOVE`),
+    short functions called hundreds of times per interval, where the long straight-line bodies that call them cost
+    the compile time. The quick blocks at -O0 with these at -O1: TIAGo's interval Hessian 1.22 ms per call, as at
+    -O1 throughout (1.23 ms) and against 4.33 ms at -O0, for 5.7 s of GCC against 3.7 s at -O0 and 14 s at -O1;
+    the same operations, so the same bits."""
+    for name in re.findall(r"^static int (casadi_f\d+)\(", source, re.M):
+        if len(re.findall(rf"\b{name}\(", source)) > 2:  # its definition, and more than one call
+            source = source.replace(f"static int {name}(", f"static int {HOT} {name}(", 1)
+    return source
 
 
 def quick_pieces(blocks: BlockSet) -> tuple[str, ...] | None:
@@ -150,7 +168,7 @@ def build_blocks(model: Model, st: NlpStructure, blocks: BlockSet | None = None,
                 cg = ca.CodeGenerator(name, {"with_header": False, "verbose": False})
                 for f in part:
                     cg.add(f)
-                sources[name] = cg.dump()
+                sources[name] = hot_callees(cg.dump()) if quick else cg.dump()
         key = _digest({**block_identity(model, st), "casadi": ca.__version__, "compiler": cc, "flags": list(CFLAGS),
                        "big_flags": list(BIG_CFLAGS),
                        "sources": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in sources.items()},

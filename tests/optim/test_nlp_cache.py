@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -26,8 +27,9 @@ def test_quick_blocks_of_a_called_stage_solve_hold_the_interval_derivatives_alon
     """Where the interval block calls its stage solve (a long chain: `CALL_STAGES_ABOVE`, forced here on paper
     Case 1), the virtual machine spends nearly all of a Hessian's time in the interval's calls, so the quick blocks
     hold the interval's Jacobian and Hessian alone (a fraction of the blocks' C) and the other pieces stay on the
-    virtual machine in the quick stage: the quick library exports no other block, and a solve in the quick stage
-    gives the virtual machine's iterates to the bit."""
+    virtual machine in the quick stage: the quick library exports no other block; the solve's functions, called
+    many times per interval, are marked for -O1 in the -O0 file and the blocks' long bodies are not; and a solve
+    in the quick stage gives the virtual machine's iterates to the bit."""
     monkeypatch.setattr(nbl, "CALL_STAGES_ABOVE", 0)
     monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv(nb.COMPILE_ENV, "1")
@@ -48,6 +50,9 @@ def test_quick_blocks_of_a_called_stage_solve_hold_the_interval_derivatives_alon
     for name in ("point_jac", "point_hess", "rest_jac", "rest_hess", "point_y", "interval_y"):
         assert f"int {prefix}{name}(" not in source, name
     assert not (folder / nlp_cache.BLOCKS_BIG_SOURCE).exists()
+    hot = set(re.findall(rf"static int {re.escape(nlp_cache.HOT)} (casadi_f\d+)\(", source))
+    bodies = set(re.findall(r"return (casadi_f\d+)\(arg, res, iw, w, mem\);", source))
+    assert len(hot) >= 2 and len(bodies) == 2 and not hot & bodies
     fns._upgrade.quick_ready = True
     quick = nlp.solve(zero, 1.0)
     assert fns.build.stage == "quick"
