@@ -109,6 +109,7 @@ def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None)
     rep["ipopt_median_cpu_s"] = {f"{r['case']} K={r['K']}": statistics.median(x["cpu_s"] for x in runs)
                                  for r, runs in zip(warm["runs"], per_run, strict=True)}
     rep["ipopt_median_ms_per_iteration"] = per_iteration_ms(warm["runs"])
+    rep["ipopt_median_cpu_ms_per_iteration"] = per_iteration_ms(warm["runs"], "cpu_s")
     rep["before_first_iteration_s"] = {f"{r['case']} K={r['K']}": r["before_first_iteration_s"]
                                        for r in warm["runs"]}
     if commands:
@@ -123,23 +124,25 @@ def run(*, repeat: int = 3, commands: bool = True, cpus: set[int] | None = None)
     return rep
 
 
-def per_iteration_ms(runs: list[dict[str, Any]]) -> dict[str, float]:
-    """Per problem ("case1 K=8"), the median over its IPOPT runs of wall time / iterations, in ms."""
-    return {f"{r['case']} K={r['K']}": statistics.median(1e3 * x["wall_s"] / max(x["iterations"], 1)
+def per_iteration_ms(runs: list[dict[str, Any]], time: str = "wall_s") -> dict[str, float]:
+    """Per problem ("case1 K=8"), the median over its IPOPT runs of the run's `time` (wall_s, or cpu_s: steadier on
+    a shared machine) / its iterations, in ms."""
+    return {f"{r['case']} K={r['K']}": statistics.median(1e3 * x[time] / max(x["iterations"], 1)
                                                          for x in r["ipopt"]) for r in runs}
 
 
 def summary(rep: dict[str, Any]) -> list[str]:
     """Lines for `dlcc bench`'s printout and reports/bench.md."""
     cold = rep["cold"]["runs"][0]
+    cpu = per_iteration_ms(rep["warm"]["runs"], "cpu_s")
     lines = [f"NLP cold (case1, K = 4): graph {cold['build_s']:.2f} s, C {cold['generate_s']:.2f} s, compile "
              f"{cold['compile_s']:.2f} s; warm: {max(rep['before_first_iteration_s'].values()):.2f} s at most "
              "before IPOPT's first iteration",
              "IPOPT per run (median wall / CPU s): " + ", ".join(
                  f"{k} {rep['ipopt_median_wall_s'][k]:.2f}/{rep['ipopt_median_cpu_s'][k]:.2f}"
                  for k in rep["ipopt_median_wall_s"]),
-             "IPOPT per iteration (median wall ms): " + ", ".join(
-                 f"{k} {v:.1f}" for k, v in per_iteration_ms(rep["warm"]["runs"]).items())]
+             "IPOPT per iteration (median wall / CPU ms): " + ", ".join(
+                 f"{k} {v:.1f}/{cpu[k]:.1f}" for k, v in per_iteration_ms(rep["warm"]["runs"]).items())]
     for key, label in (("optimize_case1_k4", "dlcc optimize examples/paper_case1.toml -K 4"),
                        ("optimize_paper", "dlcc optimize")):
         if key in rep:

@@ -79,18 +79,20 @@ def test_the_cached_paper_run_is_timed_against_the_imports_alternately(monkeypat
 
 def test_the_targets_read_the_goals_and_ipopt_per_iteration():
     """The kernel's goal is 200 ns per point at m = 1e5 (bench.md's table said 100), and IPOPT's time per iteration
-    at Case 1, K = 8 is a target of its own (below 14 ms): the median over the warm runs of wall time / iterations."""
+    at Case 1, K = 8 is a target of its own (below 14 ms): the median over the warm runs of CPU time / iterations,
+    the wall time's beside it."""
     from benchmarks.evaluator import _targets
 
     row = {"m": 100_000, "compiled_reused_outputs": {"ns_per_point": 150.0}, "compiled": {"ns_per_point": 170.0,
                                                                                           "median_s": 0.017},
            "ratio_numpy_over_compiled": 1000.0, "evaluate_vs_kernel": {"ratio": 1.0}, "evaluate": {"median_s": 0.02}}
-    runs = [{"case": "case1", "K": 8, "ipopt": [{"wall_s": 0.52, "iterations": 40}, {"wall_s": 0.5, "iterations": 40},
-                                                 {"wall_s": 0.9, "iterations": 40}]},
-            {"case": "case2", "K": 8, "ipopt": [{"wall_s": 0.9, "iterations": 40}]}]
+    runs = [{"case": "case1", "K": 8, "ipopt": [{"wall_s": 0.52, "cpu_s": 0.5, "iterations": 40},
+                                                 {"wall_s": 0.5, "cpu_s": 0.52, "iterations": 40},
+                                                 {"wall_s": 0.9, "cpu_s": 0.6, "iterations": 40}]},
+            {"case": "case2", "K": 8, "ipopt": [{"wall_s": 0.9, "cpu_s": 0.9, "iterations": 40}]}]
     rep = {"grids": [row], "analysis": {}, "first_run": {"total_s": 3.0}, "paper_cli": {"added_s": 0.5},
            "optimiser": {"warm": {"runs": runs}}}
     t = _targets(rep)
     assert t["ns_per_point_at_1e5"]["target"] == 200.0 and t["ns_per_point_at_1e5"]["met"]
-    assert t["ipopt_ms_per_iteration_case1_k8"]["value"] == pytest.approx(13.0)
-    assert t["ipopt_ms_per_iteration_case1_k8"]["met"]
+    ipopt = t["ipopt_ms_per_iteration_case1_k8"]
+    assert ipopt["value"] == pytest.approx(13.0) and ipopt["wall_ms"] == pytest.approx(13.0) and ipopt["met"]
