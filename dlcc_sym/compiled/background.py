@@ -269,9 +269,21 @@ def _source_size(args: list[str]) -> int | None:
         return None
 
 
-def _run(root: Path) -> None:
+FOREGROUND_PRIORITY = 0
+"""Jobs of this priority number (the NLP's quick blocks: what the command that asked computes on next, a few
+seconds of compiler against seconds per iteration on the virtual machine) run at the command's own priority; the
+runner lowers itself (`lower`, nice 5) before its first other job. Niced from the start, on a machine at load 9-12
+TIAGo's quick blocks (~7 s of CPU) arrived 38 s into the first solve, which ran on the virtual machine meanwhile."""
+
+
+def _priority(claimed: Path) -> int:
+    return int(claimed.name.split("-", 1)[0])
+
+
+def _run(root: Path, lower: Callable[[], object] | None = None) -> None:
     """Take a free slot, run jobs until none is left, let the slot go; look once more (a job submitted while this
-    runner was letting go saw no free slot, so it is this runner's) and go on if one came."""
+    runner was letting go saw no free slot, so it is this runner's) and go on if one came. `lower` is called once,
+    before the first job past `FOREGROUND_PRIORITY`."""
     import fcntl
 
     folder = jobs_dir(root)
@@ -289,6 +301,9 @@ def _run(root: Path) -> None:
             return
         try:
             while (claimed := _claim(folder)) is not None:
+                if lower is not None and _priority(claimed) > FOREGROUND_PRIORITY:
+                    lower()
+                    lower = None
                 _run_one(claimed)
         finally:
             os.close(slot)
@@ -297,5 +312,5 @@ def _run(root: Path) -> None:
 
 
 if __name__ == "__main__":
-    os.nice(5)  # below the command that asked: it is computing on the virtual machine meanwhile
-    _run(Path(sys.argv[1]))
+    # below the command that asked (computing on the virtual machine meanwhile), but for the jobs it waits for next
+    _run(Path(sys.argv[1]), lower=lambda: os.nice(5))

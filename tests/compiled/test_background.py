@@ -91,6 +91,22 @@ def test_the_runner_takes_jobs_by_priority_then_age(fresh):
     assert not list(folder.glob("*.job*"))
 
 
+def test_the_runner_lowers_itself_after_the_jobs_the_command_waits_for(fresh):
+    """The NLP's quick blocks (priority 0), what the command computes on next, run at the command's priority; the
+    runner lowers itself once, before its first other job (here jobs that only make folders, run in this process,
+    and a `lower` that records how many jobs had run)."""
+    folder = background.jobs_dir(fresh)
+    folder.mkdir(parents=True)
+    for priority, name in ((0, "quick"), (0, "quick2"), (1, "blocks"), (3, "evaluator")):
+        (folder / f"{priority}-{name}.job").write_bytes(pickle.dumps(
+            {"target": "os:mkdir", "args": (str(fresh / name),), "label": name}))
+    lowered = []
+    background._run(fresh, lower=lambda: lowered.append(len((folder / "log.jsonl").read_text().splitlines())))
+    assert lowered == [2]
+    assert [json.loads(line)["label"] for line in (folder / "log.jsonl").read_text().splitlines()][:2] \
+        in (["quick", "quick2"], ["quick2", "quick"])
+
+
 def test_without_a_compiler_the_background_mode_warns_once_and_evaluates(cases, fresh, monkeypatch, caplog):
     """No compiler: the same warning as before (the virtual machine, same results), no job queued."""
     monkeypatch.setattr(build, "find_compiler", lambda: None)
