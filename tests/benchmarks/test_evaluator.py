@@ -28,24 +28,28 @@ def test_the_bench_figure_keeps_its_legend_off_the_lines():
         assert not under.any(), ln.get_label()
 
 
-def test_the_timed_user_calls_run_compiled_on_a_cold_cache(cases, monkeypatch, tmp_path):
+def test_the_timed_user_calls_run_compiled_on_a_cold_cache(cases, monkeypatch):
     """On an empty cache a call runs on CasADi's virtual machine while its library compiles in the background:
     bench.md's `evaluate()` at m = 40 timed that (7.12 ms against the kernel's 136 µs). The bench's timings of
-    what users call compile first and never reach the virtual machine."""
+    what users call compile first and never reach the virtual machine. (The cache looks empty to the lookup that
+    decides; the library itself comes from the run's cache, compiled once.)"""
     import dataclasses
 
     from benchmarks import evaluator
+    from dlcc_sym.compiled import runtime
     from dlcc_sym.compiled.kernels import Kernels
     from dlcc_sym.pipeline.evaluate import evaluate
 
     c = cases["case1"]
-    monkeypatch.setenv("DLCC_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("DLCC_BACKEND", "vm")
     out_c = {"q": np.asarray(evaluate(c.robot, dataclasses.replace(c.task, grid=40), c.redundancy,
                                       c.options).motion.q).T}
     monkeypatch.delenv("DLCC_BACKEND")
     monkeypatch.delenv("DLCC_COMPILE", raising=False)  # the default, as `dlcc bench` runs
     monkeypatch.setattr("dlcc_sym.compiled.background.submit", lambda *a, **k: True)  # no detached runner
+    monkeypatch.setattr(runtime, "cached_library", lambda k: None)  # a cold cache, as `ready` sees it
+    monkeypatch.setattr(runtime, "_compiled", {})
+    monkeypatch.setattr(runtime, "_submitted", set())
     monkeypatch.setattr(evaluator, "MANY_POINTS", 80)
     on_vm = []
     real = Kernels.vm_trajectory
