@@ -196,6 +196,14 @@ def payload_map(robot: Robot, redundancy: Redundancy | None, options: Options | 
     """The payload map of `robot` (module docstring). `redundancy`: the config's, for a dynamic map's accelerations
     (None: held still only)."""
     spec = spec or MapSpec()
+    planar = robot.urdf is None
+    if planar and (spec.height is not None or spec.plane != "horizontal"):
+        given = "height (--height)" if spec.height is not None else f"plane = {spec.plane!r} (--plane)"
+        raise ParameterError(f"{given}: a planar arm's map is its own plane; drop it (--plane and --height choose "
+                             "a URDF arm's plane)")
+    if spec.height is not None and spec.plane != "horizontal":
+        raise ParameterError("height (--height): the height of the horizontal plane; the vertical plane is x-z "
+                             "through the base: drop --height or map --plane horizontal")
     options = (options or Options()).resolved(robot)
     model = get_model(motion_structure(robot))
     fk = _fk(model)
@@ -205,7 +213,6 @@ def payload_map(robot: Robot, redundancy: Redundancy | None, options: Options | 
     base = np.array([robot.base.l0, 0.0, 0.0])
     qs = np.hstack([np.broadcast_to(base, (spec.samples, 3)), lo + (hi - lo) * rng.random((spec.samples, robot.n))])
     tips, _ = _tool(fk, qs, p, model._cache)
-    planar = robot.urdf is None
     if planar or spec.plane == "horizontal":
         axes, names = [0, 1], ("x", "y")
         fixed_axis = None if planar else 2

@@ -179,6 +179,19 @@ def test_dlcc_map_writes_its_figure_csv_and_summary(tmp_path, capsys):
     assert rows[0].startswith("x,y,x,y,z,m_load_kg,binding,reason,x_f,y_f,theta0,arm_1_joint")
 
 
+def test_a_plane_option_the_map_cannot_use_is_one_line(tmp_path, capsys):
+    """A planar arm maps its own plane, and the vertical plane has no height: `--height 0.8` on Case 1 was ignored
+    (1245 cells, the same map as without it) and `--height` with `--plane vertical` on TIAGo too; each is one line
+    naming the option, exit code 2, before any work."""
+    for args in ((EXAMPLES / "paper_case1.toml", "--height", 0.8), (EXAMPLES / "paper_case1.toml", "--plane",
+                                                                    "vertical"),
+                 (EXAMPLES / "tiago.toml", "--plane", "vertical", "--height", 0.8)):
+        rc, _, err = dlcc("map", *args, "--out", tmp_path, capsys=capsys)
+        assert rc == 2 and err.startswith("dlcc: error: ") and err.count("\n") == 1, err
+        assert ("--height" if "--height" in args else "--plane") in err
+    assert not any(tmp_path.iterdir())
+
+
 def test_the_poses_stay_inside_the_configs_joint_ranges(tmp_path):
     """Case 1 with link 2's range_deg = [-90, 30]: the tool reaches only the annulus around F where
     |p - F| = 2·0.5·cos(theta2/2) for theta2 in the range, [√2/2, 1] m by hand; every reachable cell lies in it at a
