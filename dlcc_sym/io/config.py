@@ -410,6 +410,9 @@ def _motors(value: Any, n: int, urdf: Any = None) -> tuple[list[Motor], list[Mot
     if isinstance(arm, dict) and urdf is not None and set(arm) == {"continuous_torque"}:
         arm = "urdf"  # the peaks from the URDF, the continuous torques from here
     unlimited: dict[str, str] = {}  # joint key -> its URDF name, for the joints whose URDF gives no <limit>
+    if isinstance(arm, str) and arm != "urdf":
+        raise ConfigError(f"motors.arm: {arm!r} is not a motor; give \"urdf\" (a URDF arm's effort and velocity "
+                          "limits) or a table {stall_torque = N·m, no_load_speed = rad/s}")
     if arm == "urdf":
         if urdf is None:
             raise ConfigError("motors.arm: \"urdf\" takes the motors from a URDF arm's limits; this arm has no urdf")

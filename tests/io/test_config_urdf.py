@@ -150,6 +150,18 @@ def test_motors_from_the_urdf_need_a_urdf_arm():
         config.from_dict(data, name="bad")
 
 
+def test_a_misspelt_motor_source_names_the_one_it_takes():
+    """motors.arm = "urdff" on the Panda said "must be a table, got a string", where a string is allowed: it names
+    the string it takes ("urdf") and the table, for a URDF arm and a planar one alike."""
+    for name, base in (("panda_on_base.toml", EXAMPLES), ("paper_case1.toml", None)):
+        data = _data(name)
+        data["motors"]["arm"] = "urdff"
+        with pytest.raises(ConfigError) as err:
+            config.from_dict(data, name="bad", base_dir=base)
+        assert str(err.value).startswith("motors.arm: 'urdff' is not a motor; give \"urdf\"") and "stall_torque" in str(
+            err.value)
+
+
 def test_a_support_g_other_than_the_arms_gravity_is_refused():
     data = _data("panda_on_base.toml")
     data["base"]["support"]["g"] = 9.7
