@@ -6,10 +6,14 @@ trajectory's state Function), so every path counts them from the same numbers.
 The holding torques are the model's own Newton–Euler (`Model.dynamics`) at zero rates in the start pose q(0) and the
 end pose q(T): without load at the end-effector mass, and the load's share per kg (the load at the tool point; at
 rest only its weight acts, so a load's inertia does not enter). Where the grid stops short of T, q(T) is the
-evaluator's own integration carried one interval past the last point (`Model.trajectory`'s end pose, which the
-kernels' rest after the end reads; `guaranteed_library.end_pose`). Not an RK4 step from the last point: its last
-stage, at T, reads the task's rate there, zero where the motion ends at rest, which at a singular end pose (Case 1's
-stretched arm, where the joint rates stay finite as the task rate vanishes) misses q2(T) = 0 by 1.8e-3 rad.
+evaluator's integrator (`Model.advance`'s steps, `guaranteed_library.end_pose`) restarted at the next-to-last point
+and carried through the last interval to T: the kernels' own end pose integrates from q(0) over the whole grid, and
+the two agree to within a tenth of the integrator's own error (Case 1's stretched arm: 2e-10 to 3e-9 rad, where
+both are 2e-9 to 8e-8 from the closed form θ2(T) = 0; elsewhere 1e-10 and below), at two intervals' cost (the
+whole grid again took 9 ms of Case 1's 21 ms evaluation with continuous torques, 198 ms at 10⁴ points; this 3 ms
+and 0.3 ms). Not an RK4 step from the last point: its last stage, at T, reads the task's
+rate there, zero where the motion ends at rest, which at a singular end pose (Case 1's stretched arm, where the
+joint rates stay finite as the task rate vanishes) misses θ2(T) = 0 by 1.8e-3 rad.
 """
 
 from __future__ import annotations
@@ -38,8 +42,8 @@ def _substep(structure: Structure) -> ca.Function:
 
 def end_pose(model: Model, robot: Robot, task: Task | JointTrajectory, t: np.ndarray, q: np.ndarray) -> np.ndarray:
     """q(T): the last grid point's q where the grid reaches T (a joint trajectory's last sample always does), else
-    the evaluator's integration from q(0) over the grid `t` and one interval more, to T (`Model.trajectory`'s end
-    pose, the same steps and time arithmetic)."""
+    the evaluator's steps from the next-to-last point (a restart there) over the last interval and one more, to T
+    (the module docstring)."""
     if isinstance(task, JointTrajectory):
         return np.asarray(q[-1], dtype=float)
     total = task.duration
@@ -51,8 +55,10 @@ def end_pose(model: Model, robot: Robot, task: Task | JointTrajectory, t: np.nda
     if task.law is not None:
         given["law"] = np.array(task.law)
     ref = [given[k] for k in model.task_symbols()[1]]
-    out = guaranteed_library.end_pose(_substep(model.structure), model.substeps(t.size), np.asarray(q[0], dtype=float),
-                                      np.asarray(t, dtype=float), total, robot.parameter_vector(), ref)
+    back = min(2, t.size)
+    out = guaranteed_library.end_pose(_substep(model.structure), model.substeps(t.size),
+                                      np.asarray(q[-back], dtype=float), np.asarray(t[-back:], dtype=float), total,
+                                      robot.parameter_vector(), ref)
     return np.asarray(out, dtype=float).ravel()
 
 

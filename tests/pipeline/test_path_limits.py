@@ -147,6 +147,29 @@ def test_a_singular_end_pose_is_the_closed_form_stretched_arm(cases):
     assert q_end[2] + q_end[3] == pytest.approx(math.atan2(y_e - y_f, x_e - x_f), abs=1e-6)
 
 
+@pytest.mark.parametrize("grid", [40, 400])
+def test_the_end_pose_is_the_kernels_to_the_integrators_rounding(cases, grid):
+    """q(T), restarted at the next-to-last point, against the pose the kernels' rest after the end is in (the
+    evaluator's integration from q(0) over the whole grid and one interval more: `guaranteed_library.end_pose`, equal
+    to `Model.advance` to the bit), on both paper cases: on Case 1's stretched arm within a tenth of the kernels' own
+    distance from the closed form θ2(T) = 0 (3e-8 to 8e-8 rad), on Case 2 within 1e-10 rad."""
+    from dlcc_sym.chain.structure import get_model, structure_of
+    from dlcc_sym.pipeline import guaranteed_library
+    from dlcc_sym.pipeline.path_limits import _substep
+
+    for case in (cases["case1"], cases["case2"]):
+        task = dataclasses.replace(case.task, grid=grid)
+        res = evaluate(case.robot, task, case.redundancy)
+        model = get_model(structure_of(case.robot, task, case.redundancy))
+        given = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
+        kernels = guaranteed_library.end_pose(_substep(model.structure), model.substeps(grid), res.motion.q[0],
+                                              res.motion.t, task.duration, case.robot.parameter_vector(),
+                                              [given[k] for k in model.task_symbols()[1]]).ravel()
+        q_end = end_pose(model, case.robot, task, res.motion.t, res.motion.q)
+        off = np.max(np.abs(q_end - kernels))
+        assert off < (0.1 * abs(kernels[4]) if case.name == "case1" else 1e-10)
+
+
 @pytest.mark.parametrize("outputs", ["all", "loads"])
 def test_evaluate_many_counts_it(cases, outputs, compiled_path):
     """evaluate_many of designs with and without continuous torques: each design's load and continuous limit
