@@ -34,8 +34,9 @@ def run(cases: tuple[str, ...] = ("case1", "case2"), grids: tuple[int, ...] = GR
                 task = dataclasses.replace(c.task, grid=m)
                 result = evaluate(c.robot, task, c.redundancy, c.options)
                 g = guaranteed(result, PAPER_TOLERANCES)
-                if structure_of(c.robot, task, c.redundancy) not in guaranteed_library._ready:
-                    raise AssertionError("the guaranteed load's library did not load: not timing the VM")
+                structure = structure_of(c.robot, task, c.redundancy)
+                if {key[0] for key in guaranteed_library._ready if key[1] == structure} != {"base", "worst"}:
+                    raise AssertionError("the guaranteed load's libraries did not load: not timing the VM")
                 n = repeat if m <= 1_000 else max(3, repeat // 3)
                 nominal, guar = alternated(lambda t=task, c=c: evaluate(c.robot, t, c.redundancy, c.options),
                                             lambda r=result: guaranteed(r, PAPER_TOLERANCES), n)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from .limits import Band, Limit, LimitSet, PointState, Reason, friction_shift, motor_lines
+from .limits import Band, Limit, LimitSet, PointState, Reason, WorstBox, friction_shift, motor_lines
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -72,6 +72,30 @@ class MotorBand(Limit):
             out.append(Band(j, s.tau_nl[j], s.tau_l[j], lower, upper, ts, ts, "NO_FIT"))
         return out
 
+    def worst(self, s: PointState, box: WorstBox) -> list[Band]:
+        """Per motor two one-sided bands: the torque's largest value over the box + C·tau_l <= the upper line at
+        its lowest, its smallest + C·tau_l >= the lower line at its highest. Both lines are lowest in magnitude
+        at the smallest stall torque; T+ = T_s(1 − v/w_nl) at the smallest no-load speed where v >= 0 (the
+        largest where v < 0), T− at the smallest where v <= 0 (the largest where v > 0): exact, the torques not
+        depending on the motor constants. Friction reads only the motion: shifted as in `bands`."""
+        out = []
+        stall, w_lo, w_hi = box.low("stall"), box.low("no_load"), box.high("no_load")
+        for j in range(s.tau_nl.numel()):
+            ts, v = stall[j], s.speeds[j]
+            arm = j < s.tau_nl.numel() - 2
+            if self.box and arm:
+                lower, upper = motor_lines(ts, w_lo[j], v, True)
+            else:
+                upper = motor_lines(ts, ca.if_else(v >= 0, w_lo[j], w_hi[j]), v)[1]
+                lower = motor_lines(ts, ca.if_else(v <= 0, w_lo[j], w_hi[j]), v)[0]
+            if self.friction and arm:
+                down, up = friction_shift(s.inputs["damping"][j], s.inputs["coulomb"][j], v)
+                lower, upper = lower - down, upper - up
+            smallest, largest = box.extremes(s.tau_nl[j])
+            out += [Band(j, upper - largest, -s.tau_l[j], ca.SX(0), None, ts, ts, "NO_FIT"),
+                    Band(j, smallest - lower, s.tau_l[j], ca.SX(0), None, ts, ts, "NO_FIT")]
+        return out
+
     def values(self, robot: Robot) -> dict[str, np.ndarray]:
         out = dict(zip(("stall", "no_load"), robot.motor_vectors(), strict=True))
         friction = robot.friction() if self.friction else None
@@ -112,6 +136,12 @@ class NoLoadSpeed(Limit):
             wnl = no_load[j]
             out.append(Band(j, s.speeds[j], None, -wnl, wnl, wnl, wnl, "OVERSPEED"))
         return out
+
+    def worst(self, s: PointState, box: WorstBox) -> list[Band]:
+        """The gate at the smallest no-load speed (the speed is kinematic)."""
+        w_lo = box.low("no_load")
+        return [Band(j, s.speeds[j], None, -w_lo[j], w_lo[j], w_lo[j], w_lo[j], "OVERSPEED")
+                for j in range(s.speeds.numel())]
 
     def values(self, robot: Robot) -> dict[str, np.ndarray]:
         return {"no_load": robot.motor_vectors()[1]}

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .limits import Band, Limit, PointState, Reason
+from .limits import Band, Limit, PointState, Reason, WorstBox
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -53,6 +53,10 @@ class JointRange(Limit):
         for i, k in enumerate(self.joints):  # q = (x_f, y_f, theta0, q_1..q_n): joint k is q[2 + k]
             out.append(Band(i, q[2 + k], None, bounds[2 * i], bounds[2 * i + 1], 1.0, 1.0, "RANGE"))
         return out
+
+    def worst(self, s: PointState, box: WorstBox) -> list[Band]:
+        """Its own bands: q is every robot's (the motion is kinematic)."""
+        return self.bands(s)
 
     @property
     def default_parts(self) -> tuple[str, ...]:

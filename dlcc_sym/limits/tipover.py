@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
-from .limits import Band, PointState, Reason, SupportLimit
+from .limits import Band, PointState, Reason, SupportLimit, WorstBox
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
@@ -44,4 +44,17 @@ class TipOver(SupportLimit):
             per_load = s.trial_load * (w1 * inner - ca.dot(n_e, q1))
             scale = s.trial_load * (w1 * ca.fabs(inner) + ca.fabs(n_e[0] * q1[0]) + ca.fabs(n_e[1] * q1[1]))
             out.append(Band(i, value, per_load, ca.SX(0), None, scale, w0, "TIPOVER"))
+        return out
+
+    def worst(self, s: PointState, box: WorstBox) -> list[Band]:
+        """Per edge and corner of the support's numbers' box (`WorstBox.corners`: h_base, h_arm, margin) its band
+        with the value at its smallest over the inertial box. A band is affine in those numbers for a fixed robot,
+        so its worst over the whole box is at a corner; the intersection of the corners' intervals is exact."""
+        sym = s.inputs["support"]
+        out = []
+        for corner in box.corners("support"):
+            for b in self.bands(s):
+                value, per_load, scale, norm = (ca.substitute(x, sym, corner) for x in (b.value, b.per_load, b.scale,
+                                                                                      b.norm))
+                out.append(Band(b.column, box.extremes(value)[0], per_load, b.lower, None, scale, norm, b.code))
         return out

@@ -27,6 +27,17 @@ C·per_load >= 0: an interval per point and column as in the nominal evaluation,
 Every bound is attained by one robot of the box (the *vertex*: the binding row's extreme parameters, the binding
 motor's worst constants, everything else nominal), whose ordinary evaluation gives the guaranteed load (to
 rounding).
+
+How it is computed: every limit gives its own worst-case bands (`Limit.worst`: the motors' lines above, the
+no-load speed gate, each tip-over edge at every corner of the support's numbers, a joint's range as it is), which
+`LimitSet.worst_intervals` reduces per column as the evaluator reduces its own, in one Function per structure with
+every number an input (`worst_case.worst_function`), compiled with its block twins (`guaranteed_library`): a call
+is a few C calls over all states. A counted limit without a worst-case bound (the traction) is refused in one
+line. The numpy reduction of the sensitivities below (`bands`, `intervals`) is the second implementation: it finds
+the vertex at the binding state (when `Guaranteed.vertex` is first read) and is the path of a URDF arm whose mass
+centres move (a body's 27 patterns of linear solves). The motion's states are the nominal result's; where the grid
+stops short of T the end pose q(T) is integrated again (`guaranteed_library.end_pose`: with one step per interval
+one step from the last point).
 """
 
 from __future__ import annotations
@@ -63,7 +74,8 @@ from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
 from . import guaranteed_library
 from .capacity import Capacity, Limiting, Reason, capacity
-from .evaluate import Options, Result, column_details, counted_parts, path_end, trajectory_inputs
+from .evaluate import Options, Result, column_details, counted_parts, path_end
+from .lazy import Lazy, build
 from .parameter_box import (
     BASE_INERTIA,
     BASE_MASS,
@@ -78,6 +90,7 @@ from .parameter_box import (
     robot_at,
     support_corners,
 )
+from .worst_case import worst_function, worst_intervals
 
 
 @dataclass(frozen=True)
@@ -100,6 +113,8 @@ class Functions:
     """(t, durations) -> the point's second side (`limits.NO_SIDE`...) and (T, 1 where t lies before T)."""
     substep: ca.Function
     """One step of the evaluator's integrator (`guaranteed_library.substep_function`), for the end pose."""
+    blocks: dict[str, dict[int, ca.Function] | None] = dataclasses.field(default_factory=dict)
+    """The compiled block twins by Function name and size (`guaranteed_library.blocks_of`); none on the VM."""
 
     def by_name(self) -> dict[str, ca.Function]:
         return {k: getattr(self, k) for k in guaranteed_library.NAMES}
@@ -130,12 +145,21 @@ def runnable(structure: Structure) -> Functions:
     machine's, the library compiling meanwhile: `guaranteed_library.compiled`)."""
     fns = functions(structure)
     ext = guaranteed_library.compiled(structure, get_model(structure), fns.by_name())
-    return fns if ext is None else dataclasses.replace(fns, **ext)
+    if ext is None:
+        return fns
+    blocks = {k: guaranteed_library.blocks_of(ext, k) for k in guaranteed_library.NAMES}
+    return dataclasses.replace(fns, **{k: ext[k] for k in guaranteed_library.NAMES}, blocks=blocks)
 
 
 def compile_job(structure: Structure) -> None:
     """A background job (`compiled.background`): the compiled library of `structure`'s Functions."""
     guaranteed_library.compile_now(structure, get_model(structure), functions(structure).by_name())
+
+
+def compile_worst_job(structure: Structure, variant: tuple) -> None:
+    """A background job: the compiled library of `structure`'s worst case (`worst_case.worst_function`)."""
+    guaranteed_library.compile_worst_now(structure, get_model(structure), worst_function(structure, *variant)[0],
+                                         variant)
 
 
 def _sensitivity(model: Model, lay: Layout, moved: list[int]) -> tuple[ca.Function, tuple[int, ...]]:
@@ -205,14 +229,25 @@ class States:
     tail: int
 
 
+def _task_inputs(task: object) -> dict[str, np.ndarray]:
+    """The task's numeric inputs of the model's Functions by name (`evaluate.trajectory_inputs`' task entries)."""
+    ins = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
+    if task.correction is not None:
+        ins["coefficients"] = np.array(task.coefficients)
+    if task.law is not None:
+        ins["law"] = np.array(task.law)
+    return ins
+
+
 def states(model: Model, fns: Functions, result: Result) -> States:
     """The states of a nominal result's motion (`States`)."""
     robot, task, motion = result.robot, result.task, result.motion
     m, nq = motion.q.shape
-    ins = trajectory_inputs(robot, task, result.options, motion.q[0])
+    ins = _task_inputs(task)
     ref = [ins[k] for k in fns.rates_before.name_in()[3:]]  # the task's inputs (q, t, p first)
-    p = ins["p"]
-    flag, total, tail = (v.ravel() for v in guaranteed_library.call(fns.sides, m, [motion.t], [ins["durations"]]))
+    p = robot.parameter_vector()
+    flag, total, tail = (v.ravel() for v in guaranteed_library.call(fns.sides, m, [motion.t], [ins["durations"]],
+                                                                     fns.blocks.get("sides")))
     flagged = np.flatnonzero(flag != 0)
     jump = flag[flagged] == ON_JUMP
     # the second sides: the rates before a jump (one mapped call), the robot at rest at t = 0 and T
@@ -227,8 +262,9 @@ def states(model: Model, fns: Functions, result: Result) -> States:
     at = m + flagged.size
     end = -1
     if tail[-1]:  # the end pose q(T): the evaluator's integration again, one more interval (`Model.trajectory`)
+        last = None if m < 2 else (motion.q[m - 1], motion.qdot[m - 2], motion.qddot[m - 2])
         q.append(guaranteed_library.end_pose(fns.substep, model.substeps(m), motion.q[0], motion.t, total[-1], p,
-                                             ref))
+                                             ref, fns.blocks.get("substep"), last))
         qd.append(np.zeros((nq, 1)))
         qdd.append(np.zeros((nq, 1)))
         end = at
@@ -371,7 +407,7 @@ class Vertex:
 
 
 @dataclass(frozen=True)
-class Guaranteed:
+class Guaranteed(Lazy):
     """The guaranteed load of a result over its tolerances (`guaranteed`).
 
     Attributes
@@ -385,7 +421,7 @@ class Guaranteed:
         The guaranteed capacity: per point and motor column the load every robot of the box admits, the limiting
         column, point and side.
     vertex : Vertex or None
-        The binding robot (None where m_load is 0 or inf).
+        The binding robot (None where m_load is 0 or inf), found when first read (`lazy`).
     uncertainty : Uncertainty
         The tolerances.
     """
@@ -404,6 +440,12 @@ class Guaranteed:
 def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty) -> None:
     """What `guaranteed` refuses before any evaluation (a config checks it when read): a joint trajectory, the
     traction limit, a box outside the physical range."""
+    _checked_box(robot, task, options, uncertainty, arm_layout(robot.n, robot.urdf is None))
+
+
+def _checked_box(robot: Robot, task: object, options: Options, uncertainty: Uncertainty, lay: Layout
+                 ) -> tuple[Box, list[tuple[np.ndarray, dict[str, float]]]]:
+    """`check`, then the box and the support's corners."""
     if isinstance(task, JointTrajectory):
         raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
                              "path as a task")
@@ -411,8 +453,7 @@ def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty
         raise ParameterError("uncertainty: the guaranteed load does not cover the traction limit yet (its normal "
                              "loads come from the compliant support's contact sets, not affine in the masses); count "
                              "the motors and tipover only (e.g. counted = 'arm+wheels+tipover')")
-    box(robot, uncertainty, arm_layout(robot.n, robot.urdf is None))
-    support_corners(robot, uncertainty)
+    return box(robot, uncertainty, lay), support_corners(robot, uncertainty)
 
 
 def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
@@ -425,33 +466,33 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
         A box outside the physical range, a joint trajectory, or a motion that reads an inertial parameter.
     """
     options, robot = result.options, result.robot
-    check(robot, result.task, options, uncertainty)
     structure = structure_of(robot, result.task, result.redundancy)
     model, fns, lay = get_model(structure), runnable(structure), layout(structure)
+    bx, corners = _checked_box(robot, result.task, options, uncertainty, lay)
     limits = model.limits
     counted = options.counted_mask(limits)
     nj = robot.n + 2
     # the joints' ranges read the motion alone, the same for every robot of the box (the masses do not move it):
     # their columns are the nominal result's
     kinematic = limits.always
-    uncovered = [limits.columns[j] for j in np.flatnonzero(counted)
-                 if j >= nj and j not in fns.band_columns and not kinematic[j]]
-    if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)
-        raise ParameterError(f"uncertainty: the guaranteed load does not cover {', '.join(uncovered)} yet; leave "
-                             "its limit out of counted")
     if any(p.counted.any() for p in result.capacity.paths):
         raise ParameterError("uncertainty: the guaranteed load does not cover the continuous torque (a whole-path "
                              "limit) yet; remove motors.*.continuous_torque or the [uncertainty] table")
-    bx = box(robot, uncertainty, lay)
     st = states(model, fns, result)
-    corners = support_corners(robot, uncertainty)
     values = limits.values(robot)
-    per = []  # per corner of the support's numbers: its bands and intervals
-    for vec, _ in corners:  # the sensitivity's inputs after the trial load: the other limits', the corner's support
-        extra = [vec if name == "support" else values[name] for name in fns.sensitivity.name_in()[5:]]
-        b = bands(fns, st, bx, lay, options.trial_load, limits.box, extra, robot.friction())
-        per.append((b, *intervals(b, fns, bx, limits.empty_codes)))
-    c_lo, c_hi, code, side = _point_intervals(st, *_across(per, limits.empty_codes), limits.empty_codes)
+    com = bool(bx.radius[[k for c in lay.com for k in c]].any())
+    if com and lay.dc != 1:  # a URDF body's moving mass centre: the 27 patterns' solves in numpy, every state
+        uncovered = [limits.columns[j] for j in np.flatnonzero(counted)
+                     if j >= nj and j not in fns.band_columns and not kinematic[j]]
+        if uncovered:  # a limit without affine bands (never ignored: its columns would admit every load)
+            raise ParameterError(f"uncertainty: the guaranteed load does not cover {', '.join(uncovered)} yet; "
+                                 "leave its limit out of counted")
+        per = _per_corner(fns, st, bx, lay, result, corners, values, limits)
+        lo, hi, codes = _across(per, limits.empty_codes)
+    else:  # every limit's worst case in one Function (`worst_case`)
+        lo, hi, codes = worst_intervals(structure, model, (st.q, st.qd, st.qdd), bx, values, options.trial_load,
+                                        uncertainty, com, counted)
+    c_lo, c_hi, code, side = _point_intervals(st, lo, hi, codes, limits.empty_codes)
     own = result.capacity.code[:, kinematic]
     code[:, kinematic] = own
     if result.capacity.sides is not None:  # and where they were decided (a joint out of its range at rest after T)
@@ -460,13 +501,31 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
                    result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),
                    jump=st.flag, side=side, end=path_end(result.task), reason=_reasons(limits, robot, result, st))
-    vertex = None
-    lim = cap.limiting
-    if lim is not None and 0 < cap.m_load < np.inf and cap.code[lim.row, lim.column] == OK:
-        s = _state_of(st, lim)
-        at = min(range(len(per)), key=lambda i: per[i][2][s, lim.column] if per[i][3][s, lim.column] == OK else np.inf)
-        vertex = _vertex(robot, st, per[at][0], fns, bx, lay, lim, corners[at][1])
-    return Guaranteed(cap.m_load, result.m_load, cap, vertex, uncertainty)
+
+    def vertex() -> Vertex | None:
+        lim = cap.limiting
+        if lim is None or not (0 < cap.m_load < np.inf) or cap.code[lim.row, lim.column] != OK:
+            return None
+        s = _state_of(st, lim)  # the binding state's bands per corner (numpy, one state): which corner, which robot
+        one = dataclasses.replace(st, q=st.q[:, [s]], qd=st.qd[:, [s]], qdd=st.qdd[:, [s]])
+        per = _per_corner(fns, one, bx, lay, result, corners, values, limits)
+        at = min(range(len(per)), key=lambda i: per[i][2][0, lim.column] if per[i][3][0, lim.column] == OK else np.inf)
+        return _vertex(robot, 0, per[at][0], fns, bx, lay, lim, corners[at][1])
+
+    return build(Guaranteed, dict(m_load=cap.m_load, nominal=result.m_load, capacity=cap, uncertainty=uncertainty),
+                 dict(vertex=vertex))
+
+
+def _per_corner(fns: Functions, st: States, bx: Box, lay: Layout, result: Result,
+                corners: list[tuple[np.ndarray, dict[str, float]]], values: dict[str, np.ndarray], limits: LimitSet
+                ) -> list[tuple[Bands, np.ndarray, np.ndarray, np.ndarray]]:
+    """Per corner of the support's numbers, the states' bands and intervals by the sensitivities in numpy."""
+    per = []
+    for vec, _ in corners:  # the sensitivity's inputs after the trial load: the other limits', the corner's support
+        extra = [vec if name == "support" else values[name] for name in fns.sensitivity.name_in()[5:]]
+        b = bands(fns, st, bx, lay, result.options.trial_load, limits.box, extra, result.robot.friction())
+        per.append((b, *intervals(b, fns, bx, limits.empty_codes)))
+    return per
 
 
 def _reasons(limits: LimitSet, robot: Robot, result: Result, st: States) -> Reason:
@@ -500,13 +559,14 @@ def _state_of(st: States, lim: Limiting) -> int:
     return int(st.other[k])
 
 
-def _vertex(robot: Robot, st: States, b: Bands, fns: Functions, bx: Box, lay: Layout, lim: Limiting,
+def _vertex(robot: Robot, s: int, b: Bands, fns: Functions, bx: Box, lay: Layout, lim: Limiting,
             support: dict[str, float]) -> Vertex:
     """The binding robot. At the limiting state and column: a motor's torque (row j) at its largest against T+
     where τ_l > 0 (sense +1), else at its smallest against T−, the motor's constants on that worst line; a support
     column's binding band (the one of the smallest hi) at its smallest value (sense −1). Each body's mass and mass
-    centre where m·g(c) is extreme, the linear entries at nominal ± radius by their derivative's sign."""
-    s, j = _state_of(st, lim), lim.column
+    centre where m·g(c) is extreme, the linear entries at nominal ± radius by their derivative's sign; `s` the
+    limiting state's index in `b`."""
+    j = lim.column
     nj = robot.n + 2
     if j < nj:
         row, sense = j, 1 if b.raw["tau_l"][s, j, 0] > 0 else -1

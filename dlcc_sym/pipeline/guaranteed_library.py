@@ -8,6 +8,7 @@ virtual machine (the test suite, where each structure is new to a fresh cache)."
 from __future__ import annotations
 
 import os
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -24,6 +25,13 @@ COMPILE_ENV = "DLCC_GUARANTEED_COMPILE"
 """0: the guaranteed load's Functions stay on CasADi's virtual machine (no C compile); 1 (default): compiled."""
 NAMES = ("sensitivity", "substep", "sides", "rates_before")
 KIND = "guaranteed load's sensitivities"
+WORST_KIND = "guaranteed load's worst case"
+BLOCKS = (1024, 128, 16)
+"""Columns per call of a compiled Function's block twins (`call`): its maps over these many columns are generated
+into the library, loops in C, where CasADi's own map over an external pays ~0.4 µs a column; a call takes the
+largest blocks that fit, the last one padded."""
+MAPPED = {"sensitivity": 3, "sides": 1, "rates_before": 2, "worst": 3}
+"""Per Function called over many states, how many of its first inputs are mapped (the rest are given once)."""
 
 
 def compile_enabled() -> bool:
@@ -66,7 +74,7 @@ def renamed(f: ca.Function, name: str) -> ca.Function:
 
 
 _identities: dict[Structure, dict[str, object]] = {}
-_ready: dict[Structure, dict[str, ca.Function]] = {}
+_ready: dict[tuple, dict[str, ca.Function]] = {}
 
 
 def _identity(structure: Structure, model: Model) -> dict[str, object]:
@@ -76,28 +84,104 @@ def _identity(structure: Structure, model: Model) -> dict[str, object]:
     return _identities[structure]
 
 
-def compiled(structure: Structure, model: Model, functions: dict[str, ca.Function]) -> dict[str, ca.Function] | None:
-    """The compiled twins of `functions` (by `NAMES`) if the cache has them, else None (compiling in the
-    background, `function_cache.ready`)."""
+def library_names(names: tuple[str, ...]) -> tuple[str, ...]:
+    """The library's Functions: `names`, then the block twins of those in `MAPPED` and the substep's."""
+    return (*names, *(f"{k}_block{b}" for k in names if k in MAPPED or k == "substep" for b in BLOCKS))
+
+
+def _make(functions: dict[str, ca.Function], names: tuple[str, ...]) -> function_cache.Make:
+    def make(prefix: str) -> list[ca.Function]:
+        out = []
+        for k in library_names(names):
+            name, _, size = k.partition("_block")
+            f = functions[k] if k in functions else _block(functions[name], name, int(size))
+            out.append(renamed(f, prefix + k))
+        return out
+    return make
+
+
+def _block(f: ca.Function, name: str, size: int) -> ca.Function:
+    """f over `size` columns: the mapped inputs side by side, the others once (`MAPPED`); the substep accumulated
+    over `size` steps (`accumulated_block`)."""
+    if name == "substep":
+        return accumulated_block(f, size)
+    return f.map(f"{name}_block{size}", "serial", size, list(range(MAPPED[name], f.n_in())), [])
+
+
+def accumulated_block(substep: ca.Function, size: int) -> ca.Function:
+    """`size` steps of `substep` in turn: (q, qdot_prev, qddot_prev, dt_prev, history, ti (1 x size), dt (1 x size),
+    p, task...) -> the state after the last (q_next, qdot, qddot, dt_next, history_next)."""
+    acc = substep.mapaccum("steps", size, 5)
+    ins = [ca.MX.sym(substep.name_in(i), substep.size1_in(i), size if i in (5, 6) else substep.size2_in(i))
+           for i in range(substep.n_in())]
+    out = acc(*ins[:7], *[ca.repmat(x, 1, size) for x in ins[7:]])
+    return ca.Function(f"substep_block{size}", ins, [o[:, -1] for o in out], substep.name_in(), substep.name_out())
+
+
+def blocks_of(ext: dict[str, ca.Function], name: str) -> dict[int, ca.Function] | None:
+    """The compiled block twins of `name` in a loaded library, by size (None if it has none)."""
+    out = {b: ext[f"{name}_block{b}"] for b in BLOCKS if f"{name}_block{b}" in ext}
+    return out or None
+
+
+def _plan(count: int) -> list[tuple[int, int, int]]:
+    """(start, size, columns used) of the blocks covering `count` columns: the largest that fit, then one padded
+    where more than half of a block is left, the smallest padded at the end."""
+    out, at = [], 0
+    for i, b in enumerate(BLOCKS):
+        while count - at >= b:
+            out.append((at, b, b))
+            at += b
+        left = count - at
+        if left and (left > b // 2 or i == len(BLOCKS) - 1):
+            out.append((at, b, left))
+            at = count
+    return out
+
+
+def _load(key: tuple, kind: str, identity: dict[str, object], functions: dict[str, ca.Function],
+          names: tuple[str, ...], job: tuple[str, tuple], label: str) -> dict[str, ca.Function] | None:
     if not compile_enabled():
         return None
-    hit = _ready.get(structure)
+    hit = _ready.get(key)
     if hit is None:
-        hit = function_cache.ready(
-            KIND, _identity(structure, model),
-            lambda prefix: [renamed(functions[k], prefix + k) for k in NAMES], NAMES,
-            ("dlcc_sym.pipeline.guaranteed:compile_job", (structure,)),
-            f"the guaranteed load's sensitivities ({structure.n} links, {structure.redundancy.name})")
+        hit = function_cache.ready(kind, identity, _make(functions, names), library_names(names), job, label)
         if hit is not None:
-            _ready[structure] = hit
+            _ready[key] = hit
     return hit
+
+
+def compiled(structure: Structure, model: Model, functions: dict[str, ca.Function]) -> dict[str, ca.Function] | None:
+    """The compiled twins of `functions` (by `NAMES`, and their block twins `library_names`) if the cache has
+    them, else None (compiling in the background, `function_cache.ready`)."""
+    return _load(("base", structure), KIND, _identity(structure, model), functions, NAMES,
+                 ("dlcc_sym.pipeline.guaranteed:compile_job", (structure,)),
+                 f"the guaranteed load's sensitivities ({structure.n} links, {structure.redundancy.name})")
 
 
 def compile_now(structure: Structure, model: Model, functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
     """`compiled`, compiling in this process if the cache lacks the library (the background job)."""
-    return function_cache.compile_library(
-        KIND, _identity(structure, model),
-        lambda prefix: [renamed(functions[k], prefix + k) for k in NAMES], NAMES)
+    return function_cache.compile_library(KIND, _identity(structure, model), _make(functions, NAMES),
+                                          library_names(NAMES))
+
+
+def _worst_identity(structure: Structure, model: Model, variant: tuple) -> dict[str, object]:
+    return {**_identity(structure, model), "variant": list(map(str, variant)), "names": ["worst"]}
+
+
+def compiled_worst(structure: Structure, model: Model, worst: ca.Function, variant: tuple
+                   ) -> dict[str, ca.Function] | None:
+    """The compiled worst case (`worst_case.worst_function` of `variant`: com, support_moved) and its block twin if
+    the cache has them, else None (compiling in the background)."""
+    return _load(("worst", structure, variant), WORST_KIND, _worst_identity(structure, model, variant),
+                 {"worst": worst}, ("worst",), ("dlcc_sym.pipeline.guaranteed:compile_worst_job", (structure, variant)),
+                 f"the guaranteed load's worst case ({structure.n} links, {structure.redundancy.name})")
+
+
+def compile_worst_now(structure: Structure, model: Model, worst: ca.Function, variant: tuple
+                      ) -> dict[str, ca.Function]:
+    return function_cache.compile_library(WORST_KIND, _worst_identity(structure, model, variant),
+                                          _make({"worst": worst}, ("worst",)), library_names(("worst",)))
 
 
 @dataclass(frozen=True)
@@ -130,10 +214,18 @@ def _accumulated(f: ca.Function, count: int) -> _Prepared:
     return _Prepared.of(f.mapaccum("integrate", count, 5))
 
 
+_buffers = threading.local()
+"""Per thread, each prepared Function's `FunctionBuffer` (made once: ~10 µs each)."""
+
+
 def _run(g: _Prepared, args: list[np.ndarray | float]) -> list[np.ndarray]:
     """g's outputs (dense, shaped) for dense inputs given whole, through a `FunctionBuffer` (CasADi's own
     conversion of a DM to numpy goes through a Python list: 60 % of the guaranteed load's time on 10⁴ points)."""
-    buf, run = g.f.buffer()
+    buffers = _buffers.__dict__.setdefault("by", {})
+    hit = buffers.get(id(g))
+    if hit is None or hit[0] is not g:  # the prepared Function itself kept beside its buffer: its id stays its own
+        hit = buffers[id(g)] = (g, *g.f.buffer())
+    _, buf, run = hit
     keep = []
     for i, a in enumerate(args):
         v = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))
@@ -152,24 +244,65 @@ def _run(g: _Prepared, args: list[np.ndarray | float]) -> list[np.ndarray]:
             for o, sp, nnz, dense, shape in zip(outs, g.outputs, g.out_nnz, g.out_dense, g.out_shape, strict=True)]
 
 
-def call(f: ca.Function, count: int, mapped: list[np.ndarray | float], same: list[np.ndarray | float]
-         ) -> list[np.ndarray]:
+def call(f: ca.Function, count: int, mapped: list[np.ndarray | float], same: list[np.ndarray | float],
+         blocks: dict[int, ca.Function] | None = None) -> list[np.ndarray]:
     """f over `count` columns: the `mapped` inputs (f's first ones) side by side, the `same` ones (the rest) once;
-    its outputs side by side."""
-    g = _mapped(f, count, tuple(range(len(mapped), len(mapped) + len(same))))
-    return _run(g, [*mapped, *same])
+    its outputs side by side. With `blocks` (f's compiled block twins by size, `blocks_of`), a few calls of
+    them (`_plan`), the last block padded with the last column."""
+    if blocks is None or count < 1:
+        g = _mapped(f, count, tuple(range(len(mapped), len(mapped) + len(same))))
+        return _run(g, [*mapped, *same])
+    cols = [np.asarray(a, dtype=float).reshape(-1, count, order="F") for a in mapped]
+    widths = [f.size2_out(j) for j in range(f.n_out())]
+    outs = [np.empty((f.size1_out(j), widths[j] * count)) for j in range(f.n_out())]
+    for at, size, used in _plan(count):
+        part = [c[:, at:at + used] for c in cols]
+        if used < size:
+            part = [np.hstack([c, np.repeat(c[:, -1:], size - used, axis=1)]) for c in part]
+        for o, r, w in zip(outs, _run(_prepared(blocks[size]), [*part, *same]), widths, strict=True):
+            o[:, at * w:(at + used) * w] = r[:, :used * w]
+    return outs
+
+
+@lru_cache(maxsize=64)
+def _prepared(f: ca.Function) -> _Prepared:
+    return _Prepared.of(f)
 
 
 def end_pose(substep: ca.Function, substeps: int, q0: np.ndarray, t: np.ndarray, total: float, p: np.ndarray,
-             ref: list[np.ndarray]) -> np.ndarray:
+             ref: list[np.ndarray], blocks: dict[int, ca.Function] | None = None,
+             last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """q(T): the evaluator's integration from q0 over the grid t and one interval more, to `total` (`Model.trajectory`'s
-    end pose), `substeps` steps per interval: `Model.advance`'s time arithmetic, one accumulated call of `substep`."""
+    end pose), `substeps` steps per interval: `Model.advance`'s time arithmetic, one accumulated call of `substep`
+    (with `blocks`, its compiled block twins, `_plan`'s blocks of steps, led by steps of length 0, which leave q
+    as it is and are followed by the first step's RK4 start, which reads no history).
+
+    With one step per interval and `last` = (q at the last point, qdot and qddot at the one before) of the
+    evaluator's motion, the state its kernels carry into the rest after the end is known: that q, those rates (the
+    C driver carries the point's own rates into its only step), the grid step and a history; q(T) is then one step
+    more, as the kernels take it. That is the kernels' integration, not `Model.advance`'s: their q differ in the
+    last digits (4.6e-14 rad at Case 1's 600 points), so the two q(T) agree to rounding
+    (tests/pipeline/test_guaranteed_library.py)."""
     m, nq = t.size, q0.size
+    if substeps == 1 and m > 1 and last is not None:
+        q_last, qdot, qddot = last
+        dt_prev = t[m - 1] - t[m - 2]
+        return call(substep, 1, [], [q_last, qdot, qddot, dt_prev, 1.0, t[m - 1], total - t[m - 1], p, *ref])[0]
     t0, t1 = t, np.append(t[1:], total)
     dt = (t1 - t0) / substeps
     ti = (t0[:, None] + np.arange(substeps)[None, :] * dt[:, None]).ravel()
+    steps = np.repeat(dt, substeps)
     n = m * substeps
     zero = np.zeros(nq)
+    start = [q0, zero, zero, dt[0] if m > 1 else 0.0, 0.0]
+    if blocks is not None:
+        lead = -n % BLOCKS[-1]
+        ti = np.concatenate([np.full(lead, t[0]), ti])
+        steps = np.concatenate([np.zeros(lead), steps])
+        carry = start
+        for at, size, _ in _plan(n + lead):
+            carry = _run(_prepared(blocks[size]), [*carry, ti[at:at + size], steps[at:at + size], p, *ref])
+        return carry[0].reshape(nq, 1)
     same = [np.repeat(np.asarray(v, dtype=float).reshape(-1, 1, order="F"), n, axis=1) for v in (p, *ref)]
     g = _accumulated(substep, n)
-    return _run(g, [q0, zero, zero, dt[0] if m > 1 else 0.0, 0.0, ti, np.repeat(dt, substeps), *same])[0][:, -1:]
+    return _run(g, [*start, ti, steps, *same])[0][:, -1:]

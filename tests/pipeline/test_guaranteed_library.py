@@ -54,8 +54,9 @@ def test_compiled_functions_give_the_virtual_machines_bits_and_are_compiled_once
     structure = structure_of(case.robot, case.task, case.redundancy)
     monkeypatch.setattr(guaranteed_library, "_ready", {})
     compiled = guaranteed(res, PAPER_TOLERANCES)  # DLCC_COMPILE=wait (compiled_path): compiled in the foreground
-    assert structure in guaranteed_library._ready
-    assert all(f.is_a("External") for f in guaranteed_library._ready[structure].values())
+    keys = {key[0]: key for key in guaranteed_library._ready if key[1] == structure}
+    assert set(keys) == {"base", "worst"}  # the sensitivities' library and the worst case's
+    assert all(f.is_a("External") for key in keys.values() for f in guaranteed_library._ready[key].values())
     assert compiled.m_load == on_vm.m_load
     for field in ("allowable", "code", "sides"):
         assert np.array_equal(getattr(compiled.capacity, field), getattr(on_vm.capacity, field))
@@ -67,7 +68,7 @@ def test_compiled_functions_give_the_virtual_machines_bits_and_are_compiled_once
     monkeypatch.setattr(function_cache, "_loaded", {})
     again = guaranteed(res, PAPER_TOLERANCES)
     assert runs == [] and again.m_load == on_vm.m_load
-    assert all(f.is_a("External") for f in guaranteed_library._ready[structure].values())
+    assert all(f.is_a("External") for key in keys.values() for f in guaranteed_library._ready[key].values())
 
 
 def test_nothing_is_compiled_when_compiling_is_off(monkeypatch):
@@ -88,3 +89,70 @@ def test_a_bad_compile_switch_is_refused(monkeypatch):
     monkeypatch.setenv(guaranteed_library.COMPILE_ENV, "yes")
     with pytest.raises(ParameterError, match="DLCC_GUARANTEED_COMPILE must be 0 or 1"):
         guaranteed_library.compile_enabled()
+
+
+@pytest.mark.parametrize("case", [0, 1])
+def test_the_end_pose_from_the_last_point_is_the_kernels_integration(case):
+    """With one integrator step per interval (600 points) q(T) is one step from the motion's last point with the
+    rates the kernels carry (the point before's own): `Model.advance`'s q(T) to rounding (its grid's q differ from
+    the kernels' in the last digits)."""
+    c = paper_cases()[case]
+    task = dataclasses.replace(c.task, grid=600)
+    res = evaluate(c.robot, task, c.redundancy, c.options)
+    structure = structure_of(c.robot, task, c.redundancy)
+    model = get_model(structure)
+    assert model.substeps(600) == 1
+    ins = trajectory_inputs(c.robot, task, res.options, res.motion.q[0])
+    mo = res.motion
+    ref = [ins[k] for k in model.task_symbols()[1]]
+    q_end = guaranteed_library.end_pose(functions(structure).substep, 1, mo.q[0], mo.t, task.duration, ins["p"],
+                                        ref, last=(mo.q[-1], mo.qdot[-2], mo.qddot[-2]))
+    whole = _advance_end_pose(model, res)
+    assert np.allclose(q_end, whole, rtol=0, atol=1e-12) and not np.allclose(q_end, mo.q[-1], rtol=0, atol=1e-6)
+
+
+def test_the_compiled_blocks_give_the_virtual_machines_bits(monkeypatch, compiled_path):
+    """The library's block twins (maps over 16, 128, 1024 columns, the substep accumulated over as many steps):
+    q(T) integrated in blocks (led by steps of length 0) is the evaluator's to the bit, and a mapped call in blocks
+    (the last padded) gives the virtual machine's map column for column."""
+    monkeypatch.setenv(guaranteed_library.COMPILE_ENV, "1")
+    case = paper_cases()[0]
+    task = dataclasses.replace(case.task, grid=40)
+    res = evaluate(case.robot, task, case.redundancy, case.options)
+    structure = structure_of(case.robot, task, case.redundancy)
+    model = get_model(structure)
+    fns = guaranteed_library.compiled(structure, model, functions(structure).by_name())
+    assert fns is not None
+    blocks = guaranteed_library.blocks_of(fns, "substep")
+    assert sorted(blocks) == sorted(guaranteed_library.BLOCKS)
+    ins = trajectory_inputs(case.robot, task, res.options, res.motion.q[0])
+    ref = [ins[k] for k in model.task_symbols()[1]]
+    q_end = guaranteed_library.end_pose(fns["substep"], model.substeps(40), res.motion.q[0], res.motion.t,
+                                        task.duration, ins["p"], ref, blocks)
+    assert model.substeps(40) * 40 % 16 == 0 and np.array_equal(q_end, _advance_end_pose(model, res))
+    q_odd = guaranteed_library.end_pose(fns["substep"], 7, res.motion.q[0], res.motion.t, task.duration, ins["p"],
+                                        ref, blocks)  # 280 steps: 8 of length 0 first
+    q_vm = guaranteed_library.end_pose(functions(structure).substep, 7, res.motion.q[0], res.motion.t, task.duration,
+                                       ins["p"], ref)
+    assert np.array_equal(q_odd, q_vm)
+    rng = np.random.default_rng(3)
+    sides = functions(structure).sides
+    for count in (1, 15, 17, 200, 1100):
+        t = np.sort(rng.uniform(0, task.duration, count))
+        t[count // 2] = task.duration  # a point on T and one on 0: both flagged
+        t[0] = 0.0
+        vm = guaranteed_library.call(sides, count, [t], [ins["durations"]])
+        blocked = guaranteed_library.call(fns["sides"], count, [t], [ins["durations"]],
+                                          guaranteed_library.blocks_of(fns, "sides"))
+        assert all(np.array_equal(a, b) for a, b in zip(vm, blocked, strict=True))
+
+
+def test_the_blocks_cover_every_column_once():
+    for count in range(1, 2600):
+        plan = guaranteed_library._plan(count)
+        at = 0
+        for start, size, used in plan:
+            assert start == at and size in guaranteed_library.BLOCKS and 0 < used <= size
+            at += used
+        assert at == count
+        assert len(plan) <= count // 1024 + 1 + 8 + 1  # the large blocks, then a few
