@@ -110,6 +110,11 @@ class CompiledTrajectory:
     def name_in(self) -> list[str]:
         return list(self._inputs)
 
+    @property
+    def output_rows(self) -> tuple[int, ...]:
+        """Per output (`Kernels.outputs` order), its rows per grid point."""
+        return tuple(self._rows)
+
     def name_out(self) -> list[str]:
         return list(self.kernels.outputs)
 
@@ -345,6 +350,12 @@ def compiled(structure: Structure) -> CompiledTrajectory:
         k = kernels_for(structure)
         _compiled[structure] = CompiledTrajectory(k, build_library(k))
     return _compiled[structure]
+
+
+def loaded(structure: Structure) -> CompiledTrajectory | None:
+    """The compiled trajectory of `structure` if this process has it loaded already (nothing built, read or
+    compiled): e.g. for the C reduction of another stage's intervals on the same columns (`dlcc_reduce`)."""
+    return _compiled.get(structure)
 
 
 def ready(structure: Structure) -> CompiledTrajectory | None:

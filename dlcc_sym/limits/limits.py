@@ -31,7 +31,7 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -42,6 +42,7 @@ from ..model.support import SupportLayout, SupportSymbols
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
+    from .worst import WorstBox
 
 @dataclass(frozen=True)
 class Reason:
@@ -159,30 +160,6 @@ class Band:
     code: str
 
 
-class WorstBox(Protocol):
-    """A box of robots, symbolically: what a limit's worst case over it reads (`Limit.worst`; the guaranteed
-    load's, `pipeline.worst_case`, makes one)."""
-
-    def extremes(self, expr: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """The smallest and the largest value of `expr` (a quantity at the point, linear in each body's mass,
-        first moment and inertia) over the box's inertial parameters."""
-        ...
-
-    def low(self, name: str) -> ca.SX:
-        """The lowest value over the box of each entry of the limit input `name` (its nominal without a
-        tolerance)."""
-        ...
-
-    def high(self, name: str) -> ca.SX:
-        """The highest value over the box of each entry of the limit input `name`."""
-        ...
-
-    def corners(self, name: str) -> list[ca.SX]:
-        """The limit input `name` at every corner of the box of its entries that a tolerance moves (one: the
-        nominal, where none does)."""
-        ...
-
-
 class Limit:
     """One kind of bound on the load: whether and how it applies to a robot (`for_robot`), the inputs it reads with
     their sizes and their numbers on a robot, its columns (names, counted parts) and its bands at a point.
@@ -233,9 +210,8 @@ class Limit:
         return None
 
     def worst(self, s: PointState, box: WorstBox) -> list[Band] | None:
-        """Bands at their worst over `box`: a load satisfies them exactly when it satisfies this limit's bands at
-        `s` for every robot of the box (or, where a bound is conservative, only then). None (the default): the
-        limit has no worst-case bound, and a guaranteed load that counts it is refused."""
+        """Bands at their worst over `box` (`worst.WorstBox`), which a load satisfies exactly when it satisfies
+        this limit's bands at `s` for every robot of the box; None (the default): no worst-case bound."""
         return None
 
     def rows(self, s: PointState, load: ca.SX) -> list[tuple[int, ca.SX, ca.SX]]:
@@ -457,25 +433,11 @@ class LimitSet:
         """
         own = [(at + i, lim, lo, hi) for lim, at in zip(self.limits, self.offsets, strict=True)
                for i, (lo, hi) in enumerate(lim.intervals(s) or ())]
-        return self._reduce(own, self.bands(s))
+        return self.reduce_bands(own, self.bands(s))
 
-    def worst_intervals(self, s: PointState, box: WorstBox) -> tuple[ca.SX, ca.SX, ca.SX, tuple[str, ...]]:
-        """`intervals` with every limit's bands at their worst over `box` (`Limit.worst`): per column the loads
-        every robot of the box admits; and the names of the limits without a worst-case bound, whose columns
-        then admit every load (to be refused where counted)."""
-        bands, uncovered = [], []
-        for lim, at in zip(self.limits, self.offsets, strict=True):
-            worst = lim.worst(s, box)
-            if worst is None:
-                uncovered.append(lim.name)
-                continue
-            bands += [(lim, dataclasses.replace(b, column=at + b.column)) for b in worst]
-        return (*self._reduce([], bands), tuple(uncovered))
-
-    def _reduce(self, own: list[tuple[int, Limit, ca.SX, ca.SX]], bands: list[tuple[Limit, Band]]
-                ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def reduce_bands(self, own: list[tuple], bands: list[tuple[Limit, Band]]) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Per column the intersection of the limits' own intervals (`own`: column, limit, lo, hi) and of the
-        bands' (`intervals`' rules)."""
+        bands (with their columns in the table), by `intervals`' rules (`worst.worst_intervals` too)."""
         ncol = len(self.columns)
         lo: list[ca.SX | None] = [None] * ncol
         hi: list[ca.SX | None] = [None] * ncol

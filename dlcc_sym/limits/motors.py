@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from .limits import Band, Limit, LimitSet, PointState, Reason, WorstBox, friction_shift, motor_lines
+from .limits import Band, Limit, LimitSet, PointState, Reason, friction_shift, motor_lines
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
+    from .worst import WorstBox
 
 
 def joint_names(n: int) -> tuple[str, ...]:

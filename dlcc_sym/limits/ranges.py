@@ -16,10 +16,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .limits import Band, Limit, PointState, Reason, WorstBox
+from .limits import Band, Limit, PointState, Reason
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
+    from .worst import WorstBox
 
 
 @dataclass(frozen=True)

@@ -7,10 +7,11 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
-from .limits import Band, PointState, Reason, SupportLimit, WorstBox
+from .limits import Band, PointState, Reason, SupportLimit
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
+    from .worst import WorstBox
 
 
 @dataclass(frozen=True)

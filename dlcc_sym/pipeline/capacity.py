@@ -391,3 +391,23 @@ def reduced_capacity(summary: Any, outs: Mapping[str, np.ndarray], motion_code: 
                  trial_load=trial_load, counted=counted, limiting=limiting, columns=columns, kinds=tuple(kinds),
                  paths=())
     return build(Capacity, ready, later)
+
+
+def reduced_in_c(fn: Any, motion: Any, torques: Any, c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray,
+                 side: np.ndarray, jump: np.ndarray, counted: np.ndarray, options: Any, joint_names: Sequence[str],
+                 kinds: tuple[str, ...], details: tuple[str, ...], end: End | None = None,
+                 reason: Reason | None = None) -> Capacity:
+    """`capacity` of other intervals (m, C: c_lo, c_hi, code, side; `jump` the points' flags) on an evaluated
+    motion's points, by the evaluator's own `dlcc_reduce` (`fn` its loaded `CompiledTrajectory`) over the
+    motion's and torques' arrays (for its motion codes) and these intervals: the same answer (tested)."""
+    m = c_lo.shape[0]
+    given = {"c_lo": c_lo.T, "c_hi": c_hi.T, "code": code.T.astype(float), "side": side.T.astype(float),
+             "q": motion.q.T, "qdot": motion.qdot.T, "qddot": motion.qddot.T, "tau_nl": torques.tau_nl.T,
+             "tau_l": torques.tau_l.T, "residual": motion.residual[None, :],
+             "det_ratio": motion.det_ratio[None, :]}  # what dlcc_reduce reads; the other outputs it does not
+    outs = [np.asfortranarray(given[k], dtype=float) if k in given else np.empty((rows, m), order="F")
+            for k, rows in zip(fn.name_out(), fn.output_rows, strict=True)]
+    summary, motion_code = fn.reduce(outs, counted, options.singular_tol, options.residual_tol, options.trial_load)
+    return reduced_capacity(summary, {"c_lo": c_lo, "c_hi": c_hi, "code": code, "side": side, "jump": jump,
+                                      "tip": motion.tip}, motion_code, counted, options.trial_load, motion.t,
+                            joint_names, kinds, details, end, reason)

@@ -341,8 +341,13 @@ def trajectory_inputs(robot: Robot, task: Task, options: Options, q0: np.ndarray
     """The numeric inputs of `Model.trajectory` (and of the compiled kernels), by name; `arrays`: the robot's
     (`robot_arrays`), if already at hand."""
     p, limits = robot_arrays(robot) if arrays is None else arrays
-    ins = dict(q0=q0, t=task.times()[None, :], p=p, waypoints=task.waypoint_matrix(),
-               durations=np.array(task.durations), trial_load=options.trial_load, **limits)
+    return dict(q0=q0, t=task.times()[None, :], p=p, **task_inputs(task), trial_load=options.trial_load, **limits)
+
+
+def task_inputs(task: Task) -> dict[str, np.ndarray]:
+    """The task's numeric inputs of the model's Functions by name: waypoints, durations, with a path correction
+    its coefficients, with a spline time law its coefficients ("law")."""
+    ins = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
     if task.correction is not None:
         ins["coefficients"] = np.array(task.coefficients)
     if task.law is not None:

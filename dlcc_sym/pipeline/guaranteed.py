@@ -16,28 +16,17 @@ the linear entries' |∂row/∂π|·r: m at an end of its interval (the sign of 
 (a box-constrained quadratic, solved exactly by enumerating which coordinates sit on a bound: 3 candidates for the
 planar link's one coordinate, 27 for a URDF body's three). The smallest value likewise.
 
-The motor lines T+ = T_s(1 − v/w_nl), T− = −T_s(1 + v/w_nl) are worst at the smallest stall torque and, for T+, the
-smallest no-load speed where v ≥ 0 (the largest where v < 0); for T−, the smallest where v ≤ 0 (the largest where v
-> 0); the no-load speed gate at the smallest no-load speed. Joint friction (`Robot.joint_friction`, no tolerance)
-reads only the motion, so the arm joints' worst lines less its torque d·q̇ + f·s± (`limits.friction_shift`, s± the
-worse sign where a joint stands still, the rests included) are exact, as the evaluator's. The load C then has to
-satisfy τ_max + C·τ_l <= T+_min and τ_min + C·τ_l >= T−_max per motor, and a support band's smallest value +
-C·per_load >= 0: an interval per point and column as in the nominal evaluation, reduced the same way
-(`capacity.capacity`), at both sides of an acceleration jump and at the rests before the start and after the end.
-Every bound is attained by one robot of the box (the *vertex*: the binding row's extreme parameters, the binding
-motor's worst constants, everything else nominal), whose ordinary evaluation gives the guaranteed load (to
-rounding).
+The motor lines T+ = T_s(1 − v/w_nl), T− = −T_s(1 + v/w_nl) are worst at the smallest stall torque and no-load
+speed where the speed pushes that way (the largest otherwise); joint friction (no tolerance) shifts them exactly,
+as the evaluator's (`limits.friction_shift`). The load C then has to satisfy τ_max + C·τ_l <= T+_min and τ_min +
+C·τ_l >= T−_max per motor, and a support band's smallest value + C·per_load >= 0: an interval per point and column,
+reduced as the nominal's, at both sides of a jump and at the rests. Every bound is attained by one robot of the box
+(the *vertex*: the binding row's extreme parameters, the binding motor's worst constants, everything else nominal),
+whose ordinary evaluation gives the guaranteed load (to rounding).
 
-How it is computed: every limit gives its own worst-case bands (`Limit.worst`: the motors' lines above, the
-no-load speed gate, each tip-over edge at every corner of the support's numbers, a joint's range as it is), which
-`LimitSet.worst_intervals` reduces per column as the evaluator reduces its own, in one Function per structure with
-every number an input (`worst_case.worst_function`), compiled with its block twins (`guaranteed_library`): a call
-is a few C calls over all states. A counted limit without a worst-case bound (the traction) is refused in one
-line. The numpy reduction of the sensitivities below (`bands`, `intervals`) is the second implementation: it finds
-the vertex at the binding state (when `Guaranteed.vertex` is first read) and is the path of a URDF arm whose mass
-centres move (a body's 27 patterns of linear solves). The motion's states are the nominal result's; where the grid
-stops short of T the end pose q(T) is integrated again (`guaranteed_library.end_pose`: with one step per interval
-one step from the last point).
+How it is computed: each limit's own worst-case bands (`Limit.worst`) in one compiled Function per structure
+(`worst_case`); the numpy reduction below (`bands`, `intervals`) is the second implementation, finds the vertex
+and serves a URDF arm whose mass centres move (docs/design.md, "The guaranteed load over parameter tolerances").
 """
 
 from __future__ import annotations
@@ -51,6 +40,7 @@ import numpy as np
 
 from ..chain.model import Model, Structure
 from ..chain.structure import get_model, structure_of
+from ..compiled import runtime
 from ..errors import ParameterError
 from ..limits.limits import (
     AFTER,
@@ -73,8 +63,8 @@ from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..model.uncertainty import Uncertainty
 from . import guaranteed_library
-from .capacity import Capacity, Limiting, Reason, capacity
-from .evaluate import Options, Result, column_details, counted_parts, path_end
+from .capacity import Capacity, Limiting, Reason, capacity, reduced_in_c
+from .evaluate import Options, Result, column_details, counted_parts, path_end, task_inputs
 from .lazy import Lazy, build
 from .parameter_box import (
     BASE_INERTIA,
@@ -90,7 +80,7 @@ from .parameter_box import (
     robot_at,
     support_corners,
 )
-from .worst_case import worst_function, worst_intervals
+from .worst_case import worst_intervals
 
 
 @dataclass(frozen=True)
@@ -113,8 +103,10 @@ class Functions:
     """(t, durations) -> the point's second side (`limits.NO_SIDE`...) and (T, 1 where t lies before T)."""
     substep: ca.Function
     """One step of the evaluator's integrator (`guaranteed_library.substep_function`), for the end pose."""
+    intersect: ca.Function
+    """A point's intervals and another side's intersected (`limits.intersect_function`)."""
     blocks: dict[str, dict[int, ca.Function] | None] = dataclasses.field(default_factory=dict)
-    """The compiled block twins by Function name and size (`guaranteed_library.blocks_of`); none on the VM."""
+    """The compiled block twins by name and size (`guaranteed_library.blocks_of`)."""
 
     def by_name(self) -> dict[str, ca.Function]:
         return {k: getattr(self, k) for k in guaranteed_library.NAMES}
@@ -137,7 +129,8 @@ def functions(structure: Structure) -> Functions:
                              "guaranteed load needs a motion that does not depend on the inertial parameters")
     sensitivity, columns = _sensitivity(model, lay, moved)
     return Functions(sensitivity, columns, tuple(moved), _rates_before(model), _sides(model),
-                     guaranteed_library.substep_function(model))
+                     guaranteed_library.substep_function(model),
+                     intersect_function(len(model.limits.columns), model.limits.empty_codes))
 
 
 def runnable(structure: Structure) -> Functions:
@@ -145,21 +138,13 @@ def runnable(structure: Structure) -> Functions:
     machine's, the library compiling meanwhile: `guaranteed_library.compiled`)."""
     fns = functions(structure)
     ext = guaranteed_library.compiled(structure, get_model(structure), fns.by_name())
-    if ext is None:
-        return fns
-    blocks = {k: guaranteed_library.blocks_of(ext, k) for k in guaranteed_library.NAMES}
-    return dataclasses.replace(fns, **{k: ext[k] for k in guaranteed_library.NAMES}, blocks=blocks)
+    return fns if ext is None else dataclasses.replace(fns, **{k: ext[k] for k in guaranteed_library.NAMES}, blocks={
+        k: guaranteed_library.blocks_of(ext, k) for k in guaranteed_library.NAMES})
 
 
 def compile_job(structure: Structure) -> None:
     """A background job (`compiled.background`): the compiled library of `structure`'s Functions."""
     guaranteed_library.compile_now(structure, get_model(structure), functions(structure).by_name())
-
-
-def compile_worst_job(structure: Structure, variant: tuple) -> None:
-    """A background job: the compiled library of `structure`'s worst case (`worst_case.worst_function`)."""
-    guaranteed_library.compile_worst_now(structure, get_model(structure), worst_function(structure, *variant)[0],
-                                         variant)
 
 
 def _sensitivity(model: Model, lay: Layout, moved: list[int]) -> tuple[ca.Function, tuple[int, ...]]:
@@ -229,21 +214,11 @@ class States:
     tail: int
 
 
-def _task_inputs(task: object) -> dict[str, np.ndarray]:
-    """The task's numeric inputs of the model's Functions by name (`evaluate.trajectory_inputs`' task entries)."""
-    ins = {"waypoints": task.waypoint_matrix(), "durations": np.array(task.durations)}
-    if task.correction is not None:
-        ins["coefficients"] = np.array(task.coefficients)
-    if task.law is not None:
-        ins["law"] = np.array(task.law)
-    return ins
-
-
 def states(model: Model, fns: Functions, result: Result) -> States:
     """The states of a nominal result's motion (`States`)."""
     robot, task, motion = result.robot, result.task, result.motion
     m, nq = motion.q.shape
-    ins = _task_inputs(task)
+    ins = task_inputs(task)
     ref = [ins[k] for k in fns.rates_before.name_in()[3:]]  # the task's inputs (q, t, p first)
     p = robot.parameter_vector()
     flag, total, tail = (v.ravel() for v in guaranteed_library.call(fns.sides, m, [motion.t], [ins["durations"]],
@@ -367,14 +342,13 @@ def intervals(b: Bands, fns: Functions, bx: Box, empty_codes: tuple[int, ...]
     return np.where(bad, np.inf, c_lo), np.where(bad, 0.0, c_hi), code
 
 
-def _point_intervals(st: States, lo: np.ndarray, hi: np.ndarray, code: np.ndarray, empty_codes: tuple[int, ...]
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _point_intervals(fns: Functions, st: States, lo: np.ndarray, hi: np.ndarray, code: np.ndarray,
+                     empty_codes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Each grid point's intervals intersected with its second side's and, at the last point, the rest in q(T)
     (`limits.intersect_function`, as the evaluator does), with the side that decided."""
     m, nj = st.flag.size, lo.shape[1]
     c_lo, c_hi, c_code = lo[:m].copy(), hi[:m].copy(), code[:m].copy()
     side = np.where(st.flag[:, None] == ON_JUMP, AFTER, 0) * np.ones((1, nj))
-    inter = intersect_function(nj, empty_codes)
     which = {ON_JUMP: BEFORE, AT_START: REST_BEFORE, AT_END: REST_AFTER}
     ks = np.flatnonzero(st.other >= 0)
     passes = [(ks, st.other[ks], [which.get(int(st.flag[k])) for k in ks])]
@@ -383,9 +357,9 @@ def _point_intervals(st: States, lo: np.ndarray, hi: np.ndarray, code: np.ndarra
     for rows, others, codes in passes:  # a point's second side first, then the last point's rest in q(T)
         if rows.size == 0:
             continue
-        out = guaranteed_library.call(inter, rows.size, [
+        out = guaranteed_library.call(fns.intersect, rows.size, [
             c_lo[rows].T, c_hi[rows].T, c_code[rows].T, side[rows].T, lo[others].T, hi[others].T, code[others].T,
-            np.repeat(np.array(codes, dtype=float)[None, :], nj, axis=0)], [])
+            np.repeat(np.array(codes, dtype=float)[None, :], nj, axis=0)], [], fns.blocks.get("intersect"))
         c_lo[rows], c_hi[rows], c_code[rows], side[rows] = (v.T for v in out)
     return c_lo, c_hi, c_code.astype(int), side
 
@@ -443,17 +417,29 @@ def check(robot: Robot, task: object, options: Options, uncertainty: Uncertainty
     _checked_box(robot, task, options, uncertainty, arm_layout(robot.n, robot.urdf is None))
 
 
+_boxes: dict[tuple[int, ...], tuple] = {}
+
+
 def _checked_box(robot: Robot, task: object, options: Options, uncertainty: Uncertainty, lay: Layout
                  ) -> tuple[Box, list[tuple[np.ndarray, dict[str, float]]]]:
-    """`check`, then the box and the support's corners."""
-    if isinstance(task, JointTrajectory):
-        raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give the "
-                             "path as a task")
-    if "traction" in counted_parts(options.resolved(robot).counted):
-        raise ParameterError("uncertainty: the guaranteed load does not cover the traction limit yet (its normal "
-                             "loads come from the compliant support's contact sets, not affine in the masses); count "
-                             "the motors and tipover only (e.g. counted = 'arm+wheels+tipover')")
-    return box(robot, uncertainty, lay), support_corners(robot, uncertainty)
+    """`check`, then the box and the support's corners; kept for the last few argument objects (frozen: the same
+    objects give the same answer, the objects kept alive so that their ids stay theirs)."""
+    key = (id(robot), id(task), id(options), id(uncertainty), id(lay))
+    hit = _boxes.get(key)
+    if hit is None:
+        if isinstance(task, JointTrajectory):
+            raise ParameterError("uncertainty: the guaranteed load along a joint trajectory is not covered yet; give "
+                                 "the path as a task")
+        if "traction" in counted_parts(options.resolved(robot).counted):
+            raise ParameterError("uncertainty: the guaranteed load does not cover the traction limit yet (its normal "
+                                 "loads come from the compliant support's contact sets, not affine in the masses); "
+                                 "count the motors and tipover only (e.g. counted = 'arm+wheels+tipover')")
+        hit = ((robot, task, options, uncertainty, lay), (box(robot, uncertainty, lay), support_corners(robot,
+                                                                                                  uncertainty)))
+        if len(_boxes) >= 16:
+            _boxes.pop(next(iter(_boxes)))
+        _boxes[key] = hit
+    return hit[1]
 
 
 def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
@@ -492,15 +478,14 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
     else:  # every limit's worst case in one Function (`worst_case`)
         lo, hi, codes = worst_intervals(structure, model, (st.q, st.qd, st.qdd), bx, values, options.trial_load,
                                         uncertainty, com, counted)
-    c_lo, c_hi, code, side = _point_intervals(st, lo, hi, codes, limits.empty_codes)
+    c_lo, c_hi, code, side = _point_intervals(fns, st, lo, hi, codes, limits.empty_codes)
     own = result.capacity.code[:, kinematic]
     code[:, kinematic] = own
     if result.capacity.sides is not None:  # and where they were decided (a joint out of its range at rest after T)
         side[:, kinematic] = result.capacity.sides[:, kinematic]
     c_lo[:, kinematic], c_hi[:, kinematic] = np.where(own == OK, 0.0, np.inf), np.where(own == OK, np.inf, 0.0)
-    cap = capacity(c_lo, c_hi, code, result.motion.code, counted, options.trial_load, result.motion.t,
-                   result.motion.tip, list(limits.columns), limits.kinds, column_details(robot, limits.kinds),
-                   jump=st.flag, side=side, end=path_end(result.task), reason=_reasons(limits, robot, result, st))
+    cap = _capacity(structure, result, c_lo, c_hi, code, side, st.flag, counted, limits,
+                    _reasons(limits, robot, result, st))
 
     def vertex() -> Vertex | None:
         lim = cap.limiting
@@ -516,6 +501,19 @@ def guaranteed(result: Result, uncertainty: Uncertainty) -> Guaranteed:
                  dict(vertex=vertex))
 
 
+def _capacity(structure: Structure, result: Result, c_lo: np.ndarray, c_hi: np.ndarray, code: np.ndarray,
+              side: np.ndarray, flag: np.ndarray, counted: np.ndarray, limits: LimitSet, reason: Reason) -> Capacity:
+    """The capacity of the per-point intervals: by the evaluator's C reduction where its library is loaded."""
+    motion, opts, fn, details = result.motion, result.options, runtime.loaded(structure), column_details(
+        result.robot, limits.kinds)
+    if fn is None:
+        return capacity(c_lo, c_hi, code, motion.code, counted, opts.trial_load, motion.t, motion.tip,
+                        list(limits.columns), limits.kinds, details, jump=flag, side=side, end=path_end(result.task),
+                        reason=reason)
+    return reduced_in_c(fn, motion, result.torques, c_lo, c_hi, code, side, flag, counted, opts, limits.columns,
+                        limits.kinds, details, path_end(result.task), reason)
+
+
 def _per_corner(fns: Functions, st: States, bx: Box, lay: Layout, result: Result,
                 corners: list[tuple[np.ndarray, dict[str, float]]], values: dict[str, np.ndarray], limits: LimitSet
                 ) -> list[tuple[Bands, np.ndarray, np.ndarray, np.ndarray]]:
@@ -529,8 +527,7 @@ def _per_corner(fns: Functions, st: States, bx: Box, lay: Layout, result: Result
 
 
 def _reasons(limits: LimitSet, robot: Robot, result: Result, st: States) -> Reason:
-    """The reasons' texts as the nominal result words them (`LimitSet.describer`: which joint's range, by how
-    much), the end pose q(T) the states' own where the grid stops short of T."""
+    """The reasons' texts as the nominal's (`LimitSet.describer`), q(T) the states' own past the grid."""
     rests = None if st.tail < 0 else (lambda: st.q[:, st.tail][None, :])
     return limits.describer(robot, result.motion.q, rests)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -23,14 +24,14 @@ from ..errors import ParameterError
 
 COMPILE_ENV = "DLCC_GUARANTEED_COMPILE"
 """0: the guaranteed load's Functions stay on CasADi's virtual machine (no C compile); 1 (default): compiled."""
-NAMES = ("sensitivity", "substep", "sides", "rates_before")
+NAMES = ("sensitivity", "substep", "sides", "rates_before", "intersect")
 KIND = "guaranteed load's sensitivities"
 WORST_KIND = "guaranteed load's worst case"
-BLOCKS = (1024, 128, 16)
+BLOCKS = (1024, 256, 64, 16)
 """Columns per call of a compiled Function's block twins (`call`): its maps over these many columns are generated
 into the library, loops in C, where CasADi's own map over an external pays ~0.4 µs a column; a call takes the
-largest blocks that fit, the last one padded."""
-MAPPED = {"sensitivity": 3, "sides": 1, "rates_before": 2, "worst": 3}
+largest blocks that fit, the last one padded (`_plan`)."""
+MAPPED = {"sensitivity": 3, "sides": 1, "rates_before": 2, "intersect": 8, "worst": 3}
 """Per Function called over many states, how many of its first inputs are mapped (the rest are given once)."""
 
 
@@ -89,8 +90,12 @@ def library_names(names: tuple[str, ...]) -> tuple[str, ...]:
     return (*names, *(f"{k}_block{b}" for k in names if k in MAPPED or k == "substep" for b in BLOCKS))
 
 
-def _make(functions: dict[str, ca.Function], names: tuple[str, ...]) -> function_cache.Make:
+def _make(functions: dict[str, ca.Function] | Callable[[], dict[str, ca.Function]], names: tuple[str, ...]
+          ) -> function_cache.Make:
     def make(prefix: str) -> list[ca.Function]:
+        nonlocal functions
+        if callable(functions):  # built only where the library is made
+            functions = functions()
         out = []
         for k in library_names(names):
             name, _, size = k.partition("_block")
@@ -126,26 +131,28 @@ def blocks_of(ext: dict[str, ca.Function], name: str) -> dict[int, ca.Function] 
 
 def _plan(count: int) -> list[tuple[int, int, int]]:
     """(start, size, columns used) of the blocks covering `count` columns: the largest that fit, then one padded
-    where more than half of a block is left, the smallest padded at the end."""
+    where more than 7/8 of a block is left (a call costs ~20 µs, a padded column ~0.5 µs), the smallest padded at
+    the end."""
     out, at = [], 0
     for i, b in enumerate(BLOCKS):
         while count - at >= b:
             out.append((at, b, b))
             at += b
         left = count - at
-        if left and (left > b // 2 or i == len(BLOCKS) - 1):
+        if left and (8 * left > 7 * b or i == len(BLOCKS) - 1):
             out.append((at, b, left))
             at = count
     return out
 
 
-def _load(key: tuple, kind: str, identity: dict[str, object], functions: dict[str, ca.Function],
-          names: tuple[str, ...], job: tuple[str, tuple], label: str) -> dict[str, ca.Function] | None:
+def _load(key: tuple, kind: str, identity: Callable[[], dict[str, object]],
+          functions: dict[str, ca.Function] | Callable[[], dict[str, ca.Function]], names: tuple[str, ...],
+          job: tuple[str, tuple], label: str) -> dict[str, ca.Function] | None:
     if not compile_enabled():
         return None
     hit = _ready.get(key)
     if hit is None:
-        hit = function_cache.ready(kind, identity, _make(functions, names), library_names(names), job, label)
+        hit = function_cache.ready(kind, identity(), _make(functions, names), library_names(names), job, label)
         if hit is not None:
             _ready[key] = hit
     return hit
@@ -154,7 +161,7 @@ def _load(key: tuple, kind: str, identity: dict[str, object], functions: dict[st
 def compiled(structure: Structure, model: Model, functions: dict[str, ca.Function]) -> dict[str, ca.Function] | None:
     """The compiled twins of `functions` (by `NAMES`, and their block twins `library_names`) if the cache has
     them, else None (compiling in the background, `function_cache.ready`)."""
-    return _load(("base", structure), KIND, _identity(structure, model), functions, NAMES,
+    return _load(("base", structure), KIND, lambda: _identity(structure, model), functions, NAMES,
                  ("dlcc_sym.pipeline.guaranteed:compile_job", (structure,)),
                  f"the guaranteed load's sensitivities ({structure.n} links, {structure.redundancy.name})")
 
@@ -169,12 +176,14 @@ def _worst_identity(structure: Structure, model: Model, variant: tuple) -> dict[
     return {**_identity(structure, model), "variant": list(map(str, variant)), "names": ["worst"]}
 
 
-def compiled_worst(structure: Structure, model: Model, worst: ca.Function, variant: tuple
+def compiled_worst(structure: Structure, model: Model, worst: Callable[[], ca.Function], variant: tuple
                    ) -> dict[str, ca.Function] | None:
-    """The compiled worst case (`worst_case.worst_function` of `variant`: com, support_moved) and its block twin if
-    the cache has them, else None (compiling in the background)."""
-    return _load(("worst", structure, variant), WORST_KIND, _worst_identity(structure, model, variant),
-                 {"worst": worst}, ("worst",), ("dlcc_sym.pipeline.guaranteed:compile_worst_job", (structure, variant)),
+    """The compiled worst case (`worst()`: `worst_case.worst_function` of `variant`, com and support_moved, built
+    only where the library is made) and its block twins if the cache has them, else None (compiling in the
+    background)."""
+    return _load(("worst", structure, variant), WORST_KIND, lambda: _worst_identity(structure, model, variant),
+                 lambda: {"worst": worst()}, ("worst",),
+                 ("dlcc_sym.pipeline.worst_case:compile_job", (structure, variant)),
                  f"the guaranteed load's worst case ({structure.n} links, {structure.redundancy.name})")
 
 
@@ -220,7 +229,8 @@ _buffers = threading.local()
 
 def _run(g: _Prepared, args: list[np.ndarray | float]) -> list[np.ndarray]:
     """g's outputs (dense, shaped) for dense inputs given whole, through a `FunctionBuffer` (CasADi's own
-    conversion of a DM to numpy goes through a Python list: 60 % of the guaranteed load's time on 10⁴ points)."""
+    conversion of a DM to numpy goes through a Python list: 60 % of the guaranteed load's time on 10⁴ points), made
+    once per thread and Function, bound by SWIG's own calls (the Python wrappers cost ~1 µs a binding)."""
     buffers = _buffers.__dict__.setdefault("by", {})
     hit = buffers.get(id(g))
     if hit is None or hit[0] is not g:  # the prepared Function itself kept beside its buffer: its id stays its own
@@ -228,15 +238,17 @@ def _run(g: _Prepared, args: list[np.ndarray | float]) -> list[np.ndarray]:
     _, buf, run = hit
     keep = []
     for i, a in enumerate(args):
-        v = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))
+        v = a if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.f_contiguous else \
+            np.asfortranarray(a, dtype=float)
+        v = v.ravel(order="F")
         assert v.size == g.sizes[i], (g.f.name_in(i), v.size, g.sizes[i])
         keep.append(v)
-        buf.set_arg(i, memoryview(v))
+        _set_arg(buf, i, memoryview(v))
     outs = []
     for j, nnz in enumerate(g.out_nnz):
-        o = np.zeros(max(nnz, 1))
+        o = np.empty(max(nnz, 1))
         outs.append(o)
-        buf.set_res(j, memoryview(o))
+        _set_res(buf, j, memoryview(o))
     run()
     if buf.ret() != 0:
         raise RuntimeError(f"{g.f.name()} failed (return code {buf.ret()})")
@@ -244,24 +256,33 @@ def _run(g: _Prepared, args: list[np.ndarray | float]) -> list[np.ndarray]:
             for o, sp, nnz, dense, shape in zip(outs, g.outputs, g.out_nnz, g.out_dense, g.out_shape, strict=True)]
 
 
+_set_arg, _set_res = ca._casadi.FunctionBuffer_set_arg, ca._casadi.FunctionBuffer_set_res
+
+
 def call(f: ca.Function, count: int, mapped: list[np.ndarray | float], same: list[np.ndarray | float],
          blocks: dict[int, ca.Function] | None = None) -> list[np.ndarray]:
     """f over `count` columns: the `mapped` inputs (f's first ones) side by side, the `same` ones (the rest) once;
-    its outputs side by side. With `blocks` (f's compiled block twins by size, `blocks_of`), a few calls of
-    them (`_plan`), the last block padded with the last column."""
-    if blocks is None or count < 1:
+    its outputs side by side. With `blocks` (f's compiled block twins by size, `blocks_of`) and at least a block's
+    columns, a few calls of them (`_plan`), the last block padded with the last column."""
+    if blocks is None or count < BLOCKS[-1]:  # fewer than a block: CasADi's map of f, no padding
         g = _mapped(f, count, tuple(range(len(mapped), len(mapped) + len(same))))
         return _run(g, [*mapped, *same])
     cols = [np.asarray(a, dtype=float).reshape(-1, count, order="F") for a in mapped]
     widths = [f.size2_out(j) for j in range(f.n_out())]
     outs = [np.empty((f.size1_out(j), widths[j] * count)) for j in range(f.n_out())]
     for at, size, used in _plan(count):
-        part = [c[:, at:at + used] for c in cols]
-        if used < size:
-            part = [np.hstack([c, np.repeat(c[:, -1:], size - used, axis=1)]) for c in part]
+        part = [c[:, at:at + used] if used == size else _padded(c[:, at:at + used], size) for c in cols]
         for o, r, w in zip(outs, _run(_prepared(blocks[size]), [*part, *same]), widths, strict=True):
             o[:, at * w:(at + used) * w] = r[:, :used * w]
     return outs
+
+
+def _padded(c: np.ndarray, size: int) -> np.ndarray:
+    """c's columns, then its last one repeated up to `size` columns."""
+    out = np.empty((c.shape[0], size))
+    out[:, :c.shape[1]] = c
+    out[:, c.shape[1]:] = c[:, -1:]
+    return out
 
 
 @lru_cache(maxsize=64)

@@ -1,6 +1,6 @@
 """The guaranteed load's worst case per state as one CasADi Function per structure (`worst_function`): each limit's
 bands at their worst over the box (`Limit.worst`), reduced per column as the evaluator reduces its own
-(`LimitSet.worst_intervals`), every number an input (the box's radii, the limit inputs' lowest and highest values),
+(`limits.worst.worst_intervals`), every number an input (the box's radii, the limit inputs' lowest and highest values),
 so the compiled library serves every box and robot of the structure (`guaranteed_library`).
 
 A row's extremes over the inertial box (`SymbolicBox.extremes`) are `guaranteed.bands`' in symbols: the nominal
@@ -24,6 +24,8 @@ import numpy as np
 from ..chain.model import Model, Structure
 from ..chain.structure import get_model
 from ..errors import ParameterError
+from ..limits.limits import Limit, LimitSet
+from ..limits.worst import worst_intervals as limit_worst_intervals
 from ..model.uncertainty import Uncertainty
 from . import guaranteed_library
 from .parameter_box import SUPPORT_AT, Box, Layout, layout, linear_entries
@@ -95,6 +97,11 @@ def _quadratic_1d(g0: ca.SX, g1: ca.SX, g2: ca.SX, r: ca.SX) -> tuple[ca.SX, ca.
     return hi, lo
 
 
+def without_worst_case(limits: LimitSet) -> tuple[str, ...]:
+    """The names of the limits of `limits` that give no worst-case bound (`Limit.worst` not their own)."""
+    return tuple(lim.name for lim in limits.limits if type(lim).worst is Limit.worst)
+
+
 @lru_cache(maxsize=16)
 def worst_function(structure: Structure, com: bool, support_moved: tuple[str, ...]) -> tuple[ca.Function,
                                                                                              tuple[str, ...]]:
@@ -103,7 +110,7 @@ def worst_function(structure: Structure, com: bool, support_moved: tuple[str, ..
     without a worst-case bound.
 
     (q, qd, qdd, p, radius, trial_load, then per limit input <name>, <name>_lo, <name>_hi) -> c_lo, c_hi, code
-    (per capacity column, in trial loads: the loads every robot of the box admits, `LimitSet.worst_intervals`),
+    (per capacity column, in trial loads: the loads every robot of the box admits, `limits.worst.worst_intervals`),
     drift and size (per nominal load band: Σ|∂per_load/∂π|·r over the moved parameters, and |per_load| + |value|:
     the load's own torques and forces must not move with the box)."""
     model = get_model(structure)
@@ -112,7 +119,7 @@ def worst_function(structure: Structure, com: bool, support_moved: tuple[str, ..
     box = SymbolicBox(model, lay, com, tuple(SUPPORT_AT[k] for k in support_moved))
     trial = ca.SX.sym("trial_load")
     state = model.state_expr(model.qd, model.qdd, trial)
-    c_lo, c_hi, code, uncovered = model.limits.worst_intervals(state, box)
+    c_lo, c_hi, code, uncovered = limit_worst_intervals(model.limits, state, box)
     loaded = [b for _, b in model.limits.bands(state) if b.per_load is not None]
     moved = [i for i, name in enumerate(lay.names) if name]
     per_load = ca.vertcat(*[b.per_load for b in loaded])
@@ -132,6 +139,12 @@ def worst_function(structure: Structure, com: bool, support_moved: tuple[str, ..
     return f, uncovered
 
 
+def compile_job(structure: Structure, variant: tuple) -> None:
+    """A background job (`compiled.background`): the compiled library of `structure`'s worst case of `variant`."""
+    guaranteed_library.compile_worst_now(structure, get_model(structure), worst_function(structure, *variant)[0],
+                                         variant)
+
+
 def worst_intervals(structure: Structure, model: Model, states: tuple[np.ndarray, np.ndarray, np.ndarray], bx: Box,
                     values: dict[str, np.ndarray], trial_load: float, uncertainty: Uncertainty, com: bool,
                     counted: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -142,13 +155,14 @@ def worst_intervals(structure: Structure, model: Model, states: tuple[np.ndarray
     moves with the box."""
     moved = tuple(k for k in SUPPORT_AT if not getattr(uncertainty, k).zero)
     variant = (com, moved)
-    f, uncovered = worst_function(structure, com, moved)
     limits = model.limits
+    uncovered = without_worst_case(limits)
     refused = [k for k in uncovered if counted[[i for i, kind in enumerate(limits.kinds) if kind == k]].any()]
     if refused:
         raise ParameterError(f"uncertainty: the {refused[0]} limit has no worst-case bound over the box yet; leave "
                              "it out of counted")
-    ext = guaranteed_library.compiled_worst(structure, model, f, variant)
+    ext = guaranteed_library.compiled_worst(structure, model, lambda: worst_function(structure, com, moved)[0],
+                                            variant)
     lows = {"stall": bx.stall[1], "no_load": bx.no_load[1]}
     highs = {"stall": bx.stall[2], "no_load": bx.no_load[2]}
     if "support" in values:
@@ -157,9 +171,9 @@ def worst_intervals(structure: Structure, model: Model, states: tuple[np.ndarray
     for k, v in values.items():
         same += [v, lows.get(k, v), highs.get(k, v)]
     count = states[0].shape[1]
-    c_lo, c_hi, code, drift, size = guaranteed_library.call(
-        f if ext is None else ext["worst"], count, list(states), same, None if ext is None else
-        guaranteed_library.blocks_of(ext, "worst"))
+    f = worst_function(structure, com, moved)[0] if ext is None else ext["worst"]
+    c_lo, c_hi, code, drift, size = guaranteed_library.call(f, count, list(states), same, None if ext is None else
+                                                            guaranteed_library.blocks_of(ext, "worst"))
     if not np.all(drift <= 1e-9 * size.max(axis=1, initial=1e-300)[:, None]):  # rounding
         raise ParameterError("uncertainty: a load's torque or force moves with an inertial parameter here: the "
                              "guaranteed load needs it kinematic")

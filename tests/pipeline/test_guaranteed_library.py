@@ -12,6 +12,7 @@ from dlcc_sym import Options, evaluate
 from dlcc_sym.chain.structure import get_model, structure_of
 from dlcc_sym.compiled import build, function_cache
 from dlcc_sym.io.presets import PAPER_TOLERANCES, paper_cases
+from dlcc_sym.model.uncertainty import Tolerance
 from dlcc_sym.pipeline import guaranteed_library
 from dlcc_sym.pipeline.evaluate import trajectory_inputs
 from dlcc_sym.pipeline.guaranteed import functions, guaranteed
@@ -112,7 +113,7 @@ def test_the_end_pose_from_the_last_point_is_the_kernels_integration(case):
 
 
 def test_the_compiled_blocks_give_the_virtual_machines_bits(monkeypatch, compiled_path):
-    """The library's block twins (maps over 16, 128, 1024 columns, the substep accumulated over as many steps):
+    """The library's block twins (maps over 16, 64, 256, 1024 columns, the substep accumulated over as many steps):
     q(T) integrated in blocks (led by steps of length 0) is the evaluator's to the bit, and a mapped call in blocks
     (the last padded) gives the virtual machine's map column for column."""
     monkeypatch.setenv(guaranteed_library.COMPILE_ENV, "1")
@@ -155,4 +156,29 @@ def test_the_blocks_cover_every_column_once():
             assert start == at and size in guaranteed_library.BLOCKS and 0 < used <= size
             at += used
         assert at == count
-        assert len(plan) <= count // 1024 + 1 + 8 + 1  # the large blocks, then a few
+        assert len(plan) <= count // 1024 + 10  # the large blocks, then at most 3 of each smaller size and one
+        assert sum(size for _, size, _ in plan) - count <= max(15, count // 7)  # padded: little
+
+
+def test_the_c_reduction_of_the_guaranteed_intervals_is_numpys(monkeypatch, compiled_path):
+    """Where the evaluator's library is loaded, the guaranteed capacity is reduced by its own `dlcc_reduce` over
+    the guaranteed intervals: the same capacity as `capacity.capacity` (m_load, bounds, the limiting point,
+    column and side, the tables), also where a wide box leaves some points without any admissible load."""
+    from dlcc_sym.compiled import runtime
+
+    case = paper_cases()[0]
+    res = evaluate(case.robot, case.task, case.redundancy, Options(counted="arm+wheels"))
+    structure = structure_of(case.robot, case.task, case.redundancy)
+    assert runtime.loaded(structure) is not None
+    wide = dataclasses.replace(PAPER_TOLERANCES, stall_torque=Tolerance(0.9))
+    for unc in (PAPER_TOLERANCES, wide):
+        in_c = guaranteed(res, unc)
+        with monkeypatch.context() as mp:
+            mp.setattr(runtime, "loaded", lambda s: None)
+            in_numpy = guaranteed(res, unc)
+        a, b = in_c.capacity, in_numpy.capacity
+        assert (a.m_load, a.c_max, a.c_min, a.limiting) == (b.m_load, b.c_max, b.c_min, b.limiting)
+        for field in ("allowable", "code", "jump", "sides"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+        assert a.unrealizable == b.unrealizable
+    assert in_c.m_load == 0 and a.unrealizable  # the wide box: points where no load fits every robot

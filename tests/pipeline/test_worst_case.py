@@ -19,7 +19,7 @@ from dlcc_sym.io.presets import PAPER_TOLERANCES, paper_cases, paper_robot
 from dlcc_sym.model.uncertainty import LinkTolerance, Tolerance, Uncertainty
 from dlcc_sym.pipeline import guaranteed as guar
 from dlcc_sym.pipeline.parameter_box import box, layout, support_corners
-from dlcc_sym.pipeline.worst_case import worst_function, worst_intervals
+from dlcc_sym.pipeline.worst_case import without_worst_case, worst_function, worst_intervals
 from dlcc_sym.spatial.urdf import load_arm
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -96,7 +96,7 @@ def test_a_counted_limit_without_a_worst_case_bound_is_refused_in_one_line(monke
     left admitting every load; present but not counted, the rest is bounded as usual."""
     case = load(EXAMPLES / "footprint.toml")
     structure = structure_of(case.robot, case.task, case.redundancy)
-    assert worst_function(structure, True, ())[1] == ("traction",)
+    assert worst_function(structure, True, ())[1] == without_worst_case(get_model(structure).limits) == ("traction",)
     res = evaluate(case.robot, case.task, case.redundancy, case.options)
     assert "traction" in res.options.counted
     # past the config check that refuses traction first (`guaranteed.check`), the worst case refuses it itself
