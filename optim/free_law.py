@@ -137,7 +137,8 @@ def _refined(robot: Robot, task: Task, redundancy: Redundancy, options: Options,
         run = run_nlp(nlp, law0, c0, load0)
         runs.append(run)
         if progress:
-            progress(f"between = {current.between}: {run.status}, {run.iterations} iterations, {run.seconds:.1f} s, "
+            progress(f"between = {current.between}: {run.status}, {run.iterations} iterations, {run.seconds:.1f} s "
+                     f"({'compiled' if run.compiled else 'virtual machine'}), "
                      f"T = {run.duration:.4f} s, m = {run.load:.4f} kg")
         if not run.converged:
             if best is not None:

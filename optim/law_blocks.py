@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -303,12 +304,17 @@ class LawFunctions:
     columns: list[int]
     _solvers: dict[tuple, ca.Function] = field(default_factory=dict)
 
-    def solver(self, max_iter: int, max_seconds: float, verbose: bool = False) -> ca.Function:
-        """IPOPT on this NLP (made once per option set)."""
-        key = (max_iter, max_seconds, verbose)
+    def solver(self, max_iter: int, max_seconds: float, verbose: bool = False, library: Path | None = None
+               ) -> ca.Function:
+        """IPOPT on this NLP (made once per option set), on the virtual machine or on the compiled `library`
+        (`law_cache`: the same functions in C)."""
+        key = (max_iter, max_seconds, verbose, library)
         if key not in self._solvers:
             opts = {**IPOPT_OPTIONS, "ipopt.print_level": 5 if verbose else 0, "ipopt.max_iter": max_iter,
                     "ipopt.max_wall_time": max_seconds}
+            if library is not None:  # nlpsol reads nlp, nlp_grad_f, nlp_jac_g and nlp_hess_l from it
+                self._solvers[key] = ca.nlpsol("dlcc_law", "ipopt", str(library), opts)
+                return self._solvers[key]
             by = self.functions
             x, par = ca.MX.sym("x", self.layout.nvar), ca.MX.sym("p", self.layout.nparam)
             f, g = by["nlp"](x, par)
@@ -416,6 +422,12 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
         ca.Function("nlp_grad_f", [x, par], [f, grad_f], xp, ["f", "grad_f_x"]),
         ca.Function("nlp_jac_g", [x, par], [g, jac], xp, ["g", "jac_g_x"]),
         ca.Function("nlp_hess_l", [x, par, lam_f, lam_g], [hess], [*xp, "lam_f", "lam_g"],
-                    ["triu_hess_gamma_x_x"]))}  # f is linear: no lam_f term
+                    ["triu_hess_gamma_x_x"]),  # f is linear: no lam_f term
+        # what nlpsol reads from a compiled library besides (`law_cache`); lam_p is not computed (calc_lam_p off)
+        ca.Function("nlp_f", [x, par], [f], xp, ["f"]),
+        ca.Function("nlp_g", [x, par], [g], xp, ["g"]),
+        ca.Function("nlp_grad", [x, par, lam_f, lam_g], [f, g, lam_f * grad_f + ca.mtimes(jac.T, lam_g),
+                                                         ca.MX(lay.nparam, 1)],
+                    [*xp, "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"]))}
     return LawFunctions(st, lay, b.bounds, by, b.columns)
 

@@ -29,6 +29,7 @@ from dlcc_sym.model.task import MAX_DURATION, MIN_DURATION, Task
 from dlcc_sym.model.timelaw import SPLINE, SplineLaw, spline_fit, spline_values
 from dlcc_sym.pipeline.evaluate import Options, Result
 from dlcc_sym.pipeline.start_pose import start_configuration
+from optim import law_cache
 from optim.law_blocks import END_WEIGHTS, PARAMS, LawLayout, LawStructure, law_functions, law_windows, stage_instants
 from optim.nlp import CONVERGED, OptimError, det_margin
 from optim.nlp_layout import coefficient_windows
@@ -156,6 +157,8 @@ class LawRun:
     iterations: int
     seconds: float
     violation: float
+    compiled: bool = False
+    """Whether the run's functions were the compiled library's (`law_cache`), else CasADi's virtual machine."""
 
     @property
     def converged(self) -> bool:
@@ -370,7 +373,9 @@ class LawNLP:
         lbx, ubx = self.bounds(duration, load)
         x0 = np.clip(self.initial_guess(law0, c0, duration0 if duration is None else duration,
                                         load0 if load is None else load), lbx, ubx)
-        solver = self.functions.solver(self.settings.max_iter, self.settings.max_seconds, self.settings.verbose)
+        library = law_cache.library(self.structure)
+        solver = self.functions.solver(self.settings.max_iter, self.settings.max_seconds, self.settings.verbose,
+                                       library)
         start = time.perf_counter()
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         seconds = time.perf_counter() - start
@@ -381,7 +386,7 @@ class LawNLP:
         law = np.maximum.accumulate(law)  # IPOPT's 1e-10 slack on the differences: a law that never goes back
         stats = solver.stats()
         return LawRun(law, float(x[lay.i_time]), float(x[lay.i_load]), c, str(stats["return_status"]),
-                      int(stats["iter_count"]), seconds, violation)
+                      int(stats["iter_count"]), seconds, violation, library is not None)
 
 
 @dataclass
