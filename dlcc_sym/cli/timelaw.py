@@ -165,7 +165,9 @@ def _pareto(args: argparse.Namespace) -> int:
     first = Path(args.config[0])
     out = check_out_dir(Path(args.out) if args.out else first.parent / f"{first.stem}_pareto")
     fronts, written = [], []
-    for path in args.config:
+    loads, spans = _per_config(args.load, args.config, "--load"), _per_config(args.durations, args.config,
+                                                                               "--durations")
+    for path, load, span in zip(args.config, loads, spans, strict=True):
         case = _case(path)
         counted = args.counted or default_counted(case.robot)
         if args.counted is None and case.options.resolved(case.robot).counted != counted and not args.quiet:
@@ -173,18 +175,30 @@ def _pareto(args: argparse.Namespace) -> int:
                   f"{case.options.resolved(case.robot).counted}); --counted chooses", file=sys.stderr)
         options = Options(counted=counted, trial_load=case.options.trial_load,
                           singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-        durations = _durations(args.durations) if args.durations else default_durations(case.task.duration)
-        f = front(case, options, _settings(args, args.coefficients), args.coefficients, durations, args.load,
+        durations = _durations(span) if span else default_durations(case.task.duration)
+        f = front(case, options, _settings(args, args.coefficients), args.coefficients, durations, load,
                   _progress(args))
         fronts.append(f)
         written += write(f, out / "pareto", plots=not args.no_plots)
         for c, v in ((c, f.at_config(c)) for c in f.loads):
             print(f"{f.name}: {c}: {'-' if math.isnan(v) else f'{v:.3f}'} kg at {f.config_duration:g} s"
-                  + (f", shortest for {args.load:g} kg: {f.fastest[c]:.4f} s" if c in f.fastest else ""))
+                  + (f", shortest for {load:g} kg: {f.fastest[c]:.4f} s" if c in f.fastest else ""))
     md = out / "pareto.md"
     md.write_text(markdown(fronts, " ".join(f"`{_shown(p)}`" for p in args.config), "pareto/") + "\n")
     print("wrote " + ", ".join(str(p) for p in [*written, md]))
     return 0
+
+
+def _per_config(values: list | None, configs: list[str], option: str) -> list:
+    """One value per config: none (None each), one for all, or one each, in the configs' order."""
+    if not values:
+        return [None] * len(configs)
+    if len(values) == 1:
+        return values * len(configs)
+    if len(values) != len(configs):
+        raise ParameterError(f"{option}: give one value for all configs or one per config ({len(configs)}), got "
+                             f"{len(values)}")
+    return list(values)
 
 
 def _shown(path: str) -> str:
@@ -216,9 +230,11 @@ def register(subparsers: Any) -> None:
                               "(-K); with --load, each one's shortest duration for that load. Writes "
                               "pareto.md and pareto/: <name>_front.csv, .json, .png, <name>_law.toml.")
     p.add_argument("config", nargs="+", help="config files (docs/config.md), one path segment each")
-    p.add_argument("--durations", metavar="LO:HI:N", help="durations to evaluate, s (default: 9 from 0.5 T to "
-                                                          "1.5 T); the configured T is always one")
-    p.add_argument("--load", type=float, metavar="KG", help="also each curve's shortest duration for this load")
+    p.add_argument("--durations", metavar="LO:HI:N", nargs="+",
+                   help="durations to evaluate, s (default: 9 from 0.5 T to 1.5 T); the configured T is always "
+                        "one; one range for all configs or one per config")
+    p.add_argument("--load", type=float, metavar="KG", nargs="+",
+                   help="also each curve's shortest duration for this load; one for all configs or one per config")
     p.add_argument("--coefficients", "-K", type=int, default=4, help="the resolution's B-spline coefficients per "
                                                                      "redundancy variable (default 4)")
     p.add_argument("--law-coefficients", type=int, default=DEFAULT_LAW_COEFFICIENTS, metavar="N",

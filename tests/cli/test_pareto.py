@@ -43,3 +43,10 @@ def test_the_front_orders_its_curves_and_marks_the_configured_duration(tmp_path,
     assert (tmp_path / "p" / "pareto" / "case2_front.png").stat().st_size > 10_000
     summary = (tmp_path / "p" / "pareto.md").read_text()
     assert "pareto/case2_front.png" in summary and f"{loads['free'][1]:.3f}" in summary
+
+
+def test_a_load_per_config_must_match_the_configs(tmp_path, capsys):
+    config = write(tmp_path, CASE2)
+    rc, out, err = dlcc("pareto", config, config, "--load", "30", "20", "10", "--quiet", "--out", tmp_path / "p",
+                        capsys=capsys)
+    assert rc == 2 and "--load: give one value for all configs or one per config (2), got 3" in err
