@@ -73,16 +73,18 @@ def test_never_below_the_fixed_resolution_and_checked_independently(cases):
 
 
 def test_too_fast_is_a_clear_error(cases):
+    """Case 2 four times as fast: no member of the family keeps the motors' limits. On 10 grid points IPOPT finds
+    the problem infeasible within a second (on the paper's 40 it ran to its 150 iterations first)."""
     c = cases["case2"]
     with pytest.raises(OptimError, match="no resolution in this family"):
-        optimize(c.robot, dataclasses.replace(c.task, durations=(0.25,)), c.redundancy, WHEELS,
+        optimize(c.robot, dataclasses.replace(c.task, durations=(0.25,), grid=10), c.redundancy, WHEELS,
                  OptimSettings(coefficients=2, between=0, max_iter=150))
 
 
 def test_unreachable_fixed_end_is_a_clear_error(cases):
     """F must end 1.5 m from the tip, the arm reaches 1 m, and the end value may not move."""
     c = cases["case1"]
-    task = dataclasses.replace(c.task, waypoints=(c.task.waypoints[0], (1.5, 0.75, 0.0, 0.75)))
+    task = dataclasses.replace(c.task, waypoints=(c.task.waypoints[0], (1.5, 0.75, 0.0, 0.75)), grid=10)
     with pytest.raises(OptimError, match="no resolution in this family"):
         # 15 iterations are enough to give up: past them IPOPT's iterates diverge (dual infeasibility ~1e13) and
         # each iteration refactorises many times, seconds to minutes depending on rounding
