@@ -31,6 +31,7 @@ import numpy as np
 
 from dlcc_sym.chain.model import Model, Structure
 from dlcc_sym.limits.limits import constraint_rows
+from dlcc_sym.limits.path import PathRows
 from dlcc_sym.model.correction import DEGREE, PathCorrection
 from dlcc_sym.model.timelaw import SplineLaw
 from optim.nlp_assembly import assemble
@@ -39,9 +40,10 @@ from optim.nlp_build import IPOPT_OPTIONS
 from optim.nlp_layout import JointStates, point_instants
 
 PARAMS = ("p", "limits", "delta", "q0", "weights", "steps", "law_point", "law_interval", "corr_point",
-          "corr_interval", "continuous")
-"""The parameter vector's parts, in order ("continuous": the continuous torque's 1/τ_c² per row's motor, then the
-two dwells in s; empty where none counts)."""
+          "corr_interval", "path")
+"""The parameter vector's parts, in order ("path": per whole-path limit with rows its 1/b per carried column, b its
+bound (`PathLimit.nlp_bounds`, τ_c² for the continuous torque), then its two rests in s; empty where none has
+rows)."""
 
 
 @dataclass(frozen=True)
@@ -62,8 +64,8 @@ class LawStructure:
     """The law's coefficients held at each end: 1 (s(0) = 0, s(1) = 1 only), 2 (at rest), 3 (still)."""
     corr_windows: tuple[int, ...] = ()
     corr_width: int = 0
-    continuous: tuple[bool, ...] = ()
-    """Per motor, whether its continuous torque counts (the load NLP's `NlpStructure.continuous`)."""
+    paths: tuple[PathRows, ...] = ()
+    """The whole-path limits' rows (the load NLP's `NlpStructure.paths`)."""
     open_end: bool = False
     """A singular end (`LawNLP.open_end`): the rates at t = T are the limits from the left of the approach, each
     the quadratic extrapolation of the last three points' (`END_WEIGHTS`, rows `g_end`), instead of J_a's rows
@@ -110,8 +112,8 @@ class LawLayout(JointStates):
     load_ub: list[float]
     sizes: dict[str, int]
     held: int = 2
-    n_rms: int = 0
-    """The continuous torque's rows (`g_rms`): per counted motor with one, with the load and without it."""
+    n_path: int = 0
+    """The whole-path limits' rows (`g_path`): per limit and carried column, with the load and without it."""
     n_end: int = 0
     """A singular end's extrapolation rows (`g_end`, `LawStructure.open_end`): v and w at t = T."""
 
@@ -169,12 +171,12 @@ class LawLayout(JointStates):
         return self.n_law - 2 * self.held + 1
 
     @property
-    def g_rms(self) -> int:
+    def g_path(self) -> int:
         return self.g_law + self.n_diff
 
     @property
     def g_end(self) -> int:
-        return self.g_rms + self.n_rms
+        return self.g_path + self.n_path
 
     @property
     def ncon(self) -> int:
@@ -269,24 +271,21 @@ class _Blocks:
         assert rest.load_ub == rows.load_ub
         self.rest = (ca.vertcat(model.q, m), ca.SX(0, 1), ca.vertcat(*rest.load))
 
-        # --- the continuous torque (`nlp_blocks.Blocks` has the load NLP's): per counted motor with one, a point's
-        # share T·ŵ_i·(τ²/τ_c² − 1) of T_c·(mean τ²/τ_c² − 1), with the load and without it (data: ŵ_i/τ_c² per
-        # motor, then ŵ_i, the trapezoid's weight on the tau grid), and a rest's d·(τ²/τ_c² − 1) (data: d/τ_c²,
-        # d); each row summed over its calls, <= 0
-        self.rms = self.rms_rest = None
-        motors = [j for j, c in enumerate(st.continuous) if c]
-        self.n_rms = 2 * len(motors)
-        if motors:
-            data = ca.SX.sym("share", len(motors) + 1)
-            scale, weight = data[:len(motors)], data[len(motors)]
+        # --- the whole-path limits (`nlp_blocks.Blocks` has the load NLP's): per limit and carried column, a
+        # point's share T·ŵ_i·(g − 1) of T_c·(mean g − 1) (`PathLimit.nlp_terms`; for the continuous torque
+        # g = τ²/τ_c²), with the load and without it (data: ŵ_i/b per carried column, then ŵ_i, the trapezoid's
+        # weight on the tau grid), and a rest's d·(g − 1) (data: d/b, d); each row summed over its calls, <= 0
+        self.paths: dict[str, tuple[ca.SX, ca.SX, ca.SX]] = {}
+        for path in st.paths:
+            data = ca.SX.sym("share", path.count + 1)
+            scale, weight = data[:path.count], data[path.count]
             for name, (vv, aa, u_r, factor) in (
-                    ("rms", (v / big_t, acc / big_t**2, ca.vertcat(model.q, v, acc, big_t, m), big_t)),
-                    ("rms_rest", (zero_nq, zero_nq, ca.vertcat(model.q, m), ca.SX(1.0)))):
+                    (path.kind.nlp_key, (v / big_t, acc / big_t**2, ca.vertcat(model.q, v, acc, big_t, m), big_t)),
+                    (f"{path.kind.nlp_key}_rest", (zero_nq, zero_nq, ca.vertcat(model.q, m), ca.SX(1.0)))):
                 st_r = model.state_expr(vv, aa, ca.SX(1.0))
-                loaded = ca.vertcat(*[st_r.tau_nl[j] + m * st_r.tau_l[j] for j in motors])
-                bare = ca.vertcat(*[st_r.tau_nl[j] for j in motors])
-                y_r = factor * ca.vertcat(scale * loaded * loaded - weight, scale * bare * bare - weight)
-                setattr(self, name, (u_r, data, y_r))
+                y_r = factor * (path.kind.nlp_terms(path.columns, st_r, m, scale) - weight)
+                self.paths[name] = (u_r, data, y_r)
+        self.n_path = sum(2 * path.count for path in st.paths)
 
         # --- the law's coefficients non-decreasing (the differences that involve a free one)
         a, held = ca.SX.sym("a", st.law.count), st.held
@@ -354,8 +353,8 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
     sizes = {"p": model.params.p.numel(), "limits": sum(s.numel() for s in model.limit_symbols()),
              "delta": model.nx, "q0": nq, "weights": 2, "steps": n - 1, "law_point": 2 * wl * n,
              "law_interval": (3 * sub - 1) * wl * (n - 1), "corr_point": 2 * wc * n,
-             "corr_interval": (3 * sub - 1) * wc * (n - 1), "continuous": b.n_rms // 2 + 2 if b.n_rms else 0}
-    lay = LawLayout(nq, r, k, st.law.count, n, b.n_load, b.n_gate, b.load_ub, sizes, st.held, b.n_rms,
+             "corr_interval": (3 * sub - 1) * wc * (n - 1), "path": sum(path.count + 2 for path in st.paths)}
+    lay = LawLayout(nq, r, k, st.law.count, n, b.n_load, b.n_gate, b.load_ub, sizes, st.held, b.n_path,
                     2 * nq if st.open_end else 0)
     x, par = ca.MX.sym("x", lay.nvar), ca.MX.sym("p", lay.nparam)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", lay.ncon)
@@ -391,19 +390,21 @@ def _build(model: Model, st: LawStructure) -> LawFunctions:
               (_functions("interval", b.interval, b.glob), idx_int, rows_int, data_int),
               (_functions("rest", b.rest, b.glob), idx_r, rows_r, ca.MX(0, 2)),
               (_functions("law", b.law, b.glob), idx_l, rows_l, ca.MX(0, 1))]
-    if b.rms is not None:  # one row per motor and side, summed over the points and the two rests
-        nc = lay.n_rms // 2
-        scale, dwell = parts["continuous"][:nc], parts["continuous"][nc:]
+    row, at = lay.g_path, 0
+    for path in st.paths:  # per whole-path limit one row per carried column and side, summed over points and rests
+        nc, key = path.count, path.kind.nlp_key
+        scale, rests = parts["path"][at:at + nc], parts["path"][at + nc:at + nc + 2]
         share = np.full((1, n), 1.0 / (n - 1))
         share[0, [0, -1]] /= 2  # the trapezoid on the uniform tau grid: the weights sum to 1
-        rows = (lay.g_rms + np.arange(lay.n_rms))[:, None]
-        idx_rms = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq), lay.i_a + nq * i +
-                                            np.arange(nq), [lay.i_time, lay.i_load]]) for i in range(n)], 1)
-        pieces.append((_functions("rms", b.rms, b.glob), idx_rms, np.repeat(rows, n, axis=1),
+        rows = (row + np.arange(2 * nc))[:, None]
+        idx_path = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq), lay.i_a + nq * i +
+                                             np.arange(nq), [lay.i_time, lay.i_load]]) for i in range(n)], 1)
+        pieces.append((_functions(key, b.paths[key], b.glob), idx_path, np.repeat(rows, n, axis=1),
                        ca.vertcat(ca.mtimes(scale, ca.DM(share)), ca.DM(share))))
         idx_rr = np.stack([np.concatenate([lay.q_index(i), [lay.i_load]]) for i in (0, n - 1)], 1)
-        pieces.append((_functions("rms_rest", b.rms_rest, b.glob), idx_rr, np.repeat(rows, 2, axis=1),
-                       ca.vertcat(ca.mtimes(scale, dwell.T), dwell.T)))
+        pieces.append((_functions(f"{key}_rest", b.paths[f"{key}_rest"], b.glob), idx_rr,
+                       np.repeat(rows, 2, axis=1), ca.vertcat(ca.mtimes(scale, rests.T), rests.T)))
+        row, at = row + 2 * nc, at + nc + 2
     if st.open_end:  # v_n and w_n, each Σ_j END_WEIGHTS[j]·(point n − j's) = 0
         last = [n - 1 - j for j in range(len(END_WEIGHTS))]
         idx_e = np.concatenate([lay.i_v + nq * i + np.arange(nq) for i in last] +

@@ -22,6 +22,7 @@ import numpy as np
 
 from dlcc_sym.chain.structure import get_model, limit_values, range_bounds, structure_of
 from dlcc_sym.errors import ParameterError
+from dlcc_sym.limits.registry import path_rows
 from dlcc_sym.model.correction import PathCorrection, bspline_basis
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
@@ -188,11 +189,8 @@ class LawNLP:
         cw, wc = coefficient_windows(corr, n) if corr is not None else ((), 0)
         if corr is not None and wc > corr.count:  # the load NLP pads narrow windows for its blocks library
             cw, wc = tuple(0 for _ in cw), corr.count
-        limit = robot.continuous_vector()
-        continuous = () if limit is None else tuple(bool(c and np.isfinite(v)) for c, v in zip(counted, limit,
-                                                                                               strict=False))
         self.structure = st = LawStructure(model.structure, n, settings.substeps, counted, lw, wl, ENDS[self.ends],
-                                           cw, wc, continuous if any(continuous) else ())
+                                           cw, wc, path_rows(robot, counted))
         pv = robot.parameter_vector()
         self.q0 = start_configuration(model, pv, grid, ranges=range_bounds(model, robot))
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))  # type: ignore[arg-type]
@@ -208,10 +206,10 @@ class LawNLP:
             [s.numel() for s in model.limit_symbols()])[:-1]), settings.speed_margin))
         self.lbg = np.concatenate([np.zeros(lay.g_load), -np.inf * np.ones(lay.n_load * n), np.tile(gate_lb, n),
                                    self.det_margin * np.ones(n), -np.inf * np.ones(2 * lay.n_load),
-                                   np.zeros(lay.n_diff), -np.inf * np.ones(lay.n_rms)])
+                                   np.zeros(lay.n_diff), -np.inf * np.ones(lay.n_path)])
         self.ubg = np.concatenate([np.zeros(lay.g_load), np.tile(lay.load_ub, n), np.tile(gate_ub, n),
                                    np.inf * np.ones(n), np.tile(lay.load_ub, 2), np.inf * np.ones(lay.n_diff),
-                                   np.zeros(lay.n_rms)])  # T_c·(mean τ²/τ_c² − 1) <= 0 per motor
+                                   np.zeros(lay.n_path)])  # T_c·(mean g − 1) <= 0 per carried column
         self.lbg, self.ubg = (np.concatenate([b, np.zeros(lay.n_end)]) for b in (self.lbg, self.ubg))
         if self.open_end:
             self._open_end(lay)
@@ -281,14 +279,12 @@ class LawNLP:
             parts.update(corr_point=self._tables(s1, s2, st.corr_windows, st.corr_width, n, "correction"),
                          corr_interval=self._stage_table(s1, st.corr_windows, st.corr_width, n, "correction"))
         delta = np.asarray(self.task.waypoints[1], dtype=float) - np.asarray(self.task.waypoints[0], dtype=float)
-        motors = [j for j, c in enumerate(st.continuous) if c]
-        cont = np.zeros(0)
-        if motors:
-            limit = self.robot.continuous_vector()
-            assert limit is not None
-            cont = np.concatenate([1.0 / limit[motors] ** 2, self.robot.dwell])
+        path = [np.zeros(0)]
+        for rows in st.paths:
+            lim = rows.limit(self.robot)
+            path.append(np.concatenate([1.0 / lim.nlp_bounds(rows.columns), lim.rests]))
         parts.update(p=pv, limits=limits, delta=delta, q0=self.q0, weights=weights, steps=np.diff(self.taus),
-                     continuous=cont)
+                     path=np.concatenate(path))
         for name, size in lay.sizes.items():
             assert np.asarray(parts[name]).size == size, name
         return np.concatenate([np.asarray(parts[name], dtype=float).ravel() for name in PARAMS])

@@ -5,9 +5,10 @@ grid points (multiple shooting: each grid interval is integrated by RK4 and must
 every grid point and every counted joint: T−(qdot) <= tau_nl + m·tau_l <= T+(qdot) (tau_l per kg) and the same
 with no load (so every load up to m fits), |speed| <= (1 − margin)·w_nl, the Hadamard ratio of J_a >= a margin;
 and every counted limit's load rows with the robot at rest in the start pose (before t = 0) and the end pose (after
-T, the last point); with continuous torques, each counted motor's mean square torque over the cycle (the
-trapezoid on the constraint points and the two dwells at rest) within its continuous torque squared, with and
-without the load (one row each, summed over the points: `nlp_blocks.Blocks.rms`). IPOPT through `nlpsol`, exact
+T, the last point); with whole-path limits (`limits.path`, the continuous torque), each carried column's mean over
+the cycle (the trapezoid on the constraint points and the two rests) within its bound, with and without the load
+(one row each, summed over the points: `nlp_blocks.Blocks.paths`), e.g. each counted motor's mean square torque
+within its continuous torque squared. IPOPT through `nlpsol`, exact
 derivatives by CasADi, warm-started from the straight-line resolution (c = 0).
 """
 
@@ -25,6 +26,7 @@ import numpy as np
 from dlcc_sym.chain.model import Model
 from dlcc_sym.chain.structure import get_model, range_bounds, structure_of
 from dlcc_sym.errors import DlccError, ParameterError
+from dlcc_sym.limits.registry import path_rows
 from dlcc_sym.model.correction import PathCorrection
 from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
@@ -209,11 +211,8 @@ def nlp_structure(robot: Robot, task: Task, redundancy: Redundancy, options: Opt
     model = get_model(structure_of(robot, grid, redundancy))
     counted = tuple(bool(c) for c in options.counted_mask(model.limits))
     windows, width = coefficient_windows(grid.correction, grid.grid)
-    limit = robot.continuous_vector()
-    continuous = () if limit is None else tuple(bool(c and np.isfinite(v)) for c, v in zip(counted, limit,
-                                                                                           strict=False))
     return model, NlpStructure(model.structure, grid.grid, settings.substeps, counted, windows, width, stages,
-                               continuous if any(continuous) else ())
+                               path_rows(robot, counted))
 
 
 class LoadNLP:
@@ -256,10 +255,10 @@ class LoadNLP:
         npts, n_eq = len(times), lay.g_tau
         self.lbg = np.concatenate([np.zeros(n_eq), -np.inf * np.ones(lay.n_load * npts), np.tile(gate_lb, npts),
                                    self.det_margin * np.ones(npts), -np.inf * np.ones(2 * lay.n_load),
-                                   -np.inf * np.ones(lay.n_rms)])
+                                   -np.inf * np.ones(lay.n_path)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(lay.load_ub, npts), np.tile(gate_ub, npts),
                                    np.inf * np.ones(npts), np.tile(lay.load_ub, 2),  # the rests at both ends
-                                   np.ones(lay.n_rms)])  # each mean square torque within its continuous torque²
+                                   np.ones(lay.n_path)])  # each whole-path limit's mean within its bound
         self.varied = np.array([label in vary for label in labels])
         box = settings.bound * np.repeat(self.varied[:, None], self.k, axis=1).ravel(order="F")  # c is vec'd
         rest = lay.nvar - self.r * self.k - 1
@@ -316,7 +315,7 @@ class LoadNLP:
             raise OptimError("internal: a B-spline is nonzero outside its interval's coefficient window "
                              "(nlp_layout.coefficient_windows)")
         parts = {"p": self.robot.parameter_vector(), "limits": np.concatenate(limits),
-                 "continuous": self._continuous(),
+                 "path": self._path_parameters(),
                  "waypoints": self.task.waypoint_matrix().ravel(order="F"), "durations": np.array(self.task.durations),
                  "times": times, "q0": self.q0, "basis_point": table_pt.ravel(order="F"),
                  "basis_interval": table_int.ravel(order="F")}
@@ -324,17 +323,16 @@ class LoadNLP:
             assert parts[name].size == size, name
         return np.concatenate([np.asarray(parts[name], dtype=float).ravel() for name in PARAM_ORDER])
 
-    def _continuous(self) -> np.ndarray:
-        """The continuous torque's parameters: per counted motor with one 1/(T_c·τ_c²), T_c = dwell before + T +
-        dwell after, then the two dwells (s); empty where none counts."""
-        motors = [j for j, c in enumerate(self.structure.continuous) if c]
-        if not motors:
-            return np.zeros(0)
-        before, after = self.robot.dwell
-        cycle = before + path_duration(self.task.durations) + after
-        limit = self.robot.continuous_vector()
-        assert limit is not None
-        return np.concatenate([1.0 / (cycle * limit[motors] ** 2), [before, after]])
+    def _path_parameters(self) -> np.ndarray:
+        """The whole-path limits' parameters (`nlp_layout.PARAM_ORDER`): per limit with rows, per carried column
+        1/(T_c·b) (b its bound, T_c = rest before + T + rest after), then the two rests (s); empty where none."""
+        out = [np.zeros(0)]
+        for path in self.structure.paths:
+            lim = path.limit(self.robot)
+            before, after = lim.rests
+            cycle = before + path_duration(self.task.durations) + after
+            out.append(np.concatenate([1.0 / (cycle * lim.nlp_bounds(path.columns)), [before, after]]))
+        return np.concatenate(out)
 
     def start_pose(self, c0: np.ndarray) -> np.ndarray:
         """The start configuration for coefficients c0: the kept one, or with a free start the one that meets the

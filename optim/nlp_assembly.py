@@ -116,9 +116,9 @@ def build_functions(model: Model, st: NlpStructure, blocks: BlockSet | None = No
     sizes = {"p": model.params.p.numel(), "limits": sum(s.numel() for s in model.limit_symbols()),
              "waypoints": model.nx * (st.model.segments + 1), "durations": st.model.segments, "times": n,
              "q0": nq, "basis_point": 3 * width * n, "basis_interval": (3 * sub - 1) * width * (n - 1),
-             "continuous": b.n_rms // 2 + 2 if b.n_rms else 0}
+             "path": sum(path.count + 2 for path in st.paths)}
     lay = Layout(nq, model.nx, b.r, corr.count, n, sub, width, corr.free_start, b.n_load, b.n_gate, b.load_ub,
-                 sizes, n + (n - 1) * (3 * sub - 1), st.stages, b.n_rms)
+                 sizes, n + (n - 1) * (3 * sub - 1), st.stages, b.n_path)
     x, par = ca.MX.sym("x", lay.nvar), ca.MX.sym("p", lay.nparam)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", lay.ncon)
     parts = dict(zip(PARAM_ORDER, ca.vertsplit(par, np.cumsum([0, *[sizes[k] for k in PARAM_ORDER]]).tolist()),
@@ -153,17 +153,19 @@ def build_functions(model: Model, st: NlpStructure, blocks: BlockSet | None = No
         data_s = ca.vertcat(times[:, 0], parts["basis_point"][:width], parts["q0"][2])  # s0 at t_0, heading
         pieces.append((b.pieces["start"], idx_s, rows_s, data_s))
 
-    if "rms" in b.pieces:  # one row per motor and side, summed over the points and the two rests
-        nc = lay.n_rms // 2
-        scale, dwell = parts["continuous"][:nc], parts["continuous"][nc:]
+    row, at = lay.g_path, 0
+    for path in st.paths:  # per whole-path limit one row per carried column and side, summed over the points and rests
+        nc, key = path.count, path.kind.nlp_key
+        scale, rests = parts["path"][at:at + nc], parts["path"][at + nc:at + nc + 2]
         dt = times[:, 1:] - times[:, :-1]
         weights = (ca.horzcat(0, dt) + ca.horzcat(dt, 0)) / 2  # the trapezoidal rule on the constraint grid
-        rows = (lay.g_rms + np.arange(lay.n_rms))[:, None]
-        idx_rms = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq), lay.i_a + nq * i +
-                                            np.arange(nq), [lay.i_load]]) for i in range(n)], 1)
-        pieces.append((b.pieces["rms"], idx_rms, np.repeat(rows, n, axis=1), ca.mtimes(scale, weights)))
+        rows = (row + np.arange(2 * nc))[:, None]
+        idx_path = np.stack([np.concatenate([lay.q_index(i), lay.i_v + nq * i + np.arange(nq), lay.i_a + nq * i +
+                                             np.arange(nq), [lay.i_load]]) for i in range(n)], 1)
+        pieces.append((b.pieces[key], idx_path, np.repeat(rows, n, axis=1), ca.mtimes(scale, weights)))
         idx_rr = np.stack([np.concatenate([lay.q_index(i), [lay.i_load]]) for i in (0, n - 1)], 1)
-        pieces.append((b.pieces["rms_rest"], idx_rr, np.repeat(rows, 2, axis=1), ca.mtimes(scale, dwell.T)))
+        pieces.append((b.pieces[f"{key}_rest"], idx_rr, np.repeat(rows, 2, axis=1), ca.mtimes(scale, rests.T)))
+        row, at = row + 2 * nc, at + nc + 2
 
     g, jac, hess = assemble(pieces, lay.nvar, lay.ncon, xe, lam_g, glob)
     f = -x[lay.i_load]

@@ -122,21 +122,18 @@ class Blocks:
         assert rest.columns == rows.columns and rest.load_ub == rows.load_ub
         self.rest = (ca.vertcat(model.q, m), ca.SX(0, 1), ca.vertcat(*rest.load))
 
-        # --- the continuous torque, a whole-path limit: per counted motor with one, a point's share of its mean
-        # square torque over the cycle, scale·(tau_nl + m·tau_l)² with the load and scale·tau_nl² without it (data:
-        # scale = w_i/(T_c·τ_c²), w_i the point's trapezoidal weight); the same at rest (scale = dwell/(T_c·τ_c²)).
-        # Each row is summed over every call into one constraint <= 1 (`nlp_assembly.build_functions`)
-        self.rms = self.rms_rest = None
-        motors = [j for j, c in enumerate(st.continuous) if c]
-        self.n_rms = 2 * len(motors)
-        if motors:
-            scale = ca.SX.sym("scale", len(motors))
-            for name, (vv, aa, u_r) in (("rms", (v, a, ca.vertcat(model.q, v, a, m))),
-                                        ("rms_rest", (zero_nq, zero_nq, ca.vertcat(model.q, m)))):
+        # --- the whole-path limits (`limits.path`: a mean over the cycle): per limit, a point's share of each of
+        # its rows (`PathLimit.nlp_terms`; data: per carried column scale = w_i/(T_c·b), w_i the point's
+        # trapezoidal weight, b the column's bound), and the same at rest (scale = rest/(T_c·b)). Each row is summed
+        # over every call into one constraint <= 1 (`nlp_assembly.build_functions`)
+        self.paths: dict[str, tuple[ca.SX, ca.SX, ca.SX]] = {}
+        for path in st.paths:
+            scale = ca.SX.sym("scale", path.count)
+            for name, (vv, aa, u_r) in ((path.kind.nlp_key, (v, a, ca.vertcat(model.q, v, a, m))),
+                                        (f"{path.kind.nlp_key}_rest", (zero_nq, zero_nq, ca.vertcat(model.q, m)))):
                 st_r = model.state_expr(vv, aa, ca.SX(1.0))
-                loaded = ca.vertcat(*[st_r.tau_nl[j] + m * st_r.tau_l[j] for j in motors])
-                bare = ca.vertcat(*[st_r.tau_nl[j] for j in motors])
-                setattr(self, name, (u_r, scale, ca.vertcat(scale * loaded * loaded, scale * bare * bare)))
+                self.paths[name] = (u_r, scale, path.kind.nlp_terms(path.columns, st_r, m, scale))
+        self.n_path = sum(2 * path.count for path in st.paths)
 
         # --- an interval: q_i, v_i, q_{i+1}, the window; data: t_i, t_{i+1}, s1 at the stages; the stage
         # derivatives solved inside (J_a(z) k = [Xdot; 0]), as in `Model.step`
@@ -232,15 +229,16 @@ class BlockSet:
     number of constraint points and every refinement) and what the layout needs of them."""
 
     pieces: dict[str, Piece]
-    """"point", "interval", "rest", with a free start "start", with continuous torques "rms" and "rms_rest"."""
+    """"point", "interval", "rest", with a free start "start", per whole-path limit with rows its `nlp_key` and
+    `<nlp_key>_rest` (the continuous torque's "continuous", "continuous_rest")."""
     r: int
     n_load: int
     n_gate: int
     load_ub: list[float]
     bounds: ca.Function
     """The gate rows' bounds from the robot's numbers and the speed margin."""
-    n_rms: int = 0
-    """The continuous torque's rows (`Layout.n_rms`)."""
+    n_path: int = 0
+    """The whole-path limits' rows (`Layout.n_path`)."""
     called: bool = False
     """The interval block calls its stage solve as a function (`CALL_STAGES_ABOVE`, a long chain)."""
 
@@ -256,9 +254,7 @@ class BlockSet:
 def block_set(model: Model, st: NlpStructure, prefix: str = "") -> BlockSet:
     """Every block of `st` with its derivative functions, named with `prefix`."""
     b = Blocks(model, st)
-    pieces = {name: b.functions(name, blk, prefix) for name, blk in (("point", b.point), ("interval", b.interval),
-                                                                      ("rest", b.rest), ("start", b.start),
-                                                                      ("rms", b.rms), ("rms_rest", b.rms_rest))
-              if blk is not None}
-    return BlockSet(pieces, b.r, b.n_load, b.n_gate, b.load_ub, b.bounds, b.n_rms, b.called)
+    blocks = {"point": b.point, "interval": b.interval, "rest": b.rest, "start": b.start, **b.paths}
+    pieces = {name: b.functions(name, blk, prefix) for name, blk in blocks.items() if blk is not None}
+    return BlockSet(pieces, b.r, b.n_load, b.n_gate, b.load_ub, b.bounds, b.n_path, b.called)
 

@@ -35,7 +35,7 @@ from dlcc_sym.compiled import activity
 from dlcc_sym.compiled import build as cbuild
 from optim.nlp_assembly import build_functions
 from optim.nlp_blocks import BlockSet, block_set
-from optim.nlp_layout import NLP_VERSION, Layout, NlpStructure
+from optim.nlp_layout import NLP_VERSION, Layout, NlpStructure, path_entries
 
 CFLAGS = ("-O1", "-fira-region=one", "-fira-algorithm=priority", "-fPIC", "-fno-math-errno")
 """-O1, not the evaluator's -O3: the blocks' source is 0.7–6 MB of Jacobian and Hessian blocks, -O3 takes twice as
@@ -110,7 +110,7 @@ def block_identity(model: Model, st: NlpStructure) -> dict[str, object]:
     ident.pop("correction", None)
     return {"identity": ident, "free_start": st.correction.free_start, "width": st.width, "substeps": st.substeps,
             "counted": list(st.counted), "stages": st.stages, "version": NLP_VERSION,
-            **({"continuous": list(st.continuous)} if any(st.continuous) else {})}
+            **path_entries(st.paths)}
 
 
 def block_prefix(model: Model, st: NlpStructure) -> str:

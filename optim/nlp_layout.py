@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dlcc_sym.chain.model import Structure
+from dlcc_sym.limits.path import PathRows
 from dlcc_sym.model.correction import DEGREE, PathCorrection
 
 NLP_VERSION = "2"
@@ -31,10 +32,10 @@ class NlpStructure:
     width: int
     stages: bool = False
     """Every RK4 stage derivative a variable (the lifted fallback, `optim.nlp.optimize`); else solved inside."""
-    continuous: tuple[bool, ...] = ()
-    """Per motor (joint order), whether its continuous torque counts (a counted motor that has one): its mean
-    square torque over the cycle is one row summed over every constraint point and the rests, with and without the
-    load (`nlp_blocks.Blocks`); () where none does (the NLP as without continuous torques)."""
+    paths: tuple[PathRows, ...] = ()
+    """The rows of the robot's whole-path limits (`registry.path_rows`: the continuous torque's, per counted motor
+    with one): each a mean over the cycle, one row per carried column with the load and one without it, summed over
+    every constraint point and the rests (`nlp_blocks.Blocks`); () where none carries any."""
 
     @property
     def correction(self) -> PathCorrection:
@@ -47,7 +48,13 @@ class NlpStructure:
                 "correction": repr(s.correction), "limits": repr(s.limits), "points": self.points,
                 "substeps": self.substeps, "counted": list(self.counted), "windows": list(self.windows),
                 "width": self.width, "stages": self.stages, "version": NLP_VERSION,
-                **({"continuous": list(self.continuous)} if any(self.continuous) else {})}
+                **path_entries(self.paths)}
+
+
+def path_entries(paths: tuple[PathRows, ...]) -> dict[str, list[bool]]:
+    """The structure's description entries of the whole-path limits' rows: per limit its columns under its
+    `nlp_key` ("continuous": per motor, whether its continuous torque counts)."""
+    return {rows.kind.nlp_key: list(rows.columns) for rows in paths}
 
 
 def coefficient_windows(corr: PathCorrection, points: int) -> tuple[tuple[int, ...], int]:
@@ -131,8 +138,8 @@ class Layout(JointStates):
     param_sizes: dict[str, int]
     n_inst: int = 0
     stages: bool = False
-    n_rms: int = 0
-    """The continuous torque's rows (`g_rms`): per counted motor with one, with the load and without it."""
+    n_path: int = 0
+    """The whole-path limits' rows (`g_path`): per limit and carried column, with the load and without it."""
 
     @property
     def n_stage(self) -> int:
@@ -162,7 +169,7 @@ class Layout(JointStates):
     def ncon(self) -> int:
         n = self.points
         return self.n_start + 2 * self.nq * n + self.n_int * (n - 1) + (self.n_load + self.n_gate + 1) * n \
-            + 2 * self.n_load + self.n_rms
+            + 2 * self.n_load + self.n_path
 
     @property
     def nparam(self) -> int:
@@ -222,17 +229,18 @@ class Layout(JointStates):
         return self.g_det + self.points
 
     @property
-    def g_rms(self) -> int:
-        """The continuous torque's rows, after the rests': each a sum over the points and the rests (<= 1)."""
+    def g_path(self) -> int:
+        """The whole-path limits' rows, after the rests': each a sum over the points and the rests (<= 1)."""
         return self.g_rest + 2 * self.n_load
 
     def to_json(self) -> dict[str, object]:
         return dict(self.__dict__)
 
 
-PARAM_ORDER = ("p", "limits", "waypoints", "durations", "times", "q0", "basis_point", "basis_interval", "continuous")
-"""The parameter vector's parts in order; "continuous" (the continuous torque's scales 1/(T_c·τ_c²) per row's
-motor, then the two dwells in s) is empty where no continuous torque counts."""
+PARAM_ORDER = ("p", "limits", "waypoints", "durations", "times", "q0", "basis_point", "basis_interval", "path")
+"""The parameter vector's parts in order; "path" holds per whole-path limit with rows (`NlpStructure.paths`) its
+scales 1/(T_c·b) per carried column (b its bound, `PathLimit.nlp_bounds`, T_c the cycle) and then its two rests in
+s; empty where none has rows."""
 
 
 def point_instants(times: np.ndarray, substeps: int) -> tuple[np.ndarray, np.ndarray]:

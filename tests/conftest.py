@@ -15,6 +15,8 @@ import pytest
 
 from dlcc_sym import Base, BasePosition, ElbowAndToolAngle, JointAngles, Link, Motor, Redundancy, Robot, Task
 from dlcc_sym.io.presets import paper_cases, paper_robot
+from dlcc_sym.limits import registry
+from dlcc_sym.limits.continuous import ContinuousCapacity, ContinuousTorque
 
 
 def dlcc(*argv: object, capsys) -> tuple[int, str, str]:
@@ -197,3 +199,40 @@ def replaced(text: str, *pairs: tuple[str, str]) -> str:
         assert old in text, old
         text = text.replace(old, new)
     return text
+
+
+# --- a second whole-path limit for the optimisers' tests: a continuous torque 0.8 times the robot's, listed after
+# the registry's own (`registry.PATH_LIMIT_TYPES`), with rows and results of its own. Neither NLP names it: with
+# it, an NLP's optimum must be that of the robot whose continuous torques are 0.8 times as large.
+TIGHT = 0.8
+"""The second limit's bound, as a share of the robot's continuous torques."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _TightCapacity(ContinuousCapacity):
+    key = "tight_continuous"
+
+
+@dataclasses.dataclass(frozen=True)
+class TightContinuous(ContinuousTorque):
+    """The robot's continuous torques times TIGHT, as a whole-path limit of its own kind."""
+
+    name = "tight_continuous"
+    nlp_key = "tight"
+    share = TIGHT
+
+    @classmethod
+    def for_robot(cls, robot):  # noqa: ANN001, ANN206
+        lim = ContinuousTorque.for_robot(robot)
+        return None if lim is None else cls(tuple(TIGHT * v for v in lim.continuous), lim.dwell)
+
+    def reduce(self, motion):  # noqa: ANN001, ANN201
+        cap = super().reduce(motion)
+        return _TightCapacity(**{f.name: getattr(cap, f.name) for f in dataclasses.fields(cap)})
+
+
+@pytest.fixture
+def second_path_limit(monkeypatch):
+    """TightContinuous listed after the registry's whole-path limits for the test's duration."""
+    monkeypatch.setattr(registry, "PATH_LIMIT_TYPES", (*registry.PATH_LIMIT_TYPES, TightContinuous))
+    return TightContinuous

@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import casadi as ca
 import numpy as np
 
 from ..jsonable import array as _arr
@@ -35,6 +36,7 @@ from .path import PathCapacity, PathLimit, PathMotion
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
+    from .limits import PointState
 
 REASON = "the RMS of its torque over the cycle exceeds its continuous torque for every load"
 
@@ -242,6 +244,28 @@ class ContinuousTorque(PathLimit):
         if cont is None:
             return None
         return cls(tuple(float(v) for v in cont), (float(robot.dwell[0]), float(robot.dwell[1])))
+
+    nlp_key = "continuous"
+
+    def nlp_columns(self, counted: tuple[bool, ...]) -> tuple[bool, ...]:
+        """The counted motors with a continuous torque."""
+        return tuple(bool(c and np.isfinite(v)) for c, v in zip(counted, self.continuous, strict=False))
+
+    @classmethod
+    def nlp_terms(cls, columns: tuple[bool, ...], s: PointState, load: ca.SX, scale: ca.SX) -> ca.SX:
+        """scale·(tau_nl + m·tau_l)² per carried motor, then scale·tau_nl² (g = τ²/τ_c², `nlp_bounds` τ_c²)."""
+        motors = [j for j, c in enumerate(columns) if c]
+        loaded = ca.vertcat(*[s.tau_nl[j] + load * s.tau_l[j] for j in motors])
+        bare = ca.vertcat(*[s.tau_nl[j] for j in motors])
+        return ca.vertcat(scale * loaded * loaded, scale * bare * bare)
+
+    def nlp_bounds(self, columns: tuple[bool, ...]) -> np.ndarray:
+        """τ_c² per carried motor (N²·m²)."""
+        return np.asarray(self.continuous)[[j for j, c in enumerate(columns) if c]] ** 2
+
+    @property
+    def rests(self) -> tuple[float, float]:
+        return self.dwell
 
     def reduce(self, motion: PathMotion) -> ContinuousCapacity:
         nm = len(self.continuous)

@@ -6,7 +6,13 @@ limit instead reduces a motion's per-point outputs (`PathMotion`) to one admissi
 follows (`PathCapacity`): a binding column and no binding point. The capacity reduction, the reports and the figure
 read a `PathCapacity` through this interface only, so a new whole-path limit is a subclass of `PathLimit` in a
 module of its own, a line in `registry.PATH_LIMIT_TYPES`, its config keys and its test (docs/design.md, "Adding a
-limit", says what else it still touches: the optimisers' rows, the exported C's `dlcc_continuous`).
+limit", says what else it still touches: the exported C's `dlcc_continuous`).
+
+The optimisers (the load NLP, the free time law's) carry a whole-path limit that bounds a *mean over the cycle*,
+mean g(state, load) <= 1 per row, the form the continuous torque has (g = τ²/τ_c²): the limit says which columns
+carry rows (`nlp_columns`), the point's share of each row (`nlp_terms`) and the bounds and rests that make its
+scales (`nlp_bounds`, `rests`); the NLPs sum the shares over the constraint points (the trapezoid's weights) and the
+two rests (their durations), and loop over the robot's whole-path limits (`PathRows`) without naming one.
 """
 
 from __future__ import annotations
@@ -15,10 +21,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import casadi as ca
 import numpy as np
 
 if TYPE_CHECKING:
     from ..model.robot import Robot
+    from .limits import PointState
 
 
 @dataclass(frozen=True)
@@ -117,3 +125,51 @@ class PathLimit:
     def reduce(self, motion: PathMotion) -> PathCapacity:
         """The admissible loads of `motion`, per column."""
         raise NotImplementedError
+
+    # --- the optimisers' rows (module docstring): a mean over the cycle, per carried column with the load and
+    # without it
+    nlp_key = "path_limit"
+    """Its rows' name in the optimisers: their blocks `<nlp_key>` and `<nlp_key>_rest`, the NLP structure's
+    entry."""
+
+    def nlp_columns(self, counted: tuple[bool, ...]) -> tuple[bool, ...]:
+        """Per column, whether the optimisers carry its rows, given the counted capacity columns `counted` (its
+        columns are the first ones); () where none does (the NLPs then have no rows of it)."""
+        return ()
+
+    @classmethod
+    def nlp_terms(cls, columns: tuple[bool, ...], s: PointState, load: ca.SX, scale: ca.SX) -> ca.SX:
+        """A state's share of each row: per carried column (`columns`) `scale` (one per carried column: the state's
+        weight in the cycle over the column's bound b) times the quantity whose mean over the cycle b bounds (τ² for
+        the continuous torque), with the load `load` (kg) on board, then the same without it (2·count rows).
+        Symbolic, the same for every robot of a structure."""
+        raise NotImplementedError
+
+    def nlp_bounds(self, columns: tuple[bool, ...]) -> np.ndarray:
+        """Per carried column the bound b of the quantity's mean (`nlp_terms`; g = quantity/b)."""
+        raise NotImplementedError
+
+    @property
+    def rests(self) -> tuple[float, float]:
+        """s, the cycle's time at rest before the start and after the end (the rests' weights in the mean)."""
+        return (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PathRows:
+    """A whole-path limit's rows in an optimiser: its kind and, per column, whether it carries rows (a structure
+    without numbers, so the NLPs of robots with other bounds share their functions)."""
+
+    kind: type[PathLimit]
+    columns: tuple[bool, ...]
+
+    @property
+    def count(self) -> int:
+        """The carried columns (each gives two rows: with the load and without it)."""
+        return sum(self.columns)
+
+    def limit(self, robot: Robot) -> PathLimit:
+        """`robot`'s limit of this kind (with its numbers: `nlp_bounds`, `rests`)."""
+        lim = self.kind.for_robot(robot)
+        assert lim is not None, f"{self.kind.name}: rows for a robot it does not apply to"
+        return lim

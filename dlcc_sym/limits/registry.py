@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from .continuous import ContinuousTorque
 from .limits import Limit, LimitSet, number_reasons, reason_code
 from .motors import MotorBand, NoLoadSpeed
-from .path import PathLimit
+from .path import PathLimit, PathRows
 from .ranges import JointRange
 from .tipover import TipOver
 from .traction import Traction
@@ -48,3 +48,10 @@ def path_limits_for(robot: Robot) -> tuple[PathLimit, ...]:
 def part_owner(part: str) -> type[Limit]:
     """The kind of limit whose columns count as `part` (one of `COUNTED_PARTS`)."""
     return next(kind for kind in LIMIT_TYPES if part in kind.all_parts)
+
+
+def path_rows(robot: Robot, counted: tuple[bool, ...]) -> tuple[PathRows, ...]:
+    """The optimisers' rows of `robot`'s whole-path limits given the counted capacity columns: per limit that
+    carries any (`PathLimit.nlp_columns`), its kind and columns, in `PATH_LIMIT_TYPES`' order."""
+    found = ((type(lim), lim.nlp_columns(counted)) for lim in path_limits_for(robot))
+    return tuple(PathRows(kind, columns) for kind, columns in found if any(columns))

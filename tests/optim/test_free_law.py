@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Base, BasePosition, Link, Motor, Redundancy, Robot, Task
+from dlcc_sym.limits import registry
 from dlcc_sym.model.timelaw import spline_fit
 from dlcc_sym.pipeline.evaluate import Options, evaluate
 from optim.free_law import max_load, min_time, shortest
@@ -177,6 +178,25 @@ def test_the_rests_at_both_ends_bound_the_free_law():
     r = max_load(robot, task, red, options, LawSettings(law_coefficients=8, max_drop=1.0))
     assert r.load_nlp <= at_rest * (1 + 1e-7)
     assert r.load_nlp == pytest.approx(r.optimised.m_load, rel=1e-6)
+
+
+def test_a_second_whole_path_limit_bounds_the_free_law(cases, second_path_limit, monkeypatch):
+    """A whole-path limit besides the continuous torque, which no optim/ module names (`TightContinuous`, 0.8
+    times the robot's continuous torques): the free law's largest load with both is the one with the robot's
+    continuous torques 0.8 times as large and no second limit, and the evaluator finds it decides."""
+    share = second_path_limit.share
+    case = cases["case2"]
+    task = dataclasses.replace(case.task, grid=8)
+    settings = LawSettings(law_coefficients=8)
+    robot = dataclasses.replace(case.robot, continuous_torque=(12.0, 12.0, None, None), dwell=(0.5, 0.5))
+    both = max_load(robot, task, case.redundancy, case.options, settings)
+    assert [p.key for p in both.optimised.capacity.paths] == ["continuous_torque", "tight_continuous"]
+    assert both.optimised.capacity.path("tight_continuous").binding == 0
+    assert both.optimised.m_load == pytest.approx(both.load_nlp, rel=1e-6)
+    monkeypatch.setattr(registry, "PATH_LIMIT_TYPES", registry.PATH_LIMIT_TYPES[:-1])  # the registry's own again
+    tight = dataclasses.replace(robot, continuous_torque=(share * 12.0, share * 12.0, None, None))
+    alone = max_load(tight, task, case.redundancy, case.options, settings)
+    assert both.load_nlp == pytest.approx(alone.load_nlp, rel=1e-9)
 
 
 def test_the_free_law_counts_the_continuous_torque(cases):

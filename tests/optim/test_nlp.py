@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from dlcc_sym import Options, ParameterError, evaluate
+from dlcc_sym.limits import registry
 from dlcc_sym.model.correction import PathCorrection
 from optim.nlp import OptimError, OptimSettings, optimize
 
@@ -174,6 +175,21 @@ def test_free_start_moves_the_start_pose_only_through_its_offset(cases):
     np.testing.assert_allclose(start[:2], task.waypoints[0][:2], atol=1e-10)
     np.testing.assert_allclose(start[2:], np.asarray(task.waypoints[0][2:]) + best.coefficients[:, 0], atol=1e-10)
     assert np.abs(res.motion.qdot[0]).max() < 1e-12
+
+
+def test_a_second_whole_path_limit_bounds_the_nlp(cases, second_path_limit, monkeypatch):
+    """A whole-path limit besides the continuous torque, which no optim/ module names (`TightContinuous`, 0.8
+    times the robot's continuous torques): the load NLP's optimum with both is the one with the robot's
+    continuous torques 0.8 times as large and no second limit, and the evaluator finds it decides."""
+    c, share = cases["case2"], second_path_limit.share
+    robot = dataclasses.replace(c.robot, continuous_torque=(25.0, 6.0, None, None), dwell=(0.5, 0.5))
+    both = optimize(robot, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=2))
+    assert both.agrees, (both.m_load_nlp, both.m_load)
+    assert both.optimised.capacity.path("tight_continuous").binding == 1
+    monkeypatch.setattr(registry, "PATH_LIMIT_TYPES", registry.PATH_LIMIT_TYPES[:-1])  # the registry's own again
+    tight = dataclasses.replace(robot, continuous_torque=(share * 25.0, share * 6.0, None, None))
+    alone = optimize(tight, c.task, c.redundancy, WHEELS, OptimSettings(coefficients=2))
+    assert both.m_load_nlp == pytest.approx(alone.m_load_nlp, rel=1e-9)
 
 
 def test_the_nlp_counts_the_continuous_torque(cases):
