@@ -216,10 +216,10 @@ def kernel_modes(k: Kernels) -> dict[str, tuple[frozenset[int], frozenset[int]]]
     """Per lane kernel, its outputs written lane by lane into the designs' output arrays, and those of them also
     kept as lane vectors: step writes qdot and qddot straight into the designs' arrays (no copy) and keeps them
     (the next step's history); post writes the point's other outputs (its cut values are read, not written) and
-    keeps them too, in a tile of lane vectors that the capacity reduction reads in lanes (`_lane_reduce`); both
-    scatter only where sres is not NULL (`GUARDED`). Writing while computing, not copying the tile afterwards:
-    the copy's burst of ~200 stores per point stalled on the store buffer (315 -> 437 ns per point per design at
-    m = 1e3, outputs reused). substep's outputs stay lane vectors."""
+    keeps them too, in a tile of lane vectors that the capacity reduction reads in lanes
+    (`dlcc_lane_reduce_point`); both scatter only where sres is not NULL (`GUARDED`). Writing while computing,
+    not copying the tile afterwards: the copy's burst of ~200 stores per point stalled on the store buffer
+    (315 -> 437 ns per point per design at m = 1e3, outputs reused). substep's outputs stay lane vectors."""
     rates = frozenset({0, 1})  # step's qdot, qddot
     point = frozenset(range(k.post.n_out() - 1))
     return {"step": (rates, rates), "substep": (frozenset(), frozenset()), "post": (point, point)}

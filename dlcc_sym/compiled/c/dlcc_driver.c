@@ -201,51 +201,81 @@ static int dlcc_all_finite(double* const* out, long long k) {
   return !bad;
 }
 
+/* the reduction's operations on one design (scalars; DLCC_REDUCE_* in dlcc_driver.h) */
+#define DLCC_R_V double
+#define DLCC_R_T int
+#define DLCC_R_VSEL(t, a, b) ((t) ? (a) : (b))
+#define DLCC_R_MSEL(t, a, b) ((t) ? (a) : (b))
+#define DLCC_R_KEEP(t, x) ((t) ? (x) : 0.0)
+#define DLCC_R_AND(a, b) ((a) & (b))
+#define DLCC_R_OR(a, b) ((a) | (b))
+#define DLCC_R_NOT(t) (!(t))
+#define DLCC_R_ONES(t) (t)
+#define DLCC_R_LT(a, b) ((a) < (b))
+#define DLCC_R_GT(a, b) ((a) > (b))
+#define DLCC_R_GE(a, b) ((a) >= (b))
+#define DLCC_R_MLT(a, b) ((a) < (b))
+#define DLCC_R_MEQ(a, b) ((a) == (b))
+#define DLCC_R_S(x) (x)
+#define DLCC_R_I(x) (x)
+#define DLCC_R_NONFINITE(x) (!isfinite(x))
+#define DLCC_R_CODE_OK(code) ((int)(code) == DLCC_OK)
+#define DLCC_R_INT(x) ((int)(x))
+
+typedef struct {
+  double c_max, lo_ok_max;
+  long long k, n_unrealizable;
+  int joint, side, broken, all_bad;
+} dlcc_reduce_state;
+
 int dlcc_reduce(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
                 double trial_load, dlcc_capacity_t* cap, long long* motion_code) {
-  /* the running minimum in locals (cap and motion_code could alias them for the compiler), written at the end */
+  /* the running minimum in a local state (cap and motion_code could alias it for the compiler), written at the end */
   const double *c_lo = out[DLCC_OUT_C_LO], *c_hi = out[DLCC_OUT_C_HI], *codes = out[DLCC_OUT_CODE];
   const double *sides = out[DLCC_OUT_SIDE];
   const double *residual = out[DLCC_OUT_RESIDUAL], *det_ratio = out[DLCC_OUT_DET_RATIO];
-  long long k, best_k = -1, n_unrealizable = 0;
-  int j, any = 0, broken = 0, all_bad = 1, joint = -1, side = 0;
-  double lo_ok_max = -HUGE_VAL, c_max = HUGE_VAL, c_min;
-  cap->m_load = HUGE_VAL; cap->c_max = HUGE_VAL; cap->c_min = 0.0; cap->k = -1; cap->joint = -1;
-  cap->side = 0; cap->n_unrealizable = 0;
+  dlcc_reduce_state state, *s = &state;
+  long long k;
+  int j, any = 0;
   for (j = 0; j < DLCC_NC; ++j) any |= counted[j] != 0;
-  if (m < 1) return 1;
+  DLCC_REDUCE_START(s);
+  if (m < 1) {
+    dlcc_reduce_end(cap, 0, 0.0, -1, -1, 0, 1, 0.0, 0, trial_load);
+    return 1;
+  }
   for (k = 0; k < m; ++k) {
-    int finite = dlcc_all_finite(out, k), motion = DLCC_OK;
-    double resid = residual[k], ratio = det_ratio[k];
-    if (!finite || !isfinite(resid) || resid > residual_tol) broken = 1;  /* sticky: never back on the task */
-    if (broken) motion = DLCC_NOT_FOLLOWED;
-    if (!finite) motion = DLCC_NONFINITE;
-    if (motion == DLCC_OK && !(ratio >= singular_tol)) motion = DLCC_SINGULAR;
+    int motion, bad = !dlcc_all_finite(out, k);
+    DLCC_REDUCE_MOTION(s, bad, residual[k], det_ratio[k], singular_tol, residual_tol, motion);
     if (motion_code) motion_code[k] = motion;
     for (j = 0; j < DLCC_NC; ++j) {
       long long at = k * DLCC_NC + j;
-      int code;
-      double hi, lo;
       if (!counted[j]) continue;
-      code = motion != DLCC_OK ? motion : (int)codes[at];
-      hi = code != DLCC_OK ? 0.0 : c_hi[at];
-      lo = code != DLCC_OK ? HUGE_VAL : c_lo[at];
-      if (code != DLCC_OK) n_unrealizable++;
-      else { all_bad = 0; if (lo > lo_ok_max) lo_ok_max = lo; }
-      if (best_k < 0 || hi < c_max) {
-        c_max = hi; best_k = k; joint = j;
-        side = (int)sides[at];
-      }
+      DLCC_REDUCE_COLUMN(s, k, j, motion, codes[at], c_hi[at], c_lo[at], sides[at]);
     }
   }
-  cap->n_unrealizable = n_unrealizable;
-  if (!any) return 0;  /* k, joint, side, c_max as set above: no counted column */
-  cap->c_max = c_max; cap->k = best_k; cap->joint = joint; cap->side = side;
-  c_min = all_bad ? 0.0 : lo_ok_max;  /* no admissible point: no lower bound, as capacity.capacity() */
-  cap->c_min = c_min;
-  cap->m_load = c_min <= c_max ? c_max * trial_load : 0.0;
+  dlcc_reduce_end(cap, any, s->c_max, s->k, s->joint, s->side, s->all_bad, s->lo_ok_max, s->n_unrealizable,
+                  trial_load);
   return 0;
 }
+#undef DLCC_R_V
+#undef DLCC_R_T
+#undef DLCC_R_VSEL
+#undef DLCC_R_MSEL
+#undef DLCC_R_KEEP
+#undef DLCC_R_AND
+#undef DLCC_R_OR
+#undef DLCC_R_NOT
+#undef DLCC_R_ONES
+#undef DLCC_R_LT
+#undef DLCC_R_GT
+#undef DLCC_R_GE
+#undef DLCC_R_MLT
+#undef DLCC_R_MEQ
+#undef DLCC_R_S
+#undef DLCC_R_I
+#undef DLCC_R_NONFINITE
+#undef DLCC_R_CODE_OK
+#undef DLCC_R_INT
 
 int dlcc_capacity(long long m, double* const* out, const int* counted, double singular_tol, double residual_tol,
                   double trial_load, dlcc_capacity_t* cap) {

@@ -67,68 +67,77 @@ static inline dlcc_m dlcc_vnonfinite(dlcc_v x) {
   return ((dlcc_m)x & e) == e;
 }
 
-static void dlcc_lane_reduce_start(dlcc_lane_cap* s) {
-  s->c_max = DLCC_SPLAT(HUGE_VAL); s->lo_ok_max = DLCC_SPLAT(-HUGE_VAL);
-  s->k = dlcc_msplat(-1); s->joint = dlcc_msplat(-1); s->side = dlcc_msplat(0);
-  s->broken = dlcc_msplat(0); s->all_bad = dlcc_msplat(-1); s->n_unrealizable = dlcc_msplat(0);
-}
+/* the reduction's operations on DLCC_L designs in lockstep (lane vectors and masks; DLCC_REDUCE_* in dlcc_driver.h):
+ * comparisons and selects only, so each lane's capacity is the bits of dlcc_reduce on its design's outputs */
+#define DLCC_R_V dlcc_v
+#define DLCC_R_T dlcc_m
+#define DLCC_R_VSEL(t, a, b) dlcc_vsel(t, a, b)
+#define DLCC_R_MSEL(t, a, b) dlcc_msel(t, a, b)
+#define DLCC_R_KEEP(t, x) ((dlcc_v)((dlcc_m)(x) & (t)))  /* +0.0 where not t */
+#define DLCC_R_AND(a, b) ((a) & (b))
+#define DLCC_R_OR(a, b) ((a) | (b))
+#define DLCC_R_NOT(t) (~(t))
+#define DLCC_R_ONES(t) ((t) & dlcc_msplat(1))
+#define DLCC_R_LT(a, b) ((dlcc_m)((a) < (b)))
+#define DLCC_R_GT(a, b) ((dlcc_m)((a) > (b)))
+#define DLCC_R_GE(a, b) ((dlcc_m)((a) >= (b)))
+#define DLCC_R_MLT(a, b) ((a) < (b))
+#define DLCC_R_MEQ(a, b) ((a) == (b))
+#define DLCC_R_S(x) DLCC_SPLAT(x)
+#define DLCC_R_I(x) dlcc_msplat(x)
+#define DLCC_R_NONFINITE(x) dlcc_vnonfinite(x)
+/* (int)code == DLCC_OK (0): -1 < code < 1; NaN is not (x86 converts it to INT_MIN) */
+#define DLCC_R_CODE_OK(code) ((dlcc_m)((code) > DLCC_SPLAT(-1.0)) & (dlcc_m)((code) < DLCC_SPLAT(1.0)))
+#define DLCC_R_INT(x) __builtin_convertvector(x, dlcc_m)  /* a small whole number: (int) per lane */
 
-/* Point k of each lane (its q, rates and tile), as one iteration of dlcc_reduce's loop: returns the motion codes.
- * The same decisions in the same order, lane by lane (comparisons and selects only, so each lane's capacity is the
- * bits of dlcc_reduce on its design's outputs). */
+static void dlcc_lane_reduce_start(dlcc_lane_cap* s) { DLCC_REDUCE_START(s); }
+
+/* Point k of each lane (its q, rates and tile), as one iteration of dlcc_reduce's loop: returns the motion codes */
 static inline dlcc_m dlcc_lane_reduce_point(dlcc_lane_cap* s, long long k, const dlcc_v* q, const dlcc_v* qd,
                                             const dlcc_v* qdd, const dlcc_v* tile, const int* counted,
                                             double singular_tol, double residual_tol) {
-  dlcc_m bad = dlcc_msplat(0), motion, ok, upd, side;
-  const dlcc_m okc = dlcc_msplat(DLCC_OK), one = dlcc_msplat(1), kv = dlcc_msplat(k);
-  dlcc_v resid = tile[DLCC_T_RESIDUAL], ratio = tile[DLCC_T_DET_RATIO], hi, lo, code;
+  dlcc_m bad = dlcc_msplat(0), motion;
+  const dlcc_m kv = dlcc_msplat(k);
   int r, j;
   for (r = 0; r < DLCC_NQ; ++r) bad |= dlcc_vnonfinite(q[r]) | dlcc_vnonfinite(qd[r]) | dlcc_vnonfinite(qdd[r]);
   for (r = 0; r < DLCC_NJ; ++r) bad |= dlcc_vnonfinite(tile[DLCC_T_TAU_NL + r]);
   for (r = 0; r < DLCC_NJ; ++r) bad |= dlcc_vnonfinite(tile[DLCC_T_TAU_L + r]);
-  /* sticky: never back on the task */
-  s->broken |= bad | dlcc_vnonfinite(resid) | (dlcc_m)(resid > DLCC_SPLAT(residual_tol));
-  motion = dlcc_msel(s->broken, dlcc_msplat(DLCC_NOT_FOLLOWED), okc);
-  motion = dlcc_msel(bad, dlcc_msplat(DLCC_NONFINITE), motion);
-  motion = dlcc_msel((motion == okc) & ~(dlcc_m)(ratio >= DLCC_SPLAT(singular_tol)), dlcc_msplat(DLCC_SINGULAR),
-                     motion);
+  DLCC_REDUCE_MOTION(s, bad, tile[DLCC_T_RESIDUAL], tile[DLCC_T_DET_RATIO], singular_tol, residual_tol, motion);
   for (j = 0; j < DLCC_NC; ++j) {
     if (!counted[j]) continue;
-    /* (int)code == DLCC_OK (0): -1 < code < 1; NaN is not (x86 converts it to INT_MIN) */
-    code = tile[DLCC_T_CODE + j];
-    ok = (motion == okc) & (dlcc_m)(code > DLCC_SPLAT(-1.0)) & (dlcc_m)(code < DLCC_SPLAT(1.0));
-    hi = (dlcc_v)((dlcc_m)tile[DLCC_T_C_HI + j] & ok);  /* +0.0 where not ok */
-    lo = dlcc_vsel(ok, tile[DLCC_T_C_LO + j], DLCC_SPLAT(HUGE_VAL));
-    s->n_unrealizable += ~ok & one;
-    s->all_bad &= ~ok;
-    upd = ok & (dlcc_m)(lo > s->lo_ok_max);
-    s->lo_ok_max = dlcc_vsel(upd, lo, s->lo_ok_max);
-    upd = (s->k < dlcc_msplat(0)) | (dlcc_m)(hi < s->c_max);
-    side = __builtin_convertvector(tile[DLCC_T_SIDE + j], dlcc_m);  /* a small whole number: (int) per lane */
-    s->c_max = dlcc_vsel(upd, hi, s->c_max);
-    s->k = dlcc_msel(upd, kv, s->k);
-    s->joint = dlcc_msel(upd, dlcc_msplat(j), s->joint);
-    s->side = dlcc_msel(upd, side, s->side);
+    DLCC_REDUCE_COLUMN(s, kv, dlcc_msplat(j), motion, tile[DLCC_T_CODE + j], tile[DLCC_T_C_HI + j],
+                       tile[DLCC_T_C_LO + j], tile[DLCC_T_SIDE + j]);
   }
   return motion;
 }
+#undef DLCC_R_V
+#undef DLCC_R_T
+#undef DLCC_R_VSEL
+#undef DLCC_R_MSEL
+#undef DLCC_R_KEEP
+#undef DLCC_R_AND
+#undef DLCC_R_OR
+#undef DLCC_R_NOT
+#undef DLCC_R_ONES
+#undef DLCC_R_LT
+#undef DLCC_R_GT
+#undef DLCC_R_GE
+#undef DLCC_R_MLT
+#undef DLCC_R_MEQ
+#undef DLCC_R_S
+#undef DLCC_R_I
+#undef DLCC_R_NONFINITE
+#undef DLCC_R_CODE_OK
+#undef DLCC_R_INT
 
 /* Each lane's capacity, as dlcc_reduce ends */
 static void dlcc_lane_reduce_end(const dlcc_lane_cap* s, const int* counted, const long long* idx,
                                  const double* trial_load, dlcc_capacity_t* cap) {
   int j, l, any = 0;
   for (j = 0; j < DLCC_NC; ++j) any |= counted[j] != 0;
-  for (l = 0; l < DLCC_L; ++l) {
-    dlcc_capacity_t* c = cap + idx[l];
-    double c_min;
-    c->m_load = HUGE_VAL; c->c_max = HUGE_VAL; c->c_min = 0.0; c->k = -1; c->joint = -1; c->side = 0;
-    c->n_unrealizable = s->n_unrealizable[l];
-    if (!any) continue;
-    c->c_max = s->c_max[l]; c->k = s->k[l]; c->joint = (int)s->joint[l]; c->side = (int)s->side[l];
-    c_min = s->all_bad[l] ? 0.0 : s->lo_ok_max[l];
-    c->c_min = c_min;
-    c->m_load = c_min <= c->c_max ? c->c_max * trial_load[idx[l]] : 0.0;
-  }
+  for (l = 0; l < DLCC_L; ++l)
+    dlcc_reduce_end(cap + idx[l], any, s->c_max[l], s->k[l], (int)s->joint[l], (int)s->side[l], s->all_bad[l] != 0,
+                    s->lo_ok_max[l], s->n_unrealizable[l], trial_load[idx[l]]);
 }
 
 #define DLCC_LANE_INPUT(name, size) in_##name,
