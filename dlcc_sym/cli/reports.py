@@ -39,8 +39,9 @@ REPORTS: dict[str, Report] = {
     "bench": Report(("bench",), ("bench.md", "bench.json", "bench.png")),
     "cold": Report(("bench", "--cold"), ("cold.md", "cold.json")),
     "study-bench": Report(("sweep", "--bench"), ("study_bench.md", "study_bench.json")),
-    "pareto": Report(("pareto", "examples/paper_case1.toml", "examples/paper_case2.toml", "--durations", "1:3:5",
-                      "--load", "30"), ("pareto.md", "pareto/*")),
+    "pareto": Report(("pareto", "examples/paper_case1.toml", "examples/paper_case2.toml", "examples/tiago.toml",
+                      "--durations", "1:3:5", "1:3:5", "1.5:4.5:5", "--load", "30", "30", "3"),
+                     ("pareto.md", "pareto/*")),
 }
 
 
