@@ -32,6 +32,7 @@ from dlcc_sym.model.redundancy import Redundancy
 from dlcc_sym.model.robot import Robot
 from dlcc_sym.model.task import Task, path_duration
 from dlcc_sym.pipeline.evaluate import Options, Result, evaluate
+from dlcc_sym.pipeline.grid_check import finer
 from dlcc_sym.pipeline.start_pose import start_configuration
 from optim.end_pose import singular_end
 from optim.nlp_build import nlp_functions
@@ -163,9 +164,7 @@ def fine_task(task: Task) -> Task:
     10·m points; with t = T included ((m − 1) intervals) it is 10·(m − 1) + 1 points. Either way every point of
     the grid is a point of its 10x grid, and the spacing is a tenth.
     """
-    if task.include_end:
-        return dataclasses.replace(task, grid=(task.grid - 1) * FINE_FACTOR + 1)
-    return dataclasses.replace(task, grid=task.grid * FINE_FACTOR)
+    return finer(task, FINE_FACTOR)  # the same grid as `dlcc run`'s grid check
 
 
 def check_coefficients(k: int, task: Task, between: int = 1, option: str = "-K") -> None:

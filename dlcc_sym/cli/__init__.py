@@ -24,6 +24,7 @@ from ..io import config
 from ..io.presets import PAPER_TOLERANCES, PAPER_VALUES, paper_cases, tipover_cases
 from ..io.report import result_dict
 from ..pipeline.evaluate import Result
+from ..pipeline.grid_check import grid_check
 from ..pipeline.guaranteed import guaranteed
 from . import reports
 from .codegen import register as register_codegen
@@ -49,16 +50,18 @@ def _paper(args: argparse.Namespace) -> int:
     cases = paper_cases()
     results: list[Result] = [config.run(c) for c in cases + tipover_cases(cases)]
     robust = {r.name: guaranteed(r, PAPER_TOLERANCES) for r in results}
+    grids = {r.name: check for r in results if (check := grid_check(r)) is not None}
     elapsed = time.perf_counter() - start
     if args.json == "-":
-        print(json.dumps({"cases": [result_dict(r, robust[r.name]) for r in results]}))
+        print(json.dumps({"cases": [result_dict(r, robust[r.name], grids.get(r.name)) for r in results]}))
         return 0
     written = write_outputs(results, out / "paper", plots=not args.no_plots, extra={"paper_values_kg": PAPER_VALUES},
-                            paper=PAPER_VALUES, guaranteed=robust)
+                            paper=PAPER_VALUES, guaranteed=robust, grids=grids)
     if not args.no_plots:
         from ..io.paper_report import write_paper_report
 
-        written.append(write_paper_report(out / "paper.md", results[:len(cases)], results[len(cases):], robust))
+        written.append(write_paper_report(out / "paper.md", results[:len(cases)], results[len(cases):], robust,
+                                          grids))
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 

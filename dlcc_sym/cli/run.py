@@ -12,6 +12,7 @@ from ..errors import ConfigError
 from ..io import checks, config
 from ..io.report import result_dict, table, write_json
 from ..pipeline.evaluate import Result
+from ..pipeline.grid_check import GridCheck, grid_check
 from ..pipeline.guaranteed import Guaranteed, guaranteed
 from .options import USER_OUT, add_json, add_no_plots, add_out, check_figures, check_out_dir
 
@@ -31,13 +32,14 @@ def case_figures_or_none() -> Any:
 
 
 def write_outputs(results: list[Result], out: Path, *, plots: bool, extra: dict[str, Any] | None = None,
-                  paper: dict[str, float] | None = None, guaranteed: dict[str, Guaranteed] | None = None
-                  ) -> list[Path]:
+                  paper: dict[str, float] | None = None, guaranteed: dict[str, Guaranteed] | None = None,
+                  grids: dict[str, GridCheck] | None = None) -> list[Path]:
     """Print the table; write out/results.json and, if `plots`, each case's figures into out (all cases' at once,
     in worker processes where there are cores). Returns the files. `guaranteed`: the cases' guaranteed loads by
-    name, a column of the table and an entry of results.json."""
-    print(table(results, paper, guaranteed))
-    write_json(out / "results.json", results, extra, guaranteed)
+    name, a column of the table and an entry of results.json; `grids`: the cases' checks on a finer grid by name,
+    a line of the table where the finer grid finds less, and an entry of results.json."""
+    print(table(results, paper, guaranteed, grids))
+    write_json(out / "results.json", results, extra, guaranteed, grids)
     written = [out / "results.json"]
     if plots and case_figures_or_none() is not None:
         from ..plots.figures import case_jobs
@@ -67,13 +69,15 @@ def _run(args: argparse.Namespace) -> int:
         check_figures(not args.no_plots)
     result = config.run(case)
     robust = None if case.uncertainty is None else guaranteed(result, case.uncertainty)
+    check = grid_check(result)
     elapsed = time.perf_counter() - start
     extra = {"config": str(path.resolve())}
     if args.json == "-":
-        print(json.dumps({"cases": [result_dict(result, robust)], **extra}))
+        print(json.dumps({"cases": [result_dict(result, robust, check)], **extra}))
         return 0
     written = write_outputs([result], out, plots=not args.no_plots, extra=extra,
-                            guaranteed=None if robust is None else {result.name: robust})
+                            guaranteed=None if robust is None else {result.name: robust},
+                            grids=None if check is None else {result.name: check})
     print(f"\nevaluated in {elapsed:.2f} s; wrote " + ", ".join(str(p) for p in written))
     return 0
 

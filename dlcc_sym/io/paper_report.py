@@ -10,6 +10,7 @@ import numpy as np
 
 from ..model.robot import Link, Motor
 from ..pipeline.evaluate import Result, evaluate
+from ..pipeline.grid_check import GridCheck
 from ..pipeline.guaranteed import Guaranteed
 from .presets import PAPER_LIMITING_POINT, PAPER_SUPPORT, PAPER_VALUES, paper_cases
 
@@ -111,8 +112,34 @@ def _guaranteed_section(results: list[Result], robust: dict[str, Guaranteed]) ->
     return lines
 
 
+def _grid_section(results: list[Result], grids: dict[str, GridCheck]) -> list[str]:
+    """Each case's load on the 10x grid beside the quoted one (`pipeline.grid_check`)."""
+    if not grids:
+        return []
+    lines = [
+        "",
+        "## Between the grid points",
+        "",
+        "The limits are checked at the 40 grid points, which stop at T − T/m. Each case again on 10x the grid (the",
+        "same times and ten points per interval): where it finds less, the 40 points miss the worst point (for the",
+        "cubic law, the hardest deceleration at t = T; for Case 1 also the stretched arm there), and the lower load",
+        "is the one to quote for a robot (docs/method.md).",
+        "",
+        "| case | m_load, 40 points [kg] | m_load, 10x grid [kg] | below by | limiting | k | t [s] |",
+        "|---|---:|---:|---:|---|---:|---:|",
+    ]
+    for r in results:
+        g = grids.get(r.name)
+        if g is None or g.skipped:
+            continue
+        where = "- | - | -" if g.k is None else f"{g.limiting} | {g.k} | {g.t:.3f}"
+        lines.append(f"| {r.name} | {r.m_load:.3f} | {g.m_load:.3f} | {g.drop:.1%} | {where} |")
+    return lines
+
+
 def write_paper_report(path: Path, results: list[Result], tipover: list[Result] | None = None,
-                       robust: dict[str, Guaranteed] | None = None) -> Path:
+                       robust: dict[str, Guaranteed] | None = None, grids: dict[str, GridCheck] | None = None
+                       ) -> Path:
     by_name = {r.name: r for r in results}
     lines = [
         "# The paper's two case studies, reproduced",
@@ -210,6 +237,7 @@ def write_paper_report(path: Path, results: list[Result], tipover: list[Result] 
         ]
     lines += _tipover_section(results, tipover or [])
     lines += _guaranteed_section(results + list(tipover or []), robust or {})
+    lines += _grid_section(results + list(tipover or []), grids or {})
     lines += ["", "Machine-readable results: [paper/results.json](paper/results.json).", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))

@@ -18,6 +18,7 @@ from ..limits.limits import REST_AFTER, REST_BEFORE
 from ..model.joint_trajectory import JointTrajectory
 from ..model.robot import Robot
 from ..pipeline.evaluate import Case, Result
+from ..pipeline.grid_check import GridCheck
 from ..pipeline.guaranteed import Guaranteed
 from .config import SUPPORT_KEYS, from_dict
 from .constraints import CUSTOM
@@ -31,8 +32,10 @@ never rewrites the checkout's committed reports (.gitignore lists this folder an
 _sweep/, _fastest/, _solve/ folders of the config commands)."""
 
 
-def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[str, Any]:
-    """The machine-readable result of one case (schema: docs/results.md); with its guaranteed load, if given."""
+def result_dict(result: Result, guaranteed: Guaranteed | None = None, grid: GridCheck | None = None
+                ) -> dict[str, Any]:
+    """The machine-readable result of one case (schema: docs/results.md); with its guaranteed load and the check
+    on a finer grid (`pipeline.grid_check`), if given."""
     cap, mot, tor = result.capacity, result.motion, result.torques
     lim = cap.limiting
     robot = result.robot
@@ -76,10 +79,17 @@ def result_dict(result: Result, guaranteed: Guaranteed | None = None) -> dict[st
         "allowable_load_per_joint_kg": _arr(cap.allowable[:, : robot.n + 2]),
         **({} if result.balance is None else _balance_dict(result)),
         **({} if guaranteed is None else {"guaranteed": guaranteed_dict(guaranteed, robot.n)}),
+        **({} if grid is None else {"grid_check": _grid_dict(grid)}),
         **{p.key: p.as_dict(cap.columns, cap.m_load, cap.limiting is None and p.binding is not None)
            for p in cap.paths},
         "assumptions": assumptions(result),
     }
+
+
+def _grid_dict(grid: GridCheck) -> dict[str, Any]:
+    """results.json's `grid_check` (docs/results.md): `GridCheck.as_dict` with JSON's numbers."""
+    d = grid.as_dict()
+    return {**d, "m_load_kg": _num(d["m_load_kg"]), "drop": _num(d["drop"])}
 
 
 def _at_rest(cap: Any) -> list[dict[str, Any]]:
@@ -349,20 +359,22 @@ def from_result(entry: dict[str, Any]) -> Case:
 
 
 def write_json(path: Path, cases: list[Result], extra: dict[str, Any] | None = None,
-               guaranteed: dict[str, Guaranteed] | None = None) -> None:
-    """results.json of the cases; `guaranteed`: their guaranteed loads by case name (where computed)."""
+               guaranteed: dict[str, Guaranteed] | None = None, grids: dict[str, GridCheck] | None = None) -> None:
+    """results.json of the cases; `guaranteed`: their guaranteed loads by case name (where computed); `grids`:
+    their checks on a finer grid by case name."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    got = guaranteed or {}
-    doc: dict[str, Any] = {"cases": [result_dict(r, got.get(r.name)) for r in cases]}
+    got, checked = guaranteed or {}, grids or {}
+    doc: dict[str, Any] = {"cases": [result_dict(r, got.get(r.name), checked.get(r.name)) for r in cases]}
     doc.update(extra or {})
     path.write_text(json.dumps(doc, indent=1) + "\n")
 
 
 def table(cases: list[Result], paper: dict[str, float] | None = None,
-          guaranteed: dict[str, Guaranteed] | None = None) -> str:
+          guaranteed: dict[str, Guaranteed] | None = None, grids: dict[str, GridCheck] | None = None) -> str:
     """A plain-text table, one line per case; the end-effector column is as wide as its widest entry (a URDF arm's
     tool point has three coordinates). `guaranteed` (by case name): a column of the guaranteed loads beside the
-    nominal ones and a line per case saying where and by which robot of the box it is decided."""
+    nominal ones and a line per case saying where and by which robot of the box it is decided. `grids` (by case
+    name): a line per case whose finer grid finds a lower load (`GridCheck.line`)."""
     w = max([8] + [len(r.name) for r in cases])
     lw = max([12] + [len(_limiting_name(r)) for r in cases])
     where = {id(r): _where(r) for r in cases}
@@ -397,6 +409,9 @@ def table(cases: list[Result], paper: dict[str, float] | None = None,
             lines.append(f"{'':<{w}} {friction_line(r.robot)}")
         if r.name in got:
             lines.append(f"{'':<{w}} {guaranteed_line(got[r.name])}")
+        check = (grids or {}).get(r.name)
+        if check is not None and check.line():
+            lines.append(f"{'':<{w}} {check.line()}")
     return "\n".join(lines)
 
 

@@ -153,3 +153,14 @@ def test_run_says_friction_is_counted_and_results_json_rebuilds_it(tmp_path, cap
     robust = json.loads((tmp_path / "u" / "results.json").read_text())["cases"][0]
     assert robust["m_load_kg"] == pytest.approx(entry["m_load_kg"], rel=1e-12)
     assert 0 < robust["guaranteed"]["m_load_kg"] < entry["m_load_kg"]
+
+
+def test_run_says_where_a_finer_grid_carries_less(case1_file, tmp_path, capsys):
+    """Case 1 on its short grid: the table has the grid check's line and results.json its entry, with the 10x
+    grid's load below the quoted one."""
+    rc, out, err = dlcc("run", case1_file, "--out", tmp_path / "o", "--no-plots", capsys=capsys)
+    assert rc == 0, err
+    assert "grid check: on 10x the grid" in out
+    entry = json.loads((tmp_path / "o" / "results.json").read_text())["cases"][0]
+    check = entry["grid_check"]
+    assert check["misses"] and check["m_load_kg"] < entry["m_load_kg"] and check["points"] == 10 * 20
