@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -18,7 +19,10 @@ TARGET_RATIO = 2.0
 
 def run(cases: tuple[str, ...] = ("case1", "case2"), grids: tuple[int, ...] = GRIDS, repeat: int = 15
         ) -> dict[str, Any]:
-    """{"rows": per case and grid the medians (s) and guaranteed / nominal, "tolerances": PAPER_TOLERANCES'}."""
+    """{"rows": per case and grid the medians (s) and guaranteed / nominal, "tolerances": PAPER_TOLERANCES',
+    "load": the 1-minute load average at the start, "measured": when (UTC)}: the section says when and at what load
+    it was measured, which may be a run of its own beside the rest of bench.md."""
+    load, measured = os.getloadavg()[0], time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     from dlcc_sym.chain.structure import structure_of
     from dlcc_sym.io.presets import PAPER_TOLERANCES, paper_cases
     from dlcc_sym.pipeline import guaranteed_library
@@ -49,12 +53,17 @@ def run(cases: tuple[str, ...] = ("case1", "case2"), grids: tuple[int, ...] = GR
             os.environ.pop("DLCC_COMPILE", None)
         else:
             os.environ["DLCC_COMPILE"] = old
-    return {"rows": rows, "tolerances": PAPER_TOLERANCES.describe(), "target_ratio": TARGET_RATIO}
+    return {"rows": rows, "tolerances": PAPER_TOLERANCES.describe(), "target_ratio": TARGET_RATIO, "load": load,
+            "measured": measured}
 
 
 def markdown(rep: dict[str, Any], fmt: Callable[[float], str]) -> list[str]:
-    """bench.md's section: one row per case and grid."""
-    lines = ["| case | m | `evaluate()` | `guaranteed()` | guaranteed / nominal |", "|---|---:|---:|---:|---:|"]
+    """bench.md's section: when and at what load it was measured, then one row per case and grid."""
+    when = (f"Measured {rep['measured']} at load {rep['load']:.1f} (the 1-minute load average at its start); compare "
+            "its ratios, not its times, with the sections above where the loads differ." if "load" in rep else
+            "The load of this section's run was not recorded.")
+    lines = [when, "", "| case | m | `evaluate()` | `guaranteed()` | guaranteed / nominal |",
+             "|---|---:|---:|---:|---:|"]
     for r in rep["rows"]:
         lines.append(f"| {r['case']} | {r['m']:g} | {fmt(r['nominal_s'])} | {fmt(r['guaranteed_s'])} | "
                      f"{r['ratio']:.1f} |")
