@@ -196,6 +196,11 @@ class LawNLP:
         self.det_margin = det_margin(settings, float(model.kinematics(self.q0, pv)[7]))  # type: ignore[arg-type]
         self.taus = np.linspace(0.0, 1.0, n)
         self.open_end = corr is None and self._singular_end(pv)
+        if self.open_end and n < len(END_WEIGHTS):  # g_end would read points before the first
+            raise ParameterError(f"trajectory.grid = {task.grid} with --law-coefficients {n_law} and --between "
+                                 f"{settings.between} gives the free law {n} constraint points, and its singular end "
+                                 f"takes the rates at t = T from the last {len(END_WEIGHTS)}: raise trajectory.grid, "
+                                 "--law-coefficients or --between")
         if self.open_end:
             self.structure = st = dataclasses.replace(st, open_end=True)
         self.functions = fns = law_functions(model, st)

@@ -33,7 +33,7 @@ def _settings(args: argparse.Namespace, coefficients: int):  # noqa: ANN202
     from optim.law_nlp import LawSettings
 
     return LawSettings(law_coefficients=args.law_coefficients, coefficients=coefficients,
-                       free_end=not getattr(args, "fixed_end", False))
+                       free_end=not getattr(args, "fixed_end", False), between=getattr(args, "between", 1))
 
 
 def _progress(args: argparse.Namespace):  # noqa: ANN202

@@ -277,3 +277,32 @@ def test_duration_without_the_free_law_is_one_line(tmp_path, capsys):
     rc, _, err = dlcc("optimize", write(tmp_path, CASE2), "--duration", "1.5", "--out", tmp_path / "o",
                       capsys=capsys)
     assert rc == 2 and "--duration: with --time-law free" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_singular_end_on_too_few_points_is_one_line(tmp_path, capsys):
+    """Paper Case 1 ends stretched (singular): the free law extrapolates the rates at t = T from the last four
+    points, and a grid of 2 with 4 law coefficients gives it 3 (before: a numpy traceback, the end rows reading
+    points of negative index)."""
+    text = (EXAMPLES / "paper_case1.toml").read_text().replace("grid = 40", "grid = 2")
+    rc, _, err = dlcc("optimize", write(tmp_path, text), "--time-law", "free", "--law-coefficients", "4", "--quiet",
+                      "--out", tmp_path / "o", capsys=capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "trajectory.grid" in err and "--law-coefficients" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_free_law_takes_between(tmp_path, capsys, monkeypatch):
+    """--between reaches the free law's settings (it sets the optimiser's points and the refinement's start)."""
+    import optim.free_law
+
+    seen = []
+
+    def stand_in(robot, task, redundancy, options, settings, duration, **kw):  # noqa: ANN001, ANN202
+        seen.append(settings.between)
+        raise OptimError("no optimum (a stand-in)")
+
+    monkeypatch.setattr(optim.free_law, "max_load", stand_in)
+    rc, _, err = dlcc("optimize", write(tmp_path, CASE2), "--time-law", "free", "--between", "0", "-K", "2",
+                      "--counted", "arm", "--quiet", "--out", tmp_path / "o", capsys=capsys)
+    assert rc == 2 and "a stand-in" in err
+    assert seen == [0, 0]
