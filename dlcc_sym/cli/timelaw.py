@@ -165,17 +165,19 @@ def _pareto(args: argparse.Namespace) -> int:
     first = Path(args.config[0])
     out = check_out_dir(Path(args.out) if args.out else first.parent / f"{first.stem}_pareto")
     fronts, written = [], []
-    loads, spans = _per_config(args.load, args.config, "--load"), _per_config(args.durations, args.config,
-                                                                               "--durations")
-    for path, load, span in zip(args.config, loads, spans, strict=True):
-        case = _case(path)
+    # every config's numbers before any front: a bad second range must not end the run after the first's work
+    loads = [_load(v) for v in _per_config(args.load, args.config, "--load")]
+    spans = _per_config(args.durations, args.config, "--durations")
+    cases = [_case(path) for path in args.config]
+    ranges = [_durations(span) if span else default_durations(case.task.duration) for case, span in zip(
+        cases, spans, strict=True)]
+    for case, load, durations in zip(cases, loads, ranges, strict=True):
         counted = args.counted or default_counted(case.robot)
         if args.counted is None and case.options.resolved(case.robot).counted != counted and not args.quiet:
             print(f"  note: {case.name} with {counted} counted (the config counts "
                   f"{case.options.resolved(case.robot).counted}); --counted chooses", file=sys.stderr)
         options = Options(counted=counted, trial_load=case.options.trial_load,
                           singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
-        durations = _durations(span) if span else default_durations(case.task.duration)
         f = front(case, options, _settings(args, args.coefficients), args.coefficients, durations, load,
                   _progress(args))
         fronts.append(f)
@@ -199,6 +201,12 @@ def _per_config(values: list | None, configs: list[str], option: str) -> list:
         raise ParameterError(f"{option}: give one value for all configs or one per config ({len(configs)}), got "
                              f"{len(values)}")
     return list(values)
+
+
+def _load(value: float | None) -> float | None:
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise ParameterError(f"--load {value:g}: give a finite load >= 0, in kg")
+    return value
 
 
 def _shown(path: str) -> str:

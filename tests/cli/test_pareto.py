@@ -50,3 +50,21 @@ def test_a_load_per_config_must_match_the_configs(tmp_path, capsys):
     rc, out, err = dlcc("pareto", config, config, "--load", "30", "20", "10", "--quiet", "--out", tmp_path / "p",
                         capsys=capsys)
     assert rc == 2 and "--load: give one value for all configs or one per config (2), got 3" in err
+
+
+def test_a_bad_range_of_a_later_config_ends_the_run_before_any_front(tmp_path, capsys, monkeypatch):
+    import optim.pareto
+
+    def no_front(*args, **kw):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("a front was computed before every config's options were checked")
+
+    monkeypatch.setattr(optim.pareto, "front", no_front)
+    config = write(tmp_path, CASE2)
+    rc, out, err = dlcc("pareto", config, config, "--durations", "1.6:2.4:2", "3:1:5", "--quiet", "--out",
+                        tmp_path / "p", capsys=capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "--durations 3:1:5" in err, err
+    assert not (tmp_path / "p").exists()
+    rc, out, err = dlcc("pareto", config, config, "--load", "30", "-1", "--quiet", "--out", tmp_path / "p",
+                        capsys=capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "--load -1" in err, err
+    assert not (tmp_path / "p").exists()

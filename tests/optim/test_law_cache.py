@@ -16,6 +16,7 @@ from optim.law_nlp import LawNLP, LawSettings
 
 
 def test_the_compiled_nlp_is_the_virtual_machines(cases, monkeypatch):
+    monkeypatch.setattr(law_cache, "_submitted", set())  # a module-global another test may have filled
     monkeypatch.setenv("DLCC_NLP_COMPILE", "1")
     monkeypatch.setenv("DLCC_COMPILE", "wait")  # in the foreground, into the run's cache
     case = cases["case2"]
