@@ -66,7 +66,7 @@ def optimize_free(args: argparse.Namespace, counted_of) -> int:  # noqa: ANN001
                       singular_tol=case.options.singular_tol, residual_tol=case.options.residual_tol)
     duration = args.duration if args.duration is not None else case.task.duration
     rows, best, warm = [], None, None
-    for k in [0, *(args.coefficients or [4])]:
+    for k in dict.fromkeys([0, *(args.coefficients or [4])]):  # -K 0 is the straight line itself
         try:
             r = max_load(case.robot, case.task, case.redundancy, options, _settings(args, k), duration,
                          warm=warm, progress=_progress(args))

@@ -306,3 +306,20 @@ def test_the_free_law_takes_between(tmp_path, capsys, monkeypatch):
                       "--counted", "arm", "--quiet", "--out", tmp_path / "o", capsys=capsys)
     assert rc == 2 and "a stand-in" in err
     assert seen == [0, 0]
+
+
+def test_the_free_law_solves_the_straight_line_once_for_k_0(tmp_path, capsys, monkeypatch):
+    """-K 0 is the straight-line resolution, which the free law solves anyway: one run, one row, not two."""
+    import optim.free_law
+
+    seen = []
+
+    def stand_in(robot, task, redundancy, options, settings, duration, **kw):  # noqa: ANN001, ANN202
+        seen.append(settings)
+        raise OptimError("no optimum (a stand-in)")
+
+    monkeypatch.setattr(optim.free_law, "max_load", stand_in)
+    rc, _, err = dlcc("optimize", write(tmp_path, CASE2), "--time-law", "free", "-K", "0", "--counted", "arm",
+                      "--quiet", "--out", tmp_path / "o", capsys=capsys)
+    assert rc == 2 and "a stand-in" in err
+    assert len(seen) == 1
