@@ -153,18 +153,11 @@ class OptimResult:
         return 1 - self.fine.m_load / self.optimised.m_load if self.optimised.m_load > 0 else 0.0
 
 
-FINE_FACTOR = 10
-"""The "10x grid" of a grid: `fine_task`."""
-
-
 def fine_task(task: Task) -> Task:
-    """The 10x grid of `task`'s grid: the same time span and end convention, 10x as many intervals.
-
-    The one definition of "the 10x grid" in the optimiser and its report. Without t = T (t_k = (k−1)·T/m) that is
-    10·m points; with t = T included ((m − 1) intervals) it is 10·(m − 1) + 1 points. Either way every point of
-    the grid is a point of its 10x grid, and the spacing is a tenth.
-    """
-    return finer(task, FINE_FACTOR)  # the same grid as `dlcc run`'s grid check
+    """The 10x grid of `task`'s grid (`pipeline.grid_check.finer`, which `dlcc run`'s grid check uses too): the
+    same time span and end convention, ten times as many intervals, so every point of the grid is a point
+    of its 10x grid. The one definition of "the 10x grid" in the optimiser and its report."""
+    return finer(task)
 
 
 def check_coefficients(k: int, task: Task, between: int = 1, option: str = "-K") -> None:
